@@ -1,0 +1,1 @@
+"""pzc: energy-optimal switching control of piezoelectric actuators."""

@@ -1,0 +1,49 @@
+"""The back-end protocol: a back end translates the IR into its own model and solves it.
+
+Back ends import their solver lazily (inside ``solve``), so ``import pzc`` never imports
+Pyomo or cvxpy; ``available()`` uses importlib to check without importing.
+"""
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional, Protocol
+
+from pzc.ir import IRModel, Solution
+
+if TYPE_CHECKING:  # structured back ends (enumerate) also look at the discrete task
+    from pzc.compiler.problem import DiscreteTask
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    solver: Optional[str] = None  # None: the back end's default (HiGHS)
+    time_limit: Optional[float] = None  # seconds
+    mip_rel_gap: float = 1e-9  # costs differ by 1e-5 relative (hold vs charge): stay exact
+    mip_abs_gap: float = 1e-10  # in scaled objective units (objective scaled to ~1)
+    verbose: bool = False
+    threads: Optional[int] = None
+
+
+class Backend(Protocol):
+    name: str
+    description: str
+    capabilities: frozenset  # subset of {"integer", "quadratic", "relaxation", "exact"}
+    requires: tuple  # importable modules needed
+    default_solver: str
+
+    def available(self) -> bool: ...
+
+    def solve(self, ir: IRModel, task: "DiscreteTask", options: SolveOptions) -> Solution: ...
+
+
+def modules_available(modules: tuple) -> bool:
+    return all(importlib.util.find_spec(m) is not None for m in modules)
+
+
+class BackendUnavailable(RuntimeError):
+    """The back end's modules or its solver are not installed."""
+
+
+class BackendRefused(RuntimeError):
+    """The back end cannot handle this task (e.g. enumeration too large); message says why."""

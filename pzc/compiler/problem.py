@@ -1,0 +1,129 @@
+"""The discrete problem: sampled plant + switch automaton + horizon + objective.
+
+This is what the semantic model becomes after discretisation (``discretize.py``) and
+automaton construction (``automaton.py``), and what the reformulation passes lower to
+the IR. Structured solvers (the ``enumerate`` back end, the infeasibility diagnosis)
+work on it directly, because they exploit the automaton rather than a matrix.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import networkx as nx
+import numpy as np
+
+from pzc.diagnostics import NO_SPAN, Span
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """x(k+1) = A x(k) + B u(k) with u in volts; named signals s = S x.
+
+    For physical actuators and discrete matrices S is the identity (the signals are the
+    states). For transfer functions the state is chosen so that S is the identity when
+    the numerator is a constant; with zeros S picks y and its well-defined derivatives.
+    ``Ac``/``Bc`` keep the continuous model (None for discrete-only actuators) so the
+    independent check can integrate the ODE instead of reusing A and B.
+    """
+
+    A: np.ndarray  # (n, n)
+    B: np.ndarray  # (n,)
+    Ts: float  # s
+    S: np.ndarray  # (m, n)
+    signal_names: tuple[str, ...]
+    signal_units: tuple[str, ...]
+    Ac: Optional[np.ndarray] = None
+    Bc: Optional[np.ndarray] = None
+    note: str = ""  # how it was obtained, e.g. "ZOH of eq 2.1 at 0.1 ms"
+
+    @property
+    def order(self) -> int:
+        return int(self.A.shape[0])
+
+    def signal_index(self, name: str) -> int:
+        return self.signal_names.index(name)
+
+
+@dataclass(frozen=True)
+class FinalRow:
+    """lo <= S[signal] x(N) <= hi, from a ``final`` line of the task."""
+
+    signal: int
+    target: float
+    tolerance: float
+    span: Span = NO_SPAN
+
+    @property
+    def lo(self) -> float:
+        return self.target - self.tolerance
+
+    @property
+    def hi(self) -> float:
+        return self.target + self.tolerance
+
+
+@dataclass(frozen=True)
+class DiscreteTask:
+    """Everything the passes need; arrays in SI units.
+
+    ``graph`` is a networkx DiGraph over level names (see ``automaton.py``): node
+    attribute ``voltage`` (V) and ``hold_J`` (energy to hold the level for one sample,
+    eq 2.6); edge attributes ``kind`` ("charge", "drain", "hold"), ``energy_J`` (supply
+    energy of taking the edge once), ``charges`` (1 for an externally powered
+    charging, else 0) and ``switch`` (1 when the level changes). Self-loops are the
+    holds. ``levels`` fixes the order of the nodes, so IR dumps are deterministic.
+    """
+
+    name: str
+    plant: DiscretePlant
+    graph: nx.DiGraph
+    levels: tuple[str, ...]
+    initial_level: str
+    steps: int
+    x0: np.ndarray
+    final: tuple[FinalRow, ...]
+    objective: str  # "energy" | "switches"
+    charge_limit: Optional[int] = None
+    capacitance: Optional[float] = None
+    leakage: Optional[float] = None
+    supply: float = 0.0
+    actuator: str = ""
+    circuit: str = ""
+    spans: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def voltages(self) -> np.ndarray:
+        return np.array([self.graph.nodes[lv]["voltage"] for lv in self.levels], dtype=float)
+
+    @property
+    def horizon(self) -> float:
+        return self.steps * self.plant.Ts
+
+    def edges(self) -> list[tuple[int, int, dict]]:
+        """Allowed transitions (holds included) as (from index, to index, attributes),
+        in a deterministic order."""
+        pos = {lv: i for i, lv in enumerate(self.levels)}
+        out = [(pos[a], pos[b], d) for a, b, d in self.graph.edges(data=True)]
+        return sorted(out, key=lambda e: (e[0], e[1]))
+
+    def step_cost(self, data: dict, to_level: int) -> float:
+        """Objective contribution of taking edge ``data`` into ``to_level`` at one step."""
+        if self.objective == "switches":
+            return float(data["switch"])
+        hold = self.graph.nodes[self.levels[to_level]]["hold_J"]
+        return float(data["energy_J"]) + float(hold)
+
+    def free_response(self) -> np.ndarray:
+        """Signals at step N with every input at 0 V: S A^N x0."""
+        return self.plant.S @ np.linalg.matrix_power(self.plant.A, self.steps) @ self.x0
+
+    def input_map(self) -> np.ndarray:
+        """Phi (m, N): signal contribution per volt applied at step k, S A^(N-k-1) B (eq 2.7)."""
+        A, B, N = self.plant.A, self.plant.B, self.steps
+        cols = np.empty((A.shape[0], N))
+        v = B.copy()
+        for k in range(N - 1, -1, -1):
+            cols[:, k] = v
+            v = A @ v
+        return self.plant.S @ cols

@@ -1,0 +1,116 @@
+"""Diagnostics: one data type for every user-facing error, rendered in one place.
+
+Every stage reports problems as :class:`Diagnostic` values carrying a :class:`Span`
+into the source. :class:`PzcError` carries one or more of them; the CLI renders them
+(``file:line:col``, the source line with carets, ``expected``, ``help``) and exits 2.
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+
+@dataclass(frozen=True)
+class Span:
+    """A region of a source file; lines and columns are 1-based, end is exclusive."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+NO_SPAN = Span("<input>", 0, 0, 0, 0)
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    code: str  # stable identifier, e.g. "E-unit", "E-syntax"
+    message: str
+    span: Span = NO_SPAN
+    text: str = ""  # the offending text
+    expected: str = ""
+    help: str = ""
+    severity: str = "error"
+
+    def to_dict(self) -> dict:
+        return {
+            "code": self.code,
+            "severity": self.severity,
+            "message": self.message,
+            "file": self.span.file,
+            "line": self.span.line,
+            "column": self.span.column,
+            "text": self.text,
+            "expected": self.expected,
+            "help": self.help,
+        }
+
+
+class PzcError(Exception):
+    """Bad input: carries diagnostics; the CLI renders them and exits with code 2."""
+
+    def __init__(self, diagnostics: Diagnostic | Sequence[Diagnostic]):
+        if isinstance(diagnostics, Diagnostic):
+            diagnostics = [diagnostics]
+        self.diagnostics: list[Diagnostic] = list(diagnostics)
+        super().__init__("\n".join(d.message for d in self.diagnostics))
+
+    @property
+    def first(self) -> Diagnostic:
+        return self.diagnostics[0]
+
+
+@dataclass
+class DiagnosticSink:
+    """Collects the diagnostics of one stage so a user sees all errors at once."""
+
+    items: list[Diagnostic] = field(default_factory=list)
+
+    def error(self, code: str, message: str, span: Span = NO_SPAN, **kw) -> None:
+        self.items.append(Diagnostic(code, message, span, **kw))
+
+    def raise_if_any(self) -> None:
+        if self.items:
+            raise PzcError(self.items)
+
+
+def suggest(word: str, candidates: Iterable[str]) -> str:
+    """A 'did you mean' help text naming close matches, or an empty string."""
+    matches = difflib.get_close_matches(word, list(candidates), n=3, cutoff=0.6)
+    if not matches:
+        return ""
+    return "did you mean " + " or ".join(f"'{m}'" for m in matches) + "?"
+
+
+def render(diag: Diagnostic, source: str | None = None) -> str:
+    """Render a diagnostic as text: location, message, source line with carets, notes."""
+    head = f"{diag.span}: {diag.severity}[{diag.code}]: {diag.message}"
+    lines = [head]
+    if source is not None and diag.span.line > 0:
+        src_lines = source.splitlines()
+        if diag.span.line <= len(src_lines):
+            text = src_lines[diag.span.line - 1]
+            number = str(diag.span.line)
+            pad = " " * len(number)
+            width = 1
+            if diag.span.end_line == diag.span.line:
+                width = max(1, diag.span.end_column - diag.span.column)
+            lines.append(f"{pad} |")
+            lines.append(f"{number} | {text}")
+            lines.append(f"{pad} | {' ' * (diag.span.column - 1)}{'^' * width}")
+    if diag.expected:
+        lines.append(f"  = expected: {diag.expected}")
+    if diag.help:
+        lines.append(f"  = help: {diag.help}")
+    return "\n".join(lines)
+
+
+def render_all(diags: Sequence[Diagnostic], sources: dict[str, str] | None = None) -> str:
+    sources = sources or {}
+    return "\n\n".join(render(d, sources.get(d.span.file)) for d in diags)

@@ -1,0 +1,33 @@
+"""What a back end returns: one status enum for every solver, values of the IR's variables."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Optional
+
+import numpy as np
+
+
+class Status(str, Enum):
+    OPTIMAL = "optimal"
+    FEASIBLE = "feasible"  # a solution, optimality not proven (time limit, heuristic)
+    INFEASIBLE = "infeasible"
+    ERROR = "error"  # solver failure, unbounded, time limit without a solution
+
+    @property
+    def has_solution(self) -> bool:
+        return self in (Status.OPTIMAL, Status.FEASIBLE)
+
+
+@dataclass
+class Solution:
+    status: Status
+    x: Optional[np.ndarray] = None  # values of the (scaled) IR variables
+    objective: Optional[float] = None  # in the units of the model that was solved
+    solver: str = ""
+    bound: Optional[float] = None  # dual bound, when the solver reports one
+    nodes: Optional[int] = None
+    message: str = ""
+    solve_s: float = 0.0
+    build_s: float = 0.0  # time to translate the IR into the back end's model
+    info: dict = field(default_factory=dict)
