@@ -22,7 +22,8 @@ class Status(str, Enum):
 @dataclass
 class Solution:
     status: Status
-    x: Optional[np.ndarray] = None  # values of the (scaled) IR variables
+    x: Optional[np.ndarray] = None  # values of the (scaled) IR variables; None from
+    # structured solvers (enumerate), which return ``levels`` instead
     objective: Optional[float] = None  # in the units of the model that was solved
     solver: str = ""
     bound: Optional[float] = None  # dual bound, when the solver reports one
@@ -30,4 +31,5 @@ class Solution:
     message: str = ""
     solve_s: float = 0.0
     build_s: float = 0.0  # time to translate the IR into the back end's model
+    levels: Optional[np.ndarray] = None  # level index per step, from structured solvers
     info: dict = field(default_factory=dict)
