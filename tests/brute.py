@@ -1,0 +1,165 @@
+"""Test helpers: DiscreteTask builders (no compiler needed) and a naive brute force.
+
+``brute_force`` is deliberately independent of the ``enumerate`` back end: it walks
+``itertools.product`` over every level sequence, checks legality edge by edge against
+the graph, simulates ``x <- A x + B u`` step by step (never ``input_map``), and prices
+each step from the graph's attributes with its own formula. It is exponential; use it
+for N <= 12 (two levels) or N <= 10 (three levels).
+"""
+from __future__ import annotations
+
+import itertools
+from typing import Optional
+
+import networkx as nx
+import numpy as np
+from scipy.signal import cont2discrete
+
+from pzc.compiler.problem import DiscretePlant, DiscreteTask, FinalRow
+
+# Thesis Table 2.1, simulation system
+J, b, k, G = 1.4e-12, 3.4e-11, 3.2e-6, 8e-8
+C, R, TS, VS = 1e-9, 3e9, 1e-4, 20.0
+
+# Same rule as the enumerate back end documents: final values within 1e-9 relative
+# of the box bounds (fallback: of the signal's scale when the bounds are 0).
+REL_TOL = 1e-9
+
+
+def leg_plant(Ts: float = TS) -> DiscretePlant:
+    Ac = np.array([[0.0, 1.0], [-k / J, -b / J]])
+    Bc = np.array([[0.0], [G / J]])
+    Ad, Bd, *_ = cont2discrete((Ac, Bc, np.eye(2), np.zeros((2, 1))), Ts, method="zoh")
+    return DiscretePlant(
+        A=Ad, B=Bd[:, 0], Ts=Ts, S=np.eye(2), signal_names=("theta", "omega"),
+        signal_units=("rad", "rad/s"), Ac=Ac, Bc=Bc[:, 0], note=f"ZOH of eq 2.1 at {Ts} s",
+    )
+
+
+def _graph(levels: dict[str, float], edges: list[tuple[str, str, str]], Ts: float) -> nx.DiGraph:
+    g = nx.DiGraph()
+    for name, v in levels.items():
+        g.add_node(name, voltage=v, hold_J=v * v / R * Ts)
+        g.add_edge(name, name, kind="hold", energy_J=0.0, charges=0, switch=0)
+    for a, z, kind in edges:
+        energy = C * VS * (levels[z] - levels[a]) if kind == "charge" else 0.0
+        g.add_edge(a, z, kind=kind, energy_J=energy, charges=int(kind == "charge"), switch=1)
+    return g
+
+
+def onoff_graph(Ts: float = TS) -> nx.DiGraph:
+    return _graph({"off": 0.0, "on": VS}, [("off", "on", "charge"), ("on", "off", "drain")], Ts)
+
+
+def three_level_graph(Ts: float = TS) -> nx.DiGraph:
+    """off/mid/on: off->mid, mid->on, off->on charge; on->off, mid->off drain.
+
+    There is no on->mid edge: mid is not reachable directly from on."""
+    return _graph(
+        {"off": 0.0, "mid": VS / 2, "on": VS},
+        [("off", "mid", "charge"), ("mid", "on", "charge"), ("off", "on", "charge"),
+         ("on", "off", "drain"), ("mid", "off", "drain")],
+        Ts,
+    )
+
+
+def make_task(
+    steps: int,
+    final: list[tuple[int, float, float]],
+    *,
+    graph: Optional[nx.DiGraph] = None,
+    objective: str = "energy",
+    charge_limit: Optional[int] = None,
+    initial_level: str = "off",
+    x0=None,
+    Ts: float = TS,
+    name: str = "t",
+) -> DiscreteTask:
+    """A DiscreteTask on the Table 2.1 simulation system; ``final`` = (signal, target, tol)."""
+    g = graph if graph is not None else onoff_graph(Ts)
+    levels = tuple(sorted(g.nodes, key=lambda n: g.nodes[n]["voltage"]))
+    return DiscreteTask(
+        name=name, plant=leg_plant(Ts), graph=g, levels=levels, initial_level=initial_level,
+        steps=steps, x0=np.zeros(2) if x0 is None else np.asarray(x0, float),
+        final=tuple(FinalRow(s, t, w) for s, t, w in final), objective=objective,
+        charge_limit=charge_limit, capacitance=C, leakage=R, supply=VS,
+        actuator="leg", circuit="onoff",
+    )
+
+
+# ---------------------------------------------------------------- independent checks
+
+def simulate(task: DiscreteTask, seq) -> np.ndarray:
+    """Final signals S x(N) of a level-index sequence, by stepping x <- A x + B u."""
+    p = task.plant
+    volts = [task.graph.nodes[task.levels[i]]["voltage"] for i in seq]
+    x = np.array(task.x0, dtype=float)
+    for u in volts:
+        x = p.A @ x + p.B * u
+    return p.S @ x
+
+
+def box_tolerance(task: DiscreteTask) -> np.ndarray:
+    tol = []
+    for r in task.final:
+        t = REL_TOL * max(abs(r.lo), abs(r.hi))
+        tol.append(t)
+    return np.array(tol)
+
+
+def in_box(task: DiscreteTask, s: np.ndarray, slack: float = 1.0) -> bool:
+    tol = box_tolerance(task) * slack
+    return all(r.lo - t <= s[r.signal] <= r.hi + t for r, t in zip(task.final, tol))
+
+
+def sequence_cost(task: DiscreteTask, seq) -> tuple[float, int]:
+    """(objective, external charges) of a legal sequence, from the graph attributes."""
+    g, names = task.graph, task.levels
+    prev, cost, charges = task.initial_level, 0.0, 0
+    for i in seq:
+        cur = names[i]
+        d = g.edges[prev, cur]
+        if task.objective == "switches":
+            cost += d["switch"]
+        else:
+            cost += d["energy_J"] + g.nodes[cur]["hold_J"]
+        charges += d["charges"]
+        prev = cur
+    return cost, charges
+
+
+def is_legal(task: DiscreteTask, seq) -> bool:
+    prev = task.initial_level
+    for i in seq:
+        cur = task.levels[i]
+        if not task.graph.has_edge(prev, cur):
+            return False
+        prev = cur
+    return True
+
+
+def brute_force(task: DiscreteTask):
+    """(best objective, best sequence) over every legal sequence, or (None, None)."""
+    L, N = len(task.levels), task.steps
+    best, best_seq = None, None
+    for seq in itertools.product(range(L), repeat=N):
+        if not is_legal(task, seq):
+            continue
+        cost, charges = sequence_cost(task, seq)
+        if task.charge_limit is not None and charges > task.charge_limit:
+            continue
+        if best is not None and cost >= best:
+            continue
+        if in_box(task, simulate(task, seq)):
+            best, best_seq = cost, seq
+    return best, best_seq
+
+
+def random_legal_sequence(task: DiscreteTask, rng: np.random.Generator) -> list[int]:
+    pos = {n: i for i, n in enumerate(task.levels)}
+    prev, seq = task.initial_level, []
+    for _ in range(task.steps):
+        succ = sorted(task.graph.successors(prev), key=pos.get)
+        prev = succ[rng.integers(len(succ))]
+        seq.append(pos[prev])
+    return seq

@@ -1,0 +1,5 @@
+"""Make the repository root importable (the package is not installed)."""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
