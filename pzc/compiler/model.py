@@ -162,6 +162,7 @@ class Spec:
     actuators: dict
     circuits: dict
     tasks: dict
+    parse_s: float = field(default=0.0, compare=False)  # time to parse and check, seconds
 
     def task(self, name: Optional[str] = None) -> Task:
         """The named task, or the only/first one when no name is given."""

@@ -1,0 +1,96 @@
+"""Why is a task infeasible? Reachable ranges and the smallest feasible tolerance.
+
+* Reachable range: for each constrained final signal separately, the smallest and
+  largest value any legal level sequence reaches at step N — exact, by dynamic
+  programming over the automaton (the signal is linear in the per-step inputs, eq 2.7).
+  A box that misses this range can never be met, whatever the other signals do.
+* Smallest tolerance: the least factor t such that widening every tolerance to
+  t·tolerance makes the task feasible, by a small MILP (min t s.t.
+  |s_i(N) - target_i| <= t·tol_i over the same automaton and charge limit).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from pzc.backends import SolveOptions, get_backend
+from pzc.compiler.passes.base import Lowered, pad_columns
+from pzc.compiler.passes.charge_limit import ChargeLimit
+from pzc.compiler.passes.dynamics import CondensedDynamics
+from pzc.compiler.passes.initial_state import InitialState
+from pzc.compiler.passes.level_indicators import LevelIndicators
+from pzc.compiler.passes.scaling import ScaleModel, unscale_x
+from pzc.compiler.passes.transitions_edgeflow import EdgeFlow
+from pzc.compiler.problem import DiscreteTask
+from pzc.ir import IRModel, VarKind
+
+
+def reachable_range(task: DiscreteTask, signal: int) -> tuple[float, float]:
+    """Exact min and max of signal ``signal`` at step N over all legal sequences."""
+    phi = task.input_map()[signal]
+    V = task.voltages
+    L = len(task.levels)
+    succ = [[b for a2, b, _ in task.edges() if a2 == a] for a in range(L)]
+    lo_next, hi_next = np.zeros(L), np.zeros(L)  # value-to-go after the last step
+    for k in range(task.steps - 1, -1, -1):
+        gain = phi[k] * V + lo_next, phi[k] * V + hi_next  # entering level b at step k
+        lo_now = np.array([min((gain[0][b] for b in succ[a]), default=np.inf) for a in range(L)])
+        hi_now = np.array([max((gain[1][b] for b in succ[a]), default=-np.inf) for a in range(L)])
+        lo_next, hi_next = lo_now, hi_now
+    init = task.levels.index(task.initial_level)
+    free = task.free_response()[signal]
+    return float(free + lo_next[init]), float(free + hi_next[init])
+
+
+def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> float | None:
+    """min t with every |s_i(N) - target_i| <= t·tol_i (None if the MILP gives up)."""
+    lowered = Lowered(replace(task, objective="switches"), IRModel(name=f"{task.name}-tolerance"))
+    for p in (LevelIndicators(), EdgeFlow(), CondensedDynamics(), InitialState(), ChargeLimit()):
+        lowered = p.apply(lowered)
+    ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, "tolerance-factor")
+    F, f0 = lowered.layout["final_map"]
+    F = pad_columns(F, ir.n_vars)
+    for row in task.final:
+        tol_col = sp.csr_matrix(([-row.tolerance], ([0], [t.start])), shape=(1, ir.n_vars))
+        f = sp.csr_matrix(F[row.signal])
+        ir, _ = ir.add_rows("upper", f + tol_col, -np.inf, row.target - f0[row.signal], "diagnose")
+        ir, _ = ir.add_rows("lower", f - tol_col, row.target - f0[row.signal], np.inf, "diagnose")
+    c = np.zeros(ir.n_vars)
+    c[t.start] = 1.0
+    lowered = ScaleModel().apply(lowered.with_(ir.add_objective(c)))
+    sol = get_backend("highs").solve(lowered.ir, lowered.task,
+                                     SolveOptions(time_limit=time_limit, mip_rel_gap=1e-6))
+    if not sol.status.has_solution:
+        return None
+    return float(unscale_x(lowered.ir.scaling, sol.x)[t.start])
+
+
+def diagnose_infeasible(task: DiscreteTask) -> dict:
+    """A JSON-ready explanation of why no legal sequence meets the final boxes."""
+    names, units = task.plant.signal_names, task.plant.signal_units
+    rows, outside = [], []
+    for r in task.final:
+        lo, hi = reachable_range(task, r.signal)
+        rows.append({"signal": names[r.signal], "unit": units[r.signal], "lo": r.lo, "hi": r.hi,
+                     "reach_min": lo, "reach_max": hi, "line": r.span.line})
+        if hi < r.lo or lo > r.hi:
+            outside.append(names[r.signal])
+    factor = smallest_tolerance_factor(task)
+    smallest = {}
+    if factor is not None:
+        smallest = {names[r.signal]: r.tolerance * factor for r in task.final}
+    if outside:
+        summary = (f"no input sequence of {task.steps} steps brings {', '.join(outside)} into "
+                   f"its box: the box lies outside the reachable range")
+    else:
+        summary = ("each final box is reachable on its own, but no single sequence meets all of "
+                   "them at once" + (" within the charge limit" if task.charge_limit is not None else ""))
+    helps = []
+    if factor is not None:
+        helps.append(f"widen the tolerances by {factor:.3g}x, or lengthen the horizon")
+    if task.charge_limit is not None:
+        helps.append(f"or allow more than {task.charge_limit} charging(s) (`limit charges`)")
+    return {"summary": summary, "signals": rows, "tolerance_factor": factor,
+            "smallest_tolerance": smallest, "help": helps}

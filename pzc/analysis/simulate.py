@@ -1,0 +1,97 @@
+"""Independent re-verification of a switching sequence, in physical units.
+
+Nothing here reuses the IR, the condensed map or the scaling: the sequence's costs are
+recounted edge by edge on the automaton, and the trajectory is recomputed by
+integrating the continuous model (when there is one) with the held voltages, so an
+error in discretisation, lowering, scaling or a back end shows up as a failed check.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.integrate
+
+from pzc.compiler.problem import DiscreteTask
+
+# A final value counts as inside its box when it is within this fraction of the
+# tolerance outside it: solvers accept rows violated by ~1e-9 in scaled units.
+BOX_SLACK = 1e-6
+
+
+@dataclass(frozen=True)
+class SequenceCost:
+    energy_J: float
+    charges: int
+    switches: int
+    legal: bool
+    illegal_step: int = -1
+
+
+@dataclass(frozen=True)
+class Check:
+    states: np.ndarray  # (N+1, n) from the discrete recursion
+    signals: np.ndarray  # (N+1, m)
+    final: dict  # signal name -> value at step N (from the independent simulation)
+    inside: dict  # final signal name -> bool
+    ok: bool
+    method: str
+    max_deviation: float  # largest |discrete - integrated| signal value at step N
+
+
+def sequence_cost(task: DiscreteTask, levels: np.ndarray) -> SequenceCost:
+    """Recount energy, chargings and switches of a level sequence on the automaton."""
+    g, names = task.graph, task.levels
+    prev = task.initial_level
+    energy, charges, switches = 0.0, 0, 0
+    for k, l in enumerate(levels):
+        cur = names[int(l)]
+        if not g.has_edge(prev, cur):
+            return SequenceCost(np.nan, 0, 0, False, k)
+        d = g.edges[prev, cur]
+        energy += d["energy_J"] + g.nodes[cur]["hold_J"]
+        charges += d["charges"]
+        switches += d["switch"]
+        prev = cur
+    return SequenceCost(energy, charges, switches, True)
+
+
+def recursion(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
+    """States x(0..N) of x(k+1) = A x(k) + B u(k)."""
+    A, B = task.plant.A, task.plant.B
+    xs = np.empty((len(u) + 1, A.shape[0]))
+    xs[0] = task.x0
+    for k, uk in enumerate(u):
+        xs[k + 1] = A @ xs[k] + B * uk
+    return xs
+
+
+def integrate(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
+    """Final state by integrating dx/dt = Ac x + Bc u over each held sample (RK45/DOP853)."""
+    Ac, Bc, Ts = task.plant.Ac, task.plant.Bc, task.plant.Ts
+    x = task.x0.astype(float)
+    for uk in u:
+        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, Ts), x,
+                                        method="DOP853", rtol=1e-11, atol=1e-14)
+        x = sol.y[:, -1]
+    return x
+
+
+def check_sequence(task: DiscreteTask, levels: np.ndarray) -> Check:
+    """Simulate the sequence and re-verify every final box."""
+    u = task.voltages[np.asarray(levels, dtype=int)]
+    xs = recursion(task, u)
+    S = task.plant.S
+    if task.plant.Ac is not None:
+        x_final, method = integrate(task, u), "ODE integration of the continuous model"
+    else:
+        x_final, method = xs[-1], "discrete recursion of the given matrices"
+    s_final = S @ x_final
+    deviation = float(np.max(np.abs(s_final - S @ xs[-1]))) if len(u) else 0.0
+    names = task.plant.signal_names
+    final = {names[i]: float(s_final[i]) for i in range(len(names))}
+    inside = {}
+    for row in task.final:
+        slack = BOX_SLACK * row.tolerance
+        inside[names[row.signal]] = bool(row.lo - slack <= s_final[row.signal] <= row.hi + slack)
+    return Check(xs, xs @ S.T, final, inside, all(inside.values()), method, deviation)

@@ -1,0 +1,127 @@
+"""The Python API: load a spec, compile a task, solve it, check it, get a Result.
+
+    import pzc
+    spec = pzc.load("examples/table21_loose.pzs")
+    result = pzc.compile(spec, task="loose", backend="highs")
+    print(result.energy_J, result.sequence)
+    print(result.to_json())
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from pzc.analysis.simulate import check_sequence, sequence_cost
+from pzc.backends import SolveOptions, get_backend
+from pzc.compiler import model
+from pzc.compiler.lower import LoweringOptions, decode_levels, discrete_task, lower
+from pzc.compiler.passes.base import Lowered
+from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+from pzc.compiler.problem import DiscreteTask
+from pzc.compiler.semantic import analyse
+from pzc.diagnostics import Diagnostic, PzcError, suggest
+from pzc.ir import Solution, Status
+from pzc.report import Result, build_result
+
+
+def load(path: str | Path) -> model.Spec:
+    """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
+    path = Path(path)
+    try:
+        source = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+                                  help="check the file name")) from None
+    return loads(source, str(path))
+
+
+def loads(source: str, file: str = "<string>") -> model.Spec:
+    """Check .pzs text given as a string."""
+    t0 = time.perf_counter()
+    spec = analyse(source, file)
+    return replace(spec, parse_s=time.perf_counter() - t0)
+
+
+def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
+    """The task called ``name`` (or the first one); unknown names raise with suggestions."""
+    if not spec.tasks:
+        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no task",
+                                  expected="a `task NAME { ... }` block"))
+    if name is None:
+        return next(iter(spec.tasks.values()))
+    if name not in spec.tasks:
+        hint = suggest(name, spec.tasks) or "tasks in this file: " + ", ".join(spec.tasks)
+        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}' in {spec.file}",
+                                  text=name, expected="one of: " + ", ".join(spec.tasks),
+                                  help=hint))
+    return spec.tasks[name]
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """A task lowered to the IR, ready for any back end; reusable across solves."""
+
+    spec: model.Spec
+    task: model.Task
+    discrete: DiscreteTask
+    lowered: Lowered
+    options: LoweringOptions
+    compile_s: float
+
+
+def build(spec: model.Spec, task: Optional[str] = None,
+          options: LoweringOptions = LoweringOptions()) -> Compiled:
+    """Discretise, build the automaton and lower to the (scaled) IR."""
+    t = pick_task(spec, task)
+    t0 = time.perf_counter()
+    try:
+        discrete = discrete_task(spec, t)
+    except ValueError as exc:  # e.g. start values a transfer function cannot express
+        raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
+    lowered = lower(discrete, options)
+    return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0)
+
+
+def solve(compiled: Compiled, backend: str = "highs",
+          options: SolveOptions = SolveOptions()) -> tuple[Solution, Optional[np.ndarray]]:
+    """Run one back end; returns its Solution and the decoded level sequence (or None)."""
+    be = get_backend(backend)
+    sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
+    levels = sol.levels
+    if levels is None and sol.x is not None and sol.status.has_solution:
+        levels = decode_levels(compiled.lowered, unscale_x(compiled.lowered.ir.scaling, sol.x))
+    if sol.x is not None and sol.objective is not None:
+        sol.objective = unscale_objective(compiled.lowered.ir.scaling, sol.objective)
+    return sol, levels
+
+
+def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = "highs",
+            solve_options: SolveOptions = SolveOptions(),
+            lowering: LoweringOptions = LoweringOptions(), diagnose: bool = True) -> Result:
+    """Compile, solve, re-verify by independent simulation and return the Result."""
+    if not isinstance(spec, model.Spec):
+        spec = load(spec)
+    compiled = build(spec, task, lowering)
+    sol, levels = solve(compiled, backend, solve_options)
+    return finish(compiled, backend, sol, levels, diagnose)
+
+
+def finish(compiled: Compiled, backend: str, sol: Solution, levels: Optional[np.ndarray],
+           diagnose: bool = True) -> Result:
+    """Check the sequence independently and assemble the Result (and a diagnosis)."""
+    check = cost = None
+    if levels is not None:
+        cost = sequence_cost(compiled.discrete, levels)
+        check = check_sequence(compiled.discrete, levels)
+    diagnosis = None
+    if diagnose and sol.status == Status.INFEASIBLE:
+        from pzc.analysis.diagnose import diagnose_infeasible
+
+        diagnosis = diagnose_infeasible(compiled.discrete)
+    timings = {"parse_s": compiled.spec.parse_s,
+               "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
+    return build_result(compiled, backend, sol, levels, cost, check, diagnosis, timings)

@@ -1,0 +1,202 @@
+"""The `pzc` command: arguments -> API calls -> exit codes (0 solved, 1 infeasible or
+solver failure, 2 bad input or usage). Thin on purpose; the work is in pzc.api."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from pathlib import Path
+
+from pzc.diagnostics import Diagnostic, PzcError, render_all
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse exits 2 as well; keep our wording
+        raise UsageError(message)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    from pzc.backends import backend_names
+
+    p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    c = sub.add_parser("compile", help="compile, solve, verify by simulation and report")
+    c.add_argument("spec", help=".pzs file")
+    c.add_argument("--task", help="task name (default: the first task)")
+    c.add_argument("--backend", default="highs", choices=backend_names())
+    c.add_argument("--solver", help="solver of the back end (default HiGHS)")
+    c.add_argument("--json", action="store_true", help="print the result as JSON only")
+    c.add_argument("--plot", metavar="FILE.png", help="draw signals and input")
+    c.add_argument("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)")
+    c.add_argument("--time-limit", type=float, help="solver time limit in seconds")
+    c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="edgeflow")
+    c.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
+    c.add_argument("--no-scaling", action="store_true", help="solve the raw SI model")
+    c.add_argument("--verbose", action="store_true", help="show the solver log (on stderr with --json)")
+
+    k = sub.add_parser("check", help="parse and validate only")
+    k.add_argument("spec")
+
+    g = sub.add_parser("graph", help="print the circuit automaton as Graphviz DOT")
+    g.add_argument("spec")
+    g.add_argument("--circuit", help="circuit name (default: the first circuit)")
+    g.add_argument("--task", help="use this task's circuit, actuator and sample for edge costs")
+
+    q = sub.add_parser("lqr", help="compare the on-off optimum with a discrete LQR over a sweep of r")
+    q.add_argument("spec")
+    q.add_argument("--task")
+    q.add_argument("--r", help="comma-separated weights r (default: a log sweep)")
+    q.add_argument("--json", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    source_cache: dict[str, str] = {}
+    try:
+        args = make_parser().parse_args(argv)
+        return COMMANDS[args.command](args, source_cache)
+    except UsageError as exc:
+        print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except PzcError as exc:
+        sources = _sources_for(exc.diagnostics)
+        print(render_all(exc.diagnostics, sources), file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
+    out = {}
+    for d in diags:
+        path = Path(d.span.file)
+        if d.span.file not in out and path.is_file():
+            out[d.span.file] = path.read_text(encoding="utf-8", errors="replace")
+    return out
+
+
+def cmd_check(args, _cache) -> int:
+    import pzc.api as api
+
+    spec = api.load(args.spec)
+    print(f"{args.spec}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} "
+          f"circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
+    return EXIT_OK
+
+
+def cmd_graph(args, _cache) -> int:
+    import pzc.api as api
+    from pzc.compiler.automaton import build_automaton, to_dot
+    from pzc.compiler.model import Electrical
+
+    spec = api.load(args.spec)
+    if args.task or not args.circuit:
+        if spec.tasks:
+            t = api.pick_task(spec, args.task)
+            g = build_automaton(spec.circuits[t.circuit], spec.actuators[t.actuator].electrical, t.sample)
+            print(to_dot(g))
+            return EXIT_OK
+    name = args.circuit or next(iter(spec.circuits), None)
+    if name not in spec.circuits:
+        from pzc.diagnostics import suggest
+
+        raise PzcError(Diagnostic("E-unknown-name", f"no circuit named '{name}'", text=str(name),
+                                  help=suggest(str(name), spec.circuits)))
+    print(to_dot(build_automaton(spec.circuits[name], Electrical(), 1.0)))
+    return EXIT_OK
+
+
+@contextlib.contextmanager
+def _stdout_guard(enabled: bool):
+    """With --json, keep C-level solver banners off stdout (they go to stderr)."""
+    if not enabled:
+        yield
+        return
+    from pzc.backends.quiet import fd_stdout_to_stderr
+
+    with fd_stdout_to_stderr():
+        yield
+
+
+def cmd_compile(args, _cache) -> int:
+    import pzc.api as api
+    from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions
+    from pzc.compiler.lower import LoweringOptions
+    from pzc.report import plot, render_text
+
+    lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling)
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose)
+    spec = api.load(args.spec)
+    with _stdout_guard(args.json):
+        compiled = api.build(spec, args.task, lowering)
+        if args.emit:
+            _emit(compiled, args.emit)
+        try:
+            sol, levels = api.solve(compiled, args.backend, options)
+        except (BackendRefused, BackendUnavailable) as exc:
+            print(f"pzc: {args.backend}: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+        result = api.finish(compiled, args.backend, sol, levels)
+    if args.plot and result.sequence:
+        plot(result, args.plot)
+    if args.json:
+        sys.stdout.write(result.to_json() + "\n")
+    else:
+        print(render_text(result))
+    return EXIT_OK if result.ok else EXIT_FAILED
+
+
+def _emit(compiled, path: str) -> None:
+    if path.endswith(".ir"):
+        Path(path).write_text(compiled.lowered.ir.dump() + "\n", encoding="utf-8")
+        return
+    from pzc.backends.emit import emit_model
+
+    try:
+        emit_model(compiled.lowered.ir, path)
+    except ValueError as exc:
+        raise PzcError(Diagnostic("E-usage", str(exc), text=path,
+                                  expected="a file name ending in .lp, .mps or .ir")) from None
+
+
+def cmd_lqr(args, _cache) -> int:
+    import pzc.api as api
+    from pzc.analysis.lqr import default_r_values, lqr_sweep
+    from pzc.report import format_si
+
+    spec = api.load(args.spec)
+    compiled = api.build(spec, args.task)
+    with _stdout_guard(args.json):
+        sol, levels = api.solve(compiled, "highs")
+    try:
+        r_values = ([float(v) for v in args.r.split(",")] if args.r
+                    else default_r_values(compiled.discrete))
+    except ValueError:
+        raise UsageError(f"--r expects comma-separated numbers, got {args.r!r}") from None
+    study = lqr_sweep(compiled.discrete, r_values, onoff_levels=levels)
+    rows = study.table()
+    if args.json:
+        sys.stdout.write(json.dumps(rows, indent=2, default=float) + "\n")
+        return EXIT_OK
+    keys = [k for k in rows[0] if k not in ("controller",)]
+    print("controller  " + "  ".join(f"{k:>14}" for k in keys))
+    for row in rows:
+        cells = []
+        for k in keys:
+            v = row.get(k)
+            cells.append(f"{v:>14.4g}" if isinstance(v, (int, float)) and v is not None else f"{str(v):>14}")
+        print(f"{row.get('controller', ''):<10}  " + "  ".join(cells))
+    return EXIT_OK
+
+
+COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""Semantic task -> DiscreteTask -> IR through an explicit, ordered pass chain."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pzc.compiler import model
+from pzc.compiler.automaton import build_automaton
+from pzc.compiler.discretize import plant_for
+from pzc.compiler.passes.base import Lowered, Pass
+from pzc.compiler.passes.charge_limit import ChargeLimit
+from pzc.compiler.passes.dynamics import CondensedDynamics, SparseDynamics
+from pzc.compiler.passes.final_box import FinalBox
+from pzc.compiler.passes.initial_state import InitialState
+from pzc.compiler.passes.level_indicators import LevelIndicators
+from pzc.compiler.passes.objective import EnergyObjective, SwitchesObjective
+from pzc.compiler.passes.scaling import ScaleModel
+from pzc.compiler.passes.transitions_edgeflow import EdgeFlow
+from pzc.compiler.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
+from pzc.compiler.problem import DiscreteTask, FinalRow
+from pzc.ir import IRModel
+
+TRANSITIONS = ("edgeflow", "pairwise")
+DYNAMICS = ("condensed", "sparse")
+
+
+@dataclass(frozen=True)
+class LoweringOptions:
+    """Formulation choices. Defaults were picked by measurement (docs/performance.md)."""
+
+    transitions: str = "edgeflow"
+    dynamics: str = "condensed"
+    scale: bool = True
+
+
+def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
+    """Discretise the task's actuator and build its circuit automaton."""
+    act = spec.actuators[task.actuator]
+    circuit = spec.circuits[task.circuit]
+    plant = plant_for(act, task.sample)
+    graph = build_automaton(circuit, act.electrical, task.sample)
+    x0 = initial_state(plant, task)
+    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
+                  for f in task.final)
+    return DiscreteTask(
+        name=task.name, plant=plant, graph=graph,
+        levels=tuple(lv.name for lv in circuit.levels), initial_level=circuit.initial,
+        steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
+        charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
+        leakage=act.electrical.leakage, supply=circuit.supply,
+        actuator=act.name, circuit=circuit.name, spans=dict(task.spans),
+    )
+
+
+def initial_state(plant, task: model.Task) -> np.ndarray:
+    """x(0) from the start values of the named signals (unnamed signals start at 0).
+
+    When the signals do not determine the state (a transfer function with zeros),
+    the start must be at rest: the semantic stage has no way to name the hidden modes.
+    """
+    values = np.zeros(len(plant.signal_names))
+    for sv in task.start:
+        values[plant.signal_index(sv.signal)] = sv.value
+    S = plant.S
+    if S.shape[0] == S.shape[1]:
+        return np.linalg.solve(S, values)
+    if np.any(values != 0):
+        raise ValueError("a transfer function with zeros can only start at rest")
+    return np.zeros(plant.order)
+
+
+def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
+    chain: list[Pass] = [LevelIndicators()]
+    if options.transitions == "pairwise":
+        chain += [PairwiseExclusion(), TransitionIndicators()]
+    else:
+        chain += [EdgeFlow()]
+    chain += [SparseDynamics() if options.dynamics == "sparse" else CondensedDynamics(),
+              InitialState(), FinalBox()]
+    chain += [EnergyObjective() if task.objective == "energy" else SwitchesObjective()]
+    chain += [ChargeLimit()]
+    if options.scale:
+        chain += [ScaleModel()]
+    return chain
+
+
+def lower(task: DiscreteTask, options: LoweringOptions = LoweringOptions()) -> Lowered:
+    """Run the pass chain; the result's ``ir`` is what back ends receive."""
+    if options.transitions not in TRANSITIONS or options.dynamics not in DYNAMICS:
+        raise ValueError(f"unknown formulation {options}")
+    lowered = Lowered(task, IRModel(name=task.name))
+    for p in pass_chain(task, options):
+        lowered = p.apply(lowered)
+    return lowered
+
+
+def decode_levels(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
+    """Level index per step from the values of the level indicators z[k, l]."""
+    z = lowered.layout["levels"]
+    Z = x_unscaled[z.slice].reshape(z.shape)
+    return np.argmax(Z, axis=1)

@@ -1,0 +1,83 @@
+"""Pass ``pairwise-exclusion``: forbid transitions the circuit does not allow.
+
+Accepts: level indicators z[k, l].
+Produces: for every step k and every ordered pair (a, b) without an edge a -> b,
+          z[k-1, a] + z[k, b] <= 1; at k = 0 the previous level is the initial level,
+          so z[0, b] is fixed to 0 when initial -> b is not an edge.
+This is the thesis's direct formulation; its LP relaxation is weak (z = 1/2 satisfies
+every row), which is why ``edge-flow`` is the default.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.compiler.passes.base import Lowered, selector
+from pzc.ir import VarKind
+
+
+class PairwiseExclusion:
+    name = "pairwise-exclusion"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
+        L, N = len(task.levels), task.steps
+        allowed = {(a, b) for a, b, _ in task.edges()}
+        forbidden = [(a, b) for a in range(L) for b in range(L) if (a, b) not in allowed]
+        ub = ir.ub.copy()
+        init = task.levels.index(task.initial_level)
+        for a, b in forbidden:
+            if a == init:
+                ub[z.index(0, b)] = 0.0
+        ir = ir.with_bounds(ir.lb, ub)
+        rows, cols = [], []
+        r = 0
+        for k in range(1, N):
+            for a, b in forbidden:
+                rows += [r, r]
+                cols += [z.index(k - 1, a), z.index(k, b)]
+                r += 1
+        if r:
+            M = selector(ir.n_vars, rows, cols, np.ones(len(rows)))
+            ir, _ = ir.add_rows("exclusion", M, -np.inf, 1.0, self.name, (N - 1, len(forbidden)),
+                                note="z[k-1,a] + z[k,b] <= 1 for each forbidden a -> b")
+        return lowered.with_(ir.mark_pass(self.name))
+
+
+class TransitionIndicators:
+    """Pass ``transition-indicators``: linearise the product z[k-1, a]·z[k, b].
+
+    Accepts: level indicators (and pairwise exclusion for legality).
+    Produces: continuous e[k, j] in [0, 1] for each edge j with a cost or a charge,
+              e >= z[k-1, a] + z[k, b] - 1 (the lower half of the standard product
+              linearisation; a minimised nonnegative cost drives e to the product).
+              At k = 0 the previous level is the initial level (a constant).
+    Requires: every objective or limit over e to be nondecreasing in e.
+    """
+
+    name = "transition-indicators"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
+        N = task.steps
+        init = task.levels.index(task.initial_level)
+        edges = [(a, b, d) for a, b, d in task.edges()
+                 if d["energy_J"] > 0 or d["charges"] or d["switch"]]
+        ir, e = ir.add_vars("e", (N, len(edges)), VarKind.CONTINUOUS, 0.0, 1.0, self.name,
+                            note="e[k,j] >= indicator of taking edge j into step k")
+        rows, cols, vals, lo = [], [], [], []
+        r = 0
+        for k in range(N):
+            for j, (a, b, _) in enumerate(edges):
+                rows.append(r); cols.append(e.index(k, j)); vals.append(1.0)
+                rows.append(r); cols.append(z.index(k, b)); vals.append(-1.0)
+                if k == 0:
+                    lo.append(0.0 if a == init else -np.inf)
+                else:
+                    rows.append(r); cols.append(z.index(k - 1, a)); vals.append(-1.0)
+                    lo.append(-1.0)
+                r += 1
+        if r:
+            M = selector(ir.n_vars, rows, cols, vals)
+            ir, _ = ir.add_rows("product", M, np.array(lo), np.inf, self.name, (N, len(edges)),
+                                note="e[k,j] - z[k-1,a] - z[k,b] >= -1")
+        return lowered.with_(ir.mark_pass(self.name), edges=edges, edge_block=e)

@@ -1,0 +1,206 @@
+"""Solution -> checked Result -> text, JSON and plots.
+
+Every number in a Result is computed from the solution and the independent check;
+``objective`` is what the solver optimised, recomputed in physical units from the
+sequence (``energy_J`` and ``charges`` always come from the recount on the automaton).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Optional
+
+import numpy as np
+
+from pzc.ir import Solution, Status
+
+if TYPE_CHECKING:
+    from pzc.api import Compiled
+
+
+@dataclass
+class Result:
+    task: str
+    backend: str
+    solver: str
+    status: str
+    objective: Optional[float]
+    objective_unit: str
+    energy_J: Optional[float]
+    charges: Optional[int]
+    switches: Optional[int]
+    sequence: list
+    input_V: list
+    signal_names: list
+    signal_units: list
+    states: list  # N+1 rows of the named signals
+    final: dict
+    targets: dict  # signal -> [lo, hi]
+    checked: bool
+    check_method: str
+    sample_s: float
+    steps: int
+    formulation: dict
+    coefficient_range: dict
+    timings: dict
+    solver_objective: Optional[float] = None
+    bound: Optional[float] = None
+    nodes: Optional[int] = None
+    message: str = ""
+    diagnosis: Optional[dict] = None
+    notes: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent, default=_jsonable)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in (Status.OPTIMAL.value, Status.FEASIBLE.value) and self.checked
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(f"not JSON serialisable: {type(v)}")
+
+
+def _status(sol: Solution, check) -> str:
+    if sol.status.has_solution and check is not None and not check.ok:
+        return Status.ERROR.value  # the solver's answer failed the independent check
+    return sol.status.value
+
+
+def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost, check,
+                 diagnosis, timings) -> Result:
+    d = compiled.discrete
+    names = list(d.plant.signal_names)
+    has = levels is not None and check is not None
+    objective = None
+    if has and cost.legal:
+        objective = float(cost.energy_J) if d.objective == "energy" else float(cost.switches)
+    notes = [d.plant.note]
+    message = sol.message
+    if has and not cost.legal:
+        message = f"the back end returned an illegal transition at step {cost.illegal_step}"
+    elif has and not check.ok:
+        bad = [s for s, ok in check.inside.items() if not ok]
+        message = f"independent simulation puts {', '.join(bad)} outside the final box"
+    return Result(
+        task=d.name, backend=backend, solver=sol.solver, status=_status(sol, check),
+        objective=objective, objective_unit="J" if d.objective == "energy" else "switches",
+        energy_J=float(cost.energy_J) if has else None,
+        charges=int(cost.charges) if has else None,
+        switches=int(cost.switches) if has else None,
+        sequence=[d.levels[int(l)] for l in levels] if has else [],
+        input_V=[float(v) for v in d.voltages[np.asarray(levels, int)]] if has else [],
+        signal_names=names, signal_units=list(d.plant.signal_units),
+        states=check.signals.tolist() if has else [],
+        final=check.final if has else {},
+        targets={names[r.signal]: [r.lo, r.hi] for r in d.final},
+        checked=bool(has and check.ok and cost.legal),
+        check_method=check.method if has else "",
+        sample_s=d.plant.Ts, steps=d.steps,
+        formulation={"transitions": compiled.options.transitions,
+                     "dynamics": compiled.options.dynamics,
+                     "scaled": compiled.options.scale,
+                     "passes": list(compiled.lowered.ir.passes)},
+        coefficient_range=compiled.lowered.ir.coefficient_range(),
+        timings=timings, solver_objective=sol.objective, bound=sol.bound, nodes=sol.nodes,
+        message=message, diagnosis=diagnosis, notes=notes,
+    )
+
+
+# ------------------------------------------------------------------------- text
+def format_si(value: float, unit: str) -> str:
+    """Engineering notation: 4e-07 J -> '400 nJ'."""
+    if value == 0 or not np.isfinite(value):
+        return f"{value:g} {unit}"
+    prefixes = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, "u"), (1e-3, "m"), (1.0, "")]
+    scale, prefix = 1.0, ""
+    for s, p in prefixes:
+        if abs(value) >= s:
+            scale, prefix = s, p
+    return f"{value / scale:.4g} {prefix}{unit}"
+
+
+def render_text(result: Result) -> str:
+    """A readable report: status, sequence, energy, final states against their boxes."""
+    lines = [f"task {result.task}: {result.status}  (backend {result.backend}, "
+             f"solver {result.solver})"]
+    if result.message:
+        lines.append(f"  {result.message}")
+    if result.sequence:
+        lines.append(f"  sequence ({result.steps} steps of {format_si(result.sample_s, 's')}): "
+                     + " ".join(result.sequence))
+        lines.append(f"  input V: " + " ".join(f"{v:g}" for v in result.input_V))
+        lines.append(f"  energy {format_si(result.energy_J, 'J')}, {result.charges} "
+                     f"charging(s) from the supply, {result.switches} switch(es)")
+        if result.objective_unit == "switches":
+            lines.append(f"  objective: {result.objective:g} switches")
+        for name, unit in zip(result.signal_names, result.signal_units):
+            if name in result.targets:
+                lo, hi = result.targets[name]
+                val = result.final[name]
+                mark = "ok" if lo - 1e-6 * (hi - lo) <= val <= hi + 1e-6 * (hi - lo) else "OUTSIDE"
+                lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
+        lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
+    if result.diagnosis:
+        lines.append(render_diagnosis(result.diagnosis))
+    t = result.timings
+    lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
+                 f" solve {t.get('solve_s', 0):.3f} s")
+    return "\n".join(lines)
+
+
+def render_diagnosis(diag: dict) -> str:
+    lines = ["  why: " + diag.get("summary", "")]
+    for row in diag.get("signals", []):
+        lines.append(f"    {row['signal']}: asked [{row['lo']:.6g}, {row['hi']:.6g}] {row['unit']}, "
+                     f"reachable [{row['reach_min']:.6g}, {row['reach_max']:.6g}] {row['unit']}")
+    if diag.get("smallest_tolerance"):
+        tol = ", ".join(f"{k} +- {v:.4g}" for k, v in diag["smallest_tolerance"].items())
+        lines.append(f"    smallest tolerances feasible at this horizon "
+                     f"(all scaled together by {diag['tolerance_factor']:.4g}x): {tol}")
+    for h in diag.get("help", []):
+        lines.append(f"  help: {h}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------- plot
+def plot(result: Result, path: str) -> None:
+    """Signals and input against time, like thesis Figs 2.4/2.5."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    states = np.array(result.states)
+    n = states.shape[1] if states.size else 0
+    t = np.arange(result.steps + 1) * result.sample_s * 1e3
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.2 * (n + 1)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for i in range(n):
+        ax = axes[i]
+        name, unit = result.signal_names[i], result.signal_units[i]
+        ax.plot(t, states[:, i], "b.-")
+        if name in result.targets:
+            lo, hi = result.targets[name]
+            ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
+            ax.legend(loc="best", fontsize=8)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.grid(True, alpha=0.3)
+    u = list(result.input_V) + ([result.input_V[-1]] if result.input_V else [])
+    axes[-1].step(t[: len(u)], u, where="post", color="r")
+    axes[-1].set_ylabel("input [V]")
+    axes[-1].set_xlabel("time [ms]")
+    axes[-1].grid(True, alpha=0.3)
+    fig.suptitle(f"{result.task}: {result.status}, energy "
+                 f"{format_si(result.energy_J or 0.0, 'J')}, {result.charges} charging(s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
