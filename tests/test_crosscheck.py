@@ -1,0 +1,105 @@
+"""Random small tasks: every back end and every formulation against naive brute force.
+
+The brute force (tests/brute.py) shares no code with the compiler: it walks every
+level sequence, simulates x <- A x + B u and prices steps from the graph itself.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from brute import brute_force, make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph
+from pzc.analysis.simulate import check_sequence, sequence_cost
+from pzc.backends import SolveOptions, get_backend
+from pzc.compiler.lower import LoweringOptions, decode_levels, lower
+from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+from pzc.ir import Status
+
+FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]
+MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
+
+
+def random_task(rng: np.random.Generator, three_levels: bool, objective: str, limit):
+    graph = three_level_graph() if three_levels else onoff_graph()
+    steps = int(rng.integers(5, 9 if three_levels else 11))
+    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
+    s = simulate(probe, random_legal_sequence(probe, rng))
+    tol = np.abs(s) * rng.uniform(0.02, 0.3, size=2) + np.array([1e-3, 1.0])
+    target = s + rng.uniform(-0.5, 0.5, size=2) * tol
+    return make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])], graph=graph,
+                     objective=objective, charge_limit=limit)
+
+
+def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions()):
+    lowered = lower(task, options)
+    sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+    if not sol.status.has_solution:
+        return sol.status, None
+    levels = sol.levels
+    if levels is None:
+        levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
+        assert unscale_objective(lowered.ir.scaling, sol.objective) == pytest.approx(
+            sequence_cost(task, levels).energy_J if task.objective == "energy"
+            else sequence_cost(task, levels).switches, rel=1e-6, abs=1e-12)
+    return sol.status, levels
+
+
+def recount(task, levels) -> float:
+    cost = sequence_cost(task, levels)
+    assert cost.legal
+    if task.charge_limit is not None:
+        assert cost.charges <= task.charge_limit
+    return cost.energy_J if task.objective == "energy" else float(cost.switches)
+
+
+def assert_matches_brute(task, status, levels, best):
+    if best is None:
+        assert status == Status.INFEASIBLE
+        return
+    assert status == Status.OPTIMAL
+    assert recount(task, levels) == pytest.approx(best, rel=1e-7, abs=1e-15)
+    assert check_sequence(task, levels).ok
+
+
+CASES = [(seed, three, obj, limit)
+         for seed, (three, obj, limit) in enumerate([
+             (False, "energy", None), (False, "switches", None), (False, "energy", 1),
+             (True, "energy", None), (True, "switches", None), (True, "energy", 1),
+             (False, "energy", 2), (True, "switches", 2)])]
+
+
+@pytest.mark.parametrize("seed,three,objective,limit", CASES)
+def test_every_backend_matches_brute_force(seed, three, objective, limit):
+    task = random_task(np.random.default_rng(seed), three, objective, limit)
+    best, _ = brute_force(task)
+    for backend in MILP_BACKENDS + ["enumerate"]:
+        status, levels = solve_with(task, backend)
+        assert_matches_brute(task, status, levels, best)
+
+
+@pytest.mark.parametrize("options", FORMULATIONS, ids=lambda o: f"{o.transitions}-{o.dynamics}")
+@pytest.mark.parametrize("seed,three,objective,limit", CASES[:6])
+def test_every_formulation_matches_brute_force(options, seed, three, objective, limit):
+    task = random_task(np.random.default_rng(100 + seed), three, objective, limit)
+    best, _ = brute_force(task)
+    status, levels = solve_with(task, "highs", options)
+    assert_matches_brute(task, status, levels, best)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), three=st.booleans(),
+       objective=st.sampled_from(["energy", "switches"]), limit=st.sampled_from([None, 1, 2]))
+def test_random_instances_highs_vs_brute_force(seed, three, objective, limit):
+    task = random_task(np.random.default_rng(seed), three, objective, limit)
+    best, _ = brute_force(task)
+    status, levels = solve_with(task, "highs")
+    assert_matches_brute(task, status, levels, best)
+
+
+def test_unscaled_model_gives_the_same_optimum():
+    task = make_task(20, [(0, 0.3, 0.01), (1, 0.0, 20.0)])
+    _, scaled = solve_with(task, "highs")
+    _, raw = solve_with(task, "highs", LoweringOptions(scale=False))
+    assert recount(task, scaled) == pytest.approx(recount(task, raw), rel=1e-9)
