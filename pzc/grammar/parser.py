@@ -1,0 +1,225 @@
+"""Source text -> :class:`pzc.grammar.ast.Spec`.
+
+The grammar lives in ``pzs.lark`` beside this module (grammar as data); an LALR parser
+with propagated positions produces a lark tree that :class:`ToAst` turns into frozen
+dataclasses carrying Spans. Lark's errors never reach the user: they are translated
+by :mod:`pzc.grammar.syntax_errors` into ``E-syntax`` diagnostics.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import LarkError, UnexpectedInput, VisitError
+
+from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.grammar import ast
+from pzc.grammar.syntax_errors import translate
+
+GRAMMAR_PATH = Path(__file__).with_name("pzs.lark")
+
+
+@lru_cache(maxsize=1)
+def _lark() -> Lark:
+    return Lark(
+        GRAMMAR_PATH.read_text(encoding="utf-8"),
+        parser="lalr",
+        propagate_positions=True,
+        maybe_placeholders=False,
+    )
+
+
+def parse(source: str, file: str = "<input>") -> ast.Spec:
+    """Parse ``.pzs`` text; raise :class:`PzcError` (code ``E-syntax``) on bad syntax."""
+    try:
+        tree = _lark().parse(source)
+    except UnexpectedInput as err:
+        raise PzcError(translate(err, source, file)) from None
+    except LarkError as err:  # pragma: no cover - defensive: never a lark traceback
+        raise PzcError(Diagnostic("E-syntax", f"cannot parse: {err}", Span(file, 1, 1, 1, 2))) from None
+    try:
+        blocks = ToAst(file).transform(tree)
+    except VisitError as err:
+        if isinstance(err.orig_exc, PzcError):
+            raise err.orig_exc from None
+        raise
+    return ast.Spec(tuple(blocks), file)
+
+
+def _tok_span(file: str, tok: Token) -> Span:
+    return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
+
+
+def _number(text: str, negative: bool = False) -> float:
+    value = float(text)
+    return -value if negative else value
+
+
+@v_args(meta=True)
+class ToAst(Transformer):
+    """lark tree -> AST; every node gets the Span of the text it was built from."""
+
+    def __init__(self, file: str):
+        super().__init__()
+        self.file = file
+
+    def _span(self, meta) -> Span:
+        return Span(self.file, meta.line, meta.column, meta.end_line, meta.end_column)
+
+    def _name(self, tok: Token) -> ast.Name:
+        return ast.Name(str(tok), _tok_span(self.file, tok))
+
+    # ---- file and blocks ---------------------------------------------------------
+    def start(self, meta, children):
+        return list(children)
+
+    def _block(self, kind, meta, children):
+        name, *fields = children
+        return ast.Block(kind, self._name(name), tuple(fields), self._span(meta))
+
+    def actuator(self, meta, children):
+        return self._block("actuator", meta, children)
+
+    def circuit(self, meta, children):
+        return self._block("circuit", meta, children)
+
+    def task(self, meta, children):
+        return self._block("task", meta, children)
+
+    # ---- fields --------------------------------------------------------------------
+    def _field(self, meta, key: str, value, key_span: Span | None = None) -> ast.Field:
+        span = self._span(meta)
+        if key_span is None:
+            key_span = Span(self.file, span.line, span.column, span.line, span.column + len(key))
+        return ast.Field(key, value, span, key_span)
+
+    def _keyword(self, meta, children):
+        return children[0]
+
+    act_key = supply_key = horizon_key = matrix_key = ref_key = _keyword
+
+    def qty_field(self, meta, children):
+        key, quantity = children
+        return self._field(meta, str(key), quantity, _tok_span(self.file, key))
+
+    def matrix_field(self, meta, children):
+        key, array = children
+        return self._field(meta, str(key), array, _tok_span(self.file, key))
+
+    def ref_field(self, meta, children):
+        key, name = children
+        return self._field(meta, str(key), self._name(name), _tok_span(self.file, key))
+
+    def sample_field(self, meta, children):
+        return self._field(meta, "sample", children[0])
+
+    def transfer_field(self, meta, children):
+        return self._field(meta, "transfer", children[0])
+
+    def output_field(self, meta, children):
+        return self._field(meta, "output", children[0])
+
+    def states_field(self, meta, children):
+        return self._field(meta, "states", tuple(children))
+
+    def state_decl(self, meta, children):
+        name, unit = children
+        return ast.StateDecl(self._name(name), unit, self._span(meta))
+
+    def level_field(self, meta, children):
+        name, quantity = children
+        return self._field(meta, "level", ast.LevelDecl(self._name(name), quantity, self._span(meta)))
+
+    def edge_field(self, meta, children):
+        src, dst, kind = (self._name(t) for t in children)
+        edge = ast.EdgeDecl(src, dst, kind, self._span(meta))
+        return self._field(meta, "edge", edge, src.span)
+
+    def initial_field(self, meta, children):
+        return self._field(meta, "initial", self._name(children[0]))
+
+    def steps_field(self, meta, children):
+        return self._field(meta, "steps", children[0])
+
+    def start_field(self, meta, children):
+        return self._field(meta, "start", tuple(children))
+
+    def start_item(self, meta, children):
+        name, quantity = children
+        return ast.StartItem(self._name(name), quantity, self._span(meta))
+
+    def final_field(self, meta, children):
+        name, target, tol = children
+        decl = ast.FinalDecl(self._name(name), target, tol, self._span(meta))
+        return self._field(meta, "final", decl)
+
+    def minimize_field(self, meta, children):
+        return self._field(meta, "minimize", self._name(children[0]))
+
+    def limit_field(self, meta, children):
+        what, count = children
+        decl = ast.LimitDecl(self._name(what), count, self._span(meta))
+        return self._field(meta, "limit", decl)
+
+    # ---- values ---------------------------------------------------------------------
+    def number(self, meta, children):
+        tok = children[0]
+        return ast.Number(_number(tok), str(tok), self._span(meta))
+
+    def neg_number(self, meta, children):
+        tok = children[0]
+        return ast.Number(_number(tok, True), "-" + str(tok), self._span(meta))
+
+    def _quantity(self, meta, tok, unit, negative):
+        start = self._span(meta)
+        text = ("-" if negative else "") + str(tok)
+        num_span = Span(self.file, start.line, start.column, tok.end_line, tok.end_column)
+        number = ast.Number(_number(tok, negative), text, num_span)
+        return ast.Quantity(number, unit, start)
+
+    def quantity(self, meta, children):
+        return self._quantity(meta, children[0], children[1], False)
+
+    def neg_quantity(self, meta, children):
+        return self._quantity(meta, children[0], children[1], True)
+
+    def unit(self, meta, children):
+        return ast.Unit(tuple(children), self._span(meta))
+
+    def unit_mul(self, meta, children):
+        return children[0]
+
+    def unit_div(self, meta, children):
+        f = children[0]
+        return ast.UnitFactor(f.name, -f.power, f.span)
+
+    def unit_factor(self, meta, children):
+        power = children[1].value if len(children) > 1 else 1
+        if power == int(power):
+            power = int(power)
+        return ast.UnitFactor(str(children[0]), power, self._span(meta))
+
+    def array(self, meta, children):
+        return ast.Array(tuple(children), self._span(meta))
+
+    # ---- transfer expressions -----------------------------------------------------------
+    def num(self, meta, children):
+        tok = children[0]
+        return ast.Num(float(tok), str(tok), self._span(meta))
+
+    def var(self, meta, children):
+        return ast.Var(str(children[0]), self._span(meta))
+
+    def _binop(op):  # noqa: N805 - a small factory evaluated in the class body
+        def build(self, meta, children):
+            return ast.BinOp(op, children[0], children[1], self._span(meta))
+        return build
+
+    add, sub, mul, div = _binop("+"), _binop("-"), _binop("*"), _binop("/")
+
+    def neg(self, meta, children):
+        return ast.Neg(children[0], self._span(meta))
+
+    def pow(self, meta, children):
+        return ast.Pow(children[0], children[1], self._span(meta))

@@ -1,0 +1,104 @@
+"""AST -> .pzs text, so that ``parse(to_text(tree)) == tree`` (spans aside).
+
+Used by the round-trip tests and by tools that write specs (e.g. a resolved or
+rewritten spec). Expressions get the parentheses their precedence needs.
+"""
+from __future__ import annotations
+
+from pzc.grammar import ast
+
+
+def to_text(spec: ast.Spec) -> str:
+    return "\n".join(block_text(b) for b in spec.blocks)
+
+
+def block_text(block: ast.Block) -> str:
+    body = "".join(f"    {field_text(f)}\n" for f in block.fields)
+    return f"{block.kind} {block.name.text} {{\n{body}}}\n"
+
+
+def number_text(n: ast.Number | ast.Num) -> str:
+    return n.text or _float(n.value)
+
+
+def _float(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
+
+
+def unit_text(unit: ast.Unit) -> str:
+    out = []
+    for i, f in enumerate(unit.factors):
+        power = abs(f.power) if i else f.power
+        op = "" if i == 0 else (" / " if f.power < 0 else "*")
+        out.append(op + f.name + ("" if power == 1 else "^" + _float(power)))
+    return "".join(out)
+
+
+def quantity_text(q: ast.Quantity) -> str:
+    return f"{number_text(q.value)} {unit_text(q.unit)}"
+
+
+def array_text(a: ast.Array) -> str:
+    items = (array_text(x) if isinstance(x, ast.Array) else number_text(x) for x in a.items)
+    return "[" + ", ".join(items) + "]"
+
+
+def field_text(f: ast.Field) -> str:
+    v = f.value
+    if f.key == "edge":
+        return f"{v.source.text} -> {v.target.text} {v.kind.text}"
+    if f.key == "transfer":
+        return "transfer " + expr_text(v)
+    if f.key == "output":
+        return "output " + unit_text(v)
+    if f.key in ("A", "B"):
+        return f"{f.key} {array_text(v)}"
+    if f.key == "states":
+        return "states " + ", ".join(f"{d.name.text} {unit_text(d.unit)}" for d in v)
+    if f.key == "start":
+        return "start " + ", ".join(f"{i.signal.text} {quantity_text(i.value)}" for i in v)
+    if f.key == "level":
+        return f"level {v.name.text} {quantity_text(v.voltage)}"
+    if f.key == "final":
+        return f"final {v.signal.text} {quantity_text(v.target)} +- {quantity_text(v.tolerance)}"
+    if f.key == "limit":
+        return f"limit {v.what.text} {number_text(v.count)}"
+    if f.key == "steps":
+        return f"steps {number_text(v)}"
+    if isinstance(v, ast.Name):  # actuator, circuit, initial, minimize
+        return f"{f.key} {v.text}"
+    return f"{f.key} {quantity_text(v)}"
+
+
+# ---- expressions: precedence 1 sum, 2 product, 3 unary, 4 power, 5 atom -----------
+
+_PREC = {"+": 1, "-": 1, "*": 2, "/": 2}
+
+
+def _prec(e: ast.Expr) -> int:
+    if isinstance(e, ast.BinOp):
+        return _PREC[e.op]
+    if isinstance(e, ast.Neg):
+        return 3
+    if isinstance(e, ast.Pow):
+        return 4
+    return 5
+
+
+def _wrap(e: ast.Expr, minimum: int) -> str:
+    text = expr_text(e)
+    return f"({text})" if _prec(e) < minimum else text
+
+
+def expr_text(e: ast.Expr) -> str:
+    if isinstance(e, ast.Num):
+        return number_text(e)
+    if isinstance(e, ast.Var):
+        return e.name
+    if isinstance(e, ast.Neg):
+        return "-" + _wrap(e.operand, 3)
+    if isinstance(e, ast.Pow):
+        return _wrap(e.base, 5) + "^" + _wrap(e.exponent, 3)
+    p = _PREC[e.op]
+    # left-associative: the right operand needs a strictly higher precedence
+    return f"{_wrap(e.left, p)} {e.op} {_wrap(e.right, p + 1)}"
