@@ -80,9 +80,29 @@ def test_unreachable_targets_are_infeasible_for_both(seed):
     assert brute_force(task) == (None, None)
     sol = solve(task)
     assert sol.status is Status.INFEASIBLE
-    assert "no legal level sequence" in sol.message
-    assert "times wider" in sol.message
-    assert sol.info["closest_scaled_miss"] > 1
+    assert "can only reach" in sol.message  # the reachable range of the signal
+
+
+def test_unreachable_range_is_reported_before_refusing():
+    sol = solve(make_task(80, [(0, 5.0, 0.01)]))
+    assert sol.status is Status.INFEASIBLE
+    assert sol.message.startswith("theta can only reach [")
+
+
+@pytest.mark.parametrize("three", [False, True])
+def test_box_between_reachable_points_names_the_needed_widening(three):
+    g = three_level_graph() if three else onoff_graph()
+    task = make_task(8, [(0, 0.15, 1e-7), (1, 0.0, 1e-3)], graph=g)
+    assert brute_force(task) == (None, None)
+    sol = solve(task)
+    assert sol.status is Status.INFEASIBLE
+    assert "no legal level sequence" in sol.message and "times wider" in sol.message
+    d = sol.info["tolerance_factor_needed"]
+    assert d > 1
+    wider = make_task(8, [(0, 0.15, 1e-7 * d * 1.001), (1, 0.0, 1e-3 * d * 1.001)], graph=g)
+    check_solution(wider, solve(wider))
+    narrower = make_task(8, [(0, 0.15, 1e-7 * d * 0.99), (1, 0.0, 1e-3 * d * 0.99)], graph=g)
+    assert solve(narrower).status is Status.INFEASIBLE
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

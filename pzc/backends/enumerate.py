@@ -151,6 +151,24 @@ class EnumerateBackend:
         half = (hi - lo) / 2 + tol  # accepted half-width per row
         half = np.where(half > 0, half, np.finfo(float).tiny)
 
+        # quick proof of infeasibility: the range of each final signal over the levels
+        # reachable at each step (interval arithmetic; legality beyond reach ignored)
+        if N:
+            rng_lo, rng_hi = free_r.copy(), free_r.copy()
+            for k in range(N):
+                vk = V[self._reach(adj, init, k + 1)]
+                contrib = Phi_r[:, k][:, None] * vk[None, :]
+                rng_lo += contrib.min(axis=1)
+                rng_hi += contrib.max(axis=1)
+            miss = [i for i in range(len(rows)) if rng_hi[i] < lo[i] - tol[i] or rng_lo[i] > hi[i] + tol[i]]
+            if miss:
+                names, units = task.plant.signal_names, task.plant.signal_units
+                parts = [f"{names[rows[i].signal]} can only reach [{rng_lo[i]:.6g}, {rng_hi[i]:.6g}] "
+                         f"{units[rows[i].signal]} in {N} steps, the box asks for "
+                         f"[{lo[i]:.6g}, {hi[i]:.6g}]" for i in miss]
+                return Solution(Status.INFEASIBLE, message="; ".join(parts),
+                                info={"reachable_range": (rng_lo.tolist(), rng_hi.tolist())})
+
         # choose the split h that balances the two halves, refuse when too large
         e_init = [int(i == init) for i in range(L)]
         reach_h = None
@@ -200,8 +218,8 @@ class EnumerateBackend:
         heads = self._dedupe(heads, keep_charges=limit is not None, end="last")
         tails = self._dedupe(tails, keep_charges=limit is not None, end="first")
         info["unique"] = (len(heads), len(tails))
-        return self._join(task, heads, tails, h, free_r, centre, half, ecost, echarge, limit,
-                          levels, options, t0, info)
+        return self._join(task, heads, tails, h, free_r, centre, half, lo, hi, tol, ecost,
+                          echarge, limit, levels, options, t0, info)
 
     @staticmethod
     def _reach(adj, init, steps) -> np.ndarray:
@@ -252,6 +270,15 @@ class EnumerateBackend:
         if len(half) <= 1:
             return half
         endlv = half.last if end == "last" else half.first
+        # cheap screen: identical keys have identical hashes; distinct hashes everywhere
+        # (the usual case, generic Phi) means nothing to merge
+        w = np.random.default_rng(12345).uniform(1.0, 2.0, half.contrib.shape[1])
+        hkey = half.contrib @ w + endlv * np.pi
+        if keep_charges:
+            hkey = hkey + half.charges * np.e
+        hs = np.sort(hkey)
+        if not np.any(hs[1:] == hs[:-1]):
+            return half
         cols = [half.contrib[:, d] for d in range(half.contrib.shape[1])[::-1]]
         order = np.lexsort([half.charges, half.cost] + cols + ([half.charges] if keep_charges else [])
                            + [endlv.astype(np.int64)])
@@ -262,8 +289,18 @@ class EnumerateBackend:
         new[1:] = np.any(key[1:] != key[:-1], axis=1)
         return half.take(order[new])
 
-    def _join(self, task, heads, tails, h, free_r, centre, half, ecost, echarge, limit, levels,
-              options, t0, info) -> Solution:
+    @staticmethod
+    def _widening(err: np.ndarray, width: np.ndarray, tol: np.ndarray) -> float:
+        """Smallest factor f over the rows of ``err`` (deviation from the box centre per
+        final row) such that every |err| <= f * tolerance + tol."""
+        excess = np.abs(err) - tol
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(width > 0, excess / np.where(width > 0, width, 1.0),
+                         np.where(excess <= 0, 0.0, np.inf))
+        return float(f.max(axis=1).min())
+
+    def _join(self, task, heads, tails, h, free_r, centre, half, lo_b, hi_b, tol, ecost, echarge,
+              limit, levels, options, t0, info) -> Solution:
         from scipy.spatial import cKDTree
 
         m = len(centre)
@@ -287,12 +324,13 @@ class EnumerateBackend:
             lb = np.minimum(lb, c)
         order = np.argsort(lb, kind="stable")
         order = order[np.isfinite(lb[order])]
-        target = (centre - free_r)  # c_head + c_tail must be within half of this
+        target = centre - free_r  # c_head + c_tail must lie within half of this
+        r = 1.0 + 1e-12
+        near = np.inf  # smallest widening of the tolerances that would fit, for the message
+        width = (hi_b - lo_b) / 2  # the user's tolerances
 
         best_cost, best = np.inf, None
-        near = np.inf  # smallest scaled miss, for the infeasibility message
         start, batch = 0, 16
-        r = 1.0 + 1e-12
         while start < len(order) and lb[order[start]] < best_cost:
             if options.time_limit is not None and time.perf_counter() - t0 > options.time_limit:
                 return self._finish(task, best, best_cost, levels, heads, tails, info,
@@ -301,7 +339,7 @@ class EnumerateBackend:
             blk = order[start:start + batch]
             blk = blk[lb[blk] < best_cost]
             start += batch
-            batch *= 2
+            batch = min(2 * batch, 1 << 16)
             for (b, q), (idx, cmin, tree) in groups.items():
                 c_join = heads.cost[blk] + ecost[a[blk], b]
                 ok = np.isfinite(c_join) & (c_join + cmin < best_cost)
@@ -310,6 +348,15 @@ class EnumerateBackend:
                 sub, c_join = blk[ok], c_join[ok]
                 if not sub.size:
                     continue
+                if m:  # nearest tail of each head (C speed): drop heads with none in reach
+                    d, j = tree.query((target - heads.contrib[sub]) / half, k=1, p=np.inf)
+                    out = d > r
+                    if out.any() and best is None:
+                        near = min(near, self._widening(
+                            heads.contrib[sub[out]] + tails.contrib[idx[j[out]]] - target, width, tol))
+                    sub, c_join = sub[~out], c_join[~out]
+                    if not sub.size:
+                        continue
                 # probe: the K cheapest tails of the group, checked for all heads at once;
                 # a hit is that head's best tail in this group (tails sorted by cost)
                 K = min(self.probe, idx.size)
@@ -349,15 +396,7 @@ class EnumerateBackend:
                             best_cost, best = total, (hi_, ti)
                             break
         if best is None:
-            # how far is the closest legal sequence? (scaled inf-norm, 1 = on the box)
-            for (b, q), (idx, cmin, tree) in groups.items():
-                ok = np.isfinite(ecost[a, b])
-                if limit is not None:
-                    ok &= heads.charges + echarge[a, b] + q <= limit
-                if ok.any() and m:
-                    d, _ = tree.query((target - heads.contrib[ok]) / half, k=1, p=np.inf)
-                    near = min(near, float(np.min(d)))
-            info["closest_scaled_miss"] = near
+            info["tolerance_factor_needed"] = near
             msg = (f"no legal level sequence of {task.steps} steps ends inside the final box "
                    f"({info['paths'][0]:,} x {info['paths'][1]:,} half paths examined"
                    + (f", at most {limit} charge(s)" if limit is not None else "") + ")")
