@@ -175,6 +175,7 @@ class Analyser:
         circuits = self.build(blocks["circuit"], self.circuit)
         self.actuators, self.circuits = actuators, circuits
         tasks = self.build(blocks["task"], self.task)
+        self.sink.items.sort(key=lambda d: (d.span.line, d.span.column))  # reading order
         self.sink.raise_if_any()
         return model.Spec(self.file, self.source, actuators, circuits, tasks)
 
@@ -387,19 +388,20 @@ class Analyser:
                        expected="a supply voltage", help="add a line `supply 20 V`")
         else:
             supply = self.positive(fields["supply"].value, "V", "the supply voltage")
-        levels = self.levels(block, supply)
+        levels, levels_ok = self.levels(block, supply)
         if levels is None:
             return None
         edges, names_ok, edges_ok = self.edges(block, levels)
         initial = self.initial(fields.get("initial"), levels)
         if initial is not None and names_ok:
             self.reachable(levels, edges, initial)
-        if not edges_ok or initial is None or supply is None:
+        if not (edges_ok and levels_ok) or initial is None or supply is None:
             return None
         return model.Circuit(block.name.text, supply, tuple(levels.values()), tuple(edges),
                              initial, block.span)
 
-    def levels(self, block, supply) -> Optional[dict[str, model.Level]]:
+    def levels(self, block, supply) -> tuple[Optional[dict[str, model.Level]], bool]:
+        """(levels by name or None when too few to go on, no problem at all)."""
         levels: dict[str, model.Level] = {}
         ok = True
         for f in block.all("level"):
@@ -411,21 +413,20 @@ class Analyser:
                 ok = False
                 continue
             volts = self.si(decl.voltage, "V", f"level '{decl.name.text}'")
-            if volts is None:
-                ok = False
-                continue
-            if supply is not None and volts > supply * (1 + 1e-12):
+            if volts is None:  # keep the name so edges to it are not "unknown"
+                ok, volts = False, 0.0
+            elif supply is not None and volts > supply * (1 + 1e-12):
                 self.error("E-value", f"level '{decl.name.text}' ({volts:g} V) is above the supply "
                            f"({supply:g} V)", decl.voltage.span,
                            expected=f"a voltage between 0 V and the supply {supply:g} V")
                 ok = False
             levels[decl.name.text] = model.Level(decl.name.text, volts, f.span)
-        if len(levels) + (0 if ok else 1) < 2:
+        if len(levels) < 2:
             self.error("E-value", f"circuit '{block.name.text}' has {len(levels)} level(s)",
                        block.name.span, expected="at least two levels",
                        help="e.g. `level off 0 V` and `level on 20 V`")
-            return None
-        return levels if ok else None
+            return None, False
+        return levels, ok
 
     def edges(self, block, levels) -> tuple[list[model.Edge], bool, bool]:
         """(valid edges, all end points known, no problem at all)."""

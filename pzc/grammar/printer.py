@@ -29,7 +29,7 @@ def unit_text(unit: ast.Unit) -> str:
     out = []
     for i, f in enumerate(unit.factors):
         power = abs(f.power) if i else f.power
-        op = "" if i == 0 else (" / " if f.power < 0 else "*")
+        op = "" if i == 0 else ("/" if f.power < 0 else "*")
         out.append(op + f.name + ("" if power == 1 else "^" + _float(power)))
     return "".join(out)
 
