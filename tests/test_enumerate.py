@@ -229,3 +229,15 @@ def test_protocol_and_registry():
     assert be.requires == ("numpy", "scipy")
     assert be.default_solver == "meet-in-the-middle"
     assert be.available()
+
+
+@pytest.mark.parametrize("limit", [None, 0, 1])
+def test_duplicate_points_are_merged_exactly(limit):
+    """With no final rows every path of a half has the same (empty) contribution, so the
+    merge keeps one per end level (and charge count): the optimum must not change."""
+    task = make_task(7, [], graph=three_level_graph(), initial_level="mid",
+                     objective="energy", charge_limit=limit)
+    sol = solve(task)
+    assert sol.info["unique"][0] <= 3 * (1 if limit is None else limit + 1)
+    check_solution(task, sol)
+    assert sol.objective == pytest.approx(brute_force(task)[0], rel=1e-12)

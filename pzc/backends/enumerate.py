@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -218,7 +218,7 @@ class EnumerateBackend:
         heads = self._dedupe(heads, keep_charges=limit is not None, end="last")
         tails = self._dedupe(tails, keep_charges=limit is not None, end="first")
         info["unique"] = (len(heads), len(tails))
-        return self._join(task, heads, tails, h, free_r, centre, half, lo, hi, tol, ecost,
+        return self._join(task, heads, tails, free_r, centre, half, lo, hi, tol, ecost,
                           echarge, limit, levels, options, t0, info)
 
     @staticmethod
@@ -299,7 +299,7 @@ class EnumerateBackend:
                          np.where(excess <= 0, 0.0, np.inf))
         return float(f.max(axis=1).min())
 
-    def _join(self, task, heads, tails, h, free_r, centre, half, lo_b, hi_b, tol, ecost, echarge,
+    def _join(self, task, heads, tails, free_r, centre, half, lo_b, hi_b, tol, ecost, echarge,
               limit, levels, options, t0, info) -> Solution:
         from scipy.spatial import cKDTree
 
