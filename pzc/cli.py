@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -70,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
         sources = _sources_for(exc.diagnostics)
         print(render_all(exc.diagnostics, sources), file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
@@ -114,7 +118,7 @@ def cmd_graph(args, _cache) -> int:
 
 @contextlib.contextmanager
 def _stdout_guard(enabled: bool):
-    """With --json, keep C-level solver banners off stdout (they go to stderr)."""
+    """Keep C-level solver banners (HiGHS prints one on fd 1) off stdout: to stderr."""
     if not enabled:
         yield
         return
@@ -133,7 +137,7 @@ def cmd_compile(args, _cache) -> int:
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose)
     spec = api.load(args.spec)
-    with _stdout_guard(args.json):
+    with _stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
         compiled = api.build(spec, args.task, lowering)
         if args.emit:
             _emit(compiled, args.emit)
