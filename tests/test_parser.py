@@ -179,3 +179,32 @@ def test_mutations_only_raise_pzc_error(pos, op, char):
         analyse(text, "m.pzs")
     except PzcError as err:
         assert err.diagnostics and all(d.span.line >= 1 for d in err.diagnostics)
+
+
+UNITS_WIDE = UNITS + ["degC", "deg", "Hz", "rad", "bogus", "A"]
+SIGNALS = st.sampled_from(["theta", "omega", "y", "ydot", "x", "thetta"])
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(specs)
+def test_analyse_of_any_printed_tree_only_raises_pzc_error(tree):
+    try:
+        analyse(to_text(tree), "r.pzs")
+    except PzcError:
+        pass
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(UNITS_WIDE), st.sampled_from(UNITS_WIDE), SIGNALS, floats, floats,
+       st.sampled_from(["horizon 2 ms", "horizon 0.35 ms", "steps 3", "steps 0", "horizon -1 s"]),
+       exprs)
+def test_analyse_of_plausible_specs_only_raises_pzc_error(u1, u2, sig, a, b, horizon, expr):
+    from pzc.grammar.printer import expr_text
+    text = f"""actuator p {{ transfer {expr_text(expr)} output {u1} capacitance {a} {u2} }}
+    circuit c {{ supply {b} {u1} level lo 0 V level hi {a} V lo -> hi charge }}
+    task t {{ actuator p circuit c sample 0.1 {u2} {horizon} start {sig} {a} {u1}
+             final {sig} {b} {u1} +- {a} {u2} minimize energy }}"""
+    try:
+        analyse(text, "p.pzs")
+    except PzcError:
+        pass

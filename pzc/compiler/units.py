@@ -65,7 +65,12 @@ def resolve(unit: ast.Unit) -> pint.Unit:
         if found is None:
             problems.append(_unit_error(factor))
             continue
-        result = result * found ** factor.power
+        try:
+            result = result * found ** factor.power
+        except Exception:  # offset units (degC) cannot be multiplied
+            problems.append(Diagnostic(
+                "E-unit", f"unit '{factor.name}' cannot be used in a product", factor.span,
+                text=factor.name, expected="a multiplicative unit such as K, V, s"))
     if problems:
         raise PzcError(problems)
     return result
