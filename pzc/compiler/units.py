@@ -14,7 +14,7 @@ import pint
 from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.grammar import ast
 
-ureg = pint.UnitRegistry()
+ureg = pint.UnitRegistry(cache_folder=":auto:")  # definitions parsed once per machine
 # The capitalised spelling engineers write (pint only knows 'ohm'); prefixes apply:
 # kOhm, MOhm, GOhm.
 ureg.define("Ohm = ohm")

@@ -1,0 +1,48 @@
+"""Dependency direction: `import pzc` stays light, the IR imports nothing else from pzc,
+back ends do not reach into the language front end."""
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parent.parent / "pzc"
+
+
+def imports_of(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_import_pzc_does_not_import_solvers_or_modelling_layers():
+    code = ("import sys, pzc; spec = pzc.loads(open('examples/brief.pzs').read()); "
+            "bad = [m for m in ('pyomo', 'cvxpy', 'highspy', 'matplotlib') if m in sys.modules]; "
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=PKG.parent, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == ""
+
+
+def test_ir_imports_nothing_else_from_pzc():
+    for f in (PKG / "ir").glob("*.py"):
+        assert all(not m.startswith("pzc.") or m.startswith("pzc.ir") for m in imports_of(f)), f
+
+
+def test_backends_and_compiler_do_not_import_the_cli_or_report():
+    for sub in ("backends", "compiler", "grammar", "ir"):
+        for f in (PKG / sub).rglob("*.py"):
+            mods = imports_of(f)
+            assert not any(m in ("pzc.cli", "pzc.report", "pzc.api") for m in mods), f
+
+
+def test_grammar_does_not_import_the_compiler():
+    for f in (PKG / "grammar").glob("*.py"):
+        assert not any(m.startswith("pzc.compiler") for m in imports_of(f)), f
