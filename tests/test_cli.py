@@ -1,0 +1,102 @@
+"""The command line: exit codes, JSON-only stdout, diagnostics without tracebacks, files."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pzc.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+BRIEF = ROOT / "examples" / "brief.pzs"
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pzc.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_json_stdout_is_only_the_result_document():
+    proc = run("compile", "--backend", "pyomo", str(BRIEF), "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)  # fails if a solver banner leaked onto stdout
+    for key in ("task", "backend", "solver", "status", "objective", "energy_J", "charges",
+                "sequence", "input_V", "states", "final", "checked", "timings"):
+        assert key in doc
+    assert doc["status"] == "optimal" and doc["checked"] is True
+    assert len(doc["states"]) == 21 and len(doc["sequence"]) == 20
+    assert set(doc["timings"]) >= {"parse_s", "compile_s", "solve_s"}
+
+
+def test_bad_unit_exits_2_with_position_and_no_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.pzs"
+    bad.write_text(BRIEF.read_text().replace("3.2e-6 N*m/rad", "3.2e-6 N*m/s"))
+    assert main(["compile", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:5:24:" in err and "Traceback" not in err
+    assert "N*m/rad" in err
+
+
+def test_unknown_task_and_backend_are_usage_errors(capsys):
+    assert main(["compile", str(BRIEF), "--task", "stpe"]) == 2
+    assert "did you mean 'step'" in capsys.readouterr().err
+    assert main(["compile", str(BRIEF), "--backend", "gurobi-direct"]) == 2
+
+
+def test_missing_file_is_bad_input(capsys):
+    assert main(["check", "no/such/file.pzs"]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_infeasible_task_exits_1_with_a_diagnosis(tmp_path, capsys):
+    spec = tmp_path / "far.pzs"
+    spec.write_text(BRIEF.read_text().replace("theta 0.3 rad +- 0.03 rad", "theta 1.5 rad +- 0.03 rad"))
+    assert main(["compile", str(spec), "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["status"] == "infeasible"
+    theta = next(r for r in doc["diagnosis"]["signals"] if r["signal"] == "theta")
+    assert theta["reach_max"] < 1.47  # the box [1.47, 1.53] lies beyond the reachable range
+    assert "theta" in doc["diagnosis"]["summary"]
+
+
+def test_smallest_tolerance_factor_makes_the_task_feasible(tmp_path, capsys):
+    text = BRIEF.read_text().replace("+- 0.03 rad", "+- 0.00001 rad").replace("+- 50 rad/s", "+- 0.01 rad/s")
+    spec = tmp_path / "tight.pzs"
+    spec.write_text(text)
+    assert main(["compile", str(spec), "--json", "--backend", "enumerate"]) == 1
+    factor = json.loads(capsys.readouterr().out)["diagnosis"]["tolerance_factor"]
+    assert factor > 1
+    widened = text.replace("+- 0.00001 rad", f"+- {0.00001 * factor * 1.001} rad").replace(
+        "+- 0.01 rad/s", f"+- {0.01 * factor * 1.001} rad/s")
+    spec.write_text(widened)
+    assert main(["compile", str(spec), "--json", "--backend", "enumerate"]) == 0
+
+
+def test_check_graph_emit_and_plot(tmp_path, capsys):
+    assert main(["check", str(BRIEF)]) == 0
+    assert "ok" in capsys.readouterr().out
+    assert main(["graph", str(BRIEF)]) == 0
+    dot = capsys.readouterr().out
+    assert dot.startswith('digraph "onoff"') and '"off" -> "on" [label="charge\\n400 nJ"' in dot
+    lp, png, ir = tmp_path / "m.lp", tmp_path / "p.png", tmp_path / "m.ir"
+    assert main(["compile", str(BRIEF), "--emit", str(lp), "--plot", str(png)]) == 0
+    assert lp.stat().st_size > 0 and png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["compile", str(BRIEF), "--emit", str(ir)]) == 0
+    assert ir.read_text().startswith("model step:")
+
+
+@pytest.mark.parametrize("option", [["--transitions", "pairwise"], ["--dynamics", "sparse"],
+                                    ["--no-scaling"], ["--backend", "cvxpy"]])
+def test_formulation_options_give_the_same_optimum(option, capsys):
+    assert main(["compile", str(BRIEF), "--json", *option]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533333e-7, rel=1e-8)
+
+
+def test_lqr_command_reports_both_controllers(capsys):
+    assert main(["lqr", str(BRIEF), "--json", "--r", "1,100,10000"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 4 and any("on-off" in str(r.get("controller")) for r in rows)
