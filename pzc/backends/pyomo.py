@@ -157,8 +157,7 @@ def build_model(ir: IRModel):
         keep = coef != 0
         quad = pyo.quicksum(
             (float(a) * xs[i] * xs[j]
-             for a, i, j in zip(coef[keep], U.row[keep].tolist(), U.col[keep].tolist())),
-            linear=False,
+             for a, i, j in zip(coef[keep], U.row[keep].tolist(), U.col[keep].tolist()))
         )
         obj = obj + quad
     sense = pyo.maximize if ir.sense == "max" else pyo.minimize
