@@ -1,0 +1,73 @@
+"""Smoke test of the benchmark scripts: their --quick paths run in-process on tiny
+instances and every back end agrees with the hand-written direct-highspy reference.
+
+No timing is asserted (speed is measured by the benchmarks, never by tests).
+"""
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCH))
+
+import onoff_scaling  # noqa: E402
+import formulations  # noqa: E402
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(file=io.StringIO(), width=200)
+
+
+def test_reference_plant_matches_given_model_and_pzc_resampling():
+    # at the given 0.1 ms the reference uses the thesis matrices as they are
+    A, B = onoff_scaling.reference_plant(1e-4)
+    assert np.allclose(A, onoff_scaling.A_GIVEN) and np.allclose(B, onoff_scaling.B_GIVEN)
+    # two steps of 50 us equal one step of 0.1 ms (the resampling is an exact ZOH)
+    A2, B2 = onoff_scaling.reference_plant(5e-5)
+    assert np.allclose(A2 @ A2, onoff_scaling.A_GIVEN, rtol=1e-9, atol=1e-12)
+    assert np.allclose(A2 @ B2 + B2, onoff_scaling.B_GIVEN, rtol=1e-9, atol=1e-12)
+    # and pzc's own resampling of the generated spec gives the same plant
+    import pzc.api as api
+
+    inst = onoff_scaling.Instance(160, 0.12, "loose")
+    compiled = api.build(api.loads(inst.spec_text()))
+    Ar, Br = onoff_scaling.reference_plant(inst.sample)
+    assert np.allclose(compiled.discrete.plant.A, Ar, rtol=1e-9, atol=1e-12)
+    assert np.allclose(compiled.discrete.plant.B, Br, rtol=1e-9, atol=1e-12)
+
+
+def test_onoff_scaling_quick_agrees_with_reference():
+    out = onoff_scaling.main(["--quick", "--tolerances", "loose", "--repeats", "1",
+                              "--no-memory", "--time-limit", "20"], console=_console())
+    assert out["disagreements"] == 0
+    assert len(out["records"]) == 2  # N = 20, 40 at one angle
+    for rec in out["records"]:
+        ref = rec["reference"]
+        assert ref["status"] == "optimal"
+        for backend, run in rec["runs"].items():
+            if run["status"] in ("refused", "unavailable"):
+                assert backend == "enumerate" or run["status"] == "unavailable"
+                continue
+            assert run["status"] == "optimal", (backend, run["message"])
+            assert run["agrees"] is True, (backend, run["objective_J"], ref["objective_J"])
+            assert run["charges"] == ref["charges"]
+            assert run["extra"]["checked"]
+    summary = {(s["N"], s["backend"]) for s in out["summary"]}
+    assert (20, "highs") in summary and (40, "reference") in summary
+
+
+def test_formulations_quick_agree_and_lp_bounds_below_optimum():
+    out = formulations.main(["--quick", "--time-limit", "20"], console=_console())
+    assert out["disagreements"] == 0
+    (rec,) = out["records"]
+    ref = rec["reference"]["objective_J"]
+    for name, row in rec["variants"].items():
+        assert row["status"] == "optimal", name
+        assert row["objective_J"] == pytest.approx(ref, rel=1e-6)
+        assert row["lp_J"] is not None and row["lp_J"] <= row["objective_J"] * (1 + 1e-9)
+    assert {"edgeflow/condensed", "pairwise/sparse"} <= set(rec["variants"])
