@@ -98,8 +98,13 @@ def test_random_instances_highs_vs_brute_force(seed, three, objective, limit):
     assert_matches_brute(task, status, levels, best)
 
 
-def test_unscaled_model_gives_the_same_optimum():
+def test_scaled_model_is_exact_and_the_unscaled_one_never_better():
+    """Raw SI costs (4e-7 J) sit inside HiGHS's tolerances: without scaling HiGHS may stop
+    at a worse sequence (docs/performance.md), never a better one."""
     task = make_task(20, [(0, 0.3, 0.01), (1, 0.0, 20.0)])
     _, scaled = solve_with(task, "highs")
-    _, raw = solve_with(task, "highs", LoweringOptions(scale=False))
-    assert recount(task, scaled) == pytest.approx(recount(task, raw), rel=1e-9)
+    _, exact = solve_with(task, "enumerate")
+    assert recount(task, scaled) == pytest.approx(recount(task, exact), rel=1e-9)
+    status, raw = solve_with(task, "highs", LoweringOptions(scale=False))
+    if raw is not None:
+        assert recount(task, raw) >= recount(task, scaled) * (1 - 1e-12)

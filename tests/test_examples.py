@@ -11,15 +11,17 @@ import pzc
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 CU2 = 1e-9 * 20.0**2  # one charging of 1 nF to 20 V from a 20 V supply
 
-# file, task, charges, switches, energy (J), {signal: final value}, second back end
+# file, task, charges, switches, energy (J), {signal: final value}, second back end.
+# Final values are pinned only where the optimum is unique: several pulse positions tie
+# exactly in cost for the others, and the solver may return any of them.
 CASES = [
-    ("brief", "step", 1, 2, CU2 + 20 * 0 + 4 * 400 / 3e9 * 1e-4, {"theta": 0.292603}, "enumerate"),
-    ("table21", "loose", 1, 2, CU2 + 4 * 400 / 3e9 * 1e-4, {"theta": 0.292603}, "enumerate"),
+    ("brief", "step", 1, 2, CU2 + 20 * 0 + 4 * 400 / 3e9 * 1e-4, {}, "enumerate"),
+    ("table21", "loose", 1, 2, CU2 + 4 * 400 / 3e9 * 1e-4, {}, "enumerate"),
     ("table21", "strict", 2, 4, 2 * CU2 + 4 * 400 / 3e9 * 1e-4, {"theta": 0.290889}, "enumerate"),
     ("table21", "strict_switches", 2, 3, None, {}, "enumerate"),
     ("bimorph", "volts", 1, 2, CU2, {"y": 0.525350}, "enumerate"),
     ("bimorph", "normalised", 1, 2, 1e-9, {}, "enumerate"),
-    ("bimorph", "normalised_058", 1, 2, 1e-9, {"y": 0.579618}, "enumerate"),
+    ("bimorph", "normalised_058", 1, 2, 1e-9, {}, "enumerate"),
     ("mems_joint", "reach", 2, 4, None, {}, "cvxpy"),
 ]
 
