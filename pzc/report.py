@@ -36,6 +36,7 @@ class Result:
     states: list  # N+1 rows of the named signals
     final: dict
     targets: dict  # signal -> [lo, hi]
+    final_inside: dict  # signal -> bool, from the independent check
     checked: bool
     check_method: str
     sample_s: float
@@ -102,6 +103,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         states=check.signals.tolist() if has else [],
         final=check.final if has else {},
         targets={names[r.signal]: [r.lo, r.hi] for r in d.final},
+        final_inside=dict(check.inside) if has else {},
         checked=bool(has and check.ok and cost.legal),
         check_method=check.method if has else "",
         sample_s=d.plant.Ts, steps=d.steps,
@@ -146,7 +148,7 @@ def render_text(result: Result) -> str:
             if name in result.targets:
                 lo, hi = result.targets[name]
                 val = result.final[name]
-                mark = "ok" if lo - 1e-6 * (hi - lo) <= val <= hi + 1e-6 * (hi - lo) else "OUTSIDE"
+                mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
     if result.diagnosis:

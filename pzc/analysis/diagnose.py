@@ -10,19 +10,13 @@
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import scipy.sparse as sp
 
 from pzc.backends import SolveOptions, get_backend
+from pzc.compiler.lower import LoweringOptions, pass_chain
 from pzc.compiler.passes.base import Lowered, pad_columns
-from pzc.compiler.passes.charge_limit import ChargeLimit
-from pzc.compiler.passes.dynamics import CondensedDynamics
-from pzc.compiler.passes.initial_state import InitialState
-from pzc.compiler.passes.level_indicators import LevelIndicators
 from pzc.compiler.passes.scaling import ScaleModel, unscale_x
-from pzc.compiler.passes.transitions_edgeflow import EdgeFlow
 from pzc.compiler.problem import DiscreteTask
 from pzc.ir import IRModel, VarKind
 
@@ -46,9 +40,10 @@ def reachable_range(task: DiscreteTask, signal: int) -> tuple[float, float]:
 
 def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> float | None:
     """min t with every |s_i(N) - target_i| <= t·tol_i (None if the MILP gives up)."""
-    lowered = Lowered(replace(task, objective="switches"), IRModel(name=f"{task.name}-tolerance"))
-    for p in (LevelIndicators(), EdgeFlow(), CondensedDynamics(), InitialState(), ChargeLimit()):
-        lowered = p.apply(lowered)
+    lowered = Lowered(task, IRModel(name=f"{task.name}-tolerance"))
+    for p in pass_chain(task, LoweringOptions(scale=False)):  # the task minus box and objective
+        if p.name not in ("final-box", "energy-objective", "switches-objective"):
+            lowered = p.apply(lowered)
     ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, "tolerance-factor")
     F, f0 = lowered.layout["final_map"]
     F = pad_columns(F, ir.n_vars)

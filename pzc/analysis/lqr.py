@@ -102,6 +102,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg
 
+from pzc.analysis.simulate import sequence_cost
 from pzc.compiler.problem import DiscreteTask
 
 ENERGY_KEYS = ("supply_J", "thesis_eq2_5_J", "half_CuDu_J", "hold_J", "total_J")
@@ -357,18 +358,10 @@ def lqr_response(task: DiscreteTask, r: float, *, steps: Optional[int] = None,
 
 
 def automaton_energy(task: DiscreteTask, levels) -> Optional[float]:
-    """Objective of a level-index sequence walked on the automaton from the initial level
-    (edge energy + hold of the level reached), or None if a step is not an edge."""
-    g = task.graph
-    cur = task.initial_level
-    total = 0.0
-    for li in np.asarray(levels, dtype=int).ravel():
-        nxt = task.levels[int(li)]
-        if not g.has_edge(cur, nxt):
-            return None
-        total += task.step_cost(g.edges[cur, nxt], int(li))
-        cur = nxt
-    return float(total)
+    """The on-off sequence's energy recounted on the automaton (edge supply energy +
+    holds), or None if a step is not an edge: the same count pzc reports."""
+    cost = sequence_cost(task, np.asarray(levels, dtype=int).ravel())
+    return float(cost.energy_J) if cost.legal else None
 
 
 def lqr_sweep(task: DiscreteTask, r_values: Optional[Sequence[float]] = None,
