@@ -38,7 +38,7 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--plot", metavar="FILE.png", help="draw signals and input")
     c.add_argument("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)")
     c.add_argument("--time-limit", type=float, help="solver time limit in seconds")
-    c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="edgeflow")
+    c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="pairwise")
     c.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
     c.add_argument("--no-scaling", action="store_true", help="solve the raw SI model")
     c.add_argument("--verbose", action="store_true", help="show the solver log (on stderr with --json)")
@@ -60,10 +60,9 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    source_cache: dict[str, str] = {}
     try:
         args = make_parser().parse_args(argv)
-        return COMMANDS[args.command](args, source_cache)
+        return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -85,7 +84,7 @@ def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
     return out
 
 
-def cmd_check(args, _cache) -> int:
+def cmd_check(args) -> int:
     import pzc.api as api
 
     spec = api.load(args.spec)
@@ -94,7 +93,7 @@ def cmd_check(args, _cache) -> int:
     return EXIT_OK
 
 
-def cmd_graph(args, _cache) -> int:
+def cmd_graph(args) -> int:
     import pzc.api as api
     from pzc.compiler.automaton import build_automaton, to_dot
     from pzc.compiler.model import Electrical
@@ -128,7 +127,7 @@ def _stdout_guard(enabled: bool):
         yield
 
 
-def cmd_compile(args, _cache) -> int:
+def cmd_compile(args) -> int:
     import pzc.api as api
     from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions
     from pzc.compiler.lower import LoweringOptions
@@ -169,7 +168,7 @@ def _emit(compiled, path: str) -> None:
                                   expected="a file name ending in .lp, .mps or .ir")) from None
 
 
-def cmd_lqr(args, _cache) -> int:
+def cmd_lqr(args) -> int:
     import pzc.api as api
     from pzc.analysis.lqr import default_r_values, lqr_sweep
     from pzc.report import format_si

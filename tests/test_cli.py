@@ -88,7 +88,7 @@ def test_check_graph_emit_and_plot(tmp_path, capsys):
     assert ir.read_text().startswith("model step:")
 
 
-@pytest.mark.parametrize("option", [["--transitions", "pairwise"], ["--dynamics", "sparse"],
+@pytest.mark.parametrize("option", [["--transitions", "edgeflow"], ["--dynamics", "sparse"],
                                     ["--backend", "cvxpy"]])
 def test_formulation_options_give_the_same_optimum(option, capsys):
     assert main(["compile", str(BRIEF), "--json", *option]) == 0

@@ -32,7 +32,8 @@ def random_task(rng: np.random.Generator, three_levels: bool, objective: str, li
                      objective=objective, charge_limit=limit)
 
 
-def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions()):
+def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions(),
+               check_objective: bool = True):
     lowered = lower(task, options)
     sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
     if not sol.status.has_solution:
@@ -40,6 +41,7 @@ def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions())
     levels = sol.levels
     if levels is None:
         levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
+    if sol.levels is None and check_objective:
         assert unscale_objective(lowered.ir.scaling, sol.objective) == pytest.approx(
             sequence_cost(task, levels).energy_J if task.objective == "energy"
             else sequence_cost(task, levels).switches, rel=1e-6, abs=1e-12)
@@ -105,6 +107,8 @@ def test_scaled_model_is_exact_and_the_unscaled_one_never_better():
     _, scaled = solve_with(task, "highs")
     _, exact = solve_with(task, "enumerate")
     assert recount(task, scaled) == pytest.approx(recount(task, exact), rel=1e-9)
-    status, raw = solve_with(task, "highs", LoweringOptions(scale=False))
+    # unscaled, the solver's own objective need not even match its sequence: 4e-7 J
+    # indicator costs sit below its tolerances, so only the recount is compared
+    status, raw = solve_with(task, "highs", LoweringOptions(scale=False), check_objective=False)
     if raw is not None:
         assert recount(task, raw) >= recount(task, scaled) * (1 - 1e-12)

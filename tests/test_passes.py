@@ -57,12 +57,17 @@ def test_pairwise_exclusion_rows_for_each_forbidden_pair():
     assert lowered.ir.ub[z.index(0, 2)] == 0.0  # off -> on is not an edge
 
 
-def test_transition_indicators_cover_only_costly_edges():
-    task = make_task(3, [(0, 0.0, 1.0)])
+@pytest.mark.parametrize("objective,limit,expected", [
+    ("energy", None, [(0, 1)]),          # a drain costs nothing from the supply
+    ("switches", None, [(0, 1), (1, 0)]),  # every change counts
+    ("energy", 2, [(0, 1)]),              # the charge limit weighs the charge edge only
+])
+def test_transition_indicators_cover_only_weighted_edges(objective, limit, expected):
+    task = make_task(3, [(0, 0.0, 1.0)], objective=objective, charge_limit=limit)
     base = PairwiseExclusion().apply(LevelIndicators().apply(start(task)))
     out = TransitionIndicators().apply(base)
-    assert [(a, b) for a, b, _ in out.layout["edges"]] == [(0, 1), (1, 0)]
-    assert out.layout["edge_block"].shape == (3, 2)
+    assert [(a, b) for a, b, _ in out.layout["edges"]] == expected
+    assert out.layout["edge_block"].shape == (3, len(expected))
 
 
 def test_edge_flow_conservation_rows():
@@ -103,15 +108,15 @@ def test_final_box_rows_reproduce_simulation(dynamics):
 
 def test_chain_order_and_golden_dump():
     task = make_task(4, [(0, 0.1, 0.05)], charge_limit=1)
-    names = [p.name for p in pass_chain(task, LoweringOptions())]
+    names = [p.name for p in pass_chain(task, LoweringOptions(transitions="edgeflow"))]
     assert names == ["level-indicators", "edge-flow", "condensed-dynamics", "initial-state",
                      "final-box", "energy-objective", "charge-limit", "scaling"]
-    dump = lower(task).ir.dump()
+    dump = lower(task, LoweringOptions(transitions="edgeflow")).ir.dump()
     assert dump.splitlines()[:6] == [
         "model t: 24 vars, 22 rows, sense min",
         "passes: " + ", ".join(names),
         "var z[4, 2] binary [level-indicators]",
-        "var f[4, 4] continuous [edge-flow]",
+        "var f[4, 4] binary [edge-flow]",
         "rows one_level[4] [level-indicators] sum_l z[k,l] = 1",
         "rows flow[4, 2, 2] [edge-flow] out of a at k-1 = z[k-1,a]; into b at k = z[k,b]",
     ]

@@ -27,9 +27,11 @@ DYNAMICS = ("condensed", "sparse")
 
 @dataclass(frozen=True)
 class LoweringOptions:
-    """Formulation choices. Defaults were picked by measurement (docs/performance.md)."""
+    """Formulation choices. Defaults were picked by measurement (docs/performance.md,
+    `benchmarks/formulations.py`): on the thesis 5.2 study pairwise exclusion and
+    condensed dynamics solved fastest (same LP bound as edge flow on two-level circuits)."""
 
-    transitions: str = "edgeflow"
+    transitions: str = "pairwise"
     dynamics: str = "condensed"
     scale: bool = True
 

@@ -5,8 +5,11 @@ matrix entries below 1e-9 (``small_matrix_value``). This pass:
   * scales continuous state columns by the largest magnitude the state can take
     (the response to the highest level held over the whole horizon, and x0);
   * divides every row by its largest absolute coefficient;
-  * divides the objective by its largest absolute coefficient.
-All factors are powers of two, so scaling is exact in floating point. The recorded
+  * divides the objective by its largest absolute coefficient, exactly (not rounded
+    to a power of two): the dearest edge, an on-off charging, then costs exactly 1,
+    so HiGHS can exploit an integral objective (4-10x fewer nodes on the thesis 5.2
+    study, docs/performance.md).
+Row and column factors are powers of two, so those are exact in floating point. The recorded
 :class:`pzc.ir.Scaling` maps a scaled solution back (x = col_scale * x_scaled).
 Accepts: a complete IR. Produces: the scaled IR (last pass of the chain).
 """
@@ -58,7 +61,7 @@ class ScaleModel:
         row = pow2(row_max)
         A = sp.csr_matrix(sp.diags(1.0 / row) @ A)
         c = ir.c * col
-        obj = float(pow2(np.array([np.max(np.abs(c)) if c.size else 0.0]))[0])
+        obj = float(np.max(np.abs(c))) if c.size and np.any(c) else 1.0
         scaled = replace(
             ir,
             A=A,

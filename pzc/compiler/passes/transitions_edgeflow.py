@@ -1,15 +1,16 @@
 """Pass ``edge-flow``: the level sequence as a path in the time-expanded automaton.
 
 Accepts: level indicators z[k, l].
-Produces: continuous f[k, j] in [0, 1] for every edge j (holds included) into step k,
+Produces: binaries f[k, j] for every edge j (holds included) into step k,
           with flow conservation
               sum_{j out of a} f[k, j] = z[k-1, a]   (k >= 1; at k = 0: 1 for the
                                                      initial level, 0 otherwise)
               sum_{j into b}  f[k, j] = z[k, b].
           With binary z the flows are integral (a network matrix), so f[k, j] is
           exactly the indicator of taking edge j into step k: it serves as the
-          switching-cost linearisation at no extra cost, and its LP relaxation is much
-          tighter than pairwise exclusion.
+          switching-cost linearisation at no extra cost. The flows are declared binary
+          all the same: that changes no solution, but lets HiGHS see an integral
+          objective (measured 4-9x faster on the thesis 5.2 study, docs/performance.md).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ class EdgeFlow:
         N, L = task.steps, len(task.levels)
         edges = task.edges()
         init = task.levels.index(task.initial_level)
-        ir, f = ir.add_vars("f", (N, len(edges)), VarKind.CONTINUOUS, 0.0, 1.0, self.name,
+        ir, f = ir.add_vars("f", (N, len(edges)), VarKind.BINARY, 0.0, 1.0, self.name,
                             note="f[k,j] = 1 when edge j is taken into step k")
         rows, cols, vals, rhs = [], [], [], []
         r = 0

@@ -43,11 +43,22 @@ class PairwiseExclusion:
         return lowered.with_(ir.mark_pass(self.name))
 
 
+def _weighted(task, d: dict) -> bool:
+    """Does taking this edge enter the objective or the charge limit? Only those edges
+    need an indicator (a drain under `minimize energy` costs nothing)."""
+    if task.objective == "energy" and d["energy_J"] > 0:
+        return True
+    if task.objective == "switches" and d["switch"]:
+        return True
+    return task.charge_limit is not None and bool(d["charges"])
+
+
 class TransitionIndicators:
     """Pass ``transition-indicators``: linearise the product z[k-1, a]·z[k, b].
 
     Accepts: level indicators (and pairwise exclusion for legality).
-    Produces: continuous e[k, j] in [0, 1] for each edge j with a cost or a charge,
+    Produces: continuous e[k, j] in [0, 1] for each edge j the objective or the charge
+              limit weighs,
               e >= z[k-1, a] + z[k, b] - 1 (the lower half of the standard product
               linearisation; a minimised nonnegative cost drives e to the product).
               At k = 0 the previous level is the initial level (a constant).
@@ -60,8 +71,7 @@ class TransitionIndicators:
         task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
         N = task.steps
         init = task.levels.index(task.initial_level)
-        edges = [(a, b, d) for a, b, d in task.edges()
-                 if d["energy_J"] > 0 or d["charges"] or d["switch"]]
+        edges = [(a, b, d) for a, b, d in task.edges() if _weighted(task, d)]
         ir, e = ir.add_vars("e", (N, len(edges)), VarKind.CONTINUOUS, 0.0, 1.0, self.name,
                             note="e[k,j] >= indicator of taking edge j into step k")
         rows, cols, vals, lo = [], [], [], []
