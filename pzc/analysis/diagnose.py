@@ -1,8 +1,8 @@
 """Why is a task infeasible? Reachable ranges and the smallest feasible tolerance.
 
 * Reachable range: for each constrained final signal separately, the smallest and
-  largest value any legal level sequence reaches at step N — exact, by dynamic
-  programming over the automaton (the signal is linear in the per-step inputs, eq 2.7).
+  largest value any legal level sequence reaches at step N
+  (:meth:`DiscreteTask.signal_range`, exact).
   A box that misses this range can never be met, whatever the other signals do.
 * Smallest tolerance: the least factor t such that widening every tolerance to
   t·tolerance makes the task feasible, by a small MILP (min t s.t.
@@ -19,23 +19,6 @@ from pzc.compiler.passes.base import Lowered, pad_columns
 from pzc.compiler.passes.scaling import ScaleModel, unscale_x
 from pzc.compiler.problem import DiscreteTask
 from pzc.ir import IRModel, VarKind
-
-
-def reachable_range(task: DiscreteTask, signal: int) -> tuple[float, float]:
-    """Exact min and max of signal ``signal`` at step N over all legal sequences."""
-    phi = task.input_map()[signal]
-    V = task.voltages
-    L = len(task.levels)
-    succ = [[b for a2, b, _ in task.edges() if a2 == a] for a in range(L)]
-    lo_next, hi_next = np.zeros(L), np.zeros(L)  # value-to-go after the last step
-    for k in range(task.steps - 1, -1, -1):
-        gain = phi[k] * V + lo_next, phi[k] * V + hi_next  # entering level b at step k
-        lo_now = np.array([min((gain[0][b] for b in succ[a]), default=np.inf) for a in range(L)])
-        hi_now = np.array([max((gain[1][b] for b in succ[a]), default=-np.inf) for a in range(L)])
-        lo_next, hi_next = lo_now, hi_now
-    init = task.levels.index(task.initial_level)
-    free = task.free_response()[signal]
-    return float(free + lo_next[init]), float(free + hi_next[init])
 
 
 def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> float | None:
@@ -67,7 +50,7 @@ def diagnose_infeasible(task: DiscreteTask) -> dict:
     names, units = task.plant.signal_names, task.plant.signal_units
     rows, outside = [], []
     for r in task.final:
-        lo, hi = reachable_range(task, r.signal)
+        lo, hi = task.signal_range(r.signal)
         rows.append({"signal": names[r.signal], "unit": units[r.signal], "lo": r.lo, "hi": r.hi,
                      "reach_min": lo, "reach_max": hi, "line": r.span.line})
         if hi < r.lo or lo > r.hi:

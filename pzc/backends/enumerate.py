@@ -151,15 +151,11 @@ class EnumerateBackend:
         half = (hi - lo) / 2 + tol  # accepted half-width per row
         half = np.where(half > 0, half, np.finfo(float).tiny)
 
-        # quick proof of infeasibility: the range of each final signal over the levels
-        # reachable at each step (interval arithmetic; legality beyond reach ignored)
+        # quick proof of infeasibility: the exact range of each final signal over all
+        # legal sequences (DiscreteTask.signal_range, a DP over the automaton)
         if N:
-            rng_lo, rng_hi = free_r.copy(), free_r.copy()
-            for k in range(N):
-                vk = V[self._reach(adj, init, k + 1)]
-                contrib = Phi_r[:, k][:, None] * vk[None, :]
-                rng_lo += contrib.min(axis=1)
-                rng_hi += contrib.max(axis=1)
+            ranges = np.array([task.signal_range(r.signal) for r in rows]).reshape(-1, 2)
+            rng_lo, rng_hi = ranges[:, 0], ranges[:, 1]
             miss = [i for i in range(len(rows)) if rng_hi[i] < lo[i] - tol[i] or rng_lo[i] > hi[i] + tol[i]]
             if miss:
                 names, units = task.plant.signal_names, task.plant.signal_units

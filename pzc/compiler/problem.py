@@ -127,3 +127,22 @@ class DiscreteTask:
             cols[:, k] = v
             v = A @ v
         return self.plant.S @ cols
+
+    def signal_range(self, signal: int) -> tuple[float, float]:
+        """Exact min and max of a signal at step N over all legal level sequences.
+
+        The signal is linear in the per-step inputs (eq 2.7), so a backward dynamic
+        program over the automaton gives both extremes exactly (charge limit ignored).
+        """
+        phi = self.input_map()[signal]
+        V = self.voltages
+        L = len(self.levels)
+        succ = [[b for a2, b, _ in self.edges() if a2 == a] for a in range(L)]
+        lo_next, hi_next = np.zeros(L), np.zeros(L)  # value-to-go after the last step
+        for k in range(self.steps - 1, -1, -1):
+            lo_in, hi_in = phi[k] * V + lo_next, phi[k] * V + hi_next  # entering b at k
+            lo_next = np.array([min((lo_in[b] for b in succ[a]), default=np.inf) for a in range(L)])
+            hi_next = np.array([max((hi_in[b] for b in succ[a]), default=-np.inf) for a in range(L)])
+        init = self.levels.index(self.initial_level)
+        free = self.free_response()[signal]
+        return float(free + lo_next[init]), float(free + hi_next[init])
