@@ -66,12 +66,24 @@ def recursion(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
     return xs
 
 
+def constant_runs(u: np.ndarray) -> list[tuple[float, int]]:
+    """(voltage, number of samples) for each run of equal consecutive inputs."""
+    runs: list[tuple[float, int]] = []
+    for uk in u:
+        if runs and runs[-1][0] == uk:
+            runs[-1] = (uk, runs[-1][1] + 1)
+        else:
+            runs.append((float(uk), 1))
+    return runs
+
+
 def integrate(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
-    """Final state by integrating dx/dt = Ac x + Bc u over each held sample (RK45/DOP853)."""
+    """Final state by integrating dx/dt = Ac x + Bc u (DOP853), one call per run of a
+    held voltage: a switching sequence has few runs, so this stays cheap for long N."""
     Ac, Bc, Ts = task.plant.Ac, task.plant.Bc, task.plant.Ts
     x = task.x0.astype(float)
-    for uk in u:
-        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, Ts), x,
+    for uk, length in constant_runs(u):
+        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, length * Ts), x,
                                         method="DOP853", rtol=1e-11, atol=1e-14)
         x = sol.y[:, -1]
     return x

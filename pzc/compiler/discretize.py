@@ -55,12 +55,23 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
     return np.asarray(Ad), np.asarray(Bd)[:, 0]
 
 
+def matrix_log(M: np.ndarray) -> np.ndarray:
+    """log(M) by eigendecomposition when M is well diagonalisable (the usual case, and
+    ~100x faster than scipy.linalg.logm's inverse scaling and squaring), else logm."""
+    w, V = np.linalg.eig(M)
+    if np.all(np.abs(w) > 0) and np.linalg.cond(V) < 1e6:
+        L = V @ np.diag(np.log(w.astype(complex))) @ np.linalg.inv(V)
+        if np.allclose(scipy.linalg.expm(L), M, rtol=1e-10, atol=1e-12 * np.abs(M).max()):
+            return L if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))) else L.real
+    return scipy.linalg.logm(M)
+
+
 def discrete_to_continuous(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Inverse ZOH: logm of [[A, B], [0, 1]] / Ts = [[Ac, Bc], [0, 0]]."""
     n = A.shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n], M[n, n] = A, B, 1.0
-    L = scipy.linalg.logm(M)
+    L = matrix_log(M)
     if np.iscomplexobj(L):
         if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))):
             raise ValueError("the discrete model has no real continuous equivalent "

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 
 import pint
+from functools import lru_cache
+from typing import Optional
 
 from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.grammar import ast
@@ -95,7 +97,11 @@ def to_si(quantity: ast.Quantity, expected: str, what: str = "this value") -> fl
 
     Raises E-unit for an unknown unit, E-dimension for a wrong dimension.
     """
-    have = resolve(quantity.unit)
+    key = tuple((f.name, f.power) for f in quantity.unit.factors)
+    factor = _conversion(key, expected)
+    if factor is not None:
+        return float(quantity.value.value * factor)
+    have = resolve(quantity.unit)  # raises E-unit with positions for unknown factors
     want = ureg.parse_units(expected)
     if have.dimensionality != want.dimensionality:
         text = unit_text(quantity.unit)
@@ -105,6 +111,26 @@ def to_si(quantity: ast.Quantity, expected: str, what: str = "this value") -> fl
             help=f"write the value in {expected} or a unit convertible to it"))
     value = (quantity.value.value * have).to(want).magnitude
     return float(value)
+
+
+@lru_cache(maxsize=1024)
+def _conversion(factors: tuple, expected: str) -> Optional[float]:
+    """Factor from a written unit (name, power pairs) to ``expected``, or None when a
+    factor is unknown, not multiplicative, or of another dimension. Cached: pint's
+    conversion is ~0.5 ms, and specs repeat the same few units."""
+    have = ureg.dimensionless
+    for name, power in factors:
+        found = _lookup(name)
+        if found is None:
+            return None
+        try:
+            have = have * found ** power
+        except Exception:  # offset units; resolve() reports them with a position
+            return None
+    want = ureg.parse_units(expected)
+    if have.dimensionality != want.dimensionality:
+        return None
+    return float((1.0 * have).to(want).magnitude)
 
 
 def si_factor(unit: pint.Unit) -> float:
