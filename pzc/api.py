@@ -94,8 +94,10 @@ def solve(compiled: Compiled, backend: str = "highs",
     levels = sol.levels
     if levels is None and sol.x is not None and sol.status.has_solution:
         levels = decode_levels(compiled.lowered, unscale_x(compiled.lowered.ir.scaling, sol.x))
-    if sol.x is not None and sol.objective is not None:
-        sol.objective = unscale_objective(compiled.lowered.ir.scaling, sol.objective)
+    if sol.x is not None:  # objective and bound back in physical units
+        scaling = compiled.lowered.ir.scaling
+        sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
+                      bound=unscale_objective(scaling, sol.bound))
     return sol, levels
 
 

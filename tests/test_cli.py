@@ -28,6 +28,9 @@ def test_json_stdout_is_only_the_result_document():
         assert key in doc
     assert doc["status"] == "optimal" and doc["checked"] is True
     assert len(doc["states"]) == 21 and len(doc["sequence"]) == 20
+    # solver objective and dual bound are reported in joules, like the recount
+    assert doc["solver_objective"] == pytest.approx(doc["objective"], rel=1e-9)
+    assert doc["bound"] == pytest.approx(doc["objective"], rel=1e-6)
     assert set(doc["timings"]) >= {"parse_s", "compile_s", "solve_s"}
 
 

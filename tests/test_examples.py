@@ -15,7 +15,7 @@ CU2 = 1e-9 * 20.0**2  # one charging of 1 nF to 20 V from a 20 V supply
 # Final values are pinned only where the optimum is unique: several pulse positions tie
 # exactly in cost for the others, and the solver may return any of them.
 CASES = [
-    ("brief", "step", 1, 2, CU2 + 20 * 0 + 4 * 400 / 3e9 * 1e-4, {}, "enumerate"),
+    ("brief", "step", 1, 2, CU2 + 4 * 400 / 3e9 * 1e-4, {}, "enumerate"),
     ("table21", "loose", 1, 2, CU2 + 4 * 400 / 3e9 * 1e-4, {}, "enumerate"),
     ("table21", "strict", 2, 4, 2 * CU2 + 4 * 400 / 3e9 * 1e-4, {"theta": 0.290889}, "enumerate"),
     ("table21", "strict_switches", 2, 3, None, {}, "enumerate"),
