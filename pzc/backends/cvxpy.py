@@ -10,6 +10,7 @@ default solver is HiGHS; ``options.solver`` picks any of ``cp.installed_solvers(
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -144,6 +145,14 @@ def build_problem(ir: IRModel):
     return cp.Problem(objective, cons), values
 
 
+@lru_cache(maxsize=1)
+def _installed_solvers() -> tuple:
+    """cvxpy probes ~180 module specs per call (6 ms); the answer does not change."""
+    import cvxpy as cp
+
+    return tuple(cp.installed_solvers())
+
+
 class CvxpyBackend:
     name = "cvxpy"
     description = "cvxpy with sparse matrix constraints; HiGHS by default, any installed solver"
@@ -158,7 +167,7 @@ class CvxpyBackend:
         import cvxpy as cp
 
         solver = (options.solver or self.default_solver).upper()
-        installed = cp.installed_solvers()
+        installed = _installed_solvers()
         if solver not in installed:
             raise BackendUnavailable(
                 f"cvxpy solver {options.solver!r} is not installed; installed: "
@@ -181,7 +190,8 @@ class CvxpyBackend:
         prob, values = build_problem(ir)
         t1 = time.perf_counter()
         try:
-            prob.solve(solver=solver, verbose=options.verbose, **_solver_kwargs(solver, options))
+            prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
+                       **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",
