@@ -60,8 +60,9 @@ def matrix_log(M: np.ndarray) -> np.ndarray:
     ~100x faster than scipy.linalg.logm's inverse scaling and squaring), else logm."""
     w, V = np.linalg.eig(M)
     if np.all(np.abs(w) > 0) and np.linalg.cond(V) < 1e6:
-        L = V @ np.diag(np.log(w.astype(complex))) @ np.linalg.inv(V)
-        if np.allclose(scipy.linalg.expm(L), M, rtol=1e-10, atol=1e-12 * np.abs(M).max()):
+        V_inv = np.linalg.inv(V)
+        if np.allclose(V @ np.diag(w) @ V_inv, M, rtol=1e-10, atol=1e-12 * np.abs(M).max()):
+            L = V @ np.diag(np.log(w.astype(complex))) @ V_inv
             return L if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))) else L.real
     return scipy.linalg.logm(M)
 

@@ -46,7 +46,16 @@ class Block:
     def index(self, *idx: int) -> int:
         """Flat index of an element of a block laid out in C order over ``shape``."""
         shape = self.shape or (self.size,)
-        return self.start + int(np.ravel_multi_index(idx, shape))
+        if len(idx) != len(shape) or any(not 0 <= i < n for i, n in zip(idx, shape)):
+            raise IndexError(f"index {idx} outside block {self.name}{list(shape)}")
+        flat = 0
+        for i, n in zip(idx, shape):
+            flat = flat * n + int(i)
+        return self.start + flat
+
+    def grid(self) -> np.ndarray:
+        """Flat indices of all elements, shaped like the block (for vectorised rows)."""
+        return self.start + np.arange(self.size).reshape(self.shape or (self.size,))
 
 
 @dataclass(frozen=True)

@@ -30,28 +30,17 @@ class EdgeFlow:
         init = task.levels.index(task.initial_level)
         ir, f = ir.add_vars("f", (N, len(edges)), VarKind.BINARY, 0.0, 1.0, self.name,
                             note="f[k,j] = 1 when edge j is taken into step k")
-        rows, cols, vals, rhs = [], [], [], []
-        r = 0
-        for k in range(N):
-            for a in range(L):  # out of level a at step k-1
-                for j, (src, _, _) in enumerate(edges):
-                    if src == a:
-                        rows.append(r); cols.append(f.index(k, j)); vals.append(1.0)
-                if k == 0:
-                    rhs.append(1.0 if a == init else 0.0)
-                else:
-                    rows.append(r); cols.append(z.index(k - 1, a)); vals.append(-1.0)
-                    rhs.append(0.0)
-                r += 1
-            for b in range(L):  # into level b at step k
-                for j, (_, dst, _) in enumerate(edges):
-                    if dst == b:
-                        rows.append(r); cols.append(f.index(k, j)); vals.append(1.0)
-                rows.append(r); cols.append(z.index(k, b)); vals.append(-1.0)
-                rhs.append(0.0)
-                r += 1
+        src = np.array([a for a, _, _ in edges])
+        dst = np.array([b for _, b, _ in edges])
+        base = (2 * L * np.arange(N))[:, None]  # rows of step k: 2L of them, out then in
+        Z = z.grid()
+        rows = np.concatenate([(base + src).ravel(), (base + L + dst).ravel(),
+                               (base[1:] + np.arange(L)).ravel(), (base + L + np.arange(L)).ravel()])
+        cols = np.concatenate([f.grid().ravel(), f.grid().ravel(), Z[:-1].ravel(), Z.ravel()])
+        vals = np.concatenate([np.ones(2 * f.size), -np.ones((N - 1) * L), -np.ones(N * L)])
         M = selector(ir.n_vars, rows, cols, vals)
-        rhs = np.array(rhs)
+        rhs = np.zeros(2 * L * N)
+        rhs[init] = 1.0  # at k = 0 the flow leaves the initial level
         ir, _ = ir.add_rows("flow", M, rhs, rhs, self.name, (N, 2, L),
                             note="out of a at k-1 = z[k-1,a]; into b at k = z[k,b]")
         return lowered.with_(ir.mark_pass(self.name), edges=edges, edge_block=f)

@@ -29,15 +29,12 @@ class PairwiseExclusion:
             if a == init:
                 ub[z.index(0, b)] = 0.0
         ir = ir.with_bounds(ir.lb, ub)
-        rows, cols = [], []
-        r = 0
-        for k in range(1, N):
-            for a, b in forbidden:
-                rows += [r, r]
-                cols += [z.index(k - 1, a), z.index(k, b)]
-                r += 1
-        if r:
-            M = selector(ir.n_vars, rows, cols, np.ones(len(rows)))
+        if forbidden and N > 1:
+            fa, fb = np.array(forbidden).T
+            Z = z.grid()
+            rows = np.repeat(np.arange((N - 1) * len(forbidden)), 2)
+            cols = np.stack([Z[:-1, fa].ravel(), Z[1:, fb].ravel()], axis=1).ravel()
+            M = selector(ir.n_vars, rows, cols, np.ones(rows.size))
             ir, _ = ir.add_rows("exclusion", M, -np.inf, 1.0, self.name, (N - 1, len(forbidden)),
                                 note="z[k-1,a] + z[k,b] <= 1 for each forbidden a -> b")
         return lowered.with_(ir.mark_pass(self.name))
@@ -74,20 +71,16 @@ class TransitionIndicators:
         edges = [(a, b, d) for a, b, d in task.edges() if _weighted(task, d)]
         ir, e = ir.add_vars("e", (N, len(edges)), VarKind.CONTINUOUS, 0.0, 1.0, self.name,
                             note="e[k,j] >= indicator of taking edge j into step k")
-        rows, cols, vals, lo = [], [], [], []
-        r = 0
-        for k in range(N):
-            for j, (a, b, _) in enumerate(edges):
-                rows.append(r); cols.append(e.index(k, j)); vals.append(1.0)
-                rows.append(r); cols.append(z.index(k, b)); vals.append(-1.0)
-                if k == 0:
-                    lo.append(0.0 if a == init else -np.inf)
-                else:
-                    rows.append(r); cols.append(z.index(k - 1, a)); vals.append(-1.0)
-                    lo.append(-1.0)
-                r += 1
-        if r:
+        if edges:
+            src = np.array([a for a, _, _ in edges])
+            dst = np.array([b for _, b, _ in edges])
+            Z, R = z.grid(), np.arange(N * len(edges)).reshape(N, len(edges))
+            rows = np.concatenate([R.ravel(), R.ravel(), R[1:].ravel()])
+            cols = np.concatenate([e.grid().ravel(), Z[:, dst].ravel(), Z[:-1, src].ravel()])
+            vals = np.concatenate([np.ones(R.size), -np.ones(R.size), -np.ones(R[1:].size)])
+            lo = np.full((N, len(edges)), -1.0)
+            lo[0] = np.where(src == init, 0.0, -np.inf)  # z[-1] is the initial level
             M = selector(ir.n_vars, rows, cols, vals)
-            ir, _ = ir.add_rows("product", M, np.array(lo), np.inf, self.name, (N, len(edges)),
+            ir, _ = ir.add_rows("product", M, lo.ravel(), np.inf, self.name, (N, len(edges)),
                                 note="e[k,j] - z[k-1,a] - z[k,b] >= -1")
         return lowered.with_(ir.mark_pass(self.name), edges=edges, edge_block=e)
