@@ -102,22 +102,26 @@ def build_problem(ir: IRModel):
             var = cp.Variable(idx.size, bounds=[lb[idx], ub[idx]], **attrs)
             parts.append((idx, var, A[:, idx].tocsr()))
 
-    def linear(rows: np.ndarray):
-        terms = [M[rows] @ v for _, v, M in parts]
+    def linear(rows: np.ndarray, sign: np.ndarray | None = None):
+        """sum over variable kinds of (sign * A[rows]) @ v, one matmul per kind."""
+        terms = []
+        for _, v, M in parts:
+            block = M[rows] if sign is None else sp.diags(sign) @ M[rows]
+            terms.append(block @ v)
         return sum(terms[1:], terms[0])
 
     lo, hi = np.asarray(ir.row_lo, float), np.asarray(ir.row_hi, float)
     eq = lo == hi
-    up = np.isfinite(hi) & ~eq
-    dn = np.isfinite(lo) & ~eq
+    up = np.flatnonzero(np.isfinite(hi) & ~eq)
+    dn = np.flatnonzero(np.isfinite(lo) & ~eq)
     cons = []
     if parts:
         if eq.any():
             cons.append(linear(eq) == lo[eq])
-        if up.any():
-            cons.append(linear(up) <= hi[up])
-        if dn.any():
-            cons.append(linear(dn) >= lo[dn])
+        if up.size or dn.size:  # one stacked G x <= h: fewer atoms for cvxpy to canonicalise
+            rows = np.concatenate([up, dn])
+            sign = np.concatenate([np.ones(up.size), -np.ones(dn.size)])
+            cons.append(linear(rows, sign) <= np.concatenate([hi[up], -lo[dn]]))
 
     expr = cp.Constant(float(ir.c0))
     for idx, v, _ in parts:
