@@ -1,0 +1,105 @@
+"""ModeTask builders for tests and benchmarks, written directly in Python (no .pzs),
+so the Case-2 passes and solvers can be tested independently of the language.
+
+``seven_mode_task`` is the thesis's automaton w1..w7 (eqs 3.16-3.17) on the Table 3.2
+micro-actuator; ``random_mode_task`` gives small random instances for cross-checks.
+"""
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+
+from pzc.compiler import model
+from pzc.compiler.discretize import plant_for
+from pzc.compiler.modes import Load, Mode, ModeTask
+from pzc.compiler.problem import FinalRow
+from pzc.compiler.recovery import RecoveryLoop
+
+TABLE_32 = model.PhysicalActuator("leg", inertia=1.4e-12, damping=2.7e-10, stiffness=4.4e-6,
+                                  gain=2.8e-8, electrical=model.Electrical(1e-9, 3e9))
+
+
+def _const(n: int, values: dict, keep: tuple = ()) -> tuple[np.ndarray, np.ndarray]:
+    """A map setting nodes in ``values`` to constants and keeping the nodes in ``keep``."""
+    A, b = np.zeros((n, n)), np.zeros(n)
+    for i in keep:
+        A[i, i] = 1.0
+    for i, v in values.items():
+        b[i] = v
+    return A, b
+
+
+def seven_modes(loop: RecoveryLoop, vs: float = 20.0) -> tuple[Mode, ...]:
+    """w1..w7 of eqs 3.16-3.17 over nodes (u, us); w3 is the resonant exchange."""
+    none = (np.zeros((0, 2)), np.zeros(0))
+    Ax, bx = loop.affine()
+    spec = [
+        ("w1", "charge", *_const(2, {0: vs, 1: 0.0}), (0,)),
+        ("w2", "drain", *_const(2, {0: 0.0, 1: 0.0}), ()),
+        ("w3", "recover", Ax, bx, ()),
+        ("w4", "drain", *_const(2, {1: 0.0}, keep=(0,)), ()),
+        ("w5", "hold", *_const(2, {}, keep=(0, 1)), ()),
+        ("w6", "charge", *_const(2, {0: vs}, keep=(1,)), (0,)),
+        ("w7", "drain", *_const(2, {0: 0.0}, keep=(1,)), ()),
+    ]
+    return tuple(Mode(name, kind, A, b, *none, supplied=sup) for name, kind, A, b, sup in spec)
+
+
+def complete_graph(names) -> nx.DiGraph:
+    g = nx.DiGraph()
+    g.add_nodes_from(names)
+    g.add_edges_from((a, b) for a in names for b in names)
+    return g
+
+
+def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
+                    tol: tuple = (0.001, 1.0), L: float = 200e-9, R: float = 2.0,
+                    objective: str = "final", charge_limit: int | None = 1,
+                    convention: str = "quadratic", actuator=TABLE_32) -> ModeTask:
+    """Section 3.3.4: maximise us(N) with one supply closing, (0.14 ± 0.001 rad,
+    0 ± 1 rad/s) at 2 ms. ``objective="energy"`` gives the minimum-energy variant."""
+    C = actuator.electrical.capacitance
+    loop = RecoveryLoop(L, R, C, C)
+    modes = seven_modes(loop)
+    plant = plant_for(actuator, Ts)
+    final = (FinalRow(0, target, tol[0]), FinalRow(1, 0.0, tol[1]))
+    load = Load(actuator.name, plant, 0, np.zeros(2), final, C, actuator.electrical.leakage)
+    return ModeTask(
+        name="section_3_3_4", node_names=("u", "us"), capacitances=np.array([C, C]),
+        supply=20.0, modes=modes, graph=complete_graph([m.name for m in modes]),
+        initial_mode="w2", c0=np.zeros(2), loads=(load,), steps=steps, Ts=Ts,
+        objective=objective, sense="maximize" if objective == "final" else "minimize",
+        objective_node=1 if objective == "final" else None, energy_convention=convention,
+        charge_limit=charge_limit, circuit="recovery")
+
+
+def random_mode_task(seed: int, steps: int = 5) -> ModeTask:
+    """A small random instance: random mu, a random sparse mode graph over w1..w7,
+    a final box centred on a random legal sequence (so it is feasible)."""
+    rng = np.random.default_rng(seed)
+    L = float(rng.uniform(50e-9, 2e-6))
+    task = seven_mode_task(steps=steps, L=L, objective=str(rng.choice(["energy", "final"])),
+                           charge_limit=int(rng.integers(1, 3)) if rng.random() < 0.5 else None,
+                           convention=str(rng.choice(["drawn", "quadratic"])))
+    names = task.mode_names
+    g = nx.DiGraph()
+    g.add_nodes_from(names)
+    for a in names:
+        g.add_edge(a, a)
+        for b in names:
+            if rng.random() < 0.6:
+                g.add_edge(a, b)
+    g.add_edge("w2", "w1")
+    seq, prev = [], task.mode_index("w2")
+    succ = [sorted(names.index(b) for b in g.successors(a)) for a in names]
+    for _ in range(steps):
+        prev = int(rng.choice(succ[prev]))
+        seq.append(prev)
+    c = task.run(seq)
+    load = task.loads[0]
+    phi = task.input_maps()[0]
+    final_vals = task.free_responses()[0] + phi @ c[:, load.node]
+    tol = np.abs(final_vals) * 0.05 + np.array([2e-4, 2.0])
+    final = tuple(FinalRow(i, float(final_vals[i]), float(tol[i])) for i in range(2))
+    from dataclasses import replace
+    return replace(task, graph=g, loads=(replace(load, final=final),), name=f"random_{seed}")
