@@ -92,8 +92,14 @@ def random_mode_task(seed: int, steps: int = 5) -> ModeTask:
     g.add_edge("w2", "w1")
     seq, prev = [], task.mode_index("w2")
     succ = [sorted(names.index(b) for b in g.successors(a)) for a in names]
-    for _ in range(steps):
-        prev = int(rng.choice(succ[prev]))
+    charge_at = int(rng.integers(0, max(1, steps - 2)))
+    for k in range(steps):
+        if k == charge_at:  # one early charging, so the target is never the rest state
+            g.add_edge(names[prev], "w1")
+            succ[prev] = sorted(set(succ[prev]) | {0})
+            prev = 0
+        else:
+            prev = int(rng.choice(succ[prev]))
         seq.append(prev)
     c = task.run(seq)
     load = task.loads[0]
@@ -103,3 +109,41 @@ def random_mode_task(seed: int, steps: int = 5) -> ModeTask:
     final = tuple(FinalRow(i, float(final_vals[i]), float(tol[i])) for i in range(2))
     from dataclasses import replace
     return replace(task, graph=g, loads=(replace(load, final=final),), name=f"random_{seed}")
+
+
+def brute_force(task: ModeTask, tol: float = 1e-9):
+    """Every mode sequence of length N, independently of any solver: returns
+    (best objective, best sequence) or (None, None) when no sequence is feasible.
+
+    Objective as the task defines it (energy in J in its convention, final node value
+    in V, or mode changes); ties keep the first sequence in lexicographic order."""
+    import itertools
+
+    phis, frees = task.input_maps(), task.free_responses()
+    best, best_seq = None, None
+    sign = -1.0 if task.sense == "maximize" else 1.0
+    for seq in itertools.product(range(len(task.modes)), repeat=task.steps):
+        if not task.legal(seq):
+            continue
+        cost = task.sequence_cost(seq)
+        if task.charge_limit is not None and cost["charges"] > task.charge_limit:
+            continue
+        c = task.run(seq)
+        ok = True
+        for load, phi, free in zip(task.loads, phis, frees):
+            s = free + phi @ c[:, load.node]
+            for row in load.final:
+                scale = max(abs(row.lo), abs(row.hi), 1e-12)
+                if not row.lo - tol * scale <= s[row.signal] <= row.hi + tol * scale:
+                    ok = False
+        if not ok:
+            continue
+        if task.objective == "final":
+            value = float(c[-1, task.objective_node])
+        elif task.objective == "switches":
+            value = float(cost["switches"])
+        else:
+            value = float(cost["energy_J"])
+        if best is None or sign * value < sign * best - 1e-12 * max(1.0, abs(best)):
+            best, best_seq = value, list(seq)
+    return best, best_seq
