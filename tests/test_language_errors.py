@@ -160,7 +160,7 @@ def test_circuit_errors():
     src = swap("level on  20 V", "level on  30 V").replace("on  -> off  drain", "on -> off dran")
     found = diags(src)
     assert [where(d) for d in found] == [("E-value", 29, 15), ("E-unknown-name", 31, 15)]
-    assert found[1].expected == "one of: charge, drain" and found[1].help == "did you mean 'drain'?"
+    assert found[1].expected == "one of: charge, drain, transfer, return" and found[1].help == "did you mean 'drain'?"
 
 
 def test_discrete_shape_errors():

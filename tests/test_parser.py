@@ -107,7 +107,8 @@ def test_round_trip_brief():
 
 # ---- hypothesis: random valid trees round-trip through the printer -----------------
 
-KEYWORDS = {k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task"}
+KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task"}
+            | {"after", "from", "at", "exchange"})
 UNITS = ["V", "mV", "s", "ms", "us", "nF", "F", "Ohm", "GOhm", "kOhm", "rad", "kg", "m", "N", "uJ"]
 
 names = st.text(string.ascii_letters + "_", min_size=1, max_size=6).filter(
@@ -119,7 +120,9 @@ factors = st.builds(ast.UnitFactor, st.sampled_from(UNITS), st.sampled_from([1, 
 unit_s = st.lists(factors, min_size=1, max_size=3).map(lambda fs: ast.Unit(tuple(fs)))
 quantities = st.builds(ast.Quantity, numbers, unit_s)
 exprs = st.recursive(
-    st.one_of(floats.map(lambda x: ast.Num(x, _float(x))), st.just(ast.Var("s"))),
+    st.one_of(floats.map(lambda x: ast.Num(x, _float(x))), st.just(ast.Var("s")),
+              st.builds(lambda x, u: ast.Volts(ast.Num(x, _float(x)), u), floats, st.sampled_from(UNITS)),
+              names.map(lambda n: ast.Var(n.text))),
     lambda sub: st.one_of(
         st.builds(ast.BinOp, st.sampled_from("+-*/"), sub, sub),
         st.builds(ast.Neg, sub),
@@ -141,12 +144,23 @@ ACT = st.one_of(
     fld("states", st.lists(st.builds(ast.StateDecl, names, unit_s), min_size=1, max_size=3).map(tuple)))
 CIRC = st.one_of(
     fld("supply", quantities), fld("level", st.builds(ast.LevelDecl, names, quantities)),
-    fld("edge", st.builds(ast.EdgeDecl, names, names, names)), fld("initial", names))
+    fld("edge", st.builds(ast.EdgeDecl, names, names, names)), fld("initial", names),
+    *[fld(k, quantities) for k in ("storage", "inductance", "resistance", "diode")],
+    fld("level", st.builds(ast.ComputedLevel, names, names, names)),
+    fld("node", st.builds(ast.NodeDecl, names, st.none() | quantities)),
+    fld("mode", st.builds(ast.ModeDecl, names, names, st.lists(st.one_of(
+        st.builds(ast.Assign, names, exprs), st.builds(ast.Exchange, names, names)),
+        max_size=3).map(tuple))),
+    fld("next", st.builds(ast.NextDecl, names, st.lists(names, min_size=1, max_size=3).map(tuple))))
 TASK = st.one_of(
-    fld("actuator", names), fld("circuit", names), fld("sample", quantities),
+    fld("actuator", st.builds(ast.ActuatorRef, names, st.none() | names)),
+    fld("circuit", names), fld("sample", quantities),
     fld("horizon", quantities), fld("steps", numbers), fld("minimize", names),
-    fld("start", st.lists(st.builds(ast.StartItem, names, quantities), min_size=1, max_size=3).map(tuple)),
-    fld("final", st.builds(ast.FinalDecl, names, quantities, quantities)),
+    fld("minimize", st.builds(ast.FinalObjective, names)),
+    fld("maximize", st.builds(ast.FinalObjective, names)), fld("energy", names),
+    fld("start", st.lists(st.builds(ast.StartItem, names, quantities, owner=st.none() | names),
+                          min_size=1, max_size=3).map(tuple)),
+    fld("final", st.builds(ast.FinalDecl, names, quantities, quantities, owner=st.none() | names)),
     fld("limit", st.builds(ast.LimitDecl, names, numbers)))
 
 

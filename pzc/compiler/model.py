@@ -77,12 +77,36 @@ Actuator = Union[PhysicalActuator, TransferActuator, DiscreteActuator]
 
 @dataclass(frozen=True)
 class Level:
+    """A fixed actuator voltage. ``computed`` = (action, source level) for a level the
+    recovery loop produces (``level i1 after transfer from on``); its voltage depends
+    on the actuator's capacitance and is filled in by the automaton builder."""
+
     name: str
-    voltage: float  # V
+    voltage: Optional[float]  # V; None while computed
+    span: Span = NO_SPAN
+    computed: Optional[tuple[str, str]] = None
+
+
+EDGE_KINDS = ("charge", "drain", "transfer", "return")
+LEVEL_ACTIONS = ("transfer", "return")
+ENERGY_CONVENTIONS = ("drawn", "quadratic")
+
+
+@dataclass(frozen=True)
+class Components:
+    """The charge-recovery loop (thesis Fig 3.1): storage capacitance, inductance, series
+    (switch + diode) resistance and diode drop. The actuator's capacitance comes from
+    the actuator. None = not given."""
+
+    storage: Optional[float] = None  # F
+    inductance: Optional[float] = None  # H
+    resistance: float = 0.0  # Ohm
+    diode: float = 0.0  # V
     span: Span = NO_SPAN
 
-
-EDGE_KINDS = ("charge", "drain")
+    @property
+    def has_loop(self) -> bool:
+        return self.inductance is not None
 
 
 @dataclass(frozen=True)
@@ -105,9 +129,67 @@ class Circuit:
     edges: tuple[Edge, ...]
     initial: str  # level the circuit is in before step 0 (default: lowest voltage)
     span: Span = NO_SPAN
+    components: Components = Components()
 
     def level(self, name: str) -> Level:
         return next(lv for lv in self.levels if lv.name == name)
+
+
+@dataclass(frozen=True)
+class Node:
+    """A capacitor voltage of a mode circuit; capacitance None = the attached actuator's."""
+
+    name: str
+    capacitance: Optional[float] = None
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class ModeAssign:
+    """node(k) = expr, an affine expression of the nodes at k-1 (checked); kept as the
+    AST expression because ``mu`` depends on capacitances known only per task."""
+
+    target: str
+    expr: object  # pzc.grammar.ast.Expr
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class ModeExchange:
+    """The resonant exchange from node ``source`` into node ``target`` (eqs 3.6-3.9)."""
+
+    source: str
+    target: str
+    span: Span = NO_SPAN
+
+
+MODE_KINDS = ("charge", "recover", "hold", "drain")
+
+
+@dataclass(frozen=True)
+class ModeDef:
+    name: str
+    kind: str  # one of MODE_KINDS
+    statements: tuple  # ModeAssign | ModeExchange; unassigned nodes hold their value
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class ModeCircuit:
+    """A Case-2 circuit (eqs 3.16-3.18): nodes, modes, which mode may follow which
+    (``successors`` None = any mode may follow any mode) and the mode before step 0."""
+
+    name: str
+    supply: float
+    components: Components
+    nodes: tuple[Node, ...]
+    modes: tuple[ModeDef, ...]
+    successors: Optional[dict]  # mode name -> tuple of mode names
+    initial: str
+    span: Span = NO_SPAN
+
+    def node_index(self, name: str) -> int:
+        return [n.name for n in self.nodes].index(name)
 
 
 @dataclass(frozen=True)
@@ -115,6 +197,7 @@ class StartValue:
     signal: str
     value: float  # SI
     span: Span = NO_SPAN
+    owner: str = ""  # actuator name; "" = the task's first actuator, "circuit" = a node
 
 
 @dataclass(frozen=True)
@@ -125,6 +208,7 @@ class FinalBox:
     target: float
     tolerance: float
     span: Span = NO_SPAN
+    owner: str = ""  # actuator name; "" = the task's first actuator
 
 
 OBJECTIVES = ("energy", "switches")
@@ -132,8 +216,18 @@ OBJECTIVES = ("energy", "switches")
 
 @dataclass(frozen=True)
 class Objective:
-    kind: str  # one of OBJECTIVES
+    kind: str  # one of OBJECTIVES, or "final" (a node's last value, eq 3.20)
     sense: str = "minimize"
+    span: Span = NO_SPAN
+    node: Optional[str] = None  # for kind "final"
+
+
+@dataclass(frozen=True)
+class Drive:
+    """An actuator of the task and the circuit node driving it (None: the first node)."""
+
+    actuator: str
+    node: Optional[str] = None
     span: Span = NO_SPAN
 
 
@@ -150,6 +244,8 @@ class Task:
     charge_limit: Optional[int] = None
     charge_limit_span: Span = NO_SPAN
     span: Span = NO_SPAN
+    energy: str = "drawn"  # one of ENERGY_CONVENTIONS
+    drives: tuple = ()  # Drive per actuator; empty = just ``actuator`` on the first node
     spans: dict = field(default_factory=dict, compare=False, hash=False)  # field name -> Span
 
 

@@ -13,6 +13,7 @@ from typing import Optional
 import networkx as nx
 import numpy as np
 
+from pzc.compiler.semantic_circuits import CircuitChecks
 from pzc.compiler import model, units
 from pzc.compiler.signals import signal_infos
 from pzc.diagnostics import DiagnosticSink, PzcError, Span, suggest
@@ -62,6 +63,11 @@ def rational(expr: ast.Expr) -> tuple[np.ndarray, np.ndarray]:
             raise _TransferError(f"unknown variable '{expr.name}' in a transfer function",
                                  expr, expected="the Laplace variable s or a number")
         return np.array([1.0, 0.0]), np.ones(1)
+    if isinstance(expr, ast.Volts):
+        raise _TransferError(f"a quantity ('{expr.value.text} {expr.unit}') in a transfer function",
+                             expr, expected="plain numbers and s",
+                             help="transfer functions are written without units; "
+                             "for `3 s` write `3*s`")
     if isinstance(expr, ast.Neg):
         n, d = rational(expr.operand)
         return -n, d
@@ -113,7 +119,7 @@ def _words(items) -> str:
     return ", ".join(items[:-1]) + " or " + items[-1] if len(items) > 1 else "".join(items)
 
 
-class Analyser:
+class Analyser(CircuitChecks):
     """Checks one parsed file; every ``_x`` method reports into ``self.sink``."""
 
     def __init__(self, source: str, file: str):
@@ -380,15 +386,21 @@ class Analyser:
         return out
 
     # -- circuits -----------------------------------------------------------------------
-    def circuit(self, block: ast.Block) -> Optional[model.Circuit]:
-        fields = self.single_fields(block, repeatable=("level", "edge"))
+    def circuit(self, block: ast.Block):
+        fields = self.single_fields(block, repeatable=("level", "edge", "node", "mode", "next"))
         supply = None
         if "supply" not in fields:
             self.error("E-missing-field", f"circuit '{block.name.text}' has no 'supply'", block.name.span,
                        expected="a supply voltage", help="add a line `supply 20 V`")
         else:
             supply = self.positive(fields["supply"].value, "V", "the supply voltage")
-        levels, levels_ok = self.levels(block, supply)
+        form = self.circuit_form(block)
+        comps = self.components(fields)
+        if form == "modes":
+            return self.mode_circuit(block, fields, supply, comps)
+        if form is None:
+            return None
+        levels, levels_ok = self.levels(block, supply, comps)
         if levels is None:
             return None
         edges, names_ok, edges_ok = self.edges(block, levels)
@@ -398,19 +410,27 @@ class Analyser:
         if not (edges_ok and levels_ok) or initial is None or supply is None:
             return None
         return model.Circuit(block.name.text, supply, tuple(levels.values()), tuple(edges),
-                             initial, block.span)
+                             initial, block.span, comps)
 
-    def levels(self, block, supply) -> tuple[Optional[dict[str, model.Level]], bool]:
+    def levels(self, block, supply, comps) -> tuple[Optional[dict[str, model.Level]], bool]:
         """(levels by name or None when too few to go on, no problem at all)."""
         levels: dict[str, model.Level] = {}
+        declared = {f.value.name.text: f.value for f in block.all("level")}
         ok = True
         for f in block.all("level"):
-            decl: ast.LevelDecl = f.value
+            decl = f.value
+            if isinstance(decl, ast.ComputedLevel) and decl.name.text not in levels:
+                ok &= self.computed_level(block, decl, declared, comps)
+                levels[decl.name.text] = model.Level(decl.name.text, None, f.span,
+                                                     (decl.action.text, decl.source.text))
+                continue
             if decl.name.text in levels:
                 self.error("E-duplicate", f"level '{decl.name.text}' is declared twice", decl.name.span,
                            expected="distinct level names",
                            help=f"the first '{decl.name.text}' is at line {levels[decl.name.text].span.line}")
                 ok = False
+                continue
+            if isinstance(decl, ast.ComputedLevel):
                 continue
             volts = self.si(decl.voltage, "V", f"level '{decl.name.text}'")
             if volts is None:  # keep the name so edges to it are not "unknown"
@@ -468,7 +488,8 @@ class Analyser:
 
     def initial(self, field, levels) -> Optional[str]:
         if field is None:
-            return min(levels.values(), key=lambda lv: lv.voltage).name
+            fixed = [lv for lv in levels.values() if lv.voltage is not None] or list(levels.values())
+            return min(fixed, key=lambda lv: lv.voltage or 0.0).name
         name = field.value
         if name.text not in levels:
             self.error("E-unknown-name", f"unknown level '{name.text}'", name.span,
@@ -490,22 +511,109 @@ class Analyser:
 
     # -- tasks --------------------------------------------------------------------------
     def task(self, block: ast.Block) -> Optional[model.Task]:
-        fields = self.single_fields(block, repeatable=("start", "final"))
+        fields = self.single_fields(block, repeatable=("start", "final", "actuator"))
         spans = {"start": block.name.span}
-        act = self.reference(block, fields, "actuator", self.actuators, spans)
+        drives = self.drives(block, spans)
+        act = drives[0][0] if drives else None
         circ = self.reference(block, fields, "circuit", self.circuits, spans)
         sample = self.task_sample(block, fields, act, spans)
         steps = self.steps(block, fields, sample, spans)
-        signals = {s.name: s for s in signal_infos(act)} if act is not None else None
+        signals = self.task_signals(drives, circ)
         start = self.start(block, signals, spans)
         final = self.final(block, signals, spans)
-        objective = self.objective(block, fields, act, spans)
+        objective = self.objective(block, fields, act, circ, spans)
         limit = self.limit(fields.get("limit"), spans)
-        if None in (act, circ, sample, steps, start, final, objective) or limit is False:
+        energy = self.energy_convention(fields.get("energy"), spans)
+        resolved = drives and all(a is not None for a, _ in drives)
+        if not resolved or None in (circ, sample, steps, start, final, objective, energy) \
+                or limit is False or not self.drives_fit(drives, circ):
             return None
+        drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
+                             for a, ref in drives)
         return model.Task(block.name.text, act.name, circ.name, sample, steps, start, final,
                           objective, limit, spans.get("limit", Span(self.file, 0, 0, 0, 0)),
-                          block.span, spans)
+                          block.span, energy, drive_models, spans)
+
+    def drives(self, block, spans) -> list:
+        """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
+        refs = [f.value for f in block.all("actuator")]
+        if not refs:
+            self.error("E-missing-field", f"task '{block.name.text}' names no actuator", block.name.span,
+                       expected="a line `actuator NAME`", help=self.name_help("actuator", ""))
+            return []
+        spans["actuator"] = block.all("actuator")[0].span
+        out, seen = [], {}
+        for ref in refs:
+            if ref.name.text in seen:
+                self.error("E-duplicate", f"actuator '{ref.name.text}' is attached twice", ref.span,
+                           expected="each actuator block once",
+                           help="declare a second actuator block for the second actuator")
+                out.append((None, ref))
+                continue
+            seen[ref.name.text] = ref
+            act = self.actuators.get(ref.name.text)
+            if act is None and ref.name.text not in self.declared["actuator"]:
+                self.error("E-unknown-name", f"unknown actuator '{ref.name.text}'", ref.name.span,
+                           expected="the name of a declared actuator",
+                           help=self.name_help("actuator", ref.name.text))
+            out.append((act, ref))
+        return out
+
+    def drives_fit(self, drives, circ) -> bool:
+        """Several actuators or ``at NODE`` need a circuit with nodes; nodes must exist."""
+        if not isinstance(circ, model.ModeCircuit):
+            extra = [ref for _, ref in drives if ref.node is not None] + [ref for _, ref in drives[1:]]
+            if extra:
+                self.error("E-circuit-form", f"circuit '{circ.name}' has fixed levels: it drives one "
+                           "actuator", extra[0].span,
+                           expected="one `actuator NAME` line",
+                           help="attach several actuators to a circuit with nodes (`node u`, `node us`)")
+                return False
+            return True
+        names, used, ok = [n.name for n in circ.nodes], {}, True
+        for i, (act, ref) in enumerate(drives):
+            node = ref.node.text if ref.node is not None else (names[0] if i == 0 else None)
+            if node is None:
+                self.error("E-missing-field", f"actuator '{ref.name.text}' is not attached to a node",
+                           ref.span, expected=f"`actuator {ref.name.text} at NODE`",
+                           help="nodes of the circuit: " + ", ".join(names))
+                ok = False
+            elif node not in names:
+                self.error("E-unknown-name", f"unknown node '{node}'", ref.node.span,
+                           expected="one of: " + ", ".join(names), help=suggest(node, names))
+                ok = False
+            elif node in used:
+                self.error("E-duplicate", f"node '{node}' already drives actuator '{used[node]}'",
+                           ref.span, expected="one actuator per node")
+                ok = False
+            else:
+                used[node] = ref.name.text
+        return ok
+
+    def task_signals(self, drives, circ) -> Optional[dict]:
+        """{owner: {signal: SignalInfo}}: "" is the first actuator, "circuit" the nodes."""
+        if not drives or drives[0][0] is None:
+            return None
+        out = {"": {s.name: s for s in signal_infos(drives[0][0])}}
+        for act, ref in drives:
+            if act is not None:
+                out[act.name] = {s.name: s for s in signal_infos(act)}
+        if isinstance(circ, model.ModeCircuit):
+            out["circuit"] = {n.name: model.SignalInfo(n.name, "V") for n in circ.nodes}
+        return out
+
+    def energy_convention(self, field, spans) -> Optional[str]:
+        if field is None:
+            return "drawn"
+        spans["energy"] = field.span
+        word = field.value.text
+        if word not in model.ENERGY_CONVENTIONS:
+            self.error("E-unknown-name", f"unknown energy convention '{word}'", field.value.span,
+                       expected="drawn (C·Vs·Δu, what a constant-voltage supply delivers) or "
+                       "quadratic (C·Δ(u²), thesis eq 3.12)",
+                       help=suggest(word, model.ENERGY_CONVENTIONS))
+            return None
+        return word
 
     def reference(self, block, fields, kind, known: dict, spans):
         field = fields.get(kind)
@@ -593,11 +701,26 @@ class Analyser:
         opts = [f"`horizon {k * sample / factor:.6g} {unit}` ({k} steps)" for k in choices]
         return "use " + " or ".join(opts)
 
-    def signal(self, name: ast.Name, signals) -> Optional[model.SignalInfo]:
-        if name.text in signals:
-            return signals[name.text]
+    def signal(self, name: ast.Name, signals, owner: Optional[ast.Name] = None,
+               nodes: bool = False) -> Optional[tuple[str, model.SignalInfo]]:
+        """(owner key, signal) for a possibly qualified name; reports unknown ones."""
+        if owner is not None:
+            if owner.text not in signals or owner.text in ("", "circuit"):
+                known = [k for k in signals if k not in ("", "circuit")]
+                self.error("E-unknown-name", f"'{owner.text}' is not an actuator of this task", owner.span,
+                           expected="one of: " + ", ".join(known), help=suggest(owner.text, known))
+                return None
+            table = signals[owner.text]
+            key = owner.text
+        else:
+            table, key = signals[""], ""
+            if name.text not in table and nodes and name.text in signals.get("circuit", {}):
+                return "circuit", signals["circuit"][name.text]
+        if name.text in table:
+            return key, table[name.text]
+        choices = list(table) + (list(signals.get("circuit", {})) if nodes and owner is None else [])
         self.error("E-unknown-name", f"unknown signal '{name.text}'", name.span,
-                   expected="one of: " + ", ".join(signals), help=suggest(name.text, signals))
+                   expected="one of: " + ", ".join(choices), help=suggest(name.text, choices))
         return None
 
     def start(self, block, signals, spans) -> Optional[tuple]:
@@ -607,17 +730,19 @@ class Analyser:
             for item in f.value:
                 if signals is None:
                     continue
-                info = self.signal(item.signal, signals)
-                if info is None:
+                found = self.signal(item.signal, signals, item.owner, nodes=True)
+                if found is None:
                     continue
-                if info.name in seen:
-                    self.error("E-duplicate", f"start value of '{info.name}' is given twice", item.span,
-                               expected="each signal once", help=f"the first is at line {seen[info.name]}")
+                owner, info = found
+                label = f"{owner}.{info.name}" if owner else info.name
+                if label in seen:
+                    self.error("E-duplicate", f"start value of '{label}' is given twice", item.span,
+                               expected="each signal once", help=f"the first is at line {seen[label]}")
                     continue
-                seen[info.name] = item.span.line
+                seen[label] = item.span.line
                 value = self.si(item.value, info.unit, f"start {info.name}")
                 if value is not None:
-                    out.append(model.StartValue(info.name, value, item.span))
+                    out.append(model.StartValue(info.name, value, item.span, owner))
         spans["start"] = spans.pop("start_line", spans["start"])
         return tuple(out) if signals is not None else None
 
@@ -640,14 +765,16 @@ class Analyser:
         decl: ast.FinalDecl = f.value
         if signals is None:
             return None
-        info = self.signal(decl.signal, signals)
-        if info is None:
+        found = self.signal(decl.signal, signals, decl.owner)
+        if found is None:
             return None
-        if info.name in seen:
-            self.error("E-duplicate", f"'final {info.name}' is given twice", f.span,
-                       expected="one final box per signal", help=f"the first is at line {seen[info.name]}")
+        owner, info = found
+        label = f"{owner}.{info.name}" if owner else info.name
+        if label in seen:
+            self.error("E-duplicate", f"'final {label}' is given twice", f.span,
+                       expected="one final box per signal", help=f"the first is at line {seen[label]}")
             return None
-        seen[info.name] = f.span.line
+        seen[label] = f.span.line
         target = self.si(decl.target, info.unit, f"final {info.name}")
         tol = self.si(decl.tolerance, info.unit, f"the tolerance of {info.name}")
         if tol is not None and tol <= 0:
@@ -657,15 +784,24 @@ class Analyser:
             return None
         if target is None or tol is None:
             return None
-        return model.FinalBox(info.name, target, tol, f.span)
+        return model.FinalBox(info.name, target, tol, f.span, owner)
 
-    def objective(self, block, fields, act, spans) -> Optional[model.Objective]:
-        field = fields.get("minimize")
-        if field is None:
+    def objective(self, block, fields, act, circ, spans) -> Optional[model.Objective]:
+        given = [fields[k] for k in ("minimize", "maximize") if k in fields]
+        if not given:
             self.error("E-missing-field", f"task '{block.name.text}' has no objective", block.name.span,
-                       expected="`minimize energy` or `minimize switches`")
+                       expected="`minimize energy`, `minimize switches` or `maximize final NODE`")
             return None
+        if len(given) > 1:
+            self.error("E-duplicate", "both 'minimize' and 'maximize' are given", given[1].key_span,
+                       expected="one objective", help="remove one of the two")
+            return None
+        field = given[0]
         spans["objective"] = field.span
+        if isinstance(field.value, ast.FinalObjective):
+            return self.final_objective(field, circ)
+        if field.key == "maximize":  # pragma: no cover - the grammar only allows `maximize final`
+            return None
         kind = field.value
         if kind.text not in model.OBJECTIVES:
             self.error("E-unknown-name", f"unknown objective '{kind.text}'", kind.span,
@@ -679,6 +815,23 @@ class Analyser:
                        "`minimize switches`")
             return None
         return model.Objective(kind.text, "minimize", field.span)
+
+    def final_objective(self, field, circ) -> Optional[model.Objective]:
+        """``maximize final us`` (eq 3.20): a node of a circuit with nodes."""
+        node = field.value.node
+        if circ is None:
+            return None
+        if not isinstance(circ, model.ModeCircuit):
+            self.error("E-circuit-form", f"`{field.key} final` needs a circuit with nodes", field.span,
+                       expected="`minimize energy` or `minimize switches` for a circuit with fixed levels",
+                       help="declare the circuit with `node` and `mode` lines (thesis Case 2)")
+            return None
+        names = [n.name for n in circ.nodes]
+        if node.text not in names:
+            self.error("E-unknown-name", f"unknown node '{node.text}'", node.span,
+                       expected="one of: " + ", ".join(names), help=suggest(node.text, names))
+            return None
+        return model.Objective("final", field.key, field.span, node.text)
 
     def limit(self, field, spans):
         """``limit charges N`` -> N; None when absent, False after an error."""

@@ -180,3 +180,12 @@ def parse_unit_text(text: str) -> pint.Unit:
 
 def is_finite(x: float) -> bool:
     return math.isfinite(x)
+
+
+def quantity_factor(unit_name: str, expected: str) -> float:
+    """Factor from a single written unit name (``mV``) to ``expected``; raises PzcError
+    (without a position: the caller has one) when it is unknown or of another dimension."""
+    factor = _conversion(((unit_name, 1),), expected)
+    if factor is None:
+        raise PzcError(Diagnostic("E-dimension", f"'{unit_name}' cannot be converted to {expected}"))
+    return factor

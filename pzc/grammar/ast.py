@@ -11,7 +11,7 @@ question answered in :mod:`pzc.compiler.semantic`, not here.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Union
+from typing import Optional, Union
 
 from pzc.diagnostics import NO_SPAN, Span
 
@@ -94,7 +94,16 @@ class Pow:
     span: Span = _span()
 
 
-Expr = Union[Num, Var, BinOp, Neg, Pow]
+@dataclass(frozen=True)
+class Volts:
+    """A quantity inside an expression (``0 V``, ``500 mV``): mode maps only."""
+
+    value: Num
+    unit: str
+    span: Span = _span()
+
+
+Expr = Union[Num, Var, BinOp, Neg, Pow, Volts]
 
 
 @dataclass(frozen=True)
@@ -123,6 +132,77 @@ class LevelDecl:
 
 
 @dataclass(frozen=True)
+class ComputedLevel:
+    """``level NAME after ACTION from SOURCE``: a voltage the recovery loop produces."""
+
+    name: Name
+    action: Name  # transfer | return
+    source: Name
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class NodeDecl:
+    """``node NAME [capacitance]``: a capacitor voltage of a Case-2 circuit."""
+
+    name: Name
+    capacitance: Optional[Quantity] = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Assign:
+    """``node = affine expression`` inside a mode (right-hand side: values at k-1)."""
+
+    target: Name
+    expr: "Expr"
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class Exchange:
+    """``exchange A B``: the resonant transfer from node A to node B (eqs 3.6-3.9)."""
+
+    source: Name
+    target: Name
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class ModeDecl:
+    name: Name
+    kind: Name
+    statements: tuple[Union[Assign, Exchange], ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class NextDecl:
+    """``next A -> B, C``: the modes that may follow mode A."""
+
+    source: Name
+    targets: tuple[Name, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class ActuatorRef:
+    """``actuator NAME [at NODE]``."""
+
+    name: Name
+    node: Optional[Name] = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class FinalObjective:
+    """``maximize final NODE`` / ``minimize final NODE`` (eq 3.20)."""
+
+    node: Name
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class EdgeDecl:
     source: Name
     target: Name
@@ -135,6 +215,7 @@ class StartItem:
     signal: Name
     value: Quantity
     span: Span = _span()
+    owner: Optional[Name] = None  # the actuator, in tasks with several
 
 
 @dataclass(frozen=True)
@@ -143,6 +224,7 @@ class FinalDecl:
     target: Quantity
     tolerance: Quantity
     span: Span = _span()
+    owner: Optional[Name] = None  # the actuator, in tasks with several
 
 
 @dataclass(frozen=True)
@@ -154,6 +236,7 @@ class LimitDecl:
 
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
+    ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 

@@ -98,7 +98,7 @@ class ToAst(Transformer):
     def _keyword(self, meta, children):
         return children[0]
 
-    act_key = supply_key = horizon_key = matrix_key = ref_key = _keyword
+    act_key = circ_key = horizon_key = matrix_key = ref_key = _keyword
 
     def qty_field(self, meta, children):
         key, quantity = children
@@ -131,6 +131,56 @@ class ToAst(Transformer):
     def level_field(self, meta, children):
         name, quantity = children
         return self._field(meta, "level", ast.LevelDecl(self._name(name), quantity, self._span(meta)))
+
+    def computed_level(self, meta, children):
+        name, action, source = (self._name(t) for t in children)
+        decl = ast.ComputedLevel(name, action, source, self._span(meta))
+        return self._field(meta, "level", decl)
+
+    def node_field(self, meta, children):
+        cap = children[1] if len(children) > 1 else None
+        return self._field(meta, "node", ast.NodeDecl(self._name(children[0]), cap, self._span(meta)))
+
+    def mode_field(self, meta, children):
+        name, kind, *stmts = children
+        decl = ast.ModeDecl(self._name(name), self._name(kind),
+                            tuple(s for s in stmts if s is not None), self._span(meta))
+        return self._field(meta, "mode", decl)
+
+    def assign(self, meta, children):
+        return ast.Assign(self._name(children[0]), children[1], self._span(meta))
+
+    def exchange(self, meta, children):
+        a, b = (self._name(t) for t in children)
+        return ast.Exchange(a, b, self._span(meta))
+
+    def next_field(self, meta, children):
+        src, *targets = (self._name(t) for t in children)
+        return self._field(meta, "next", ast.NextDecl(src, tuple(targets), self._span(meta)))
+
+    def actuator_field(self, meta, children):
+        name = self._name(children[0])
+        node = self._name(children[1]) if len(children) > 1 else None
+        ref = ast.ActuatorRef(name, node, self._span(meta))
+        return self._field(meta, "actuator", ref)
+
+    def qualified_start(self, meta, children):
+        owner, name, quantity = children
+        return ast.StartItem(self._name(name), quantity, self._span(meta), self._name(owner))
+
+    def qualified_final(self, meta, children):
+        owner, name, target, tol = children
+        decl = ast.FinalDecl(self._name(name), target, tol, self._span(meta), self._name(owner))
+        return self._field(meta, "final", decl)
+
+    def minimize_final(self, meta, children):
+        return self._field(meta, "minimize", ast.FinalObjective(self._name(children[0]), self._span(meta)))
+
+    def maximize_field(self, meta, children):
+        return self._field(meta, "maximize", ast.FinalObjective(self._name(children[0]), self._span(meta)))
+
+    def energy_field(self, meta, children):
+        return self._field(meta, "energy", self._name(children[0]))
 
     def edge_field(self, meta, children):
         src, dst, kind = (self._name(t) for t in children)
@@ -208,6 +258,10 @@ class ToAst(Transformer):
     def num(self, meta, children):
         tok = children[0]
         return ast.Num(float(tok), str(tok), self._span(meta))
+
+    def volts(self, meta, children):
+        tok, unit = children
+        return ast.Volts(ast.Num(float(tok), str(tok)), str(unit), self._span(meta))
 
     def var(self, meta, children):
         return ast.Var(str(children[0]), self._span(meta))

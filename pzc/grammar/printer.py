@@ -56,11 +56,29 @@ def field_text(f: ast.Field) -> str:
     if f.key == "states":
         return "states " + ", ".join(f"{d.name.text} {unit_text(d.unit)}" for d in v)
     if f.key == "start":
-        return "start " + ", ".join(f"{i.signal.text} {quantity_text(i.value)}" for i in v)
+        return "start " + ", ".join(
+            (f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {quantity_text(i.value)}"
+            for i in v)
+    if f.key == "level" and isinstance(v, ast.ComputedLevel):
+        return f"level {v.name.text} after {v.action.text} from {v.source.text}"
     if f.key == "level":
         return f"level {v.name.text} {quantity_text(v.voltage)}"
     if f.key == "final":
-        return f"final {v.signal.text} {quantity_text(v.target)} +- {quantity_text(v.tolerance)}"
+        owner = f"{v.owner.text} " if v.owner is not None else ""
+        return (f"final {owner}{v.signal.text} {quantity_text(v.target)} +- "
+                f"{quantity_text(v.tolerance)}")
+    if f.key == "node":
+        cap = f" {quantity_text(v.capacitance)}" if v.capacitance is not None else ""
+        return f"node {v.name.text}{cap}"
+    if f.key == "mode":
+        body = ", ".join(map(_stmt_text, v.statements))
+        return f"mode {v.name.text} {v.kind.text} {{ {body} }}" if body else f"mode {v.name.text} {v.kind.text} {{ }}"
+    if f.key == "next":
+        return f"next {v.source.text} -> " + ", ".join(t.text for t in v.targets)
+    if f.key == "actuator" and isinstance(v, ast.ActuatorRef):
+        return f"actuator {v.name.text}" + (f" at {v.node.text}" if v.node is not None else "")
+    if isinstance(v, ast.FinalObjective):
+        return f"{f.key} final {v.node.text}"
     if f.key == "limit":
         return f"limit {v.what.text} {number_text(v.count)}"
     if f.key == "steps":
@@ -68,6 +86,12 @@ def field_text(f: ast.Field) -> str:
     if isinstance(v, ast.Name):  # actuator, circuit, initial, minimize
         return f"{f.key} {v.text}"
     return f"{f.key} {quantity_text(v)}"
+
+
+def _stmt_text(s) -> str:
+    if isinstance(s, ast.Exchange):
+        return f"exchange {s.source.text} {s.target.text}"
+    return f"{s.target.text} = {expr_text(s.expr)}"
 
 
 # ---- expressions: precedence 1 sum, 2 product, 3 unary, 4 power, 5 atom -----------
@@ -95,6 +119,8 @@ def expr_text(e: ast.Expr) -> str:
         return number_text(e)
     if isinstance(e, ast.Var):
         return e.name
+    if isinstance(e, ast.Volts):
+        return f"{number_text(e.value)} {e.unit}"
     if isinstance(e, ast.Neg):
         return "-" + _wrap(e.operand, 3)
     if isinstance(e, ast.Pow):

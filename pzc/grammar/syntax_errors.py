@@ -18,9 +18,10 @@ from pzc.diagnostics import Diagnostic, Span, suggest
 BLOCK_KEYWORDS = {
     "actuator": ("inertia", "damping", "stiffness", "gain", "capacitance", "leakage",
                  "transfer", "output", "A", "B", "sample", "states"),
-    "circuit": ("supply", "level", "initial"),
+    "circuit": ("supply", "level", "initial", "storage", "inductance", "resistance", "diode",
+                "node", "mode", "next"),
     "task": ("actuator", "circuit", "sample", "horizon", "steps", "start", "final",
-             "minimize", "limit"),
+             "minimize", "maximize", "limit", "energy"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task")
 

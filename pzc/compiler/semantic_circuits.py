@@ -1,0 +1,207 @@
+"""Semantic checks of charge-recovery circuits (thesis chapter III).
+
+A circuit block is either *level-based* (Case 1, Fig 3.3: ``level`` and ``A -> B
+kind`` lines; levels in volts or ``level i1 after transfer from on``) or *mode-based*
+(Case 2, eqs 3.16-3.18: ``node`` and ``mode`` lines, optional ``next`` lines). This
+mixin of :class:`pzc.compiler.semantic.Analyser` checks the recovery components and
+the mode-based form; the level-based checks stay in ``semantic.py``.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from pzc.compiler import affine, model
+from pzc.diagnostics import PzcError, suggest
+from pzc.grammar import ast
+
+COMPONENT_KEYS = ("storage", "inductance", "resistance", "diode")
+_MODE_FIELDS = ("node", "mode", "next")
+_LEVEL_FIELDS = ("level", "edge")
+
+
+class CircuitChecks:
+    """Methods used by Analyser.circuit (they report into ``self.sink``)."""
+
+    def circuit_form(self, block: ast.Block) -> Optional[str]:
+        """"levels" or "modes"; reports a block that mixes both."""
+        has_modes = [f for f in block.fields if f.key in _MODE_FIELDS]
+        has_levels = [f for f in block.fields if f.key in _LEVEL_FIELDS]
+        if has_modes and has_levels:
+            self.error("E-circuit-form", f"circuit '{block.name.text}' mixes levels and modes",
+                       has_modes[0].key_span,
+                       expected="either `level`/edge lines (fixed levels, thesis Case 1) or "
+                       "`node`/`mode` lines (circuit state, Case 2)",
+                       help="split it into two circuits")
+            return None
+        return "modes" if has_modes else "levels"
+
+    def components(self, fields) -> model.Components:
+        values = {}
+        units = {"storage": "F", "inductance": "H", "resistance": "ohm", "diode": "V"}
+        for key in COMPONENT_KEYS:
+            if key in fields:
+                strict = key in ("storage", "inductance")
+                values[key] = self.positive(fields[key].value, units[key], f"the {key}", strict=strict)
+        span = next((fields[k].span for k in COMPONENT_KEYS if k in fields), None)
+        return model.Components(
+            storage=values.get("storage"), inductance=values.get("inductance"),
+            resistance=values.get("resistance") or 0.0, diode=values.get("diode") or 0.0,
+            **({"span": span} if span is not None else {}))
+
+    # -- Case 1: computed levels ----------------------------------------------------------
+    def computed_level(self, block, decl: ast.ComputedLevel, declared, comps) -> bool:
+        ok = True
+        if decl.action.text not in model.LEVEL_ACTIONS:
+            self.error("E-unknown-name", f"unknown recovery action '{decl.action.text}'", decl.action.span,
+                       expected="transfer or return", help=suggest(decl.action.text, model.LEVEL_ACTIONS))
+            ok = False
+        if decl.source.text not in declared:
+            self.error("E-unknown-name", f"unknown level '{decl.source.text}'", decl.source.span,
+                       expected="a level declared above", help=suggest(decl.source.text, declared))
+            ok = False
+        elif decl.action.text == "return":
+            src = declared[decl.source.text]
+            if not (isinstance(src, ast.ComputedLevel) and src.action.text == "transfer"):
+                self.error("E-value", f"'{decl.source.text}' leaves nothing in the storage to return",
+                           decl.source.span, expected="a level reached by a transfer "
+                           "(`level X after transfer from ...`)",
+                           help="the storage holds charge only after a transfer (thesis Fig 3.3)")
+                ok = False
+        missing = [k for k in ("inductance", "storage") if getattr(comps, k) is None]
+        if missing:
+            self.error("E-missing-field", f"level '{decl.name.text}' is computed from the recovery "
+                       f"loop, but circuit '{block.name.text}' has no {' or '.join(missing)}",
+                       decl.span, expected="`storage`, `inductance` (and `resistance`) lines",
+                       help="add e.g. `storage 1 nF` and `inductance 1 mH`, or give the level in volts")
+            ok = False
+        return ok
+
+    # -- Case 2: nodes, modes, mode graph ---------------------------------------------------
+    def mode_circuit(self, block: ast.Block, fields, supply, comps) -> Optional[model.ModeCircuit]:
+        nodes = self.nodes(block)
+        modes = self.modes(block, nodes, supply, comps)
+        if nodes is None or modes is None:
+            return None
+        successors = self.mode_graph(block, modes)
+        initial = self.initial_mode(fields.get("initial"), modes)
+        if successors is False or initial is None or supply is None:
+            return None
+        return model.ModeCircuit(block.name.text, supply, comps, tuple(nodes.values()),
+                                 tuple(modes.values()), successors, initial, block.span)
+
+    def nodes(self, block) -> Optional[dict]:
+        out, ok = {}, True
+        for f in block.all("node"):
+            d: ast.NodeDecl = f.value
+            if d.name.text in out:
+                self.error("E-duplicate", f"node '{d.name.text}' is declared twice", d.name.span,
+                           expected="distinct node names")
+                ok = False
+                continue
+            cap = None if d.capacitance is None else self.positive(d.capacitance, "F", "a node capacitance")
+            out[d.name.text] = model.Node(d.name.text, cap, d.span)
+        if not out:
+            self.error("E-missing-field", f"circuit '{block.name.text}' has modes but no nodes",
+                       block.name.span, expected="`node u` (the actuator) and e.g. `node us 1 nF`")
+            return None
+        return out if ok else None
+
+    def modes(self, block, nodes, supply, comps) -> Optional[dict]:
+        out, ok = {}, True
+        for f in block.all("mode"):
+            d: ast.ModeDecl = f.value
+            if d.name.text in out:
+                self.error("E-duplicate", f"mode '{d.name.text}' is declared twice", d.name.span,
+                           expected="distinct mode names")
+                ok = False
+                continue
+            mode = self.mode(d, nodes, supply, comps) if nodes is not None else None
+            ok &= mode is not None
+            if mode is not None:
+                out[d.name.text] = mode
+        if not block.all("mode"):
+            self.error("E-missing-field", f"circuit '{block.name.text}' has nodes but no modes",
+                       block.name.span, expected="`mode NAME KIND { node = ..., ... }` lines")
+            return None
+        return out if ok else None
+
+    def mode(self, d: ast.ModeDecl, nodes, supply, comps) -> Optional[model.ModeDef]:
+        ok = True
+        if d.kind.text not in model.MODE_KINDS:
+            self.error("E-unknown-name", f"unknown mode kind '{d.kind.text}'", d.kind.span,
+                       expected="one of: " + ", ".join(model.MODE_KINDS),
+                       help=suggest(d.kind.text, model.MODE_KINDS))
+            ok = False
+        assigned, stmts = {}, []
+        names = tuple(nodes)
+        env = {"supply": supply or 0.0, "diode": comps.diode, "mu": 0.5 if comps.has_loop else None}
+        for s in d.statements:
+            targets = [s.target] if isinstance(s, ast.Assign) else [s.source, s.target]
+            for t in targets:
+                if t.text not in nodes:
+                    self.error("E-unknown-name", f"unknown node '{t.text}'", t.span,
+                               expected="one of: " + ", ".join(nodes), help=suggest(t.text, nodes))
+                    ok = False
+                elif t.text in assigned:
+                    self.error("E-duplicate", f"mode '{d.name.text}' sets node '{t.text}' twice", t.span,
+                               expected="each node at most once per mode")
+                    ok = False
+                assigned.setdefault(t.text, s)
+            if isinstance(s, ast.Assign):
+                try:
+                    affine.evaluate(s.expr, names, env)
+                except PzcError as err:
+                    self.sink.items.extend(err.diagnostics)
+                    ok = False
+                stmts.append(model.ModeAssign(s.target.text, s.expr, s.span))
+            else:
+                if s.source.text == s.target.text:
+                    self.error("E-value", "an exchange needs two different nodes", s.span,
+                               expected="`exchange u us`")
+                    ok = False
+                if not comps.has_loop:
+                    self.error("E-missing-field", "an exchange needs the recovery loop", s.span,
+                               expected="an `inductance` (and `resistance`) line in the circuit")
+                    ok = False
+                stmts.append(model.ModeExchange(s.source.text, s.target.text, s.span))
+        if ok and d.kind.text == "charge" and not any(
+                isinstance(s, model.ModeAssign) and affine.is_supply(s.expr) for s in stmts):
+            self.error("E-value", f"charge mode '{d.name.text}' connects no node to the supply",
+                       d.span, expected="an assignment `NODE = supply`",
+                       help="or give the mode another kind (recover, hold, drain)")
+            ok = False
+        return model.ModeDef(d.name.text, d.kind.text, tuple(stmts), d.span) if ok else None
+
+    def mode_graph(self, block, modes):
+        """``next`` lines -> successor dict; None when there are none (complete graph).
+
+        A ``next`` line restricts the successors of the mode it names; modes without one
+        may be followed by any mode (thesis 3.1.2: any of w1..w7 may follow any)."""
+        lines = block.all("next")
+        if not lines:
+            return None
+        named = {f.value.source.text for f in lines}
+        succ = {m: () if m in named else tuple(modes) for m in modes}
+        ok = True
+        for f in lines:
+            d: ast.NextDecl = f.value
+            for name in (d.source, *d.targets):
+                if name.text not in modes:
+                    self.error("E-unknown-name", f"unknown mode '{name.text}'", name.span,
+                               expected="one of: " + ", ".join(modes), help=suggest(name.text, modes))
+                    ok = False
+            if ok:
+                succ[d.source.text] = tuple(dict.fromkeys(succ[d.source.text] + tuple(t.text for t in d.targets)))
+        return succ if ok else False
+
+    def initial_mode(self, field, modes) -> Optional[str]:
+        """The mode before step 0: as given, else the first drain mode, else the first."""
+        if field is None:
+            drains = [m for m in modes.values() if m.kind == "drain"]
+            return (drains[0] if drains else next(iter(modes.values()))).name
+        name = field.value
+        if name.text not in modes:
+            self.error("E-unknown-name", f"unknown mode '{name.text}'", name.span,
+                       expected="one of: " + ", ".join(modes), help=suggest(name.text, modes))
+            return None
+        return name.text
