@@ -1,0 +1,36 @@
+"""Pass ``mode-energy-objective``: supply energy drawn from a constant-voltage supply.
+
+Accepts: mode indicators w, products p; a ModeTask with energy_convention "drawn".
+Produces: the objective (minimise, joules)
+              sum_k sum_m sum_{i supplied in m} C_i·Vs·(Vs·w[k, m] - p[k-1, m, i])
+          i.e. C_i·Vs·(Vs - c_i(k-1)) whenever mode m is entered (ModeTask.step_energy);
+          at k = 0 the previous state is c0, so the term is C_i·Vs·(Vs - c0_i)·w[0, m].
+          Linear because p = w·c(k-1). The thesis's eq 3.12 (C·(Vs² - c(k-1)²)) is
+          concave in c(k-1) and is refused before this pass runs (NotLinearisable).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.compiler.passes.base import Lowered
+
+
+class ModeEnergyObjective:
+    name = "mode-energy-objective"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task, ir = lowered.task, lowered.ir
+        w, p = lowered.layout["modes"], lowered.layout["products"]
+        vs, c0 = float(task.supply), task.c0.astype(float)
+        coef = np.zeros(ir.n_vars)
+        for k in range(task.steps):
+            for m, mode in enumerate(task.modes):
+                for i in mode.supplied:
+                    C = float(task.capacitances[i])
+                    if k == 0:
+                        coef[w.index(0, m)] += C * vs * (vs - c0[i])
+                    else:
+                        coef[w.index(k, m)] += C * vs * vs
+                        coef[p.index(k - 1, m, i)] -= C * vs
+        ir = ir.add_objective(coef)
+        return lowered.with_(ir.mark_pass(self.name), objective_unit="J")
