@@ -21,11 +21,45 @@ from __future__ import annotations
 import networkx as nx
 
 from pzc.compiler import model
+from pzc.compiler.recovery import RecoveryLoop
 
 
-def charge_energy(capacitance: float, supply: float, v_from: float, v_to: float) -> float:
-    """Energy drawn from a constant-voltage supply to charge C from v_from to v_to."""
+def charge_energy(capacitance: float, supply: float, v_from: float, v_to: float,
+                  convention: str = "drawn") -> float:
+    """Supply energy of charging C from v_from to v_to: ``drawn`` is what a constant-
+    voltage supply delivers, C·Vs·Δu; ``quadratic`` is thesis eq 3.12, C·(u_to² - u_from²)."""
+    if convention == "quadratic":
+        return capacitance * max(v_to**2 - v_from**2, 0.0)
     return capacitance * supply * max(v_to - v_from, 0.0)
+
+
+def level_voltages(circuit: model.Circuit, capacitance: float) -> dict:
+    """{level: (actuator V, storage V)}: given levels hold an empty storage; computed ones
+    (``after transfer from X`` / ``after return from X``) follow the recovery loop
+    between the actuator and the storage (eqs 3.6-3.9, unequal capacitances allowed)."""
+    out = {lv.name: (lv.voltage, 0.0) for lv in circuit.levels if lv.computed is None}
+    pending = [lv for lv in circuit.levels if lv.computed is not None]
+    comps = circuit.components
+    while pending:
+        progressed = False
+        for lv in list(pending):
+            action, source = lv.computed
+            if source not in out:
+                continue
+            u, s = out[source]
+            if action == "transfer":  # actuator -> storage
+                loop = RecoveryLoop(comps.inductance, comps.resistance, capacitance, comps.storage, comps.diode)
+                out[lv.name] = loop.exchange(u, s)
+            else:  # storage -> actuator
+                loop = RecoveryLoop(comps.inductance, comps.resistance, comps.storage, capacitance, comps.diode)
+                s1, u1 = loop.exchange(s, u)
+                out[lv.name] = (u1, s1)
+            pending.remove(lv)
+            progressed = True
+        if not progressed:
+            raise ValueError("computed levels refer to each other in a cycle: "
+                             + ", ".join(lv.name for lv in pending))
+    return out
 
 
 def hold_energy(voltage: float, leakage: float | None, Ts: float) -> float:
@@ -33,22 +67,33 @@ def hold_energy(voltage: float, leakage: float | None, Ts: float) -> float:
     return 0.0 if not leakage else voltage**2 / leakage * Ts
 
 
-def build_automaton(circuit: model.Circuit, electrical: model.Electrical, Ts: float) -> nx.DiGraph:
-    """Levels as nodes, switch actions as edges, holds as self-loops, costs attached."""
+def build_automaton(circuit: model.Circuit, electrical: model.Electrical, Ts: float,
+                    convention: str = "drawn") -> nx.DiGraph:
+    """Levels as nodes, switch actions as edges, holds as self-loops, costs attached.
+
+    Transfer and return edges (thesis Fig 3.3) move charge through the recovery loop
+    and draw nothing from the supply; the storage voltage each level implies is kept
+    as the node attribute ``storage_V``."""
     C = electrical.capacitance or 0.0
-    g = nx.DiGraph(name=circuit.name, initial=circuit.initial, supply=circuit.supply)
+    volts = level_voltages(circuit, C)
+    g = nx.DiGraph(name=circuit.name, initial=circuit.initial, supply=circuit.supply,
+                   energy_convention=convention)
     for lv in circuit.levels:
-        g.add_node(lv.name, voltage=lv.voltage, hold_J=hold_energy(lv.voltage, electrical.leakage, Ts))
+        v, s = volts[lv.name]
+        g.add_node(lv.name, voltage=v, storage_V=s, hold_J=hold_energy(v, electrical.leakage, Ts))
         g.add_edge(lv.name, lv.name, kind="hold", energy_J=0.0, charges=0, switch=0)
     for e in circuit.edges:
-        v_from, v_to = circuit.level(e.source).voltage, circuit.level(e.target).voltage
-        energy = charge_energy(C, circuit.supply, v_from, v_to) if e.kind == "charge" else 0.0
+        v_from, v_to = volts[e.source][0], volts[e.target][0]
+        energy = charge_energy(C, circuit.supply, v_from, v_to, convention) if e.kind == "charge" else 0.0
         g.add_edge(e.source, e.target, kind=e.kind, energy_J=energy,
                    charges=int(e.kind == "charge"), switch=1)
     return g
 
 
-EDGE_COLOURS = {"charge": "red", "drain": "gray40", "hold": "black"}
+#: edge colours of thesis Figs 3.3-3.5: red draws on the supply, green recovers charge,
+#: black holds, blue discharges
+EDGE_COLOURS = {"charge": "red", "transfer": "darkgreen", "return": "darkgreen",
+                "recover": "darkgreen", "hold": "black", "drain": "blue"}
 
 
 def to_dot(g: nx.DiGraph) -> str:

@@ -41,7 +41,7 @@ def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
     act = spec.actuators[task.actuator]
     circuit = spec.circuits[task.circuit]
     plant = plant_for(act, task.sample)
-    graph = build_automaton(circuit, act.electrical, task.sample)
+    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
     x0 = initial_state(plant, task)
     final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
                   for f in task.final)
@@ -51,7 +51,8 @@ def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
         steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
         charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
         leakage=act.electrical.leakage, supply=circuit.supply,
-        actuator=act.name, circuit=circuit.name, spans=dict(task.spans),
+        actuator=act.name, circuit=circuit.name, energy_convention=task.energy,
+        spans=dict(task.spans),
     )
 
 

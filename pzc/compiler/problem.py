@@ -90,6 +90,7 @@ class DiscreteTask:
     supply: float = 0.0
     actuator: str = ""
     circuit: str = ""
+    energy_convention: str = "drawn"  # "drawn" C·Vs·Δu or "quadratic" eq 3.12
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property

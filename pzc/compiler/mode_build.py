@@ -1,0 +1,136 @@
+"""Semantic task on a mode circuit -> :class:`pzc.compiler.modes.ModeTask`.
+
+Discretises every actuator of the task, gives each circuit node its capacitance (the
+attached actuator's, else the node's own), and turns each mode into its affine map:
+assignments through :func:`pzc.compiler.affine.evaluate` with ``mu`` of the recovery
+loop between the first two nodes, exchanges through
+:class:`pzc.compiler.recovery.RecoveryLoop` between their two nodes (eqs 3.6-3.9
+generalised), unassigned nodes holding their value.
+"""
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+
+from pzc.compiler import affine, model
+from pzc.compiler.discretize import plant_for
+from pzc.compiler.lower import initial_state
+from pzc.compiler.modes import Load, Mode, ModeTask
+from pzc.compiler.problem import FinalRow
+from pzc.compiler.recovery import RecoveryLoop
+
+
+class ModeBuildError(ValueError):
+    """A value only known per task is wrong (a missing capacitance, an overdamped loop);
+    ``span`` says where."""
+
+    def __init__(self, message: str, span):
+        super().__init__(message)
+        self.span = span
+
+
+def node_capacitances(spec: model.Spec, task: model.Task, circuit: model.ModeCircuit) -> np.ndarray:
+    attached = {circuit.node_index(d.node) if d.node else 0: spec.actuators[d.actuator]
+                for d in drives_of(task)}
+    caps = []
+    for i, node in enumerate(circuit.nodes):
+        act = attached.get(i)
+        c_act = act.electrical.capacitance if act is not None else None
+        if c_act is not None and node.capacitance is not None and \
+                abs(c_act - node.capacitance) > 1e-9 * c_act:
+            raise ModeBuildError(f"node '{node.name}' is declared with {node.capacitance:g} F but "
+                                 f"actuator '{act.name}' on it has {c_act:g} F", node.span)
+        cap = c_act if c_act is not None else node.capacitance
+        if cap is None:
+            raise ModeBuildError(f"node '{node.name}' has no capacitance: give it one "
+                                 f"(`node {node.name} 1 nF`) or attach an actuator with a capacitance",
+                                 node.span)
+        caps.append(cap)
+    return np.array(caps)
+
+
+def drives_of(task: model.Task) -> tuple:
+    return task.drives or (model.Drive(task.actuator, None, task.span),)
+
+
+def loop_between(circuit: model.ModeCircuit, c_from: float, c_to: float, span) -> RecoveryLoop:
+    comps = circuit.components
+    loop = RecoveryLoop(comps.inductance, comps.resistance, c_from, c_to, comps.diode)
+    try:
+        loop.mu
+    except ValueError as exc:
+        raise ModeBuildError(str(exc), span) from None
+    return loop
+
+
+def compile_mode(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarray) -> Mode:
+    names = tuple(n.name for n in circuit.nodes)
+    n = len(names)
+    A, b = np.eye(n), np.zeros(n)
+    G, h = np.zeros((0, n)), np.zeros(0)
+    mu = None
+    if circuit.components.has_loop and n >= 2:
+        mu = loop_between(circuit, caps[0], caps[1], circuit.components.span).mu
+    env = {"supply": circuit.supply, "diode": circuit.components.diode, "mu": mu}
+    supplied = []
+    for s in mode.statements:
+        if isinstance(s, model.ModeAssign):
+            row = affine.evaluate(s.expr, names, env)
+            i = names.index(s.target)
+            A[i], b[i] = row.coeffs, row.const
+            if affine.is_supply(s.expr):
+                supplied.append(i)
+            continue
+        i, j = names.index(s.source), names.index(s.target)
+        Ax, bx = loop_between(circuit, caps[i], caps[j], s.span).affine()
+        A[[i, j]] = 0.0
+        A[np.ix_([i, j], [i, j])] = Ax
+        b[[i, j]] = bx
+        if circuit.components.diode > 0:  # the diode conducts from source to target only
+            row = np.zeros(n)
+            row[i], row[j] = -1.0, 1.0
+            G, h = np.vstack([G, row]), np.append(h, -circuit.components.diode)
+    return Mode(mode.name, mode.kind, A, b, G, h, tuple(supplied), mode.span)
+
+
+def mode_graph(circuit: model.ModeCircuit) -> nx.DiGraph:
+    names = [m.name for m in circuit.modes]
+    g = nx.DiGraph(name=circuit.name, initial=circuit.initial)
+    for m in circuit.modes:
+        g.add_node(m.name, kind=m.kind)
+    for a in names:
+        succ = names if circuit.successors is None else circuit.successors[a]
+        g.add_edges_from((a, b) for b in succ)
+    return g
+
+
+def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
+    circuit: model.ModeCircuit = spec.circuits[task.circuit]
+    caps = node_capacitances(spec, task, circuit)
+    modes = tuple(compile_mode(circuit, m, caps) for m in circuit.modes)
+    c0 = np.zeros(len(circuit.nodes))
+    for sv in task.start:
+        if sv.owner == "circuit":
+            c0[circuit.node_index(sv.signal)] = sv.value
+    loads = []
+    for d in drives_of(task):
+        act = spec.actuators[d.actuator]
+        plant = plant_for(act, task.sample)
+        own = "" if d.actuator == task.actuator else d.actuator
+        sub = model.Task(task.name, d.actuator, task.circuit, task.sample, task.steps,
+                         tuple(sv for sv in task.start if sv.owner in (own, d.actuator)),
+                         (), task.objective)
+        finals = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
+                       for f in task.final if f.owner in (own, d.actuator))
+        node = circuit.node_index(d.node) if d.node else 0
+        loads.append(Load(act.name, plant, node, initial_state(plant, sub), finals,
+                          float(caps[node]), act.electrical.leakage))
+    obj = task.objective
+    return ModeTask(
+        name=task.name, node_names=tuple(n.name for n in circuit.nodes), capacitances=caps,
+        supply=circuit.supply, modes=modes, graph=mode_graph(circuit),
+        initial_mode=circuit.initial, c0=c0, loads=tuple(loads), steps=task.steps, Ts=task.sample,
+        objective=obj.kind, sense=obj.sense,
+        objective_node=circuit.node_index(obj.node) if obj.node else None,
+        energy_convention=task.energy, charge_limit=task.charge_limit, circuit=circuit.name,
+        spans=dict(task.spans))
