@@ -31,6 +31,11 @@ magnitude instead. The returned sequence is re-checked against that rule.
 Limits: each half holds up to ``max_half_paths`` legal paths (default 2^22, counted
 exactly by powers of the adjacency matrix before anything is built); larger tasks
 are refused with the count and a pointer to ``--backend highs``.
+
+Mode automata with a continuous circuit state (a :class:`~pzc.compiler.modes.ModeTask`,
+thesis Case 2) go to :func:`pzc.backends.enumerate_modes.solve_modes` instead: an exact
+dynamic program over reachable circuit states with dominance merging, reachability
+and branch-and-bound pruning, same tolerance rule, refused beyond its state budget.
 """
 from __future__ import annotations
 
@@ -102,6 +107,12 @@ class EnumerateBackend:
     # ------------------------------------------------------------------ entry point
 
     def solve(self, ir: "IRModel", task: "DiscreteTask", options: SolveOptions) -> Solution:
+        from pzc.compiler.modes import ModeTask
+
+        if isinstance(task, ModeTask):
+            from pzc.backends.enumerate_modes import solve_modes
+
+            return solve_modes(task, options)
         if options.solver not in (None, self.default_solver):
             raise BackendRefused(
                 f"the enumerate back end has one solver, {self.default_solver!r}; "
