@@ -159,17 +159,26 @@ def test_derived_boxes_contain_every_legal_trajectory(seed, steps, guarded, pick
     task, b = bounds_case(seed, steps, guarded)
     succ = task.successors()
     prev, c = task.mode_index(task.initial_mode), task.c0.astype(float)
+    limit = np.inf if task.charge_limit is None else task.charge_limit
+    closings = 0
     for k in range(steps):
-        options = [m for m in succ[prev] if task.modes[m].allows(c)]
+        options = [m for m in succ[prev] if task.modes[m].allows(c)
+                   and closings + task.closes_supply(prev, m) <= limit]
         if not options:
             break
         m = options[picks[k] % len(options)]
+        closings += int(task.closes_supply(prev, m))
         assert m in b.reachable[k]
         tol = 1e-9 * (1.0 + np.abs(c).max())
         assert np.all(c >= b.pre_lo[k, m] - tol) and np.all(c <= b.pre_hi[k, m] + tol)
+        q_prev = float(task.capacitances @ c)
+        qtol = 1e-9 * float(task.capacitances.max()) * tol
+        assert b.pre_q_lo[k, m] - qtol <= q_prev <= b.pre_q_hi[k, m] + qtol
         c = task.modes[m].apply(c)
         assert b.contains(k, c)
         assert np.all(c >= b.post_lo[k, m] - tol) and np.all(c <= b.post_hi[k, m] + tol)
+        q = float(task.capacitances @ c)
+        assert b.q_lo[k] - qtol <= q <= b.q_hi[k] + qtol
         prev = m
 
 
@@ -224,6 +233,13 @@ def test_derived_bounds_tighter_than_supply_range_early():
     s = b.summary()
     assert s["nodes"]["us"]["saved_mean"] > 0.0 and s["nodes"]["u"]["naive"] == (0.0, 20.0)
     assert "bounds used (derived" in b.describe()
+    # one closing of the supply (charge_limit 1): the stored charge never exceeds C·Vs,
+    # so u + us <= Vs and the storage never holds more than one exchange gives it
+    assert task.charge_limit == 1
+    assert np.allclose(b.q_hi, task.capacitances[0] * task.supply)
+    assert np.allclose(b.hi[1:, us], 10.0 * (1.0 + mu))
+    unlimited = mode_bounds(replace(task, charge_limit=None))
+    assert unlimited.hi[-1, us] > b.hi[-1, us] + 1.0
     # the M of each product at step 1 is the box of c(0) given that mode: us(0) = 0
     assert np.all(b.pre_hi[1, :, us] == 0.0)
     # lowered with derived bounds, the variable bounds of us(0) are [0, 0]; naive: [0, Vs]

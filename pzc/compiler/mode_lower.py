@@ -64,7 +64,7 @@ class ModeLoweringOptions:
                  (time-expanded path; far tighter LP bound on the thesis tasks).
     products:    "hull" (disaggregated), "bigm" (eq 3.19 with M, m from reachability)
                  or "naive" (eq 3.19 with M = Vmax, m = Vmin as in the thesis).
-    scale:       run the mode-scaling pass.
+    scale:       run the scaling pass (rows and objective).
     """
 
     transitions: str = "edgeflow"

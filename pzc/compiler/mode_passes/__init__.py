@@ -8,6 +8,7 @@ whose ``task`` is a :class:`pzc.compiler.modes.ModeTask`. The chain is assembled
 
 layout keys (set by the pass named in brackets):
   "bounds"        ModeBounds used for every M and variable bound   [lower_modes]
+  "options"       the ModeLoweringOptions of the chain              [lower_modes]
   "modes"         Block of binaries w[k, m], k = 0..N-1             [mode-indicators]
   "transitions"   "pairwise" or "edgeflow"                          [transitions]
   "edges"         list of (a, b) mode index pairs (edge flow)       [mode-edge-flow]
@@ -18,4 +19,6 @@ layout keys (set by the pass named in brackets):
   "product_box"   (lo, hi) arrays (N-1, M, n) used as m and M       [products-*]
   "formulation"   "hull", "bigm" or "naive"                         [products-*]
   "charge_rows"   how closings are counted                          [mode-charge-limit]
+  "objective_unit" "J", "V" or "switches"                           [objective passes]
+  "unscaled"      the IR before scaling                             [scaling]
 """

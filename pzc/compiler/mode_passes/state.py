@@ -4,13 +4,32 @@ Accepts: layout "bounds".
 Produces: c[k, i] with bounds lo_k <= c(k) <= hi_k from the reachability analysis
           (pzc.compiler.bounds), or the thesis's [Vmin, Vmax] per node when the products
           are formulated "naive". c(-1) = c0 is data, not a variable.
+          Derived bounds also give charge rows q_lo[k] <= C·c(k) <= q_hi[k] (the stored
+          charge, C the node capacitances, written divided by max C so the row is in
+          volts), added where they cut the box: under a charge limit they say e.g.
+          u + us <= Vs, which the box [0, Vs] x [0, ...] does not.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from pzc.compiler.mode_passes.rows import RowBuilder
 from pzc.compiler.passes.base import Lowered
 from pzc.ir import VarKind
+
+
+def charge_weights(task) -> np.ndarray | None:
+    """Capacitances divided by the largest one (None when there is no usable charge row)."""
+    C = np.asarray(task.capacitances, float)
+    if C.size == 0 or not np.all(np.isfinite(C)) or np.any(C < 0) or C.max() <= 0:
+        return None
+    return C / C.max()
+
+
+def cuts_box(qlo: float, qhi: float, lo, hi, C) -> tuple[bool, bool]:
+    """Does the charge range cut the box from below / above (in units of C·c)?"""
+    eps = 1e-9 * max(1.0, float(np.abs(C @ hi)), float(np.abs(C @ lo)))
+    return bool(qlo > C @ lo + eps), bool(qhi < C @ hi - eps)
 
 
 def naive_box(bounds) -> tuple[np.ndarray, np.ndarray]:
@@ -36,4 +55,17 @@ class CircuitState:
             lo, hi = bounds.lo.copy(), bounds.hi.copy()
         ir, c = lowered.ir.add_vars("c", (N, n), VarKind.CONTINUOUS, lo.ravel(), hi.ravel(),
                                     self.name, note="c[k,i] = voltage of node i in step k")
+        W = charge_weights(task)
+        if not self.naive and W is not None:
+            scale = float(np.max(task.capacitances))
+            rb, inf = RowBuilder(), float("inf")
+            for k in range(N):
+                qlo, qhi = bounds.q_lo[k] / scale, bounds.q_hi[k] / scale
+                below, above = cuts_box(qlo, qhi, lo[k], hi[k], W)
+                if below or above:
+                    rb.row([(c.index(k, i), W[i]) for i in range(n)],
+                           qlo if below else -inf, qhi if above else inf)
+            if rb.n:
+                ir, _ = rb.add_to(ir, "charge", self.name,
+                                  "q_lo[k] <= C·c(k) / max C <= q_hi[k] (stored charge)")
         return lowered.with_(ir.mark_pass(self.name), state=c, state_box=(lo, hi))
