@@ -56,6 +56,25 @@ def make_parser() -> argparse.ArgumentParser:
     q.add_argument("--task")
     q.add_argument("--r", help="comma-separated weights r (default: a log sweep)")
     q.add_argument("--json", action="store_true")
+
+    w = sub.add_parser("sweep", help="solve a task over variations of spec values (docs/studies.md)")
+    w.add_argument("spec")
+    w.add_argument("variations", nargs="+", metavar="PATH=VALUES",
+                   help="e.g. task.strict.horizon=1ms:3ms:0.5ms or circuit.onoff.supply=10V,20V")
+    w.add_argument("--task", help="task to solve (default: the task the paths name, else the first)")
+    w.add_argument("--zip", action="store_true", help="vary equal-length lists together (default: product)")
+    w.add_argument("--backend", default="highs", choices=backend_names())
+    w.add_argument("--solver")
+    w.add_argument("--time-limit", type=float, help="solver time limit per point, seconds")
+    w.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="pairwise")
+    w.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
+    w.add_argument("--no-scaling", action="store_true")
+    w.add_argument("--workers", type=int, help="local processes (default: CPU count; 1 runs inline)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler instead")
+    w.add_argument("--out", metavar="FILE.csv", help="rows as CSV (default: <spec stem>_sweep.csv)")
+    w.add_argument("--plot", metavar="FILE.png", help="objective, energy and power against the first value")
+    w.add_argument("--json", action="store_true", help="print the summary and rows as JSON only")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -198,7 +217,46 @@ def cmd_lqr(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr}
+def cmd_sweep(args) -> int:
+    """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
+    point solved and verified, 1 when some did not (the files still hold every row)."""
+    from pzc.backends import SolveOptions
+    from pzc.compiler.lower import LoweringOptions
+    from pzc.study import progress_bar, sweep
+    from pzc.study.plan import argument_sources
+
+    out = args.out or f"{Path(args.spec).stem}_sweep.csv"
+    for path, ext in ((out, ".csv"), (args.plot, ".png")):
+        if path and (not path.endswith(ext) or not Path(path).resolve().parent.is_dir()):
+            raise UsageError(f"cannot write {path!r}: expected a {ext} file in an existing directory")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers must be at least 1")
+    try:
+        with progress_bar(enabled=not args.quiet) as on_done:
+            result = sweep(args.spec, args.variations, args.task, zipped=args.zip, backend=args.backend,
+                           solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
+                           lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling),
+                           workers=args.workers, scheduler=args.scheduler, on_done=on_done)
+    except PzcError as exc:  # positions may point into the PATH=VALUES arguments
+        sources = _sources_for(exc.diagnostics)
+        sources.update(argument_sources(args.variations))
+        print(render_all(exc.diagnostics, sources), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result.write_csv(out)
+    if args.plot:
+        result.write_plot(args.plot)
+    if args.json:
+        sys.stdout.write(json.dumps(result.summary(out, args.plot), indent=2, default=float) + "\n")
+    else:
+        print(result.table())
+        print(f"{result.solved}/{len(result.rows)} points solved "
+              f"and verified in {result.elapsed_s:.1f} s; rows in {out}"
+              + (f", plot in {args.plot}" if args.plot else ""))
+    return EXIT_OK if result.ok else EXIT_FAILED
+
+
+COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
+            "sweep": cmd_sweep}
 
 
 if __name__ == "__main__":

@@ -1,0 +1,82 @@
+"""Parameter studies: solve one task over variations of any spec value (docs/studies.md).
+
+    from pzc.study import sweep
+    result = sweep("examples/table21.pzs",
+                   ["task.strict.final.theta.tolerance=0.01rad,0.005rad,0.002rad"],
+                   workers=2)
+    result.rows                      # one flat dict per point
+    result.write_csv("strict_sweep.csv"); result.write_plot("strict_sweep.png")
+
+Modules: :mod:`values` (reading ``PATH=VALUES``), :mod:`paths` (finding and editing a
+value in the AST), :mod:`plan` (points, each re-checked by the semantic stage),
+:mod:`run` (inline or Dask execution, rows), :mod:`output` (CSV, plot, summary).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+from pzc.backends import SolveOptions
+from pzc.compiler.lower import LoweringOptions
+from pzc.study import output
+from pzc.study.plan import Point, Study, Variation, plan
+from pzc.study.progress import progress_bar
+from pzc.study.run import Progress, RunConfig, execute, row_ok
+
+
+@dataclass
+class SweepResult:
+    study: Study
+    config: RunConfig
+    rows: list
+    elapsed_s: float
+
+    @property
+    def ok(self) -> bool:
+        """Every point solved and verified by the independent simulation."""
+        return all(row_ok(r) for r in self.rows)
+
+    @property
+    def solved(self) -> int:
+        return sum(row_ok(r) for r in self.rows)
+
+    def write_csv(self, path: str) -> None:
+        output.write_csv(self.rows, path)
+
+    def write_plot(self, path: str) -> None:
+        output.write_plot(self.study, self.rows, path)
+
+    def summary(self, csv_path: Optional[str] = None, plot_path: Optional[str] = None) -> dict:
+        return output.summary(self.study, self.rows, self.config, csv_path, plot_path, self.elapsed_s)
+
+    def table(self) -> str:
+        return output.text_table(self.study, self.rows)
+
+
+def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str] = None, *,
+          zipped: bool = False, backend: str = "highs",
+          solve_options: SolveOptions = SolveOptions(), lowering: LoweringOptions = LoweringOptions(),
+          workers: Optional[int] = None, scheduler: Optional[str] = None,
+          on_done: Optional[Progress] = None) -> SweepResult:
+    """Plan the study (every point checked first: bad paths, units or values raise
+    PzcError before anything runs), then solve every point.
+
+    ``variations``: ``PATH=VALUES`` strings (see docs/studies.md). ``zipped``: vary
+    equal-length lists together instead of the cartesian product. ``workers``: 1 runs
+    inline, otherwise a local Dask cluster of that many processes (default: CPU
+    count); ``scheduler``: address of an existing Dask scheduler. ``on_done(done,
+    total, row)`` is called as points finish.
+    """
+    from pzc.backends import get_backend
+
+    get_backend(backend)  # an unknown back end fails here, not once per point
+    t0 = time.perf_counter()
+    study = plan(spec, variations, task, zipped)
+    config = RunConfig(study.task, backend, solve_options, lowering)
+    rows = execute(study, config, workers, scheduler, on_done)
+    return SweepResult(study, config, rows, time.perf_counter() - t0)
+
+
+__all__ = ["sweep", "plan", "SweepResult", "Study", "Variation", "Point", "RunConfig", "progress_bar"]

@@ -1,0 +1,128 @@
+"""A study's rows -> CSV, plot, JSON summary and a text table.
+
+Files are written to a temporary name beside the target and renamed when complete,
+so an interrupted or failed write leaves nothing half-written.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+from pzc.study.run import is_missing, row_ok
+
+
+def columns(rows: Sequence[dict]) -> list[str]:
+    """All keys in first-seen order (rows of failed points have fewer)."""
+    return list(dict.fromkeys(k for row in rows for k in row))
+
+
+def _atomic_write(path: str, write) -> None:
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent if str(target.parent) else ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def csv_text(rows: Sequence[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns(rows), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if is_missing(v) else (repr(v) if isinstance(v, float) else v))
+                         for k, v in row.items()})
+    return buf.getvalue()
+
+
+def write_csv(rows: Sequence[dict], path: str) -> None:
+    data = csv_text(rows).encode("utf-8")
+    _atomic_write(path, lambda fh: fh.write(data))
+
+
+_PANELS = (("objective", "objective"), ("energy_J", "energy [J]"), ("power_W", "average power [W]"))
+
+
+def write_plot(study, rows: Sequence[dict], path: str) -> None:
+    """Objective, energy and average power against the first varied value; one line
+    per combination of the other varied values. Infeasible points leave gaps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    first, others = study.variations[0], study.variations[1:]
+    numeric = first.target.kind != "name"
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        key = tuple(row[f"{v.path}.given"] for v in others)
+        groups.setdefault(key, []).append(row)
+    objective_unit = next((r.get("objective_unit") for r in rows if r.get("objective_unit")), "")
+    fig, axes = plt.subplots(len(_PANELS), 1, figsize=(7, 2.4 * len(_PANELS)), sharex=True)
+    for ax, (key, label) in zip(axes, _PANELS):
+        for group, members in groups.items():
+            members = sorted(members, key=lambda r: r[first.path]) if numeric else members
+            xs = [r[first.path] if numeric else r[f"{first.path}.given"] for r in members]
+            ys = [math.nan if is_missing(r.get(key)) or not row_ok(r) else r[key] for r in members]
+            name = ", ".join(f"{v.path.split('.', 2)[-1]}={g}" for v, g in zip(others, group))
+            ax.plot(xs, ys, "o-", label=name or None)
+        ax.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
+        ax.grid(True, alpha=0.3)
+        if others:
+            ax.legend(fontsize=7, loc="best")
+    unit = f" [{first.unit}]" if first.unit else ""
+    axes[-1].set_xlabel(first.path + unit)
+    solved = sum(row_ok(r) for r in rows)
+    fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    _atomic_write(path, lambda fh: fh.write(buf.getvalue()))
+
+
+def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, elapsed=None) -> dict:
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r.get("status", "error")] = counts.get(r.get("status", "error"), 0) + 1
+    solved = [r for r in rows if row_ok(r) and not is_missing(r.get("objective"))]
+    best = min(solved, key=lambda r: r["objective"]) if solved else None
+    return {
+        "spec": study.file, "task": study.task, "backend": config.backend,
+        "combine": "zip" if study.zipped else "product",
+        "variations": [v.to_dict() for v in study.variations],
+        "points": len(rows), "solved": sum(row_ok(r) for r in rows), "statuses": counts,
+        "best": best, "csv": csv_path, "plot": plot_path, "elapsed_s": elapsed,
+        "columns": columns(rows), "rows": list(rows),
+    }
+
+
+def text_table(study, rows: Sequence[dict]) -> str:
+    """A short human-readable table: varied values as given, then the headline numbers."""
+    from pzc.report import format_si
+
+    heads = [v.path for v in study.variations] + ["status", "objective", "energy", "power", "charges", "checked"]
+    body = []
+    for r in rows:
+        obj = r.get("objective")
+        unit = r.get("objective_unit", "")
+        cells = [r[f"{v.path}.given"] for v in study.variations]
+        cells += [r.get("status", ""),
+                  "-" if is_missing(obj) else (format_si(obj, "J") if unit == "J" else f"{obj:g} {unit}"),
+                  "-" if is_missing(r.get("energy_J")) else format_si(r["energy_J"], "J"),
+                  "-" if is_missing(r.get("power_W")) else format_si(r["power_W"], "W"),
+                  "-" if is_missing(r.get("charges")) else str(r["charges"]),
+                  "yes" if r.get("checked") else "no"]
+        body.append([str(c) for c in cells])
+    widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(heads)]
+    fmt = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
+    return "\n".join([fmt(heads)] + [fmt(b) for b in body])

@@ -1,0 +1,182 @@
+"""A study's plan: base spec + task + variations -> the checked spec of every point.
+
+Variations combine as a cartesian product (the first varies slowest) or, zipped,
+element by element. Every point's edited AST goes through the full semantic stage
+(:class:`pzc.compiler.semantic.Analyser` on the edited tree, with the original source
+for positions), so derived values (discretisation, computed levels) follow the varied
+value, and a point the language rejects is reported before anything runs.
+"""
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+from pzc.compiler import model
+from pzc.compiler.semantic import Analyser
+from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.grammar import ast
+from pzc.grammar.parser import parse
+from pzc.study import paths
+from pzc.study.values import ARG_FILE, Written, arg_span, split_variation
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One varied spec value: its path, where it points, the values as written and in SI."""
+
+    path: str
+    target: paths.Target
+    written: tuple[Written, ...]
+    si: tuple[Union[float, str], ...]
+    argument: str = ""
+
+    @property
+    def unit(self) -> str:
+        return self.target.si_unit
+
+    @property
+    def given(self) -> tuple[str, ...]:
+        return tuple(w.text for w in self.written)
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "unit": self.unit, "kind": self.target.kind,
+                "given": list(self.given), "si": list(self.si)}
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of the study: the values it takes and the checked spec it solves."""
+
+    index: int
+    values: tuple[tuple[str, str, Union[float, str]], ...]  # (path, as given, SI)
+    spec: model.Spec
+
+    def label(self) -> str:
+        return ", ".join(f"{p}={g}" for p, g, _ in self.values)
+
+
+@dataclass(frozen=True)
+class Study:
+    file: str
+    task: str
+    variations: tuple[Variation, ...]
+    zipped: bool
+    points: tuple[Point, ...]
+    base: model.Spec
+
+
+def _source(spec_path: Union[str, Path]) -> tuple[str, str]:
+    path = Path(spec_path)
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except OSError as exc:
+        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+                                  help="check the file name")) from None
+
+
+def analyse_tree(tree: ast.Spec, source: str, file: str) -> model.Spec:
+    """The semantic stage on an (edited) tree; spans point into ``source``."""
+    return Analyser(source, file).spec(tree)
+
+
+def variation_file(i: int, count: int) -> str:
+    """Pseudo file name of the i-th variation argument (for rendering with carets)."""
+    return ARG_FILE if count == 1 else f"<sweep argument {i + 1}>"
+
+
+def argument_sources(arguments: Sequence[str]) -> dict[str, str]:
+    """Pseudo file name -> argument text, so diagnostics can show the argument with carets."""
+    return {variation_file(i, len(arguments)): a for i, a in enumerate(arguments)}
+
+
+def make_variations(tree: ast.Spec, arguments: Sequence[str]) -> list[Variation]:
+    out, seen = [], {}
+    for i, arg in enumerate(arguments):
+        text = split_variation(arg, variation_file(i, len(arguments)))
+        target = paths.resolve(tree, text.path, text.path_span)
+        key = (target.block, target.field, target.item, target.attrs)
+        if key in seen:
+            raise PzcError(Diagnostic("E-usage", f"'{text.path}' is varied twice", text.path_span,
+                                      text=text.path, expected="each spec value in one variation",
+                                      help=f"the first is '{seen[key]}'; merge the two value lists"))
+        seen[key] = text.path
+        si = tuple(paths.check_value(target, w) for w in text.values)
+        out.append(Variation(text.path, target, text.values, si, arg))
+    return out
+
+
+def _check_relevance(tree: ast.Spec, task: str, variations: list[Variation]) -> None:
+    """A variation of a block the task does not use would give identical rows."""
+    task_block = next(b for b in tree.blocks if b.kind == "task" and b.name.text == task)
+    used = paths.names_used(task_block)
+    for i, v in enumerate(variations):
+        t = v.target
+        if t.block_kind == "task" and t.block_name != task:
+            problem = f"the sweep solves task '{task}', not task '{t.block_name}'"
+        elif t.block_kind != "task" and t.block_name not in used:
+            problem = f"task '{task}' does not use {t.block_kind} '{t.block_name}'"
+        else:
+            continue
+        span = arg_span(1, len(t.path) + 1, variation_file(i, len(variations)))
+        raise PzcError(Diagnostic("E-usage", f"{t.path} does not change the task: {problem}", span,
+                                  text=t.path, expected=f"a value that task '{task}' uses",
+                                  help=f"pick the task with --task {t.block_name}"
+                                  if t.block_kind == "task" else ""))
+
+
+def combinations(variations: Sequence[Variation], zipped: bool) -> list[tuple[int, ...]]:
+    """Index tuples into each variation's values: product, or element by element."""
+    if not zipped:
+        return list(itertools.product(*(range(len(v.written)) for v in variations)))
+    lengths = {len(v.written) for v in variations}
+    if len(lengths) > 1:
+        sizes = ", ".join(f"{v.path}: {len(v.written)}" for v in variations)
+        raise PzcError(Diagnostic("E-usage", f"zipped variations need equal lengths ({sizes})",
+                                  expected="the same number of values in every variation",
+                                  help="drop --zip for the cartesian product"))
+    n = lengths.pop() if lengths else 0
+    return [(k,) * len(variations) for k in range(n)]
+
+
+def plan(spec_path: Union[str, Path], variations: Sequence[str], task: Optional[str] = None,
+         zipped: bool = False) -> Study:
+    """Parse the spec and the variations, and check every point of the study."""
+    if not variations:
+        raise PzcError(Diagnostic("E-usage", "a sweep needs at least one variation",
+                                  expected="PATH=VALUES, e.g. task.strict.horizon=1ms:3ms:0.5ms"))
+    source, file = _source(spec_path)
+    tree = parse(source, file)
+    base = analyse_tree(tree, source, file)
+    varied = make_variations(tree, variations)
+    task = _pick_task(base, task, varied)
+    _check_relevance(tree, task, varied)
+    points = []
+    for n, combo in enumerate(combinations(varied, zipped)):
+        edited = tree
+        values = []
+        for v, k in zip(varied, combo):
+            edited = paths.apply(edited, v.target, v.written[k])
+            values.append((v.path, v.written[k].text, v.si[k]))
+        label = ", ".join(f"{p}={g}" for p, g, _ in values)
+        t0 = time.perf_counter()
+        try:
+            spec = replace(analyse_tree(edited, source, file), parse_s=time.perf_counter() - t0)
+        except PzcError as err:
+            raise PzcError([replace(d, message=f"{d.message} (sweep point {label})")
+                            for d in err.diagnostics]) from None
+        points.append(Point(n, tuple(values), spec))
+    return Study(file, task, tuple(varied), zipped, tuple(points), base)
+
+
+def _pick_task(base: model.Spec, task: Optional[str], varied: list[Variation]) -> str:
+    """--task, else the one task the variations name, else the first task."""
+    from pzc.api import pick_task
+
+    if task is None:
+        named = list(dict.fromkeys(v.target.block_name for v in varied if v.target.block_kind == "task"))
+        if len(named) == 1 and named[0] in base.tasks:
+            task = named[0]
+    return pick_task(base, task).name
