@@ -94,6 +94,28 @@ def test_dp_equals_brute_force(seed, steps):
     assert sol.objective == pytest.approx(best, rel=1e-9, abs=1e-15)
 
 
+@pytest.mark.parametrize("seed,direction", [(3, 1.0), (10, 1.0), (4, -1.0), (7, -1.0)])
+def test_guards_are_respected(seed, direction):
+    """A guard on the exchange (direction +1: only from the actuator into the storage,
+    u >= us; -1: only back, us >= u, which removes the recovery the unguarded optimum of
+    seeds 4 and 7 uses): the DP must skip guarded moves exactly as the brute force
+    (ModeTask.legal) does."""
+    task = random_mode_task(seed, steps=4)
+    modes = list(task.modes)
+    i = task.mode_index("w3")
+    modes[i] = replace(modes[i], G=np.array([[-direction, direction]]), h=np.array([0.0]))
+    task = replace(task, modes=tuple(modes))
+    best, _ = brute_force(task)
+    sol = solve_modes(task, OPTS)
+    if direction < 0:
+        assert sol.info["guard_blocked"] > 0
+    if best is None:
+        assert sol.status is Status.INFEASIBLE
+    else:
+        assert sol.status is Status.OPTIMAL and task.legal([int(m) for m in sol.levels])
+        assert sol.objective == pytest.approx(best, rel=1e-9, abs=1e-15)
+
+
 def test_cases_cover_everything():
     """The instances above include every objective, both conventions, charge limits on
     and off, and infeasible ones."""

@@ -55,7 +55,7 @@ REL_TOL = 1e-9  # as in pzc.backends.enumerate
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
-BEAM_WIDTHS = (256, 2048)
+BEAM_WIDTHS = (64, 256)
 FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
 _BOUND_CHUNK = 20_000
 
@@ -408,7 +408,7 @@ class _Search:
             # children: one block per mode, for every state whose previous mode allows it
             blocks = []
             for m in range(p.n_modes):
-                par = np.flatnonzero(np.isin(prev, p.preds[m])) if p.preds[m] else np.zeros(0, np.int64)
+                par = np.flatnonzero(p.pred_mask[prev, m])
                 if not par.size:
                     continue
                 mode = task.modes[m]
@@ -549,12 +549,20 @@ def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
     info = {"certified": False}
     best, seq, source = None, None, None
     try:
-        # incumbent from narrow beams (any feasible sequence is a valid incumbent)
-        for w in (FEASIBILITY_BEAM_WIDTHS if feasible_only else BEAM_WIDTHS):
-            v, s = search.run(None, beam=w, feasible_only=feasible_only)
-            if v is not None:
-                best, seq, source = v, s, f"beam {w}"
-                break
+        # incumbents from narrow beams (any feasible sequence is a valid incumbent):
+        # ranked by the objective bound, each beam pruned by the incumbent so far; when
+        # those find nothing, beams ranked by the feasibility margin alone
+        if not feasible_only:
+            for w in BEAM_WIDTHS:
+                v, s = search.run(best, beam=w, feasible_only=False)
+                if v is not None and (best is None or v < best):
+                    best, seq, source = v, s, f"beam {w}"
+        if seq is None:
+            for w in FEASIBILITY_BEAM_WIDTHS:
+                v, s = search.run(None, beam=w, feasible_only=True)
+                if v is not None:
+                    best, seq, source = v, s, f"feasibility beam {w}"
+                    break
         beam_expanded = search.expanded
         if not (feasible_only and seq is not None):
             v, s = search.run(best, beam=None, feasible_only=feasible_only)
@@ -583,5 +591,7 @@ def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
     info.update(charges=recount["charges"], energy_J=recount["energy_J"],
                 switches=recount["switches"], final_signals=recount["final_signals"])
     status = Status.FEASIBLE if feasible_only else Status.OPTIMAL
+    bound = recount["value"] if info["certified"] and not feasible_only else None
     return Solution(status, objective=recount["value"], levels=np.array(seq, dtype=int),
-                    solver=SOLVER_NAME, nodes=search.expanded, solve_s=elapsed, info=info)
+                    solver=SOLVER_NAME, bound=bound, nodes=search.expanded, solve_s=elapsed,
+                    info=info)
