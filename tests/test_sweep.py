@@ -123,16 +123,16 @@ def test_paths_reach_fields_labels_and_parts_and_edit_functionally():
 
 
 def test_new_result_fields_are_picked_up(inline, direct):
-    @dataclasses.dataclass
-    class Extended(type(direct[0])):
-        metrics: dict = dataclasses.field(default_factory=dict)
-        peak_V: float = 0.0
-
-    result = Extended(**dataclasses.asdict(direct[0]), metrics={"recovered_J": 1.5e-9, "mode": "x"},
-                      peak_V=20.0)
+    # fields Result does not have (yet): a dict of metrics and a scalar
+    base = type(direct[0])
+    Extended = dataclasses.make_dataclass(
+        "Extended", [("probe_metrics", dict, dataclasses.field(default_factory=dict)),
+                     ("probe_peak_V", float, 0.0)], bases=(base,))
+    result = Extended(**dataclasses.asdict(direct[0]), probe_metrics={"recovered_J": 1.5e-9, "mode": "x"},
+                      probe_peak_V=20.0)
     row = result_row(result)
-    assert row["metrics.recovered_J"] == 1.5e-9 and row["peak_V"] == 20.0
-    assert "metrics.mode" not in row and "sequence" in row
+    assert row["probe_metrics.recovered_J"] == 1.5e-9 and row["probe_peak_V"] == 20.0
+    assert "probe_metrics.mode" not in row and "sequence" in row
 
 
 def test_bad_path_exits_2_with_position_and_suggestion(tmp_path, capsys):
@@ -190,3 +190,14 @@ def test_existing_scheduler_address_runs_the_points(inline):
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
         remote = sweep(TABLE21, [THETA, OMEGA], zipped=True, scheduler=cluster.scheduler_address)
     assert [r["energy_J"] for r in remote.rows] == [r["energy_J"] for r in inline.rows]
+
+
+def test_a_varied_reference_brings_its_block_into_the_study(tmp_path):
+    spec = tmp_path / "two.pzs"
+    spec.write_text(TABLE21.read_text() + "\ncircuit half {\n supply 20 V\n level off 0 V\n level on 10 V\n"
+                    " off -> on charge\n on -> off drain\n}\n")
+    study = plan(spec, ["task.strict.circuit=onoff,half", "circuit.half.supply=20V,30V"])
+    assert [p.spec.tasks["strict"].circuit for p in study.points] == ["onoff", "onoff", "half", "half"]
+    assert study.points[3].spec.circuits["half"].supply == 30.0
+    with pytest.raises(PzcError, match="does not use circuit 'half'"):
+        plan(spec, ["task.strict.horizon=2ms", "circuit.half.supply=20V,30V"])

@@ -112,6 +112,9 @@ def _check_relevance(tree: ast.Spec, task: str, variations: list[Variation]) -> 
     """A variation of a block the task does not use would give identical rows."""
     task_block = next(b for b in tree.blocks if b.kind == "task" and b.name.text == task)
     used = paths.names_used(task_block)
+    for v in variations:  # e.g. task.strict.circuit=onoff,recovery brings 'recovery' in
+        if v.target.block_kind == "task" and v.target.kind == "name":
+            used |= {w.text for w in v.written}
     for i, v in enumerate(variations):
         t = v.target
         if t.block_kind == "task" and t.block_name != task:
