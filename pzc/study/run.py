@@ -136,7 +136,16 @@ def _execute_dask(points: Sequence[Point], config: RunConfig, workers: int,
                                dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
-        client = Client(scheduler, timeout="20s")
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            from pzc.diagnostics import Diagnostic, PzcError
+
+            raise PzcError(Diagnostic(
+                "E-usage", f"cannot reach the Dask scheduler at {scheduler}: {exc}", text=scheduler,
+                expected="the address of a running scheduler, e.g. tcp://127.0.0.1:8786",
+                help="start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
+                     "or leave out --scheduler for local processes")) from None
     try:
         futures = {client.submit(run_point, p, config, pure=False): p for p in points}
         rows: dict[int, dict] = {}

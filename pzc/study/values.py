@@ -16,8 +16,10 @@ import re
 from dataclasses import dataclass
 from typing import Optional, Union
 
+from pzc.compiler import units
 from pzc.diagnostics import Diagnostic, PzcError, Span
 from pzc.grammar import ast
+from pzc.grammar.printer import unit_text
 
 #: Pseudo file name of a variation argument in spans (rendered with the argument text).
 ARG_FILE = "<sweep argument>"
@@ -113,15 +115,9 @@ def _one(text: str, col: int, file: str, default_unit: Optional[ast.Unit]) -> Wr
         if default_unit is None:
             return Written(number, body)
         unit = default_unit
-        return Written(ast.Quantity(number, unit, span), f"{body}{_unit_str(unit)}")
+        return Written(ast.Quantity(number, unit, span), f"{body}{unit_text(unit)}")
     unit = parse_unit(rest, start + m.end(), file)
     return Written(ast.Quantity(number, unit, span), body)
-
-
-def _unit_str(unit: ast.Unit) -> str:
-    from pzc.grammar.printer import unit_text
-
-    return unit_text(unit)
 
 
 def parse_unit(text: str, col: int, file: str = ARG_FILE) -> ast.Unit:
@@ -182,8 +178,6 @@ def _range(parts: list[str], col: int, file: str) -> list[Written]:
         a, b, d = start.value, stop.value, step.value
         unit = None
     else:
-        from pzc.compiler import units
-
         unit = start.unit
         target = units.si_text(units.resolve(unit))
         factor = units.si_factor(units.resolve(unit))
@@ -210,7 +204,7 @@ def _range(parts: list[str], col: int, file: str) -> list[Written]:
             out.append(Written(ast.Number(v, text, span), text))
         else:
             out.append(Written(ast.Quantity(ast.Number(v, text, span), unit, span),
-                               text + _unit_str(unit)))
+                               text + unit_text(unit)))
     return out
 
 
