@@ -203,6 +203,9 @@ def test_too_small_m_cuts_off_the_optimum_and_derived_bounds_do_not():
     assert best > 12.0 and task.run(best_seq)[:, 1].max() > 12.0
     small = replace(task, node_bounds=(np.zeros(2), np.array([task.supply, 12.0])))
     assert mode_bounds(small).source == "task.node_bounds"
+    assert mode_bounds(small).override_cuts == ("us",)
+    assert "may cut off the optimum" in mode_bounds(small).describe()
+    assert mode_bounds(task).override_cuts == ()
     for products in ("bigm", "hull"):
         for transitions in MODE_TRANSITIONS:
             opts = ModeLoweringOptions(transitions, products)

@@ -39,7 +39,7 @@ charge limit and the guards clipping that box.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -58,6 +58,8 @@ class ModeBounds:
     q_lo, q_hi    (N,)       range of the stored charge C·c(k) (C = node capacitances)
     pre_q_lo/hi   (N, M)     range of C·c(k-1) when mode m is active at k (NaN: unreachable)
     source        "derived" or "task.node_bounds"
+    override_cuts nodes whose task.node_bounds exclude states the derived bounds reach
+                  (that override may cut off legal trajectories, hence optima)
     """
 
     node_names: tuple[str, ...]
@@ -76,6 +78,7 @@ class ModeBounds:
     pre_q_lo: np.ndarray
     pre_q_hi: np.ndarray
     source: str = "derived"
+    override_cuts: tuple[str, ...] = ()
 
     @property
     def steps(self) -> int:
@@ -92,6 +95,7 @@ class ModeBounds:
         average fraction saved on the products' M - m (boxes of c(k-1) per active mode,
         k >= 1)."""
         out = {"source": self.source, "steps": self.steps,
+               "override_cuts": list(self.override_cuts),
                "reachable_modes": [sorted(self.mode_names[m] for m in r) for r in self.reachable],
                "nodes": {}}
         naive_w = self.naive_hi - self.naive_lo
@@ -114,6 +118,9 @@ class ModeBounds:
         """A few lines for the report ("bounds used")."""
         s = self.summary()
         lines = [f"bounds used ({s['source']}, {s['steps']} steps):"]
+        if self.override_cuts:
+            lines.append("  warning: node_bounds exclude reachable states of "
+                         + ", ".join(self.override_cuts) + " (may cut off the optimum)")
         for name, d in s["nodes"].items():
             lo, hi = d["widest"]
             nlo, nhi = d["naive"]
@@ -299,6 +306,12 @@ def mode_bounds(task: ModeTask) -> ModeBounds:
     lo = np.array([np.min(post_lo[k, idx[k]], axis=0) for k in range(N)])
     hi = np.array([np.max(post_hi[k, idx[k]], axis=0) for k in range(N)])
     nlo, nhi = naive_range(task)
+    cuts: tuple[str, ...] = ()
+    if override:
+        d = mode_bounds(replace(task, node_bounds=None))
+        tol = 1e-9 * max(1.0, float(np.abs(d.hi).max()))
+        cuts = tuple(name for i, name in enumerate(task.node_names)
+                     if d.lo[:, i].min() < olo[i] - tol or d.hi[:, i].max() > ohi[i] + tol)
     return ModeBounds(task.node_names, task.mode_names, lo, hi, pre_lo, pre_hi, post_lo,
                       post_hi, tuple(reachable), nlo, nhi, np.array(q_lo), np.array(q_hi),
-                      pq_lo, pq_hi, "task.node_bounds" if override else "derived")
+                      pq_lo, pq_hi, "task.node_bounds" if override else "derived", cuts)

@@ -61,13 +61,19 @@ class ModeLoweringOptions:
     """Formulation choices for mode automata.
 
     transitions: "pairwise" (thesis, w[k-1,a] + w[k,b] <= 1) or "edgeflow"
-                 (time-expanded path; far tighter LP bound on the thesis tasks).
+                 (time-expanded path, binary flows).
     products:    "hull" (disaggregated), "bigm" (eq 3.19 with M, m from reachability)
                  or "naive" (eq 3.19 with M = Vmax, m = Vmin as in the thesis).
     scale:       run the scaling pass (rows and objective).
+
+    Defaults by measurement on the section 3.3.4 automaton (N = 20, HiGHS, 20 s): the
+    LP bound depends on the products, not on the transitions (hull and derived big-M:
+    18.54 V for max us, hull 237 nJ vs big-M ~0 for energy drawn); pairwise + hull was
+    the only combination to find the 16.2386 V optimum within 20 s and proved the
+    energy optimum in 7 s (edge flow + hull: 17.7 s).
     """
 
-    transitions: str = "edgeflow"
+    transitions: str = "pairwise"
     products: str = "hull"
     scale: bool = True
 
