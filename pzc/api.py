@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from pzc.compiler import model
 from pzc.compiler.lower import LoweringOptions, decode_levels, discrete_task, lower
 from pzc.compiler.passes.base import Lowered
 from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+from pzc.compiler.modes import ModeTask
 from pzc.compiler.problem import DiscreteTask
 from pzc.compiler.semantic import analyse
 from pzc.diagnostics import Diagnostic, PzcError, suggest
@@ -63,14 +64,23 @@ def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
 
 @dataclass(frozen=True)
 class Compiled:
-    """A task lowered to the IR, ready for any back end; reusable across solves."""
+    """A task lowered to the IR, ready for any back end; reusable across solves.
+
+    For a circuit with nodes and modes (thesis Case 2) ``discrete`` is a ModeTask and
+    ``lowered`` is None when no MILP can express the objective (``lowering_note`` says
+    why; the exact ``enumerate`` back end still can)."""
 
     spec: model.Spec
     task: model.Task
-    discrete: DiscreteTask
-    lowered: Lowered
+    discrete: Union[DiscreteTask, ModeTask]
+    lowered: Optional[Lowered]
     options: LoweringOptions
     compile_s: float
+    lowering_note: str = ""
+
+    @property
+    def is_modes(self) -> bool:
+        return isinstance(self.discrete, ModeTask)
 
 
 def build(spec: model.Spec, task: Optional[str] = None,
@@ -78,17 +88,44 @@ def build(spec: model.Spec, task: Optional[str] = None,
     """Discretise, build the automaton and lower to the (scaled) IR."""
     t = pick_task(spec, task)
     t0 = time.perf_counter()
+    if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
+        return _build_modes(spec, t, options, t0)
     try:
         discrete = discrete_task(spec, t)
     except ValueError as exc:  # e.g. start values a transfer function cannot express
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
+    options = options.resolved(modes=False)
     lowered = lower(discrete, options)
     return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0)
 
 
+def _build_modes(spec, t, options, t0) -> Compiled:
+    from pzc import api_modes
+    from pzc.compiler.mode_build import ModeBuildError, mode_task
+
+    try:
+        discrete = mode_task(spec, t)
+    except ModeBuildError as exc:
+        raise PzcError(Diagnostic("E-value", str(exc), exc.span)) from None
+    except ValueError as exc:
+        raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
+    options = options.resolved(modes=True)
+    lowered, note, _ = api_modes.lower_or_reason(discrete, options)
+    return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0, note or "")
+
+
 def solve(compiled: Compiled, backend: str = "highs",
           options: SolveOptions = SolveOptions()) -> tuple[Solution, Optional[np.ndarray]]:
-    """Run one back end; returns its Solution and the decoded level sequence (or None)."""
+    """Run one back end; returns its Solution and the decoded level (or mode) sequence.
+
+    For mode circuits the Solution's ``info["certificate"]`` says which solver proved
+    optimality (see :mod:`pzc.api_modes`)."""
+    if compiled.is_modes:
+        from pzc import api_modes
+
+        sol, modes, cert = api_modes.solve(compiled, backend, options)
+        sol.info["certificate"] = cert
+        return sol, modes
     be = get_backend(backend)
     sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
     levels = sol.levels
@@ -115,6 +152,8 @@ def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: 
 def finish(compiled: Compiled, backend: str, sol: Solution, levels: Optional[np.ndarray],
            diagnose: bool = True) -> Result:
     """Check the sequence independently and assemble the Result (and a diagnosis)."""
+    if compiled.is_modes:
+        return _finish_modes(compiled, backend, sol, levels, diagnose)
     check = cost = None
     if levels is not None:
         cost = sequence_cost(compiled.discrete, levels)
@@ -127,3 +166,22 @@ def finish(compiled: Compiled, backend: str, sol: Solution, levels: Optional[np.
     timings = {"parse_s": compiled.spec.parse_s,
                "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
     return build_result(compiled, backend, sol, levels, cost, check, diagnosis, timings)
+
+
+def _finish_modes(compiled: Compiled, backend: str, sol: Solution, modes, diagnose: bool) -> Result:
+    from pzc.analysis.mode_check import check_modes
+    from pzc.report_modes import build_mode_result
+
+    task = compiled.discrete
+    check = cost = None
+    if modes is not None:
+        cost = task.sequence_cost(modes)
+        check = check_modes(task, modes, sol.info.get("state"))
+    diagnosis = None
+    if diagnose and sol.status == Status.INFEASIBLE:
+        from pzc.analysis.diagnose_modes import diagnose_modes
+
+        diagnosis = diagnose_modes(task)
+    timings = {"parse_s": compiled.spec.parse_s,
+               "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
+    return build_mode_result(compiled, backend, sol, modes, cost, check, diagnosis, timings)

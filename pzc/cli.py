@@ -38,7 +38,13 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--plot", metavar="FILE.png", help="draw signals and input")
     c.add_argument("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)")
     c.add_argument("--time-limit", type=float, help="solver time limit in seconds")
-    c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="pairwise")
+    c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default=None,
+                   help="transition rows (default: pairwise for fixed levels, edgeflow for modes)")
+    c.add_argument("--products", choices=["hull", "bigm", "naive"], default="hull",
+                   help="mode circuits: products w·c (hull, big-M from derived bounds, or "
+                   "M = Vmax as in eq 3.19)")
+    c.add_argument("--no-certify", action="store_true",
+                   help="mode circuits: skip the exact DP certificate")
     c.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
     c.add_argument("--no-scaling", action="store_true", help="solve the raw SI model")
     c.add_argument("--verbose", action="store_true", help="show the solver log (on stderr with --json)")
@@ -118,11 +124,13 @@ def cmd_graph(args) -> int:
     from pzc.compiler.model import Electrical
 
     spec = api.load(args.spec)
+    if args.circuit and not args.task:  # a task using that circuit gives capacitances and costs
+        using = [t for t in spec.tasks.values() if t.circuit == args.circuit]
+        args.task = using[0].name if using else None
     if args.task or not args.circuit:
         if spec.tasks:
             t = api.pick_task(spec, args.task)
-            g = build_automaton(spec.circuits[t.circuit], spec.actuators[t.actuator].electrical, t.sample)
-            print(to_dot(g))
+            print(_task_dot(spec, t))
             return EXIT_OK
     name = args.circuit or next(iter(spec.circuits), None)
     if name not in spec.circuits:
@@ -130,8 +138,26 @@ def cmd_graph(args) -> int:
 
         raise PzcError(Diagnostic("E-unknown-name", f"no circuit named '{name}'", text=str(name),
                                   help=suggest(str(name), spec.circuits)))
-    print(to_dot(build_automaton(spec.circuits[name], Electrical(), 1.0)))
+    circuit = spec.circuits[name]
+    if not hasattr(circuit, "levels"):
+        raise PzcError(Diagnostic("E-missing-field", f"circuit '{name}' has modes: drawing it needs "
+                                  "a task that uses it (capacitances come from the actuators)",
+                                  circuit.span, help="add a task, or pass --task"))
+    storage = circuit.components.storage  # computed levels without an actuator: equal C
+    print(to_dot(build_automaton(circuit, Electrical(capacitance=storage), 1.0)))
     return EXIT_OK
+
+
+def _task_dot(spec, t) -> str:
+    from pzc.compiler.automaton import build_automaton, to_dot
+
+    circuit = spec.circuits[t.circuit]
+    if hasattr(circuit, "levels"):
+        return to_dot(build_automaton(circuit, spec.actuators[t.actuator].electrical, t.sample, t.energy))
+    from pzc.compiler.mode_build import mode_task
+    from pzc.compiler.mode_dot import to_dot_modes
+
+    return to_dot_modes(mode_task(spec, t))
 
 
 @contextlib.contextmanager
@@ -152,8 +178,9 @@ def cmd_compile(args) -> int:
     from pzc.compiler.lower import LoweringOptions
     from pzc.report import plot, render_text
 
-    lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling)
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose)
+    lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
+                           certify=not args.no_certify)
     spec = api.load(args.spec)
     with _stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
         compiled = api.build(spec, args.task, lowering)

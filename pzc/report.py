@@ -50,6 +50,13 @@ class Result:
     message: str = ""
     diagnosis: Optional[dict] = None
     notes: list = field(default_factory=list)
+    energy_convention: str = "drawn"  # "drawn" C·Vs·Δu | "quadratic" C·Δ(u²), eq 3.12
+    circuit_nodes: list = field(default_factory=list)  # mode circuits: node names
+    circuit_V: list = field(default_factory=list)  # mode circuits: N rows of node voltages
+    metrics: dict = field(default_factory=dict)  # e.g. average_power_W, next_step_power_W
+    certificate: Optional[dict] = None  # mode circuits: who proved optimality
+    bounds: Optional[dict] = None  # mode circuits: interval bounds behind big-M
+    objective_name: str = ""  # e.g. "minimize energy", "maximize final us"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,10 +121,22 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         coefficient_range=compiled.lowered.ir.coefficient_range(),
         timings=timings, solver_objective=sol.objective, bound=sol.bound, nodes=sol.nodes,
         message=message, diagnosis=diagnosis, notes=notes,
+        energy_convention=d.energy_convention, objective_name=f"minimize {d.objective}",
+        metrics=_metrics(cost.energy_J if has else None, d.horizon),
     )
 
 
+def _metrics(energy_J, horizon_s) -> dict:
+    if energy_J is None:
+        return {}
+    return {"average_power_W": float(energy_J) / horizon_s}
+
+
 # ------------------------------------------------------------------------- text
+CONVENTION_TEXT = {"drawn": "drawn from the supply, C·Vs·Δu",
+                   "quadratic": "thesis eq 3.12, C·Δ(u²)"}
+
+
 def format_si(value: float, unit: str) -> str:
     """Engineering notation: 4e-07 J -> '400 nJ'."""
     if value == 0 or not np.isfinite(value):
@@ -139,11 +158,19 @@ def render_text(result: Result) -> str:
     if result.sequence:
         lines.append(f"  sequence ({result.steps} steps of {format_si(result.sample_s, 's')}): "
                      + " ".join(result.sequence))
-        lines.append(f"  input V: " + " ".join(f"{v:g}" for v in result.input_V))
-        lines.append(f"  energy {format_si(result.energy_J, 'J')}, {result.charges} "
-                     f"charging(s) from the supply, {result.switches} switch(es)")
+        lines.append(f"  input V: " + " ".join(f"{v:.6g}" for v in result.input_V))
+        for i, node in enumerate(result.circuit_nodes[1:], start=1):
+            lines.append(f"  {node} V: " + " ".join(f"{row[i]:.6g}" for row in result.circuit_V))
+        lines.append(f"  energy {format_si(result.energy_J, 'J')} ({CONVENTION_TEXT[result.energy_convention]}), "
+                     f"{result.charges} charging(s) from the supply, {result.switches} switch(es)")
         if result.objective_unit == "switches":
             lines.append(f"  objective: {result.objective:g} switches")
+        elif result.objective_unit == "V":
+            lines.append(f"  objective: {result.objective_name} = {result.objective:.6g} V")
+        for key, label in (("average_power_W", "average power"), ("next_step_power_W",
+                           "power of the next steps (storage reused, thesis 3.3.4)")):
+            if key in result.metrics:
+                lines.append(f"  {label}: {format_si(result.metrics[key], 'W')}")
         for name, unit in zip(result.signal_names, result.signal_units):
             if name in result.targets:
                 lo, hi = result.targets[name]
@@ -151,6 +178,8 @@ def render_text(result: Result) -> str:
                 mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
+    if result.certificate and result.certificate.get("proved_by"):
+        lines.append(f"  optimality proved by: {result.certificate['proved_by']}")
     if result.diagnosis:
         lines.append(render_diagnosis(result.diagnosis))
     t = result.timings
@@ -197,8 +226,13 @@ def plot(result: Result, path: str) -> None:
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(True, alpha=0.3)
     u = list(result.input_V) + ([result.input_V[-1]] if result.input_V else [])
-    axes[-1].step(t[: len(u)], u, where="post", color="r")
-    axes[-1].set_ylabel("input [V]")
+    axes[-1].step(t[: len(u)], u, where="post", color="r", label="actuator")
+    for i, node in enumerate(result.circuit_nodes[1:], start=1):  # storage etc. (Fig 3.11)
+        v = [row[i] for row in result.circuit_V]
+        axes[-1].step(t[: len(v) + 1], v + v[-1:], where="post", label=node)
+    if len(result.circuit_nodes) > 1:
+        axes[-1].legend(loc="best", fontsize=8)
+    axes[-1].set_ylabel("voltage [V]")
     axes[-1].set_xlabel("time [ms]")
     axes[-1].grid(True, alpha=0.3)
     fig.suptitle(f"{result.task}: {result.status}, energy "

@@ -23,6 +23,11 @@ class SolveOptions:
     mip_abs_gap: float = 1e-10  # in scaled objective units (objective scaled to ~1)
     verbose: bool = False
     threads: Optional[int] = None
+    # extra HiGHS options (name, value), passed by every back end that runs HiGHS; e.g.
+    # ("objective_target", v) stops the search at a value an exact solver certified
+    highs_options: tuple = ()
+    # mode circuits: run the exact DP first as a certificate of the MILP's answer
+    certify: bool = True
 
 
 class Backend(Protocol):

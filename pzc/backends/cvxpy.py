@@ -46,6 +46,7 @@ def _solver_kwargs(solver: str, options: SolveOptions) -> dict:
             kw["threads"] = int(o.threads)
         if not o.verbose:
             kw["output_flag"] = False
+        kw.update(dict(o.highs_options))
         return kw
     if solver == "SCIPY":
         opts = {"mip_rel_gap": o.mip_rel_gap, "disp": bool(o.verbose)}

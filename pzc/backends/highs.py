@@ -153,6 +153,8 @@ def set_options(h, options: SolveOptions) -> None:
     h.setOptionValue("mip_abs_gap", float(options.mip_abs_gap))
     if options.threads is not None:
         h.setOptionValue("threads", int(options.threads))
+    for key, value in options.highs_options:
+        h.setOptionValue(key, value)
 
 
 class HighsBackend:

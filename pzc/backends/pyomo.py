@@ -307,6 +307,8 @@ class PyomoBackend:
         solver_options = {}
         if name == "highs" and not options.verbose:
             solver_options["output_flag"] = False
+        if name == "highs":
+            solver_options.update(dict(options.highs_options))
         timer = HierarchicalTimer()
         kwargs = dict(
             load_solutions=False,

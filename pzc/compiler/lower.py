@@ -1,7 +1,8 @@
 """Semantic task -> DiscreteTask -> IR through an explicit, ordered pass chain."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 
@@ -31,9 +32,14 @@ class LoweringOptions:
     `benchmarks/formulations.py`): on the thesis 5.2 study pairwise exclusion and
     condensed dynamics solved fastest (same LP bound as edge flow on two-level circuits)."""
 
-    transitions: str = "pairwise"
+    transitions: Optional[str] = None  # None: pairwise for fixed levels, edgeflow for modes
     dynamics: str = "condensed"
     scale: bool = True
+    products: str = "hull"  # mode circuits: "hull", "bigm" (derived M) or "naive" (M = Vmax)
+
+    def resolved(self, modes: bool) -> "LoweringOptions":
+        default = "edgeflow" if modes else "pairwise"
+        return replace(self, transitions=self.transitions or default)
 
 
 def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
@@ -74,6 +80,7 @@ def initial_state(plant, task: model.Task) -> np.ndarray:
 
 
 def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
+    options = options.resolved(modes=False)
     chain: list[Pass] = [LevelIndicators()]
     if options.transitions == "pairwise":
         chain += [PairwiseExclusion(), TransitionIndicators()]
@@ -90,6 +97,7 @@ def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
 
 def lower(task: DiscreteTask, options: LoweringOptions = LoweringOptions()) -> Lowered:
     """Run the pass chain; the result's ``ir`` is what back ends receive."""
+    options = options.resolved(modes=False)
     if options.transitions not in TRANSITIONS or options.dynamics not in DYNAMICS:
         raise ValueError(f"unknown formulation {options}")
     lowered = Lowered(task, IRModel(name=task.name))

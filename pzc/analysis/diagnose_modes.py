@@ -1,0 +1,72 @@
+"""Why a mode-circuit task is infeasible, and the shortest horizon at which it is not.
+
+Reachable range of every final signal over all legal mode sequences (interval bounds
+of the circuit state pushed through each actuator's linear dynamics, eq 2.7: a
+necessary condition, so a box outside the range is certainly unreachable), plus the
+smallest number of steps at the same sample time for which the exact mode DP finds a
+sequence (thesis 3.3.6: two coordinated actuators need a longer horizon).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from pzc.analysis.mode_check import signal_label
+from pzc.backends.base import BackendRefused, SolveOptions
+from pzc.compiler.bounds import mode_bounds
+from pzc.compiler.modes import ModeTask
+
+#: how far beyond the asked horizon the shortest-horizon search looks
+HORIZON_SEARCH_FACTOR = 2
+HORIZON_SEARCH_BUDGET_S = 20.0
+
+
+def reachable_ranges(task: ModeTask) -> list[dict]:
+    """Outer bounds of each boxed final signal from the per-step node intervals."""
+    b = mode_bounds(task)
+    rows = []
+    for j, (load, phi, free) in enumerate(zip(task.loads, task.input_maps(), task.free_responses())):
+        lo_u, hi_u = b.lo[:, load.node], b.hi[:, load.node]
+        for r in load.final:
+            p = phi[r.signal]
+            lo = free[r.signal] + np.sum(np.where(p > 0, p * lo_u, p * hi_u))
+            hi = free[r.signal] + np.sum(np.where(p > 0, p * hi_u, p * lo_u))
+            name = load.plant.signal_names[r.signal]
+            rows.append({"signal": signal_label(task, j, name), "unit": load.plant.signal_units[r.signal],
+                         "lo": r.lo, "hi": r.hi, "reach_min": float(lo), "reach_max": float(hi)})
+    return rows
+
+
+def shortest_horizon(task: ModeTask) -> dict:
+    """{"steps": N or None, "horizon_s": ..., "searched_to": N_max, "note": ...}."""
+    from pzc.analysis.horizon import shortest_feasible_steps
+
+    limit = max(task.steps * HORIZON_SEARCH_FACTOR, task.steps + 5)
+    try:
+        n = shortest_feasible_steps(task, limit, options=SolveOptions(time_limit=HORIZON_SEARCH_BUDGET_S))
+    except BackendRefused as exc:
+        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": str(exc)}
+    return {"steps": n, "horizon_s": None if n is None else n * task.Ts, "searched_to": limit,
+            "note": "" if n is not None else f"no horizon up to {limit} steps meets the boxes"}
+
+
+def diagnose_modes(task: ModeTask) -> dict:
+    rows = reachable_ranges(task)
+    outside = [r for r in rows if r["reach_max"] < r["lo"] or r["reach_min"] > r["hi"]]
+    shortest = shortest_horizon(task)
+    helps = []
+    if shortest["steps"] is not None and shortest["steps"] > task.steps:
+        helps.append(f"the shortest feasible horizon is {shortest['steps']} steps "
+                     f"({shortest['horizon_s'] * 1e3:.6g} ms); use `horizon "
+                     f"{shortest['horizon_s'] * 1e3:.6g} ms`")
+    elif shortest["steps"] is not None and shortest["steps"] < task.steps:
+        helps.append(f"{shortest['steps']} steps are feasible but {task.steps} are not: "
+                     "the motion passes through the box; try a shorter horizon")
+    if outside:
+        summary = ("no sequence can reach " + ", ".join(r["signal"] for r in outside)
+                   + " (outside the range reachable at this horizon)")
+    else:
+        summary = ("each final box is within the reachable range on its own, but no single "
+                   "mode sequence meets them all together")
+    return {"summary": summary, "signals": rows, "shortest_horizon": shortest, "help": helps}
