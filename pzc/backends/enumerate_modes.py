@@ -250,7 +250,7 @@ class _Search:
         hi[prev, np.arange(G)] = c
         H_lo, H_hi = [c.copy()], [c.copy()]
         P = p.pred_mask  # (M from, M to)
-        split = p.limit is not None and not bool(np.all(allow))
+        split = not bool(np.all(allow))
         # charge targets without a closing left are entered from charge modes only
         P_nc = P & p.is_charge[:, None] if split else None
         ch_t = p.is_charge if split else None
