@@ -24,7 +24,8 @@ from mode_tasks import brute_force, random_mode_task, seven_mode_task
 from pzc.backends import SolveOptions, get_backend
 from pzc.compiler.bounds import mode_bounds
 from pzc.compiler.mode_lower import (MODE_PRODUCTS, MODE_TRANSITIONS, ModeLoweringOptions,
-                                     NotLinearisable, decode_modes, decode_state, lower_modes)
+                                     NotLinearisable, decode_modes, decode_state, lower_modes,
+                                     product_residual)
 from pzc.compiler.modes import Mode
 from pzc.compiler.passes.scaling import unscale_objective, unscale_x
 from pzc.compiler.problem import FinalRow
@@ -124,6 +125,8 @@ def test_every_formulation_matches_brute_force(key):
         assert recount(task, seq) == pytest.approx(best, rel=1e-7, abs=tol), label
         # the MILP's circuit state is the circuit's own trajectory for that sequence
         assert np.allclose(decode_state(lowered, x), task.run(seq), atol=1e-5), label
+        # and every linearised product stands for w·c(k-1): no switched-off mode moves c
+        assert product_residual(lowered, x) <= 1e-5, label
 
 
 @pytest.mark.parametrize("seed", [2, 3, 10])

@@ -131,3 +131,17 @@ def decode_state(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
     """Circuit state c(0..N-1) (rows) as the MILP computed it."""
     c = lowered.layout["state"]
     return np.asarray(x_unscaled)[c.slice].reshape(c.shape)
+
+
+def product_residual(lowered: Lowered, x_unscaled: np.ndarray) -> float:
+    """Largest |p[k-1, m, i] - w[k, m]·c_i(k-1)| of a solution, in volts: how far the
+    linearised products are from the products they stand for (0 for an exact solution;
+    of the order of HiGHS's mip_feasibility_tolerance times M otherwise). A switched-off
+    mode that still moves the circuit shows up here."""
+    w, c, p = (lowered.layout[k] for k in ("modes", "state", "products"))
+    x = np.asarray(x_unscaled)
+    if p.size == 0:
+        return 0.0
+    W, Cs, P = x[w.slice].reshape(w.shape), x[c.slice].reshape(c.shape), x[p.slice].reshape(p.shape)
+    exact = W[1:, :, None] * Cs[:-1, None, :]
+    return float(np.max(np.abs(P - exact)))
