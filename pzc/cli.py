@@ -69,6 +69,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="e.g. task.strict.horizon=1ms:3ms:0.5ms or circuit.onoff.supply=10V,20V")
     w.add_argument("--task", help="task to solve (default: the task the paths name, else the first)")
     w.add_argument("--zip", action="store_true", help="vary equal-length lists together (default: product)")
+    w.add_argument("--zip-group", action="append", metavar="PATH,PATH", default=[],
+                   help="vary these paths together; product with the rest (repeatable)")
     w.add_argument("--backend", default="highs", choices=backend_names())
     w.add_argument("--solver")
     w.add_argument("--time-limit", type=float, help="solver time limit per point, seconds")
@@ -260,7 +262,8 @@ def cmd_sweep(args) -> int:
         raise UsageError("--workers must be at least 1")
     try:
         with progress_bar(enabled=not args.quiet) as on_done:
-            result = sweep(args.spec, args.variations, args.task, zipped=args.zip, backend=args.backend,
+            zipped = args.zip or [[p.strip() for p in g.split(",")] for g in args.zip_group]
+            result = sweep(args.spec, args.variations, args.task, zipped=zipped, backend=args.backend,
                            solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
                            lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling),
                            workers=args.workers, scheduler=args.scheduler, on_done=on_done)

@@ -89,6 +89,16 @@ def test_zip_and_product_counts():
     assert len(plan(TABLE21, [THETA, OMEGA], zipped=True).points) == 3
     with pytest.raises(PzcError, match="equal lengths"):
         plan(TABLE21, [THETA, "task.strict.horizon=1.5ms,2ms"], zipped=True)
+    # a zip group (the tolerance pairs) times the other variations (Table 3.3's shape)
+    pairs = ["task.strict.final.theta.tolerance", "task.strict.final.omega.tolerance"]
+    grouped = plan(TABLE21, ["task.strict.horizon=1.5ms,2ms", THETA, OMEGA], zipped=[pairs])
+    assert len(grouped.points) == 6 and grouped.combine == "groups"
+    assert [(p.values[0][1], p.values[1][1], p.values[2][1]) for p in grouped.points[:4]] == [
+        ("1.5ms", "0.03rad", "50rad/s"), ("1.5ms", "0.01rad", "20rad/s"),
+        ("1.5ms", "5mrad", "20rad/s"), ("2ms", "0.03rad", "50rad/s")]
+    with pytest.raises(PzcError, match="which no variation varies") as err:
+        plan(TABLE21, [THETA, OMEGA], zipped=[["task.strict.final.theta.tolerence", pairs[1]]])
+    assert "did you mean 'task.strict.final.theta.tolerance'" in err.value.first.help
 
 
 def test_range_parsing():
@@ -173,7 +183,7 @@ def test_cli_writes_csv_png_and_json_only_stdout(tmp_path):
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1, proc.stderr  # 1 ms is infeasible for every box: exit 1
     doc = json.loads(proc.stdout)  # fails if a banner or the progress bar reached stdout
-    assert doc["points"] == 6 and doc["combine"] == "product"
+    assert doc["points"] == 6 and doc["combine"] == "product" and doc["zip_groups"] == []
     assert doc["statuses"] == {"infeasible": 3, "optimal": 3}
     assert doc["best"]["charges"] == 2 and doc["variations"][1]["si"] == [0.001, 0.002]
     with out.open() as fh:

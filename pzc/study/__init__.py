@@ -21,7 +21,7 @@ from typing import Optional, Sequence, Union
 from pzc.backends import SolveOptions
 from pzc.compiler.lower import LoweringOptions
 from pzc.study import output
-from pzc.study.plan import Point, Study, Variation, plan
+from pzc.study.plan import Point, Study, Variation, Zip, plan
 from pzc.study.progress import progress_bar
 from pzc.study.run import Progress, RunConfig, execute, row_ok
 
@@ -56,15 +56,17 @@ class SweepResult:
 
 
 def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str] = None, *,
-          zipped: bool = False, backend: str = "highs",
+          zipped: Zip = False, backend: str = "highs",
           solve_options: SolveOptions = SolveOptions(), lowering: LoweringOptions = LoweringOptions(),
           workers: Optional[int] = None, scheduler: Optional[str] = None,
           on_done: Optional[Progress] = None) -> SweepResult:
     """Plan the study (every point checked first: bad paths, units or values raise
     PzcError before anything runs), then solve every point.
 
-    ``variations``: ``PATH=VALUES`` strings (see docs/studies.md). ``zipped``: vary
-    equal-length lists together instead of the cartesian product. ``workers``: 1 runs
+    ``variations``: ``PATH=VALUES`` strings (see docs/studies.md). ``zipped``: True
+    varies all (equal-length) lists together instead of the cartesian product; a list
+    of path groups, e.g. ``[["task.t.final.theta.tolerance", "task.t.final.omega.tolerance"]]``,
+    zips each group and takes the product across groups and the other variations. ``workers``: 1 runs
     inline, otherwise a local Dask cluster of that many processes (default: CPU
     count); ``scheduler``: address of an existing Dask scheduler. ``on_done(done,
     total, row)`` is called as points finish.

@@ -98,7 +98,8 @@ def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, 
     best = min(solved, key=lambda r: r["objective"]) if solved else None
     return {
         "spec": study.file, "task": study.task, "backend": config.backend,
-        "combine": "zip" if study.zipped else "product",
+        "combine": study.combine,
+        "zip_groups": [[study.variations[i].path for i in g] for g in study.groups if len(g) > 1],
         "variations": [v.to_dict() for v in study.variations],
         "points": len(rows), "solved": sum(row_ok(r) for r in rows), "statuses": counts,
         "best": best, "csv": csv_path, "plot": plot_path, "elapsed_s": elapsed,

@@ -1,7 +1,7 @@
 """A study's plan: base spec + task + variations -> the checked spec of every point.
 
 Variations combine as a cartesian product (the first varies slowest) or, zipped,
-element by element. Every point's edited AST goes through the full semantic stage
+element by element: all of them, or in groups that are then combined by product. Every point's edited AST goes through the full semantic stage
 (:class:`pzc.compiler.semantic.Analyser` on the edited tree, with the original source
 for positions), so derived values (discretisation, computed levels) follow the varied
 value, and a point the language rejects is reported before anything runs.
@@ -16,7 +16,7 @@ from typing import Optional, Sequence, Union
 
 from pzc.compiler import model
 from pzc.compiler.semantic import Analyser
-from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
 from pzc.study import paths
@@ -63,9 +63,20 @@ class Study:
     file: str
     task: str
     variations: tuple[Variation, ...]
-    zipped: bool
+    groups: tuple[tuple[int, ...], ...]  # variations (by index) varied together
     points: tuple[Point, ...]
     base: model.Spec
+
+    @property
+    def zipped(self) -> bool:
+        return any(len(g) > 1 for g in self.groups)
+
+    @property
+    def combine(self) -> str:
+        """'product', 'zip' (all together) or 'groups' (zip groups, product across)."""
+        if not self.zipped:
+            return "product"
+        return "zip" if len(self.groups) == 1 else "groups"
 
 
 def _source(spec_path: Union[str, Path]) -> tuple[str, str]:
@@ -130,22 +141,68 @@ def _check_relevance(tree: ast.Spec, task: str, variations: list[Variation]) -> 
                                   if t.block_kind == "task" else ""))
 
 
-def combinations(variations: Sequence[Variation], zipped: bool) -> list[tuple[int, ...]]:
-    """Index tuples into each variation's values: product, or element by element."""
+Zip = Union[bool, Sequence[Sequence[str]]]
+
+
+def zip_groups(variations: Sequence[Variation], zipped: Zip) -> tuple[tuple[int, ...], ...]:
+    """Variations (by index) that vary together. ``zipped`` False: each alone (product);
+    True: all together; a list of path groups: each group together, the rest alone."""
+    n = len(variations)
+    if zipped is True:
+        return (tuple(range(n)),)
     if not zipped:
-        return list(itertools.product(*(range(len(v.written)) for v in variations)))
-    lengths = {len(v.written) for v in variations}
-    if len(lengths) > 1:
-        sizes = ", ".join(f"{v.path}: {len(v.written)}" for v in variations)
-        raise PzcError(Diagnostic("E-usage", f"zipped variations need equal lengths ({sizes})",
-                                  expected="the same number of values in every variation",
-                                  help="drop --zip for the cartesian product"))
-    n = lengths.pop() if lengths else 0
-    return [(k,) * len(variations) for k in range(n)]
+        return tuple((i,) for i in range(n))
+    index = {v.path: i for i, v in enumerate(variations)}
+    owner: dict[int, int] = {}
+    groups: list[list[int]] = []
+    for group in zipped:
+        members = []
+        for path in group:
+            if path not in index:
+                raise PzcError(Diagnostic("E-usage", f"--zip-group names '{path}', which no variation varies",
+                                          text=path, expected="one of: " + ", ".join(index),
+                                          help=suggest(path, index)))
+            if index[path] in owner:
+                raise PzcError(Diagnostic("E-usage", f"'{path}' is in two zip groups", text=path,
+                                          expected="each varied path in at most one group"))
+            owner[index[path]] = len(groups)
+            members.append(index[path])
+        groups.append(members)
+    out, placed = [], set()
+    for i in range(n):  # groups in the order of their first variation; the first varies slowest
+        if i in placed:
+            continue
+        members = sorted(groups[owner[i]]) if i in owner else [i]
+        placed.update(members)
+        out.append(tuple(members))
+    return tuple(out)
+
+
+def combinations(variations: Sequence[Variation], zipped: Zip) -> list[tuple[int, ...]]:
+    """Index tuples into each variation's values: the cartesian product over the zip
+    groups (the first group varying slowest), element by element within a group."""
+    axes = []
+    for group in zip_groups(variations, zipped):
+        lengths = {len(variations[i].written) for i in group}
+        if len(lengths) > 1:
+            sizes = ", ".join(f"{variations[i].path}: {len(variations[i].written)}" for i in group)
+            raise PzcError(Diagnostic("E-usage", f"zipped variations need equal lengths ({sizes})",
+                                      expected="the same number of values in every zipped variation",
+                                      help="drop --zip (or take the path out of its --zip-group) "
+                                           "for the cartesian product"))
+        axes.append((group, lengths.pop()))
+    combos = []
+    for ks in itertools.product(*(range(length) for _, length in axes)):
+        combo = [0] * len(variations)
+        for (group, _), k in zip(axes, ks):
+            for i in group:
+                combo[i] = k
+        combos.append(tuple(combo))
+    return combos
 
 
 def plan(spec_path: Union[str, Path], variations: Sequence[str], task: Optional[str] = None,
-         zipped: bool = False) -> Study:
+         zipped: Zip = False) -> Study:
     """Parse the spec and the variations, and check every point of the study."""
     if not variations:
         raise PzcError(Diagnostic("E-usage", "a sweep needs at least one variation",
@@ -171,7 +228,7 @@ def plan(spec_path: Union[str, Path], variations: Sequence[str], task: Optional[
             raise PzcError([replace(d, message=f"{d.message} (sweep point {label})")
                             for d in err.diagnostics]) from None
         points.append(Point(n, tuple(values), spec))
-    return Study(file, task, tuple(varied), zipped, tuple(points), base)
+    return Study(file, task, tuple(varied), zip_groups(varied, zipped), tuple(points), base)
 
 
 def _pick_task(base: model.Spec, task: Optional[str], varied: list[Variation]) -> str:
