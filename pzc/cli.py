@@ -67,6 +67,8 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("spec")
     w.add_argument("variations", nargs="+", metavar="PATH=VALUES",
                    help="e.g. task.strict.horizon=1ms:3ms:0.5ms or circuit.onoff.supply=10V,20V")
+    w.add_argument("--vary", action="append", default=[], metavar="PATH=VALUES",
+                   help="one more variation (also between other options; repeatable)")
     w.add_argument("--task", help="task to solve (default: the task the paths name, else the first)")
     w.add_argument("--zip", action="store_true", help="vary equal-length lists together (default: product)")
     w.add_argument("--zip-group", action="append", metavar="PATH,PATH", default=[],
@@ -263,13 +265,14 @@ def cmd_sweep(args) -> int:
     try:
         with progress_bar(enabled=not args.quiet) as on_done:
             zipped = args.zip or [[p.strip() for p in g.split(",")] for g in args.zip_group]
-            result = sweep(args.spec, args.variations, args.task, zipped=zipped, backend=args.backend,
+            variations = args.variations + args.vary
+            result = sweep(args.spec, variations, args.task, zipped=zipped, backend=args.backend,
                            solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
                            lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling),
                            workers=args.workers, scheduler=args.scheduler, on_done=on_done)
     except PzcError as exc:  # positions may point into the PATH=VALUES arguments
         sources = _sources_for(exc.diagnostics)
-        sources.update(argument_sources(args.variations))
+        sources.update(argument_sources(args.variations + args.vary))
         print(render_all(exc.diagnostics, sources), file=sys.stderr)
         return EXIT_BAD_INPUT
     result.write_csv(out)

@@ -177,8 +177,8 @@ def test_wrong_unit_and_bad_point_exit_2(tmp_path, capsys):
 
 def test_cli_writes_csv_png_and_json_only_stdout(tmp_path):
     out, png = tmp_path / "rows.csv", tmp_path / "plot.png"
-    proc = subprocess.run([sys.executable, "-m", "pzc.cli", "sweep", str(TABLE21), THETA,
-                           "task.strict.horizon=1ms,2ms", "--workers", "1", "--json",
+    proc = subprocess.run([sys.executable, "-m", "pzc.cli", "sweep", str(TABLE21), THETA, "--workers", "1",
+                           "--vary", "task.strict.horizon=1ms,2ms", "--json",
                            "--out", str(out), "--plot", str(png)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1, proc.stderr  # 1 ms is infeasible for every box: exit 1
