@@ -329,19 +329,16 @@ class _Search:
         return out
 
     def _rem(self, k, H_lo, H_hi):
+        """Range of the contribution of steps k..N-1 to every final row, each node input
+        anywhere in its box of that step (interval sum)."""
         p = self.p
         steps = H_lo.shape[0] - 1
-        G = H_lo.shape[1]
-        R = len(p.nodes)
-        rlo, rhi = np.zeros((G, R)), np.zeros((G, R))
-        for t in range(1, steps + 1):
-            j = k + t - 1
-            ulo, uhi = H_lo[t][:, p.nodes], H_hi[t][:, p.nodes]  # (G, R)
-            ph = p.Phi[:, j]
-            a, z = ulo * ph, uhi * ph
-            rlo += np.minimum(a, z)
-            rhi += np.maximum(a, z)
-        return rlo, rhi
+        G, R = H_lo.shape[1], len(p.nodes)
+        if steps == 0 or R == 0:
+            return np.zeros((G, R)), np.zeros((G, R))
+        ph = p.Phi[:, k:k + steps].T[:, None, :]  # (steps, 1, R)
+        a, z = H_lo[1:][:, :, p.nodes] * ph, H_hi[1:][:, :, p.nodes] * ph
+        return np.minimum(a, z).sum(axis=0), np.maximum(a, z).sum(axis=0)
 
     def _assess(self, k, c, prev, closings, contrib, g, best, feasible_only=False):
         """Keep mask and priority (smaller = better) of the states at step k."""
