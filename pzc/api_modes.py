@@ -54,8 +54,17 @@ def solve(compiled, backend: str, options: SolveOptions):
     if backend == "enumerate":
         sol = be.solve(None, task, options)
         return sol, sol.levels, {"proved_by": sol.solver if sol.status == Status.OPTIMAL else None}
-    if compiled.lowered is None:
-        raise BackendRefused(compiled.lowering_note + f" (back end {backend!r})")
+    if compiled.lowered is None:  # eq 3.12 on a dynamic circuit: only the exact DP applies
+        cert, why_not = _certificate(task, replace(options, time_limit=options.time_limit
+                                                   or CERTIFICATE_BUDGET_S * 12))
+        if cert is None:
+            raise BackendRefused(f"{compiled.lowering_note} The exact DP could not take it "
+                                 f"either: {why_not}")
+        info = {"milp": f"not applicable: {compiled.lowering_note}", "proved_by": cert.solver,
+                "answer_from": cert.solver}
+        note = (f"{backend} cannot express this objective (eq 3.12 on a dynamic circuit is not "
+                f"linear); the exact DP solved it")
+        return replace(cert, message=note), cert.levels, info
     cert, why_not = _certificate(task, options) if options.certify else (None, "switched off")
     milp_options = options
     if cert is not None and cert.status == Status.OPTIMAL and options.time_limit is None:
@@ -76,9 +85,11 @@ def solve(compiled, backend: str, options: SolveOptions):
 
 
 def _agrees(task, a: Optional[float], b: Optional[float]) -> bool:
+    """Same optimum up to solver tolerances, relative: objectives are in J (~1e-7), V or
+    counts, so an absolute tolerance would call 400 nJ and 800 nJ equal."""
     if a is None or b is None:
         return False
-    return abs(a - b) <= 1e-6 * max(1.0, abs(a), abs(b))
+    return abs(a - b) <= 1e-6 * max(abs(a), abs(b)) + 1e-15
 
 
 def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str):

@@ -179,7 +179,8 @@ def render_text(result: Result) -> str:
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
     if result.certificate and result.certificate.get("proved_by"):
-        lines.append(f"  optimality proved by: {result.certificate['proved_by']}")
+        what = "infeasibility" if result.status == "infeasible" else "optimality"
+        lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
     if result.diagnosis:
         lines.append(render_diagnosis(result.diagnosis))
     t = result.timings
