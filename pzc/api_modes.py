@@ -28,7 +28,7 @@ def lower_or_reason(task, options):
     """(Lowered, None) or (None, why the MILP back ends cannot take the task)."""
     from pzc.compiler.mode_lower import ModeLoweringOptions, NotLinearisable, lower_modes
 
-    mode_options = ModeLoweringOptions(transitions=options.transitions or "edgeflow",
+    mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
                                        products=options.products, scale=options.scale)
     try:
         return lower_modes(task, mode_options), None, mode_options

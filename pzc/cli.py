@@ -39,7 +39,7 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)")
     c.add_argument("--time-limit", type=float, help="solver time limit in seconds")
     c.add_argument("--transitions", choices=["edgeflow", "pairwise"], default=None,
-                   help="transition rows (default: pairwise for fixed levels, edgeflow for modes)")
+                   help="transition rows (default chosen by measurement: pairwise)")
     c.add_argument("--products", choices=["hull", "bigm", "naive"], default="hull",
                    help="mode circuits: products w·c (hull, big-M from derived bounds, or "
                    "M = Vmax as in eq 3.19)")
@@ -206,6 +206,11 @@ def cmd_compile(args) -> int:
 
 
 def _emit(compiled, path: str) -> None:
+    if compiled.lowered is None:
+        raise PzcError(Diagnostic("E-usage", f"task '{compiled.task.name}' has no MILP model to "
+                                  f"write: {compiled.lowering_note}", text=path,
+                                  expected="a task with `energy drawn`, a final-node or a "
+                                  "switches objective"))
     if path.endswith(".ir"):
         Path(path).write_text(compiled.lowered.ir.dump() + "\n", encoding="utf-8")
         return
@@ -225,6 +230,11 @@ def cmd_lqr(args) -> int:
 
     spec = api.load(args.spec)
     compiled = api.build(spec, args.task)
+    if compiled.is_modes:
+        raise PzcError(Diagnostic("E-usage", f"`pzc lqr` compares an on-off controller with LQR; "
+                                  f"task '{compiled.task.name}' drives a charge-recovery circuit "
+                                  "with a continuous state", compiled.task.span,
+                                  expected="a task on a circuit with fixed levels"))
     with _stdout_guard(args.json):
         sol, levels = api.solve(compiled, "highs")
     try:

@@ -32,14 +32,17 @@ class LoweringOptions:
     `benchmarks/formulations.py`): on the thesis 5.2 study pairwise exclusion and
     condensed dynamics solved fastest (same LP bound as edge flow on two-level circuits)."""
 
-    transitions: Optional[str] = None  # None: pairwise for fixed levels, edgeflow for modes
+    transitions: Optional[str] = None  # None: the measured default (pairwise for both kinds)
     dynamics: str = "condensed"
     scale: bool = True
     products: str = "hull"  # mode circuits: "hull", "bigm" (derived M) or "naive" (M = Vmax)
 
     def resolved(self, modes: bool) -> "LoweringOptions":
-        default = "edgeflow" if modes else "pairwise"
-        return replace(self, transitions=self.transitions or default)
+        if modes:  # pzc.compiler.mode_lower.ModeLoweringOptions holds the measured default
+            from pzc.compiler.mode_lower import ModeLoweringOptions
+
+            return replace(self, transitions=self.transitions or ModeLoweringOptions().transitions)
+        return replace(self, transitions=self.transitions or "pairwise")
 
 
 def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
