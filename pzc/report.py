@@ -178,6 +178,11 @@ def render_text(result: Result) -> str:
                 mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
+    if result.bounds and result.bounds.get("nodes"):
+        parts = [f"{node} in [{b['widest'][0]:.4g}, {b['widest'][1]:.4g}] V (naive "
+                 f"[{b['naive'][0]:.4g}, {b['naive'][1]:.4g}], products {100 * b['product_saved_mean']:.0f} % "
+                 "tighter on average)" for node, b in result.bounds["nodes"].items()]
+        lines.append("  big-M bounds (eq 3.19, from the mode graph): " + "; ".join(parts))
     if result.certificate and result.certificate.get("proved_by"):
         what = "infeasibility" if result.status == "infeasible" else "optimality"
         lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
