@@ -39,7 +39,7 @@ def csv_text(rows: Sequence[dict]) -> str:
     writer = csv.DictWriter(buf, fieldnames=columns(rows), lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: ("" if is_missing(v) else (repr(v) if isinstance(v, float) else v))
+        writer.writerow({k: ("" if is_missing(v) else (repr(float(v)) if isinstance(v, float) else v))
                          for k, v in row.items()})
     return buf.getvalue()
 
