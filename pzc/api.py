@@ -24,7 +24,8 @@ from pzc.compiler.passes.scaling import unscale_objective, unscale_x
 from pzc.compiler.modes import ModeTask
 from pzc.compiler.problem import DiscreteTask
 from pzc.compiler.semantic import analyse
-from pzc.diagnostics import Diagnostic, PzcError, suggest
+from pzc.compiler.recovery import NotUnderdamped
+from pzc.diagnostics import Diagnostic, PzcError, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.report import Result, build_result
 
@@ -92,6 +93,10 @@ def build(spec: model.Spec, task: Optional[str] = None,
         return _build_modes(spec, t, options, t0)
     try:
         discrete = discrete_task(spec, t)
+    except NotUnderdamped as exc:  # computed levels of an overdamped recovery loop
+        span = spec.circuits[t.circuit].components.span
+        raise PzcError(Diagnostic("E-value", str(exc), span, text=span_text(spec.source, span),
+                                  expected="an underdamped loop: R² < 4L/Ceq")) from None
     except ValueError as exc:  # e.g. start values a transfer function cannot express
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=False)
@@ -106,7 +111,8 @@ def _build_modes(spec, t, options, t0) -> Compiled:
     try:
         discrete = mode_task(spec, t)
     except ModeBuildError as exc:
-        raise PzcError(Diagnostic("E-value", str(exc), exc.span)) from None
+        raise PzcError(Diagnostic("E-value", str(exc), exc.span, text=span_text(spec.source, exc.span),
+                                  expected=exc.expected)) from None
     except ValueError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=True)

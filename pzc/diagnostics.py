@@ -114,3 +114,13 @@ def render(diag: Diagnostic, source: str | None = None) -> str:
 def render_all(diags: Sequence[Diagnostic], sources: dict[str, str] | None = None) -> str:
     sources = sources or {}
     return "\n\n".join(render(d, sources.get(d.span.file)) for d in diags)
+
+
+def span_text(source: str, span: Span) -> str:
+    """The source text a span covers (its first line only), for ``Diagnostic.text``."""
+    lines = source.splitlines()
+    if not (0 < span.line <= len(lines)):
+        return ""
+    line = lines[span.line - 1]
+    end = span.end_column - 1 if span.end_line == span.line else len(line)
+    return line[span.column - 1:end]

@@ -171,7 +171,7 @@ NON_AFFINE = [
     ("u * us", "a product of two voltages is not affine", "number * voltage",
      "mode maps are linear in the node voltages (thesis eqs 3.16-3.17)"),
     ("2", "a mode assignment must give a voltage, this is a plain number",
-     "a voltage: a node, `supply`, or a number with a unit such as `0 V`", "write e.g. `2 V`"),
+     "a voltage: a node, `supply`, or a number with a unit such as `0 V`", "give constants a unit (`2 V`) or multiply by a voltage (`mu * us`)"),
     ("u + 1", "adds a plain number to a voltage", "terms of the same kind",
      "give constants a unit, e.g. `0.7 V`"),
     ("u ^ 2", "a power of a voltage is not affine", "an affine expression",
@@ -191,8 +191,6 @@ def test_mode_map_errors(rhs, message, expected, help):
     assert (d.message, d.expected, d.help) == (message, expected, help)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG pzc/compiler/affine.py _fail: E-mode-map diagnostics "
-                   "carry no offending text (Diagnostic.text == '')")
 @pytest.mark.parametrize("rhs", [r[0] for r in NON_AFFINE])
 def test_mode_map_errors_name_the_offending_text(rhs):
     d = one(with_map(rhs))
@@ -204,16 +202,10 @@ def test_affine_map_with_mu_is_accepted():
     assert [m.name for m in spec.circuits["rec"].modes] == ["w1", "w2", "w3", "w5"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG pzc/compiler/semantic_circuits.py mode(): the semantic "
-                   "stage evaluates maps with a placeholder mu = 0.5, so `u / (mu - 0.5)` is "
-                   "reported as division by zero although mu of this loop is 0.854")
 def test_divisor_that_vanishes_only_at_the_placeholder_mu_is_accepted():
     analyse(with_map("u / (mu - 0.5)"), "ok.pzs")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG pzc/compiler/semantic_circuits.py mode() + affine.evaluate: "
-                   "`u = mu` gets the help 'write e.g. `0.5 V`', the placeholder mu of the semantic "
-                   "stage, not a value of this circuit (its mu is 0.854)")
 def test_plain_number_mu_help_does_not_show_the_placeholder():
     d = one(with_map("mu"))
     assert where(d) == ("E-mode-map", 24, MAP_COLUMN) and "0.5" not in d.help
@@ -450,8 +442,6 @@ BUILD_ERRORS = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="BUG pzc/api.py _build_modes: ModeBuildError becomes a "
-                   "Diagnostic with no text and no expected (the brief asks for both)")
 @pytest.mark.parametrize("name", list(BUILD_ERRORS))
 def test_build_errors_have_text_and_expected(name):
     d = built_error(BUILD_ERRORS[name])
@@ -466,9 +456,6 @@ def test_overdamped_level_circuit_gives_an_error_not_a_traceback():
     assert d.code == "E-value" and "not underdamped" in d.message and d.span.line > 0
 
 
-@pytest.mark.xfail(strict=True, reason="BUG pzc/api.py build: an overdamped loop of a level "
-                   "circuit is reported at the task name (line 25:6), not in circuit 'fixed' "
-                   "(lines 9-12, e.g. its `resistance` line 12)")
 def test_overdamped_level_circuit_points_into_the_circuit():
     d = built_error(OVERDAMPED_LEVELS)
     assert 9 <= d.span.line <= 12

@@ -44,7 +44,7 @@ def evaluate(expr, nodes: tuple[str, ...], env: dict) -> Linear:
     if not isinstance(value, Linear):
         _fail("a mode assignment must give a voltage, this is a plain number", expr,
               expected="a voltage: a node, `supply`, or a number with a unit such as `0 V`",
-              help=f"write e.g. `{value:g} V`" if isinstance(value, float) else "")
+              help="give constants a unit (`2 V`) or multiply by a voltage (`mu * us`)")
     return value
 
 

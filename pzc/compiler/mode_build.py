@@ -22,11 +22,11 @@ from pzc.compiler.recovery import RecoveryLoop
 
 class ModeBuildError(ValueError):
     """A value only known per task is wrong (a missing capacitance, an overdamped loop);
-    ``span`` says where."""
+    ``span`` says where, ``expected`` what would be right."""
 
-    def __init__(self, message: str, span):
+    def __init__(self, message: str, span, expected: str = ""):
         super().__init__(message)
-        self.span = span
+        self.span, self.expected = span, expected
 
 
 def node_capacitances(spec: model.Spec, task: model.Task, circuit: model.ModeCircuit) -> np.ndarray:
@@ -39,12 +39,15 @@ def node_capacitances(spec: model.Spec, task: model.Task, circuit: model.ModeCir
         if c_act is not None and node.capacitance is not None and \
                 abs(c_act - node.capacitance) > 1e-9 * c_act:
             raise ModeBuildError(f"node '{node.name}' is declared with {node.capacitance:g} F but "
-                                 f"actuator '{act.name}' on it has {c_act:g} F", node.span)
+                                 f"actuator '{act.name}' on it has {c_act:g} F", node.span,
+                                 expected=f"no capacitance on the node (it takes the actuator's) "
+                                 f"or {c_act:g} F")
         cap = c_act if c_act is not None else node.capacitance
         if cap is None:
             raise ModeBuildError(f"node '{node.name}' has no capacitance: give it one "
                                  f"(`node {node.name} 1 nF`) or attach an actuator with a capacitance",
-                                 node.span)
+                                 node.span, expected=f"`node {node.name} CAPACITANCE` or "
+                                 f"`actuator NAME at {node.name}` in the task")
         caps.append(cap)
     return np.array(caps)
 
@@ -59,7 +62,7 @@ def loop_between(circuit: model.ModeCircuit, c_from: float, c_to: float, span) -
     try:
         loop.mu
     except ValueError as exc:
-        raise ModeBuildError(str(exc), span) from None
+        raise ModeBuildError(str(exc), span, expected="an underdamped loop: R² < 4L/Ceq") from None
     return loop
 
 

@@ -8,6 +8,8 @@ the mode-based form; the level-based checks stay in ``semantic.py``.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from typing import Optional
 
 from pzc.compiler import affine, model
@@ -15,6 +17,7 @@ from pzc.diagnostics import PzcError, suggest
 from pzc.grammar import ast
 
 COMPONENT_KEYS = ("storage", "inductance", "resistance", "diode")
+GENERIC_MU = math.e / 5  # 0.5437: no simple expression of it is zero
 _MODE_FIELDS = ("node", "mode", "next")
 _LEVEL_FIELDS = ("level", "edge")
 
@@ -134,7 +137,10 @@ class CircuitChecks:
             ok = False
         assigned, stmts = {}, []
         names = tuple(nodes)
-        env = {"supply": supply or 0.0, "diode": comps.diode, "mu": 0.5 if comps.has_loop else None}
+        # a generic stand-in for mu: its real value needs the task's capacitances (checked
+        # again when the task is built); structural errors do not depend on it
+        env = {"supply": supply or 0.0, "diode": comps.diode,
+               "mu": GENERIC_MU if comps.has_loop else None}
         for s in d.statements:
             targets = [s.target] if isinstance(s, ast.Assign) else [s.source, s.target]
             for t in targets:
@@ -151,7 +157,8 @@ class CircuitChecks:
                 try:
                     affine.evaluate(s.expr, names, env)
                 except PzcError as err:
-                    self.sink.items.extend(err.diagnostics)
+                    self.sink.items.extend(replace(d, text=d.text or self.text(d.span))
+                                           for d in err.diagnostics)
                     ok = False
                 stmts.append(model.ModeAssign(s.target.text, s.expr, s.span))
             else:
