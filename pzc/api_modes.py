@@ -103,7 +103,8 @@ def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str)
     info["exact"] = {"solver": cert.solver, "status": cert.status.value,
                      "objective": cert.objective, "solve_s": cert.solve_s, "nodes": cert.nodes}
     if cert.status == Status.INFEASIBLE:
-        info["proved_by"] = cert.solver if sol.status != Status.OPTIMAL else f"{sol.solver} and {cert.solver}"
+        info["proved_by"] = (f"{sol.solver} and {cert.solver}" if sol.status == Status.INFEASIBLE
+                             else cert.solver)
         if sol.status.has_solution:  # the two disagree: report, never hide
             info["disagreement"] = "the exact DP proves the task infeasible, the MILP found a solution"
             return replace(sol, status=Status.ERROR, message=info["disagreement"]), modes, info

@@ -101,9 +101,6 @@ def test_infeasible_two_actuator_task_exits_1_with_the_shortest_horizon(capfd):
     assert doc["energy_convention"] == "drawn" and doc["objective_name"] == "minimize energy"
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="pzc/api_modes.py _combine: when the MILP and the DP "
-                   "both prove infeasibility, proved_by names only the DP (the condition "
-                   "`sol.status != Status.OPTIMAL` is inverted)")
 def test_infeasibility_proved_by_both_solvers_names_both(capfd):
     code, doc = compile_json(capfd, str(TWO), "--task", "too_short")
     assert code == 1 and doc["certificate"]["milp"]["status"] == "infeasible"
