@@ -15,6 +15,7 @@ sys.path.insert(0, str(BENCH))
 
 import onoff_scaling  # noqa: E402
 import formulations  # noqa: E402
+import mode_formulations  # noqa: E402
 
 
 def _console():
@@ -71,3 +72,22 @@ def test_formulations_quick_agree_and_lp_bounds_below_optimum():
         assert row["objective_J"] == pytest.approx(ref, rel=1e-6)
         assert row["lp_J"] is not None and row["lp_J"] <= row["objective_J"] * (1 + 1e-9)
     assert {"edgeflow/condensed", "pairwise/sparse"} <= set(rec["variants"])
+
+
+def test_mode_formulations_quick_agree_with_the_exact_dp():
+    # N = 8 at 0.25 ms (2 ms horizon), maximise final us: the reference formulation and
+    # one big-M variant, 2 s per MILP; every answer is checked against the DP certificate
+    out = mode_formulations.main(["--quick", "--instances", "max_us", "--dp-repeats", "0",
+                                  "--variants", "pairwise/hull,edgeflow/bigm",
+                                  "--reference", "pairwise/hull"], console=_console())
+    assert out["disagreements"] == 0
+    (rec,) = out["records"]
+    dp = rec["dp"]
+    assert dp["status"] == "optimal" and dp["certified"]
+    assert dp["objective"] == pytest.approx(4.669315, abs=1e-5)
+    for name, row in rec["variants"].items():
+        assert row["agrees"] is True, name
+        assert row["lp"] is not None and row["lp"] >= dp["objective"] - 1e-6  # a maximisation
+        if row["status"] == "optimal":
+            assert row["objective"] == pytest.approx(dp["objective"], rel=1e-6)
+    assert {s["variant"] for s in out["summary"]} == {"pairwise/hull", "edgeflow/bigm", "exact DP"}

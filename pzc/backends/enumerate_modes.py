@@ -34,6 +34,8 @@ a lower bound of the energy still to draw (the cheapest step costs over the boxe
 one charging if the box cannot be hit without closing the supply again). States that
 cannot beat the incumbent are dropped (branch and bound). The incumbent comes from a
 narrow beam run of the same search first; the exact run then proves it or improves it.
+A beam run that never had to cut (no step had more states than the width) is itself the
+exact run from its starting incumbent, and certifies without a further pass.
 
 Feasibility tolerance: the rule of :mod:`pzc.backends.enumerate` (``REL_TOL`` relative
 to the box, or to the signal's largest magnitude for a box ``[0, 0]``). The returned
@@ -55,7 +57,7 @@ REL_TOL = 1e-9  # as in pzc.backends.enumerate
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
-BEAM_WIDTHS = (64, 256)
+BEAM_WIDTHS = (128,)  # one incumbent pass (measured on 3.3.4: (64, 256) cost a pass more)
 FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
 _BOUND_CHUNK = 20_000
 
@@ -99,11 +101,11 @@ def _group_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return perm[new], inv
 
 
-def _close(a: np.ndarray, b: np.ndarray, q: float) -> bool:
-    """Equal infinities (empty boxes) and finite entries within q."""
-    fin = np.isfinite(a) & np.isfinite(b)
-    d = np.abs(np.where(fin, a, 0.0) - np.where(fin, b, 0.0))
-    return bool(np.all((a == b) | (fin & (d <= q))))
+def _close_raw(a: np.ndarray, b: np.ndarray, q: float) -> bool:
+    """Equal infinities (empty boxes) and finite entries within q. The caller ignores
+    invalid-value warnings: inf - inf is nan and compares False, but equal infinities
+    pass a == b; an infinity against a finite value or the opposite one differs by inf."""
+    return bool(np.all((a == b) | (np.abs(a - b) <= q)))
 
 
 def _inside(tlo, thi, wlo, whi) -> bool:
@@ -143,6 +145,13 @@ class _Prep:
     limit: Optional[int]
     sign: float  # +1 minimise, -1 maximise
     obj_scale: float  # typical objective magnitude (J, V or 1): ties are within 1e-12 of it
+    ApT: np.ndarray = None  # (M, n, n) transposes of Apos / Aneg / A, for matmul
+    AnT: np.ndarray = None
+    AT: np.ndarray = None
+    pred_groups: tuple = ()  # ((targets, predecessors), ...): target modes sharing a pred set
+    pred_groups_nc: tuple = ()  # charge targets, predecessors restricted to charge modes
+    cost_w: np.ndarray = None  # (M, n): per-node weight of the step's supply energy
+    guarded: tuple = ()  # modes with a guard G c <= h
 
 
 def _prepare(task: ModeTask) -> _Prep:
@@ -187,23 +196,44 @@ def _prepare(task: ModeTask) -> _Prep:
     pred_mask = np.zeros((M, M), bool)
     for a_, ss in enumerate(succ):
         pred_mask[a_, ss] = True
-    return _Prep(M, A, b, np.clip(A, 0, None), np.clip(A, None, 0), succ, preds, is_charge, pred_mask,
+    Apos, Aneg = np.clip(A, 0, None), np.clip(A, None, 0)
+    # supply energy of entering m from c_prev: sum_i cost_w[m, i] * f_i(c_prev) with
+    # f_i = Vs - c_i (drawn, weight C_i Vs) or Vs^2 - c_i^2 (quadratic, weight C_i)
+    cost_w = np.zeros((M, task.n_nodes))
+    for m, mode in enumerate(task.modes):
+        for i in mode.supplied:
+            C = float(task.capacitances[i])
+            cost_w[m, i] += C if task.energy_convention == "quadratic" else C * task.supply
+    return _Prep(M, A, b, Apos, Aneg, succ, preds, is_charge, pred_mask,
                  cls, np.array(nodes, np.int64), Phi, free, lo, hi, tol, slack,
                  1e-10 * vscale, 1e-3 * tol, limit, -1.0 if task.sense == "maximize" else 1.0,
-                 obj_scale)
+                 obj_scale, Apos.transpose(0, 2, 1).copy(), Aneg.transpose(0, 2, 1).copy(),
+                 A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool), None),
+                 _pred_groups(pred_mask, is_charge, is_charge), cost_w,
+                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size))
 
 
-def _cost_lb(task: ModeTask, m: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Lower bound of the supply energy of entering mode m from any c_prev in [lo, hi]."""
-    out = np.zeros(lo.shape[0])
+def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray, allowed_preds) -> tuple:
+    """Target modes (where ``targets``) grouped by their set of predecessors (restricted
+    to ``allowed_preds`` when given): ((target indices, predecessor indices), ...)."""
+    groups = {}
+    for m in np.flatnonzero(targets):
+        col = pred_mask[:, m] if allowed_preds is None else pred_mask[:, m] & allowed_preds
+        groups.setdefault(col.tobytes(), (col, []))[1].append(m)
+    return tuple((np.array(ms, np.int64), np.flatnonzero(col)) for col, ms in groups.values())
+
+
+def _cost_lb(task: ModeTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
+             modes: Optional[np.ndarray] = None) -> np.ndarray:
+    """Lower bound of the supply energy of entering a mode from any c_prev in [lo, hi]
+    (boxes of shape (..., n)), minimised over ``modes`` (default: every mode): shape (...)."""
     vs = task.supply
-    for i in task.modes[m].supplied:
-        C = float(task.capacitances[i])
-        if task.energy_convention == "quadratic":
-            out += C * (vs**2 - np.maximum(lo[:, i] ** 2, hi[:, i] ** 2))
-        else:
-            out += C * vs * (vs - hi[:, i])
-    return out
+    if task.energy_convention == "quadratic":
+        f = vs**2 - np.maximum(lo**2, hi**2)
+    else:
+        f = vs - hi
+    w = p.cost_w if modes is None else p.cost_w[modes]
+    return (f @ w.T).min(axis=-1)
 
 
 class _Search:
@@ -212,7 +242,12 @@ class _Search:
         self.task, self.options, self.t0 = task, options, t0
         self.p = _prepare(task)
         self.max_states, self.max_expanded = int(max_states), int(max_expanded)
+        # boxes per (rounded c, prev, allow): dict key -> slot of a pool of
+        # (N+1, n) rows, filled up to pool_len[slot] remaining steps
         self.box_cache = {}
+        self.pool_len = np.zeros(256, np.int64)
+        self.pool_lo = np.empty((256, int(task.steps) + 1, task.n_nodes))
+        self.pool_hi = np.empty((256, int(task.steps) + 1, task.n_nodes))
         self.q_box = 1e-6 * max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
         self.expanded = 0
         self.stats = {"states": 0, "merged": 0, "pruned_unreachable": 0, "pruned_bound": 0,
@@ -227,17 +262,36 @@ class _Search:
         on the step the state is at, only on how many steps remain."""
         G, n = c.shape
         keys = np.column_stack([np.round(c / self.p.q_c).astype(np.int64), prev, allow])
-        keys = [r.tobytes() for r in keys]
-        miss = [i for i, kb in enumerate(keys)
-                if kb not in self.box_cache or self.box_cache[kb][0].shape[0] < steps + 1]
-        if miss:
-            mi = np.array(miss)
-            lo, hi = self._boxes_now(c[mi], prev[mi], allow[mi], steps)
-            for j, i in enumerate(miss):
-                self.box_cache[keys[i]] = (lo[:, j], hi[:, j])
-        H_lo = np.stack([self.box_cache[kb][0][:steps + 1] for kb in keys], axis=1)
-        H_hi = np.stack([self.box_cache[kb][1][:steps + 1] for kb in keys], axis=1)
+        keys = np.ascontiguousarray(keys).view(f"V{keys.itemsize * keys.shape[1]}").ravel().tolist()
+        cache, need = self.box_cache, steps + 1
+        slots = np.array([cache.get(kb, -1) for kb in keys], np.int64)
+        miss = np.flatnonzero((slots < 0) | (self.pool_len[np.maximum(slots, 0)] < need))
+        if miss.size:
+            lo, hi = self._boxes_now(c[miss], prev[miss], allow[miss], steps)
+            for j, i in enumerate(miss.tolist()):
+                slot = cache.get(keys[i], -1)
+                if slot < 0:
+                    slot = cache[keys[i]] = self._new_slot()
+                self.pool_lo[slot, :need] = lo[:, j]
+                self.pool_hi[slot, :need] = hi[:, j]
+                self.pool_len[slot] = need
+                slots[i] = slot
+        H_lo = self.pool_lo[slots, :need].transpose(1, 0, 2)
+        H_hi = self.pool_hi[slots, :need].transpose(1, 0, 2)
         return H_lo, H_hi
+
+    def _new_slot(self) -> int:
+        """A free row of the box cache's pool (grown by doubling)."""
+        slot = len(self.box_cache)
+        if slot >= self.pool_len.size:
+            cap = 2 * self.pool_len.size
+            shape = (cap,) + self.pool_lo.shape[1:]
+            lo, hi = np.empty(shape), np.empty(shape)
+            lo[:self.pool_len.size], hi[:self.pool_len.size] = self.pool_lo, self.pool_hi
+            ln = np.zeros(cap, np.int64)
+            ln[:self.pool_len.size] = self.pool_len
+            self.pool_lo, self.pool_hi, self.pool_len = lo, hi, ln
+        return slot
 
     def _boxes_now(self, c, prev, allow, steps):
         p = self.p
@@ -249,32 +303,69 @@ class _Search:
         lo[prev, np.arange(G)] = c
         hi[prev, np.arange(G)] = c
         H_lo, H_hi = [c.copy()], [c.copy()]
-        P = p.pred_mask  # (M from, M to)
         split = not bool(np.all(allow))
         # charge targets without a closing left are entered from charge modes only
-        P_nc = P & p.is_charge[:, None] if split else None
-        ch_t = p.is_charge if split else None
+        blocked = ~allow  # (G,)
+
+        bsel = np.flatnonzero(blocked) if split else None
+        # (index of the targets' rows to set, predecessors) per group; for the charge
+        # targets of the blocked groups only those rows
+        groups_all = [(tg, pr) for tg, pr in p.pred_groups]
+        groups_nc = [(np.ix_(tg, bsel), pr) for tg, pr in p.pred_groups_nc] if split else []
+        empty_lo, empty_hi = np.full((G, n), inf), np.full((G, n), -inf)
+
+        def hull(lo, hi, groups, a, z, where=None):
+            # hull over the predecessors of every target mode, one reduction per group of
+            # targets sharing a predecessor set (one group on a complete graph)
+            for idx, pr in groups:
+                if pr.size:
+                    ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                else:
+                    ga, gz = empty_lo, empty_hi
+                if where is None:
+                    a[idx], z[idx] = ga, gz
+                else:
+                    a[idx], z[idx] = ga[where], gz[where]
+
+        uniform = len(p.pred_groups) == 1 and p.pred_groups[0][0].size == M
+        bM = p.b[:, None, :]
 
         def step(lo, hi):
-            # hull over the predecessors of every target mode: (M to, G, n)
-            a = np.where(P.T[:, :, None, None], lo[None], inf).min(axis=1)
-            z = np.where(P.T[:, :, None, None], hi[None], -inf).max(axis=1)
-            if split:
-                a2 = np.where(P_nc.T[:, :, None, None], lo[None], inf).min(axis=1)
-                z2 = np.where(P_nc.T[:, :, None, None], hi[None], -inf).max(axis=1)
-                use2 = ch_t[:, None] & ~allow[None, :]  # (M, G)
-                a = np.where(use2[:, :, None], a2, a)
-                z = np.where(use2[:, :, None], z2, z)
-            ne = np.all(a <= z, axis=2)  # (M, G)
-            af = np.where(ne[:, :, None], a, 0.0)
-            zf = np.where(ne[:, :, None], z, 0.0)
-            l2 = np.einsum("mij,mgj->mgi", p.Apos, af) + np.einsum("mij,mgj->mgi", p.Aneg, zf) + p.b[:, None, :]
-            h2 = np.einsum("mij,mgj->mgi", p.Apos, zf) + np.einsum("mij,mgj->mgi", p.Aneg, af) + p.b[:, None, :]
-            return np.where(ne[:, :, None], l2, inf), np.where(ne[:, :, None], h2, -inf)
+            if uniform:  # every mode has the same predecessors (complete graph): one hull
+                tg, pr = p.pred_groups[0]
+                ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                if split:
+                    a, z = np.repeat(ga[None], M, axis=0), np.repeat(gz[None], M, axis=0)
+                    hull(lo, hi, groups_nc, a, z, bsel)
+                else:
+                    a, z = ga[None], gz[None]  # broadcast over the target modes
+            else:
+                a, z = np.empty((M, G, n)), np.empty((M, G, n))
+                hull(lo, hi, groups_all, a, z)
+                if split:
+                    hull(lo, hi, groups_nc, a, z, bsel)
+            ne = np.all(a <= z, axis=2)[:, :, None]  # (M or 1, G, 1)
+            if ne.all():
+                return a @ p.ApT + z @ p.AnT + bM, z @ p.ApT + a @ p.AnT + bM
+            ne = np.broadcast_to(ne, (M, G, 1))
+            af = np.where(ne, a, 0.0)
+            zf = np.where(ne, z, 0.0)
+            l2 = af @ p.ApT + zf @ p.AnT + bM
+            h2 = zf @ p.ApT + af @ p.AnT + bM
+            return np.where(ne, l2, inf), np.where(ne, h2, -inf)
 
+        err = np.seterr(invalid="ignore")  # _close_raw: inf - inf is nan, compares False
+        try:
+            self._iterate(step, lo, hi, H_lo, H_hi, steps)
+        finally:
+            np.seterr(**err)
+        return np.array(H_lo), np.array(H_hi)
+
+    def _iterate(self, step, lo, hi, H_lo, H_hi, steps):
+        """The box iteration of _boxes_now (appends to H_lo, H_hi)."""
         for t in range(steps):
             nlo, nhi = step(lo, hi)
-            near = _close(nlo, lo, self.q_box) and _close(nhi, hi, self.q_box)
+            near = _close_raw(nlo, lo, self.q_box) and _close_raw(nhi, hi, self.q_box)
             lo, hi = nlo, nhi
             H_lo.append(lo.min(axis=0))
             H_hi.append(hi.max(axis=0))
@@ -291,7 +382,6 @@ class _Search:
                     H_lo.extend([wlo.min(axis=0) - q] * (steps - t - 1))
                     H_hi.extend([whi.max(axis=0) + q] * (steps - t - 1))
                     break
-        return np.array(H_lo), np.array(H_hi)
 
     def _group_bounds(self, k, c, prev, allow, need_energy, need_final):
         """Per group (distinct c, previous mode, closing allowed) at step k: reachable
@@ -300,28 +390,35 @@ class _Search:
         N = task.steps
         steps = N - k
         out = {}
-        H_lo, H_hi = self._boxes(c, prev, allow, steps)
+        G = c.shape[0]
+        # energy bounds also need the boxes of completions without a new closing: one
+        # batch for both (the per-call overhead of the box iteration dominates)
+        both = need_energy and steps > 0 and (p.limit is None or bool(np.any(allow)))
+        if both:
+            L2, H2 = self._boxes(np.concatenate([c, c]), np.concatenate([prev, prev]),
+                                 np.concatenate([allow, np.zeros(G, bool)]), steps)
+            H_lo, H_hi, nlo, nhi = L2[:, :G], H2[:, :G], L2[:, G:], H2[:, G:]
+        else:
+            H_lo, H_hi = self._boxes(c, prev, allow, steps)
         out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
         if need_final:
             node = task.objective_node
             out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
         if need_energy:
-            G = c.shape[0]
-            base = np.zeros((steps, G))
-            for t in range(1, steps + 1):
-                base[t - 1] = np.min([_cost_lb(task, m, H_lo[t - 1], H_hi[t - 1])
-                                      for m in range(p.n_modes)], axis=0)
+            # cheapest step into any mode from the box of each remaining step: (steps, G)
+            base = _cost_lb(task, p, H_lo[:steps], H_hi[:steps]) if steps else np.zeros((0, G))
             out["base"] = base.sum(axis=0)
             extra = np.zeros(G)
             if p.limit is None or np.any(allow):
                 # completions without a new closing: charge modes only continuing a run
-                nlo, nhi = self._boxes(c, prev, np.zeros(G, bool), steps) if steps else (H_lo, H_hi)
+                if not steps:
+                    nlo, nhi = H_lo, H_hi
                 out["nc_lo"], out["nc_hi"] = self._rem(k, nlo, nhi)
                 if steps:
                     hl, hh = nlo[:steps].min(axis=0), nhi[:steps].max(axis=0)
-                    charge = [m for m in range(p.n_modes) if p.is_charge[m]]
-                    if charge:
-                        close = np.min([_cost_lb(task, m, hl, hh) for m in charge], axis=0)
+                    charge = np.flatnonzero(p.is_charge)
+                    if charge.size:
+                        close = _cost_lb(task, p, hl, hh, charge)
                         extra = np.maximum(0.0, close - base.max(axis=0))
             else:
                 out["nc_lo"], out["nc_hi"] = out["rem_lo"], out["rem_hi"]
@@ -400,45 +497,38 @@ class _Search:
         contrib = np.zeros((1, R))
         g = np.zeros(1)
         back = []
+        self.truncated, self.pass_states = False, 0
         for k in range(N):
             self._check_time()
-            # children: one block per mode, for every state whose previous mode allows it
-            blocks = []
-            for m in range(p.n_modes):
-                par = np.flatnonzero(p.pred_mask[prev, m])
-                if not par.size:
-                    continue
+            # children: every (state, mode) pair the graph, the guards and the charge limit
+            # allow, in mode-major order (all children of mode 0, then mode 1, ...)
+            allowed = p.pred_mask[prev]  # (S, M)
+            for m in p.guarded:
                 mode = task.modes[m]
-                if mode.G.size:
-                    okg = np.all(c[par] @ mode.G.T <= mode.h + 1e-9, axis=1)
-                    self.stats["guard_blocked"] += int(par.size - okg.sum())
-                    par = par[okg]
-                closes = p.is_charge[m] & ~p.is_charge[prev[par]]
-                ncl = closings[par] + closes
-                if p.limit is not None:
-                    keep = ncl <= p.limit
-                    par, ncl = par[keep], ncl[keep]
-                if not par.size:
-                    continue
-                cc = c[par] @ p.A[m].T + p.b[m]
-                if task.objective == "energy":
-                    step = np.zeros(par.size)
-                    for i in mode.supplied:
-                        C = float(task.capacitances[i])
-                        if task.energy_convention == "quadratic":
-                            step += C * (task.supply**2 - c[par, i] ** 2)
-                        else:
-                            step += C * task.supply * (task.supply - c[par, i])
-                    gg = g[par] + step
-                elif task.objective == "switches":
-                    gg = g[par] + (prev[par] != m)
-                else:
-                    gg = g[par]
-                ct = contrib[par] + p.Phi[:, k] * cc[:, p.nodes] if R else contrib[par]
-                blocks.append((par, np.full(par.size, m, np.int64), cc, ncl, ct, gg))
-            if not blocks:
+                col = allowed[:, m]
+                okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
+                self.stats["guard_blocked"] += int((col & ~okg).sum())
+                allowed[:, m] = col & okg
+            closes = p.is_charge[None, :] & ~p.is_charge[prev][:, None]  # (S, M)
+            if p.limit is not None:
+                allowed &= closings[:, None] + closes <= p.limit
+            mm, par = np.nonzero(allowed.T)
+            if not par.size:
                 return None, None
-            par, mm, c, closings, contrib, g = (np.concatenate([bl[i] for bl in blocks]) for i in range(6))
+            cp = c[par]
+            c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
+            closings = closings[par] + closes[par, mm]
+            if task.objective == "energy":
+                if task.energy_convention == "quadratic":
+                    f = task.supply**2 - cp**2
+                else:
+                    f = task.supply - cp
+                g = g[par] + np.einsum("ei,ei->e", f, p.cost_w[mm])
+            elif task.objective == "switches":
+                g = g[par] + (prev[par] != mm)
+            else:
+                g = g[par]
+            contrib = contrib[par] + p.Phi[:, k] * c[:, p.nodes] if R else contrib[par]
             prev = mm
             self.expanded += par.size
             if self.expanded > self.max_expanded:
@@ -461,6 +551,8 @@ class _Search:
             if beam is not None and sel.size > beam:
                 pr = np.lexsort((-margin[sel], bound[sel]))
                 sel = np.sort(sel[pr[:beam]])
+                self.truncated = True
+            self.pass_states += int(sel.size)
             par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
             back.append((par, prev))
             if beam is None:
@@ -549,29 +641,40 @@ def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
         # incumbents from narrow beams (any feasible sequence is a valid incumbent):
         # ranked by the objective bound, each beam pruned by the incumbent so far; when
         # those find nothing, beams ranked by the feasibility margin alone
+        # A beam pass that never had to cut (every step kept at most w states) *is* the
+        # exact pass with the incumbent it started from: its answer is certified and the
+        # later passes are skipped.
+        proof = None
         if not feasible_only:
             for w in BEAM_WIDTHS:
                 v, s = search.run(best, beam=w, feasible_only=False)
                 if v is not None and (best is None or v < best):
                     best, seq, source = v, s, f"beam {w}"
-        if seq is None:
+                if not search.truncated:
+                    proof = f"beam {w} (never cut: exact)"
+                    search.stats["states"] = search.pass_states
+                    break
+        if seq is None and proof is None:
             for w in FEASIBILITY_BEAM_WIDTHS:
                 v, s = search.run(None, beam=w, feasible_only=True)
                 if v is not None:
                     best, seq, source = v, s, f"feasibility beam {w}"
                     break
         beam_expanded = search.expanded
-        if not (feasible_only and seq is not None):
+        if proof is not None:
+            info["certified"] = True
+        elif not (feasible_only and seq is not None):
             v, s = search.run(best, beam=None, feasible_only=feasible_only)
             if v is not None and (best is None or v < best):
                 best, seq, source = v, s, "exact DP"
             info["certified"] = True
+            proof = "exact DP"
     except _Refused as exc:
         raise BackendRefused(
             f"mode enumeration of {task.name!r} stopped: {exc}; {task.steps} steps over "
             f"{len(task.modes)} modes. Shorten the horizon or use `--backend highs`") from None
     info.update(search.stats, expanded=search.expanded, beam_expanded=beam_expanded,
-                incumbent_from=source, tolerance=p.tol.tolist())
+                incumbent_from=source, proved_by_pass=proof, tolerance=p.tol.tolist())
     elapsed = time.perf_counter() - t0
     if seq is None:
         msg = (f"no legal mode sequence of {task.steps} steps ends inside every final box"
