@@ -66,11 +66,11 @@ class ModeLoweringOptions:
                  or "naive" (eq 3.19 with M = Vmax, m = Vmin as in the thesis).
     scale:       run the scaling pass (rows and objective).
 
-    Defaults by measurement on the section 3.3.4 automaton (N = 20, HiGHS, 20 s): the
-    LP bound depends on the products, not on the transitions (hull and derived big-M:
-    18.54 V for max us, hull 237 nJ vs big-M ~0 for energy drawn); pairwise + hull was
-    the only combination to find the 16.2386 V optimum within 20 s and proved the
-    energy optimum in 7 s (edge flow + hull: 17.7 s).
+    Defaults by measurement (``benchmarks/mode_formulations.py``, docs/performance.md):
+    on the section 3.3.4 automaton the LP bound depends on the products, not on the
+    transitions (hull and derived big-M: 18.54 V for max us; hull 237 nJ vs big-M ~0
+    for energy drawn), and pairwise + hull was the only combination to prove both N = 20
+    optima within 60 s, and the fastest on every instance measured.
     """
 
     transitions: str = "pairwise"
