@@ -48,11 +48,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-for p in (str(ROOT), str(ROOT / "tests")):
-    if p not in sys.path:
-        sys.path.insert(0, p)
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
-from mode_tasks import seven_mode_task  # noqa: E402  (the section 3.3.4 ModeTask)
+#: the section 3.3.4 spec: task `dynamic` (max us, one closing) and `least_energy`
+SPEC = ROOT / "examples" / "recovery_dynamic.pzs"
 
 TRANSITIONS = ("pairwise", "edgeflow")
 PRODUCTS = ("naive", "bigm", "hull")
@@ -80,10 +80,15 @@ class Instance:
         return value if self.objective == "max_us" else value * 1e9
 
     def task(self):
-        if self.objective == "max_us":
-            return seven_mode_task(steps=self.steps, Ts=self.Ts)
-        return seven_mode_task(steps=self.steps, Ts=self.Ts, objective="energy",
-                               convention="drawn", charge_limit=None)
+        """The ModeTask, built through the language from the shipped example with this
+        instance's sample time and number of steps."""
+        import pzc
+
+        text = SPEC.read_text(encoding="utf-8")
+        text = text.replace("sample   0.1 ms", f"sample   {self.Ts * 1e3:g} ms")
+        text = text.replace("horizon  2 ms", f"steps    {self.steps}")
+        name = "dynamic" if self.objective == "max_us" else "least_energy"
+        return pzc.build(pzc.loads(text, str(SPEC)), name).discrete
 
 
 def label(v) -> str:
