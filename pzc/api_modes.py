@@ -19,9 +19,12 @@ from pzc.ir import Solution, Status
 #: seconds the certificate may take before the MILP alone decides
 CERTIFICATE_BUDGET_S = 5.0
 #: once the exact DP has proved the optimum the MILP only cross-checks it: unless the
-#: user gave a time limit, it gets this many seconds (HiGHS needs ~240 s to close the
-#: 3.3.4 gap that the DP closes in a fraction of a second)
-CERTIFIED_MILP_LIMIT_S = 5.0
+#: user gave a time limit, it gets this many seconds (HiGHS needs ~30-240 s to close the
+#: 3.3.4 gap that the DP closes in 0.07 s)
+CERTIFIED_MILP_LIMIT_S = 2.0
+#: when no MILP can express the task (eq 3.12 on a dynamic circuit) the exact DP is
+#: the only solver: it gets this long unless the user gave a time limit
+ONLY_EXACT_BUDGET_S = 60.0
 
 
 def lower_or_reason(task, options):
@@ -36,11 +39,12 @@ def lower_or_reason(task, options):
         return None, str(exc), mode_options
 
 
-def _certificate(task, options: SolveOptions) -> tuple[Optional[Solution], str]:
+def _certificate(task, options: SolveOptions, budget: float) -> tuple[Optional[Solution], str]:
+    """The exact DP within ``budget`` seconds (never more than the user's time limit)."""
     from pzc.backends.enumerate_modes import solve_modes
 
-    budget = CERTIFICATE_BUDGET_S if options.time_limit is None else min(CERTIFICATE_BUDGET_S,
-                                                                        options.time_limit)
+    if options.time_limit is not None:
+        budget = min(budget, options.time_limit)
     try:
         sol = solve_modes(task, replace(options, time_limit=budget))
     except BackendRefused as exc:
@@ -55,17 +59,19 @@ def solve(compiled, backend: str, options: SolveOptions):
         sol = be.solve(None, task, options)
         return sol, sol.levels, {"proved_by": sol.solver if sol.status == Status.OPTIMAL else None}
     if compiled.lowered is None:  # eq 3.12 on a dynamic circuit: only the exact DP applies
-        cert, why_not = _certificate(task, replace(options, time_limit=options.time_limit
-                                                   or CERTIFICATE_BUDGET_S * 12))
+        cert, why_not = _certificate(task, options, ONLY_EXACT_BUDGET_S)
         if cert is None:
             raise BackendRefused(f"{compiled.lowering_note} The exact DP could not take it "
-                                 f"either: {why_not}")
+                                 f"either within {ONLY_EXACT_BUDGET_S:g} s: {why_not.split(';')[0]}."
+                                 " Give it more time with --time-limit, shorten the horizon, or "
+                                 "use `energy drawn` for a MILP")
         info = {"milp": f"not applicable: {compiled.lowering_note}", "proved_by": cert.solver,
                 "answer_from": cert.solver}
         note = (f"{backend} cannot express this objective (eq 3.12 on a dynamic circuit is not "
                 f"linear); the exact DP solved it")
         return replace(cert, message=note), cert.levels, info
-    cert, why_not = _certificate(task, options) if options.certify else (None, "switched off")
+    cert, why_not = (_certificate(task, options, CERTIFICATE_BUDGET_S) if options.certify
+                     else (None, "switched off"))
     milp_options = options
     if cert is not None and cert.status == Status.OPTIMAL and options.time_limit is None:
         milp_options = replace(options, time_limit=CERTIFIED_MILP_LIMIT_S)
@@ -121,7 +127,7 @@ def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str)
     info["answer_from"] = cert.solver
     note = (f"{sol.solver} stopped at {sol.objective:.6g} (bound {sol.bound:.6g}); "
             if sol.objective is not None and sol.bound is not None else
-            f"{sol.solver}: {sol.status.value}; ")
+            f"{sol.solver}: {sol.message or sol.status.value}; ")
     cert = replace(cert, message=note + f"the exact DP certified {cert.objective:.6g} in "
                    f"{cert.solve_s:.3g} s and its sequence is reported",
                    solve_s=sol.solve_s + cert.solve_s, build_s=sol.build_s)

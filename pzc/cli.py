@@ -153,15 +153,14 @@ def cmd_graph(args) -> int:
 
 
 def _task_dot(spec, t) -> str:
-    from pzc.compiler.automaton import build_automaton, to_dot
-
-    circuit = spec.circuits[t.circuit]
-    if hasattr(circuit, "levels"):
-        return to_dot(build_automaton(circuit, spec.actuators[t.actuator].electrical, t.sample, t.energy))
-    from pzc.compiler.mode_build import mode_task
+    """The task's automaton; built through api.build so per-task errors (an overdamped
+    loop, a node without capacitance) are positioned diagnostics."""
+    import pzc.api as api
+    from pzc.compiler.automaton import to_dot
     from pzc.compiler.mode_dot import to_dot_modes
 
-    return to_dot_modes(mode_task(spec, t))
+    compiled = api.build(spec, t.name)
+    return to_dot_modes(compiled.discrete) if compiled.is_modes else to_dot(compiled.discrete.graph)
 
 
 @contextlib.contextmanager

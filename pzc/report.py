@@ -179,10 +179,7 @@ def render_text(result: Result) -> str:
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
     if result.bounds and result.bounds.get("nodes"):
-        parts = [f"{node} in [{b['widest'][0]:.4g}, {b['widest'][1]:.4g}] V (naive "
-                 f"[{b['naive'][0]:.4g}, {b['naive'][1]:.4g}], products {100 * b['product_saved_mean']:.0f} % "
-                 "tighter on average)" for node, b in result.bounds["nodes"].items()]
-        lines.append("  big-M bounds (eq 3.19, from the mode graph): " + "; ".join(parts))
+        lines.append(bounds_line(result))
     if result.certificate and result.certificate.get("proved_by"):
         what = "infeasibility" if result.status == "infeasible" else "optimality"
         lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
@@ -192,6 +189,19 @@ def render_text(result: Result) -> str:
     lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
                  f" solve {t.get('solve_s', 0):.3f} s")
     return "\n".join(lines)
+
+
+def bounds_line(result: Result) -> str:
+    """Which M and m the products used (eq 3.19): derived boxes, or the naive range."""
+    products = result.formulation.get("products", "")
+    nodes = result.bounds["nodes"]
+    derived = "; ".join(f"{n} in [{b['widest'][0]:.4g}, {b['widest'][1]:.4g}] V"
+                        for n, b in nodes.items())
+    naive = "; ".join(f"{n} in [{b['naive'][0]:.4g}, {b['naive'][1]:.4g}] V" for n, b in nodes.items())
+    if products == "naive":
+        return f"  big-M bounds (eq 3.19, products naive: M = Vmax, m = Vmin): {naive}"
+    return (f"  big-M bounds (eq 3.19, products {products}, from the mode graph and horizon): "
+            f"{derived} (naive: {naive})")
 
 
 def render_diagnosis(diag: dict) -> str:

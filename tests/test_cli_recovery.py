@@ -147,8 +147,8 @@ def test_graph_of_the_seven_mode_automaton(capfd):
     e = edges(dot)
     assert len(e) == 49  # any mode may follow any mode (3.1.2)
     expected = {"charge": "red", "recover": "darkgreen", "drain": "blue", "hold": "black"}
-    for (a, b), attrs in e.items():
-        assert attrs["color"] == ("black" if a == b else expected[kinds[b]]), (a, b)
+    for (a, b), attrs in e.items():  # a self-loop repeats its mode: w3 -> w3 recovers again
+        assert attrs["color"] == expected[kinds[b]], (a, b)
     # w3's map is the exchange of eqs 3.6-3.11: (1 - mu)/2 and (1 + mu)/2
     mu = mu_200nh()
     assert f"u := {(1 - mu) / 2:.4g} u + {(1 + mu) / 2:.4g} us" in dot

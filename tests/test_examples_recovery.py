@@ -244,6 +244,19 @@ def _assert_dynamic_optimum(r):
     assert r.objective == pytest.approx(r.circuit_V[-1][1], rel=1e-12)
 
 
+def test_dynamic_onoff_comparison_needs_two_chargings_not_three():
+    """Thesis 3.3.4 quotes 600 µW (three chargings) for on-off control of this motion;
+    two suffice (400 µW by eq 3.12, plus the 3 GOhm leakage), proved by enumeration."""
+    s = spec("recovery_dynamic")
+    r = pzc.compile(s, task="onoff")
+    assert r.status == "optimal" and r.checked and r.charges == 2
+    assert r.energy_J == pytest.approx(2 * CU2, rel=1e-3)
+    assert r.metrics["average_power_W"] == pytest.approx(400e-6, rel=1e-3)
+    exact = pzc.compile(s, task="onoff", backend="enumerate")
+    assert exact.status == "optimal" and exact.charges == 2
+    assert exact.objective == pytest.approx(r.objective, rel=1e-9)
+
+
 def test_dynamic_levels_enumerate_proves_16_24_volts():
     r = pzc.compile(spec("recovery_dynamic"), task="dynamic", backend="enumerate")
     _assert_dynamic_optimum(r)

@@ -582,6 +582,9 @@ def test_random_affine_maps_match_numpy_or_raise_positioned(expr, points):
         mt = mode_task(spec, spec.tasks["t"])
     except PzcError as err:
         d = err.diagnostics[0]
+        if expr == ("name", "supply"):  # `u = supply` connects u to the supply: a charge mode
+            assert (d.code, d.span.line) == ("E-value", 24) and "declared 'hold'" in d.message
+            return
         assert d.code == "E-mode-map" and d.span.line == 24 and d.span.column >= MAP_COLUMN, rhs
         assert d.span.file == "rand.pzs" and d.message
         assert not affine or mu_in_divisor(expr), f"an affine voltage map was refused: {rhs}: {d.message}"
@@ -592,3 +595,32 @@ def test_random_affine_maps_match_numpy_or_raise_positioned(expr, points):
         got = w5.A @ p + w5.b
         assert got[1] == p[1]  # us holds
         assert got[0] == pytest.approx(float(value), rel=1e-9, abs=1e-9 * (1 + np.abs(p).sum())), rhs
+
+
+def test_a_mode_connecting_the_supply_must_be_a_charge_mode():
+    """Only charge modes count as chargings and are drawn red: a mislabelled one would
+    slip past `limit charges`."""
+    d = one(swap(MODES, HOLD, "    mode w5 hold    { u = supply }"))
+    assert where(d) == ("E-value", 24, 13)
+    assert d.message == "mode 'w5' connects node 'u' to the supply but is declared 'hold'"
+    assert d.text == "hold" and d.expected == "kind `charge` for a mode that draws on the supply"
+
+
+def test_pzc_graph_reports_per_task_errors_without_a_traceback(tmp_path, capsys):
+    bad = tmp_path / "over.pzs"
+    bad.write_text(MODES.replace("resistance 2 Ohm", "resistance 50 Ohm"), encoding="utf-8")
+    assert main(["graph", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:17:5: error[E-value]" in err and "not underdamped" in err
+    assert "Traceback" not in err
+
+
+def test_a_level_without_unit_blames_the_missing_unit_not_an_edge():
+    """`level i1 9.6` reads the next `level` as its unit and `i2` as an edge source; the
+    message must name the missing unit at the keyword, as for other fields."""
+    src = swap(LEVELS, "    level on  20 V\n", "    level on  20\n")
+    with pytest.raises(PzcError) as info:
+        analyse(src, "bad.pzs")
+    d = info.value.diagnostics[0]
+    assert (d.code, d.span.line, d.span.column, d.text) == ("E-syntax", 15, 5, "level")
+    assert d.message == "a unit is missing before 'level'"

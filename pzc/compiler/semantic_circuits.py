@@ -171,8 +171,15 @@ class CircuitChecks:
                                expected="an `inductance` (and `resistance`) line in the circuit")
                     ok = False
                 stmts.append(model.ModeExchange(s.source.text, s.target.text, s.span))
-        if ok and d.kind.text == "charge" and not any(
-                isinstance(s, model.ModeAssign) and affine.is_supply(s.expr) for s in stmts):
+        supplied = [s for s in stmts if isinstance(s, model.ModeAssign) and affine.is_supply(s.expr)]
+        if ok and d.kind.text in model.MODE_KINDS and d.kind.text != "charge" and supplied:
+            self.error("E-value", f"mode '{d.name.text}' connects node '{supplied[0].target}' to the "
+                       f"supply but is declared '{d.kind.text}'", d.kind.span,
+                       expected="kind `charge` for a mode that draws on the supply",
+                       help="only charge modes count as chargings (`limit charges`) and are "
+                       "costed and drawn as supply draws")
+            ok = False
+        if ok and d.kind.text == "charge" and not supplied:
             self.error("E-value", f"charge mode '{d.name.text}' connects no node to the supply",
                        d.span, expected="an assignment `NODE = supply`",
                        help="or give the mode another kind (recover, hold, drain)")

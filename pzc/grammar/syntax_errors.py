@@ -150,7 +150,7 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
         if missing:
             return missing
     if expected_names == {"__ANON_0"} and block == "circuit":
-        return _misspelled_circuit_field(err, source, file) or Diagnostic(
+        return _unit_eaten_keyword(err, source, file) or _misspelled_circuit_field(err, source, file) or Diagnostic(
             "E-syntax", f"unexpected '{text}'", span, text=text, expected="'->'")
     help_ = ""
     if tok.type == "NAME" or text[:1].isalpha():
@@ -187,6 +187,21 @@ def _misspelled_circuit_field(err: UnexpectedToken, source: str, file: str):
     return Diagnostic("E-syntax", f"unknown field '{word}'", span, text=word,
                       expected="a circuit field (supply, level, initial) or an edge `A -> B kind`",
                       help=help_)
+
+
+def _unit_eaten_keyword(err: UnexpectedToken, source: str, file: str):
+    """``level i1 9.6 <newline> level i2 12.4 V``: 'level' became the unit of 9.6 and
+    'i2' the start of an edge; blame the missing unit before the keyword."""
+    prev = _previous_word(source, err.token.line, err.token.column)
+    if prev is None:
+        return None
+    kw = _previous_word(source, prev[1], prev[2])
+    if kw is None or kw[0] not in BLOCK_KEYWORDS["circuit"] or not _previous_char(source, kw[1], kw[2]).isdigit():
+        return None
+    word, line, col = kw
+    return Diagnostic("E-syntax", f"a unit is missing before '{word}'", Span(file, line, col, line, col + len(word)),
+                      text=word, expected=_UNIT_EXAMPLES,
+                      help="every quantity carries a unit, e.g. `level on 20 V`")
 
 
 def _missing_unit(source: str, file: str, tok, block: str):
