@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.analysis.mode_check import next_step_power, signal_label
-from pzc.ir import Solution, Status
-from pzc.report import Result
+from pzc.ir import Solution
+from pzc.report import Result, _status
 
 _UNITS = {"energy": "J", "switches": "switches", "final": "V"}
 
@@ -25,12 +25,6 @@ def _message(sol: Solution, check) -> str:
         bad = [s for s, ok in check.inside.items() if not ok]
         return f"independent simulation puts {', '.join(bad)} outside the final box"
     return sol.message
-
-
-def _status(sol: Solution, check) -> str:
-    if sol.status.has_solution and check is not None and not check.ok:
-        return Status.ERROR.value
-    return sol.status.value
 
 
 def _formulation(compiled) -> dict:

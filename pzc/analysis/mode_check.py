@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.analysis.simulate import BOX_SLACK, integrate
+from pzc.analysis.simulate import BOX_SLACK, integrate, recursion
 from pzc.compiler.modes import ModeTask
 
 
@@ -35,15 +35,6 @@ def signal_label(task: ModeTask, j: int, name: str) -> str:
     return name if j == 0 else f"{task.loads[j].name}.{name}"
 
 
-def _recursion(load, u: np.ndarray) -> np.ndarray:
-    A, B = load.plant.A, load.plant.B
-    xs = np.empty((len(u) + 1, A.shape[0]))
-    xs[0] = load.x0
-    for k, uk in enumerate(u):
-        xs[k + 1] = A @ xs[k] + B * uk
-    return xs
-
-
 def check_modes(task: ModeTask, modes, solver_state: Optional[np.ndarray] = None) -> ModeCheck:
     modes = np.asarray(modes, dtype=int)
     c = task.run(modes)
@@ -51,10 +42,11 @@ def check_modes(task: ModeTask, modes, solver_state: Optional[np.ndarray] = None
     signals, final, inside, methods = [], {}, {}, set()
     for j, load in enumerate(task.loads):
         u = c[:, load.node]
-        xs = _recursion(load, u)
+        as_task = SimpleNamespace(plant=load.plant, x0=load.x0)  # what simulate.py reads
+        xs = recursion(as_task, u)
         S = load.plant.S
         if load.plant.Ac is not None:
-            x_final = integrate(SimpleNamespace(plant=load.plant, x0=load.x0), u)
+            x_final = integrate(as_task, u)
             methods.add("ODE integration of the continuous model")
         else:
             x_final = xs[-1]
