@@ -116,7 +116,7 @@ def _build_modes(spec, t, options, t0) -> Compiled:
     except ValueError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=True)
-    lowered, note, _ = api_modes.lower_or_reason(discrete, options)
+    lowered, note = api_modes.lower_or_reason(discrete, options)
     return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0, note or "")
 
 

@@ -34,9 +34,9 @@ def lower_or_reason(task, options):
     mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
                                        products=options.products, scale=options.scale)
     try:
-        return lower_modes(task, mode_options), None, mode_options
+        return lower_modes(task, mode_options), None
     except NotLinearisable as exc:
-        return None, str(exc), mode_options
+        return None, str(exc)
 
 
 def _certificate(task, options: SolveOptions, budget: float) -> tuple[Optional[Solution], str]:
@@ -90,7 +90,7 @@ def solve(compiled, backend: str, options: SolveOptions):
     return _combine(task, sol, modes, cert, why_not)
 
 
-def _agrees(task, a: Optional[float], b: Optional[float]) -> bool:
+def _agrees(a: Optional[float], b: Optional[float]) -> bool:
     """Same optimum up to solver tolerances, relative: objectives are in J (~1e-7), V or
     counts, so an absolute tolerance would call 400 nJ and 800 nJ equal."""
     if a is None or b is None:
@@ -115,7 +115,7 @@ def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str)
             info["disagreement"] = "the exact DP proves the task infeasible, the MILP found a solution"
             return replace(sol, status=Status.ERROR, message=info["disagreement"]), modes, info
         return replace(sol, status=Status.INFEASIBLE), None, info
-    milp_ok = sol.status.has_solution and _agrees(task, sol.objective, cert.objective)
+    milp_ok = sol.status.has_solution and _agrees(sol.objective, cert.objective)
     proved = [s for s, ok in ((sol.solver, sol.status == Status.OPTIMAL), (cert.solver, True)) if ok]
     info["proved_by"] = " and ".join(proved)
     if sol.status == Status.OPTIMAL and not milp_ok:

@@ -175,7 +175,7 @@ def test_derived_boxes_contain_every_legal_trajectory(seed, steps, guarded, pick
         tol = 1e-9 * (1.0 + np.abs(c).max())
         assert np.all(c >= b.pre_lo[k, m] - tol) and np.all(c <= b.pre_hi[k, m] + tol)
         q_prev = float(task.capacitances @ c)
-        qtol = 1e-9 * float(task.capacitances.max()) * tol
+        qtol = float(task.capacitances.max()) * tol  # the voltage tolerance as a charge
         assert b.pre_q_lo[k, m] - qtol <= q_prev <= b.pre_q_hi[k, m] + qtol
         c = task.modes[m].apply(c)
         assert b.contains(k, c)

@@ -8,8 +8,6 @@ sequence (thesis 3.3.6: two coordinated actuators need a longer horizon).
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from pzc.analysis.mode_check import signal_label

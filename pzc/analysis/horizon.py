@@ -19,7 +19,6 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Callable, Optional, Union
 
 from pzc.backends.base import SolveOptions
-from pzc.ir import Status
 
 if TYPE_CHECKING:
     from pzc.compiler.modes import ModeTask
@@ -34,14 +33,10 @@ def _mode_feasible(task, options: SolveOptions) -> bool:
 
 
 def _discrete_feasible(task, options: SolveOptions) -> bool:
-    from pzc.backends.enumerate import REL_TOL, EnumerateBackend
+    from pzc.backends.enumerate import EnumerateBackend
 
-    if task.steps > 0:
-        for row in task.final:
-            lo_r, hi_r = task.signal_range(row.signal)
-            tol = REL_TOL * max(abs(row.lo), abs(row.hi))
-            if hi_r < row.lo - tol or lo_r > row.hi + tol:
-                return False  # exact range over all legal sequences misses the box
+    # the back end first tests the exact reachable range of every final signal
+    # (signal_range) and only then enumerates
     sol = EnumerateBackend().solve(None, task, options)
     return sol.status.has_solution
 

@@ -56,6 +56,16 @@ REL_TOL = 1e-9
 DEFAULT_MAX_HALF_PATHS = 2**22
 
 
+def final_tolerance(lo: np.ndarray, hi: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """How far outside its final box a value may lie and still be accepted (the module
+    docstring's rule, shared by every exact solver): REL_TOL of the box's largest
+    magnitude, or of the signal's largest possible magnitude ``scale`` for a box [0, 0],
+    or REL_TOL itself when both are zero."""
+    tol = REL_TOL * np.maximum(np.abs(lo), np.abs(hi))
+    tol = np.where(tol > 0, tol, REL_TOL * np.asarray(scale, dtype=float))
+    return np.where(tol > 0, tol, REL_TOL)
+
+
 @dataclass
 class _Half:
     """A set of paths: contributions (P, m), cost (P,), charges (P,), levels (P, len)."""
@@ -156,8 +166,7 @@ class EnumerateBackend:
             return Solution(Status.INFEASIBLE, message=f"empty final box for {', '.join(bad)}")
         free_r, Phi_r = free[sig], Phi[sig]
         scale = np.abs(free_r) + np.abs(Phi_r).sum(axis=1) * (np.abs(V).max() if L else 0.0)
-        tol = REL_TOL * np.maximum(np.abs(lo), np.abs(hi))
-        tol = np.where(tol > 0, tol, REL_TOL * scale)
+        tol = final_tolerance(lo, hi, scale)
         centre = (lo + hi) / 2
         half = (hi - lo) / 2 + tol  # accepted half-width per row
         half = np.where(half > 0, half, np.finfo(float).tiny)

@@ -50,10 +50,10 @@ from typing import Optional
 import numpy as np
 
 from pzc.backends.base import BackendRefused, SolveOptions
+from pzc.backends.enumerate import REL_TOL, final_tolerance
 from pzc.compiler.modes import ModeTask
 from pzc.ir import Solution, Status
 
-REL_TOL = 1e-9  # as in pzc.backends.enumerate
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
@@ -182,9 +182,7 @@ def _prepare(task: ModeTask) -> _Prep:
     free, lo, hi = (np.array(v, dtype=float).reshape(R) for v in (free, lo, hi))
     vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
     scale = np.abs(free) + np.abs(Phi).sum(axis=1) * vscale
-    tol = REL_TOL * np.maximum(np.abs(lo), np.abs(hi))
-    tol = np.where(tol > 0, tol, REL_TOL * scale)
-    tol = np.where(tol > 0, tol, REL_TOL)
+    tol = final_tolerance(lo, hi, scale)
     slack = tol + 1e-12 * np.maximum(scale, 1.0)
     if task.objective == "energy":
         obj_scale = float(np.max(task.capacitances)) * task.supply**2 if task.n_nodes else 1.0

@@ -35,17 +35,19 @@ class ModeEdgeFlow:
                 ub[k, j] = float(a in prev and b in bounds.reachable[k])
         ir, f = lowered.ir.add_vars("f", (N, len(edges)), VarKind.BINARY, 0.0, ub.ravel(),
                                     self.name, note="f[k,j] = 1 when edge j is taken into step k")
+        out_edges = [[j for j, e in enumerate(edges) if e[0] == a] for a in range(M)]
+        in_edges = [[j for j, e in enumerate(edges) if e[1] == b] for b in range(M)]
         rb = RowBuilder()
         for k in range(N):
             for a in range(M):
-                terms = [(f.index(k, j), 1.0) for j, e in enumerate(edges) if e[0] == a]
+                terms = [(f.index(k, j), 1.0) for j in out_edges[a]]
                 if k == 0:
                     rhs = 1.0 if a == init else 0.0
                     rb.row(terms, rhs, rhs)
                 else:
                     rb.row(terms + [(w.index(k - 1, a), -1.0)], 0.0, 0.0)
             for b in range(M):
-                terms = [(f.index(k, j), 1.0) for j, e in enumerate(edges) if e[1] == b]
+                terms = [(f.index(k, j), 1.0) for j in in_edges[b]]
                 rb.row(terms + [(w.index(k, b), -1.0)], 0.0, 0.0)
         ir, _ = rb.add_to(ir, "flow", self.name,
                           "out of a at k-1 = w[k-1,a]; into b at k = w[k,b]")
