@@ -195,13 +195,8 @@ def _prepare(task: ModeTask) -> _Prep:
     for a_, ss in enumerate(succ):
         pred_mask[a_, ss] = True
     Apos, Aneg = np.clip(A, 0, None), np.clip(A, None, 0)
-    # supply energy of entering m from c_prev: sum_i cost_w[m, i] * f_i(c_prev) with
-    # f_i = Vs - c_i (drawn, weight C_i Vs) or Vs^2 - c_i^2 (quadratic, weight C_i)
-    cost_w = np.zeros((M, task.n_nodes))
-    for m, mode in enumerate(task.modes):
-        for i in mode.supplied:
-            C = float(task.capacitances[i])
-            cost_w[m, i] += C if task.energy_convention == "quadratic" else C * task.supply
+    # supply energy of entering m from c_prev: cost_w[m] @ task.energy_terms(c_prev)
+    cost_w = task.energy_weights()
     return _Prep(M, A, b, Apos, Aneg, succ, preds, is_charge, pred_mask,
                  cls, np.array(nodes, np.int64), Phi, free, lo, hi, tol, slack,
                  1e-10 * vscale, 1e-3 * tol, limit, -1.0 if task.sense == "maximize" else 1.0,
@@ -517,11 +512,7 @@ class _Search:
             c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
             closings = closings[par] + closes[par, mm]
             if task.objective == "energy":
-                if task.energy_convention == "quadratic":
-                    f = task.supply**2 - cp**2
-                else:
-                    f = task.supply - cp
-                g = g[par] + np.einsum("ei,ei->e", f, p.cost_w[mm])
+                g = g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm])
             elif task.objective == "switches":
                 g = g[par] + (prev[par] != mm)
             else:

@@ -18,6 +18,7 @@ check. Everything is in SI units; nothing here imports a solver.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Optional
 
 import networkx as nx
@@ -130,17 +131,30 @@ class ModeTask:
         return self.modes[m].kind == "charge"
 
     # ---------------------------------------------------------- costs and runs
+    def energy_weights(self) -> np.ndarray:
+        """W (M, n_c): the supply energy of entering mode m from c(k-1) is
+        W[m] @ energy_terms(c(k-1)); nonzero only on the nodes mode m supplies."""
+        return self._energy_weights.copy()
+
+    @cached_property
+    def _energy_weights(self) -> np.ndarray:
+        W = np.zeros((len(self.modes), self.n_nodes))
+        per_node = self.capacitances * (1.0 if self.energy_convention == "quadratic" else self.supply)
+        for m, mode in enumerate(self.modes):
+            for i in mode.supplied:
+                W[m, i] += per_node[i]
+        return W
+
+    def energy_terms(self, c_prev: np.ndarray) -> np.ndarray:
+        """Per node (any leading shape): Vs - c ("drawn", weight C·Vs) or Vs² - c²
+        ("quadratic", eq 3.12, weight C)."""
+        vs = self.supply
+        return vs**2 - c_prev**2 if self.energy_convention == "quadratic" else vs - c_prev
+
     def step_energy(self, m: int, c_prev: np.ndarray) -> float:
         """Supply energy of entering mode m from circuit state c_prev (the docstring's
         conventions; zero for modes that connect nothing to the supply)."""
-        vs, total = self.supply, 0.0
-        for i in self.modes[m].supplied:
-            C = float(self.capacitances[i])
-            if self.energy_convention == "quadratic":
-                total += C * (vs**2 - c_prev[i] ** 2)  # eq 3.12
-            else:
-                total += C * vs * (vs - c_prev[i])
-        return total
+        return float(self._energy_weights[m] @ self.energy_terms(np.asarray(c_prev, float)))
 
     def closes_supply(self, prev_mode: int, m: int) -> bool:
         """Entering a charge mode from a non-charge mode closes the supply switch."""

@@ -21,16 +21,16 @@ class ModeEnergyObjective:
     def apply(self, lowered: Lowered) -> Lowered:
         task, ir = lowered.task, lowered.ir
         w, p = lowered.layout["modes"], lowered.layout["products"]
-        vs, c0 = float(task.supply), task.c0.astype(float)
+        # drawn energy W[m, i]·(Vs·w - p_i) per step (ModeTask.energy_weights; W = C_i·Vs)
+        vs, c0, W = float(task.supply), task.c0.astype(float), task.energy_weights()
         coef = np.zeros(ir.n_vars)
         for k in range(task.steps):
             for m, mode in enumerate(task.modes):
                 for i in mode.supplied:
-                    C = float(task.capacitances[i])
                     if k == 0:
-                        coef[w.index(0, m)] += C * vs * (vs - c0[i])
+                        coef[w.index(0, m)] += W[m, i] * task.energy_terms(c0[i])
                     else:
-                        coef[w.index(k, m)] += C * vs * vs
-                        coef[p.index(k - 1, m, i)] -= C * vs
+                        coef[w.index(k, m)] += W[m, i] * vs
+                        coef[p.index(k - 1, m, i)] -= W[m, i]
         ir = ir.add_objective(coef)
         return lowered.with_(ir.mark_pass(self.name), objective_unit="J")
