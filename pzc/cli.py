@@ -85,6 +85,17 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--plot", metavar="FILE.png", help="objective, energy and power against the first value")
     w.add_argument("--json", action="store_true", help="print the summary and rows as JSON only")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    m = sub.add_parser("simulate", help="receding-horizon closed loop vs open loop on a disturbed "
+                       "plant (docs/receding.md)")
+    m.add_argument("spec")
+    m.add_argument("--task")
+    m.add_argument("--offset", default="0V", help="constant input offset the plant sees, e.g. 2V "
+                   "(negative: --offset=-4V)")
+    m.add_argument("--noise", help="process noise std per state signal, e.g. 0.001rad,0.1rad/s")
+    m.add_argument("--seed", type=int, help="seed of the process noise")
+    m.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
+    m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
+    m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
     return p
 
 
@@ -297,8 +308,54 @@ def cmd_sweep(args) -> int:
     return EXIT_OK if result.ok else EXIT_FAILED
 
 
+def cmd_simulate(args) -> int:
+    """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
+    misses one or the nominal task has no solution, 2 for bad input."""
+    import pzc.api as api
+    from pzc.analysis import receding as rh
+    from pzc.analysis import receding_report as rr
+
+    if args.plot and (not args.plot.endswith(".png") or not Path(args.plot).resolve().parent.is_dir()):
+        raise UsageError(f"cannot write {args.plot!r}: expected a .png file in an existing directory")
+    spec = api.load(args.spec)
+    try:
+        offset = rr.parse_offset(args.offset)
+        compiled = api.build(spec, args.task)
+        if compiled.is_modes:
+            raise PzcError(Diagnostic("E-usage", f"`pzc simulate` runs on circuits with fixed "
+                                      f"levels; task '{compiled.task.name}' drives a circuit with "
+                                      "a continuous state", compiled.task.span,
+                                      expected="a task on a circuit with fixed levels"))
+        plant, std = compiled.discrete.plant, None
+        if args.noise is not None:
+            std = rr.parse_noise(args.noise, plant.signal_names, plant.signal_units)
+            try:
+                std = rr.noise_on_state(std, plant.S)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+    except PzcError as exc:
+        sources = _sources_for(exc.diagnostics)
+        sources.update(rr.argument_sources(args.offset, args.noise))
+        print(render_all(exc.diagnostics, sources), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    with _stdout_guard(True):
+        try:
+            result = rh.run_receding(compiled, rh.Disturbance(offset, std, args.seed), args.backend)
+        except rh.RecedingInfeasible as exc:
+            print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare "
+                  f"(`pzc compile` diagnoses the nominal task)", file=sys.stderr)
+            return EXIT_FAILED
+    if args.plot:
+        rr.plot(result, args.plot)
+    if args.json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=2, default=float) + "\n")
+    else:
+        print(rr.render_text(result))
+    return EXIT_OK if result.closed.ok else EXIT_FAILED
+
+
 COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
-            "sweep": cmd_sweep}
+            "sweep": cmd_sweep, "simulate": cmd_simulate}
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ sys.path.insert(0, str(BENCH))
 import onoff_scaling  # noqa: E402
 import formulations  # noqa: E402
 import mode_formulations  # noqa: E402
+import receding_reuse  # noqa: E402
 
 
 def _console():
@@ -91,3 +92,9 @@ def test_mode_formulations_quick_agree_with_the_exact_dp():
         if row["status"] == "optimal":
             assert row["objective"] == pytest.approx(dp["objective"], rel=1e-6)
     assert {s["variant"] for s in out["summary"]} == {"pairwise/hull", "edgeflow/bigm", "exact DP"}
+
+
+def test_receding_reuse_quick_same_decisions(capsys):
+    out = receding_reuse.main(["--quick"])
+    assert out["disagreements"] == 0 and out["resolves"] == 22
+    assert out["ratio"] > 0 and "ratio text/reuse" in capsys.readouterr().out

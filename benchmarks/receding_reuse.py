@@ -1,0 +1,79 @@
+"""Receding-horizon re-solves: rebuilding the remaining problem from text vs reusing
+the compiled model (issue 4, item 4).
+
+Both loops run the same closed loop (examples/receding.pzs, thesis 2.5.3) on the same
+disturbed plant, one re-solve per step:
+
+    text     edit the spec text (steps N-k, start at the measured signals, initial
+             level, charges left), then loads + build + solve            (TextStepSolver)
+    reuse    the IR built once; per step new bounds on z[j] (j < k) and shifted final
+             rows, then solve                                             (StepSolver)
+
+It checks that both take the same decision at every step and prints the median time
+per re-solve of each and their ratio, in this one run.
+
+    python benchmarks/receding_reuse.py              # offsets +2 V and -4 V, 5 repeats
+    python benchmarks/receding_reuse.py --quick      # +2 V, 1 repeat (smoke run)
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEC = ROOT / "examples" / "receding.pzs"
+
+
+def run(offsets, repeats: int, backend: str = "highs") -> dict:
+    import pzc
+    from pzc.analysis.receding import Disturbance, StepSolver, run_receding
+    from pzc.analysis.receding_text import TextStepSolver
+    from pzc.backends.quiet import fd_stdout_to_stderr
+
+    compiled = pzc.build(pzc.load(SPEC))
+    rows, times = [], {"text": [], "reuse": []}
+    with fd_stdout_to_stderr():  # HiGHS banners
+        for offset in offsets:
+            dist = Disturbance(offset_V=offset)
+            for _ in range(repeats):
+                results = {}
+                for name, cls in (("text", TextStepSolver), ("reuse", StepSolver)):
+                    r = run_receding(compiled, dist, backend, solver=cls(compiled, backend))
+                    results[name] = r
+                    times[name] += r.solve_times
+                same = bool(np.array_equal(results["text"].closed.levels, results["reuse"].closed.levels))
+                rows.append({"offset_V": offset, "same_decisions": same,
+                             "closed_final": results["reuse"].closed.final,
+                             "fallbacks": results["reuse"].fallbacks,
+                             "text_s": statistics.median(results["text"].solve_times),
+                             "reuse_s": statistics.median(results["reuse"].solve_times)})
+    text_s, reuse_s = statistics.median(times["text"]), statistics.median(times["reuse"])
+    return {"rows": rows, "resolves": len(times["reuse"]), "text_s": text_s, "reuse_s": reuse_s,
+            "ratio": text_s / reuse_s, "disagreements": sum(not r["same_decisions"] for r in rows)}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one offset, one repeat")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
+    args = ap.parse_args(argv)
+    offsets = [2.0] if args.quick else [2.0, -4.0]
+    repeats = args.repeats or (1 if args.quick else 5)
+    out = run(offsets, repeats, args.backend)
+    print(f"receding horizon on {SPEC.name}, back end {args.backend}, {out['resolves']} re-solves")
+    print(f"{'offset':>8} {'same':>5} {'fallbacks':>12} {'text ms':>9} {'reuse ms':>9}")
+    for r in out["rows"]:
+        print(f"{r['offset_V']:>+7g}V {str(r['same_decisions']):>5} {len(r['fallbacks']):>12} "
+              f"{1e3 * r['text_s']:>9.2f} {1e3 * r['reuse_s']:>9.2f}")
+    print(f"median per re-solve: text {1e3 * out['text_s']:.2f} ms, reuse {1e3 * out['reuse_s']:.2f} ms, "
+          f"ratio text/reuse {out['ratio']:.1f}x; decisions differ in {out['disagreements']} run(s)")
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main()["disagreements"] == 0 else 1)

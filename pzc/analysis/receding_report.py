@@ -1,0 +1,131 @@
+"""`pzc simulate`: reading the disturbance arguments, the text report and the plot
+(both responses and both inputs, like thesis Figs 2.10-2.13)."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from pzc.analysis.receding import RecedingResult
+from pzc.compiler import units
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.grammar import ast
+from pzc.report import format_si
+from pzc.study.values import _values, arg_span
+
+OFFSET_FILE, NOISE_FILE = "<--offset>", "<--noise>"
+
+
+def parse_offset(text: str) -> float:
+    """``2V``, ``-4 V``, ``500mV`` -> volts."""
+    values = _values(text, 1, OFFSET_FILE)
+    if len(values) != 1 or not isinstance(values[0].node, ast.Quantity):
+        raise PzcError(Diagnostic("E-usage", f"--offset takes one voltage, got '{text}'",
+                                  arg_span(1, len(text) + 1, OFFSET_FILE), text=text,
+                                  expected="a voltage with its unit, e.g. 2V or --offset=-4V"))
+    return units.to_si(values[0].node, "V", "the input offset")
+
+
+def parse_noise(text: str, signal_names, signal_units) -> tuple[float, ...]:
+    """One standard deviation per signal, in order (``0.001rad,0.1rad/s``) -> SI."""
+    values = _values(text, 1, NOISE_FILE)
+    want = ", ".join(f"{n} [{u}]" for n, u in zip(signal_names, signal_units))
+    if len(values) != len(signal_names):
+        raise PzcError(Diagnostic("E-usage", f"--noise needs {len(signal_names)} standard "
+                                  f"deviation(s), one per signal ({want}); got {len(values)}",
+                                  arg_span(1, len(text) + 1, NOISE_FILE), text=text,
+                                  expected="e.g. " + ",".join(f"0.001{u}" for u in signal_units)))
+    out = []
+    for w, name, unit in zip(values, signal_names, signal_units):
+        if not isinstance(w.node, ast.Quantity):
+            raise PzcError(Diagnostic("E-dimension", f"the noise on {name} needs a unit",
+                                      w.node.span, text=w.text, expected=f"a quantity in {unit}"))
+        v = units.to_si(w.node, unit, f"the noise on {name}")
+        if v < 0:
+            raise PzcError(Diagnostic("E-value", f"a standard deviation cannot be negative ({w.text})",
+                                      w.node.span, text=w.text, expected="a value >= 0"))
+        out.append(v)
+    return tuple(out)
+
+
+def noise_on_state(std_signals: tuple[float, ...], S: np.ndarray) -> tuple[float, ...]:
+    """Per-state standard deviations from per-signal ones (S square and diagonal: the
+    signals are the states up to scale); otherwise a ValueError."""
+    S = np.asarray(S, float)
+    if S.shape[0] != S.shape[1] or np.count_nonzero(S - np.diag(np.diag(S))):
+        raise ValueError("process noise per signal needs signals that are the states "
+                         "(a physical actuator, discrete matrices or a transfer function "
+                         "without zeros)")
+    return tuple(float(s / abs(d)) for s, d in zip(std_signals, np.diag(S)))
+
+
+def _num(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def render_text(r: RecedingResult) -> str:
+    d = r.disturbance
+    dist = [f"offset {d.offset_V:+g} V"]
+    if d.noise_std is not None:
+        dist.append("noise std " + ", ".join(_num(s) for s in d.noise_std) + f" (seed {d.seed})")
+    out = [f"task {r.task}: receding horizon over {r.steps} steps of "
+           f"{format_si(r.sample_s, 's')} (backend {r.backend}); disturbance: " + "; ".join(dist)]
+    for lp in (r.open, r.closed):
+        label = "open loop  " if lp.name == "open" else "closed loop"
+        seq = " ".join(r.levels[int(l)] for l in lp.levels)
+        out.append(f"  {label}: {seq}")
+        out.append(f"    energy {format_si(lp.energy_J, 'J')}, {lp.charges} charging(s), "
+                   f"{lp.switches} switch(es)")
+        for name, (lo, hi) in r.boxes.items():
+            v = lp.final[name]
+            unit = r.signal_units[r.signal_names.index(name)]
+            out.append(f"    final {name} = {_num(v)} {unit}  in [{_num(lo)}, {_num(hi)}]  "
+                       + ("ok" if lp.inside[name] else "MISSED"))
+    if r.fallbacks:
+        reason = next(s.reason for s in r.solves if s.fallback)
+        out.append(f"  fallback (minimum final error) at step(s) {', '.join(map(str, r.fallbacks))}: "
+                   f"the re-optimisation had no solution ({reason})")
+    else:
+        out.append("  every re-optimisation was feasible (no fallback)")
+    t = np.array(r.solve_times)
+    out.append(f"  {len(t)} re-solves on the compiled model: mean {format_si(float(t.mean()), 's')}, "
+               f"max {format_si(float(t.max()), 's')}")
+    return "\n".join(out)
+
+
+def plot(r: RecedingResult, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(r.signal_names)
+    t = np.arange(r.steps + 1) * r.sample_s * 1e3
+    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.2 * (n + 1)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for i, (name, unit) in enumerate(zip(r.signal_names, r.signal_units)):
+        ax = axes[i]
+        ax.plot(t, r.open.signals[:, i], "r.-", label="open loop")
+        ax.plot(t, r.closed.signals[:, i], "b.-", label="closed loop")
+        if name in r.boxes:
+            lo, hi = r.boxes[name]
+            ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    off = r.disturbance.offset_V
+    for lp, style in ((r.open, "r"), (r.closed, "b")):
+        u = list(lp.input_V + off) + [lp.input_V[-1] + off]
+        axes[-1].step(t, u, where="post", color=style, label=f"{lp.name} loop input + offset")
+    axes[-1].set_ylabel("plant input [V]")
+    axes[-1].set_xlabel("time [ms]")
+    axes[-1].grid(True, alpha=0.3)
+    axes[-1].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def argument_sources(offset: Optional[str], noise: Optional[str]) -> dict:
+    return {k: v for k, v in ((OFFSET_FILE, offset), (NOISE_FILE, noise)) if v is not None}
