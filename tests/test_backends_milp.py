@@ -20,7 +20,8 @@ from pzc.backends import REGISTRY, BackendRefused, BackendUnavailable, SolveOpti
 from pzc.ir import INF, IRModel, Status, VarKind
 
 MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
-OWN_TESTS = {"enumerate": "structured brute-force solver, tested in its own module"}
+OWN_TESTS = {"enumerate": "structured brute-force solver, tested in its own module",
+             "osqp": "relaxed penalty heuristic, tested in test_osqp_backend.py"}
 ROOT = Path(__file__).resolve().parent.parent
 
 

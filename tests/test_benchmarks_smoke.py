@@ -98,3 +98,25 @@ def test_receding_reuse_quick_same_decisions(capsys):
     out = receding_reuse.main(["--quick"])
     assert out["disagreements"] == 0 and out["resolves"] == 22
     assert out["ratio"] > 0 and "ratio text/reuse" in capsys.readouterr().out
+
+
+def test_osqp_penalty_quick_is_consistent_with_highs():
+    # 4 random on-off tasks + table21 loose: no osqp answer beats HiGHS or fails the
+    # independent check, and the summary has both methods for every class
+    pytest.importorskip("osqp")
+    import osqp_penalty
+
+    out = osqp_penalty.main(["--quick"], console=_console())
+    assert out["bugs"] == 0
+    assert len(out["records"]) == 5
+    assert {(s["class"], s["method"]) for s in out["summary"]} >= {
+        ("thesis", "faithful"), ("thesis", "improved"), ("all", "faithful"), ("all", "improved")}
+    for rec in out["records"]:
+        assert rec["highs"]["status"] == "optimal"
+        for m in ("faithful", "improved"):
+            assert rec[m]["status"] in ("feasible", "error")
+            if rec[m]["status"] == "feasible":
+                assert rec[m]["checked"]
+                assert rec[m]["objective"] >= rec["highs"]["objective"] * (1 - 1e-7)
+    loose = next(r for r in out["records"] if r["task"] == "table21:loose")
+    assert loose["improved"]["objective"] == pytest.approx(loose["highs"]["objective"], rel=1e-7)

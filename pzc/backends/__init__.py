@@ -11,6 +11,7 @@ REGISTRY: dict[str, tuple[str, str]] = {
     "pyomo": ("pzc.backends.pyomo", "PyomoBackend"),
     "cvxpy": ("pzc.backends.cvxpy", "CvxpyBackend"),
     "enumerate": ("pzc.backends.enumerate", "EnumerateBackend"),
+    "osqp": ("pzc.backends.osqp", "OsqpBackend"),
 }
 
 

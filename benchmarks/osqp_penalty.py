@@ -1,0 +1,179 @@
+"""The relaxed penalty method (osqp back end, thesis 2.3.1) against exact HiGHS.
+
+For every task of a fixed set -- random on-off tasks on the Table 2.1 simulation system
+(tests/brute.py builders; the final box is centred near the end state of a random
+legal sequence, so every task is feasible) and the thesis tasks (examples/table21.pzs
+loose, strict, strict_switches; examples/brief.pzs step) -- it solves
+
+    highs      direct HiGHS on the compiled IR: the exact optimum (the reference)
+    faithful   the thesis's method: fixed w1, w2 continuation, rounding at 1/2
+    improved   the same, then enumeration of the most fractional coordinates and a
+               1-/2-flip repair
+
+and prints per method and per class of task (one-pulse: the optimum charges once;
+multi-pulse: more than once; thesis): the success rate (rounded sequence passes the
+independent check AND its objective equals the optimum, rel 1e-7), the feasible rate,
+the mean gap (objective - optimum) / optimum over the feasible answers, and the speed
+ratio (total osqp solve time / total HiGHS solve time; HiGHS's build included, the
+osqp back end made with ``reference=False`` so its own gap computation is not timed).
+
+    python benchmarks/osqp_penalty.py              # 80 random tasks + 4 thesis tasks
+    python benchmarks/osqp_penalty.py --quick      # 4 random tasks + table21 loose
+    python benchmarks/osqp_penalty.py --random 200 --json out.json
+
+The exit status is 1 when a method returns a sequence better than the optimum or a
+FEASIBLE answer that fails the independent check (either is a bug).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+for p in (str(ROOT), str(ROOT / "tests")):
+    if p not in sys.path:
+        sys.path.insert(0, p)
+
+from brute import make_task, onoff_graph, random_legal_sequence, simulate  # noqa: E402
+
+METHODS = ("faithful", "improved")
+THESIS = (("examples/table21.pzs", "loose"), ("examples/table21.pzs", "strict"),
+          ("examples/table21.pzs", "strict_switches"), ("examples/brief.pzs", "step"))
+
+
+def random_tasks(n: int, seed: int = 2026):
+    """``n`` feasible on-off tasks, N = 10..24, energy objective (a few with switches)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        steps = int(rng.integers(10, 25))
+        probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=onoff_graph())
+        s = simulate(probe, random_legal_sequence(probe, rng))
+        tol = np.abs(s) * rng.uniform(0.03, 0.3, size=2) + np.array([1e-3, 1.0])
+        target = s + rng.uniform(-0.5, 0.5, size=2) * tol
+        objective = "switches" if i % 5 == 4 else "energy"
+        out.append((f"random{i:03d}(N={steps})",
+                    make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])],
+                              objective=objective, name=f"random{i}")))
+    return out
+
+
+def thesis_tasks(quick: bool):
+    import pzc
+
+    picks = THESIS[:1] if quick else THESIS
+    return [(f"{Path(f).stem}:{t}", pzc.build(pzc.load(ROOT / f), t).discrete) for f, t in picks]
+
+
+def run_highs(task):
+    from pzc.backends import SolveOptions, get_backend
+    from pzc.compiler.lower import lower
+    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.ir import Status
+
+    t0 = time.perf_counter()
+    lowered = lower(task)
+    sol = get_backend("highs").solve(lowered.ir, task, SolveOptions())
+    dt = time.perf_counter() - t0
+    if sol.status != Status.OPTIMAL:
+        return {"status": sol.status.value, "time_s": dt, "objective": None, "charges": None}
+    from pzc.analysis.simulate import sequence_cost
+    from pzc.compiler.lower import decode_levels
+    from pzc.compiler.passes.scaling import unscale_x
+
+    levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
+    return {"status": "optimal", "time_s": dt,
+            "objective": unscale_objective(lowered.ir.scaling, sol.objective),
+            "charges": sequence_cost(task, levels).charges}
+
+
+def run_osqp(task, method: str):
+    from pzc.analysis.simulate import check_sequence
+    from pzc.backends import SolveOptions
+    from pzc.backends.osqp import OsqpBackend
+
+    t0 = time.perf_counter()
+    sol = OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=method))
+    dt = time.perf_counter() - t0
+    checked = bool(sol.levels is not None and check_sequence(task, sol.levels).ok)
+    return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked,
+            "qp_solves": sol.info.get("iterations", {}).get("qp_solves")}
+
+
+def same(a, b) -> bool:
+    return a is not None and b is not None and abs(a - b) <= 1e-7 * max(abs(a), abs(b)) + 1e-15
+
+
+def summarise(records):
+    rows = []
+    for cls in ("one-pulse", "multi-pulse", "thesis", "all"):
+        recs = [r for r in records if cls == "all" or r["class"] == cls]
+        if not recs:
+            continue
+        t_h = sum(r["highs"]["time_s"] for r in recs)
+        for m in METHODS:
+            feas = [r for r in recs if r[m]["status"] == "feasible"]
+            succ = [r for r in feas if same(r[m]["objective"], r["highs"]["objective"])]
+            gaps = [(r[m]["objective"] - r["highs"]["objective"]) / r["highs"]["objective"] for r in feas]
+            t_m = sum(r[m]["time_s"] for r in recs)
+            rows.append({"class": cls, "method": m, "tasks": len(recs), "optimal": len(succ),
+                         "feasible": len(feas), "success_rate": len(succ) / len(recs),
+                         "mean_gap": float(np.mean(gaps)) if gaps else None,
+                         "speed_ratio": t_m / t_h if t_h > 0 else None})
+    return rows
+
+
+def main(argv=None, console=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="4 random tasks + table21 loose")
+    p.add_argument("--random", type=int, default=80, help="number of random tasks")
+    p.add_argument("--seed", type=int, default=2026)
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    from rich.console import Console
+    from rich.table import Table
+
+    console = console or Console(width=160)
+    tasks = [(n, t, None) for n, t in random_tasks(4 if args.quick else args.random, args.seed)]
+    tasks += [(n, t, "thesis") for n, t in thesis_tasks(args.quick)]
+    run_highs(tasks[0][1])  # warm-up: imports, banner
+    records, bugs = [], 0
+    for i, (name, task, cls) in enumerate(tasks):
+        ref = run_highs(task)
+        if ref["status"] != "optimal":
+            console.print(f"[{i + 1}/{len(tasks)}] {name}: HiGHS {ref['status']}, skipped")
+            continue
+        rec = {"task": name, "N": task.steps, "objective_kind": task.objective,
+               "class": cls or ("one-pulse" if ref["charges"] <= 1 else "multi-pulse"), "highs": ref}
+        for m in METHODS:
+            r = run_osqp(task, m)
+            if r["status"] == "feasible" and (not r["checked"] or r["objective"] < ref["objective"]
+                                              * (1 - 1e-7) - 1e-15):
+                bugs += 1
+            rec[m] = r
+        records.append(rec)
+        console.print(f"[{i + 1}/{len(tasks)}] {name} ({rec['class']}): optimum {ref['objective']:.6g}; "
+                      + "; ".join(f"{m} {rec[m]['status']} {rec[m]['objective']}" for m in METHODS))
+    summary = summarise(records)
+    table = Table(title="relaxed penalty method (osqp) vs exact HiGHS")
+    for col in ("class", "method", "tasks", "optimal", "feasible", "success", "mean gap", "time osqp/highs"):
+        table.add_column(col)
+    for s in summary:
+        table.add_row(s["class"], s["method"], str(s["tasks"]), str(s["optimal"]), str(s["feasible"]),
+                      f"{s['success_rate']:.0%}",
+                      "-" if s["mean_gap"] is None else f"{s['mean_gap']:.1%}",
+                      "-" if s["speed_ratio"] is None else f"{s['speed_ratio']:.2f}")
+    console.print(table)
+    out = {"records": records, "summary": summary, "bugs": bugs}
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1, default=str))
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(1 if main()["bugs"] else 0)

@@ -1,0 +1,160 @@
+"""The osqp back end (relaxed penalty method, thesis 2.3.1): a heuristic, checked against
+the naive brute force of tests/brute.py on small on-off tasks.
+
+What is pinned: legality, the box re-checked independently whenever the status is
+FEASIBLE, never better than brute force, never OPTIMAL, never INFEASIBLE; the
+improved method's and the faithful method's measured numbers of optima on a fixed
+set of random tasks (OSQP 1.x, defaults of OsqpBackend; see docs/osqp.md).
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("osqp")
+
+from brute import brute_force, in_box, make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph  # noqa: E402
+from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
+from pzc.backends import BackendRefused, SolveOptions, get_backend  # noqa: E402
+from pzc.backends.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
+from pzc.ir import Status  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SEEDS = range(24)
+
+# measured on SEEDS (one-pulse = the brute-force optimum charges once): 23 feasible
+# tasks, 22 of them one-pulse; the improved method reaches the optimum on all 22, the
+# faithful one on 9 (it rounds 14 of the 22 into the box at all)
+ONE_PULSE_TASKS = 22
+IMPROVED_ONE_PULSE_OPTIMA = 22
+FAITHFUL_ONE_PULSE_OPTIMA = 9
+FAITHFUL_ONE_PULSE_FEASIBLE = 14
+
+
+def random_onoff_task(seed: int):
+    rng = np.random.default_rng(seed)
+    steps = int(rng.integers(6, 12))
+    objective = "switches" if seed % 4 == 3 else "energy"
+    limit = 1 if seed % 6 == 5 else None
+    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=onoff_graph())
+    s = simulate(probe, random_legal_sequence(probe, rng))
+    tol = np.abs(s) * rng.uniform(0.03, 0.3, size=2) + np.array([1e-3, 1.0])
+    target = s + rng.uniform(-0.5, 0.5, size=2) * tol
+    return make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])],
+                     objective=objective, charge_limit=limit)
+
+
+def objective_of(task, levels) -> float:
+    cost = sequence_cost(task, levels)
+    return cost.energy_J if task.objective == "energy" else float(cost.switches)
+
+
+def same(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b)) + 1e-15
+
+
+@pytest.fixture(scope="module")
+def outcomes():
+    """(seed, brute optimum, brute charges, {method: Solution}) per seed."""
+    out = []
+    for seed in SEEDS:
+        task = random_onoff_task(seed)
+        best, seq = brute_force(task)
+        charges = sequence_cost(task, np.array(seq)).charges if seq is not None else None
+        sols = {m: OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=m))
+                for m in ("improved", "faithful")}
+        out.append((seed, task, best, charges, sols))
+    return out
+
+
+@pytest.mark.parametrize("method", ["improved", "faithful"])
+def test_answers_are_legal_checked_and_never_better_than_brute_force(outcomes, method):
+    for seed, task, best, _, sols in outcomes:
+        sol = sols[method]
+        assert sol.status in (Status.FEASIBLE, Status.ERROR), (seed, sol.status)
+        if sol.status == Status.ERROR:
+            assert NO_ROUNDING in sol.message and sol.levels is None
+            continue
+        cost = sequence_cost(task, sol.levels)
+        assert cost.legal
+        if task.charge_limit is not None:
+            assert cost.charges <= task.charge_limit
+        assert check_sequence(task, sol.levels).ok, seed
+        assert in_box(task, simulate(task, sol.levels)), seed
+        assert best is not None  # a feasible answer exists, so brute force found one
+        assert sol.objective == pytest.approx(objective_of(task, sol.levels), rel=1e-12)
+        assert sol.objective >= best * (1 - 1e-9) - 1e-15, seed
+
+
+def _optima(outcomes, method, one_pulse: bool) -> int:
+    return sum(1 for _, _, best, ch, sols in outcomes
+               if best is not None and (ch <= 1) == one_pulse
+               and sols[method].status == Status.FEASIBLE and same(sols[method].objective, best))
+
+
+def test_improved_method_reaches_the_optimum_on_most_one_pulse_tasks(outcomes):
+    n_one = sum(1 for _, _, best, ch, _ in outcomes if best is not None and ch <= 1)
+    got = _optima(outcomes, "improved", True)
+    assert n_one == ONE_PULSE_TASKS
+    assert got >= IMPROVED_ONE_PULSE_OPTIMA, (got, n_one)
+    # and it is never worse than the faithful method on the same task
+    for seed, task, _, _, sols in outcomes:
+        if sols["faithful"].status == Status.FEASIBLE:
+            assert sols["improved"].status == Status.FEASIBLE, seed
+            assert sols["improved"].objective <= sols["faithful"].objective * (1 + 1e-12), seed
+
+
+def test_faithful_method_documented_behaviour(outcomes):
+    """The thesis's method alone (fixed w1, w2 continuation, rounding at 1/2): its
+    measured number of optima on this set, and rounding failures reported as ERROR."""
+    assert _optima(outcomes, "faithful", True) == FAITHFUL_ONE_PULSE_OPTIMA
+    feasible = sum(1 for _, _, best, ch, s in outcomes if best is not None and ch <= 1
+                   and s["faithful"].status == Status.FEASIBLE)
+    assert feasible == FAITHFUL_ONE_PULSE_FEASIBLE
+    assert any(s["faithful"].status == Status.ERROR for *_, s in outcomes)
+
+
+def test_info_reports_weights_iterations_method_and_gap():
+    task = make_task(16, [(0, 0.3, 0.03), (1, 0.0, 50.0)])
+    sol = get_backend("osqp").solve(None, task, SolveOptions())
+    assert sol.status == Status.FEASIBLE and sol.solver == "improved"
+    info = sol.info
+    assert info["method"] == "improved" and info["weights"]["w1"] == [0.1, 1.0, 10.0]
+    assert all(it["qp_solves"] >= 1 for it in info["iterations"].values())
+    assert info["reference"] == "enumerate"
+    assert info["gap"] == pytest.approx((sol.objective - info["reference_objective"])
+                                        / info["reference_objective"])
+    assert info["gap"] >= -1e-12
+    faithful = get_backend("osqp").solve(None, task, SolveOptions(solver="faithful"))
+    assert faithful.info["method"] == "faithful" and faithful.info["weights"]["w1"] == 1.0
+    assert "rounded_violation" in faithful.info
+
+
+def test_refusals_multi_level_unknown_method():
+    task = make_task(6, [(0, 0.1, 0.05)], graph=three_level_graph())
+    with pytest.raises(BackendRefused, match="two levels"):
+        get_backend("osqp").solve(None, task, SolveOptions())
+    with pytest.raises(BackendRefused, match="methods"):
+        get_backend("osqp").solve(None, make_task(6, [(0, 0.1, 0.05)]), SolveOptions(solver="gurobi"))
+
+
+def test_unreachable_box_is_an_error_not_infeasible():
+    task = make_task(8, [(0, 5.0, 0.01)])  # far beyond reach in 0.8 ms
+    sol = get_backend("osqp").solve(None, task, SolveOptions())
+    assert sol.status == Status.ERROR and NO_ROUNDING in sol.message
+
+
+def test_cli_compile_osqp_table21_loose_json():
+    p = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
+                        "examples/table21.pzs", "--task", "loose", "--json"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["backend"] == "osqp" and doc["solver"] == "improved"
+    assert doc["status"] == "feasible" and doc["checked"] is True
+    assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533e-7, rel=1e-6)
