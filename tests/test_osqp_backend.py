@@ -158,3 +158,15 @@ def test_cli_compile_osqp_table21_loose_json():
     assert doc["backend"] == "osqp" and doc["solver"] == "improved"
     assert doc["status"] == "feasible" and doc["checked"] is True
     assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533e-7, rel=1e-6)
+
+
+def test_gap_against_highs_when_enumeration_is_too_large():
+    from pzc.compiler.lower import lower
+
+    task = make_task(40, [(0, 0.3, 0.02), (1, 0.0, 30.0)])  # 2^20 half paths > 2^16
+    sol = get_backend("osqp").solve(lower(task).ir, task, SolveOptions())
+    assert sol.status == Status.FEASIBLE and sol.info["reference"] == "highs"
+    assert sol.info["gap"] >= -1e-9
+    assert sol.objective == pytest.approx(sol.info["reference_objective"] * (1 + sol.info["gap"]))
+    without_ir = get_backend("osqp").solve(None, task, SolveOptions())
+    assert "gap" not in without_ir.info and without_ir.info["reference"].startswith("none")
