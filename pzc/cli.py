@@ -89,10 +89,12 @@ def make_parser() -> argparse.ArgumentParser:
                        "plant (docs/receding.md)")
     m.add_argument("spec")
     m.add_argument("--task")
-    m.add_argument("--offset", default="0V", help="constant input offset the plant sees, e.g. 2V "
-                   "(negative: --offset=-4V)")
-    m.add_argument("--noise", help="process noise std per state signal, e.g. 0.001rad,0.1rad/s")
-    m.add_argument("--seed", type=int, help="seed of the process noise")
+    m.add_argument("--offset", help="constant input offset the plant sees, e.g. 2V "
+                   "(negative: --offset=-4V); default: the task's `disturbance offset`, else 0 V")
+    m.add_argument("--noise", help="process noise std per state signal, e.g. 0.001rad,0.1rad/s; "
+                   "default: the task's `disturbance noise`")
+    m.add_argument("--seed", type=int, help="seed of the process noise (default: the task's "
+                   "`disturbance seed`)")
     m.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
@@ -319,8 +321,9 @@ def cmd_simulate(args) -> int:
         raise UsageError(f"cannot write {args.plot!r}: expected a .png file in an existing directory")
     spec = api.load(args.spec)
     try:
-        offset = rr.parse_offset(args.offset)
         compiled = api.build(spec, args.task)
+        spec_dist = compiled.task.disturbance  # the spec's values; flags override them
+        offset = rr.parse_offset(args.offset) if args.offset is not None else spec_dist.offset
         if compiled.is_modes:
             raise PzcError(Diagnostic("E-usage", f"`pzc simulate` runs on circuits with fixed "
                                       f"levels; task '{compiled.task.name}' drives a circuit with "
@@ -329,6 +332,10 @@ def cmd_simulate(args) -> int:
         plant, std = compiled.discrete.plant, None
         if args.noise is not None:
             std = rr.parse_noise(args.noise, plant.signal_names, plant.signal_units)
+        elif spec_dist.noise:
+            named = {sv.signal: sv.value for sv in spec_dist.noise}
+            std = tuple(named.get(name, 0.0) for name in plant.signal_names)
+        if std is not None:
             try:
                 std = rr.noise_on_state(std, plant.S)
             except ValueError as exc:
@@ -340,7 +347,8 @@ def cmd_simulate(args) -> int:
         return EXIT_BAD_INPUT
     with _stdout_guard(True):
         try:
-            result = rh.run_receding(compiled, rh.Disturbance(offset, std, args.seed), args.backend)
+            seed = args.seed if args.seed is not None else spec_dist.seed
+            result = rh.run_receding(compiled, rh.Disturbance(offset, std, seed), args.backend)
         except rh.RecedingInfeasible as exc:
             print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare "
                   f"(`pzc compile` diagnoses the nominal task)", file=sys.stderr)

@@ -108,7 +108,7 @@ def test_round_trip_brief():
 # ---- hypothesis: random valid trees round-trip through the printer -----------------
 
 KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task"}
-            | {"after", "from", "at", "exchange"})
+            | {"after", "from", "at", "exchange", "offset", "noise", "seed"})
 UNITS = ["V", "mV", "s", "ms", "us", "nF", "F", "Ohm", "GOhm", "kOhm", "rad", "kg", "m", "N", "uJ"]
 
 names = st.text(string.ascii_letters + "_", min_size=1, max_size=6).filter(
@@ -158,6 +158,11 @@ TASK = st.one_of(
     fld("horizon", quantities), fld("steps", numbers), fld("minimize", names),
     fld("minimize", st.builds(ast.FinalObjective, names)),
     fld("maximize", st.builds(ast.FinalObjective, names)), fld("energy", names),
+    fld("disturbance", st.one_of(
+        st.builds(ast.DisturbanceDecl, st.just("offset"), quantities),
+        st.builds(ast.DisturbanceDecl, st.just("seed"), numbers),
+        st.builds(ast.DisturbanceDecl, st.just("noise"), st.lists(
+            st.builds(ast.StartItem, names, quantities), min_size=1, max_size=3).map(tuple)))),
     fld("start", st.lists(st.builds(ast.StartItem, names, quantities, owner=st.none() | names),
                           min_size=1, max_size=3).map(tuple)),
     fld("final", st.builds(ast.FinalDecl, names, quantities, quantities, owner=st.none() | names)),

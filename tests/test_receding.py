@@ -96,7 +96,9 @@ def test_remaining_source_replaces_fields_once():
     text = remaining_source(spec.source, spec.file, "closed", "onoff", 5,
                             {"y": 0.01, "ydot": -3.5}, {"y": "rad", "ydot": "rad/s"}, "on", 1)
     assert text.count("initial") == 1 and "initial on" in text
-    assert text.count("steps") == 1 and "steps 5" in text and "limit charges 1" in text
+    block = text[text.index("task closed"):]
+    block = block[:block.index("}")]  # the example has more tasks; only this one changes
+    assert block.count("steps") == 1 and "steps 5" in block and "limit charges 1" in block
     t = pzc.loads(text).tasks["closed"]
     assert t.steps == 5 and t.charge_limit == 1
     assert {s.signal: s.value for s in t.start} == {"y": 0.01, "ydot": -3.5}

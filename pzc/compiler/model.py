@@ -223,6 +223,17 @@ class Objective:
 
 
 @dataclass(frozen=True)
+class Disturbance:
+    """What ``pzc simulate`` applies to the plant unless the command line says otherwise:
+    a constant input offset (V) and process noise (std per named signal, SI) with a seed."""
+
+    offset: float = 0.0  # V
+    noise: tuple = ()  # StartValue per signal: its standard deviation
+    seed: Optional[int] = None
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
 class Drive:
     """An actuator of the task and the circuit node driving it (None: the first node)."""
 
@@ -246,6 +257,7 @@ class Task:
     span: Span = NO_SPAN
     energy: str = "drawn"  # one of ENERGY_CONVENTIONS
     drives: tuple = ()  # Drive per actuator; empty = just ``actuator`` on the first node
+    disturbance: Disturbance = Disturbance()  # for `pzc simulate` (thesis 2.5.3)
     spans: dict = field(default_factory=dict, compare=False, hash=False)  # field name -> Span
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from pzc.compiler.semantic_circuits import CircuitChecks
 from pzc.compiler import model, units
 from pzc.compiler.signals import signal_infos
-from pzc.diagnostics import DiagnosticSink, PzcError, Span, suggest
+from pzc.diagnostics import NO_SPAN, DiagnosticSink, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
 
@@ -511,7 +511,7 @@ class Analyser(CircuitChecks):
 
     # -- tasks --------------------------------------------------------------------------
     def task(self, block: ast.Block) -> Optional[model.Task]:
-        fields = self.single_fields(block, repeatable=("start", "final", "actuator"))
+        fields = self.single_fields(block, repeatable=("start", "final", "actuator", "disturbance"))
         spans = {"start": block.name.span}
         drives = self.drives(block, spans)
         act = drives[0][0] if drives else None
@@ -524,15 +524,16 @@ class Analyser(CircuitChecks):
         objective = self.objective(block, fields, act, circ, spans)
         limit = self.limit(fields.get("limit"), spans)
         energy = self.energy_convention(fields.get("energy"), spans)
+        disturbance = self.disturbance(block, signals)
         resolved = drives and all(a is not None for a, _ in drives)
-        if not resolved or None in (circ, sample, steps, start, final, objective, energy) \
+        if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
                 or limit is False or not self.drives_fit(drives, circ):
             return None
         drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
                              for a, ref in drives)
         return model.Task(block.name.text, act.name, circ.name, sample, steps, start, final,
                           objective, limit, spans.get("limit", Span(self.file, 0, 0, 0, 0)),
-                          block.span, energy, drive_models, spans)
+                          block.span, energy, drive_models, disturbance, spans)
 
     def drives(self, block, spans) -> list:
         """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
@@ -601,6 +602,50 @@ class Analyser(CircuitChecks):
         if isinstance(circ, model.ModeCircuit):
             out["circuit"] = {n.name: model.SignalInfo(n.name, "V") for n in circ.nodes}
         return out
+
+    def disturbance(self, block, signals) -> Optional[model.Disturbance]:
+        """``disturbance offset|noise|seed`` lines: each at most once."""
+        parts, seen = {}, {}
+        for f in block.all("disturbance"):
+            d: ast.DisturbanceDecl = f.value
+            if d.what in seen:
+                self.error("E-duplicate", f"'disturbance {d.what}' is given twice", f.span,
+                           expected=f"one `disturbance {d.what}` line",
+                           help=f"the first is at line {seen[d.what]}")
+                return None
+            seen[d.what] = f.span.line
+            value = self.disturbance_part(d, signals)
+            if value is None:
+                return None
+            parts[d.what] = value
+        span = block.all("disturbance")[0].span if seen else NO_SPAN
+        return model.Disturbance(parts.get("offset", 0.0), parts.get("noise", ()), parts.get("seed"), span)
+
+    def disturbance_part(self, d: ast.DisturbanceDecl, signals):
+        if d.what == "offset":
+            return self.si(d.value, "V", "the input offset")
+        if d.what == "seed":
+            n = d.value.value
+            if not float(n).is_integer() or n < 0:
+                self.error("E-value", f"seed {d.value.text} is not a whole number >= 0", d.value.span,
+                           expected="a whole number, e.g. 3")
+                return None
+            return int(n)
+        out = []
+        for item in d.value:
+            found = self.signal(item.signal, signals) if signals is not None else None
+            if found is None:
+                return None
+            _, info = found
+            std = self.si(item.value, info.unit, f"the noise on {info.name}")
+            if std is None:
+                return None
+            if std < 0:
+                self.error("E-value", "a standard deviation cannot be negative", item.value.span,
+                           expected=f"a quantity >= 0 in {info.unit}")
+                return None
+            out.append(model.StartValue(info.name, std, item.span))
+        return tuple(out)
 
     def energy_convention(self, field, spans) -> Optional[str]:
         if field is None:

@@ -203,6 +203,15 @@ class FinalObjective:
 
 
 @dataclass(frozen=True)
+class DisturbanceDecl:
+    """``disturbance offset Q`` / ``disturbance noise SIG Q, ...`` / ``disturbance seed N``."""
+
+    what: str  # offset | noise | seed
+    value: object  # Quantity, tuple[StartItem, ...] or Number
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class EdgeDecl:
     source: Name
     target: Name
@@ -236,7 +245,7 @@ class LimitDecl:
 
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
-    ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective,
+    ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective, DisturbanceDecl,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 

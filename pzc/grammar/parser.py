@@ -179,6 +179,18 @@ class ToAst(Transformer):
     def maximize_field(self, meta, children):
         return self._field(meta, "maximize", ast.FinalObjective(self._name(children[0]), self._span(meta)))
 
+    def _disturbance(self, meta, what, value):
+        return self._field(meta, "disturbance", ast.DisturbanceDecl(what, value, self._span(meta)))
+
+    def disturbance_offset(self, meta, children):
+        return self._disturbance(meta, "offset", children[0])
+
+    def disturbance_noise(self, meta, children):
+        return self._disturbance(meta, "noise", tuple(children))
+
+    def disturbance_seed(self, meta, children):
+        return self._disturbance(meta, "seed", children[0])
+
     def energy_field(self, meta, children):
         return self._field(meta, "energy", self._name(children[0]))
 

@@ -77,6 +77,12 @@ def field_text(f: ast.Field) -> str:
         return f"next {v.source.text} -> " + ", ".join(t.text for t in v.targets)
     if f.key == "actuator" and isinstance(v, ast.ActuatorRef):
         return f"actuator {v.name.text}" + (f" at {v.node.text}" if v.node is not None else "")
+    if f.key == "disturbance":
+        if v.what == "offset":
+            return f"disturbance offset {quantity_text(v.value)}"
+        if v.what == "seed":
+            return f"disturbance seed {number_text(v.value)}"
+        return "disturbance noise " + ", ".join(f"{i.signal.text} {quantity_text(i.value)}" for i in v.value)
     if isinstance(v, ast.FinalObjective):
         return f"{f.key} final {v.node.text}"
     if f.key == "limit":

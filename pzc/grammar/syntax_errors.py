@@ -21,7 +21,7 @@ BLOCK_KEYWORDS = {
     "circuit": ("supply", "level", "initial", "storage", "inductance", "resistance", "diode",
                 "node", "mode", "next"),
     "task": ("actuator", "circuit", "sample", "horizon", "steps", "start", "final",
-             "minimize", "maximize", "limit", "energy"),
+             "minimize", "maximize", "limit", "energy", "disturbance"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task")
 
