@@ -57,6 +57,7 @@ class Result:
     certificate: Optional[dict] = None  # mode circuits: who proved optimality
     bounds: Optional[dict] = None  # mode circuits: interval bounds behind big-M
     objective_name: str = ""  # e.g. "minimize energy", "maximize final us"
+    solver_info: dict = field(default_factory=dict)  # what the back end reports (osqp: method, weights, iterations, gap)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -122,8 +123,31 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         timings=timings, solver_objective=sol.objective, bound=sol.bound, nodes=sol.nodes,
         message=message, diagnosis=diagnosis, notes=notes,
         energy_convention=d.energy_convention, objective_name=f"minimize {d.objective}",
+        solver_info=plain_info(sol.info),
         metrics=_metrics(cost.energy_J if has else None, d.horizon),
     )
+
+
+def plain_info(info: dict) -> dict:
+    """The JSON-friendly part of a Solution's info: numbers, strings, flags and nested
+    lists/dicts of them (arrays and objects are left out)."""
+    def keep(v):
+        if isinstance(v, (bool, int, float, str)) or v is None:
+            return True, v
+        if isinstance(v, np.generic):
+            return True, v.item()
+        if isinstance(v, (list, tuple)):
+            items = [keep(x) for x in v]
+            return all(ok for ok, _ in items), [x for _, x in items]
+        if isinstance(v, dict):
+            return True, plain_info(v)
+        return False, None
+    out = {}
+    for k, v in (info or {}).items():
+        ok, val = keep(v)
+        if ok:
+            out[str(k)] = val
+    return out
 
 
 def _metrics(energy_J, horizon_s) -> dict:
@@ -178,6 +202,10 @@ def render_text(result: Result) -> str:
                 mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
                 lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
+    info = result.solver_info
+    if "gap" in info and info.get("reference"):
+        lines.append(f"  {info.get('method', result.solver)} heuristic: {100 * info['gap']:.3g} % above the "
+                     f"optimum ({info['reference']})")
     if result.bounds and result.bounds.get("nodes"):
         lines.append(bounds_line(result))
     if result.certificate and result.certificate.get("proved_by"):

@@ -158,6 +158,9 @@ def test_cli_compile_osqp_table21_loose_json():
     assert doc["backend"] == "osqp" and doc["solver"] == "improved"
     assert doc["status"] == "feasible" and doc["checked"] is True
     assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533e-7, rel=1e-6)
+    info = doc["solver_info"]  # the method's own report reaches the JSON
+    assert info["method"] == "improved" and info["reference"] == "enumerate"
+    assert info["gap"] == pytest.approx(0.0, abs=1e-9) and info["weights"]["w1"] == [0.1, 1.0, 10.0]
 
 
 def test_gap_against_highs_when_enumeration_is_too_large():
