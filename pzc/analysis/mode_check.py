@@ -9,7 +9,6 @@ continuous model), exactly as :mod:`pzc.analysis.simulate` does for Case 1.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import Optional
 
 import numpy as np
@@ -42,11 +41,10 @@ def check_modes(task: ModeTask, modes, solver_state: Optional[np.ndarray] = None
     signals, final, inside, methods = [], {}, {}, set()
     for j, load in enumerate(task.loads):
         u = c[:, load.node]
-        as_task = SimpleNamespace(plant=load.plant, x0=load.x0)  # what simulate.py reads
-        xs = recursion(as_task, u)
+        xs = recursion(load.plant, load.x0, u)
         S = load.plant.S
         if load.plant.Ac is not None:
-            x_final = integrate(as_task, u)
+            x_final = integrate(load.plant, load.x0, u)
             methods.add("ODE integration of the continuous model")
         else:
             x_final = xs[-1]

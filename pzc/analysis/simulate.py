@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.integrate
 
-from pzc.compiler.problem import DiscreteTask
+from pzc.compiler.problem import DiscretePlant, DiscreteTask
 
 # A final value counts as inside its box when it is within this fraction of the
 # tolerance outside it: solvers accept rows violated by ~1e-9 in scaled units.
@@ -56,11 +56,11 @@ def sequence_cost(task: DiscreteTask, levels: np.ndarray) -> SequenceCost:
     return SequenceCost(energy, charges, switches, True)
 
 
-def recursion(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
+def recursion(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """States x(0..N) of x(k+1) = A x(k) + B u(k)."""
-    A, B = task.plant.A, task.plant.B
+    A, B = plant.A, plant.B
     xs = np.empty((len(u) + 1, A.shape[0]))
-    xs[0] = task.x0
+    xs[0] = x0
     for k, uk in enumerate(u):
         xs[k + 1] = A @ xs[k] + B * uk
     return xs
@@ -77,11 +77,11 @@ def constant_runs(u: np.ndarray) -> list[tuple[float, int]]:
     return runs
 
 
-def integrate(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
+def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Final state by integrating dx/dt = Ac x + Bc u (DOP853), one call per run of a
     held voltage: a switching sequence has few runs, so this stays cheap for long N."""
-    Ac, Bc, Ts = task.plant.Ac, task.plant.Bc, task.plant.Ts
-    x = task.x0.astype(float)
+    Ac, Bc, Ts = plant.Ac, plant.Bc, plant.Ts
+    x = np.asarray(x0, dtype=float).copy()
     for uk, length in constant_runs(u):
         sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, length * Ts), x,
                                         method="DOP853", rtol=1e-11, atol=1e-14)
@@ -92,10 +92,10 @@ def integrate(task: DiscreteTask, u: np.ndarray) -> np.ndarray:
 def check_sequence(task: DiscreteTask, levels: np.ndarray) -> Check:
     """Simulate the sequence and re-verify every final box."""
     u = task.voltages[np.asarray(levels, dtype=int)]
-    xs = recursion(task, u)
+    xs = recursion(task.plant, task.x0, u)
     S = task.plant.S
     if task.plant.Ac is not None:
-        x_final, method = integrate(task, u), "ODE integration of the continuous model"
+        x_final, method = integrate(task.plant, task.x0, u), "ODE integration of the continuous model"
     else:
         x_final, method = xs[-1], "discrete recursion of the given matrices"
     s_final = S @ x_final

@@ -51,7 +51,7 @@ def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
     circuit = spec.circuits[task.circuit]
     plant = plant_for(act, task.sample)
     graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
-    x0 = initial_state(plant, task)
+    x0 = initial_state(plant, task.start)
     final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
                   for f in task.final)
     return DiscreteTask(
@@ -65,14 +65,14 @@ def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
     )
 
 
-def initial_state(plant, task: model.Task) -> np.ndarray:
+def initial_state(plant, start: tuple) -> np.ndarray:
     """x(0) from the start values of the named signals (unnamed signals start at 0).
 
     When the signals do not determine the state (a transfer function with zeros),
     the start must be at rest: the semantic stage has no way to name the hidden modes.
     """
     values = np.zeros(len(plant.signal_names))
-    for sv in task.start:
+    for sv in start:  # model.StartValue of this plant's signals
         values[plant.signal_index(sv.signal)] = sv.value
     S = plant.S
     if S.shape[0] == S.shape[1]:

@@ -120,13 +120,11 @@ def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
         act = spec.actuators[d.actuator]
         plant = plant_for(act, task.sample)
         own = "" if d.actuator == task.actuator else d.actuator
-        sub = model.Task(task.name, d.actuator, task.circuit, task.sample, task.steps,
-                         tuple(sv for sv in task.start if sv.owner in (own, d.actuator)),
-                         (), task.objective)
+        starts = tuple(sv for sv in task.start if sv.owner in (own, d.actuator))
         finals = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
                        for f in task.final if f.owner in (own, d.actuator))
         node = circuit.node_index(d.node) if d.node else 0
-        loads.append(Load(act.name, plant, node, initial_state(plant, sub), finals,
+        loads.append(Load(act.name, plant, node, initial_state(plant, starts), finals,
                           float(caps[node]), act.electrical.leakage))
     obj = task.objective
     return ModeTask(
