@@ -4,7 +4,9 @@ the naive brute force of tests/brute.py on small on-off tasks.
 What is pinned: legality, the box re-checked independently whenever the status is
 FEASIBLE, never better than brute force, never OPTIMAL, never INFEASIBLE; the
 improved method's and the faithful method's measured numbers of optima on a fixed
-set of random tasks (OSQP 1.x, defaults of OsqpBackend; see docs/osqp.md).
+set of random tasks (OSQP 1.x, defaults of OsqpBackend; see docs/osqp.md); the same on
+random three-level tasks (edge-flow relaxation, legal rounding) and the charge-recovery
+example recovery_micro.
 """
 from __future__ import annotations
 
@@ -135,10 +137,15 @@ def test_info_reports_weights_iterations_method_and_gap():
     assert "rounded_violation" in faithful.info
 
 
-def test_refusals_multi_level_unknown_method():
-    task = make_task(6, [(0, 0.1, 0.05)], graph=three_level_graph())
-    with pytest.raises(BackendRefused, match="two levels"):
-        get_backend("osqp").solve(None, task, SolveOptions())
+def test_refusals_incomplete_onoff_mode_circuit_unknown_method():
+    g = onoff_graph()
+    g.remove_edge("on", "off")
+    with pytest.raises(BackendRefused, match="every transition"):
+        get_backend("osqp").solve(None, make_task(6, [(0, 0.1, 0.05)], graph=g), SolveOptions())
+    from mode_tasks import seven_mode_task
+
+    with pytest.raises(BackendRefused, match="fixed levels only"):
+        get_backend("osqp").solve(None, seven_mode_task(), SolveOptions())
     with pytest.raises(BackendRefused, match="methods"):
         get_backend("osqp").solve(None, make_task(6, [(0, 0.1, 0.05)]), SolveOptions(solver="gurobi"))
 
@@ -173,3 +180,95 @@ def test_gap_against_highs_when_enumeration_is_too_large():
     assert sol.objective == pytest.approx(sol.info["reference_objective"] * (1 + sol.info["gap"]))
     without_ir = get_backend("osqp").solve(None, task, SolveOptions())
     assert "gap" not in without_ir.info and without_ir.info["reference"].startswith("none")
+
+
+# ---------------------------------------------------------------- several levels
+
+THREE_SEEDS = range(24)
+# measured on THREE_SEEDS (OSQP 1.x, defaults): 23 feasible tasks; the improved method
+# answers all 23 and reaches the brute-force optimum on all 23; the faithful one rounds
+# 10 into the box and reaches 1 optimum
+THREE_FEASIBLE = 23
+THREE_IMPROVED_OPTIMA = 23
+THREE_FAITHFUL_FEASIBLE = 10
+THREE_FAITHFUL_OPTIMA = 1
+
+
+def random_three_level_task(seed: int):
+    rng = np.random.default_rng(1000 + seed)
+    steps = int(rng.integers(5, 9))
+    objective = "switches" if seed % 4 == 3 else "energy"
+    limit = 1 if seed % 6 == 5 else None
+    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=three_level_graph())
+    s = simulate(probe, random_legal_sequence(probe, rng))
+    tol = np.abs(s) * rng.uniform(0.03, 0.3, size=2) + np.array([1e-3, 1.0])
+    target = s + rng.uniform(-0.5, 0.5, size=2) * tol
+    return make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])],
+                     graph=three_level_graph(), objective=objective, charge_limit=limit)
+
+
+@pytest.fixture(scope="module")
+def three_outcomes():
+    out = []
+    for seed in THREE_SEEDS:
+        task = random_three_level_task(seed)
+        best, _ = brute_force(task)
+        sols = {m: OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=m))
+                for m in ("improved", "faithful")}
+        out.append((seed, task, best, sols))
+    return out
+
+
+@pytest.mark.parametrize("method", ["improved", "faithful"])
+def test_three_level_answers_legal_in_box_never_better_than_brute_force(three_outcomes, method):
+    from brute import is_legal
+
+    for seed, task, best, sols in three_outcomes:
+        sol = sols[method]
+        assert sol.status in (Status.FEASIBLE, Status.ERROR), (seed, sol.status)
+        if sol.status == Status.ERROR:
+            assert NO_ROUNDING in sol.message and sol.levels is None
+            assert is_legal(task, sol.info["closest_levels"]), seed  # the rounding is legal
+            continue
+        assert is_legal(task, sol.levels), seed
+        if task.charge_limit is not None:
+            assert sequence_cost(task, sol.levels).charges <= task.charge_limit
+        assert check_sequence(task, sol.levels).ok, seed
+        assert in_box(task, simulate(task, sol.levels)), seed
+        assert best is not None
+        assert sol.objective == pytest.approx(objective_of(task, sol.levels), rel=1e-12)
+        assert sol.objective >= best * (1 - 1e-9) - 1e-15, seed
+
+
+def test_three_level_measured_success(three_outcomes):
+    feasible = [(s, b, sols) for s, _, b, sols in three_outcomes if b is not None]
+    assert len(feasible) == THREE_FEASIBLE
+
+    def optima(m):
+        return sum(1 for _, b, sols in feasible
+                   if sols[m].status == Status.FEASIBLE and same(sols[m].objective, b))
+
+    assert sum(1 for _, _, sols in feasible if sols["improved"].status == Status.FEASIBLE) == THREE_FEASIBLE
+    assert optima("improved") >= THREE_IMPROVED_OPTIMA
+    assert sum(1 for _, _, sols in feasible
+               if sols["faithful"].status == Status.FEASIBLE) == THREE_FAITHFUL_FEASIBLE
+    assert optima("faithful") == THREE_FAITHFUL_OPTIMA
+    info = feasible[0][2]["improved"].info
+    assert info["relaxation"] == "edge flows" and info["levels"] == 3
+
+
+def test_cli_compile_osqp_recovery_micro_json():
+    p = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
+                        "examples/recovery_micro.pzs", "--task", "recovery", "--json"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["backend"] == "osqp" and doc["status"] == "feasible" and doc["checked"] is True
+    assert set(doc["sequence"]) <= {"off", "on", "i1", "i2"}
+    # measured: 707.84 nJ with two external chargings; the optimum (enumerate) is 400 nJ
+    # with one -- the heuristic does not reach it here (docs/osqp.md)
+    assert doc["charges"] == 2 and doc["energy_J"] == pytest.approx(7.0784e-7, rel=1e-9)
+    info = doc["solver_info"]
+    assert info["reference"] == "enumerate"
+    assert info["reference_objective"] == pytest.approx(4e-7, rel=1e-9)
+    assert info["gap"] == pytest.approx(0.7696, rel=1e-6)
