@@ -22,6 +22,7 @@ from pzc.compiler.mode_build import mode_task
 from pzc.compiler.recovery import RecoveryLoop
 from pzc.compiler.semantic import analyse
 from pzc.diagnostics import PzcError
+from tests.test_language_errors import diags, one, where  # the same pinning helpers
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -95,22 +96,6 @@ task t {{
 
 HOLD = "    mode w5 hold    { }"  # line 24 of MODES
 MAP_COLUMN = 27  # where the right-hand side of `    mode w5 hold    { u = ...` starts
-
-
-def diags(source):
-    with pytest.raises(PzcError) as info:
-        analyse(source, "bad.pzs")
-    return info.value.diagnostics
-
-
-def one(source):
-    found = diags(source)
-    assert len(found) == 1, [d.message for d in found]
-    return found[0]
-
-
-def where(d):
-    return d.code, d.span.line, d.span.column
 
 
 def swap(base, old, new):
