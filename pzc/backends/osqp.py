@@ -294,27 +294,18 @@ class OsqpBackend:
         """Best-improvement local search over all 1- and 2-flips, lexicographic on
         (box violation, cost); returns (local optimum, rounds)."""
         N = prob.N
-        rounds = 0
-        cur = prob.key(best[None, :])
-        while rounds < self.max_flip_rounds:
-            rounds += 1
-            one = np.repeat(best[None, :], N, axis=0)
+
+        def flips(b: np.ndarray) -> np.ndarray:
+            one = np.repeat(b[None, :], N, axis=0)
             one[np.arange(N), np.arange(N)] ^= 1
-            moves = [one]
-            if pairs.size:
-                two = np.repeat(best[None, :], len(pairs), axis=0)
-                two[np.arange(len(pairs)), pairs[:, 0]] ^= 1
-                two[np.arange(len(pairs)), pairs[:, 1]] ^= 1
-                moves.append(two)
-            M = np.concatenate(moves)
-            k = prob.key(M)
-            j = np.lexsort((k[1], k[0]))[0]
-            better = k[0][j] < cur[0][0] - 1e-15 or (
-                k[0][j] <= cur[0][0] and k[1][j] < cur[1][0] - 1e-12 * max(1.0, abs(cur[1][0])))
-            if not better:
-                break
-            best, cur = M[j].copy(), (k[0][j:j + 1], k[1][j:j + 1])
-        return best, rounds
+            if not pairs.size:
+                return one
+            two = np.repeat(b[None, :], len(pairs), axis=0)
+            two[np.arange(len(pairs)), pairs[:, 0]] ^= 1
+            two[np.arange(len(pairs)), pairs[:, 1]] ^= 1
+            return np.concatenate([one, two])
+
+        return _descend(prob, best, flips, self.max_flip_rounds)
 
     # ------------------------------------------------------------------ several levels
 
@@ -467,22 +458,29 @@ class OsqpBackend:
         key = prob.key(U)
         best = U[np.lexsort((key[1], key[0]))[0]].copy()
         info["enumerated"] = int(U.shape[0])
-        rounds = 0
-        cur = prob.key(best[None, :])
-        while rounds < self.max_flip_rounds:
-            rounds += 1
-            M = prob.moves(best)
-            if M.shape[0] == 0:
-                break
-            k = prob.key(M)
-            j = np.lexsort((k[1], k[0]))[0]
-            better = k[0][j] < cur[0][0] - 1e-15 or (
-                k[0][j] <= cur[0][0] and k[1][j] < cur[1][0] - 1e-12 * max(1.0, abs(cur[1][0])))
-            if not better:
-                break
-            best, cur = M[j].copy(), (k[0][j:j + 1], k[1][j:j + 1])
+        best, rounds = _descend(prob, best, prob.moves, self.max_flip_rounds)
         info["local_search_rounds"] = rounds
         return best
+
+
+def _descend(prob, best: np.ndarray, moves_of, max_rounds: int):
+    """Best-improvement local search: move to the best of ``moves_of(best)`` (rows) while
+    it improves (box violation, then cost, via ``prob.key``); returns (best, rounds)."""
+    rounds = 0
+    cur = prob.key(best[None, :])
+    while rounds < max_rounds:
+        rounds += 1
+        M = moves_of(best)
+        if M.shape[0] == 0:
+            break
+        k = prob.key(M)
+        j = np.lexsort((k[1], k[0]))[0]
+        better = k[0][j] < cur[0][0] - 1e-15 or (
+            k[0][j] <= cur[0][0] and k[1][j] < cur[1][0] - 1e-12 * max(1.0, abs(cur[1][0])))
+        if not better:
+            break
+        best, cur = M[j].copy(), (k[0][j:j + 1], k[1][j:j + 1])
+    return best, rounds
 
 
 def _checked(task: "DiscreteTask", levels: np.ndarray, violation: float, info: dict,

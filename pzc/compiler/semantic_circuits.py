@@ -92,15 +92,23 @@ class CircuitChecks:
         return model.ModeCircuit(block.name.text, supply, comps, tuple(nodes.values()),
                                  tuple(modes.values()), successors, initial, block.span)
 
-    def nodes(self, block) -> Optional[dict]:
-        out, ok = {}, True
-        for f in block.all("node"):
-            d: ast.NodeDecl = f.value
-            if d.name.text in out:
-                self.error("E-duplicate", f"node '{d.name.text}' is declared twice", d.name.span,
-                           expected="distinct node names")
-                ok = False
+    def distinct(self, block, key: str, what: str):
+        """(declarations of ``key`` with first-seen names, no duplicate): reports repeats."""
+        seen, unique = set(), []
+        for f in block.all(key):
+            d = f.value
+            if d.name.text in seen:
+                self.error("E-duplicate", f"{what} '{d.name.text}' is declared twice", d.name.span,
+                           expected=f"distinct {what} names")
                 continue
+            seen.add(d.name.text)
+            unique.append(d)
+        return unique, len(unique) == len(block.all(key))
+
+    def nodes(self, block) -> Optional[dict]:
+        decls, ok = self.distinct(block, "node", "node")
+        out = {}
+        for d in decls:
             cap = None if d.capacitance is None else self.positive(d.capacitance, "F", "a node capacitance")
             out[d.name.text] = model.Node(d.name.text, cap, d.span)
         if not out:
@@ -110,14 +118,9 @@ class CircuitChecks:
         return out if ok else None
 
     def modes(self, block, nodes, supply, comps) -> Optional[dict]:
-        out, ok = {}, True
-        for f in block.all("mode"):
-            d: ast.ModeDecl = f.value
-            if d.name.text in out:
-                self.error("E-duplicate", f"mode '{d.name.text}' is declared twice", d.name.span,
-                           expected="distinct mode names")
-                ok = False
-                continue
+        decls, ok = self.distinct(block, "mode", "mode")
+        out = {}
+        for d in decls:
             mode = self.mode(d, nodes, supply, comps) if nodes is not None else None
             ok &= mode is not None
             if mode is not None:
