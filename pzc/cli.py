@@ -310,6 +310,16 @@ def cmd_sweep(args) -> int:
     return EXIT_OK if result.ok else EXIT_FAILED
 
 
+def _simulate_plant(compiled):
+    """What the disturbance arguments refer to: the plant, or for a circuit with modes
+    the actuators' mechanics (signal names, units, S)."""
+    if compiled.is_modes:
+        from pzc.analysis.receding_modes import mechanics
+
+        return mechanics(compiled.discrete)
+    return compiled.discrete.plant
+
+
 def cmd_simulate(args) -> int:
     """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
     misses one or the nominal task has no solution, 2 for bad input."""
@@ -324,12 +334,10 @@ def cmd_simulate(args) -> int:
         compiled = api.build(spec, args.task)
         spec_dist = compiled.task.disturbance  # the spec's values; flags override them
         offset = rr.parse_offset(args.offset) if args.offset is not None else spec_dist.offset
-        if compiled.is_modes:
-            raise PzcError(Diagnostic("E-usage", f"`pzc simulate` runs on circuits with fixed "
-                                      f"levels; task '{compiled.task.name}' drives a circuit with "
-                                      "a continuous state", compiled.task.span,
-                                      expected="a task on a circuit with fixed levels"))
-        plant, std = compiled.discrete.plant, None
+        if compiled.is_modes and args.backend != "highs":
+            raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "
+                             "mode DP; --backend does not apply")
+        plant, std = _simulate_plant(compiled), None
         if args.noise is not None:
             std = rr.parse_noise(args.noise, plant.signal_names, plant.signal_units)
         elif spec_dist.noise:
@@ -348,7 +356,13 @@ def cmd_simulate(args) -> int:
     with _stdout_guard(True):
         try:
             seed = args.seed if args.seed is not None else spec_dist.seed
-            result = rh.run_receding(compiled, rh.Disturbance(offset, std, seed), args.backend)
+            dist = rh.Disturbance(offset, std, seed)
+            if compiled.is_modes:
+                from pzc.analysis.receding_modes import run_receding_modes
+
+                result = run_receding_modes(compiled, dist)
+            else:
+                result = rh.run_receding(compiled, dist, args.backend)
         except rh.RecedingInfeasible as exc:
             print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare "
                   f"(`pzc compile` diagnoses the nominal task)", file=sys.stderr)

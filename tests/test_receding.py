@@ -208,7 +208,8 @@ def test_cli_bad_arguments_exit_2(capsys, tmp_path):
     assert "Traceback" not in err
     assert main(["simulate", str(SPEC), "--noise", "0.001rad"]) == 2
     assert main(["simulate", str(SPEC), "--plot", str(tmp_path / "x.pdf")]) == 2
-    assert main(["simulate", str(ROOT / "examples" / "recovery_dynamic.pzs")]) == 2
+    # circuits with modes re-solve with the exact mode DP: no MILP back end to choose
+    assert main(["simulate", str(ROOT / "examples" / "receding_recovery.pzs"), "--backend", "pyomo"]) == 2
 
 
 def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):

@@ -81,6 +81,7 @@ def render_text(r: RecedingResult) -> str:
             unit = r.signal_units[r.signal_names.index(name)]
             out.append(f"    final {name} = {_num(v)} {unit}  in [{_num(lo)}, {_num(hi)}]  "
                        + ("ok" if lp.inside[name] else "MISSED"))
+        out += r.loop_notes(lp) if hasattr(r, "loop_notes") else []  # Case 2: the circuit
     if r.fallbacks:
         reason = next(s.reason for s in r.solves if s.fallback)
         out.append(f"  fallback (minimum final error) at step(s) {', '.join(map(str, r.fallbacks))}: "
@@ -88,7 +89,8 @@ def render_text(r: RecedingResult) -> str:
     else:
         out.append("  every re-optimisation was feasible (no fallback)")
     t = np.array(r.solve_times)
-    out.append(f"  {len(t)} re-solves on the compiled model: mean {format_si(float(t.mean()), 's')}, "
+    where = getattr(r, "resolved_on", "the compiled model")
+    out.append(f"  {len(t)} re-solves on {where}: mean {format_si(float(t.mean()), 's')}, "
                f"max {format_si(float(t.max()), 's')}")
     return "\n".join(out)
 
