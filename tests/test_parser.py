@@ -108,7 +108,7 @@ def test_round_trip_brief():
 # ---- hypothesis: random valid trees round-trip through the printer -----------------
 
 KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task"}
-            | {"after", "from", "at", "exchange", "offset", "noise", "seed"})
+            | {"after", "from", "at", "exchange", "offset", "noise", "seed", "in"})
 UNITS = ["V", "mV", "s", "ms", "us", "nF", "F", "Ohm", "GOhm", "kOhm", "rad", "kg", "m", "N", "uJ"]
 
 names = st.text(string.ascii_letters + "_", min_size=1, max_size=6).filter(
@@ -137,9 +137,22 @@ def fld(key, value):
     return st.builds(ast.Field, st.just(key), value)
 
 
+positive = st.floats(min_value=0, max_value=1e6, allow_nan=False, allow_infinity=False).map(
+    lambda x: ast.Number(x, _float(x)))
+ranges = st.one_of(
+    st.builds(lambda q, p: ast.ParamRange(nominal=q, percent=p), quantities, positive),
+    st.builds(lambda q, d: ast.ParamRange(nominal=q, spread=d), quantities, quantities),
+    st.builds(lambda lo, hi, q: ast.ParamRange(nominal=q, lo=lo, hi=hi), quantities, quantities,
+              st.none() | quantities),
+    st.builds(lambda lo, hi, q: ast.ParamRange(nominal=q, lo=ast.Quantity(lo, hi.unit), hi=hi,
+                                               shared_unit=True),
+              positive, quantities, st.none() | quantities))
+
+
 ACT = st.one_of(
     *[fld(k, quantities) for k in ("inertia", "damping", "stiffness", "gain", "capacitance",
                                    "leakage", "sample")],
+    *[fld(k, ranges) for k in ("inertia", "damping", "stiffness", "gain", "capacitance")],
     fld("transfer", exprs), fld("output", unit_s), fld("A", arrays), fld("B", arrays),
     fld("states", st.lists(st.builds(ast.StateDecl, names, unit_s), min_size=1, max_size=3).map(tuple)))
 CIRC = st.one_of(
@@ -165,7 +178,11 @@ TASK = st.one_of(
             st.builds(ast.StartItem, names, quantities), min_size=1, max_size=3).map(tuple)))),
     fld("start", st.lists(st.builds(ast.StartItem, names, quantities, owner=st.none() | names),
                           min_size=1, max_size=3).map(tuple)),
-    fld("final", st.builds(ast.FinalDecl, names, quantities, quantities, owner=st.none() | names)),
+    fld("final", st.builds(ast.FinalDecl, names, quantities, st.none() | quantities,
+                           owner=st.none() | names)),
+    fld("weight", st.builds(ast.WeightDecl, names, quantities, owner=st.none() | names)),
+    fld("robust", st.builds(ast.RobustDecl, st.lists(st.builds(ast.Setting, names, numbers),
+                                                     max_size=3).map(tuple))),
     fld("limit", st.builds(ast.LimitDecl, names, numbers)))
 
 

@@ -41,6 +41,18 @@ class PhysicalActuator:
     gain: float  # N m / V
     electrical: Electrical = Electrical()
     span: Span = NO_SPAN
+    ranges: tuple = ()  # ParameterRange per uncertain field (thesis 2.5.1); values above are nominal
+
+
+@dataclass(frozen=True)
+class ParameterRange:
+    """An uncertain actuator field: the true value lies in [lo, hi] (SI), nominal inside."""
+
+    field: str  # inertia | damping | stiffness | gain
+    nominal: float
+    lo: float
+    hi: float
+    span: Span = NO_SPAN
 
 
 @dataclass(frozen=True)
@@ -206,12 +218,13 @@ class FinalBox:
 
     signal: str
     target: float
-    tolerance: float
+    tolerance: float  # inf for a target only (``final theta 0.1 rad`` with ``minimize error``)
     span: Span = NO_SPAN
     owner: str = ""  # actuator name; "" = the task's first actuator
+    weight: Optional[float] = None  # SI weight of (signal - target)² for ``minimize error``
 
 
-OBJECTIVES = ("energy", "switches")
+OBJECTIVES = ("energy", "switches", "error")
 
 
 @dataclass(frozen=True)
@@ -231,6 +244,20 @@ class Disturbance:
     noise: tuple = ()  # StartValue per signal: its standard deviation
     seed: Optional[int] = None
     span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
+class Robust:
+    """``robust`` settings for the algorithm of thesis Fig 2.8 (pzc.analysis.robust)."""
+
+    starts: int = 8  # random starts of each worst-case maximisation
+    samples: int = 500  # random systems checked after each iteration (and in the final check)
+    seed: int = 0
+    iterations: int = 10  # most worst-case rounds before giving up
+    span: Span = NO_SPAN
+
+
+ROBUST_SETTINGS = ("starts", "samples", "seed", "iterations")
 
 
 @dataclass(frozen=True)
@@ -258,6 +285,7 @@ class Task:
     energy: str = "drawn"  # one of ENERGY_CONVENTIONS
     drives: tuple = ()  # Drive per actuator; empty = just ``actuator`` on the first node
     disturbance: Disturbance = Disturbance()  # for `pzc simulate` (thesis 2.5.3)
+    robust: Optional["Robust"] = None  # design for every system in the ranges (thesis 2.5.1)
     spans: dict = field(default_factory=dict, compare=False, hash=False)  # field name -> Span
 
 

@@ -14,6 +14,7 @@ import networkx as nx
 import numpy as np
 
 from pzc.compiler.semantic_circuits import CircuitChecks
+from pzc.compiler.semantic_uncertain import UncertainChecks
 from pzc.compiler import model, units
 from pzc.compiler.signals import signal_infos
 from pzc.diagnostics import NO_SPAN, DiagnosticSink, PzcError, Span, suggest
@@ -119,7 +120,7 @@ def _words(items) -> str:
     return ", ".join(items[:-1]) + " or " + items[-1] if len(items) > 1 else "".join(items)
 
 
-class Analyser(CircuitChecks):
+class Analyser(CircuitChecks, UncertainChecks):
     """Checks one parsed file; every ``_x`` method reports into ``self.sink``."""
 
     def __init__(self, source: str, file: str):
@@ -250,6 +251,10 @@ class Analyser(CircuitChecks):
 
     def electrical(self, fields) -> model.Electrical:
         cap = leak = None
+        for key in ELECTRICAL:
+            if key in fields and isinstance(fields[key].value, ast.ParamRange):
+                self.field_value(fields[key], ELECTRICAL[key])  # reports: no ranges here
+                return model.Electrical(None, None)
         if "capacitance" in fields:
             cap = self.positive(fields["capacitance"].value, "F", "capacitance")
         if "leakage" in fields:
@@ -259,7 +264,9 @@ class Analyser(CircuitChecks):
 
     def physical(self, block, fields, electrical) -> Optional[model.PhysicalActuator]:
         """J θ'' + b θ' + k θ = G u (thesis eq 2.1)."""
-        v = {k: self.si(fields[k].value, unit, k) for k, unit in PHYSICAL.items()}
+        found = {k: self.field_value(fields[k], unit) for k, unit in PHYSICAL.items()}
+        v = {k: nominal for k, (nominal, _) in found.items()}
+        ranges = tuple(r for _, r in found.values() if r is not None)
         if v["inertia"] is not None and v["inertia"] <= 0:
             self.error("E-value", "inertia must be positive", fields["inertia"].value.span,
                        expected="a positive quantity in kg*m^2")
@@ -270,7 +277,8 @@ class Analyser(CircuitChecks):
             return None
         if any(x is None for x in v.values()):
             return None
-        return model.PhysicalActuator(block.name.text, electrical=electrical, span=block.span, **v)
+        return model.PhysicalActuator(block.name.text, electrical=electrical, span=block.span,
+                                      ranges=ranges, **v)
 
     def transfer(self, block, fields, electrical) -> Optional[model.TransferActuator]:
         """y/u = num/den (thesis eqs 2.15, 2.16), den made monic, output unit in SI."""
@@ -511,7 +519,8 @@ class Analyser(CircuitChecks):
 
     # -- tasks --------------------------------------------------------------------------
     def task(self, block: ast.Block) -> Optional[model.Task]:
-        fields = self.single_fields(block, repeatable=("start", "final", "actuator", "disturbance"))
+        fields = self.single_fields(block, repeatable=("start", "final", "actuator", "disturbance",
+                                                       "weight"))
         spans = {"start": block.name.span}
         drives = self.drives(block, spans)
         act = drives[0][0] if drives else None
@@ -522,18 +531,20 @@ class Analyser(CircuitChecks):
         start = self.start(block, signals, spans)
         final = self.final(block, signals, spans)
         objective = self.objective(block, fields, act, circ, spans)
+        final = self.targets_and_weights(block, final, objective, signals)
         limit = self.limit(fields.get("limit"), spans)
         energy = self.energy_convention(fields.get("energy"), spans)
         disturbance = self.disturbance(block, signals)
+        robust = self.robust(fields.get("robust"), act, spans)
         resolved = drives and all(a is not None for a, _ in drives)
         if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
-                or limit is False or not self.drives_fit(drives, circ):
+                or limit is False or robust is False or not self.drives_fit(drives, circ):
             return None
         drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
                              for a, ref in drives)
         return model.Task(block.name.text, act.name, circ.name, sample, steps, start, final,
                           objective, limit, spans.get("limit", Span(self.file, 0, 0, 0, 0)),
-                          block.span, energy, drive_models, disturbance, spans)
+                          block.span, energy, drive_models, disturbance, robust, spans)
 
     def drives(self, block, spans) -> list:
         """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
@@ -821,6 +832,8 @@ class Analyser(CircuitChecks):
             return None
         seen[label] = f.span.line
         target = self.si(decl.target, info.unit, f"final {info.name}")
+        if decl.tolerance is None:  # a target only; targets_and_weights checks the objective
+            return None if target is None else model.FinalBox(info.name, target, math.inf, f.span, owner)
         tol = self.si(decl.tolerance, info.unit, f"the tolerance of {info.name}")
         if tol is not None and tol <= 0:
             self.error("E-value", "the tolerance must be positive", decl.tolerance.span,
@@ -835,7 +848,7 @@ class Analyser(CircuitChecks):
         given = [fields[k] for k in ("minimize", "maximize") if k in fields]
         if not given:
             self.error("E-missing-field", f"task '{block.name.text}' has no objective", block.name.span,
-                       expected="`minimize energy`, `minimize switches` or `maximize final NODE`")
+                       expected="`minimize energy`, `minimize switches`, `minimize error` or `maximize final NODE`")
             return None
         if len(given) > 1:
             self.error("E-duplicate", "both 'minimize' and 'maximize' are given", given[1].key_span,

@@ -229,11 +229,58 @@ class StartItem:
 
 @dataclass(frozen=True)
 class FinalDecl:
+    """``final SIG TARGET +- TOL`` (a box), or ``final SIG TARGET`` (a target only, for
+    ``minimize error``: tolerance None)."""
+
     signal: Name
     target: Quantity
-    tolerance: Quantity
+    tolerance: Optional[Quantity]
     span: Span = _span()
     owner: Optional[Name] = None  # the actuator, in tasks with several
+
+
+@dataclass(frozen=True)
+class WeightDecl:
+    """``weight SIG Q``: the weight of (SIG(N) - target)² in ``minimize error``."""
+
+    signal: Name
+    value: Quantity
+    span: Span = _span()
+    owner: Optional[Name] = None
+
+
+@dataclass(frozen=True)
+class Setting:
+    """``NAME NUMBER`` inside a ``robust`` line (``starts 8``, ``samples 1000``)."""
+
+    name: Name
+    value: Number
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class RobustDecl:
+    """``robust`` [settings]: design for every system in the actuator's ranges."""
+
+    settings: tuple[Setting, ...] = ()
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class ParamRange:
+    """An uncertain actuator field (thesis 2.5.1), written one of four ways:
+
+    ``NOMINAL +- P %`` (percent set), ``NOMINAL +- AMOUNT`` (spread set),
+    ``LO .. HI`` (nominal None: the midpoint), ``NOMINAL in LO .. HI``.
+    ``shared_unit`` records ``LO .. HI UNIT`` (one unit written after HI)."""
+
+    nominal: Optional[Quantity] = None
+    percent: Optional[Number] = None
+    spread: Optional[Quantity] = None
+    lo: Optional[Quantity] = None
+    hi: Optional[Quantity] = None
+    shared_unit: bool = False
+    span: Span = _span()
 
 
 @dataclass(frozen=True)
@@ -246,6 +293,7 @@ class LimitDecl:
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
     ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective, DisturbanceDecl,
+    WeightDecl, RobustDecl, ParamRange,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 

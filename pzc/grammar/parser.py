@@ -7,6 +7,7 @@ by :mod:`pzc.grammar.syntax_errors` into ``E-syntax`` diagnostics.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -104,6 +105,36 @@ class ToAst(Transformer):
         key, quantity = children
         return self._field(meta, str(key), quantity, _tok_span(self.file, key))
 
+    def _range(self, meta, key, rng: ast.ParamRange) -> ast.Field:
+        return self._field(meta, str(key), replace(rng, span=self._span(meta)), _tok_span(self.file, key))
+
+    def percent_range(self, meta, children):
+        key, nominal, tok = children
+        pct = ast.Number(_number(tok), str(tok), _tok_span(self.file, tok))
+        return self._range(meta, key, ast.ParamRange(nominal=nominal, percent=pct))
+
+    def spread_range(self, meta, children):
+        key, nominal, spread = children
+        return self._range(meta, key, ast.ParamRange(nominal=nominal, spread=spread))
+
+    def interval_range(self, meta, children):
+        key, bounds = children
+        return self._range(meta, key, bounds)
+
+    def nominal_interval_range(self, meta, children):
+        key, nominal, bounds = children
+        return self._range(meta, key, replace(bounds, nominal=nominal))
+
+    def bounds(self, meta, children):
+        lo, hi = children
+        return ast.ParamRange(lo=lo, hi=hi)
+
+    def shared_bounds(self, meta, children):
+        tok, hi = children
+        lo = ast.Quantity(ast.Number(_number(tok), str(tok), _tok_span(self.file, tok)), hi.unit,
+                          _tok_span(self.file, tok))
+        return ast.ParamRange(lo=lo, hi=hi, shared_unit=True)
+
     def matrix_field(self, meta, children):
         key, array = children
         return self._field(meta, str(key), array, _tok_span(self.file, key))
@@ -172,6 +203,31 @@ class ToAst(Transformer):
         owner, name, target, tol = children
         decl = ast.FinalDecl(self._name(name), target, tol, self._span(meta), self._name(owner))
         return self._field(meta, "final", decl)
+
+    def final_target(self, meta, children):
+        name, target = children
+        return self._field(meta, "final", ast.FinalDecl(self._name(name), target, None, self._span(meta)))
+
+    def qualified_final_target(self, meta, children):
+        owner, name, target = children
+        decl = ast.FinalDecl(self._name(name), target, None, self._span(meta), self._name(owner))
+        return self._field(meta, "final", decl)
+
+    def weight_field(self, meta, children):
+        name, value = children
+        return self._field(meta, "weight", ast.WeightDecl(self._name(name), value, self._span(meta)))
+
+    def qualified_weight(self, meta, children):
+        owner, name, value = children
+        decl = ast.WeightDecl(self._name(name), value, self._span(meta), self._name(owner))
+        return self._field(meta, "weight", decl)
+
+    def robust_field(self, meta, children):
+        return self._field(meta, "robust", ast.RobustDecl(tuple(children), self._span(meta)))
+
+    def setting(self, meta, children):
+        name, value = children
+        return ast.Setting(self._name(name), value, self._span(meta))
 
     def minimize_final(self, meta, children):
         return self._field(meta, "minimize", ast.FinalObjective(self._name(children[0]), self._span(meta)))

@@ -38,6 +38,17 @@ def quantity_text(q: ast.Quantity) -> str:
     return f"{number_text(q.value)} {unit_text(q.unit)}"
 
 
+def range_text(r: ast.ParamRange) -> str:
+    """The four spellings of a parameter range (see ast.ParamRange)."""
+    if r.percent is not None:
+        return f"{quantity_text(r.nominal)} +- {number_text(r.percent)} %"
+    if r.spread is not None:
+        return f"{quantity_text(r.nominal)} +- {quantity_text(r.spread)}"
+    lo = number_text(r.lo.value) if r.shared_unit else quantity_text(r.lo)
+    bounds = f"{lo} .. {quantity_text(r.hi)}"
+    return f"{quantity_text(r.nominal)} in {bounds}" if r.nominal is not None else bounds
+
+
 def array_text(a: ast.Array) -> str:
     items = (array_text(x) if isinstance(x, ast.Array) else number_text(x) for x in a.items)
     return "[" + ", ".join(items) + "]"
@@ -65,8 +76,17 @@ def field_text(f: ast.Field) -> str:
         return f"level {v.name.text} {quantity_text(v.voltage)}"
     if f.key == "final":
         owner = f"{v.owner.text} " if v.owner is not None else ""
-        return (f"final {owner}{v.signal.text} {quantity_text(v.target)} +- "
-                f"{quantity_text(v.tolerance)}")
+        tol = f" +- {quantity_text(v.tolerance)}" if v.tolerance is not None else ""
+        return f"final {owner}{v.signal.text} {quantity_text(v.target)}{tol}"
+    if f.key == "weight":
+        owner = f"{v.owner.text} " if v.owner is not None else ""
+        return f"weight {owner}{v.signal.text} {quantity_text(v.value)}"
+    if f.key == "robust":
+        return "robust" + "".join(
+            (" " if i == 0 else ", ") + f"{s.name.text} {number_text(s.value)}"
+            for i, s in enumerate(v.settings))
+    if isinstance(v, ast.ParamRange):
+        return f"{f.key} {range_text(v)}"
     if f.key == "node":
         cap = f" {quantity_text(v.capacitance)}" if v.capacitance is not None else ""
         return f"node {v.name.text}{cap}"

@@ -21,7 +21,7 @@ BLOCK_KEYWORDS = {
     "circuit": ("supply", "level", "initial", "storage", "inductance", "resistance", "diode",
                 "node", "mode", "next"),
     "task": ("actuator", "circuit", "sample", "horizon", "steps", "start", "final",
-             "minimize", "maximize", "limit", "energy", "disturbance"),
+             "minimize", "maximize", "limit", "energy", "disturbance", "robust", "weight"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task")
 
@@ -37,6 +37,17 @@ def _terminal_text(name: str) -> str:
     for term in _lark().terminals:
         if term.name == name and isinstance(term.pattern, PatternStr):
             return term.pattern.value
+    return ""
+
+
+def _terminal_name(text: str) -> str:
+    """The lark name of the terminal for a literal ('__ANON_0' for '->' today); looked up
+    so that adding a literal to the grammar cannot silently renumber it."""
+    from pzc.grammar.parser import _lark  # late: parser imports this module
+
+    for term in _lark().terminals:
+        if isinstance(term.pattern, PatternStr) and term.pattern.value == text:
+            return term.name
     return ""
 
 
@@ -149,7 +160,7 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
         missing = _missing_unit(source, file, tok, block)
         if missing:
             return missing
-    if expected_names == {"__ANON_0"} and block == "circuit":
+    if expected_names == {_terminal_name("->")} and block == "circuit":
         return _unit_eaten_keyword(err, source, file) or _misspelled_circuit_field(err, source, file) or Diagnostic(
             "E-syntax", f"unexpected '{text}'", span, text=text, expected="'->'")
     help_ = ""
