@@ -12,8 +12,17 @@ disturbed plant, one re-solve per step:
 It checks that both take the same decision at every step and prints the median time
 per re-solve of each and their ratio, in this one run.
 
-    python benchmarks/receding_reuse.py              # offsets +2 V and -4 V, 5 repeats
-    python benchmarks/receding_reuse.py --quick      # +2 V, 1 repeat (smoke run)
+The same comparison for a circuit with modes (thesis 3.3.5, examples/receding_recovery.pzs,
+``--case modes``): both loops re-solve with the exact mode DP; they differ in where the
+remaining problem comes from:
+
+    text     the spec text edited (steps, start at the measured signals and the node
+             voltages, initial mode, charges left), then loads + build   (ModeTextStepSolver)
+    reuse    the nominal ModeTask re-targeted with dataclasses.replace   (ModeStepSolver)
+
+    python benchmarks/receding_reuse.py              # both cases, +2 V and -4 V, 5 repeats
+    python benchmarks/receding_reuse.py --quick      # fixed levels, +2 V, 1 repeat (smoke run)
+    python benchmarks/receding_reuse.py --case modes --repeats 3
 """
 from __future__ import annotations
 
@@ -26,6 +35,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "examples" / "receding.pzs"
+MODE_SPEC = ROOT / "examples" / "receding_recovery.pzs"
 
 
 def run(offsets, repeats: int, backend: str = "highs") -> dict:
@@ -56,22 +66,66 @@ def run(offsets, repeats: int, backend: str = "highs") -> dict:
             "ratio": text_s / reuse_s, "disagreements": sum(not r["same_decisions"] for r in rows)}
 
 
-def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="one offset, one repeat")
-    ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
-    args = ap.parse_args(argv)
-    offsets = [2.0] if args.quick else [2.0, -4.0]
-    repeats = args.repeats or (1 if args.quick else 5)
-    out = run(offsets, repeats, args.backend)
-    print(f"receding horizon on {SPEC.name}, back end {args.backend}, {out['resolves']} re-solves")
+def run_modes(offsets, repeats: int) -> dict:
+    """The Case-2 loop: text rebuild vs re-targeted ModeTask, both solved by the DP."""
+    import pzc
+    from pzc.analysis.receding import Disturbance
+    from pzc.analysis.receding_modes import ModeStepSolver, run_receding_modes
+    from pzc.analysis.receding_modes_text import ModeTextStepSolver
+
+    compiled = pzc.build(pzc.load(MODE_SPEC))
+    rows, times = [], {"text": [], "reuse": []}
+    for offset in offsets:
+        dist = Disturbance(offset_V=offset)
+        for _ in range(repeats):
+            results = {}
+            for name, cls in (("text", ModeTextStepSolver), ("reuse", ModeStepSolver)):
+                r = run_receding_modes(compiled, dist, solver=cls(compiled))
+                results[name] = r
+                times[name] += r.solve_times
+            same = bool(np.array_equal(results["text"].closed.levels, results["reuse"].closed.levels))
+            rows.append({"offset_V": offset, "same_decisions": same,
+                         "closed_final": results["reuse"].closed.final,
+                         "fallbacks": results["reuse"].fallbacks,
+                         "text_s": statistics.median(results["text"].solve_times),
+                         "reuse_s": statistics.median(results["reuse"].solve_times)})
+    text_s, reuse_s = statistics.median(times["text"]), statistics.median(times["reuse"])
+    return {"rows": rows, "resolves": len(times["reuse"]), "text_s": text_s, "reuse_s": reuse_s,
+            "ratio": text_s / reuse_s, "disagreements": sum(not r["same_decisions"] for r in rows)}
+
+
+def _print(title: str, out: dict) -> None:
+    print(title)
     print(f"{'offset':>8} {'same':>5} {'fallbacks':>12} {'text ms':>9} {'reuse ms':>9}")
     for r in out["rows"]:
         print(f"{r['offset_V']:>+7g}V {str(r['same_decisions']):>5} {len(r['fallbacks']):>12} "
               f"{1e3 * r['text_s']:>9.2f} {1e3 * r['reuse_s']:>9.2f}")
     print(f"median per re-solve: text {1e3 * out['text_s']:.2f} ms, reuse {1e3 * out['reuse_s']:.2f} ms, "
           f"ratio text/reuse {out['ratio']:.1f}x; decisions differ in {out['disagreements']} run(s)")
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one offset, one repeat")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
+    ap.add_argument("--case", choices=["levels", "modes", "both"], default=None,
+                    help="fixed levels (receding.pzs), modes (receding_recovery.pzs) or both "
+                    "(default: both; levels with --quick)")
+    args = ap.parse_args(argv)
+    offsets = [2.0] if args.quick else [2.0, -4.0]
+    repeats = args.repeats or (1 if args.quick else 5)
+    case = args.case or ("levels" if args.quick else "both")
+    out = {"disagreements": 0}
+    if case in ("levels", "both"):
+        out = run(offsets, repeats, args.backend)
+        _print(f"receding horizon on {SPEC.name}, back end {args.backend}, "
+               f"{out['resolves']} re-solves", out)
+    if case in ("modes", "both"):
+        modes = run_modes(offsets, repeats)
+        _print(f"receding horizon on {MODE_SPEC.name} (modes), exact mode DP, "
+               f"{modes['resolves']} re-solves", modes)
+        out = dict(out, modes=modes, disagreements=out["disagreements"] + modes["disagreements"])
     return out
 
 
