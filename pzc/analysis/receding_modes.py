@@ -17,9 +17,11 @@ Re-solver: the exact mode DP (:mod:`pzc.backends.enumerate_modes`) on the nomina
 ``c0`` = c(k-1), ``initial_mode`` = the mode applied at k-1, ``steps`` = N - k, each
 load's ``x0`` = its measured state, ``charge_limit`` less the closings already used.
 The final boxes, modes, graph and objective are the nominal task's; nothing goes back
-to the text. The DP is exact (it proves each re-plan optimal) and takes tens of ms
-here, where HiGHS on the lowered mode MILP needs seconds to tens of seconds for the
-same objective (``benchmarks/receding_reuse.py``, docs/receding.md).
+to the text. The DP is exact (it proves each re-plan optimal): on
+examples/receding_recovery.pzs it solves the nominal 20-step task in ~0.05 s where
+HiGHS on the lowered mode MILP takes ~0.9 s, and a re-solve takes ~20 ms against
+~110 ms when rebuilt from text (``benchmarks/receding_reuse.py --case modes``,
+docs/receding.md).
 
 Ties: objectives such as least energy have many optimal sequences. When the previous
 plan's tail is still feasible from the measured state and as good as the re-optimised
