@@ -58,6 +58,8 @@ def solve(compiled, backend: str, options: SolveOptions):
     if backend == "enumerate":
         sol = be.solve(None, task, options)
         return sol, sol.levels, {"proved_by": sol.solver if sol.status == Status.OPTIMAL else None}
+    if backend == "osqp":  # a heuristic: its own checked answer, never the DP's
+        return _heuristic(compiled, be, options)
     if compiled.lowered is None:  # eq 3.12 on a dynamic circuit: only the exact DP applies
         cert, why_not = _certificate(task, options, ONLY_EXACT_BUDGET_S)
         if cert is None:
@@ -88,6 +90,17 @@ def solve(compiled, backend: str, options: SolveOptions):
                       bound=unscale_objective(scaling, sol.bound))
     sol.info["state"] = state
     return _combine(task, sol, modes, cert, why_not)
+
+
+def _heuristic(compiled, be, options: SolveOptions):
+    """The osqp penalty method on the mode IR (pzc.backends.osqp_modes): no certificate
+    replaces its answer; the exact DP only gives its gap (``info["gap"]``). It refuses
+    itself when there is no IR (eq 3.12 on a dynamic circuit)."""
+    ir = compiled.lowered.ir if compiled.lowered is not None else None
+    sol = be.solve(ir, compiled.discrete, options)
+    sol.info["state"] = None  # the sequence is re-simulated, no solver state to compare
+    modes = sol.levels if sol.status.has_solution else None
+    return sol, modes, {"proved_by": None, "exact": "not used (a heuristic's answer; gap in solver info)"}
 
 
 def _agrees(a: Optional[float], b: Optional[float]) -> bool:

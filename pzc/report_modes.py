@@ -7,7 +7,7 @@ import numpy as np
 
 from pzc.analysis.mode_check import next_step_power, signal_label
 from pzc.ir import Solution
-from pzc.report import Result, _status
+from pzc.report import Result, _status, plain_info
 
 _UNITS = {"energy": "J", "switches": "switches", "final": "V"}
 
@@ -80,6 +80,7 @@ def build_mode_result(compiled, backend: str, sol: Solution, modes, cost, check,
         energy_convention=task.energy_convention, circuit_nodes=list(task.node_names),
         circuit_V=check.circuit.tolist() if has else [], metrics=metrics,
         certificate=_jsonable_certificate(sol.info.get("certificate")), bounds=bounds,
+        solver_info=plain_info({k: v for k, v in sol.info.items() if k != "certificate"}),
         objective_name=(f"{task.sense} final {task.node_names[task.objective_node]}"
                         if task.objective == "final" else f"{task.sense} {task.objective}"),
     )

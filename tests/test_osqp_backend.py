@@ -144,7 +144,8 @@ def test_refusals_incomplete_onoff_mode_circuit_unknown_method():
         get_backend("osqp").solve(None, make_task(6, [(0, 0.1, 0.05)], graph=g), SolveOptions())
     from mode_tasks import seven_mode_task
 
-    with pytest.raises(BackendRefused, match="fixed levels only"):
+    # a mode task without its MILP IR (here: no IR given) is refused, naming enumerate
+    with pytest.raises(BackendRefused, match="mode MILP.*--backend enumerate"):
         get_backend("osqp").solve(None, seven_mode_task(), SolveOptions())
     with pytest.raises(BackendRefused, match="methods"):
         get_backend("osqp").solve(None, make_task(6, [(0, 0.1, 0.05)]), SolveOptions(solver="gurobi"))

@@ -4,9 +4,10 @@ Accepts: a :class:`~pzc.compiler.problem.DiscreteTask` whose circuit has exactly
 levels with all four transitions (hold low, hold high, rise, fall) -- the on-off
 circuit of chapter II -- or any circuit with three or more fixed levels (thesis Case 1
 charge recovery, see "Several levels" below); objective "energy" or "switches", an
-optional charge limit. Mode circuits (thesis Case 2, a ModeTask) and two-level circuits
-missing a transition are refused (:class:`BackendRefused`). The IR is used only for
-the optional HiGHS reference.
+optional charge limit; two-level circuits missing a transition are refused
+(:class:`BackendRefused`). For these the IR is used only for the optional HiGHS
+reference. Mode circuits (thesis Case 2, a ModeTask) go to
+:mod:`pzc.backends.osqp_modes`, which relaxes their mode IR.
 
 Produces: a :class:`~pzc.ir.Solution` with ``levels`` and ``objective`` (J or number
 of switches, recounted on the automaton), status FEASIBLE when the rounded sequence
@@ -123,15 +124,20 @@ class OsqpBackend:
     # ------------------------------------------------------------------ entry point
 
     def solve(self, ir: "IRModel", task: "DiscreteTask", options: SolveOptions) -> Solution:
+        from pzc.compiler.modes import ModeTask
         from pzc.compiler.problem import DiscreteTask
 
         method = options.solver or self.default_solver
         if method not in METHODS:
             raise BackendRefused(f"the osqp back end has the methods {', '.join(map(repr, METHODS))}; "
                                  f"got {method!r}")
+        if isinstance(task, ModeTask):  # thesis Case 2: relaxed on the mode IR
+            from pzc.backends.osqp_modes import solve_mode_task
+
+            return solve_mode_task(self, ir, task, method, options)
         if not isinstance(task, DiscreteTask):
-            raise BackendRefused("the osqp penalty method handles circuits with fixed levels only; "
-                                 "for a circuit with a continuous state use --backend highs or enumerate")
+            raise BackendRefused("the osqp penalty method handles DiscreteTask and ModeTask; "
+                                 f"got {type(task).__name__}")
         t0 = time.perf_counter()
         if len(task.levels) > 2:
             prob = _MultiProblem(task)
@@ -187,7 +193,6 @@ class OsqpBackend:
     def _dc(self, prob: "_Problem", w1: float, options: SolveOptions, t0: float):
         """Convex-concave procedure with continuation on w2; returns (u of the first
         stage, u of the last iterate, iteration counts)."""
-        import osqp
         import scipy.sparse as sp
 
         N = prob.N
@@ -217,12 +222,7 @@ class OsqpBackend:
             hi.append(np.array([float(prob.limit)]))
         A = sp.vstack(rows, format="csc")
         l, h = np.concatenate(lo), np.concatenate(hi)
-        solver = osqp.OSQP()
-        new_api = int(str(getattr(osqp, "__version__", "0")).split(".")[0]) >= 1  # osqp 1.x names
-        solver.setup(P, c_base.copy(), A, l, h, verbose=False, eps_abs=self.eps, eps_rel=self.eps,
-                     max_iter=self.max_iter, warm_starting=True,
-                     **({"polishing": True} if new_api else {"polish": True}))
-        solve_kw = {"raise_error": False} if new_api else {}
+        solver, solve_kw = osqp_solver(P, c_base, A, l, h, self.eps, self.max_iter)
 
         u = np.full(N, 0.5)
         u_relax = None
@@ -366,7 +366,6 @@ class OsqpBackend:
     def _dc_multi(self, prob: "_MultiProblem", w1: float, options: SolveOptions, t0: float):
         """DC procedure over the edge flows; returns (z of the first stage, z of the last
         iterate, iteration counts), z of shape (N, L)."""
-        import osqp
         import scipy.sparse as sp
 
         N, E, L = prob.N, prob.E, prob.L
@@ -396,12 +395,7 @@ class OsqpBackend:
             lo.append(np.array([-np.inf])), hi.append(np.array([float(prob.limit)]))
         A = sp.vstack(rows, format="csc")
         l, h = np.concatenate(lo), np.concatenate(hi)
-        solver = osqp.OSQP()
-        new_api = int(str(getattr(osqp, "__version__", "0")).split(".")[0]) >= 1
-        solver.setup(P, c_base.copy(), A, l, h, verbose=False, eps_abs=self.eps, eps_rel=self.eps,
-                     max_iter=self.max_iter, warm_starting=True,
-                     **({"polishing": True} if new_api else {"polish": True}))
-        solve_kw = {"raise_error": False} if new_api else {}
+        solver, solve_kw = osqp_solver(P, c_base, A, l, h, self.eps, self.max_iter)
 
         z = np.full(N * L, 1.0 / L)
         f = np.zeros(n)
@@ -461,6 +455,20 @@ class OsqpBackend:
         best, rounds = _descend(prob, best, prob.moves, self.max_flip_rounds)
         info["local_search_rounds"] = rounds
         return best
+
+
+def osqp_solver(P, q, A, l, u, eps: float, max_iter: int):
+    """One warm-startable OSQP object set up once per DC run (only q changes between the
+    subproblems, so OSQP keeps its factorisation); returns (solver, solve() keywords).
+    Handles the option names of osqp 0.6 and 1.x."""
+    import osqp
+
+    solver = osqp.OSQP()
+    new_api = int(str(getattr(osqp, "__version__", "0")).split(".")[0]) >= 1  # osqp 1.x names
+    solver.setup(P, np.asarray(q, float).copy(), A, l, u, verbose=False, eps_abs=eps, eps_rel=eps,
+                 max_iter=max_iter, warm_starting=True,
+                 **({"polishing": True} if new_api else {"polish": True}))
+    return solver, ({"raise_error": False} if new_api else {})
 
 
 def _descend(prob, best: np.ndarray, moves_of, max_rounds: int):
