@@ -33,8 +33,9 @@ fixed levels (:mod:`pzc.analysis.receding`), lexicographically: (1) the violatio
 the first final line over its tolerance, t_0 / tol_0 (the position), (2) at that, the
 violation of the other lines over their tolerances, (3) at that, the task's objective.
 With the DP each stage is a search for the least widening of the boxes that still has
-a solution: the DP decides "some sequence ends within tol_i (1 + tau)" exactly, and
-tau is bisected to FALLBACK_PRECISION. Stage (2) widens the other lines together, so
+a solution: the DP decides "some sequence ends within tol_i + tau·tol_i" exactly (a
+zero tolerance counts in SI units, as the fixed-level weights), and tau is bisected to
+FALLBACK_PRECISION. Stage (2) widens the other lines together, so
 with more than one of them (two actuators) it minimises their largest normalised
 violation rather than their sum; with one (theta, omega of one actuator) the two agree.
 """
@@ -192,13 +193,19 @@ def _still_good(sub: ModeTask, tail: np.ndarray, best: float) -> bool:
 
 
 # --------------------------------------------------------------------------- fallback
-def _widened(task: ModeTask, scale: dict) -> ModeTask:
-    """Only the final lines in ``scale`` (flat index -> factor >= 1 on the tolerance);
-    the others are dropped."""
-    loads, at = [], 0
+def _units(task: ModeTask) -> np.ndarray:
+    """The unit a violation is counted in per final line: its tolerance, or 1 (SI) for
+    a zero tolerance (the weights of the fixed-level fallback)."""
+    return np.array([r.tolerance if r.tolerance > 0 else 1.0 for r in _rows(task)])
+
+
+def _widened(task: ModeTask, tau: dict) -> ModeTask:
+    """Only the final lines in ``tau`` (flat index -> widening in units of
+    :func:`_units`, >= 0), their tolerances grown by it; the others are dropped."""
+    units, loads, at = _units(task), [], 0
     for ld in task.loads:
-        rows = tuple(replace(r, tolerance=r.tolerance * scale[at + i])
-                     for i, r in enumerate(ld.final) if at + i in scale)
+        rows = tuple(replace(r, tolerance=r.tolerance + tau[at + i] * units[at + i])
+                     for i, r in enumerate(ld.final) if at + i in tau)
         at += len(ld.final)
         loads.append(replace(ld, final=rows))
     return replace(task, loads=tuple(loads))
@@ -206,23 +213,22 @@ def _widened(task: ModeTask, scale: dict) -> ModeTask:
 
 def _least_widening(task: ModeTask, fixed: dict, free: list[int], seq: np.ndarray,
                     options: SolveOptions) -> tuple[float, np.ndarray, int]:
-    """Smallest tau >= 0 such that some sequence ends within tol_i (1 + tau) on the
+    """Smallest tau >= 0 such that some sequence ends within tol_i + tau·unit_i on the
     lines ``free`` (and the widened lines ``fixed``), by bisection with the exact DP
     as the oracle; ``seq`` is a sequence meeting ``fixed`` (it gives the first upper
     end). Returns (tau, a sequence achieving it, DP calls)."""
-    tols = np.array([_rows(task)[i].tolerance for i in free])
+    units = _units(task)[free]
 
     def tau_of(s):
-        return float(np.max(violations(task, s)[free] / tols))
+        return float(np.max(violations(task, s)[free] / units))
 
     def probe(tau):
-        t = _widened(task, {**fixed, **{i: 1.0 + tau for i in free}})
-        sol = solve_modes(t, options, feasible_only=True)
+        sol = solve_modes(_widened(task, {**fixed, **{i: tau for i in free}}), options,
+                          feasible_only=True)
         return sol.levels if sol.status == Status.FEASIBLE else None
 
-    lo, hi, best, calls = 0.0, tau_of(seq), np.asarray(seq, int), 0
+    lo, hi, best, calls = 0.0, tau_of(seq), np.asarray(seq, int), 1
     s = probe(0.0)
-    calls += 1
     if s is not None:
         return 0.0, np.asarray(s, int), calls
     while hi - lo > FALLBACK_PRECISION * max(1.0, hi):
@@ -239,15 +245,15 @@ def _least_widening(task: ModeTask, fixed: dict, free: list[int], seq: np.ndarra
 def min_error_tail(sub: ModeTask, plan_tail: np.ndarray, options: SolveOptions = SolveOptions()):
     """The lexicographic minimum-final-error sequence of the remaining problem ``sub``
     (module docstring); ``plan_tail`` is any legal sequence for it (the previous plan).
-    Returns (tail, violations per final line, DP calls)."""
+    Returns (tail, violations per final line in physical units, DP calls)."""
     n = len(_rows(sub))
     tau0, seq, calls = _least_widening(sub, {}, [0], plan_tail, options)
-    fixed = {0: (1.0 + tau0) * (1 + 1e-9)}
+    fixed = {0: tau0 * (1 + 1e-9) + 1e-12}  # the stage's value, capped for the next
     others = list(range(1, n))
     if others:
         tau1, seq, c2 = _least_widening(sub, fixed, others, seq, options)
         calls += c2
-        fixed.update({i: (1.0 + tau1) * (1 + 1e-9) for i in others})
+        fixed.update({i: tau1 * (1 + 1e-9) + 1e-12 for i in others})
     sol = solve_modes(_widened(sub, fixed), options)  # (3) the objective at those errors
     calls += 1
     if sol.status.has_solution and sol.levels is not None:
@@ -295,7 +301,11 @@ class ModeStepSolver:
         if plan is None:
             raise RecedingInfeasible(sol.message or "the nominal task is infeasible")
         reason = sol.message or f"re-optimisation {sol.status.value}"
-        tail, _, _ = min_error_tail(sub, plan[k:], self.options)
+        try:
+            tail, _, _ = min_error_tail(sub, plan[k:], self.options)
+        except BackendRefused as exc:  # the fallback's DP ran out of budget: keep the plan
+            why = f"{reason}; the minimum-error search stopped ({exc}), the previous plan was kept"
+            return plan, "refused", True, None, why, time.perf_counter() - t0
         return (np.concatenate([prefix, tail]), "fallback", True, None, reason,
                 time.perf_counter() - t0)
 
