@@ -1,0 +1,189 @@
+"""Robust switching sequences: the algorithm of thesis Fig 2.8 (eqs 2.13-2.14).
+
+The min-max problem (eq 2.13) over binary inputs is solved by alternating two
+optimisations, as the thesis does:
+
+1. the integer problem with the final boxes of the nominal system *and* of every
+   worst-case system found so far (eq 2.14; ``scenario-box`` pass, or extra loads on
+   a circuit with modes);
+2. for its sequence, worst-case systems: continuous maximisation of each final
+   signal's signed miss over the parameter box (L-BFGS-B from several random starts,
+   plus the box's corners as starts — the maximisation is not convex);
+
+then a sampled check: random systems inside the box. The loop stops when neither the
+maximisation nor the samples find a system outside the boxes (robust), when the
+integer problem becomes infeasible (then the smallest tolerance scale that the systems
+found so far allow is reported), or after ``iterations`` rounds. The answer is
+re-checked by a Monte-Carlo run over ``samples`` random systems (Fig 2.9).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+import scipy.optimize
+
+from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
+from pzc.compiler import model
+from pzc.compiler.lower import LoweringOptions
+from pzc.ir import Status
+
+ROBUST_BACKENDS = ("highs", "pyomo", "cvxpy")
+
+
+@dataclass(frozen=True)
+class Round:
+    """One pass of Fig 2.8: the sequence found and the systems that break it."""
+
+    systems: int  # worst-case systems in the integer problem of this round
+    status: str
+    energy_J: Optional[float]
+    worst_violation: float  # max |miss| / tolerance over the maximisation and the samples
+    added: tuple[dict, ...]  # the worst-case systems added after this round (describe())
+    solve_s: float
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """The final sequence on random systems of the box (Fig 2.9a)."""
+
+    samples: int
+    seed: int
+    inside: int  # systems whose final signals all lie in their boxes
+    worst_violation: float
+    worst_system: dict
+    thetas: np.ndarray = field(repr=False)  # (samples, p)
+    violations: np.ndarray = field(repr=False)  # (samples,)
+
+    @property
+    def fraction_inside(self) -> float:
+        return self.inside / self.samples if self.samples else 1.0
+
+
+@dataclass(frozen=True)
+class RobustOutcome:
+    status: str  # "robust" | "infeasible" | "not robust"
+    rounds: tuple[Round, ...]
+    worst_systems: tuple[np.ndarray, ...]  # θ of every system in the final integer problem
+    monte_carlo: Optional[MonteCarlo]
+    sequence: Optional[np.ndarray]  # levels or modes
+    inputs: Optional[list]  # applied volts per load
+    solution: object  # pzc.ir.Solution of the last feasible round
+    compiled: object  # the nominal pzc.api.Compiled (what the Result reports)
+    family: Family
+    tolerance_scale: Optional[float] = None  # when infeasible: the least common scale needed
+    note: str = ""
+
+
+def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
+               solve_options=None, lowering: LoweringOptions = LoweringOptions()) -> RobustOutcome:
+    """The loop of Fig 2.8 for a task with a ``robust`` line."""
+    from pzc.analysis.robust_solve import ScenarioSolver
+
+    settings = task.robust or model.Robust()
+    family = family_for(spec, task)
+    solver = ScenarioSolver(spec, task, family, backend, solve_options, lowering)
+    rng = np.random.default_rng(settings.seed)
+    systems: list[np.ndarray] = []
+    rounds, last = [], None
+    for _ in range(settings.iterations):
+        t0 = time.perf_counter()
+        found = solver.solve(systems)
+        if found is None:
+            rounds.append(Round(len(systems), "infeasible", None, float("nan"), (), time.perf_counter() - t0))
+            return _infeasible(solver, family, systems, rounds, last)
+        sol, seq, inputs = found
+        last = (sol, seq, inputs)
+        worst = worst_cases(family, inputs, settings.starts, rng)
+        sampled = family.box.sample(rng, settings.samples)
+        viol = family.violations(sampled, inputs)
+        new = [t for t, v in worst if v > 1 + VIOLATION_TOL]
+        if viol.size and viol.max() > 1 + VIOLATION_TOL:
+            new.append(sampled[int(np.argmax(viol))])
+        new = _distinct(new, systems, family)
+        top = max([v for _, v in worst] + [float(viol.max()) if viol.size else 0.0])
+        rounds.append(Round(len(systems), sol.status.name.lower(), sol.objective, top,
+                            tuple(family.box.describe(t) for t in new), time.perf_counter() - t0))
+        if not new:
+            mc = monte_carlo(family, inputs, settings.samples, settings.seed + 1)
+            return RobustOutcome("robust", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
+                                 solver.nominal, family)
+        systems += new
+    sol, seq, inputs = last
+    mc = monte_carlo(family, inputs, settings.samples, settings.seed + 1)
+    return RobustOutcome("not robust", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
+                         solver.nominal, family,
+                         note=f"systems outside the boxes remain after {settings.iterations} rounds; "
+                         "raise `robust iterations` or widen the tolerances")
+
+
+def _infeasible(solver, family, systems, rounds, last) -> RobustOutcome:
+    scale = solver.least_tolerance_scale(systems)
+    sol, seq, inputs = last if last else (None, None, None)
+    mc = None
+    if inputs is not None:
+        mc = monte_carlo(family, inputs, solver.settings.samples, solver.settings.seed + 1)
+    where = (f"the {len(systems)} worst-case systems found need the tolerances scaled by at least "
+             f"{scale:.4g}" if scale is not None else "no sequence reaches the boxes even on the "
+             "nominal system")
+    return RobustOutcome("infeasible", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
+                         solver.nominal, family, scale,
+                         note=f"no sequence keeps every system found inside the boxes: {where}")
+
+
+def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -> list:
+    """[(θ, violation)] from maximising each final signal's signed miss.
+
+    Works in box coordinates z ∈ [0, 1]^p; starts are the nominal point, the corner with
+    the largest violation and ``starts`` random points. Every (row, sign) pair gets
+    its own smooth objective, so L-BFGS-B sees no kinks of the max.
+    """
+    box = family.box
+    span = np.where(box.hi > box.lo, box.hi - box.lo, 1.0)
+    to_theta = lambda z: box.lo + np.clip(z, 0, 1) * (box.hi - box.lo)  # noqa: E731
+    corners = box.corners()
+    corner = corners[int(np.argmax(family.violations(corners, inputs)))]
+    z_starts = [(box.nominal - box.lo) / span, (corner - box.lo) / span]
+    z_starts += list(rng.random((starts, len(box.params))))
+    n_rows = family.errors(box.nominal, inputs).size
+    found = [(corner, family.violation(corner, inputs))]
+    for row in range(n_rows):
+        for sign in (1.0, -1.0):
+            errs = family.errors_batch(np.array([to_theta(z) for z in z_starts]), inputs)[:, row]
+            best = z_starts[int(np.argmax(sign * errs))]
+            res = scipy.optimize.minimize(lambda z: -sign * family.errors(to_theta(z), inputs)[row],
+                                          best, method="L-BFGS-B", bounds=[(0, 1)] * len(box.params),
+                                          options={"maxiter": 60})
+            theta = to_theta(res.x)
+            found.append((theta, family.violation(theta, inputs)))
+    return sorted(found, key=lambda tv: -tv[1])
+
+
+def _distinct(candidates, known, family) -> list:
+    """Drop systems within 1e-3 of the box width of one already kept."""
+    box = family.box
+    width = np.where(box.hi > box.lo, box.hi - box.lo, 1.0)
+    kept: list[np.ndarray] = []
+    for t in candidates:
+        if all(np.max(np.abs((t - k) / width)) > 1e-3 for k in list(known) + kept):
+            kept.append(np.asarray(t, float))
+    return kept
+
+
+def monte_carlo(family: Family, inputs, samples: int, seed: int) -> MonteCarlo:
+    """The sequence on ``samples`` uniformly random systems of the box."""
+    rng = np.random.default_rng(seed)
+    thetas = family.box.sample(rng, samples)
+    viol = family.violations(thetas, inputs)
+    inside = int(np.sum(viol <= 1 + VIOLATION_TOL))
+    i = int(np.argmax(viol)) if samples else 0
+    worst = family.box.describe(thetas[i]) if samples else {}
+    return MonteCarlo(samples, seed, inside, float(viol.max()) if samples else 0.0, worst, thetas, viol)
+
+
+def replace_tolerances(final: tuple, scale: float) -> tuple:
+    """FinalRow/FinalBox lines with every finite tolerance multiplied by ``scale``."""
+    return tuple(replace(r, tolerance=r.tolerance * scale) if np.isfinite(r.tolerance) else r
+                 for r in final)
