@@ -102,8 +102,10 @@ def plot(r: RecedingResult, path: str) -> None:
     import matplotlib.pyplot as plt
 
     n = len(r.signal_names)
+    nodes = getattr(r, "node_names", ())  # Case 2: one more panel, the circuit's nodes
     t = np.arange(r.steps + 1) * r.sample_s * 1e3
-    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.2 * (n + 1)), sharex=True)
+    rows = n + 1 + bool(nodes)
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 2.2 * rows), sharex=True)
     axes = np.atleast_1d(axes)
     for i, (name, unit) in enumerate(zip(r.signal_names, r.signal_units)):
         ax = axes[i]
@@ -118,15 +120,30 @@ def plot(r: RecedingResult, path: str) -> None:
     off = r.disturbance.offset_V
     for lp, style in ((r.open, "r"), (r.closed, "b")):
         u = list(lp.input_V + off) + [lp.input_V[-1] + off]
-        axes[-1].step(t, u, where="post", color=style, label=f"{lp.name} loop input + offset")
-    axes[-1].set_ylabel("plant input [V]")
+        axes[n].step(t, u, where="post", color=style, label=f"{lp.name} loop input + offset")
+    if nodes:
+        _plot_nodes(axes[-1], r, t)
+    ax = axes[n]
+    ax.set_ylabel("plant input [V]")
     axes[-1].set_xlabel("time [ms]")
-    axes[-1].grid(True, alpha=0.3)
-    axes[-1].legend(loc="best", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
     fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _plot_nodes(ax, r, t) -> None:
+    """Node voltages after each step's mode (c(k) held over sample k), both loops."""
+    for c, style, name in ((r.open_nodes, "r", "open"), (r.closed_nodes, "b", "closed")):
+        for i, node in enumerate(r.node_names):
+            v = list(c[1:, i]) + [c[-1, i]]
+            ax.step(t, v, where="post", color=style, ls=("-", "--", ":")[i % 3],
+                    label=f"{name} loop {node}")
+    ax.set_ylabel("node voltage [V]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=7, ncol=2)
 
 
 def argument_sources(offset: Optional[str], noise: Optional[str]) -> dict:
