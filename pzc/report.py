@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
+from pzc.analysis.simulate import objective_value
 from pzc.ir import Solution, Status
 
 if TYPE_CHECKING:
@@ -58,6 +59,8 @@ class Result:
     bounds: Optional[dict] = None  # mode circuits: interval bounds behind big-M
     objective_name: str = ""  # e.g. "minimize energy", "maximize final us"
     solver_info: dict = field(default_factory=dict)  # what the back end reports (osqp: method, weights, iterations, gap)
+    # ``minimize error``: signal -> {target, weight, value, term} from the independent check
+    error_terms: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,9 +92,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
     d = compiled.discrete
     names = list(d.plant.signal_names)
     has = levels is not None and check is not None
-    objective = None
-    if has and cost.legal:
-        objective = float(cost.energy_J) if d.objective == "energy" else float(cost.switches)
+    objective = objective_value(d, cost, check) if has else None
     notes = [d.plant.note]
     message = sol.message
     if has and not cost.legal:
@@ -101,7 +102,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         message = f"independent simulation puts {', '.join(bad)} outside the final box"
     return Result(
         task=d.name, backend=backend, solver=sol.solver, status=_status(sol, check),
-        objective=objective, objective_unit="J" if d.objective == "energy" else "switches",
+        objective=objective, objective_unit=OBJECTIVE_UNITS[d.objective],
         energy_J=float(cost.energy_J) if has else None,
         charges=int(cost.charges) if has else None,
         switches=int(cost.switches) if has else None,
@@ -110,7 +111,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         signal_names=names, signal_units=list(d.plant.signal_units),
         states=check.signals.tolist() if has else [],
         final=check.final if has else {},
-        targets={names[r.signal]: [r.lo, r.hi] for r in d.final},
+        targets={names[r.signal]: [r.lo, r.hi] for r in d.final if r.is_box},
         final_inside=dict(check.inside) if has else {},
         checked=bool(has and check.ok and cost.legal),
         check_method=check.method if has else "",
@@ -125,7 +126,28 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         energy_convention=d.energy_convention, objective_name=f"minimize {d.objective}",
         solver_info=plain_info(sol.info),
         metrics=_metrics(cost.energy_J if has else None, d.horizon),
+        error_terms=error_terms(d, check.final if has else None),
     )
+
+
+# the unit of a weighted error is the SI unit of w·s² (the semantic stage checks that all
+# terms share it); the report names it by what it is
+OBJECTIVE_UNITS = {"energy": "J", "switches": "switches", "error": "SI (sum w·(s - target)²)"}
+
+
+def error_terms(task, final: Optional[dict]) -> dict:
+    """Per weighted final line: target, weight, reached value and its term w (s - t)²
+    (values from the independent simulation); {} unless the objective is the error."""
+    if task.objective != "error":
+        return {}
+    names, out = task.plant.signal_names, {}
+    for r in task.error_rows:
+        name = names[r.signal]
+        value = None if not final else float(final[name])
+        term = None if value is None else float(r.weight * (value - r.target) ** 2)
+        out[name] = {"target": r.target, "weight": r.weight, "box": r.is_box,
+                     "value": value, "term": term}
+    return out
 
 
 def plain_info(info: dict) -> dict:
@@ -191,11 +213,18 @@ def render_text(result: Result) -> str:
             lines.append(f"  objective: {result.objective:g} switches")
         elif result.objective_unit == "V":
             lines.append(f"  objective: {result.objective_name} = {result.objective:.6g} V")
+        elif result.error_terms and result.objective is not None:
+            lines.append(f"  objective: {result.objective_name} = {result.objective:.6g} "
+                         "(sum of w·(final - target)², SI, independent simulation)")
         for key, label in (("average_power_W", "average power"), ("next_step_power_W",
                            "power of the next steps (storage reused, thesis 3.3.4)")):
             if key in result.metrics:
                 lines.append(f"  {label}: {format_si(result.metrics[key], 'W')}")
         for name, unit in zip(result.signal_names, result.signal_units):
+            term = result.error_terms.get(name)
+            if term is not None and not term["box"]:
+                lines.append(f"  final {name} = {result.final[name]:.6g} {unit}  target "
+                             f"{term['target']:.6g}, weight {term['weight']:.4g}, term {term['term']:.4g}")
             if name in result.targets:
                 lo, hi = result.targets[name]
                 val = result.final[name]

@@ -37,6 +37,7 @@ class Check:
     ok: bool
     method: str
     max_deviation: float  # largest |discrete - integrated| signal value at step N
+    error: float | None = None  # ``minimize error``: sum w (s(N) - target)² of ``final``
 
 
 def sequence_cost(task: DiscreteTask, levels: np.ndarray) -> SequenceCost:
@@ -104,6 +105,20 @@ def check_sequence(task: DiscreteTask, levels: np.ndarray) -> Check:
     final = {names[i]: float(s_final[i]) for i in range(len(names))}
     inside = {}
     for row in task.final:
+        if not row.is_box:  # a target only (``minimize error``): no constraint
+            inside[names[row.signal]] = True
+            continue
         slack = BOX_SLACK * row.tolerance
         inside[names[row.signal]] = bool(row.lo - slack <= s_final[row.signal] <= row.hi + slack)
-    return Check(xs, xs @ S.T, final, inside, all(inside.values()), method, deviation)
+    error = float(task.final_error(s_final)) if task.objective == "error" else None
+    return Check(xs, xs @ S.T, final, inside, all(inside.values()), method, deviation, error)
+
+
+def objective_value(task: DiscreteTask, cost: SequenceCost, check: Check | None) -> float | None:
+    """The task's objective in physical units from the independent recount: energy (J),
+    switches, or the final error of the independent simulation (``minimize error``)."""
+    if not cost.legal:
+        return None
+    if task.objective == "error":
+        return None if check is None else check.error
+    return float(cost.energy_J) if task.objective == "energy" else float(cost.switches)

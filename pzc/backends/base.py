@@ -28,6 +28,7 @@ class SolveOptions:
     highs_options: tuple = ()
     # mode circuits: run the exact DP first as a certificate of the MILP's answer
     certify: bool = True
+    node_limit: Optional[int] = None  # branch and bound nodes (osqp B&B); None: the default
 
 
 class Backend(Protocol):

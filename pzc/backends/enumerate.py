@@ -32,6 +32,15 @@ Limits: each half holds up to ``max_half_paths`` legal paths (default 2^22, coun
 exactly by powers of the adjacency matrix before anything is built); larger tasks
 are refused with the count and a pointer to ``--backend highs``.
 
+``minimize error`` (the weighted squared final error, eq 2.9 with weights / eq 4.17) has
+no per-step cost, so the bound-ordered join above cannot prune; it is solved exactly by
+the same split with an exhaustive join instead (:meth:`EnumerateBackend._solve_error`):
+heads and tails are grouped by (end level, charge count), every compatible pair is
+evaluated vectorised in blocks -- hard boxes checked with the tolerance rule above,
+error summed per pair -- and the least error wins (ties: the first in a fixed order).
+Refused above ``max_pairs`` head-tail pairs (default 2^26, about a second per 2^24
+pairs); the optimum's error is recomputed from the sequence on the linear map.
+
 Mode automata with a continuous circuit state (a :class:`~pzc.compiler.modes.ModeTask`,
 thesis Case 2) go to :func:`pzc.backends.enumerate_modes.solve_modes` instead: an exact
 dynamic program over reachable circuit states with dominance merging, reachability
@@ -54,6 +63,8 @@ if TYPE_CHECKING:
 
 REL_TOL = 1e-9
 DEFAULT_MAX_HALF_PATHS = 2**22
+DEFAULT_MAX_PAIRS = 2**26  # minimize error: head-tail pairs of the exhaustive join
+PAIR_BLOCK = 2**20  # pairs evaluated per numpy block
 
 
 def final_tolerance(lo: np.ndarray, hi: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -107,8 +118,10 @@ class EnumerateBackend:
     requires = ("numpy", "scipy")
     default_solver = "meet-in-the-middle"
 
-    def __init__(self, max_half_paths: int = DEFAULT_MAX_HALF_PATHS, probe: int = 8):
+    def __init__(self, max_half_paths: int = DEFAULT_MAX_HALF_PATHS, probe: int = 8,
+                 max_pairs: int = DEFAULT_MAX_PAIRS):
         self.max_half_paths = int(max_half_paths)
+        self.max_pairs = int(max_pairs)
         self.probe = int(probe)  # cheapest tails checked directly before the tree query
 
     def available(self) -> bool:
@@ -129,7 +142,10 @@ class EnumerateBackend:
                 f"got {options.solver!r}"
             )
         t0 = time.perf_counter()
-        sol = self._solve(task, options, t0)
+        if task.objective == "error":
+            sol = self._solve_error(task, options, t0)
+        else:
+            sol = self._solve(task, options, t0)
         sol.solver = self.default_solver
         sol.solve_s = time.perf_counter() - t0
         return sol
@@ -236,6 +252,102 @@ class EnumerateBackend:
         info["unique"] = (len(heads), len(tails))
         return self._join(task, heads, tails, free_r, centre, half, lo, hi, tol, ecost,
                           echarge, limit, levels, options, t0, info)
+
+    # ------------------------------------------------------------- minimize error
+
+    def _solve_error(self, task: "DiscreteTask", options: SolveOptions, t0: float) -> Solution:
+        """Exact least weighted final error: split, enumerate both halves, exhaustive join."""
+        from pzc.backends.error_terms import ErrorTerms
+
+        et = ErrorTerms(task)
+        L, N, init = et.L, et.N, et.init
+        adj = [[int(np.isfinite(et.legal_cost[a, b])) for b in range(L)] for a in range(L)]
+        ecost = np.where(np.isfinite(et.legal_cost), 0.0, np.inf)
+        limit = task.charge_limit
+        if N == 0:
+            s = et.free
+            if not et.inside(s[None, :])[0]:
+                return Solution(Status.INFEASIBLE, message="the free response misses the final box")
+            return Solution(Status.OPTIMAL, objective=float(et.error(s[None, :])[0]),
+                            levels=np.zeros(0, int), info={"pairs": 0})
+        h, n1, n2, reach = self._split(adj, init, N)
+        if max(n1, n2) > self.max_half_paths or n1 * n2 > self.max_pairs:
+            raise BackendRefused(
+                f"enumeration too large for minimize error: {N} steps over {L} levels give "
+                f"{n1:,} x {n2:,} legal head-tail pairs (limits {self.max_half_paths:,} per half, "
+                f"{self.max_pairs:,} pairs); shorten the horizon or use `--backend osqp` "
+                "(exact branch and bound)")
+        ldtype = np.uint8 if L < 256 else np.int32
+        rows_phi, V = et.Phi, et.V
+        heads = self._enumerate(
+            _Half(np.zeros((1, et.m)), np.zeros(1), np.zeros(1, np.int64), np.full((1, 1), init, ldtype)),
+            range(0, h), rows_phi, V, adj, ecost, et.CH.astype(np.int64), limit)
+        starts = np.flatnonzero(reach)
+        tails = self._enumerate(
+            _Half(rows_phi[:, h][None, :] * V[starts][:, None], np.zeros(len(starts)),
+                  np.zeros(len(starts), np.int64), starts.astype(ldtype)[:, None]),
+            range(h + 1, N), rows_phi, V, adj, ecost, et.CH.astype(np.int64), limit)
+        heads = self._dedupe(heads, keep_charges=limit is not None, end="last")
+        tails = self._dedupe(tails, keep_charges=limit is not None, end="first")
+        info = {"split": h, "paths": (n1, n2), "unique": (len(heads), len(tails))}
+        best = self._join_error(et, heads, tails, limit, options, t0)
+        if best is None:
+            return Solution(Status.INFEASIBLE, info=info, message=(
+                f"no legal level sequence of {N} steps ends inside the final box"
+                + (f" with at most {limit} charge(s)" if limit is not None else "")))
+        (hi_, ti), timed_out = best
+        seq = np.concatenate([heads.levels[hi_, 1:], tails.levels[ti]]).astype(int)
+        info["charges"] = et.charges(seq)
+        status = Status.FEASIBLE if timed_out else Status.OPTIMAL
+        return Solution(status, objective=float(et.sequence_error(seq)), levels=seq, info=info,
+                        bound=None if timed_out else float(et.sequence_error(seq)),
+                        message="time limit reached" if timed_out else "")
+
+    def _split(self, adj, init: int, N: int):
+        """(h, heads, tails, levels reachable at step h) balancing the two halves."""
+        L = len(adj)
+        e_init = [int(i == init) for i in range(L)]
+        best = None
+        for h in range(0, N):
+            n1 = _count_paths(adj, e_init, h)
+            reach = self._reach(adj, init, h + 1)
+            n2 = _count_paths(adj, [int(r) for r in reach], N - h - 1)
+            key = (max(n1, n2), n1 + n2)
+            if best is None or key < best[0]:
+                best = (key, h, n1, n2, reach)
+        return best[1:]
+
+    @staticmethod
+    def _join_error(et, heads: "_Half", tails: "_Half", limit, options, t0):
+        """The (head, tail) pair of least error among those inside the boxes, or None;
+        returns ((head, tail), timed_out)."""
+        best_err, best, timed_out = np.inf, None, False
+        free = et.free
+        hq = heads.charges if limit is not None else np.zeros(len(heads), np.int64)
+        tq = tails.charges if limit is not None else np.zeros(len(tails), np.int64)
+        for a in np.unique(heads.last):
+            for qa in np.unique(hq[heads.last == a]):
+                H = np.flatnonzero((heads.last == a) & (hq == qa))
+                for b in np.unique(tails.first):
+                    if not np.isfinite(et.legal_cost[a, b]):
+                        continue
+                    for qb in np.unique(tq[tails.first == b]):
+                        if limit is not None and qa + et.CH[a, b] + qb > limit:
+                            continue
+                        T = np.flatnonzero((tails.first == b) & (tq == qb))
+                        step = max(1, PAIR_BLOCK // max(1, T.size))
+                        Tc = tails.contrib[T]
+                        for s0 in range(0, H.size, step):
+                            if options.time_limit is not None and time.perf_counter() - t0 > options.time_limit:
+                                return (best, True) if best is not None else None
+                            hb = H[s0:s0 + step]
+                            S = free + heads.contrib[hb][:, None, :] + Tc[None, :, :]
+                            err = np.where(et.inside(S), et.error(S), np.inf)
+                            j = int(np.argmin(err))
+                            if err.flat[j] < best_err:
+                                best_err = float(err.flat[j])
+                                best = (int(hb[j // T.size]), int(T[j % T.size]))
+        return None if best is None else (best, timed_out)
 
     @staticmethod
     def _reach(adj, init, steps) -> np.ndarray:

@@ -51,10 +51,10 @@ STATUS_TABLE: dict[str, tuple[object, str]] = {
 
 MIQP_REFUSAL = (
     "HiGHS solves mixed-integer linear programs and continuous QPs, not mixed-integer "
-    "QPs; this model has a quadratic objective and integer variables. Alternatives: "
-    "--backend pyomo or cvxpy with --solver scip (pip install pyscipopt) or gurobi, "
-    "--backend enumerate for short horizons, or a linear (switching + holding energy) "
-    "objective."
+    "QPs; this model has a quadratic objective (e.g. `minimize error`) and integer "
+    "variables. Use `--backend osqp` (exact branch and bound over OSQP relaxations) or "
+    "`--backend enumerate` (exact, short horizons); or --backend pyomo / cvxpy with "
+    "--solver scip (pip install pyscipopt) or gurobi."
 )
 
 

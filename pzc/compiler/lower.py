@@ -15,8 +15,9 @@ from pzc.compiler.passes.dynamics import CondensedDynamics, SparseDynamics
 from pzc.compiler.passes.final_box import FinalBox
 from pzc.compiler.passes.initial_state import InitialState
 from pzc.compiler.passes.level_indicators import LevelIndicators
-from pzc.compiler.passes.objective import EnergyObjective, SwitchesObjective
+from pzc.compiler.passes.objective import EnergyObjective, ErrorObjective, SwitchesObjective
 from pzc.compiler.passes.scaling import ScaleModel
+from pzc.compiler.passes.scenario_box import ScenarioFinalBox
 from pzc.compiler.passes.transitions_edgeflow import EdgeFlow
 from pzc.compiler.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
 from pzc.compiler.problem import DiscreteTask, FinalRow
@@ -52,7 +53,7 @@ def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
     plant = plant_for(act, task.sample)
     graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
     x0 = initial_state(plant, task.start)
-    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span)
+    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
                   for f in task.final)
     return DiscreteTask(
         name=task.name, plant=plant, graph=graph,
@@ -91,7 +92,10 @@ def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
         chain += [EdgeFlow()]
     chain += [SparseDynamics() if options.dynamics == "sparse" else CondensedDynamics(),
               InitialState(), FinalBox()]
-    chain += [EnergyObjective() if task.objective == "energy" else SwitchesObjective()]
+    if task.scenarios:  # robust design (thesis eq 2.14), pzc.analysis.robust
+        chain += [ScenarioFinalBox()]
+    objectives = {"energy": EnergyObjective, "switches": SwitchesObjective, "error": ErrorObjective}
+    chain += [objectives[task.objective]()]
     chain += [ChargeLimit()]
     if options.scale:
         chain += [ScaleModel()]

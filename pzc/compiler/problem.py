@@ -47,12 +47,24 @@ class DiscretePlant:
 
 @dataclass(frozen=True)
 class FinalRow:
-    """lo <= S[signal] x(N) <= hi, from a ``final`` line of the task."""
+    """lo <= S[signal] x(N) <= hi, from a ``final`` line of the task.
+
+    ``tolerance`` is ``math.inf`` for a target-only line (``final theta 0.3 rad`` under
+    ``minimize error``): lo/hi are then -inf/+inf and the line is no constraint.
+    ``weight`` is the SI weight w of the term w (s - target)² of ``minimize error``
+    (thesis eq 2.9 with weights, eq 4.17); None for the other objectives.
+    """
 
     signal: int
     target: float
     tolerance: float
     span: Span = NO_SPAN
+    weight: Optional[float] = None
+
+    @property
+    def is_box(self) -> bool:
+        """A hard constraint (finite tolerance), not a target only."""
+        return bool(np.isfinite(self.tolerance))
 
     @property
     def lo(self) -> float:
@@ -61,6 +73,16 @@ class FinalRow:
     @property
     def hi(self) -> float:
         return self.target + self.tolerance
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Another system the sequence must also bring into the final boxes (thesis eq 2.14):
+    a worst case found by :mod:`pzc.analysis.robust`; ``label`` names its parameters."""
+
+    plant: DiscretePlant
+    x0: np.ndarray
+    label: str = ""
 
 
 @dataclass(frozen=True)
@@ -83,7 +105,7 @@ class DiscreteTask:
     steps: int
     x0: np.ndarray
     final: tuple[FinalRow, ...]
-    objective: str  # "energy" | "switches"
+    objective: str  # "energy" | "switches" | "error"
     charge_limit: Optional[int] = None
     capacitance: Optional[float] = None
     leakage: Optional[float] = None
@@ -91,6 +113,7 @@ class DiscreteTask:
     actuator: str = ""
     circuit: str = ""
     energy_convention: str = "drawn"  # "drawn" C·Vs·Δu or "quadratic" eq 3.12
+    scenarios: tuple = ()  # Scenario per worst-case system: the same final boxes (eq 2.14)
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -109,11 +132,33 @@ class DiscreteTask:
         return sorted(out, key=lambda e: (e[0], e[1]))
 
     def step_cost(self, data: dict, to_level: int) -> float:
-        """Objective contribution of taking edge ``data`` into ``to_level`` at one step."""
+        """Objective contribution of taking edge ``data`` into ``to_level`` at one step.
+
+        ``minimize error`` has no per-step part (0): its value is a function of the
+        whole sequence through the final state, see :meth:`final_error`."""
         if self.objective == "switches":
             return float(data["switch"])
+        if self.objective == "error":
+            return 0.0
         hold = self.graph.nodes[self.levels[to_level]]["hold_J"]
         return float(data["energy_J"]) + float(hold)
+
+    @property
+    def error_rows(self) -> tuple[FinalRow, ...]:
+        """The final lines that enter ``minimize error`` (those with a weight)."""
+        return tuple(r for r in self.final if r.weight is not None)
+
+    def final_error(self, signals: np.ndarray) -> np.ndarray:
+        """sum_i w_i (s_i(N) - target_i)² (eq 2.9 with weights, eq 4.17) of the final
+        signal vector(s) ``signals`` (shape (m,) or (P, m)); 0 without weighted lines."""
+        s = np.asarray(signals, dtype=float)
+        rows = self.error_rows
+        if not rows:
+            return np.zeros(s.shape[:-1]) if s.ndim > 1 else np.float64(0.0)
+        idx = np.array([r.signal for r in rows], dtype=int)
+        t = np.array([r.target for r in rows], dtype=float)
+        w = np.array([r.weight for r in rows], dtype=float)
+        return np.sum(w * (s[..., idx] - t) ** 2, axis=-1)
 
     def free_response(self) -> np.ndarray:
         """Signals at step N with every input at 0 V: S A^N x0."""

@@ -8,7 +8,9 @@ matrix entries below 1e-9 (``small_matrix_value``). This pass:
   * divides the objective by its largest absolute coefficient, exactly (not rounded
     to a power of two): the dearest edge, an on-off charging, then costs exactly 1,
     so HiGHS can exploit an integral objective (4-10x fewer nodes on the thesis 5.2
-    study, docs/performance.md).
+    study, docs/performance.md). A quadratic objective (``minimize error``) is divided
+    by the largest absolute entry of the column-scaled c and Q together (c may be 0,
+    e.g. targets equal to the free response); the constant c0 by the same factor.
 Row and column factors are powers of two, so those are exact in floating point. The recorded
 :class:`pzc.ir.Scaling` maps a scaled solution back (x = col_scale * x_scaled).
 Accepts: a complete IR. Produces: the scaled IR (last pass of the chain).
@@ -61,7 +63,8 @@ class ScaleModel:
         row = pow2(row_max)
         A = sp.csr_matrix(sp.diags(1.0 / row) @ A)
         c = ir.c * col
-        obj = float(np.max(np.abs(c))) if c.size and np.any(c) else 1.0
+        Qs = None if ir.Q is None else sp.csr_matrix(sp.diags(col) @ ir.Q @ sp.diags(col))
+        obj = objective_scale(c, Qs)
         scaled = replace(
             ir,
             A=A,
@@ -71,10 +74,19 @@ class ScaleModel:
             row_hi=ir.row_hi / row,
             c=c / obj,
             c0=ir.c0 / obj,
-            Q=None if ir.Q is None else sp.csr_matrix(sp.diags(col) @ ir.Q @ sp.diags(col) / obj),
+            Q=None if Qs is None else sp.csr_matrix(Qs / obj),
             scaling=Scaling(col_scale=col, row_scale=row, obj_scale=obj),
         )
         return lowered.with_(scaled.mark_pass(self.name), unscaled=ir)
+
+
+def objective_scale(c: np.ndarray, Q: sp.csr_matrix | None) -> float:
+    """Largest absolute entry of the (column-scaled) linear and quadratic objective;
+    1 for an all-zero objective."""
+    top = float(np.max(np.abs(c))) if c.size else 0.0
+    if Q is not None and Q.nnz:
+        top = max(top, float(np.max(np.abs(Q.data))))
+    return top if top > 0 else 1.0
 
 
 def unscale_x(scaling: Scaling | None, x: np.ndarray) -> np.ndarray:
