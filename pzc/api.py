@@ -150,6 +150,10 @@ def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: 
     """Compile, solve, re-verify by independent simulation and return the Result."""
     if not isinstance(spec, model.Spec):
         spec = load(spec)
+    if pick_task(spec, task).robust is not None:  # thesis Fig 2.8: pzc.api_robust
+        from pzc.api_robust import compile_robust
+
+        return compile_robust(spec, task, backend, solve_options, lowering)[0]
     compiled = build(spec, task, lowering)
     sol, levels = solve(compiled, backend, solve_options)
     return finish(compiled, backend, sol, levels, diagnose)

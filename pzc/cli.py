@@ -198,6 +198,8 @@ def cmd_compile(args) -> int:
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
                            certify=not args.no_certify)
     spec = api.load(args.spec)
+    if api.pick_task(spec, args.task).robust is not None and not args.emit:
+        return _compile_robust(args, spec, lowering, options)
     with _stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
         compiled = api.build(spec, args.task, lowering)
         if args.emit:
@@ -214,6 +216,24 @@ def cmd_compile(args) -> int:
         sys.stdout.write(result.to_json() + "\n")
     else:
         print(render_text(result))
+    return EXIT_OK if result.ok else EXIT_FAILED
+
+
+def _compile_robust(args, spec, lowering, options) -> int:
+    """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
+    from pzc.analysis.robust_report import plot_robust, robust_text
+    from pzc.api_robust import compile_robust
+    from pzc.report import render_text
+
+    with _stdout_guard(not args.verbose):
+        result, outcome = compile_robust(spec, args.task, args.backend, options, lowering)
+    if args.plot and outcome.inputs is not None:
+        plot_robust(outcome, args.plot)
+    if args.json:
+        sys.stdout.write(result.to_json() + "\n")
+    else:
+        print(render_text(result))
+        print(robust_text(outcome))
     return EXIT_OK if result.ok else EXIT_FAILED
 
 

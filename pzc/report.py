@@ -61,6 +61,8 @@ class Result:
     solver_info: dict = field(default_factory=dict)  # what the back end reports (osqp: method, weights, iterations, gap)
     # ``minimize error``: signal -> {target, weight, value, term} from the independent check
     error_terms: dict = field(default_factory=dict)
+    # robust tasks (thesis Fig 2.8): rounds, worst-case systems, Monte Carlo (pzc.analysis.robust_report)
+    robust: Optional[dict] = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -70,7 +72,8 @@ class Result:
 
     @property
     def ok(self) -> bool:
-        return self.status in (Status.OPTIMAL.value, Status.FEASIBLE.value) and self.checked
+        robust_ok = self.robust is None or self.robust["status"] == "robust"
+        return self.status in (Status.OPTIMAL.value, Status.FEASIBLE.value) and self.checked and robust_ok
 
 
 def _jsonable(v):

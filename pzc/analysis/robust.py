@@ -68,12 +68,12 @@ class RobustOutcome:
     rounds: tuple[Round, ...]
     worst_systems: tuple[np.ndarray, ...]  # θ of every system in the final integer problem
     monte_carlo: Optional[MonteCarlo]
-    sequence: Optional[np.ndarray]  # levels or modes
-    inputs: Optional[list]  # applied volts per load
-    solution: object  # pzc.ir.Solution of the last feasible round
-    compiled: object  # the nominal pzc.api.Compiled (what the Result reports)
+    sequence: Optional[np.ndarray]  # levels or modes of the last feasible round
+    inputs: Optional[list]  # applied volts per load under ``sequence``
+    solution: object  # pzc.ir.Solution the Result reports (the infeasible one when infeasible)
+    compiled: object  # the pzc.api.Compiled the Result is built on
     family: Family
-    tolerance_scale: Optional[float] = None  # when infeasible: the least common scale needed
+    tolerance_scale: Optional[float] = None  # when infeasible: a common tolerance scale that suffices for the systems found (None: not found)
     note: str = ""
 
 
@@ -99,38 +99,51 @@ def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
         worst = worst_cases(family, inputs, settings.starts, rng)
         sampled = family.box.sample(rng, settings.samples)
         viol = family.violations(sampled, inputs)
-        new = [t for t, v in worst if v > 1 + VIOLATION_TOL]
+        violating = [t for t, v in worst if v > 1 + VIOLATION_TOL]
         if viol.size and viol.max() > 1 + VIOLATION_TOL:
-            new.append(sampled[int(np.argmax(viol))])
-        new = _distinct(new, systems, family)
+            violating.append(sampled[int(np.argmax(viol))])
+        # near-copies of a system already in the problem add little; but a violating
+        # system is never dropped altogether (the worst one stays)
+        new = _distinct(violating, systems, family) or violating[:1]
         top = max([v for _, v in worst] + [float(viol.max()) if viol.size else 0.0])
         rounds.append(Round(len(systems), sol.status.name.lower(), sol.objective, top,
                             tuple(family.box.describe(t) for t in new), time.perf_counter() - t0))
         if not new:
             mc = monte_carlo(family, inputs, settings.samples, settings.seed + 1)
             return RobustOutcome("robust", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
-                                 solver.nominal, family)
+                                 _reported(solver), family)
         systems += new
     sol, seq, inputs = last
     mc = monte_carlo(family, inputs, settings.samples, settings.seed + 1)
     return RobustOutcome("not robust", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
-                         solver.nominal, family,
+                         _reported(solver), family,
                          note=f"systems outside the boxes remain after {settings.iterations} rounds; "
                          "raise `robust iterations` or widen the tolerances")
 
 
 def _infeasible(solver, family, systems, rounds, last) -> RobustOutcome:
-    scale = solver.least_tolerance_scale(systems)
-    sol, seq, inputs = last if last else (None, None, None)
+    compiled, sol = solver.last_infeasible
+    lo, hi = solver.least_tolerance_scale(systems)
+    _, seq, inputs = last if last else (None, None, None)
     mc = None
     if inputs is not None:
         mc = monte_carlo(family, inputs, solver.settings.samples, solver.settings.seed + 1)
-    where = (f"the {len(systems)} worst-case systems found need the tolerances scaled by at least "
-             f"{scale:.4g}" if scale is not None else "no sequence reaches the boxes even on the "
-             "nominal system")
+    who = (f"the nominal system and the {len(systems)} worst-case systems found" if systems
+           else "even the nominal system")
+    if hi is None:
+        need = f"more than {lo:.4g}x the tolerances (the search stopped there)"
+    else:
+        need = f"the tolerances scaled by {hi:.4g} (infeasible at {lo:.4g})"
     return RobustOutcome("infeasible", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
-                         solver.nominal, family, scale,
-                         note=f"no sequence keeps every system found inside the boxes: {where}")
+                         compiled, family, hi,
+                         note=f"no sequence keeps every system inside the boxes: {who} need {need}")
+
+
+def _reported(solver):
+    """The Compiled the Result is built on: with the scenario rows on fixed levels (its
+    model size is the robust one; the check uses the nominal plant), the nominal task on
+    a circuit with modes (whose check would otherwise list every worst case as a load)."""
+    return solver.nominal if solver.nominal.is_modes else solver.last_compiled
 
 
 def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -> list:
@@ -162,12 +175,12 @@ def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -
 
 
 def _distinct(candidates, known, family) -> list:
-    """Drop systems within 1e-3 of the box width of one already kept."""
+    """Drop systems within 1 % of the box width (in every parameter) of one already kept."""
     box = family.box
     width = np.where(box.hi > box.lo, box.hi - box.lo, 1.0)
     kept: list[np.ndarray] = []
     for t in candidates:
-        if all(np.max(np.abs((t - k) / width)) > 1e-3 for k in list(known) + kept):
+        if all(np.max(np.abs((t - k) / width)) > 1e-2 for k in list(known) + kept):
             kept.append(np.asarray(t, float))
     return kept
 

@@ -9,6 +9,7 @@ rebuilds the IR from the already discretised task (no parsing, no semantic check
 """
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Optional
 
@@ -25,6 +26,9 @@ from pzc.ir import Status
 
 #: largest tolerance scale the infeasibility diagnosis tries
 MAX_SCALE = 64.0
+#: seconds each feasibility solve of the diagnosis may take (near the threshold the
+#: MILPs are hard; the bracket found so far is reported when one runs out)
+DIAGNOSIS_LIMIT_S = 5.0
 
 
 class ScenarioSolver:
@@ -43,26 +47,38 @@ class ScenarioSolver:
         self.nominal = api.build(spec, task.name, lowering)
         self.lowering = self.nominal.options
         self.last_compiled = self.nominal
+        self.last_infeasible = None  # (Compiled, Solution) of the last infeasible round
         if self.nominal.is_modes and len(self.nominal.discrete.loads) != len(family.loads):
             raise PzcError(Diagnostic("E-usage", "robust design needs each actuator on one node only",
                                       task.span, expected="one `actuator NAME at NODE` line per actuator"))
 
     # -- one integer problem ------------------------------------------------------------
-    def solve(self, systems: list, scale: float = 1.0, options: Optional[SolveOptions] = None):
-        """(Solution, sequence, inputs per load) or None when infeasible."""
+    def solve(self, systems: list):
+        """(Solution, sequence, inputs per load), or None when infeasible."""
+        verdict, found = self.attempt(systems, 1.0, self.options)
+        if verdict is None:
+            sol = found
+            raise PzcError(Diagnostic("E-solver", f"robust round: {self.backend} returned "
+                                      f"{sol.status.name.lower()} ({sol.message})", self.task.span,
+                                      help="give the solver more time with --time-limit"))
+        return found if verdict else None
+
+    def attempt(self, systems: list, scale: float, options: SolveOptions):
+        """(True, (Solution, sequence, inputs)) | (False, None) when infeasible |
+        (None, Solution) when the solver stopped without an answer (time limit)."""
         import pzc.api as api
 
         compiled = self.compiled_for(systems, scale)
-        sol, seq = api.solve(compiled, self.backend, options or self.options)
-        if sol.status == Status.INFEASIBLE or seq is None:
-            if sol.status.has_solution or sol.status == Status.INFEASIBLE:
-                return None
-            raise PzcError(Diagnostic("E-solver", f"robust round: {self.backend} returned "
-                                      f"{sol.status.name.lower()}: {sol.message}", self.task.span,
-                                      help="give the solver more time with --time-limit"))
+        sol, seq = api.solve(compiled, self.backend, options)
+        if sol.status == Status.INFEASIBLE:
+            if scale == 1.0:
+                self.last_infeasible = (compiled, sol)
+            return False, None
+        if seq is None or not sol.status.has_solution:
+            return None, sol
         if scale == 1.0:
             self.last_compiled = compiled
-        return sol, np.asarray(seq), self.inputs(seq)
+        return True, (sol, np.asarray(seq), self.inputs(seq))
 
     def compiled_for(self, systems: list, scale: float):
         """The nominal Compiled with the systems' final boxes added (tolerances × scale)."""
@@ -75,7 +91,9 @@ class ScenarioSolver:
                           for j, theta in enumerate(systems)
                           for plant, x0 in self.family.plants(theta))
         d = replace(d, scenarios=scenarios, final=replace_tolerances(d.final, scale))
-        return Compiled(self.spec, self.task, d, lower(d, self.lowering), self.lowering, 0.0)
+        t0 = time.perf_counter()
+        lowered = lower(d, self.lowering)
+        return Compiled(self.spec, self.task, d, lowered, self.lowering, time.perf_counter() - t0)
 
     def _modes_compiled(self, systems: list, scale: float):
         from pzc import api_modes
@@ -88,8 +106,10 @@ class ScenarioSolver:
                 loads.append(replace(load, name=f"{load.name}#w{j + 1}", plant=plant, x0=x0))
         loads = [replace(ld, final=replace_tolerances(ld.final, scale)) for ld in loads]
         mt = replace(mt, loads=tuple(loads))
+        t0 = time.perf_counter()
         lowered, note = api_modes.lower_or_reason(mt, self.lowering)
-        return Compiled(self.spec, self.task, mt, lowered, self.lowering, 0.0, note or "")
+        return Compiled(self.spec, self.task, mt, lowered, self.lowering, time.perf_counter() - t0,
+                        note or "")
 
     def inputs(self, seq) -> list[np.ndarray]:
         """The volts each actuator sees per step under the sequence."""
@@ -100,19 +120,30 @@ class ScenarioSolver:
         return [d.voltages[np.asarray(seq, int)]]
 
     # -- the diagnosis ------------------------------------------------------------------
-    def least_tolerance_scale(self, systems: list) -> Optional[float]:
-        """The least common factor on every tolerance for which some sequence keeps all
-        ``systems`` (and the nominal) in the boxes, to 0.1 %; None when even
-        MAX_SCALE is not enough. A lower bound for the whole box: more systems can only
-        need more."""
-        quick = replace(self.options, certify=False)
-        feasible = lambda s: self.solve(systems, s, quick) is not None  # noqa: E731
-        lo, hi = 1.0, 1.0
-        while not feasible(hi):
+    def least_tolerance_scale(self, systems: list) -> tuple[Optional[float], Optional[float]]:
+        """(lo, hi): the least common factor on every tolerance for which some sequence
+        keeps all ``systems`` (and the nominal) in the boxes lies in (lo, hi], to 0.5 %.
+
+        Bisection over feasibility problems; each gets DIAGNOSIS_LIMIT_S seconds, and a
+        solve that runs out of time ends the search with the bracket found so far. hi
+        is None when even MAX_SCALE is not enough. A lower bound for the whole box: more
+        systems can only need more."""
+        quick = replace(self.options, certify=False,
+                        time_limit=min(self.options.time_limit or DIAGNOSIS_LIMIT_S, DIAGNOSIS_LIMIT_S))
+        lo, hi = 1.0, 2.0
+        while True:
+            verdict, _ = self.attempt(systems, hi, quick)
+            if verdict is None:
+                return lo, None
+            if verdict:
+                break
             lo, hi = hi, hi * 2
             if hi > MAX_SCALE:
-                return None
+                return lo, None
         while hi / lo > 1.005:
-            mid = np.sqrt(lo * hi)
-            lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
-        return float(hi)
+            mid = float(np.sqrt(lo * hi))
+            verdict, _ = self.attempt(systems, mid, quick)
+            if verdict is None:
+                break
+            lo, hi = (lo, mid) if verdict else (mid, hi)
+        return lo, hi

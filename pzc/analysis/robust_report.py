@@ -1,0 +1,94 @@
+"""A robust outcome as JSON, as text and as the plot of thesis Fig 2.9."""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.analysis.robust import RobustOutcome
+
+#: random systems drawn in the plot (the Monte Carlo itself uses all its samples)
+PLOT_SYSTEMS = 40
+
+
+def robust_summary(out: RobustOutcome) -> dict:
+    """The JSON ``robust`` section of a Result."""
+    box = out.family.box
+    mc = out.monte_carlo
+    return {
+        "status": out.status,
+        "note": out.note,
+        "parameters": [{"name": p.label, "nominal": p.nominal, "lo": p.lo, "hi": p.hi}
+                       for p in box.params],
+        "rounds": [{"systems": r.systems, "status": r.status, "energy_J": r.energy_J,
+                    "worst_violation": r.worst_violation, "added": list(r.added),
+                    "solve_s": r.solve_s} for r in out.rounds],
+        "worst_systems": [box.describe(t) for t in out.worst_systems],
+        "tolerance_scale": out.tolerance_scale,
+        "monte_carlo": None if mc is None else {
+            "samples": mc.samples, "seed": mc.seed, "inside": mc.inside,
+            "fraction_inside": mc.fraction_inside, "worst_violation": mc.worst_violation,
+            "worst_system": mc.worst_system},
+        "violation_unit": "largest |final - target| / tolerance over the final lines (1 = box edge)",
+    }
+
+
+def robust_text(out: RobustOutcome) -> str:
+    box = out.family.box
+    lines = [f"robust design (thesis Fig 2.8): {out.status} after {len(out.rounds)} round(s)"]
+    ranges = ", ".join(f"{p.label} {p.lo:.6g}..{p.hi:.6g}" for p in box.params)
+    lines.append(f"  parameter box: {ranges}")
+    for i, r in enumerate(out.rounds, 1):
+        energy = "" if r.energy_J is None else f", {r.energy_J * 1e9:.2f} nJ"
+        worst = "" if np.isnan(r.worst_violation) else f", worst miss {r.worst_violation:.4f} x tolerance"
+        lines.append(f"  round {i}: {r.systems} worst-case system(s) in the problem, {r.status}"
+                     f"{energy}{worst}; {len(r.added)} added")
+    if out.worst_systems:
+        lines.append("  worst-case systems:")
+        for t in out.worst_systems:
+            d = box.describe(t)
+            lines.append("    " + ", ".join(f"{k} {v['relative'] * 100:+.1f} %" for k, v in d.items()))
+    mc = out.monte_carlo
+    if mc is not None:
+        which = "the last sequence found, " if out.status == "infeasible" else ""
+        lines.append(f"  Monte Carlo ({which}{mc.samples} random systems, seed {mc.seed}): "
+                     f"{mc.inside} inside the boxes ({mc.fraction_inside * 100:.1f} %), "
+                     f"worst miss {mc.worst_violation:.4f} x tolerance")
+    if out.note:
+        lines.append(f"  {out.note}")
+    return "\n".join(lines)
+
+
+def plot_robust(out: RobustOutcome, path: str) -> None:
+    """Fig 2.9: (a) responses of random systems (grey), the worst cases (red) and the
+    nominal system (black) with the final box; (b) the robust sequence."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fam, inputs = out.family, out.inputs
+    if inputs is None:
+        raise ValueError("no sequence to plot: the robust design found none")
+    load = fam.loads[0]
+    row = load.rows[0] if load.rows else None
+    sig = row.signal if row is not None else 0
+    t = np.arange(fam.N + 1) * fam.Ts * 1e3
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 1]})
+    rng = np.random.default_rng(out.monte_carlo.seed if out.monte_carlo else 0)
+    for theta in fam.box.sample(rng, PLOT_SYSTEMS):
+        ax.plot(t, fam.trajectories(theta, inputs)[0][:, sig], color="0.75", lw=0.8)
+    for theta in out.worst_systems:
+        ax.plot(t, fam.trajectories(theta, inputs)[0][:, sig], color="tab:red", lw=1.2)
+    ax.plot(t, fam.trajectories(fam.box.nominal, inputs)[0][:, sig], color="k", lw=1.8, label="nominal")
+    if row is not None:
+        ax.axhspan(row.lo, row.hi, xmin=0.95, color="tab:green", alpha=0.3, label="final box")
+    plant = fam.plants(fam.box.nominal)[0][0]
+    ax.set_ylabel(f"{load.actuator.name}.{plant.signal_names[sig]} ({plant.signal_units[sig]})")
+    ax.set_title(f"robust sequence: {out.status}; red = worst-case systems")
+    ax.legend(loc="best")
+    bx.step(t, np.append(inputs[0], inputs[0][-1]), where="post", color="tab:blue")
+    bx.set_ylabel("input (V)")
+    bx.set_xlabel("time (ms)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,32 @@
+"""The API's path for tasks with a ``robust`` line (thesis 2.5.1, Fig 2.8).
+
+``pzc.api.compile`` dispatches here. The Result is the usual checked report of the
+robust sequence on the nominal system, with a ``robust`` section: the rounds of the
+algorithm, the worst-case systems and the Monte-Carlo check over the parameter box.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from pzc.analysis.robust import RobustOutcome, run_robust
+from pzc.analysis.robust_report import robust_summary
+from pzc.backends import SolveOptions
+from pzc.compiler import model
+from pzc.compiler.lower import LoweringOptions
+from pzc.report import Result
+
+
+def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = "highs",
+                   solve_options: SolveOptions = SolveOptions(),
+                   lowering: LoweringOptions = LoweringOptions()) -> tuple[Result, RobustOutcome]:
+    """Run the robust design and report its sequence (checked on the nominal system)."""
+    import pzc.api as api
+
+    t = api.pick_task(spec, task)
+    outcome = run_robust(spec, t, backend, solve_options, lowering)
+    sequence = None if outcome.status == "infeasible" else outcome.sequence
+    result = api.finish(outcome.compiled, backend, outcome.solution, sequence, diagnose=False)
+    result.robust = robust_summary(outcome)
+    if outcome.note:
+        result.notes.append(outcome.note)
+    return result, outcome
