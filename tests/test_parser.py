@@ -180,7 +180,9 @@ TASK = st.one_of(
                           min_size=1, max_size=3).map(tuple)),
     fld("final", st.builds(ast.FinalDecl, names, quantities, st.none() | quantities,
                            owner=st.none() | names)),
-    fld("weight", st.builds(ast.WeightDecl, names, quantities, owner=st.none() | names)),
+    fld("weight", st.builds(ast.WeightDecl, names,
+                            quantities | st.builds(ast.Quantity, numbers, st.just(ast.Unit(()))),
+                            owner=st.none() | names)),
     fld("robust", st.builds(ast.RobustDecl, st.lists(st.builds(ast.Setting, names, numbers),
                                                      max_size=3).map(tuple))),
     fld("limit", st.builds(ast.LimitDecl, names, numbers)))

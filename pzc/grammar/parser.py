@@ -106,7 +106,10 @@ class ToAst(Transformer):
         return self._field(meta, str(key), quantity, _tok_span(self.file, key))
 
     def _range(self, meta, key, rng: ast.ParamRange) -> ast.Field:
-        return self._field(meta, str(key), replace(rng, span=self._span(meta)), _tok_span(self.file, key))
+        whole = self._span(meta)
+        first = (rng.nominal or rng.lo).span  # the range's text, after the keyword
+        span = Span(self.file, first.line, first.column, whole.end_line, whole.end_column)
+        return self._field(meta, str(key), replace(rng, span=span), _tok_span(self.file, key))
 
     def percent_range(self, meta, children):
         key, nominal, tok = children
@@ -129,11 +132,16 @@ class ToAst(Transformer):
         lo, hi = children
         return ast.ParamRange(lo=lo, hi=hi)
 
-    def shared_bounds(self, meta, children):
+    def shared_bounds(self, meta, children, negative=False):
         tok, hi = children
-        lo = ast.Quantity(ast.Number(_number(tok), str(tok), _tok_span(self.file, tok)), hi.unit,
-                          _tok_span(self.file, tok))
+        span = self._span(meta)
+        span = Span(self.file, span.line, span.column, tok.end_line, tok.end_column)
+        text = ("-" if negative else "") + str(tok)
+        lo = ast.Quantity(ast.Number(_number(tok, negative), text, span), hi.unit, span)
         return ast.ParamRange(lo=lo, hi=hi, shared_unit=True)
+
+    def neg_shared_bounds(self, meta, children):
+        return self.shared_bounds(meta, children, negative=True)
 
     def matrix_field(self, meta, children):
         key, array = children
@@ -213,13 +221,19 @@ class ToAst(Transformer):
         decl = ast.FinalDecl(self._name(name), target, None, self._span(meta), self._name(owner))
         return self._field(meta, "final", decl)
 
+    @staticmethod
+    def _weight(value):
+        """A bare number is a dimensionless weight (a Quantity with no unit factors)."""
+        return value if isinstance(value, ast.Quantity) else ast.Quantity(value, ast.Unit(()), value.span)
+
     def weight_field(self, meta, children):
         name, value = children
-        return self._field(meta, "weight", ast.WeightDecl(self._name(name), value, self._span(meta)))
+        decl = ast.WeightDecl(self._name(name), self._weight(value), self._span(meta))
+        return self._field(meta, "weight", decl)
 
     def qualified_weight(self, meta, children):
         owner, name, value = children
-        decl = ast.WeightDecl(self._name(name), value, self._span(meta), self._name(owner))
+        decl = ast.WeightDecl(self._name(name), self._weight(value), self._span(meta), self._name(owner))
         return self._field(meta, "weight", decl)
 
     def robust_field(self, meta, children):

@@ -80,7 +80,7 @@ def field_text(f: ast.Field) -> str:
         return f"final {owner}{v.signal.text} {quantity_text(v.target)}{tol}"
     if f.key == "weight":
         owner = f"{v.owner.text} " if v.owner is not None else ""
-        return f"weight {owner}{v.signal.text} {quantity_text(v.value)}"
+        return f"weight {owner}{v.signal.text} {quantity_text(v.value)}".rstrip()
     if f.key == "robust":
         return "robust" + "".join(
             (" " if i == 0 else ", ") + f"{s.name.text} {number_text(s.value)}"

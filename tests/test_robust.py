@@ -1,0 +1,141 @@
+"""Robust sequences (thesis 2.5.1-2.5.2, Fig 2.8, eqs 2.13-2.14) and examples/robust.pzs."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pzc.api as api
+from pzc.analysis.robust import run_robust, worst_cases
+from pzc.analysis.robust_family import batch_zoh, family_for, final_signals, physical_batch
+from pzc.compiler.discretize import plant_for, zoh
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "robust.pzs"
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return api.load(EXAMPLE)
+
+
+@pytest.fixture(scope="module")
+def sim(spec):
+    return run_robust(spec, spec.tasks["sim"])
+
+
+def _on_system(spec, task, theta, inputs):
+    """Final signals re-simulated on the perturbed actuator through the compiler's own
+    discretisation (independent of the batched eigen-decomposition)."""
+    fam = family_for(spec, task)
+    out = []
+    for load, u in zip(fam.loads, inputs):
+        values = {p.field: t for p, t in zip(fam.box.params, theta) if p.actuator == load.actuator.name}
+        plant = plant_for(replace(load.actuator, **values), task.sample)
+        from pzc.compiler.lower import initial_state
+
+        out.append(final_signals(plant, initial_state(plant, load.start), u))
+    return out
+
+
+def test_batched_zoh_equals_scipy(spec):
+    fam = family_for(spec, spec.tasks["sim"])
+    thetas = fam.box.sample(np.random.default_rng(3), 20)
+    Ac, Bc = physical_batch(spec.actuators["leg"], fam.box, thetas)
+    A, B = batch_zoh(Ac, Bc, 1e-4)
+    for i in range(len(thetas)):
+        Ad, Bd = zoh(Ac[i], Bc[i], 1e-4)
+        assert np.allclose(A[i], Ad, rtol=1e-10, atol=1e-13)
+        assert np.allclose(B[i], Bd, rtol=1e-10, atol=1e-16)
+
+
+def test_worst_case_search_beats_corners_and_samples(spec):
+    """The maximisation must find at least the worst of the corners and of many random
+    systems (it is started from the worst corner and refines from there)."""
+    fam = family_for(spec, spec.tasks["sim"])
+    u = [np.r_[np.zeros(8), np.full(4, 20.0), np.zeros(8)]]
+    found = worst_cases(fam, u, 4, np.random.default_rng(0))
+    best = found[0][1]
+    assert best >= fam.violations(fam.box.corners(), u).max() - 1e-12
+    assert best >= fam.violations(fam.box.sample(np.random.default_rng(1), 3000), u).max() - 1e-9
+
+
+def test_sim_is_robust_after_three_rounds(spec, sim):
+    """Table 2.1 system, +-10 % on J, b, k, 0.3 +- 0.0315 rad: the independent check's
+    3 iterations; the robust sequence needs a second charging."""
+    assert sim.status == "robust"
+    assert [r.systems for r in sim.rounds] == [0, 2, 4]
+    assert sim.rounds[-1].energy_J == pytest.approx(800.0667e-9, rel=1e-5)
+    assert sim.monte_carlo.inside == sim.monte_carlo.samples == 500
+    # every worst-case system, re-simulated independently, ends inside the box
+    for theta in sim.worst_systems:
+        theta_N = _on_system(spec, spec.tasks["sim"], theta, sim.inputs)[0][0]
+        assert abs(theta_N - 0.3) <= 0.0315 * (1 + 1e-6)
+    # the gain corners (all three fields -10 % / +10 %) are among the worst cases
+    rel = np.array([[v["relative"] for v in sim.family.box.describe(t).values()] for t in sim.worst_systems])
+    assert any(np.allclose(r, 0.1) for r in rel) and any(np.allclose(r, -0.1) for r in rel)
+
+
+def test_nominal_sequence_is_not_robust(spec, sim):
+    """Round 1's nominal optimum (one pulse) misses the box on some system: the loop is
+    doing work, not passing a sequence that was robust anyway."""
+    assert sim.rounds[0].worst_violation > 1.2
+
+
+def test_sim_infimum_is_infeasible_with_a_tolerance_scale(spec):
+    out = run_robust(spec, spec.tasks["sim_infimum"])
+    assert out.status == "infeasible"
+    assert 1.0 < out.tolerance_scale <= 1.01  # 0.03 rad is the infimum (pure gain corner)
+    assert "scaled by" in out.note
+
+
+def test_recovery_circuit_is_robust_with_one_charging(spec):
+    """Case 2 (modes): the worst cases are the ends of the stiffness range and one
+    charging still suffices."""
+    out = run_robust(spec, spec.tasks["recovery"])
+    assert out.status == "robust" and len(out.rounds) == 2
+    rel = sorted(v["leg3.stiffness"]["relative"] for v in map(out.family.box.describe, out.worst_systems))
+    assert rel == pytest.approx([-0.05, 0.05], abs=1e-9)
+    assert out.rounds[-1].energy_J == pytest.approx(400e-9, rel=1e-9)
+    assert out.monte_carlo.inside == out.monte_carlo.samples
+
+
+@pytest.mark.slow
+def test_mems_joint_twenty_percent_stiffness(spec):
+    """Section 2.6.2: 0.15 +- 0.03 rad, 0 +- 1 rad/s at 4 ms over 127.906..190.476 V/rad."""
+    out = run_robust(spec, spec.tasks["mems"])
+    assert out.status == "robust" and len(out.rounds) == 4
+    assert out.rounds[-1].energy_J == pytest.approx(1600.23e-9, rel=1e-4)
+    assert out.monte_carlo.inside == out.monte_carlo.samples
+
+
+def _pzc(*args):
+    return subprocess.run([sys.executable, "-m", "pzc.cli", *args], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+def test_cli_json_and_plot(tmp_path):
+    png = tmp_path / "robust.png"
+    run = _pzc("compile", str(EXAMPLE), "--task", "sim", "--json", "--plot", str(png))
+    assert run.returncode == 0, run.stderr
+    data = json.loads(run.stdout)
+    assert data["robust"]["status"] == "robust"
+    assert len(data["robust"]["rounds"]) == 3
+    assert data["robust"]["monte_carlo"]["fraction_inside"] == 1.0
+    assert data["charges"] == 2 and data["checked"]
+    assert png.stat().st_size > 10_000
+
+
+def test_cli_text_and_refused_backend():
+    run = _pzc("compile", str(EXAMPLE), "--task", "sim")
+    assert run.returncode == 0
+    assert "robust design (thesis Fig 2.8): robust after 3 round(s)" in run.stdout
+    assert "500 inside the boxes (100.0 %)" in run.stdout
+    bad = _pzc("compile", str(EXAMPLE), "--task", "sim", "--backend", "osqp")
+    assert bad.returncode != 0 and "exact MILP back end" in bad.stderr
+    assert "Traceback" not in bad.stderr
