@@ -21,6 +21,17 @@ osqp back end made with ``reference=False`` so its own gap computation is not ti
     python benchmarks/osqp_penalty.py --quick      # 4 random tasks + table21 loose
     python benchmarks/osqp_penalty.py --random 200 --json out.json
 
+Mode circuits (thesis Case 2, ``pzc/backends/osqp_modes.py``): a second section runs
+both methods on random mode tasks (tests/mode_tasks.py ``random_mode_task``, N = 6..9,
+eq 3.12 replaced by the drawn energy, the MILP's) and on examples/recovery_dynamic.pzs
+least_energy. The reference optimum there is the exact mode DP (``enumerate``); the
+speed ratio is against HiGHS on the same mode IR (lowering included, ``--mode-highs-limit``
+seconds at most: on recovery_dynamic HiGHS does not close its gap in minutes, and its
+time is then the limit). Success = a FEASIBLE answer whose objective equals the DP's
+(rel 1e-7); gap = shortfall / |optimum| (energy: above it; final us: below it).
+
+    python benchmarks/osqp_penalty.py --modes 30   # the mode section's size (default 24)
+
 The exit status is 1 when a method returns a sequence better than the optimum or a
 FEASIBLE answer that fails the independent check (either is a bug).
 """
@@ -109,6 +120,125 @@ def same(a, b) -> bool:
     return a is not None and b is not None and abs(a - b) <= 1e-7 * max(abs(a), abs(b)) + 1e-15
 
 
+def random_mode_tasks(n: int, seed: int = 2026, steps=(6, 10)):
+    """``n`` feasible random mode tasks (final box around a random legal sequence),
+    N in [steps[0], steps[1]), energy drawn (eq 3.12 has no MILP, so no relaxation)."""
+    from dataclasses import replace
+
+    from mode_tasks import random_mode_task
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        n_steps = int(rng.integers(*steps))
+        task = random_mode_task(int(rng.integers(0, 2**31)), n_steps)
+        if task.objective == "energy":
+            task = replace(task, energy_convention="drawn")
+        out.append((f"mode{i:03d}(N={n_steps},{task.objective})", task))
+    return out
+
+
+def mode_example_tasks():
+    import pzc
+
+    return [("recovery_dynamic:least_energy",
+             pzc.build(pzc.load(ROOT / "examples/recovery_dynamic.pzs"), "least_energy").discrete)]
+
+
+def run_mode_reference(task, highs_limit: float):
+    """The DP's certified optimum and HiGHS's time on the mode IR (lowering included)."""
+    from pzc.backends import SolveOptions, get_backend
+    from pzc.backends.enumerate_modes import solve_modes
+    from pzc.compiler.mode_lower import lower_modes
+    from pzc.ir import Status
+
+    dp = solve_modes(task, SolveOptions(time_limit=60.0))
+    t0 = time.perf_counter()
+    lowered = lower_modes(task)
+    sol = get_backend("highs").solve(lowered.ir, task, SolveOptions(time_limit=highs_limit))
+    return {"status": dp.status.value, "objective": dp.objective if dp.status == Status.OPTIMAL else None,
+            "dp_s": dp.solve_s, "time_s": time.perf_counter() - t0, "highs_status": sol.status.value,
+            "sense": task.sense, "ir": lowered.ir}
+
+
+def run_osqp_modes(task, ir, method: str):
+    from pzc.analysis.mode_check import check_modes
+    from pzc.backends import SolveOptions
+    from pzc.backends.osqp import OsqpBackend
+
+    t0 = time.perf_counter()
+    sol = OsqpBackend(reference=False).solve(ir, task, SolveOptions(solver=method))
+    dt = time.perf_counter() - t0
+    checked = bool(sol.levels is not None and task.legal(sol.levels)
+                   and check_modes(task, sol.levels).ok)
+    return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked}
+
+
+def mode_gap(run, ref) -> float:
+    sign = -1.0 if ref["sense"] == "maximize" else 1.0
+    return sign * (run["objective"] - ref["objective"]) / max(abs(ref["objective"]), 1e-300)
+
+
+def summarise_modes(records):
+    rows = []
+    for cls in ("random", "example", "all"):
+        recs = [r for r in records if cls == "all" or r["class"] == cls]
+        if not recs:
+            continue
+        t_h = sum(r["reference"]["time_s"] for r in recs)
+        for m in METHODS:
+            feas = [r for r in recs if r[m]["status"] == "feasible"]
+            succ = [r for r in feas if same(r[m]["objective"], r["reference"]["objective"])
+                    or (r[m]["objective"] == 0.0 == r["reference"]["objective"])]
+            gaps = [mode_gap(r[m], r["reference"]) for r in feas if r["reference"]["objective"] != 0.0]
+            t_m = sum(r[m]["time_s"] for r in recs)
+            rows.append({"class": cls, "method": m, "tasks": len(recs), "optimal": len(succ),
+                         "feasible": len(feas), "success_rate": len(succ) / len(recs),
+                         "mean_gap": float(np.mean(gaps)) if gaps else None,
+                         "speed_ratio": t_m / t_h if t_h > 0 else None})
+    return rows
+
+
+def run_mode_section(n_random: int, seed: int, examples: bool, highs_limit: float, console,
+                     steps=(6, 10)):
+    """Both methods on the mode tasks; (records, summary, bugs)."""
+    tasks = [(n, t, "random") for n, t in random_mode_tasks(n_random, seed, steps)]
+    tasks += [(n, t, "example") for n, t in (mode_example_tasks() if examples else [])]
+    records, bugs = [], 0
+    for i, (name, task, cls) in enumerate(tasks):
+        ref = run_mode_reference(task, highs_limit)
+        if ref["status"] != "optimal":
+            console.print(f"[mode {i + 1}/{len(tasks)}] {name}: DP {ref['status']}, skipped")
+            continue
+        ir = ref.pop("ir")
+        rec = {"task": name, "N": task.steps, "objective_kind": task.objective, "class": cls,
+               "reference": ref}
+        for m in METHODS:
+            r = run_osqp_modes(task, ir, m)
+            if r["status"] == "feasible" and (not r["checked"] or mode_gap(r, ref) < -1e-7):
+                bugs += 1
+            rec[m] = r
+        records.append(rec)
+        console.print(f"[mode {i + 1}/{len(tasks)}] {name}: optimum {ref['objective']:.6g} "
+                      f"(HiGHS {ref['highs_status']} in {ref['time_s']:.2f} s); "
+                      + "; ".join(f"{m} {rec[m]['status']} {rec[m]['objective']}" for m in METHODS))
+    return records, summarise_modes(records), bugs
+
+
+def print_summary(console, title, summary):
+    from rich.table import Table
+
+    table = Table(title=title)
+    for col in ("class", "method", "tasks", "optimal", "feasible", "success", "mean gap", "time osqp/highs"):
+        table.add_column(col)
+    for s in summary:
+        table.add_row(s["class"], s["method"], str(s["tasks"]), str(s["optimal"]), str(s["feasible"]),
+                      f"{s['success_rate']:.0%}",
+                      "-" if s["mean_gap"] is None else f"{s['mean_gap']:.1%}",
+                      "-" if s["speed_ratio"] is None else f"{s['speed_ratio']:.2f}")
+    console.print(table)
+
+
 def summarise(records):
     rows = []
     for cls in ("one-pulse", "multi-pulse", "thesis", "all"):
@@ -134,9 +264,11 @@ def main(argv=None, console=None) -> dict:
     p.add_argument("--random", type=int, default=80, help="number of random tasks")
     p.add_argument("--seed", type=int, default=2026)
     p.add_argument("--json", default=None)
+    p.add_argument("--modes", type=int, default=24, help="number of random mode tasks")
+    p.add_argument("--mode-highs-limit", type=float, default=60.0,
+                   help="seconds HiGHS gets per mode task (its time for the speed ratio)")
     args = p.parse_args(argv)
     from rich.console import Console
-    from rich.table import Table
 
     console = console or Console(width=160)
     tasks = [(n, t, None) for n, t in random_tasks(4 if args.quick else args.random, args.seed)]
@@ -160,16 +292,16 @@ def main(argv=None, console=None) -> dict:
         console.print(f"[{i + 1}/{len(tasks)}] {name} ({rec['class']}): optimum {ref['objective']:.6g}; "
                       + "; ".join(f"{m} {rec[m]['status']} {rec[m]['objective']}" for m in METHODS))
     summary = summarise(records)
-    table = Table(title="relaxed penalty method (osqp) vs exact HiGHS")
-    for col in ("class", "method", "tasks", "optimal", "feasible", "success", "mean gap", "time osqp/highs"):
-        table.add_column(col)
-    for s in summary:
-        table.add_row(s["class"], s["method"], str(s["tasks"]), str(s["optimal"]), str(s["feasible"]),
-                      f"{s['success_rate']:.0%}",
-                      "-" if s["mean_gap"] is None else f"{s['mean_gap']:.1%}",
-                      "-" if s["speed_ratio"] is None else f"{s['speed_ratio']:.2f}")
-    console.print(table)
-    out = {"records": records, "summary": summary, "bugs": bugs}
+    print_summary(console, "relaxed penalty method (osqp) vs exact HiGHS", summary)
+    # mode circuits: --quick runs two random tasks of N = 4, 5 and no example (the smoke
+    # test's path)
+    mode_records, mode_summary, mode_bugs = run_mode_section(
+        2 if args.quick else args.modes, args.seed, not args.quick, args.mode_highs_limit, console,
+        (4, 6) if args.quick else (6, 10))
+    print_summary(console, "osqp on mode circuits (Case 2) vs the exact mode DP; time vs HiGHS",
+                  mode_summary)
+    out = {"records": records, "summary": summary, "bugs": bugs + mode_bugs,
+           "mode_records": mode_records, "mode_summary": mode_summary}
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1, default=str))
     return out

@@ -109,37 +109,38 @@ def _improved(backend, relax: "Relaxation", prob: "ModeProblem", options, t0, in
     info["weights"]["w1"] = list(backend.improved_w1)
     info["iterations"], info["repair"] = {}, {}
     rng = np.random.default_rng(0)
-    best = _sweep(backend, relax, prob, options, t0, rng, info)
+    best, w1_best = _sweep(backend, relax, prob, options, t0, rng, info, backend.improved_w1)
     if best is None:
         info["checked"] = False
         return Solution(Status.ERROR, info=info, message=f"{NO_ROUNDING}: no legal mode sequence "
                         "was read off the relaxation")
     if prob.task.objective == "energy":
-        best = _tighten(backend, relax, prob, options, t0, rng, best, info)
+        best = _tighten(backend, relax, prob, options, t0, rng, best, w1_best, info)
     return _checked(prob, best, info, "")
 
 
-def _sweep(backend, relax, prob, options, t0, rng, info, charge_steps=None):
-    """The best repaired rounding over the w1 sweep (None when nothing legal was read)."""
-    best = None
-    for w1 in backend.improved_w1:
+def _sweep(backend, relax, prob, options, t0, rng, info, w1s, charge_steps=None):
+    """(the best repaired rounding over the weights w1s, its w1); (None, None) when no
+    legal sequence was read off the relaxation."""
+    best = w1_best = None
+    for w1 in w1s:
         (z_relax, z_final), iters = relax.dc(backend, w1, options, t0, charge_steps)
         rep = {"rounded_violation": float(prob.key(prob.viterbi(z_final)[None, :])[0][0])}
         cand = _repair(backend, prob, [z_relax, z_final], rng, rep)
         if info is not None:
             info["iterations"][str(w1)], info["repair"][str(w1)] = iters, rep
         if cand is not None and (best is None or prob.better(cand, best)):
-            best = cand
+            best, w1_best = cand, w1
         if _out_of_time(options, t0):
             break
-    return best
+    return best, w1_best
 
 
-def _tighten(backend, relax, prob, options, t0, rng, best, info):
+def _tighten(backend, relax, prob, options, t0, rng, best, w1, info):
     """While the answer is inside the box with K > 0 closings of the supply switch, solve
-    again with at most K - 1 charge *steps* in the relaxation (a linear row; it implies
-    at most K - 1 closings) and K - 1 closings in the repair; kept when better on the
-    task's own (violation, cost)."""
+    again (with the sweep's best w1 only) with at most K - 1 charge *steps* in the
+    relaxation (a linear row; it implies at most K - 1 closings) and K - 1 closings in
+    the repair; kept when better on the task's own (violation, cost)."""
     info["tightening"] = []
     task_limit = prob.limit
     while prob.key(best[None, :])[0][0] == 0.0 and prob.closings(best[None, :])[0] > 0:
@@ -147,10 +148,10 @@ def _tighten(backend, relax, prob, options, t0, rng, best, info):
             break
         limit = int(prob.closings(best[None, :])[0]) - 1
         prob.limit = limit if task_limit is None else min(task_limit, limit)
-        found = _sweep(backend, relax, prob, options, t0, rng, None, charge_steps=limit)
+        found, _ = _sweep(backend, relax, prob, options, t0, rng, None, (w1,), charge_steps=limit)
         ok = found is not None and prob.key(found[None, :])[0][0] == 0.0
         prob.limit = task_limit
-        info["tightening"].append({"charge_limit": limit, "found": bool(ok)})
+        info["tightening"].append({"charge_limit": limit, "w1": w1, "found": bool(ok)})
         if not ok or not prob.better(found, best):
             break
         best = found
