@@ -271,12 +271,9 @@ class EnumerateBackend:
             return Solution(Status.OPTIMAL, objective=float(et.error(s[None, :])[0]),
                             levels=np.zeros(0, int), info={"pairs": 0})
         h, n1, n2, reach = self._split(adj, init, N)
-        if max(n1, n2) > self.max_half_paths or n1 * n2 > self.max_pairs:
-            raise BackendRefused(
-                f"enumeration too large for minimize error: {N} steps over {L} levels give "
-                f"{n1:,} x {n2:,} legal head-tail pairs (limits {self.max_half_paths:,} per half, "
-                f"{self.max_pairs:,} pairs); shorten the horizon or use `--backend osqp` "
-                "(exact branch and bound)")
+        if max(n1, n2) > self.max_half_paths:
+            raise BackendRefused(self._too_large(N, L, f"{max(n1, n2):,} legal paths in one half "
+                                                 f"(limit {self.max_half_paths:,})"))
         ldtype = np.uint8 if L < 256 else np.int32
         rows_phi, V = et.Phi, et.V
         heads = self._enumerate(
@@ -290,6 +287,11 @@ class EnumerateBackend:
         heads = self._dedupe(heads, keep_charges=limit is not None, end="last")
         tails = self._dedupe(tails, keep_charges=limit is not None, end="first")
         info = {"split": h, "paths": (n1, n2), "unique": (len(heads), len(tails))}
+        pairs = self._pairs(et, heads, tails, limit)
+        info["pairs"] = pairs
+        if pairs > self.max_pairs:
+            raise BackendRefused(self._too_large(N, L, f"{pairs:,} compatible head-tail pairs "
+                                                 f"(limit {self.max_pairs:,})"))
         best = self._join_error(et, heads, tails, limit, options, t0)
         if best is None:
             return Solution(Status.INFEASIBLE, info=info, message=(
@@ -302,6 +304,35 @@ class EnumerateBackend:
         return Solution(status, objective=float(et.sequence_error(seq)), levels=seq, info=info,
                         bound=None if timed_out else float(et.sequence_error(seq)),
                         message="time limit reached" if timed_out else "")
+
+    @staticmethod
+    def _too_large(N: int, L: int, what: str) -> str:
+        return (f"enumeration too large for minimize error: {N} steps over {L} levels give "
+                f"{what}; shorten the horizon or use `--backend osqp` (exact branch and bound)")
+
+    @staticmethod
+    def _groups(half: "_Half", end: np.ndarray, limit) -> dict:
+        """(end level, charge count) -> indices of the paths of ``half``."""
+        q = half.charges if limit is not None else np.zeros(len(half), np.int64)
+        keys = np.stack([end.astype(np.int64), q], axis=1)
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = np.asarray(inv).ravel()
+        return {(int(a), int(c)): np.flatnonzero(inv == i) for i, (a, c) in enumerate(uniq)}
+
+    def _compatible(self, et, heads: "_Half", tails: "_Half", limit):
+        """(head indices, tail indices) per compatible group pair: a legal join a -> b
+        within the charge limit."""
+        hg, tg = self._groups(heads, heads.last, limit), self._groups(tails, tails.first, limit)
+        for (a, qa), H in hg.items():
+            for (b, qb), T in tg.items():
+                if not np.isfinite(et.legal_cost[a, b]):
+                    continue
+                if limit is not None and qa + et.CH[a, b] + qb > limit:
+                    continue
+                yield H, T
+
+    def _pairs(self, et, heads, tails, limit) -> int:
+        return int(sum(H.size * T.size for H, T in self._compatible(et, heads, tails, limit)))
 
     def _split(self, adj, init: int, N: int):
         """(h, heads, tails, levels reachable at step h) balancing the two halves."""
@@ -317,37 +348,23 @@ class EnumerateBackend:
                 best = (key, h, n1, n2, reach)
         return best[1:]
 
-    @staticmethod
-    def _join_error(et, heads: "_Half", tails: "_Half", limit, options, t0):
+    def _join_error(self, et, heads: "_Half", tails: "_Half", limit, options, t0):
         """The (head, tail) pair of least error among those inside the boxes, or None;
         returns ((head, tail), timed_out)."""
-        best_err, best, timed_out = np.inf, None, False
-        free = et.free
-        hq = heads.charges if limit is not None else np.zeros(len(heads), np.int64)
-        tq = tails.charges if limit is not None else np.zeros(len(tails), np.int64)
-        for a in np.unique(heads.last):
-            for qa in np.unique(hq[heads.last == a]):
-                H = np.flatnonzero((heads.last == a) & (hq == qa))
-                for b in np.unique(tails.first):
-                    if not np.isfinite(et.legal_cost[a, b]):
-                        continue
-                    for qb in np.unique(tq[tails.first == b]):
-                        if limit is not None and qa + et.CH[a, b] + qb > limit:
-                            continue
-                        T = np.flatnonzero((tails.first == b) & (tq == qb))
-                        step = max(1, PAIR_BLOCK // max(1, T.size))
-                        Tc = tails.contrib[T]
-                        for s0 in range(0, H.size, step):
-                            if options.time_limit is not None and time.perf_counter() - t0 > options.time_limit:
-                                return (best, True) if best is not None else None
-                            hb = H[s0:s0 + step]
-                            S = free + heads.contrib[hb][:, None, :] + Tc[None, :, :]
-                            err = np.where(et.inside(S), et.error(S), np.inf)
-                            j = int(np.argmin(err))
-                            if err.flat[j] < best_err:
-                                best_err = float(err.flat[j])
-                                best = (int(hb[j // T.size]), int(T[j % T.size]))
-        return None if best is None else (best, timed_out)
+        best_err, best = np.inf, None
+        for H, T in self._compatible(et, heads, tails, limit):
+            step = max(1, PAIR_BLOCK // max(1, T.size))
+            Tc = tails.contrib[T]
+            for s0 in range(0, H.size, step):
+                if options.time_limit is not None and time.perf_counter() - t0 > options.time_limit:
+                    return (best, True) if best is not None else None
+                hb = H[s0:s0 + step]
+                S = et.free + heads.contrib[hb][:, None, :] + Tc[None, :, :]
+                err = np.where(et.inside(S), et.error(S), np.inf)
+                j = int(np.argmin(err))
+                if err.flat[j] < best_err:
+                    best_err, best = float(err.flat[j]), (int(hb[j // T.size]), int(T[j % T.size]))
+        return None if best is None else (best, False)
 
     @staticmethod
     def _reach(adj, init, steps) -> np.ndarray:

@@ -77,8 +77,8 @@ if TYPE_CHECKING:
 NODE_LIMIT = 200_000
 INT_TOL = 1e-6  # a relaxed integer column within this of an integer counts as integral
 ROUNDING_MARGIN = 1e-12  # relative floating-point margin subtracted from each node bound
-EPS = 1e-7  # OSQP eps_abs / eps_rel (polishing refines further)
-MAX_ITER = 20_000
+EPS = 1e-6  # OSQP eps_abs / eps_rel (polishing refines further)
+MAX_ITER = 1000  # a node that hits it still has a valid (weaker) bound (measured: faster)
 
 
 @dataclass(order=True)
@@ -189,6 +189,7 @@ class _Incumbents:
         self.z, self.col_scale, self.obj_scale = z_block, col_scale, obj_scale
         self.best_value, self.best_seq, self.found = np.inf, None, 0
         self.seen: set = set()  # roundings already improved (nodes of one dive share them)
+        self.moves = None  # legal neighbourhood of a sequence, built on first use
 
     def indicators(self, x: np.ndarray) -> np.ndarray:
         return (x * self.col_scale)[self.z.slice].reshape(self.z.shape)
@@ -216,8 +217,29 @@ class _Incumbents:
     def _consider(self, seq: np.ndarray) -> None:
         v = float(self.values(seq[None, :])[0])
         if v < self.best_value:
+            seq, v = self.descend_segments(seq, v)
             self.best_value, self.best_seq = v, seq.copy()
             self.found += 1
+
+    def descend_segments(self, seq: np.ndarray, val: float, rounds: int = 100):
+        """A new incumbent, improved by best-improvement local search over the legal
+        neighbourhood of the osqp penalty method's repair (one or two steps changed, a
+        segment or two adjacent segments set to levels: ``_MultiProblem.moves``)."""
+        if self.moves is None:
+            from pzc.backends.osqp import _MultiProblem
+
+            self.moves = _MultiProblem(self.et.task).moves
+        best = seq.copy()
+        for _ in range(rounds):
+            M = self.moves(best)
+            if not M.shape[0]:
+                break
+            v = self.values(M)
+            j = int(np.argmin(v))
+            if not v[j] < val * (1 - 1e-12) - 1e-300:
+                break
+            best, val = M[j].copy(), float(v[j])
+        return best, val
 
     def viterbi(self, Z: np.ndarray) -> np.ndarray:
         """The legal sequence maximising sum_k Z[k, l_k] (charge limit not enforced)."""

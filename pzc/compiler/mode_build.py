@@ -109,6 +109,12 @@ def mode_graph(circuit: model.ModeCircuit) -> nx.DiGraph:
 
 def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
     circuit: model.ModeCircuit = spec.circuits[task.circuit]
+    if task.objective.kind == "error":  # the mode DP and mode IR have no quadratic objective
+        raise ModeBuildError(
+            f"`minimize error` is not supported on circuit '{circuit.name}' with nodes and "
+            "modes (thesis Case 2) yet", task.spans.get("objective", task.span),
+            expected="`minimize energy`, `minimize switches` or `maximize final NODE`, or a "
+            "circuit with fixed levels for `minimize error`")
     caps = node_capacitances(spec, task, circuit)
     modes = tuple(compile_mode(circuit, m, caps) for m in circuit.modes)
     c0 = np.zeros(len(circuit.nodes))
