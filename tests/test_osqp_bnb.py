@@ -138,3 +138,15 @@ def test_refuses_general_integers():
     kinds[0] = VarKind.INTEGER
     with pytest.raises(BackendRefused, match="binary"):
         solve_bnb(replace(ir, kinds=kinds), task, SolveOptions())
+
+
+def test_benchmark_quick_agrees_with_enumerate(capsys):
+    import sys as _sys
+
+    _sys.path.insert(0, str(ROOT / "benchmarks"))
+    import osqp_bnb as bench
+
+    out = bench.main(["--quick"])
+    assert out["disagreements"] == 0 and len(out["records"]) == 6
+    assert all(r["bnb_status"] == "optimal" for r in out["records"])
+    assert "ratio" in capsys.readouterr().out
