@@ -98,7 +98,6 @@ def _heuristic(compiled, be, options: SolveOptions):
     itself when there is no IR (eq 3.12 on a dynamic circuit)."""
     ir = compiled.lowered.ir if compiled.lowered is not None else None
     sol = be.solve(ir, compiled.discrete, options)
-    sol.info["state"] = None  # the sequence is re-simulated, no solver state to compare
     modes = sol.levels if sol.status.has_solution else None
     return sol, modes, {"proved_by": None, "exact": "not used (a heuristic's answer; gap in solver info)"}
 

@@ -13,7 +13,6 @@ from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("osqp")
@@ -150,4 +149,34 @@ def test_cli_recovery_dynamic_least_energy_json():
     # the answer closes the supply three times; the solve with at most two closings (with
     # the sweep's best w1) finds no sequence inside the box, so the tightening stops there
     assert out["charges"] == 3
-    assert info["tightening"] == [{"charge_limit": 2, "w1": 10.0, "found": False}]
+    assert info["tightening"] == [{"charge_limit": 2, "w1": 0.1, "found": False}]
+
+
+#: measured on seeds 100..111 (N = 6, 7, 8) against the exact mode DP: optima / feasible
+LONG_IMPROVED = (12, 12)
+LONG_FAITHFUL = (3, 3)
+
+
+@pytest.mark.slow
+def test_longer_random_tasks_against_the_exact_dp():
+    from pzc.backends.enumerate_modes import solve_modes
+
+    be = get_backend("osqp")
+    counts = {"faithful": [0, 0], "improved": [0, 0]}
+    for seed in range(100, 112):
+        task = random_mode_task(seed, 6 + seed % 3)
+        if task.objective == "energy":
+            task = replace(task, energy_convention="drawn")
+        ref = solve_modes(task)
+        assert ref.status == Status.OPTIMAL
+        ir = lower_modes(task).ir
+        for method in counts:
+            sol = be.solve(ir, task, SolveOptions(solver=method))
+            assert sol.status in (Status.FEASIBLE, Status.ERROR)
+            if sol.status == Status.FEASIBLE:
+                assert task.legal(sol.levels)
+                assert sol.info["gap"] >= -1e-9
+                counts[method][1] += 1
+                counts[method][0] += _is_optimal(task, sol.objective, ref.objective)
+    assert tuple(counts["improved"]) == LONG_IMPROVED
+    assert tuple(counts["faithful"]) == LONG_FAITHFUL

@@ -22,7 +22,9 @@ the quadratic penalty of eq 2.9 scaled by the box half-widths,
 ``w1 · sum_r ((F_r x - mid_r) / half_r)^2``. The mode indicators get the binary penalty
 of eq 2.10 in its working form ``4·w2·z(1 - z)`` (see ``docs/osqp.md`` for the sign):
 concave, so handled by the convex-concave procedure of :mod:`pzc.backends.osqp` (its
-tangent at the iterate, one warm-started OSQP object, continuation on w2). With hull
+tangent at the iterate, one warm-started OSQP object, continuation on w2), here with a
+proximal term (0.1/2)·|x - x_t|^2 on every variable: without it each subproblem is an
+LP in most columns and OSQP's ADMM needs ~1700 iterations per QP, with it ~300. With hull
 products an integral w makes every p exactly w·c(k-1) (the disaggregation and the
 per-mode boxes force it), so an integral point of the relaxation *is* a mode sequence
 and its circuit trajectory.
@@ -34,10 +36,15 @@ rounded per step. The faithful method takes the legal path maximising sum_k z[k,
 re-simulated circuit afterwards). The improved method also takes 64 paths sampled step
 by step from z restricted to the legal successors (fixed seed) and a greedy
 guard-aware path, for the first stage (convex relaxation) and the last iterate of each
-w1 of a sweep, then a best-improvement local search (``osqp._descend``) over legal
-moves only -- one or two steps set to other modes, or a segment set to one mode --
-lexicographic on (box violation in half-widths + excess closings, cost), every
-candidate simulated exactly on the circuit maps.
+w1 of a sweep, then a best-improvement local search (``osqp._descend``), started from
+the REPAIR_STARTS best roundings, over legal moves only -- one or two steps set to
+other modes, a segment set to one mode, or a shift (drop a step, insert a mode
+elsewhere) -- lexicographic on (box violation in half-widths + excess closings, cost),
+every candidate simulated exactly on the circuit maps. For the energy objective it
+then tightens as the several-level path does: while the answer is inside the box with
+K closings of the supply switch, the solve is repeated (the sweep's best w1 only) with
+at most K - 1 charge steps in the relaxation and K - 1 closings in the repair, kept
+when better. Final rows as a penalty rather than rows: see ``docs/osqp.md``.
 """
 from __future__ import annotations
 
@@ -58,6 +65,8 @@ if TYPE_CHECKING:
 NO_ROUNDING = "no feasible rounding found"
 #: seconds the exact mode DP may take to give the reference optimum (info["gap"])
 REFERENCE_BUDGET_S = 5.0
+#: the local search starts from this many of the best roundings (per w1)
+REPAIR_STARTS = 4
 #: cap on the cells (candidates x steps) of the two-step neighbourhood per round
 PAIR_CELLS = 4 * 10**6
 
@@ -180,8 +189,12 @@ def _repair(backend, prob: "ModeProblem", sources, rng, info):
     if U.shape[0] == 0:
         return None
     viol, cost = prob.key(U)
-    best = U[np.lexsort((cost, viol))[0]].copy()
-    best, rounds = _descend(prob, best, prob.moves, backend.max_flip_rounds)
+    best, rounds = None, 0
+    for start in U[np.lexsort((cost, viol))[:REPAIR_STARTS]]:  # the best few roundings
+        cand, r = _descend(prob, start.copy(), prob.moves, backend.max_flip_rounds)
+        rounds += r
+        if best is None or prob.better(cand, best):
+            best = cand
     info["local_search_rounds"] = rounds
     return best
 
@@ -232,7 +245,9 @@ def reference_gap(task: "ModeTask", objective: float, options: SolveOptions) -> 
 
 class Relaxation:
     """The continuous relaxation of the mode IR with the final rows as a penalty, and
-    the DC procedure on the binary penalty of the mode indicators."""
+    the DC procedure on the binary penalty of the mode indicators. ``prox`` weighs the
+    proximal term of each DC subproblem (in the IR's scaled units: indicators in [0, 1],
+    voltages in V)."""
 
     def __init__(self, ir: "IRModel", prob: "ModeProblem", prox: float = 0.1):
         import scipy.sparse as sp
