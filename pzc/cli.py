@@ -225,8 +225,14 @@ def _compile_robust(args, spec, lowering, options) -> int:
     from pzc.api_robust import compile_robust
     from pzc.report import render_text
 
+    from pzc.backends import BackendRefused, BackendUnavailable
+
     with _stdout_guard(not args.verbose):
-        result, outcome = compile_robust(spec, args.task, args.backend, options, lowering)
+        try:
+            result, outcome = compile_robust(spec, args.task, args.backend, options, lowering)
+        except (BackendRefused, BackendUnavailable) as exc:
+            print(f"pzc: {args.backend}: {exc}", file=sys.stderr)
+            return EXIT_FAILED
     if args.plot and outcome.inputs is not None:
         plot_robust(outcome, args.plot)
     if args.json:

@@ -70,7 +70,7 @@ def test_sim_is_robust_after_three_rounds(spec, sim):
     3 iterations; the robust sequence needs a second charging."""
     assert sim.status == "robust"
     assert [r.systems for r in sim.rounds] == [0, 2, 4]
-    assert sim.rounds[-1].energy_J == pytest.approx(800.0667e-9, rel=1e-5)
+    assert sim.rounds[-1].objective == pytest.approx(800.0667e-9, rel=1e-5)
     assert sim.monte_carlo.inside == sim.monte_carlo.samples == 500
     # every worst-case system, re-simulated independently, ends inside the box
     for theta in sim.worst_systems:
@@ -101,7 +101,7 @@ def test_recovery_circuit_is_robust_with_one_charging(spec):
     assert out.status == "robust" and len(out.rounds) == 2
     rel = sorted(v["leg3.stiffness"]["relative"] for v in map(out.family.box.describe, out.worst_systems))
     assert rel == pytest.approx([-0.05, 0.05], abs=1e-9)
-    assert out.rounds[-1].energy_J == pytest.approx(400e-9, rel=1e-9)
+    assert out.rounds[-1].objective == pytest.approx(400e-9, rel=1e-9)
     assert out.monte_carlo.inside == out.monte_carlo.samples
 
 
@@ -110,7 +110,7 @@ def test_mems_joint_twenty_percent_stiffness(spec):
     """Section 2.6.2: 0.15 +- 0.03 rad, 0 +- 1 rad/s at 4 ms over 127.906..190.476 V/rad."""
     out = run_robust(spec, spec.tasks["mems"])
     assert out.status == "robust" and len(out.rounds) == 4
-    assert out.rounds[-1].energy_J == pytest.approx(1600.23e-9, rel=1e-4)
+    assert out.rounds[-1].objective == pytest.approx(1600.23e-9, rel=1e-4)
     assert out.monte_carlo.inside == out.monte_carlo.samples
 
 
@@ -139,3 +139,18 @@ def test_cli_text_and_refused_backend():
     bad = _pzc("compile", str(EXAMPLE), "--task", "sim", "--backend", "osqp")
     assert bad.returncode != 0 and "exact MILP back end" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_minimize_error_runs_robust_on_the_exact_osqp_branch_and_bound():
+    """A quadratic objective: HiGHS refuses MIQP, the osqp branch and bound (exact, on
+    the IR that holds the scenario rows) is accepted; the heuristic osqp is not."""
+    spec = api.loads("""
+actuator leg { inertia 1.4e-12 kg*m^2 +- 10 %  damping 3.4e-11 N*m*s/rad
+               stiffness 3.2e-6 N*m/rad  gain 8e-8 N*m/V  capacitance 1 nF }
+circuit onoff { supply 20 V level off 0 V level on 20 V off -> on charge on -> off drain }
+task r { actuator leg circuit onoff sample 0.1 ms horizon 1 ms
+         final theta 0.2 rad +- 0.05 rad minimize error robust }""")
+    result = api.compile(spec, "r", backend="osqp")
+    assert result.ok and result.robust["status"] == "robust"
+    assert result.robust["monte_carlo"]["inside"] == 500
+    assert result.solver == "bnb" and result.status == "optimal"

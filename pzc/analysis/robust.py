@@ -39,7 +39,7 @@ class Round:
 
     systems: int  # worst-case systems in the integer problem of this round
     status: str
-    energy_J: Optional[float]
+    objective: Optional[float]  # the task's objective (J for energy), physical units
     worst_violation: float  # max |miss| / tolerance over the maximisation and the samples
     added: tuple[dict, ...]  # the worst-case systems added after this round (describe())
     solve_s: float

@@ -18,7 +18,8 @@ def robust_summary(out: RobustOutcome) -> dict:
         "note": out.note,
         "parameters": [{"name": p.label, "nominal": p.nominal, "lo": p.lo, "hi": p.hi}
                        for p in box.params],
-        "rounds": [{"systems": r.systems, "status": r.status, "energy_J": r.energy_J,
+        "objective": out.compiled.task.objective.kind,
+        "rounds": [{"systems": r.systems, "status": r.status, "objective": r.objective,
                     "worst_violation": r.worst_violation, "added": list(r.added),
                     "solve_s": r.solve_s} for r in out.rounds],
         "worst_systems": [box.describe(t) for t in out.worst_systems],
@@ -36,8 +37,12 @@ def robust_text(out: RobustOutcome) -> str:
     lines = [f"robust design (thesis Fig 2.8): {out.status} after {len(out.rounds)} round(s)"]
     ranges = ", ".join(f"{p.label} {p.lo:.6g}..{p.hi:.6g}" for p in box.params)
     lines.append(f"  parameter box: {ranges}")
+    energy_objective = out.compiled.task.objective.kind == "energy"
     for i, r in enumerate(out.rounds, 1):
-        energy = "" if r.energy_J is None else f", {r.energy_J * 1e9:.2f} nJ"
+        if r.objective is None:
+            energy = ""
+        else:
+            energy = f", {r.objective * 1e9:.2f} nJ" if energy_objective else f", objective {r.objective:.6g}"
         worst = "" if np.isnan(r.worst_violation) else f", worst miss {r.worst_violation:.4f} x tolerance"
         lines.append(f"  round {i}: {r.systems} worst-case system(s) in the problem, {r.status}"
                      f"{energy}{worst}; {len(r.added)} added")

@@ -36,11 +36,15 @@ class ScenarioSolver:
                  solve_options: Optional[SolveOptions], lowering: LoweringOptions):
         import pzc.api as api
 
-        if backend not in ROBUST_BACKENDS:
+        # osqp on a quadratic objective is the exact branch and bound over the IR, which
+        # holds the scenario rows; on a linear one it is the penalty heuristic, which
+        # works on the nominal task alone
+        exact_osqp = backend == "osqp" and task.objective.kind == "error"
+        if backend not in ROBUST_BACKENDS and not exact_osqp:
             raise PzcError(Diagnostic(
                 "E-usage", f"robust design needs an exact MILP back end; '{backend}' cannot take "
                 "the extra final boxes of the worst-case systems", task.robust.span if task.robust else task.span,
-                expected="--backend " + " | ".join(ROBUST_BACKENDS)))
+                expected="--backend " + " | ".join(ROBUST_BACKENDS) + " (or osqp for `minimize error`)"))
         self.spec, self.task, self.family, self.backend = spec, task, family, backend
         self.options = solve_options or SolveOptions()
         self.settings = task.robust or model.Robust()
@@ -101,9 +105,11 @@ class ScenarioSolver:
 
         mt = self.nominal.discrete
         loads = list(mt.loads)
+        uncertain = {p.actuator for p in self.family.box.params}
         for j, theta in enumerate(systems):
             for load, (plant, x0) in zip(mt.loads, self.family.plants(theta)):
-                loads.append(replace(load, name=f"{load.name}#w{j + 1}", plant=plant, x0=x0))
+                if load.name in uncertain:  # a certain actuator's copy would repeat its rows
+                    loads.append(replace(load, name=f"{load.name}#w{j + 1}", plant=plant, x0=x0))
         loads = [replace(ld, final=replace_tolerances(ld.final, scale)) for ld in loads]
         mt = replace(mt, loads=tuple(loads))
         t0 = time.perf_counter()
