@@ -101,6 +101,17 @@ def test_measured_optima_counts():
     assert {t.objective for t, _, _ in _outcomes().values()} == {"energy", "final"}
 
 
+def test_minimize_switches_reaches_brute_force():
+    # the objective of the IR's switches pass, recounted as mode changes
+    for seed in (3, 5):
+        task = replace(random_mode_task(seed, STEPS), objective="switches", sense="minimize",
+                       objective_node=None, energy_convention="drawn")
+        best, _ = brute_force(task)
+        sol = get_backend("osqp").solve(lower_modes(task).ir, task, SolveOptions())
+        assert sol.status == Status.FEASIBLE and sol.objective == best == 2.0
+        assert sol.info["gap"] == 0.0
+
+
 def test_info_carries_method_weights_iterations_and_gap():
     task = _task(3)
     ir = lower_modes(task).ir

@@ -457,7 +457,7 @@ class ModeProblem:
         cur = np.full(samples, self.init)
         for k in range(N):
             w = np.where(self.step_ok[cur], np.maximum(z[k], 0.0)[None, :] + 1e-6, 0.0)
-            cdf = np.cumsum(w / w.sum(axis=1, keepdims=True), axis=1)
+            cdf = np.cumsum(w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300), axis=1)
             cur = np.minimum((cdf < rng.random(samples)[:, None]).sum(axis=1), M - 1)
             out[:, k] = cur
         return out
