@@ -103,10 +103,24 @@ def test_node_bound_is_a_valid_lower_bound(seed):
 def test_unreachable_box_is_proved_infeasible():
     task = random_error_task(2)
     task = replace(task, final=(task.final[0], replace(task.final[1], target=1e4, tolerance=1.0)))
-    sol = bnb(task)
+    # OSQP's certificate, verified by pzc (Farkas), closes the root
+    sol = solve_bnb(lower(task).ir, task, SolveOptions(), feasibility_check=False)
     assert sol.status == Status.INFEASIBLE, sol.message
-    assert sol.info["unverified_infeasible"] == 0
+    assert sol.info["unverified_infeasible"] == 0 and sol.info["pruned_infeasible"] == 1
     assert EnumerateBackend().solve(None, task, SolveOptions()).status == Status.INFEASIBLE
+    pytest.importorskip("highspy")
+    assert bnb(task).info["feasibility"] == "infeasible (highs)"
+
+
+def test_infeasible_only_through_integrality_is_decided_before_branching():
+    # omega 500 +- 1 rad/s is within the reachable range, but not with one charging:
+    # the relaxation is feasible, so only the feasibility MILP avoids a full tree
+    pytest.importorskip("highspy")
+    text = (ROOT / "examples" / "error.pzs").read_text().replace(
+        "omega 0 rad/s +- 20 rad/s", "omega 500 rad/s +- 1 rad/s")
+    result = pzc.compile(pzc.loads(text, "inf.pzs"), task="settle_box", backend="osqp")
+    assert result.status == "infeasible" and result.solver_info["nodes"] == 0
+    assert result.diagnosis is not None  # the diagnosis runs on the boxes alone
 
 
 def test_node_limit_gives_feasible_with_a_gap():

@@ -10,6 +10,8 @@
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -47,6 +49,8 @@ def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> f
 
 def diagnose_infeasible(task: DiscreteTask) -> dict:
     """A JSON-ready explanation of why no legal sequence meets the final boxes."""
+    if task.objective == "error":  # only boxes can be missed; target-only lines are no rows
+        task = replace(task, final=tuple(r for r in task.final if r.is_box), objective="switches")
     names, units = task.plant.signal_names, task.plant.signal_units
     rows, outside = [], []
     for r in task.final:

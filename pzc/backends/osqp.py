@@ -128,7 +128,9 @@ class OsqpBackend:
         from pzc.compiler.problem import DiscreteTask
 
         if getattr(task, "objective", None) == "error" and isinstance(task, DiscreteTask):
-            return _branch_and_bound(ir, task, options)  # a quadratic objective: exact B&B
+            from pzc.backends.osqp_bnb import solve_error_task  # quadratic: exact B&B
+
+            return solve_error_task(ir, task, options)
         method = options.solver or self.default_solver
         if method not in METHODS:
             raise BackendRefused(f"the osqp back end has the methods {', '.join(map(repr, METHODS))}; "
@@ -491,22 +493,6 @@ def _descend(prob, best: np.ndarray, moves_of, max_rounds: int):
             break
         best, cur = M[j].copy(), (k[0][j:j + 1], k[1][j:j + 1])
     return best, rounds
-
-
-def _branch_and_bound(ir, task: "DiscreteTask", options: SolveOptions) -> Solution:
-    """``minimize error`` (a quadratic objective with binaries): the exact branch and
-    bound of :mod:`pzc.backends.osqp_bnb` instead of the penalty heuristic."""
-    from pzc.backends.osqp_bnb import solve_bnb
-
-    if options.solver not in (None, "bnb"):
-        raise BackendRefused(f"minimize error runs the osqp back end's exact branch and bound "
-                             f"(solver 'bnb'); the penalty method {options.solver!r} is for "
-                             "linear objectives")
-    if ir is None:
-        from pzc.compiler.lower import lower
-
-        ir = lower(task).ir
-    return solve_bnb(ir, task, options)
 
 
 def _checked(task: "DiscreteTask", levels: np.ndarray, violation: float, info: dict,

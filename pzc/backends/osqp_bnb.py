@@ -54,6 +54,13 @@ the enumerate back end uses for the boxes). A node whose relaxed z are integral 
 leaf candidate: its sequence is evaluated exactly, and the node is closed when that
 value is within the tolerance of its bound (else it is branched on as usual).
 
+Feasibility first. The rows are linear, so before branching HiGHS (when installed)
+decides whether any integral point exists, as a MILP with a zero objective (at most
+``FEASIBILITY_S``): without an incumbent nothing prunes by bound, and a task that is
+infeasible only through integrality (a box met by fractional pulses under a charge
+limit) would otherwise be enumerated to the bottom. INFEASIBLE from it is returned as
+such; a feasible point becomes the first incumbent (``info["feasibility"]``).
+
 Limits: ``SolveOptions.node_limit`` (default ``NODE_LIMIT``) and ``time_limit``.
 """
 from __future__ import annotations
@@ -74,7 +81,8 @@ if TYPE_CHECKING:
     from pzc.compiler.problem import DiscreteTask
     from pzc.ir import IRModel
 
-NODE_LIMIT = 200_000
+NODE_LIMIT = 100_000  # ~2-3 minutes on the tasks of benchmarks/osqp_bnb.py
+FEASIBILITY_S = 5.0  # time limit of the HiGHS feasibility MILP before branching
 INT_TOL = 1e-6  # a relaxed integer column within this of an integer counts as integral
 ROUNDING_MARGIN = 1e-12  # relative floating-point margin subtracted from each node bound
 EPS = 1e-6  # OSQP eps_abs / eps_rel (polishing refines further)
@@ -272,8 +280,23 @@ class _Incumbents:
         return best
 
 
+def solve_error_task(ir: Optional["IRModel"], task: "DiscreteTask", options: SolveOptions) -> Solution:
+    """The osqp back end's entry for ``minimize error`` (a quadratic objective with
+    binaries): this exact branch and bound instead of the penalty heuristic, which is
+    for linear objectives. Lowers the task when no IR is given."""
+    if options.solver not in (None, "bnb"):
+        raise BackendRefused(f"minimize error runs the osqp back end's exact branch and bound "
+                             f"(solver 'bnb'); the penalty method {options.solver!r} is for "
+                             "linear objectives")
+    if ir is None:
+        from pzc.compiler.lower import lower
+
+        ir = lower(task).ir
+    return solve_bnb(ir, task, options)
+
+
 def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
-              eps: float = EPS, max_iter: int = MAX_ITER) -> Solution:
+              eps: float = EPS, max_iter: int = MAX_ITER, feasibility_check: bool = True) -> Solution:
     """Exact branch and bound; see the module docstring. ``ir`` must hold the level
     indicators as block "z" (the ``level-indicators`` pass)."""
     if np.any(np.asarray(ir.kinds) == VarKind.INTEGER):
@@ -287,6 +310,13 @@ def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
     node_limit = options.node_limit or NODE_LIMIT
     stats = {"nodes": 0, "pruned_bound": 0, "pruned_infeasible": 0, "unverified_infeasible": 0,
              "failed": 0, "leaves": 0, "max_depth": 0}
+    feasibility = _feasibility_milp(ir, inc, options) if feasibility_check else "not run"
+    stats["feasibility"] = feasibility
+    if feasibility.startswith("infeasible"):
+        return Solution(Status.INFEASIBLE, nodes=0, info=stats, solver="bnb",
+                        solve_s=time.perf_counter() - t0,
+                        message="no legal sequence meets the final boxes and the charge limit "
+                        "(proved by HiGHS on the linear rows, before any branching)")
     counter = itertools.count()
     root = _Node(-np.inf, next(counter), rel.lb[rel.int_cols].copy(), rel.ub[rel.int_cols].copy())
     heap: list[_Node] = []
@@ -317,6 +347,32 @@ def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
                     break
                 stats["pruned_bound"] += 1
     return _solution(task, inc, heap, stopped, stats, rel, obj_scale, time.perf_counter() - t0)
+
+
+def _feasibility_milp(ir: "IRModel", inc: _Incumbents, options: SolveOptions) -> str:
+    """Is any integral point feasible at all? The rows are linear, so HiGHS decides it
+    as a MILP with a zero objective (when highspy is installed; at most FEASIBILITY_S).
+    Without an incumbent nothing prunes by bound, and a tree that is infeasible only
+    through the integrality (e.g. a box met by fractional pulses under `limit charges`)
+    would be enumerated to the bottom. A feasible point found is offered as the first
+    incumbent. Returns "infeasible (highs)", "feasible (highs)" or why it was skipped."""
+    from dataclasses import replace
+
+    from pzc.backends.base import modules_available
+
+    if not modules_available(("highspy",)):
+        return "skipped: highspy not installed"
+    from pzc.backends.highs import HighsBackend
+
+    limit = FEASIBILITY_S if options.time_limit is None else min(FEASIBILITY_S, options.time_limit / 4)
+    linear = replace(ir, Q=None, c=np.zeros(ir.n_vars), c0=0.0)
+    sol = HighsBackend().solve(linear, None, SolveOptions(time_limit=limit))
+    if sol.status == Status.INFEASIBLE:
+        return "infeasible (highs)"
+    if sol.status.has_solution and sol.x is not None:
+        inc.offer(np.asarray(sol.x, float))
+        return "feasible (highs)"
+    return f"undecided (highs: {sol.status.value})"
 
 
 def _expand(node: _Node, rel: _Relaxation, inc: _Incumbents, heap: list, counter, stats,

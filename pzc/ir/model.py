@@ -166,8 +166,10 @@ class IRModel:
             var_blocks=self.var_blocks + (block,),
             A=A,
             c=np.concatenate([self.c, np.zeros(size)]),
-            Q=None if self.Q is None else sp.csr_matrix(
-                (self.Q.data, self.Q.indices, self.Q.indptr), shape=(self.n_vars + size,) * 2
+            Q=None if self.Q is None else sp.csr_matrix(  # new rows of Q are empty
+                (self.Q.data, self.Q.indices,
+                 np.concatenate([self.Q.indptr, np.full(size, self.Q.indptr[-1])])),
+                shape=(self.n_vars + size,) * 2,
             ),
         )
         return new, block
