@@ -232,7 +232,8 @@ def render_text(result: Result) -> str:
                 lo, hi = result.targets[name]
                 val = result.final[name]
                 mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
-                lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}")
+                extra = f", target {term['target']:.6g}, term {term['term']:.4g}" if term else ""
+                lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}{extra}")
         lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
     info = result.solver_info
     if "gap" in info and info.get("reference"):

@@ -164,3 +164,14 @@ def test_benchmark_quick_agrees_with_enumerate(capsys):
     assert out["disagreements"] == 0 and len(out["records"]) == 6
     assert all(r["bnb_status"] == "optimal" for r in out["records"])
     assert "ratio" in capsys.readouterr().out
+
+
+def test_sparse_dynamics_closes_with_the_margin_fallback():
+    from pzc.compiler.lower import LoweringOptions
+
+    task = random_error_task(1)
+    ref = bnb(task)
+    sol = solve_bnb(lower(task, LoweringOptions(dynamics="sparse")).ir, task, SolveOptions())
+    assert sol.status in (Status.OPTIMAL, Status.FEASIBLE) and sol.info["gap"] == 0.0
+    assert sol.info["margin_bounds"] > 0  # free state columns: documented fallback bound
+    assert same(sol.objective, ref.objective)

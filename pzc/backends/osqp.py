@@ -7,7 +7,9 @@ charge recovery, see "Several levels" below); objective "energy" or "switches", 
 optional charge limit; two-level circuits missing a transition are refused
 (:class:`BackendRefused`). For these the IR is used only for the optional HiGHS
 reference. Mode circuits (thesis Case 2, a ModeTask) go to
-:mod:`pzc.backends.osqp_modes`, which relaxes their mode IR.
+:mod:`pzc.backends.osqp_modes`, which relaxes their mode IR. Objective "error" (a
+quadratic objective, ``minimize error``) is not a heuristic's job here: it goes to the
+exact branch and bound over OSQP relaxations, :mod:`pzc.backends.osqp_bnb`.
 
 Produces: a :class:`~pzc.ir.Solution` with ``levels`` and ``objective`` (J or number
 of switches, recounted on the automaton), status FEASIBLE when the rounded sequence

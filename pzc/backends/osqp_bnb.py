@@ -35,8 +35,13 @@ only other error is floating-point rounding in g itself, covered by subtracting 
 margin of 1e-12 times the sum of the magnitudes of its terms (``ROUNDING_MARGIN``).
 A node is pruned when g >= incumbent - max(mip_abs_gap, mip_rel_gap·|incumbent|)
 (SolveOptions, 1e-10 / 1e-9 by default: the answer is optimal to 1e-9 relative).
-A column with an infinite bound and a nonzero residual makes g = -inf (no prune) --
-the condensed dynamics (the default) has none.
+A column with an infinite bound and a nonzero residual would make g = -inf; there (the
+free state columns of ``sparse-dynamics``; the default condensed dynamics has none)
+the node bound falls back to the relaxation's value at OSQP's polished x minus a margin
+for OSQP's tolerance, ``MARGIN_FALLBACK`` (1e-6) times (1 + |value|) in scaled
+objective units (the objective is scaled to ~1) -- safe when OSQP converged to its
+eps (1e-6) or polished, not a proof; such nodes are counted in
+``info["margin_bounds"]``.
 Infeasible nodes are pruned when OSQP's certificate is verified exactly the same way
 (Farkas: with y_b = -Aᵀy the support h(y, y_b) < 0); an unverified report of
 infeasibility is pruned too but counted (``info["unverified_infeasible"]``), and the
@@ -85,6 +90,7 @@ NODE_LIMIT = 100_000  # ~2-3 minutes on the tasks of benchmarks/osqp_bnb.py
 FEASIBILITY_S = 5.0  # time limit of the HiGHS feasibility MILP before branching
 INT_TOL = 1e-6  # a relaxed integer column within this of an integer counts as integral
 ROUNDING_MARGIN = 1e-12  # relative floating-point margin subtracted from each node bound
+MARGIN_FALLBACK = 1e-6  # unbounded columns only: bound = relaxed value - 1e-6 (1 + |value|)
 EPS = 1e-6  # OSQP eps_abs / eps_rel (polishing refines further)
 MAX_ITER = 1000  # a node that hits it still has a valid (weaker) bound (measured: faster)
 
@@ -125,7 +131,7 @@ class _Relaxation:
                           self.u.copy(), verbose=False, eps_abs=eps, eps_rel=eps,
                           eps_prim_inf=1e-9, eps_dual_inf=1e-9, max_iter=max_iter,
                           warm_starting=True, polishing=True, polish_refine_iter=5)
-        self.solves, self.admm_iterations = 0, 0
+        self.solves, self.admm_iterations, self.margin_bounds = 0, 0, 0
 
     def solve(self, lb_int: np.ndarray, ub_int: np.ndarray, warm):
         lb, ub = self.lb.copy(), self.ub.copy()
@@ -171,8 +177,10 @@ class _Relaxation:
         h_b, mag_b = self._support(y_b, lb, ub)
         quad = 0.5 * float(x @ Qx)
         g = self.c0 - quad - h_rows - h_b
-        if not np.isfinite(g):
-            return -np.inf
+        if not np.isfinite(g):  # a residual on an unbounded column: the margin fallback
+            self.margin_bounds += 1
+            value = self.c0 + quad + float(self.c @ x)
+            return value - MARGIN_FALLBACK * (1.0 + abs(value))
         return g - ROUNDING_MARGIN * (abs(self.c0) + abs(quad) + mag_rows + mag_b)
 
     def _certifies_infeasible(self, cert, lb: np.ndarray, ub: np.ndarray) -> bool:
@@ -414,6 +422,7 @@ def _solution(task, inc: _Incumbents, heap: list, stopped: str, stats: dict, rel
               obj_scale: float, elapsed: float) -> Solution:
     open_bound = min((n.bound for n in heap), default=np.inf)
     info = dict(stats, qp_solves=rel.solves, admm_iterations=rel.admm_iterations,
+                margin_bounds=rel.margin_bounds,
                 incumbents=inc.found, method="branch and bound over OSQP relaxations")
     best = inc.best_value
     if inc.best_seq is None:
@@ -431,9 +440,13 @@ def _solution(task, inc: _Incumbents, heap: list, stopped: str, stats: dict, rel
     gap = (best - bound) / max(abs(best), 1e-300) if np.isfinite(bound) else np.inf
     info["gap"] = float(gap)
     status, message = Status.OPTIMAL, "branch and bound closed the tree"
+    if rel.margin_bounds:
+        message += (f" ({rel.margin_bounds} node bounds from the relaxed value minus the "
+                    "OSQP-tolerance margin: unbounded columns)")
     if stopped or stats["unverified_infeasible"]:
         status = Status.FEASIBLE
-        message = stopped or "closed, but some infeasibility reports were not verified"
+        message = stopped or (f"closed, but {stats['unverified_infeasible']} infeasibility "
+                              "reports of OSQP could not be verified (unbounded columns?)")
     return Solution(status, objective=float(inc.et.sequence_error(inc.best_seq)),
                     bound=float(bound * obj_scale) if np.isfinite(bound) else None,
                     nodes=stats["nodes"], levels=inc.best_seq.astype(int), info=info,
