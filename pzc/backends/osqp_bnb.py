@@ -156,9 +156,10 @@ class _Relaxation:
     def _support(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
         """h(y) = sum max(y,0)·hi + min(y,0)·lo and the sum of magnitudes of its terms
         (inf where y pushes against an infinite side)."""
-        yp, yn = np.maximum(y, 0.0), np.minimum(y, 0.0)
-        with np.errstate(invalid="ignore"):
-            terms = np.where(yp > 0, yp * hi, 0.0) + np.where(yn < 0, yn * lo, 0.0)
+        pos, neg = y > 0, y < 0
+        terms = np.zeros_like(y)
+        terms[pos] = y[pos] * hi[pos]
+        terms[neg] = y[neg] * lo[neg]
         return float(np.sum(terms)), float(np.sum(np.abs(terms)))
 
     def _project(self, y_rows: np.ndarray) -> np.ndarray:
@@ -215,7 +216,11 @@ class _Incumbents:
         returns the exact value of the per-step argmax rounding (inf when infeasible)."""
         Z = self.indicators(x)
         rounded = np.argmax(Z, axis=1)
-        cands = np.stack([rounded, self.viterbi(Z)])
+        prev = np.concatenate([[self.et.init], rounded[:-1]])
+        if np.all(np.isfinite(self.et.legal_cost[prev, rounded])):
+            cands = rounded[None, :]  # legal already: the Viterbi path would be the same
+        else:
+            cands = np.stack([rounded, self.viterbi(Z)])
         vals = self.values(cands)
         for seq in cands[np.isfinite(vals)]:
             key = seq.astype(np.int16).tobytes()
