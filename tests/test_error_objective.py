@@ -240,6 +240,15 @@ def test_example_numbers(name, expect):
     assert result.final["omega"] == pytest.approx(expect["omega"], abs=1e-3)
 
 
+def test_example_recovery_case1_levels():
+    # examples/README.md: 3 steps on, 7 at 9.6 V, 6 at 12.4 V after 4 off; one charging
+    result = pzc.compile(pzc.load(EXAMPLE), task="recovery", backend="enumerate")
+    assert result.status == "optimal" and result.checked and result.charges == 1
+    assert result.objective == pytest.approx(0.1034771, rel=1e-6)
+    assert result.sequence == ["off"] * 4 + ["on"] * 3 + ["i1"] * 7 + ["i2"] * 6
+    assert result.final["y"] == pytest.approx(0.129945, abs=1e-6)
+
+
 def test_cli_osqp_json_on_the_example():
     pytest.importorskip("osqp")
     out = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
