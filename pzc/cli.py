@@ -359,6 +359,12 @@ def cmd_simulate(args) -> int:
     try:
         compiled = api.build(spec, args.task)
         spec_dist = compiled.task.disturbance  # the spec's values; flags override them
+        if spec_dist.input_noise and args.noise is None:
+            raise PzcError(Diagnostic(
+                "E-usage", "`pzc simulate` applies process noise per state signal; the task's "
+                "`disturbance noise input` (noise through the input, thesis eq 4.1) is for sensor "
+                "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
+                help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
         offset = rr.parse_offset(args.offset) if args.offset is not None else spec_dist.offset
         if compiled.is_modes and args.backend != "highs":
             raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "

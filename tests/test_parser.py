@@ -176,8 +176,12 @@ TASK = st.one_of(
         st.builds(ast.DisturbanceDecl, st.just("seed"), numbers),
         st.builds(ast.DisturbanceDecl, st.just("noise"), st.lists(
             st.builds(ast.StartItem, names, quantities), min_size=1, max_size=3).map(tuple)))),
-    fld("start", st.lists(st.builds(ast.StartItem, names, quantities, owner=st.none() | names),
+    fld("start", st.lists(st.builds(ast.StartItem, names, quantities, owner=st.none() | names,
+                                    spread=st.none() | quantities),
                           min_size=1, max_size=3).map(tuple)),
+    fld("sensor", st.builds(ast.SensorDecl, names, quantities, owner=st.none() | names)),
+    *[fld(k, numbers) for k in ("measurements", "updates", "montecarlo")],
+    fld("delay", quantities | numbers),
     fld("final", st.builds(ast.FinalDecl, names, quantities, st.none() | quantities,
                            owner=st.none() | names)),
     fld("weight", st.builds(ast.WeightDecl, names,

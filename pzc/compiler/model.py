@@ -210,6 +210,7 @@ class StartValue:
     value: float  # SI
     span: Span = NO_SPAN
     owner: str = ""  # actuator name; "" = the task's first actuator, "circuit" = a node
+    spread: float = 0.0  # standard deviation of a Gaussian start (SI), ``start theta 0 rad +- SD``
 
 
 @dataclass(frozen=True)
@@ -243,6 +244,31 @@ class Disturbance:
     offset: float = 0.0  # V
     noise: tuple = ()  # StartValue per signal: its standard deviation
     seed: Optional[int] = None
+    span: Span = NO_SPAN
+    input_noise: float = 0.0  # V: std of Gaussian noise on the input (w through B, thesis eq 4.1)
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """``sensor SIG NOISE``: a measured signal and its noise standard deviation (SI)."""
+
+    signal: str
+    noise: float
+    span: Span = NO_SPAN
+    owner: str = ""
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """A sensor-scheduling task (thesis chapter IV): ``measurements`` measurement times
+    and ``updates`` <= measurements input updates, each ``delay`` steps after its
+    measurement, checked by a Monte Carlo of ``montecarlo`` samples."""
+
+    sensors: tuple[Sensor, ...]
+    measurements: int = 1
+    updates: int = 1
+    delay: int = 0  # steps
+    montecarlo: int = 1000
     span: Span = NO_SPAN
 
 
@@ -286,6 +312,7 @@ class Task:
     drives: tuple = ()  # Drive per actuator; empty = just ``actuator`` on the first node
     disturbance: Disturbance = Disturbance()  # for `pzc simulate` (thesis 2.5.3)
     robust: Optional["Robust"] = None  # design for every system in the ranges (thesis 2.5.1)
+    sensing: Optional["Sensing"] = None  # sensor scheduling (thesis chapter IV)
     spans: dict = field(default_factory=dict, compare=False, hash=False)  # field name -> Span
 
 

@@ -14,6 +14,7 @@ import networkx as nx
 import numpy as np
 
 from pzc.compiler.semantic_circuits import CircuitChecks
+from pzc.compiler.semantic_sensing import SensingChecks
 from pzc.compiler.semantic_uncertain import UncertainChecks
 from pzc.compiler import model, units
 from pzc.compiler.signals import signal_infos
@@ -120,7 +121,7 @@ def _words(items) -> str:
     return ", ".join(items[:-1]) + " or " + items[-1] if len(items) > 1 else "".join(items)
 
 
-class Analyser(CircuitChecks, UncertainChecks):
+class Analyser(CircuitChecks, UncertainChecks, SensingChecks):
     """Checks one parsed file; every ``_x`` method reports into ``self.sink``."""
 
     def __init__(self, source: str, file: str):
@@ -520,7 +521,7 @@ class Analyser(CircuitChecks, UncertainChecks):
     # -- tasks --------------------------------------------------------------------------
     def task(self, block: ast.Block) -> Optional[model.Task]:
         fields = self.single_fields(block, repeatable=("start", "final", "actuator", "disturbance",
-                                                       "weight"))
+                                                       "weight", "sensor"))
         spans = {"start": block.name.span}
         drives = self.drives(block, spans)
         act = drives[0][0] if drives else None
@@ -536,15 +537,17 @@ class Analyser(CircuitChecks, UncertainChecks):
         energy = self.energy_convention(fields.get("energy"), spans)
         disturbance = self.disturbance(block, signals)
         robust = self.robust(fields.get("robust"), act, spans)
+        sensing = self.sensing(block, fields, signals, steps, sample, spans)
         resolved = drives and all(a is not None for a, _ in drives)
         if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
-                or limit is False or robust is False or not self.drives_fit(drives, circ):
+                or limit is False or robust is False or sensing is False \
+                or not self.drives_fit(drives, circ):
             return None
         drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
                              for a, ref in drives)
         return model.Task(block.name.text, act.name, circ.name, sample, steps, start, final,
                           objective, limit, spans.get("limit", Span(self.file, 0, 0, 0, 0)),
-                          block.span, energy, drive_models, disturbance, robust, spans)
+                          block.span, energy, drive_models, disturbance, robust, sensing, spans)
 
     def drives(self, block, spans) -> list:
         """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
@@ -630,7 +633,10 @@ class Analyser(CircuitChecks, UncertainChecks):
                 return None
             parts[d.what] = value
         span = block.all("disturbance")[0].span if seen else NO_SPAN
-        return model.Disturbance(parts.get("offset", 0.0), parts.get("noise", ()), parts.get("seed"), span)
+        noise = parts.get("noise", ())
+        on_input = sum(sv.value for sv in noise if sv.owner == "input")  # at most one such item
+        noise = tuple(sv for sv in noise if sv.owner != "input")
+        return model.Disturbance(parts.get("offset", 0.0), noise, parts.get("seed"), span, on_input)
 
     def disturbance_part(self, d: ast.DisturbanceDecl, signals):
         if d.what == "offset":
@@ -642,21 +648,8 @@ class Analyser(CircuitChecks, UncertainChecks):
                            expected="a whole number, e.g. 3")
                 return None
             return int(n)
-        out = []
-        for item in d.value:
-            found = self.signal(item.signal, signals) if signals is not None else None
-            if found is None:
-                return None
-            _, info = found
-            std = self.si(item.value, info.unit, f"the noise on {info.name}")
-            if std is None:
-                return None
-            if std < 0:
-                self.error("E-value", "a standard deviation cannot be negative", item.value.span,
-                           expected=f"a quantity >= 0 in {info.unit}")
-                return None
-            out.append(model.StartValue(info.name, std, item.span))
-        return tuple(out)
+        out = [self.noise_item(item, signals) for item in d.value]
+        return None if None in out else tuple(out)
 
     def energy_convention(self, field, spans) -> Optional[str]:
         if field is None:
@@ -797,8 +790,9 @@ class Analyser(CircuitChecks, UncertainChecks):
                     continue
                 seen[label] = item.span.line
                 value = self.si(item.value, info.unit, f"start {info.name}")
-                if value is not None:
-                    out.append(model.StartValue(info.name, value, item.span, owner))
+                spread = self.start_spread(item, info, owner)
+                if value is not None and spread is not None:
+                    out.append(model.StartValue(info.name, value, item.span, owner, spread))
         spans["start"] = spans.pop("start_line", spans["start"])
         return tuple(out) if signals is not None else None
 

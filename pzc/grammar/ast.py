@@ -225,6 +225,17 @@ class StartItem:
     value: Quantity
     span: Span = _span()
     owner: Optional[Name] = None  # the actuator, in tasks with several
+    spread: Optional[Quantity] = None  # ``+- SD``: standard deviation of a Gaussian start
+
+
+@dataclass(frozen=True)
+class SensorDecl:
+    """``sensor SIG NOISE``: SIG is measured, with Gaussian noise of std NOISE (eq 4.1)."""
+
+    signal: Name
+    noise: Quantity
+    span: Span = _span()
+    owner: Optional[Name] = None
 
 
 @dataclass(frozen=True)
@@ -293,7 +304,7 @@ class LimitDecl:
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
     ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective, DisturbanceDecl,
-    WeightDecl, RobustDecl, ParamRange,
+    WeightDecl, RobustDecl, ParamRange, SensorDecl,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 

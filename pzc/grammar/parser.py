@@ -99,7 +99,7 @@ class ToAst(Transformer):
     def _keyword(self, meta, children):
         return children[0]
 
-    act_key = circ_key = horizon_key = matrix_key = ref_key = _keyword
+    act_key = circ_key = horizon_key = matrix_key = ref_key = count_key = _keyword
 
     def qty_field(self, meta, children):
         key, quantity = children
@@ -204,8 +204,9 @@ class ToAst(Transformer):
         return self._field(meta, "actuator", ref)
 
     def qualified_start(self, meta, children):
-        owner, name, quantity = children
-        return ast.StartItem(self._name(name), quantity, self._span(meta), self._name(owner))
+        owner, name, quantity, *spread = children
+        return ast.StartItem(self._name(name), quantity, self._span(meta), self._name(owner),
+                             spread[0] if spread else None)
 
     def qualified_final(self, meta, children):
         owner, name, target, tol = children
@@ -279,8 +280,25 @@ class ToAst(Transformer):
         return self._field(meta, "start", tuple(children))
 
     def start_item(self, meta, children):
-        name, quantity = children
-        return ast.StartItem(self._name(name), quantity, self._span(meta))
+        name, quantity, *spread = children
+        return ast.StartItem(self._name(name), quantity, self._span(meta),
+                             spread=spread[0] if spread else None)
+
+    def sensor_field(self, meta, children):
+        name, noise = children
+        return self._field(meta, "sensor", ast.SensorDecl(self._name(name), noise, self._span(meta)))
+
+    def qualified_sensor(self, meta, children):
+        owner, name, noise = children
+        decl = ast.SensorDecl(self._name(name), noise, self._span(meta), self._name(owner))
+        return self._field(meta, "sensor", decl)
+
+    def count_field(self, meta, children):
+        key, count = children
+        return self._field(meta, str(key), count, _tok_span(self.file, key))
+
+    def delay_field(self, meta, children):
+        return self._field(meta, "delay", children[0])
 
     def final_field(self, meta, children):
         name, target, tol = children

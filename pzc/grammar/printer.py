@@ -69,7 +69,15 @@ def field_text(f: ast.Field) -> str:
     if f.key == "start":
         return "start " + ", ".join(
             (f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {quantity_text(i.value)}"
+            + (f" +- {quantity_text(i.spread)}" if i.spread is not None else "")
             for i in v)
+    if f.key == "sensor":
+        owner = f"{v.owner.text} " if v.owner is not None else ""
+        return f"sensor {owner}{v.signal.text} {quantity_text(v.noise)}"
+    if f.key in ("measurements", "updates", "montecarlo"):
+        return f"{f.key} {number_text(v)}"
+    if f.key == "delay":
+        return "delay " + (quantity_text(v) if isinstance(v, ast.Quantity) else number_text(v))
     if f.key == "level" and isinstance(v, ast.ComputedLevel):
         return f"level {v.name.text} after {v.action.text} from {v.source.text}"
     if f.key == "level":

@@ -21,7 +21,8 @@ BLOCK_KEYWORDS = {
     "circuit": ("supply", "level", "initial", "storage", "inductance", "resistance", "diode",
                 "node", "mode", "next"),
     "task": ("actuator", "circuit", "sample", "horizon", "steps", "start", "final",
-             "minimize", "maximize", "limit", "energy", "disturbance", "robust", "weight"),
+             "minimize", "maximize", "limit", "energy", "disturbance", "robust", "weight",
+             "sensor", "measurements", "updates", "delay", "montecarlo"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task")
 
