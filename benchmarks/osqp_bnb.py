@@ -5,12 +5,13 @@ A fixed seeded set: random two-level tasks (Table 2.1 leg, N = 10..17) and three
 tasks (off/mid/on, N = 7..10) built like tests/test_error_objective.py's
 ``random_error_task`` (theta a target only with weight 1, k/J or 5e4; omega a target,
 boxed half the time; a charge limit 40 % of the time), plus examples/error.pzs
-``settle`` and ``settle_box``. Per task: the B&B's solve time, nodes, QP solves and ADMM
+``settle``, ``settle_box`` and ``recovery`` (Case-1 levels). The B&B runs on the
+relaxation the osqp back end picks (edge flow for several levels with a charge limit). Per task: the B&B's solve time, nodes, QP solves and ADMM
 iterations per node; ``enumerate``'s solve time; the time ratio B&B / enumerate; and
 agreement of the two optima (rel 1e-9). Lowering is not timed (the same IR for both
 would be unfair to enumerate, which needs none).
 
-    python benchmarks/osqp_bnb.py            # 16 + 8 random tasks + 2 examples
+    python benchmarks/osqp_bnb.py            # 16 + 8 random tasks + 3 examples
     python benchmarks/osqp_bnb.py --quick    # 3 + 2 random tasks + settle (seconds)
     python benchmarks/osqp_bnb.py --json out.json
 
@@ -60,17 +61,18 @@ def task_set(quick: bool):
              for i in range(2 if quick else 8)]
     spec = pzc.load(ROOT / "examples" / "error.pzs")
     examples = [(f"error.pzs:{t}", pzc.api.build(spec, t).discrete)
-                for t in (("settle",) if quick else ("settle", "settle_box"))]
+                for t in (("settle",) if quick else ("settle", "settle_box", "recovery"))]
     return two + three + examples
 
 
 def run(name: str, task, time_limit: float) -> dict:
     from pzc.backends import SolveOptions
     from pzc.backends.enumerate import EnumerateBackend
-    from pzc.backends.osqp_bnb import solve_bnb
-    from pzc.compiler.lower import lower
+    from pzc.backends.osqp_bnb import _edge_flow_pays, solve_bnb
+    from pzc.compiler.lower import LoweringOptions, lower
 
-    ir = lower(task).ir
+    # the relaxation the osqp back end picks (osqp_bnb.solve_error_task), lowered untimed
+    ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
     t0 = time.perf_counter()
     b = solve_bnb(ir, task, SolveOptions(time_limit=time_limit))
     t_bnb = time.perf_counter() - t0

@@ -175,3 +175,13 @@ def test_sparse_dynamics_closes_with_the_margin_fallback():
     assert sol.status in (Status.OPTIMAL, Status.FEASIBLE) and sol.info["gap"] == 0.0
     assert sol.info["margin_bounds"] > 0  # free state columns: documented fallback bound
     assert same(sol.objective, ref.objective)
+
+
+def test_osqp_backend_on_the_case1_example_equals_enumerate():
+    # several levels with a charge limit: the back end re-lowers with edge flow
+    spec = pzc.load(ROOT / "examples" / "error.pzs")
+    a = pzc.compile(spec, task="recovery", backend="osqp")
+    b = pzc.compile(spec, task="recovery", backend="enumerate")
+    assert a.status == b.status == "optimal" and a.checked
+    assert a.objective == pytest.approx(b.objective, rel=1e-9)
+    assert a.solver_info["relaxation"] == "edge flow (re-lowered)"

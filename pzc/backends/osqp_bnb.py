@@ -66,6 +66,10 @@ infeasible only through integrality (a box met by fractional pulses under a char
 limit) would otherwise be enumerated to the bottom. INFEASIBLE from it is returned as
 such; a feasible point becomes the first incumbent (``info["feasibility"]``).
 
+Relaxation choice (``solve_error_task``, the back end's entry): the IR as compiled,
+except for several levels with a charge limit, where the task is re-lowered with edge
+flow (a much tighter charge row; measured in ``_edge_flow_pays``); ``info["relaxation"]``.
+
 Limits: ``SolveOptions.node_limit`` (default ``NODE_LIMIT``) and ``time_limit``.
 """
 from __future__ import annotations
@@ -301,11 +305,25 @@ def solve_error_task(ir: Optional["IRModel"], task: "DiscreteTask", options: Sol
         raise BackendRefused(f"minimize error runs the osqp back end's exact branch and bound "
                              f"(solver 'bnb'); the penalty method {options.solver!r} is for "
                              "linear objectives")
-    if ir is None:
-        from pzc.compiler.lower import lower
+    from pzc.compiler.lower import LoweringOptions, lower
 
-        ir = lower(task).ir
-    return solve_bnb(ir, task, options)
+    relaxation = "the given IR"
+    if ir is None or (_edge_flow_pays(task) and "pairwise-exclusion" in ir.passes):
+        ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
+        relaxation = "edge flow (re-lowered)" if _edge_flow_pays(task) else "default lowering"
+    sol = solve_bnb(ir, task, options)
+    sol.info["relaxation"] = relaxation
+    return sol
+
+
+def _edge_flow_pays(task: "DiscreteTask") -> bool:
+    """Several levels and a charge limit: the edge-flow relaxation (whose charge row is
+    over exact transition flows) prunes far earlier than pairwise exclusion. Measured on
+    examples/error.pzs ``recovery`` (4 levels, 1 charging): 267 nodes / 2 s against
+    13,206 nodes / > 85 s; on the benchmark's three-level tasks with a limit 1.5-2.3x
+    faster; without a limit, and on two levels (settle_box: 35 vs 261 nodes), pairwise
+    is better."""
+    return len(task.levels) > 2 and task.charge_limit is not None
 
 
 def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
