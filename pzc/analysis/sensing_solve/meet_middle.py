@@ -5,8 +5,9 @@ m2 = m - m1). The final error of eq 4.7 is ‖p1 + p2 - q‖² with p1 = M G1 u1
 p2 = M G2 u2 (whitened, :mod:`.problem`), so for each of the 2^m1 left parts the best
 right part is the nearest neighbour of q - p1 among the 2^m2 right points: one KD-tree
 (built once, shared by every sample) and 2^m1 queries per sample give the exact optimum
-over all 2^m sequences. Cost: ~2^m2 · 0.4 µs to build, ~2^m1 · 3 µs per sample
-(measured on two states, see docs/performance.md).
+over all 2^m sequences. Cost: ~2^m2 · 0.4 µs to build, ~2^m1 · 2.5 µs per sample
+(measured on two states, see docs/performance.md); the split minimises that for the
+expected number of samples (`samples_hint`), with at most 2^22 right points.
 
 A charge limit (at most K off -> on edges, the first counted from u(T_u - 1)) splits
 exactly too: a left part with r1 edges ending in u_{m1-1} = b may be followed by any
@@ -21,7 +22,9 @@ from .enumerate_kd import build_tree
 from .problem import ReSolveProblem, decode, rises, subset_points
 
 MAX_MITM_M = 40
-DEFAULT_RIGHT_BITS = 20
+MAX_POINTS_BITS = 22       # all right trees together hold at most 2^22 points (as the table)
+BUILD_S_PER_POINT = 0.4e-6  # measured: cKDTree build per point, two states
+QUERY_S = 2.5e-6            # measured: one nearest-neighbour query into ~2^20 points
 QUERY_CHUNK = 1 << 20      # query points per vectorised call (memory ~ 16 MB per state)
 
 
@@ -61,28 +64,34 @@ class MeetInTheMiddle:
     """Exact batched re-solves for m up to MAX_MITM_M, optionally charge limited."""
 
     def __init__(self, A, B, u_on, W, m: int, x_d, max_rises: Optional[int] = None,
-                 right_bits: Optional[int] = None):
+                 right_bits: Optional[int] = None, samples_hint: int = 1000):
         if int(m) > MAX_MITM_M:
             raise HorizonTooLong(
                 f"m = {m} remaining steps: the exact meet-in-the-middle search is limited to "
-                f"m = {MAX_MITM_M} (2^{int(m) - DEFAULT_RIGHT_BITS} nearest-neighbour queries per "
-                f"sample at the default split); update later or shorten the horizon")
+                f"m = {MAX_MITM_M} (2^{MAX_MITM_M - MAX_POINTS_BITS} nearest-neighbour queries per "
+                f"sample there); update later or shorten the horizon")
         self.problem = ReSolveProblem.create(A, B, u_on, W, m, x_d)
         self.max_rises = None if max_rises is None else int(max_rises)
-        self.m2 = self._right_bits(right_bits)
+        self.m2 = self._right_bits(right_bits, samples_hint)
         self.m1 = self.problem.m - self.m2
         cols = self.problem.columns()
         self.left = subset_points(cols[: self.m1])
         self.right = _RightTrees(cols[self.m1:], self.max_rises)
         self.groups = {prev: self._left_groups(prev) for prev in (0, 1)}
 
-    def _right_bits(self, right_bits: Optional[int]) -> int:
+    def _right_bits(self, right_bits: Optional[int], samples: int) -> int:
+        """The split: given, or the m2 of least estimated time to build the right trees
+        once and answer `samples` samples (2^m1 queries each), under the memory cap."""
         m = self.problem.m
-        if right_bits is None:
-            right_bits = DEFAULT_RIGHT_BITS
-            if self.max_rises is not None:   # 2 (K + 1) trees: keep the total near 2^20 points
-                right_bits -= int(np.ceil(np.log2(2 * (self.max_rises + 1))))
-        return max(0, min(m, int(right_bits)))
+        if right_bits is not None:
+            return max(0, min(m, int(right_bits)))
+        trees = 1 if self.max_rises is None else 2 * (self.max_rises + 1)
+        cap = max(0, min(m, MAX_POINTS_BITS - int(np.ceil(np.log2(trees)))))
+
+        def cost(m2):
+            return trees * 2.0 ** m2 * BUILD_S_PER_POINT + max(1, samples) * 2.0 ** (m - m2) * QUERY_S
+
+        return min(range(cap + 1), key=cost)
 
     def _left_groups(self, prev: int) -> list:
         """[(tree key, left codes)]: the left parts that share one right tree."""

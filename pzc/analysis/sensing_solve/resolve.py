@@ -30,11 +30,13 @@ class Resolver:
 
     `max_rises`: at most that many off -> on edges (external charges) in u(T_u .. N-1),
     the first counted from u(T_u - 1) (`prev` of :meth:`solve`). `method`: "auto"
-    (enumeration up to m = 22), or one of METHODS to force it.
+    (enumeration up to m = 22), or one of METHODS to force it. `right_bits` /
+    `samples_hint` set the meet-in-the-middle split (see :class:`MeetInTheMiddle`).
     """
 
     def __init__(self, A, B, u_on, W, m: int, x_d, *, max_rises: Optional[int] = None,
-                 method: str = "auto", right_bits: Optional[int] = None):
+                 method: str = "auto", right_bits: Optional[int] = None,
+                 samples_hint: int = 1000):
         if method == "auto":
             method = METHODS[0] if int(m) <= MAX_TABLE_M else METHODS[1]
         if method not in METHODS:
@@ -42,7 +44,7 @@ class Resolver:
         self.method = method
         self.max_rises = max_rises
         if method == METHODS[1]:
-            self.solver = MeetInTheMiddle(A, B, u_on, W, m, x_d, max_rises, right_bits)
+            self.solver = MeetInTheMiddle(A, B, u_on, W, m, x_d, max_rises, right_bits, samples_hint)
         elif max_rises is None:
             self.solver = ErrorTable(A, B, u_on, W, m, x_d)
         else:
@@ -63,5 +65,6 @@ def resolve(xhat_batch, A, B, u_on, W, m: int, x_d, *, prev=0, max_rises: Option
 
     Builds the solver for this one batch; keep a :class:`Resolver` to reuse it.
     """
-    return Resolver(A, B, u_on, W, m, x_d, max_rises=max_rises, method=method).solve(
-        xhat_batch, prev, workers)
+    samples = len(np.atleast_2d(xhat_batch))
+    return Resolver(A, B, u_on, W, m, x_d, max_rises=max_rises, method=method,
+                    samples_hint=samples).solve(xhat_batch, prev, workers)
