@@ -17,10 +17,10 @@ covariance of eq 4.6 (P0 = diag(0.1², 10²), Q = 10 V², B_w = B). Timed, for t
 (HiGHS has no MIQP, so no MILP of the same problem exists; a linear proxy would be
 another problem.) Every method's optimal error must equal the table's (rel 1e-9; ties
 may pick another sequence). It also times the meet-in-the-middle search for longer
-remaining horizons (m = 23 .. 30) against nothing but itself (no other exact method
+remaining horizons (m = 23 .. 40) against nothing but itself (no other exact method
 finishes there), checking its sequences by direct simulation.
 
-    python benchmarks/sensing_resolve.py            # S = 1000, 5 repeats (~30 s)
+    python benchmarks/sensing_resolve.py            # S = 1000, 5 repeats (~40 s)
     python benchmarks/sensing_resolve.py --quick    # S = 50, 1 repeat, no long horizons
 """
 from __future__ import annotations
@@ -165,17 +165,19 @@ def run(t_u: int, samples: int, repeats: int, pzc_samples: int) -> dict:
 
 
 def run_long(ms, samples: int) -> list[dict]:
-    """Meet in the middle above the table's limit: build and per-sample query time."""
+    """Meet in the middle above the table's limit: build and per-sample query time
+    (`samples` estimates up to m = 30, 3 above; beyond N = 25 from x(0) = 0)."""
     from pzc.analysis.sensing_solve import Resolver
 
     rows = []
     for m in ms:
-        x = estimates(N - m, samples, seed=m) if m <= N else np.zeros((samples, 2))
-        build_s, res = _timed(lambda: Resolver(A, B, U_ON, W, m, X_D), 1)
+        k = samples if m <= 30 else min(samples, 3)
+        x = estimates(N - m, k, seed=m) if m <= N else np.zeros((k, 2))
+        build_s, res = _timed(lambda: Resolver(A, B, U_ON, W, m, X_D, samples_hint=k), 1)
         solve_s, sol = _timed(lambda: res.solve(x), 1)
         ok = bool(np.allclose(res.problem.errors(x, sol.sequences), sol.errors, rtol=REL, atol=1e-15))
-        rows.append({"m": m, "method": sol.method, "split": (res.solver.m1, res.solver.m2),
-                     "build_s": build_s, "per_sample_s": solve_s / samples, "checked": ok})
+        rows.append({"m": m, "samples": k, "method": sol.method, "split": (res.solver.m1, res.solver.m2),
+                     "build_s": build_s, "per_sample_s": solve_s / k, "checked": ok})
     return rows
 
 
@@ -194,7 +196,8 @@ def _print(out: dict, long_rows: list) -> None:
           f"(+ {1e3 * out['build_s']:.2f} ms build), target < 100 ms: {'met' if per1000 < 0.1 else 'MISSED'}")
     for r in long_rows:
         print(f"m = {r['m']:>2} {r['method']} split {r['split'][0]}+{r['split'][1]}: build "
-              f"{r['build_s']:.2f} s, {1e3 * r['per_sample_s']:.3f} ms per sample, checked {r['checked']}")
+              f"{r['build_s']:.2f} s, {1e3 * r['per_sample_s']:.3f} ms per sample "
+              f"({r['samples']} samples), checked by simulation {r['checked']}")
 
 
 def main(argv=None) -> dict:
@@ -204,12 +207,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--update", type=int, default=16, help="T_u (m = 25 - T_u)")
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--pzc-samples", type=int, default=None, help="samples solved by the pzc back ends")
-    ap.add_argument("--long", default=None, help="comma-separated m for meet in the middle (default 23,26,30)")
+    ap.add_argument("--long", default=None, help="comma-separated m for meet in the middle (default 23,26,30,34,40)")
     args = ap.parse_args(argv)
     samples = args.samples or (50 if args.quick else 1000)
     repeats = args.repeats or (1 if args.quick else 5)
     pzc_samples = args.pzc_samples if args.pzc_samples is not None else (2 if args.quick else 20)
-    long_ms = [int(v) for v in (args.long or ("" if args.quick else "23,26,30")).split(",") if v]
+    long_ms = [int(v) for v in (args.long or ("" if args.quick else "23,26,30,34,40")).split(",") if v]
     out = run(args.update, samples, repeats, pzc_samples)
     out["long"] = run_long(long_ms, 5 if args.quick else 20)
     out["disagreements"] += sum(not r["checked"] for r in out["long"])
