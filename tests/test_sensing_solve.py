@@ -143,7 +143,7 @@ def test_meet_in_the_middle_equals_enumeration(m):
     np.testing.assert_allclose(mitm.problem.errors(x0, seqs), e_mitm, rtol=REL, atol=1e-15)
 
 
-@pytest.mark.parametrize("max_rises", [1, 3])
+@pytest.mark.parametrize("max_rises", [0, 1, 3])
 def test_meet_in_the_middle_with_charge_limit_equals_enumeration(max_rises):
     rng = np.random.default_rng(max_rises)
     m, x0 = 14, thesis_estimates(rng, 30)
@@ -154,6 +154,25 @@ def test_meet_in_the_middle_with_charge_limit_equals_enumeration(max_rises):
     seqs, e_mitm = mitm.solve_batch(x0, prev)
     np.testing.assert_allclose(e_mitm, e_table, rtol=REL, atol=1e-15)
     assert all(rising(tuple(s), p) <= max_rises for s, p in zip(seqs, prev))
+
+
+@pytest.mark.parametrize("samples_hint", [1, 1000])
+def test_meet_in_the_middle_default_split_is_exact(samples_hint):
+    # the split chosen from the measured costs for the batch size, not given
+    rng = np.random.default_rng(samples_hint)
+    x0 = thesis_estimates(rng, 10)
+    res = Resolver(A_T, B_T, U_ON, W_T, 15, XD_T, method="meet-in-the-middle", samples_hint=samples_hint)
+    assert 0 <= res.solver.m1 <= 15 and res.solver.m1 + res.solver.m2 == 15
+    _, e_table = ErrorTable(A_T, B_T, U_ON, W_T, 15, XD_T).solve_batch(x0)
+    np.testing.assert_allclose(res.solve(x0).errors, e_table, rtol=REL, atol=1e-15)
+
+
+def test_degenerate_horizons():
+    seqs, errors = ErrorTable(A_T, B_T, U_ON, W_T, 0, XD_T).solve_batch([[0.1, 0.0]])
+    assert seqs.shape == (1, 0) and errors[0] == pytest.approx(0.0, abs=1e-15)
+    one = resolve([[0.0]], [[0.9]], [1.0], 1.0, [[2.0]], 5, [3.0], method="meet-in-the-middle")
+    assert one.errors[0] == pytest.approx(brute(np.array([[0.9]]), np.array([1.0]), 1.0,
+                                                np.array([[2.0]]), 5, np.array([3.0]), [0.0]), rel=REL)
 
 
 def test_ties_any_optimal_sequence_is_accepted():
