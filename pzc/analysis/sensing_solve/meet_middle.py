@@ -99,11 +99,14 @@ class MeetInTheMiddle:
             return [(None, np.arange(len(self.left)))]
         r1 = rises(self.m1, prev)
         last = (np.arange(len(self.left)) >> (self.m1 - 1)) & 1 if self.m1 else np.full(1, prev)
-        groups = {}
-        for code in np.flatnonzero(r1 <= self.max_rises):
-            key = self.right.key(int(last[code]), self.max_rises - int(r1[code]))
-            groups.setdefault(key, []).append(code)
-        return [(key, np.array(codes)) for key, codes in groups.items()]
+        budget = np.minimum(self.max_rises - r1.astype(np.int64), self.right.cap)
+        groups = []
+        for b in (0, 1):
+            for k in range(self.right.cap + 1):
+                codes = np.flatnonzero((last == b) & (budget == k))   # budget < 0: too many edges
+                if codes.size:
+                    groups.append((self.right.key(b, k), codes))
+        return groups
 
     @property
     def m(self) -> int:
