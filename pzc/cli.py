@@ -359,6 +359,13 @@ def cmd_simulate(args) -> int:
     try:
         compiled = api.build(spec, args.task)
         spec_dist = compiled.task.disturbance  # the spec's values; flags override them
+        if compiled.task.objective.kind == "error":
+            raise PzcError(Diagnostic(
+                "E-usage", "`pzc simulate` re-solves the task's final boxes with a linear "
+                "objective at every step (by shifting the rows of one compiled MILP); it does not "
+                "take `minimize error`", compiled.task.spans.get("objective", compiled.task.span),
+                expected="a task with `minimize energy` or `minimize switches` and final boxes",
+                help="give every final line a tolerance and minimise energy for the closed loop"))
         if spec_dist.input_noise and args.noise is None:
             raise PzcError(Diagnostic(
                 "E-usage", "`pzc simulate` applies process noise per state signal; the task's "

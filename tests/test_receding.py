@@ -217,3 +217,17 @@ def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):
     bad.write_text(TEXT.replace("0.1 rad +- 0.01 rad", "2 rad +- 0.01 rad"))
     assert main(["simulate", str(bad)]) == 1
     assert "nothing to compare" in capsys.readouterr().err
+
+
+def test_simulate_refuses_minimize_error_with_a_position():
+    """A quadratic objective cannot be re-solved by HiGHS: a positioned usage error, no
+    traceback (the objective line of examples/error.pzs)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "simulate", "examples/error.pzs",
+                          "--task", "settle", "--offset", "2V"], capture_output=True, text=True, cwd=root)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert "error[E-usage]" in run.stderr and "minimize error" in run.stderr

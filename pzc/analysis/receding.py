@@ -165,6 +165,9 @@ def receding_model(compiled) -> RecedingModel:
     """Prepare a compiled on-off task for re-solves (condensed dynamics only)."""
     if compiled.is_modes or compiled.lowered is None:
         raise ValueError("receding horizon works on circuits with fixed levels (on-off, Case 1)")
+    if compiled.discrete.objective == "error" or not all(r.is_box for r in compiled.discrete.final):
+        raise ValueError("receding horizon re-solves final boxes with a linear objective; "
+                         "`minimize error` and target-only final lines are not supported")
     lowered = compiled.lowered
     if lowered.layout.get("dynamics") != "condensed":
         raise ValueError("receding horizon re-solves shift the final rows of the condensed "
