@@ -85,6 +85,12 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--plot", metavar="FILE.png", help="objective, energy and power against the first value")
     w.add_argument("--json", action="store_true", help="print the summary and rows as JSON only")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    h = sub.add_parser("schedule", help="sensor scheduling (thesis chapter IV): measurement times, "
+                       "Monte Carlo with integer updates (docs/sensing.md)")
+    h.add_argument("spec")
+    h.add_argument("--task")
+    h.add_argument("--json", action="store_true", help="the schedule as JSON on stdout")
+    h.add_argument("--plot", help="the reduced objective against the measurement time(s), a .png")
     m = sub.add_parser("simulate", help="receding-horizon closed loop vs open loop on a disturbed "
                        "plant (docs/receding.md)")
     m.add_argument("spec")
@@ -261,6 +267,28 @@ def _emit(compiled, path: str) -> None:
                                   expected="a file name ending in .lp, .mps or .ir")) from None
 
 
+def cmd_schedule(args) -> int:
+    """Sensor scheduling (thesis chapter IV): the three steps of section 4.3."""
+    import pzc.api as api
+    from pzc.api_sensing import schedule, summary, text
+
+    spec = api.load(args.spec)
+    with _stdout_guard(True):
+        found, result = schedule(spec, args.task)
+    if args.plot:
+        from pzc.analysis.sensing.plots import plot_single_measurement, plot_two_measurements
+
+        if not args.plot.endswith(".png"):
+            raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
+        draw = plot_single_measurement if len(found.times) == 1 else plot_two_measurements
+        draw(found.plant, args.plot)  # Fig 4.3, or Fig 4.5 for two measurements
+    if args.json:
+        sys.stdout.write(json.dumps(summary(found, result), indent=2, default=float) + "\n")
+    else:
+        print(text(found, result))
+    return EXIT_OK if found.assumption_holds else EXIT_FAILED
+
+
 def cmd_lqr(args) -> int:
     import pzc.api as api
     from pzc.analysis.lqr import default_r_values, lqr_sweep
@@ -416,7 +444,7 @@ def cmd_simulate(args) -> int:
 
 
 COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
-            "sweep": cmd_sweep, "simulate": cmd_simulate}
+            "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule}
 
 
 if __name__ == "__main__":

@@ -1,0 +1,64 @@
+"""A checked .pzs task -> the StochasticPlant of eq 4.1.
+
+The sampled plant (A, B per volt) comes from the compiler's discretisation; the rest
+from the task's chapter-IV lines:
+
+* C: one row per ``sensor`` line (the row of the signal map S for that signal), R: the
+  squared sensor noise on the diagonal;
+* Bw = B and Q = (``disturbance noise input`` SD)²: the disturbance is a voltage added
+  to the input, as in thesis 4.4;
+* P0 from the ``start ... +- SD`` spreads (diagonal in the signals), x0 from the start
+  means;
+* W and x_d from the final lines and their ``weight`` lines (``minimize error``, eq
+  4.17); with ``minimize energy`` (thesis 4.5) every final line weighs 1 (SI).
+
+Only two-level on-off circuits: the integer re-solves choose u ∈ {0, u_on} per step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.compiler import model
+from pzc.compiler.problem import DiscreteTask
+
+from .model import StochasticPlant
+
+
+class NotSchedulable(ValueError):
+    """The task cannot be a sensor-scheduling task (a message for the user)."""
+
+
+def stochastic_plant(spec: model.Spec, task: model.Task, discrete: DiscreteTask) -> StochasticPlant:
+    if task.sensing is None:
+        raise NotSchedulable(f"task '{task.name}' has no `sensor` line")
+    u_on = _on_voltage(discrete)
+    plant = discrete.plant
+    S = plant.S
+    if S.shape[0] != S.shape[1]:
+        raise NotSchedulable("sensor scheduling needs the signals to determine the state "
+                             "(a transfer function without zeros, a physical or a discrete actuator)")
+    S_inv = np.linalg.inv(S)
+    C = np.array([S[plant.signal_index(s.signal)] for s in task.sensing.sensors])
+    R = np.diag([s.noise ** 2 for s in task.sensing.sensors])
+    spread = np.zeros(plant.order)
+    for sv in task.start:
+        if sv.owner in ("", task.actuator):
+            spread[plant.signal_index(sv.signal)] = sv.spread
+    P0 = S_inv @ np.diag(spread ** 2) @ S_inv.T
+    weights = np.zeros(plant.order)
+    targets = np.zeros(plant.order)
+    for row in discrete.final:
+        weights[row.signal] = row.weight if row.weight is not None else 1.0
+        targets[row.signal] = row.target
+    W = S.T @ np.diag(weights) @ S
+    return StochasticPlant(A=plant.A, B=plant.B, C=C, Q=[[task.disturbance.input_noise ** 2]],
+                           R=R, P0=P0, N=discrete.steps, x_d=S_inv @ targets, W=W, u_on=u_on,
+                           x0=discrete.x0, name=task.name)
+
+
+def _on_voltage(discrete: DiscreteTask) -> float:
+    volts = sorted(set(float(v) for v in discrete.voltages))
+    if len(volts) != 2 or volts[0] != 0.0:
+        raise NotSchedulable("sensor scheduling re-solves on-off inputs: the circuit needs exactly "
+                             f"two levels, 0 V and the supply (it has {', '.join(f'{v:g} V' for v in volts)})")
+    return volts[1]

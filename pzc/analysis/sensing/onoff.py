@@ -1,0 +1,102 @@
+"""Monte Carlo of the on-off closed loop with integer re-optimisation (thesis 4.3, step 3).
+
+The loop of :func:`pzc.analysis.sensing.montecarlo.linear_closed_loop` with the
+unconstrained update replaced by the exact integer one: at each update time T_u the
+remaining inputs u(T_u..N-1) ∈ {0, u_on} minimise the *estimated* weighted final error
+(eq 4.7), solved for all samples at once by :class:`pzc.analysis.sensing_solve.Resolver`
+(one KD-tree query per sample; meet-in-the-middle for long remainders). Besides the
+true final error (eq 4.2) it records the assumption term of eq 4.12 — the estimated
+final error the update leaves — so that step 3 can compare it with the reduced
+objective of step 2.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from pzc.analysis.sensing_solve import Resolver
+
+from .kalman import estimate_update, schedule_covariances
+from .model import StochasticPlant
+
+
+@dataclass(frozen=True)
+class OnOffMonteCarlo:
+    measurement_times: tuple[int, ...]
+    update_times: tuple[int, ...]
+    weighted: np.ndarray  # (S,): true (x(N) - x_d)' W (x(N) - x_d), eq 4.2
+    assumption: np.ndarray  # (S,): estimated final error after the last update, eq 4.12
+    updates: np.ndarray  # (S, N - T_last): the inputs chosen at the last update (0/1)
+    estimates: np.ndarray  # (S, n): x̂(T_u) at the last update, what that update minimised from
+    problems: int  # integer problems solved (samples x updates)
+    method: str  # which exact re-solver ran
+
+    @property
+    def mean(self) -> float:
+        return float(self.weighted.mean())
+
+    @property
+    def standard_error(self) -> float:
+        return float(self.weighted.std(ddof=1) / np.sqrt(len(self.weighted)))
+
+    @property
+    def assumption_mean(self) -> float:
+        return float(self.assumption.mean())
+
+
+def _noise(rng, cov: np.ndarray, size: int) -> np.ndarray:
+    return rng.multivariate_normal(np.zeros(cov.shape[0]), cov, size=size, method="eigh")
+
+
+def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, samples: int,
+                      rng=None, update_times: Optional[Sequence[int]] = None,
+                      max_rises: Optional[int] = None) -> OnOffMonteCarlo:
+    """Simulate eq 4.1 with the intermittent filter and integer updates.
+
+    ``u_nominal`` is the open-loop 0/1 sequence of step 1; ``update_times`` default to
+    the last measurement time (a single update); each must come at or after the first
+    measurement. ``max_rises`` bounds the external chargings after an update.
+    """
+    rng = np.random.default_rng(rng)
+    times = [int(t) for t in times]
+    updates = sorted(int(t) for t in (update_times if update_times is not None else times[-1:]))
+    if updates and updates[0] < times[0]:
+        raise ValueError("an update before the first measurement has nothing to act on")
+    gains = schedule_covariances(plant, times).gains[0]
+    resolvers = {T: Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T, plant.x_d,
+                             max_rises=max_rises, samples_hint=samples) for T in updates}
+    bits = np.tile(np.asarray(u_nominal, dtype=np.uint8), (samples, 1))
+    x = plant.x0 + _noise(rng, plant.P0, samples)
+    xhat = np.broadcast_to(plant.x0, x.shape).copy()
+    assumption = np.zeros(samples)
+    at_update = xhat.copy()
+    method = ""
+    for k in range(plant.N):
+        if k in times:
+            y = x @ plant.C.T + _noise(rng, plant.R, samples)
+            xhat = estimate_update(plant, xhat, y, gains[times.index(k)])  # eq 4.4
+        if k in resolvers:
+            prev = bits[:, k - 1] if k else np.zeros(samples, dtype=np.uint8)
+            res = resolvers[k].solve(xhat, prev=prev)  # eq 4.7, exact over {0, 1}
+            bits[:, k:] = res.sequences
+            assumption, method, at_update = res.errors, res.method, xhat.copy()
+        u = bits[:, k:k + 1] * plant.u_on
+        x = x @ plant.A.T + u * plant.B + _noise(rng, plant.Q, samples) @ plant.Bw.T  # eq 4.1
+        xhat = xhat @ plant.A.T + u * plant.B  # eq 4.3 / 4.5
+    err = x - plant.x_d
+    last = updates[-1] if updates else plant.N
+    return OnOffMonteCarlo(tuple(times), tuple(updates), np.einsum("si,ij,sj->s", err, plant.W, err),
+                           assumption, bits[:, last:], at_update, samples * len(updates), method)
+
+
+def open_loop(plant: StochasticPlant, u_nominal, samples: int, rng=None) -> np.ndarray:
+    """The weighted final error of the nominal sequence on the disturbed plant (no feedback)."""
+    rng = np.random.default_rng(rng)
+    u = np.asarray(u_nominal, dtype=float) * plant.u_on
+    x = plant.x0 + _noise(rng, plant.P0, samples)
+    for k in range(plant.N):
+        x = x @ plant.A.T + u[k] * plant.B + _noise(rng, plant.Q, samples) @ plant.Bw.T
+    err = x - plant.x_d
+    return np.einsum("si,ij,sj->s", err, plant.W, err)

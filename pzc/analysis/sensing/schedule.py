@@ -1,0 +1,89 @@
+"""The three-step strategy of thesis section 4.3 for a .pzs task with `sensor` lines.
+
+Step 1: the open-loop sequence (the task's own objective: ``minimize error``, eq 4.17,
+        or ``minimize energy``, section 4.5), solved and checked by the normal pipeline.
+Step 2: the measurement times from the reduced objective (eqs 4.14-4.16 / A.4 / B.4),
+        evaluated exactly for every combination; the last measurement must leave the
+        update time T_u = T_last + delay at least n steps before the end (section 4.3:
+        "measurements need to be taken at least n steps before the end"), which is the
+        thesis's own shift from 18/24 to 17/23 in 4.4.2.3.
+Step 3: the assumption check (eq 4.12) by Monte Carlo with exact integer updates: the
+        estimated final error the update leaves must be small against the reduced
+        objective. ``updates`` > 1 updates at the last ``updates`` measurement times.
+
+Brute force (Fig 4.4): the same Monte Carlo for every (T_l, T_u) pair with one
+measurement, on common random numbers; the count of integer problems of each method is
+reported as in Table 4.1.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .model import StochasticPlant
+from .onoff import OnOffMonteCarlo, onoff_closed_loop, open_loop
+from .reduced import ScheduleScan, scan
+
+#: the assumption of eq 4.12 "holds" when the update's estimated final error is at most
+#: this fraction of the reduced objective (the thesis: 2.3 against 405, i.e. 0.6 %)
+ASSUMPTION_RATIO = 0.05
+
+
+@dataclass(frozen=True)
+class Schedule:
+    plant: StochasticPlant
+    nominal: np.ndarray  # step 1: the open-loop 0/1 sequence
+    scan: ScheduleScan  # step 2
+    times: tuple[int, ...]
+    update_times: tuple[int, ...]
+    expected: float  # the reduced objective at ``times`` (eq B.4)
+    monte_carlo: OnOffMonteCarlo  # step 3
+    open_loop_error: float  # the same samples without feedback
+    samples: int
+    seed: int
+
+    @property
+    def assumption_holds(self) -> bool:
+        return self.monte_carlo.assumption_mean <= ASSUMPTION_RATIO * self.expected
+
+    @property
+    def integer_problems(self) -> int:
+        """Step 1's problem plus the Monte Carlo's (Table 4.1, "reduced optimization")."""
+        return 1 + self.monte_carlo.problems
+
+    def brute_force_problems(self, pairs: int) -> int:
+        """Table 4.1's brute-force count: one problem per sample and candidate pair."""
+        return 1 + self.samples * pairs
+
+
+def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates: int,
+         delay: int, samples: int, seed: int, max_rises: Optional[int] = None) -> Schedule:
+    """Steps 2 and 3 for a given open-loop sequence (step 1 is the caller's)."""
+    latest = plant.N - plant.n - delay
+    if latest < measurements - 1:
+        raise ValueError(f"{plant.N} steps leave no room for {measurements} measurement(s) "
+                         f"{plant.n} steps plus a delay of {delay} before the end")
+    found = scan(plant, measurements, latest=latest)
+    times = found.best_times
+    update_times = tuple(t + delay for t in times[-updates:]) if updates else ()
+    mc = onoff_closed_loop(plant, times, nominal, samples, rng=seed, update_times=update_times,
+                           max_rises=max_rises)
+    base = float(open_loop(plant, nominal, samples, rng=seed).mean())
+    return Schedule(plant, np.asarray(nominal), found, times, update_times, found.best_value, mc,
+                    base, samples, seed)
+
+
+def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int, seed: int,
+                      max_rises: Optional[int] = None) -> np.ndarray:
+    """Fig 4.4: Monte-Carlo error for one measurement at T_l and one update at T_u >= T_l
+    ((N, N) array, NaN below the diagonal), every pair on the same random numbers."""
+    N = plant.N
+    out = np.full((N, N), np.nan)
+    for T_l in range(N):
+        for T_u in range(T_l, N):
+            mc = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
+                                   max_rises=max_rises)
+            out[T_l, T_u] = mc.mean
+    return out

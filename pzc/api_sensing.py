@@ -1,0 +1,94 @@
+"""The API's path for sensor-scheduling tasks (thesis chapter IV, ``pzc schedule``).
+
+Step 1 runs through the normal pipeline (compile, solve, independent check); steps 2
+and 3 run on the StochasticPlant the task describes (``pzc.analysis.sensing``).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
+from pzc.analysis.sensing.schedule import Schedule, plan
+from pzc.compiler import model
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.report import Result
+
+
+def schedule(spec: model.Spec, task: Optional[str] = None,
+             backend: Optional[str] = None) -> tuple[Schedule, Result]:
+    """(the three-step schedule, step 1's checked Result)."""
+    import pzc.api as api
+
+    t = api.pick_task(spec, task)
+    compiled = api.build(spec, t.name)
+    try:
+        if t.charge_limit is not None:
+            raise NotSchedulable("`limit charges` with sensor scheduling is not supported yet: the "
+                                 "updates would need the chargings left per sample")
+        plant = stochastic_plant(spec, t, compiled.discrete)
+    except NotSchedulable as exc:
+        raise PzcError(Diagnostic("E-usage", str(exc), t.spans.get("sensor", t.span),
+                                  expected="an on-off task with `sensor` lines")) from None
+    backend = backend or ("enumerate" if t.objective.kind == "error" else "highs")
+    sol, levels = api.solve(compiled, backend)
+    result = api.finish(compiled, backend, sol, levels)
+    if not result.ok:
+        raise PzcError(Diagnostic("E-usage", f"step 1 (the open-loop sequence) failed: "
+                                  f"{result.status}", t.span,
+                                  expected="a task whose nominal problem is solvable"))
+    nominal = (compiled.discrete.voltages[np.asarray(levels, int)] > 0).astype(np.uint8)
+    s = t.sensing
+    seed = t.disturbance.seed if t.disturbance.seed is not None else 0
+    try:
+        found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed)
+    except ValueError as exc:
+        raise PzcError(Diagnostic("E-value", str(exc), s.span,
+                                  expected="fewer measurements, a shorter delay or more steps")) from None
+    return found, result
+
+
+def summary(found: Schedule, result: Result) -> dict:
+    """The JSON of ``pzc schedule``."""
+    mc = found.monte_carlo
+    n_times = found.plant.N  # Table 4.1 counts every measurement time, N x S + 1
+    return {
+        "task": result.task,
+        "step1": {"backend": result.backend, "solver": result.solver, "status": result.status,
+                  "sequence": result.sequence, "objective": result.objective,
+                  "energy_J": result.energy_J, "checked": result.checked},
+        "step2": {"measurement_times": list(found.times), "expected_error": found.expected,
+                  "equation": "reduced objective, thesis eqs 4.14-4.16 / A.4 / B.4"},
+        "step3": {"update_times": list(found.update_times), "samples": found.samples,
+                  "seed": found.seed, "monte_carlo_error": mc.mean,
+                  "standard_error": mc.standard_error, "assumption_term": mc.assumption_mean,
+                  "assumption_holds": found.assumption_holds, "method": mc.method,
+                  "distinct_updates": int(len(np.unique(mc.updates, axis=0))) if mc.updates.size else 0},
+        "open_loop_error": found.open_loop_error,
+        "integer_problems": {"reduced_strategy": found.integer_problems,
+                             "brute_force_single_measurement": found.brute_force_problems(n_times)},
+    }
+
+
+def text(found: Schedule, result: Result) -> str:
+    d = summary(found, result)
+    s1, s2, s3 = d["step1"], d["step2"], d["step3"]
+    holds = "holds" if s3["assumption_holds"] else "does NOT hold: add an update or measure earlier"
+    share = 100 * s3["assumption_term"] / s2["expected_error"] if s2["expected_error"] else 0.0
+    ups = ", ".join(map(str, s3["update_times"])) or "none"
+    return "\n".join([
+        f"task {d['task']}: sensor scheduling (thesis 4.3)",
+        f"  step 1: open-loop sequence ({s1['backend']}, {s1['status']}): "
+        + " ".join(s1["sequence"]) + f"; objective {s1['objective']:.6g}",
+        f"  step 2: measurement time(s) {', '.join(map(str, s2['measurement_times']))}: "
+        f"expected error {s2['expected_error']:.4g} (reduced objective, eq B.4)",
+        f"  step 3: Monte Carlo ({s3['samples']} samples, seed {s3['seed']}) with exact integer "
+        f"updates at {ups} ({s3['method']}): error {s3['monte_carlo_error']:.4g} "
+        f"± {s3['standard_error']:.2g}; assumption term (eq 4.12) {s3['assumption_term']:.4g} "
+        f"= {share:.2f} % of the expected error: {holds}",
+        f"  distinct update sequences in the Monte Carlo: {s3['distinct_updates']}",
+        f"  open loop on the same samples: {d['open_loop_error']:.4g}",
+        f"  integer problems: {d['integer_problems']['reduced_strategy']} (brute force over the "
+        f"measurement times: {d['integer_problems']['brute_force_single_measurement']})",
+    ])

@@ -1,0 +1,107 @@
+"""`pzc schedule`: the three-step strategy of thesis 4.3 on examples/sensing.pzs (4.4)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pzc.api as api
+from pzc.analysis.sensing import section_4_4
+from pzc.analysis.sensing.from_spec import stochastic_plant
+from pzc.analysis.sensing.onoff import onoff_closed_loop
+from pzc.analysis.sensing.schedule import brute_force_pairs
+from pzc.api_sensing import schedule, summary
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "sensing.pzs"
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return api.load(EXAMPLE)
+
+
+def test_the_spec_gives_the_section_4_4_plant(spec):
+    """The language path builds the same StochasticPlant as the library's constructor."""
+    t = spec.tasks["single"]
+    plant = stochastic_plant(spec, t, api.build(spec, "single").discrete)
+    ref = section_4_4("check")
+    for name in ("A", "B", "C", "R", "P0", "W", "x_d", "Bw"):
+        assert np.allclose(getattr(plant, name), getattr(ref, name), rtol=1e-4, atol=1e-12), name
+    assert plant.Q[0, 0] == pytest.approx(10.0, rel=1e-4) and plant.N == 25 and plant.u_on == 20
+
+
+@pytest.mark.parametrize("task, times, updates, expected, mc, assumption, holds", [
+    ("single", (16,), (16,), 406.06, 405.0, 2.11, True),          # thesis 405.4 / 404.1 / 2.346
+    ("two", (16, 17), (17,), 351.01, 359.1, 9.46, True),          # thesis 349.5 / 350.3
+    ("high_one_update", (17, 23), (23,), 1404.2, 2348, 953.9, False),   # thesis 1400 / 1802.3 / 325.8
+    ("high_two_updates", (17, 23), (17, 23), 1404.2, 1593, 196.1, False),  # thesis 1565.5 / 138.1
+    ("single_printed", (17,), (17,), 453.04, 1824, 1377, False),  # the printed 0.1 rad
+])
+def test_three_steps(spec, task, times, updates, expected, mc, assumption, holds):
+    found, result = schedule(spec, task)
+    assert result.ok and result.status == "optimal"
+    assert found.times == times and found.update_times == updates
+    assert found.expected == pytest.approx(expected, rel=2e-4)
+    assert found.monte_carlo.mean == pytest.approx(mc, rel=2e-3)
+    assert found.monte_carlo.assumption_mean == pytest.approx(assumption, rel=3e-3)
+    assert found.assumption_holds is holds
+    # feedback always beats the open loop on the same samples
+    assert found.monte_carlo.mean < found.open_loop_error
+
+
+def test_integer_updates_are_the_exact_optimum():
+    """Each update of the Monte Carlo is the brute-force optimum over all 2^m on-off
+    continuations from its own estimate (eq 4.7), and the assumption term is its error."""
+    import itertools
+
+    p = section_4_4("check")
+    mc = onoff_closed_loop(p, [20], np.zeros(25, dtype=np.uint8), 30, rng=5)
+    m = 5
+    Ak = [np.linalg.matrix_power(p.A, k) for k in range(m + 1)]
+    gamma = np.stack([Ak[m - 1 - i] @ p.B for i in range(m)], axis=1) * p.u_on
+    seqs = np.array(list(itertools.product((0, 1), repeat=m)), float)
+    for xhat, chosen, err in zip(mc.estimates, mc.updates, mc.assumption):
+        finals = xhat @ Ak[m].T + seqs @ gamma.T - p.x_d
+        errors = np.einsum("si,ij,sj->s", finals, p.W, finals)
+        mine = xhat @ Ak[m].T + gamma @ chosen - p.x_d
+        assert mine @ p.W @ mine == pytest.approx(errors.min(), rel=1e-9, abs=1e-12)
+        assert err == pytest.approx(errors.min(), rel=1e-9, abs=1e-12)
+
+
+def test_brute_force_pairs_agree_with_the_reduced_choice():
+    """Fig 4.4 on fewer samples: the best (T_l, T_u) pair measures at the reduced
+    objective's time 16 or its neighbours, and updating later than ~T_l + 3 costs."""
+    p = section_4_4("check")
+    from pzc.analysis.sensing_solve import Resolver
+
+    nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+    grid = brute_force_pairs(p, nominal, 2000, seed=3)
+    T_l, T_u = np.unravel_index(np.nanargmin(grid), grid.shape)
+    assert 14 <= T_l <= 18 and T_l <= T_u <= T_l + 3
+    assert grid[16, 16] < 1.02 * np.nanmin(grid)
+    assert grid[16, 24] > 1.5 * grid[16, 16]  # one step left: the assumption breaks
+
+
+def test_cli_text_json_and_plot(tmp_path):
+    png = tmp_path / "fig43.png"
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(EXAMPLE), "--task", "single",
+                          "--json", "--plot", str(png)], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    data = json.loads(run.stdout)
+    assert data["step2"]["measurement_times"] == [16]
+    assert data["step3"]["assumption_holds"] is True and data["step3"]["method"] == "enumerate-kd"
+    assert data["integer_problems"] == {"reduced_strategy": 20001,
+                                        "brute_force_single_measurement": 500001}
+    assert png.stat().st_size > 5000
+    bad = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(EXAMPLE), "--task",
+                          "high_one_update"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 1 and "does NOT hold" in bad.stdout
+
+
+def test_a_task_without_sensor_is_refused(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", "examples/table21.pzs"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 2 and "error[E-usage]" in run.stderr and "Traceback" not in run.stderr
