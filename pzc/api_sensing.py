@@ -49,6 +49,17 @@ def schedule(spec: model.Spec, task: Optional[str] = None,
     return found, result
 
 
+def update_table(found: Schedule):
+    """The on-board table of the last update (thesis 4.4.2.4): exact intervals of the
+    measurement axis for one scalar measurement and one update, else the distinct
+    updates the Monte Carlo used."""
+    from pzc.analysis.sensing.tables import interval_table, sampled_table
+
+    if len(found.times) == 1 and len(found.update_times) == 1 and found.plant.p == 1:
+        return interval_table(found.plant, found.times[0], found.update_times[0], found.nominal)
+    return sampled_table(found.monte_carlo)
+
+
 def summary(found: Schedule, result: Result) -> dict:
     """The JSON of ``pzc schedule``."""
     mc = found.monte_carlo

@@ -91,6 +91,10 @@ def make_parser() -> argparse.ArgumentParser:
     h.add_argument("--task")
     h.add_argument("--json", action="store_true", help="the schedule as JSON on stdout")
     h.add_argument("--plot", help="the reduced objective against the measurement time(s), a .png")
+    h.add_argument("--table", help="write the on-board update table as JSON (thesis 4.4.2.4)")
+    h.add_argument("--header", help="write the update table as a C header for a microcontroller")
+    h.add_argument("--table-plot", help="probability and cumulative probability of the stored "
+                   "updates (Figs 4.9-4.11), a .png")
     m = sub.add_parser("simulate", help="receding-horizon closed loop vs open loop on a disturbed "
                        "plant (docs/receding.md)")
     m.add_argument("spec")
@@ -282,11 +286,36 @@ def cmd_schedule(args) -> int:
             raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
         draw = plot_single_measurement if len(found.times) == 1 else plot_two_measurements
         draw(found.plant, args.plot)  # Fig 4.3, or Fig 4.5 for two measurements
+    if args.table or args.header or args.table_plot:
+        _write_update_table(args, spec, found)
     if args.json:
         sys.stdout.write(json.dumps(summary(found, result), indent=2, default=float) + "\n")
     else:
         print(text(found, result))
     return EXIT_OK if found.assumption_holds else EXIT_FAILED
+
+
+def _write_update_table(args, spec, found) -> None:
+    """--table FILE.json, --header FILE.h, --table-plot FILE.png (thesis 4.4.2.4)."""
+    import pzc.api as api
+    from pzc.analysis.sensing.tables import c_header, plot_table, table_json
+    from pzc.api_sensing import update_table
+
+    task = api.pick_task(spec, args.task)
+    plant = api.build(spec, task.name).discrete.plant
+    sensor = task.sensing.sensors[0].signal
+    unit = plant.signal_units[plant.signal_index(sensor)]
+    table = update_table(found)
+    if args.table:
+        Path(args.table).write_text(json.dumps(table_json(table, task.name, sensor), indent=2) + "\n",
+                                    encoding="utf-8")
+    if args.header:
+        if table.lower is None:
+            raise UsageError("--header needs one scalar measurement and one update "
+                             "(an interval table); use --table for the sampled one")
+        Path(args.header).write_text(c_header(table, task.name, sensor, unit), encoding="utf-8")
+    if args.table_plot:
+        plot_table(table, args.table_plot)
 
 
 def cmd_lqr(args) -> int:
