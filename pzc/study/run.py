@@ -12,7 +12,6 @@ study goes on.
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
 import os
 import time
@@ -113,56 +112,24 @@ def execute(study: Study, config: RunConfig, workers: Optional[int] = None,
             scheduler: Optional[str] = None, on_done: Optional[Progress] = None) -> list[dict]:
     """Rows in point order. ``workers`` 1 runs inline; otherwise Dask (local processes,
     default one per CPU, or the cluster at ``scheduler``)."""
+    from pzc.parallel import parallel_map
+
     points = study.points
     if workers is None:
         workers = os.cpu_count() or 1
-    if scheduler is None and (workers <= 1 or len(points) <= 1):
-        rows = []
-        for k, p in enumerate(points):
-            rows.append(_row(p, run_point(p, config)))
-            if on_done:
-                on_done(k + 1, len(points), rows[-1])
-        return rows
-    return _execute_dask(points, config, min(workers, len(points)), scheduler, on_done)
+
+    def arrived(done: int, total: int, i: int, solved: dict) -> None:
+        if on_done:
+            on_done(done, total, _row(points[i], solved))
+
+    solved = parallel_map(run_point, points, args=(config,), workers=workers, scheduler=scheduler,
+                          on_result=arrived, on_error=_worker_failed)
+    return [_row(p, s) for p, s in zip(points, solved)]
 
 
-def _execute_dask(points: Sequence[Point], config: RunConfig, workers: int,
-                  scheduler: Optional[str], on_done: Optional[Progress]) -> list[dict]:
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            from pzc.diagnostics import Diagnostic, PzcError
-
-            raise PzcError(Diagnostic(
-                "E-usage", f"cannot reach the Dask scheduler at {scheduler}: {exc}", text=scheduler,
-                expected="the address of a running scheduler, e.g. tcp://127.0.0.1:8786",
-                help="start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
-                     "or leave out --scheduler for local processes")) from None
-    try:
-        futures = {client.submit(run_point, p, config, pure=False): p for p in points}
-        rows: dict[int, dict] = {}
-        for done, fut in enumerate(as_completed(futures), 1):
-            p = futures[fut]
-            try:
-                solved = fut.result()
-            except Exception as exc:  # the worker died or could not import pzc
-                solved = {"status": "error", "checked": False, "message": f"{type(exc).__name__}: {exc}"}
-            rows[p.index] = _row(p, solved)
-            if on_done:
-                on_done(done, len(points), rows[p.index])
-        return [rows[p.index] for p in points]
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+def _worker_failed(exc: BaseException) -> dict:
+    """A point whose worker died or could not import pzc (run_point catches the rest)."""
+    return {"status": "error", "checked": False, "message": f"{type(exc).__name__}: {exc}"}
 
 
 def row_ok(row: dict) -> bool:
