@@ -16,7 +16,7 @@ import math
 import os
 import time
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 from pzc.backends import SolveOptions
 from pzc.compiler.lower import LoweringOptions
