@@ -34,11 +34,11 @@ def test_the_spec_gives_the_section_4_4_plant(spec):
 
 
 @pytest.mark.parametrize("task, times, updates, expected, mc, assumption, holds", [
-    ("single", (16,), (16,), 406.06, 405.0, 2.11, True),          # thesis 405.4 / 404.1 / 2.346
-    ("two", (16, 17), (17,), 351.01, 359.1, 9.46, True),          # thesis 349.5 / 350.3
-    ("high_one_update", (17, 23), (23,), 1404.2, 2348, 953.9, False),   # thesis 1400 / 1802.3 / 325.8
-    ("high_two_updates", (17, 23), (17, 23), 1404.2, 1593, 196.1, False),  # thesis 1565.5 / 138.1
-    ("single_printed", (17,), (17,), 453.04, 1824, 1377, False),  # the printed 0.1 rad
+    ("single", (16,), (16,), 406.07, 406.27, 2.157, True),          # thesis 405.4 / 404.1 / 2.346
+    ("two", (16, 17), (17,), 351.01, 358.78, 9.320, True),          # thesis 349.5 / 350.3
+    ("high_one_update", (17, 23), (23,), 1404.25, 2353.4, 940.35, False),   # thesis 1400 / 1802.3 / 325.8
+    ("high_two_updates", (17, 23), (17, 23), 1404.25, 1591.5, 196.16, False),  # thesis 1565.5 / 138.1
+    ("single_printed", (17,), (17,), 453.05, 1813.3, 1368.8, False),  # the printed 0.1 rad
 ])
 def test_three_steps(spec, task, times, updates, expected, mc, assumption, holds):
     found, result = schedule(spec, task)

@@ -32,6 +32,7 @@ class OnOffMonteCarlo:
     estimates: np.ndarray  # (S, n): x̂(T_u) at the last update, what that update minimised from
     problems: int  # integer problems solved (samples x updates)
     method: str  # which exact re-solver ran
+    states: Optional[np.ndarray] = None  # (S, N+1, n) with record=True
 
     @property
     def mean(self) -> float:
@@ -46,20 +47,41 @@ class OnOffMonteCarlo:
         return float(self.assumption.mean())
 
 
-def _noise(rng, cov: np.ndarray, size: int) -> np.ndarray:
+def _noise(rng, cov: np.ndarray, size) -> np.ndarray:
     return rng.multivariate_normal(np.zeros(cov.shape[0]), cov, size=size, method="eigh")
+
+
+@dataclass(frozen=True)
+class Draws:
+    """The random numbers of one Monte Carlo: the open and the closed loops use the same
+    ones, so their difference is the feedback's, not the samples'."""
+
+    x0: np.ndarray  # (S, n) initial states
+    w: np.ndarray  # (N, S, k) process noise
+    v: np.ndarray  # (N, S, p) measurement noise (used at the measurement times)
+
+
+def draws(plant: StochasticPlant, samples: int, rng=None) -> Draws:
+    rng = np.random.default_rng(rng)
+    x0 = plant.x0 + _noise(rng, plant.P0, samples)
+    w = _noise(rng, plant.Q, (plant.N, samples))
+    v = _noise(rng, plant.R, (plant.N, samples))
+    return Draws(x0, w, v)
 
 
 def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, samples: int,
                       rng=None, update_times: Optional[Sequence[int]] = None,
-                      max_rises: Optional[int] = None) -> OnOffMonteCarlo:
+                      max_rises: Optional[int] = None, record: bool = False) -> OnOffMonteCarlo:
     """Simulate eq 4.1 with the intermittent filter and integer updates.
 
     ``u_nominal`` is the open-loop 0/1 sequence of step 1; ``update_times`` default to
     the last measurement time (a single update); each must come at or after the first
-    measurement. ``max_rises`` bounds the external chargings after an update.
+    measurement. ``max_rises`` bounds the external chargings after an update. ``rng``
+    is a seed or Generator for :func:`draws`, or a :class:`Draws` to reuse.
+    ``record`` keeps every state trajectory (for the time-response plots).
     """
-    rng = np.random.default_rng(rng)
+    d = rng if isinstance(rng, Draws) else draws(plant, samples, rng)
+    samples = len(d.x0)
     times = [int(t) for t in times]
     updates = sorted(int(t) for t in (update_times if update_times is not None else times[-1:]))
     if updates and updates[0] < times[0]:
@@ -68,14 +90,15 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     resolvers = {T: Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T, plant.x_d,
                              max_rises=max_rises, samples_hint=samples) for T in updates}
     bits = np.tile(np.asarray(u_nominal, dtype=np.uint8), (samples, 1))
-    x = plant.x0 + _noise(rng, plant.P0, samples)
+    x = d.x0.copy()
     xhat = np.broadcast_to(plant.x0, x.shape).copy()
     assumption = np.zeros(samples)
     at_update = xhat.copy()
     method = ""
+    path = [x] if record else None
     for k in range(plant.N):
         if k in times:
-            y = x @ plant.C.T + _noise(rng, plant.R, samples)
+            y = x @ plant.C.T + d.v[k]
             xhat = estimate_update(plant, xhat, y, gains[times.index(k)])  # eq 4.4
         if k in resolvers:
             prev = bits[:, k - 1] if k else np.zeros(samples, dtype=np.uint8)
@@ -83,20 +106,27 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
             bits[:, k:] = res.sequences
             assumption, method, at_update = res.errors, res.method, xhat.copy()
         u = bits[:, k:k + 1] * plant.u_on
-        x = x @ plant.A.T + u * plant.B + _noise(rng, plant.Q, samples) @ plant.Bw.T  # eq 4.1
+        x = x @ plant.A.T + u * plant.B + d.w[k] @ plant.Bw.T  # eq 4.1
         xhat = xhat @ plant.A.T + u * plant.B  # eq 4.3 / 4.5
+        if record:
+            path.append(x)
     err = x - plant.x_d
     last = updates[-1] if updates else plant.N
     return OnOffMonteCarlo(tuple(times), tuple(updates), np.einsum("si,ij,sj->s", err, plant.W, err),
-                           assumption, bits[:, last:], at_update, samples * len(updates), method)
+                           assumption, bits[:, last:], at_update, samples * len(updates), method,
+                           np.stack(path, axis=1) if record else None)
 
 
-def open_loop(plant: StochasticPlant, u_nominal, samples: int, rng=None) -> np.ndarray:
-    """The weighted final error of the nominal sequence on the disturbed plant (no feedback)."""
-    rng = np.random.default_rng(rng)
+def open_loop(plant: StochasticPlant, u_nominal, samples: int, rng=None, record: bool = False):
+    """The weighted final error of the nominal sequence on the disturbed plant (no
+    feedback), on the same random numbers as :func:`onoff_closed_loop` with that ``rng``;
+    with ``record`` also the trajectories (S, N+1, n)."""
+    d = rng if isinstance(rng, Draws) else draws(plant, samples, rng)
     u = np.asarray(u_nominal, dtype=float) * plant.u_on
-    x = plant.x0 + _noise(rng, plant.P0, samples)
+    x, path = d.x0.copy(), [d.x0]
     for k in range(plant.N):
-        x = x @ plant.A.T + u[k] * plant.B + _noise(rng, plant.Q, samples) @ plant.Bw.T
+        x = x @ plant.A.T + u[k] * plant.B + d.w[k] @ plant.Bw.T
+        path.append(x)
     err = x - plant.x_d
-    return np.einsum("si,ij,sj->s", err, plant.W, err)
+    weighted = np.einsum("si,ij,sj->s", err, plant.W, err)
+    return (weighted, np.stack(path, axis=1)) if record else weighted
