@@ -91,6 +91,14 @@ def make_parser() -> argparse.ArgumentParser:
     h.add_argument("--task")
     h.add_argument("--json", action="store_true", help="the schedule as JSON on stdout")
     h.add_argument("--plot", help="the reduced objective against the measurement time(s), a .png")
+    h.add_argument("--reduce-updates", action="store_true",
+                   help="the thesis's procedure for the fewest updates (4.3, case 2)")
+    h.add_argument("--brute-force", action="store_true",
+                   help="Monte Carlo over every (measurement, update) time pair (Fig 4.4)")
+    h.add_argument("--workers", type=int, default=1, help="local processes for --brute-force")
+    h.add_argument("--scheduler", help="a Dask scheduler address for --brute-force")
+    h.add_argument("--responses", help="time responses open vs one/two measurements (Figs 4.7, 4.8), a .png")
+    h.add_argument("--full-measurement", help="the full-measurement curve (eq 4.22, Fig 4.2), a .png")
     h.add_argument("--table", help="write the on-board update table as JSON (thesis 4.4.2.4)")
     h.add_argument("--header", help="write the update table as a C header for a microcontroller")
     h.add_argument("--table-plot", help="probability and cumulative probability of the stored "
@@ -288,11 +296,69 @@ def cmd_schedule(args) -> int:
         draw(found.plant, args.plot)  # Fig 4.3, or Fig 4.5 for two measurements
     if args.table or args.header or args.table_plot:
         _write_update_table(args, spec, found)
+    extras = _schedule_extras(args, spec, found)
     if args.json:
-        sys.stdout.write(json.dumps(summary(found, result), indent=2, default=float) + "\n")
+        extra = {k: v for k, v in extras.items() if k != "lines"}
+        sys.stdout.write(json.dumps({**summary(found, result), **extra}, indent=2, default=float) + "\n")
     else:
         print(text(found, result))
+        for line in extras.get("lines", []):
+            print("  " + line)
     return EXIT_OK if found.assumption_holds else EXIT_FAILED
+
+
+def _schedule_extras(args, spec, found) -> dict:
+    """--reduce-updates, --brute-force (with --workers/--scheduler), --responses,
+    --full-measurement: the rest of thesis 4.3-4.4 on request."""
+    from pzc.analysis.sensing import schedule as sch
+
+    out: dict = {"lines": []}
+    task = spec.tasks[args.task] if args.task else next(iter(spec.tasks.values()))
+    delay = task.sensing.delay
+    if args.reduce_updates:
+        plan = sch.reduce_updates(found.plant, found.times, found.nominal, found.samples, found.seed,
+                                  delay, found.expected)
+        out["update_reduction"] = {"update_times": list(plan.update_times), "holds": plan.holds,
+                                   "monte_carlo_error": plan.monte_carlo.mean,
+                                   "assumption_term": plan.monte_carlo.assumption_mean, "note": plan.note}
+        out["lines"].append(f"update reduction (4.3 case 2): updates at "
+                            f"{', '.join(map(str, plan.update_times))}: {plan.note}")
+    if args.brute_force:
+        brute = _brute_force(args, found)
+        out["brute_force"] = brute["brute_force"]
+        out["lines"] += brute["lines"]
+    if args.responses:
+        from pzc.analysis.sensing.responses import plot_responses, responses
+
+        plot_responses(responses(found.plant, found.nominal, found.samples, found.seed, delay),
+                       args.responses, task.sample)
+    if args.full_measurement:
+        from pzc.analysis.sensing.plots import plot_full_measurement
+
+        plot_full_measurement(found.plant, args.full_measurement)
+    return out
+
+
+def _brute_force(args, found) -> dict:
+    """Fig 4.4: every (T_l, T_u) pair, with a progress bar on stderr."""
+    import numpy as np
+
+    from pzc.analysis.sensing.schedule import brute_force_pairs, brute_force_problems
+    from pzc.study.progress import progress_bar
+
+    with progress_bar(not args.json, label="pairs") as bar:
+        on = (lambda done, total, i, row: bar(done, total, {"status": "optimal", "checked": True})) \
+            if bar else None
+        grid = brute_force_pairs(found.plant, found.nominal, found.samples, found.seed,
+                                 workers=args.workers, scheduler=args.scheduler, on_result=on)
+    T_l, T_u = (int(v) for v in np.unravel_index(np.nanargmin(grid), grid.shape))
+    best = float(grid[T_l, T_u])
+    problems = brute_force_problems(found.plant, found.samples)
+    line = (f"brute force (Fig 4.4): best pair T_l = {T_l}, T_u = {T_u}: {best:.4g}; "
+            f"{problems} integer problems against the reduced strategy's {found.integer_problems}")
+    return {"brute_force": {"best": [T_l, T_u], "error": best, "integer_problems": problems,
+                            "grid": [[None if np.isnan(v) else float(v) for v in row] for row in grid]},
+            "lines": [line]}
 
 
 def _write_update_table(args, spec, found) -> None:

@@ -105,3 +105,49 @@ def test_a_task_without_sensor_is_refused(tmp_path):
     run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", "examples/table21.pzs"],
                          capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 2 and "error[E-usage]" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_update_reduction_procedure():
+    """4.3 case 2: with the variance of 10 V² one update at 17 suffices for (16, 17);
+    with 50 V² even updates at 17 and 23 leave too large an assumption term."""
+    from pzc.analysis.sensing.reduced import reduced_objective
+    from pzc.analysis.sensing.schedule import reduce_updates
+    from pzc.analysis.sensing_solve import Resolver
+
+    for var, times, want, holds in ((10.0, (16, 17), (17,), True), (50.0, (17, 23), (17, 23), False)):
+        p = section_4_4("check", disturbance_var=var)
+        nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+        expected = float(reduced_objective(p, [list(times)])[0])
+        plan = reduce_updates(p, times, nominal, 5000, 1, 0, expected)
+        assert plan.update_times == want and plan.holds is holds
+        assert (plan.monte_carlo.assumption_mean <= 0.05 * expected) is holds
+
+
+def test_time_responses_show_the_feedback():
+    """Figs 4.7/4.8: on the worst open-loop sample, feedback ends nearer the target."""
+    from pzc.analysis.sensing.responses import responses
+    from pzc.analysis.sensing_solve import Resolver
+
+    p = section_4_4("check")
+    nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+    data = responses(p, nominal, 1000, 1)
+    final = {k: v[-1] - p.x_d for k, v in data["states"].items()}
+    err = {k: float(e @ p.W @ e) for k, e in final.items()}
+    assert err["nominal"] < 1e-3
+    assert err["one measurement (16)"] < 0.5 * err["open loop"]
+    assert err["two measurements (16, 17)"] < 0.5 * err["open loop"]
+
+
+def test_cli_brute_force_on_two_workers_reduce_updates_and_plots(tmp_path):
+    small = tmp_path / "sensing.pzs"
+    small.write_text(EXAMPLE.read_text().replace("montecarlo 20000", "montecarlo 300"))
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(small), "--task", "single",
+                          "--json", "--brute-force", "--workers", "2", "--reduce-updates",
+                          "--responses", str(tmp_path / "r.png"), "--full-measurement",
+                          str(tmp_path / "f.png")], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    data = json.loads(run.stdout)
+    brute = data["brute_force"]
+    assert 14 <= brute["best"][0] <= 18 and brute["integer_problems"] == 1 + 300 * 325
+    assert data["update_reduction"]["update_times"] == [16]
+    assert (tmp_path / "r.png").stat().st_size > 5000 and (tmp_path / "f.png").stat().st_size > 5000

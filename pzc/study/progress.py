@@ -8,7 +8,7 @@ from pzc.study.run import Progress, row_ok
 
 
 @contextlib.contextmanager
-def progress_bar(enabled: bool = True) -> Iterator[Optional[Progress]]:
+def progress_bar(enabled: bool = True, label: str = "sweep") -> Iterator[Optional[Progress]]:
     """Yields an ``on_done(done, total, row)`` callback drawing a rich progress bar on
     stderr (None when disabled)."""
     if not enabled:
@@ -17,7 +17,7 @@ def progress_bar(enabled: bool = True) -> Iterator[Optional[Progress]]:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn
 
-    bar = Bar(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+    bar = Bar(TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
               TimeElapsedColumn(), console=Console(stderr=True), transient=False)
     state = {"id": None, "failed": 0}
 

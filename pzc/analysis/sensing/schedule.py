@@ -75,15 +75,67 @@ def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates
                     base, samples, seed)
 
 
+def _pair_row(T_l: int, plant: StochasticPlant, nominal, samples: int, seed: int,
+              max_rises: Optional[int]) -> np.ndarray:
+    """Fig 4.4's row for one measurement time: the Monte-Carlo error for every T_u >= T_l."""
+    row = np.full(plant.N, np.nan)
+    for T_u in range(T_l, plant.N):
+        row[T_u] = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
+                                     max_rises=max_rises).mean
+    return row
+
+
 def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int, seed: int,
-                      max_rises: Optional[int] = None) -> np.ndarray:
+                      max_rises: Optional[int] = None, workers: int = 1,
+                      scheduler: Optional[str] = None, on_result=None) -> np.ndarray:
     """Fig 4.4: Monte-Carlo error for one measurement at T_l and one update at T_u >= T_l
-    ((N, N) array, NaN below the diagonal), every pair on the same random numbers."""
-    N = plant.N
-    out = np.full((N, N), np.nan)
-    for T_l in range(N):
-        for T_u in range(T_l, N):
-            mc = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
-                                   max_rises=max_rises)
-            out[T_l, T_u] = mc.mean
-    return out
+    ((N, N) array, NaN below the diagonal), every pair on the same random numbers; one
+    row per task, inline, on local processes or on a Dask scheduler."""
+    from pzc.parallel import parallel_map
+
+    rows = parallel_map(_pair_row, list(range(plant.N)), args=(plant, nominal, samples, seed, max_rises),
+                        workers=workers, scheduler=scheduler, on_result=on_result)
+    return np.array(rows)
+
+
+def brute_force_problems(plant: StochasticPlant, samples: int) -> int:
+    """Integer problems the brute force of Fig 4.4 solves: one per sample and pair, + step 1."""
+    return 1 + samples * plant.N * (plant.N + 1) // 2
+
+
+@dataclass(frozen=True)
+class UpdatePlan:
+    """The thesis's update-reduction procedure (4.3, step 3, case 2)."""
+
+    update_times: tuple[int, ...]
+    monte_carlo: OnOffMonteCarlo
+    holds: bool
+    note: str
+
+
+def reduce_updates(plant: StochasticPlant, times, nominal, samples: int, seed: int, delay: int,
+                   expected: float, max_rises: Optional[int] = None) -> UpdatePlan:
+    """Updates at every measurement time first; if the assumption (eq 4.12) then holds at
+    the final update, keep the last update alone and add, one at a time, the latest
+    earlier update whose own assumption term is small, until it holds with the fewest
+    updates. If it fails even with every update, the separation does not apply."""
+    limit = ASSUMPTION_RATIO * expected
+    run = lambda ups: onoff_closed_loop(plant, times, nominal, samples, rng=seed,  # noqa: E731
+                                        update_times=ups, max_rises=max_rises)
+    every = sorted({t + delay for t in times})
+    full = run(every)
+    if full.assumption_mean > limit:
+        return UpdatePlan(tuple(every), full, False,
+                          f"even {len(every)} update(s), at every measurement, leave an assumption "
+                          f"term of {full.assumption_mean:.4g} (> {limit:.4g}): the separation of "
+                          "eq 4.12 does not hold; measurement and update times need a joint search")
+    chosen = [every[-1]]
+    while True:
+        mc = run(chosen)
+        if mc.assumption_mean <= limit:
+            return UpdatePlan(tuple(chosen), mc, True, f"{len(chosen)} of {len(every)} update(s) suffice")
+        earlier = [T for T in range(chosen[0] - 1, times[0] + delay - 1, -1)
+                   if run([T]).assumption_mean <= limit]
+        if not earlier:
+            return UpdatePlan(tuple(every), full, True, "every measurement needs its update")
+        chosen = sorted(chosen + [earlier[0]])

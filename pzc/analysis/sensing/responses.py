@@ -1,0 +1,67 @@
+"""Time responses with and without feedback (thesis Figs 4.7, 4.8).
+
+One sample of the Monte Carlo — the one whose open loop ends worst, as the thesis
+picks it — run four ways on the same random numbers: the nominal motion (no noise),
+the open loop, one measurement and two measurements (each with one exact integer
+update at the last measurement time plus the delay, at the reduced objective's best
+times).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .model import StochasticPlant
+from .onoff import Draws, draws, onoff_closed_loop, open_loop
+from .reduced import scan
+
+
+def responses(plant: StochasticPlant, nominal, samples: int, seed: int, delay: int = 0) -> dict:
+    """{label: (N+1, n) states} for the worst open-loop sample, and that sample's index."""
+    d = draws(plant, samples, seed)
+    weighted, paths = open_loop(plant, nominal, samples, rng=d, record=True)
+    worst = int(np.argmax(weighted))
+    one = Draws(d.x0[worst:worst + 1], d.w[:, worst:worst + 1], d.v[:, worst:worst + 1])
+    latest = plant.N - plant.n - delay
+    out = {"nominal": _nominal(plant, nominal), "open loop": paths[worst]}
+    for a, label in ((1, "one measurement"), (2, "two measurements")):
+        times = scan(plant, a, latest=latest).best_times
+        mc = onoff_closed_loop(plant, times, nominal, 1, rng=one, update_times=[times[-1] + delay],
+                               record=True)
+        out[f"{label} ({', '.join(map(str, times))})"] = mc.states[0]
+    return {"sample": worst, "states": out}
+
+
+def _nominal(plant: StochasticPlant, nominal) -> np.ndarray:
+    x, path = plant.x0.astype(float), [plant.x0]
+    for uk in np.asarray(nominal, dtype=float) * plant.u_on:
+        x = plant.A @ x + plant.B * uk
+        path.append(x)
+    return np.array(path)
+
+
+def plot_responses(data: dict, path, Ts: float, names=("theta", "omega"), units=("rad", "rad/s")) -> None:
+    """One panel per state (Fig 4.7: the angle, Fig 4.8: the velocity)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    states = data["states"]
+    n = next(iter(states.values())).shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(7, 3 * n), sharex=True)
+    styles = ["-", "--", ":", "-."]
+    for (label, xs), style in zip(states.items(), styles):
+        t = np.arange(len(xs)) * Ts * 1e3
+        for i, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(t, xs[:, i], style, label=label)
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        name = names[i] if i < len(names) else f"x{i}"
+        unit = units[i] if i < len(units) else ""
+        ax.set_ylabel(f"{name} ({unit})")
+        ax.grid(True, alpha=0.3)
+    np.atleast_1d(axes)[0].legend()
+    np.atleast_1d(axes)[0].set_title(f"sample {data['sample']}: the worst open loop of the Monte Carlo")
+    np.atleast_1d(axes)[-1].set_xlabel("time (ms)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
