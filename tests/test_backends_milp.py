@@ -170,9 +170,20 @@ def _miqp():
 
 
 @pytest.mark.parametrize("backend", MILP_BACKENDS)
-def test_mixed_integer_quadratic_is_refused_with_alternatives(backend):
-    with pytest.raises(BackendRefused, match="(?i)scip|enumerate"):
-        _solve(backend, _miqp())
+def test_mixed_integer_quadratic_by_outer_approximation(backend):
+    """½(u1² + u2²) + ½u2 with u1 + u2 >= 1 binary: u = (1, 0), objective ½ (u = (0, 1)
+    costs 1, both 1.5). HiGHS has no MIQP: every HiGHS route runs the outer
+    approximation of pzc.backends.highs_oa (a general convex Q, no task)."""
+    sol = _solve(backend, _miqp())
+    assert sol.status == Status.OPTIMAL and sol.solver == "highs-oa", sol.message
+    assert sol.objective == pytest.approx(0.5, rel=1e-12)
+    assert np.allclose(sol.x, [1.0, 0.0]) and sol.bound == pytest.approx(0.5, rel=1e-9)
+
+
+def test_non_convex_quadratic_is_refused():
+    ir = _miqp().add_quadratic(-3.0 * sp.identity(2, format="csr"))
+    with pytest.raises(BackendRefused, match="convex"):
+        _solve("highs", ir)
 
 
 @pytest.mark.parametrize("backend", MILP_BACKENDS)

@@ -1,7 +1,8 @@
 """``minimize error`` end to end: the error-objective pass (Q, c, c0 from the final map),
 target-only final lines that are no constraints, the scaling of a quadratic objective,
 the exact ``enumerate`` join against a naive brute force, the report's re-simulated
-error, the refusals (HiGHS, mode circuits) and the shipped example examples/error.pzs.
+error, HiGHS by outer approximation, the refusal of mode circuits and the shipped
+example examples/error.pzs.
 
 The brute force here is independent of pzc's solvers: ``itertools.product`` over every
 level sequence, legality and charges from the graph (tests/brute.py), the final state by
@@ -195,21 +196,23 @@ def test_report_objective_is_the_re_simulated_error(backend):
     assert "minimize error" in pzc.report.render_text(result)
 
 
-def test_highs_refuses_naming_osqp_and_enumerate():
-    spec = pzc.load(EXAMPLE)
-    with pytest.raises(BackendRefused) as err:
-        pzc.compile(spec, task="settle", backend="highs")
-    assert "--backend osqp" in str(err.value) and "enumerate" in str(err.value)
+def test_highs_solves_by_outer_approximation():
+    # HiGHS has no MIQP: the highs back end runs outer approximation (tests/test_error_oa.py)
+    result = pzc.compile(pzc.load(EXAMPLE), task="settle", backend="highs")
+    assert result.status == "optimal" and result.checked and result.solver == "highs-oa"
+    assert result.objective == pytest.approx(609.35203, rel=1e-7)
+    assert result.solver_info["rounds"] >= 1
 
 
 @pytest.mark.parametrize("backend", ["pyomo", "cvxpy"])
-def test_modelling_layers_with_highs_refuse_too(backend):
+def test_modelling_layers_with_highs_use_the_outer_approximation(backend):
     be = get_backend(backend)
     if not be.available():
         pytest.skip(f"{backend} not installed")
     c = pzc.api.build(pzc.load(EXAMPLE), "settle")
-    with pytest.raises(BackendRefused, match="--backend osqp"):
-        be.solve(c.lowered.ir, c.discrete, SolveOptions())
+    sol = be.solve(c.lowered.ir, c.discrete, SolveOptions())
+    assert sol.status == Status.OPTIMAL and sol.solver == "highs-oa"
+    assert "outer approximation" in sol.info["route"]
 
 
 def test_mode_circuit_refuses_with_a_positioned_error():

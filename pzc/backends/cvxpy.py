@@ -178,6 +178,13 @@ class CvxpyBackend:
                 f"cvxpy solver {options.solver!r} is not installed; installed: "
                 f"{', '.join(installed)} (see https://www.cvxpy.org/install/ for others)"
             )
+        if ir.is_mip and ir.is_quadratic and solver == "HIGHS":
+            # no MIQP in HiGHS: the highs back end's outer approximation on highspy
+            from pzc.backends.highs_oa import solve_oa
+
+            sol = solve_oa(ir, task, options)
+            sol.info["route"] = "cvxpy with HIGHS: outer approximation on highspy (no cvxpy problem)"
+            return sol
         if ir.is_mip and not _mi_capable(cp, solver, ir.is_quadratic):
             capable = [s for s in installed if _mi_capable(cp, s, ir.is_quadratic)]
             what = "mixed-integer QPs" if ir.is_quadratic else "mixed-integer programs"

@@ -3,7 +3,9 @@
 The CSR matrix is passed row-wise (no conversion, no Python loop over nonzeros), the
 integrality vector marks binary and integer columns, a quadratic objective goes in as the
 lower triangle of the symmetrised Q. HiGHS solves MILPs and continuous convex QPs but not
-mixed-integer QPs, which are refused with the alternatives named.
+mixed-integer QPs; a convex quadratic objective with integer columns (``minimize error``,
+thesis eq 2.9 / 4.17) is solved exactly by outer approximation, a sequence of HiGHS MILPs
+with tangent cuts (:mod:`pzc.backends.highs_oa`, solver name "highs-oa").
 """
 from __future__ import annotations
 
@@ -50,9 +52,10 @@ STATUS_TABLE: dict[str, tuple[object, str]] = {
 }
 
 MIQP_REFUSAL = (
-    "HiGHS solves mixed-integer linear programs and continuous QPs, not mixed-integer "
-    "QPs; this model has a quadratic objective (e.g. `minimize error`) and integer "
-    "variables. Use `--backend osqp` (exact branch and bound over OSQP relaxations) or "
+    "This model has a quadratic objective (e.g. `minimize error`) and integer variables, "
+    "a mixed-integer QP. Use `--backend highs` (exact outer approximation: HiGHS MILPs "
+    "with tangent cuts; also --backend pyomo / cvxpy with their default solver HiGHS), "
+    "`--backend osqp` (exact branch and bound over OSQP relaxations) or "
     "`--backend enumerate` (exact, short horizons); or --backend pyomo / cvxpy with "
     "--solver scip (pip install pyscipopt) or gurobi."
 )
@@ -159,7 +162,7 @@ def set_options(h, options: SolveOptions) -> None:
 
 class HighsBackend:
     name = "highs"
-    description = "direct HiGHS through highspy (MILP, continuous QP)"
+    description = "direct HiGHS through highspy (MILP, continuous QP; MIQP by outer approximation)"
     capabilities = frozenset({"integer", "exact"})
     requires = ("highspy",)
     default_solver = "highs"
@@ -175,8 +178,10 @@ class HighsBackend:
                 f"the highs back end only runs HiGHS, not {options.solver!r}; "
                 "use --backend pyomo or cvxpy to pick another solver"
             )
-        if ir.is_quadratic and ir.is_mip:
-            raise BackendRefused(MIQP_REFUSAL)
+        if ir.is_quadratic and ir.is_mip:  # no MIQP in HiGHS: outer approximation
+            from pzc.backends.highs_oa import solve_oa
+
+            return solve_oa(ir, task, options)
         t0 = time.perf_counter()
         h = new_highs(options.verbose)
         set_options(h, options)

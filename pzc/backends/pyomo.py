@@ -176,6 +176,17 @@ def _values(xs, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
     return vals
 
 
+def _outer_approximation(ir: IRModel, task, options: SolveOptions) -> Solution:
+    """A mixed-integer QP with the solver HiGHS: the highs back end's outer approximation
+    (pzc.backends.highs_oa) on highspy directly -- the Pyomo model is not built, and the
+    solver name "highs-oa" and ``info["route"]`` say so."""
+    from pzc.backends.highs_oa import solve_oa
+
+    sol = solve_oa(ir, task, options)
+    sol.info["route"] = "pyomo with HiGHS: outer approximation on highspy (no Pyomo model)"
+    return sol
+
+
 # --------------------------------------------------------------- back end
 class PyomoBackend:
     name = "pyomo"
@@ -190,6 +201,8 @@ class PyomoBackend:
     def solve(self, ir: IRModel, task=None, options: SolveOptions = SolveOptions()) -> Solution:
         name = options.solver or self.default_solver
         kind, solver_name = self._pick_solver(name)
+        if ir.is_quadratic and ir.is_mip and solver_name == "highs":
+            return _outer_approximation(ir, task, options)
         if ir.is_quadratic and ir.is_mip and solver_name not in MIQP_SOLVERS:
             raise BackendRefused(
                 f"solver {solver_name!r} does not solve mixed-integer QPs. " + MIQP_REFUSAL
