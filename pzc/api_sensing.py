@@ -75,7 +75,8 @@ def summary(found: Schedule, result: Result) -> dict:
                   "seed": found.seed, "monte_carlo_error": mc.mean,
                   "standard_error": mc.standard_error, "assumption_term": mc.assumption_mean,
                   "assumption_holds": found.assumption_holds, "method": mc.method,
-                  "distinct_updates": int(len(np.unique(mc.updates, axis=0))) if mc.updates.size else 0},
+                  "distinct_updates": int(len(np.unique(mc.updates, axis=0))) if mc.updates.size else 0,
+                  "mean_chargings": mc.switching()[0], "mean_switches": mc.switching()[1]},
         "open_loop_error": found.open_loop_error,
         "integer_problems": {"reduced_strategy": found.integer_problems,
                              "brute_force_single_measurement": found.brute_force_problems(n_times)},
@@ -98,7 +99,8 @@ def text(found: Schedule, result: Result) -> str:
         f"updates at {ups} ({s3['method']}): error {s3['monte_carlo_error']:.4g} "
         f"± {s3['standard_error']:.2g}; assumption term (eq 4.12) {s3['assumption_term']:.4g} "
         f"= {share:.2f} % of the expected error: {holds}",
-        f"  distinct update sequences in the Monte Carlo: {s3['distinct_updates']}",
+        f"  distinct update sequences in the Monte Carlo: {s3['distinct_updates']}; per sample "
+        f"{s3['mean_chargings']:.2f} chargings, {s3['mean_switches']:.2f} switches on average",
         f"  open loop on the same samples: {d['open_loop_error']:.4g}",
         f"  integer problems: {d['integer_problems']['reduced_strategy']} (brute force over the "
         f"measurement times: {d['integer_problems']['brute_force_single_measurement']})",

@@ -151,3 +151,18 @@ def test_cli_brute_force_on_two_workers_reduce_updates_and_plots(tmp_path):
     assert 14 <= brute["best"][0] <= 18 and brute["integer_problems"] == 1 + 300 * 325
     assert data["update_reduction"]["update_times"] == [16]
     assert (tmp_path / "r.png").stat().st_size > 5000 and (tmp_path / "f.png").stat().st_size > 5000
+
+
+def test_energy_first_step_one_trades_error_for_switches(spec):
+    """Section 4.5: step 1 at minimum energy (one 0.4 ms pulse, 400 nJ) instead of minimum
+    error; measured at 16 and updated at 20, the Monte Carlo needs far fewer switches
+    (2.34 against 12.7 per sample; thesis 2 against 6) for a larger error (589 against 444)."""
+    energy, r1 = schedule(spec, "energy_first")
+    error, r2 = schedule(spec, "single_late")
+    assert r1.charges == 1 and r1.energy_J == pytest.approx(400e-9, rel=1e-6)
+    assert energy.update_times == error.update_times == (20,)
+    ce, se = energy.monte_carlo.switching()
+    cr, sr = error.monte_carlo.switching()
+    assert (round(se, 2), round(sr, 2)) == (2.34, 12.70) and ce < cr
+    assert energy.monte_carlo.mean == pytest.approx(589.1, rel=2e-3)
+    assert error.monte_carlo.mean == pytest.approx(443.6, rel=2e-3)

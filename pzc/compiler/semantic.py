@@ -532,12 +532,13 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks):
         start = self.start(block, signals, spans)
         final = self.final(block, signals, spans)
         objective = self.objective(block, fields, act, circ, spans)
-        final = self.targets_and_weights(block, final, objective, signals)
+        sensing = self.sensing(block, fields, signals, steps, sample, spans)
+        final = self.targets_and_weights(block, final, objective, signals,
+                                         sensing=sensing not in (None, False))
         limit = self.limit(fields.get("limit"), spans)
         energy = self.energy_convention(fields.get("energy"), spans)
         disturbance = self.disturbance(block, signals)
         robust = self.robust(fields.get("robust"), act, spans)
-        sensing = self.sensing(block, fields, signals, steps, sample, spans)
         resolved = drives and all(a is not None for a, _ in drives)
         if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
                 or limit is False or robust is False or sensing is False \

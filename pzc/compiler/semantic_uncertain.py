@@ -129,12 +129,23 @@ class UncertainChecks:
         values[name] = int(v)
         return True
 
-    def targets_and_weights(self, block: ast.Block, final: Optional[tuple], objective, signals):
-        """Final lines with weights for ``minimize error``; checks that a target without a
-        tolerance and a ``weight`` line are only used with that objective."""
+    def targets_and_weights(self, block: ast.Block, final: Optional[tuple], objective, signals,
+                            sensing: bool = False):
+        """Final lines with weights for ``minimize error`` (and for the error of a sensing
+        task, thesis 4.5, whatever its objective); checks that a target without a
+        tolerance is only used with that objective and a ``weight`` line only with one of
+        the two."""
         if final is None or objective is None:
             return final
         weights = block.all("weight")
+        if objective.kind != "error" and sensing:
+            for f in block.all("final"):
+                if f.value.tolerance is None:
+                    self.error("E-missing-field", f"final {f.value.signal.text} has a target but no "
+                               "tolerance", f.span, expected="`+- TOLERANCE` after the target",
+                               help=f"`minimize {objective.kind}` needs final boxes; the sensing "
+                               "error is measured from their targets")
+            return self.weighted(final, weights, signals)
         if objective.kind != "error":
             for f in block.all("final"):
                 if f.value.tolerance is None:
@@ -143,8 +154,10 @@ class UncertainChecks:
                                help="a final line without a tolerance is a target for "
                                "`minimize error`; give it a box, e.g. `+- 0.01 rad`")
             for w in weights:
-                self.error("E-value", "'weight' is only used by `minimize error`", w.key_span,
-                           expected=f"`minimize error`, or no weight lines for {objective.kind}",
+                self.error("E-value", "'weight' is only used by `minimize error` and sensor "
+                           "scheduling", w.key_span,
+                           expected=f"`minimize error` or a `sensor` line, or no weight lines for "
+                           f"{objective.kind}",
                            help="remove the weight line, or minimise the final error")
             return final
         return self.weighted(final, weights, signals)

@@ -33,6 +33,14 @@ class OnOffMonteCarlo:
     problems: int  # integer problems solved (samples x updates)
     method: str  # which exact re-solver ran
     states: Optional[np.ndarray] = None  # (S, N+1, n) with record=True
+    sequences: Optional[np.ndarray] = None  # (S, N) 0/1: what each sample applied
+
+    def switching(self) -> tuple[float, float]:
+        """Mean chargings (off -> on) and switches per sample of the applied sequences,
+        counted from the off level before step 0 (the energy side of thesis 4.5)."""
+        full = np.hstack([np.zeros((len(self.sequences), 1), dtype=np.int8), self.sequences.astype(np.int8)])
+        steps = np.diff(full, axis=1)
+        return float((steps == 1).sum(axis=1).mean()), float((steps != 0).sum(axis=1).mean())
 
     @property
     def mean(self) -> float:
@@ -114,7 +122,7 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     last = updates[-1] if updates else plant.N
     return OnOffMonteCarlo(tuple(times), tuple(updates), np.einsum("si,ij,sj->s", err, plant.W, err),
                            assumption, bits[:, last:], at_update, samples * len(updates), method,
-                           np.stack(path, axis=1) if record else None)
+                           np.stack(path, axis=1) if record else None, bits.copy())
 
 
 def open_loop(plant: StochasticPlant, u_nominal, samples: int, rng=None, record: bool = False):
