@@ -310,6 +310,8 @@ def cmd_schedule(args) -> int:
 def _schedule_extras(args, spec, found) -> dict:
     """--reduce-updates, --brute-force (with --workers/--scheduler), --responses,
     --full-measurement: the rest of thesis 4.3-4.4 on request."""
+    import numpy as np
+
     from pzc.analysis.sensing import schedule as sch
 
     out: dict = {"lines": []}
@@ -333,9 +335,14 @@ def _schedule_extras(args, spec, found) -> dict:
         plot_responses(responses(found.plant, found.nominal, found.samples, found.seed, delay),
                        args.responses, task.sample)
     if args.full_measurement:
-        from pzc.analysis.sensing.plots import plot_full_measurement
+        from pzc.analysis.sensing.plots import plot_full_measurement_mc
 
-        plot_full_measurement(found.plant, args.full_measurement)
+        formula, mc = sch.full_measurement_mc(found.plant, found.nominal, found.samples, found.seed)
+        plot_full_measurement_mc(formula, mc, args.full_measurement, first=8)
+        best = int(np.argmin(mc)) + 8
+        out["full_measurement"] = {"first": 8, "formula": formula.tolist(), "monte_carlo": mc.tolist()}
+        out["lines"].append(f"full measurement (Fig 4.2): the Monte Carlo with on-off updates is "
+                            f"lowest at T_l = {best} ({mc.min():.4g}); eq 4.22 alone keeps falling")
     return out
 
 

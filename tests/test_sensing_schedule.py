@@ -166,3 +166,18 @@ def test_energy_first_step_one_trades_error_for_switches(spec):
     assert (round(se, 2), round(sr, 2)) == (2.34, 12.70) and ce < cr
     assert energy.monte_carlo.mean == pytest.approx(589.1, rel=2e-3)
     assert error.monte_carlo.mean == pytest.approx(443.6, rel=2e-3)
+
+
+def test_full_measurement_curve_rises_once_the_update_has_too_few_steps():
+    """Fig 4.2: nearly flat for T_l = 14..21 (264 to 304, within 20 %), then the on-off update cannot steer:
+    the Monte Carlo rises after 21 while eq 4.22 keeps falling."""
+    from pzc.analysis.sensing.schedule import full_measurement_mc
+    from pzc.analysis.sensing_solve import Resolver
+
+    p = section_4_4("check")
+    nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+    formula, mc = full_measurement_mc(p, nominal, 5000, 1)
+    at = lambda T: mc[T - 8]  # noqa: E731
+    assert np.all(np.diff(formula) < 0)
+    assert max(at(T) for T in range(14, 22)) < 1.2 * min(at(T) for T in range(14, 22))
+    assert at(22) > 1.5 * at(16) and 14 <= int(np.argmin(mc)) + 8 <= 16

@@ -82,3 +82,17 @@ def write_section_4_4_plots(directory, reading: str = "check") -> list[Path]:
             plot_single_measurement(low, d / f"fig4_3_{reading}.png"),
             plot_two_measurements(low, d / f"fig4_5_{reading}.png"),
             plot_two_measurements(high, d / f"fig4_6_{reading}.png")]
+
+
+def plot_full_measurement_mc(formula: np.ndarray, mc: np.ndarray, path, first: int = 8) -> Path:
+    """Fig 4.2: eq 4.22 against the Monte Carlo with exact on-off updates (C = I, R = 0)."""
+    plt = _pyplot()
+    T = np.arange(first, first + len(mc))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(T, formula, "o--", label="eq 4.22 (unconstrained update)")
+    ax.plot(T, mc, "s-", label="Monte Carlo, on-off update")
+    ax.set(xlabel="measurement (and update) time T_l [steps]", ylabel="mean error [(rad/s)^2]",
+           title="full measurement, no noise (Fig 4.2)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return _save(fig, path)

@@ -139,3 +139,17 @@ def reduce_updates(plant: StochasticPlant, times, nominal, samples: int, seed: i
         if not earlier:
             return UpdatePlan(tuple(every), full, True, "every measurement needs its update")
         chosen = sorted(chosen + [earlier[0]])
+
+
+def full_measurement_mc(plant: StochasticPlant, nominal, samples: int, seed: int,
+                        first: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Fig 4.2 as the thesis shows it: every state measured without noise (C = I, R = 0),
+    one exact integer update at the measurement time, for T_l = first..N-1. Returns
+    (eq 4.22 per T_l, the Monte-Carlo error per T_l): the formula keeps falling, the
+    on-off update cannot follow it once too few steps are left."""
+    from .reduced import full_measurement_curve
+
+    full = plant.full_measurement()
+    times = np.arange(first, plant.N)
+    mc = np.array([onoff_closed_loop(full, [int(T)], nominal, samples, rng=seed).mean for T in times])
+    return full_measurement_curve(full)[first:], mc
