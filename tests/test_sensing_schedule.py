@@ -181,3 +181,18 @@ def test_full_measurement_curve_rises_once_the_update_has_too_few_steps():
     assert np.all(np.diff(formula) < 0)
     assert max(at(T) for T in range(14, 22)) < 1.2 * min(at(T) for T in range(14, 22))
     assert at(22) > 1.5 * at(16) and 14 <= int(np.argmin(mc)) + 8 <= 16
+
+
+@pytest.mark.slow
+def test_brute_force_on_an_existing_dask_scheduler_equals_inline():
+    from distributed import LocalCluster
+
+    from pzc.analysis.sensing_solve import Resolver
+
+    p = section_4_4("check")
+    nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+    inline = brute_force_pairs(p, nominal, 200, seed=4)
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        remote = brute_force_pairs(p, nominal, 200, seed=4, scheduler=cluster.scheduler_address)
+    assert np.array_equal(np.isnan(inline), np.isnan(remote))
+    assert np.allclose(inline[~np.isnan(inline)], remote[~np.isnan(remote)], rtol=1e-12)
