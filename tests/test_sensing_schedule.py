@@ -196,3 +196,18 @@ def test_brute_force_on_an_existing_dask_scheduler_equals_inline():
         remote = brute_force_pairs(p, nominal, 200, seed=4, scheduler=cluster.scheduler_address)
     assert np.array_equal(np.isnan(inline), np.isnan(remote))
     assert np.allclose(inline[~np.isnan(inline)], remote[~np.isnan(remote)], rtol=1e-12)
+
+
+def test_per_signal_process_noise_adds_disturbance_columns(spec, tmp_path):
+    """`disturbance noise omega 5 rad/s` next to the input noise: Bw = [B, e_omega],
+    Q = diag(10, 25); more noise can only raise the reduced objective."""
+    text = EXAMPLE.read_text().replace(
+        "    disturbance noise input 3.1623 V\n    disturbance seed 1\n    sensor   theta 0.01 rad\n    montecarlo 20000\n}\n\n# 4.4.2.2",
+        "    disturbance noise input 3.1623 V, omega 5 rad/s\n    disturbance seed 1\n    sensor   theta 0.01 rad\n    montecarlo 2000\n}\n\n# 4.4.2.2", 1)
+    assert "omega 5 rad/s" in text
+    (tmp_path / "s.pzs").write_text(text)
+    noisy = api.load(tmp_path / "s.pzs")
+    plant = stochastic_plant(noisy, noisy.tasks["single"], api.build(noisy, "single").discrete)
+    assert np.allclose(plant.Bw[:, 1], [0, 1]) and np.allclose(np.diag(plant.Q), [10.0, 25.0], rtol=1e-4)
+    found, _ = schedule(noisy, "single")
+    assert found.expected > schedule(spec, "single")[0].expected

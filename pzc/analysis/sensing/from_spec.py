@@ -6,7 +6,8 @@ from the task's chapter-IV lines:
 * C: one row per ``sensor`` line (the row of the signal map S for that signal), R: the
   squared sensor noise on the diagonal;
 * Bw = B and Q = (``disturbance noise input`` SD)²: the disturbance is a voltage added
-  to the input, as in thesis 4.4;
+  to the input, as in thesis 4.4; ``disturbance noise SIG SD`` lines add process noise
+  on those signals (more columns of Bw, more diagonal entries of Q);
 * P0 from the ``start ... +- SD`` spreads (diagonal in the signals), x0 from the start
   means;
 * W and x_d from the final lines and their ``weight`` lines (``minimize error``, eq
@@ -51,9 +52,20 @@ def stochastic_plant(spec: model.Spec, task: model.Task, discrete: DiscreteTask)
         weights[row.signal] = row.weight if row.weight is not None else 1.0
         targets[row.signal] = row.target
     W = S.T @ np.diag(weights) @ S
-    return StochasticPlant(A=plant.A, B=plant.B, C=C, Q=[[task.disturbance.input_noise ** 2]],
+    Bw, Q = _disturbance(task, plant, S_inv)
+    return StochasticPlant(A=plant.A, B=plant.B, C=C, Q=Q, Bw=Bw,
                            R=R, P0=P0, N=discrete.steps, x_d=S_inv @ targets, W=W, u_on=u_on,
                            x0=discrete.x0, name=task.name)
+
+
+def _disturbance(task: model.Task, plant, S_inv: np.ndarray):
+    """Bw and Q: the input noise through B (column 1), then per-signal process noise
+    (``disturbance noise SIG SD``) through the state directions of those signals."""
+    cols, var = [plant.B], [task.disturbance.input_noise ** 2]
+    for sv in task.disturbance.noise:
+        cols.append(S_inv[:, plant.signal_index(sv.signal)])
+        var.append(sv.value ** 2)
+    return np.stack(cols, axis=1), np.diag(var)
 
 
 def _on_voltage(discrete: DiscreteTask) -> float:
