@@ -10,14 +10,14 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
-from pzc.analysis.sensing.schedule import Schedule, plan
+from pzc.analysis.sensing.schedule import Schedule, plan, resolver_factory
 from pzc.compiler import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
 
 
-def schedule(spec: model.Spec, task: Optional[str] = None,
-             backend: Optional[str] = None) -> tuple[Schedule, Result]:
+def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str] = None,
+             workers: int = 1, scheduler: Optional[str] = None) -> tuple[Schedule, Result]:
     """(the three-step schedule, step 1's checked Result)."""
     import pzc.api as api
 
@@ -42,7 +42,8 @@ def schedule(spec: model.Spec, task: Optional[str] = None,
     s = t.sensing
     seed = t.disturbance.seed if t.disturbance.seed is not None else 0
     try:
-        found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed)
+        found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed,
+                     resolver_for=resolver_factory(plant, compiled.discrete, workers, scheduler))
     except ValueError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None

@@ -95,8 +95,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="the thesis's procedure for the fewest updates (4.3, case 2)")
     h.add_argument("--brute-force", action="store_true",
                    help="Monte Carlo over every (measurement, update) time pair (Fig 4.4)")
-    h.add_argument("--workers", type=int, default=1, help="local processes for --brute-force")
-    h.add_argument("--scheduler", help="a Dask scheduler address for --brute-force")
+    h.add_argument("--workers", type=int, default=1, help="local processes for --brute-force and "
+                   "for per-sample MILP re-solves (remainders over 40 steps)")
+    h.add_argument("--scheduler", help="a Dask scheduler address for the same")
     h.add_argument("--responses", help="time responses open vs one/two measurements (Figs 4.7, 4.8), a .png")
     h.add_argument("--full-measurement", help="the full-measurement curve (eq 4.22, Fig 4.2), a .png")
     h.add_argument("--table", help="write the on-board update table as JSON (thesis 4.4.2.4)")
@@ -286,7 +287,7 @@ def cmd_schedule(args) -> int:
 
     spec = api.load(args.spec)
     with _stdout_guard(True):
-        found, result = schedule(spec, args.task)
+        found, result = schedule(spec, args.task, workers=args.workers, scheduler=args.scheduler)
     if args.plot:
         from pzc.analysis.sensing.plots import plot_single_measurement, plot_two_measurements
 

@@ -211,3 +211,21 @@ def test_per_signal_process_noise_adds_disturbance_columns(spec, tmp_path):
     assert np.allclose(plant.Bw[:, 1], [0, 1]) and np.allclose(np.diag(plant.Q), [10.0, 25.0], rtol=1e-4)
     found, _ = schedule(noisy, "single")
     assert found.expected > schedule(spec, "single")[0].expected
+
+
+def test_milp_fallback_equals_the_tables(spec):
+    """Beyond 40 remaining steps each update is its own `minimize error` task through the
+    compiler; on a short remainder it must agree with the exact tables."""
+    from pzc.analysis.sensing.milp_resolve import MilpResolver
+    from pzc.analysis.sensing.schedule import resolver_factory
+    from pzc.analysis.sensing_solve import Resolver
+
+    discrete = api.build(spec, "single").discrete
+    p = section_4_4("check")
+    xhat = np.array([0.08, 5.0]) + np.random.default_rng(0).normal(size=(3, 2)) * [0.01, 20]
+    milp = MilpResolver(discrete, 14).solve(xhat, prev=[0, 1, 0])
+    table = Resolver(p.A, p.B, p.u_on, p.W, 11, p.x_d).solve(xhat)
+    assert np.array_equal(milp.sequences, table.sequences) and np.allclose(milp.errors, table.errors)
+    assert milp.method.startswith("milp")
+    make = resolver_factory(p.with_(N=60), discrete)
+    assert isinstance(make(10, 5), MilpResolver) and isinstance(make(30, 5), Resolver)

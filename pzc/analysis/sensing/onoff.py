@@ -79,7 +79,8 @@ def draws(plant: StochasticPlant, samples: int, rng=None) -> Draws:
 
 def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, samples: int,
                       rng=None, update_times: Optional[Sequence[int]] = None,
-                      max_rises: Optional[int] = None, record: bool = False) -> OnOffMonteCarlo:
+                      max_rises: Optional[int] = None, record: bool = False,
+                      resolver_for=None) -> OnOffMonteCarlo:
     """Simulate eq 4.1 with the intermittent filter and integer updates.
 
     ``u_nominal`` is the open-loop 0/1 sequence of step 1; ``update_times`` default to
@@ -87,6 +88,8 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     measurement. ``max_rises`` bounds the external chargings after an update. ``rng``
     is a seed or Generator for :func:`draws`, or a :class:`Draws` to reuse.
     ``record`` keeps every state trajectory (for the time-response plots).
+    ``resolver_for(T_u, samples)`` may supply the re-solver of an update (default: the
+    exact tables of :mod:`pzc.analysis.sensing_solve`).
     """
     d = rng if isinstance(rng, Draws) else draws(plant, samples, rng)
     samples = len(d.x0)
@@ -95,8 +98,9 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     if updates and updates[0] < times[0]:
         raise ValueError("an update before the first measurement has nothing to act on")
     gains = schedule_covariances(plant, times).gains[0]
-    resolvers = {T: Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T, plant.x_d,
-                             max_rises=max_rises, samples_hint=samples) for T in updates}
+    resolvers = {T: (resolver_for(T, samples) if resolver_for else
+                     Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T, plant.x_d,
+                              max_rises=max_rises, samples_hint=samples)) for T in updates}
     bits = np.tile(np.asarray(u_nominal, dtype=np.uint8), (samples, 1))
     x = d.x0.copy()
     xhat = np.broadcast_to(plant.x0, x.shape).copy()

@@ -58,8 +58,27 @@ class Schedule:
         return 1 + self.samples * pairs
 
 
+def resolver_factory(plant: StochasticPlant, discrete=None, workers: int = 1,
+                     scheduler: Optional[str] = None):
+    """Exact re-solvers per update time: the enumeration tables / meet-in-the-middle up to
+    their 40 remaining steps, beyond that one exact ``minimize error`` task per sample
+    through the compiler (needs step 1's DiscreteTask)."""
+    from pzc.analysis.sensing_solve import Resolver
+    from pzc.analysis.sensing_solve.meet_middle import MAX_MITM_M
+
+    def make(T_u: int, samples: int):
+        if plant.N - T_u <= MAX_MITM_M or discrete is None:
+            return Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T_u, plant.x_d,
+                            samples_hint=samples)
+        from .milp_resolve import MilpResolver
+
+        return MilpResolver(discrete, T_u, workers=workers, scheduler=scheduler)
+    return make
+
+
 def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates: int,
-         delay: int, samples: int, seed: int, max_rises: Optional[int] = None) -> Schedule:
+         delay: int, samples: int, seed: int, max_rises: Optional[int] = None,
+         resolver_for=None) -> Schedule:
     """Steps 2 and 3 for a given open-loop sequence (step 1 is the caller's)."""
     latest = plant.N - plant.n - delay
     if latest < measurements - 1:
@@ -69,7 +88,7 @@ def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates
     times = found.best_times
     update_times = tuple(t + delay for t in times[-updates:]) if updates else ()
     mc = onoff_closed_loop(plant, times, nominal, samples, rng=seed, update_times=update_times,
-                           max_rises=max_rises)
+                           max_rises=max_rises, resolver_for=resolver_for)
     base = float(open_loop(plant, nominal, samples, rng=seed).mean())
     return Schedule(plant, np.asarray(nominal), found, times, update_times, found.best_value, mc,
                     base, samples, seed)
