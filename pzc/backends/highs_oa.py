@@ -25,14 +25,16 @@ bound LB of the MIQP; each MILP solution x_k is feasible, so f(x_k) is an upper 
 indicators off: the free response), at the optimum of the continuous QP relaxation
 (HiGHS QP), and η >= 0 for ``minimize error`` (a sum of squares; the cut at the
 target). Every round adds the tangents at the MILP's incumbent and at the improving
-solutions HiGHS saved on the way (``addRow`` on one persistent ``Highs``), and passes
-the best point as a MIP start. Since f - tangent_k = ½(x - x_k)ᵀQ(x - x_k) depends only
+solutions HiGHS saved on the way (``addRow`` on one persistent ``Highs``, rebuilt with
+every cut only when η is rescaled, below), and passes the best point as a MIP start. Since f - tangent_k = ½(x - x_k)ᵀQ(x - x_k) depends only
 on the rank-r image of x (r = 2 for theta and omega), the cuts close in few rounds.
 
 Stop: UB - LB <= max(OA_REL_GAP·|UB|, OA_ABS_GAP) -> OPTIMAL; the MILP proved no point
 is feasible -> INFEASIBLE; the round or time limit -> FEASIBLE with ``info["gap"]``.
-The MILP tolerances are tightened (``TOLERANCES``) so a cut row cannot be violated by
-more than the gap test allows.
+The MILP tolerances are tightened (``TOLERANCES``); HiGHS's row tolerance is absolute,
+so when the gap stalls at it (no new cut point) the column η' = η/σ is rescaled with σ
+a power of two 2^-6 below the incumbent's value (``rescale``), measured necessary on
+small optima (three-level seed 1 of tests/test_error_objective.py: gap 1.3e-6 -> 1e-11).
 """
 from __future__ import annotations
 
@@ -163,6 +165,7 @@ class OuterApproximation:
         self._build()
         self.best_x, self.ub_value, self.lb_value = None, np.inf, -np.inf
         self.nodes, self.rounds, self.rescales = 0, 0, 0
+        self.last_status = ""
 
     def _build(self) -> None:
         """A new ``Highs``: the IR's rows, the column η' (minimised) and every cut so far."""
@@ -239,6 +242,7 @@ class OuterApproximation:
 
     # ------------------------------------------------------------------ points
     def rounded(self, col_value) -> np.ndarray:
+        """The IR's columns of a HiGHS point, integer columns rounded exactly."""
         x = np.asarray(col_value, float)[:self.n].copy()
         x[self.is_int] = np.round(x[self.is_int])
         return np.clip(x, self.lb, self.ub)
@@ -251,6 +255,7 @@ class OuterApproximation:
         self.add_cut(x)
 
     def mip_start(self) -> None:
+        """The best point with η' at its exact value (feasible: it lies on its own cut)."""
         if self.best_x is None:
             return
         col = np.append(self.best_x, self.ub_value / self.sigma)
@@ -266,7 +271,7 @@ class OuterApproximation:
     def gap_closed(self) -> bool:
         return self.ub_value - self.lb_value <= max(OA_REL_GAP * abs(self.ub_value), OA_ABS_GAP)
 
-    def round(self) -> str:
+    def solve_round(self) -> str:
         """One MILP; returns "closed", "infeasible", "limit", "stalled", "error" or "more"."""
         rem = self._remaining()
         if rem is not None:
@@ -279,6 +284,7 @@ class OuterApproximation:
         info = self.h.getInfo()
         self.nodes += int(info.mip_node_count)
         key = self.h.getModelStatus().name
+        self.last_status = key
         if key == "kInfeasible":
             return "infeasible" if self.best_x is None else "error"
         has_primal = int(info.primal_solution_status) == 2
@@ -286,7 +292,7 @@ class OuterApproximation:
         if key == "kOptimal" and np.isfinite(bound):
             self.lb_value = max(self.lb_value, bound * self.sigma)
         if not has_primal:
-            return "limit" if key != "kOptimal" else "error"
+            return "limit" if _is_limit(key) else "error"
         points = [self.rounded(self.h.getSolution().col_value)]
         for saved in self.h.getSavedMipSolutions()[-MAX_CUTS_PER_ROUND:]:
             points.append(self.rounded(saved.col_value))
@@ -297,7 +303,7 @@ class OuterApproximation:
         if self.gap_closed():
             return "closed"
         if key != "kOptimal":
-            return "limit"
+            return "limit" if _is_limit(key) else "error"
         return "more" if new or self.rescale() else "stalled"
 
     def run(self) -> Solution:
@@ -306,7 +312,7 @@ class OuterApproximation:
             return self._infeasible("the continuous relaxation is infeasible (HiGHS)")
         state = "more"
         while state == "more" and self.rounds < MAX_ROUNDS:
-            state = self.round()
+            state = self.solve_round()
         if state == "more":
             state = "rounds"
         return self._solution(state)
@@ -337,9 +343,10 @@ class OuterApproximation:
                             solve_s=elapsed, message=f"outer approximation ended ({state}) "
                             "before a feasible point was found")
         messages = {"closed": "outer approximation closed the gap",
-                    "limit": "time limit reached", "rounds": f"round limit {MAX_ROUNDS} reached",
+                    "limit": "time limit reached" if self.last_status in ("", "kTimeLimit")
+                    else f"HiGHS stopped a round at {self.last_status}", "rounds": f"round limit {MAX_ROUNDS} reached",
                     "stalled": "no new cut point (MILP tolerances); gap not closed",
-                    "error": "HiGHS failed in a later round"}
+                    "error": f"HiGHS ended a round with {self.last_status}"}
         status = Status.OPTIMAL if state == "closed" else Status.FEASIBLE
         sign = -1.0 if self.ir.sense == "max" else 1.0
         lb = min(self.lb_value, self.ub_value)
@@ -347,6 +354,13 @@ class OuterApproximation:
                         bound=sign * lb if np.isfinite(lb) else None,
                         nodes=self.nodes, levels=None, info=self._info(), solver="highs-oa",
                         message=messages[state], solve_s=elapsed)
+
+
+def _is_limit(key: str) -> bool:
+    """A HiGHS model status that means "stopped by a limit" (pzc.backends.highs)."""
+    from pzc.backends.highs import LIMIT, STATUS_TABLE
+
+    return STATUS_TABLE.get(key, (None, ""))[0] == LIMIT
 
 
 def solve_oa(ir: "IRModel", task=None, options: SolveOptions = SolveOptions()) -> Solution:
