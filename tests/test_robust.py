@@ -154,3 +154,13 @@ task r { actuator leg circuit onoff sample 0.1 ms horizon 1 ms
     assert result.ok and result.robust["status"] == "robust"
     assert result.robust["monte_carlo"]["inside"] == 500
     assert result.solver == "bnb" and result.status == "optimal"
+
+
+def test_recovery_levels_case_one_is_robust(spec):
+    """Case 1 (fixed intermediate levels): the scenario rows act on the level indicators."""
+    out = run_robust(spec, spec.tasks["recovery_levels"])
+    assert out.status == "robust" and [r.systems for r in out.rounds] == [0, 1, 2]
+    assert out.rounds[0].objective == pytest.approx(400e-9, rel=1e-9)
+    assert out.rounds[-1].objective == pytest.approx(646.24e-9, rel=1e-5)
+    rel = sorted(d["joint.stiffness"]["relative"] for d in map(out.family.box.describe, out.worst_systems))
+    assert rel == pytest.approx([-0.03, 0.03], abs=1e-9)
