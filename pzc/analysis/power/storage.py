@@ -126,6 +126,17 @@ def count_chargings(cs: float, ca: float, v_max: float, v_min: float,
     raise ValueError("storage never drops below v_min (or max_steps reached)")
 
 
+def count_fixed_draw(cs: float, v_max: float, v_min: float, energy_per_charging: float
+                     ) -> tuple[int, float]:
+    """(whole, continuous) chargings when each charging draws a fixed energy from the
+    storage, whatever its voltage: the reading in which the thesis's 600 nJ per switching
+    is the *whole* cost of a charging. Only an energy ratio; no charge sharing."""
+    if not energy_per_charging > 0:
+        raise ValueError("energy per charging must be > 0")
+    ratio = (storage_energy(cs, v_max) - storage_energy(cs, v_min)) / energy_per_charging
+    return math.floor(ratio + 1e-12), ratio
+
+
 def ideal_chargings(cs: float, ca: float, v_max: float, v_min: float) -> float:
     """Closed form without switching loss: v_max (Cs/(Cs+Ca))^n = v_min."""
     _check_positive(cs=cs, ca=ca)
