@@ -101,6 +101,32 @@ def test_every_cut_is_below_the_objective():
             assert g @ y + b <= f.value(y) + 1e-12 * (1 + abs(f.value(y)))
 
 
+def test_eta_rescaling_rebuilds_with_every_cut():
+    """rescale() rebuilds the Highs with σ a power of two 2^-6 below the incumbent and
+    every cut; the loop then closes with the same optimum (three-level seed 1: an
+    optimum of 8e-4 in scaled units, which stalled at HiGHS's absolute row tolerance
+    before the rescaling existed)."""
+    import time
+
+    task = random_error_task(1, True)
+    ir = lower(task).ir
+    oa_ = highs_oa.OuterApproximation(ir, task, SolveOptions())
+    oa_.t0 = time.perf_counter()
+    oa_.initial_cuts()
+    oa_.solve_round()
+    assert np.isfinite(oa_.ub_value) and oa_.ub_value < 1.0
+    sigma = oa_.sigma
+    assert oa_.rescale()
+    assert oa_.sigma < sigma and oa_.sigma <= oa_.ub_value / 64 and np.log2(oa_.sigma) % 1 == 0
+    assert oa_.h.getNumRow() == ir.n_rows + oa_.cuts
+    assert not oa_.rescale()  # the same incumbent: no further rescaling
+    state = "more"
+    while state == "more":
+        state = oa_.solve_round()
+    ref = EnumerateBackend().solve(None, task, SolveOptions())
+    assert state == "closed" and same(oa_.ub_value * ir.scaling.obj_scale, ref.objective)
+
+
 # ------------------------------------------------------------------ statuses
 
 def test_unreachable_box_is_infeasible():
