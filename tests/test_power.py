@@ -41,6 +41,11 @@ def test_no_stated_parameter_gives_17_chargings():
     counts = {storage.count_chargings(CS, CA, 19, 18, e).chargings for e in (0.0, LOSS)}
     assert 17 not in counts
     assert storage.count_fixed_draw(CS, 19, 18, LOSS)[0] == 30
+    # 17 whole chargings need a switching loss of roughly 0.685-0.745 uJ
+    assert storage.count_chargings(CS, CA, 19, 18, 0.69e-6).chargings == 17
+    assert storage.count_chargings(CS, CA, 19, 18, 0.74e-6).chargings == 17
+    assert storage.count_chargings(CS, CA, 19, 18, 0.68e-6).chargings == 18
+    assert storage.count_chargings(CS, CA, 19, 18, 0.75e-6).chargings == 16
 
 
 def test_charge_is_conserved_in_the_sharing():

@@ -168,7 +168,7 @@ def fit_to_mpps(quoted=THESIS_MPPS, free: tuple[str, ...] = ("k_lux", "i0", "n",
         raise ValueError(f"cannot fit {sorted(unknown)}; choose from {_FIT_ORDER}")
     start = _ideal_start(quoted, base or SolarArray(1e-9, 1e-12, 1.0), free)
     free = tuple(p for p in _FIT_ORDER if p in free)
-    x0 = np.array([_to_x(p, getattr(start, p), start) for p in free])
+    x0 = np.array([_to_x(p, getattr(start, p)) for p in free])
 
     def build(x):
         return replace(start, **{p: _from_x(p, xi) for p, xi in zip(free, x)})
@@ -208,7 +208,7 @@ def _ideal_start(quoted, base: SolarArray, free) -> SolarArray:
     return replace(base, k_lux=k, i0=i0, n=n, rsh=rsh, lux_exponent=g)
 
 
-def _to_x(name: str, value: float, start: SolarArray) -> float:
+def _to_x(name: str, value: float) -> float:
     """Log scale for the positive parameters spanning decades."""
     return math.log(value) if name in ("k_lux", "i0", "rsh") else value
 
