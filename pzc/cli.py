@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from pzc.diagnostics import Diagnostic, PzcError, render_all
+from pzc.diagnostics import Diagnostic, PzcError, render_all, suggest
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -85,6 +85,11 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--plot", metavar="FILE.png", help="objective, energy and power against the first value")
     w.add_argument("--json", action="store_true", help="print the summary and rows as JSON only")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    pw = sub.add_parser("power", help="the power system of a `power` block: storage, solar, battery, "
+                        "battery life (thesis chapter V, docs/power.md)")
+    pw.add_argument("spec")
+    pw.add_argument("--name", help="the power block (default: the first)")
+    pw.add_argument("--json", action="store_true", help="the computations as JSON on stdout")
     h = sub.add_parser("schedule", help="sensor scheduling (thesis chapter IV): measurement times, "
                        "Monte Carlo with integer updates (docs/sensing.md)")
     h.add_argument("spec")
@@ -278,6 +283,29 @@ def _emit(compiled, path: str) -> None:
     except ValueError as exc:
         raise PzcError(Diagnostic("E-usage", str(exc), text=path,
                                   expected="a file name ending in .lp, .mps or .ir")) from None
+
+
+def cmd_power(args) -> int:
+    """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
+    import pzc.api as api
+    from pzc.analysis.power.from_spec import report, text
+
+    spec = api.load(args.spec)
+    if not spec.powers:
+        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no power block",
+                                  expected="a `power NAME { storage ... window ... }` block",
+                                  help="see examples/power.pzs"))
+    if args.name is not None and args.name not in spec.powers:
+        hint = suggest(args.name, spec.powers) or "power blocks: " + ", ".join(spec.powers)
+        raise PzcError(Diagnostic("E-unknown-name", f"no power block named '{args.name}'", text=args.name,
+                                  expected="one of: " + ", ".join(spec.powers), help=hint))
+    with _stdout_guard(True):
+        rep = report(spec.powers[args.name or next(iter(spec.powers))])
+    if args.json:
+        sys.stdout.write(json.dumps(rep, indent=2, default=float) + "\n")
+    else:
+        print(text(rep))
+    return EXIT_FAILED if rep.get("battery", {}).get("warnings") else EXIT_OK
 
 
 def cmd_schedule(args) -> int:
@@ -547,7 +575,8 @@ def cmd_simulate(args) -> int:
 
 
 COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
-            "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule}
+            "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
+            "power": cmd_power}
 
 
 if __name__ == "__main__":

@@ -107,7 +107,7 @@ def test_round_trip_brief():
 
 # ---- hypothesis: random valid trees round-trip through the printer -----------------
 
-KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task"}
+KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task", "power"}
             | {"after", "from", "at", "exchange", "offset", "noise", "seed", "in"})
 UNITS = ["V", "mV", "s", "ms", "us", "nF", "F", "Ohm", "GOhm", "kOhm", "rad", "kg", "m", "N", "uJ"]
 
@@ -192,12 +192,22 @@ TASK = st.one_of(
     fld("limit", st.builds(ast.LimitDecl, names, numbers)))
 
 
+POWER = st.one_of(
+    *[fld(k, quantities) for k in ("storage", "loss", "load", "light")],
+    fld("window", st.builds(lambda lo, hi: ast.ParamRange(lo=lo, hi=hi), quantities, quantities)),
+    *[fld(k, st.builds(ast.GroupDecl, st.lists(st.builds(ast.Pair, names, quantities | numbers),
+                                               min_size=1, max_size=3).map(tuple)))
+      for k in ("solar", "battery", "gait")],
+    fld("converter", positive))
+
+
 def blocks(kind, field_strategy):
     return st.builds(lambda n, fs: ast.Block(kind, n, tuple(fs)), names,
                      st.lists(field_strategy, max_size=8))
 
 
-specs = st.lists(st.one_of(blocks("actuator", ACT), blocks("circuit", CIRC), blocks("task", TASK)),
+specs = st.lists(st.one_of(blocks("actuator", ACT), blocks("circuit", CIRC), blocks("task", TASK),
+                           blocks("power", POWER)),
                  max_size=4).map(lambda bs: ast.Spec(tuple(bs)))
 
 

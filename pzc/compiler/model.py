@@ -317,6 +317,25 @@ class Task:
 
 
 @dataclass(frozen=True)
+class PowerSystem:
+    """A ``power`` block (thesis chapter V, Fig 5.1), SI units. ``solar``, ``battery`` and
+    ``gait`` hold the settings given (name -> SI value); unnamed ones take the defaults
+    of :mod:`pzc.analysis.power` (fitted to the thesis's data, see docs/power.md)."""
+
+    name: str
+    storage: float  # F, each storage capacitor
+    window: tuple[float, float]  # V, (Vs_min, Vs_max)
+    loss: float = 600e-9  # J, switching loss per actuator charging (thesis 5.3)
+    load: float = 1e-9  # F, the actuator capacitance one charging fills
+    light: Optional[float] = None  # lux
+    solar: Optional[dict] = None
+    battery: Optional[dict] = None
+    converter: float = 0.20  # boost converter efficiency (thesis 5.4)
+    gait: dict = field(default_factory=dict)  # chargings per step, step length
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
 class Spec:
     """A whole checked .pzs file. Dicts keep the order of declaration."""
 
@@ -326,6 +345,7 @@ class Spec:
     circuits: dict
     tasks: dict
     parse_s: float = field(default=0.0, compare=False)  # time to parse and check, seconds
+    powers: dict = field(default_factory=dict)  # name -> PowerSystem (thesis chapter V)
 
     def task(self, name: Optional[str] = None) -> Task:
         """The named task, or the only/first one when no name is given."""

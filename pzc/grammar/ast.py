@@ -278,6 +278,23 @@ class RobustDecl:
 
 
 @dataclass(frozen=True)
+class Pair:
+    """``NAME VALUE`` inside a ``solar``, ``battery`` or ``gait`` line of a power block."""
+
+    name: Name
+    value: Union[Quantity, Number]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
+class GroupDecl:
+    """``solar cells 32, ideality 1.1, ...``: the settings of one power component."""
+
+    pairs: tuple[Pair, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class ParamRange:
     """An uncertain actuator field (thesis 2.5.1), written one of four ways:
 
@@ -304,7 +321,7 @@ class LimitDecl:
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
     ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective, DisturbanceDecl,
-    WeightDecl, RobustDecl, ParamRange, SensorDecl,
+    WeightDecl, RobustDecl, ParamRange, SensorDecl, GroupDecl,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 
@@ -320,7 +337,7 @@ class Field:
     key_span: Span = _span()
 
 
-BLOCK_KINDS = ("actuator", "circuit", "task")
+BLOCK_KINDS = ("actuator", "circuit", "task", "power")
 
 
 @dataclass(frozen=True)

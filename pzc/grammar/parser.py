@@ -86,6 +86,9 @@ class ToAst(Transformer):
     def circuit(self, meta, children):
         return self._block("circuit", meta, children)
 
+    def power_block(self, meta, children):
+        return self._block("power", meta, children)
+
     def task(self, meta, children):
         return self._block("task", meta, children)
 
@@ -99,7 +102,25 @@ class ToAst(Transformer):
     def _keyword(self, meta, children):
         return children[0]
 
-    act_key = circ_key = horizon_key = matrix_key = ref_key = count_key = _keyword
+    act_key = circ_key = horizon_key = matrix_key = ref_key = count_key = power_key = group_key = _keyword
+
+    def window_field(self, meta, children):
+        whole, first = self._span(meta), children[0].lo.span
+        span = Span(self.file, first.line, first.column, whole.end_line, whole.end_column)
+        return self._field(meta, "window", replace(children[0], span=span))
+
+    def group_field(self, meta, children):
+        key, *pairs = children
+        return self._field(meta, str(key), ast.GroupDecl(tuple(pairs), self._span(meta)),
+                           _tok_span(self.file, key))
+
+    def pair(self, meta, children):
+        name, value = children
+        return ast.Pair(self._name(name), value, self._span(meta))
+
+    def converter_field(self, meta, children):
+        tok = children[0]
+        return self._field(meta, "converter", ast.Number(_number(tok), str(tok), _tok_span(self.file, tok)))
 
     def qty_field(self, meta, children):
         key, quantity = children

@@ -5,6 +5,8 @@ rewritten spec). Expressions get the parentheses their precedence needs.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from pzc.grammar import ast
 
 
@@ -93,8 +95,16 @@ def field_text(f: ast.Field) -> str:
         return "robust" + "".join(
             (" " if i == 0 else ", ") + f"{s.name.text} {number_text(s.value)}"
             for i, s in enumerate(v.settings))
+    if f.key == "window":
+        return f"window {range_text(replace(v, nominal=None))}"
     if isinstance(v, ast.ParamRange):
         return f"{f.key} {range_text(v)}"
+    if isinstance(v, ast.GroupDecl):
+        return f"{f.key} " + ", ".join(
+            f"{p.name.text} " + (quantity_text(p.value) if isinstance(p.value, ast.Quantity)
+                                 else number_text(p.value)) for p in v.pairs)
+    if f.key == "converter":
+        return f"converter {number_text(v)} %"
     if f.key == "node":
         cap = f" {quantity_text(v.capacitance)}" if v.capacitance is not None else ""
         return f"node {v.name.text}{cap}"

@@ -1,0 +1,133 @@
+"""A checked ``power`` block -> the chapter V computations, each with its assumptions.
+
+Unnamed solar settings come from the fit to the thesis's two quoted maximum power
+points (``solar.fit_to_mpps``: 32 cells, 298.15 K, photocurrent proportional to light);
+unnamed battery settings from the Cymbet CBC050 of section 5.4 (50 uAh, 3.8 V, 1 kOhm
+assumed). The report says which values were taken from where.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import lru_cache
+from typing import Optional
+
+from pzc.compiler import model
+
+from . import battery as bat
+from . import frequency, life, solar, storage
+
+SOLAR_NAMES = {"cells": "cells", "ideality": "n", "saturation": "i0", "photocurrent": "k_lux",
+               "shunt": "rsh", "series": "rs", "temperature": "temperature", "exponent": "lux_exponent"}
+
+
+@lru_cache(maxsize=1)
+def fitted_array() -> solar.SolarArray:
+    """The default array: fitted to 18.88 V / 0.804 uA (200 lux) and 19.64 V / 1.75 uA (400 lux)."""
+    return solar.fit_to_mpps().array
+
+
+def solar_array(p: model.PowerSystem) -> solar.SolarArray:
+    base = fitted_array()
+    given = {SOLAR_NAMES[k]: (int(v) if k == "cells" else v) for k, v in (p.solar or {}).items()}
+    return replace(base, **given)
+
+
+def micro_battery(p: model.PowerSystem) -> bat.MicroBattery:
+    b = dict(p.battery or {})
+    voltage = b.get("voltage", bat.CBC050.voltage)
+    r = b.get("resistance", bat.CBC050.r_internal)
+    notes = [f"{k} from the CBC050 defaults" for k in ("voltage", "resistance") if k not in b]
+    if "capacity" in b:
+        capacity = b["capacity"]
+    elif "mass" in b and "density" in b:
+        capacity = b["density"] * b["mass"] / voltage
+    else:
+        capacity = bat.CBC050.capacity_c
+        notes.append("capacity from the CBC050 defaults (50 uAh)")
+    return bat.MicroBattery(voltage, capacity, r, name="battery", assumptions=tuple(notes))
+
+
+def report(p: model.PowerSystem) -> dict:
+    """Every computation the block allows, with its inputs and assumptions."""
+    v_min, v_max = p.window
+    budget = storage.count_chargings(p.storage, p.load, v_max, v_min, p.loss)
+    ideal = storage.count_chargings(p.storage, p.load, v_max, v_min, 0.0)
+    out = {"power": p.name, "storage": {
+        "capacitance_F": p.storage, "window_V": [v_min, v_max], "load_F": p.load, "loss_J": p.loss,
+        "chargings": budget.chargings, "chargings_continuous": budget.chargings_continuous,
+        "ideal_chargings": ideal.chargings, "used_per_charging_J": budget.used_per_charging}}
+    if p.light is not None:
+        out["solar"] = _solar(p, v_min, v_max)
+    if p.battery is not None:
+        out["battery"] = _battery(p, budget.chargings_continuous)
+    return out
+
+
+def _solar(p: model.PowerSystem, v_min: float, v_max: float) -> dict:
+    array = solar_array(p)
+    point = solar.mpp(array, p.light)
+    win = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss)
+    fixed = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss, draw="fixed")
+    inside = v_min <= point.voltage <= v_max
+    return {"light_lux": p.light, "mpp_V": point.voltage, "mpp_A": point.current,
+            "mpp_W": point.voltage * point.current, "window_contains_mpp": inside,
+            "recharge_s": win.recharge_time, "chargings": win.chargings,
+            "frequency_per_s": win.chargings / win.recharge_time if win.recharge_time > 0 else 0.0,
+            "frequency_if_loss_is_the_whole_cost_per_s":
+                fixed.chargings / fixed.recharge_time if fixed.recharge_time > 0 else 0.0,
+            "settings_given": sorted(p.solar or {}),
+            "assumption": "settings not given are the fit to the thesis's two MPPs (docs/power.md)"}
+
+
+def _battery(p: model.PowerSystem, chargings: float) -> dict:
+    b = micro_battery(p)
+    v_min, v_max = p.window
+    stated = (p.battery or {}).get("power")
+    rec = bat.boost_recharge(b, chargings, p.storage, v_min, v_max, p.converter, stated)
+    out = {"voltage_V": b.voltage, "capacity_C": b.capacity_c, "internal_resistance_Ohm": b.r_internal,
+           "max_power_W": b.max_power, "power_W": rec.battery_power, "converter_efficiency": p.converter,
+           "recharge_s": rec.recharge_time, "frequency_per_s": chargings / rec.recharge_time,
+           "warnings": list(rec.warnings), "assumptions": list(b.assumptions)}
+    b_given = p.battery or {}
+    if "mass" in b_given and "density" in b_given:
+        est = life.life_estimate(b_given["mass"], b_given["density"] / life.WH,
+                                 storage.count_chargings(p.storage, p.load, v_max, v_min, p.loss).used_per_charging,
+                                 p.converter, p.gait.get("chargings", 3.0), p.gait.get("step", 1e-3))
+        out["life"] = {"battery_energy_J": est.battery_energy, "chargings": est.chargings,
+                       "steps": est.steps, "distance_m": est.distance,
+                       "chargings_per_step": est.chargings_per_step, "step_m": est.step_length}
+    return out
+
+
+def text(rep: dict) -> str:
+    s = rep["storage"]
+    lines = [f"power {rep['power']}: storage {s['capacitance_F'] * 1e6:.3g} uF, window "
+             f"{s['window_V'][0]:g}..{s['window_V'][1]:g} V, load {s['load_F'] * 1e9:.3g} nF, "
+             f"switching loss {s['loss_J'] * 1e9:.3g} nJ",
+             f"  storage -> actuator charge sharing: {s['chargings']} chargings per window "
+             f"({s['ideal_chargings']} without the switching loss); {s['used_per_charging_J'] * 1e6:.3g} uJ "
+             "of storage energy per charging"]
+    if "solar" in rep:
+        p = rep["solar"]
+        lines.append(f"  solar at {p['light_lux']:g} lux: MPP {p['mpp_V']:.4g} V, {p['mpp_A'] * 1e6:.4g} uA "
+                     f"({p['mpp_W'] * 1e6:.4g} uW){'' if p['window_contains_mpp'] else ' - outside the window'}")
+        lines.append(f"  solar alone: recharge {p['recharge_s']:.4g} s, {p['chargings']} chargings: "
+                     f"{p['frequency_per_s']:.4g} chargings/s ({p['frequency_if_loss_is_the_whole_cost_per_s']:.4g}/s "
+                     "if the loss is the whole cost of a charging)")
+    if "battery" in rep:
+        b = rep["battery"]
+        lines.append(f"  battery + boost ({b['converter_efficiency'] * 100:.3g} %): {b['power_W'] * 1e3:.4g} mW, "
+                     f"recharge {b['recharge_s'] * 1e3:.4g} ms: {b['frequency_per_s']:.4g} chargings/s")
+        lines += [f"  warning: {w}" for w in b["warnings"]]
+        lines += [f"  assumed: {a}" for a in b["assumptions"]]
+        if "life" in b:
+            L = b["life"]
+            lines.append(f"  battery life: {L['chargings']:.4g} chargings, {L['steps']:.4g} steps "
+                         f"({L['chargings_per_step']:g} chargings per step), {L['distance_m']:.4g} m")
+    return "\n".join(lines)
+
+
+def pick(spec: model.Spec, name: Optional[str]) -> model.PowerSystem:
+    if name is None:
+        return next(iter(spec.powers.values()))
+    return spec.powers[name]

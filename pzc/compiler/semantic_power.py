@@ -1,0 +1,111 @@
+"""Semantic checks of ``power`` blocks (thesis chapter V, Fig 5.1).
+
+    power pack {
+        storage   1 uF                    # each storage capacitor
+        window    18.2 V .. 19.6 V        # the storage voltage window Vs_min .. Vs_max
+        loss      600 nJ                  # switching loss per actuator charging
+        load      1 nF                    # the actuator capacitance a charging fills
+        light     200 lux
+        solar     cells 32, ideality 1.075, saturation 2e-16 A, photocurrent 5 nA/lux, shunt 118 MOhm
+        battery   capacity 50 uA*h, voltage 3.8 V, resistance 1 kOhm, mass 10 mg, density 200 W*h/kg
+        converter 20 %
+        gait      chargings 3, step 1 mm
+    }
+
+A mixin of :class:`pzc.compiler.semantic.Analyser`; it reports into ``self.sink``.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from pzc.compiler import model
+from pzc.diagnostics import suggest
+from pzc.grammar import ast
+
+#: setting name -> SI unit ("" for a plain number) per component
+GROUPS = {
+    "solar": {"cells": "", "ideality": "", "saturation": "A", "photocurrent": "A/lx", "shunt": "Ohm",
+              "series": "Ohm", "temperature": "K", "exponent": ""},
+    "battery": {"capacity": "C", "voltage": "V", "resistance": "Ohm", "mass": "kg", "density": "J/kg",
+                "power": "W"},
+    "gait": {"chargings": "", "step": "m"},
+}
+SINGLE = {"storage": "F", "loss": "J", "load": "F", "light": "lx"}
+
+
+class PowerChecks:
+    def power(self, block: ast.Block) -> Optional[model.PowerSystem]:
+        fields = self.single_fields(block)
+        values = {k: self.positive(fields[k].value, unit, k, strict=(k != "loss"))
+                  for k, unit in SINGLE.items() if k in fields}
+        if "storage" not in fields or "window" not in fields:
+            missing = "storage" if "storage" not in fields else "window"
+            self.error("E-missing-field", f"power '{block.name.text}' has no '{missing}'", block.name.span,
+                       expected="`storage CAPACITANCE` and `window VMIN .. VMAX`",
+                       help="e.g. `storage 1 uF` and `window 18 V .. 19 V`")
+            return None
+        window = self.window(fields["window"])
+        groups = {k: self.group(fields[k], k) for k in GROUPS if k in fields}
+        converter = self.converter(fields.get("converter"))
+        if None in values.values() or window is None or None in groups.values() or converter is None:
+            return None
+        return model.PowerSystem(block.name.text, values["storage"], window,
+                                 values.get("loss", 600e-9), values.get("load", 1e-9), values.get("light"),
+                                 groups.get("solar"), groups.get("battery"), converter,
+                                 groups.get("gait", {}), block.span)
+
+    def window(self, f: ast.Field) -> Optional[tuple[float, float]]:
+        r: ast.ParamRange = f.value
+        lo, hi = self.si(r.lo, "V", "the window's lower end"), self.si(r.hi, "V", "the window's upper end")
+        if lo is None or hi is None:
+            return None
+        if not 0 < lo < hi:
+            self.error("E-value", "the storage window must run upwards from a positive voltage", r.span,
+                       expected="VMIN .. VMAX with 0 < VMIN < VMAX", help="e.g. `window 18 V .. 19 V`")
+            return None
+        return lo, hi
+
+    def group(self, f: ast.Field, kind: str) -> Optional[dict]:
+        allowed, out = GROUPS[kind], {}
+        for pair in f.value.pairs:
+            name = pair.name.text
+            if name not in allowed:
+                self.error("E-unknown-name", f"unknown {kind} setting '{name}'", pair.name.span,
+                           expected="one of: " + ", ".join(allowed), help=suggest(name, allowed))
+                return None
+            if name in out:
+                self.error("E-duplicate", f"{kind} {name} is given twice", pair.span, expected="each once")
+                return None
+            value = self.pair_value(pair, allowed[name], f"{kind} {name}")
+            if value is None:
+                return None
+            out[name] = value
+        return out
+
+    def pair_value(self, pair: ast.Pair, unit: str, what: str) -> Optional[float]:
+        if unit == "":
+            if isinstance(pair.value, ast.Quantity):
+                self.error("E-dimension", f"{what} is a plain number", pair.value.span,
+                           expected="a number without a unit")
+                return None
+            value = pair.value.value
+        elif isinstance(pair.value, ast.Number):
+            self.error("E-dimension", f"{what} needs a unit", pair.value.span,
+                       expected=f"a quantity in {unit}")
+            return None
+        else:
+            value = self.si(pair.value, unit, what)
+        if value is not None and value <= 0:
+            self.error("E-value", f"{what} must be positive", pair.value.span, expected="a positive value")
+            return None
+        return value
+
+    def converter(self, f: Optional[ast.Field]) -> Optional[float]:
+        if f is None:
+            return 0.20
+        p = f.value.value
+        if not 0 < p <= 100:
+            self.error("E-value", f"a converter efficiency of {f.value.text} %", f.value.span,
+                       expected="0 < efficiency <= 100 %")
+            return None
+        return p / 100.0

@@ -1,0 +1,98 @@
+"""`power` blocks (thesis chapter V) and `pzc power`: values, errors, the report."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import pzc.api as api
+from pzc.analysis.power.from_spec import report
+from pzc.compiler.semantic import analyse
+from tests.test_language_errors import one, where
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "power.pzs"
+BLOCK = """power p {{
+    storage 1 uF
+    window  {window}
+    {extra}
+}}
+"""
+
+
+def src(window="18 V .. 19 V", extra=""):
+    return BLOCK.format(window=window, extra=extra)
+
+
+def test_values_in_si():
+    p = analyse(src(extra="light 200 lux solar cells 32, ideality 1.2 battery capacity 50 uA*h, "
+                          "mass 10 mg, density 200 W*h/kg converter 25 % gait step 1 mm"), "p.pzs").powers["p"]
+    assert p.storage == pytest.approx(1e-6) and p.window == (18.0, 19.0)
+    assert p.solar == {"cells": 32, "ideality": 1.2} and p.light == 200
+    assert p.battery["capacity"] == pytest.approx(0.18) and p.battery["density"] == pytest.approx(720e3)
+    assert p.converter == 0.25 and p.gait == {"step": pytest.approx(1e-3)}
+    assert (p.loss, p.load) == (600e-9, 1e-9)  # the thesis's defaults
+
+
+def test_window_must_run_upwards():
+    d = one(src(window="19 V .. 18 V"))
+    assert where(d) == ("E-value", 3, 13) and "upwards" in d.message
+
+
+def test_unknown_setting_suggests():
+    d = one(src(extra="solar idealty 1.2"))
+    assert where(d) == ("E-unknown-name", 4, 11) and d.help == "did you mean 'ideality'?"
+
+
+def test_units_are_checked():
+    assert one(src(extra="battery voltage 3.8 A")).code == "E-dimension"
+    assert one(src(extra="solar cells 32 V")).code == "E-dimension"
+    assert one(src(extra="battery voltage 3.8")).code == "E-dimension"
+
+
+def test_missing_window_and_bad_efficiency():
+    d = one("power p { storage 1 uF }")
+    assert d.code == "E-missing-field" and "window" in d.message
+    d = one(src(extra="converter 120 %"))
+    assert d.code == "E-value" and d.text == "120"
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return api.load(EXAMPLE)
+
+
+def test_sharing_counts(spec):
+    """1 uF, 19 -> 18 V into 1 nF: 54 ideal chargings, 19 whole (19.6) with 600 nJ lost
+    per charging — the thesis's "about 20" (chapter I); no stated parameter gives its 17."""
+    s = report(spec.powers["sharing"])["storage"]
+    assert (s["ideal_chargings"], s["chargings"]) == (54, 19)
+    assert s["chargings_continuous"] == pytest.approx(19.62, abs=0.01)
+
+
+def test_thesis_system(spec):
+    r = report(spec.powers["thesis"])
+    sol, b = r["solar"], r["battery"]
+    assert sol["mpp_V"] == pytest.approx(18.88, rel=1e-6) and sol["mpp_A"] == pytest.approx(0.804e-6, rel=1e-6)
+    assert sol["recharge_s"] == pytest.approx(1.751, rel=1e-3)
+    assert sol["frequency_per_s"] == pytest.approx(15.42, rel=1e-3)  # charge sharing + 600 nJ
+    assert sol["frequency_if_loss_is_the_whole_cost_per_s"] == pytest.approx(25.12, rel=1e-3)  # thesis 24.78
+    assert b["max_power_W"] == pytest.approx(3.61e-3, rel=1e-3) and not b["warnings"]
+    assert b["life"]["steps"] == pytest.approx(5.008e5, rel=1e-3)
+
+
+def test_implied_battery_power_is_flagged(spec):
+    b = report(spec.powers["implied"])["battery"]
+    assert b["recharge_s"] == pytest.approx(0.24e-3, rel=2e-3)
+    assert b["warnings"] and "exceeds" in b["warnings"][0]
+
+
+def test_cli(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--json"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["power"] == "thesis"
+    bad = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--name", "implied"],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 1 and "warning: battery" in bad.stdout
