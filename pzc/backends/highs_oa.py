@@ -289,7 +289,8 @@ class OuterApproximation:
             return "infeasible" if self.best_x is None else "error"
         has_primal = int(info.primal_solution_status) == 2
         bound = float(info.mip_dual_bound)
-        if key == "kOptimal" and np.isfinite(bound):
+        if (key == "kOptimal" or _is_limit(key)) and np.isfinite(bound):
+            # the MILP's dual bound, also of a round stopped by a limit, bounds the MIQP
             self.lb_value = max(self.lb_value, bound * self.sigma)
         if not has_primal:
             return "limit" if _is_limit(key) else "error"
@@ -342,18 +343,21 @@ class OuterApproximation:
             return Solution(Status.ERROR, solver="highs-oa", nodes=self.nodes, info=self._info(),
                             solve_s=elapsed, message=f"outer approximation ended ({state}) "
                             "before a feasible point was found")
-        messages = {"closed": "outer approximation closed the gap",
+        done = f"{self.rounds} MILP round(s), {self.cuts} tangent cuts"
+        messages = {"closed": f"outer approximation closed the gap ({done})",
                     "limit": "time limit reached" if self.last_status in ("", "kTimeLimit")
                     else f"HiGHS stopped a round at {self.last_status}", "rounds": f"round limit {MAX_ROUNDS} reached",
                     "stalled": "no new cut point (MILP tolerances); gap not closed",
                     "error": f"HiGHS ended a round with {self.last_status}"}
         status = Status.OPTIMAL if state == "closed" else Status.FEASIBLE
+        message = messages[state] if state == "closed" else \
+            f"{messages[state]} ({done}, gap {self._info()['gap']:.3g})"
         sign = -1.0 if self.ir.sense == "max" else 1.0
         lb = min(self.lb_value, self.ub_value)
         return Solution(status, x=self.best_x, objective=sign * self.ub_value,
                         bound=sign * lb if np.isfinite(lb) else None,
                         nodes=self.nodes, levels=None, info=self._info(), solver="highs-oa",
-                        message=messages[state], solve_s=elapsed)
+                        message=message, solve_s=elapsed)
 
 
 def _is_limit(key: str) -> bool:
