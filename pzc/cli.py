@@ -90,6 +90,12 @@ def make_parser() -> argparse.ArgumentParser:
     pw.add_argument("spec")
     pw.add_argument("--name", help="the power block (default: the first)")
     pw.add_argument("--json", action="store_true", help="the computations as JSON on stdout")
+    ga = sub.add_parser("gait", help="a gait against its power system: chargings per step, required "
+                        "vs available switching frequency, source, range (thesis 5.2-5.4)")
+    ga.add_argument("spec")
+    ga.add_argument("--name", help="the gait block (default: the first)")
+    ga.add_argument("--backend", default="highs")
+    ga.add_argument("--json", action="store_true")
     h = sub.add_parser("schedule", help="sensor scheduling (thesis chapter IV): measurement times, "
                        "Monte Carlo with integer updates (docs/sensing.md)")
     h.add_argument("spec")
@@ -306,6 +312,29 @@ def cmd_power(args) -> int:
     else:
         print(text(rep))
     return EXIT_FAILED if rep.get("battery", {}).get("warnings") else EXIT_OK
+
+
+def cmd_gait(args) -> int:
+    """Thesis 5.2-5.4 and Fig 5.8: a gait's tasks against its power system."""
+    import pzc.api as api
+    from pzc.analysis.power.gait import gait_report, text
+
+    spec = api.load(args.spec)
+    if not spec.gaits:
+        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no gait block",
+                                  expected="a `gait NAME { power P rate R move TASK, ... }` block",
+                                  help="see examples/tripod.pzs"))
+    if args.name is not None and args.name not in spec.gaits:
+        raise PzcError(Diagnostic("E-unknown-name", f"no gait block named '{args.name}'", text=args.name,
+                                  expected="one of: " + ", ".join(spec.gaits),
+                                  help=suggest(args.name, spec.gaits)))
+    with _stdout_guard(True):
+        rep = gait_report(spec, spec.gaits[args.name or next(iter(spec.gaits))], args.backend)
+    if args.json:
+        sys.stdout.write(json.dumps(rep, indent=2, default=float) + "\n")
+    else:
+        print(text(rep))
+    return EXIT_OK if rep["source"] != "neither" and not rep["failed"] else EXIT_FAILED
 
 
 def cmd_schedule(args) -> int:
@@ -576,7 +605,7 @@ def cmd_simulate(args) -> int:
 
 COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
             "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
-            "power": cmd_power}
+            "power": cmd_power, "gait": cmd_gait}
 
 
 if __name__ == "__main__":

@@ -107,7 +107,7 @@ def test_round_trip_brief():
 
 # ---- hypothesis: random valid trees round-trip through the printer -----------------
 
-KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task", "power"}
+KEYWORDS = ({k for ks in BLOCK_KEYWORDS.values() for k in ks} | {"actuator", "circuit", "task", "power", "gait"}
             | {"after", "from", "at", "exchange", "offset", "noise", "seed", "in"})
 UNITS = ["V", "mV", "s", "ms", "us", "nF", "F", "Ohm", "GOhm", "kOhm", "rad", "kg", "m", "N", "uJ"]
 
@@ -206,8 +206,10 @@ def blocks(kind, field_strategy):
                      st.lists(field_strategy, max_size=8))
 
 
+GAIT = st.one_of(fld("power", names), *[fld(k, quantities) for k in ("rate", "length")],
+                 fld("move", st.lists(names, min_size=1, max_size=3).map(tuple)))
 specs = st.lists(st.one_of(blocks("actuator", ACT), blocks("circuit", CIRC), blocks("task", TASK),
-                           blocks("power", POWER)),
+                           blocks("power", POWER), blocks("gait", GAIT)),
                  max_size=4).map(lambda bs: ast.Spec(tuple(bs)))
 
 

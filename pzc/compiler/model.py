@@ -336,6 +336,19 @@ class PowerSystem:
 
 
 @dataclass(frozen=True)
+class Gait:
+    """A ``gait`` block: the tasks one step performs (a tripod: three legs), how often
+    the robot steps and how far, and the power system that feeds it."""
+
+    name: str
+    power: str
+    rate: float  # steps per second
+    length: float  # m per step
+    moves: tuple[str, ...]  # task names, one per moving leg
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
 class Spec:
     """A whole checked .pzs file. Dicts keep the order of declaration."""
 
@@ -346,6 +359,7 @@ class Spec:
     tasks: dict
     parse_s: float = field(default=0.0, compare=False)  # time to parse and check, seconds
     powers: dict = field(default_factory=dict)  # name -> PowerSystem (thesis chapter V)
+    gaits: dict = field(default_factory=dict)  # name -> Gait (thesis 5.2, Fig 5.8)
 
     def task(self, name: Optional[str] = None) -> Task:
         """The named task, or the only/first one when no name is given."""

@@ -14,7 +14,7 @@ import networkx as nx
 import numpy as np
 
 from pzc.compiler.semantic_circuits import CircuitChecks
-from pzc.compiler.semantic_power import PowerChecks
+from pzc.compiler.semantic_power import GaitChecks, PowerChecks
 from pzc.compiler.semantic_sensing import SensingChecks
 from pzc.compiler.semantic_uncertain import UncertainChecks
 from pzc.compiler import model, units
@@ -122,7 +122,7 @@ def _words(items) -> str:
     return ", ".join(items[:-1]) + " or " + items[-1] if len(items) > 1 else "".join(items)
 
 
-class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks):
+class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitChecks):
     """Checks one parsed file; every ``_x`` method reports into ``self.sink``."""
 
     def __init__(self, source: str, file: str):
@@ -184,10 +184,13 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks):
         circuits = self.build(blocks["circuit"], self.circuit)
         self.actuators, self.circuits = actuators, circuits
         tasks = self.build(blocks["task"], self.task)
-        powers = self.build(blocks["power"], self.power)
+        self.powers = self.build(blocks["power"], self.power)
+        self.tasks_declared = blocks["task"]  # a gait may name a task whose own check failed
+        gaits = self.build(blocks["gait"], self.gait)
         self.sink.items.sort(key=lambda d: (d.span.line, d.span.column))  # reading order
         self.sink.raise_if_any()
-        return model.Spec(self.file, self.source, actuators, circuits, tasks, powers=powers)
+        return model.Spec(self.file, self.source, actuators, circuits, tasks, powers=self.powers,
+                          gaits=gaits)
 
     def unique_blocks(self, tree: ast.Spec, kind: str) -> dict[str, ast.Block]:
         found: dict[str, ast.Block] = {}

@@ -109,3 +109,34 @@ class PowerChecks:
                        expected="0 < efficiency <= 100 %")
             return None
         return p / 100.0
+
+
+class GaitChecks:
+    """``gait NAME { power P  rate 5 Hz  length 1 mm  move t1, t2, t3 }``."""
+
+    def gait(self, block: ast.Block) -> Optional[model.Gait]:
+        fields = self.single_fields(block)
+        missing = [k for k in ("power", "rate", "move") if k not in fields]
+        for key in missing:
+            self.error("E-missing-field", f"gait '{block.name.text}' has no '{key}'", block.name.span,
+                       expected="`power NAME`, `rate STEPS_PER_SECOND` and `move TASK, ...`",
+                       help="e.g. `power thesis`, `rate 5 Hz`, `move swing, swing, swing`")
+        if missing:
+            return None
+        power = fields["power"].value
+        ok = self.known(power, getattr(self, "powers", {}), "power block")
+        moves = fields["move"].value
+        ok = all([self.known(m, self.tasks_declared, "task") for m in moves]) and ok
+        rate = self.positive(fields["rate"].value, "Hz", "the step rate")
+        length = self.positive(fields["length"].value, "m", "the step length") if "length" in fields else 1e-3
+        if not ok or rate is None or length is None:
+            return None
+        return model.Gait(block.name.text, power.text, rate, length, tuple(m.text for m in moves), block.span)
+
+    def known(self, name: ast.Name, table, what: str) -> bool:
+        if name.text in table:
+            return True
+        self.error("E-unknown-name", f"no {what} named '{name.text}'", name.span,
+                   expected="one of: " + (", ".join(table) or f"(no {what} declared)"),
+                   help=suggest(name.text, table))
+        return False

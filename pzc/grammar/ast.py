@@ -337,7 +337,7 @@ class Field:
     key_span: Span = _span()
 
 
-BLOCK_KINDS = ("actuator", "circuit", "task", "power")
+BLOCK_KINDS = ("actuator", "circuit", "task", "power", "gait")
 
 
 @dataclass(frozen=True)

@@ -89,6 +89,12 @@ class ToAst(Transformer):
     def power_block(self, meta, children):
         return self._block("power", meta, children)
 
+    def gait_block(self, meta, children):
+        return self._block("gait", meta, children)
+
+    def move_field(self, meta, children):
+        return self._field(meta, "move", tuple(self._name(t) for t in children))
+
     def task(self, meta, children):
         return self._block("task", meta, children)
 
@@ -102,7 +108,8 @@ class ToAst(Transformer):
     def _keyword(self, meta, children):
         return children[0]
 
-    act_key = circ_key = horizon_key = matrix_key = ref_key = count_key = power_key = group_key = _keyword
+    act_key = circ_key = horizon_key = matrix_key = ref_key = count_key = power_key = group_key = \
+        gait_ref_key = gait_key = _keyword
 
     def window_field(self, meta, children):
         whole, first = self._span(meta), children[0].lo.span

@@ -103,6 +103,8 @@ def field_text(f: ast.Field) -> str:
         return f"{f.key} " + ", ".join(
             f"{p.name.text} " + (quantity_text(p.value) if isinstance(p.value, ast.Quantity)
                                  else number_text(p.value)) for p in v.pairs)
+    if f.key == "move":
+        return "move " + ", ".join(n.text for n in v)
     if f.key == "converter":
         return f"converter {number_text(v)} %"
     if f.key == "node":

@@ -24,8 +24,9 @@ BLOCK_KEYWORDS = {
              "minimize", "maximize", "limit", "energy", "disturbance", "robust", "weight",
              "sensor", "measurements", "updates", "delay", "montecarlo"),
     "power": ("storage", "window", "loss", "load", "light", "solar", "battery", "gait", "converter"),
+    "gait": ("power", "rate", "length", "move"),
 }
-TOP_KEYWORDS = ("actuator", "circuit", "task", "power")
+TOP_KEYWORDS = ("actuator", "circuit", "task", "power", "gait")
 
 _WORDS = {"NAME": "a name", "NUMBER": "a number", "$END": "the end of the file"}
 _UNIT_EXAMPLES = "a unit (e.g. V, ms, rad/s, N*m/rad)"
@@ -113,7 +114,7 @@ def _enclosing_block(source: str, line: int, column: int) -> str:
     """The kind of the innermost open block before a position ('' at top level)."""
     before = re.sub(r"#[^\n]*", "", source[: _offset(source, line, column)])
     depth, kind = 0, ""
-    for match in re.finditer(r"\b(actuator|circuit|task|power)\s+\w+\s*\{|\{|\}", before):
+    for match in re.finditer(r"\b(actuator|circuit|task|power|gait)\s+\w+\s*\{|\{|\}", before):
         if match.group(1):
             depth, kind = 1, match.group(1)
         elif match.group(0) == "}":
