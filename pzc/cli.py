@@ -90,6 +90,7 @@ def make_parser() -> argparse.ArgumentParser:
     pw.add_argument("spec")
     pw.add_argument("--name", help="the power block (default: the first)")
     pw.add_argument("--json", action="store_true", help="the computations as JSON on stdout")
+    pw.add_argument("--plot", help="a directory for Figs 5.3, 5.6 and 5.7 of the block's solar array")
     ga = sub.add_parser("gait", help="a gait against its power system: chargings per step, required "
                         "vs available switching frequency, source, range (thesis 5.2-5.4)")
     ga.add_argument("spec")
@@ -305,8 +306,13 @@ def cmd_power(args) -> int:
         hint = suggest(args.name, spec.powers) or "power blocks: " + ", ".join(spec.powers)
         raise PzcError(Diagnostic("E-unknown-name", f"no power block named '{args.name}'", text=args.name,
                                   expected="one of: " + ", ".join(spec.powers), help=hint))
+    chosen = spec.powers[args.name or next(iter(spec.powers))]
     with _stdout_guard(True):
-        rep = report(spec.powers[args.name or next(iter(spec.powers))])
+        rep = report(chosen)
+    if args.plot:
+        from pzc.analysis.power.from_spec import write_plots
+
+        rep["plots"] = [str(p) for p in write_plots(chosen, args.plot)]
     if args.json:
         sys.stdout.write(json.dumps(rep, indent=2, default=float) + "\n")
     else:

@@ -96,3 +96,11 @@ def test_cli(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--name", "implied"],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 1 and "warning: battery" in bad.stdout
+
+
+def test_plots(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--plot", str(tmp_path)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    for name in ("fig5_3.png", "fig5_6.png", "fig5_7.png"):
+        assert (tmp_path / name).stat().st_size > 5000

@@ -131,3 +131,26 @@ def pick(spec: model.Spec, name: Optional[str]) -> model.PowerSystem:
     if name is None:
         return next(iter(spec.powers.values()))
     return spec.powers[name]
+
+
+def write_plots(p: model.PowerSystem, directory) -> list:
+    """Figs 5.3 (I-V and P-V at the light level and twice it), 5.6 (frequency against the
+    window half-width about the MPP) and 5.7 (its maximum against light) for the block's
+    solar array, storage, load and loss."""
+    import numpy as np
+    from pathlib import Path
+
+    from . import plots
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    array, light = solar_array(p), p.light or 200.0
+    kw = dict(cs=p.storage, ca=p.load, switching_loss=p.loss)
+    widths = np.linspace(0.05, 2.0, 40)
+    return [plots.plot_iv_pv([solar.curves(array, light), solar.curves(array, 2 * light)], out / "fig5_3.png"),
+            plots.plot_frequency_vs_half_width(
+                [frequency.frequency_vs_half_width(array, x, widths, **kw) for x in (light, 2 * light)],
+                out / "fig5_6.png"),
+            plots.plot_max_frequency_vs_lux(
+                frequency.max_frequency_vs_lux(array, np.linspace(100, 800, 8), widths, **kw),
+                out / "fig5_7.png")]
