@@ -104,3 +104,9 @@ def test_plots(tmp_path):
     assert run.returncode == 0, run.stderr
     for name in ("fig5_3.png", "fig5_6.png", "fig5_7.png"):
         assert (tmp_path / name).stat().st_size > 5000
+
+
+def test_mpp_vs_light_reproduces_the_quoted_points(spec):
+    by = {m["lux"]: m for m in report(spec.powers["thesis"])["solar"]["mpp_vs_light"]}
+    assert by[200.0]["V"] == pytest.approx(18.88, rel=1e-6) and by[400.0]["A"] == pytest.approx(1.75e-6, rel=1e-6)
+    assert by[100.0]["W"] < by[200.0]["W"] < by[400.0]["W"] < by[800.0]["W"]

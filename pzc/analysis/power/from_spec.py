@@ -69,7 +69,10 @@ def _solar(p: model.PowerSystem, v_min: float, v_max: float) -> dict:
     win = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss)
     fixed = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss, draw="fixed")
     inside = v_min <= point.voltage <= v_max
+    by_light = [solar.mpp(array, lux) for lux in (100.0, 200.0, 400.0, 800.0)]
     return {"light_lux": p.light, "mpp_V": point.voltage, "mpp_A": point.current,
+            "mpp_vs_light": [{"lux": m.lux, "V": m.voltage, "A": m.current, "W": m.voltage * m.current}
+                             for m in by_light],
             "mpp_W": point.voltage * point.current, "window_contains_mpp": inside,
             "recharge_s": win.recharge_time, "chargings": win.chargings,
             "frequency_per_s": win.chargings / win.recharge_time if win.recharge_time > 0 else 0.0,
@@ -111,6 +114,8 @@ def text(rep: dict) -> str:
         p = rep["solar"]
         lines.append(f"  solar at {p['light_lux']:g} lux: MPP {p['mpp_V']:.4g} V, {p['mpp_A'] * 1e6:.4g} uA "
                      f"({p['mpp_W'] * 1e6:.4g} uW){'' if p['window_contains_mpp'] else ' - outside the window'}")
+        lines.append("  MPP vs light: " + ", ".join(f"{m['lux']:g} lux {m['V']:.4g} V {m['W'] * 1e6:.3g} uW"
+                                                 for m in p["mpp_vs_light"]))
         lines.append(f"  solar alone: recharge {p['recharge_s']:.4g} s, {p['chargings']} chargings: "
                      f"{p['frequency_per_s']:.4g} chargings/s ({p['frequency_if_loss_is_the_whole_cost_per_s']:.4g}/s "
                      "if the loss is the whole cost of a charging)")
