@@ -220,7 +220,7 @@ def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):
 
 
 def test_simulate_refuses_minimize_error_with_a_position():
-    """A quadratic objective cannot be re-solved by HiGHS: a positioned usage error, no
+    """The receding loop shifts the rows of one box problem: `minimize error` is a positioned usage error, no
     traceback (the objective line of examples/error.pzs)."""
     import subprocess
     import sys

@@ -142,8 +142,8 @@ def test_cli_text_and_refused_backend():
 
 
 def test_minimize_error_runs_robust_on_the_exact_osqp_branch_and_bound():
-    """A quadratic objective: HiGHS refuses MIQP, the osqp branch and bound (exact, on
-    the IR that holds the scenario rows) is accepted; the heuristic osqp is not."""
+    """A quadratic objective: the osqp branch and bound (exact, on the IR that holds the
+    scenario rows) is accepted for robust rounds; the heuristic osqp is not."""
     spec = api.loads("""
 actuator leg { inertia 1.4e-12 kg*m^2 +- 10 %  damping 3.4e-11 N*m*s/rad
                stiffness 3.2e-6 N*m/rad  gain 8e-8 N*m/V  capacitance 1 nF }
