@@ -220,8 +220,8 @@ def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):
 
 
 def test_simulate_refuses_minimize_error_with_a_position():
-    """The receding loop shifts the rows of one box problem: `minimize error` is a positioned usage error, no
-    traceback (the objective line of examples/error.pzs)."""
+    """The receding loop shifts the rows of one box problem: `minimize error` is a
+    positioned usage error, no traceback (the objective line of examples/error.pzs)."""
     import subprocess
     import sys
     from pathlib import Path
