@@ -106,6 +106,17 @@ def test_plots(tmp_path):
         assert (tmp_path / name).stat().st_size > 5000
 
 
+def test_area_scales_the_currents(spec):
+    """Twice the thesis's 17 x 17 mm² at 200 lux: twice the MPP current at the same voltage."""
+    from dataclasses import replace as dc_replace
+
+    p = spec.powers["thesis"]
+    big = dc_replace(p, solar={"cells": 32, "area": 2 * 289e-6})
+    a, b = report(p)["solar"], report(big)["solar"]
+    assert b["mpp_V"] == pytest.approx(a["mpp_V"], rel=1e-6) and b["mpp_A"] == pytest.approx(2 * a["mpp_A"], rel=1e-6)
+    assert b["recharge_s"] < a["recharge_s"]
+
+
 def test_mpp_vs_light_reproduces_the_quoted_points(spec):
     by = {m["lux"]: m for m in report(spec.powers["thesis"])["solar"]["mpp_vs_light"]}
     assert by[200.0]["V"] == pytest.approx(18.88, rel=1e-6) and by[400.0]["A"] == pytest.approx(1.75e-6, rel=1e-6)

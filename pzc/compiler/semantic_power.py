@@ -24,8 +24,8 @@ from pzc.grammar import ast
 
 #: setting name -> SI unit ("" for a plain number) per component
 GROUPS = {
-    "solar": {"cells": "", "ideality": "", "saturation": "A", "photocurrent": "A/lx", "shunt": "Ohm",
-              "series": "Ohm", "temperature": "K", "exponent": ""},
+    "solar": {"cells": "", "area": "m^2", "ideality": "", "saturation": "A", "photocurrent": "A/lx",
+              "shunt": "Ohm", "series": "Ohm", "temperature": "K", "exponent": ""},
     "battery": {"capacity": "C", "voltage": "V", "resistance": "Ohm", "mass": "kg", "density": "J/kg",
                 "power": "W"},
     "gait": {"chargings": "", "step": "m"},

@@ -26,9 +26,19 @@ def fitted_array() -> solar.SolarArray:
     return solar.fit_to_mpps().array
 
 
+#: the area of the thesis's array (5.3: 17 mm x 17 mm), to which the default fit refers
+THESIS_AREA = 17e-3 * 17e-3
+
+
 def solar_array(p: model.PowerSystem) -> solar.SolarArray:
+    """The fitted array with the given settings; ``area`` scales the currents (photo and
+    saturation current with the area, the shunt resistance against it) from 17 x 17 mm²."""
+    settings = dict(p.solar or {})
     base = fitted_array()
-    given = {SOLAR_NAMES[k]: (int(v) if k == "cells" else v) for k, v in (p.solar or {}).items()}
+    if "area" in settings:
+        k = settings.pop("area") / THESIS_AREA
+        base = replace(base, k_lux=base.k_lux * k, i0=base.i0 * k, rsh=base.rsh / k)
+    given = {SOLAR_NAMES[k]: (int(v) if k == "cells" else v) for k, v in settings.items()}
     return replace(base, **given)
 
 
