@@ -292,21 +292,26 @@ def _emit(compiled, path: str) -> None:
                                   expected="a file name ending in .lp, .mps or .ir")) from None
 
 
+def _named_block(blocks: dict, name, kind: str, file: str, shape: str, example: str):
+    """The block called ``name`` (the first when None) of a file's power or gait blocks."""
+    if not blocks:
+        raise PzcError(Diagnostic("E-missing-field", f"{file} declares no {kind} block",
+                                  expected=shape, help=f"see {example}"))
+    if name is not None and name not in blocks:
+        hint = suggest(name, blocks) or f"{kind} blocks: " + ", ".join(blocks)
+        raise PzcError(Diagnostic("E-unknown-name", f"no {kind} block named '{name}'", text=name,
+                                  expected="one of: " + ", ".join(blocks), help=hint))
+    return blocks[name or next(iter(blocks))]
+
+
 def cmd_power(args) -> int:
     """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
     import pzc.api as api
     from pzc.analysis.power.from_spec import report, text
 
     spec = api.load(args.spec)
-    if not spec.powers:
-        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no power block",
-                                  expected="a `power NAME { storage ... window ... }` block",
-                                  help="see examples/power.pzs"))
-    if args.name is not None and args.name not in spec.powers:
-        hint = suggest(args.name, spec.powers) or "power blocks: " + ", ".join(spec.powers)
-        raise PzcError(Diagnostic("E-unknown-name", f"no power block named '{args.name}'", text=args.name,
-                                  expected="one of: " + ", ".join(spec.powers), help=hint))
-    chosen = spec.powers[args.name or next(iter(spec.powers))]
+    chosen = _named_block(spec.powers, args.name, "power", spec.file,
+                          "a `power NAME { storage ... window ... }` block", "examples/power.pzs")
     with _stdout_guard(True):
         rep = report(chosen)
     if args.plot:
@@ -326,16 +331,10 @@ def cmd_gait(args) -> int:
     from pzc.analysis.power.gait import gait_report, text
 
     spec = api.load(args.spec)
-    if not spec.gaits:
-        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no gait block",
-                                  expected="a `gait NAME { power P rate R move TASK, ... }` block",
-                                  help="see examples/tripod.pzs"))
-    if args.name is not None and args.name not in spec.gaits:
-        raise PzcError(Diagnostic("E-unknown-name", f"no gait block named '{args.name}'", text=args.name,
-                                  expected="one of: " + ", ".join(spec.gaits),
-                                  help=suggest(args.name, spec.gaits)))
+    gait = _named_block(spec.gaits, args.name, "gait", spec.file,
+                        "a `gait NAME { power P rate R move TASK, ... }` block", "examples/tripod.pzs")
     with _stdout_guard(True):
-        rep = gait_report(spec, spec.gaits[args.name or next(iter(spec.gaits))], args.backend)
+        rep = gait_report(spec, gait, args.backend)
     if args.json:
         sys.stdout.write(json.dumps(rep, indent=2, default=float) + "\n")
     else:
