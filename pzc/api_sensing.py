@@ -64,6 +64,7 @@ def update_table(found: Schedule):
 def summary(found: Schedule, result: Result) -> dict:
     """The JSON of ``pzc schedule``."""
     mc = found.monte_carlo
+    chargings, switches = mc.switching()
     n_times = found.plant.N  # Table 4.1 counts every measurement time, N x S + 1
     return {
         "task": result.task,
@@ -77,7 +78,7 @@ def summary(found: Schedule, result: Result) -> dict:
                   "standard_error": mc.standard_error, "assumption_term": mc.assumption_mean,
                   "assumption_holds": found.assumption_holds, "method": mc.method,
                   "distinct_updates": int(len(np.unique(mc.updates, axis=0))) if mc.updates.size else 0,
-                  "mean_chargings": mc.switching()[0], "mean_switches": mc.switching()[1]},
+                  "mean_chargings": chargings, "mean_switches": switches},
         "open_loop_error": found.open_loop_error,
         "integer_problems": {"reduced_strategy": found.integer_problems,
                              "brute_force_single_measurement": found.brute_force_problems(n_times)},

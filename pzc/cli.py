@@ -377,8 +377,10 @@ def _schedule_extras(args, spec, found) -> dict:
 
     from pzc.analysis.sensing import schedule as sch
 
+    import pzc.api as api
+
     out: dict = {"lines": []}
-    task = spec.tasks[args.task] if args.task else next(iter(spec.tasks.values()))
+    task = api.pick_task(spec, args.task)
     delay = task.sensing.delay
     if args.reduce_updates:
         plan = sch.reduce_updates(found.plant, found.times, found.nominal, found.samples, found.seed,

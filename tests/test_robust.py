@@ -12,7 +12,8 @@ import pytest
 
 import pzc.api as api
 from pzc.analysis.robust import run_robust, worst_cases
-from pzc.analysis.robust_family import batch_zoh, family_for, final_signals, physical_batch
+from pzc.analysis.robust_family import batch_zoh, family_for, physical_batch
+from pzc.analysis.simulate import recursion
 from pzc.compiler.discretize import plant_for, zoh
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,7 +40,7 @@ def _on_system(spec, task, theta, inputs):
         plant = plant_for(replace(load.actuator, **values), task.sample)
         from pzc.compiler.lower import initial_state
 
-        out.append(final_signals(plant, initial_state(plant, load.start), u))
+        out.append(plant.S @ recursion(plant, initial_state(plant, load.start), u)[-1])
     return out
 
 

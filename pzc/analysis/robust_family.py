@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pzc.analysis.simulate import recursion
 from pzc.compiler import model
 from pzc.compiler.discretize import plant_for, zoh
 from pzc.compiler.lower import initial_state
@@ -157,14 +158,7 @@ class Family:
 
     def trajectories(self, theta: np.ndarray, inputs: list[np.ndarray]) -> list[np.ndarray]:
         """Signals at steps 0..N per load, shape (N+1, m), for the plots."""
-        out = []
-        for (plant, x0), u in zip(self.plants(theta), inputs):
-            x, xs = x0.astype(float), [plant.S @ x0]
-            for uk in u:
-                x = plant.A @ x + plant.B * uk
-                xs.append(plant.S @ x)
-            out.append(np.array(xs))
-        return out
+        return [recursion(plant, x0, u) @ plant.S.T for (plant, x0), u in zip(self.plants(theta), inputs)]
 
 
 def physical_batch(act: model.PhysicalActuator, box: ParameterBox, thetas: np.ndarray):
@@ -195,14 +189,6 @@ def batch_zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np
     for i in np.flatnonzero(~good):  # (near-)repeated eigenvalues: scipy's expm
         A[i], B[i] = zoh(Ac[i], Bc[i], Ts)
     return A, B
-
-
-def final_signals(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """S x(N) for x(k+1) = A x(k) + B u(k) (eq 2.3)."""
-    x = x0.astype(float)
-    for uk in u:
-        x = plant.A @ x + plant.B * uk
-    return plant.S @ x
 
 
 def family_for(spec: model.Spec, task: model.Task) -> Family:

@@ -48,20 +48,20 @@ class SensingChecks:
             return None
         if item.signal.text == INPUT and INPUT not in (signals or {}).get("", {}):
             std = self.si(item.value, "V", "the input noise")
-            return None if std is None or not self.non_negative(std, item, "V") else \
+            return None if std is None or not self.non_negative(std, item.value, "V") else \
                 model.StartValue(INPUT, std, item.span, INPUT)
         found = self.signal(item.signal, signals) if signals is not None else None
         if found is None:
             return None
         _, info = found
         std = self.si(item.value, info.unit, f"the noise on {info.name}")
-        if std is None or not self.non_negative(std, item, info.unit):
+        if std is None or not self.non_negative(std, item.value, info.unit):
             return None
         return model.StartValue(info.name, std, item.span)
 
-    def non_negative(self, std: float, item, unit: str) -> bool:
+    def non_negative(self, std: float, quantity: ast.Quantity, unit: str) -> bool:
         if std < 0:
-            self.error("E-value", "a standard deviation cannot be negative", item.value.span,
+            self.error("E-value", "a standard deviation cannot be negative", quantity.span,
                        expected=f"a quantity >= 0 in {unit}")
             return False
         return True
@@ -106,7 +106,7 @@ class SensingChecks:
             return None
         owner, info = found
         noise = self.si(decl.noise, info.unit, f"the noise of sensor {info.name}")
-        if noise is None or not self.non_negative(noise, ast.StartItem(decl.signal, decl.noise), info.unit):
+        if noise is None or not self.non_negative(noise, decl.noise, info.unit):
             return None
         return model.Sensor(info.name, noise, f.span, owner)
 

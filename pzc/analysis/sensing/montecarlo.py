@@ -29,10 +29,10 @@ def cancelling_inputs(plant: StochasticPlant, xhat: np.ndarray, T_u: int) -> np.
     return miss @ np.linalg.pinv(gamma).T
 
 
-@dataclass(frozen=True)
-class MonteCarloResult:
-    final_error: np.ndarray   # (S, n): x(N) - x_d
-    weighted: np.ndarray      # (S,): (x(N) - x_d)' W (x(N) - x_d)
+class WeightedErrors:
+    """Mean and standard error of the per-sample weighted final error ``weighted``."""
+
+    weighted: np.ndarray
 
     @property
     def mean(self) -> float:
@@ -43,7 +43,13 @@ class MonteCarloResult:
         return float(self.weighted.std(ddof=1) / np.sqrt(len(self.weighted)))
 
 
-def _noise(rng, cov: np.ndarray, size: int) -> np.ndarray:
+@dataclass(frozen=True)
+class MonteCarloResult(WeightedErrors):
+    final_error: np.ndarray   # (S, n): x(N) - x_d
+    weighted: np.ndarray      # (S,): (x(N) - x_d)' W (x(N) - x_d)
+
+
+def _noise(rng, cov: np.ndarray, size) -> np.ndarray:
     return rng.multivariate_normal(np.zeros(cov.shape[0]), cov, size=size, method="eigh")
 
 

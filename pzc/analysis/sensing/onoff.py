@@ -20,10 +20,11 @@ from pzc.analysis.sensing_solve import Resolver
 
 from .kalman import estimate_update, schedule_covariances
 from .model import StochasticPlant
+from .montecarlo import WeightedErrors, _noise
 
 
 @dataclass(frozen=True)
-class OnOffMonteCarlo:
+class OnOffMonteCarlo(WeightedErrors):
     measurement_times: tuple[int, ...]
     update_times: tuple[int, ...]
     weighted: np.ndarray  # (S,): true (x(N) - x_d)' W (x(N) - x_d), eq 4.2
@@ -43,20 +44,8 @@ class OnOffMonteCarlo:
         return float((steps == 1).sum(axis=1).mean()), float((steps != 0).sum(axis=1).mean())
 
     @property
-    def mean(self) -> float:
-        return float(self.weighted.mean())
-
-    @property
-    def standard_error(self) -> float:
-        return float(self.weighted.std(ddof=1) / np.sqrt(len(self.weighted)))
-
-    @property
     def assumption_mean(self) -> float:
         return float(self.assumption.mean())
-
-
-def _noise(rng, cov: np.ndarray, size) -> np.ndarray:
-    return rng.multivariate_normal(np.zeros(cov.shape[0]), cov, size=size, method="eigh")
 
 
 @dataclass(frozen=True)

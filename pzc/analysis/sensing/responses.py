@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pzc.analysis.simulate import recursion
+
 from .model import StochasticPlant
 from .onoff import Draws, draws, onoff_closed_loop, open_loop
 from .reduced import scan
@@ -32,11 +34,8 @@ def responses(plant: StochasticPlant, nominal, samples: int, seed: int, delay: i
 
 
 def _nominal(plant: StochasticPlant, nominal) -> np.ndarray:
-    x, path = plant.x0.astype(float), [plant.x0]
-    for uk in np.asarray(nominal, dtype=float) * plant.u_on:
-        x = plant.A @ x + plant.B * uk
-        path.append(x)
-    return np.array(path)
+    """The undisturbed motion from the mean start (eq 4.1 with w = v = 0)."""
+    return recursion(plant, plant.x0, np.asarray(nominal, dtype=float) * plant.u_on)
 
 
 def plot_responses(data: dict, path, Ts: float, names=("theta", "omega"), units=("rad", "rad/s")) -> None:
