@@ -38,50 +38,18 @@ SPEC = ROOT / "examples" / "receding.pzs"
 MODE_SPEC = ROOT / "examples" / "receding_recovery.pzs"
 
 
-def run(offsets, repeats: int, backend: str = "highs") -> dict:
-    import pzc
-    from pzc.analysis.receding import Disturbance, StepSolver, run_receding
-    from pzc.analysis.receding_text import TextStepSolver
-    from pzc.backends.quiet import fd_stdout_to_stderr
-
-    compiled = pzc.build(pzc.load(SPEC))
-    rows, times = [], {"text": [], "reuse": []}
-    with fd_stdout_to_stderr():  # HiGHS banners
-        for offset in offsets:
-            dist = Disturbance(offset_V=offset)
-            for _ in range(repeats):
-                results = {}
-                for name, cls in (("text", TextStepSolver), ("reuse", StepSolver)):
-                    r = run_receding(compiled, dist, backend, solver=cls(compiled, backend))
-                    results[name] = r
-                    times[name] += r.solve_times
-                same = bool(np.array_equal(results["text"].closed.levels, results["reuse"].closed.levels))
-                rows.append({"offset_V": offset, "same_decisions": same,
-                             "closed_final": results["reuse"].closed.final,
-                             "fallbacks": results["reuse"].fallbacks,
-                             "text_s": statistics.median(results["text"].solve_times),
-                             "reuse_s": statistics.median(results["reuse"].solve_times)})
-    text_s, reuse_s = statistics.median(times["text"]), statistics.median(times["reuse"])
-    return {"rows": rows, "resolves": len(times["reuse"]), "text_s": text_s, "reuse_s": reuse_s,
-            "ratio": text_s / reuse_s, "disagreements": sum(not r["same_decisions"] for r in rows)}
-
-
-def run_modes(offsets, repeats: int) -> dict:
-    """The Case-2 loop: text rebuild vs re-targeted ModeTask, both solved by the DP."""
-    import pzc
+def compare(loops, offsets, repeats: int) -> dict:
+    """Run each offset ``repeats`` times with both step solvers; ``loops`` maps
+    "text"/"reuse" to a function offset -> RecedingRun. Per-re-solve medians and their
+    ratio, and whether both made the same decisions."""
     from pzc.analysis.receding import Disturbance
-    from pzc.analysis.receding_modes import ModeStepSolver, run_receding_modes
-    from pzc.analysis.receding_modes_text import ModeTextStepSolver
 
-    compiled = pzc.build(pzc.load(MODE_SPEC))
     rows, times = [], {"text": [], "reuse": []}
     for offset in offsets:
         dist = Disturbance(offset_V=offset)
         for _ in range(repeats):
-            results = {}
-            for name, cls in (("text", ModeTextStepSolver), ("reuse", ModeStepSolver)):
-                r = run_receding_modes(compiled, dist, solver=cls(compiled))
-                results[name] = r
+            results = {name: loop(dist) for name, loop in loops.items()}
+            for name, r in results.items():
                 times[name] += r.solve_times
             same = bool(np.array_equal(results["text"].closed.levels, results["reuse"].closed.levels))
             rows.append({"offset_V": offset, "same_decisions": same,
@@ -92,6 +60,32 @@ def run_modes(offsets, repeats: int) -> dict:
     text_s, reuse_s = statistics.median(times["text"]), statistics.median(times["reuse"])
     return {"rows": rows, "resolves": len(times["reuse"]), "text_s": text_s, "reuse_s": reuse_s,
             "ratio": text_s / reuse_s, "disagreements": sum(not r["same_decisions"] for r in rows)}
+
+
+def run(offsets, repeats: int, backend: str = "highs") -> dict:
+    """The fixed-level loop: text rebuild vs the reused compiled MILP."""
+    import pzc
+    from pzc.analysis.receding import StepSolver, run_receding
+    from pzc.analysis.receding_text import TextStepSolver
+    from pzc.backends.quiet import fd_stdout_to_stderr
+
+    compiled = pzc.build(pzc.load(SPEC))
+    loops = {name: (lambda dist, cls=cls: run_receding(compiled, dist, backend, solver=cls(compiled, backend)))
+             for name, cls in (("text", TextStepSolver), ("reuse", StepSolver))}
+    with fd_stdout_to_stderr():  # HiGHS banners
+        return compare(loops, offsets, repeats)
+
+
+def run_modes(offsets, repeats: int) -> dict:
+    """The Case-2 loop: text rebuild vs re-targeted ModeTask, both solved by the DP."""
+    import pzc
+    from pzc.analysis.receding_modes import ModeStepSolver, run_receding_modes
+    from pzc.analysis.receding_modes_text import ModeTextStepSolver
+
+    compiled = pzc.build(pzc.load(MODE_SPEC))
+    loops = {name: (lambda dist, cls=cls: run_receding_modes(compiled, dist, solver=cls(compiled)))
+             for name, cls in (("text", ModeTextStepSolver), ("reuse", ModeStepSolver))}
+    return compare(loops, offsets, repeats)
 
 
 def _print(title: str, out: dict) -> None:
