@@ -179,24 +179,32 @@ def mode_gap(run, ref) -> float:
     return sign * (run["objective"] - ref["objective"]) / max(abs(ref["objective"]), 1e-300)
 
 
-def summarise_modes(records):
+def summarise_by(records, classes, ref_key: str, optimal, gap):
+    """Per class and method: tasks, optimal (``optimal(run, ref)``), feasible, success
+    rate, mean ``gap(run, ref)`` (None: left out) and the time ratio against the reference."""
     rows = []
-    for cls in ("random", "example", "all"):
+    for cls in classes:
         recs = [r for r in records if cls == "all" or r["class"] == cls]
         if not recs:
             continue
-        t_h = sum(r["reference"]["time_s"] for r in recs)
+        t_ref = sum(r[ref_key]["time_s"] for r in recs)
         for m in METHODS:
             feas = [r for r in recs if r[m]["status"] == "feasible"]
-            succ = [r for r in feas if same(r[m]["objective"], r["reference"]["objective"])
-                    or (r[m]["objective"] == 0.0 == r["reference"]["objective"])]
-            gaps = [mode_gap(r[m], r["reference"]) for r in feas if r["reference"]["objective"] != 0.0]
+            succ = [r for r in feas if optimal(r[m], r[ref_key])]
+            gaps = [g for g in (gap(r[m], r[ref_key]) for r in feas) if g is not None]
             t_m = sum(r[m]["time_s"] for r in recs)
             rows.append({"class": cls, "method": m, "tasks": len(recs), "optimal": len(succ),
                          "feasible": len(feas), "success_rate": len(succ) / len(recs),
                          "mean_gap": float(np.mean(gaps)) if gaps else None,
-                         "speed_ratio": t_m / t_h if t_h > 0 else None})
+                         "speed_ratio": t_m / t_ref if t_ref > 0 else None})
     return rows
+
+
+def summarise_modes(records):
+    return summarise_by(
+        records, ("random", "example", "all"), "reference",
+        lambda run, ref: same(run["objective"], ref["objective"]) or run["objective"] == 0.0 == ref["objective"],
+        lambda run, ref: mode_gap(run, ref) if ref["objective"] != 0.0 else None)
 
 
 def run_mode_section(n_random: int, seed: int, examples: bool, highs_limit: float, console,
@@ -240,22 +248,10 @@ def print_summary(console, title, summary):
 
 
 def summarise(records):
-    rows = []
-    for cls in ("one-pulse", "multi-pulse", "thesis", "all"):
-        recs = [r for r in records if cls == "all" or r["class"] == cls]
-        if not recs:
-            continue
-        t_h = sum(r["highs"]["time_s"] for r in recs)
-        for m in METHODS:
-            feas = [r for r in recs if r[m]["status"] == "feasible"]
-            succ = [r for r in feas if same(r[m]["objective"], r["highs"]["objective"])]
-            gaps = [(r[m]["objective"] - r["highs"]["objective"]) / r["highs"]["objective"] for r in feas]
-            t_m = sum(r[m]["time_s"] for r in recs)
-            rows.append({"class": cls, "method": m, "tasks": len(recs), "optimal": len(succ),
-                         "feasible": len(feas), "success_rate": len(succ) / len(recs),
-                         "mean_gap": float(np.mean(gaps)) if gaps else None,
-                         "speed_ratio": t_m / t_h if t_h > 0 else None})
-    return rows
+    return summarise_by(
+        records, ("one-pulse", "multi-pulse", "thesis", "all"), "highs",
+        lambda run, ref: same(run["objective"], ref["objective"]),
+        lambda run, ref: (run["objective"] - ref["objective"]) / ref["objective"])
 
 
 def main(argv=None, console=None) -> dict:
