@@ -26,7 +26,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,23 +35,10 @@ for p in (str(ROOT), str(ROOT / "tests")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from brute import make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph  # noqa: E402
-
-OMEGA_N2 = 3.2e-6 / 1.4e-12  # k/J of the Table 2.1 leg, s^-2
-
+from brute import error_task  # noqa: E402
 
 def random_task(seed: int, three: bool, steps: int):
-    rng = np.random.default_rng(1000 + seed)
-    graph = three_level_graph() if three else onoff_graph()
-    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
-    s = simulate(probe, random_legal_sequence(probe, rng))
-    target = s * rng.uniform(0.7, 1.3, 2)
-    tol = abs(s[1]) * 0.5 + 5.0 if rng.random() < 0.5 else np.inf
-    limit = int(rng.integers(1, 3)) if rng.random() < 0.4 else None
-    task = make_task(steps, [(0, target[0], np.inf), (1, target[1], tol)], graph=graph,
-                     objective="error", charge_limit=limit, name=f"s{seed}")
-    w = [float(rng.choice([1.0, OMEGA_N2, 5e4])), 1.0]
-    return replace(task, final=tuple(replace(r, weight=wi) for r, wi in zip(task.final, w)))
+    return error_task(np.random.default_rng(1000 + seed), steps, three, name=f"s{seed}")
 
 
 def task_set(quick: bool):

@@ -163,3 +163,24 @@ def random_legal_sequence(task: DiscreteTask, rng: np.random.Generator) -> list[
         prev = succ[rng.integers(len(succ))]
         seq.append(pos[prev])
     return seq
+
+
+OMEGA_N2 = 3.2e-6 / 1.4e-12  # k/J of the Table 2.1 leg, s^-2
+
+
+def error_task(rng: np.random.Generator, steps: int, three: bool = False, name: str = "t") -> DiscreteTask:
+    """A random small ``minimize error`` task: theta a target only (weight 1, k/J or
+    5e4), omega a target with a box half the time, a charge limit 40 % of the time; the
+    targets are near the signals of a random legal sequence, so they are reachable."""
+    from dataclasses import replace
+
+    graph = three_level_graph() if three else onoff_graph()
+    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
+    s = simulate(probe, random_legal_sequence(probe, rng))
+    target = s * rng.uniform(0.7, 1.3, 2)
+    tol = abs(s[1]) * 0.5 + 5.0 if rng.random() < 0.5 else np.inf
+    limit = int(rng.integers(1, 3)) if rng.random() < 0.4 else None
+    task = make_task(steps, [(0, target[0], np.inf), (1, target[1], tol)], graph=graph,
+                     objective="error", charge_limit=limit, name=name)
+    weights = [float(rng.choice([1.0, OMEGA_N2, 5e4])), 1.0]
+    return replace(task, final=tuple(replace(r, weight=w) for r, w in zip(task.final, weights)))

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import pzc
-from brute import make_task, onoff_graph, random_legal_sequence, sequence_cost, simulate, three_level_graph
+from brute import error_task, random_legal_sequence, sequence_cost, simulate
 from pzc.backends import BackendRefused, SolveOptions, get_backend
 from pzc.backends.enumerate import EnumerateBackend
 from pzc.compiler.lower import lower
@@ -30,7 +30,6 @@ from pzc.ir import Status
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "examples" / "error.pzs"
-OMEGA_N2 = 3.2e-6 / 1.4e-12  # k/J of the Table 2.1 leg, s^-2
 
 LEG = """
 actuator leg {
@@ -77,20 +76,10 @@ def brute_error(task):
 
 
 def random_error_task(seed: int, three: bool = False):
-    """A seeded small error task: theta a target only (weight 1, k/J or 5e4), omega a
-    target with a box half the time, a charge limit 40 % of the time."""
+    """A seeded small error task (tests/brute.py ``error_task``) of 5..11 steps (5..8
+    with three levels)."""
     rng = np.random.default_rng(seed)
-    graph = three_level_graph() if three else onoff_graph()
-    steps = int(rng.integers(5, 9 if three else 12))
-    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
-    s = simulate(probe, random_legal_sequence(probe, rng))
-    target = s * rng.uniform(0.7, 1.3, 2)
-    tol = abs(s[1]) * 0.5 + 5.0 if rng.random() < 0.5 else np.inf
-    limit = int(rng.integers(1, 3)) if rng.random() < 0.4 else None
-    task = make_task(steps, [(0, target[0], np.inf), (1, target[1], tol)], graph=graph,
-                     objective="error", charge_limit=limit)
-    weights = [float(rng.choice([1.0, OMEGA_N2, 5e4])), 1.0]
-    return replace(task, final=tuple(replace(r, weight=w) for r, w in zip(task.final, weights)))
+    return error_task(rng, int(rng.integers(5, 9 if three else 12)), three)
 
 
 def same(a: float, b: float, rel: float = 1e-9) -> bool:
