@@ -183,9 +183,8 @@ def _still_good(sub: ModeTask, tail: np.ndarray, best: float) -> bool:
         return False
     rows = _rows(sub)
     lo, hi = np.array([r.lo for r in rows]), np.array([r.hi for r in rows])
-    s = final_signals(sub, tail)
-    if np.any((s < lo - final_tolerance(lo, hi, np.ones_like(lo))) |
-              (s > hi + final_tolerance(lo, hi, np.ones_like(lo)))):
+    s, tol = final_signals(sub, tail), final_tolerance(lo, hi, np.ones_like(lo))
+    if np.any((s < lo - tol) | (s > hi + tol)):
         return False
     v = objective_value(sub, tail)
     gap = (best - v) if sub.sense == "maximize" else (v - best)

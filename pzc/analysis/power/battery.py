@@ -55,10 +55,6 @@ class MicroBattery:
         """W, into a matched load: V^2 / (4 R_int)."""
         return self.voltage ** 2 / (4.0 * self.r_internal)
 
-    @property
-    def short_circuit_current(self) -> float:
-        return self.voltage / self.r_internal
-
 
 CBC050 = MicroBattery.from_mah(
     3.8, 0.050, 1e3, name="Cymbet EnerChip CBC050",

@@ -100,6 +100,7 @@ def _battery(p: model.PowerSystem, chargings: float) -> dict:
     out = {"voltage_V": b.voltage, "capacity_C": b.capacity_c, "internal_resistance_Ohm": b.r_internal,
            "max_power_W": b.max_power, "power_W": rec.battery_power, "converter_efficiency": p.converter,
            "recharge_s": rec.recharge_time, "frequency_per_s": chargings / rec.recharge_time,
+           "windows_per_battery": rec.recharges_per_battery,
            "warnings": list(rec.warnings), "assumptions": list(b.assumptions)}
     b_given = p.battery or {}
     if "mass" in b_given and "density" in b_given:
