@@ -145,14 +145,7 @@ def retarget(task: ModeTask, past: Sequence[int], c_prev: np.ndarray,
 
 
 def final_signals(task: ModeTask, modes: Sequence[int]) -> np.ndarray:
-    """The final signals of every final line under a mode sequence (nominal model,
-    eq 2.7: free response plus the node inputs through Phi)."""
-    c = task.run(modes) if len(modes) else np.zeros((0, task.n_nodes))
-    out = []
-    for ld, phi, free in zip(task.loads, task.input_maps(), task.free_responses()):
-        s = free + (phi @ c[:, ld.node] if len(modes) else 0.0)
-        out += [s[row.signal] for row in ld.final]
-    return np.array(out, float)
+    return task.final_signals(modes)
 
 
 def _rows(task: ModeTask) -> list:
@@ -166,12 +159,7 @@ def violations(task: ModeTask, modes: Sequence[int]) -> np.ndarray:
 
 
 def objective_value(task: ModeTask, modes: Sequence[int]) -> float:
-    """The task's objective of a sequence, recounted on the circuit maps."""
-    if task.objective == "final":
-        return float(task.run(modes)[-1, task.objective_node]) if len(modes) \
-            else float(task.c0[task.objective_node])
-    cost = task.sequence_cost(modes)
-    return float(cost["switches"] if task.objective == "switches" else cost["energy_J"])
+    return task.objective_value(modes)
 
 
 def _still_good(sub: ModeTask, tail: np.ndarray, best: float) -> bool:

@@ -415,11 +415,7 @@ class ModeProblem:
 
     def value(self, seq: np.ndarray) -> float:
         """The objective in physical units, recounted by the task's own maps."""
-        task = self.task
-        if task.objective == "final":
-            return float(task.run(seq)[-1, task.objective_node])
-        cost = task.sequence_cost(seq)
-        return float(cost["switches"] if task.objective == "switches" else cost["energy_J"])
+        return self.task.objective_value(seq)
 
     # ------------------------------------------------------------------ rounding
     def viterbi(self, z: np.ndarray) -> np.ndarray:

@@ -179,6 +179,25 @@ class ModeTask:
             c, prev = self.modes[m].apply(c), m
         return True
 
+    def objective_value(self, modes) -> float:
+        """The objective of a sequence in physical units, recounted on the circuit maps
+        (the last value of ``objective_node`` for "final"; c0's with no steps)."""
+        if self.objective == "final":
+            return float(self.run(modes)[-1, self.objective_node]) if len(modes) \
+                else float(self.c0[self.objective_node])
+        cost = self.sequence_cost(modes)
+        return float(cost["switches"] if self.objective == "switches" else cost["energy_J"])
+
+    def final_signals(self, modes) -> np.ndarray:
+        """Every load's final lines' signals under a sequence (eq 2.7: the free response
+        plus the node's inputs through Phi), in load then line order."""
+        c = self.run(modes) if len(modes) else np.zeros((0, self.n_nodes))
+        out = []
+        for ld, phi, free in zip(self.loads, self.input_maps(), self.free_responses()):
+            s = free + (phi @ c[:, ld.node] if len(modes) else 0.0)
+            out += [s[row.signal] for row in ld.final]
+        return np.array(out, float)
+
     def sequence_cost(self, modes) -> dict:
         """Energy (in the task's convention), closings of the supply switch and mode
         changes of a sequence, recounted from the circuit maps."""
