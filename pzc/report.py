@@ -274,6 +274,9 @@ def render_diagnosis(diag: dict) -> str:
         tol = ", ".join(f"{k} +- {v:.4g}" for k, v in diag["smallest_tolerance"].items())
         lines.append(f"    smallest tolerances feasible at this horizon "
                      f"(all scaled together by {diag['tolerance_factor']:.4g}x): {tol}")
+    shortest = diag.get("shortest_horizon") or {}
+    if shortest and shortest.get("steps") is None:
+        lines.append(f"    shortest feasible horizon: not found ({shortest.get('note', '')})")
     for h in diag.get("help", []):
         lines.append(f"  help: {h}")
     return "\n".join(lines)

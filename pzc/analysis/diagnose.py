@@ -1,4 +1,5 @@
-"""Why is a task infeasible? Reachable ranges and the smallest feasible tolerance.
+"""Why is a task infeasible? Reachable ranges, the smallest feasible tolerance and the
+shortest feasible horizon.
 
 * Reachable range: for each constrained final signal separately, the smallest and
   largest value any legal level sequence reaches at step N
@@ -7,6 +8,9 @@
 * Smallest tolerance: the least factor t such that widening every tolerance to
   t·tolerance makes the task feasible, by a small MILP (min t s.t.
   |s_i(N) - target_i| <= t·tol_i over the same automaton and charge limit).
+* Shortest horizon: the fewest steps at the same sample time at which the boxes can be
+  met, every shorter horizon proved infeasible (:func:`pzc.analysis.horizon.shortest_horizon`,
+  the same search the mode-circuit diagnosis runs).
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
+from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
 from pzc.backends import SolveOptions, get_backend
 from pzc.compiler.lower import LoweringOptions, pass_chain
 from pzc.compiler.passes.base import Lowered, pad_columns
@@ -69,10 +74,12 @@ def diagnose_infeasible(task: DiscreteTask) -> dict:
     else:
         summary = ("each final box is reachable on its own, but no single sequence meets all of "
                    "them at once" + (" within the charge limit" if task.charge_limit is not None else ""))
-    helps = []
+    shortest = shortest_horizon(task)
+    helps = shortest_horizon_help(shortest, task.steps)
     if factor is not None:
-        helps.append(f"widen the tolerances by {factor:.3g}x, or lengthen the horizon")
+        helps.append(("or " if helps else "") + f"widen the tolerances by {factor:.3g}x"
+                     + (", or lengthen the horizon" if shortest["steps"] is None else ""))
     if task.charge_limit is not None:
         helps.append(f"or allow more than {task.charge_limit} charging(s) (`limit charges`)")
     return {"summary": summary, "signals": rows, "tolerance_factor": factor,
-            "smallest_tolerance": smallest, "help": helps}
+            "smallest_tolerance": smallest, "shortest_horizon": shortest, "help": helps}

@@ -11,13 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.analysis.mode_check import signal_label
-from pzc.backends.base import BackendRefused, SolveOptions
+from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
 from pzc.compiler.bounds import mode_bounds
 from pzc.compiler.modes import ModeTask
-
-#: how far beyond the asked horizon the shortest-horizon search looks
-HORIZON_SEARCH_FACTOR = 2
-HORIZON_SEARCH_BUDGET_S = 20.0
 
 
 def reachable_ranges(task: ModeTask) -> list[dict]:
@@ -36,31 +32,11 @@ def reachable_ranges(task: ModeTask) -> list[dict]:
     return rows
 
 
-def shortest_horizon(task: ModeTask) -> dict:
-    """{"steps": N or None, "horizon_s": ..., "searched_to": N_max, "note": ...}."""
-    from pzc.analysis.horizon import shortest_feasible_steps
-
-    limit = max(task.steps * HORIZON_SEARCH_FACTOR, task.steps + 5)
-    try:
-        n = shortest_feasible_steps(task, limit, options=SolveOptions(time_limit=HORIZON_SEARCH_BUDGET_S))
-    except BackendRefused as exc:
-        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": str(exc)}
-    return {"steps": n, "horizon_s": None if n is None else n * task.Ts, "searched_to": limit,
-            "note": "" if n is not None else f"no horizon up to {limit} steps meets the boxes"}
-
-
 def diagnose_modes(task: ModeTask) -> dict:
     rows = reachable_ranges(task)
     outside = [r for r in rows if r["reach_max"] < r["lo"] or r["reach_min"] > r["hi"]]
     shortest = shortest_horizon(task)
-    helps = []
-    if shortest["steps"] is not None and shortest["steps"] > task.steps:
-        helps.append(f"the shortest feasible horizon is {shortest['steps']} steps "
-                     f"({shortest['horizon_s'] * 1e3:.6g} ms); use `horizon "
-                     f"{shortest['horizon_s'] * 1e3:.6g} ms`")
-    elif shortest["steps"] is not None and shortest["steps"] < task.steps:
-        helps.append(f"{shortest['steps']} steps are feasible but {task.steps} are not: "
-                     "the motion passes through the box; try a shorter horizon")
+    helps = shortest_horizon_help(shortest, task.steps)
     if outside:
         summary = ("no sequence can reach " + ", ".join(r["signal"] for r in outside)
                    + " (outside the range reachable at this horizon)")

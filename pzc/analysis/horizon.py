@@ -18,11 +18,15 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING, Callable, Optional, Union
 
-from pzc.backends.base import SolveOptions
+from pzc.backends.base import BackendRefused, SolveOptions
 
 if TYPE_CHECKING:
     from pzc.compiler.modes import ModeTask
     from pzc.compiler.problem import DiscreteTask
+
+#: how far beyond the asked horizon the diagnosis's shortest-horizon search looks
+HORIZON_SEARCH_FACTOR = 2
+HORIZON_SEARCH_BUDGET_S = 20.0
 
 
 def _mode_feasible(task, options: SolveOptions) -> bool:
@@ -66,3 +70,36 @@ def shortest_feasible_steps(task: Union["ModeTask", "DiscreteTask"], max_steps: 
         if is_feasible(replace(task, steps=N), options, solver):
             return N
     return None
+
+
+def _sample_time(task) -> float:
+    from pzc.compiler.modes import ModeTask
+
+    return task.Ts if isinstance(task, ModeTask) else task.plant.Ts
+
+
+def shortest_horizon(task: Union["ModeTask", "DiscreteTask"]) -> dict:
+    """The infeasibility diagnosis's search for the shortest feasible horizon, for both
+    task kinds: ``{"steps": N or None, "horizon_s": ..., "searched_to": N_max, "note": ...}``.
+    Looks up to ``max(HORIZON_SEARCH_FACTOR * steps, steps + 5)`` steps; a refusal of the
+    exact oracle (too large, or its safety-net time limit) ends the search with
+    ``steps`` None and the refusal in ``note``, never with a guessed horizon."""
+    limit = max(task.steps * HORIZON_SEARCH_FACTOR, task.steps + 5)
+    try:
+        n = shortest_feasible_steps(task, limit, options=SolveOptions(time_limit=HORIZON_SEARCH_BUDGET_S))
+    except BackendRefused as exc:
+        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": str(exc)}
+    return {"steps": n, "horizon_s": None if n is None else n * _sample_time(task), "searched_to": limit,
+            "note": "" if n is not None else f"no horizon up to {limit} steps meets the boxes"}
+
+
+def shortest_horizon_help(shortest: dict, steps: int) -> list[str]:
+    """The ``help:`` lines the diagnosis derives from :func:`shortest_horizon`."""
+    n = shortest["steps"]
+    if n is not None and n > steps:
+        ms = f"{shortest['horizon_s'] * 1e3:.6g} ms"
+        return [f"the shortest feasible horizon is {n} steps ({ms}); use `horizon {ms}`"]
+    if n is not None and n < steps:
+        return [f"{n} steps are feasible but {steps} are not: "
+                "the motion passes through the box; try a shorter horizon"]
+    return []
