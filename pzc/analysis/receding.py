@@ -111,6 +111,7 @@ class RecedingResult:
     nominal_final: dict  # open-loop sequence on the undisturbed plant
     solves: tuple[StepSolve, ...]
     total_s: float
+    notes: tuple[str, ...] = ()  # what the loop leaves out of the task as written
 
     @property
     def fallbacks(self) -> list[int]:
@@ -137,7 +138,7 @@ class RecedingResult:
                             "solve_s": s.solve_s, "objective": s.objective,
                             "level": self.levels[s.level], "reason": s.reason}
                            for s in self.solves],
-                "fallbacks": self.fallbacks, "total_s": self.total_s}
+                "fallbacks": self.fallbacks, "total_s": self.total_s, "notes": list(self.notes)}
 
 
 # --------------------------------------------------------------------------- model
@@ -370,7 +371,18 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: st
         boxes={names[r.signal]: (r.lo, r.hi) for r in task.final},
         open=open_loop, closed=closed,
         nominal_final={names[i]: float(nominal[-1, i]) for i in range(len(names))},
-        solves=tuple(solves), total_s=time.perf_counter() - t_start)
+        solves=tuple(solves), total_s=time.perf_counter() - t_start, notes=task_notes(compiled))
+
+
+def task_notes(compiled) -> tuple[str, ...]:
+    """Lines of the task that the closed loop does not carry out, said with the result:
+    a ``robust`` line (thesis Fig 2.8) is a design over the parameter ranges, while the
+    loop optimises and re-solves for the nominal parameters only."""
+    if compiled.task.robust is None:
+        return ()
+    return ("the task has a `robust` line, but this simulates the nominal sequence: the open "
+            "loop and every re-solve use the nominal parameters, not the robust sequence over "
+            "the parameter ranges (that is `pzc compile`, docs/robust.md)",)
 
 
 class RecedingInfeasible(RuntimeError):

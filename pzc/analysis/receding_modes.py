@@ -49,7 +49,7 @@ import numpy as np
 import scipy.linalg
 
 from pzc.analysis.receding import (Disturbance, Loop, RecedingInfeasible, RecedingResult,
-                                   StepSolve)
+                                   StepSolve, task_notes)
 from pzc.analysis.simulate import BOX_SLACK
 from pzc.backends.base import BackendRefused, SolveOptions
 from pzc.backends.enumerate import final_tolerance
@@ -380,7 +380,7 @@ def run_receding_modes(compiled, disturbance: Disturbance = Disturbance(),
         boxes={names[i]: (r.lo, r.hi) for i, r in final_rows(task, mech)},
         open=open_loop, closed=closed,
         nominal_final={names[i]: float(nominal[-1, i]) for i in range(len(names))},
-        solves=tuple(solves), total_s=time.perf_counter() - t_start,
+        solves=tuple(solves), total_s=time.perf_counter() - t_start, notes=task_notes(compiled),
         node_names=task.node_names, open_nodes=c_open, closed_nodes=c_closed,
         objective=f"{task.sense} {task.objective}"
         + (f" {task.node_names[task.objective_node]}" if task.objective == "final" else ""))

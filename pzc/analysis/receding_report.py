@@ -92,6 +92,7 @@ def render_text(r: RecedingResult) -> str:
     where = getattr(r, "resolved_on", "the compiled model")
     out.append(f"  {len(t)} re-solves on {where}: mean {format_si(float(t.mean()), 's')}, "
                f"max {format_si(float(t.max()), 's')}")
+    out += [f"  note: {note}" for note in r.notes]
     return "\n".join(out)
 
 
