@@ -173,9 +173,18 @@ def finish(compiled: Compiled, backend: str, sol: Solution, levels: Optional[np.
         from pzc.analysis.diagnose import diagnose_infeasible
 
         diagnosis = diagnose_infeasible(compiled.discrete)
+    timings = solve_timings(compiled, sol)
+    return build_result(compiled, backend, sol, levels, cost, check, diagnosis, timings)
+
+
+def solve_timings(compiled: Compiled, sol: Solution) -> dict:
+    """The Result's ``timings``: the stages, plus ``reference_s`` when a heuristic back end
+    (osqp) also solved the task exactly for its optimality gap (outside ``solve_s``)."""
     timings = {"parse_s": compiled.spec.parse_s,
                "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
-    return build_result(compiled, backend, sol, levels, cost, check, diagnosis, timings)
+    if "reference_s" in sol.info:
+        timings["reference_s"] = float(sol.info["reference_s"])
+    return timings
 
 
 def _finish_modes(compiled: Compiled, backend: str, sol: Solution, modes, diagnose: bool) -> Result:
@@ -192,6 +201,5 @@ def _finish_modes(compiled: Compiled, backend: str, sol: Solution, modes, diagno
         from pzc.analysis.diagnose_modes import diagnose_modes
 
         diagnosis = diagnose_modes(task)
-    timings = {"parse_s": compiled.spec.parse_s,
-               "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
+    timings = solve_timings(compiled, sol)
     return build_mode_result(compiled, backend, sol, modes, cost, check, diagnosis, timings)

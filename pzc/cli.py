@@ -45,6 +45,8 @@ def make_parser() -> argparse.ArgumentParser:
                    "M = Vmax as in eq 3.19)")
     c.add_argument("--no-certify", action="store_true",
                    help="mode circuits: skip the exact DP certificate")
+    c.add_argument("--no-reference", action="store_true",
+                   help="--backend osqp: skip the exact reference solve behind its optimality gap")
     c.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
     c.add_argument("--no-scaling", action="store_true", help="solve the raw SI model")
     c.add_argument("--verbose", action="store_true", help="show the solver log (on stderr with --json)")
@@ -227,7 +229,7 @@ def cmd_compile(args) -> int:
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
-                           certify=not args.no_certify)
+                           certify=not args.no_certify, reference=not args.no_reference)
     spec = api.load(args.spec)
     if api.pick_task(spec, args.task).robust is not None and not args.emit:
         return _compile_robust(args, spec, lowering, options)

@@ -239,6 +239,9 @@ def render_text(result: Result) -> str:
     if "gap" in info and info.get("reference"):
         lines.append(f"  {info.get('method', result.solver)} heuristic: {100 * info['gap']:.3g} % above the "
                      f"optimum ({info['reference']})")
+    elif info.get("reference"):
+        why = "exact reference solve off" if info["reference"] == "off" else info["reference"]
+        lines.append(f"  {info.get('method', result.solver)} heuristic: optimality gap not computed ({why})")
     if result.bounds and result.bounds.get("nodes"):
         lines.append(bounds_line(result))
     if result.certificate and result.certificate.get("proved_by"):
@@ -248,7 +251,8 @@ def render_text(result: Result) -> str:
         lines.append(render_diagnosis(result.diagnosis))
     t = result.timings
     lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
-                 f" solve {t.get('solve_s', 0):.3f} s")
+                 f" solve {t.get('solve_s', 0):.3f} s"
+                 + (f" (+ exact reference {t['reference_s']:.3f} s)" if "reference_s" in t else ""))
     return "\n".join(lines)
 
 

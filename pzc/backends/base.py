@@ -29,6 +29,9 @@ class SolveOptions:
     # mode circuits: run the exact DP first as a certificate of the MILP's answer
     certify: bool = True
     node_limit: Optional[int] = None  # branch and bound nodes (osqp B&B); None: the default
+    # osqp penalty method: also solve the task exactly, for the optimality gap (info["gap"],
+    # its time info["reference_s"]); False skips that solve (`pzc compile --no-reference`)
+    reference: bool = True
 
 
 class Backend(Protocol):

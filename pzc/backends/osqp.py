@@ -75,10 +75,12 @@ charge limit one below its number of external chargings (kept when better).
 
 ``info`` reports the weights, iterations (QP solves and stages), the method, the
 rounded sequence's box violation before the repair, and -- unless the back end was
-made with ``reference=False`` (the benchmark does that, to time the method alone) --
+made with ``reference=False`` (the benchmark does that, to time the method alone) or
+the call passes ``SolveOptions(reference=False)`` (``pzc compile --no-reference``) --
 the optimality gap against an exact solver: ``enumerate`` when its half-path count is
 small, else direct HiGHS on the IR (5 s limit); ``info["reference"]`` says which, or
-why no gap was computed.
+why no gap was computed, and ``info["reference_s"]`` how long that solve took (it is
+not part of ``solve_s``, the method's own time).
 """
 from __future__ import annotations
 
@@ -98,6 +100,13 @@ METHODS = ("improved", "faithful")
 REL_TOL = 1e-9  # final-box acceptance on the linear map, as the enumerate back end
 NO_ROUNDING = "no feasible rounding found"
 SEGMENT_CELLS = 2 * 10**7  # several levels: cap on the two-segment neighbourhood (cells)
+REFERENCE_OFF = "off"  # info["reference"] when the exact reference solve is switched off
+
+
+def reference_wanted(backend: "OsqpBackend", options: SolveOptions) -> bool:
+    """The exact reference solve runs unless the back end (``reference=False``) or the
+    call (``SolveOptions(reference=False)``, ``--no-reference``) switches it off."""
+    return backend.reference and options.reference
 
 
 class OsqpBackend:
@@ -153,8 +162,9 @@ class OsqpBackend:
             sol = self._solve(prob, method, options, t0)
         sol.solver = method
         sol.solve_s = time.perf_counter() - t0
-        if self.reference and sol.status == Status.FEASIBLE:
-            sol.info.update(_reference_gap(ir, task, sol.objective, self.reference_max_half_paths))
+        if sol.status == Status.FEASIBLE:
+            sol.info.update(_reference_gap(ir, task, sol.objective, self.reference_max_half_paths)
+                            if reference_wanted(self, options) else {"reference": REFERENCE_OFF})
         return sol
 
     # ------------------------------------------------------------------ the method

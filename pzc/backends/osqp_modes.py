@@ -55,6 +55,7 @@ import numpy as np
 
 from pzc.backends.base import BackendRefused, SolveOptions
 from pzc.backends.enumerate import final_tolerance
+from pzc.backends.osqp import REFERENCE_OFF, reference_wanted
 from pzc.ir import Solution, Status
 
 if TYPE_CHECKING:
@@ -96,8 +97,9 @@ def solve_mode_task(backend: "OsqpBackend", ir: "IRModel", task: "ModeTask", met
         sol = _improved(backend, relax, prob, options, t0, info)
     sol.solver = method
     sol.solve_s = time.perf_counter() - t0
-    if backend.reference and sol.status == Status.FEASIBLE:
-        sol.info.update(reference_gap(task, sol.objective, options))
+    if sol.status == Status.FEASIBLE:
+        sol.info.update(reference_gap(task, sol.objective, options)
+                        if reference_wanted(backend, options) else {"reference": REFERENCE_OFF})
     return sol
 
 
