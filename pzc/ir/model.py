@@ -233,14 +233,8 @@ class IRModel:
         }
 
     def dump(self) -> str:
-        """A stable, human-readable text form (golden tests, `pzc compile --emit x.ir`)."""
-        out = [f"model {self.name}: {self.n_vars} vars, {self.n_rows} rows, sense {self.sense}"]
-        out.append("passes: " + ", ".join(self.passes))
-        for b in self.var_blocks:
-            kinds = VarKind(int(self.kinds[b.start])).name.lower() if b.size else "-"
-            out.append(f"var {b.name}{list(b.shape)} {kinds} [{b.origin}]")
-        for b in self.row_blocks:
-            out.append(f"rows {b.name}{list(b.shape)} [{b.origin}] {b.note}".rstrip())
-        A = self.A.tocoo()
-        out.append(f"nnz {A.nnz}; objective nnz {int(np.count_nonzero(self.c))}")
-        return "\n".join(out)
+        """The stable text form with every coefficient (golden tests, `pzc compile --emit
+        x.ir`); the layout is documented in :mod:`pzc.ir.text`."""
+        from pzc.ir.text import to_text
+
+        return to_text(self)

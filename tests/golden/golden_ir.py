@@ -1,0 +1,156 @@
+"""What the golden IR texts are made of: file name -> expected text.
+
+Two kinds of file, both written by :func:`pzc.ir.text.to_text`:
+
+- ``<example>.<task>.ir``: every task of ``examples/*.pzs`` built by ``pzc.api.build``
+  with the default lowering options (what ``pzc compile --emit x.ir`` writes). A task
+  no MILP can express records its lowering note as ``<example>.<task>.note``.
+- ``pass.<family>.<label>.ir``: one reformulation pass on a small model
+  (``small/levels.pzs``, ``small/modes.pzs``), MathOptInterface-bridge style: the IR
+  the pass receives (``== in ==``) and the IR it returns (``== out ==``). Each pass,
+  and each variant of a pass (``circuit-state`` with naive bounds), is pinned once, in
+  the first chain below that runs it.
+
+The chains are re-run pass by pass here, and the last IR of each is checked against
+the package's own ``lower`` / ``lower_modes``, so the per-pass files describe the
+chain the compiler really runs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+GOLDEN = Path(__file__).resolve().parent
+SMALL = GOLDEN / "small"
+
+
+def example_goldens() -> dict[str, str]:
+    """``<example>.<task>.ir`` (or ``.note``) for every task of every example."""
+    import pzc.api as api
+    from pzc.ir.text import to_text
+
+    out = {}
+    for path in sorted(EXAMPLES.glob("*.pzs")):
+        spec = api.load(path)
+        for task in spec.tasks:
+            compiled = api.build(spec, task)
+            if compiled.lowered is None:
+                out[f"{path.stem}.{task}.note"] = compiled.lowering_note + "\n"
+            else:
+                out[f"{path.stem}.{task}.ir"] = to_text(compiled.lowered.ir) + "\n"
+    return out
+
+
+@dataclass(frozen=True)
+class Chain:
+    """One pass chain on a small model; ``record`` maps the passes it pins to file labels."""
+
+    family: str        # "levels" (fixed-level circuits) or "modes" (circuits with a state)
+    task: str
+    options: dict
+    record: dict
+    scenario: bool = False  # levels only: add the stiff_leg system as a robust scenario
+
+
+LEVEL_CHAINS = (
+    Chain("levels", "energy", {}, {p: p for p in (
+        "level-indicators", "pairwise-exclusion", "transition-indicators", "condensed-dynamics",
+        "initial-state", "final-box", "energy-objective", "charge-limit", "scaling")}),
+    Chain("levels", "energy", {"transitions": "edgeflow", "dynamics": "sparse"},
+          {"edge-flow": "edge-flow", "sparse-dynamics": "sparse-dynamics"}),
+    Chain("levels", "energy", {}, {"scenario-box": "scenario-box"}, scenario=True),
+    Chain("levels", "switches", {}, {"switches-objective": "switches-objective"}),
+    Chain("levels", "error", {}, {"error-objective": "error-objective"}),
+)
+
+MODE_CHAINS = (
+    Chain("modes", "energy", {}, {p: p for p in (
+        "mode-indicators", "mode-pairwise-exclusion", "circuit-state", "products-hull",
+        "circuit-update", "mode-final-box", "mode-energy-objective", "mode-charge-limit",
+        "scaling")}),
+    Chain("modes", "energy", {"transitions": "edgeflow", "products": "bigm"},
+          {"mode-edge-flow": "mode-edge-flow", "products-bigm": "products-bigm"}),
+    Chain("modes", "energy", {"products": "naive"},
+          {"circuit-state": "circuit-state-naive", "products-naive": "products-naive"}),
+    Chain("modes", "final", {}, {"mode-final-objective": "mode-final-objective"}),
+    Chain("modes", "switches", {}, {"mode-switches-objective": "mode-switches-objective"}),
+)
+
+
+def _level_start(chain: Chain):
+    """(first Lowered, passes, the package's own lowering) of a fixed-level chain."""
+    import pzc.api as api
+    from pzc.compiler.discretize import plant_for
+    from pzc.compiler.lower import LoweringOptions, initial_state, lower, pass_chain
+    from pzc.compiler.passes.base import Lowered
+    from pzc.compiler.problem import Scenario
+    from pzc.ir import IRModel
+
+    spec = api.load(SMALL / "levels.pzs")
+    task = api.build(spec, chain.task).discrete
+    if chain.scenario:
+        t = spec.tasks[chain.task]
+        plant = plant_for(spec.actuators["stiff_leg"], t.sample)
+        task = replace(task, scenarios=(Scenario(plant, initial_state(plant, t.start), "stiff_leg"),))
+    options = LoweringOptions(**chain.options)
+    return Lowered(task, IRModel(name=task.name)), pass_chain(task, options), lower(task, options)
+
+
+def _mode_start(chain: Chain):
+    """(first Lowered, passes, the package's own lowering) of a mode-circuit chain."""
+    import pzc.api as api
+    from pzc.compiler.bounds import mode_bounds
+    from pzc.compiler.mode_lower import ModeLoweringOptions, lower_modes, mode_pass_chain
+    from pzc.compiler.passes.base import Lowered
+    from pzc.ir import IRModel
+
+    task = api.build(api.load(SMALL / "modes.pzs"), chain.task).discrete
+    options = ModeLoweringOptions(**chain.options)
+    first = Lowered(task, IRModel(name=task.name), {"bounds": mode_bounds(task), "options": options})
+    return first, mode_pass_chain(task, options), lower_modes(task, options)
+
+
+def _chain_files(chain: Chain) -> dict[str, str]:
+    from pzc.ir.text import to_text
+
+    lowered, passes, reference = (_level_start if chain.family == "levels" else _mode_start)(chain)
+    names = [p.name for p in passes]
+    options = ", ".join(f"{k}={v}" for k, v in chain.options.items()) or "defaults"
+    out = {}
+    for p in passes:
+        before = to_text(lowered.ir)
+        lowered = p.apply(lowered)
+        if p.name in chain.record:
+            header = (f"# pass {p.name} on tests/golden/small/{chain.family}.pzs, task "
+                      f"{chain.task}{' + scenario stiff_leg' if chain.scenario else ''}, "
+                      f"options {options}\n# chain: {', '.join(names)}\n")
+            out[f"pass.{chain.family}.{chain.record[p.name]}.ir"] = (
+                f"{header}== in ==\n{before}\n== out ==\n{to_text(lowered.ir)}\n")
+    if to_text(lowered.ir) != to_text(reference.ir):
+        raise AssertionError(f"the pass-by-pass replay of {chain} differs from the compiler's lowering")
+    missing = set(chain.record) - set(names)
+    if missing:
+        raise AssertionError(f"{chain} does not run {sorted(missing)}")
+    return out
+
+
+def pass_goldens() -> dict[str, str]:
+    out = {}
+    for chain in LEVEL_CHAINS + MODE_CHAINS:
+        files = _chain_files(chain)
+        if set(files) & set(out):
+            raise AssertionError(f"two chains pin {sorted(set(files) & set(out))}")
+        out.update(files)
+    return out
+
+
+def all_goldens() -> dict[str, str]:
+    return {**example_goldens(), **pass_goldens()}
+
+
+def stored_goldens() -> dict[str, str]:
+    """The golden files on disk (``*.ir`` and ``*.note`` beside this module)."""
+    return {p.name: p.read_text(encoding="utf-8")
+            for p in sorted(GOLDEN.iterdir()) if p.suffix in (".ir", ".note")}
