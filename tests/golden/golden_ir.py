@@ -18,12 +18,20 @@ chain the compiler really runs.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from pathlib import Path
+from functools import lru_cache
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = ROOT / "examples"
-GOLDEN = Path(__file__).resolve().parent
+from conftest import EXAMPLES, ROOT
+
+GOLDEN = ROOT / "tests" / "golden"
 SMALL = GOLDEN / "small"
+
+
+@lru_cache(maxsize=1)
+def example_specs() -> tuple:
+    """(file stem, analysed spec) of every example, parsed once per test session."""
+    import pzc.api as api
+
+    return tuple((path.stem, api.load(path)) for path in sorted(EXAMPLES.glob("*.pzs")))
 
 
 def example_goldens() -> dict[str, str]:
@@ -32,14 +40,13 @@ def example_goldens() -> dict[str, str]:
     from pzc.ir.text import to_text
 
     out = {}
-    for path in sorted(EXAMPLES.glob("*.pzs")):
-        spec = api.load(path)
+    for stem, spec in example_specs():
         for task in spec.tasks:
             compiled = api.build(spec, task)
             if compiled.lowered is None:
-                out[f"{path.stem}.{task}.note"] = compiled.lowering_note + "\n"
+                out[f"{stem}.{task}.note"] = compiled.lowering_note + "\n"
             else:
-                out[f"{path.stem}.{task}.ir"] = to_text(compiled.lowered.ir) + "\n"
+                out[f"{stem}.{task}.ir"] = to_text(compiled.lowered.ir) + "\n"
     return out
 
 

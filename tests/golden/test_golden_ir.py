@@ -14,10 +14,10 @@ files are and which model each comes from: ``golden_ir.py``.
 A change to any coefficient, bound, kind, row order, scale factor or pass fails here
 with the unified diff. When the change is intended, regenerate and review the diff:
 
-    python -m pytest tests/golden --bless -s      # or: python tests/golden/bless.py
+    python -m pytest tests/golden --bless -s
 
-(``python tests/golden/bless.py --check`` prints the diff without writing.) Commit the
-rewritten files with the change that caused them.
+(files no longer produced are deleted). Commit the rewritten files with the change that
+caused them.
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ import pytest
 from golden_ir import GOLDEN, example_goldens, pass_goldens, stored_goldens
 from snapshots import differences, failure_message, write
 
-HOW_TO_BLESS = "python -m pytest tests/golden --bless -s (or python tests/golden/bless.py)"
+HOW_TO_BLESS = "python -m pytest tests/golden --bless -s"
 MAX_TOTAL_BYTES = 5_000_000
 
 
@@ -55,10 +55,9 @@ def test_each_pass_on_a_small_model_gives_its_golden_in_and_out(bless, capsys):
 
 
 def test_every_example_task_has_a_golden_and_they_stay_small():
-    import pzc.api as api
-    from golden_ir import EXAMPLES
+    from golden_ir import example_specs
 
-    tasks = {f"{p.stem}.{t}" for p in EXAMPLES.glob("*.pzs") for t in api.load(p).tasks}
+    tasks = {f"{stem}.{t}" for stem, spec in example_specs() for t in spec.tasks}
     stored = stored_goldens()
     assert {n.rsplit(".", 1)[0] for n in stored if not _is_pass_file(n)} == tasks
     assert sum(len(t.encode()) for t in stored.values()) < MAX_TOTAL_BYTES

@@ -10,7 +10,7 @@ and vice versa, and stderr equals the snapshot byte for byte.
 
 After an intended change of a message, regenerate the snapshots and review the diff:
 
-    python -m pytest tests/ui --bless -s       # or: python tests/ui/bless.py
+    python -m pytest tests/ui --bless -s
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from snapshots import unified_diff
 from ui_cases import all_cases, parse_stderr, unmatched
 
 CASES = all_cases()
-HOW_TO_BLESS = "python -m pytest tests/ui --bless -s (or python tests/ui/bless.py)"
+HOW_TO_BLESS = "python -m pytest tests/ui --bless -s"
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
@@ -44,11 +44,16 @@ def test_case_reports_its_inline_diagnostics(case, bless, capsys):
                            f"If intended, regenerate: {HOW_TO_BLESS}")
 
 
-def test_there_are_enough_cases_and_no_stale_snapshots():
+def test_there_are_enough_cases_and_no_stale_snapshots(bless):
     from ui_cases import UI
 
     assert len(CASES) >= 40
-    assert {p.stem for p in UI.glob("*.stderr")} == {c.name for c in CASES}
+    stale = [p for p in UI.glob("*.stderr") if p.stem not in {c.name for c in CASES}]
+    if bless:  # the snapshot of a deleted case goes with it
+        for p in stale:
+            p.unlink()
+        stale = []
+    assert not stale, f"snapshots without a case: {[p.name for p in stale]}"
     assert all(c.expected for c in CASES), [c.name for c in CASES if not c.expected]
 
 

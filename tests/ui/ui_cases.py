@@ -26,8 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
-UI = Path(__file__).resolve().parent
-ROOT = UI.parents[1]
+from conftest import ROOT
+
+UI = ROOT / "tests" / "ui"
 
 _LABEL = r"(?P<severity>error|warning)\[(?P<code>[^\]]+)\]:\s*(?P<text>.*?)\s*$"
 TRAILING = re.compile(r"^\s*[^#\s][^#]*#\s*" + _LABEL)  # code, then the comment
