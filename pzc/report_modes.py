@@ -59,7 +59,7 @@ def build_mode_result(compiled, backend: str, sol: Solution, modes, cost, check,
     bounds = None
     if compiled.lowered is not None and "bounds" in compiled.lowered.layout:
         bounds = compiled.lowered.layout["bounds"].summary()
-    notes = [load.plant.note for load in task.loads]
+    notes = [load.plant.note for load in task.loads] + task.leakage_notes()
     return Result(
         task=task.name, backend=backend, solver=sol.solver, status=_status(sol, check),
         objective=_objective(task, cost, check) if has else None,

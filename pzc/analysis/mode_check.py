@@ -82,5 +82,5 @@ def next_step_power(task: ModeTask, c_final: np.ndarray) -> Optional[float]:
     start[node] = 0.0
     after = [task.modes[m].apply(start) for m in recover if task.modes[m].allows(start)]
     best = max(after, key=lambda c: c[node], default=start)
-    energy = min(task.step_energy(m, best) for m in charge)
+    energy = min(task.charge_energy(m, best) for m in charge)
     return float(energy / task.horizon)

@@ -152,6 +152,7 @@ class _Prep:
     pred_groups_nc: tuple = ()  # charge targets, predecessors restricted to charge modes
     cost_w: np.ndarray = None  # (M, n): per-node weight of the step's supply energy
     guarded: tuple = ()  # modes with a guard G c <= h
+    hold: np.ndarray = None  # (M,): supply energy of holding the mode's supplied nodes (eq 3.13)
 
 
 def _prepare(task: ModeTask) -> _Prep:
@@ -203,7 +204,7 @@ def _prepare(task: ModeTask) -> _Prep:
                  obj_scale, Apos.transpose(0, 2, 1).copy(), Aneg.transpose(0, 2, 1).copy(),
                  A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool), None),
                  _pred_groups(pred_mask, is_charge, is_charge), cost_w,
-                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size))
+                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies())
 
 
 def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray, allowed_preds) -> tuple:
@@ -226,7 +227,8 @@ def _cost_lb(task: ModeTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
     else:
         f = vs - hi
     w = p.cost_w if modes is None else p.cost_w[modes]
-    return (f @ w.T).min(axis=-1)
+    hold = p.hold if modes is None else p.hold[modes]
+    return (f @ w.T + hold).min(axis=-1)
 
 
 class _Search:
@@ -512,7 +514,7 @@ class _Search:
             c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
             closings = closings[par] + closes[par, mm]
             if task.objective == "energy":
-                g = g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm])
+                g = g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
             elif task.objective == "switches":
                 g = g[par] + (prev[par] != mm)
             else:

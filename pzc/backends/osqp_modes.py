@@ -329,6 +329,7 @@ class ModeProblem:
         self.A = np.array([m.A for m in task.modes], float).reshape(M, n, n)
         self.b = np.array([m.b for m in task.modes], float).reshape(M, n)
         self.W = task.energy_weights()
+        self.hold = task.hold_energies()  # (M,) eq 3.13 per sample in the mode
         self.init = task.mode_index(task.initial_mode)
         self.step_ok = np.zeros((M, M), bool)  # [a, b]: b may follow a
         for a, ss in enumerate(task.successors()):
@@ -402,7 +403,7 @@ class ModeProblem:
             cost = (U != prev).sum(axis=1).astype(float)
         else:
             terms = self.task.energy_terms(C[:, :-1])  # (B, N, n) of c(k-1)
-            cost = np.einsum("bki,bki->b", self.W[U], terms) / self.unit
+            cost = (np.einsum("bki,bki->b", self.W[U], terms) + self.hold[U].sum(axis=1)) / self.unit
         return viol, cost
 
     def closings(self, U: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ attached actuator's, else the node's own), and turns each mode into its affine m
 assignments through :func:`pzc.compiler.affine.evaluate` with ``mu`` of the recovery
 loop between the first two nodes, exchanges through
 :class:`pzc.compiler.recovery.RecoveryLoop` between their two nodes (eqs 3.6-3.9
-generalised), unassigned nodes holding their value.
+generalised), unassigned nodes holding their value. An actuator's leakage makes its
+node discharge while it floats and costs the supply Vs²/R·Ts per sample while it is
+connected (:func:`leakage_effects`, docs/energy.md "Case 2").
 """
 from __future__ import annotations
 
@@ -52,6 +54,16 @@ def node_capacitances(spec: model.Spec, task: model.Task, circuit: model.ModeCir
     return np.array(caps)
 
 
+def node_leakages(spec: model.Spec, task: model.Task, circuit: model.ModeCircuit) -> np.ndarray:
+    """(n_c,) leakage resistance per node (the attached actuator's), inf where none."""
+    out = np.full(len(circuit.nodes), np.inf)
+    for d in drives_of(task):
+        leak = spec.actuators[d.actuator].electrical.leakage
+        if leak:
+            out[circuit.node_index(d.node) if d.node else 0] = leak
+    return out
+
+
 def drives_of(task: model.Task) -> tuple:
     return task.drives or (model.Drive(task.actuator, None, task.span),)
 
@@ -66,7 +78,47 @@ def loop_between(circuit: model.ModeCircuit, c_from: float, c_to: float, span) -
     return loop
 
 
-def compile_mode(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarray) -> Mode:
+def compile_mode(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarray,
+                 leaks: np.ndarray | None = None, Ts: float = 0.0) -> Mode:
+    """The mode's map c(k) = A c(k-1) + b with the leakage of the sample folded in."""
+    A, b, G, h, supplied = ideal_map(circuit, mode, caps)
+    if leaks is None or not np.isfinite(leaks).any():
+        return Mode(mode.name, mode.kind, A, b, G, h, supplied, mode.span)
+    decay, hold_J = leakage_effects(circuit, mode, A, b, caps, leaks, Ts, supplied)
+    return Mode(mode.name, mode.kind, decay[:, None] * A, decay * b, G, h, supplied, mode.span,
+                hold_J, decay)
+
+
+def leakage_effects(circuit: model.ModeCircuit, mode: model.ModeDef, A, b, caps, leaks, Ts,
+                    supplied) -> tuple[np.ndarray, float]:
+    """(decay per node over the sample, supply energy of the hold) of one mode.
+
+    A node whose row is a constant is held by a source for the whole sample: the
+    supply (it pays Vs²/R·Ts, thesis eq 3.13 / eq 2.6) or ground (0 V, nothing flows).
+    Any other node floats after the switching action and discharges through its
+    leakage R: v(Ts) = exp(-Ts/(R·C)) v(0+). A leaky node held at another constant
+    would need a source whose energy pzc does not count, so it is refused."""
+    n = len(caps)
+    decay, hold_J = np.ones(n), 0.0
+    for i in np.flatnonzero(np.isfinite(leaks)):
+        held = not A[i].any()
+        if not held:
+            decay[i] = np.exp(-Ts / (leaks[i] * caps[i]))
+        elif i in supplied:
+            hold_J += b[i] ** 2 / leaks[i] * Ts
+        elif b[i] != 0.0:
+            node = circuit.nodes[i].name
+            raise ModeBuildError(
+                f"mode '{mode.name}' holds node '{node}' at {b[i]:g} V from a source that is "
+                f"neither the supply nor ground, so the hold loss through the actuator's "
+                f"leakage has no source pzc could charge it to", mode.span,
+                expected=f"`{node} = supply` or `{node} = 0 V` in a mode that holds a leaky node, "
+                "or no `leakage` on the actuator")
+    return decay, hold_J
+
+
+def ideal_map(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarray) -> tuple:
+    """(A, b, G, h, supplied) of the mode without leakage (eqs 3.16-3.17 generalised)."""
     names = tuple(n.name for n in circuit.nodes)
     n = len(names)
     A, b = np.eye(n), np.zeros(n)
@@ -93,7 +145,7 @@ def compile_mode(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarr
             row = np.zeros(n)
             row[i], row[j] = -1.0, 1.0
             G, h = np.vstack([G, row]), np.append(h, -circuit.components.diode)
-    return Mode(mode.name, mode.kind, A, b, G, h, tuple(supplied), mode.span)
+    return A, b, G, h, tuple(supplied)
 
 
 def mode_graph(circuit: model.ModeCircuit) -> nx.DiGraph:
@@ -116,7 +168,8 @@ def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
             expected="`minimize energy`, `minimize switches` or `maximize final NODE`, or a "
             "circuit with fixed levels for `minimize error`")
     caps = node_capacitances(spec, task, circuit)
-    modes = tuple(compile_mode(circuit, m, caps) for m in circuit.modes)
+    leaks = node_leakages(spec, task, circuit)
+    modes = tuple(compile_mode(circuit, m, caps, leaks, task.sample) for m in circuit.modes)
     c0 = np.zeros(len(circuit.nodes))
     for sv in task.start:
         if sv.owner == "circuit":

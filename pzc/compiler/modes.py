@@ -38,6 +38,17 @@ class Mode:
 
     ``supplied`` lists the nodes connected to the supply in this mode (their row of A
     is zero and b is the supply voltage); they are what the energy models charge for.
+
+    Leakage (an actuator's ``leakage`` R on its node; docs/energy.md, "Case 2"): c(k) is
+    the circuit state at the *end* of sample k. A node the mode connects to the supply
+    or to ground stays there for the sample; the supply pays its leakage current,
+    ``hold_J`` = Σ Vs²/R·Ts over the supplied leaky nodes (thesis eq 3.13, the Case-1
+    cost-to-hold of eq 2.6). Every other leaky node floats after the switching action
+    and discharges through R: its row of A and b is scaled by ``decay`` = exp(-Ts/(R·C))
+    (the thesis's 3.3.4 remark that leakage makes "voltage and charge decrease
+    significantly over the entire course of a motion"). The maps A, b include that
+    decay, so every consumer of them sees it; ``decay`` (ones without leakage) is kept
+    for the independent check, which integrates the plant with the decaying voltage.
     """
 
     name: str
@@ -48,6 +59,11 @@ class Mode:
     h: np.ndarray  # (g,)
     supplied: tuple[int, ...] = ()
     span: Span = NO_SPAN
+    hold_J: float = 0.0
+    decay: Optional[np.ndarray] = None  # (n_c,) factor over the sample; None: no leakage
+
+    def decay_factors(self) -> np.ndarray:
+        return np.ones(len(self.b)) if self.decay is None else np.asarray(self.decay, float)
 
     def apply(self, c: np.ndarray) -> np.ndarray:
         return self.A @ c + self.b
@@ -76,7 +92,8 @@ class ModeTask:
     Objective ``energy``: supply energy, in the convention ``energy_convention``:
       "drawn"      C_i·Vs·(Vs - c_i(k-1)) for each supplied node i (constant-voltage
                    supply, the energy it really delivers);
-      "quadratic"  C_i·(Vs² - c_i(k-1)²) (thesis eq 3.12).
+      "quadratic"  C_i·(Vs² - c_i(k-1)²) (thesis eq 3.12);
+    plus, in both, the mode's ``hold_J`` (Vs²/R·Ts per supplied leaky node, eq 3.13).
     Objective ``final``: ``sense`` the value of node ``objective_node`` at step N-1
     (the last input; eq 3.20 maximises the final storage voltage).
     Objective ``switches``: number of mode changes.
@@ -151,10 +168,20 @@ class ModeTask:
         vs = self.supply
         return vs**2 - c_prev**2 if self.energy_convention == "quadratic" else vs - c_prev
 
-    def step_energy(self, m: int, c_prev: np.ndarray) -> float:
-        """Supply energy of entering mode m from circuit state c_prev (the docstring's
-        conventions; zero for modes that connect nothing to the supply)."""
+    def hold_energies(self) -> np.ndarray:
+        """(M,) supply energy of holding mode m's supplied nodes for one sample against
+        their leakage (eq 3.13; zero without leakage)."""
+        return np.array([mode.hold_J for mode in self.modes], float)
+
+    def charge_energy(self, m: int, c_prev: np.ndarray) -> float:
+        """Supply energy of the charging when mode m is entered from c_prev (no hold)."""
         return float(self._energy_weights[m] @ self.energy_terms(np.asarray(c_prev, float)))
+
+    def step_energy(self, m: int, c_prev: np.ndarray) -> float:
+        """Supply energy of step k in mode m from circuit state c_prev: the charging
+        (the docstring's conventions) plus the hold against leakage over the sample;
+        zero for modes that connect nothing to the supply."""
+        return self.charge_energy(m, c_prev) + self.modes[m].hold_J
 
     def closes_supply(self, prev_mode: int, m: int) -> bool:
         """Entering a charge mode from a non-charge mode closes the supply switch."""
@@ -209,6 +236,21 @@ class ModeTask:
             changes += int(m != prev)
             c, prev = self.modes[m].apply(c), m
         return {"energy_J": energy, "charges": closings, "switches": changes}
+
+    def leakage_notes(self) -> list[str]:
+        """One line per leaky actuator node: how fast it discharges while floating and
+        what the supply pays per sample while connected (docs/energy.md, "Case 2")."""
+        out = []
+        for ld in self.loads:
+            if not ld.leakage:
+                continue
+            tau = ld.leakage * float(self.capacitances[ld.node])
+            out.append(f"leakage {ld.leakage:g} Ohm on node {self.node_names[ld.node]} "
+                       f"(R·C = {tau:.4g} s): a floating node keeps exp(-Ts/RC) = "
+                       f"{np.exp(-self.Ts / tau):.6g} of its voltage per sample, the plant "
+                       f"sees its end-of-sample voltage; holding it at the supply costs "
+                       f"{self.supply**2 / ld.leakage * self.Ts:.4g} J per sample (eq 3.13)")
+        return out
 
     def input_maps(self) -> list[np.ndarray]:
         """Per load, Phi (m, N): final-signal contribution per volt at step k (eq 2.7)."""
