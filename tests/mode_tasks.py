@@ -6,6 +6,8 @@ micro-actuator; ``random_mode_task`` gives small random instances for cross-chec
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import networkx as nx
 import numpy as np
 
@@ -15,8 +17,12 @@ from pzc.compiler.modes import Load, Mode, ModeTask
 from pzc.compiler.problem import FinalRow
 from pzc.compiler.recovery import RecoveryLoop
 
+#: the Table 3.2 actuator as the thesis's chapter-III optimisation models it: without its
+#: 3 GΩ leakage (eq 3.13, "not considered in this optimization"), as in
+#: examples/recovery_dynamic.pzs; TABLE_32_LEAKY has it
 TABLE_32 = model.PhysicalActuator("leg", inertia=1.4e-12, damping=2.7e-10, stiffness=4.4e-6,
-                                  gain=2.8e-8, electrical=model.Electrical(1e-9, 3e9))
+                                  gain=2.8e-8, electrical=model.Electrical(1e-9, None))
+TABLE_32_LEAKY = replace(TABLE_32, electrical=model.Electrical(1e-9, 3e9))
 
 
 def _const(n: int, values: dict, keep: tuple = ()) -> tuple[np.ndarray, np.ndarray]:
@@ -29,9 +35,18 @@ def _const(n: int, values: dict, keep: tuple = ()) -> tuple[np.ndarray, np.ndarr
     return A, b
 
 
-def seven_modes(loop: RecoveryLoop, vs: float = 20.0) -> tuple[Mode, ...]:
-    """w1..w7 of eqs 3.16-3.17 over nodes (u, us); w3 is the resonant exchange."""
+def seven_modes(loop: RecoveryLoop, vs: float = 20.0, leakage: float | None = None,
+                C: float = 1e-9, Ts: float = 1e-4) -> tuple[Mode, ...]:
+    """w1..w7 of eqs 3.16-3.17 over nodes (u, us); w3 is the resonant exchange.
+
+    With the actuator's ``leakage`` R on u, written out mode by mode: u is on the
+    supply in w1 and w6 (the supply pays vs²/R·Ts per sample, eq 3.13), grounded in w2
+    and w7, and floats in w3, w4 and w5, where it keeps exp(-Ts/(R·C)) of its voltage
+    over the sample (the storage us has no leakage)."""
     none = (np.zeros((0, 2)), np.zeros(0))
+    d = 1.0 if not leakage else float(np.exp(-Ts / (leakage * C)))
+    hold = 0.0 if not leakage else vs**2 / leakage * Ts
+    floats = {"w3", "w4", "w5"}
     Ax, bx = loop.affine()
     spec = [
         ("w1", "charge", *_const(2, {0: vs, 1: 0.0}), (0,)),
@@ -42,7 +57,12 @@ def seven_modes(loop: RecoveryLoop, vs: float = 20.0) -> tuple[Mode, ...]:
         ("w6", "charge", *_const(2, {0: vs}, keep=(1,)), (0,)),
         ("w7", "drain", *_const(2, {0: 0.0}, keep=(1,)), ()),
     ]
-    return tuple(Mode(name, kind, A, b, *none, supplied=sup) for name, kind, A, b, sup in spec)
+    out = []
+    for name, kind, A, b, sup in spec:
+        decay = np.array([d if name in floats else 1.0, 1.0])
+        out.append(Mode(name, kind, decay[:, None] * A, decay * b, *none, supplied=sup,
+                        hold_J=hold if sup else 0.0, decay=decay if leakage else None))
+    return tuple(out)
 
 
 def complete_graph(names) -> nx.DiGraph:
@@ -60,7 +80,7 @@ def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
     0 ± 1 rad/s) at 2 ms. ``objective="energy"`` gives the minimum-energy variant."""
     C = actuator.electrical.capacitance
     loop = RecoveryLoop(L, R, C, C)
-    modes = seven_modes(loop)
+    modes = seven_modes(loop, leakage=actuator.electrical.leakage, C=C, Ts=Ts)
     plant = plant_for(actuator, Ts)
     final = (FinalRow(0, target, tol[0]), FinalRow(1, 0.0, tol[1]))
     load = Load(actuator.name, plant, 0, np.zeros(2), final, C, actuator.electrical.leakage)

@@ -27,7 +27,7 @@ import pzc.api as api
 from pzc.compiler.automaton import level_voltages
 from pzc.compiler.mode_build import mode_task
 from pzc.compiler.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
-from tests.mode_tasks import seven_mode_task
+from tests.mode_tasks import TABLE_32, TABLE_32_LEAKY, seven_mode_task
 
 
 def series(c1, c2):
@@ -244,18 +244,32 @@ def test_section_3_3_4_storage_voltage_after_three_transfers():
     for _ in range(3):  # back and forth: u -> us, us -> u, u -> us
         u, s = loop.exchange(u, s) if u >= s else loop.exchange(s, u)[::-1]
     assert s == pytest.approx(10 * (1 + mu**3), abs=1e-12) and u == pytest.approx(10 * (1 - mu**3), abs=1e-12)
-    task = seven_mode_task()
-    c = task.run([task.mode_index(m) for m in ("w1", "w3", "w3", "w3")])
+    ideal = seven_mode_task()
+    c = ideal.run([ideal.mode_index(m) for m in ("w1", "w3", "w3", "w3")])
     assert c[-1, 1] == pytest.approx(16.2386, abs=5e-5)
+    # Table 3.2's 3 GΩ leakage: u floats after each exchange and keeps exp(-Ts/RC) of
+    # its voltage per sample, which costs us half a millivolt (the thesis's 16.24 V)
+    d = math.exp(-1e-4 / (3e9 * 1e-9))
+    u, s = 20.0, 0.0
+    for _ in range(3):
+        u, s = loop.exchange(u, s) if u >= s else loop.exchange(s, u)[::-1]
+        u *= d
+    task = seven_mode_task(actuator=TABLE_32_LEAKY)
+    c = task.run([task.mode_index(m) for m in ("w1", "w3", "w3", "w3")])
+    assert c[-1].tolist() == pytest.approx([u, s], abs=1e-12)
+    assert c[-1, 1] == pytest.approx(16.23806, abs=5e-6)
 
 
 # ---- the spec-built automaton of section 3.3.4 -------------------------------------------
 
 
-def test_recovery_dynamic_example_equals_the_python_seven_mode_task():
+@pytest.mark.parametrize("name, actuator", [("dynamic", TABLE_32), ("dynamic_leaky", TABLE_32_LEAKY)])
+def test_recovery_dynamic_example_equals_the_python_seven_mode_task(name, actuator):
+    """The compiler's maps equal the hand-written w1..w7, with the leakage written out
+    mode by mode in tests/mode_tasks.py (decay of the floating u, hold cost on supply)."""
     spec = api.load("examples/recovery_dynamic.pzs")
-    built = mode_task(spec, spec.tasks["dynamic"])
-    ref = seven_mode_task()
+    built = mode_task(spec, spec.tasks[name])
+    ref = seven_mode_task(actuator=actuator)
     assert built.node_names == ref.node_names == ("u", "us")
     np.testing.assert_allclose(built.capacitances, ref.capacitances, rtol=1e-15)
     assert (built.supply, built.initial_mode, built.steps) == (ref.supply, ref.initial_mode, ref.steps)
@@ -266,6 +280,7 @@ def test_recovery_dynamic_example_equals_the_python_seven_mode_task():
     for got, want in zip(built.modes, ref.modes):
         assert got.kind == want.kind, got.name
         assert got.supplied == want.supplied, got.name
+        assert got.hold_J == pytest.approx(want.hold_J, rel=1e-15), got.name
         np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-15, err_msg=got.name)
         np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-15, err_msg=got.name)
         assert got.G.shape[0] == want.G.shape[0] == 0, got.name  # no diode drop: no guard
