@@ -222,3 +222,15 @@ def test_cli_json_reports_the_hold_energy(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["energy_J"] == pytest.approx(960e-9, rel=1e-12)
     assert out["metrics"]["average_power_W"] == pytest.approx(480e-6, rel=1e-12)
+
+
+def test_dynamic_leaky_example_loses_storage_voltage():
+    """examples/recovery_dynamic.pzs: Table 3.2's 3 GΩ costs the storage 3.7 mV
+    (16.2386 V ideal, the thesis's 16.24 V) and one held sample (13.3 pJ)."""
+    spec = pzc.api.load("examples/recovery_dynamic.pzs")
+    leaky = pzc.api.compile(spec, "dynamic_leaky", backend="enumerate")
+    ideal = pzc.api.compile(spec, "dynamic", backend="enumerate")
+    assert leaky.status == ideal.status == "optimal" and leaky.checked and ideal.checked
+    assert ideal.objective == pytest.approx(16.2386, abs=5e-5)
+    assert leaky.objective == pytest.approx(16.23485, abs=5e-6)
+    assert leaky.energy_J == pytest.approx(400e-9 + 400 / 3e9 * 1e-4, rel=1e-12)
