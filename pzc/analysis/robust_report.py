@@ -19,6 +19,7 @@ def robust_summary(out: RobustOutcome) -> dict:
         "parameters": [{"name": p.label, "nominal": p.nominal, "lo": p.lo, "hi": p.hi}
                        for p in box.params],
         "objective": out.compiled.task.objective.kind,
+        "settings": _settings(out),
         "rounds": [{"systems": r.systems, "status": r.status, "objective": r.objective,
                     "worst_violation": r.worst_violation, "added": list(r.added),
                     "solve_s": r.solve_s} for r in out.rounds],
@@ -30,6 +31,14 @@ def robust_summary(out: RobustOutcome) -> dict:
             "worst_system": mc.worst_system},
         "violation_unit": "largest |final - target| / tolerance over the final lines (1 = box edge)",
     }
+
+
+def _settings(out: RobustOutcome) -> dict:
+    """The task's `robust` settings that ran (defaults filled in)."""
+    from pzc.compiler import model
+
+    r = out.compiled.task.robust or model.Robust()
+    return {name: getattr(r, name) for name in model.ROBUST_SETTINGS}
 
 
 def robust_text(out: RobustOutcome) -> str:

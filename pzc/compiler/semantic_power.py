@@ -49,10 +49,53 @@ class PowerChecks:
         converter = self.converter(fields.get("converter"))
         if None in values.values() or window is None or None in groups.values() or converter is None:
             return None
+        if not self.every_field_used(block, fields, groups):
+            return None
         return model.PowerSystem(block.name.text, values["storage"], window,
                                  values.get("loss", 600e-9), values.get("load", 1e-9), values.get("light"),
                                  groups.get("solar"), groups.get("battery"), converter,
                                  groups.get("gait", {}), block.span)
+
+    def every_field_used(self, block: ast.Block, fields: dict, groups: dict) -> bool:
+        """Refuse the fields no computation of the block would read (issue 11: never
+        ignore a field the user wrote): the solar array without a light level, an area
+        together with the array's own currents it would scale, half of the battery's
+        mass and density, a gait or a converter without what uses them."""
+        name, ok = block.name.text, True
+        battery = groups.get("battery") or {}
+        life = "mass" in battery and "density" in battery
+
+        def refuse(span, message, expected, help=""):
+            nonlocal ok
+            self.error("E-unused-field", message, span, expected=expected, help=help)
+            ok = False
+
+        if "solar" in fields and "light" not in fields:
+            refuse(fields["solar"].key_span, f"power '{name}' has a solar array but no light level",
+                   "a `light LUX` line (the solar computations run at that light)",
+                   "e.g. `light 200 lux`, or remove the `solar` line")
+        solar = {p.name.text: p for p in fields["solar"].value.pairs} if "solar" in fields else {}
+        scaled = [k for k in ("photocurrent", "saturation", "shunt") if k in solar]
+        if "area" in solar and scaled:
+            refuse(solar["area"].span, f"solar area scales the fitted array's photocurrent, saturation "
+                   f"current and shunt, but {', '.join(scaled)} {'is' if len(scaled) == 1 else 'are'} "
+                   "given, which would replace what it scales",
+                   "either `area` or the array's own photocurrent / saturation / shunt")
+        pairs = {p.name.text: p for p in fields["battery"].value.pairs} if "battery" in fields else {}
+        for have, need in (("mass", "density"), ("density", "mass")):
+            if have in pairs and need not in pairs:
+                refuse(pairs[have].span, f"battery {have} without its {need}: the two together give the "
+                       "battery's energy (the life estimate) and, without `capacity`, its capacity",
+                       f"`{need}` on the same battery line", "e.g. `mass 10 mg, density 200 W*h/kg`")
+        if "gait" in fields and not life:
+            refuse(fields["gait"].key_span, f"power '{name}' has a gait line but no battery mass and "
+                   "density: the gait's chargings and step only enter the battery life estimate",
+                   "`battery ... mass M, density D` in the same block",
+                   "or give the gait in a `gait` block (`pzc gait`)")
+        if "converter" in fields and "battery" not in fields:
+            refuse(fields["converter"].key_span, f"power '{name}' has a converter but no battery: the "
+                   "converter only boosts the battery", "a `battery ...` line, or no `converter`")
+        return ok
 
     def window(self, f: ast.Field) -> Optional[tuple[float, float]]:
         r: ast.ParamRange = f.value
