@@ -254,6 +254,31 @@ def test_highs_banner_never_reaches_stdout():
     assert "HiGHS" in out.stderr and "python print inside" in out.stderr
 
 
+def test_pyomo_warnings_go_to_stderr_while_pzc_calls_pyomo():
+    """Pyomo's own log handler writes to stdout; inside pzc's Pyomo calls a warning (here a
+    deprecation, as Pyomo 6.11 gave for ``mixed_form``) lands on stderr, and the handler
+    is back on the logger afterwards."""
+    code = textwrap.dedent(
+        f"""
+        import logging, sys
+        sys.path.insert(0, {str(ROOT)!r})
+        from pyomo.common import log as pyomo_log
+        from pyomo.common.deprecation import deprecation_warning
+        from pzc.backends.quiet import pyomo_log_to_stderr
+        with pyomo_log_to_stderr():
+            with pyomo_log_to_stderr():
+                deprecation_warning("old flag inside", version="6.11.0")
+        assert pyomo_log.pyomo_handler in logging.getLogger("pyomo").handlers
+        assert len(logging.getLogger("pyomo").handlers) == 1
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == ""
+    assert "old flag inside" in out.stderr
+
+
 @pytest.mark.parametrize("backend", MILP_BACKENDS)
 def test_backends_print_nothing_to_stdout(backend):
     code = textwrap.dedent(

@@ -187,6 +187,22 @@ def _outer_approximation(ir: IRModel, task, options: SolveOptions) -> Solution:
     return sol
 
 
+def _mixed_standard_form(model):
+    """Pyomo's standard form with one row per constraint side, each row ``<=``, ``==`` or
+    ``>=`` its right-hand side (ranged rows split in two), the objective's own sense kept
+    (``set_sense=None``; the default maps every objective to min).
+
+    Pyomo 6.11 replaced the ``mixed_form=True`` flag by ``format=MIXED_STANDARD_FORM``
+    and deprecates the flag with a warning; the flag is used only on older Pyomo."""
+    from pyomo.repn.plugins import standard_form
+
+    compiler = standard_form.LinearStandardFormCompiler()
+    formats = getattr(standard_form, "StandardFormFormat", None)
+    if formats is None:  # Pyomo < 6.11
+        return compiler.write(model, mixed_form=True, set_sense=None)
+    return compiler.write(model, format=formats.MIXED_STANDARD_FORM, set_sense=None)
+
+
 # --------------------------------------------------------------- back end
 class PyomoBackend:
     name = "pyomo"
@@ -199,6 +215,12 @@ class PyomoBackend:
         return modules_available(self.requires)
 
     def solve(self, ir: IRModel, task=None, options: SolveOptions = SolveOptions()) -> Solution:
+        from pzc.backends.quiet import pyomo_log_to_stderr
+
+        with pyomo_log_to_stderr():
+            return self._solve(ir, task, options)
+
+    def _solve(self, ir: IRModel, task, options: SolveOptions) -> Solution:
         name = options.solver or self.default_solver
         kind, solver_name = self._pick_solver(name)
         if ir.is_quadratic and ir.is_mip and solver_name == "highs":
@@ -267,14 +289,12 @@ class PyomoBackend:
         translation); statuses by the table of the highs back end."""
         import pyomo.environ as pyo
         from pyomo.common.errors import InfeasibleConstraintException
-        from pyomo.repn.plugins.standard_form import LinearStandardFormCompiler
 
         from pzc.backends.highs import new_highs, pass_arrays, read_solution, set_options
 
         t0 = time.perf_counter()
         try:
-            # set_sense=None keeps the objective's own sense (the default maps to min)
-            sf = LinearStandardFormCompiler().write(model, mixed_form=True, set_sense=None)
+            sf = _mixed_standard_form(model)
         except InfeasibleConstraintException as exc:
             return Solution(Status.INFEASIBLE, message=f"Pyomo: {exc}",
                             build_s=time.perf_counter() - t0,

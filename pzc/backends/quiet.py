@@ -4,11 +4,15 @@ HiGHS prints a banner from C++ on file descriptor 1 the first time a ``Highs`` o
 created in a process, before any option can switch it off. ``pzc ... --json`` must keep
 stdout for the JSON document alone, so the CLI (and the back ends, around the first
 solver object) redirect OS-level fd 1 to fd 2 while solver code runs.
+
+Pyomo logs its warnings (deprecations, solver notes) through a handler of its own that
+writes to ``sys.stdout``; while pzc calls Pyomo, those records go to stderr instead.
 """
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import logging
 import os
 import sys
 from contextlib import contextmanager
@@ -78,3 +82,42 @@ def absorb_highs_banner() -> None:
     with fd_stdout_to_stderr():
         highspy.Highs()
     _banner_shown = True
+
+
+class _CurrentStderrHandler(logging.StreamHandler):
+    """A handler that writes to whatever ``sys.stderr`` is when a record arrives (so a
+    test's captured stderr, or a redirected one, gets it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # StreamHandler.__init__ assigns it; ignored
+        pass
+
+
+@contextmanager
+def pyomo_log_to_stderr() -> Iterator[None]:
+    """Meanwhile, Pyomo's default log handler (``pyomo.common.log.pyomo_handler``, bound to
+    stdout) is swapped for one on stderr with the same format and filters. Nests safely;
+    a handler the user attached to the ``pyomo`` logger is left alone."""
+    from pyomo.common import log as pyomo_log
+
+    logger = logging.getLogger("pyomo")
+    default = pyomo_log.pyomo_handler
+    if default not in logger.handlers:  # already swapped (nested) or removed by the user
+        yield
+        return
+    to_stderr = _CurrentStderrHandler()
+    to_stderr.setFormatter(default.formatter)
+    for log_filter in default.filters:
+        to_stderr.addFilter(log_filter)
+    to_stderr.setLevel(default.level)
+    logger.removeHandler(default)
+    logger.addHandler(to_stderr)
+    try:
+        yield
+    finally:
+        logger.removeHandler(to_stderr)
+        logger.addHandler(default)
