@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -66,13 +67,15 @@ def test_worst_case_search_beats_corners_and_samples(spec):
     assert best >= fam.violations(fam.box.sample(np.random.default_rng(1), 3000), u).max() - 1e-9
 
 
-def test_sim_is_robust_after_three_rounds(spec, sim):
-    """Table 2.1 system, +-10 % on J, b, k, 0.3 +- 0.0315 rad: the independent check's
-    3 iterations; the robust sequence needs a second charging."""
+def test_sim_is_robust_with_two_chargings(spec, sim):
+    """Table 2.1 system, +-10 % on J, b, k, 0.3 +- 0.0315 rad: the robust sequence needs a
+    second charging. The number of rounds is not pinned: it depends on which of several
+    equally cheap sequences the MILP returns (see test_round_count_depends_only_on_ties)."""
     assert sim.status == "robust"
-    assert [r.systems for r in sim.rounds] == [0, 2, 4]
+    assert len(sim.rounds) <= 4
     assert sim.rounds[-1].objective == pytest.approx(800.0667e-9, rel=1e-5)
     assert sim.monte_carlo.inside == sim.monte_carlo.samples == 500
+    assert sim.monte_carlo.worst_violation == pytest.approx(0.9055, abs=1e-4)
     # every worst-case system, re-simulated independently, ends inside the box
     for theta in sim.worst_systems:
         theta_N = _on_system(spec, spec.tasks["sim"], theta, sim.inputs)[0][0]
@@ -83,16 +86,111 @@ def test_sim_is_robust_after_three_rounds(spec, sim):
 
 
 def test_nominal_sequence_is_not_robust(spec, sim):
-    """Round 1's nominal optimum (one pulse) misses the box on some system: the loop is
-    doing work, not passing a sequence that was robust anyway."""
-    assert sim.rounds[0].worst_violation > 1.2
+    """Round 1's nominal optimum (one pulse, 400.05 nJ) misses the box on some system:
+    the loop is doing work, not passing a sequence that was robust anyway."""
+    assert sim.rounds[0].objective == pytest.approx(400.0533e-9, rel=1e-6)
+    assert sim.rounds[0].worst_violation > 1.04
 
 
-def test_sim_infimum_is_infeasible_with_a_tolerance_scale(spec):
+def _one_pulse(start: int) -> np.ndarray:
+    return np.r_[np.zeros(start, int), np.ones(4, int), np.zeros(16 - start, int)]
+
+
+@pytest.mark.parametrize("start", [7, 9])
+def test_round_count_depends_only_on_ties(spec, monkeypatch, start):
+    """The nominal problem has tied optima: a 0.4 ms pulse from 0.5 to 1.0 ms costs the
+    same 400.0533 nJ (one charging plus four steps of leakage) and meets the nominal box.
+    HiGHS 1.16.0 returned the pulse from 0.9 ms (robust after 3 rounds), 1.16.1 the one
+    from 0.7 ms (4 rounds): started from either, the loop ends at the same robust design."""
+    from pzc.analysis.robust_solve import ScenarioSolver
+
+    real = ScenarioSolver.solve
+
+    def first_round_pulse(self, systems):
+        found = real(self, systems)
+        if systems or found is None:
+            return found
+        sol, seq, _ = found
+        assert sol.objective == pytest.approx(400.0533e-9, rel=1e-6)
+        return sol, _one_pulse(start), self.inputs(_one_pulse(start))
+
+    monkeypatch.setattr(ScenarioSolver, "solve", first_round_pulse)
+    out = run_robust(spec, spec.tasks["sim"])
+    assert out.status == "robust" and len(out.rounds) <= 4
+    assert out.rounds[-1].objective == pytest.approx(800.0667e-9, rel=1e-5)
+    assert out.monte_carlo.inside == 500
+
+
+def _slow_machine(monkeypatch, seconds_per_solve: float) -> None:
+    """Every solve "takes" ``seconds_per_solve`` of wall clock: one given a smaller time
+    limit stops as HiGHS does at its limit, without an answer (the machine under load
+    of issue 11, where a 5 s limit cut the diagnosis short)."""
+    from pzc.ir import Solution, Status
+
+    real = api.solve
+
+    def solve(compiled, backend="highs", options=api.SolveOptions()):
+        if options.time_limit is not None and options.time_limit < seconds_per_solve:
+            return Solution(Status.ERROR, message="time limit reached before a feasible solution "
+                            "was found", solve_s=options.time_limit), None
+        return real(compiled, backend, options)
+
+    monkeypatch.setattr(api, "solve", solve)
+
+
+def test_sim_infimum_bracket_is_the_same_on_a_slow_machine(spec, monkeypatch):
+    """0.03 rad is the infimum (pure gain corner): infeasible in round 3 and the least
+    tolerance scale lies in (1, 2^(1/256)] = (1, 1.0027], the bracket an idle machine
+    gets, also when every solve takes a minute: what decides it is the verdicts and a
+    node budget, not a clock."""
+    _slow_machine(monkeypatch, 60.0)
     out = run_robust(spec, spec.tasks["sim_infimum"])
-    assert out.status == "infeasible"
-    assert 1.0 < out.tolerance_scale <= 1.01  # 0.03 rad is the infimum (pure gain corner)
-    assert "scaled by" in out.note
+    assert out.status == "infeasible" and len(out.rounds) == 3
+    assert out.bracket.infeasible_at == 1.0
+    assert out.bracket.feasible_at == pytest.approx(2 ** (1 / 256), rel=1e-12)
+    assert out.tolerance_scale == out.bracket.feasible_at
+    assert out.bracket.cut_short == "" and out.bracket.solves == 9
+    assert "scaled by 1.003 (infeasible at 1)" in out.note and "cut short" not in out.note
+
+
+TIGHT = """
+actuator leg { inertia 1.4e-12 kg*m^2 +- 10 %  damping 3.4e-11 N*m*s/rad +- 10 %
+               stiffness 3.2e-6 N*m/rad +- 10 %  gain 8e-8 N*m/V  capacitance 1 nF }
+circuit onoff { supply 20 V level off 0 V level on 20 V off -> on charge on -> off drain }
+task tight { actuator leg circuit onoff sample 0.1 ms horizon 1 ms
+             final theta 0.2 rad +- 0.005 rad minimize energy robust samples 100 }
+"""
+
+
+def test_tolerance_bracket_json_says_which_end_is_a_bound():
+    """+-0.005 rad against a +-10 % gain spread: infeasible in round 2; the bisection
+    proves 4x infeasible (the lower bound for the whole box) and finds 4.011x enough for
+    the worst cases found."""
+    bracket = api.compile(api.loads(TIGHT), "tight").robust["tolerance_bracket"]
+    assert bracket["infeasible_at"] == bracket["lower_bound_for_the_box"] == 4.0
+    assert bracket["feasible_at"] == pytest.approx(4 * 2 ** (1 / 256), rel=1e-12)
+    assert bracket["cut_short"] is None and bracket["node_budget_per_solve"] == 20_000
+
+
+def test_tolerance_bracket_cut_by_the_safety_net_says_so(tmp_path, monkeypatch, capsys):
+    """A machine so slow that the wall-clock safety net stops a feasibility solve: the
+    bracket found so far is reported, and JSON and text say the search was cut short."""
+    from pzc.analysis.robust_solve import DIAGNOSIS_SAFETY_S
+    from pzc.cli import main
+
+    _slow_machine(monkeypatch, 10 * DIAGNOSIS_SAFETY_S)
+    robust = api.compile(api.loads(TIGHT), "tight").robust
+    assert robust["status"] == "infeasible"
+    assert robust["tolerance_bracket"]["infeasible_at"] == 1.0
+    assert robust["tolerance_bracket"]["feasible_at"] is None is robust["tolerance_scale"]
+    assert robust["tolerance_bracket"]["cut_short"].startswith(
+        f"the wall-clock safety net ({DIAGNOSIS_SAFETY_S:g} s per solve) at scale 2")
+    spec_file = tmp_path / "tight.pzs"
+    spec_file.write_text(TIGHT)
+    assert main(["compile", str(spec_file)]) == 1
+    out = capsys.readouterr().out
+    assert "more than 1x the tolerances; the search was cut short by the wall-clock safety net" in out
+    assert "least tolerance scale: infeasible at 1 (a lower bound for the whole box)" in out
 
 
 def test_recovery_circuit_is_robust_with_one_charging(spec):
@@ -126,7 +224,8 @@ def test_cli_json_and_plot(tmp_path):
     assert run.returncode == 0, run.stderr
     data = json.loads(run.stdout)
     assert data["robust"]["status"] == "robust"
-    assert len(data["robust"]["rounds"]) == 3
+    assert len(data["robust"]["rounds"]) <= 4
+    assert data["robust"]["rounds"][-1]["objective"] == pytest.approx(800.0667e-9, rel=1e-5)
     assert data["robust"]["monte_carlo"]["fraction_inside"] == 1.0
     assert data["charges"] == 2 and data["checked"]
     assert png.stat().st_size > 10_000
@@ -135,7 +234,7 @@ def test_cli_json_and_plot(tmp_path):
 def test_cli_text_and_refused_backend():
     run = _pzc("compile", str(EXAMPLE), "--task", "sim")
     assert run.returncode == 0
-    assert "robust design (thesis Fig 2.8): robust after 3 round(s)" in run.stdout
+    assert re.search(r"robust design \(thesis Fig 2\.8\): robust after [34] round\(s\)", run.stdout)
     assert "500 inside the boxes (100.0 %)" in run.stdout
     bad = _pzc("compile", str(EXAMPLE), "--task", "sim", "--backend", "osqp")
     assert bad.returncode != 0 and "exact MILP back end" in bad.stderr

@@ -75,6 +75,25 @@ class RobustOutcome:
     family: Family
     tolerance_scale: Optional[float] = None  # when infeasible: a common tolerance scale that suffices for the systems found (None: not found)
     note: str = ""
+    bracket: Optional[ToleranceBracket] = None  # when infeasible: the diagnosis
+
+
+@dataclass(frozen=True)
+class ToleranceBracket:
+    """Where the least common tolerance scale of an infeasible robust task lies.
+
+    ``infeasible_at`` is proved: no sequence keeps the nominal and the worst cases found
+    inside the boxes at that scale, so it is a lower bound for the whole parameter box.
+    ``feasible_at`` (None: no sequence found) suffices for the systems found only — more
+    systems of the box may need more. ``cut_short`` is empty when the bisection reached
+    its width, otherwise what stopped it (a node budget, the wall-clock safety net)."""
+
+    infeasible_at: float
+    feasible_at: Optional[float]
+    solves: int  # feasibility solves of the bisection
+    node_budget: int  # branch-and-bound nodes each solve could use (the deciding budget)
+    safety_net_s: float  # wall-clock limit of each solve (a safety net only)
+    cut_short: str = ""
 
 
 def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
@@ -123,20 +142,28 @@ def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
 
 def _infeasible(solver, family, systems, rounds, last) -> RobustOutcome:
     compiled, sol = solver.last_infeasible
-    lo, hi = solver.least_tolerance_scale(systems)
+    bracket = solver.least_tolerance_scale(systems)
     _, seq, inputs = last if last else (None, None, None)
     mc = None
     if inputs is not None:
         mc = monte_carlo(family, inputs, solver.settings.samples, solver.settings.seed + 1)
     who = (f"the nominal system and the {len(systems)} worst-case systems found" if systems
            else "even the nominal system")
+    return RobustOutcome("infeasible", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
+                         compiled, family, bracket.feasible_at,
+                         note=f"no sequence keeps every system inside the boxes: {who} need "
+                         + _bracket_words(bracket), bracket=bracket)
+
+
+def _bracket_words(bracket: ToleranceBracket) -> str:
+    lo, hi = bracket.infeasible_at, bracket.feasible_at
     if hi is None:
-        need = f"more than {lo:.4g}x the tolerances (the search stopped there)"
+        need = f"more than {lo:.4g}x the tolerances"
     else:
         need = f"the tolerances scaled by {hi:.4g} (infeasible at {lo:.4g})"
-    return RobustOutcome("infeasible", tuple(rounds), tuple(systems), mc, seq, inputs, sol,
-                         compiled, family, hi,
-                         note=f"no sequence keeps every system inside the boxes: {who} need {need}")
+    if bracket.cut_short:
+        need += f"; the search was cut short by {bracket.cut_short}"
+    return need
 
 
 def _reported(solver):

@@ -24,12 +24,34 @@ def robust_summary(out: RobustOutcome) -> dict:
                     "solve_s": r.solve_s} for r in out.rounds],
         "worst_systems": [box.describe(t) for t in out.worst_systems],
         "tolerance_scale": out.tolerance_scale,
+        "tolerance_bracket": None if out.bracket is None else _bracket_summary(out.bracket),
         "monte_carlo": None if mc is None else {
             "samples": mc.samples, "seed": mc.seed, "inside": mc.inside,
             "fraction_inside": mc.fraction_inside, "worst_violation": mc.worst_violation,
             "worst_system": mc.worst_system},
         "violation_unit": "largest |final - target| / tolerance over the final lines (1 = box edge)",
     }
+
+
+def _bracket_summary(bracket) -> dict:
+    """Only ``infeasible_at`` bounds the whole box; ``feasible_at`` (= tolerance_scale)
+    holds for the worst cases found."""
+    from pzc.analysis.robust_solve import BRACKET_RATIO
+
+    return {"infeasible_at": bracket.infeasible_at, "feasible_at": bracket.feasible_at,
+            "lower_bound_for_the_box": bracket.infeasible_at, "solves": bracket.solves,
+            "target_ratio": BRACKET_RATIO, "node_budget_per_solve": bracket.node_budget,
+            "safety_net_s_per_solve": bracket.safety_net_s,
+            "cut_short": bracket.cut_short or None}
+
+
+def _bracket_line(bracket) -> str:
+    b = bracket
+    fits = ("no scale tried fits them" if b.feasible_at is None
+            else f"{b.feasible_at:.4g} suffices for the systems found")
+    return (f"least tolerance scale: infeasible at {b.infeasible_at:.4g} (a lower bound for the "
+            f"whole box), {fits}; {b.solves} feasibility solve(s) of at most {b.node_budget} "
+            f"nodes" + ("" if not b.cut_short else f"; cut short by {b.cut_short}"))
 
 
 def robust_text(out: RobustOutcome) -> str:
@@ -51,6 +73,8 @@ def robust_text(out: RobustOutcome) -> str:
         for t in out.worst_systems:
             d = box.describe(t)
             lines.append("    " + ", ".join(f"{k} {v['relative'] * 100:+.1f} %" for k, v in d.items()))
+    if out.bracket is not None:
+        lines.append("  " + _bracket_line(out.bracket))
     mc = out.monte_carlo
     if mc is not None:
         which = "the last sequence found, " if out.status == "infeasible" else ""

@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.analysis.robust import ROBUST_BACKENDS, replace_tolerances
+from pzc.analysis.robust import ROBUST_BACKENDS, ToleranceBracket, replace_tolerances
 from pzc.analysis.robust_family import Family
 from pzc.backends import SolveOptions
 from pzc.compiler import model
@@ -26,9 +26,17 @@ from pzc.ir import Status
 
 #: largest tolerance scale the infeasibility diagnosis tries
 MAX_SCALE = 64.0
-#: seconds each feasibility solve of the diagnosis may take (near the threshold the
-#: MILPs are hard; the bracket found so far is reported when one runs out)
-DIAGNOSIS_LIMIT_S = 5.0
+#: the bisection stops once the bracket (lo, hi] has hi / lo at most this (0.5 %)
+BRACKET_RATIO = 1.005
+#: branch-and-bound nodes each feasibility solve of the diagnosis may use (HiGHS's
+#: ``mip_max_nodes``, the osqp branch and bound's node limit). This is the budget that
+#: decides the bracket, the same on any machine: an infeasibility proof of the
+#: examples' near-threshold problems takes about 11,500 nodes
+DIAGNOSIS_NODES = 20_000
+#: wall-clock safety net for each feasibility solve (seconds; the user's --time-limit
+#: when smaller). It is not meant to decide anything: a solve it stops is reported in
+#: the bracket's ``cut_short``
+DIAGNOSIS_SAFETY_S = 300.0
 
 
 class ScenarioSolver:
@@ -126,30 +134,60 @@ class ScenarioSolver:
         return [d.voltages[np.asarray(seq, int)]]
 
     # -- the diagnosis ------------------------------------------------------------------
-    def least_tolerance_scale(self, systems: list) -> tuple[Optional[float], Optional[float]]:
-        """(lo, hi): the least common factor on every tolerance for which some sequence
-        keeps all ``systems`` (and the nominal) in the boxes lies in (lo, hi], to 0.5 %.
+    def least_tolerance_scale(self, systems: list) -> ToleranceBracket:
+        """The least common factor on every tolerance for which some sequence keeps all
+        ``systems`` (and the nominal) in the boxes lies in (infeasible_at, feasible_at].
 
-        Bisection over feasibility problems; each gets DIAGNOSIS_LIMIT_S seconds, and a
-        solve that runs out of time ends the search with the bracket found so far. hi
-        is None when even MAX_SCALE is not enough. A lower bound for the whole box: more
-        systems can only need more."""
-        quick = replace(self.options, certify=False,
-                        time_limit=min(self.options.time_limit or DIAGNOSIS_LIMIT_S, DIAGNOSIS_LIMIT_S))
-        lo, hi = 1.0, 2.0
-        while True:
-            verdict, _ = self.attempt(systems, hi, quick)
+        Bisection on feasibility problems (each stops at its first feasible sequence)
+        until the bracket is BRACKET_RATIO wide. What decides the bracket is
+        deterministic: the verdicts, and the node budget DIAGNOSIS_NODES of each solve;
+        a solve that ends without a verdict (node budget, or the wall-clock safety net)
+        ends the search with the bracket found so far, and ``cut_short`` says why.
+        Only ``infeasible_at`` is a bound for the whole box (more systems can only need
+        more); ``feasible_at`` holds for the systems found."""
+        options = self._diagnosis_options()
+        lo, hi, solves = 1.0, 2.0, 0
+        while True:  # doubling until some sequence fits
+            verdict, why = self._feasible(systems, hi, options)
+            solves += 1
             if verdict is None:
-                return lo, None
+                return self._bracket(lo, None, solves, options, why)
             if verdict:
                 break
             lo, hi = hi, hi * 2
             if hi > MAX_SCALE:
-                return lo, None
-        while hi / lo > 1.005:
+                return self._bracket(lo, None, solves, options, f"the largest scale tried, {MAX_SCALE:g}")
+        while hi / lo > BRACKET_RATIO:
             mid = float(np.sqrt(lo * hi))
-            verdict, _ = self.attempt(systems, mid, quick)
+            verdict, why = self._feasible(systems, mid, options)
+            solves += 1
             if verdict is None:
-                break
+                return self._bracket(lo, hi, solves, options, why)
             lo, hi = (lo, mid) if verdict else (mid, hi)
-        return lo, hi
+        return self._bracket(lo, hi, solves, options)
+
+    @staticmethod
+    def _bracket(lo, hi, solves, options: SolveOptions, cut_short: str = "") -> ToleranceBracket:
+        return ToleranceBracket(lo, hi, solves, DIAGNOSIS_NODES, options.time_limit, cut_short)
+
+    def _diagnosis_options(self) -> SolveOptions:
+        """Feasibility solves: first feasible sequence, DIAGNOSIS_NODES nodes, no
+        certificate, the wall clock only as a safety net."""
+        limit = DIAGNOSIS_SAFETY_S
+        if self.options.time_limit is not None:
+            limit = min(self.options.time_limit, limit)
+        budget = (("mip_max_nodes", DIAGNOSIS_NODES), ("mip_max_improving_sols", 1))
+        return replace(self.options, certify=False, time_limit=limit, node_limit=DIAGNOSIS_NODES,
+                       highs_options=tuple(self.options.highs_options) + budget)
+
+    def _feasible(self, systems: list, scale: float, options: SolveOptions) -> tuple[Optional[bool], str]:
+        """(verdict, why the solve gave none): True/False, or None with the reason."""
+        t0 = time.perf_counter()
+        verdict, found = self.attempt(systems, scale, options)
+        if verdict is not None:
+            return verdict, ""
+        message = (found.message or found.status.name.lower()) if found is not None else "no answer"
+        if "time" in message.lower() or time.perf_counter() - t0 >= options.time_limit:
+            return None, (f"the wall-clock safety net ({options.time_limit:g} s per solve) at scale "
+                          f"{scale:.4g}; a faster machine or a larger --time-limit may narrow it")
+        return None, f"the node budget ({DIAGNOSIS_NODES} per solve) at scale {scale:.4g}: {message}"
