@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -102,7 +104,8 @@ def make_parser() -> argparse.ArgumentParser:
     h.add_argument("spec")
     h.add_argument("--task")
     h.add_argument("--json", action="store_true", help="the schedule as JSON on stdout")
-    h.add_argument("--plot", help="the reduced objective against the measurement time(s), a .png")
+    h.add_argument("--plot", help="the reduced objective against the measurement time(s), "
+                   "an image (.png, .svg, .pdf, ...)")
     h.add_argument("--reduce-updates", action="store_true",
                    help="the thesis's procedure for the fewest updates (4.3, case 2)")
     h.add_argument("--brute-force", action="store_true",
@@ -110,12 +113,14 @@ def make_parser() -> argparse.ArgumentParser:
     h.add_argument("--workers", type=int, default=1, help="local processes for --brute-force and "
                    "for per-sample MILP re-solves (remainders over 40 steps)")
     h.add_argument("--scheduler", help="a Dask scheduler address for the same")
-    h.add_argument("--responses", help="time responses open vs one/two measurements (Figs 4.7, 4.8), a .png")
-    h.add_argument("--full-measurement", help="the full-measurement curve (eq 4.22, Fig 4.2), a .png")
-    h.add_argument("--table", help="write the on-board update table as JSON (thesis 4.4.2.4)")
-    h.add_argument("--header", help="write the update table as a C header for a microcontroller")
+    h.add_argument("--responses", help="time responses open vs one/two measurements "
+                   "(Figs 4.7, 4.8), an image (.png, .svg, .pdf, ...)")
+    h.add_argument("--full-measurement", help="the full-measurement curve (eq 4.22, Fig 4.2), "
+                   "an image (.png, .svg, .pdf, ...)")
+    h.add_argument("--table", help="write the on-board update table as JSON, a .json (thesis 4.4.2.4)")
+    h.add_argument("--header", help="write the update table as a C header (.h) for a microcontroller")
     h.add_argument("--table-plot", help="probability and cumulative probability of the stored "
-                   "updates (Figs 4.9-4.11), a .png")
+                   "updates (Figs 4.9-4.11), an image (.png, .svg, .pdf, ...)")
     m = sub.add_parser("simulate", help="receding-horizon closed loop vs open loop on a disturbed "
                        "plant (docs/receding.md)")
     m.add_argument("spec")
@@ -146,6 +151,31 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+
+
+def writes(**kinds: str):
+    """Declare a command's output options (argument name -> kind of file, see
+    :func:`pzc.outputs.check_output`). Every path given is checked before the command
+    does any work, so a bad one is a usage error (exit 2), not a result lost after the
+    solve; the writers then write atomically (:mod:`pzc.outputs`)."""
+    def wrap(command):
+        @functools.wraps(command)
+        def checked(args) -> int:
+            for name, kind in kinds.items():
+                if getattr(args, name, None) is not None:
+                    _check_output(getattr(args, name), kind, "--" + name.replace("_", "-"))
+            return command(args)
+        return checked
+    return wrap
+
+
+def _check_output(path: str, kind: str, option: str) -> None:
+    from pzc.outputs import OutputPathError, check_output
+
+    try:
+        check_output(path, kind, option)
+    except OutputPathError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
@@ -219,6 +249,7 @@ def _stdout_guard(enabled: bool):
         yield
 
 
+@writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
     import pzc.api as api
     from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions
@@ -281,7 +312,9 @@ def _emit(compiled, path: str) -> None:
                                   expected="a task with `energy drawn`, a final-node or a "
                                   "switches objective"))
     if path.endswith(".ir"):
-        Path(path).write_text(compiled.lowered.ir.dump() + "\n", encoding="utf-8")
+        from pzc.outputs import write_text
+
+        write_text(path, compiled.lowered.ir.dump() + "\n")
         return
     from pzc.backends.emit import emit_model
 
@@ -304,6 +337,7 @@ def _named_block(blocks: dict, name, kind: str, file: str, shape: str, example: 
     return blocks[name or next(iter(blocks))]
 
 
+@writes(plot="directory")
 def cmd_power(args) -> int:
     """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
     import pzc.api as api
@@ -330,6 +364,7 @@ def cmd_gait(args) -> int:
     import pzc.api as api
     from pzc.analysis.power.gait import gait_report, text
 
+    _check_backend(args.backend)  # before any task is solved
     spec = api.load(args.spec)
     gait = _named_block(spec.gaits, args.name, "gait", spec.file,
                         "a `gait NAME { power P rate R move TASK, ... }` block", "examples/tripod.pzs")
@@ -342,6 +377,18 @@ def cmd_gait(args) -> int:
     return EXIT_OK if rep["source"] != "neither" and not rep["failed"] else EXIT_FAILED
 
 
+def _check_backend(name: str) -> None:
+    """A usage error naming close matches (the registry's) for an unknown --backend."""
+    from pzc.backends import UnknownBackend, get_backend
+
+    try:
+        get_backend(name)
+    except UnknownBackend as exc:
+        raise UsageError(f"--backend: unknown back end {exc.name!r}; {exc.help}") from None
+
+
+@writes(plot="plot", responses="plot", full_measurement="plot", table="json", header="header",
+        table_plot="plot")
 def cmd_schedule(args) -> int:
     """Sensor scheduling (thesis chapter IV): the three steps of section 4.3."""
     import pzc.api as api
@@ -353,8 +400,6 @@ def cmd_schedule(args) -> int:
     if args.plot:
         from pzc.analysis.sensing.plots import plot_single_measurement, plot_two_measurements
 
-        if not args.plot.endswith(".png"):
-            raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
         draw = plot_single_measurement if len(found.times) == 1 else plot_two_measurements
         draw(found.plant, args.plot)  # Fig 4.3, or Fig 4.5 for two measurements
     if args.table or args.header or args.table_plot:
@@ -438,6 +483,7 @@ def _write_update_table(args, spec, found) -> None:
     import pzc.api as api
     from pzc.analysis.sensing.tables import c_header, plot_table, table_json
     from pzc.api_sensing import update_table
+    from pzc.outputs import write_text
 
     task = api.pick_task(spec, args.task)
     plant = api.build(spec, task.name).discrete.plant
@@ -445,13 +491,12 @@ def _write_update_table(args, spec, found) -> None:
     unit = plant.signal_units[plant.signal_index(sensor)]
     table = update_table(found)
     if args.table:
-        Path(args.table).write_text(json.dumps(table_json(table, task.name, sensor), indent=2) + "\n",
-                                    encoding="utf-8")
+        write_text(args.table, json.dumps(table_json(table, task.name, sensor), indent=2) + "\n")
     if args.header:
         if table.lower is None:
             raise UsageError("--header needs one scalar measurement and one update "
                              "(an interval table); use --table for the sampled one")
-        Path(args.header).write_text(c_header(table, task.name, sensor, unit), encoding="utf-8")
+        write_text(args.header, c_header(table, task.name, sensor, unit))
     if args.table_plot:
         plot_table(table, args.table_plot)
 
@@ -461,6 +506,7 @@ def cmd_lqr(args) -> int:
     from pzc.analysis.lqr import default_r_values, lqr_sweep
     from pzc.report import format_si
 
+    r_values = _lqr_weights(args.r) if args.r else None  # bad weights fail before the solve
     spec = api.load(args.spec)
     compiled = api.build(spec, args.task)
     if compiled.is_modes:
@@ -470,11 +516,8 @@ def cmd_lqr(args) -> int:
                                   expected="a task on a circuit with fixed levels"))
     with _stdout_guard(args.json):
         sol, levels = api.solve(compiled, "highs")
-    try:
-        r_values = ([float(v) for v in args.r.split(",")] if args.r
-                    else default_r_values(compiled.discrete))
-    except ValueError:
-        raise UsageError(f"--r expects comma-separated numbers, got {args.r!r}") from None
+    if r_values is None:
+        r_values = default_r_values(compiled.discrete)
     study = lqr_sweep(compiled.discrete, r_values, onoff_levels=levels)
     rows = study.table()
     if args.json:
@@ -491,6 +534,23 @@ def cmd_lqr(args) -> int:
     return EXIT_OK
 
 
+def _lqr_weights(text: str) -> list[float]:
+    """--r: comma-separated weights, each a finite number r > 0: the input-change weight
+    R_du = r C/2 must be positive for the LQR's Riccati equation (pzc.analysis.lqr)."""
+    values = []
+    for item in text.split(","):
+        try:
+            r = float(item)
+        except ValueError:
+            raise UsageError(f"--r expects comma-separated numbers, got {item.strip()!r} in {text!r}") from None
+        if not (math.isfinite(r) and r > 0):
+            raise UsageError(f"--r {text!r}: the LQR weight {item.strip()!r} is not allowed; "
+                             "expected a finite number r > 0, e.g. --r 1,10,100")
+        values.append(r)
+    return values
+
+
+@writes(out="csv", plot="plot")
 def cmd_sweep(args) -> int:
     """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
     point solved and verified, 1 when some did not (the files still hold every row)."""
@@ -500,9 +560,7 @@ def cmd_sweep(args) -> int:
     from pzc.study.plan import argument_sources
 
     out = args.out or f"{Path(args.spec).stem}_sweep.csv"
-    for path, ext in ((out, ".csv"), (args.plot, ".png")):
-        if path and (not path.endswith(ext) or not Path(path).resolve().parent.is_dir()):
-            raise UsageError(f"cannot write {path!r}: expected a {ext} file in an existing directory")
+    _check_output(out, "csv", "--out")  # the default, in the current directory
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers must be at least 1")
     try:
@@ -541,6 +599,7 @@ def _simulate_plant(compiled):
     return compiled.discrete.plant
 
 
+@writes(plot="plot")
 def cmd_simulate(args) -> int:
     """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
     misses one or the nominal task has no solution, 2 for bad input."""
@@ -548,8 +607,6 @@ def cmd_simulate(args) -> int:
     from pzc.analysis import receding as rh
     from pzc.analysis import receding_report as rr
 
-    if args.plot and (not args.plot.endswith(".png") or not Path(args.plot).resolve().parent.is_dir()):
-        raise UsageError(f"cannot write {args.plot!r}: expected a .png file in an existing directory")
     spec = api.load(args.spec)
     try:
         compiled = api.build(spec, args.task)

@@ -14,6 +14,7 @@ import numpy as np
 
 from pzc.analysis.simulate import objective_value
 from pzc.ir import Solution, Status
+from pzc.outputs import save_figure
 
 if TYPE_CHECKING:
     from pzc.api import Compiled
@@ -315,5 +316,5 @@ def plot(result: Result, path: str) -> None:
     fig.suptitle(f"{result.task}: {result.status}, energy "
                  f"{format_si(result.energy_J or 0.0, 'J')}, {result.charges} charging(s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

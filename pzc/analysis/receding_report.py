@@ -10,6 +10,7 @@ from pzc.analysis.receding import RecedingResult
 from pzc.compiler import units
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
+from pzc.outputs import save_figure
 from pzc.report import format_si
 from pzc.study.values import _values, arg_span
 
@@ -130,7 +131,7 @@ def plot(r: RecedingResult, path: str) -> None:
     ax.legend(loc="best", fontsize=8)
     fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

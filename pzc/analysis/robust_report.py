@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.analysis.robust import RobustOutcome
+from pzc.outputs import save_figure
 
 #: random systems drawn in the plot (the Monte Carlo itself uses all its samples)
 PLOT_SYSTEMS = 40
@@ -95,5 +96,5 @@ def plot_robust(out: RobustOutcome, path: str) -> None:
     bx.set_ylabel("input (V)")
     bx.set_xlabel("time (ms)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

@@ -12,6 +12,7 @@ import re
 import numpy as np
 
 from pzc.ir import IRModel
+from pzc.outputs import atomic_path
 
 SUPPORTED = (".lp", ".mps")
 _BAD = re.compile(r"[^A-Za-z0-9_]")
@@ -64,16 +65,9 @@ def emit_model(ir: IRModel, path: str) -> None:
         h.passColName(j, nm)
     for i, nm in enumerate(row_names(ir)):
         h.passRowName(i, nm)
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.{os.getpid()}.tmp{ext}")
     import highspy
 
-    try:
-        status = h.writeModel(tmp)
-        if status == highspy.HighsStatus.kError or not os.path.exists(tmp):
-            raise OSError(f"HiGHS could not write the model to {path!r}")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with atomic_path(path) as tmp:  # HiGHS picks the format from the (kept) extension
+        status = h.writeModel(str(tmp))
+        if status == highspy.HighsStatus.kError or not tmp.stat().st_size:
+            raise OSError(f"HiGHS could not write the model to {os.fspath(path)!r}")

@@ -1,37 +1,23 @@
 """A study's rows -> CSV, plot, JSON summary and a text table.
 
-Files are written to a temporary name beside the target and renamed when complete,
-so an interrupted or failed write leaves nothing half-written.
+Files are written to a temporary name beside the target and renamed when complete
+(:mod:`pzc.outputs`), so an interrupted or failed write leaves nothing half-written.
 """
 from __future__ import annotations
 
 import csv
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
+from pzc.outputs import save_figure, write_text
 from pzc.study.run import is_missing, row_ok
 
 
 def columns(rows: Sequence[dict]) -> list[str]:
     """All keys in first-seen order (rows of failed points have fewer)."""
     return list(dict.fromkeys(k for row in rows for k in row))
-
-
-def _atomic_write(path: str, write) -> None:
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent if str(target.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def csv_text(rows: Sequence[dict]) -> str:
@@ -45,8 +31,7 @@ def csv_text(rows: Sequence[dict]) -> str:
 
 
 def write_csv(rows: Sequence[dict], path: str) -> None:
-    data = csv_text(rows).encode("utf-8")
-    _atomic_write(path, lambda fh: fh.write(data))
+    write_text(path, csv_text(rows))
 
 
 _PANELS = (("objective", "objective"), ("energy_J", "energy [J]"), ("power_W", "average power [W]"))
@@ -84,10 +69,8 @@ def write_plot(study, rows: Sequence[dict], path: str) -> None:
     solved = sum(row_ok(r) for r in rows)
     fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
-    _atomic_write(path, lambda fh: fh.write(buf.getvalue()))
 
 
 def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, elapsed=None) -> dict:

@@ -19,6 +19,10 @@ and models the thesis's remark that a narrow window means frequent swapping "hen
 high switching losses". Whole chargings are counted by default, which also makes very
 narrow windows give few (or no) chargings.
 
+A window whose top is not below the array's open-circuit voltage at that light is
+never reached (the array's current falls to zero first): its recharge time is
+infinite and the solar-only frequency 0 (:attr:`SolarWindow.reachable` is False).
+
 Two readings of the cost of one charging (``draw``):
 
 * ``"sharing"`` (default): charge sharing from Cs into the discharged Ca plus the
@@ -30,6 +34,7 @@ Two readings of the cost of one charging (``draw``):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,10 +53,15 @@ class SolarWindow:
     lux: float
     vs_min: float
     vs_max: float
-    recharge_time: float         # s, Vs_min -> Vs_max from the array alone
+    recharge_time: float         # s, Vs_min -> Vs_max from the array alone (inf: never)
     chargings: int               # whole actuator chargings, Vs_max -> Vs_min
     chargings_continuous: float
     harvested: float             # J delivered by the array into Cs over the recharge
+
+    @property
+    def reachable(self) -> bool:
+        """False when the array alone cannot charge the storage to the window's top."""
+        return math.isfinite(self.recharge_time)
 
     @property
     def frequency(self) -> float:
@@ -85,8 +95,12 @@ def solar_window(array: SolarArray, lux: float, vs_min: float, vs_max: float,
                  cs: float = 1e-6, ca: float = 1e-9,
                  switching_loss: float = THESIS_SWITCHING_LOSS,
                  swap_loss: float = 0.0, draw: str = "sharing") -> SolarWindow:
-    """Recharge time, chargings and frequency of one window (see the module docstring)."""
-    t = recharge_time(array, lux, cs, vs_min, vs_max)
+    """Recharge time, chargings and frequency of one window (see the module docstring);
+    a window at or above the open-circuit voltage gives an infinite recharge time."""
+    if vs_max < array.open_circuit_voltage(lux):
+        t = recharge_time(array, lux, cs, vs_min, vs_max)
+    else:
+        t = math.inf
     harvested = _harvest(cs, vs_min, vs_max)
     v_top = _after_swap(cs, vs_max, swap_loss)
     if v_top <= vs_min:

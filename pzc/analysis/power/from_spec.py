@@ -74,22 +74,39 @@ def report(p: model.PowerSystem) -> dict:
 
 
 def _solar(p: model.PowerSystem, v_min: float, v_max: float) -> dict:
+    """The solar-only rate of the window. A window the array cannot reach (its top at or
+    above the open-circuit voltage) has no recharge time (None) and 0 chargings/s, with a
+    note; the "fixed" reading (the loss is a charging's whole cost) needs a loss > 0."""
     array = solar_array(p)
     point = solar.mpp(array, p.light)
+    voc = array.open_circuit_voltage(p.light)
     win = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss)
-    fixed = frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss, draw="fixed")
     inside = v_min <= point.voltage <= v_max
     by_light = [solar.mpp(array, lux) for lux in (100.0, 200.0, 400.0, 800.0)]
-    return {"light_lux": p.light, "mpp_V": point.voltage, "mpp_A": point.current,
-            "mpp_vs_light": [{"lux": m.lux, "V": m.voltage, "A": m.current, "W": m.voltage * m.current}
-                             for m in by_light],
-            "mpp_W": point.voltage * point.current, "window_contains_mpp": inside,
-            "recharge_s": win.recharge_time, "chargings": win.chargings,
-            "frequency_per_s": win.chargings / win.recharge_time if win.recharge_time > 0 else 0.0,
-            "frequency_if_loss_is_the_whole_cost_per_s":
-                fixed.chargings / fixed.recharge_time if fixed.recharge_time > 0 else 0.0,
-            "settings_given": sorted(p.solar or {}),
-            "assumption": "settings not given are the fit to the thesis's two MPPs (docs/power.md)"}
+    out = {"light_lux": p.light, "mpp_V": point.voltage, "mpp_A": point.current, "open_circuit_V": voc,
+           "mpp_vs_light": [{"lux": m.lux, "V": m.voltage, "A": m.current, "W": m.voltage * m.current}
+                            for m in by_light],
+           "mpp_W": point.voltage * point.current, "window_contains_mpp": inside,
+           "recharges_window": win.reachable,
+           "recharge_s": win.recharge_time if win.reachable else None, "chargings": win.chargings,
+           "frequency_per_s": win.frequency,
+           "frequency_if_loss_is_the_whole_cost_per_s": _fixed_draw_frequency(p, array, v_min, v_max),
+           "settings_given": sorted(p.solar or {}),
+           "assumption": "settings not given are the fit to the thesis's two MPPs (docs/power.md)"}
+    if not win.reachable:
+        out["note"] = (f"solar cannot recharge this window: the array's open-circuit voltage at "
+                       f"{p.light:g} lux is {voc:.4g} V, not above the window's top {v_max:g} V")
+    return out
+
+
+def _fixed_draw_frequency(p: model.PowerSystem, array: solar.SolarArray, v_min: float,
+                          v_max: float) -> Optional[float]:
+    """Chargings per second if the switching loss were a charging's whole cost; None
+    without a switching loss (a charging would then cost nothing in that reading)."""
+    if not p.loss > 0:
+        return None
+    return frequency.solar_window(array, p.light, v_min, v_max, p.storage, p.load, p.loss,
+                                  draw="fixed").frequency
 
 
 def _battery(p: model.PowerSystem, chargings: float) -> dict:
@@ -127,9 +144,7 @@ def text(rep: dict) -> str:
                      f"({p['mpp_W'] * 1e6:.4g} uW){'' if p['window_contains_mpp'] else ' - outside the window'}")
         lines.append("  MPP vs light: " + ", ".join(f"{m['lux']:g} lux {m['V']:.4g} V {m['W'] * 1e6:.3g} uW"
                                                  for m in p["mpp_vs_light"]))
-        lines.append(f"  solar alone: recharge {p['recharge_s']:.4g} s, {p['chargings']} chargings: "
-                     f"{p['frequency_per_s']:.4g} chargings/s ({p['frequency_if_loss_is_the_whole_cost_per_s']:.4g}/s "
-                     "if the loss is the whole cost of a charging)")
+        lines.append(_solar_rate_line(p))
     if "battery" in rep:
         b = rep["battery"]
         lines.append(f"  battery + boost ({b['converter_efficiency'] * 100:.3g} %): {b['power_W'] * 1e3:.4g} mW, "
@@ -141,6 +156,16 @@ def text(rep: dict) -> str:
             lines.append(f"  battery life: {L['chargings']:.4g} chargings, {L['steps']:.4g} steps "
                          f"({L['chargings_per_step']:g} chargings per step), {L['distance_m']:.4g} m")
     return "\n".join(lines)
+
+
+def _solar_rate_line(p: dict) -> str:
+    if not p["recharges_window"]:
+        return f"  solar alone: 0 chargings/s - {p['note']}"
+    fixed = p["frequency_if_loss_is_the_whole_cost_per_s"]
+    reading = ("no switching loss: the charge sharing is a charging's whole cost" if fixed is None
+               else f"{fixed:.4g}/s if the loss is the whole cost of a charging")
+    return (f"  solar alone: recharge {p['recharge_s']:.4g} s, {p['chargings']} chargings: "
+            f"{p['frequency_per_s']:.4g} chargings/s ({reading})")
 
 
 def pick(spec: model.Spec, name: Optional[str]) -> model.PowerSystem:

@@ -38,7 +38,8 @@ def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> d
 
 
 def _source(power: dict, required: float) -> dict:
-    """Thesis 5.3: the solar array when it can, else the battery through the converter."""
+    """Thesis 5.3: the solar array when it can, else the battery through the converter.
+    A window the array cannot reach gives solar 0/s, and its note is kept."""
     solar = power.get("solar", {}).get("frequency_per_s")
     battery = power.get("battery", {}).get("frequency_per_s")
     if solar is not None and solar >= required:
@@ -47,7 +48,10 @@ def _source(power: dict, required: float) -> dict:
         source = "battery"
     else:
         source = "neither"
-    return {"solar_chargings_per_s": solar, "battery_chargings_per_s": battery, "source": source}
+    out = {"solar_chargings_per_s": solar, "battery_chargings_per_s": battery, "source": source}
+    if "note" in power.get("solar", {}):
+        out["solar_note"] = power["solar"]["note"]
+    return out
 
 
 def _range(p: model.PowerSystem, power: dict, chargings_per_step: float, length: float) -> dict:
@@ -70,11 +74,16 @@ def text(rep: dict) -> str:
                  f"{rep['actuator_energy_per_step_J'] * 1e9:.1f} nJ ({rep['actuator_power_W'] * 1e6:.4g} uW "
                  f"at this rate), {rep['storage_energy_per_step_J'] * 1e6:.4g} uJ from the storage")
     solar, battery = rep["solar_chargings_per_s"], rep["battery_chargings_per_s"]
-    avail = ", ".join(f"{k} {v:.4g}/s" for k, v in (("solar", solar), ("battery", battery)) if v is not None)
+    unreachable = " (cannot recharge the storage window)" if "solar_note" in rep else ""
+    avail = ", ".join(f"{k} {v:.4g}/s{note}" for k, v, note in (("solar", solar, unreachable),
+                                                               ("battery", battery, ""))
+                      if v is not None)
     lines.append(f"  required {rep['required_chargings_per_s']:.4g} chargings/s; available: {avail or 'none'}"
                  f" -> source: {rep['source']}")
     if "battery_range_m" in rep:
         lines.append(f"  on the battery: {rep['battery_steps']:.4g} steps, {rep['battery_range_m']:.4g} m")
+    if "solar_note" in rep:
+        lines.append(f"  {rep['solar_note']}")
     if rep["failed"]:
         lines.append("  tasks that did not solve: " + ", ".join(rep["failed"]))
     return "\n".join(lines)

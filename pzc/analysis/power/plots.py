@@ -11,6 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from pzc.outputs import save_figure  # noqa: E402
+
 from .frequency import FrequencyCurve, MaxFrequencyCurve  # noqa: E402
 from .solar import Curves  # noqa: E402
 
@@ -57,6 +59,6 @@ def _save(fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pzc.outputs import save_figure
+
 from .model import StochasticPlant
 from .reduced import full_measurement_curve, scan, single_measurement_curve
 
@@ -23,7 +25,7 @@ def _pyplot():
 def _save(fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    save_figure(fig, path, dpi=120, bbox_inches="tight")
     _pyplot().close(fig)
     return path
 

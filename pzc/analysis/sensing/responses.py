@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.analysis.simulate import recursion
+from pzc.outputs import save_figure
 
 from .model import StochasticPlant
 from .onoff import Draws, draws, onoff_closed_loop, open_loop
@@ -62,5 +63,5 @@ def plot_responses(data: dict, path, Ts: float, names=("theta", "omega"), units=
     np.atleast_1d(axes)[0].set_title(f"sample {data['sample']}: the worst open loop of the Monte Carlo")
     np.atleast_1d(axes)[-1].set_xlabel("time (ms)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

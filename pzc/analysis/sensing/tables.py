@@ -24,6 +24,7 @@ import numpy as np
 from scipy.stats import norm
 
 from pzc.analysis.sensing_solve import Resolver
+from pzc.outputs import save_figure
 
 from .kalman import predict, schedule_covariances
 from .model import StochasticPlant
@@ -187,5 +188,5 @@ def plot_table(table: UpdateTable, path, title: str = "") -> None:
     bx.set(xlabel="sequences stored", ylabel="P(optimal update stored)", ylim=(0, 1.02))
     bx.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
