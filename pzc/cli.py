@@ -1,5 +1,6 @@
 """The `pzc` command: arguments -> API calls -> exit codes (0 solved, 1 infeasible or
-solver failure, 2 bad input or usage). Thin on purpose; the work is in pzc.api."""
+solver failure, 2 bad input or usage, 130 interrupted by Ctrl-C). Thin on purpose; the
+work is in pzc.api."""
 from __future__ import annotations
 
 import argparse
@@ -14,6 +15,7 @@ from pathlib import Path
 from pzc.diagnostics import Diagnostic, PzcError, render_all, suggest
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
 class UsageError(Exception):
@@ -148,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         sources = _sources_for(exc.diagnostics)
         print(render_all(exc.diagnostics, sources), file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # Ctrl-C: one line, no traceback (a sweep keeps its finished rows)
+        print("pzc: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
@@ -235,6 +240,26 @@ def _task_dot(spec, t) -> str:
 
     compiled = api.build(spec, t.name)
     return to_dot_modes(compiled.discrete) if compiled.is_modes else to_dot(compiled.discrete.graph)
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Ctrl-C is held back in the block (main thread only) and raised after it, so the
+    files written in it are complete."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed:
+        raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
@@ -553,10 +578,11 @@ def _lqr_weights(text: str) -> list[float]:
 @writes(out="csv", plot="plot")
 def cmd_sweep(args) -> int:
     """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
-    point solved and verified, 1 when some did not (the files still hold every row)."""
+    point solved and verified, 1 when some did not (the files still hold every row), 130
+    on Ctrl-C (the files then hold the rows of the points that had finished)."""
     from pzc.backends import SolveOptions
     from pzc.compiler.lower import LoweringOptions
-    from pzc.study import progress_bar, sweep
+    from pzc.study import SweepInterrupted, progress_bar, sweep
     from pzc.study.plan import argument_sources
 
     out = args.out or f"{Path(args.spec).stem}_sweep.csv"
@@ -576,17 +602,39 @@ def cmd_sweep(args) -> int:
         sources.update(argument_sources(args.variations + args.vary))
         print(render_all(exc.diagnostics, sources), file=sys.stderr)
         return EXIT_BAD_INPUT
-    result.write_csv(out)
-    if args.plot:
-        result.write_plot(args.plot)
-    if args.json:
-        sys.stdout.write(json.dumps(result.summary(out, args.plot), indent=2, default=float) + "\n")
-    else:
-        print(result.table())
+    except SweepInterrupted as stop:
+        return _sweep_interrupted(args, stop, out)
+    _sweep_outputs(args, result, out)
+    if not args.json:
         print(f"{result.solved}/{len(result.rows)} points solved "
               f"and verified in {result.elapsed_s:.1f} s; rows in {out}"
               + (f", plot in {args.plot}" if args.plot else ""))
     return EXIT_OK if result.ok else EXIT_FAILED
+
+
+def _sweep_outputs(args, result, out: str, interrupted: bool = False) -> None:
+    """The CSV, the plot if asked, and the JSON summary or the text table on stdout."""
+    with _interrupts_deferred():  # a second Ctrl-C must not cut the files short
+        result.write_csv(out)
+        if args.plot:
+            result.write_plot(args.plot)
+    if args.json:
+        summary = {**result.summary(out, args.plot), "interrupted": interrupted}
+        sys.stdout.write(json.dumps(summary, indent=2, default=float) + "\n")
+    else:
+        print(result.table())
+
+
+def _sweep_interrupted(args, stop, out: str) -> int:
+    """Ctrl-C: keep the finished points (CSV, plot, JSON), one line on stderr, exit 130."""
+    finished = len(stop.result.rows)
+    if finished:
+        _sweep_outputs(args, stop.result, out, interrupted=True)
+        kept = f"their rows are in {out}" + (f", the plot in {args.plot}" if args.plot else "")
+    else:
+        kept = "nothing written"
+    print(f"pzc: interrupted: {finished} of {stop.total} points had finished; {kept}", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def _simulate_plant(compiled):

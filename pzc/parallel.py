@@ -1,12 +1,32 @@
 """One parallel map for pzc's studies and Monte-Carlo grids: inline, on a local Dask
-cluster of processes, or on an existing Dask scheduler (``--scheduler ADDRESS``)."""
+cluster of processes, or on an existing Dask scheduler (``--scheduler ADDRESS``).
+
+Ctrl-C: the map stops, shuts its cluster down without a traceback and raises
+:class:`Interrupted` carrying the results that had arrived, so a caller can keep
+them. A local cluster's worker processes are spawned with SIGINT blocked in their
+signal mask (a mask survives fork and exec, and Python does not unblock it), so the
+Ctrl-C of a terminal, sent to the whole process group, reaches only this process and
+no worker prints a traceback of its own; the workers end when the cluster is closed.
+"""
 from __future__ import annotations
 
+import contextlib
 import logging
-from typing import Any, Callable, Optional, Sequence
+import signal
+import threading
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 #: on_result(done, total, index, result): called as results arrive (for progress bars)
 OnResult = Callable[[int, int, int, Any], None]
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`parallel_map`; ``finished`` maps the index of each item
+    that had finished to its result."""
+
+    def __init__(self, finished: dict):
+        super().__init__(f"interrupted with {len(finished)} item(s) finished")
+        self.finished = dict(finished)
 
 
 def parallel_map(fn: Callable, items: Sequence, *, args: tuple = (), workers: int = 1,
@@ -16,13 +36,20 @@ def parallel_map(fn: Callable, items: Sequence, *, args: tuple = (), workers: in
     inline; otherwise Dask. ``on_error`` turns a worker's exception into a result (else
     it is raised)."""
     if scheduler is None and (workers <= 1 or len(items) <= 1):
-        out = []
-        for i, item in enumerate(items):
-            out.append(_call(fn, item, args, on_error))
-            if on_result:
-                on_result(i + 1, len(items), i, out[-1])
-        return out
+        return _inline_map(fn, items, args, on_result, on_error)
     return _dask_map(fn, items, args, min(workers, len(items)) or 1, scheduler, on_result, on_error)
+
+
+def _inline_map(fn, items, args, on_result, on_error) -> list:
+    out: dict[int, Any] = {}
+    try:
+        for i, item in enumerate(items):
+            out[i] = _call(fn, item, args, on_error)
+            if on_result:
+                on_result(i + 1, len(items), i, out[i])
+    except KeyboardInterrupt:
+        raise Interrupted(out) from None
+    return [out[i] for i in range(len(items))]
 
 
 def _call(fn, item, args, on_error):
@@ -38,8 +65,11 @@ def _client(workers: int, scheduler: Optional[str]):
     from distributed import Client, LocalCluster
 
     if scheduler is None:
+        # Workers' log records stay off the terminal: a task's failure comes back through
+        # its future (run_point records it, on_error a dead worker), and a shutdown after
+        # Ctrl-C makes workers log lost heartbeats that are expected then.
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         return Client(cluster), cluster
     try:
         return Client(scheduler, timeout="10s"), None
@@ -53,13 +83,79 @@ def _client(workers: int, scheduler: Optional[str]):
                  "or leave out --scheduler for local processes")) from None
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in the block (only the main thread may change handlers; elsewhere a
+    no-op). Processes spawned meanwhile keep ignoring it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _quiet_logs() -> Iterator[None]:
+    """No log records from Dask while a cluster is torn down mid-work (workers killed
+    while computing, connections closed): they are expected then, not news."""
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+@contextlib.contextmanager
+def _spawned_without_sigint() -> Iterator[None]:
+    """Processes that multiprocessing spawns in the block (Dask's local workers) start
+    with SIGINT blocked. The spawn runs in a Dask thread, where Python may not change
+    signal handlers, so the mask of the spawning thread is set around the spawn call
+    (multiprocessing.util.spawnv_passfds, used by the "spawn" and "forkserver" start
+    methods); the child inherits it. This process keeps its own Ctrl-C handling."""
+    from multiprocessing import util
+
+    spawn = util.spawnv_passfds
+
+    def spawn_blocked(path, args, passfds):
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            return spawn(path, args, passfds)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+    util.spawnv_passfds = spawn_blocked
+    try:
+        yield
+    finally:
+        util.spawnv_passfds = spawn
+
+
+def _close(client, cluster, interrupted: bool) -> None:
+    quiet = _quiet_logs() if interrupted else contextlib.nullcontext()
+    with _sigint_ignored(), quiet:  # a second Ctrl-C must not break the shutdown
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def _dask_map(fn, items, args, workers, scheduler, on_result, on_error) -> list:
     from distributed import as_completed
 
-    client, cluster = _client(workers, scheduler)
+    client = cluster = None
+    out: dict[int, Any] = {}
+    interrupted = False
     try:
+        with _spawned_without_sigint():  # local workers never see Ctrl-C (module docstring)
+            client, cluster = _client(workers, scheduler)
         futures = {client.submit(fn, item, *args, pure=False): i for i, item in enumerate(items)}
-        out: dict[int, Any] = {}
         for done, fut in enumerate(as_completed(futures), 1):
             i = futures[fut]
             try:
@@ -71,7 +167,8 @@ def _dask_map(fn, items, args, workers, scheduler, on_result, on_error) -> list:
             if on_result:
                 on_result(done, len(items), i, out[i])
         return [out[i] for i in range(len(items))]
+    except KeyboardInterrupt:
+        interrupted = True
+        raise Interrupted(out) from None
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close(client, cluster, interrupted)

@@ -20,6 +20,7 @@ from typing import Optional, Sequence, Union
 
 from pzc.backends import SolveOptions
 from pzc.compiler.lower import LoweringOptions
+from pzc.parallel import Interrupted
 from pzc.study import output
 from pzc.study.plan import Point, Study, Variation, Zip, plan
 from pzc.study.progress import progress_bar
@@ -55,6 +56,15 @@ class SweepResult:
         return output.text_table(self.study, self.rows)
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`sweep`: ``result`` holds the rows of the points that had
+    finished (in point order), ``total`` the number of points planned."""
+
+    def __init__(self, result: SweepResult, total: int):
+        super().__init__(f"sweep interrupted: {len(result.rows)} of {total} points finished")
+        self.result, self.total = result, total
+
+
 def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str] = None, *,
           zipped: Zip = False, backend: str = "highs",
           solve_options: SolveOptions = SolveOptions(), lowering: LoweringOptions = LoweringOptions(),
@@ -69,7 +79,8 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     zips each group and takes the product across groups and the other variations. ``workers``: 1 runs
     inline, otherwise a local Dask cluster of that many processes (default: CPU
     count); ``scheduler``: address of an existing Dask scheduler. ``on_done(done,
-    total, row)`` is called as points finish.
+    total, row)`` is called as points finish. Ctrl-C raises :class:`SweepInterrupted`
+    with the finished points' rows.
     """
     from pzc.backends import get_backend
 
@@ -77,8 +88,13 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     t0 = time.perf_counter()
     study = plan(spec, variations, task, zipped)
     config = RunConfig(study.task, backend, solve_options, lowering)
-    rows = execute(study, config, workers, scheduler, on_done)
+    try:
+        rows = execute(study, config, workers, scheduler, on_done)
+    except Interrupted as stop:
+        done = [stop.finished[i] for i in sorted(stop.finished)]
+        raise SweepInterrupted(SweepResult(study, config, done, time.perf_counter() - t0),
+                               len(study.points)) from None
     return SweepResult(study, config, rows, time.perf_counter() - t0)
 
 
-__all__ = ["sweep", "plan", "SweepResult", "Study", "Variation", "Point", "RunConfig", "progress_bar"]
+__all__ = ["sweep", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point", "RunConfig", "progress_bar"]

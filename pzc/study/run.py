@@ -111,8 +111,9 @@ Progress = Callable[[int, int, dict], None]
 def execute(study: Study, config: RunConfig, workers: Optional[int] = None,
             scheduler: Optional[str] = None, on_done: Optional[Progress] = None) -> list[dict]:
     """Rows in point order. ``workers`` 1 runs inline; otherwise Dask (local processes,
-    default one per CPU, or the cluster at ``scheduler``)."""
-    from pzc.parallel import parallel_map
+    default one per CPU, or the cluster at ``scheduler``). On Ctrl-C raises
+    :class:`pzc.parallel.Interrupted` whose ``finished`` maps point index -> row."""
+    from pzc.parallel import Interrupted, parallel_map
 
     points = study.points
     if workers is None:
@@ -122,8 +123,11 @@ def execute(study: Study, config: RunConfig, workers: Optional[int] = None,
         if on_done:
             on_done(done, total, _row(points[i], solved))
 
-    solved = parallel_map(run_point, points, args=(config,), workers=workers, scheduler=scheduler,
-                          on_result=arrived, on_error=_worker_failed)
+    try:
+        solved = parallel_map(run_point, points, args=(config,), workers=workers, scheduler=scheduler,
+                              on_result=arrived, on_error=_worker_failed)
+    except Interrupted as stop:
+        raise Interrupted({i: _row(points[i], s) for i, s in stop.finished.items()}) from None
     return [_row(p, s) for p, s in zip(points, solved)]
 
 
