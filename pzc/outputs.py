@@ -29,7 +29,7 @@ EXTENSIONS: dict[str, tuple[str, ...]] = {
 }
 
 #: what each kind holds, for the messages
-DESCRIPTIONS = {"plot": "a plot", "model": "a model", "csv": "a CSV table", "json": "a JSON file",
+DESCRIPTIONS = {"plot": "a plot", "model": "a model", "csv": "a CSV table", "json": "a JSON",
                 "header": "a C header", "directory": "a directory of plots"}
 
 #: matplotlib lists .pgf, but writing it needs a TeX installation: it would fail only
