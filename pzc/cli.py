@@ -243,26 +243,6 @@ def _task_dot(spec, t) -> str:
 
 
 @contextlib.contextmanager
-def _interrupts_deferred():
-    """Ctrl-C is held back in the block (main thread only) and raised after it, so the
-    files written in it are complete."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    pressed = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if pressed:
-        raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
 def _stdout_guard(enabled: bool):
     """Keep C-level solver banners (HiGHS prints one on fd 1) off stdout: to stderr."""
     if not enabled:
@@ -614,7 +594,9 @@ def cmd_sweep(args) -> int:
 
 def _sweep_outputs(args, result, out: str, interrupted: bool = False) -> None:
     """The CSV, the plot if asked, and the JSON summary or the text table on stdout."""
-    with _interrupts_deferred():  # a second Ctrl-C must not cut the files short
+    from pzc.parallel import interrupts_deferred
+
+    with interrupts_deferred():  # a second Ctrl-C must not cut the files short
         result.write_csv(out)
         if args.plot:
             result.write_plot(args.plot)

@@ -7,6 +7,8 @@ them. A local cluster's worker processes are spawned with SIGINT blocked in thei
 signal mask (a mask survives fork and exec, and Python does not unblock it), so the
 Ctrl-C of a terminal, sent to the whole process group, reaches only this process and
 no worker prints a traceback of its own; the workers end when the cluster is closed.
+A Ctrl-C while the cluster starts is held until it is up (a half-started cluster
+cannot be closed cleanly), then acted on.
 """
 from __future__ import annotations
 
@@ -84,6 +86,24 @@ def _client(workers: int, scheduler: Optional[str]):
 
 
 @contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Ctrl-C is held back in the block and raised as KeyboardInterrupt after it, so
+    what the block does (start a cluster, write a file) is not cut short. Main thread
+    only (signal handlers belong to it); elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def _sigint_ignored() -> Iterator[None]:
     """SIGINT ignored in the block (only the main thread may change handlers; elsewhere a
     no-op). Processes spawned meanwhile keep ignoring it."""
@@ -153,7 +173,7 @@ def _dask_map(fn, items, args, workers, scheduler, on_result, on_error) -> list:
     out: dict[int, Any] = {}
     interrupted = False
     try:
-        with _spawned_without_sigint():  # local workers never see Ctrl-C (module docstring)
+        with interrupts_deferred(), _spawned_without_sigint():  # see the module docstring
             client, cluster = _client(workers, scheduler)
         futures = {client.submit(fn, item, *args, pure=False): i for i, item in enumerate(items)}
         for done, fut in enumerate(as_completed(futures), 1):
