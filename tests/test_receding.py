@@ -207,7 +207,7 @@ def test_cli_bad_arguments_exit_2(capsys, tmp_path):
     assert "<--offset>:1:1" in err and "cannot be converted to rad/s" in err
     assert "Traceback" not in err
     assert main(["simulate", str(SPEC), "--noise", "0.001rad"]) == 2
-    assert main(["simulate", str(SPEC), "--plot", str(tmp_path / "x.pdf")]) == 2
+    assert main(["simulate", str(SPEC), "--plot", str(tmp_path / "x.pdfx")]) == 2  # not a plot format
     # circuits with modes re-solve with the exact mode DP: no MILP back end to choose
     assert main(["simulate", str(ROOT / "examples" / "receding_recovery.pzs"), "--backend", "pyomo"]) == 2
 
