@@ -547,7 +547,8 @@ def _lqr_weights(text: str) -> list[float]:
         try:
             r = float(item)
         except ValueError:
-            raise UsageError(f"--r expects comma-separated numbers, got {item.strip()!r} in {text!r}") from None
+            raise UsageError(f"--r expects comma-separated numbers, got {item.strip()!r} "
+                             f"in {text!r}") from None
         if not (math.isfinite(r) and r > 0):
             raise UsageError(f"--r {text!r}: the LQR weight {item.strip()!r} is not allowed; "
                              "expected a finite number r > 0, e.g. --r 1,10,100")

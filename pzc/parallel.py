@@ -105,8 +105,8 @@ def interrupts_deferred() -> Iterator[None]:
 
 @contextlib.contextmanager
 def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored in the block (only the main thread may change handlers; elsewhere a
-    no-op). Processes spawned meanwhile keep ignoring it."""
+    """SIGINT ignored in the block, for the shutdown after a Ctrl-C (only the main thread
+    may change handlers; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -137,8 +137,9 @@ def _spawned_without_sigint() -> Iterator[None]:
     """Processes that multiprocessing spawns in the block (Dask's local workers) start
     with SIGINT blocked. The spawn runs in a Dask thread, where Python may not change
     signal handlers, so the mask of the spawning thread is set around the spawn call
-    (multiprocessing.util.spawnv_passfds, used by the "spawn" and "forkserver" start
-    methods); the child inherits it. This process keeps its own Ctrl-C handling."""
+    (multiprocessing.util.spawnv_passfds, through which the "spawn" start method, Dask's
+    default, starts every process); the child inherits it. This process keeps its own
+    Ctrl-C handling."""
     from multiprocessing import util
 
     spawn = util.spawnv_passfds

@@ -87,7 +87,8 @@ def test_power_window_above_the_open_circuit_voltage_says_solar_cannot_recharge_
 
 
 def test_gait_with_a_window_above_the_open_circuit_voltage_falls_back_to_the_battery(tmp_path, capsys):
-    text = (EXAMPLES / "tripod.pzs").read_text().replace("window    18.2 V .. 19.6 V", "window    25 V .. 30 V")
+    text = (EXAMPLES / "tripod.pzs").read_text()
+    text = text.replace("window    18.2 V .. 19.6 V", "window    25 V .. 30 V")
     spec = write(tmp_path, "tripod_above.pzs", text)
     code, rep = run_json(capsys, ["gait", spec, "--name", "slow"])
     assert code == 0

@@ -97,4 +97,5 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     return SweepResult(study, config, rows, time.perf_counter() - t0)
 
 
-__all__ = ["sweep", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point", "RunConfig", "progress_bar"]
+__all__ = ["sweep", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point", "RunConfig",
+           "progress_bar"]
