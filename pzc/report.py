@@ -85,9 +85,31 @@ def _jsonable(v):
 
 
 def _status(sol: Solution, check) -> str:
-    if sol.status.has_solution and check is not None and not check.ok:
-        return Status.ERROR.value  # the solver's answer failed the independent check
+    """The Result's status. A back end's FEASIBLE is a candidate: ``feasible`` only when
+    the independent simulation verified it, else ``time-limit`` / ``unknown`` (what was
+    found is still reported). A proved optimum that fails the check is an ``error``."""
+    verified = check is not None and check.ok
+    if sol.status == Status.FEASIBLE and not verified:
+        return unverified_status(sol).value
+    if sol.status == Status.OPTIMAL and check is not None and not check.ok:
+        return Status.ERROR.value  # the solver's proof and the independent check disagree
     return sol.status.value
+
+
+def unverified_status(sol: Solution) -> Status:
+    """A solution the independent simulation did not verify, found before a limit
+    stopped the solver (``info["limit"]``, set by every back end) or otherwise."""
+    return Status.TIME_LIMIT if sol.info.get("limit") == "time" else Status.UNKNOWN
+
+
+def check_failure_message(sol: Solution, bad: list) -> str:
+    """Why the independent check rejects a solver's sequence, worded by what the solver
+    claimed: a proved optimum that disagrees, or a candidate found before a limit."""
+    where = f"the independent simulation puts {', '.join(bad)} outside the final box"
+    if sol.status == Status.OPTIMAL:
+        return where
+    stopped = f"{sol.solver}: {sol.message}" if sol.message else f"{sol.solver} stopped"
+    return f"{stopped}; its last solution is not verified ({where}), so no solution is reported as found"
 
 
 def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost, check,
@@ -101,8 +123,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
     if has and not cost.legal:
         message = f"the back end returned an illegal transition at step {cost.illegal_step}"
     elif has and not check.ok:
-        bad = [s for s, ok in check.inside.items() if not ok]
-        message = f"independent simulation puts {', '.join(bad)} outside the final box"
+        message = check_failure_message(sol, [s for s, ok in check.inside.items() if not ok])
     return Result(
         task=d.name, backend=backend, solver=sol.solver, status=_status(sol, check),
         objective=objective, objective_unit=OBJECTIVE_UNITS[d.objective],

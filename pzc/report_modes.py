@@ -7,7 +7,7 @@ import numpy as np
 
 from pzc.analysis.mode_check import next_step_power, signal_label
 from pzc.ir import Solution
-from pzc.report import Result, _status, plain_info
+from pzc.report import Result, _status, check_failure_message, plain_info
 
 _UNITS = {"energy": "J", "switches": "switches", "final": "V"}
 
@@ -22,8 +22,7 @@ def _message(sol: Solution, check) -> str:
     if check is not None and not check.legal:
         return "the back end returned a sequence the mode graph or a guard forbids"
     if check is not None and not check.ok:
-        bad = [s for s, ok in check.inside.items() if not ok]
-        return f"independent simulation puts {', '.join(bad)} outside the final box"
+        return check_failure_message(sol, [s for s, ok in check.inside.items() if not ok])
     return sol.message
 
 

@@ -82,7 +82,8 @@ def test_json_of_eq_3_12_on_a_dynamic_circuit_has_no_milp_bounds(capfd):
     assert doc["energy_convention"] == "quadratic"
     assert doc["energy_J"] == pytest.approx(852.135e-9, abs=0.01e-9)
     assert doc["bounds"] is None  # not lowered: the objective is not linear
-    assert doc["certificate"]["milp"].startswith("not applicable")
+    assert doc["certificate"]["milp"]["status"] == "not applicable"
+    assert "mixed-integer linear program" in doc["certificate"]["milp"]["reason"]
     assert doc["certificate"]["proved_by"].startswith("enumerate")
     assert doc["circuit_V"][0][1] < 20.0  # us starts at 20 V and gives charge back at once
 
@@ -250,6 +251,6 @@ def test_no_certify_reports_the_milp_alone(tmp_path, capfd):
     assert doc["objective"] == pytest.approx(US_3_3_4, rel=1e-9)
     cert = doc["certificate"]
     assert cert["proved_by"] == "highs"
-    assert isinstance(cert["exact"], str) and "not used" in cert["exact"]
+    assert cert["exact"] == {"status": "not used", "reason": "switched off (--no-certify)"}
     assert "answer_from" not in cert
     assert doc["bound"] == pytest.approx(US_3_3_4, rel=1e-6)  # the MILP's own dual bound

@@ -374,7 +374,7 @@ def test_two_actuators_hot_start_eq_3_12_answered_by_the_dp():
     assert r.status == "optimal" and r.checked and r.energy_convention == "quadratic"
     assert r.energy_J == pytest.approx(852.135e-9, abs=0.01e-9)
     assert r.certificate["proved_by"].startswith("enumerate")
-    assert "not applicable" in r.certificate["milp"]
+    assert r.certificate["milp"]["status"] == "not applicable"
     assert_replayed(r, c0=(0.0, 20.0), loads=TWO)
     exact = pzc.compile(spec("two_actuators"), task="hot_start", backend="enumerate")
     assert exact.objective == pytest.approx(r.objective, rel=1e-12)

@@ -9,7 +9,7 @@ import importlib.util
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional, Protocol
 
-from pzc.ir import IRModel, Solution
+from pzc.ir import IRModel, Solution, Status
 
 if TYPE_CHECKING:  # structured back ends (enumerate) also look at the discrete task
     from pzc.compiler.problem import DiscreteTask
@@ -45,6 +45,17 @@ class Backend(Protocol):
 
 def modules_available(modules: tuple) -> bool:
     return all(importlib.util.find_spec(m) is not None for m in modules)
+
+
+def limit_outcome(has_solution: bool, timed_out: bool, message: str) -> tuple[Status, str]:
+    """(status, message) when a limit stopped a solver. With a solution in hand: FEASIBLE,
+    a candidate that pzc.report calls ``feasible`` only after the independent simulation
+    verified it. Without one: TIME_LIMIT (the time limit) or UNKNOWN (any other limit),
+    never a solution status, so no objective or sequence is reported."""
+    if has_solution:
+        return Status.FEASIBLE, message
+    return (Status.TIME_LIMIT if timed_out else Status.UNKNOWN,
+            f"{message} before a feasible solution was found")
 
 
 class BackendUnavailable(RuntimeError):

@@ -10,16 +10,19 @@ default solver is HiGHS; ``options.solver`` picks any of ``cp.installed_solvers(
 from __future__ import annotations
 
 import time
+import warnings
 from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.backends.base import BackendRefused, BackendUnavailable, SolveOptions, modules_available
+from pzc.backends.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
+                                modules_available)
 from pzc.backends.highs import MIQP_REFUSAL, canonical_csr, integer_bounds
 from pzc.ir import IRModel, Solution, Status
 
-LIMIT = "limit"  # FEASIBLE when cvxpy returned values, otherwise ERROR
+LIMIT = "limit"  # FEASIBLE when the solver holds a solution, else TIME_LIMIT or UNKNOWN
+_HIGHS_SOLUTION_FEASIBLE = 2  # HiGHS kSolutionStatusFeasible
 
 # cvxpy status string -> (pzc status, message)
 STATUS_TABLE: dict[str, tuple[object, str]] = {
@@ -202,8 +205,10 @@ class CvxpyBackend:
         prob, values = build_problem(ir)
         t1 = time.perf_counter()
         try:
-            prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
-                       **_solver_kwargs(solver, options))
+            with warnings.catch_warnings():  # the status below says it, with the reason
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
+                           **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",
@@ -216,13 +221,17 @@ class CvxpyBackend:
             str(prob.status), (Status.ERROR, f"unmapped cvxpy status {prob.status!r}")
         )
         x = values()
-        has_values = x is not None
+        has_values = x is not None and _holds_solution(prob)
+        limit = None
         if status == LIMIT:
-            status = Status.FEASIBLE if has_values else Status.ERROR
-            if not has_values:
-                message += " before a feasible solution was found"
+            # cvxpy says user_limit for every HiGHS limit; with a time limit set, that one
+            limit = "time" if options.time_limit is not None else "other"
+            message = "time limit reached" if limit == "time" else message
+            status, message = limit_outcome(has_values, limit == "time", message)
         sol = Solution(status, solver=solver.lower(), message=message,
                        build_s=build_s, solve_s=solve_s, info={"cvxpy_status": prob.status})
+        if limit is not None:
+            sol.info["limit"] = limit
         if status.has_solution:
             if not has_values:
                 sol.status, sol.message = Status.ERROR, f"{prob.status} without values"
@@ -238,6 +247,16 @@ class CvxpyBackend:
         if getattr(stats, "num_iters", None) is not None:
             sol.info["iterations"] = stats.num_iters
         return sol
+
+
+def _holds_solution(prob) -> bool:
+    """Did the solver end with a primal solution? At a limit cvxpy fills the variables
+    from HiGHS's column values even when HiGHS has none (zeros, objective 0 and bound
+    -inf), so HiGHS's own primal solution status decides when it is available."""
+    extra = getattr(prob.solver_stats, "extra_stats", None)
+    info = extra.get("info") if isinstance(extra, dict) else extra
+    status = getattr(info, "primal_solution_status", None)
+    return status is None or int(status) == _HIGHS_SOLUTION_FEASIBLE
 
 
 def _read_highs_extra(sol: Solution, extra, sign: float) -> None:

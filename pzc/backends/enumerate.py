@@ -478,8 +478,8 @@ class EnumerateBackend:
         start, batch = 0, 16
         while start < len(order) and lb[order[start]] < best_cost:
             if options.time_limit is not None and time.perf_counter() - t0 > options.time_limit:
-                return self._finish(task, best, best_cost, levels, heads, tails, info,
-                                    status=Status.FEASIBLE if best else Status.ERROR,
+                return self._finish(task, best, best_cost, levels, heads, tails, dict(info, limit="time"),
+                                    status=Status.FEASIBLE if best else Status.TIME_LIMIT,
                                     message="time limit reached")
             blk = order[start:start + batch]
             blk = blk[lb[blk] < best_cost]

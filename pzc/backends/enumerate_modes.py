@@ -8,7 +8,10 @@ Produces: a :class:`~pzc.ir.Solution` with ``levels`` (mode index per step),
 ``objective`` in physical units (J, V or a count), status OPTIMAL or INFEASIBLE, and
 ``info`` with the search statistics and ``certified`` (True: optimality is proven).
 Nothing else is ever returned: when the state budget or the time limit runs out the
-search raises :class:`~pzc.backends.base.BackendRefused`.
+search raises :class:`SearchCutShort` (a :class:`~pzc.backends.base.BackendRefused`
+that says which limit it was; the caller words the advice, as only it knows what else
+ran). The budgets ``max_states`` / ``max_expanded`` are counts, so they decide the same
+way on every machine; ``options.time_limit`` is wall clock.
 
 Method: a forward dynamic program over the steps. A state after k steps is
 
@@ -116,7 +119,35 @@ def _inside(tlo, thi, wlo, whi) -> bool:
 
 
 class _Refused(Exception):
-    """Internal: budget exhausted (raised as BackendRefused by the caller, with numbers)."""
+    """Internal: budget exhausted (raised as SearchCutShort by the caller, with numbers)."""
+
+    def __init__(self, message: str, by_clock: bool = False):
+        super().__init__(message)
+        self.by_clock = by_clock
+
+
+class SearchCutShort(BackendRefused):
+    """The DP stopped before it decided the task. ``by_clock``: the wall-clock
+    ``time_limit`` stopped it (load-dependent); otherwise a deterministic state or
+    expansion budget. ``expanded``: children generated until then."""
+
+    def __init__(self, message: str, by_clock: bool, expanded: int):
+        super().__init__(message)
+        self.by_clock, self.expanded = by_clock, expanded
+
+
+def objective_scale(task: ModeTask) -> float:
+    """Typical magnitude of the task's objective: C·Vs² (J) for energy, the largest
+    voltage (V) for a final node voltage, 1 for switches. Ties and agreement between
+    solvers are judged against it, so an optimum of 0 has a meaningful tolerance."""
+    vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
+    if task.objective == "energy":
+        scale = float(np.max(task.capacitances)) * task.supply**2 if task.n_nodes else 1.0
+    elif task.objective == "final":
+        scale = vscale
+    else:
+        scale = 1.0
+    return scale if scale > 0 else 1.0
 
 
 @dataclass
@@ -184,13 +215,7 @@ def _prepare(task: ModeTask) -> _Prep:
     scale = np.abs(free) + np.abs(Phi).sum(axis=1) * vscale
     tol = final_tolerance(lo, hi, scale)
     slack = tol + 1e-12 * np.maximum(scale, 1.0)
-    if task.objective == "energy":
-        obj_scale = float(np.max(task.capacitances)) * task.supply**2 if task.n_nodes else 1.0
-    elif task.objective == "final":
-        obj_scale = vscale
-    else:
-        obj_scale = 1.0
-    obj_scale = obj_scale if obj_scale > 0 else 1.0
+    obj_scale = objective_scale(task)
     pred_mask = np.zeros((M, M), bool)
     for a_, ss in enumerate(succ):
         pred_mask[a_, ss] = True
@@ -474,7 +499,7 @@ class _Search:
         tl = self.options.time_limit
         if tl is not None and time.perf_counter() - self.t0 > tl:
             raise _Refused(f"time limit of {tl:g} s reached after {self.expanded:,} states "
-                           f"expanded ({self.stats['states']:,} kept)")
+                           f"expanded ({self.stats['states']:,} kept)", by_clock=True)
 
     def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
         """One pass of the DP. Returns (objective in minimisation form, mode sequence)
@@ -659,9 +684,9 @@ def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
             info["certified"] = True
             proof = "exact DP"
     except _Refused as exc:
-        raise BackendRefused(
+        raise SearchCutShort(
             f"mode enumeration of {task.name!r} stopped: {exc}; {task.steps} steps over "
-            f"{len(task.modes)} modes. Shorten the horizon or use `--backend highs`") from None
+            f"{len(task.modes)} modes", exc.by_clock, search.expanded) from None
     info.update(search.stats, expanded=search.expanded, beam_expanded=beam_expanded,
                 incumbent_from=source, proved_by_pass=proof, tolerance=p.tol.tolist())
     elapsed = time.perf_counter() - t0

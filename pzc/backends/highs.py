@@ -14,7 +14,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.backends.base import BackendRefused, SolveOptions, modules_available
+from pzc.backends.base import BackendRefused, SolveOptions, limit_outcome, modules_available
 from pzc.ir import IRModel, Solution, Status, VarKind
 
 _ROWWISE = 2  # HiGHS MatrixFormat::kRowwise
@@ -23,7 +23,8 @@ _MIN, _MAX = 1, -1  # HiGHS ObjSense
 _SOLUTION_FEASIBLE = 2  # HiGHS kSolutionStatusFeasible
 
 # HiGHS model status name -> (pzc status, message). "LIMIT" means: FEASIBLE when HiGHS
-# holds a primal feasible solution, ERROR otherwise.
+# holds a primal feasible solution, otherwise TIME_LIMIT (kTimeLimit) or UNKNOWN
+# (base.limit_outcome); the kind of limit goes to ``info["limit"]``.
 LIMIT = "limit"
 STATUS_TABLE: dict[str, tuple[object, str]] = {
     "kOptimal": (Status.OPTIMAL, ""),
@@ -48,7 +49,7 @@ STATUS_TABLE: dict[str, tuple[object, str]] = {
     "kPresolveError": (Status.ERROR, "HiGHS presolve failed"),
     "kSolveError": (Status.ERROR, "HiGHS solve failed"),
     "kPostsolveError": (Status.ERROR, "HiGHS postsolve failed"),
-    "kUnknown": (Status.ERROR, "HiGHS ended with an unknown status"),
+    "kUnknown": (Status.UNKNOWN, "HiGHS ended with an unknown status"),
 }
 
 MIQP_REFUSAL = (
@@ -202,10 +203,10 @@ def read_solution(h, is_mip: bool, n_vars: int, c0: float, empty_feasible: bool,
     status, message = STATUS_TABLE.get(key, (Status.ERROR, f"unmapped HiGHS status {key}"))
     info = h.getInfo()
     has_primal = int(info.primal_solution_status) == _SOLUTION_FEASIBLE
+    limit = None
     if status == LIMIT:
-        status = Status.FEASIBLE if has_primal else Status.ERROR
-        if not has_primal:
-            message += " before a feasible solution was found"
+        limit = "time" if key == "kTimeLimit" else "other"
+        status, message = limit_outcome(has_primal, limit == "time", message)
     if key == "kModelEmpty":
         # no columns: feasible iff every row admits 0
         status = Status.OPTIMAL if empty_feasible else Status.INFEASIBLE
@@ -213,6 +214,8 @@ def read_solution(h, is_mip: bool, n_vars: int, c0: float, empty_feasible: bool,
         status=status, solver="highs", message=message, build_s=build_s, solve_s=solve_s,
         info={"model_status": h.modelStatusToString(model_status)},
     )
+    if limit is not None:
+        sol.info["limit"] = limit
     if status.has_solution:
         if n_vars:
             sol.x = np.asarray(h.getSolution().col_value, dtype=float)

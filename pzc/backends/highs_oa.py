@@ -339,8 +339,11 @@ class OuterApproximation:
         elapsed = time.perf_counter() - self.t0
         if state == "infeasible":
             return self._infeasible("HiGHS proved the MILP (the IR's rows) infeasible")
+        timed_out = state == "limit" and self.last_status in ("", "kTimeLimit")
         if self.best_x is None:
-            return Solution(Status.ERROR, solver="highs-oa", nodes=self.nodes, info=self._info(),
+            status = (Status.TIME_LIMIT if timed_out else
+                      Status.UNKNOWN if state in ("limit", "rounds") else Status.ERROR)
+            return Solution(status, solver="highs-oa", nodes=self.nodes, info=self._info(),
                             solve_s=elapsed, message=f"outer approximation ended ({state}) "
                             "before a feasible point was found")
         done = f"{self.rounds} MILP round(s), {self.cuts} tangent cuts"
@@ -354,9 +357,12 @@ class OuterApproximation:
             f"{messages[state]} ({done}, gap {self._info()['gap']:.3g})"
         sign = -1.0 if self.ir.sense == "max" else 1.0
         lb = min(self.lb_value, self.ub_value)
+        info = self._info()
+        if state != "closed":
+            info["limit"] = "time" if timed_out else "other"
         return Solution(status, x=self.best_x, objective=sign * self.ub_value,
                         bound=sign * lb if np.isfinite(lb) else None,
-                        nodes=self.nodes, levels=None, info=self._info(), solver="highs-oa",
+                        nodes=self.nodes, levels=None, info=info, solver="highs-oa",
                         message=message, solve_s=elapsed)
 
 

@@ -449,8 +449,9 @@ def _solution(task, inc: _Incumbents, heap: list, stopped: str, stats: dict, rel
                 incumbents=inc.found, method="branch and bound over OSQP relaxations")
     best = inc.best_value
     if inc.best_seq is None:
-        if stopped:
-            return Solution(Status.ERROR, message=f"{stopped} before a feasible sequence was found",
+        if stopped:  # a limit, not a failure: nothing found yet, nothing proved
+            status = Status.TIME_LIMIT if stopped.startswith("time") else Status.UNKNOWN
+            return Solution(status, message=f"{stopped} before a feasible sequence was found",
                             nodes=stats["nodes"], info=info, solver="bnb", solve_s=elapsed)
         if stats["unverified_infeasible"] or stats["failed"]:
             return Solution(Status.ERROR, nodes=stats["nodes"], info=info, solver="bnb", solve_s=elapsed,
@@ -466,6 +467,8 @@ def _solution(task, inc: _Incumbents, heap: list, stopped: str, stats: dict, rel
     if rel.margin_bounds:
         message += (f" ({rel.margin_bounds} node bounds from the relaxed value minus the "
                     "OSQP-tolerance margin: unbounded columns)")
+    if stopped:
+        info["limit"] = "time" if stopped.startswith("time") else "other"
     if stopped or stats["unverified_infeasible"]:
         status = Status.FEASIBLE
         message = stopped or (f"closed, but {stats['unverified_infeasible']} infeasibility "

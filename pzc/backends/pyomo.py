@@ -15,12 +15,15 @@ import time
 
 import numpy as np
 
-from pzc.backends.base import BackendRefused, BackendUnavailable, SolveOptions, modules_available
+from pzc.backends.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
+                                modules_available)
 from pzc.backends.highs import MIQP_REFUSAL, canonical_csr, integer_bounds
 from pzc.ir import IRModel, Solution, Status, VarKind
 
 # --------------------------------------------------------------- status tables
-LIMIT = "limit"  # FEASIBLE if the solver holds a solution, otherwise ERROR
+LIMIT = "limit"  # FEASIBLE if the solver holds a solution, else TIME_LIMIT or UNKNOWN
+#: terminations that mean the time limit (the other limits give UNKNOWN without a solution)
+TIME_LIMITS = ("maxTimeLimit",)
 
 # pyomo.contrib.solver.common.results.TerminationCondition name -> pzc status
 CONTRIB_TERMINATION: dict[str, object] = {
@@ -37,7 +40,7 @@ CONTRIB_TERMINATION: dict[str, object] = {
     "error": Status.ERROR,
     "licensingProblems": Status.ERROR,
     "emptyModel": Status.OPTIMAL,
-    "unknown": Status.ERROR,
+    "unknown": Status.UNKNOWN,
 }
 
 # pyomo.opt.TerminationCondition (classic SolverFactory) name -> pzc status
@@ -64,8 +67,18 @@ LEGACY_TERMINATION: dict[str, object] = {
     "noSolution": Status.ERROR,
     "error": Status.ERROR,
     "other": Status.ERROR,
-    "unknown": Status.ERROR,
+    "unknown": Status.UNKNOWN,
 }
+
+def _at_limit(status, has_sol: bool, tc: str):
+    """(status, message, kind of limit or None) for a Pyomo termination ``tc``."""
+    message = "" if status == Status.OPTIMAL else f"Pyomo termination: {tc}"
+    if status != LIMIT:
+        return status, message, None
+    timed_out = tc in TIME_LIMITS
+    status, message = limit_outcome(has_sol, timed_out, message)
+    return status, message, "time" if timed_out else "other"
+
 
 # option names of classic solvers: (relative gap, absolute gap, time limit, threads)
 LEGACY_OPTIONS: dict[str, tuple] = {
@@ -349,11 +362,11 @@ class PyomoBackend:
         tc = res.termination_condition.name
         status = CONTRIB_TERMINATION.get(tc, Status.ERROR)
         has_sol = res.solution_status.name in ("feasible", "optimal")
-        message = "" if status == Status.OPTIMAL else f"Pyomo termination: {tc}"
-        if status == LIMIT:
-            status = Status.FEASIBLE if has_sol else Status.ERROR
+        status, message, limit = _at_limit(status, has_sol, tc)
         sol = Solution(status, message=message, solve_s=solve_s, build_s=wall - solve_s,
                        info={"termination": tc, "route": f"pyomo.contrib.solver {name}"})
+        if limit is not None:
+            sol.info["limit"] = limit
         if status.has_solution:
             if not has_sol:
                 return Solution(Status.ERROR, message=f"{tc} but no solution was returned",
@@ -389,11 +402,11 @@ class PyomoBackend:
         tc = str(res.solver.termination_condition)
         status = LEGACY_TERMINATION.get(tc, Status.ERROR)
         has_sol = len(res.solution) > 0
-        message = "" if status == Status.OPTIMAL else f"Pyomo termination: {tc}"
-        if status == LIMIT:
-            status = Status.FEASIBLE if has_sol else Status.ERROR
+        status, message, limit = _at_limit(status, has_sol, tc)
         sol = Solution(status, message=message, solve_s=solve_s,
                        info={"termination": tc, "route": f"pyomo SolverFactory {name}"})
+        if limit is not None:
+            sol.info["limit"] = limit
         if status.has_solution:
             if not has_sol:
                 return Solution(Status.ERROR, message=f"{tc} but no solution was returned",

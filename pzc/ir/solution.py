@@ -9,10 +9,16 @@ import numpy as np
 
 
 class Status(str, Enum):
-    OPTIMAL = "optimal"
-    FEASIBLE = "feasible"  # a solution, optimality not proven (time limit, heuristic)
-    INFEASIBLE = "infeasible"
-    ERROR = "error"  # solver failure, unbounded, time limit without a solution
+    """What a solve ended with. A back end's FEASIBLE is a candidate: the Result calls it
+    ``feasible`` only once the independent simulation has verified the sequence, and
+    otherwise ``time-limit`` / ``unknown`` (pzc.report)."""
+
+    OPTIMAL = "optimal"  # proved optimal
+    FEASIBLE = "feasible"  # a solution, optimality not proven (limit reached, heuristic)
+    INFEASIBLE = "infeasible"  # proved infeasible
+    TIME_LIMIT = "time-limit"  # the time limit stopped the solver without a verified solution
+    UNKNOWN = "unknown"  # another limit, or an end without proof or verified solution
+    ERROR = "error"  # solver failure, unbounded model, or two exact answers that disagree
 
     @property
     def has_solution(self) -> bool:
