@@ -134,7 +134,7 @@ def _enumerate_only(compiled, be, options: SolveOptions):
     try:
         sol = be.solve(None, compiled.discrete, options)
     except BackendRefused as exc:
-        raise BackendRefused(f"{exc}. {_advice(compiled, exc, options)}") from None
+        raise BackendRefused(f"{_why_stopped(exc, options)}. {_advice(compiled, exc, options)}") from None
     info = {"proved_by": sol.solver if sol.status in (Status.OPTIMAL, Status.INFEASIBLE) else None,
             "milp": _not_used("--backend enumerate"), "exact": _exact_info(sol)}
     return sol, sol.levels, info
@@ -146,7 +146,8 @@ def _advice(compiled, exc: BackendRefused, options: SolveOptions) -> str:
     ways.append("shorten the horizon")
     if compiled.lowered is not None:
         ways.insert(0, "use a MILP back end (`--backend highs`)")
-        return _either(ways).capitalize()
+        text = _either(ways)
+        return text[0].upper() + text[1:]
     ways.append("use `energy drawn` for a MILP")
     return f"No MILP can express this task: {_either(ways)}"
 

@@ -109,7 +109,7 @@ def check_failure_message(sol: Solution, bad: list) -> str:
     if sol.status == Status.OPTIMAL:
         return where
     stopped = f"{sol.solver}: {sol.message}" if sol.message else f"{sol.solver} stopped"
-    return f"{stopped}; its last solution is not verified ({where}), so no solution is reported as found"
+    return f"{stopped}; the sequence it had is not verified ({where})"
 
 
 def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost, check,

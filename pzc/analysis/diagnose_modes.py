@@ -43,8 +43,10 @@ def shortest_horizon(task: ModeTask) -> dict:
     limit = max(task.steps * HORIZON_SEARCH_FACTOR, task.steps + 5)
     try:
         n = shortest_feasible_steps(task, limit, options=SolveOptions(time_limit=HORIZON_SEARCH_BUDGET_S))
-    except BackendRefused as exc:
-        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": str(exc)}
+    except BackendRefused as exc:  # undecided: say which limit stopped the search
+        cut = (f"search cut short by its {HORIZON_SEARCH_BUDGET_S:g} s safety time limit: "
+               if getattr(exc, "by_clock", False) else "")
+        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": cut + str(exc)}
     return {"steps": n, "horizon_s": None if n is None else n * task.Ts, "searched_to": limit,
             "note": "" if n is not None else f"no horizon up to {limit} steps meets the boxes"}
 
