@@ -30,10 +30,10 @@ CERTIFICATE_MAX_EXPANDED = 4_000_000
 #: working machine the budgets above end a search first. When it does cut a search
 #: short the result says so ("cut short by the safety time limit").
 SAFETY_TIME_LIMIT_S = 600.0
-#: once the exact DP has proved the optimum the MILP only cross-checks it: unless the
-#: user gave a time limit, it gets this many seconds (HiGHS needs ~30-240 s to close the
-#: 3.3.4 gap that the DP closes in 0.07 s). It never changes the answer, only whether
-#: ``proved_by`` names the MILP too.
+#: once the exact DP has proved the optimum (or infeasibility) the MILP only cross-checks
+#: it: unless the user gave a time limit, it gets this many seconds (HiGHS needs ~30-240 s
+#: to close the 3.3.4 gap that the DP closes in 0.07 s). It never changes the answer, only
+#: whether ``proved_by`` names the MILP too.
 CERTIFIED_MILP_LIMIT_S = 2.0
 #: a MILP and the exact DP agree within this relative tolerance, or this tolerance
 #: times the objective's scale (C·Vs², Vs or 1: enumerate_modes.objective_scale), HiGHS's
@@ -119,12 +119,13 @@ def solve(compiled, backend: str, options: SolveOptions):
 
 def _milp_limits(options: SolveOptions, cert: Optional[Solution]) -> tuple[SolveOptions, str]:
     """The MILP's options and what its time limit is: the user's, a short cross-check
-    once the DP proved the optimum, or the safety net (it never runs without a limit)."""
+    once the DP decided the task, or the safety net (it never runs without a limit)."""
     if options.time_limit is not None:
         return options, f"--time-limit {options.time_limit:g} s"
-    if cert is not None and cert.status == Status.OPTIMAL:
+    if cert is not None and cert.status in (Status.OPTIMAL, Status.INFEASIBLE):
+        what = "the optimum" if cert.status == Status.OPTIMAL else "infeasibility"
         return (replace(options, time_limit=CERTIFIED_MILP_LIMIT_S),
-                f"cross-check limited to {CERTIFIED_MILP_LIMIT_S:g} s (the exact DP had proved the optimum)")
+                f"cross-check limited to {CERTIFIED_MILP_LIMIT_S:g} s (the exact DP had proved {what})")
     return (replace(options, time_limit=SAFETY_TIME_LIMIT_S),
             f"the safety time limit ({SAFETY_TIME_LIMIT_S:g} s; no --time-limit given)")
 
