@@ -266,7 +266,7 @@ def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
     status = result.status
     if sol.status.value == "feasible" and "time limit" in sol.message:
         status = "timeout"
-    elif sol.status.value == "error" and "time limit" in sol.message:
+    elif sol.status.value == "time-limit":
         status = "timeout-nosol"
     run = Run(backend, status, objective_J=result.energy_J, charges=result.charges,
               parse_s=spec.parse_s, compile_s=compiled.compile_s, build_s=sol.build_s,
