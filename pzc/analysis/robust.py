@@ -125,7 +125,7 @@ def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
         # system is never dropped altogether (the worst one stays)
         new = _distinct(violating, systems, family) or violating[:1]
         top = max([v for _, v in worst] + [float(viol.max()) if viol.size else 0.0])
-        rounds.append(Round(len(systems), sol.status.name.lower(), sol.objective, top,
+        rounds.append(Round(len(systems), sol.status.value, sol.objective, top,
                             tuple(family.box.describe(t) for t in new), time.perf_counter() - t0))
         if not new:
             mc = monte_carlo(family, inputs, settings.samples, settings.seed + 1)

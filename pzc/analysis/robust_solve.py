@@ -71,8 +71,9 @@ class ScenarioSolver:
         if verdict is None:
             sol = found
             raise PzcError(Diagnostic("E-solver", f"robust round: {self.backend} returned "
-                                      f"{sol.status.name.lower()} ({sol.message})", self.task.span,
-                                      help="give the solver more time with --time-limit"))
+                                      f"{sol.status.value} ({sol.message})", self.task.span,
+                                      help=("give the solver more time with --time-limit"
+                                            if sol.status is Status.TIME_LIMIT else None)))
         return found if verdict else None
 
     def attempt(self, systems: list, scale: float, options: SolveOptions):
@@ -186,7 +187,7 @@ class ScenarioSolver:
         verdict, found = self.attempt(systems, scale, options)
         if verdict is not None:
             return verdict, ""
-        message = (found.message or found.status.name.lower()) if found is not None else "no answer"
+        message = (found.message or found.status.value) if found is not None else "no answer"
         if "time" in message.lower() or time.perf_counter() - t0 >= options.time_limit:
             return None, (f"the wall-clock safety net ({options.time_limit:g} s per solve) at scale "
                           f"{scale:.4g}; a faster machine or a larger --time-limit may narrow it")
