@@ -73,7 +73,7 @@ class ScenarioSolver:
             raise PzcError(Diagnostic("E-solver", f"robust round: {self.backend} returned "
                                       f"{sol.status.value} ({sol.message})", self.task.span,
                                       help=("give the solver more time with --time-limit"
-                                            if sol.status is Status.TIME_LIMIT else None)))
+                                            if sol.status is Status.TIME_LIMIT else "")))
         return found if verdict else None
 
     def attempt(self, systems: list, scale: float, options: SolveOptions):
