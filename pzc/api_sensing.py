@@ -5,12 +5,14 @@ and 3 run on the StochasticPlant the task describes (``pzc.analysis.sensing``).
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
 
 from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
 from pzc.analysis.sensing.schedule import Schedule, plan, resolver_factory
+from pzc.analysis.sensing.step_one import AUTO, StepOneFailed, solve_step_one, step_one_backends
 from pzc.compiler import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
@@ -18,10 +20,20 @@ from pzc.report import Result
 
 def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str] = None,
              workers: int = 1, scheduler: Optional[str] = None) -> tuple[Schedule, Result]:
-    """(the three-step schedule, step 1's checked Result)."""
+    """(the three-step schedule, step 1's checked Result). ``backend``: step 1's route,
+    one of :func:`step_one_backends` (None: ``auto``, the fastest exact one, see
+    :mod:`pzc.analysis.sensing.step_one`); its ``solver_info["route"]`` says which ran
+    and why. Raises StepOneFailed when a chosen route cannot take the task."""
     import pzc.api as api
 
+    backend = backend or AUTO
     t = api.pick_task(spec, task)
+    if backend not in step_one_backends():
+        from pzc.diagnostics import suggest
+
+        raise PzcError(Diagnostic("E-usage", f"unknown step-1 back end {backend!r}", t.span,
+                                  expected=", ".join(step_one_backends()),
+                                  help=suggest(backend, step_one_backends())))
     compiled = api.build(spec, t.name)
     try:
         if t.charge_limit is not None:
@@ -31,14 +43,13 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     except NotSchedulable as exc:
         raise PzcError(Diagnostic("E-usage", str(exc), t.spans.get("sensor", t.span),
                                   expected="an on-off task with `sensor` lines")) from None
-    backend = backend or ("enumerate" if t.objective.kind == "error" else "highs")
-    sol, levels = api.solve(compiled, backend)
-    result = api.finish(compiled, backend, sol, levels)
+    step = solve_step_one(compiled, plant, backend)
+    result = api.finish(compiled, step.backend, step.solution, step.levels)
+    result = replace(result, solver_info={**result.solver_info, "route": step.reason})
     if not result.ok:
-        raise PzcError(Diagnostic("E-usage", f"step 1 (the open-loop sequence) failed: "
-                                  f"{result.status}", t.span,
-                                  expected="a task whose nominal problem is solvable"))
-    nominal = (compiled.discrete.voltages[np.asarray(levels, int)] > 0).astype(np.uint8)
+        raise StepOneFailed(f"step 1 (the open-loop sequence, {step.backend}) failed: "
+                            f"{result.status}" + (f" ({result.message})" if result.message else ""))
+    nominal = (compiled.discrete.voltages[np.asarray(step.levels, int)] > 0).astype(np.uint8)
     s = t.sensing
     seed = t.disturbance.seed if t.disturbance.seed is not None else 0
     try:
@@ -47,7 +58,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     except ValueError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None
-    return found, result
+    return replace(found, discrete=compiled.discrete), result
 
 
 def update_table(found: Schedule):
@@ -68,7 +79,8 @@ def summary(found: Schedule, result: Result) -> dict:
     n_times = found.plant.N  # Table 4.1 counts every measurement time, N x S + 1
     return {
         "task": result.task,
-        "step1": {"backend": result.backend, "solver": result.solver, "status": result.status,
+        "step1": {"backend": result.backend, "solver": result.solver,
+                  "route": result.solver_info.get("route", ""), "status": result.status,
                   "sequence": result.sequence, "objective": result.objective,
                   "energy_J": result.energy_J, "checked": result.checked},
         "step2": {"measurement_times": list(found.times), "expected_error": found.expected,
@@ -93,8 +105,9 @@ def text(found: Schedule, result: Result) -> str:
     ups = ", ".join(map(str, s3["update_times"])) or "none"
     return "\n".join([
         f"task {d['task']}: sensor scheduling (thesis 4.3)",
-        f"  step 1: open-loop sequence ({s1['backend']}, {s1['status']}): "
+        f"  step 1: open-loop sequence ({s1['backend']}, solver {s1['solver']}, {s1['status']}): "
         + " ".join(s1["sequence"]) + f"; objective {s1['objective']:.6g}",
+        f"    route: {s1['route']}",
         f"  step 2: measurement time(s) {', '.join(map(str, s2['measurement_times']))}: "
         f"expected error {s2['expected_error']:.4g} (reduced objective, eq B.4)",
         f"  step 3: Monte Carlo ({s3['samples']} samples, seed {s3['seed']}) with exact integer "

@@ -101,6 +101,9 @@ def make_parser() -> argparse.ArgumentParser:
                        "Monte Carlo with integer updates (docs/sensing.md)")
     h.add_argument("spec")
     h.add_argument("--task")
+    h.add_argument("--backend", default="auto", help="step 1's solver: auto (default: enumerate "
+                   "while it accepts the horizon, then the exact KD-tree search up to 40 steps, "
+                   "then the outer approximation on HiGHS), kdtree, or a back end (highs, osqp, ...)")
     h.add_argument("--json", action="store_true", help="the schedule as JSON on stdout")
     h.add_argument("--plot", help="the reduced objective against the measurement time(s), a .png")
     h.add_argument("--reduce-updates", action="store_true",
@@ -345,16 +348,44 @@ def cmd_gait(args) -> int:
 def cmd_schedule(args) -> int:
     """Sensor scheduling (thesis chapter IV): the three steps of section 4.3."""
     import pzc.api as api
-    from pzc.api_sensing import schedule, summary, text
+    from pzc.analysis.sensing.step_one import step_one_backends
+    from pzc.api_sensing import schedule
 
+    if args.backend not in step_one_backends():
+        raise UsageError(f"unknown back end {args.backend!r} for --backend: "
+                         + (suggest(args.backend, step_one_backends())
+                            or f"expected one of {', '.join(step_one_backends())}"))
+    if args.plot and not args.plot.endswith(".png"):  # before the solve: no work lost
+        raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
     spec = api.load(args.spec)
-    with _stdout_guard(True):
-        found, result = schedule(spec, args.task, workers=args.workers, scheduler=args.scheduler)
+    try:
+        with _stdout_guard(True):
+            found, result = schedule(spec, args.task, backend=args.backend, workers=args.workers,
+                                     scheduler=args.scheduler)
+        return _schedule_report(args, spec, found, result)
+    except _schedule_failures() as exc:  # a refusal or a failed solve: a message, no traceback
+        print(f"pzc: schedule: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _schedule_failures() -> tuple:
+    """What makes `pzc schedule` exit 1 with its message: step 1 refused or failed, a
+    per-sample re-solve failed, an exact search refused its size (HorizonTooLong,
+    TableTooLarge: remainders beyond 40 steps without the compiler's task)."""
+    from pzc.analysis.sensing.milp_resolve import ResolveFailed
+    from pzc.analysis.sensing.step_one import StepOneFailed
+    from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
+
+    return StepOneFailed, ResolveFailed, HorizonTooLong, TableTooLarge
+
+
+def _schedule_report(args, spec, found, result) -> int:
+    """Plots, tables, extras and the report of `pzc schedule` (steps 1-3 done)."""
+    from pzc.api_sensing import summary, text
+
     if args.plot:
         from pzc.analysis.sensing.plots import plot_single_measurement, plot_two_measurements
 
-        if not args.plot.endswith(".png"):
-            raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
         draw = plot_single_measurement if len(found.times) == 1 else plot_two_measurements
         draw(found.plant, args.plot)  # Fig 4.3, or Fig 4.5 for two measurements
     if args.table or args.header or args.table_plot:
@@ -384,7 +415,8 @@ def _schedule_extras(args, spec, found) -> dict:
     delay = task.sensing.delay
     if args.reduce_updates:
         plan = sch.reduce_updates(found.plant, found.times, found.nominal, found.samples, found.seed,
-                                  delay, found.expected)
+                                  delay, found.expected,
+                                  resolver_for=found.resolvers(args.workers, args.scheduler))
         out["update_reduction"] = {"update_times": list(plan.update_times), "holds": plan.holds,
                                    "monte_carlo_error": plan.monte_carlo.mean,
                                    "assumption_term": plan.monte_carlo.assumption_mean, "note": plan.note}
@@ -397,12 +429,14 @@ def _schedule_extras(args, spec, found) -> dict:
     if args.responses:
         from pzc.analysis.sensing.responses import plot_responses, responses
 
-        plot_responses(responses(found.plant, found.nominal, found.samples, found.seed, delay),
+        plot_responses(responses(found.plant, found.nominal, found.samples, found.seed, delay,
+                                 resolver_for=found.resolvers(args.workers, args.scheduler)),
                        args.responses, task.sample)
     if args.full_measurement:
         from pzc.analysis.sensing.plots import plot_full_measurement_mc
 
-        formula, mc = sch.full_measurement_mc(found.plant, found.nominal, found.samples, found.seed)
+        formula, mc = sch.full_measurement_mc(found.plant, found.nominal, found.samples, found.seed,
+                                              resolver_for=found.resolvers(args.workers, args.scheduler))
         plot_full_measurement_mc(formula, mc, args.full_measurement, first=8)
         best = int(np.argmin(mc)) + 8
         out["full_measurement"] = {"first": 8, "formula": formula.tolist(), "monte_carlo": mc.tolist()}
@@ -422,7 +456,8 @@ def _brute_force(args, found) -> dict:
         on = (lambda done, total, i, row: bar(done, total, {"status": "optimal", "checked": True})) \
             if bar else None
         grid = brute_force_pairs(found.plant, found.nominal, found.samples, found.seed,
-                                 workers=args.workers, scheduler=args.scheduler, on_result=on)
+                                 workers=args.workers, scheduler=args.scheduler, on_result=on,
+                                 discrete=found.discrete)
     T_l, T_u = (int(v) for v in np.unravel_index(np.nanargmin(grid), grid.shape))
     best = float(grid[T_l, T_u])
     problems = brute_force_problems(found.plant, found.samples)

@@ -30,7 +30,9 @@ every cut only when η is rescaled, below), and passes the best point as a MIP s
 on the rank-r image of x (r = 2 for theta and omega), the cuts close in few rounds.
 
 Stop: UB - LB <= max(OA_REL_GAP·|UB|, OA_ABS_GAP) -> OPTIMAL; the MILP proved no point
-is feasible -> INFEASIBLE; the round or time limit -> FEASIBLE with ``info["gap"]``.
+is feasible -> INFEASIBLE; the round or time limit -> FEASIBLE with ``info["gap"]``;
+LB above UB by more than that tolerance (the MILP's numerics, ``bound_contradicted``)
+-> FEASIBLE without a bound.
 The MILP tolerances are tightened (``TOLERANCES``); HiGHS's row tolerance is absolute,
 so when the gap stalls at it (no new cut point) the column η' = η/σ is rescaled with σ
 a power of two 2^-6 below the incumbent's value (``rescale``), measured necessary on
@@ -268,8 +270,18 @@ class OuterApproximation:
             return None
         return max(self.options.time_limit - (time.perf_counter() - self.t0), 0.0)
 
+    def _gap_tolerance(self) -> float:
+        return max(OA_REL_GAP * abs(self.ub_value), OA_ABS_GAP)
+
     def gap_closed(self) -> bool:
-        return self.ub_value - self.lb_value <= max(OA_REL_GAP * abs(self.ub_value), OA_ABS_GAP)
+        return self.ub_value - self.lb_value <= self._gap_tolerance()
+
+    def bound_contradicted(self) -> bool:
+        """HiGHS's MILP bound above the exact value of a feasible point: a tangent lies
+        below f everywhere, so only the MILP's numerics can do that (measured: examples/
+        sensing.pzs `single`, bound 3.2e-4 against a feasible 6.2e-6, the objective 1e-8
+        of its free-response scale); nothing is proved then."""
+        return self.lb_value - self.ub_value > self._gap_tolerance()
 
     def solve_round(self) -> str:
         """One MILP; returns "closed", "infeasible", "limit", "stalled", "error" or "more"."""
@@ -301,6 +313,8 @@ class OuterApproximation:
         for x in points:
             self.offer(x)
         new = self.cuts - before
+        if self.bound_contradicted():
+            return "contradicted"
         if self.gap_closed():
             return "closed"
         if key != "kOptimal":
@@ -322,6 +336,8 @@ class OuterApproximation:
     def _info(self) -> dict:
         gap = (self.ub_value - self.lb_value) / max(abs(self.ub_value), 1e-300) \
             if np.isfinite(self.ub_value) and np.isfinite(self.lb_value) else np.inf
+        if self.bound_contradicted():
+            gap = np.inf  # the bound proves nothing
         return {"method": METHOD, "rounds": self.rounds, "cuts": self.cuts,
                 "nodes": self.nodes, "gap": float(max(gap, 0.0)), "eta_rescales": self.rescales,
                 # physical units (the Solution's objective and bound are scaled, like
@@ -348,12 +364,14 @@ class OuterApproximation:
                     "limit": "time limit reached" if self.last_status in ("", "kTimeLimit")
                     else f"HiGHS stopped a round at {self.last_status}", "rounds": f"round limit {MAX_ROUNDS} reached",
                     "stalled": "no new cut point (MILP tolerances); gap not closed",
-                    "error": f"HiGHS ended a round with {self.last_status}"}
+                    "error": f"HiGHS ended a round with {self.last_status}",
+                    "contradicted": "HiGHS's MILP bound exceeds the exact value of a feasible "
+                    "sequence (numerical trouble): not proved optimal"}
         status = Status.OPTIMAL if state == "closed" else Status.FEASIBLE
         message = messages[state] if state == "closed" else \
             f"{messages[state]} ({done}, gap {self._info()['gap']:.3g})"
         sign = -1.0 if self.ir.sense == "max" else 1.0
-        lb = min(self.lb_value, self.ub_value)
+        lb = -np.inf if state == "contradicted" else min(self.lb_value, self.ub_value)
         return Solution(status, x=self.best_x, objective=sign * self.ub_value,
                         bound=sign * lb if np.isfinite(lb) else None,
                         nodes=self.nodes, levels=None, info=self._info(), solver="highs-oa",

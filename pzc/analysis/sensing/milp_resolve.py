@@ -4,9 +4,13 @@ The KD-tree tables and the meet-in-the-middle search of
 :mod:`pzc.analysis.sensing_solve` are exact up to 40 remaining steps. Beyond that each
 sample's update is solved as its own ``minimize error`` task (eq 4.7): the step-1
 task re-targeted — start at the estimate x̂(T_u), N − T_u steps, the level the sample
-is on, the final lines as weighted targets — lowered to the IR and given to an exact
-back end (osqp's branch and bound). About 0.05-1 s per sample instead of
-microseconds, so the samples can run in parallel (``workers``/``scheduler``).
+is on, the final lines as weighted targets — lowered to the IR and given to the exact
+route step 1 takes beyond the enumeration and the KD-tree search (the outer
+approximation on HiGHS, :data:`pzc.analysis.sensing.step_one.FALLBACK`; ``backend``
+may name another, e.g. ``osqp`` for its branch and bound). Seconds per sample instead
+of microseconds, so the samples can run in parallel (``workers``/``scheduler``). An
+update the back end did not prove optimal is kept (it is feasible and checked) and
+counted in ``method``; one without a sequence raises :class:`ResolveFailed`.
 """
 from __future__ import annotations
 
@@ -18,12 +22,18 @@ import numpy as np
 from pzc.analysis.sensing_solve.resolve import Resolution
 from pzc.compiler.problem import DiscreteTask
 
+from .step_one import FALLBACK
+
+
+class ResolveFailed(RuntimeError):
+    """A per-sample re-solve returned no sequence (the message names the update)."""
+
 
 @dataclass
 class MilpResolver:
     discrete: DiscreteTask  # step 1's task (its plant, circuit and final lines)
     T_u: int
-    backend: str = "osqp"
+    backend: str = FALLBACK
     workers: int = 1
     scheduler: Optional[str] = None
 
@@ -40,7 +50,10 @@ class MilpResolver:
         found = parallel_map(_one, items, args=(self.discrete, self.T_u, self.backend),
                              workers=self.workers, scheduler=self.scheduler)
         seqs = np.array([f[0] for f in found], dtype=np.uint8).reshape(len(xhat), -1)
-        return Resolution(seqs, np.array([f[1] for f in found]), self.method)
+        unproved = sum(not f[2] for f in found)
+        method = self.method if not unproved else \
+            f"{self.method}; {unproved} of {len(found)} update(s) not proved optimal"
+        return Resolution(seqs, np.array([f[1] for f in found]), method)
 
 
 def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: int) -> DiscreteTask:
@@ -55,17 +68,25 @@ def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: 
 
 
 def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
-    """(0/1 sequence, estimated weighted final error) of one sample's update."""
-    from pzc.backends import SolveOptions, get_backend
+    """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
+    from pzc.backends import BackendRefused, SolveOptions, get_backend
     from pzc.compiler.lower import decode_levels, lower
     from pzc.compiler.passes.scaling import unscale_x
+    from pzc.ir import Status
 
     xhat, prev = item
     task = remaining_task(discrete, T_u, xhat, int(prev))
     lowered = lower(task)
-    sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+    try:
+        sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+    except BackendRefused as exc:
+        raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
+                            f"refused it: {exc}") from None
+    if not sol.status.has_solution or (sol.levels is None and sol.x is None):
+        raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
+                            f"returned {sol.status.value}" + (f" ({sol.message})" if sol.message else ""))
     levels = sol.levels if sol.levels is not None else decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
     bits = (task.voltages[np.asarray(levels, int)] > 0).astype(np.uint8)
     finals = task.free_response() + task.input_map() @ task.voltages[np.asarray(levels, int)]
     err = sum(r.weight * (finals[r.signal] - r.target) ** 2 for r in task.final)
-    return bits, float(err)
+    return bits, float(err), sol.status == Status.OPTIMAL

@@ -17,8 +17,10 @@ from .onoff import Draws, draws, onoff_closed_loop, open_loop
 from .reduced import scan
 
 
-def responses(plant: StochasticPlant, nominal, samples: int, seed: int, delay: int = 0) -> dict:
-    """{label: (N+1, n) states} for the worst open-loop sample, and that sample's index."""
+def responses(plant: StochasticPlant, nominal, samples: int, seed: int, delay: int = 0,
+              resolver_for=None) -> dict:
+    """{label: (N+1, n) states} for the worst open-loop sample, and that sample's index.
+    ``resolver_for``: the update's re-solver factory (pzc.analysis.sensing.schedule)."""
     d = draws(plant, samples, seed)
     weighted, paths = open_loop(plant, nominal, samples, rng=d, record=True)
     worst = int(np.argmax(weighted))
@@ -28,7 +30,7 @@ def responses(plant: StochasticPlant, nominal, samples: int, seed: int, delay: i
     for a, label in ((1, "one measurement"), (2, "two measurements")):
         times = scan(plant, a, latest=latest).best_times
         mc = onoff_closed_loop(plant, times, nominal, 1, rng=one, update_times=[times[-1] + delay],
-                               record=True)
+                               record=True, resolver_for=resolver_for)
         out[f"{label} ({', '.join(map(str, times))})"] = mc.states[0]
     return {"sample": worst, "states": out}
 

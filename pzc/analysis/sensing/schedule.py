@@ -43,6 +43,11 @@ class Schedule:
     open_loop_error: float  # the same samples without feedback
     samples: int
     seed: int
+    discrete: Optional[object] = None  # step 1's DiscreteTask: MILP re-solves beyond 40 steps
+
+    def resolvers(self, workers: int = 1, scheduler: Optional[str] = None):
+        """The re-solver factory of this schedule's updates (:func:`resolver_factory`)."""
+        return resolver_factory(self.plant, self.discrete, workers, scheduler)
 
     @property
     def assumption_holds(self) -> bool:
@@ -95,24 +100,30 @@ def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates
 
 
 def _pair_row(T_l: int, plant: StochasticPlant, nominal, samples: int, seed: int,
-              max_rises: Optional[int]) -> np.ndarray:
-    """Fig 4.4's row for one measurement time: the Monte-Carlo error for every T_u >= T_l."""
+              max_rises: Optional[int], discrete=None) -> np.ndarray:
+    """Fig 4.4's row for one measurement time: the Monte-Carlo error for every T_u >= T_l
+    (remainders over 40 steps re-solved through the compiler when ``discrete`` is given;
+    the factory is built here because a closure does not travel to a worker process)."""
+    resolver_for = resolver_factory(plant, discrete) if discrete is not None and max_rises is None else None
     row = np.full(plant.N, np.nan)
     for T_u in range(T_l, plant.N):
         row[T_u] = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
-                                     max_rises=max_rises).mean
+                                     max_rises=max_rises, resolver_for=resolver_for).mean
     return row
 
 
 def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int, seed: int,
                       max_rises: Optional[int] = None, workers: int = 1,
-                      scheduler: Optional[str] = None, on_result=None) -> np.ndarray:
+                      scheduler: Optional[str] = None, on_result=None, discrete=None) -> np.ndarray:
     """Fig 4.4: Monte-Carlo error for one measurement at T_l and one update at T_u >= T_l
     ((N, N) array, NaN below the diagonal), every pair on the same random numbers; one
-    row per task, inline, on local processes or on a Dask scheduler."""
+    row per task, inline, on local processes or on a Dask scheduler. ``discrete`` (step
+    1's task) lets updates with more than 40 remaining steps run as MILP re-solves
+    (:func:`resolver_factory`); without it they are refused (HorizonTooLong)."""
     from pzc.parallel import parallel_map
 
-    rows = parallel_map(_pair_row, list(range(plant.N)), args=(plant, nominal, samples, seed, max_rises),
+    rows = parallel_map(_pair_row, list(range(plant.N)),
+                        args=(plant, nominal, samples, seed, max_rises, discrete),
                         workers=workers, scheduler=scheduler, on_result=on_result)
     return np.array(rows)
 
@@ -133,14 +144,16 @@ class UpdatePlan:
 
 
 def reduce_updates(plant: StochasticPlant, times, nominal, samples: int, seed: int, delay: int,
-                   expected: float, max_rises: Optional[int] = None) -> UpdatePlan:
+                   expected: float, max_rises: Optional[int] = None, resolver_for=None) -> UpdatePlan:
     """Updates at every measurement time first; if the assumption (eq 4.12) then holds at
     the final update, keep the last update alone and add, one at a time, the latest
     earlier update whose own assumption term is small, until it holds with the fewest
-    updates. If it fails even with every update, the separation does not apply."""
+    updates. If it fails even with every update, the separation does not apply.
+    ``resolver_for``: as for :func:`plan` (see :func:`resolver_factory`)."""
     limit = ASSUMPTION_RATIO * expected
     run = lambda ups: onoff_closed_loop(plant, times, nominal, samples, rng=seed,  # noqa: E731
-                                        update_times=ups, max_rises=max_rises)
+                                        update_times=ups, max_rises=max_rises,
+                                        resolver_for=resolver_for)
     every = sorted({t + delay for t in times})
     full = run(every)
     if full.assumption_mean > limit:
@@ -161,14 +174,16 @@ def reduce_updates(plant: StochasticPlant, times, nominal, samples: int, seed: i
 
 
 def full_measurement_mc(plant: StochasticPlant, nominal, samples: int, seed: int,
-                        first: int = 8) -> tuple[np.ndarray, np.ndarray]:
+                        first: int = 8, resolver_for=None) -> tuple[np.ndarray, np.ndarray]:
     """Fig 4.2 as the thesis shows it: every state measured without noise (C = I, R = 0),
     one exact integer update at the measurement time, for T_l = first..N-1. Returns
     (eq 4.22 per T_l, the Monte-Carlo error per T_l): the formula keeps falling, the
-    on-off update cannot follow it once too few steps are left."""
+    on-off update cannot follow it once too few steps are left. ``resolver_for``: as for
+    :func:`plan` (the re-solves depend on A, B, W and x_d only, the same as ``plant``'s)."""
     from .reduced import full_measurement_curve
 
     full = plant.full_measurement()
     times = np.arange(first, plant.N)
-    mc = np.array([onoff_closed_loop(full, [int(T)], nominal, samples, rng=seed).mean for T in times])
+    mc = np.array([onoff_closed_loop(full, [int(T)], nominal, samples, rng=seed,
+                                     resolver_for=resolver_for).mean for T in times])
     return full_measurement_curve(full)[first:], mc
