@@ -13,6 +13,7 @@ import numpy as np
 from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
 from pzc.analysis.sensing.schedule import Schedule, plan, resolver_factory
 from pzc.analysis.sensing.step_one import AUTO, StepOneFailed, solve_step_one, step_one_backends
+from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
 from pzc.compiler import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
@@ -55,6 +56,8 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     try:
         found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed,
                      resolver_for=resolver_factory(plant, compiled.discrete, workers, scheduler))
+    except (HorizonTooLong, TableTooLarge):
+        raise  # a solver's size limit, not the user's numbers (pzc schedule: exit 1)
     except ValueError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None

@@ -101,7 +101,7 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
     """Step 1 on the route ``backend`` names, or on the fastest exact one (``auto``).
     Raises :class:`StepOneFailed` when an explicitly chosen route cannot take the task."""
     import pzc.api as api
-    from pzc.backends import BackendRefused
+    from pzc.backends import BackendRefused, BackendUnavailable
 
     discrete = compiled.discrete
     if backend == KDTREE:
@@ -110,6 +110,8 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
     if backend != AUTO:
         try:
             sol, levels = api.solve(compiled, backend)
+        except BackendUnavailable as exc:
+            raise StepOneFailed(f"{backend} is not available for step 1: {exc}") from None
         except BackendRefused as exc:
             raise StepOneFailed(f"{backend} refused step 1: {exc}\nhelp: the default "
                                 f"`--backend {AUTO}` goes on to an exact route that takes "
