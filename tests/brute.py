@@ -63,6 +63,19 @@ def three_level_graph(Ts: float = TS) -> nx.DiGraph:
     )
 
 
+def recovery_graph(Ts: float = TS) -> nx.DiGraph:
+    """The fixed-level charge-recovery circuit of thesis Fig 3.3 (Case 1), with the
+    intermediate levels of examples/recovery_macro.pzs: on -> i1 transfers charge into
+    the storage, i1 -> i2 takes it back, both free; only charges draw from the supply."""
+    return _graph(
+        {"off": 0.0, "i1": 7.0, "i2": 15.4, "on": VS},
+        [("off", "on", "charge"), ("on", "off", "drain"), ("on", "i1", "transfer"),
+         ("i1", "off", "drain"), ("i1", "on", "charge"), ("i1", "i2", "return"),
+         ("i2", "on", "charge"), ("i2", "off", "drain")],
+        Ts,
+    )
+
+
 def make_task(
     steps: int,
     final: list[tuple[int, float, float]],
@@ -128,6 +141,12 @@ def sequence_cost(task: DiscreteTask, seq) -> tuple[float, int]:
     return cost, charges
 
 
+def final_error(task: DiscreteTask, s: np.ndarray) -> float:
+    """sum_i w_i (s_i - target_i)^2 over the weighted final lines (``minimize error``)."""
+    return float(sum(r.weight * (s[r.signal] - r.target) ** 2 for r in task.final
+                     if r.weight is not None))
+
+
 def is_legal(task: DiscreteTask, seq) -> bool:
     prev = task.initial_level
     for i in seq:
@@ -139,7 +158,10 @@ def is_legal(task: DiscreteTask, seq) -> bool:
 
 
 def brute_force(task: DiscreteTask):
-    """(best objective, best sequence) over every legal sequence, or (None, None)."""
+    """(best objective, best sequence) over every legal sequence, or (None, None).
+
+    The objective is the task's: energy or switches from the graph, or for ``minimize
+    error`` the weighted squared final error of the simulated signals."""
     L, N = len(task.levels), task.steps
     best, best_seq = None, None
     for seq in itertools.product(range(L), repeat=N):
@@ -148,9 +170,14 @@ def brute_force(task: DiscreteTask):
         cost, charges = sequence_cost(task, seq)
         if task.charge_limit is not None and charges > task.charge_limit:
             continue
-        if best is not None and cost >= best:
+        if task.objective != "error" and best is not None and cost >= best:
             continue
-        if in_box(task, simulate(task, seq)):
+        s = simulate(task, seq)
+        if task.objective == "error":
+            cost = final_error(task, s)
+            if best is not None and cost >= best:
+                continue
+        if in_box(task, s):
             best, best_seq = cost, seq
     return best, best_seq
 
@@ -163,6 +190,19 @@ def random_legal_sequence(task: DiscreteTask, rng: np.random.Generator) -> list[
         prev = succ[rng.integers(len(succ))]
         seq.append(pos[prev])
     return seq
+
+
+def random_box_task(rng: np.random.Generator, graph: nx.DiGraph, steps: int,
+                    objective: str = "energy", limit: Optional[int] = None) -> DiscreteTask:
+    """A random small task on ``graph``: a final box around where a random legal sequence
+    ends, 2-30 % wide and shifted by up to half its width (so sometimes infeasible
+    under a charge limit), objective ``energy`` or ``switches``."""
+    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
+    s = simulate(probe, random_legal_sequence(probe, rng))
+    tol = np.abs(s) * rng.uniform(0.02, 0.3, size=2) + np.array([1e-3, 1.0])
+    target = s + rng.uniform(-0.5, 0.5, size=2) * tol
+    return make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])], graph=graph,
+                     objective=objective, charge_limit=limit)
 
 
 OMEGA_N2 = 3.2e-6 / 1.4e-12  # k/J of the Table 2.1 leg, s^-2

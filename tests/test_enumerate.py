@@ -225,7 +225,7 @@ def test_protocol_and_registry():
     be = get_backend("enumerate")
     assert isinstance(be, EnumerateBackend)
     assert be.name == "enumerate"
-    assert be.capabilities == frozenset({"integer", "exact"})
+    assert be.capabilities == frozenset({"integer", "quadratic", "exact", "task"})
     assert be.requires == ("numpy", "scipy")
     assert be.default_solver == "meet-in-the-middle"
     assert be.available()

@@ -34,10 +34,22 @@ class SolveOptions:
     reference: bool = True
 
 
+#: what a back end may declare in ``Backend.capabilities``
+CAPABILITIES = {
+    "integer": "binary and general integer variables",
+    "quadratic": "a convex quadratic objective (`minimize error`, eq 2.9 with weights)",
+    "exact": "proves its answers: `optimal` and `infeasible` are certificates, never a guess",
+    "relaxation": "solves continuous relaxations and rounds them: answers are `feasible` at best",
+    "task": "works on the task's structure (levels, modes, automaton), not on the IR alone",
+}
+
+
 class Backend(Protocol):
     name: str
     description: str
-    capabilities: frozenset  # subset of {"integer", "quadratic", "relaxation", "exact"}
+    #: a subset of CAPABILITIES; tests/conformance picks each back end's cases and
+    #: tolerances from it, so a new back end is tested by declaring them truthfully
+    capabilities: frozenset
     requires: tuple  # importable modules needed
     default_solver: str
 

@@ -161,7 +161,7 @@ def _installed_solvers() -> tuple:
 class CvxpyBackend:
     name = "cvxpy"
     description = "cvxpy with sparse matrix constraints; HiGHS by default, any installed solver"
-    capabilities = frozenset({"integer", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact"})
     requires = ("cvxpy", "highspy")
     default_solver = "HIGHS"
 

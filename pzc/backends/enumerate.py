@@ -114,7 +114,7 @@ def _count_paths(adj: list[list[int]], start: list[int], length: int) -> int:
 class EnumerateBackend:
     name = "enumerate"
     description = "exact meet-in-the-middle enumeration of legal level sequences (short horizons)"
-    capabilities = frozenset({"integer", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact", "task"})
     requires = ("numpy", "scipy")
     default_solver = "meet-in-the-middle"
 

@@ -163,7 +163,7 @@ def set_options(h, options: SolveOptions) -> None:
 class HighsBackend:
     name = "highs"
     description = "direct HiGHS through highspy (MILP, continuous QP; MIQP by outer approximation)"
-    capabilities = frozenset({"integer", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact"})
     requires = ("highspy",)
     default_solver = "highs"
 

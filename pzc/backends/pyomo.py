@@ -207,7 +207,7 @@ def _mixed_standard_form(model):
 class PyomoBackend:
     name = "pyomo"
     description = "Pyomo ConcreteModel; HiGHS by default, any installed Pyomo solver"
-    capabilities = frozenset({"integer", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact"})
     requires = ("pyomo", "highspy")
     default_solver = "highs"
 
