@@ -1,12 +1,12 @@
 """Every back end that solves a bare IR model, on every hand-solved model its declared
-capabilities admit (conformance_ir_models.py), with tolerances by capability
+capabilities admit (tests/ir_models.py), with tolerances by capability
 (conformance_policy.py)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from conformance_ir_models import MODELS
+from ir_models import MODELS
 from conformance_policy import (BACKENDS, EXACT, GAP, PRIMAL, REPORTED, capabilities, check_status,
                                 check_value, solve, takes_ir)
 from pzc.ir import Status

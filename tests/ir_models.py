@@ -1,4 +1,5 @@
-"""Hand-solved IR models: each docstring works out the optimum, and the suite re-checks
+"""Hand-solved IR models for the conformance suite (tests/conformance) and the back ends' own
+tests: each docstring works out the optimum, and the suite re-checks
 it with the IR's own ``objective_value`` and ``max_violation`` before asking a solver.
 
 ``MODELS`` maps a name to an :class:`IRCase`; ``needs`` are the capabilities a back end
