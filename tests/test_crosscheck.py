@@ -1,4 +1,5 @@
-"""Random small tasks: every back end and every formulation against naive brute force.
+"""Random small tasks: every lowering formulation against naive brute force, scaling, and
+the exact signal range. (Every back end against brute force is tests/conformance.)
 
 The brute force (tests/brute.py) shares no code with the compiler: it walks every
 level sequence, simulates x <- A x + B u and prices steps from the graph itself.
@@ -7,10 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-
-from brute import brute_force, make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph
+from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.backends import SolveOptions, get_backend
 from pzc.compiler.lower import LoweringOptions, decode_levels, lower
@@ -18,18 +16,12 @@ from pzc.compiler.passes.scaling import unscale_objective, unscale_x
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]
-MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
 
 
 def random_task(rng: np.random.Generator, three_levels: bool, objective: str, limit):
     graph = three_level_graph() if three_levels else onoff_graph()
     steps = int(rng.integers(5, 9 if three_levels else 11))
-    probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
-    s = simulate(probe, random_legal_sequence(probe, rng))
-    tol = np.abs(s) * rng.uniform(0.02, 0.3, size=2) + np.array([1e-3, 1.0])
-    target = s + rng.uniform(-0.5, 0.5, size=2) * tol
-    return make_task(steps, [(0, target[0], tol[0]), (1, target[1], tol[1])], graph=graph,
-                     objective=objective, charge_limit=limit)
+    return random_box_task(rng, graph, steps, objective, limit)
 
 
 def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions(),
@@ -72,31 +64,12 @@ CASES = [(seed, three, obj, limit)
              (False, "energy", 2), (True, "switches", 2)])]
 
 
-@pytest.mark.parametrize("seed,three,objective,limit", CASES)
-def test_every_backend_matches_brute_force(seed, three, objective, limit):
-    task = random_task(np.random.default_rng(seed), three, objective, limit)
-    best, _ = brute_force(task)
-    for backend in MILP_BACKENDS + ["enumerate"]:
-        status, levels = solve_with(task, backend)
-        assert_matches_brute(task, status, levels, best)
-
-
 @pytest.mark.parametrize("options", FORMULATIONS, ids=lambda o: f"{o.transitions}-{o.dynamics}")
 @pytest.mark.parametrize("seed,three,objective,limit", CASES[:6])
 def test_every_formulation_matches_brute_force(options, seed, three, objective, limit):
     task = random_task(np.random.default_rng(100 + seed), three, objective, limit)
     best, _ = brute_force(task)
     status, levels = solve_with(task, "highs", options)
-    assert_matches_brute(task, status, levels, best)
-
-
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), three=st.booleans(),
-       objective=st.sampled_from(["energy", "switches"]), limit=st.sampled_from([None, 1, 2]))
-def test_random_instances_highs_vs_brute_force(seed, three, objective, limit):
-    task = random_task(np.random.default_rng(seed), three, objective, limit)
-    best, _ = brute_force(task)
-    status, levels = solve_with(task, "highs")
     assert_matches_brute(task, status, levels, best)
 
 

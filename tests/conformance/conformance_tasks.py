@@ -181,7 +181,7 @@ def _unreachable(make: Callable) -> Callable:
     return moved
 
 
-# the seeds and settings of the former tests/test_crosscheck.py (on-off and three levels)
+# the seeds and settings of CASES in tests/test_crosscheck.py (on-off and three levels)
 _CROSSCHECK = [(False, "energy", None), (False, "switches", None), (False, "energy", 1),
                (True, "energy", None), (True, "switches", None), (True, "energy", 1),
                (False, "energy", 2), (True, "switches", 2)]

@@ -1,7 +1,7 @@
 """The same conformance through the language and ``pzc.compile``: a small on-off spec and
 a small Case-2 recovery spec, each objective on every registered back end (certificate
 and reference solves off, so each back end answers for itself), against brute force of
-the compiled task."""
+the compiled task; and, with the certificate on, the Case-2 answer proved twice."""
 from __future__ import annotations
 
 import pytest
@@ -114,3 +114,16 @@ def test_spec_task(specs, backend, name):
     check_value(backend, Status(result.status), value, best, unit, kind.maximize(task))
     if result.status == "optimal":
         assert EXACT.close(result.objective, best, unit)
+
+
+def test_certificate_names_both_provers_when_the_milp_also_proves():
+    """With the certificate on (the default), a Case-2 MILP answer is proved twice."""
+    import numpy as np
+
+    import pzc
+
+    result = pzc.compile(pzc.loads(spec_text("recovery-energy")), backend="highs")
+    assert result.status == "optimal"
+    assert result.certificate["proved_by"] == "highs and enumerate (exact DP)"
+    assert result.certificate["exact"]["objective"] == pytest.approx(result.objective, rel=1e-9)
+    assert np.isclose(result.certificate["milp"]["objective"], result.objective, rtol=1e-6)
