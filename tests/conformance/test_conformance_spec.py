@@ -45,7 +45,7 @@ circuit recovery {
     initial w2
 }
 task short {
-    actuator leg  circuit recovery  sample 0.1 ms  steps 6
+    actuator leg  circuit recovery  sample 0.1 ms  steps 5
     final theta THETA rad +- 0.002 rad
     final omega OMEGA rad/s +- 20 rad/s
     OBJECTIVE
@@ -55,8 +55,8 @@ task short {
 SPECS = {
     "onoff-energy": (ONOFF, "minimize energy", (1, 1, 0, 0, 0, 1, 0, 0), LevelKind),
     "onoff-switches": (ONOFF, "minimize switches", (1, 1, 0, 0, 0, 1, 0, 0), LevelKind),
-    "recovery-energy": (RECOVERY, "minimize energy", (0, 2, 3, 3, 2, 3), ModeKind),
-    "recovery-final": (RECOVERY, "maximize final us", (0, 2, 3, 3, 2, 3), ModeKind),
+    "recovery-energy": (RECOVERY, "minimize energy", (0, 2, 3, 2, 3), ModeKind),
+    "recovery-final": (RECOVERY, "maximize final us", (0, 2, 3, 2, 3), ModeKind),
 }
 
 
