@@ -27,6 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 
 sys.path.insert(0, str(ROOT))
+# the conformance suite's case builders (conformance_policy, conformance_tasks, its specs)
+# are shared with other tests, e.g. test_statuses.py
+sys.path.insert(0, str(ROOT / "tests" / "conformance"))
 
 
 def run_cli(*args: str) -> tuple[int, str, str]:

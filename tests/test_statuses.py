@@ -17,7 +17,7 @@ import pytest
 
 import pzc
 from mode_tasks import random_mode_task
-from test_mode_crosscheck import spec_text
+from test_conformance_spec import spec_text
 from pzc import api_modes
 from pzc.backends import SolveOptions
 from pzc.backends.enumerate_modes import SOLVER_NAME, solve_modes
@@ -32,9 +32,9 @@ MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
 
 
 def short_task(tmp_path) -> str:
-    """A 6-step recovery task (tests/test_mode_crosscheck.py) HiGHS proves in a blink."""
+    """A 5-step recovery task (tests/conformance) HiGHS proves in a blink."""
     path = tmp_path / "short.pzs"
-    path.write_text(spec_text("maximize final us"), encoding="utf-8")
+    path.write_text(spec_text("recovery-final"), encoding="utf-8")
     return str(path)
 
 
