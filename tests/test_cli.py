@@ -1,37 +1,15 @@
-"""The command line: exit codes, JSON-only stdout, diagnostics without tracebacks, files."""
+"""The command line: exit codes, JSON-only stdout, diagnostics without tracebacks, files
+(in process; the real-process checks are in test_cli_smoke.py)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
+from conftest import EXAMPLES
 from pzc.cli import main
 
-ROOT = Path(__file__).resolve().parent.parent
-BRIEF = ROOT / "examples" / "brief.pzs"
-
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pzc.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
-
-
-def test_json_stdout_is_only_the_result_document():
-    proc = run("compile", "--backend", "pyomo", str(BRIEF), "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)  # fails if a solver banner leaked onto stdout
-    for key in ("task", "backend", "solver", "status", "objective", "energy_J", "charges",
-                "sequence", "input_V", "states", "final", "checked", "timings"):
-        assert key in doc
-    assert doc["status"] == "optimal" and doc["checked"] is True
-    assert len(doc["states"]) == 21 and len(doc["sequence"]) == 20
-    # solver objective and dual bound are reported in joules, like the recount
-    assert doc["solver_objective"] == pytest.approx(doc["objective"], rel=1e-9)
-    assert doc["bound"] == pytest.approx(doc["objective"], rel=1e-6)
-    assert set(doc["timings"]) >= {"parse_s", "compile_s", "solve_s"}
+BRIEF = EXAMPLES / "brief.pzs"
 
 
 def test_bad_unit_exits_2_with_position_and_no_traceback(tmp_path, capsys):

@@ -8,8 +8,6 @@ FEASIBLE with a gap; pyomo and cvxpy on HiGHS take the same route.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,6 +16,7 @@ pytest.importorskip("highspy")
 
 import pzc  # noqa: E402
 from brute import simulate  # noqa: E402
+from conftest import run_cli  # noqa: E402
 from pzc.backends import SolveOptions, get_backend  # noqa: E402
 from pzc.backends import highs_oa  # noqa: E402
 from pzc.backends.enumerate import EnumerateBackend  # noqa: E402
@@ -25,7 +24,7 @@ from pzc.backends.highs import HighsBackend  # noqa: E402
 from pzc.backends.highs_oa import Quadratic, solve_oa  # noqa: E402
 from pzc.compiler.lower import LoweringOptions, lower  # noqa: E402
 from pzc.ir import Status  # noqa: E402
-from test_error_objective import EXAMPLE, ROOT, brute_error, random_error_task, same  # noqa: E402
+from test_error_objective import EXAMPLE, brute_error, random_error_task, same  # noqa: E402
 
 
 def oa(task, lowering: LoweringOptions = LoweringOptions(), **kw):
@@ -179,11 +178,9 @@ EXPECT = {"settle": 609.35203, "settle_box": 9634.2228, "recovery": 0.1034771}
 
 
 def cli_json(task: str, backend: str) -> dict:
-    out = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", backend,
-                          str(EXAMPLE), "--task", task, "--json"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout)
+    code, out, err = run_cli("compile", "--backend", backend, EXAMPLE, "--task", task, "--json")
+    assert code == 0, err
+    return json.loads(out)
 
 
 @pytest.mark.parametrize("task", sorted(EXPECT))

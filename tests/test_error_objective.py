@@ -12,24 +12,21 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import pzc
 from brute import error_task, random_legal_sequence, sequence_cost, simulate
+from conftest import EXAMPLES, run_cli
 from pzc.backends import BackendRefused, SolveOptions, get_backend
 from pzc.backends.enumerate import EnumerateBackend
 from pzc.compiler.lower import lower
 from pzc.diagnostics import PzcError
 from pzc.ir import Status
 
-ROOT = Path(__file__).resolve().parent.parent
-EXAMPLE = ROOT / "examples" / "error.pzs"
+EXAMPLE = EXAMPLES / "error.pzs"
 
 LEG = """
 actuator leg {
@@ -205,7 +202,7 @@ def test_modelling_layers_with_highs_use_the_outer_approximation(backend):
 
 
 def test_mode_circuit_refuses_with_a_positioned_error():
-    text = (ROOT / "examples" / "recovery_dynamic.pzs").read_text()
+    text = (EXAMPLES / "recovery_dynamic.pzs").read_text()
     text = text.replace("maximize final us", "minimize error", 1)
     with pytest.raises(PzcError) as err:
         pzc.compile(pzc.loads(text, "modes.pzs"), task="dynamic", backend="enumerate")
@@ -243,11 +240,9 @@ def test_example_recovery_case1_levels():
 
 def test_cli_osqp_json_on_the_example():
     pytest.importorskip("osqp")
-    out = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
-                          str(EXAMPLE), "--task", "settle", "--json"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    doc = json.loads(out.stdout)  # stdout is the JSON document alone
+    code, out, err = run_cli("compile", "--backend", "osqp", EXAMPLE, "--task", "settle", "--json")
+    assert code == 0, err
+    doc = json.loads(out)  # stdout is the JSON document alone
     assert doc["status"] == "optimal" and doc["checked"]
     assert doc["objective"] == pytest.approx(SETTLE["error"], rel=1e-7)
     assert doc["solver"] == "bnb" and doc["solver_info"]["gap"] == 0.0

@@ -11,22 +11,19 @@ example recovery_micro.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("osqp")
 
+from conftest import run_cli  # noqa: E402
 from brute import brute_force, in_box, make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph  # noqa: E402
 from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
 from pzc.backends import BackendRefused, SolveOptions, get_backend  # noqa: E402
 from pzc.backends.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
 SEEDS = range(24)
 
 # measured on SEEDS (one-pulse = the brute-force optimum charges once): 23 feasible
@@ -158,11 +155,10 @@ def test_unreachable_box_is_an_error_not_infeasible():
 
 
 def test_cli_compile_osqp_table21_loose_json():
-    p = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
-                        "examples/table21.pzs", "--task", "loose", "--json"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    doc = json.loads(p.stdout)
+    code, out, err = run_cli("compile", "--backend", "osqp", "examples/table21.pzs", "--task", "loose",
+                             "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     assert doc["backend"] == "osqp" and doc["solver"] == "improved"
     assert doc["status"] == "feasible" and doc["checked"] is True
     assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533e-7, rel=1e-6)
@@ -259,11 +255,10 @@ def test_three_level_measured_success(three_outcomes):
 
 
 def test_cli_compile_osqp_recovery_micro_json():
-    p = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
-                        "examples/recovery_micro.pzs", "--task", "recovery", "--json"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    doc = json.loads(p.stdout)
+    code, out, err = run_cli("compile", "--backend", "osqp", "examples/recovery_micro.pzs", "--task",
+                             "recovery", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     assert doc["backend"] == "osqp" and doc["status"] == "feasible" and doc["checked"] is True
     assert set(doc["sequence"]) <= {"off", "on", "i1", "i2"}
     # measured: 707.84 nJ with two external chargings; the optimum (enumerate) is 400 nJ

@@ -7,23 +7,20 @@ each method are pinned (measured, so a regression fails). The example
 recovery_dynamic least_energy runs through the CLI with its numbers pinned.
 """
 import json
-import subprocess
-import sys
 from dataclasses import replace
 from functools import lru_cache
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip("osqp")
 
+from conftest import EXAMPLES, run_cli  # noqa: E402
 from mode_tasks import brute_force, random_mode_task  # noqa: E402
 
 from pzc.backends import BackendRefused, SolveOptions, get_backend  # noqa: E402
 from pzc.compiler.mode_lower import lower_modes  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
 SEEDS = range(10)
 STEPS = 4
 #: measured on SEEDS (both methods, default weights): optima reached / FEASIBLE answers
@@ -133,7 +130,7 @@ def test_info_carries_method_weights_iterations_and_gap():
 def test_eq_3_12_on_a_dynamic_circuit_is_refused_naming_enumerate():
     import pzc
 
-    text = (ROOT / "examples/recovery_dynamic.pzs").read_text()
+    text = (EXAMPLES / "recovery_dynamic.pzs").read_text()
     head, tail = text.split("task least_energy", 1)
     tail = tail.replace("energy   drawn", "energy   quadratic", 1)
     spec = pzc.loads(head + "task least_energy" + tail)
@@ -142,11 +139,10 @@ def test_eq_3_12_on_a_dynamic_circuit_is_refused_naming_enumerate():
 
 
 def test_cli_recovery_dynamic_least_energy_json():
-    p = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", "--backend", "osqp",
-                        "examples/recovery_dynamic.pzs", "--task", "least_energy", "--json"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    out = json.loads(p.stdout)
+    code, stdout, stderr = run_cli("compile", "--backend", "osqp", "examples/recovery_dynamic.pzs",
+                                   "--task", "least_energy", "--json")
+    assert code == 0, stderr
+    out = json.loads(stdout)
     assert out["status"] == "feasible" and out["checked"] is True
     assert out["solver"] == "improved"  # osqp's own answer, not the DP's
     assert out["certificate"]["proved_by"] is None
