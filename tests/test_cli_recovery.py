@@ -6,16 +6,13 @@ from __future__ import annotations
 import json
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from conftest import EXAMPLES
 from pzc.cli import main
 
-ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = ROOT / "examples"
 MACRO, MICRO = EXAMPLES / "recovery_macro.pzs", EXAMPLES / "recovery_micro.pzs"
 DYNAMIC, TWO = EXAMPLES / "recovery_dynamic.pzs", EXAMPLES / "two_actuators.pzs"
 CU2 = 1e-9 * 20.0**2
@@ -29,11 +26,6 @@ def mu_200nh() -> float:
 
 
 US_3_3_4 = 10 * (1 + mu_200nh() ** 3)  # three transfers: 16.2386 V
-
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pzc.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
 
 
 def compile_json(capfd, *args: str) -> tuple[int, dict]:
@@ -58,10 +50,9 @@ def test_json_of_a_fixed_level_recovery_task(capfd):
     assert set(doc["sequence"]) <= {"off", "on", "i1", "i2"} and len(doc["sequence"]) == 20
 
 
-def test_json_of_the_dynamic_task_certified_by_the_dp():
-    proc = run("compile", str(DYNAMIC), "--task", "dynamic", "--json", "--time-limit", "1")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)  # the real `pzc ... --json | jq` pipe: nothing else on stdout
+def test_json_of_the_dynamic_task_certified_by_the_dp(capfd):
+    code, doc = compile_json(capfd, str(DYNAMIC), "--task", "dynamic", "--time-limit", "1")
+    assert code == 0  # and nothing but the document on file descriptor 1 (compile_json)
     assert doc["status"] == "optimal" and doc["checked"] is True
     assert doc["objective_name"] == "maximize final us" and doc["objective_unit"] == "V"
     assert doc["objective"] == pytest.approx(US_3_3_4, rel=1e-9)

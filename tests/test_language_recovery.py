@@ -7,24 +7,19 @@ recovery loop, Fig 3.3). Each test swaps one line and checks the diagnostics.
 """
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import pzc.api as api
+from conftest import run_cli
 from pzc.cli import main
 from pzc.compiler.mode_build import mode_task
 from pzc.compiler.recovery import RecoveryLoop
 from pzc.compiler.semantic import analyse
 from pzc.diagnostics import PzcError
 from tests.test_language_errors import diags, one, where  # the same pinning helpers
-
-ROOT = Path(__file__).resolve().parent.parent
 
 LEG = """\
     inertia     1.4e-12 kg*m^2
@@ -471,11 +466,10 @@ def test_check_cli_exit_2_with_caret(tmp_path, capsys, source, position, caret):
 def test_compile_cli_build_error_exit_2(tmp_path):
     bad = tmp_path / "bad.pzs"
     bad.write_text(swap(MODES, "node us 1 nF", "node us"))
-    proc = subprocess.run([sys.executable, "-m", "pzc.cli", "compile", str(bad)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stdout == ""
-    assert f"{bad}:20:5: error[E-value]: node 'us' has no capacitance" in proc.stderr
-    assert "20 |     node us" in proc.stderr
+    code, out, err = run_cli("compile", bad)
+    assert code == 2 and "Traceback" not in err and out == ""
+    assert f"{bad}:20:5: error[E-value]: node 'us' has no capacitance" in err
+    assert "20 |     node us" in err
 
 
 # ---- random affine maps -----------------------------------------------------------------

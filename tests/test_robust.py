@@ -3,22 +3,19 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import pzc.api as api
+from conftest import EXAMPLES, run_cli
 from pzc.analysis.robust import run_robust, worst_cases
 from pzc.analysis.robust_family import batch_zoh, family_for, physical_batch
 from pzc.analysis.simulate import recursion
 from pzc.compiler.discretize import plant_for, zoh
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "robust.pzs"
+EXAMPLE = EXAMPLES / "robust.pzs"
 
 
 @pytest.fixture(scope="module")
@@ -213,16 +210,11 @@ def test_mems_joint_twenty_percent_stiffness(spec):
     assert out.monte_carlo.inside == out.monte_carlo.samples
 
 
-def _pzc(*args):
-    return subprocess.run([sys.executable, "-m", "pzc.cli", *args], capture_output=True, text=True,
-                          cwd=ROOT)
-
-
 def test_cli_json_and_plot(tmp_path):
     png = tmp_path / "robust.png"
-    run = _pzc("compile", str(EXAMPLE), "--task", "sim", "--json", "--plot", str(png))
-    assert run.returncode == 0, run.stderr
-    data = json.loads(run.stdout)
+    code, out, err = run_cli("compile", EXAMPLE, "--task", "sim", "--json", "--plot", png)
+    assert code == 0, err
+    data = json.loads(out)
     assert data["robust"]["status"] == "robust"
     assert len(data["robust"]["rounds"]) <= 4
     assert data["robust"]["rounds"][-1]["objective"] == pytest.approx(800.0667e-9, rel=1e-5)
@@ -232,13 +224,13 @@ def test_cli_json_and_plot(tmp_path):
 
 
 def test_cli_text_and_refused_backend():
-    run = _pzc("compile", str(EXAMPLE), "--task", "sim")
-    assert run.returncode == 0
-    assert re.search(r"robust design \(thesis Fig 2\.8\): robust after [34] round\(s\)", run.stdout)
-    assert "500 inside the boxes (100.0 %)" in run.stdout
-    bad = _pzc("compile", str(EXAMPLE), "--task", "sim", "--backend", "osqp")
-    assert bad.returncode != 0 and "exact MILP back end" in bad.stderr
-    assert "Traceback" not in bad.stderr
+    code, out, _ = run_cli("compile", EXAMPLE, "--task", "sim")
+    assert code == 0
+    assert re.search(r"robust design \(thesis Fig 2\.8\): robust after [34] round\(s\)", out)
+    assert "500 inside the boxes (100.0 %)" in out
+    code, _, err = run_cli("compile", EXAMPLE, "--task", "sim", "--backend", "osqp")
+    assert code != 0 and "exact MILP back end" in err
+    assert "Traceback" not in err
 
 
 def test_minimize_error_runs_robust_on_the_exact_osqp_branch_and_bound():

@@ -3,19 +3,16 @@ import itertools
 import json
 import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from pzc.analysis.sensing import section_4_4
 from pzc.analysis.sensing.onoff import onoff_closed_loop
 from pzc.analysis.sensing.tables import (_affine_estimate, c_header, interval_table, sampled_table,
                                          table_json)
 from pzc.analysis.sensing_solve import Resolver
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +100,10 @@ int main(int argc, char **argv) {
 
 
 def test_cli_writes_table_header_and_plot(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", "examples/sensing.pzs", "--task",
-                          "single", "--table", str(tmp_path / "t.json"), "--header", str(tmp_path / "t.h"),
-                          "--table-plot", str(tmp_path / "t.png")], capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
+    code, _, err = run_cli("schedule", "examples/sensing.pzs", "--task", "single", "--table",
+                           tmp_path / "t.json", "--header", tmp_path / "t.h", "--table-plot",
+                           tmp_path / "t.png")
+    assert code == 0, err
     data = json.loads((tmp_path / "t.json").read_text())
     assert data["measurement_step"] == 16 and data["rows_stored"] == 80
     assert "PZC_SINGLE_PATTERN[80]" in (tmp_path / "t.h").read_text()
