@@ -1,18 +1,13 @@
 """`gait` blocks (thesis 5.2-5.4, Fig 5.8): per-step chargings, required vs available
 switching frequency, the source decision and the range on the battery."""
-import json
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 import pzc.api as api
+from conftest import EXAMPLES
 from pzc.analysis.power.gait import gait_report
 from tests.test_language_errors import one, where
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "tripod.pzs"
+EXAMPLE = EXAMPLES / "tripod.pzs"
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +40,4 @@ def test_unknown_names_are_positioned():
     assert d.code == "E-unknown-name" and d.help == "did you mean 'robot'?"
 
 
-def test_cli(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "gait", str(EXAMPLE), "--name", "fast", "--json"],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
-    assert json.loads(run.stdout)["source"] == "battery"
+# `pzc gait tripod.pzs --name fast --json` (the battery): test_cli_smoke.py, a real process

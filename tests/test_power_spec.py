@@ -1,18 +1,15 @@
 """`power` blocks (thesis chapter V) and `pzc power`: values, errors, the report."""
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 import pzc.api as api
+from conftest import EXAMPLES, run_cli
 from pzc.analysis.power.from_spec import report
 from pzc.compiler.semantic import analyse
 from tests.test_language_errors import one, where
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "power.pzs"
+EXAMPLE = EXAMPLES / "power.pzs"
 BLOCK = """power p {{
     storage 1 uF
     window  {window}
@@ -89,19 +86,16 @@ def test_implied_battery_power_is_flagged(spec):
 
 
 def test_cli(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--json"],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
-    assert json.loads(run.stdout)["power"] == "thesis"
-    bad = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--name", "implied"],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert bad.returncode == 1 and "warning: battery" in bad.stdout
+    code, out, err = run_cli("power", EXAMPLE, "--json")
+    assert code == 0, err
+    assert json.loads(out)["power"] == "thesis"
+    code, out, _ = run_cli("power", EXAMPLE, "--name", "implied")
+    assert code == 1 and "warning: battery" in out
 
 
 def test_plots(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "power", str(EXAMPLE), "--plot", str(tmp_path)],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
+    code, _, err = run_cli("power", EXAMPLE, "--plot", tmp_path)
+    assert code == 0, err
     for name in ("fig5_3.png", "fig5_6.png", "fig5_7.png"):
         assert (tmp_path / name).stat().st_size > 5000
 

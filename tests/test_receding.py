@@ -3,22 +3,19 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import pzc
+from conftest import EXAMPLES, run_cli
 from pzc.analysis.receding import (Disturbance, RecedingInfeasible, StepSolver, plant_run,
                                    receding_model, run_receding, step_model)
 from pzc.analysis.receding_text import TextStepSolver, remaining_source
 from pzc.cli import main
 from pzc.compiler.lower import LoweringOptions
 
-ROOT = Path(__file__).resolve().parent.parent
-SPEC = ROOT / "examples" / "receding.pzs"
+SPEC = EXAMPLES / "receding.pzs"
 TEXT = SPEC.read_text()
 
 
@@ -170,33 +167,23 @@ def test_refusals():
     with pytest.raises(ValueError, match="condensed"):
         receding_model(pzc.build(pzc.load(SPEC), options=LoweringOptions(dynamics="sparse")))
     with pytest.raises(ValueError, match="fixed levels"):
-        receding_model(pzc.build(pzc.load(ROOT / "examples" / "recovery_dynamic.pzs"), "dynamic"))
+        receding_model(pzc.build(pzc.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic"))
     bad = pzc.build(pzc.loads(TEXT.replace("0.1 rad +- 0.01 rad", "2 rad +- 0.01 rad")))
     with pytest.raises(RecedingInfeasible):
         run_receding(bad, Disturbance(offset_V=2.0))
 
 
 # ------------------------------------------------------------------------------- CLI
+# `pzc simulate SPEC --offset 2V --json` in a real process: test_cli_smoke.py
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pzc.cli", "simulate", str(SPEC), *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
-
-
-def test_cli_json_only_on_stdout_and_exit_0():
-    proc = _cli("--offset", "2V", "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
-    assert doc["closed"]["final"]["y"] == pytest.approx(0.1003, abs=5e-5)
-    assert doc["open"]["ok"] is False and doc["closed"]["ok"] is True
-    assert len(doc["solves"]) == 22 and doc["fallbacks"] == []
-    assert len(doc["closed"]["states"]) == 23 and doc["disturbance"]["offset_V"] == 2.0
+    return run_cli("simulate", SPEC, *args)
 
 
 def test_cli_text_missed_box_exits_1(tmp_path):
     png = tmp_path / "rh.png"
-    proc = _cli("--offset=-15V", "--plot", str(png))
-    assert proc.returncode == 1, proc.stderr
-    assert "MISSED" in proc.stdout and "fallback (minimum final error)" in proc.stdout
+    code, out, err = _cli("--offset=-15V", "--plot", png)
+    assert code == 1, err
+    assert "MISSED" in out and "fallback (minimum final error)" in out
     assert png.stat().st_size > 0
 
 
@@ -209,7 +196,7 @@ def test_cli_bad_arguments_exit_2(capsys, tmp_path):
     assert main(["simulate", str(SPEC), "--noise", "0.001rad"]) == 2
     assert main(["simulate", str(SPEC), "--plot", str(tmp_path / "x.pdfx")]) == 2  # not a plot format
     # circuits with modes re-solve with the exact mode DP: no MILP back end to choose
-    assert main(["simulate", str(ROOT / "examples" / "receding_recovery.pzs"), "--backend", "pyomo"]) == 2
+    assert main(["simulate", str(EXAMPLES / "receding_recovery.pzs"), "--backend", "pyomo"]) == 2
 
 
 def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):
@@ -222,12 +209,6 @@ def test_cli_infeasible_nominal_exits_1(tmp_path, capsys):
 def test_simulate_refuses_minimize_error_with_a_position():
     """The receding loop shifts the rows of one box problem: `minimize error` is a
     positioned usage error, no traceback (the objective line of examples/error.pzs)."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "simulate", "examples/error.pzs",
-                          "--task", "settle", "--offset", "2V"], capture_output=True, text=True, cwd=root)
-    assert run.returncode == 2 and "Traceback" not in run.stderr
-    assert "error[E-usage]" in run.stderr and "minimize error" in run.stderr
+    code, _, err = run_cli("simulate", "examples/error.pzs", "--task", "settle", "--offset", "2V")
+    assert code == 2 and "Traceback" not in err
+    assert "error[E-usage]" in err and "minimize error" in err

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import pzc
+from conftest import EXAMPLES, ROOT, run_cli
 from pzc.analysis.receding import Disturbance, RecedingInfeasible
 from pzc.analysis.receding_modes import (ModeStepSolver, mechanics, min_error_tail, retarget,
                                          run_receding_modes, violations, final_signals)
@@ -19,8 +18,7 @@ from pzc.analysis.receding_report import render_text
 from pzc.backends.enumerate_modes import solve_modes
 from pzc.cli import main
 
-ROOT = Path(__file__).resolve().parent.parent
-SPEC = ROOT / "examples" / "receding_recovery.pzs"
+SPEC = EXAMPLES / "receding_recovery.pzs"
 
 
 @pytest.fixture(scope="module")
@@ -125,19 +123,18 @@ def test_infeasible_nominal_and_refusals(compiled):
     with pytest.raises(RecedingInfeasible):
         run_receding_modes(bad, Disturbance(offset_V=2.0))
     with pytest.raises(ValueError, match="nodes and modes"):
-        ModeStepSolver(pzc.build(pzc.load(ROOT / "examples" / "receding.pzs")))
+        ModeStepSolver(pzc.build(pzc.load(EXAMPLES / "receding.pzs")))
 
 
 # ------------------------------------------------------------------------------- CLI
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pzc.cli", "simulate", str(SPEC), *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return run_cli("simulate", SPEC, *args)
 
 
 def test_cli_json_has_open_and_closed_final_states():
-    proc = _cli("--offset", "2V", "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+    code, out, err = _cli("--offset", "2V", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     assert doc["open"]["final"]["theta"] == pytest.approx(0.127701, abs=1e-4)
     assert doc["closed"]["final"]["theta"] == pytest.approx(0.108146, abs=1e-4)
     assert doc["open"]["ok"] is False and doc["closed"]["ok"] is True
@@ -150,9 +147,9 @@ def test_cli_json_has_open_and_closed_final_states():
 
 def test_cli_spec_disturbance_noise_and_plot(tmp_path):
     png = tmp_path / "rh.png"
-    proc = _cli("--task", "minus4", "--plot", str(png))
-    assert proc.returncode == 0, proc.stderr
-    assert "offset -4 V" in proc.stdout and "us = 1.18162 V" in proc.stdout
+    code, out, err = _cli("--task", "minus4", "--plot", png)
+    assert code == 0, err
+    assert "offset -4 V" in out and "us = 1.18162 V" in out
     assert png.stat().st_size > 0
 
 
@@ -179,7 +176,7 @@ def test_benchmark_case2_loop_same_decisions(capsys):
 def test_two_actuators_share_the_offset_and_the_loop_runs():
     # section 3.3.6's circuit: both actuators' mechanics are measured, the offset
     # reaches both, and the report names the signals per actuator
-    c = pzc.build(pzc.load(ROOT / "examples" / "two_actuators.pzs"), "coordinated")
+    c = pzc.build(pzc.load(EXAMPLES / "two_actuators.pzs"), "coordinated")
     r = run_receding_modes(c, Disturbance())
     assert np.array_equal(r.closed.levels, r.open.levels) and r.closed.ok
     assert set(r.boxes) == {"leg1.theta", "leg1.omega", "leg2.theta", "leg2.omega"}

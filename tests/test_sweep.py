@@ -6,13 +6,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 import pzc
+from conftest import EXAMPLES, run_cli
 from pzc.cli import main
 from pzc.diagnostics import PzcError
 from pzc.grammar.parser import parse
@@ -22,8 +20,7 @@ from pzc.study import paths
 from pzc.study.run import result_row
 from pzc.study.values import split_variation
 
-ROOT = Path(__file__).resolve().parent.parent
-TABLE21 = ROOT / "examples" / "table21.pzs"
+TABLE21 = EXAMPLES / "table21.pzs"
 
 THETA = "task.strict.final.theta.tolerance=0.03rad,0.01rad,5mrad"
 OMEGA = "task.strict.final.omega.tolerance=50rad/s,20rad/s,20rad/s"
@@ -177,12 +174,11 @@ def test_wrong_unit_and_bad_point_exit_2(tmp_path, capsys):
 
 def test_cli_writes_csv_png_and_json_only_stdout(tmp_path):
     out, png = tmp_path / "rows.csv", tmp_path / "plot.png"
-    proc = subprocess.run([sys.executable, "-m", "pzc.cli", "sweep", str(TABLE21), THETA, "--workers", "1",
-                           "--vary", "task.strict.horizon=1ms,2ms", "--json",
-                           "--out", str(out), "--plot", str(png)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 1, proc.stderr  # 1 ms is infeasible for every box: exit 1
-    doc = json.loads(proc.stdout)  # fails if a banner or the progress bar reached stdout
+    code, stdout, stderr = run_cli("sweep", TABLE21, THETA, "--workers", "1",
+                                   "--vary", "task.strict.horizon=1ms,2ms", "--json",
+                                   "--out", out, "--plot", png)
+    assert code == 1, stderr  # 1 ms is infeasible for every box: exit 1
+    doc = json.loads(stdout)  # fails if the progress bar (or a print) reached stdout
     assert doc["points"] == 6 and doc["combine"] == "product" and doc["zip_groups"] == []
     assert doc["statuses"] == {"infeasible": 3, "optimal": 3}
     assert doc["best"]["charges"] == 2 and doc["variations"][1]["si"] == [0.001, 0.002]
