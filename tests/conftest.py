@@ -5,7 +5,9 @@
 - ``run_cli(*args) -> (exit code, stdout, stderr)``: ``pzc.cli.main([...])`` in this
   process, from the repository root (so relative spec paths in messages read the same
   as from a shell there), with ``sys.stdout`` / ``sys.stderr`` captured. Prefer it to a
-  subprocess: keep one real subprocess smoke test per command at most.
+  subprocess: the one real ``python -m pzc.cli`` process per command is in
+  ``tests/test_cli_smoke.py``. What a C library writes to file descriptor 1 does not reach
+  ``run_cli``'s stdout; to check that in process, call ``main`` under ``capfd``.
 - ``--bless``: regenerate the snapshot files of ``tests/golden`` (IR texts) and
   ``tests/ui`` (rendered diagnostics) instead of comparing against them; each rewritten
   file's unified diff is printed for review (``pytest tests/golden tests/ui --bless -s``).
