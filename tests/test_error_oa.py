@@ -55,7 +55,7 @@ def test_oa_equals_enumerate_and_the_osqp_branch_and_bound(three):
         assert same(value, bnb.objective), (seed, value, bnb.objective)
         info = sol.info
         assert info["rounds"] >= 1 and info["cuts"] >= info["rounds"]
-        assert info["gap"] <= highs_oa.OA_REL_GAP
+        assert info["gap"] <= max(highs_oa.OA_REL_GAP, info["gap_floor"] / info["upper_bound"])
         assert info["lower_bound"] <= info["upper_bound"] * (1 + 1e-12)
         assert same(info["upper_bound"], ref.objective)  # physical units
 
@@ -102,10 +102,10 @@ def test_every_cut_is_below_the_objective():
 
 
 def test_eta_rescaling_rebuilds_with_every_cut():
-    """rescale() rebuilds the Highs with σ a power of two 2^-6 below the incumbent and
-    every cut; the loop then closes with the same optimum (three-level seed 1: an
-    optimum of 8e-4 in scaled units, which stalled at HiGHS's absolute row tolerance
-    before the rescaling existed)."""
+    """After a round, rescale() rebuilds the Highs with sigma_j the power of four at most
+    V/(64 kappa_j) (V the incumbent's value) and every cut; the loop then closes with the
+    same optimum (three-level seed 1: an optimum of 8e-4 in scaled units, which stalled
+    at HiGHS's absolute row tolerance before the rescaling existed)."""
     import time
 
     task = random_error_task(1, True)
@@ -113,14 +113,14 @@ def test_eta_rescaling_rebuilds_with_every_cut():
     oa_ = highs_oa.OuterApproximation(ir, task, SolveOptions())
     oa_.t0 = time.perf_counter()
     oa_.initial_cuts()
-    oa_.solve_round()
+    state = oa_.solve_round()
     assert np.isfinite(oa_.ub_value) and oa_.ub_value < 1.0
-    sigma = oa_.sigma
-    assert oa_.rescale()
-    assert oa_.sigma < sigma and oa_.sigma <= oa_.ub_value / 64 and np.log2(oa_.sigma) % 1 == 0
-    assert oa_.h.getNumRow() == ir.n_rows + oa_.cuts
+    assert oa_.rescales == 1 and np.all(oa_.sigma < 1)
+    rho = oa_.res.rho(oa_.best_x)
+    value = oa_.res.kappa @ (rho * rho)
+    assert np.all(oa_.sigma <= value / (64 * oa_.res.kappa)) and np.all(np.log2(oa_.sigma) % 2 == 0)
+    assert oa_.h.getNumRow() == ir.n_rows + oa_.r + oa_.active_cuts <= ir.n_rows + oa_.r + oa_.cuts
     assert not oa_.rescale()  # the same incumbent: no further rescaling
-    state = "more"
     while state == "more":
         state = oa_.solve_round()
     ref = EnumerateBackend().solve(None, task, SolveOptions())
@@ -140,15 +140,31 @@ def test_unreachable_box_is_infeasible():
 
 
 def test_round_limit_gives_feasible_with_a_gap(monkeypatch):
-    task = random_error_task(7)  # needs > 2 rounds (13 measured)
-    monkeypatch.setattr(highs_oa, "MAX_ROUNDS", 2)
+    task = random_error_task(7)  # needs > 1 round (2 measured with the cut ladder)
+    monkeypatch.setattr(highs_oa, "MAX_ROUNDS", 1)
     sol, value = oa(task)
-    assert sol.status == Status.FEASIBLE and "round limit" in sol.message
-    assert sol.info["rounds"] == 2 and sol.info["gap"] > 0
+    assert sol.status == Status.FEASIBLE and "round limit 1 reached" in sol.message
+    assert sol.info["rounds"] == 1 and sol.info["gap"] > 0 and sol.info["limit"] == "rounds"
     assert sol.bound <= sol.objective
     ref = EnumerateBackend().solve(None, task, SolveOptions())
     assert value >= ref.objective * (1 - 1e-12)  # an upper bound, and feasible
     assert sol.bound * lower(task).ir.scaling.obj_scale <= ref.objective * (1 + 1e-12)
+
+
+def test_node_budget_decides_and_says_so():
+    """The node budget (SolveOptions.node_limit) cuts the search deterministically: the
+    same incumbent, bound and node count on every run, FEASIBLE with the gap."""
+    from dataclasses import replace
+
+    task = replace(random_error_task(0), steps=24, charge_limit=None)
+    runs = [oa(task, node_limit=50) for _ in range(2)]
+    (sol, value), (again, value2) = runs
+    assert sol.status == Status.FEASIBLE, sol.message
+    assert sol.message.startswith("node budget 50 reached (deterministic")
+    assert sol.info["limit"] == "nodes" and sol.info["node_budget"] == 50
+    assert 50 <= sol.info["nodes"] <= 50 + highs_oa.NODES_PER_ROUND
+    assert sol.info["gap"] > 0 and sol.bound <= sol.objective
+    assert (value2, again.bound, again.info["nodes"]) == (value, sol.bound, sol.info["nodes"])
 
 
 def test_time_limit_is_respected():
