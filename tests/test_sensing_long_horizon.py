@@ -147,3 +147,38 @@ def test_three_routes_agree_at_36_steps(tmp_path):
     values = [f.solution.objective for f in found.values()]
     assert all(f.solution.status.value == "optimal" for f in found.values())
     assert np.allclose(values, values[0], rtol=1e-9, atol=0)
+
+
+def test_outer_approximation_at_32_steps_bypassing_the_kdtree(tmp_path, capsys):
+    """`--backend highs` at 32 steps (target 0.3 rad): the outer approximation in the
+    final residuals proves the KD-tree search's optimum, within its node budget."""
+    path = tmp_path / "single32.pzs"
+    path.write_text(longer(32, "0.3"), encoding="utf-8")
+    oa = schedule_json(path, capsys, "--backend", "highs")
+    assert (oa["solver"], oa["status"], oa["checked"]) == ("highs-oa", "optimal", True)
+    kd = step_one(path, "kdtree").solution
+    assert oa["objective"] == pytest.approx(kd.objective, rel=1e-9)
+    found = step_one(path, "highs").solution
+    assert found.info["nodes"] <= found.info["node_budget"] and found.info["residuals"] == 2
+
+
+@pytest.mark.slow
+def test_outer_approximation_at_45_steps_on_the_printed_target(tmp_path):
+    """Beyond the KD-tree's 40 steps on the printed target (0.1 rad): the MILP's LP
+    relaxation reaches the target until nearly every step is fixed, so the node budget
+    ends the search: `feasible`, the gap said, the sequence re-simulates to the reported
+    objective and the bound lies below it (the 40-step optimum is 3.7e-9)."""
+    from pzc.backends.error_terms import ErrorTerms
+
+    path = tmp_path / "single45.pzs"
+    path.write_text(longer(45), encoding="utf-8")
+    found = step_one(path, "highs")
+    sol = found.solution
+    assert sol.status.value in ("optimal", "feasible"), sol.message
+    spec = api.load(path)
+    exact = ErrorTerms(api.build(spec, "single").discrete).sequence_error(found.levels)
+    assert sol.objective == pytest.approx(exact, rel=1e-12)
+    assert 0 <= sol.bound <= sol.objective
+    if sol.status.value == "feasible":
+        assert sol.info["limit"] == "nodes" and sol.message.startswith("node budget")
+        assert sol.info["nodes"] >= sol.info["node_budget"] and sol.info["gap"] > 0

@@ -439,7 +439,7 @@ class OuterApproximation:
     def _messages(self) -> dict:
         return {"closed": "outer approximation closed the gap",
                 "budget": f"node budget {self.node_budget} reached (deterministic; "
-                "`--node-limit` raises it)",
+                "SolveOptions.node_limit sets it)",
                 "limit": "the time limit (a safety net) cut the search short",
                 "rounds": f"round limit {MAX_ROUNDS} reached",
                 "stalled": "no new cut point (MILP tolerances); gap not closed",
