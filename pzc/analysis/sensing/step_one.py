@@ -15,8 +15,9 @@ join). ``--backend auto`` therefore picks, for ``minimize error``:
    objective and without a horizon limit.
 
 Measured on examples/sensing.pzs `single` with a longer horizon (docs/sensing.md):
-``kdtree`` 0.4 s at 30 steps and ~19 s at 40; the outer approximation needed 40-70 s
-already at 25 steps and the OSQP branch and bound stopped at its node limit there.
+``kdtree`` 0.4 s at 30 steps and ~19 s at 40; on the printed target the outer
+approximation ends at its deterministic node budget (``feasible`` with the gap, 14-19 s
+at 25-45 steps), and the OSQP branch and bound stopped at its node limit at 25 steps.
 ``minimize energy`` (thesis 4.5) goes to ``highs``, a MILP.
 """
 from __future__ import annotations
