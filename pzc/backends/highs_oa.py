@@ -180,7 +180,9 @@ class OuterApproximation:
         self.points: set = set()
         self.h = None
         self.node_budget = int(options.node_limit) if options.node_limit else NODE_BUDGET
-        self.best_x, self.ub_value, self.lb_value = None, np.inf, -np.inf
+        self.best_x, self.ub_value = None, np.inf
+        # minimize error is a sum of squares: f >= 0 whatever f*'s rounding (-7e-14 at 60 steps)
+        self.lb_value = 0.0 if "error-objective" in ir.passes and ir.sense == "min" else -np.inf
         self.nodes, self.rounds, self.rescales = 0, 0, 0
         self.last_status = ""
         self.active_cuts = 0
