@@ -22,7 +22,8 @@ from pzc.backends.osqp import OsqpBackend  # noqa: E402
 from pzc.backends.osqp_bnb import _Relaxation, solve_bnb  # noqa: E402
 from pzc.compiler.lower import lower  # noqa: E402
 from pzc.ir import Status, VarKind  # noqa: E402
-from test_error_objective import ROOT, brute_error, random_error_task, same  # noqa: E402
+from conftest import ROOT  # noqa: E402
+from test_error_objective import brute_error, random_error_task, same  # noqa: E402
 
 
 def bnb(task, **kw):
