@@ -1,5 +1,6 @@
 """The `pzc` command: arguments -> API calls -> exit codes (0 solved, 1 infeasible or
-solver failure, 2 bad input or usage). Thin on purpose; the work is in pzc.api."""
+solver failure, 2 bad input or usage, 3 internal error). Thin on purpose; the work is in
+pzc.api."""
 from __future__ import annotations
 
 import argparse
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from pzc.diagnostics import Diagnostic, PzcError, render_all, suggest
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 class UsageError(Exception):
@@ -27,6 +28,9 @@ def make_parser() -> argparse.ArgumentParser:
     from pzc.backends import backend_names
 
     p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators")
+    p.add_argument("--debug", action="store_true",
+                   help="show the Python traceback of an internal error (exit code 3); "
+                   "accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     c = sub.add_parser("compile", help="compile, solve, verify by simulation and report")
@@ -133,8 +137,9 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args = make_parser().parse_args(argv)
+    argv, args = list(sys.argv[1:] if argv is None else argv), None
+    try:  # --debug is accepted anywhere on the line
+        args = make_parser().parse_args([a for a in argv if a != "--debug"])
         return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)
@@ -146,6 +151,26 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except Exception as exc:  # last resort: a bug of ours must never read as "infeasible"
+        return _internal_error(exc, args, "--debug" in argv)
+
+
+def _internal_error(exc: Exception, args, debug: bool) -> int:
+    """One line on stderr naming the exception, the spec and the task (exit 3); the
+    traceback only with --debug. The fuzz harness (fuzz/) fails on any input that gets here."""
+    if debug:
+        import traceback
+
+        traceback.print_exc()
+    where = ", ".join(f"{label} {value}" for label, value in
+                      (("spec", getattr(args, "spec", None)),
+                       ("task", getattr(args, "task", None) or getattr(args, "name", None)))
+                      if value)
+    message = " ".join(str(exc).split())[:300]
+    print(f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({where})" if where else "")
+          + "; please report it at the pzc issue tracker with the command and the spec; "
+          "rerun with --debug for the traceback", file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
