@@ -59,10 +59,10 @@ def position_problem(diag, path: str, lines: list[str]) -> str:
     line = lines[span.line - 1]
     if not 1 <= span.column <= len(line) + 1:
         return f"[{diag.code}] {diag.message!r}: column {span.column} outside line {span.line}"
-    at_line_end = span.column == len(line) + 1
     end = span.end_column - 1 if span.end_line == span.line else len(line)
-    if not at_line_end and not line[span.column - 1:end].strip():
-        return f"[{diag.code}] {diag.message!r}: the caret text at {span} is empty"
+    after_text = not line[span.column - 1:].strip(" \t") and line[:span.column - 1].strip()
+    if not line[span.column - 1:end].strip(" \t") and not after_text:  # the end of a line's text
+        return f"[{diag.code}] {diag.message!r}: the caret text at {span} is empty"  # is fine (EOF)
     return ""
 
 
@@ -111,7 +111,8 @@ def _cli_outcome(argv: list[str], outcome: Outcome) -> Outcome | None:
         return None
     lines = [ln for ln in err.splitlines() if "internal error" in ln] or err.splitlines()[-1:]
     klass = "memory" if "MemoryError" in err else "guard"
-    return Outcome(klass, f"pzc {" ".join(argv)} -> exit {code}: {" ".join(lines)[:300]}", outcome.commands)
+    said = " ".join(lines)[:300]
+    return Outcome(klass, f"pzc {' '.join(argv)} -> exit {code}: {said}", outcome.commands)
 
 
 def _worst(outcome: Outcome, code: int) -> None:

@@ -32,9 +32,11 @@ from pzc.report import Result, build_result
 
 def load(path: str | Path) -> model.Spec:
     """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
+    from pzc.grammar.source import read
+
     path = Path(path)
     try:
-        source = path.read_text(encoding="utf-8")
+        source = read(path)
     except OSError as exc:
         raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
                                   help="check the file name")) from None
@@ -101,7 +103,20 @@ def build(spec: model.Spec, task: Optional[str] = None,
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=False)
     lowered = lower(discrete, options)
+    _check_numbers(spec, t, lowered)
     return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0)
+
+
+def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) -> None:
+    """Refuse a model whose numbers no solver takes (e.g. an inertia of 1e19 kg*m^2 makes
+    final-box rows of 1e31 after scaling) instead of handing it to one."""
+    problem = lowered.ir.numeric_problem() if lowered is not None else ""
+    if problem:
+        span = t.span
+        raise PzcError(Diagnostic(
+            "E-range", f"task '{t.name}' gives a model with {problem}", span,
+            text=span_text(spec.source, span), expected="physical values whose model solvers can represent",
+            help="check the magnitudes and units of the actuator and circuit values this task uses"))
 
 
 def _build_modes(spec, t, options, t0) -> Compiled:
@@ -117,6 +132,7 @@ def _build_modes(spec, t, options, t0) -> Compiled:
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=True)
     lowered, note = api_modes.lower_or_reason(discrete, options)
+    _check_numbers(spec, t, lowered)
     return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0, note or "")
 
 

@@ -174,11 +174,13 @@ def _internal_error(exc: Exception, args, debug: bool) -> int:
 
 
 def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
+    from pzc.grammar.source import for_display
+
     out = {}
     for d in diags:
         path = Path(d.span.file)
         if d.span.file not in out and path.is_file():
-            out[d.span.file] = path.read_text(encoding="utf-8", errors="replace")
+            out[d.span.file] = for_display(path)
     return out
 
 

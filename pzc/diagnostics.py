@@ -93,7 +93,7 @@ def render(diag: Diagnostic, source: str | None = None) -> str:
     head = f"{diag.span}: {diag.severity}[{diag.code}]: {diag.message}"
     lines = [head]
     if source is not None and diag.span.line > 0:
-        src_lines = source.splitlines()
+        src_lines = source.split("\n")  # lines as the parser counts them (\n only)
         if diag.span.line <= len(src_lines):
             text = src_lines[diag.span.line - 1]
             number = str(diag.span.line)
@@ -118,7 +118,7 @@ def render_all(diags: Sequence[Diagnostic], sources: dict[str, str] | None = Non
 
 def span_text(source: str, span: Span) -> str:
     """The source text a span covers (its first line only), for ``Diagnostic.text``."""
-    lines = source.splitlines()
+    lines = source.split("\n")
     if not (0 < span.line <= len(lines)):
         return ""
     line = lines[span.line - 1]

@@ -22,6 +22,7 @@ from pzc.compiler.signals import signal_infos
 from pzc.diagnostics import NO_SPAN, DiagnosticSink, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
+from pzc.grammar.source import check_size
 
 PHYSICAL = {"inertia": "kg*m^2", "damping": "N*m*s/rad", "stiffness": "N*m/rad", "gain": "N*m/V"}
 TRANSFER = ("transfer", "output")
@@ -31,10 +32,14 @@ FORMS = {"physical": tuple(PHYSICAL), "transfer": TRANSFER, "discrete": DISCRETE
 FIELD_HINT = {**PHYSICAL, **ELECTRICAL, "sample": "ms", "output": "", "transfer": "",
               "A": "", "B": "", "states": ""}
 MAX_POWER = 32  # |exponent| allowed in a transfer expression
+# Horizon limit, checked before anything is allocated: 5x the longest example (200 steps);
+# at 1,000 steps the largest models (two actuators on a charge-recovery circuit) build in ~5 s.
+MAX_STEPS = 1000
 
 
 def analyse(source: str, file: str = "<input>") -> model.Spec:
     """Parse and check a .pzs source; raise PzcError with every problem found."""
+    check_size(source, file)
     tree = parse(source, file)
     return Analyser(source, file).spec(tree)
 
@@ -128,7 +133,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def __init__(self, source: str, file: str):
         self.source, self.file = source, file
         self.sink = DiagnosticSink()
-        self.lines = source.splitlines()
+        self.lines = source.split("\n")  # the parser counts lines by \n only
 
     # -- helpers ----------------------------------------------------------------------
     def text(self, span: Span) -> str:
@@ -727,7 +732,18 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             self.error("E-horizon", "zero horizon" if number.value == 0 else "negative horizon",
                        number.span, expected="at least 1 step")
             return None
-        return int(number.value)
+        return self.within_limit(number.value, number.span)
+
+    def within_limit(self, steps: float, span: Span, sample: Optional[float] = None) -> Optional[int]:
+        """The step count if at most MAX_STEPS (refused before any model is built)."""
+        if steps <= MAX_STEPS:
+            return int(steps)
+        help_ = "shorten the horizon, or sample more slowly"
+        if sample is not None:
+            help_ += f" (at {sample:g} s per sample, {MAX_STEPS} steps are {MAX_STEPS * sample:g} s)"
+        self.error("E-limit", f"the horizon has {steps:.6g} steps, more than the {MAX_STEPS} pzc "
+                   "compiles", span, expected=f"at most {MAX_STEPS} steps", help=help_)
+        return None
 
     def horizon(self, quantity: ast.Quantity, sample) -> Optional[int]:
         value = self.si(quantity, "s", "horizon")
@@ -740,6 +756,8 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if sample is None:
             return None
         ratio = value / sample
+        if ratio > MAX_STEPS + 0.5:  # also inf: 1e308 s at 1e-300 s
+            return self.within_limit(ratio, quantity.span, sample)
         k = round(ratio)
         if k >= 1 and abs(ratio - k) <= 1e-9 * max(1.0, ratio):
             return int(k)

@@ -11,14 +11,16 @@ from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer, Tree, v_args
 from lark.exceptions import LarkError, UnexpectedInput, VisitError
 
-from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.diagnostics import Diagnostic, PzcError, Span, span_text
 from pzc.grammar import ast
 from pzc.grammar.syntax_errors import translate
 
 GRAMMAR_PATH = Path(__file__).with_name("pzs.lark")
+MAX_DEPTH = 100  # nesting levels of the parse tree: every later stage may recurse this deep
+MAX_UNIT_POWER = 12  # |exponent| of a unit factor, e.g. s^-2
 
 
 @lru_cache(maxsize=1)
@@ -40,6 +42,7 @@ def parse(source: str, file: str = "<input>") -> ast.Spec:
         raise PzcError(translate(err, source, file)) from None
     except LarkError as err:  # pragma: no cover - defensive: never a lark traceback
         raise PzcError(Diagnostic("E-syntax", f"cannot parse: {err}", Span(file, 1, 1, 1, 2))) from None
+    _check_depth(tree, source, file)
     try:
         blocks = ToAst(file).transform(tree)
     except VisitError as err:
@@ -47,6 +50,23 @@ def parse(source: str, file: str = "<input>") -> ast.Spec:
             raise err.orig_exc from None
         raise
     return ast.Spec(tuple(blocks), file)
+
+
+def _check_depth(tree: Tree, source: str, file: str) -> None:
+    """Refuse a tree nested deeper than MAX_DEPTH (e.g. ``((((s))))`` or ``s+s+...+s``
+    thousands of times) before the recursive stages see it; walked without recursion."""
+    stack = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            meta = node.meta
+            span = Span(file, meta.line, meta.column, meta.line, meta.column + 1)
+            raise PzcError(Diagnostic(
+                "E-limit", f"this expression is nested more than {MAX_DEPTH} levels deep",
+                span, text=span_text(source, span) or "(",
+                expected=f"at most {MAX_DEPTH} nested operations, parentheses or brackets",
+                help="write the polynomial in expanded form, or split the sum"))
+        stack.extend((child, depth + 1) for child in node.children if isinstance(child, Tree))
 
 
 def _tok_span(file: str, tok: Token) -> Span:
@@ -375,6 +395,11 @@ class ToAst(Transformer):
 
     def unit_factor(self, meta, children):
         power = children[1].value if len(children) > 1 else 1
+        if not abs(power) <= MAX_UNIT_POWER:  # also NaN and inf (1e309)
+            span = children[1].span
+            raise PzcError(Diagnostic("E-unit", f"unit exponent {children[1].text} is out of range", span,
+                                      text=children[1].text, expected=f"an exponent between "
+                                      f"-{MAX_UNIT_POWER} and {MAX_UNIT_POWER}, e.g. s^-2"))
         if power == int(power):
             power = int(power)
         return ast.UnitFactor(str(children[0]), power, self._span(meta))

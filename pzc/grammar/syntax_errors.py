@@ -81,8 +81,8 @@ def _expected_keywords(names) -> list[str]:
 
 
 def _offset(source: str, line: int, column: int) -> int:
-    lines = source.splitlines(keepends=True)
-    return sum(len(s) for s in lines[: line - 1]) + column - 1
+    lines = source.split("\n")  # lark counts lines by \n only
+    return sum(len(s) + 1 for s in lines[: line - 1]) + column - 1
 
 
 def _previous_word(source: str, line: int, column: int):
@@ -142,8 +142,9 @@ def _unexpected_chars(err: UnexpectedCharacters, source: str, file: str) -> Diag
     help_ = ""
     if word:
         help_ = suggest(text, _expected_keywords(err.allowed or ()))
-    return Diagnostic("E-syntax", f"unexpected '{text}'", span, text=text,
-                      expected=expected, help=help_)
+    shown = text if text.isprintable() else f"character U+{ord(text[0]):04X}"  # e.g. a NUL or NEL
+    return Diagnostic("E-syntax", f"unexpected '{text}'" if text.isprintable() else f"unexpected {shown}",
+                      span, text=text, expected=expected, help=help_)
 
 
 def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnostic:

@@ -28,6 +28,10 @@ class VarKind(IntEnum):
     INTEGER = 2
 
 
+MAX_COEFFICIENT = 1e15  # HiGHS large_matrix_value: larger entries make it reject the model
+MAX_BOUND = 1e20  # HiGHS infinite_bound: finite bounds beyond it read as infinite
+
+
 @dataclass(frozen=True)
 class Block:
     """A contiguous range of variables or rows, with the pass that created it."""
@@ -118,6 +122,31 @@ class IRModel:
             if b.name == name:
                 return b
         raise KeyError(f"no row block {name!r}; have {[b.name for b in self.row_blocks]}")
+
+    def numeric_problem(self) -> str:
+        """Why a solver could not take these numbers ('' when it can): a NaN, a coefficient
+        beyond MAX_COEFFICIENT or a finite bound beyond MAX_BOUND, which solvers read as
+        infinite (HiGHS: large_matrix_value 1e15, infinite_bound 1e20), named by its block."""
+        n = self.n_rows
+        one_sided = np.concatenate([self.row_lo == -np.inf, self.row_hi == np.inf])
+        checks = [("coefficient", self.A.data, MAX_COEFFICIENT, None, ()),
+                  ("objective coefficient", self.c, MAX_BOUND, None, self.var_blocks),
+                  ("row bound", np.concatenate([self.row_lo, self.row_hi]), MAX_BOUND, one_sided,
+                   self.row_blocks)]
+        if self.is_quadratic:
+            checks.append(("quadratic coefficient", self.Q.data, MAX_COEFFICIENT, None, ()))
+        for what, values, limit, allowed, blocks in checks:
+            values = np.asarray(values, dtype=float)
+            bad = ~(np.abs(values) <= limit)  # NaN and inf too
+            if allowed is not None:
+                bad &= ~allowed
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                at = i % n if what == "row bound" else i
+                owner = next((b.name for b in blocks if b.start <= at < b.start + b.size), "")
+                return (f"a {what} of {values[i]:.3g}" + (f" in {owner!r}" if owner else "")
+                        + f" (solvers take magnitudes up to {limit:.0e})")
+        return ""
 
     def has_var_block(self, name: str) -> bool:
         return any(b.name == name for b in self.var_blocks)

@@ -80,9 +80,13 @@ class Study:
 
 
 def _source(spec_path: Union[str, Path]) -> tuple[str, str]:
+    from pzc.grammar.source import check_size, read
+
     path = Path(spec_path)
     try:
-        return path.read_text(encoding="utf-8"), str(path)
+        source = read(path)
+        check_size(source, str(path))
+        return source, str(path)
     except OSError as exc:
         raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
                                   help="check the file name")) from None

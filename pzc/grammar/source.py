@@ -1,0 +1,64 @@
+"""Spec bytes -> text, with the limits checked before anything is parsed.
+
+A .pzs file is UTF-8 (a leading byte-order mark is allowed and dropped); line ends may be
+``\\n``, ``\\r\\n`` or ``\\r`` and all become ``\\n``, the only line break that the parser
+and the diagnostics count. A file that is not UTF-8 or is larger than
+:data:`MAX_SOURCE_CHARS` is refused with a positioned diagnostic instead of being parsed
+(the largest example is ~6 kB; parsing runs at ~100 kB/s).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from pzc.diagnostics import Diagnostic, PzcError, Span
+
+MAX_SOURCE_CHARS = 256 * 1024
+BOM = "\ufeff"
+
+
+def normalise(text: str) -> str:
+    """Drop a byte-order mark and make every line end ``\\n``."""
+    if text.startswith(BOM):
+        text = text[1:]
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def position(text: str, offset: int) -> tuple[int, int]:
+    """1-based (line, column) of a character offset, counting ``\\n`` only."""
+    line = text.count("\n", 0, offset) + 1
+    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
+def decode(data: bytes, file: str) -> str:
+    """The file's text; a byte that is not UTF-8 is an E-encoding error at its position."""
+    try:
+        return normalise(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        before = normalise(data[:exc.start].decode("utf-8", errors="replace"))
+        line, col = position(before, len(before))
+        raise PzcError(Diagnostic(
+            "E-encoding", f"byte 0x{data[exc.start]:02x} is not UTF-8 text", Span(file, line, col, line, col + 1),
+            text=data[exc.start:exc.end].decode("latin-1"), expected="a UTF-8 text file",
+            help="save the file as UTF-8 (a .pzs file is text)")) from None
+
+
+def check_size(text: str, file: str) -> None:
+    """Refuse a source longer than MAX_SOURCE_CHARS before parsing it."""
+    if len(text) <= MAX_SOURCE_CHARS:
+        return
+    line, col = position(text, MAX_SOURCE_CHARS)
+    raise PzcError(Diagnostic(
+        "E-limit", f"the file has {len(text):,} characters, more than the {MAX_SOURCE_CHARS:,} pzc reads",
+        Span(file, line, col, line, col + 1), text=text[MAX_SOURCE_CHARS],
+        expected=f"a spec of at most {MAX_SOURCE_CHARS:,} characters",
+        help="split the file, or vary values with `pzc sweep` instead of writing out many tasks"))
+
+
+def read(path: Path) -> str:
+    """The text of a spec file (raises PzcError for a file that is not UTF-8)."""
+    return decode(path.read_bytes(), str(path))
+
+
+def for_display(path: Path) -> str:
+    """The text of a file for rendering diagnostics: as :func:`read`, never raising."""
+    return normalise(path.read_bytes().decode("utf-8", errors="replace"))
