@@ -44,9 +44,10 @@ class Budget:
 
 
 def source_lines(data: bytes) -> list[str]:
-    """The file's lines as a reader sees them (newlines: \\n, \\r\\n and \\r)."""
-    text = data.decode("utf-8", errors="replace")
-    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    """The file's lines as pzc documents them (a BOM dropped; line ends \\n, \\r\\n, \\r)."""
+    from pzc.grammar.source import normalise
+
+    return normalise(data.decode("utf-8", errors="replace")).split("\n")
 
 
 def position_problem(diag, path: str, lines: list[str]) -> str:

@@ -157,7 +157,7 @@ def deep_transfer(rng: random.Random, text: str) -> str:
 def long_file(rng: random.Random, text: str) -> str:
     """The file's blocks many times over (names kept: duplicates) or one very long line."""
     if rng.random() < 0.5:
-        return text * rng.choice((20, 200, 2000))
+        return text * rng.choice((5, 12, 20, 200, 2000))
     return text + "\n# " + "x" * rng.choice((10_000, 1_000_000)) + "\n"
 
 

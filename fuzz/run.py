@@ -171,12 +171,18 @@ def save_failure(out: Path, item: FuzzInput, outcome: Outcome) -> Path:
     return path
 
 
-def signature(outcome: Outcome) -> str:
-    """A failure's kind for grouping: the exception and where it was raised, or the class."""
-    detail = outcome.detail.split(": ", 1)[-1]
-    head = detail.split(":", 1)[0]
-    where = detail.rsplit(" at ", 1)[-1] if " at " in detail else ""
-    return f"{outcome.klass}: {head} {where}".strip()
+def signature(outcome: Outcome, origin: str) -> str:
+    """A failure's kind for grouping: the exception and where it was raised, the diagnostic
+    code of an unpositioned one, or for a hang or crash the mutation operators."""
+    what, _, detail = outcome.detail.partition(": ")
+    if outcome.klass in ("traceback", "guard"):
+        where = detail.rsplit(" at ", 1)[-1] if " at " in detail else ""
+        exc = detail.split(": ")[-2].split()[-1] if outcome.klass == "guard" and ": " in detail else \
+            detail.split(":", 1)[0]
+        return f"{outcome.klass}: {exc} {where}".strip()
+    if outcome.klass == "unpositioned":
+        return f"unpositioned: {what} {detail.split(']', 1)[0]}]"
+    return f"{outcome.klass}: {origin.split(':')[0]} {origin.split(':')[-1]}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -208,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     def on_result(item: FuzzInput, outcome: Outcome) -> None:
         counts[outcome.klass] += 1
         if outcome.failed:
-            kinds[signature(outcome)] += 1
+            kinds[signature(outcome, item.origin)] += 1
             failures.append({"index": item.index, "origin": item.origin, "class": outcome.klass,
                              "detail": outcome.detail, "file": str(save_failure(out, item, outcome))})
         done = sum(counts.values())

@@ -4,7 +4,8 @@ A .pzs file is UTF-8 (a leading byte-order mark is allowed and dropped); line en
 ``\\n``, ``\\r\\n`` or ``\\r`` and all become ``\\n``, the only line break that the parser
 and the diagnostics count. A file that is not UTF-8 or is larger than
 :data:`MAX_SOURCE_CHARS` is refused with a positioned diagnostic instead of being parsed
-(the largest example is ~6 kB; parsing runs at ~100 kB/s).
+(the largest example is ~6 kB; the parser takes ~10-100 us per token, so a 64 KiB file
+of one-character tokens takes up to ~3 s, and a 10 MB one would take minutes).
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pathlib import Path
 
 from pzc.diagnostics import Diagnostic, PzcError, Span
 
-MAX_SOURCE_CHARS = 256 * 1024
+MAX_SOURCE_CHARS = 64 * 1024
 BOM = "\ufeff"
 
 
@@ -46,10 +47,12 @@ def check_size(text: str, file: str) -> None:
     """Refuse a source longer than MAX_SOURCE_CHARS before parsing it."""
     if len(text) <= MAX_SOURCE_CHARS:
         return
-    line, col = position(text, MAX_SOURCE_CHARS)
+    head = text[:MAX_SOURCE_CHARS].rstrip()  # point at the last word within the limit
+    at = len(head) - 1 if head else len(text) - len(text.lstrip())
+    line, col = position(text, at)
     raise PzcError(Diagnostic(
         "E-limit", f"the file has {len(text):,} characters, more than the {MAX_SOURCE_CHARS:,} pzc reads",
-        Span(file, line, col, line, col + 1), text=text[MAX_SOURCE_CHARS],
+        Span(file, line, col, line, col + 1), text=text[at],
         expected=f"a spec of at most {MAX_SOURCE_CHARS:,} characters",
         help="split the file, or vary values with `pzc sweep` instead of writing out many tasks"))
 

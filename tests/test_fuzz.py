@@ -1,0 +1,140 @@
+"""The fuzz harness's short budget (CI) and the last-resort guard of the CLI.
+
+The long budget runs on demand: ``python -m fuzz.run --count 10000 --seed 1 --workers 2``
+(docs/reliability.md). Here: a few hundred seeded mutations of the examples in-process
+through the API and `pzc check`, the front-end crash classes found by fuzzing, one short
+run of the runner itself (worker processes, classification), and a Hypothesis test on
+specs drawn from the grammar.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+import pzc.api as api
+from pzc.cli import main
+from pzc.diagnostics import PzcError
+
+from fuzz.check import Budget, position_problem, run_input, source_lines
+from fuzz.grammar import pzs_specs
+from fuzz.mutate import mutated
+
+ROOT = Path(__file__).resolve().parent.parent
+BRIEF = (ROOT / "examples" / "brief.pzs").read_text(encoding="utf-8")
+
+
+def _expect_refusal(tmp_path, data: bytes, code: str, message: str):
+    """api.load refuses with one positioned diagnostic; `pzc check` exits 2 without a guard line."""
+    path = tmp_path / "spec.pzs"
+    path.write_bytes(data)
+    with pytest.raises(PzcError) as info:
+        api.load(path)
+    for diag in info.value.diagnostics:
+        assert position_problem(diag, str(path), source_lines(data)) == ""
+    assert main(["check", str(path)]) == 2
+    return next(d for d in info.value.diagnostics if d.code == code and message in d.message)
+
+
+def test_guard_turns_an_unexpected_exception_into_one_line_and_exit_3(monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise KeyError("levels")
+
+    monkeypatch.setattr(api, "load", broken)
+    assert main(["check", "examples/brief.pzs"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err == ("pzc: internal error: KeyError: 'levels' (spec examples/brief.pzs); please report "
+                   "it at the pzc issue tracker with the command and the spec; rerun with --debug "
+                   "for the traceback")
+    assert main(["compile", "examples/brief.pzs", "--task", "step", "--debug"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "in broken" in err
+    assert err.strip().splitlines()[-1].startswith(
+        "pzc: internal error: KeyError: 'levels' (spec examples/brief.pzs, task step);")
+
+
+@pytest.mark.parametrize("data, code, message, line, col", [
+    (b"# ok\nactuator a {\n  gain 1 \xff V\n}\n", "E-encoding", "byte 0xff is not UTF-8", 3, 10),
+    (b"\xef\xbb\xbfactuator a { gain 1 V^1e309 }", "E-unit", "unit exponent 1e309", 1, 23),
+    (("task t { steps 9223372036854775808 }").encode(), "E-limit", "more than the 1000", 1, 16),
+])
+def test_front_end_refusals_are_positioned(tmp_path, data, code, message, line, col):
+    diag = _expect_refusal(tmp_path, data, code, message)
+    assert (diag.span.line, diag.span.column) == (line, col)
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("horizon  2 ms", "horizon  1e308 s", "the horizon has inf steps"),
+    ("horizon  2 ms", "horizon  9223372036854775808 ms", "the horizon has 9.22337e+19 steps"),
+    ("sample   0.1 ms", "sample   1e-300 s", "the horizon has 2e+297 steps"),
+    ("horizon  2 ms", "steps 100000", "the horizon has 100000 steps"),
+])
+def test_huge_horizons_are_refused_before_building(tmp_path, old, new, message):
+    diag = _expect_refusal(tmp_path, BRIEF.replace(old, new).encode(), "E-limit", message)
+    assert diag.expected == "at most 1000 steps"
+
+
+@pytest.mark.parametrize("expr", ["(" * 5000 + "s" + ")" * 5000, "-" * 5000 + "s", "+".join(["s"] * 5000)])
+def test_deep_transfer_functions_hit_the_nesting_limit_or_parse(tmp_path, expr):
+    spec = BRIEF.replace("transfer    64151", f"transfer    {expr} * 64151")
+    path = tmp_path / "spec.pzs"
+    path.write_text(spec, encoding="utf-8")
+    try:
+        api.load(path)
+    except PzcError as exc:
+        assert exc.first.code in ("E-limit", "E-value"), exc.first
+        assert position_problem(exc.first, str(path), source_lines(spec.encode())) == ""
+
+
+def test_long_files_are_refused_with_the_position_of_the_limit(tmp_path):
+    diag = _expect_refusal(tmp_path, (BRIEF * 100).encode(), "E-limit", "more than the 65,536")
+    assert diag.span.line > 1
+
+
+def test_a_model_no_solver_takes_is_refused_at_compile(tmp_path, capsys):
+    path = tmp_path / "spec.pzs"
+    path.write_text(BRIEF.replace("1.4e-12 kg*m^2", "9223372036854775808 kg*m^2"), encoding="utf-8")
+    assert main(["compile", str(path), "--task", "step"]) == 2
+    err = capsys.readouterr().err
+    assert "error[E-range]: task 'step' gives a model with a row bound of 1.1e+31 in 'final'" in err
+
+
+def test_short_budget_of_mutated_examples_in_process(tmp_path):
+    """300 seeded mutations through pzc.api.load, `pzc check` and pzc.api.build: only
+    PzcError, only exits 0/1/2, every diagnostic positioned."""
+    failures = []
+    budget = Budget(tasks=2, solve_share=0.0, seed=11)
+    for index in range(300):
+        item = mutated(11, index)
+        if len(item.data) > 70_000:  # the size limit's own test covers these; keep CI short
+            continue
+        outcome = run_input(item.data, tmp_path / "input.pzs", budget, index)
+        if outcome.failed:
+            failures.append((index, item.origin, outcome.klass, outcome.detail))
+    assert failures == []
+
+
+@settings(max_examples=150, deadline=None, derandomize=True, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(pzs_specs())
+def test_grammar_drawn_specs_only_raise_positioned_diagnostics(text):
+    try:
+        api.loads(text, "drawn.pzs")
+    except PzcError as exc:
+        for diag in exc.diagnostics:
+            assert position_problem(diag, "drawn.pzs", source_lines(text.encode("utf-8", "surrogatepass"))) == ""
+
+
+def test_runner_classifies_and_saves(tmp_path):
+    """The runner end to end, with worker processes: a tiny run writes its summary."""
+    from fuzz.run import main as run_main
+
+    code = run_main(["--count", "6", "--seed", "3", "--workers", "1", "--solve-share", "0",
+                     "--out", str(tmp_path)])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["count"] == 6 and sum(summary["counts"].values()) == 6
+    assert code == (1 if summary["failures"] else 0)
+    assert summary["failures"] == []
