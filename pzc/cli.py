@@ -163,8 +163,8 @@ def _internal_error(exc: Exception, args, debug: bool) -> int:
 
         traceback.print_exc()
     where = ", ".join(f"{label} {value}" for label, value in
-                      (("spec", getattr(args, "spec", None)),
-                       ("task", getattr(args, "task", None) or getattr(args, "name", None)))
+                      (("spec", getattr(args, "spec", None)), ("task", getattr(args, "task", None)),
+                       ("block", getattr(args, "name", None)))
                       if value)
     message = " ".join(str(exc).split())[:300]
     print(f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({where})" if where else "")

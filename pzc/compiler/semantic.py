@@ -35,6 +35,9 @@ MAX_POWER = 32  # |exponent| allowed in a transfer expression
 # Horizon limit, checked before anything is allocated: 5x the longest example (200 steps);
 # at 1,000 steps the largest models (two actuators on a charge-recovery circuit) build in ~5 s.
 MAX_STEPS = 1000
+# Magnitudes of quantities in SI units: products of a few such values (energies, powers,
+# discretised dynamics) stay far from float overflow (1e308) and underflow (1e-308).
+SI_MIN, SI_MAX = 1e-30, 1e30
 
 
 def analyse(source: str, file: str = "<input>") -> model.Spec:
@@ -158,6 +161,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if not math.isfinite(value):
             self.error("E-value", "the value is not a finite number", quantity.value.span,
                        expected="a finite number")
+            return None
+        if value != 0 and not SI_MIN <= abs(value) <= SI_MAX:
+            self.error("E-value", f"{what} is {value:.3g} {unit}, outside the range pzc computes with",
+                       quantity.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g} {unit}",
+                       help="check the unit prefix and the exponent")
             return None
         return value
 
