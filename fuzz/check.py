@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import random
+import re
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,14 +107,17 @@ def run_cli(argv: list[str]) -> tuple[int, str]:
 
 
 def _cli_outcome(argv: list[str], outcome: Outcome) -> Outcome | None:
-    code, err = run_cli(argv)
+    """Run one command (with --debug, so a guard hit comes with its traceback)."""
+    code, err = run_cli(argv + ["--debug"])
     outcome.commands.append((" ".join(argv), code))
     if code in (0, 1, 2):
         return None
     lines = [ln for ln in err.splitlines() if "internal error" in ln] or err.splitlines()[-1:]
+    frames = re.findall(r'File "([^"]*/pzc/[^"]*)", line (\d+)', err)
+    where = f" at {Path(frames[-1][0]).name}:{frames[-1][1]}" if frames else ""
     klass = "memory" if "MemoryError" in err else "guard"
     said = " ".join(lines)[:300]
-    return Outcome(klass, f"pzc {' '.join(argv)} -> exit {code}: {said}", outcome.commands)
+    return Outcome(klass, f"pzc {' '.join(argv)} -> exit {code}: {said}{where}", outcome.commands)
 
 
 def _worst(outcome: Outcome, code: int) -> None:
@@ -124,10 +128,24 @@ def _worst(outcome: Outcome, code: int) -> None:
         outcome.klass = klass
 
 
-def run_input(data: bytes, path: Path, budget: Budget = Budget(), index: int = 0) -> Outcome:
+def run_command(data: bytes, path: Path, argv: tuple) -> Outcome:
+    """An argument case: the spec written to ``path``, one command on it."""
+    path.write_bytes(data)
+    argv = [a.format(spec=path, dir=path.parent) for a in argv]
+    outcome = Outcome("ok")
+    failure = _cli_outcome(argv, outcome)
+    if failure:
+        return failure
+    _worst(outcome, outcome.commands[-1][1])
+    return outcome
+
+
+def run_input(data: bytes, path: Path, budget: Budget = Budget(), index: int = 0, argv: tuple = ()) -> Outcome:
     """Write ``data`` to ``path`` and run the checks; the first failure wins."""
     import pzc.api as api
 
+    if argv:
+        return run_command(data, path, argv)
     path.write_bytes(data)
     file, lines = str(path), source_lines(data)
     outcome = Outcome("ok")

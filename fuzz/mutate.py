@@ -39,8 +39,9 @@ class FuzzInput:
 
     seed: int
     index: int
-    origin: str  # e.g. "mutate:brief.pzs:number,crlf" or "grammar"
+    origin: str  # e.g. "mutate:brief.pzs:number,crlf", "grammar" or "args:lqr --r 0"
     data: bytes
+    argv: tuple = ()  # for an argument case: the one command to run ({spec}, {dir} filled in)
 
 
 @lru_cache(maxsize=1)
@@ -173,9 +174,12 @@ def many_blocks(rng: random.Random, text: str) -> str:
 
 TEXT_OPERATORS = {f.__name__: f for f in (
     delete_token, duplicate_token, swap_tokens, delete_line, duplicate_line, extreme_number,
-    extreme_number, extreme_number, wrong_unit, wrong_unit, strange_text, random_unicode,
-    truncate, horizon_steps, horizon_steps, deep_transfer, long_file, many_blocks)}
-WEIGHTS = {"long_file": 0.2, "many_blocks": 0.2, "deep_transfer": 0.5, "truncate": 0.5}
+    wrong_unit, strange_text, random_unicode, truncate, horizon_steps, deep_transfer, long_file,
+    many_blocks)}
+# Operators that keep the syntax (numbers, units, horizons) weigh more, so that a good share
+# of inputs gets past the parser into the semantic checks and the compile path.
+WEIGHTS = {"long_file": 0.2, "many_blocks": 0.2, "deep_transfer": 0.5, "truncate": 0.5,
+           "extreme_number": 4.0, "wrong_unit": 2.0, "horizon_steps": 2.0}
 
 
 def _encode(rng: random.Random, text: str) -> tuple[bytes, list[str]]:
@@ -210,3 +214,33 @@ def mutated(seed: int, index: int) -> FuzzInput:
         applied.append(op)
     data, encoding = _encode(rng, text)
     return FuzzInput(seed, index, f"mutate:{name}:{','.join(applied + encoding)}", data)
+
+
+def _example(name: str) -> str:
+    return dict(examples())[name]
+
+
+# The command-line inputs issue 11 lists (each with its spec text): flags and values that
+# no spec mutation reaches. Run once per fuzz run, before the generated inputs.
+ARGUMENT_CASES = (
+    ("table21.pzs", None, ("lqr", "{spec}", "--task", "strict", "--r", "0")),
+    ("table21.pzs", None, ("lqr", "{spec}", "--task", "strict", "--r", "-1")),
+    ("brief.pzs", None, ("compile", "{spec}", "--plot", "{dir}/x.jpgx")),
+    ("brief.pzs", None, ("compile", "{spec}", "--plot", "{dir}/nodir/x.png")),
+    ("tripod.pzs", None, ("gait", "{spec}", "--backend", "foo")),
+    ("power.pzs", ("loss      600 nJ", "loss      0 J"), ("power", "{spec}", "--name", "thesis")),
+    ("power.pzs", ("window    18.2 V .. 19.6 V", "window    48 V .. 50 V"), ("power", "{spec}", "--name", "thesis")),
+    ("sensing.pzs", ("steps    25", "steps    30"), ("schedule", "{spec}", "--task", "single")),
+)
+
+
+def argument_cases(seed: int) -> list[FuzzInput]:
+    """The fixed command-line cases, numbered before the generated inputs (negative index)."""
+    out = []
+    for k, (name, edit, argv) in enumerate(ARGUMENT_CASES):
+        text = _example(name)
+        if edit:
+            text = text.replace(*edit, 1)
+        out.append(FuzzInput(seed, -1 - k, f"args:{name}:{' '.join(argv[:1] + argv[2:])}",
+                             text.encode("utf-8"), argv))
+    return out

@@ -17,6 +17,7 @@ import argparse
 import json
 import multiprocessing
 import os
+import re
 import signal
 import sys
 import time
@@ -26,15 +27,16 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from fuzz.check import CLASSES, Budget, Outcome, run_input
-from fuzz.mutate import FuzzInput, mutated
+from fuzz.mutate import FuzzInput, argument_cases, mutated
 
 CRASH_SIGNALS = {signal.SIGSEGV, signal.SIGBUS, signal.SIGABRT, signal.SIGFPE, signal.SIGILL}
 
 
 def generate(seed: int, count: int, grammar_share: float) -> list[FuzzInput]:
-    """``count`` inputs: mutated examples and a share drawn from the grammar, interleaved."""
+    """The argument cases, then ``count`` inputs: mutated examples and a share drawn from
+    the grammar."""
     n_grammar = round(count * grammar_share)
-    inputs = [mutated(seed, i) for i in range(count - n_grammar)]
+    inputs = argument_cases(seed) + [mutated(seed, i) for i in range(count - n_grammar)]
     if n_grammar:
         from fuzz.grammar import grammar_texts
 
@@ -61,9 +63,9 @@ def _serve(conn, workdir: Path, budget: Budget, memory_bytes: int) -> None:
         item = conn.recv()
         if item is None:
             return
-        index, data = item
+        index, data, argv = item
         try:
-            outcome = run_input(data, workdir / "input.pzs", budget, index)
+            outcome = run_input(data, workdir / "input.pzs", budget, index, argv)
         except MemoryError:
             outcome = Outcome("memory", "MemoryError in the harness itself")
         conn.send(outcome)
@@ -130,7 +132,7 @@ def run(inputs: list[FuzzInput], pool: Pool, time_budget: float, on_result) -> N
         for w in pool.workers:
             if w.item is None and pending:
                 w.item, w.started = pending.pop(), time.monotonic()
-                w.conn.send((w.item.index, w.item.data))
+                w.conn.send((w.item.index, w.item.data, w.item.argv))
         busy = [w for w in pool.workers if w.item]
         ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.5)
         for k, w in enumerate(list(pool.workers)):
@@ -166,6 +168,7 @@ def save_failure(out: Path, item: FuzzInput, outcome: Outcome) -> Path:
     path.write_bytes(item.data)
     path.with_suffix(".txt").write_text(
         f"seed {item.seed} index {item.index}\norigin {item.origin}\nclass {outcome.klass}\n"
+        + (f"command: pzc {' '.join(item.argv)}\n" if item.argv else "") +
         f"{outcome.detail}\ncommands: {outcome.commands}\n"
         f"reproduce: python -m fuzz.run --replay {path}\n", encoding="utf-8")
     return path
@@ -177,9 +180,8 @@ def signature(outcome: Outcome, origin: str) -> str:
     what, _, detail = outcome.detail.partition(": ")
     if outcome.klass in ("traceback", "guard"):
         where = detail.rsplit(" at ", 1)[-1] if " at " in detail else ""
-        exc = detail.split(": ")[-2].split()[-1] if outcome.klass == "guard" and ": " in detail else \
-            detail.split(":", 1)[0]
-        return f"{outcome.klass}: {exc} {where}".strip()
+        exc = re.search(r"internal error: (\w+)", detail) if outcome.klass == "guard" else None
+        return f"{outcome.klass}: {exc.group(1) if exc else detail.split(':', 1)[0]} {where}".strip()
     if outcome.klass == "unpositioned":
         return f"unpositioned: {what} {detail.split(']', 1)[0]}]"
     return f"{outcome.klass}: {origin.split(':')[0]} {origin.split(':')[-1]}"
