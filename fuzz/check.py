@@ -39,7 +39,7 @@ class Budget:
     """How much of the compile path to run per input (deterministic shares, not clocks)."""
 
     tasks: int = 3  # tasks per input taken through pzc.api.build
-    solve_share: float = 0.1  # share of clean inputs that also get a full `pzc compile`
+    solve_share: float = 0.25  # share of clean inputs that also get a full `pzc compile`
     time_limit: float = 5.0  # --time-limit of that compile: only a safety net
     seed: int = 0
 

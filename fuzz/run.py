@@ -67,7 +67,7 @@ def _serve(conn, workdir: Path, budget: Budget, memory_bytes: int) -> None:
         try:
             outcome = run_input(data, workdir / "input.pzs", budget, index, argv)
         except MemoryError:
-            outcome = Outcome("memory", "MemoryError in the harness itself")
+            outcome = Outcome("memory", "MemoryError: over the address-space limit (RLIMIT_AS)")
         conn.send(outcome)
 
 
