@@ -241,6 +241,7 @@ def argument_cases(seed: int) -> list[FuzzInput]:
         text = _example(name)
         if edit:
             text = text.replace(*edit, 1)
-        out.append(FuzzInput(seed, -1 - k, f"args:{name}:{' '.join(argv[:1] + argv[2:])}",
+        changed = f"{edit[1].split()[0]} {' '.join(edit[1].split()[1:])}:" if edit else ""
+        out.append(FuzzInput(seed, -1 - k, f"args:{name}:{changed}{' '.join(argv[:1] + argv[2:])}",
                              text.encode("utf-8"), argv))
     return out

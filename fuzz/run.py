@@ -32,11 +32,11 @@ from fuzz.mutate import FuzzInput, argument_cases, mutated
 CRASH_SIGNALS = {signal.SIGSEGV, signal.SIGBUS, signal.SIGABRT, signal.SIGFPE, signal.SIGILL}
 
 
-def generate(seed: int, count: int, grammar_share: float) -> list[FuzzInput]:
+def generate(seed: int, count: int, grammar_share: float, arguments: bool = True) -> list[FuzzInput]:
     """The argument cases, then ``count`` inputs: mutated examples and a share drawn from
     the grammar."""
     n_grammar = round(count * grammar_share)
-    inputs = argument_cases(seed) + [mutated(seed, i) for i in range(count - n_grammar)]
+    inputs = (argument_cases(seed) if arguments else []) + [mutated(seed, i) for i in range(count - n_grammar)]
     if n_grammar:
         from fuzz.grammar import grammar_texts
 
@@ -199,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--solve-share", type=float, default=Budget.solve_share,
                    help="share of clean inputs that get a full solve (default %(default)s)")
     p.add_argument("--out", type=Path, default=None, help="results folder (default fuzz-out/seed-N)")
+    p.add_argument("--no-arguments", action="store_true",
+                   help="leave out the fixed command-line cases (run first by default)")
     p.add_argument("--replay", type=Path, help="run one saved input in-process and print its outcome")
     args = p.parse_args(argv)
     budget = Budget(solve_share=args.solve_share, seed=args.seed)
@@ -207,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("fuzz-out") / f"seed-{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    inputs = generate(args.seed, args.count, args.grammar_share)
+    inputs = generate(args.seed, args.count, args.grammar_share, not args.no_arguments)
     import pzc.api  # noqa: F401 - imported once here, shared by the forked workers
     import pzc.cli  # noqa: F401
 

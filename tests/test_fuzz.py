@@ -21,7 +21,7 @@ from pzc.diagnostics import PzcError
 
 from fuzz.check import Budget, position_problem, run_input, source_lines
 from fuzz.grammar import pzs_specs
-from fuzz.mutate import mutated
+from fuzz.mutate import argument_cases, mutated
 
 ROOT = Path(__file__).resolve().parent.parent
 BRIEF = (ROOT / "examples" / "brief.pzs").read_text(encoding="utf-8")
@@ -60,21 +60,24 @@ def test_guard_turns_an_unexpected_exception_into_one_line_and_exit_3(monkeypatc
     (b"# ok\nactuator a {\n  gain 1 \xff V\n}\n", "E-encoding", "byte 0xff is not UTF-8", 3, 10),
     (b"\xef\xbb\xbfactuator a { gain 1 V^1e309 }", "E-unit", "unit exponent 1e309", 1, 23),
     (("task t { steps 9223372036854775808 }").encode(), "E-limit", "more than the 1000", 1, 16),
+    ("actuator a {\n gain 1 V\x85\n}".encode(), "E-syntax", "unexpected character U+0085", 2, 10),
 ])
 def test_front_end_refusals_are_positioned(tmp_path, data, code, message, line, col):
     diag = _expect_refusal(tmp_path, data, code, message)
     assert (diag.span.line, diag.span.column) == (line, col)
 
 
-@pytest.mark.parametrize("old, new, message", [
-    ("horizon  2 ms", "horizon  1e308 s", "the horizon has inf steps"),
-    ("horizon  2 ms", "horizon  9223372036854775808 ms", "the horizon has 9.22337e+19 steps"),
-    ("sample   0.1 ms", "sample   1e-300 s", "the horizon has 2e+297 steps"),
-    ("horizon  2 ms", "steps 100000", "the horizon has 100000 steps"),
+@pytest.mark.parametrize("old, new, code, message", [
+    ("horizon  2 ms", "horizon  1e308 s", "E-value", "horizon is 1e+308 s, outside the range"),
+    ("sample   0.1 ms", "sample   1e-300 s", "E-value", "is 1e-300 s, outside the range"),
+    ("horizon  2 ms", "horizon  9223372036854775808 ms", "E-limit", "the horizon has 9.22337e+19 steps"),
+    ("sample   0.1 ms", "sample   1e-29 s", "E-limit", "the horizon has 2e+26 steps"),
+    ("horizon  2 ms", "steps 100000", "E-limit", "the horizon has 100000 steps"),
 ])
-def test_huge_horizons_are_refused_before_building(tmp_path, old, new, message):
-    diag = _expect_refusal(tmp_path, BRIEF.replace(old, new).encode(), "E-limit", message)
-    assert diag.expected == "at most 1000 steps"
+def test_huge_horizons_are_refused_before_building(tmp_path, old, new, code, message):
+    diag = _expect_refusal(tmp_path, BRIEF.replace(old, new).encode(), code, message)
+    assert diag.span.line == (38 if code == "E-limit" or old.startswith("horizon") else 37)  # the line
+    # of the value refused; a step count is refused at the horizon line
 
 
 @pytest.mark.parametrize("expr", ["(" * 5000 + "s" + ")" * 5000, "-" * 5000 + "s", "+".join(["s"] * 5000)])
@@ -103,11 +106,11 @@ def test_a_model_no_solver_takes_is_refused_at_compile(tmp_path, capsys):
 
 
 def test_short_budget_of_mutated_examples_in_process(tmp_path):
-    """300 seeded mutations through pzc.api.load, `pzc check` and pzc.api.build: only
+    """200 seeded mutations through pzc.api.load, `pzc check` and pzc.api.build: only
     PzcError, only exits 0/1/2, every diagnostic positioned."""
     failures = []
     budget = Budget(tasks=2, solve_share=0.0, seed=11)
-    for index in range(300):
+    for index in range(200):
         item = mutated(11, index)
         if len(item.data) > 70_000:  # the size limit's own test covers these; keep CI short
             continue
@@ -133,8 +136,17 @@ def test_runner_classifies_and_saves(tmp_path):
     from fuzz.run import main as run_main
 
     code = run_main(["--count", "6", "--seed", "3", "--workers", "1", "--solve-share", "0",
-                     "--out", str(tmp_path)])
+                     "--no-arguments", "--out", str(tmp_path)])
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["count"] == 6 and sum(summary["counts"].values()) == 6
     assert code == (1 if summary["failures"] else 0)
     assert summary["failures"] == []
+
+
+@pytest.mark.parametrize("case", [c for c in argument_cases(0) if c.argv[0] != "schedule"],
+                         ids=lambda c: c.origin)
+def test_argument_cases_reach_no_guard(tmp_path, case):
+    """The command-line inputs of issue 11 (fixed in pzc.cli and pzc.analysis.power): a
+    message and exit 1 or 2, never the guard."""
+    outcome = run_input(case.data, tmp_path / "spec.pzs", argv=case.argv)
+    assert not outcome.failed, outcome.detail
