@@ -94,7 +94,8 @@ def build(spec: model.Spec, task: Optional[str] = None,
     if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
         return _build_modes(spec, t, options, t0)
     try:
-        discrete = discrete_task(spec, t)
+        with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
+            discrete = discrete_task(spec, t)
     except NotUnderdamped as exc:  # computed levels of an overdamped recovery loop
         span = spec.circuits[t.circuit].components.span
         raise PzcError(Diagnostic("E-value", str(exc), span, text=span_text(spec.source, span),
@@ -102,7 +103,8 @@ def build(spec: model.Spec, task: Optional[str] = None,
     except ValueError as exc:  # e.g. start values a transfer function cannot express
         raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=False)
-    lowered = lower(discrete, options)
+    with np.errstate(all="ignore"):
+        lowered = lower(discrete, options)
     _check_numbers(spec, t, lowered)
     return Compiled(spec, t, discrete, lowered, options, time.perf_counter() - t0)
 

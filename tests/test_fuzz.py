@@ -92,6 +92,23 @@ def test_deep_transfer_functions_hit_the_nesting_limit_or_parse(tmp_path, expr):
         assert position_problem(exc.first, str(path), source_lines(spec.encode())) == ""
 
 
+@pytest.mark.parametrize("example, old, new, code, message", [
+    ("bimorph.pzs", "64151 / (s^2", "1e308 / (s^2", "E-transfer", "coefficients (denominator made monic) exceed 1e+30"),
+    ("bimorph.pzs", "(s^2 + 14*s", "(1e-300*s^2 + 14*s", "E-transfer", "exceed 1e+30"),
+    ("two_actuators.pzs", "{ u = 0 V,    us = 0 V }", "{ u = -1e308 V, us = 0 V }", "E-mode-map",
+     "coefficients or constant exceed 1e+30"),
+    ("two_actuators.pzs", "{ u = 0 V,    us = 0 V }", "{ u = 10^400 * us, us = 0 V }", "E-mode-map",
+     "this power is out of range"),
+    ("two_actuators.pzs", "{ u = 0 V,    us = 0 V }", "{ u = (-8)^0.5 * us, us = 0 V }", "E-mode-map",
+     "this power is not a real number"),
+])
+def test_out_of_range_expressions_are_refused(tmp_path, example, old, new, code, message):
+    """1e308 transfer coefficients reached HiGHS (pass_arrays); a 1e308 V mode map hung the solve."""
+    text = (ROOT / "examples" / example).read_text(encoding="utf-8")
+    assert old in text
+    _expect_refusal(tmp_path, text.replace(old, new, 1).encode(), code, message)
+
+
 def test_long_files_are_refused_with_the_position_of_the_limit(tmp_path):
     diag = _expect_refusal(tmp_path, (BRIEF * 100).encode(), "E-limit", "more than the 65,536")
     assert diag.span.line > 1

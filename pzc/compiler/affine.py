@@ -34,17 +34,24 @@ class NotAffine(PzcError):
     pass
 
 
+MAX_MAGNITUDE = 1e30  # as the semantic checks' SI_MAX: float products stay finite
+
+
 def _fail(message: str, node, expected: str, help: str = "") -> None:
     raise NotAffine(Diagnostic("E-mode-map", message, node.span, expected=expected, help=help))
 
 
 def evaluate(expr, nodes: tuple[str, ...], env: dict) -> Linear:
     """The expression as an affine voltage row; ``env`` gives supply, diode and mu."""
-    value = _eval(expr, nodes, env)
+    with np.errstate(all="ignore"):
+        value = _eval(expr, nodes, env)
     if not isinstance(value, Linear):
         _fail("a mode assignment must give a voltage, this is a plain number", expr,
               expected="a voltage: a node, `supply`, or a number with a unit such as `0 V`",
               help="give constants a unit (`2 V`) or multiply by a voltage (`mu * us`)")
+    if not np.all(np.abs(np.append(value.coeffs, value.const)) <= MAX_MAGNITUDE):  # NaN, inf too
+        _fail(f"the mode map's coefficients or constant exceed {MAX_MAGNITUDE:g} (V)", expr,
+              expected=f"voltages and factors within ±{MAX_MAGNITUDE:g}")
     return value
 
 
@@ -68,7 +75,13 @@ def _eval(e, nodes, env):
         if isinstance(base, Linear) or isinstance(exp, Linear):
             _fail("a power of a voltage is not affine", e, expected="an affine expression",
                   help="mode maps are linear in the node voltages (thesis eqs 3.16-3.17)")
-        return float(base) ** float(exp)
+        try:
+            value = float(base) ** float(exp)
+        except (OverflowError, ZeroDivisionError):  # 10^400, 0^-1
+            _fail("this power is out of range", e, expected="a finite real power")
+        if isinstance(value, complex):  # (-8)^0.5
+            _fail("this power is not a real number", e, expected="a finite real power")
+        return value
     return _binop(e, _eval(e.left, nodes, env), _eval(e.right, nodes, env))
 
 

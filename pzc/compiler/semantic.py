@@ -314,6 +314,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return None
         num = num / den[0] * units.si_factor(out_unit)
         den = den / den[0]
+        if not max(np.max(np.abs(num)), np.max(np.abs(den))) <= SI_MAX:  # e.g. 1e308 or 1e-300*s^2
+            self.error("E-transfer", "the transfer function's coefficients (denominator made monic) "
+                       f"exceed {SI_MAX:g}", expr.span, expected=f"coefficients within ±{SI_MAX:g} "
+                       "once the leading denominator coefficient is 1", help="check the exponents")
+            return None
         return model.TransferActuator(block.name.text, tuple(map(float, num)), tuple(map(float, den)),
                                       units.si_text(out_unit), electrical, block.span)
 
