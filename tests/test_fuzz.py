@@ -109,6 +109,13 @@ def test_out_of_range_expressions_are_refused(tmp_path, example, old, new, code,
     _expect_refusal(tmp_path, text.replace(old, new, 1).encode(), code, message)
 
 
+def test_a_storage_with_millions_of_chargings_is_refused(tmp_path):
+    """`storage 1e6 uF` made pzc power count 7e7 chargings one by one (over 30 s, then a ValueError)."""
+    text = (ROOT / "examples" / "power.pzs").read_text(encoding="utf-8").replace("storage   1 uF", "storage   1e6 uF", 1)
+    diag = _expect_refusal(tmp_path, text.encode(), "E-limit", "up to 7.41e+07 chargings")
+    assert diag.text == "1e6 uF"
+
+
 def test_long_files_are_refused_with_the_position_of_the_limit(tmp_path):
     diag = _expect_refusal(tmp_path, (BRIEF * 100).encode(), "E-limit", "more than the 65,536")
     assert diag.span.line > 1

@@ -16,6 +16,7 @@ A mixin of :class:`pzc.compiler.semantic.Analyser`; it reports into ``self.sink`
 """
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 from pzc.compiler import model
@@ -31,6 +32,9 @@ GROUPS = {
     "gait": {"chargings": "", "step": "m"},
 }
 SINGLE = {"storage": "F", "loss": "J", "load": "F", "light": "lx"}
+# pzc power counts the chargings of a window one by one (storage.count_chargings, thesis
+# Fig 5.1); more than this many would take minutes and gigabytes, so they are refused.
+MAX_CHARGINGS = 100_000
 
 
 class PowerChecks:
@@ -49,10 +53,26 @@ class PowerChecks:
         converter = self.converter(fields.get("converter"))
         if None in values.values() or window is None or None in groups.values() or converter is None:
             return None
+        if not self.chargings_countable(fields["storage"], values["storage"], values.get("load", 1e-9), window):
+            return None
         return model.PowerSystem(block.name.text, values["storage"], window,
                                  values.get("loss", 600e-9), values.get("load", 1e-9), values.get("light"),
                                  groups.get("solar"), groups.get("battery"), converter,
                                  groups.get("gait", {}), block.span)
+
+    def chargings_countable(self, field: ast.Field, cs: float, ca: float, window) -> bool:
+        """At most MAX_CHARGINGS chargings fit in the window: without loss each one leaves
+        the storage at cs/(cs+ca) of its voltage (charge sharing), so the count is at most
+        ln(Vmax/Vmin) / ln(1 + ca/cs); a switching loss only makes it smaller."""
+        lo, hi = window
+        bound = math.log(hi / lo) / math.log1p(ca / cs)
+        if bound <= MAX_CHARGINGS:
+            return True
+        self.error("E-limit", f"the storage gives up to {bound:.3g} chargings of the {ca:g} F load in "
+                   f"its window, more than the {MAX_CHARGINGS:,} pzc power counts", field.value.span,
+                   expected=f"at most {MAX_CHARGINGS:,} chargings per window",
+                   help="check the storage capacitance and its unit prefix")
+        return False
 
     def window(self, f: ast.Field) -> Optional[tuple[float, float]]:
         r: ast.ParamRange = f.value
