@@ -22,6 +22,7 @@ from pzc.compiler.signals import signal_infos
 from pzc.diagnostics import NO_SPAN, DiagnosticSink, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
+from pzc.grammar.source import check_size
 
 PHYSICAL = {"inertia": "kg*m^2", "damping": "N*m*s/rad", "stiffness": "N*m/rad", "gain": "N*m/V"}
 TRANSFER = ("transfer", "output")
@@ -31,10 +32,18 @@ FORMS = {"physical": tuple(PHYSICAL), "transfer": TRANSFER, "discrete": DISCRETE
 FIELD_HINT = {**PHYSICAL, **ELECTRICAL, "sample": "ms", "output": "", "transfer": "",
               "A": "", "B": "", "states": ""}
 MAX_POWER = 32  # |exponent| allowed in a transfer expression
+# Horizon limit, checked before anything is allocated: 10x the longest example (200 steps),
+# above the 1,280-step rows of the formulation benchmarks (benchmarks/onoff_scaling.py
+# --steps); build times at the limit are in docs/reliability.md.
+MAX_STEPS = 2000
+# Magnitudes of quantities in SI units: products of a few such values (energies, powers,
+# discretised dynamics) stay far from float overflow (1e308) and underflow (1e-308).
+SI_MIN, SI_MAX = 1e-30, 1e30
 
 
 def analyse(source: str, file: str = "<input>") -> model.Spec:
     """Parse and check a .pzs source; raise PzcError with every problem found."""
+    check_size(source, file)
     tree = parse(source, file)
     return Analyser(source, file).spec(tree)
 
@@ -128,7 +137,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def __init__(self, source: str, file: str):
         self.source, self.file = source, file
         self.sink = DiagnosticSink()
-        self.lines = source.splitlines()
+        self.lines = source.split("\n")  # the parser counts lines by \n only
 
     # -- helpers ----------------------------------------------------------------------
     def text(self, span: Span) -> str:
@@ -153,6 +162,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if not math.isfinite(value):
             self.error("E-value", "the value is not a finite number", quantity.value.span,
                        expected="a finite number")
+            return None
+        if value != 0 and not SI_MIN <= abs(value) <= SI_MAX:
+            self.error("E-value", f"{what} is {value:.3g} {unit}, outside the range pzc computes with",
+                       quantity.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g} {unit}",
+                       help="check the unit prefix and the exponent")
             return None
         return value
 
@@ -301,6 +315,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return None
         num = num / den[0] * units.si_factor(out_unit)
         den = den / den[0]
+        if not max(np.max(np.abs(num)), np.max(np.abs(den))) <= SI_MAX:  # e.g. 1e308 or 1e-300*s^2
+            self.error("E-transfer", "the transfer function's coefficients (denominator made monic) "
+                       f"exceed {SI_MAX:g}", expr.span, expected=f"coefficients within ±{SI_MAX:g} "
+                       "once the leading denominator coefficient is 1", help="check the exponents")
+            return None
         return model.TransferActuator(block.name.text, tuple(map(float, num)), tuple(map(float, den)),
                                       units.si_text(out_unit), electrical, block.span)
 
@@ -727,7 +746,18 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             self.error("E-horizon", "zero horizon" if number.value == 0 else "negative horizon",
                        number.span, expected="at least 1 step")
             return None
-        return int(number.value)
+        return self.within_limit(number.value, number.span)
+
+    def within_limit(self, steps: float, span: Span, sample: Optional[float] = None) -> Optional[int]:
+        """The step count if at most MAX_STEPS (refused before any model is built)."""
+        if steps <= MAX_STEPS:
+            return int(steps)
+        help_ = "shorten the horizon, or sample more slowly"
+        if sample is not None:
+            help_ += f" (at {sample:g} s per sample, {MAX_STEPS} steps are {MAX_STEPS * sample:g} s)"
+        self.error("E-limit", f"the horizon has {steps:.6g} steps, more than the {MAX_STEPS} pzc "
+                   "compiles", span, expected=f"at most {MAX_STEPS} steps", help=help_)
+        return None
 
     def horizon(self, quantity: ast.Quantity, sample) -> Optional[int]:
         value = self.si(quantity, "s", "horizon")
@@ -740,6 +770,8 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if sample is None:
             return None
         ratio = value / sample
+        if ratio > MAX_STEPS + 0.5:  # also inf: 1e308 s at 1e-300 s
+            return self.within_limit(ratio, quantity.span, sample)
         k = round(ratio)
         if k >= 1 and abs(ratio - k) <= 1e-9 * max(1.0, ratio):
             return int(k)
