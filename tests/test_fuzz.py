@@ -59,7 +59,7 @@ def test_guard_turns_an_unexpected_exception_into_one_line_and_exit_3(monkeypatc
 @pytest.mark.parametrize("data, code, message, line, col", [
     (b"# ok\nactuator a {\n  gain 1 \xff V\n}\n", "E-encoding", "byte 0xff is not UTF-8", 3, 10),
     (b"\xef\xbb\xbfactuator a { gain 1 V^1e309 }", "E-unit", "unit exponent 1e309", 1, 23),
-    (("task t { steps 9223372036854775808 }").encode(), "E-limit", "more than the 1000", 1, 16),
+    (("task t { steps 9223372036854775808 }").encode(), "E-limit", "more than the 2000", 1, 16),
     ("actuator a {\n gain 1 V\x85\n}".encode(), "E-syntax", "unexpected character U+0085", 2, 10),
 ])
 def test_front_end_refusals_are_positioned(tmp_path, data, code, message, line, col):
