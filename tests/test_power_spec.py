@@ -55,6 +55,16 @@ def test_missing_window_and_bad_efficiency():
     assert d.code == "E-value" and d.text == "120"
 
 
+def test_a_window_without_one_whole_charging_is_refused_at_its_cause():
+    # 1 uF from 19 V shares down to 18.98 V; a 600 J loss (fuzzing found `loss 600 N*m/rad`,
+    # which is joules) leaves nothing, so pzc power would have no per-charging figure
+    d = one(src(extra="loss 600 J"))
+    assert where(d) == ("E-value", 4, 10) and "no whole charging" in d.message and "600 J" in d.message
+    # no loss, but charge sharing alone leaves the narrow window: point at the window
+    d = one(src(window="18.99 V .. 19 V", extra="load 10 nF loss 0 J"))
+    assert where(d) == ("E-value", 3, 13) and "charge sharing alone" in d.message
+
+
 @pytest.fixture(scope="module")
 def spec():
     return api.load(EXAMPLE)

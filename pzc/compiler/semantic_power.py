@@ -57,6 +57,9 @@ class PowerChecks:
             return None
         if not self.chargings_countable(fields["storage"], values["storage"], values.get("load", 1e-9), window):
             return None
+        if not self.one_charging_fits(fields, values["storage"], values.get("load", 1e-9),
+                                      values.get("loss", 600e-9), window):
+            return None
         return model.PowerSystem(block.name.text, values["storage"], window,
                                  values.get("loss", 600e-9), values.get("load", 1e-9), values.get("light"),
                                  groups.get("solar"), groups.get("battery"), converter,
@@ -115,6 +118,28 @@ class PowerChecks:
                    f"its window, more than the {MAX_CHARGINGS:,} pzc power counts", field.value.span,
                    expected=f"at most {MAX_CHARGINGS:,} chargings per window",
                    help="check the storage capacitance and its unit prefix")
+        return False
+
+    def one_charging_fits(self, fields: dict, cs: float, ca: float, loss: float, window) -> bool:
+        """The window gives at least one whole charging (Fig 5.1): from Vmax the storage
+        shares its charge with the empty load, v = Vmax·cs/(cs + ca), and pays the
+        switching loss out of ½·cs·v²; what is left must keep it at or above Vmin.
+        Otherwise every per-charging figure of `pzc power` and `pzc gait` is undefined."""
+        lo, hi = window
+        shared = hi * cs / (cs + ca)
+        left = 0.5 * cs * shared ** 2 - loss
+        if left >= 0.5 * cs * lo ** 2:
+            return True
+        if loss > 0 and 0.5 * cs * shared ** 2 >= 0.5 * cs * lo ** 2:
+            field, why = fields.get("loss"), (f"the switching loss {loss:.4g} J leaves less than "
+                                              f"the window's {lo:g} V after the first charging")
+        else:
+            field, why = fields["window"], (f"charge sharing alone takes the storage from {hi:g} V "
+                                            f"to {shared:.4g} V, below the window's {lo:g} V")
+        field = field or fields["window"]  # the default 600 nJ loss: point at the window
+        self.error("E-value", f"the storage window gives no whole charging of the load: {why}",
+                   field.value.span, expected="a window, storage and loss that allow at least one charging",
+                   help="widen the window, enlarge the storage, or check the loss and its unit prefix")
         return False
 
     def window(self, f: ast.Field) -> Optional[tuple[float, float]]:

@@ -114,8 +114,9 @@ def count_chargings(cs: float, ca: float, v_max: float, v_min: float,
     while len(steps) < max_steps:
         try:
             step = charge_actuator(cs, ca, v, switching_loss)
-        except ValueError:
-            break
+        except ValueError:  # the storage cannot pay the next charging's switching loss
+            return StorageBudget(cs, ca, v_max, v_min, switching_loss, len(steps),
+                                 float(len(steps)), tuple(steps))
         if step.v_after < v_min:
             frac = ((storage_energy(cs, v) - storage_energy(cs, v_min))
                     / step.storage_energy_used)
