@@ -42,6 +42,11 @@ def test_unknown_setting_suggests():
     assert where(d) == ("E-unknown-name", 4, 11) and d.help == "did you mean 'ideality'?"
 
 
+def test_cell_count_is_a_whole_number():
+    d = one(src(extra="light 200 lux solar cells .5, area 289 mm^2"))
+    assert where(d) == ("E-value", 4, 31) and "whole number" in d.message and d.help == "e.g. `cells 1`"
+
+
 def test_units_are_checked():
     assert one(src(extra="battery voltage 3.8 A")).code == "E-dimension"
     assert one(src(extra="solar cells 32 V")).code == "E-dimension"

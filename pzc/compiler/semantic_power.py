@@ -31,6 +31,9 @@ GROUPS = {
                 "power": "W"},
     "gait": {"chargings": "", "step": "m"},
 }
+#: settings that count things: whole numbers only (a series string of 0.5 cells has no
+#: diode voltage scale)
+WHOLE = {"solar cells"}
 SINGLE = {"storage": "F", "loss": "J", "load": "F", "light": "lx"}
 # pzc power counts the chargings of a window one by one (storage.count_chargings, thesis
 # Fig 5.1); more than this many would take minutes and gigabytes, so they are refused.
@@ -185,6 +188,10 @@ class PowerChecks:
             value = self.si(pair.value, unit, what)
         if value is not None and value <= 0:
             self.error("E-value", f"{what} must be positive", pair.value.span, expected="a positive value")
+            return None
+        if value is not None and what in WHOLE and not float(value).is_integer():
+            self.error("E-value", f"{what} must be a whole number", pair.value.span,
+                       expected="a whole number, e.g. 32", help=f"e.g. `{pair.name.text} {max(1, round(value))}`")
             return None
         return value
 
