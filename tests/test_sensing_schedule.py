@@ -1,8 +1,5 @@
 """`pzc schedule`: the three-step strategy of thesis 4.3 on examples/sensing.pzs (4.4)."""
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,9 +10,9 @@ from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.onoff import onoff_closed_loop
 from pzc.analysis.sensing.schedule import brute_force_pairs
 from pzc.api_sensing import schedule, summary
+from conftest import EXAMPLES, run_cli
 
-ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "examples" / "sensing.pzs"
+EXAMPLE = EXAMPLES / "sensing.pzs"
 
 
 @pytest.fixture(scope="module")
@@ -87,24 +84,21 @@ def test_brute_force_pairs_agree_with_the_reduced_choice():
 
 def test_cli_text_json_and_plot(tmp_path):
     png = tmp_path / "fig43.png"
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(EXAMPLE), "--task", "single",
-                          "--json", "--plot", str(png)], capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
-    data = json.loads(run.stdout)
+    code, out, err = run_cli("schedule", str(EXAMPLE), "--task", "single", "--json", "--plot", str(png))
+    assert code == 0, err
+    data = json.loads(out)
     assert data["step2"]["measurement_times"] == [16]
     assert data["step3"]["assumption_holds"] is True and data["step3"]["method"] == "enumerate-kd"
     assert data["integer_problems"] == {"reduced_strategy": 20001,
                                         "brute_force_single_measurement": 500001}
     assert png.stat().st_size > 5000
-    bad = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(EXAMPLE), "--task",
-                          "high_one_update"], capture_output=True, text=True, cwd=ROOT)
-    assert bad.returncode == 1 and "does NOT hold" in bad.stdout
+    code, out, _ = run_cli("schedule", str(EXAMPLE), "--task", "high_one_update")
+    assert code == 1 and "does NOT hold" in out
 
 
 def test_a_task_without_sensor_is_refused(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", "examples/table21.pzs"],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 2 and "error[E-usage]" in run.stderr and "Traceback" not in run.stderr
+    code, _, err = run_cli("schedule", "examples/table21.pzs")
+    assert code == 2 and "error[E-usage]" in err and "Traceback" not in err
 
 
 def test_update_reduction_procedure():
@@ -141,12 +135,11 @@ def test_time_responses_show_the_feedback():
 def test_cli_brute_force_on_two_workers_reduce_updates_and_plots(tmp_path):
     small = tmp_path / "sensing.pzs"
     small.write_text(EXAMPLE.read_text().replace("montecarlo 20000", "montecarlo 300"))
-    run = subprocess.run([sys.executable, "-m", "pzc.cli", "schedule", str(small), "--task", "single",
-                          "--json", "--brute-force", "--workers", "2", "--reduce-updates",
-                          "--responses", str(tmp_path / "r.png"), "--full-measurement",
-                          str(tmp_path / "f.png")], capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
-    data = json.loads(run.stdout)
+    code, out, err = run_cli("schedule", str(small), "--task", "single", "--json", "--brute-force",
+                             "--workers", "2", "--reduce-updates", "--responses", str(tmp_path / "r.png"),
+                             "--full-measurement", str(tmp_path / "f.png"))
+    assert code == 0, err
+    data = json.loads(out)
     brute = data["brute_force"]
     assert 14 <= brute["best"][0] <= 18 and brute["integer_problems"] == 1 + 300 * 325
     assert data["update_reduction"]["update_times"] == [16]
