@@ -5,7 +5,8 @@
     python -m fuzz.run --replay /tmp/fuzz-7/failures/traceback/7-123.pzs   # one input, verbose
 
 Each worker is a forked process with an address-space limit (RLIMIT_AS); the parent gives
-it one input at a time and kills it when the input runs over its time budget. So a hang,
+it one input at a time and kills it when the input runs over its CPU-time budget (or, as a
+safety net against sleeps and deadlocks, four times that on the wall clock). So a hang,
 a memory blow-up (MemoryError, or the process killed) and an interpreter crash (a signal
 such as SIGSEGV, with the Python stack faulthandler wrote) each get their class instead of
 stopping the run. Failing inputs are saved with their seed and index under ``OUT/failures``.
@@ -78,6 +79,25 @@ class Worker:
     workdir: Path
     item: FuzzInput | None = None
     started: float = 0.0
+    cpu_started: float = 0.0
+
+
+#: the wall clock that stops an input whose CPU time stays under its budget (a sleep or a
+#: deadlock), as a multiple of the CPU budget
+WALL_SAFETY_FACTOR = 4.0
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """CPU time (user + system, with waited-for children) of a process, from /proc; None
+    where /proc is missing. The hang criterion is CPU time, so that a busy machine does
+    not turn a slow input into a "hang"."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    utime, stime, cutime, cstime = (int(fields[k]) for k in (11, 12, 13, 14))
+    return (utime + stime + cutime + cstime) / os.sysconf("SC_CLK_TCK")
 
 
 class Pool:
@@ -132,6 +152,7 @@ def run(inputs: list[FuzzInput], pool: Pool, time_budget: float, on_result) -> N
         for w in pool.workers:
             if w.item is None and pending:
                 w.item, w.started = pending.pop(), time.monotonic()
+                w.cpu_started = cpu_seconds(w.process.pid) or 0.0
                 w.conn.send((w.item.index, w.item.data, w.item.argv))
         busy = [w for w in pool.workers if w.item]
         ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.5)
@@ -156,8 +177,13 @@ def _poll(w: Worker, ready: list, time_budget: float) -> Outcome | None:
     if w.process.sentinel in ready:
         w.process.join()
         return _death(w)
-    if time.monotonic() - w.started > time_budget:
-        return Outcome("hang", f"over the time budget of {time_budget:g} s")
+    cpu = cpu_seconds(w.process.pid)
+    if cpu is not None and cpu - w.cpu_started > time_budget:
+        return Outcome("hang", f"over the CPU-time budget of {time_budget:g} s")
+    wall = time.monotonic() - w.started
+    if wall > (time_budget if cpu is None else WALL_SAFETY_FACTOR * time_budget):
+        return Outcome("hang", f"over the wall-clock limit of {wall:.0f} s"
+                       + ("" if cpu is None else f" with {cpu - w.cpu_started:.1f} s of CPU"))
     return None
 
 
@@ -192,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, default=1000, help="inputs to generate (default 1000)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--time-budget", type=float, default=30.0, help="seconds per input (default 30)")
+    p.add_argument("--time-budget", type=float, default=30.0,
+                   help="CPU seconds per input (default 30; the wall clock stops an input at "
+                   f"{WALL_SAFETY_FACTOR:g}x that)")
     p.add_argument("--memory", type=float, default=4.0, help="GiB of address space per worker (default 4)")
     p.add_argument("--grammar-share", type=float, default=0.2,
                    help="share of inputs drawn from the grammar (default 0.2)")
