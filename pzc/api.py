@@ -24,7 +24,6 @@ from pzc.compiler.passes.scaling import unscale_objective, unscale_x
 from pzc.compiler.modes import ModeTask
 from pzc.compiler.problem import DiscreteTask
 from pzc.compiler.semantic import analyse
-from pzc.compiler.recovery import NotUnderdamped
 from pzc.diagnostics import Diagnostic, PzcError, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.report import Result, build_result
@@ -93,15 +92,11 @@ def build(spec: model.Spec, task: Optional[str] = None,
     t0 = time.perf_counter()
     if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
         return _build_modes(spec, t, options, t0)
-    try:
-        with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
-            discrete = discrete_task(spec, t)
-    except NotUnderdamped as exc:  # computed levels of an overdamped recovery loop
-        span = spec.circuits[t.circuit].components.span
-        raise PzcError(Diagnostic("E-value", str(exc), span, text=span_text(spec.source, span),
-                                  expected="an underdamped loop: R² < 4L/Ceq")) from None
-    except ValueError as exc:  # e.g. start values a transfer function cannot express
-        raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
+    # the semantic stage has refused what the automaton and the plant cannot express
+    # (computed-level cycles, an overdamped loop, a start a transfer function cannot
+    # take, a resampling without a real equivalent): Semantic.models_fit
+    with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
+        discrete = discrete_task(spec, t)
     options = options.resolved(modes=False)
     with np.errstate(all="ignore"):
         lowered = lower(discrete, options)
@@ -130,8 +125,6 @@ def _build_modes(spec, t, options, t0) -> Compiled:
     except ModeBuildError as exc:
         raise PzcError(Diagnostic("E-value", str(exc), exc.span, text=span_text(spec.source, exc.span),
                                   expected=exc.expected)) from None
-    except ValueError as exc:
-        raise PzcError(Diagnostic("E-value", str(exc), t.spans.get("start", t.span))) from None
     options = options.resolved(modes=True)
     lowered, note = api_modes.lower_or_reason(discrete, options)
     _check_numbers(spec, t, lowered)

@@ -431,14 +431,24 @@ def test_build_errors_have_text_and_expected(name):
 OVERDAMPED_LEVELS = swap(LEVELS, "resistance 354.3 Ohm", "resistance 5 kOhm")
 
 
-def test_overdamped_level_circuit_gives_an_error_not_a_traceback():
-    d = built_error(OVERDAMPED_LEVELS)
-    assert d.code == "E-value" and "not underdamped" in d.message and d.span.line > 0
+def test_overdamped_level_circuit_is_a_semantic_error_at_the_resistance():
+    d = one(OVERDAMPED_LEVELS)  # found by `pzc check`, not only by compile
+    assert where(d) == ("E-value", 12, 5) and d.span.end_column == len("    resistance 5 kOhm") + 1
+    assert "5000 Ohm is too large" in d.message and "not underdamped" in d.message
+    assert "R² < 4L/Ceq" in d.expected
 
 
-def test_overdamped_level_circuit_points_into_the_circuit():
-    d = built_error(OVERDAMPED_LEVELS)
-    assert 9 <= d.span.line <= 12
+def test_computed_level_cycle_is_reported_at_the_level_lines():
+    d = one(swap(LEVELS, "after transfer from on", "after transfer from i2"))
+    assert where(d) == ("E-value", 15, 5)
+    assert d.message == "computed levels refer to each other in a cycle: i1, i2"
+    assert "line 16: `level i2  after return from i1`" in d.help
+
+
+def test_computed_level_without_actuator_capacitance_is_an_error_not_a_crash():
+    d = one(LEVELS.replace("    capacitance 1 nF\n", "", 1).replace("minimize energy", "minimize switches"))
+    assert where(d) == ("E-missing-field", 14, 5)  # line 15 less the capacitance line
+    assert "needs the capacitance of actuator" in d.message
 
 
 # ---- the command line -------------------------------------------------------------------

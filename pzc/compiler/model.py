@@ -114,7 +114,8 @@ class Components:
     inductance: Optional[float] = None  # H
     resistance: float = 0.0  # Ohm
     diode: float = 0.0  # V
-    span: Span = NO_SPAN
+    span: Span = NO_SPAN  # the first component line
+    resistance_span: Span = NO_SPAN  # the `resistance` line, where an overdamped loop is reported
 
     @property
     def has_loop(self) -> bool:

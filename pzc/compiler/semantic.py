@@ -474,6 +474,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                            expected=f"a voltage between 0 V and the supply {supply:g} V")
                 ok = False
             levels[decl.name.text] = model.Level(decl.name.text, volts, f.span)
+        ok &= self.computed_levels_acyclic(levels)
         if len(levels) < 2:
             self.error("E-value", f"circuit '{block.name.text}' has {len(levels)} level(s)",
                        block.name.span, expected="at least two levels",
@@ -566,7 +567,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         resolved = drives and all(a is not None for a, _ in drives)
         if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
                 or limit is False or robust is False or sensing is False \
-                or not self.drives_fit(drives, circ):
+                or not self.drives_fit(drives, circ) or not self.models_fit(drives, circ, start, sample, spans):
             return None
         drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
                              for a, ref in drives)
@@ -629,6 +630,49 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             else:
                 used[node] = ref.name.text
         return ok
+
+    def models_fit(self, drives, circ, start, sample, spans) -> bool:
+        """What only the task's combination of actuators, circuit and sample decides, checked
+        here so that `pzc check` reports it: a start the model can express, a resampling
+        that exists, a recovery loop that rings."""
+        ok = True
+        for i, (act, _) in enumerate(drives):
+            own = ("", act.name) if i == 0 else (act.name,)
+            ok &= self.start_expressible(act, [sv for sv in start if sv.owner in own])
+            ok &= self.resampling_exists(act, sample, spans.get("sample", act.span))
+        if isinstance(circ, model.Circuit):
+            ok &= self.recovery_loop_rings(circ, drives[0][0])
+        return ok
+
+    def start_expressible(self, act, start) -> bool:
+        """A transfer function with zeros has hidden states its signals do not name
+        (pzc.compiler.lower.initial_state), so it can only start at rest."""
+        if not isinstance(act, model.TransferActuator) or len(np.trim_zeros(np.asarray(act.num, float), "f")) <= 1:
+            return True
+        moving = [sv for sv in start if sv.value != 0.0]
+        for sv in moving:
+            self.error("E-value", "a transfer function with zeros can only start at rest", sv.span,
+                       expected=f"`start {sv.signal} 0 ...` or no start line",
+                       help=f"actuator '{act.name}' has a numerator with s: its signals do not "
+                       "determine its state; give it as physical parameters or matrices to start elsewhere")
+        return not moving
+
+    def resampling_exists(self, act, sample, span) -> bool:
+        """A discrete actuator run at another sample time is resampled through its
+        continuous equivalent (pzc.compiler.discretize), which must be real."""
+        if not isinstance(act, model.DiscreteActuator) or np.isclose(sample, act.sample, rtol=1e-9, atol=0.0):
+            return True
+        from pzc.compiler.discretize import discrete_to_continuous
+
+        try:
+            discrete_to_continuous(np.array(act.A, float), np.array(act.B, float), act.sample)
+        except ValueError as exc:
+            self.error("E-value", f"actuator '{act.name}' cannot be run at {sample:g} s: {exc}",
+                       span, expected=f"the actuator's sample time {act.sample:g} s, or one its "
+                       "matrices can be resampled to", help="remove the task's `sample` line or give "
+                       "the matrices at the task's sample time")
+            return False
+        return True
 
     def task_signals(self, drives, circ) -> Optional[dict]:
         """{owner: {signal: SignalInfo}}: "" is the first actuator, "circuit" the nodes."""

@@ -12,7 +12,10 @@ import math
 from dataclasses import replace
 from typing import Optional
 
+import networkx as nx
+
 from pzc.compiler import affine, model
+from pzc.compiler.recovery import NotUnderdamped, RecoveryLoop
 from pzc.diagnostics import PzcError, suggest
 from pzc.grammar import ast
 
@@ -49,7 +52,8 @@ class CircuitChecks:
         return model.Components(
             storage=values.get("storage"), inductance=values.get("inductance"),
             resistance=values.get("resistance") or 0.0, diode=values.get("diode") or 0.0,
-            **({"span": span} if span is not None else {}))
+            **({"span": span} if span is not None else {}),
+            **({"resistance_span": fields["resistance"].span} if "resistance" in fields else {}))
 
     # -- Case 1: computed levels ----------------------------------------------------------
     def computed_level(self, block, decl: ast.ComputedLevel, declared, comps) -> bool:
@@ -78,6 +82,50 @@ class CircuitChecks:
                        help="add e.g. `storage 1 nF` and `inductance 1 mH`, or give the level in volts")
             ok = False
         return ok
+
+    def computed_levels_acyclic(self, levels: dict) -> bool:
+        """Reports computed levels that refer to each other in a cycle (each needs its
+        source's voltage first, eqs 3.6-3.9), at the first level line of the cycle."""
+        graph = nx.DiGraph((lv.name, lv.computed[1]) for lv in levels.values()
+                           if lv.computed is not None and lv.computed[1] in levels)
+        ok = True
+        for cycle in nx.simple_cycles(graph):
+            members = sorted(cycle, key=lambda name: levels[name].span.line)
+            first, rest = levels[members[0]], [levels[name] for name in members[1:]]
+            others = "; ".join(f"line {lv.span.line}: `{self.text(lv.span)}`" for lv in rest)
+            self.error("E-value", "computed levels refer to each other in a cycle: "
+                       + ", ".join(members), first.span,
+                       expected="each computed level computed from a level given in volts, "
+                       "directly or through other computed levels",
+                       help=(f"the cycle closes at {others}; " if others else "")
+                       + "give one of these levels in volts")
+            ok = False
+        return ok
+
+    def recovery_loop_rings(self, circ: model.Circuit, act: model.Actuator) -> bool:
+        """Computed levels need an underdamped loop between the actuator and the storage
+        (eq 3.6: β² = 1/(L·Ceq) - α² > 0); reported at the `resistance` line that damps it.
+        Ceq is the same for a transfer and a return, so one loop is checked."""
+        comps, capacitance = circ.components, act.electrical.capacitance
+        computed = [lv for lv in circ.levels if lv.computed]
+        if not computed or comps.inductance is None or comps.storage is None:
+            return True
+        if capacitance is None:
+            self.error("E-missing-field", f"level '{computed[0].name}' is computed from the recovery "
+                       f"loop, which needs the capacitance of actuator '{act.name}'", computed[0].span,
+                       expected="an actuator with a capacitance",
+                       help=f"give actuator '{act.name}' a capacitance (e.g. `capacitance 1 nF`) "
+                       "or this level in volts")
+            return False
+        try:
+            RecoveryLoop(comps.inductance, comps.resistance, capacitance, comps.storage).beta
+        except NotUnderdamped as exc:
+            span = comps.resistance_span if comps.resistance_span.line else comps.span
+            self.error("E-value", str(exc), span, expected="an underdamped loop: R² < 4L/Ceq, "
+                       f"with Ceq the series capacitance of actuator '{act.name}' and the storage",
+                       help="lower the resistance, or raise the inductance")
+            return False
+        return True
 
     # -- Case 2: nodes, modes, mode graph ---------------------------------------------------
     def mode_circuit(self, block: ast.Block, fields, supply, comps) -> Optional[model.ModeCircuit]:
