@@ -165,7 +165,7 @@ class UncertainChecks:
     def weighted(self, final: tuple, weights, signals) -> Optional[tuple]:
         """FinalBox per line with its SI weight (1 unless a ``weight`` line gives one)."""
         by_label = {(b.owner, b.signal): b for b in final}
-        given, dims = {}, []
+        given, dims = {}, {}
         for w in weights:
             found = self.weight_line(w, signals, by_label)
             if found is None:
@@ -175,15 +175,40 @@ class UncertainChecks:
                 self.error("E-duplicate", f"'weight {key[1]}' is given twice", span,
                            expected="one weight per final signal")
                 return None
-            if dims and dim != dims[0][0]:
-                self.error("E-dimension", "the weighted error terms have different units", span,
-                           expected=f"weight × signal² in the unit of line {dims[0][1]}",
-                           help="scale each weight so that every term has the same unit, e.g. "
-                           "`weight theta 5.3e4 s^-2` next to an unweighted omega in rad/s")
-                return None
-            given[key] = value
-            dims.append((dim, span.line))
+            given[key], dims[key] = value, (dim, span)
+        if dims and not self.terms_share_a_unit(final, dims, signals):
+            return None
         return tuple(replace(b, weight=given.get((b.owner, b.signal), 1.0)) for b in final)
+
+    def terms_share_a_unit(self, final: tuple, weighted: dict, signals) -> bool:
+        """Every term w·(s - target)² of the error has one unit, unweighted ones (w = 1,
+        the signal's unit squared) included. An unweighted term sets the unit when there
+        is one (a weight can be rescaled, a signal's unit cannot); a mismatch is reported
+        at the term's weight line, or at its final line when it has none. Checked once a
+        weight is given: without any, every term is taken in SI numbers with weight 1."""
+        terms = []
+        for b in final:
+            if (b.owner, b.signal) in weighted:
+                dim, span = weighted[(b.owner, b.signal)]
+                terms.append((dim, span, True, b))
+            elif b.signal in signals.get(b.owner, {}):
+                unit = units.parse_unit_text(signals[b.owner][b.signal].unit)
+                terms.append(((unit ** 2).dimensionality, b.span, False, b))
+        if not terms:
+            return True
+        terms.sort(key=lambda t: (t[2], t[1].line))  # unweighted first, then in line order
+        ref_dim, ref_span, ref_weighted, ref = terms[0]
+        for dim, span, is_weighted, box in terms[1:]:
+            if dim == ref_dim:
+                continue
+            of_ref = f"line {ref_span.line}" + ("" if ref_weighted else f" (`final {ref.signal}`, weight 1)")
+            self.error("E-dimension", "the weighted error terms have different units", span,
+                       expected=f"weight × signal² in the unit of {of_ref}",
+                       help="scale each weight so that every term has the same unit, e.g. "
+                       "`weight theta 5.3e4 s^-2` next to an unweighted omega in rad/s"
+                       + ("" if is_weighted else f"; add a `weight {box.signal} ...` line"))
+            return False
+        return True
 
     def weight_line(self, w: ast.Field, signals, by_label):
         decl: ast.WeightDecl = w.value
