@@ -27,6 +27,10 @@ BLOCK_KEYWORDS = {
     "gait": ("power", "rate", "length", "move"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task", "power", "gait")
+#: the kinds of a level circuit's edge (pzc.compiler.model.EDGE_KINDS; the grammar
+#: stage names them without importing the compiler)
+EDGE_KIND_WORDS = "charge, drain, transfer, return"
+_KINDLESS_EDGE = re.compile(r"^(\s*)([^\s#]+\s*->\s*[^\s#]+)\s*(#.*)?$")
 
 _WORDS = {"NAME": "a name", "NUMBER": "a number", "$END": "the end of the file"}
 _UNIT_EXAMPLES = "a unit (e.g. V, ms, rad/s, N*m/rad)"
@@ -164,6 +168,9 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
         missing = _missing_unit(source, file, tok, block)
         if missing:
             return missing
+    kindless = _edge_without_kind(tok, source, file) if block == "circuit" else None
+    if kindless is not None:
+        return kindless
     if expected_names == {_terminal_name("->")} and block == "circuit":
         return _unit_eaten_keyword(err, source, file) or _misspelled_circuit_field(err, source, file) or Diagnostic(
             "E-syntax", f"unexpected '{text}'", span, text=text, expected="'->'")
@@ -178,6 +185,34 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
         help_ = "a '}' is missing: close the previous block before starting a new one"
     return Diagnostic("E-syntax", f"unexpected '{text}'", span, text=text,
                       expected=expected, help=help_)
+
+
+def _edge_without_kind(tok, source: str, file: str):
+    """``off -> on`` without its kind: newlines mean nothing to the grammar, so the parser
+    takes the next line's first name as the kind and stops at that line's ``->`` (or at
+    the block's ``}``). Blame the edge line that has no kind."""
+    lines = source.split("\n")
+    if str(tok) == "->":
+        prev = _previous_word(source, tok.line, tok.column)
+        if prev is None or lines[prev[1] - 1][: prev[2] - 1].strip():
+            return None  # the word before '->' does not start its line
+        row = prev[1] - 1
+    elif str(tok) == "}":
+        row = tok.line if not lines[tok.line - 1][: tok.column - 1].strip() else tok.line + 1
+        row -= 1
+    else:
+        return None
+    while row >= 1 and not re.sub(r"#.*", "", lines[row - 1]).strip():
+        row -= 1  # blank and comment-only lines
+    match = _KINDLESS_EDGE.match(lines[row - 1]) if row >= 1 else None
+    if match is None:
+        return None
+    col = len(match.group(1)) + 1
+    edge = match.group(2)
+    return Diagnostic("E-syntax", f"the edge `{edge}` has no kind",
+                      Span(file, row, col, row, col + len(edge)), text=edge,
+                      expected=f"an edge kind ({EDGE_KIND_WORDS}) after the target level",
+                      help=f"e.g. `{edge} charge`")
 
 
 def _at_eof(expected_names, source: str, file: str) -> Diagnostic:
