@@ -24,7 +24,7 @@ from pzc.compiler.passes.scaling import unscale_objective, unscale_x
 from pzc.compiler.modes import ModeTask
 from pzc.compiler.problem import DiscreteTask
 from pzc.compiler.semantic import analyse
-from pzc.diagnostics import Diagnostic, PzcError, span_text, suggest
+from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.report import Result, build_result
 
@@ -52,16 +52,21 @@ def loads(source: str, file: str = "<string>") -> model.Spec:
 def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
     """The task called ``name`` (or the first one); unknown names raise with suggestions."""
     if not spec.tasks:
-        raise PzcError(Diagnostic("E-missing-field", f"{spec.file} declares no task",
+        raise PzcError(Diagnostic("E-missing-field", "the file declares no task", _whole_file(spec),
                                   expected="a `task NAME { ... }` block"))
     if name is None:
         return next(iter(spec.tasks.values()))
     if name not in spec.tasks:
         hint = suggest(name, spec.tasks) or "tasks in this file: " + ", ".join(spec.tasks)
-        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}' in {spec.file}",
+        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}'", _whole_file(spec),
                                   text=name, expected="one of: " + ", ".join(spec.tasks),
                                   help=hint))
     return spec.tasks[name]
+
+
+def _whole_file(spec: model.Spec) -> Span:
+    """The spec's file without a position (rendered as the file name alone)."""
+    return Span(spec.file, 0, 0, 0, 0)
 
 
 @dataclass(frozen=True)

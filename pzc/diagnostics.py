@@ -88,9 +88,17 @@ def suggest(word: str, candidates: Iterable[str]) -> str:
     return "did you mean " + " or ".join(f"'{m}'" for m in matches) + "?"
 
 
+def location(span: Span) -> str:
+    """``file:line:col``; without a position the file alone, or ``pzc`` when there is no
+    file either (a command-line problem), never a made-up ``<input>:0:0``."""
+    if span.line > 0:
+        return str(span)
+    return span.file if span.file and span.file != NO_SPAN.file else "pzc"
+
+
 def render(diag: Diagnostic, source: str | None = None) -> str:
     """Render a diagnostic as text: location, message, source line with carets, notes."""
-    head = f"{diag.span}: {diag.severity}[{diag.code}]: {diag.message}"
+    head = f"{location(diag.span)}: {diag.severity}[{diag.code}]: {diag.message}"
     lines = [head]
     if source is not None and diag.span.line > 0:
         src_lines = source.split("\n")  # lines as the parser counts them (\n only)

@@ -187,3 +187,11 @@ def test_rendered_diagnostic():
 def test_duplicate_block_name():
     d = one(BRIEF + "\ncircuit onoff { supply 1 V level a 0 V level b 1 V a -> b charge }\n")
     assert where(d) == ("E-duplicate", 45, 9)
+
+
+def test_a_diagnostic_without_a_position_shows_no_made_up_location():
+    from pzc.diagnostics import Diagnostic, Span, render
+
+    assert render(Diagnostic("E-usage", "no spec given")).startswith("pzc: error[E-usage]: no spec given")
+    at_file = Diagnostic("E-unknown-name", "no task named 'x'", Span("a.pzs", 0, 0, 0, 0))
+    assert render(at_file, "task t {}").split("\n")[0] == "a.pzs: error[E-unknown-name]: no task named 'x'"

@@ -37,8 +37,9 @@ NO_POSITION = re.compile(r"^\s*#!\s*" + _LABEL)
 COMMAND = re.compile(r"^\s*#\$\s*pzc\s+(?P<command>\S+)(?P<args>.*)$")
 
 # what `pzc.diagnostics.render` prints: the head line, then the source line's carets
-HEAD = re.compile(r"^(?P<file>.+?):(?P<line>\d+):(?P<column>\d+): "
-                  r"(?P<severity>\w+)\[(?P<code>[^\]]+)\]: (?P<message>.*)$")
+# (a diagnostic without a position shows the file alone, or `pzc`: line and column 0)
+HEAD = re.compile(r"^(?P<file>[^:\s]+?)(?::(?P<line>\d+):(?P<column>\d+))?: "
+                  r"(?P<severity>error|warning)\[(?P<code>[^\]]+)\]: (?P<message>.*)$")
 UNDERLINE = re.compile(r"^\s*\| (?P<pad> *)(?P<carets>\^+)$")
 
 
@@ -127,7 +128,7 @@ def parse_stderr(stderr: str) -> list[Rendered]:
     found: list[dict] = []
     for text in stderr.splitlines():
         if m := HEAD.match(text):
-            found.append({"line": int(m["line"]), "column": int(m["column"]),
+            found.append({"line": int(m["line"] or 0), "column": int(m["column"] or 0),
                           "severity": m["severity"], "code": m["code"],
                           "message": m["message"], "width": None})
         elif (m := UNDERLINE.match(text)) and found and found[-1]["width"] is None:
