@@ -47,6 +47,14 @@ def test_cell_count_is_a_whole_number():
     assert where(d) == ("E-value", 4, 31) and "whole number" in d.message and d.help == "e.g. `cells 1`"
 
 
+def test_plain_numbers_stay_in_the_computed_range():
+    # fuzzing: `cells 1e309` overflowed, `converter 1e-320 %` divided by zero in pzc power
+    d = one(src(extra="light 200 lux solar cells 1e309, area 289 mm^2"))
+    assert where(d) == ("E-value", 4, 31) and "outside the range" in d.message
+    d = one(src(extra="battery voltage 3.8 V, resistance 1 kOhm converter 1e-320 %"))
+    assert d.code == "E-value" and d.text == "1e-320" and "outside the range" in d.message
+
+
 def test_units_are_checked():
     assert one(src(extra="battery voltage 3.8 A")).code == "E-dimension"
     assert one(src(extra="solar cells 32 V")).code == "E-dimension"

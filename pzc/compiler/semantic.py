@@ -170,6 +170,17 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return None
         return value
 
+    def plain(self, number: ast.Number, what: str) -> Optional[float]:
+        """A plain number (a count, a percentage, an exponent) in the same finite range as
+        every quantity (SI_MIN..SI_MAX or zero), or None after reporting it."""
+        value = float(number.value)
+        if not math.isfinite(value) or (value != 0 and not SI_MIN <= abs(value) <= SI_MAX):
+            self.error("E-value", f"{what} is {number.text}, outside the range pzc computes with",
+                       number.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g}",
+                       help="check the exponent")
+            return None
+        return value
+
     def positive(self, quantity: ast.Quantity, unit: str, what: str, strict=True) -> Optional[float]:
         value = self.si(quantity, unit, what)
         if value is not None and (value <= 0 if strict else value < 0):

@@ -179,7 +179,7 @@ class PowerChecks:
                 self.error("E-dimension", f"{what} is a plain number", pair.value.span,
                            expected="a number without a unit")
                 return None
-            value = pair.value.value
+            value = self.plain(pair.value, what)
         elif isinstance(pair.value, ast.Number):
             self.error("E-dimension", f"{what} needs a unit", pair.value.span,
                        expected=f"a quantity in {unit}")
@@ -198,7 +198,10 @@ class PowerChecks:
     def converter(self, f: Optional[ast.Field]) -> Optional[float]:
         if f is None:
             return 0.20
-        p = f.value.value
+        p = (self.plain(f.value, "the converter efficiency") if isinstance(f.value, ast.Number)
+             else f.value.value)
+        if p is None:
+            return None
         if not 0 < p <= 100:
             self.error("E-value", f"a converter efficiency of {f.value.text} %", f.value.span,
                        expected="0 < efficiency <= 100 %")
