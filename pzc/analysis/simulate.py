@@ -78,14 +78,25 @@ def constant_runs(u: np.ndarray) -> list[tuple[float, int]]:
     return runs
 
 
+#: |fastest eigenvalue| x run length above which a run counts as stiff (explicit DOP853
+#: would need more steps than this)
+STIFF_STEPS = 1e5
+
+
 def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Final state by integrating dx/dt = Ac x + Bc u (DOP853), one call per run of a
     held voltage: a switching sequence has few runs, so this stays cheap for long N."""
     Ac, Bc, Ts = plant.Ac, plant.Bc, plant.Ts
     x = np.asarray(x0, dtype=float).copy()
+    fastest = float(np.max(np.abs(np.linalg.eigvals(Ac)))) if Ac.size else 0.0
     for uk, length in constant_runs(u):
-        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, length * Ts), x,
-                                        method="DOP853", rtol=1e-11, atol=1e-14)
+        span = length * Ts
+        # an explicit method needs ~|lambda|*T steps: a stiff actuator (e.g. a damping pole
+        # at -2e10 1/s) would take billions, so those runs go to the implicit Radau method
+        stiff = fastest * span > STIFF_STEPS
+        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, span), x,
+                                        method="Radau" if stiff else "DOP853",
+                                        jac=Ac if stiff else None, rtol=1e-11, atol=1e-14)
         x = sol.y[:, -1]
     return x
 
