@@ -94,9 +94,9 @@ def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray
         # an explicit method needs ~|lambda|*T steps: a stiff actuator (e.g. a damping pole
         # at -2e10 1/s) would take billions, so those runs go to the implicit Radau method
         stiff = fastest * span > STIFF_STEPS
+        method = {"method": "Radau", "jac": Ac} if stiff else {"method": "DOP853"}
         sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, span), x,
-                                        method="Radau" if stiff else "DOP853",
-                                        jac=Ac if stiff else None, rtol=1e-11, atol=1e-14)
+                                        rtol=1e-11, atol=1e-14, **method)
         x = sol.y[:, -1]
     return x
 
