@@ -67,3 +67,17 @@ def test_unreachable_at_any_horizon_says_the_search_found_none(capsys):
     assert r.diagnosis["help"][-1].endswith(", or lengthen the horizon")
     assert ("shortest feasible horizon: not found (no horizon up to 20 steps meets the boxes)"
             in render_text(r))
+
+
+def test_the_search_stops_at_its_own_work_budget_and_says_so(monkeypatch):
+    """The search's budget is a count of paths, not a clock: with it lowered below what 12
+    steps need (2**6 half paths over 2 levels), the same task stops there, deterministically,
+    and the note names the refusal without a compile's advice."""
+    from pzc.analysis import horizon
+
+    monkeypatch.setattr(horizon, "DIAGNOSIS_MAX_HALF_PATHS", 2**4)
+    r = pzc.compile(pzc.load(TABLE21), task="too_short")
+    shortest = r.diagnosis["shortest_horizon"]
+    assert r.status == "infeasible" and shortest["steps"] is None
+    assert shortest["note"].startswith("the exact search for a feasible horizon stopped: enumeration too large")
+    assert "--backend" not in shortest["note"]

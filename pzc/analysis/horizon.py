@@ -27,6 +27,12 @@ if TYPE_CHECKING:
 #: how far beyond the asked horizon the diagnosis's shortest-horizon search looks
 HORIZON_SEARCH_FACTOR = 2
 HORIZON_SEARCH_BUDGET_S = 20.0
+#: the Case-1 search's deterministic work budget: legal paths in one half of the
+#: meet-in-the-middle split per horizon tried (the compile's own limit is 2**22; a
+#: diagnosis tries up to 2N horizons, so it takes a smaller share; fuzzing found a task
+#: whose search ran 49 s at the full limit). A horizon beyond it ends the search with
+#: "enumeration too large" in the note, never a guess.
+DIAGNOSIS_MAX_HALF_PATHS = 2**16
 
 
 def _mode_feasible(task, options: SolveOptions) -> bool:
@@ -40,8 +46,8 @@ def _discrete_feasible(task, options: SolveOptions) -> bool:
     from pzc.backends.enumerate import EnumerateBackend
 
     # the back end first tests the exact reachable range of every final signal
-    # (signal_range) and only then enumerates
-    sol = EnumerateBackend().solve(None, task, options)
+    # (signal_range) and only then enumerates, here within the diagnosis's own size limit
+    sol = EnumerateBackend(max_half_paths=DIAGNOSIS_MAX_HALF_PATHS).solve(None, task, options)
     return sol.status.has_solution
 
 
@@ -90,7 +96,9 @@ def shortest_horizon(task: Union["ModeTask", "DiscreteTask"]) -> dict:
     except BackendRefused as exc:  # undecided: say which limit stopped the search
         cut = (f"search cut short by its {HORIZON_SEARCH_BUDGET_S:g} s safety time limit: "
                if getattr(exc, "by_clock", False) else "")
-        return {"steps": None, "horizon_s": None, "searched_to": limit, "note": cut + str(exc)}
+        reason = str(exc).split(";")[0]  # the refusal's advice is for a compile, not for this search
+        return {"steps": None, "horizon_s": None, "searched_to": limit,
+                "note": cut + f"the exact search for a feasible horizon stopped: {reason}"}
     return {"steps": n, "horizon_s": None if n is None else n * _sample_time(task), "searched_to": limit,
             "note": "" if n is not None else f"no horizon up to {limit} steps meets the boxes"}
 
