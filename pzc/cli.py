@@ -435,8 +435,6 @@ def cmd_schedule(args) -> int:
         raise UsageError(f"unknown back end {args.backend!r} for --backend: "
                          + (suggest(args.backend, step_one_backends())
                             or f"expected one of {', '.join(step_one_backends())}"))
-    if args.plot and not args.plot.endswith(".png"):  # before the solve: no work lost
-        raise UsageError(f"cannot write {args.plot!r}: expected a .png file")
     spec = api.load(args.spec)
     try:
         with _stdout_guard(True):

@@ -41,6 +41,11 @@ MAX_STEPS = 2000
 SI_MIN, SI_MAX = 1e-30, 1e30
 
 
+def in_computed_range(value: float) -> bool:
+    """Zero, or a magnitude within SI_MIN..SI_MAX (quantities in SI units and plain numbers)."""
+    return value == 0 or SI_MIN <= abs(value) <= SI_MAX
+
+
 def analyse(source: str, file: str = "<input>") -> model.Spec:
     """Parse and check a .pzs source; raise PzcError with every problem found."""
     check_size(source, file)
@@ -163,7 +168,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             self.error("E-value", "the value is not a finite number", quantity.value.span,
                        expected="a finite number")
             return None
-        if value != 0 and not SI_MIN <= abs(value) <= SI_MAX:
+        if not in_computed_range(value):
             self.error("E-value", f"{what} is {value:.3g} {unit}, outside the range pzc computes with",
                        quantity.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g} {unit}",
                        help="check the unit prefix and the exponent")
@@ -174,7 +179,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         """A plain number (a count, a percentage, an exponent) in the same finite range as
         every quantity (SI_MIN..SI_MAX or zero), or None after reporting it."""
         value = float(number.value)
-        if not math.isfinite(value) or (value != 0 and not SI_MIN <= abs(value) <= SI_MAX):
+        if not math.isfinite(value) or not in_computed_range(value):
             self.error("E-value", f"{what} is {number.text}, outside the range pzc computes with",
                        number.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g}",
                        help="check the exponent")
