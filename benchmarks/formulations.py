@@ -62,9 +62,9 @@ def lp_relaxation(ir):
 
 def measure(inst: Instance, variant, time_limit: float) -> dict:
     import pzc.api as api
-    from pzc.backends import SolveOptions, get_backend
-    from pzc.compiler.lower import LoweringOptions
-    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.solvers import SolveOptions, get_backend
+    from pzc.lower.levels import LoweringOptions
+    from pzc.lower.passes.scaling import unscale_objective
 
     t, d, s = variant
     spec = api.loads(inst.spec_text())

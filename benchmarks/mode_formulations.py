@@ -5,7 +5,7 @@ micro-actuator, final box 0.14 +- 0.001 rad / 0 +- 1 rad/s) and each ModeLowerin
 variant
 
     transitions  pairwise (w[k-1,a] + w[k,b] <= 1) | edgeflow (time-expanded binary flows)
-    products     naive (eq 3.19, M = Vmax, m = Vmin) | bigm (M, m from pzc.compiler.bounds)
+    products     naive (eq 3.19, M = Vmax, m = Vmin) | bigm (M, m from pzc.task.bounds)
                  | hull (disaggregated)
 
 it lowers the task once and reports, using the highs back end:
@@ -18,7 +18,7 @@ it lowers the task once and reports, using the highs back end:
     nodes       branch-and-bound nodes
     solve_s     MILP solve time (the same limit for every variant)
 
-and the exact mode DP (pzc.backends.enumerate_modes, the enumerate back end): time to
+and the exact mode DP (pzc.solvers.enumerate_modes, the enumerate back end): time to
 the certified optimum (median of --dp-repeats warm calls, plus the first call), states
 kept and expanded. Ratios are to the reference formulation (--reference, by default the
 ModeLoweringOptions default) measured in the same run. The DP is the certificate: every
@@ -100,7 +100,7 @@ def variants() -> list[tuple[str, str]]:
 
 
 def default_variant() -> tuple[str, str]:
-    from pzc.compiler.mode_lower import ModeLoweringOptions
+    from pzc.lower.modes import ModeLoweringOptions
 
     d = ModeLoweringOptions()
     return d.transitions, d.products
@@ -112,9 +112,9 @@ def lp_relaxation(ir):
 
 
 def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
-    from pzc.backends import SolveOptions, get_backend
-    from pzc.compiler.mode_lower import ModeLoweringOptions, lower_modes
-    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.solvers import SolveOptions, get_backend
+    from pzc.lower.modes import ModeLoweringOptions, lower_modes
+    from pzc.lower.passes.scaling import unscale_objective
 
     t0 = time.perf_counter()
     lowered = lower_modes(task, ModeLoweringOptions(transitions=variant[0], products=variant[1]))
@@ -138,7 +138,7 @@ def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
 def measure_dp(task, repeats: int) -> dict:
     """The exact DP: first call, then the median of ``repeats`` further calls (each on a
     freshly built task, so no per-task cache carries over)."""
-    from pzc.backends.enumerate_modes import solve_modes
+    from pzc.solvers.enumerate_modes import solve_modes
 
     times, cpu, sol = [], [], None
     for i in range(repeats + 1):

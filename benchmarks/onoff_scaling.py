@@ -186,7 +186,7 @@ def reference_model(inst: Instance):
 def solve_reference(inst: Instance, time_limit: float) -> Run:
     import highspy
 
-    from pzc.backends.quiet import absorb_highs_banner  # only keeps the banner off stdout
+    from pzc.solvers.quiet import absorb_highs_banner  # only keeps the banner off stdout
 
     absorb_highs_banner()
     t0 = time.perf_counter()
@@ -246,8 +246,8 @@ def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
             lowering=None) -> Run:
     """loads + build + solve + finish through the public API, timed end to end."""
     import pzc.api as api
-    from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions
-    from pzc.compiler.lower import LoweringOptions
+    from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
+    from pzc.lower.levels import LoweringOptions
 
     lowering = lowering or LoweringOptions()
     src = inst.spec_text()

@@ -1,5 +1,5 @@
 """The exact branch and bound over OSQP relaxations (``--backend osqp`` on
-``minimize error``, pzc/backends/osqp_bnb.py) against exact enumeration.
+``minimize error``, pzc/solvers/osqp_bnb.py) against exact enumeration.
 
 A fixed seeded set: random two-level tasks (Table 2.1 leg, N = 10..17) and three-level
 tasks (off/mid/on, N = 7..10) built like tests/test_error_objective.py's
@@ -9,7 +9,7 @@ boxed half the time; a charge limit 40 % of the time), plus examples/error.pzs
 relaxation the osqp back end picks (edge flow for several levels with a charge limit). Per task: the B&B's solve time, nodes, QP solves and ADMM
 iterations per node; ``enumerate``'s solve time; the time ratio B&B / enumerate; and
 agreement of the two optima (rel 1e-9). The same tasks also go to ``--backend highs``,
-the outer approximation of pzc/backends/highs_oa.py (HiGHS MILPs with tangent cuts, on
+the outer approximation of pzc/solvers/highs_oa.py (HiGHS MILPs with tangent cuts, on
 the default lowering that back end receives): its time, rounds, cuts and time ratio
 OA / enumerate, and its agreement with enumerate. Lowering is not timed (the same IR
 for all would be unfair to enumerate, which needs none).
@@ -55,10 +55,10 @@ def task_set(quick: bool):
 
 
 def run(name: str, task, time_limit: float) -> dict:
-    from pzc.backends import SolveOptions
-    from pzc.backends.enumerate import EnumerateBackend
-    from pzc.backends.osqp_bnb import _edge_flow_pays, solve_bnb
-    from pzc.compiler.lower import LoweringOptions, lower
+    from pzc.solvers import SolveOptions
+    from pzc.solvers.enumerate import EnumerateBackend
+    from pzc.solvers.osqp_bnb import _edge_flow_pays, solve_bnb
+    from pzc.lower.levels import LoweringOptions, lower
 
     # the relaxation the osqp back end picks (osqp_bnb.solve_error_task), lowered untimed
     ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
@@ -92,9 +92,9 @@ def _agree(status: str, objective, e) -> bool:
 
 def run_oa(task, time_limit: float) -> tuple[dict, float]:
     """The highs back end (outer approximation) on the default lowering, timed."""
-    from pzc.backends import SolveOptions
-    from pzc.backends.highs import HighsBackend
-    from pzc.compiler.lower import lower
+    from pzc.solvers import SolveOptions
+    from pzc.solvers.highs import HighsBackend
+    from pzc.lower.levels import lower
 
     ir = lower(task).ir
     t0 = time.perf_counter()

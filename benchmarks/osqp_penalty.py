@@ -21,7 +21,7 @@ osqp back end made with ``reference=False`` so its own gap computation is not ti
     python benchmarks/osqp_penalty.py --quick      # 4 random tasks + table21 loose
     python benchmarks/osqp_penalty.py --random 200 --json out.json
 
-Mode circuits (thesis Case 2, ``pzc/backends/osqp_modes.py``): a second section runs
+Mode circuits (thesis Case 2, ``pzc/solvers/osqp_modes.py``): a second section runs
 both methods on random mode tasks (tests/mode_tasks.py ``random_mode_task``, N = 6..9,
 eq 3.12 replaced by the drawn energy, the MILP's) and on examples/recovery_dynamic.pzs
 least_energy. The reference optimum there is the exact mode DP (``enumerate``); the
@@ -82,9 +82,9 @@ def thesis_tasks(quick: bool):
 
 
 def run_highs(task):
-    from pzc.backends import SolveOptions, get_backend
-    from pzc.compiler.lower import lower
-    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.solvers import SolveOptions, get_backend
+    from pzc.lower.levels import lower
+    from pzc.lower.passes.scaling import unscale_objective
     from pzc.ir import Status
 
     t0 = time.perf_counter()
@@ -94,8 +94,8 @@ def run_highs(task):
     if sol.status != Status.OPTIMAL:
         return {"status": sol.status.value, "time_s": dt, "objective": None, "charges": None}
     from pzc.analysis.simulate import sequence_cost
-    from pzc.compiler.lower import decode_levels
-    from pzc.compiler.passes.scaling import unscale_x
+    from pzc.lower.levels import decode_levels
+    from pzc.lower.passes.scaling import unscale_x
 
     levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
     return {"status": "optimal", "time_s": dt,
@@ -105,8 +105,8 @@ def run_highs(task):
 
 def run_osqp(task, method: str):
     from pzc.analysis.simulate import check_sequence
-    from pzc.backends import SolveOptions
-    from pzc.backends.osqp import OsqpBackend
+    from pzc.solvers import SolveOptions
+    from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
     sol = OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=method))
@@ -147,9 +147,9 @@ def mode_example_tasks():
 
 def run_mode_reference(task, highs_limit: float):
     """The DP's certified optimum and HiGHS's time on the mode IR (lowering included)."""
-    from pzc.backends import SolveOptions, get_backend
-    from pzc.backends.enumerate_modes import solve_modes
-    from pzc.compiler.mode_lower import lower_modes
+    from pzc.solvers import SolveOptions, get_backend
+    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.lower.modes import lower_modes
     from pzc.ir import Status
 
     dp = solve_modes(task, SolveOptions(time_limit=60.0))
@@ -163,8 +163,8 @@ def run_mode_reference(task, highs_limit: float):
 
 def run_osqp_modes(task, ir, method: str):
     from pzc.analysis.mode_check import check_modes
-    from pzc.backends import SolveOptions
-    from pzc.backends.osqp import OsqpBackend
+    from pzc.solvers import SolveOptions
+    from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
     sol = OsqpBackend(reference=False).solve(ir, task, SolveOptions(solver=method))

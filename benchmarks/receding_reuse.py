@@ -67,7 +67,7 @@ def run(offsets, repeats: int, backend: str = "highs") -> dict:
     import pzc
     from pzc.analysis.receding import StepSolver, run_receding
     from pzc.analysis.receding_text import TextStepSolver
-    from pzc.backends.quiet import fd_stdout_to_stderr
+    from pzc.solvers.quiet import fd_stdout_to_stderr
 
     compiled = pzc.build(pzc.load(SPEC))
     loops = {name: (lambda dist, cls=cls: run_receding(compiled, dist, backend, solver=cls(compiled, backend)))

@@ -120,7 +120,7 @@ def rebuild_loop(m, x):
 
 def pzc_per_sample(backend: str, m: int, x) -> tuple[float, np.ndarray]:
     import pzc
-    from pzc.backends.quiet import fd_stdout_to_stderr
+    from pzc.solvers.quiet import fd_stdout_to_stderr
 
     def spec(theta, omega):
         return pzc.loads(SPEC.format(m=m, theta=float(theta), omega=float(omega)))

@@ -16,14 +16,14 @@ from typing import Optional, Union
 import numpy as np
 
 from pzc.analysis.simulate import check_sequence, sequence_cost
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler import model
-from pzc.compiler.lower import LoweringOptions, decode_levels, discrete_task, lower
-from pzc.compiler.passes.base import Lowered
-from pzc.compiler.passes.scaling import unscale_objective, unscale_x
-from pzc.compiler.modes import ModeTask
-from pzc.compiler.problem import DiscreteTask
-from pzc.compiler.semantic import analyse
+from pzc.solvers import SolveOptions, get_backend
+from pzc.semantic import model
+from pzc.lower.levels import LoweringOptions, decode_levels, discrete_task, lower
+from pzc.lower.passes.base import Lowered
+from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.task.switched import ModeTask
+from pzc.task.plant import DiscreteTask
+from pzc.semantic.analyser import analyse
 from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.report import Result, build_result
@@ -123,7 +123,7 @@ def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) 
 
 def _build_modes(spec, t, options, t0) -> Compiled:
     from pzc import api_modes
-    from pzc.compiler.mode_build import ModeBuildError, mode_task
+    from pzc.task.from_modes import ModeBuildError, mode_task
 
     try:
         discrete = mode_task(spec, t)

@@ -17,8 +17,8 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Optional
 
-from pzc.backends import BackendRefused, SolveOptions, get_backend
-from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+from pzc.solvers import BackendRefused, SolveOptions, get_backend
+from pzc.lower.passes.scaling import unscale_objective, unscale_x
 from pzc.ir import Solution, Status
 
 #: children the certificate's exact DP may generate before the MILP alone decides. A
@@ -45,7 +45,7 @@ AGREE_ABS_TOL = 1e-7
 
 def lower_or_reason(task, options):
     """(Lowered, None) or (None, why the MILP back ends cannot take the task)."""
-    from pzc.compiler.mode_lower import ModeLoweringOptions, NotLinearisable, lower_modes
+    from pzc.lower.modes import ModeLoweringOptions, NotLinearisable, lower_modes
 
     mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
                                        products=options.products, scale=options.scale)
@@ -66,7 +66,7 @@ def _clock(options: SolveOptions) -> tuple[float, str]:
 def _exact(task, options: SolveOptions, max_expanded: int):
     """(Solution, None) of the exact DP within ``max_expanded`` children and the clock
     of :func:`_clock`, or (None, the SearchCutShort / refusal that stopped it)."""
-    from pzc.backends.enumerate_modes import solve_modes
+    from pzc.solvers.enumerate_modes import solve_modes
 
     limit, _ = _clock(options)
     try:
@@ -106,7 +106,7 @@ def solve(compiled, backend: str, options: SolveOptions):
     scaling = compiled.lowered.ir.scaling
     modes = state = None
     if sol.x is not None and sol.status.has_solution:
-        from pzc.compiler.mode_lower import decode_modes, decode_state
+        from pzc.lower.modes import decode_modes, decode_state
 
         x = unscale_x(scaling, sol.x)
         modes, state = decode_modes(compiled.lowered, x), decode_state(compiled.lowered, x)
@@ -160,7 +160,7 @@ def _either(ways: list) -> str:
 def _only_exact(compiled, backend: str, options: SolveOptions):
     """No MILP can express the task (eq 3.12 on a dynamic circuit): the exact DP alone,
     with its full deterministic budget."""
-    from pzc.backends.enumerate_modes import DEFAULT_MAX_EXPANDED
+    from pzc.solvers.enumerate_modes import DEFAULT_MAX_EXPANDED
 
     cert, stop = _exact(compiled.discrete, options, DEFAULT_MAX_EXPANDED)
     if cert is None:
@@ -176,7 +176,7 @@ def _only_exact(compiled, backend: str, options: SolveOptions):
 
 
 def _heuristic(compiled, be, options: SolveOptions):
-    """The osqp penalty method on the mode IR (pzc.backends.osqp_modes): no certificate
+    """The osqp penalty method on the mode IR (pzc.solvers.osqp_modes): no certificate
     replaces its answer; the exact DP only gives its gap (``info["gap"]``). It refuses
     itself when there is no IR (eq 3.12 on a dynamic circuit)."""
     ir = compiled.lowered.ir if compiled.lowered is not None else None
@@ -202,7 +202,7 @@ def _exact_info(cert: Solution) -> dict:
 
 def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str, milp_limit: str):
     """Pick the answer and say who proved what."""
-    from pzc.backends.enumerate_modes import objective_scale
+    from pzc.solvers.enumerate_modes import objective_scale
 
     info = {"milp": {"solver": sol.solver, "status": sol.status.value, "objective": sol.objective,
                      "bound": sol.bound, "solve_s": sol.solve_s, "time_limit": milp_limit}}

@@ -10,9 +10,9 @@ from typing import Optional
 
 from pzc.analysis.robust import RobustOutcome, run_robust
 from pzc.analysis.robust_report import robust_summary
-from pzc.backends import SolveOptions
-from pzc.compiler import model
-from pzc.compiler.lower import LoweringOptions
+from pzc.solvers import SolveOptions
+from pzc.semantic import model
+from pzc.lower.levels import LoweringOptions
 from pzc.report import Result
 
 

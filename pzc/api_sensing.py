@@ -14,7 +14,7 @@ from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
 from pzc.analysis.sensing.schedule import Schedule, plan, resolver_factory
 from pzc.analysis.sensing.step_one import AUTO, StepOneFailed, solve_step_one, step_one_backends
 from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
-from pzc.compiler import model
+from pzc.semantic import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
 

@@ -28,7 +28,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from pzc.backends import backend_names
+    from pzc.solvers import backend_names
 
     p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators")
     p.add_argument("--debug", action="store_true",
@@ -234,8 +234,8 @@ def cmd_check(args) -> int:
 
 def cmd_graph(args) -> int:
     import pzc.api as api
-    from pzc.compiler.automaton import build_automaton, to_dot
-    from pzc.compiler.model import Electrical
+    from pzc.task.automaton import build_automaton, to_dot
+    from pzc.semantic.model import Electrical
 
     spec = api.load(args.spec)
     if args.circuit and not args.task:  # a task using that circuit gives capacitances and costs
@@ -266,8 +266,8 @@ def _task_dot(spec, t) -> str:
     """The task's automaton; built through api.build so per-task errors (an overdamped
     loop, a node without capacitance) are positioned diagnostics."""
     import pzc.api as api
-    from pzc.compiler.automaton import to_dot
-    from pzc.compiler.mode_dot import to_dot_modes
+    from pzc.task.automaton import to_dot
+    from pzc.task.dot import to_dot_modes
 
     compiled = api.build(spec, t.name)
     return to_dot_modes(compiled.discrete) if compiled.is_modes else to_dot(compiled.discrete.graph)
@@ -279,7 +279,7 @@ def _stdout_guard(enabled: bool):
     if not enabled:
         yield
         return
-    from pzc.backends.quiet import fd_stdout_to_stderr
+    from pzc.solvers.quiet import fd_stdout_to_stderr
 
     with fd_stdout_to_stderr():
         yield
@@ -288,8 +288,8 @@ def _stdout_guard(enabled: bool):
 @writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
     import pzc.api as api
-    from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions
-    from pzc.compiler.lower import LoweringOptions
+    from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
+    from pzc.lower.levels import LoweringOptions
     from pzc.report import plot, render_text
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
@@ -323,7 +323,7 @@ def _compile_robust(args, spec, lowering, options) -> int:
     from pzc.api_robust import compile_robust
     from pzc.report import render_text
 
-    from pzc.backends import BackendRefused, BackendUnavailable
+    from pzc.solvers import BackendRefused, BackendUnavailable
 
     with _stdout_guard(not args.verbose):
         try:
@@ -352,7 +352,7 @@ def _emit(compiled, path: str) -> None:
 
         write_text(path, compiled.lowered.ir.dump() + "\n")
         return
-    from pzc.backends.emit import emit_model
+    from pzc.solvers.emit import emit_model
 
     try:
         emit_model(compiled.lowered.ir, path)
@@ -415,7 +415,7 @@ def cmd_gait(args) -> int:
 
 def _check_backend(name: str) -> None:
     """A usage error naming close matches (the registry's) for an unknown --backend."""
-    from pzc.backends import UnknownBackend, get_backend
+    from pzc.solvers import UnknownBackend, get_backend
 
     try:
         get_backend(name)
@@ -624,8 +624,8 @@ def cmd_sweep(args) -> int:
     """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
     point solved and verified, 1 when some did not (the files still hold every row), 130
     on Ctrl-C (the files then hold the rows of the points that had finished)."""
-    from pzc.backends import SolveOptions
-    from pzc.compiler.lower import LoweringOptions
+    from pzc.solvers import SolveOptions
+    from pzc.lower.levels import LoweringOptions
     from pzc.study import SweepInterrupted, progress_bar, sweep
     from pzc.study.plan import argument_sources
 
@@ -658,7 +658,7 @@ def cmd_sweep(args) -> int:
 
 def _sweep_outputs(args, result, out: str, interrupted: bool = False) -> None:
     """The CSV, the plot if asked, and the JSON summary or the text table on stdout."""
-    from pzc.parallel import interrupts_deferred
+    from pzc.util.parallel import interrupts_deferred
 
     with interrupts_deferred():  # a second Ctrl-C must not cut the files short
         result.write_csv(out)

@@ -15,7 +15,7 @@ import networkx as nx
 import numpy as np
 from scipy.signal import cont2discrete
 
-from pzc.compiler.problem import DiscretePlant, DiscreteTask, FinalRow
+from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow
 
 # Thesis Table 2.1, simulation system
 J, b, k, G = 1.4e-12, 3.4e-11, 3.2e-6, 8e-8

@@ -11,11 +11,11 @@ from dataclasses import replace
 import networkx as nx
 import numpy as np
 
-from pzc.compiler import model
-from pzc.compiler.discretize import plant_for
-from pzc.compiler.modes import Load, Mode, ModeTask
-from pzc.compiler.problem import FinalRow
-from pzc.compiler.recovery import RecoveryLoop
+from pzc.semantic import model
+from pzc.task.discretize import plant_for
+from pzc.task.switched import Load, Mode, ModeTask
+from pzc.task.plant import FinalRow
+from pzc.task.recovery import RecoveryLoop
 
 #: the Table 3.2 actuator as the thesis's chapter-III optimisation models it: without its
 #: 3 GΩ leakage (eq 3.13, "not considered in this optimization"), as in

@@ -36,8 +36,8 @@ def test_ir_imports_nothing_else_from_pzc():
         assert all(not m.startswith("pzc.") or m.startswith("pzc.ir") for m in imports_of(f)), f
 
 
-def test_backends_and_compiler_do_not_import_the_cli_or_report():
-    for sub in ("backends", "compiler", "grammar", "ir"):
+def test_lower_stages_do_not_import_the_cli_or_report():
+    for sub in ("solvers", "semantic", "task", "lower", "grammar", "ir"):
         for f in (PKG / sub).rglob("*.py"):
             mods = imports_of(f)
             assert not any(m in ("pzc.cli", "pzc.report", "pzc.api") for m in mods), f
@@ -45,4 +45,4 @@ def test_backends_and_compiler_do_not_import_the_cli_or_report():
 
 def test_grammar_does_not_import_the_compiler():
     for f in (PKG / "grammar").glob("*.py"):
-        assert not any(m.startswith("pzc.compiler") for m in imports_of(f)), f
+        assert not any(m.startswith(("pzc.semantic", "pzc.task", "pzc.lower")) for m in imports_of(f)), f

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from conftest import ROOT
 from ir_models import MODELS, general_integers, knapsack, miqp
-from pzc.backends import BackendRefused, BackendUnavailable, SolveOptions, get_backend
+from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions, get_backend
 from pzc.ir import Status
 
 #: the back ends built on HiGHS (their quadratic route and their HiGHS options)
@@ -32,7 +32,7 @@ def _solve(backend: str, ir, **kw):
 def test_highs_status_table_is_explicit_and_complete():
     import highspy
 
-    from pzc.backends.highs import STATUS_TABLE
+    from pzc.solvers.highs import STATUS_TABLE
 
     assert set(highspy.HighsModelStatus.__members__) <= set(STATUS_TABLE)
 
@@ -41,7 +41,7 @@ def test_highs_status_table_is_explicit_and_complete():
 @pytest.mark.parametrize("backend", MILP_BACKENDS)
 def test_mixed_integer_quadratic_by_outer_approximation(backend):
     """HiGHS has no MIQP: every HiGHS route runs the outer approximation of
-    pzc.backends.highs_oa (a general convex Q, no task); the optimum itself is checked
+    pzc.solvers.highs_oa (a general convex Q, no task); the optimum itself is checked
     by tests/conformance."""
     sol = _solve(backend, miqp())
     assert sol.status == Status.OPTIMAL and sol.solver == "highs-oa", sol.message
@@ -88,7 +88,7 @@ def test_highs_banner_never_reaches_stdout():
         f"""
         import sys
         sys.path.insert(0, {str(ROOT)!r})
-        from pzc.backends.quiet import fd_stdout_to_stderr
+        from pzc.solvers.quiet import fd_stdout_to_stderr
         with fd_stdout_to_stderr():
             import highspy
             h = highspy.Highs()
@@ -116,7 +116,7 @@ def test_pyomo_warnings_go_to_stderr_while_pzc_calls_pyomo():
         sys.path.insert(0, {str(ROOT)!r})
         from pyomo.common import log as pyomo_log
         from pyomo.common.deprecation import deprecation_warning
-        from pzc.backends.quiet import pyomo_log_to_stderr
+        from pzc.solvers.quiet import pyomo_log_to_stderr
         with pyomo_log_to_stderr():
             with pyomo_log_to_stderr():
                 deprecation_warning("old flag inside", version="6.11.0")
@@ -139,7 +139,7 @@ def test_backends_print_nothing_to_stdout(backend):
         sys.path.insert(0, {str(ROOT)!r})
         sys.path.insert(0, {str(ROOT / "tests")!r})
         from ir_models import knapsack
-        from pzc.backends import get_backend, SolveOptions
+        from pzc.solvers import get_backend, SolveOptions
         sol = get_backend({backend!r}).solve(knapsack(), None, SolveOptions())
         sys.stderr.write(str(sol.status))
         """
@@ -157,7 +157,7 @@ def test_backends_print_nothing_to_stdout(backend):
 def test_emit_round_trip(tmp_path, ext, model):
     import highspy
 
-    from pzc.backends.emit import emit_model
+    from pzc.solvers.emit import emit_model
 
     ir, objective = MODELS[model].build(), MODELS[model].optimum
     path = tmp_path / f"model{ext}"
@@ -172,7 +172,7 @@ def test_emit_round_trip(tmp_path, ext, model):
 
 
 def test_emit_lp_has_readable_names(tmp_path):
-    from pzc.backends.emit import emit_model
+    from pzc.solvers.emit import emit_model
 
     path = tmp_path / "k.lp"
     emit_model(knapsack(), str(path))
@@ -181,7 +181,7 @@ def test_emit_lp_has_readable_names(tmp_path):
 
 
 def test_emit_unknown_extension_lists_supported(tmp_path):
-    from pzc.backends.emit import emit_model
+    from pzc.solvers.emit import emit_model
 
     with pytest.raises(ValueError, match=r"\.lp.*\.mps"):
         emit_model(knapsack(), str(tmp_path / "model.gms"))
@@ -191,8 +191,8 @@ def test_emit_unknown_extension_lists_supported(tmp_path):
 def test_importing_backends_does_not_import_solvers():
     code = (
         f"import sys; sys.path.insert(0, {str(ROOT)!r});"
-        "import pzc.backends.highs, pzc.backends.pyomo, pzc.backends.cvxpy, "
-        "pzc.backends.emit, pzc.backends.quiet;"
+        "import pzc.solvers.highs, pzc.solvers.pyomo, pzc.solvers.cvxpy, "
+        "pzc.solvers.emit, pzc.solvers.quiet;"
         "bad = [m for m in ('highspy', 'pyomo', 'cvxpy') if m in sys.modules];"
         "print(bad)"
     )

@@ -264,7 +264,7 @@ def test_local_workers_are_spawned_with_sigint_blocked(capfd):
     import multiprocessing
     import threading
 
-    from pzc.parallel import _spawned_without_sigint
+    from pzc.util.parallel import _spawned_without_sigint
 
     def spawn():  # Dask spawns its workers from a thread of its own
         proc = multiprocessing.get_context("spawn").Process(target=_spawned_mask)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
 from pzc.analysis.simulate import check_sequence, sequence_cost
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler.lower import LoweringOptions, decode_levels, lower
-from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+from pzc.solvers import SolveOptions, get_backend
+from pzc.lower.levels import LoweringOptions, decode_levels, lower
+from pzc.lower.passes.scaling import unscale_objective, unscale_x
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]

@@ -10,7 +10,7 @@ import pytest
 
 import pzc
 from pzc.cli import main
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError
 from pzc.grammar.parser import parse
 from pzc.grammar.printer import to_text

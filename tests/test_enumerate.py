@@ -12,9 +12,9 @@ from brute import (
     brute_force, in_box, is_legal, make_task, onoff_graph, random_legal_sequence,
     sequence_cost, simulate, three_level_graph,
 )
-from pzc.backends import get_backend
-from pzc.backends.base import BackendRefused, SolveOptions
-from pzc.backends.enumerate import EnumerateBackend
+from pzc.solvers import get_backend
+from pzc.solvers.base import BackendRefused, SolveOptions
+from pzc.solvers.enumerate import EnumerateBackend
 from pzc.ir import Status
 
 OPTS = SolveOptions()

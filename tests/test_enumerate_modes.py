@@ -10,11 +10,11 @@ import pytest
 
 from mode_tasks import brute_force, random_mode_task, seven_mode_task
 from pzc.analysis.horizon import shortest_feasible_steps
-from pzc.backends.base import BackendRefused, SolveOptions
-from pzc.backends.enumerate import EnumerateBackend
-from pzc.backends.enumerate_modes import solve_modes
-from pzc.compiler.modes import Load
-from pzc.compiler.problem import FinalRow
+from pzc.solvers.base import BackendRefused, SolveOptions
+from pzc.solvers.enumerate import EnumerateBackend
+from pzc.solvers.enumerate_modes import solve_modes
+from pzc.task.switched import Load
+from pzc.task.plant import FinalRow
 from pzc.ir import Status
 
 OPTS = SolveOptions()

@@ -1,4 +1,4 @@
-"""``minimize error`` on HiGHS by outer approximation (pzc/backends/highs_oa.py): the
+"""``minimize error`` on HiGHS by outer approximation (pzc/solvers/highs_oa.py): the
 optimum equals ``enumerate`` and the osqp branch and bound (1e-9 relative) on seeded
 two- and three-level tasks, for the default, sparse-dynamics and edge-flow lowerings;
 the examples of examples/error.pzs through the CLI; every tangent cut lies below the
@@ -17,12 +17,12 @@ pytest.importorskip("highspy")
 import pzc  # noqa: E402
 from brute import simulate  # noqa: E402
 from conftest import run_cli  # noqa: E402
-from pzc.backends import SolveOptions, get_backend  # noqa: E402
-from pzc.backends import highs_oa  # noqa: E402
-from pzc.backends.enumerate import EnumerateBackend  # noqa: E402
-from pzc.backends.highs import HighsBackend  # noqa: E402
-from pzc.backends.highs_oa import Quadratic, solve_oa  # noqa: E402
-from pzc.compiler.lower import LoweringOptions, lower  # noqa: E402
+from pzc.solvers import SolveOptions, get_backend  # noqa: E402
+from pzc.solvers import highs_oa  # noqa: E402
+from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
+from pzc.solvers.highs import HighsBackend  # noqa: E402
+from pzc.solvers.highs_oa import Quadratic, solve_oa  # noqa: E402
+from pzc.lower.levels import LoweringOptions, lower  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 from test_error_objective import EXAMPLE, brute_error, random_error_task, same  # noqa: E402
 
@@ -39,7 +39,7 @@ def oa(task, lowering: LoweringOptions = LoweringOptions(), **kw):
 
 @pytest.mark.parametrize("three", [False, True], ids=["two-level", "three-level"])
 def test_oa_equals_enumerate_and_the_osqp_branch_and_bound(three):
-    osqp_bnb = pytest.importorskip("pzc.backends.osqp_bnb")
+    osqp_bnb = pytest.importorskip("pzc.solvers.osqp_bnb")
     pytest.importorskip("osqp")
     for seed in range(10 if not three else 8):
         task = random_error_task(seed, three)

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 import pzc
-from pzc.backends import SolveOptions
+from pzc.solvers import SolveOptions
 
 pytest.importorskip("pyscipopt")
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ from scipy.linalg import expm
 
 import pzc
 from pzc.analysis.simulate import check_sequence, sequence_cost
-from pzc.backends import SolveOptions, get_backend
+from pzc.solvers import SolveOptions, get_backend
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 C, VS = 1e-9, 20.0

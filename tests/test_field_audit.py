@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 
 from pzc import cli
-from pzc.compiler import model
-from pzc.compiler.semantic_power import GROUPS
+from pzc.semantic import model
+from pzc.semantic.power import GROUPS
 
 GRAMMAR = Path(__file__).resolve().parent.parent / "pzc" / "grammar" / "pzs.lark"
 BLOCKS = {"actuator": "act_field", "circuit": "circ_field", "task": "task_field",

@@ -1,7 +1,7 @@
 """Bad input: each error pinned to its code, line, column, text, expected and help."""
 import pytest
 
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError, render
 from tests.test_parser import BRIEF
 

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 import pzc.api as api
 from conftest import run_cli
 from pzc.cli import main
-from pzc.compiler.mode_build import mode_task
-from pzc.compiler.recovery import RecoveryLoop
-from pzc.compiler.semantic import analyse
+from pzc.task.from_modes import mode_task
+from pzc.task.recovery import RecoveryLoop
+from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError
 from tests.test_language_errors import diags, one, where  # the same pinning helpers
 

@@ -1,7 +1,7 @@
 """Sensor-scheduling fields (thesis chapter IV, eq 4.1): values and positioned errors."""
 import pytest
 
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from tests.test_language_errors import one, where
 
 SPEC = """actuator leg {{

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from tests.test_language_errors import one, where
 
 ACT = """actuator leg {{

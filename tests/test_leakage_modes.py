@@ -17,8 +17,8 @@ from scipy.integrate import solve_ivp
 
 import pzc.api
 from pzc import cli
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler.recovery import RecoveryLoop
+from pzc.solvers import SolveOptions, get_backend
+from pzc.task.recovery import RecoveryLoop
 from pzc.diagnostics import PzcError
 
 C, VS, R, TS = 1e-9, 20.0, 2e6, 1e-4  # 1 nF, 20 V, 2 MΩ, 0.1 ms: R·C = 2 ms
@@ -121,7 +121,7 @@ def test_milp_and_dp_agree_on_the_hold_energy():
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
     dp = get_backend("enumerate").solve(None, compiled.discrete, SolveOptions())
     scale = compiled.lowered.ir.scaling
-    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.lower.passes.scaling import unscale_objective
 
     assert unscale_objective(scale, milp.objective) == pytest.approx(960e-9, rel=1e-9)
     assert dp.objective == pytest.approx(960e-9, rel=1e-12)
@@ -185,7 +185,7 @@ def test_recovery_circuit_milp_proves_the_dp_optimum():
     """HiGHS on the lowered MILP (its big-M bounds from the decaying maps) reaches the
     DP's 420 nJ on the floating-node task."""
     compiled = pzc.api.build(spec(), "short")
-    from pzc.compiler.passes.scaling import unscale_objective
+    from pzc.lower.passes.scaling import unscale_objective
 
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
     assert unscale_objective(compiled.lowered.ir.scaling, milp.objective) == pytest.approx(420e-9, rel=1e-9)

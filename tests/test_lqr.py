@@ -8,7 +8,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from pzc.analysis import lqr
-from pzc.compiler.problem import DiscretePlant, DiscreteTask, FinalRow
+from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow
 
 # Thesis Table 2.1, simulation system
 Jm, b, k, G = 1.4e-12, 3.4e-11, 3.2e-6, 8e-8

@@ -21,14 +21,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mode_tasks import brute_force, random_mode_task, seven_mode_task
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler.bounds import mode_bounds
-from pzc.compiler.mode_lower import (MODE_PRODUCTS, MODE_TRANSITIONS, ModeLoweringOptions,
+from pzc.solvers import SolveOptions, get_backend
+from pzc.task.bounds import mode_bounds
+from pzc.lower.modes import (MODE_PRODUCTS, MODE_TRANSITIONS, ModeLoweringOptions,
                                      NotLinearisable, decode_modes, decode_state, lower_modes,
                                      product_residual)
-from pzc.compiler.modes import Mode
-from pzc.compiler.passes.scaling import unscale_objective, unscale_x
-from pzc.compiler.problem import FinalRow
+from pzc.task.switched import Mode
+from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.task.plant import FinalRow
 
 COMBOS = [(t, p) for t in MODE_TRANSITIONS for p in MODE_PRODUCTS]
 HIGHS = get_backend("highs")

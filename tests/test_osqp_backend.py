@@ -20,8 +20,8 @@ pytest.importorskip("osqp")
 from conftest import run_cli  # noqa: E402
 from brute import brute_force, in_box, make_task, onoff_graph, random_legal_sequence, simulate, three_level_graph  # noqa: E402
 from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
-from pzc.backends import BackendRefused, SolveOptions, get_backend  # noqa: E402
-from pzc.backends.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
+from pzc.solvers import BackendRefused, SolveOptions, get_backend  # noqa: E402
+from pzc.solvers.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
 SEEDS = range(24)
@@ -168,7 +168,7 @@ def test_cli_compile_osqp_table21_loose_json():
 
 
 def test_gap_against_highs_when_enumeration_is_too_large():
-    from pzc.compiler.lower import lower
+    from pzc.lower.levels import lower
 
     task = make_task(40, [(0, 0.3, 0.02), (1, 0.0, 30.0)])  # 2^20 half paths > 2^16
     sol = get_backend("osqp").solve(lower(task).ir, task, SolveOptions())

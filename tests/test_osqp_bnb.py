@@ -1,4 +1,4 @@
-"""The exact branch and bound over OSQP relaxations (pzc/backends/osqp_bnb.py) for
+"""The exact branch and bound over OSQP relaxations (pzc/solvers/osqp_bnb.py) for
 ``minimize error``: optimum equal to the naive brute force and to ``enumerate`` (1e-9
 relative) on seeded two- and three-level tasks and on a Case-1 recovery circuit; the
 node bound is a valid lower bound (below the exact relaxation optimum from HiGHS, for
@@ -16,11 +16,11 @@ pytest.importorskip("osqp")
 
 import pzc  # noqa: E402
 from brute import make_task, simulate  # noqa: E402
-from pzc.backends import BackendRefused, SolveOptions  # noqa: E402
-from pzc.backends.enumerate import EnumerateBackend  # noqa: E402
-from pzc.backends.osqp import OsqpBackend  # noqa: E402
-from pzc.backends.osqp_bnb import _Relaxation, solve_bnb  # noqa: E402
-from pzc.compiler.lower import lower  # noqa: E402
+from pzc.solvers import BackendRefused, SolveOptions  # noqa: E402
+from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
+from pzc.solvers.osqp import OsqpBackend  # noqa: E402
+from pzc.solvers.osqp_bnb import _Relaxation, solve_bnb  # noqa: E402
+from pzc.lower.levels import lower  # noqa: E402
 from pzc.ir import Status, VarKind  # noqa: E402
 from conftest import ROOT  # noqa: E402
 from test_error_objective import brute_error, random_error_task, same  # noqa: E402
@@ -72,7 +72,7 @@ def test_bnb_on_a_case1_recovery_circuit_equals_enumerate():
 
 def relaxation_optimum(ir) -> float:
     """The continuous relaxation's exact optimum (HiGHS QP), scaled units."""
-    from pzc.backends.highs import HighsBackend
+    from pzc.solvers.highs import HighsBackend
 
     pytest.importorskip("highspy")
     relaxed = replace(ir, kinds=np.zeros_like(ir.kinds))
@@ -168,7 +168,7 @@ def test_benchmark_quick_agrees_with_enumerate(capsys):
 
 
 def test_sparse_dynamics_closes_with_the_margin_fallback():
-    from pzc.compiler.lower import LoweringOptions
+    from pzc.lower.levels import LoweringOptions
 
     task = random_error_task(1)
     ref = bnb(task)

@@ -1,4 +1,4 @@
-"""The osqp penalty method on mode circuits (thesis Case 2, pzc/backends/osqp_modes.py).
+"""The osqp penalty method on mode circuits (thesis Case 2, pzc/solvers/osqp_modes.py).
 
 Random small mode tasks (tests/mode_tasks.py, N = 4, energy drawn) are checked against
 brute force: every answer is a legal sequence, FEASIBLE answers re-simulate inside the
@@ -17,8 +17,8 @@ pytest.importorskip("osqp")
 from conftest import EXAMPLES, run_cli  # noqa: E402
 from mode_tasks import brute_force, random_mode_task  # noqa: E402
 
-from pzc.backends import BackendRefused, SolveOptions, get_backend  # noqa: E402
-from pzc.compiler.mode_lower import lower_modes  # noqa: E402
+from pzc.solvers import BackendRefused, SolveOptions, get_backend  # noqa: E402
+from pzc.lower.modes import lower_modes  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
 SEEDS = range(10)
@@ -166,7 +166,7 @@ LONG_FAITHFUL = (3, 3)
 
 @pytest.mark.slow
 def test_longer_random_tasks_against_the_exact_dp():
-    from pzc.backends.enumerate_modes import solve_modes
+    from pzc.solvers.enumerate_modes import solve_modes
 
     be = get_backend("osqp")
     counts = {"faithful": [0, 0], "improved": [0, 0]}

@@ -14,11 +14,11 @@ pytest.importorskip("osqp")
 
 from mode_tasks import random_mode_task  # noqa: E402
 
-import pzc.backends.osqp as osqp_backend  # noqa: E402
-import pzc.backends.osqp_modes as osqp_modes  # noqa: E402
-from pzc.backends import SolveOptions, get_backend  # noqa: E402
+import pzc.solvers.osqp as osqp_backend  # noqa: E402
+import pzc.solvers.osqp_modes as osqp_modes  # noqa: E402
+from pzc.solvers import SolveOptions, get_backend  # noqa: E402
 from pzc.cli import main  # noqa: E402
-from pzc.compiler.mode_lower import lower_modes  # noqa: E402
+from pzc.lower.modes import lower_modes  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
 TABLE21 = str(Path(__file__).resolve().parent.parent / "examples" / "table21.pzs")

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError
 from pzc.grammar import ast
 from pzc.grammar.parser import parse

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 from brute import _graph, make_task, onoff_graph, simulate
-from pzc.compiler.lower import LoweringOptions, lower, pass_chain
-from pzc.compiler.passes.base import Lowered
-from pzc.compiler.passes.dynamics import CondensedDynamics, SparseDynamics
-from pzc.compiler.passes.final_box import FinalBox
-from pzc.compiler.passes.initial_state import InitialState
-from pzc.compiler.passes.level_indicators import LevelIndicators
-from pzc.compiler.passes.transitions_edgeflow import EdgeFlow
-from pzc.compiler.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
+from pzc.lower.levels import LoweringOptions, lower, pass_chain
+from pzc.lower.passes.base import Lowered
+from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
+from pzc.lower.passes.final_box import FinalBox
+from pzc.lower.passes.initial_state import InitialState
+from pzc.lower.passes.level_indicators import LevelIndicators
+from pzc.lower.passes.transitions_edgeflow import EdgeFlow
+from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
 from pzc.ir import IRModel, VarKind
 
 

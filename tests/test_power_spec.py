@@ -6,7 +6,7 @@ import pytest
 import pzc.api as api
 from conftest import EXAMPLES, run_cli
 from pzc.analysis.power.from_spec import report
-from pzc.compiler.semantic import analyse
+from pzc.semantic.analyser import analyse
 from tests.test_language_errors import one, where
 
 EXAMPLE = EXAMPLES / "power.pzs"

@@ -15,7 +15,7 @@ from pzc.analysis.receding_modes import (ModeStepSolver, mechanics, min_error_ta
                                          run_receding_modes, violations, final_signals)
 from pzc.analysis.receding_modes_text import ModeTextStepSolver
 from pzc.analysis.receding_report import render_text
-from pzc.backends.enumerate_modes import solve_modes
+from pzc.solvers.enumerate_modes import solve_modes
 from pzc.cli import main
 
 SPEC = EXAMPLES / "receding_recovery.pzs"

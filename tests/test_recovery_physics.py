@@ -1,5 +1,5 @@
 """Charge-recovery physics (thesis chapter III, eqs 3.3-3.11) of
-:class:`pzc.compiler.recovery.RecoveryLoop`, checked against the printed formulas, charge
+:class:`pzc.task.recovery.RecoveryLoop`, checked against the printed formulas, charge
 conservation, an independent integration of the RLC loop, and the thesis's numbers.
 
 The loop: C1 at voltage a, C2 at voltage b, joined by L, R and a diode of drop V_D. With
@@ -24,9 +24,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import pzc.api as api
-from pzc.compiler.automaton import level_voltages
-from pzc.compiler.mode_build import mode_task
-from pzc.compiler.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
+from pzc.task.automaton import level_voltages
+from pzc.task.from_modes import mode_task
+from pzc.task.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
 from tests.mode_tasks import TABLE_32, TABLE_32_LEAKY, seven_mode_task
 
 

@@ -13,7 +13,7 @@ from conftest import EXAMPLES, run_cli
 from pzc.analysis.robust import run_robust, worst_cases
 from pzc.analysis.robust_family import batch_zoh, family_for, physical_batch
 from pzc.analysis.simulate import recursion
-from pzc.compiler.discretize import plant_for, zoh
+from pzc.task.discretize import plant_for, zoh
 
 EXAMPLE = EXAMPLES / "robust.pzs"
 
@@ -36,7 +36,7 @@ def _on_system(spec, task, theta, inputs):
     for load, u in zip(fam.loads, inputs):
         values = {p.field: t for p, t in zip(fam.box.params, theta) if p.actuator == load.actuator.name}
         plant = plant_for(replace(load.actuator, **values), task.sample)
-        from pzc.compiler.lower import initial_state
+        from pzc.lower.levels import initial_state
 
         out.append(plant.S @ recursion(plant, initial_state(plant, load.start), u)[-1])
     return out

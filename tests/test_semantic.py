@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from pzc.compiler import model
-from pzc.compiler.semantic import analyse
-from pzc.compiler.signals import signal_infos
+from pzc.semantic import model
+from pzc.semantic.analyser import analyse
+from pzc.semantic.signals import signal_infos
 from tests.test_parser import BRIEF
 
 CIRCUIT = """
@@ -132,7 +132,7 @@ def test_initial_level_and_steps():
 
 
 def test_units_spellings():
-    from pzc.compiler.units import resolve, si_factor
+    from pzc.semantic.units import resolve, si_factor
     from pzc.grammar.parser import parse
     for text, factor in [("ms", 1e-3), ("us", 1e-6), ("nF", 1e-9), ("uH", 1e-6), ("GOhm", 1e9),
                          ("MOhm", 1e6), ("kOhm", 1e3), ("Ohm", 1), ("ohm", 1), ("mg", 1e-6),

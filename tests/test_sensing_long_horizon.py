@@ -11,7 +11,7 @@ import pytest
 import pzc.api as api
 from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.step_one import solve_step_one
-from pzc.backends.highs_oa import OuterApproximation
+from pzc.solvers.highs_oa import OuterApproximation
 from pzc.cli import main
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "sensing.pzs"
@@ -168,7 +168,7 @@ def test_outer_approximation_at_45_steps_on_the_printed_target(tmp_path):
     relaxation reaches the target until nearly every step is fixed, so the node budget
     ends the search: `feasible`, the gap said, the sequence re-simulates to the reported
     objective and the bound lies below it (the 40-step optimum is 3.7e-9)."""
-    from pzc.backends.error_terms import ErrorTerms
+    from pzc.solvers.error_terms import ErrorTerms
 
     path = tmp_path / "single45.pzs"
     path.write_text(longer(45), encoding="utf-8")

@@ -19,8 +19,8 @@ import pzc
 from mode_tasks import random_mode_task
 from test_conformance_spec import spec_text
 from pzc import api_modes
-from pzc.backends import SolveOptions
-from pzc.backends.enumerate_modes import SOLVER_NAME, solve_modes
+from pzc.solvers import SolveOptions
+from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
 from pzc.cli import main
 from pzc.ir import Solution, Status
 from pzc.report import _status, check_failure_message
@@ -151,7 +151,7 @@ def test_a_real_disagreement_is_still_an_error():
 
 def test_zero_optimum_task_end_to_end_is_optimal():
     task = _zero_optimum_task()
-    from pzc.compiler.mode_lower import lower_modes
+    from pzc.lower.modes import lower_modes
 
     compiled = SimpleNamespace(discrete=task, lowered=lower_modes(task), lowering_note="")
     sol, _, info = api_modes.solve(compiled, "highs", SolveOptions())
@@ -172,7 +172,7 @@ def test_a_certificate_out_of_budget_in_a_highs_run_does_not_advise_highs(monkey
 
 
 def test_enumerate_cut_short_by_the_clock_advises_a_milp_and_more_time():
-    from pzc.backends import BackendRefused
+    from pzc.solvers import BackendRefused
 
     compiled = pzc.build(pzc.load(TABLE33), "recovery")
     with pytest.raises(BackendRefused) as err:

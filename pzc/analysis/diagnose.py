@@ -20,11 +20,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler.lower import LoweringOptions, pass_chain
-from pzc.compiler.passes.base import Lowered, pad_columns
-from pzc.compiler.passes.scaling import ScaleModel, unscale_x
-from pzc.compiler.problem import DiscreteTask
+from pzc.solvers import SolveOptions, get_backend
+from pzc.lower.levels import LoweringOptions, pass_chain
+from pzc.lower.passes.base import Lowered, pad_columns
+from pzc.lower.passes.scaling import ScaleModel, unscale_x
+from pzc.task.plant import DiscreteTask
 from pzc.ir import IRModel, VarKind
 
 

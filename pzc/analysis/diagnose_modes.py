@@ -12,8 +12,8 @@ import numpy as np
 
 from pzc.analysis.mode_check import signal_label
 from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
-from pzc.compiler.bounds import mode_bounds
-from pzc.compiler.modes import ModeTask
+from pzc.task.bounds import mode_bounds
+from pzc.task.switched import ModeTask
 
 
 def reachable_ranges(task: ModeTask) -> list[dict]:

@@ -3,10 +3,10 @@ item 5): "certain goals which were obtainable ... may not be feasible when two a
 are combined", so when the asked horizon is infeasible the report names the smallest
 number of steps (same sample time) that is.
 
-Feasibility at each N is decided exactly: for a :class:`~pzc.compiler.modes.ModeTask`
+Feasibility at each N is decided exactly: for a :class:`~pzc.task.switched.ModeTask`
 by the mode dynamic program in feasibility mode (it stops at the first sequence that
 meets every box, and proves infeasibility otherwise); for a Case-1
-:class:`~pzc.compiler.problem.DiscreteTask` by the exact reachable range of each final
+:class:`~pzc.task.plant.DiscreteTask` by the exact reachable range of each final
 signal (``signal_range``, a quick necessary test) and then the exact ``enumerate`` back
 end. Horizons are tried in increasing order, so the answer N comes with a proof that
 every shorter horizon (from ``min_steps``) is infeasible. Feasibility is not monotone
@@ -18,11 +18,11 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING, Callable, Optional, Union
 
-from pzc.backends.base import BackendRefused, SolveOptions
+from pzc.solvers.base import BackendRefused, SolveOptions
 
 if TYPE_CHECKING:
-    from pzc.compiler.modes import ModeTask
-    from pzc.compiler.problem import DiscreteTask
+    from pzc.task.switched import ModeTask
+    from pzc.task.plant import DiscreteTask
 
 #: how far beyond the asked horizon the diagnosis's shortest-horizon search looks
 HORIZON_SEARCH_FACTOR = 2
@@ -36,14 +36,14 @@ DIAGNOSIS_MAX_HALF_PATHS = 2**16
 
 
 def _mode_feasible(task, options: SolveOptions) -> bool:
-    from pzc.backends.enumerate_modes import solve_modes
+    from pzc.solvers.enumerate_modes import solve_modes
 
     sol = solve_modes(task, options, feasible_only=True)
     return sol.status.has_solution
 
 
 def _discrete_feasible(task, options: SolveOptions) -> bool:
-    from pzc.backends.enumerate import EnumerateBackend
+    from pzc.solvers.enumerate import EnumerateBackend
 
     # the back end first tests the exact reachable range of every final signal
     # (signal_range) and only then enumerates, here within the diagnosis's own size limit
@@ -53,7 +53,7 @@ def _discrete_feasible(task, options: SolveOptions) -> bool:
 
 def is_feasible(task, options: SolveOptions = SolveOptions(), solver: Optional[Callable] = None) -> bool:
     """Can the final boxes of ``task`` be met at its own horizon (exactly decided)?"""
-    from pzc.compiler.modes import ModeTask
+    from pzc.task.switched import ModeTask
 
     if solver is not None:
         return bool(solver(task, options))
@@ -69,7 +69,7 @@ def shortest_feasible_steps(task: Union["ModeTask", "DiscreteTask"], max_steps: 
     boxes can be met, or None when none can. ``solver(task, options) -> bool`` replaces
     the default exact feasibility oracle (it must be exact for the answer to be the
     shortest). Refusals of the oracle (state budget, time limit) propagate as
-    :class:`~pzc.backends.base.BackendRefused`: an undecided horizon is never skipped."""
+    :class:`~pzc.solvers.base.BackendRefused`: an undecided horizon is never skipped."""
     if max_steps < min_steps:
         return None
     for N in range(int(min_steps), int(max_steps) + 1):
@@ -79,7 +79,7 @@ def shortest_feasible_steps(task: Union["ModeTask", "DiscreteTask"], max_steps: 
 
 
 def _sample_time(task) -> float:
-    from pzc.compiler.modes import ModeTask
+    from pzc.task.switched import ModeTask
 
     return task.Ts if isinstance(task, ModeTask) else task.plant.Ts
 

@@ -9,7 +9,7 @@ Its cost is eq 2.11, sampled as eq 2.12::
     sum_i  [ (theta(i) - theta_ref)^2 + r u(i)^2 / R ] Ts  +  r 1/2 C u(i) du(i),
     du(i) = u(i+1) - u(i).
 
-This module builds that controller for a :class:`~pzc.compiler.problem.DiscreteTask`,
+This module builds that controller for a :class:`~pzc.task.plant.DiscreteTask`,
 simulates it, and reports its energy next to the energy of an on-off level sequence
 measured the same ways.
 
@@ -103,7 +103,7 @@ import numpy as np
 import scipy.linalg
 
 from pzc.analysis.simulate import sequence_cost
-from pzc.compiler.problem import DiscreteTask
+from pzc.task.plant import DiscreteTask
 
 ENERGY_KEYS = ("supply_J", "thesis_eq2_5_J", "half_CuDu_J", "hold_J", "total_J")
 

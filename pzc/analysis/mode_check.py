@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.simulate import BOX_SLACK, integrate, recursion
-from pzc.compiler.modes import ModeTask
+from pzc.task.switched import ModeTask
 
 
 @dataclass(frozen=True)

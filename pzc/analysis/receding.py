@@ -30,8 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.analysis.simulate import BOX_SLACK, sequence_cost
-from pzc.backends import SolveOptions, get_backend
-from pzc.compiler.passes.scaling import unscale_x
+from pzc.solvers import SolveOptions, get_backend
+from pzc.lower.passes.scaling import unscale_x
 from pzc.ir import IRModel, VarKind
 
 #: Back ends that translate the IR (the re-solves are bound changes on the IR).
@@ -147,7 +147,7 @@ class RecedingModel:
     """The nominal IR plus what a re-solve changes: the final rows (block ``final``),
     the level indicators, and the elastic fallback model built from the same IR."""
 
-    lowered: object  # pzc.compiler.passes.base.Lowered
+    lowered: object  # pzc.lower.passes.base.Lowered
     ir: IRModel
     final_rows: slice
     final_signals: np.ndarray  # signal index of each final row

@@ -12,7 +12,7 @@ a constant offset and process noise,
 while the circuit itself is not disturbed (the offset is what the mechanics see, as in
 the thesis's input disturbance of 2.5.3, not a change of the charge in the circuit).
 
-Re-solver: the exact mode DP (:mod:`pzc.backends.enumerate_modes`) on the nominal
+Re-solver: the exact mode DP (:mod:`pzc.solvers.enumerate_modes`) on the nominal
 :class:`ModeTask` re-targeted with :func:`dataclasses.replace` (:func:`retarget`):
 ``c0`` = c(k-1), ``initial_mode`` = the mode applied at k-1, ``steps`` = N - k, each
 load's ``x0`` = its measured state, ``charge_limit`` less the closings already used.
@@ -51,10 +51,10 @@ import scipy.linalg
 from pzc.analysis.receding import (Disturbance, Loop, RecedingInfeasible, RecedingResult,
                                    StepSolve, task_notes)
 from pzc.analysis.simulate import BOX_SLACK
-from pzc.backends.base import BackendRefused, SolveOptions
-from pzc.backends.enumerate import final_tolerance
-from pzc.backends.enumerate_modes import SOLVER_NAME, solve_modes
-from pzc.compiler.modes import ModeTask
+from pzc.solvers.base import BackendRefused, SolveOptions
+from pzc.solvers.enumerate import final_tolerance
+from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
+from pzc.task.switched import ModeTask
 from pzc.ir import Status
 
 #: the fallback's widening tau is bisected until its bracket is this narrow (in

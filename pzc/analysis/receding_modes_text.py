@@ -16,14 +16,14 @@ import numpy as np
 
 from pzc.analysis.receding_modes import ModeStepSolver
 from pzc.analysis.receding_text import remaining_source
-from pzc.compiler.modes import ModeTask
+from pzc.task.switched import ModeTask
 
 
 class ModeTextStepSolver(ModeStepSolver):
     """:class:`ModeStepSolver` whose remaining problem comes from edited text."""
 
     def __init__(self, compiled, options=None):
-        from pzc.backends.base import SolveOptions
+        from pzc.solvers.base import SolveOptions
 
         super().__init__(compiled, options or SolveOptions())
         self.compiled = compiled

@@ -7,7 +7,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.receding import RecedingResult
-from pzc.compiler import units
+from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
 from pzc.outputs import save_figure

@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pzc.analysis.simulate import sequence_cost
-from pzc.backends import SolveOptions, get_backend
+from pzc.solvers import SolveOptions, get_backend
 from pzc.diagnostics import Span
 from pzc.grammar.parser import parse
 

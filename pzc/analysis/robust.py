@@ -26,8 +26,8 @@ import numpy as np
 import scipy.optimize
 
 from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
-from pzc.compiler import model
-from pzc.compiler.lower import LoweringOptions
+from pzc.semantic import model
+from pzc.lower.levels import LoweringOptions
 from pzc.ir import Status
 
 ROBUST_BACKENDS = ("highs", "pyomo", "cvxpy")

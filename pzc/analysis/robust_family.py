@@ -13,10 +13,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pzc.analysis.simulate import recursion
-from pzc.compiler import model
-from pzc.compiler.discretize import plant_for, zoh
-from pzc.compiler.lower import initial_state
-from pzc.compiler.problem import DiscretePlant, FinalRow
+from pzc.semantic import model
+from pzc.task.discretize import plant_for, zoh
+from pzc.lower.levels import initial_state
+from pzc.task.plant import DiscretePlant, FinalRow
 
 #: a final signal this far past its box edge (relative to the half-width) counts as
 #: outside: the MILP's own feasibility tolerance is about 1e-6 of a row

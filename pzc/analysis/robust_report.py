@@ -37,7 +37,7 @@ def robust_summary(out: RobustOutcome) -> dict:
 
 def _settings(out: RobustOutcome) -> dict:
     """The task's `robust` settings that ran (defaults filled in)."""
-    from pzc.compiler import model
+    from pzc.semantic import model
 
     r = out.compiled.task.robust or model.Robust()
     return {name: getattr(r, name) for name in model.ROBUST_SETTINGS}

@@ -1,7 +1,7 @@
 """The integer half of Fig 2.8: one sequence for the nominal and the worst-case systems.
 
 Eq 2.14 asks the final boxes of every system found so far of one input sequence. On a
-circuit with fixed levels the systems become :class:`pzc.compiler.problem.Scenario`
+circuit with fixed levels the systems become :class:`pzc.task.plant.Scenario`
 entries (the ``scenario-box`` pass adds their rows); on a circuit with modes they
 become extra loads on the same node, which the mode passes and the exact DP already
 treat like any other actuator. The nominal task is compiled once; each round only
@@ -17,10 +17,10 @@ import numpy as np
 
 from pzc.analysis.robust import ROBUST_BACKENDS, ToleranceBracket, replace_tolerances
 from pzc.analysis.robust_family import Family
-from pzc.backends import SolveOptions
-from pzc.compiler import model
-from pzc.compiler.lower import LoweringOptions, lower
-from pzc.compiler.problem import Scenario
+from pzc.solvers import SolveOptions
+from pzc.semantic import model
+from pzc.lower.levels import LoweringOptions, lower
+from pzc.task.plant import Scenario
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.integrate
 
-from pzc.compiler.problem import DiscretePlant, DiscreteTask
+from pzc.task.plant import DiscretePlant, DiscreteTask
 
 # A final value counts as inside its box when it is within this fraction of the
 # tolerance outside it: solvers accept rows violated by ~1e-9 in scaled units.

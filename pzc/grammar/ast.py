@@ -6,7 +6,7 @@ the parse -> print -> parse round trip relies on.
 
 A block is a kind ("actuator", "circuit", "task"), a name and an ordered tuple of
 :class:`Field` values; which fields are allowed, required or duplicated is a semantic
-question answered in :mod:`pzc.compiler.semantic`, not here.
+question answered in :mod:`pzc.semantic.analyser`, not here.
 """
 from __future__ import annotations
 

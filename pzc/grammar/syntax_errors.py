@@ -27,7 +27,7 @@ BLOCK_KEYWORDS = {
     "gait": ("power", "rate", "length", "move"),
 }
 TOP_KEYWORDS = ("actuator", "circuit", "task", "power", "gait")
-#: the kinds of a level circuit's edge (pzc.compiler.model.EDGE_KINDS; the grammar
+#: the kinds of a level circuit's edge (pzc.semantic.model.EDGE_KINDS; the grammar
 #: stage names them without importing the compiler)
 EDGE_KIND_WORDS = "charge, drain, transfer, return"
 _KINDLESS_EDGE = re.compile(r"^(\s*)([^\s#]+\s*->\s*[^\s#]+)\s*(#.*)?$")

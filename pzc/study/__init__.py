@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, Union
 
-from pzc.backends import SolveOptions
-from pzc.compiler.lower import LoweringOptions
-from pzc.parallel import Interrupted
+from pzc.solvers import SolveOptions
+from pzc.lower.levels import LoweringOptions
+from pzc.util.parallel import Interrupted
 from pzc.study import output
 from pzc.study.plan import Point, Study, Variation, Zip, plan
 from pzc.study.progress import progress_bar
@@ -82,7 +82,7 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     total, row)`` is called as points finish. Ctrl-C raises :class:`SweepInterrupted`
     with the finished points' rows.
     """
-    from pzc.backends import get_backend
+    from pzc.solvers import get_backend
 
     get_backend(backend)  # an unknown back end fails here, not once per point
     t0 = time.perf_counter()

@@ -22,7 +22,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Optional, Union
 
-from pzc.compiler import units
+from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.study.values import Written

@@ -2,7 +2,7 @@
 
 Variations combine as a cartesian product (the first varies slowest) or, zipped,
 element by element: all of them, or in groups that are then combined by product. Every point's edited AST goes through the full semantic stage
-(:class:`pzc.compiler.semantic.Analyser` on the edited tree, with the original source
+(:class:`pzc.semantic.analyser.Analyser` on the edited tree, with the original source
 for positions), so derived values (discretisation, computed levels) follow the varied
 value, and a point the language rejects is reported before anything runs.
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Optional, Sequence, Union
 
-from pzc.compiler import model
-from pzc.compiler.semantic import Analyser
+from pzc.semantic import model
+from pzc.semantic.analyser import Analyser
 from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse

@@ -18,8 +18,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from pzc.backends import SolveOptions
-from pzc.compiler.lower import LoweringOptions
+from pzc.solvers import SolveOptions
+from pzc.lower.levels import LoweringOptions
 from pzc.study.plan import Point, Study
 
 #: Result fields already in the row under another name, or not numbers.
@@ -79,7 +79,7 @@ def result_row(result) -> dict:
 def run_point(point: Point, config: RunConfig) -> dict:
     """Solve one point; never raises (a failure becomes a row with status 'error')."""
     from pzc.api import compile as compile_task
-    from pzc.backends.quiet import fd_stdout_to_stderr
+    from pzc.solvers.quiet import fd_stdout_to_stderr
     from pzc.diagnostics import PzcError
 
     t0 = time.perf_counter()
@@ -112,8 +112,8 @@ def execute(study: Study, config: RunConfig, workers: Optional[int] = None,
             scheduler: Optional[str] = None, on_done: Optional[Progress] = None) -> list[dict]:
     """Rows in point order. ``workers`` 1 runs inline; otherwise Dask (local processes,
     default one per CPU, or the cluster at ``scheduler``). On Ctrl-C raises
-    :class:`pzc.parallel.Interrupted` whose ``finished`` maps point index -> row."""
-    from pzc.parallel import Interrupted, parallel_map
+    :class:`pzc.util.parallel.Interrupted` whose ``finished`` maps point index -> row."""
+    from pzc.util.parallel import Interrupted, parallel_map
 
     points = study.points
     if workers is None:

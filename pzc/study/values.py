@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass
 from typing import Optional, Union
 
-from pzc.compiler import units
+from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, Span
 from pzc.grammar import ast
 from pzc.grammar.printer import unit_text

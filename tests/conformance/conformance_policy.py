@@ -1,7 +1,7 @@
 """What the conformance suite expects of a back end, decided by its declared capabilities.
 
-Nothing here names a back end: the suite runs every entry of ``pzc.backends.REGISTRY``,
-and a back end's ``capabilities`` (``pzc.backends.base.CAPABILITIES``) choose its cases
+Nothing here names a back end: the suite runs every entry of ``pzc.solvers.REGISTRY``,
+and a back end's ``capabilities`` (``pzc.solvers.base.CAPABILITIES``) choose its cases
 and its tolerances:
 
 * ``task`` absent: it solves a bare IR model, so it runs the hand-solved IR models; with
@@ -20,8 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-from pzc.backends import REGISTRY, SolveOptions, get_backend
-from pzc.backends.base import CAPABILITIES
+from pzc.solvers import REGISTRY, SolveOptions, get_backend
+from pzc.solvers.base import CAPABILITIES
 from pzc.ir import Status
 
 #: every registered back end, in registry order

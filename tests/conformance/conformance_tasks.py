@@ -33,13 +33,13 @@ class LevelKind:
 
     @staticmethod
     def lower(task):
-        from pzc.compiler.lower import lower
+        from pzc.lower.levels import lower
 
         return lower(task)
 
     @staticmethod
     def decode(lowered, x):
-        from pzc.compiler.lower import decode_levels
+        from pzc.lower.levels import decode_levels
 
         return decode_levels(lowered, x)
 
@@ -84,13 +84,13 @@ class ModeKind:
 
     @staticmethod
     def lower(task):
-        from pzc.compiler.mode_lower import lower_modes
+        from pzc.lower.modes import lower_modes
 
         return lower_modes(task)
 
     @staticmethod
     def decode(lowered, x):
-        from pzc.compiler.mode_lower import decode_modes
+        from pzc.lower.modes import decode_modes
 
         return decode_modes(lowered, x)
 

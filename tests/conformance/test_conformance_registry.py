@@ -6,8 +6,8 @@ import pytest
 
 from conformance_policy import BACKENDS, capabilities, is_exact, takes_ir
 from conformance_tasks import CI_CASES, prepared
-from pzc.backends import REGISTRY, get_backend
-from pzc.backends.base import CAPABILITIES
+from pzc.solvers import REGISTRY, get_backend
+from pzc.solvers.base import CAPABILITIES
 from test_conformance_ir import CASES as IR_CASES
 from test_conformance_spec import SPECS
 from test_conformance_tasks import CI as TASK_CASES

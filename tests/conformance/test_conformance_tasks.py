@@ -27,7 +27,7 @@ CI = _pairs(CI_CASES)
 @lru_cache(maxsize=None)
 def run(backend: str, name: str) -> tuple[Status, Optional[float]]:
     """Solve case ``name`` with ``backend``, check everything, return (status, value)."""
-    from pzc.compiler.passes.scaling import unscale_objective, unscale_x
+    from pzc.lower.passes.scaling import unscale_objective, unscale_x
 
     case, p = CASES[name], prepared(name)
     kind, ir = case.kind, p.lowered.ir

@@ -89,10 +89,10 @@ MODE_CHAINS = (
 def _level_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a fixed-level chain."""
     import pzc.api as api
-    from pzc.compiler.discretize import plant_for
-    from pzc.compiler.lower import LoweringOptions, initial_state, lower, pass_chain
-    from pzc.compiler.passes.base import Lowered
-    from pzc.compiler.problem import Scenario
+    from pzc.task.discretize import plant_for
+    from pzc.lower.levels import LoweringOptions, initial_state, lower, pass_chain
+    from pzc.lower.passes.base import Lowered
+    from pzc.task.plant import Scenario
     from pzc.ir import IRModel
 
     spec = api.load(SMALL / "levels.pzs")
@@ -108,9 +108,9 @@ def _level_start(chain: Chain):
 def _mode_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a mode-circuit chain."""
     import pzc.api as api
-    from pzc.compiler.bounds import mode_bounds
-    from pzc.compiler.mode_lower import ModeLoweringOptions, lower_modes, mode_pass_chain
-    from pzc.compiler.passes.base import Lowered
+    from pzc.task.bounds import mode_bounds
+    from pzc.lower.modes import ModeLoweringOptions, lower_modes, mode_pass_chain
+    from pzc.lower.passes.base import Lowered
     from pzc.ir import IRModel
 
     task = api.build(api.load(SMALL / "modes.pzs"), chain.task).discrete

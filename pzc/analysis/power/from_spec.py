@@ -11,7 +11,7 @@ from dataclasses import replace
 from functools import lru_cache
 from typing import Optional
 
-from pzc.compiler import model
+from pzc.semantic import model
 
 from . import battery as bat
 from . import frequency, life, solar, storage

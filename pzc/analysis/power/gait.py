@@ -10,7 +10,7 @@ and the battery path give (:mod:`pzc.analysis.power.from_spec`).
 """
 from __future__ import annotations
 
-from pzc.compiler import model
+from pzc.semantic import model
 
 from .from_spec import report
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.compiler import model
-from pzc.compiler.problem import DiscreteTask
+from pzc.semantic import model
+from pzc.task.plant import DiscreteTask
 
 from .model import StochasticPlant
 

@@ -20,7 +20,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing_solve.resolve import Resolution
-from pzc.compiler.problem import DiscreteTask
+from pzc.task.plant import DiscreteTask
 
 from .step_one import FALLBACK
 
@@ -42,7 +42,7 @@ class MilpResolver:
         return f"milp ({self.backend}, one task per sample)"
 
     def solve(self, xhat_batch, prev=0) -> Resolution:
-        from pzc.parallel import parallel_map
+        from pzc.util.parallel import parallel_map
 
         xhat = np.atleast_2d(np.asarray(xhat_batch, dtype=float))
         prev = np.broadcast_to(np.asarray(prev, dtype=int), (len(xhat),))
@@ -69,9 +69,9 @@ def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: 
 
 def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
-    from pzc.backends import BackendRefused, SolveOptions, get_backend
-    from pzc.compiler.lower import decode_levels, lower
-    from pzc.compiler.passes.scaling import unscale_x
+    from pzc.solvers import BackendRefused, SolveOptions, get_backend
+    from pzc.lower.levels import decode_levels, lower
+    from pzc.lower.passes.scaling import unscale_x
     from pzc.ir import Status
 
     xhat, prev = item

@@ -120,7 +120,7 @@ def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int,
     row per task, inline, on local processes or on a Dask scheduler. ``discrete`` (step
     1's task) lets updates with more than 40 remaining steps run as MILP re-solves
     (:func:`resolver_factory`); without it they are refused (HorizonTooLong)."""
-    from pzc.parallel import parallel_map
+    from pzc.util.parallel import parallel_map
 
     rows = parallel_map(_pair_row, list(range(plant.N)),
                         args=(plant, nominal, samples, seed, max_rises, discrete),

@@ -37,7 +37,7 @@ FALLBACK = "highs"
 
 def step_one_backends() -> list[str]:
     """What ``pzc schedule --backend`` accepts."""
-    from pzc.backends import backend_names
+    from pzc.solvers import backend_names
 
     return [AUTO, KDTREE] + backend_names()
 
@@ -58,7 +58,7 @@ class StepOne:
 def kdtree_misfit(discrete) -> str:
     """Why the KD-tree search cannot solve step 1 of ``discrete`` ("" when it can)."""
     from pzc.analysis.sensing_solve import MAX_MITM_M
-    from pzc.backends.error_terms import ErrorTerms
+    from pzc.solvers.error_terms import ErrorTerms
 
     if discrete.objective != "error":
         return "it minimises the final error only (the task has `minimize energy`)"
@@ -80,7 +80,7 @@ def solve_kdtree(discrete, plant) -> Solution:
     import time
 
     from pzc.analysis.sensing_solve import Resolver
-    from pzc.backends.error_terms import ErrorTerms
+    from pzc.solvers.error_terms import ErrorTerms
 
     misfit = kdtree_misfit(discrete)
     if misfit:
@@ -102,7 +102,7 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
     """Step 1 on the route ``backend`` names, or on the fastest exact one (``auto``).
     Raises :class:`StepOneFailed` when an explicitly chosen route cannot take the task."""
     import pzc.api as api
-    from pzc.backends import BackendRefused, BackendUnavailable
+    from pzc.solvers import BackendRefused, BackendUnavailable
 
     discrete = compiled.discrete
     if backend == KDTREE:

@@ -1,0 +1,120 @@
+"""Semantic task -> DiscreteTask -> IR through an explicit, ordered pass chain."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+
+from pzc.semantic import model
+from pzc.task.automaton import build_automaton
+from pzc.task.discretize import plant_for
+from pzc.lower.passes.base import Lowered, Pass
+from pzc.lower.passes.charge_limit import ChargeLimit
+from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
+from pzc.lower.passes.final_box import FinalBox
+from pzc.lower.passes.initial_state import InitialState
+from pzc.lower.passes.level_indicators import LevelIndicators
+from pzc.lower.passes.objective import EnergyObjective, ErrorObjective, SwitchesObjective
+from pzc.lower.passes.scaling import ScaleModel
+from pzc.lower.passes.scenario_box import ScenarioFinalBox
+from pzc.lower.passes.transitions_edgeflow import EdgeFlow
+from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
+from pzc.task.plant import DiscreteTask, FinalRow
+from pzc.ir import IRModel
+
+TRANSITIONS = ("edgeflow", "pairwise")
+DYNAMICS = ("condensed", "sparse")
+
+
+@dataclass(frozen=True)
+class LoweringOptions:
+    """Formulation choices. Defaults were picked by measurement (docs/performance.md,
+    `benchmarks/formulations.py`): on the thesis 5.2 study pairwise exclusion and
+    condensed dynamics solved fastest (same LP bound as edge flow on two-level circuits)."""
+
+    transitions: Optional[str] = None  # None: the measured default (pairwise for both kinds)
+    dynamics: str = "condensed"
+    scale: bool = True
+    products: str = "hull"  # mode circuits: "hull", "bigm" (derived M) or "naive" (M = Vmax)
+
+    def resolved(self, modes: bool) -> "LoweringOptions":
+        if modes:  # pzc.lower.modes.ModeLoweringOptions holds the measured default
+            from pzc.lower.modes import ModeLoweringOptions
+
+            return replace(self, transitions=self.transitions or ModeLoweringOptions().transitions)
+        return replace(self, transitions=self.transitions or "pairwise")
+
+
+def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
+    """Discretise the task's actuator and build its circuit automaton."""
+    act = spec.actuators[task.actuator]
+    circuit = spec.circuits[task.circuit]
+    plant = plant_for(act, task.sample)
+    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
+    x0 = initial_state(plant, task.start)
+    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
+                  for f in task.final)
+    return DiscreteTask(
+        name=task.name, plant=plant, graph=graph,
+        levels=tuple(lv.name for lv in circuit.levels), initial_level=circuit.initial,
+        steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
+        charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
+        leakage=act.electrical.leakage, supply=circuit.supply,
+        actuator=act.name, circuit=circuit.name, energy_convention=task.energy,
+        spans=dict(task.spans),
+    )
+
+
+def initial_state(plant, start: tuple) -> np.ndarray:
+    """x(0) from the start values of the named signals (unnamed signals start at 0).
+
+    When the signals do not determine the state (a transfer function with zeros),
+    the start must be at rest: the semantic stage has no way to name the hidden modes.
+    """
+    values = np.zeros(len(plant.signal_names))
+    for sv in start:  # model.StartValue of this plant's signals
+        values[plant.signal_index(sv.signal)] = sv.value
+    S = plant.S
+    if S.shape[0] == S.shape[1]:
+        return np.linalg.solve(S, values)
+    if np.any(values != 0):
+        raise ValueError("a transfer function with zeros can only start at rest")
+    return np.zeros(plant.order)
+
+
+def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
+    options = options.resolved(modes=False)
+    chain: list[Pass] = [LevelIndicators()]
+    if options.transitions == "pairwise":
+        chain += [PairwiseExclusion(), TransitionIndicators()]
+    else:
+        chain += [EdgeFlow()]
+    chain += [SparseDynamics() if options.dynamics == "sparse" else CondensedDynamics(),
+              InitialState(), FinalBox()]
+    if task.scenarios:  # robust design (thesis eq 2.14), pzc.analysis.robust
+        chain += [ScenarioFinalBox()]
+    objectives = {"energy": EnergyObjective, "switches": SwitchesObjective, "error": ErrorObjective}
+    chain += [objectives[task.objective]()]
+    chain += [ChargeLimit()]
+    if options.scale:
+        chain += [ScaleModel()]
+    return chain
+
+
+def lower(task: DiscreteTask, options: LoweringOptions = LoweringOptions()) -> Lowered:
+    """Run the pass chain; the result's ``ir`` is what back ends receive."""
+    options = options.resolved(modes=False)
+    if options.transitions not in TRANSITIONS or options.dynamics not in DYNAMICS:
+        raise ValueError(f"unknown formulation {options}")
+    lowered = Lowered(task, IRModel(name=task.name))
+    for p in pass_chain(task, options):
+        lowered = p.apply(lowered)
+    return lowered
+
+
+def decode_levels(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
+    """Level index per step from the values of the level indicators z[k, l]."""
+    z = lowered.layout["levels"]
+    Z = x_unscaled[z.slice].reshape(z.shape)
+    return np.argmax(Z, axis=1)

@@ -1,0 +1,31 @@
+"""Pass ``mode-indicators``: one binary per (step, mode), exactly one mode per step.
+
+Accepts: a ModeTask and an empty IR; layout "bounds" (ModeBounds).
+Produces: binaries w[k, m] (k = 0..N-1) with sum_m w[k, m] = 1 (eq 3.18).
+Tightens: w[k, m] is fixed to 0 when mode m is not reachable at step k (BFS layers of
+          the mode graph from the initial mode, pruned by guards; pzc.task.bounds).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.lower.passes.base import Lowered, selector
+from pzc.ir import VarKind
+
+
+class ModeIndicators:
+    name = "mode-indicators"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task, bounds = lowered.task, lowered.layout["bounds"]
+        N, M = task.steps, len(task.modes)
+        ub = np.zeros((N, M))
+        for k, reach in enumerate(bounds.reachable):
+            ub[k, sorted(reach)] = 1.0
+        ir, w = lowered.ir.add_vars("w", (N, M), VarKind.BINARY, 0.0, ub.ravel(), self.name,
+                                    note="w[k,m] = 1 when mode m is active in step k")
+        rows = np.repeat(np.arange(N), M)
+        one = selector(ir.n_vars, rows, w.start + np.arange(N * M), np.ones(N * M))
+        ir, _ = ir.add_rows("one_mode", one, 1.0, 1.0, self.name, (N,),
+                            note="sum_m w[k,m] = 1 (eq 3.18)")
+        return lowered.with_(ir.mark_pass(self.name), modes=w)

@@ -1,0 +1,64 @@
+"""Passes ``condensed-dynamics`` and ``sparse-dynamics``: the plant over the horizon.
+
+Both accept level indicators z[k, l] (u(k) = sum_l V_l z[k, l]) and produce the layout
+entry "final_map" = (F, f0) with the named signals at step N equal to F @ x + f0, where
+f0 is completed by the ``initial-state`` pass.
+
+condensed (eq 2.7): no state variables; s(N) = S A^N x0 + sum_k S A^(N-k-1) B u(k).
+sparse (eq 2.3):    continuous x[k] (k = 1..N) with x(k) - A x(k-1) - B u(k-1) = 0;
+                    s(N) = S x[N]. Larger, but its rows stay sparse as N grows.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from pzc.lower.passes.base import Lowered
+from pzc.ir import VarKind
+
+
+def input_columns(lowered: Lowered) -> sp.csr_matrix:
+    """U (N, n_vars) with u = U @ x: the plant input per step in volts."""
+    task, z, ir = lowered.task, lowered.layout["levels"], lowered.ir
+    N, L = task.steps, len(task.levels)
+    V = task.voltages
+    rows = np.repeat(np.arange(N), L)
+    cols = z.start + np.arange(N * L)
+    return sp.csr_matrix((np.tile(V, N), (rows, cols)), shape=(N, ir.n_vars))
+
+
+class CondensedDynamics:
+    name = "condensed-dynamics"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        Phi = lowered.task.input_map()  # (m, N), eq 2.7
+        F = sp.csr_matrix(Phi) @ input_columns(lowered)
+        m = Phi.shape[0]
+        return lowered.with_(lowered.ir.mark_pass(self.name),
+                             final_map=(sp.csr_matrix(F), np.zeros(m)), dynamics="condensed")
+
+
+class SparseDynamics:
+    name = "sparse-dynamics"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task = lowered.task
+        A, B, S = task.plant.A, task.plant.B, task.plant.S
+        n, N = A.shape[0], task.steps
+        ir, x = lowered.ir.add_vars("x", (N, n), VarKind.CONTINUOUS, -np.inf, np.inf, self.name,
+                                    note="x[k-1] is the plant state at step k (x(0) is data)")
+        U = input_columns(lowered.with_(ir))
+        I_N = sp.identity(N, format="csr")
+        shift = sp.diags(np.ones(N - 1), -1, shape=(N, N), format="csr")
+        Xpart = sp.kron(I_N, sp.identity(n)) - sp.kron(shift, sp.csr_matrix(A))
+        X = sp.hstack([sp.csr_matrix((N * n, x.start)), Xpart,
+                       sp.csr_matrix((N * n, ir.n_vars - x.start - N * n))], format="csr")
+        M = X - sp.kron(I_N, sp.csr_matrix(B.reshape(n, 1))) @ U
+        ir, rows = ir.add_rows("dynamics", M, 0.0, 0.0, self.name, (N, n),
+                               note="x(k) - A x(k-1) - B u(k-1) = 0")
+        sel = sp.csr_matrix(([1.0], ([0], [N - 1])), shape=(1, N))
+        last = sp.kron(sel, sp.csr_matrix(S))
+        F = sp.hstack([sp.csr_matrix((S.shape[0], x.start)), last,
+                       sp.csr_matrix((S.shape[0], ir.n_vars - x.start - N * n))], format="csr")
+        return lowered.with_(ir.mark_pass(self.name), final_map=(F, np.zeros(S.shape[0])),
+                             states=x, dynamics_rows=rows, dynamics="sparse")

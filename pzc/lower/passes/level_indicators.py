@@ -1,0 +1,36 @@
+"""Pass ``level-indicators``: one binary per (step, level), exactly one level per step.
+
+Accepts: a DiscreteTask and an empty IR.
+Produces: binaries z[k, l] (k = 0..N-1, l over the circuit's levels) with
+          sum_l z[k, l] = 1; the plant input is u(k) = sum_l V_l z[k, l].
+Tightens: z[k, l] is fixed to 0 when level l cannot be reached from the initial level
+          in k + 1 switch actions (breadth-first distance on the automaton).
+"""
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+
+from pzc.lower.passes.base import Lowered, selector
+from pzc.ir import VarKind
+
+
+class LevelIndicators:
+    name = "level-indicators"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task = lowered.task
+        N, L = task.steps, len(task.levels)
+        dist = nx.single_source_shortest_path_length(task.graph, task.initial_level)
+        ub = np.zeros((N, L))
+        for l, level in enumerate(task.levels):
+            first = dist.get(level, N + 1)  # step index from which level l is reachable
+            ub[max(first - 1, 0):, l] = 1.0
+        ir, z = lowered.ir.add_vars("z", (N, L), VarKind.BINARY, 0.0, ub.ravel(), self.name,
+                                    note="z[k,l] = 1 when the circuit is at level l in step k")
+        rows = np.repeat(np.arange(N), L)
+        cols = z.start + np.arange(N * L)
+        one_hot = selector(ir.n_vars, rows, cols, np.ones(N * L))
+        ir, _ = ir.add_rows("one_level", one_hot, 1.0, 1.0, self.name, (N,),
+                            note="sum_l z[k,l] = 1")
+        return lowered.with_(ir.mark_pass(self.name), levels=z)

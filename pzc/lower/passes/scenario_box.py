@@ -1,0 +1,47 @@
+"""Pass ``scenario-box``: the final boxes once more for every worst-case system (eq 2.14).
+
+Accepts: level indicators (the plant input per step, ``input_columns``).
+Produces: for each Scenario j and final line i with a finite tolerance,
+          lo_i - S_i A_j^N x0_j <= sum_k S_i A_j^(N-k-1) B_j u(k) <= hi_i - S_i A_j^N x0_j,
+          the condensed dynamics of eq 2.7 on system j. Only the task's own plant has
+          state variables (with sparse dynamics); the scenarios are always condensed.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from pzc.lower.passes.base import Lowered
+from pzc.lower.passes.dynamics import input_columns
+
+
+def scenario_maps(task, scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi_j (m, N), free_j (m,)) of one scenario: eq 2.7 on its plant."""
+    A, B, S, N = scenario.plant.A, scenario.plant.B, scenario.plant.S, task.steps
+    cols, v = np.empty((A.shape[0], N)), B.copy()
+    for k in range(N - 1, -1, -1):
+        cols[:, k] = v
+        v = A @ v
+    return S @ cols, S @ np.linalg.matrix_power(A, N) @ scenario.x0
+
+
+class ScenarioFinalBox:
+    name = "scenario-box"
+
+    def apply(self, lowered: Lowered) -> Lowered:
+        task, ir = lowered.task, lowered.ir
+        rows = [r for r in task.final if np.isfinite(r.tolerance)]
+        if not task.scenarios or not rows:
+            return lowered.with_(ir.mark_pass(self.name))
+        U = input_columns(lowered)
+        idx = [r.signal for r in rows]
+        blocks, lo, hi = [], [], []
+        for scenario in task.scenarios:
+            phi, free = scenario_maps(task, scenario)
+            blocks.append(sp.csr_matrix(phi[idx]) @ U)
+            lo.append(np.array([r.lo for r in rows]) - free[idx])
+            hi.append(np.array([r.hi for r in rows]) - free[idx])
+        ir, _ = ir.add_rows("scenario_final", sp.vstack(blocks, format="csr"), np.concatenate(lo),
+                            np.concatenate(hi), self.name, (len(task.scenarios), len(rows)),
+                            note="the final boxes on each worst-case system (eq 2.14)")
+        return lowered.with_(ir.mark_pass(self.name))

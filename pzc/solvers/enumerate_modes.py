@@ -1,0 +1,713 @@
+"""Exact search over mode sequences of a circuit with a continuous state (thesis Case 2).
+
+Accepts: a :class:`~pzc.task.switched.ModeTask` (affine modes with guards, a mode
+graph, loads with final boxes, objective "energy" in either convention, "final" or
+"switches", optional limit on closings of the supply switch).
+
+Produces: a :class:`~pzc.ir.Solution` with ``levels`` (mode index per step),
+``objective`` in physical units (J, V or a count), status OPTIMAL or INFEASIBLE, and
+``info`` with the search statistics and ``certified`` (True: optimality is proven).
+Nothing else is ever returned: when the state budget or the time limit runs out the
+search raises :class:`SearchCutShort` (a :class:`~pzc.solvers.base.BackendRefused`
+that says which limit it was; the caller words the advice, as only it knows what else
+ran). The budgets ``max_states`` / ``max_expanded`` are counts, so they decide the same
+way on every machine; ``options.time_limit`` is wall clock.
+
+Method: a forward dynamic program over the steps. A state after k steps is
+
+    (circuit state c(k-1), class of the previous mode, closings used, per-load
+     contribution of the inputs so far to the final signals)
+
+where the final signals are affine in the node inputs, s_l(N) = S A^N x0 +
+sum_k Phi_l[:, k] c_node(l)(k) (eq 2.7), so the partial sum *is* the actuator state as
+far as the future is concerned. The class of a mode is what of it the future can see:
+its successor set in the graph, whether it is a charge mode (only with a charge limit),
+and the mode itself for the "switches" objective. States with identical keys (c and
+contributions rounded far below the acceptance tolerance) have the same futures and
+are merged, keeping the best objective so far ("final": the past costs nothing, so they
+merge outright).
+
+Every new state is then bounded by interval reasoning from its own c: boxes of the
+circuit state per previous mode are pushed through the mode graph for the remaining
+steps (guards ignored, charge modes only from charge modes when no closing is left),
+which bounds every later node voltage. That gives (a) the range of each final signal
+still reachable, so states whose box cannot be hit are dropped, and (b) an optimistic
+bound on the objective: the last value of the objective node, or the energy so far plus
+a lower bound of the energy still to draw (the cheapest step costs over the boxes, plus
+one charging if the box cannot be hit without closing the supply again). States that
+cannot beat the incumbent are dropped (branch and bound). The incumbent comes from a
+narrow beam run of the same search first; the exact run then proves it or improves it.
+A beam run that never had to cut (no step had more states than the width) is itself the
+exact run from its starting incumbent, and certifies without a further pass.
+
+Feasibility tolerance: the rule of :mod:`pzc.solvers.enumerate` (``REL_TOL`` relative
+to the box, or to the signal's largest magnitude for a box ``[0, 0]``). The returned
+sequence is re-run with :meth:`ModeTask.run` and re-checked against that rule.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from pzc.solvers.base import BackendRefused, SolveOptions
+from pzc.solvers.enumerate import REL_TOL, final_tolerance
+from pzc.task.switched import ModeTask
+from pzc.ir import Solution, Status
+
+DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
+DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
+SOLVER_NAME = "enumerate (exact DP)"
+BEAM_WIDTHS = (128,)  # one incumbent pass (measured on 3.3.4: (64, 256) cost a pass more)
+FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
+_BOUND_CHUNK = 20_000
+
+
+_MIX = np.random.default_rng(20261213).integers(1, 2**62, size=64, dtype=np.int64) | 1
+
+
+def _row_hash(key: np.ndarray) -> np.ndarray:
+    """One int64 per row (wrapping multiply-add); equal rows hash equally."""
+    h = np.zeros(key.shape[0], np.int64)
+    with np.errstate(over="ignore"):
+        for j in range(key.shape[1]):
+            h = h * np.int64(1000003) + key[:, j] * _MIX[j % _MIX.size]
+    return h
+
+
+def _runs(key: np.ndarray, perm: np.ndarray) -> np.ndarray:
+    """Mask over ``perm`` (rows sorted by hash): True where a row starts a new key. Only
+    rows with identical keys are ever put in one run (a hash collision merely splits)."""
+    ks = key[perm]
+    new = np.ones(len(perm), bool)
+    if len(perm) > 1:
+        new[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    return new
+
+
+def _first_of_runs(key: np.ndarray, rank: Optional[np.ndarray]) -> np.ndarray:
+    """Indices of one row per distinct key: the smallest ``rank`` (then the first)."""
+    h = _row_hash(key)
+    perm = np.lexsort((rank, h)) if rank is not None else np.argsort(h, kind="stable")
+    return perm[_runs(key, perm)]
+
+
+def _group_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(representative row per group of identical keys, group number of every row)."""
+    perm = np.argsort(_row_hash(key), kind="stable")
+    new = _runs(key, perm)
+    gid = np.cumsum(new) - 1
+    inv = np.empty(len(perm), np.int64)
+    inv[perm] = gid
+    return perm[new], inv
+
+
+def _close_raw(a: np.ndarray, b: np.ndarray, q: float) -> bool:
+    """Equal infinities (empty boxes) and finite entries within q. The caller ignores
+    invalid-value warnings: inf - inf is nan and compares False, but equal infinities
+    pass a == b; an infinity against a finite value or the opposite one differs by inf."""
+    return bool(np.all((a == b) | (np.abs(a - b) <= q)))
+
+
+def _inside(tlo, thi, wlo, whi) -> bool:
+    """Every box (tlo, thi) empty or inside (wlo, whi), per mode and group."""
+    empty = np.any(tlo > thi, axis=-1)
+    inside = np.all((tlo >= wlo) & (thi <= whi), axis=-1)
+    return bool(np.all(empty | inside))
+
+
+class _Refused(Exception):
+    """Internal: budget exhausted (raised as SearchCutShort by the caller, with numbers)."""
+
+    def __init__(self, message: str, by_clock: bool = False):
+        super().__init__(message)
+        self.by_clock = by_clock
+
+
+class SearchCutShort(BackendRefused):
+    """The DP stopped before it decided the task. ``by_clock``: the wall-clock
+    ``time_limit`` stopped it (load-dependent); otherwise a deterministic state or
+    expansion budget. ``expanded``: children generated until then."""
+
+    def __init__(self, message: str, by_clock: bool, expanded: int):
+        super().__init__(message)
+        self.by_clock, self.expanded = by_clock, expanded
+
+
+def objective_scale(task: ModeTask) -> float:
+    """Typical magnitude of the task's objective: C·Vs² (J) for energy, the largest
+    voltage (V) for a final node voltage, 1 for switches. Ties and agreement between
+    solvers are judged against it, so an optimum of 0 has a meaningful tolerance."""
+    vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
+    if task.objective == "energy":
+        scale = float(np.max(task.capacitances)) * task.supply**2 if task.n_nodes else 1.0
+    elif task.objective == "final":
+        scale = vscale
+    else:
+        scale = 1.0
+    return scale if scale > 0 else 1.0
+
+
+@dataclass
+class _Prep:
+    """Everything the search needs, precomputed once per task."""
+
+    n_modes: int
+    A: np.ndarray  # (M, n, n)
+    b: np.ndarray  # (M, n)
+    Apos: np.ndarray
+    Aneg: np.ndarray
+    succ: list
+    preds: list
+    is_charge: np.ndarray  # (M,) bool
+    pred_mask: np.ndarray  # (M, M) bool: [a, b] when b may follow a
+    cls: np.ndarray  # (M,) class id of each mode
+    nodes: np.ndarray  # (R,) node feeding each final row
+    Phi: np.ndarray  # (R, N)
+    free: np.ndarray  # (R,)
+    lo: np.ndarray  # (R,) box
+    hi: np.ndarray
+    tol: np.ndarray  # (R,) acceptance tolerance
+    slack: np.ndarray  # (R,) tolerance plus rounding noise, for the pruning tests
+    q_c: float  # rounding grid of circuit voltages in state keys
+    q_s: np.ndarray  # (R,) rounding grid of contributions in state keys
+    limit: Optional[int]
+    sign: float  # +1 minimise, -1 maximise
+    obj_scale: float  # typical objective magnitude (J, V or 1): ties are within 1e-12 of it
+    ApT: np.ndarray = None  # (M, n, n) transposes of Apos / Aneg / A, for matmul
+    AnT: np.ndarray = None
+    AT: np.ndarray = None
+    pred_groups: tuple = ()  # ((targets, predecessors), ...): target modes sharing a pred set
+    pred_groups_nc: tuple = ()  # charge targets, predecessors restricted to charge modes
+    cost_w: np.ndarray = None  # (M, n): per-node weight of the step's supply energy
+    guarded: tuple = ()  # modes with a guard G c <= h
+    hold: np.ndarray = None  # (M,): supply energy of holding the mode's supplied nodes (eq 3.13)
+
+
+def _prepare(task: ModeTask) -> _Prep:
+    M, N = len(task.modes), int(task.steps)
+    A = np.array([m.A for m in task.modes], dtype=float).reshape(M, task.n_nodes, task.n_nodes)
+    b = np.array([m.b for m in task.modes], dtype=float).reshape(M, task.n_nodes)
+    succ = task.successors()
+    preds = [[p for p in range(M) if m in succ[p]] for m in range(M)]
+    is_charge = np.array([task.is_charge(m) for m in range(M)], bool)
+    limit = task.charge_limit
+    keys, cls = {}, np.empty(M, np.int64)
+    for m in range(M):
+        key = (tuple(succ[m]), bool(is_charge[m]) if limit is not None else False,
+               m if task.objective == "switches" else -1)
+        cls[m] = keys.setdefault(key, len(keys))
+
+    phis, frees = task.input_maps(), task.free_responses()
+    nodes, Phi, free, lo, hi = [], [], [], [], []
+    for load, phi, fr in zip(task.loads, phis, frees):
+        for row in load.final:
+            nodes.append(load.node)
+            Phi.append(phi[row.signal] if N else np.zeros(0))
+            free.append(fr[row.signal])
+            lo.append(row.lo)
+            hi.append(row.hi)
+    R = len(nodes)
+    Phi = np.array(Phi, dtype=float).reshape(R, N)
+    free, lo, hi = (np.array(v, dtype=float).reshape(R) for v in (free, lo, hi))
+    vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
+    scale = np.abs(free) + np.abs(Phi).sum(axis=1) * vscale
+    tol = final_tolerance(lo, hi, scale)
+    slack = tol + 1e-12 * np.maximum(scale, 1.0)
+    obj_scale = objective_scale(task)
+    pred_mask = np.zeros((M, M), bool)
+    for a_, ss in enumerate(succ):
+        pred_mask[a_, ss] = True
+    Apos, Aneg = np.clip(A, 0, None), np.clip(A, None, 0)
+    # supply energy of entering m from c_prev: cost_w[m] @ task.energy_terms(c_prev)
+    cost_w = task.energy_weights()
+    return _Prep(M, A, b, Apos, Aneg, succ, preds, is_charge, pred_mask,
+                 cls, np.array(nodes, np.int64), Phi, free, lo, hi, tol, slack,
+                 1e-10 * vscale, 1e-3 * tol, limit, -1.0 if task.sense == "maximize" else 1.0,
+                 obj_scale, Apos.transpose(0, 2, 1).copy(), Aneg.transpose(0, 2, 1).copy(),
+                 A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool), None),
+                 _pred_groups(pred_mask, is_charge, is_charge), cost_w,
+                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies())
+
+
+def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray, allowed_preds) -> tuple:
+    """Target modes (where ``targets``) grouped by their set of predecessors (restricted
+    to ``allowed_preds`` when given): ((target indices, predecessor indices), ...)."""
+    groups = {}
+    for m in np.flatnonzero(targets):
+        col = pred_mask[:, m] if allowed_preds is None else pred_mask[:, m] & allowed_preds
+        groups.setdefault(col.tobytes(), (col, []))[1].append(m)
+    return tuple((np.array(ms, np.int64), np.flatnonzero(col)) for col, ms in groups.values())
+
+
+def _cost_lb(task: ModeTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
+             modes: Optional[np.ndarray] = None) -> np.ndarray:
+    """Lower bound of the supply energy of entering a mode from any c_prev in [lo, hi]
+    (boxes of shape (..., n)), minimised over ``modes`` (default: every mode): shape (...)."""
+    vs = task.supply
+    if task.energy_convention == "quadratic":
+        f = vs**2 - np.maximum(lo**2, hi**2)
+    else:
+        f = vs - hi
+    w = p.cost_w if modes is None else p.cost_w[modes]
+    hold = p.hold if modes is None else p.hold[modes]
+    return (f @ w.T + hold).min(axis=-1)
+
+
+class _Search:
+    def __init__(self, task: ModeTask, options: SolveOptions, max_states: int,
+                 max_expanded: int, t0: float):
+        self.task, self.options, self.t0 = task, options, t0
+        self.p = _prepare(task)
+        self.max_states, self.max_expanded = int(max_states), int(max_expanded)
+        # boxes per (rounded c, prev, allow): dict key -> slot of a pool of
+        # (N+1, n) rows, filled up to pool_len[slot] remaining steps
+        self.box_cache = {}
+        self.pool_len = np.zeros(256, np.int64)
+        self.pool_lo = np.empty((256, int(task.steps) + 1, task.n_nodes))
+        self.pool_hi = np.empty((256, int(task.steps) + 1, task.n_nodes))
+        self.q_box = 1e-6 * max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
+        self.expanded = 0
+        self.stats = {"states": 0, "merged": 0, "pruned_unreachable": 0, "pruned_bound": 0,
+                      "guard_blocked": 0}
+
+    # ---------------------------------------------------------------- bounds
+    def _boxes(self, c, prev, allow, steps):
+        """Hull boxes of the circuit state after t = 0..steps further steps from point c
+        with previous mode ``prev`` (relaxation: guards ignored; a charge mode is entered
+        from a non-charge mode only where ``allow``). Returns lo, hi of shape
+        (steps+1, G, n). Results are cached per (c, prev, allow): the boxes do not depend
+        on the step the state is at, only on how many steps remain."""
+        G, n = c.shape
+        keys = np.column_stack([np.round(c / self.p.q_c).astype(np.int64), prev, allow])
+        keys = np.ascontiguousarray(keys).view(f"V{keys.itemsize * keys.shape[1]}").ravel().tolist()
+        cache, need = self.box_cache, steps + 1
+        slots = np.array([cache.get(kb, -1) for kb in keys], np.int64)
+        miss = np.flatnonzero((slots < 0) | (self.pool_len[np.maximum(slots, 0)] < need))
+        if miss.size:
+            lo, hi = self._boxes_now(c[miss], prev[miss], allow[miss], steps)
+            for j, i in enumerate(miss.tolist()):
+                slot = cache.get(keys[i], -1)
+                if slot < 0:
+                    slot = cache[keys[i]] = self._new_slot()
+                self.pool_lo[slot, :need] = lo[:, j]
+                self.pool_hi[slot, :need] = hi[:, j]
+                self.pool_len[slot] = need
+                slots[i] = slot
+        H_lo = self.pool_lo[slots, :need].transpose(1, 0, 2)
+        H_hi = self.pool_hi[slots, :need].transpose(1, 0, 2)
+        return H_lo, H_hi
+
+    def _new_slot(self) -> int:
+        """A free row of the box cache's pool (grown by doubling)."""
+        slot = len(self.box_cache)
+        if slot >= self.pool_len.size:
+            cap = 2 * self.pool_len.size
+            shape = (cap,) + self.pool_lo.shape[1:]
+            lo, hi = np.empty(shape), np.empty(shape)
+            lo[:self.pool_len.size], hi[:self.pool_len.size] = self.pool_lo, self.pool_hi
+            ln = np.zeros(cap, np.int64)
+            ln[:self.pool_len.size] = self.pool_len
+            self.pool_lo, self.pool_hi, self.pool_len = lo, hi, ln
+        return slot
+
+    def _boxes_now(self, c, prev, allow, steps):
+        p = self.p
+        G, n = c.shape
+        M = p.n_modes
+        inf = np.inf
+        lo = np.full((M, G, n), inf)
+        hi = np.full((M, G, n), -inf)
+        lo[prev, np.arange(G)] = c
+        hi[prev, np.arange(G)] = c
+        H_lo, H_hi = [c.copy()], [c.copy()]
+        split = not bool(np.all(allow))
+        # charge targets without a closing left are entered from charge modes only
+        blocked = ~allow  # (G,)
+
+        bsel = np.flatnonzero(blocked) if split else None
+        # (index of the targets' rows to set, predecessors) per group; for the charge
+        # targets of the blocked groups only those rows
+        groups_all = [(tg, pr) for tg, pr in p.pred_groups]
+        groups_nc = [(np.ix_(tg, bsel), pr) for tg, pr in p.pred_groups_nc] if split else []
+        empty_lo, empty_hi = np.full((G, n), inf), np.full((G, n), -inf)
+
+        def hull(lo, hi, groups, a, z, where=None):
+            # hull over the predecessors of every target mode, one reduction per group of
+            # targets sharing a predecessor set (one group on a complete graph)
+            for idx, pr in groups:
+                if pr.size:
+                    ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                else:
+                    ga, gz = empty_lo, empty_hi
+                if where is None:
+                    a[idx], z[idx] = ga, gz
+                else:
+                    a[idx], z[idx] = ga[where], gz[where]
+
+        uniform = len(p.pred_groups) == 1 and p.pred_groups[0][0].size == M
+        bM = p.b[:, None, :]
+
+        def step(lo, hi):
+            if uniform:  # every mode has the same predecessors (complete graph): one hull
+                tg, pr = p.pred_groups[0]
+                ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                if split:
+                    a, z = np.repeat(ga[None], M, axis=0), np.repeat(gz[None], M, axis=0)
+                    hull(lo, hi, groups_nc, a, z, bsel)
+                else:
+                    a, z = ga[None], gz[None]  # broadcast over the target modes
+            else:
+                a, z = np.empty((M, G, n)), np.empty((M, G, n))
+                hull(lo, hi, groups_all, a, z)
+                if split:
+                    hull(lo, hi, groups_nc, a, z, bsel)
+            ne = np.all(a <= z, axis=2)[:, :, None]  # (M or 1, G, 1)
+            if ne.all():
+                return a @ p.ApT + z @ p.AnT + bM, z @ p.ApT + a @ p.AnT + bM
+            ne = np.broadcast_to(ne, (M, G, 1))
+            af = np.where(ne, a, 0.0)
+            zf = np.where(ne, z, 0.0)
+            l2 = af @ p.ApT + zf @ p.AnT + bM
+            h2 = zf @ p.ApT + af @ p.AnT + bM
+            return np.where(ne, l2, inf), np.where(ne, h2, -inf)
+
+        err = np.seterr(invalid="ignore")  # _close_raw: inf - inf is nan, compares False
+        try:
+            self._iterate(step, lo, hi, H_lo, H_hi, steps)
+        finally:
+            np.seterr(**err)
+        return np.array(H_lo), np.array(H_hi)
+
+    def _iterate(self, step, lo, hi, H_lo, H_hi, steps):
+        """The box iteration of _boxes_now (appends to H_lo, H_hi)."""
+        for t in range(steps):
+            nlo, nhi = step(lo, hi)
+            near = _close_raw(nlo, lo, self.q_box) and _close_raw(nhi, hi, self.q_box)
+            lo, hi = nlo, nhi
+            H_lo.append(lo.min(axis=0))
+            H_hi.append(hi.max(axis=0))
+            if near and t + 1 < steps:
+                # the boxes have (nearly) converged: widen them a little and check that
+                # the widened boxes are invariant under one more step; then they contain
+                # every later box (the interval map is monotone). Up to rounding: a hold
+                # maps a box onto itself, so the check allows 1e-6 of the widening and
+                # the boxes used are widened twice.
+                q = self.q_box
+                wlo, whi = lo - q, hi + q
+                tlo, thi = step(wlo, whi)
+                if _inside(tlo, thi, wlo - 1e-6 * q, whi + 1e-6 * q):
+                    H_lo.extend([wlo.min(axis=0) - q] * (steps - t - 1))
+                    H_hi.extend([whi.max(axis=0) + q] * (steps - t - 1))
+                    break
+
+    def _group_bounds(self, k, c, prev, allow, need_energy, need_final):
+        """Per group (distinct c, previous mode, closing allowed) at step k: reachable
+        range of the remaining final-signal contribution, and objective bounds."""
+        task, p = self.task, self.p
+        N = task.steps
+        steps = N - k
+        out = {}
+        G = c.shape[0]
+        # energy bounds also need the boxes of completions without a new closing: one
+        # batch for both (the per-call overhead of the box iteration dominates)
+        both = need_energy and steps > 0 and (p.limit is None or bool(np.any(allow)))
+        if both:
+            L2, H2 = self._boxes(np.concatenate([c, c]), np.concatenate([prev, prev]),
+                                 np.concatenate([allow, np.zeros(G, bool)]), steps)
+            H_lo, H_hi, nlo, nhi = L2[:, :G], H2[:, :G], L2[:, G:], H2[:, G:]
+        else:
+            H_lo, H_hi = self._boxes(c, prev, allow, steps)
+        out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
+        if need_final:
+            node = task.objective_node
+            out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
+        if need_energy:
+            # cheapest step into any mode from the box of each remaining step: (steps, G)
+            base = _cost_lb(task, p, H_lo[:steps], H_hi[:steps]) if steps else np.zeros((0, G))
+            out["base"] = base.sum(axis=0)
+            extra = np.zeros(G)
+            if p.limit is None or np.any(allow):
+                # completions without a new closing: charge modes only continuing a run
+                if not steps:
+                    nlo, nhi = H_lo, H_hi
+                out["nc_lo"], out["nc_hi"] = self._rem(k, nlo, nhi)
+                if steps:
+                    hl, hh = nlo[:steps].min(axis=0), nhi[:steps].max(axis=0)
+                    charge = np.flatnonzero(p.is_charge)
+                    if charge.size:
+                        close = _cost_lb(task, p, hl, hh, charge)
+                        extra = np.maximum(0.0, close - base.max(axis=0))
+            else:
+                out["nc_lo"], out["nc_hi"] = out["rem_lo"], out["rem_hi"]
+            out["extra"] = extra
+        return out
+
+    def _rem(self, k, H_lo, H_hi):
+        """Range of the contribution of steps k..N-1 to every final row, each node input
+        anywhere in its box of that step (interval sum)."""
+        p = self.p
+        steps = H_lo.shape[0] - 1
+        G, R = H_lo.shape[1], len(p.nodes)
+        if steps == 0 or R == 0:
+            return np.zeros((G, R)), np.zeros((G, R))
+        ph = p.Phi[:, k:k + steps].T[:, None, :]  # (steps, 1, R)
+        a, z = H_lo[1:][:, :, p.nodes] * ph, H_hi[1:][:, :, p.nodes] * ph
+        return np.minimum(a, z).sum(axis=0), np.maximum(a, z).sum(axis=0)
+
+    def _assess(self, k, c, prev, closings, contrib, g, best, feasible_only=False):
+        """Keep mask and priority (smaller = better) of the states at step k."""
+        task, p = self.task, self.p
+        S = c.shape[0]
+        allow = (np.ones(S, bool) if p.limit is None else closings < p.limit)
+        need_final = task.objective == "final" and not feasible_only
+        need_energy = task.objective == "energy" and not feasible_only
+        gkey = np.column_stack([np.round(c / p.q_c).astype(np.int64), prev.astype(np.int64),
+                                allow.astype(np.int64)])
+        first, inv = _group_index(gkey)
+        parts = []
+        for s0 in range(0, first.size, _BOUND_CHUNK):
+            sel = first[s0:s0 + _BOUND_CHUNK]
+            parts.append(self._group_bounds(k, c[sel], prev[sel], allow[sel], need_energy, need_final))
+        gb = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
+        s_now = p.free + contrib
+        rlo, rhi = gb["rem_lo"][inv], gb["rem_hi"][inv]
+        ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
+        self.stats["pruned_unreachable"] += int(S - ok.sum())
+        # optimistic objective (in minimisation form) and a margin for the beam
+        if need_final:
+            bound = p.sign * gb["final"][inv]
+        elif need_energy:
+            nlo, nhi = gb["nc_lo"][inv], gb["nc_hi"][inv]
+            nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
+            bound = g + gb["base"][inv] + np.where(nc_ok, 0.0, gb["extra"][inv])
+        elif feasible_only:
+            bound = np.zeros(S)  # beams rank by the feasibility margin alone
+        else:
+            bound = g.copy()
+        if best is not None:
+            good = bound < best - 1e-12 * max(abs(best), p.obj_scale)
+            self.stats["pruned_bound"] += int((ok & ~good).sum())
+            ok &= good
+        width = np.maximum(p.hi - p.lo, p.tol)
+        margin = np.min(np.minimum(s_now + rhi - p.lo, p.hi - s_now - rlo) / width, axis=1) \
+            if len(p.nodes) else np.zeros(S)
+        return ok, bound, margin
+
+    # ---------------------------------------------------------------- search
+    def _check_time(self):
+        tl = self.options.time_limit
+        if tl is not None and time.perf_counter() - self.t0 > tl:
+            raise _Refused(f"time limit of {tl:g} s reached after {self.expanded:,} states "
+                           f"expanded ({self.stats['states']:,} kept)", by_clock=True)
+
+    def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
+        """One pass of the DP. Returns (objective in minimisation form, mode sequence)
+        of the best feasible final state, or (None, None)."""
+        task, p = self.task, self.p
+        N, n = int(task.steps), task.n_nodes
+        R = len(p.nodes)
+        merge_cost = task.objective != "final" and not feasible_only
+        init = task.mode_index(task.initial_mode)
+        c = task.c0.astype(float).reshape(1, n)
+        prev = np.array([init], np.int64)
+        closings = np.zeros(1, np.int64)
+        contrib = np.zeros((1, R))
+        g = np.zeros(1)
+        back = []
+        self.truncated, self.pass_states = False, 0
+        for k in range(N):
+            self._check_time()
+            # children: every (state, mode) pair the graph, the guards and the charge limit
+            # allow, in mode-major order (all children of mode 0, then mode 1, ...)
+            allowed = p.pred_mask[prev]  # (S, M)
+            for m in p.guarded:
+                mode = task.modes[m]
+                col = allowed[:, m]
+                okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
+                self.stats["guard_blocked"] += int((col & ~okg).sum())
+                allowed[:, m] = col & okg
+            closes = p.is_charge[None, :] & ~p.is_charge[prev][:, None]  # (S, M)
+            if p.limit is not None:
+                allowed &= closings[:, None] + closes <= p.limit
+            mm, par = np.nonzero(allowed.T)
+            if not par.size:
+                return None, None
+            cp = c[par]
+            c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
+            closings = closings[par] + closes[par, mm]
+            if task.objective == "energy":
+                g = g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
+            elif task.objective == "switches":
+                g = g[par] + (prev[par] != mm)
+            else:
+                g = g[par]
+            contrib = contrib[par] + p.Phi[:, k] * c[:, p.nodes] if R else contrib[par]
+            prev = mm
+            self.expanded += par.size
+            if self.expanded > self.max_expanded:
+                raise _Refused(f"{self.expanded:,} states expanded by step {k + 1} of {N} "
+                               f"(budget {self.max_expanded:,})")
+            # merge identical states, keeping the best objective so far
+            keycols = [np.round(c / p.q_c).astype(np.int64), p.cls[prev][:, None]]
+            if p.limit is not None:
+                keycols.append(closings[:, None])
+            if R:
+                keycols.append(np.round(contrib / p.q_s).astype(np.int64))
+            key = np.column_stack(keycols)
+            sel = np.sort(_first_of_runs(key, g if merge_cost else None))
+            self.stats["merged"] += int(g.size - sel.size)
+            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            # prune: unreachable final box, objective bound
+            ok, bound, margin = self._assess(k + 1, c, prev, closings, contrib, g,
+                                             None if feasible_only else best, feasible_only)
+            sel = np.flatnonzero(ok)
+            if beam is not None and sel.size > beam:
+                pr = np.lexsort((-margin[sel], bound[sel]))
+                sel = np.sort(sel[pr[:beam]])
+                self.truncated = True
+            self.pass_states += int(sel.size)
+            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            back.append((par, prev))
+            if beam is None:
+                self.stats["states"] += int(sel.size)
+                if sel.size > self.max_states:
+                    raise _Refused(f"{sel.size:,} distinct reachable states after step {k + 1} of {N} "
+                                   f"(budget {self.max_states:,} per step)")
+            if not sel.size:
+                return None, None
+        # final layer: every surviving state meets the box by the slack rule; apply the
+        # exact tolerance rule and pick the best
+        s = p.free + contrib
+        ok = np.all((s >= p.lo - p.tol) & (s <= p.hi + p.tol), axis=1) if R else np.ones(len(g), bool)
+        if N == 0:
+            ok = np.all((p.free >= p.lo - p.tol) & (p.free <= p.hi + p.tol)) * np.ones(1, bool)
+        if not ok.any():
+            return None, None
+        if task.objective == "final":
+            val = p.sign * (c[:, task.objective_node] if N else task.c0[[task.objective_node]].astype(float))
+        else:
+            val = g
+        idx = np.flatnonzero(ok)
+        w = int(idx[np.argmin(val[idx])])
+        seq = []
+        for par_k, mode_k in reversed(back):
+            seq.append(int(mode_k[w]))
+            w = int(par_k[w])
+        return float(val[idx].min()), seq[::-1]
+
+
+def _verify(task: ModeTask, seq, prep: _Prep) -> tuple[bool, dict]:
+    """Re-run the sequence from c0 with the task's own maps and recount everything."""
+    cost = task.sequence_cost(seq)
+    ok = task.legal(seq)
+    if task.charge_limit is not None:
+        ok &= cost["charges"] <= task.charge_limit
+    c = task.run(seq) if len(seq) else np.zeros((0, task.n_nodes))
+    finals = []
+    for load, phi, fr in zip(task.loads, task.input_maps(), task.free_responses()):
+        finals.append(fr + (phi @ c[:, load.node] if len(seq) else 0.0))
+    s = np.array([f[row.signal] for load, f in zip(task.loads, finals) for row in load.final])
+    if s.size:
+        ok &= bool(np.all((s >= prep.lo - prep.tol) & (s <= prep.hi + prep.tol)))
+    if task.objective == "final":
+        value = float(c[-1, task.objective_node]) if len(seq) else float(task.c0[task.objective_node])
+    elif task.objective == "switches":
+        value = float(cost["switches"])
+    else:
+        value = float(cost["energy_J"])
+    return bool(ok), dict(cost, value=value, final_signals=s.tolist())
+
+
+def _validate(task: ModeTask):
+    if task.objective not in ("energy", "final", "switches"):
+        raise BackendRefused(f"unknown objective {task.objective!r} for a mode task")
+    if task.objective == "final" and task.objective_node is None:
+        raise BackendRefused("objective 'final' needs objective_node")
+    if task.initial_mode not in task.mode_names:
+        raise BackendRefused(f"initial mode {task.initial_mode!r} is not a mode of the circuit")
+    for load in task.loads:
+        bad = [r for r in load.final if r.lo > r.hi]
+        if bad:
+            return Solution(Status.INFEASIBLE, message=f"empty final box for load {load.name!r}")
+    return None
+
+
+def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
+                max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
+                feasible_only: bool = False) -> Solution:
+    """Exact optimum (or proof of infeasibility) of a mode task; see the module docstring.
+
+    ``feasible_only``: stop at the first sequence that meets every final box (the
+    objective is ignored and the returned one is just that sequence's value); status
+    FEASIBLE for it, INFEASIBLE when none exists (proven).
+    """
+    t0 = time.perf_counter()
+    early = _validate(task)
+    if early is not None:
+        early.solver = SOLVER_NAME
+        return early
+    search = _Search(task, options, max_states, max_expanded, t0)
+    p = search.p
+    info = {"certified": False}
+    best, seq, source = None, None, None
+    try:
+        # incumbents from narrow beams (any feasible sequence is a valid incumbent):
+        # ranked by the objective bound, each beam pruned by the incumbent so far; when
+        # those find nothing, beams ranked by the feasibility margin alone
+        # A beam pass that never had to cut (every step kept at most w states) *is* the
+        # exact pass with the incumbent it started from: its answer is certified and the
+        # later passes are skipped.
+        proof = None
+        if not feasible_only:
+            for w in BEAM_WIDTHS:
+                v, s = search.run(best, beam=w, feasible_only=False)
+                if v is not None and (best is None or v < best):
+                    best, seq, source = v, s, f"beam {w}"
+                if not search.truncated:
+                    proof = f"beam {w} (never cut: exact)"
+                    search.stats["states"] = search.pass_states
+                    break
+        if seq is None and proof is None:
+            for w in FEASIBILITY_BEAM_WIDTHS:
+                v, s = search.run(None, beam=w, feasible_only=True)
+                if v is not None:
+                    best, seq, source = v, s, f"feasibility beam {w}"
+                    break
+        beam_expanded = search.expanded
+        if proof is not None:
+            info["certified"] = True
+        elif not (feasible_only and seq is not None):
+            v, s = search.run(best, beam=None, feasible_only=feasible_only)
+            if v is not None and (best is None or v < best):
+                best, seq, source = v, s, "exact DP"
+            info["certified"] = True
+            proof = "exact DP"
+    except _Refused as exc:
+        raise SearchCutShort(
+            f"mode enumeration of {task.name!r} stopped: {exc}; {task.steps} steps over "
+            f"{len(task.modes)} modes", exc.by_clock, search.expanded) from None
+    info.update(search.stats, expanded=search.expanded, beam_expanded=beam_expanded,
+                incumbent_from=source, proved_by_pass=proof, tolerance=p.tol.tolist())
+    elapsed = time.perf_counter() - t0
+    if seq is None:
+        msg = (f"no legal mode sequence of {task.steps} steps ends inside every final box"
+               + (f" with at most {task.charge_limit} closing(s) of the supply switch"
+                  if task.charge_limit is not None else "")
+               + f" (proven by the exact DP, {search.expanded:,} states expanded)")
+        return Solution(Status.INFEASIBLE, message=msg, solver=SOLVER_NAME,
+                        nodes=search.expanded, solve_s=elapsed, info=info)
+    ok, recount = _verify(task, seq, p)
+    if not ok:  # the DP and the task's own maps disagree: never report it as a solution
+        return Solution(Status.ERROR, solver=SOLVER_NAME, nodes=search.expanded, solve_s=elapsed,
+                        message="internal error: the DP's sequence fails the re-run check",
+                        levels=np.array(seq, dtype=int), info=dict(info, recount=recount))
+    info.update(charges=recount["charges"], energy_J=recount["energy_J"],
+                switches=recount["switches"], final_signals=recount["final_signals"])
+    status = Status.FEASIBLE if feasible_only else Status.OPTIMAL
+    bound = recount["value"] if info["certified"] and not feasible_only else None
+    return Solution(status, objective=recount["value"], levels=np.array(seq, dtype=int),
+                    solver=SOLVER_NAME, bound=bound, nodes=search.expanded, solve_s=elapsed,
+                    info=info)
