@@ -18,7 +18,8 @@ import numpy as np
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions, decode_levels, discrete_task, lower
+from pzc.lower.levels import LoweringOptions, decode_levels, lower
+from pzc.task.from_levels import level_discrete_task
 from pzc.lower.passes.base import Lowered
 from pzc.lower.passes.scaling import unscale_objective, unscale_x
 from pzc.task.switched import ModeTask
@@ -101,7 +102,7 @@ def build(spec: model.Spec, task: Optional[str] = None,
     # (computed-level cycles, an overdamped loop, a start a transfer function cannot
     # take, a resampling without a real equivalent): Semantic.models_fit
     with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
-        discrete = discrete_task(spec, t)
+        discrete = level_discrete_task(spec, t)
     options = options.resolved(modes=False)
     with np.errstate(all="ignore"):
         lowered = lower(discrete, options)

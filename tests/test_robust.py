@@ -36,7 +36,7 @@ def _on_system(spec, task, theta, inputs):
     for load, u in zip(fam.loads, inputs):
         values = {p.field: t for p, t in zip(fam.box.params, theta) if p.actuator == load.actuator.name}
         plant = plant_for(replace(load.actuator, **values), task.sample)
-        from pzc.lower.levels import initial_state
+        from pzc.task.from_levels import initial_state
 
         out.append(plant.S @ recursion(plant, initial_state(plant, load.start), u)[-1])
     return out

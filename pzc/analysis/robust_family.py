@@ -15,7 +15,7 @@ import numpy as np
 from pzc.analysis.simulate import recursion
 from pzc.semantic import model
 from pzc.task.discretize import plant_for, zoh
-from pzc.lower.levels import initial_state
+from pzc.task.from_levels import initial_state
 from pzc.task.plant import DiscretePlant, FinalRow
 
 #: a final signal this far past its box edge (relative to the half-width) counts as

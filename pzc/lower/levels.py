@@ -6,9 +6,6 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.semantic import model
-from pzc.task.automaton import build_automaton
-from pzc.task.discretize import plant_for
 from pzc.lower.passes.base import Lowered, Pass
 from pzc.lower.passes.charge_limit import ChargeLimit
 from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
@@ -20,7 +17,7 @@ from pzc.lower.passes.scaling import ScaleModel
 from pzc.lower.passes.scenario_box import ScenarioFinalBox
 from pzc.lower.passes.transitions_edgeflow import EdgeFlow
 from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
-from pzc.task.plant import DiscreteTask, FinalRow
+from pzc.task.plant import DiscreteTask
 from pzc.ir import IRModel
 
 TRANSITIONS = ("edgeflow", "pairwise")
@@ -44,43 +41,6 @@ class LoweringOptions:
 
             return replace(self, transitions=self.transitions or ModeLoweringOptions().transitions)
         return replace(self, transitions=self.transitions or "pairwise")
-
-
-def discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
-    """Discretise the task's actuator and build its circuit automaton."""
-    act = spec.actuators[task.actuator]
-    circuit = spec.circuits[task.circuit]
-    plant = plant_for(act, task.sample)
-    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
-    x0 = initial_state(plant, task.start)
-    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
-                  for f in task.final)
-    return DiscreteTask(
-        name=task.name, plant=plant, graph=graph,
-        levels=tuple(lv.name for lv in circuit.levels), initial_level=circuit.initial,
-        steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
-        charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
-        leakage=act.electrical.leakage, supply=circuit.supply,
-        actuator=act.name, circuit=circuit.name, energy_convention=task.energy,
-        spans=dict(task.spans),
-    )
-
-
-def initial_state(plant, start: tuple) -> np.ndarray:
-    """x(0) from the start values of the named signals (unnamed signals start at 0).
-
-    When the signals do not determine the state (a transfer function with zeros),
-    the start must be at rest: the semantic stage has no way to name the hidden modes.
-    """
-    values = np.zeros(len(plant.signal_names))
-    for sv in start:  # model.StartValue of this plant's signals
-        values[plant.signal_index(sv.signal)] = sv.value
-    S = plant.S
-    if S.shape[0] == S.shape[1]:
-        return np.linalg.solve(S, values)
-    if np.any(values != 0):
-        raise ValueError("a transfer function with zeros can only start at rest")
-    return np.zeros(plant.order)
 
 
 def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:

@@ -662,7 +662,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
 
     def start_expressible(self, act, start) -> bool:
         """A transfer function with zeros has hidden states its signals do not name
-        (pzc.lower.levels.initial_state), so it can only start at rest."""
+        (pzc.task.from_levels.initial_state), so it can only start at rest."""
         if not isinstance(act, model.TransferActuator) or len(np.trim_zeros(np.asarray(act.num, float), "f")) <= 1:
             return True
         moving = [sv for sv in start if sv.value != 0.0]

@@ -17,7 +17,7 @@ import numpy as np
 from pzc.task import affine
 from pzc.semantic import model
 from pzc.task.discretize import plant_for
-from pzc.lower.levels import initial_state
+from pzc.task.from_levels import initial_state
 from pzc.task.switched import Load, Mode, ModeTask
 from pzc.task.plant import FinalRow
 from pzc.task.recovery import RecoveryLoop

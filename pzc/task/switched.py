@@ -1,6 +1,6 @@
-"""The discrete problem for circuits with a continuous state (thesis Case 2, eqs 3.16-3.18).
+"""The switched task: the one problem type every circuit becomes (thesis Cases 1 and 2).
 
-A *mode circuit* has nodes (capacitor voltages: the actuator u, the storage us, a
+A circuit has nodes (capacitor voltages: the actuator u, the storage us, a
 second actuator, ...) collected in the circuit state c. At every step exactly one mode
 is active (eq 3.18) and maps the state affinely,
 
@@ -11,13 +11,27 @@ Which mode may follow which is a networkx DiGraph over mode names. Actuator ``lo
 j is driven by node ``loads[j].node``: its plant sees u_j(k) = c_node(k) for the
 whole sample k.
 
-This is the input of the Case-2 reformulation passes (``pzc.lower.modes``),
-of the exact dynamic program (the ``enumerate`` back end) and of the independent
-check. Everything is in SI units; nothing here imports a solver.
+A circuit with fixed levels (thesis Case 1) is the special case whose modes have
+A_m = 0: mode m is level m and puts the actuator node at b_m = the level's voltage
+whatever came before (:mod:`pzc.task.from_levels`). :attr:`SwitchedTask.is_finite_state`
+says so; it picks the cheaper lowering (no circuit state, no products w·c) and the
+meet-in-the-middle search instead of the circuit DP, for the same problem type.
+
+Edge costs are affine in the state: entering mode b from mode a at step k costs
+``e_ab + W_b · terms(c(k-1)) + hold_b`` (the edge constant ``energy_J`` of the mode
+graph, the state part of the chosen energy convention, the hold against leakage).
+Fixed levels put everything in the edge constants (eq 2.5 with the drawn-energy
+convention, docs/energy.md); mode circuits put it in W (eq 3.12). Each edge also says
+whether it closes the supply switch (``charges``, the count eq 3.21 limits) and whether
+it changes the mode (``switch``).
+
+This is the input of the reformulation passes (``pzc.lower``), of the exact solvers
+and of the independent check. Everything is in SI units; nothing here imports a solver.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from functools import cached_property
 from typing import Optional
 
@@ -27,9 +41,28 @@ import numpy as np
 from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.diagnostics import NO_SPAN, Span
 
-MODE_KINDS = ("charge", "recover", "hold", "drain")
+MODE_KINDS = ("charge", "recover", "hold", "drain", "level")
 ENERGY_CONVENTIONS = ("drawn", "quadratic")
-MODE_OBJECTIVES = ("energy", "switches", "final")
+
+
+class Objective(str, Enum):
+    """What a task minimises (or, for FINAL_NODE, maximises or minimises): supply energy
+    (eqs 2.5-2.6, 3.12-3.13), mode changes, the weighted final tracking error (eq 2.9 with
+    weights, eq 4.17) or the last value of a circuit node (eq 3.20). The values are the
+    spec's words, so an Objective compares equal to them."""
+
+    ENERGY = "energy"
+    SWITCHES = "switches"
+    ERROR = "error"
+    FINAL_NODE = "final"
+
+    def __str__(self) -> str:
+        return self.value
+
+    __format__ = str.__format__
+
+
+MODE_OBJECTIVES = tuple(o.value for o in Objective)
 
 
 @dataclass(frozen=True)
@@ -52,7 +85,7 @@ class Mode:
     """
 
     name: str
-    kind: str  # one of MODE_KINDS (drawing colour and the meaning of a "charging")
+    kind: str  # one of MODE_KINDS (drawing colour; a "charge" mode closes the supply); "level": Case 1
     A: np.ndarray  # (n_c, n_c)
     b: np.ndarray  # (n_c,)
     G: np.ndarray  # (g, n_c) guard rows, g may be 0
@@ -74,20 +107,25 @@ class Mode:
 
 @dataclass(frozen=True)
 class Load:
-    """An actuator whose input voltage is circuit node ``node``."""
+    """An actuator whose input voltage is circuit node ``node``.
+
+    A robust design (thesis eq 2.14) adds one load per worst-case system on the same
+    node, with the same final rows: ``scenario`` names its parameters ("" for the
+    actuators of the spec)."""
 
     name: str
     plant: DiscretePlant
     node: int
     x0: np.ndarray
     final: tuple[FinalRow, ...]
-    capacitance: float
+    capacitance: Optional[float]
     leakage: Optional[float] = None
+    scenario: str = ""
 
 
 @dataclass(frozen=True)
-class ModeTask:
-    """Everything the Case-2 passes and solvers need.
+class SwitchedTask:
+    """Everything the passes and solvers need, for every kind of circuit.
 
     Objective ``energy``: supply energy, in the convention ``energy_convention``:
       "drawn"      C_i·Vs·(Vs - c_i(k-1)) for each supplied node i (constant-voltage
@@ -97,6 +135,8 @@ class ModeTask:
     Objective ``final``: ``sense`` the value of node ``objective_node`` at step N-1
     (the last input; eq 3.20 maximises the final storage voltage).
     Objective ``switches``: number of mode changes.
+    Objective ``error``: sum_i w_i (s_i(N) - target_i)² over the weighted final rows of
+    the actuators (eq 2.9 with weights, eq 4.17); no per-step part.
     ``charge_limit`` bounds the *closings of the supply switch*: steps whose mode is a
     charge mode while the previous mode was not (the intended reading of eq 3.21).
     ``node_bounds`` (lo, hi) per node, when given, replaces the derived interval bounds
@@ -114,7 +154,7 @@ class ModeTask:
     loads: tuple[Load, ...]
     steps: int
     Ts: float
-    objective: str = "energy"  # one of MODE_OBJECTIVES
+    objective: str = "energy"  # an Objective (or its value)
     sense: str = "minimize"
     objective_node: Optional[int] = None
     energy_convention: str = "drawn"
@@ -123,7 +163,31 @@ class ModeTask:
     circuit: str = ""
     spans: dict = field(default_factory=dict, compare=False, hash=False)
 
+    def __post_init__(self):
+        object.__setattr__(self, "objective", Objective(self.objective))
+
     # ------------------------------------------------------------------ facts
+    @cached_property
+    def is_finite_state(self) -> bool:
+        """Every mode map is constant (A_m = 0): the circuit state after a step depends
+        only on the mode (a circuit with fixed levels, thesis Case 1)."""
+        return all(not np.any(m.A) for m in self.modes)
+
+    @property
+    def actuators(self) -> tuple[Load, ...]:
+        """The loads of the spec's actuators (robust scenarios left out)."""
+        return tuple(ld for ld in self.loads if not ld.scenario)
+
+    @property
+    def scenarios(self) -> tuple[Load, ...]:
+        """The loads a robust design added, one per worst-case system and actuator."""
+        return tuple(ld for ld in self.loads if ld.scenario)
+
+    def mode_values(self) -> np.ndarray:
+        """(M, n_c): the circuit state each mode leaves, c = b_m (finite-state tasks)."""
+        assert self.is_finite_state, "mode_values needs A_m = 0 for every mode"
+        return np.array([m.b for m in self.modes], float).reshape(len(self.modes), self.n_nodes)
+
     @property
     def n_nodes(self) -> int:
         return len(self.node_names)
@@ -146,6 +210,29 @@ class ModeTask:
 
     def is_charge(self, m: int) -> bool:
         return self.modes[m].kind == "charge"
+
+    def edges(self) -> list[tuple[int, int, dict]]:
+        """Allowed transitions as (from index, to index, attributes) in a deterministic
+        order; the attributes always hold ``energy_J``, ``charges`` and ``switch``."""
+        return [(a, b, dict(d)) for (a, b), d in sorted(self._edge_table.items())]
+
+    def edge(self, a: int, b: int) -> dict:
+        """The attributes of the edge a -> b (``energy_J``, ``charges``, ``switch``, ...)."""
+        return self._edge_table[(a, b)]
+
+    @cached_property
+    def _edge_table(self) -> dict:
+        """{(a, b): attributes}; an edge without them (a graph built by hand) gets the
+        mode-circuit defaults: no constant energy, closes the supply when it enters a
+        charge mode from another kind, switches when a != b."""
+        pos = {n: i for i, n in enumerate(self.mode_names)}
+        table = {}
+        for u, v, d in self.graph.edges(data=True):
+            a, b = pos[u], pos[v]
+            table[(a, b)] = {**d, "energy_J": float(d.get("energy_J", 0.0)),
+                             "charges": int(d.get("charges", self.is_charge(b) and not self.is_charge(a))),
+                             "switch": int(d.get("switch", a != b))}
+        return table
 
     # ---------------------------------------------------------- costs and runs
     def energy_weights(self) -> np.ndarray:
@@ -177,15 +264,15 @@ class ModeTask:
         """Supply energy of the charging when mode m is entered from c_prev (no hold)."""
         return float(self._energy_weights[m] @ self.energy_terms(np.asarray(c_prev, float)))
 
-    def step_energy(self, m: int, c_prev: np.ndarray) -> float:
-        """Supply energy of step k in mode m from circuit state c_prev: the charging
-        (the docstring's conventions) plus the hold against leakage over the sample;
-        zero for modes that connect nothing to the supply."""
-        return self.charge_energy(m, c_prev) + self.modes[m].hold_J
+    def step_energy(self, prev_mode: int, m: int, c_prev: np.ndarray) -> float:
+        """Supply energy of step k in mode m, entered from ``prev_mode`` with circuit
+        state c_prev: the edge's constant, the charging in the state (the docstring's
+        conventions) and the hold against leakage over the sample."""
+        return self.edge(prev_mode, m)["energy_J"] + self.charge_energy(m, c_prev) + self.modes[m].hold_J
 
     def closes_supply(self, prev_mode: int, m: int) -> bool:
-        """Entering a charge mode from a non-charge mode closes the supply switch."""
-        return self.is_charge(m) and not self.is_charge(prev_mode)
+        """Does the edge prev_mode -> m close the supply switch (a charging, eq 3.21)?"""
+        return bool(self.edge(prev_mode, m)["charges"])
 
     def run(self, modes) -> np.ndarray:
         """Circuit states c(0..N-1) for a mode sequence (rows), from c0. Guards are not
@@ -212,18 +299,38 @@ class ModeTask:
         if self.objective == "final":
             return float(self.run(modes)[-1, self.objective_node]) if len(modes) \
                 else float(self.c0[self.objective_node])
+        if self.objective == "error":
+            return float(self.final_error(self.final_signals(modes, self.actuators)))
         cost = self.sequence_cost(modes)
         return float(cost["switches"] if self.objective == "switches" else cost["energy_J"])
 
-    def final_signals(self, modes) -> np.ndarray:
-        """Every load's final lines' signals under a sequence (eq 2.7: the free response
-        plus the node's inputs through Phi), in load then line order."""
+    def final_signals(self, modes, loads=None) -> np.ndarray:
+        """The final lines' signals of ``loads`` (default: every load) under a sequence
+        (eq 2.7: the free response plus the node's inputs through Phi), in load then
+        line order."""
+        loads = self.loads if loads is None else tuple(loads)
         c = self.run(modes) if len(modes) else np.zeros((0, self.n_nodes))
         out = []
-        for ld, phi, free in zip(self.loads, self.input_maps(), self.free_responses()):
+        for ld in loads:
+            phi, free = self.input_map(ld), self.free_response(ld)
             s = free + (phi @ c[:, ld.node] if len(modes) else 0.0)
             out += [s[row.signal] for row in ld.final]
         return np.array(out, float)
+
+    @property
+    def error_rows(self) -> tuple[FinalRow, ...]:
+        """The actuators' final lines that enter ``minimize error`` (those with a weight),
+        in load then line order."""
+        return tuple(r for ld in self.actuators for r in ld.final if r.weight is not None)
+
+    def final_error(self, line_signals: np.ndarray) -> float:
+        """sum_i w_i (s_i(N) - target_i)² (eq 2.9 with weights, eq 4.17) of the actuators'
+        final-line signals (as :meth:`final_signals` of :attr:`actuators` returns them);
+        0 without weighted lines."""
+        rows = [r for ld in self.actuators for r in ld.final]
+        s = np.asarray(line_signals, float)
+        return float(sum(r.weight * (s[i] - r.target) ** 2
+                         for i, r in enumerate(rows) if r.weight is not None))
 
     def sequence_cost(self, modes) -> dict:
         """Energy (in the task's convention), closings of the supply switch and mode
@@ -231,7 +338,7 @@ class ModeTask:
         prev, c = self.mode_index(self.initial_mode), self.c0.astype(float)
         energy, closings, changes = 0.0, 0, 0
         for m in map(int, modes):
-            energy += self.step_energy(m, c)
+            energy += self.step_energy(prev, m, c)
             closings += int(self.closes_supply(prev, m))
             changes += int(m != prev)
             c, prev = self.modes[m].apply(c), m
@@ -252,19 +359,27 @@ class ModeTask:
                        f"{self.supply**2 / ld.leakage * self.Ts:.4g} J per sample (eq 3.13)")
         return out
 
+    def input_map(self, load: Load) -> np.ndarray:
+        """Phi (m, N) of one load: final-signal contribution per volt at step k (eq 2.7)."""
+        A, B, N = load.plant.A, load.plant.B, self.steps
+        cols, v = np.empty((A.shape[0], N)), B.copy()
+        for k in range(N - 1, -1, -1):
+            cols[:, k] = v
+            v = A @ v
+        return load.plant.S @ cols
+
+    def free_response(self, load: Load) -> np.ndarray:
+        """The final signals of one load with every input at 0 V: S A^N x0."""
+        return load.plant.S @ np.linalg.matrix_power(load.plant.A, self.steps) @ load.x0
+
     def input_maps(self) -> list[np.ndarray]:
         """Per load, Phi (m, N): final-signal contribution per volt at step k (eq 2.7)."""
-        out = []
-        for load in self.loads:
-            A, B, N = load.plant.A, load.plant.B, self.steps
-            cols, v = np.empty((A.shape[0], N)), B.copy()
-            for k in range(N - 1, -1, -1):
-                cols[:, k] = v
-                v = A @ v
-            out.append(load.plant.S @ cols)
-        return out
+        return [self.input_map(ld) for ld in self.loads]
 
     def free_responses(self) -> list[np.ndarray]:
         """Per load, the final signals with every input at 0 V: S A^N x0."""
-        return [load.plant.S @ np.linalg.matrix_power(load.plant.A, self.steps) @ load.x0
-                for load in self.loads]
+        return [self.free_response(ld) for ld in self.loads]
+
+
+#: the name the mode-circuit code still uses; goes when every caller says SwitchedTask
+ModeTask = SwitchedTask

@@ -90,7 +90,8 @@ def _level_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a fixed-level chain."""
     import pzc.api as api
     from pzc.task.discretize import plant_for
-    from pzc.lower.levels import LoweringOptions, initial_state, lower, pass_chain
+    from pzc.lower.levels import LoweringOptions, lower, pass_chain
+    from pzc.task.from_levels import initial_state
     from pzc.lower.passes.base import Lowered
     from pzc.task.plant import Scenario
     from pzc.ir import IRModel

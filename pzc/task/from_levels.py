@@ -1,0 +1,109 @@
+"""Semantic task on a circuit with fixed levels -> :class:`pzc.task.switched.SwitchedTask`.
+
+A level circuit (thesis Case 1) is a switched task whose modes are its levels: mode l
+puts the actuator node at its level's voltage whatever came before (A_l = 0,
+b_l = V_l). The automaton (:mod:`pzc.task.automaton`) gives the mode graph with the
+supply energy of every edge (eq 2.5 in the drawn convention, or eq 3.12), the
+chargings eq 3.21 counts and the holds against leakage (eq 2.6); all of it sits in the
+edge constants and the modes' ``hold_J``, so the state part W of the energy is zero.
+
+:func:`level_discrete_task` still builds the older ``DiscreteTask`` for the code that
+has not moved to the switched task; :func:`from_discrete` and :func:`as_discrete`
+convert between the two while both exist.
+"""
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+
+from pzc.semantic import model
+from pzc.task.automaton import build_automaton
+from pzc.task.discretize import plant_for
+from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow, Scenario
+from pzc.task.switched import Load, Mode, SwitchedTask
+
+#: the circuit state of a level circuit: the actuator's voltage
+ACTUATOR_NODE = "u"
+
+
+def level_task(spec: model.Spec, task: model.Task) -> SwitchedTask:
+    """Discretise the task's actuator and build its level automaton as a switched task."""
+    return from_discrete(level_discrete_task(spec, task))
+
+
+def level_discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
+    """Discretise the task's actuator and build its circuit automaton."""
+    act = spec.actuators[task.actuator]
+    circuit = spec.circuits[task.circuit]
+    plant = plant_for(act, task.sample)
+    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
+    x0 = initial_state(plant, task.start)
+    final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
+                  for f in task.final)
+    return DiscreteTask(
+        name=task.name, plant=plant, graph=graph,
+        levels=tuple(lv.name for lv in circuit.levels), initial_level=circuit.initial,
+        steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
+        charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
+        leakage=act.electrical.leakage, supply=circuit.supply,
+        actuator=act.name, circuit=circuit.name, energy_convention=task.energy,
+        spans=dict(task.spans),
+    )
+
+
+def initial_state(plant: DiscretePlant, start: tuple) -> np.ndarray:
+    """x(0) from the start values of the named signals (unnamed signals start at 0).
+
+    When the signals do not determine the state (a transfer function with zeros),
+    the start must be at rest: the semantic stage has no way to name the hidden modes.
+    """
+    values = np.zeros(len(plant.signal_names))
+    for sv in start:  # model.StartValue of this plant's signals
+        values[plant.signal_index(sv.signal)] = sv.value
+    S = plant.S
+    if S.shape[0] == S.shape[1]:
+        return np.linalg.solve(S, values)
+    if np.any(values != 0):
+        raise ValueError("a transfer function with zeros can only start at rest")
+    return np.zeros(plant.order)
+
+
+def level_mode(name: str, voltage: float, hold_J: float) -> Mode:
+    """Level ``name`` as a mode: c(k) = V whatever c(k-1) was (A = 0, b = V, no guard)."""
+    return Mode(name, "level", np.zeros((1, 1)), np.array([float(voltage)]),
+                np.zeros((0, 1)), np.zeros(0), hold_J=float(hold_J))
+
+
+def from_discrete(d: DiscreteTask) -> SwitchedTask:
+    """The switched task of a level task: levels as constant modes on one node, the
+    automaton's edge costs as the mode graph's, robust scenarios as extra loads."""
+    graph = nx.DiGraph(d.graph)
+    modes = tuple(level_mode(lv, graph.nodes[lv]["voltage"], graph.nodes[lv]["hold_J"])
+                  for lv in d.levels)
+    actuator = Load(d.actuator, d.plant, 0, d.x0, d.final, d.capacitance, d.leakage)
+    scenarios = tuple(Load(f"{d.actuator}#{s.label}", s.plant, 0, s.x0, d.final,
+                           d.capacitance, d.leakage, scenario=s.label or f"w{j + 1}")
+                      for j, s in enumerate(d.scenarios))
+    c0 = np.array([graph.nodes[d.initial_level]["voltage"]], float)
+    return SwitchedTask(
+        name=d.name, node_names=(ACTUATOR_NODE,),
+        capacitances=np.array([d.capacitance or 0.0]),  # no capacitance: no charging energy
+        supply=d.supply, modes=modes, graph=graph, initial_mode=d.initial_level, c0=c0,
+        loads=(actuator,) + scenarios, steps=d.steps, Ts=d.plant.Ts, objective=d.objective,
+        energy_convention=d.energy_convention, charge_limit=d.charge_limit,
+        circuit=d.circuit, spans=dict(d.spans))
+
+
+def as_discrete(t: SwitchedTask) -> DiscreteTask:
+    """The older DiscreteTask of a finite-state switched task built by :func:`from_discrete`
+    (for the code that has not moved to the switched task yet)."""
+    assert t.is_finite_state and t.n_nodes == 1, f"task '{t.name}' is not a level task"
+    actuator = t.actuators[0]
+    scenarios = tuple(Scenario(ld.plant, ld.x0, ld.scenario) for ld in t.scenarios)
+    return DiscreteTask(
+        name=t.name, plant=actuator.plant, graph=t.graph, levels=t.mode_names,
+        initial_level=t.initial_mode, steps=t.steps, x0=actuator.x0, final=actuator.final,
+        objective=t.objective.value, charge_limit=t.charge_limit,
+        capacitance=actuator.capacitance, leakage=actuator.leakage, supply=t.supply,
+        actuator=actuator.name, circuit=t.circuit, energy_convention=t.energy_convention,
+        scenarios=scenarios, spans=dict(t.spans))
