@@ -15,7 +15,7 @@ from pzc.semantic import model
 from pzc.task.discretize import plant_for
 from pzc.task.switched import Load, Mode, ModeTask
 from pzc.task.plant import FinalRow
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 
 #: the Table 3.2 actuator as the thesis's chapter-III optimisation models it: without its
 #: 3 GΩ leakage (eq 3.13, "not considered in this optimization"), as in

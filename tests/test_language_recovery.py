@@ -16,7 +16,7 @@ import pzc.api as api
 from conftest import run_cli
 from pzc.cli import main
 from pzc.task.from_modes import mode_task
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError
 from tests.test_language_errors import diags, one, where  # the same pinning helpers

@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 import pzc.api
 from pzc import cli
 from pzc.solvers import SolveOptions, get_backend
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 from pzc.diagnostics import PzcError
 
 C, VS, R, TS = 1e-9, 20.0, 2e6, 1e-4  # 1 nF, 20 V, 2 MΩ, 0.1 ms: R·C = 2 ms

@@ -1,5 +1,5 @@
 """Charge-recovery physics (thesis chapter III, eqs 3.3-3.11) of
-:class:`pzc.task.recovery.RecoveryLoop`, checked against the printed formulas, charge
+:class:`pzc.physics.recovery.RecoveryLoop`, checked against the printed formulas, charge
 conservation, an independent integration of the RLC loop, and the thesis's numbers.
 
 The loop: C1 at voltage a, C2 at voltage b, joined by L, R and a diode of drop V_D. With
@@ -26,7 +26,7 @@ from scipy.integrate import solve_ivp
 import pzc.api as api
 from pzc.task.automaton import level_voltages
 from pzc.task.from_modes import mode_task
-from pzc.task.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
+from pzc.physics.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
 from tests.mode_tasks import TABLE_32, TABLE_32_LEAKY, seven_mode_task
 
 

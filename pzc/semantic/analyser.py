@@ -678,7 +678,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         continuous equivalent (pzc.task.discretize), which must be real."""
         if not isinstance(act, model.DiscreteActuator) or np.isclose(sample, act.sample, rtol=1e-9, atol=0.0):
             return True
-        from pzc.task.discretize import discrete_to_continuous
+        from pzc.physics.sampling import discrete_to_continuous
 
         try:
             discrete_to_continuous(np.array(act.A, float), np.array(act.B, float), act.sample)

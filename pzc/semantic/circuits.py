@@ -14,9 +14,9 @@ from typing import Optional
 
 import networkx as nx
 
-from pzc.task import affine
+from pzc.semantic import affine
 from pzc.semantic import model
-from pzc.task.recovery import NotUnderdamped, RecoveryLoop
+from pzc.physics.recovery import NotUnderdamped, RecoveryLoop
 from pzc.diagnostics import PzcError, suggest
 from pzc.grammar import ast
 

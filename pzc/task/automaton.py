@@ -21,7 +21,7 @@ from __future__ import annotations
 import networkx as nx
 
 from pzc.semantic import model
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 
 
 def charge_energy(capacitance: float, supply: float, v_from: float, v_to: float,

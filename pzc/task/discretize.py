@@ -8,10 +8,10 @@ continuous equivalent (matrix logarithm of the ZOH block matrix).
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
 from pzc.semantic import model
+from pzc.physics.sampling import discrete_to_continuous, zoh
 from pzc.task.plant import DiscretePlant
 from pzc.semantic.signals import signal_infos
 
@@ -44,42 +44,6 @@ def continuous_transfer(act: model.TransferActuator) -> tuple[np.ndarray, np.nda
         T_inv = np.linalg.inv(S)
         return S @ Ac @ T_inv, S @ Bc[:, 0], np.eye(n)
     return Ac, Bc[:, 0], S
-
-
-def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq 2.3: exact discretisation for inputs held constant over each sample."""
-    n = Ac.shape[0]
-    Ad, Bd, *_ = scipy.signal.cont2discrete(
-        (Ac, Bc.reshape(n, 1), np.eye(n), np.zeros((n, 1))), Ts, method="zoh"
-    )
-    return np.asarray(Ad), np.asarray(Bd)[:, 0]
-
-
-def matrix_log(M: np.ndarray) -> np.ndarray:
-    """log(M) by eigendecomposition when M is well diagonalisable (the usual case, and
-    ~100x faster than scipy.linalg.logm's inverse scaling and squaring), else logm."""
-    w, V = np.linalg.eig(M)
-    if np.all(np.abs(w) > 0) and np.linalg.cond(V) < 1e6:
-        V_inv = np.linalg.inv(V)
-        if np.allclose(V @ np.diag(w) @ V_inv, M, rtol=1e-10, atol=1e-12 * np.abs(M).max()):
-            L = V @ np.diag(np.log(w.astype(complex))) @ V_inv
-            return L if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))) else L.real
-    return scipy.linalg.logm(M)
-
-
-def discrete_to_continuous(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse ZOH: logm of [[A, B], [0, 1]] / Ts = [[Ac, Bc], [0, 0]]."""
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n], M[n, n] = A, B, 1.0
-    L = matrix_log(M)
-    if np.iscomplexobj(L):
-        if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))):
-            raise ValueError("the discrete model has no real continuous equivalent "
-                             "(a negative real eigenvalue); it cannot be resampled")
-        L = L.real
-    L /= Ts
-    return L[:n, :n], L[:n, n]
 
 
 def plant_for(act: model.Actuator, Ts: float) -> DiscretePlant:

@@ -2,9 +2,9 @@
 
 Discretises every actuator of the task, gives each circuit node its capacitance (the
 attached actuator's, else the node's own), and turns each mode into its affine map:
-assignments through :func:`pzc.task.affine.evaluate` with ``mu`` of the recovery
+assignments through :func:`pzc.semantic.affine.evaluate` with ``mu`` of the recovery
 loop between the first two nodes, exchanges through
-:class:`pzc.task.recovery.RecoveryLoop` between their two nodes (eqs 3.6-3.9
+:class:`pzc.physics.recovery.RecoveryLoop` between their two nodes (eqs 3.6-3.9
 generalised), unassigned nodes holding their value. An actuator's leakage makes its
 node discharge while it floats and costs the supply Vs²/R·Ts per sample while it is
 connected (:func:`leakage_effects`, docs/energy.md "Case 2").
@@ -14,13 +14,13 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
-from pzc.task import affine
+from pzc.semantic import affine
 from pzc.semantic import model
 from pzc.task.discretize import plant_for
 from pzc.task.from_levels import initial_state
 from pzc.task.switched import Load, Mode, ModeTask
 from pzc.task.plant import FinalRow
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 
 
 class ModeBuildError(ValueError):
