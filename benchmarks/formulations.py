@@ -64,7 +64,6 @@ def measure(inst: Instance, variant, time_limit: float) -> dict:
     import pzc.api as api
     from pzc.solvers import SolveOptions, get_backend
     from pzc.lower.levels import LoweringOptions
-    from pzc.lower.passes.scaling import unscale_objective
 
     t, d, s = variant
     spec = api.loads(inst.spec_text())
@@ -73,7 +72,7 @@ def measure(inst: Instance, variant, time_limit: float) -> dict:
     highs = get_backend("highs")
     options = SolveOptions(time_limit=time_limit)
     lp = highs.solve(lp_relaxation(ir), compiled.discrete, options)
-    lp_J = unscale_objective(ir.scaling, lp.objective) if lp.status.value == "optimal" else None
+    lp_J = compiled.lowered.invert(lp).objective if lp.status.value == "optimal" else None
     mip, _ = api.solve(compiled, "highs", options)
     status = mip.status.value
     if status == "feasible" and "time limit" in mip.message:

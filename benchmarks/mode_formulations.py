@@ -114,7 +114,6 @@ def lp_relaxation(ir):
 def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
     from pzc.solvers import SolveOptions, get_backend
     from pzc.lower.modes import ModeLoweringOptions, lower_modes
-    from pzc.lower.passes.scaling import unscale_objective
 
     t0 = time.perf_counter()
     lowered = lower_modes(task, ModeLoweringOptions(transitions=variant[0], products=variant[1]))
@@ -122,13 +121,13 @@ def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
     ir = lowered.ir
     highs = get_backend("highs")
     lp = highs.solve(lp_relaxation(ir), task, SolveOptions(time_limit=time_limit))
-    lp_val = unscale_objective(ir.scaling, lp.objective) if lp.status.value == "optimal" else None
-    mip = highs.solve(ir, task, SolveOptions(time_limit=time_limit))
+    lp_val = lowered.invert(lp).objective if lp.status.value == "optimal" else None
+    mip = lowered.invert(highs.solve(ir, task, SolveOptions(time_limit=time_limit)))
     status = mip.status.value
     if "time limit" in mip.message:  # with an incumbent (feasible) or without one (error)
         status = "not proven" if mip.status.has_solution else "no incumbent"
-    obj = unscale_objective(ir.scaling, mip.objective) if mip.status.has_solution else None
-    bound = unscale_objective(ir.scaling, mip.bound) if mip.bound is not None else None
+    obj = mip.objective if mip.status.has_solution else None
+    bound = mip.bound
     return {"variant": label(variant), "status": status, "objective": obj, "bound": bound,
             "lp": lp_val, "nodes": mip.nodes, "solve_s": mip.solve_s, "lp_solve_s": lp.solve_s,
             "compile_s": compile_s, "n_vars": ir.n_vars, "n_rows": ir.n_rows,

@@ -84,7 +84,6 @@ def thesis_tasks(quick: bool):
 def run_highs(task):
     from pzc.solvers import SolveOptions, get_backend
     from pzc.lower.levels import lower
-    from pzc.lower.passes.scaling import unscale_objective
     from pzc.ir import Status
 
     t0 = time.perf_counter()
@@ -94,13 +93,10 @@ def run_highs(task):
     if sol.status != Status.OPTIMAL:
         return {"status": sol.status.value, "time_s": dt, "objective": None, "charges": None}
     from pzc.analysis.simulate import sequence_cost
-    from pzc.lower.levels import decode_levels
-    from pzc.lower.passes.scaling import unscale_x
 
-    levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
-    return {"status": "optimal", "time_s": dt,
-            "objective": unscale_objective(lowered.ir.scaling, sol.objective),
-            "charges": sequence_cost(task, levels).charges}
+    sol = lowered.invert(sol)
+    return {"status": "optimal", "time_s": dt, "objective": sol.objective,
+            "charges": sequence_cost(task, sol.levels).charges}
 
 
 def run_osqp(task, method: str):

@@ -18,9 +18,8 @@ import numpy as np
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions, decode_levels, discrete_task, lower
-from pzc.lower.passes.base import Lowered
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.lower.chain import Lowered
+from pzc.lower.levels import LoweringOptions, discrete_task, lower
 from pzc.task.switched import ModeTask
 from pzc.task.plant import DiscreteTask
 from pzc.semantic.analyser import analyse
@@ -149,15 +148,8 @@ def solve(compiled: Compiled, backend: str = "highs",
         sol.info["certificate"] = cert
         return sol, modes
     be = get_backend(backend)
-    sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
-    levels = sol.levels
-    if levels is None and sol.x is not None and sol.status.has_solution:
-        levels = decode_levels(compiled.lowered, unscale_x(compiled.lowered.ir.scaling, sol.x))
-    if sol.x is not None:  # objective and bound back in physical units
-        scaling = compiled.lowered.ir.scaling
-        sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
-                      bound=unscale_objective(scaling, sol.bound))
-    return sol, levels
+    sol = compiled.lowered.invert(be.solve(compiled.lowered.ir, compiled.discrete, options))
+    return sol, sol.levels
 
 
 def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = "highs",
@@ -211,7 +203,7 @@ def _finish_modes(compiled: Compiled, backend: str, sol: Solution, modes, diagno
     check = cost = None
     if modes is not None:
         cost = task.sequence_cost(modes)
-        check = check_modes(task, modes, sol.info.get("state"))
+        check = check_modes(task, modes, sol.state)
     diagnosis = None
     if diagnose and sol.status == Status.INFEASIBLE:
         from pzc.analysis.diagnose_modes import diagnose_modes

@@ -18,7 +18,6 @@ from dataclasses import replace
 from typing import Optional
 
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
 from pzc.ir import Solution, Status
 
 #: children the certificate's exact DP may generate before the MILP alone decides. A
@@ -102,18 +101,8 @@ def solve(compiled, backend: str, options: SolveOptions):
     why_not = ("switched off (--no-certify)" if not options.certify else
                _why_stopped(stop, options) + "; the MILP alone answers" if stop is not None else "")
     milp_options, milp_limit = _milp_limits(options, cert)
-    sol = be.solve(compiled.lowered.ir, task, milp_options)
-    scaling = compiled.lowered.ir.scaling
-    modes = state = None
-    if sol.x is not None and sol.status.has_solution:
-        from pzc.lower.modes import decode_modes, decode_state
-
-        x = unscale_x(scaling, sol.x)
-        modes, state = decode_modes(compiled.lowered, x), decode_state(compiled.lowered, x)
-    if sol.x is not None:
-        sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
-                      bound=unscale_objective(scaling, sol.bound))
-    sol.info["state"] = state
+    sol = compiled.lowered.invert(be.solve(compiled.lowered.ir, task, milp_options))
+    modes = sol.levels if sol.x is not None and sol.status.has_solution else None
     return _combine(task, sol, modes, cert, why_not, milp_limit)
 
 

@@ -144,7 +144,7 @@ def build_result(compiled: "Compiled", backend: str, sol: Solution, levels, cost
         formulation={"transitions": compiled.options.transitions,
                      "dynamics": compiled.options.dynamics,
                      "scaled": compiled.options.scale,
-                     "passes": list(compiled.lowered.ir.passes)},
+                     "passes": list(compiled.lowered.passes)},
         coefficient_range=compiled.lowered.ir.coefficient_range(),
         timings=timings, solver_objective=sol.objective, bound=sol.bound, nodes=sol.nodes,
         message=message, diagnosis=diagnosis, notes=notes,

@@ -29,7 +29,7 @@ def _message(sol: Solution, check) -> str:
 def _formulation(compiled) -> dict:
     o = compiled.options
     out = {"transitions": o.transitions, "products": o.products, "scaled": o.scale,
-           "passes": list(compiled.lowered.ir.passes) if compiled.lowered is not None else []}
+           "passes": list(compiled.lowered.passes) if compiled.lowered is not None else []}
     if compiled.lowered is None:
         out["milp"] = compiled.lowering_note
     return out
@@ -56,8 +56,8 @@ def build_mode_result(compiled, backend: str, sol: Solution, modes, cost, check,
         if check.state_deviation is not None:
             metrics["solver_state_deviation_V"] = check.state_deviation
     bounds = None
-    if compiled.lowered is not None and "bounds" in compiled.lowered.layout:
-        bounds = compiled.lowered.layout["bounds"].summary()
+    if compiled.lowered is not None and compiled.lowered.layout.bounds is not None:
+        bounds = compiled.lowered.layout.bounds.summary()
     notes = [load.plant.note for load in task.loads] + task.leakage_notes()
     return Result(
         task=task.name, backend=backend, solver=sol.solver, status=_status(sol, check),

@@ -11,8 +11,7 @@ import pytest
 from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
-from pzc.lower.levels import LoweringOptions, decode_levels, lower
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.lower.levels import LoweringOptions, lower
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]
@@ -27,14 +26,13 @@ def random_task(rng: np.random.Generator, three_levels: bool, objective: str, li
 def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions(),
                check_objective: bool = True):
     lowered = lower(task, options)
-    sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
-    if not sol.status.has_solution:
-        return sol.status, None
+    raw = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+    if not raw.status.has_solution:
+        return raw.status, None
+    sol = lowered.invert(raw)
     levels = sol.levels
-    if levels is None:
-        levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
-    if sol.levels is None and check_objective:
-        assert unscale_objective(lowered.ir.scaling, sol.objective) == pytest.approx(
+    if raw.levels is None and check_objective:
+        assert sol.objective == pytest.approx(
             sequence_cost(task, levels).energy_J if task.objective == "energy"
             else sequence_cost(task, levels).switches, rel=1e-6, abs=1e-12)
     return sol.status, levels

@@ -65,8 +65,7 @@ def test_oa_equals_the_naive_brute_force():
         best, _ = brute_error(task)
         sol, value = oa(task)
         assert sol.status == Status.OPTIMAL and same(value, best)
-        z = lower(task).layout["levels"]
-        levels = np.argmax((sol.x * lower(task).ir.scaling.col_scale)[z.slice].reshape(z.shape), axis=1)
+        levels = lower(task).invert(sol).levels
         assert same(task.final_error(simulate(task, levels)), best)
 
 

@@ -95,22 +95,23 @@ def test_weights_and_target_only_lines_reach_the_discrete_task():
     assert omega.is_box
     block = c.lowered.ir.row_block("final")
     assert block.size == 1  # only omega's box is a row: a target only is no constraint
-    assert "error-objective" in c.lowered.ir.passes
+    assert "error-objective" in c.lowered.passes
+    assert c.lowered.ir.structure.sum_of_squares  # declared to solvers, not by the pass name
 
 
 @pytest.mark.parametrize("dynamics", ["condensed", "sparse"])
 def test_quadratic_objective_equals_the_weighted_error_of_every_sequence(dynamics):
     task = random_error_task(3)
     lowered = lower(task, pzc.lower.levels.LoweringOptions(dynamics=dynamics, scale=True))
-    ir, raw = lowered.ir, lowered.layout["unscaled"]
+    ir, raw = lowered.ir, lowered.layout.unscaled
     rng = np.random.default_rng(0)
     for _ in range(5):
         seq = np.array(random_legal_sequence(task, rng))
         x = np.zeros(raw.n_vars)
-        z = lowered.layout["levels"]
+        z = lowered.layout.indicators
         x[z.slice] = np.eye(len(task.levels))[seq].ravel()
         if dynamics == "sparse":  # the state columns follow the recursion
-            xs = lowered.layout["states"]
+            xs = lowered.layout.plant_states
             from pzc.analysis.simulate import recursion
 
             x[xs.slice] = recursion(task.plant, task.x0, task.voltages[seq])[1:].ravel()

@@ -120,10 +120,7 @@ def test_milp_and_dp_agree_on_the_hold_energy():
     compiled = pzc.api.build(spec(), "case2")
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
     dp = get_backend("enumerate").solve(None, compiled.discrete, SolveOptions())
-    scale = compiled.lowered.ir.scaling
-    from pzc.lower.passes.scaling import unscale_objective
-
-    assert unscale_objective(scale, milp.objective) == pytest.approx(960e-9, rel=1e-9)
+    assert compiled.lowered.invert(milp).objective == pytest.approx(960e-9, rel=1e-9)
     assert dp.objective == pytest.approx(960e-9, rel=1e-12)
 
 
@@ -185,10 +182,8 @@ def test_recovery_circuit_milp_proves_the_dp_optimum():
     """HiGHS on the lowered MILP (its big-M bounds from the decaying maps) reaches the
     DP's 420 nJ on the floating-node task."""
     compiled = pzc.api.build(spec(), "short")
-    from pzc.lower.passes.scaling import unscale_objective
-
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
-    assert unscale_objective(compiled.lowered.ir.scaling, milp.objective) == pytest.approx(420e-9, rel=1e-9)
+    assert compiled.lowered.invert(milp).objective == pytest.approx(420e-9, rel=1e-9)
 
 
 def test_osqp_heuristic_and_receding_loop_see_the_same_maps():

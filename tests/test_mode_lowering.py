@@ -24,10 +24,8 @@ from mode_tasks import brute_force, random_mode_task, seven_mode_task
 from pzc.solvers import SolveOptions, get_backend
 from pzc.task.bounds import mode_bounds
 from pzc.lower.modes import (MODE_PRODUCTS, MODE_TRANSITIONS, ModeLoweringOptions,
-                                     NotLinearisable, decode_modes, decode_state, lower_modes,
-                                     product_residual)
+                                     NotLinearisable, lower_modes, product_residual)
 from pzc.task.switched import Mode
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
 from pzc.task.plant import FinalRow
 
 COMBOS = [(t, p) for t in MODE_TRANSITIONS for p in MODE_PRODUCTS]
@@ -80,9 +78,8 @@ def objective_tolerance(task) -> float:
 
 def solve(task, options):
     lowered = lower_modes(task, options)
-    sol = HIGHS.solve(lowered.ir, task, SolveOptions())
-    x = None if sol.x is None else unscale_x(lowered.ir.scaling, sol.x)
-    return lowered, sol, x, unscale_objective(lowered.ir.scaling, sol.objective)
+    sol = lowered.invert(HIGHS.solve(lowered.ir, task, SolveOptions()))
+    return lowered, sol, sol.x, sol.objective
 
 
 def recount(task, seq) -> float:
@@ -113,10 +110,10 @@ def test_every_formulation_matches_brute_force(key):
         lowered, sol, x, value = solve(task, ModeLoweringOptions(transitions, products))
         label = f"{key} {transitions}/{products}"
         assert sol.status.name == "OPTIMAL", label
-        assert lowered.layout["formulation"] == products, label
-        assert lowered.layout["transitions"] == transitions, label
+        assert lowered.layout.formulation == products, label
+        assert lowered.layout.transitions == transitions, label
         assert value == pytest.approx(best, rel=1e-7, abs=tol), label
-        seq = decode_modes(lowered, x)
+        seq = sol.levels
         assert task.legal(seq), label
         counted = task.sequence_cost(seq)
         if task.charge_limit is not None:
@@ -124,7 +121,7 @@ def test_every_formulation_matches_brute_force(key):
         assert final_ok(task, seq), label
         assert recount(task, seq) == pytest.approx(best, rel=1e-7, abs=tol), label
         # the MILP's circuit state is the circuit's own trajectory for that sequence
-        assert np.allclose(decode_state(lowered, x), task.run(seq), atol=1e-5), label
+        assert np.allclose(sol.state, task.run(seq), atol=1e-5), label
         # and every linearised product stands for w·c(k-1): no switched-off mode moves c
         assert product_residual(lowered, x) <= 1e-5, label
 
@@ -251,9 +248,9 @@ def test_derived_bounds_tighter_than_supply_range_early():
     # lowered with derived bounds, the variable bounds of us(0) are [0, 0]; naive: [0, Vs]
     for products, hi0 in (("bigm", 0.0), ("hull", 0.0), ("naive", task.supply)):
         lowered = lower_modes(task, ModeLoweringOptions("edgeflow", products, scale=False))
-        c = lowered.layout["state"]
+        c = lowered.layout.circuit_state
         assert lowered.ir.ub[c.index(0, us)] == hi0
-        assert lowered.layout["bounds"] is not None
+        assert lowered.layout.bounds is not None
 
 
 def test_graph_limits_reachable_modes():
@@ -274,6 +271,6 @@ def test_graph_limits_reachable_modes():
     lowered = lower_modes(replace(task, objective="switches", sense="minimize",
                                   objective_node=None, loads=()),
                           ModeLoweringOptions("pairwise", "hull", scale=False))
-    w = lowered.layout["modes"]
+    w = lowered.layout.indicators
     assert lowered.ir.ub[w.index(0, task.mode_index("w3"))] == 0.0
     assert lowered.ir.ub[w.index(1, task.mode_index("w3"))] == 1.0

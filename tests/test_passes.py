@@ -6,7 +6,7 @@ import pytest
 
 from brute import _graph, make_task, onoff_graph, simulate
 from pzc.lower.levels import LoweringOptions, lower, pass_chain
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Chain, Lowered
 from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
 from pzc.lower.passes.final_box import FinalBox
 from pzc.lower.passes.initial_state import InitialState
@@ -26,10 +26,15 @@ def start(task) -> Lowered:
     return Lowered(task, IRModel(name=task.name))
 
 
+def run(task, *passes) -> Lowered:
+    """The passes applied in order to an empty model of ``task``."""
+    return Chain(passes).lower(start(task))
+
+
 def test_level_indicators_one_hot_and_reachability_fixing():
     task = make_task(3, [(0, 0.0, 1.0)], graph=chain_graph())
-    out = LevelIndicators().apply(start(task))
-    z = out.layout["levels"]
+    out = run(task, LevelIndicators())
+    z = out.layout.indicators
     assert z.shape == (3, 3) and out.ir.n_rows == 3
     assert np.all(out.ir.kinds == VarKind.BINARY)
     ub = out.ir.ub.reshape(3, 3)  # levels sorted by voltage: off, mid, on
@@ -40,20 +45,20 @@ def test_level_indicators_one_hot_and_reachability_fixing():
 
 def test_passes_do_not_change_their_input():
     task = make_task(4, [(0, 0.1, 0.05)])
-    before = LevelIndicators().apply(start(task))
-    snapshot = (before.ir.n_vars, before.ir.n_rows, before.ir.A.nnz, dict(before.layout))
+    before = run(task, LevelIndicators())
+    snapshot = (before.ir.n_vars, before.ir.n_rows, before.ir.A.nnz, before.layout)
     EdgeFlow().apply(before)
     assert (before.ir.n_vars, before.ir.n_rows, before.ir.A.nnz) == snapshot[:3]
-    assert before.layout.keys() == snapshot[3].keys()
+    assert before.layout is snapshot[3] and before.layout.edge_block is None
 
 
 def test_pairwise_exclusion_rows_for_each_forbidden_pair():
     task = make_task(4, [(0, 0.0, 1.0)], graph=chain_graph())
-    lowered = PairwiseExclusion().apply(LevelIndicators().apply(start(task)))
+    lowered = run(task, LevelIndicators(), PairwiseExclusion())
     block = lowered.ir.row_block("exclusion")
     # 3 levels, 6 allowed edges (3 holds + 3 switches) -> 3 forbidden pairs, for k = 1..3
     assert block.shape == (3, 3)
-    z = lowered.layout["levels"]
+    z = lowered.layout.indicators
     assert lowered.ir.ub[z.index(0, 2)] == 0.0  # off -> on is not an edge
 
 
@@ -64,16 +69,15 @@ def test_pairwise_exclusion_rows_for_each_forbidden_pair():
 ])
 def test_transition_indicators_cover_only_weighted_edges(objective, limit, expected):
     task = make_task(3, [(0, 0.0, 1.0)], objective=objective, charge_limit=limit)
-    base = PairwiseExclusion().apply(LevelIndicators().apply(start(task)))
-    out = TransitionIndicators().apply(base)
-    assert [(a, b) for a, b, _ in out.layout["edges"]] == expected
-    assert out.layout["edge_block"].shape == (3, len(expected))
+    out = run(task, LevelIndicators(), PairwiseExclusion(), TransitionIndicators())
+    assert [(a, b) for a, b, _ in out.layout.edges] == expected
+    assert out.layout.edge_block.shape == (3, len(expected))
 
 
 def test_edge_flow_conservation_rows():
     task = make_task(5, [(0, 0.0, 1.0)])
-    out = EdgeFlow().apply(LevelIndicators().apply(start(task)))
-    assert out.layout["edge_block"].shape == (5, 4)  # 2 holds + 2 switches
+    out = run(task, LevelIndicators(), EdgeFlow())
+    assert out.layout.edge_block.shape == (5, 4)  # 2 holds + 2 switches
     flow = out.ir.row_block("flow")
     lo = out.ir.row_lo[flow.slice].reshape(5, 2, 2)
     assert lo[0, 0].tolist() == [1.0, 0.0]  # leave the initial level 'off' at step 0
@@ -84,22 +88,20 @@ def test_edge_flow_conservation_rows():
 def test_final_box_rows_reproduce_simulation(dynamics):
     """The final-box row applied to a fixed sequence gives the simulated final state."""
     task = make_task(6, [(0, 0.1, 0.05), (1, 0.0, 30.0)], x0=[0.01, -3.0])
-    lowered = start(task)
-    for p in (LevelIndicators(), EdgeFlow(), dynamics(), InitialState(), FinalBox()):
-        lowered = p.apply(lowered)
+    lowered = run(task, LevelIndicators(), EdgeFlow(), dynamics(), InitialState(), FinalBox())
     seq = [0, 1, 1, 0, 1, 0]
     x = np.zeros(lowered.ir.n_vars)
-    z = lowered.layout["levels"]
+    z = lowered.layout.indicators
     for k, l in enumerate(seq):
         x[z.index(k, l)] = 1.0
-    if "states" in lowered.layout:  # fill the state columns by the recursion
-        xs, xb = np.array(task.x0, float), lowered.layout["states"]
+    if lowered.layout.plant_states is not None:  # fill the state columns by the recursion
+        xs, xb = np.array(task.x0, float), lowered.layout.plant_states
         for k, l in enumerate(seq):
             xs = task.plant.A @ xs + task.plant.B * task.voltages[l]
             x[xb.start + 2 * k: xb.start + 2 * k + 2] = xs
         rows = lowered.ir.row_block("dynamics").slice  # the dynamics rows hold
         np.testing.assert_allclose(lowered.ir.A[rows] @ x, lowered.ir.row_lo[rows], atol=1e-9)
-    F, f0 = lowered.layout["final_map"]
+    F, f0 = lowered.layout.final_map
     got = F @ x[: F.shape[1]] + f0
     np.testing.assert_allclose(got, simulate(task, seq), rtol=1e-12, atol=1e-12)
     block = lowered.ir.row_block("final")

@@ -105,7 +105,7 @@ def test_step_model_fixes_the_past_and_shifts_final_rows_only(compiled):
     rm = receding_model(compiled)
     ir = rm.ir
     m = step_model(rm, [0, 0, 1], np.array([0.01, -2.0]))
-    z = rm.lowered.layout["levels"]
+    z = rm.lowered.layout.indicators
     assert m.lb[z.index(2, 1)] == m.ub[z.index(2, 1)] == 1.0
     assert m.lb[z.index(2, 0)] == m.ub[z.index(2, 0)] == 0.0
     changed = np.flatnonzero((m.row_lo != ir.row_lo) | (m.row_hi != ir.row_hi))

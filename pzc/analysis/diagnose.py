@@ -21,35 +21,56 @@ import scipy.sparse as sp
 
 from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
 from pzc.solvers import SolveOptions, get_backend
+from pzc.lower.chain import Chain, Lowered, Reduction, has_values
 from pzc.lower.levels import LoweringOptions, pass_chain
-from pzc.lower.passes.base import Lowered, pad_columns
-from pzc.lower.passes.scaling import ScaleModel, unscale_x
+from pzc.lower.passes.base import pad_columns
+from pzc.lower.passes.scaling import ScaleModel
 from pzc.task.plant import DiscreteTask
-from pzc.ir import IRModel, VarKind
+from pzc.ir import IRModel, Solution, VarKind
+
+
+class ToleranceFactor(Reduction):
+    """Pass ``tolerance-factor``: the factor by which the final boxes must widen.
+
+    Accepts: Layout.final_map (F, f0), no objective yet.
+    Produces: t >= 0 with |F_i x + f0_i - target_i| <= t·tol_i for every final line i,
+              and the objective min t.
+    Inverse: t (unscaled) as ``solution.info["tolerance_factor"]``.
+    """
+
+    name = "tolerance-factor"
+    requires = ("final_map",)
+
+    def apply(self, lowered: Lowered):
+        task = lowered.task
+        ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, self.name)
+        F, f0 = lowered.layout.final_map
+        F = pad_columns(F, ir.n_vars)
+        for row in task.final:
+            tol_col = sp.csr_matrix(([-row.tolerance], ([0], [t.start])), shape=(1, ir.n_vars))
+            f = sp.csr_matrix(F[row.signal])
+            ir, _ = ir.add_rows("upper", f + tol_col, -np.inf, row.target - f0[row.signal], "diagnose")
+            ir, _ = ir.add_rows("lower", f - tol_col, row.target - f0[row.signal], np.inf, "diagnose")
+        c = np.zeros(ir.n_vars)
+        c[t.start] = 1.0
+        return lowered.with_(ir.add_objective(c)), t
+
+    def invert(self, solution: Solution, t) -> Solution:
+        if not has_values(solution):
+            return solution
+        return replace(solution, info={**solution.info,
+                                       "tolerance_factor": float(solution.x[t.start])})
 
 
 def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> float | None:
     """min t with every |s_i(N) - target_i| <= t·tol_i (None if the MILP gives up)."""
-    lowered = Lowered(task, IRModel(name=f"{task.name}-tolerance"))
-    for p in pass_chain(task, LoweringOptions(scale=False)):  # the task minus box and objective
-        if p.name not in ("final-box", "energy-objective", "switches-objective"):
-            lowered = p.apply(lowered)
-    ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, "tolerance-factor")
-    F, f0 = lowered.layout["final_map"]
-    F = pad_columns(F, ir.n_vars)
-    for row in task.final:
-        tol_col = sp.csr_matrix(([-row.tolerance], ([0], [t.start])), shape=(1, ir.n_vars))
-        f = sp.csr_matrix(F[row.signal])
-        ir, _ = ir.add_rows("upper", f + tol_col, -np.inf, row.target - f0[row.signal], "diagnose")
-        ir, _ = ir.add_rows("lower", f - tol_col, row.target - f0[row.signal], np.inf, "diagnose")
-    c = np.zeros(ir.n_vars)
-    c[t.start] = 1.0
-    lowered = ScaleModel().apply(lowered.with_(ir.add_objective(c)))
+    passes = [p for p in pass_chain(task, LoweringOptions(scale=False))  # minus box and objective
+              if p.name not in ("final-box", "energy-objective", "switches-objective")]
+    chain = Chain(passes + [ToleranceFactor(), ScaleModel()])
+    lowered = chain.lower(Lowered(task, IRModel(name=f"{task.name}-tolerance")))
     sol = get_backend("highs").solve(lowered.ir, lowered.task,
                                      SolveOptions(time_limit=time_limit, mip_rel_gap=1e-6))
-    if not sol.status.has_solution:
-        return None
-    return float(unscale_x(lowered.ir.scaling, sol.x)[t.start])
+    return lowered.invert(sol).info.get("tolerance_factor")
 
 
 def diagnose_infeasible(task: DiscreteTask) -> dict:

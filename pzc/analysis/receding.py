@@ -18,7 +18,9 @@ When a re-optimisation is infeasible the loop falls back to the minimum-final-er
 sequence for the remaining steps: the same model with the box rows made elastic
 (violation t_i >= 0 per final row, in tolerances t_i / tol_i), solved
 lexicographically: first the violation of the first final line (the position the task
-aims at), then that of the other lines, then the least energy.
+aims at), then that of the other lines, then the least energy. The elastic model is one
+more reduction on the compiled one (:class:`ElasticFinal`), so every re-solve, nominal
+or fallback, is mapped back to levels by the lowering's own inverse (``invert``).
 """
 from __future__ import annotations
 
@@ -31,8 +33,8 @@ import scipy.sparse as sp
 
 from pzc.analysis.simulate import BOX_SLACK, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
-from pzc.lower.passes.scaling import unscale_x
-from pzc.ir import IRModel, VarKind
+from pzc.lower.chain import Chain, Lowered, Reduction
+from pzc.ir import IRModel, Solution, VarKind
 
 #: Back ends that translate the IR (the re-solves are bound changes on the IR).
 IR_BACKENDS = ("highs", "pyomo", "cvxpy")
@@ -147,12 +149,12 @@ class RecedingModel:
     """The nominal IR plus what a re-solve changes: the final rows (block ``final``),
     the level indicators, and the elastic fallback model built from the same IR."""
 
-    lowered: object  # pzc.lower.passes.base.Lowered
+    lowered: Lowered
     ir: IRModel
     final_rows: slice
     final_signals: np.ndarray  # signal index of each final row
     row_scale: np.ndarray  # scaling of the final rows (1 when unscaled)
-    fallback_ir: IRModel
+    fallback: Lowered  # ``lowered`` reduced by ElasticFinal
     fallback_rows: tuple[slice, slice]  # the elastic lower and upper rows
     violation: slice  # t block in the fallback model
     violation_weights: np.ndarray  # 1/tolerance per final row
@@ -160,6 +162,46 @@ class RecedingModel:
     @property
     def task(self):
         return self.lowered.task
+
+    @property
+    def fallback_ir(self) -> IRModel:
+        return self.fallback.ir
+
+
+@dataclass(frozen=True)
+class Elastic:
+    """Where ElasticFinal put its columns and rows (its inverse data)."""
+
+    n_vars: int  # columns of the model it reduced
+    rows: tuple[slice, slice]  # the elastic lower and upper rows
+    violation: slice  # the t block
+
+
+class ElasticFinal(Reduction):
+    """Pass ``receding-fallback``: the final box rows made elastic.
+
+    Accepts: a lowered model with a row block ``final`` (scaled or not).
+    Produces: the box rows switched off, t >= 0 per final row (physical units, unscaled
+              columns) with lo <= F x + t and F x - t <= hi (see :func:`_elastic`).
+    Inverse: the violations t as ``solution.info["violation"]``, and x without the t
+             columns (so the inverses before it see the model they built).
+    """
+
+    name = "receding-fallback"
+
+    def apply(self, lowered: Lowered):
+        ir = lowered.ir
+        block = ir.row_block("final")
+        scale = ir.scaling.row_scale[block.slice] if ir.scaling is not None else np.ones(block.size)
+        fb, lo_rows, hi_rows, t = _elastic(ir, block.slice, scale)
+        return lowered.with_(fb), Elastic(ir.n_vars, (lo_rows, hi_rows), t)
+
+    def invert(self, solution: Solution, elastic: Elastic) -> Solution:
+        if solution.x is None:
+            return solution
+        x = np.asarray(solution.x)
+        return replace(solution, x=x[:elastic.n_vars],
+                       info={**solution.info, "violation": x[elastic.violation]})
 
 
 def receding_model(compiled) -> RecedingModel:
@@ -170,7 +212,7 @@ def receding_model(compiled) -> RecedingModel:
         raise ValueError("receding horizon re-solves final boxes with a linear objective; "
                          "`minimize error` and target-only final lines are not supported")
     lowered = compiled.lowered
-    if lowered.layout.get("dynamics") != "condensed":
+    if lowered.layout.dynamics != "condensed":
         raise ValueError("receding horizon re-solves shift the final rows of the condensed "
                          "dynamics; build with LoweringOptions(dynamics='condensed')")
     ir, task = lowered.ir, lowered.task
@@ -179,8 +221,10 @@ def receding_model(compiled) -> RecedingModel:
     scale = ir.scaling.row_scale[rows] if ir.scaling is not None else np.ones(block.size)
     signals = np.array([r.signal for r in task.final], dtype=int)
     weights = np.array([1.0 / r.tolerance if r.tolerance > 0 else 1.0 for r in task.final])
-    fb, lo_rows, hi_rows, t = _elastic(ir, rows, scale)
-    return RecedingModel(lowered, ir, rows, signals, scale, fb, (lo_rows, hi_rows), t, weights)
+    fallback = Chain([ElasticFinal()]).lower(lowered)
+    elastic = fallback.trail[-1][1]
+    return RecedingModel(lowered, ir, rows, signals, scale, fallback, elastic.rows,
+                         elastic.violation, weights)
 
 
 def _elastic(ir: IRModel, rows: slice, scale: np.ndarray):
@@ -212,7 +256,7 @@ def step_model(rm: RecedingModel, past: Sequence[int], shift: np.ndarray,
     for j < k, final rows shifted by ``shift`` (per final row, physical units: the
     measured minus the predicted contribution of x(k) to the final signals)."""
     ir = rm.fallback_ir if fallback else rm.ir
-    z = rm.lowered.layout["levels"]
+    z = rm.lowered.layout.indicators
     L = z.shape[1]
     lb, ub = ir.lb.copy(), ir.ub.copy()
     col = ir.scaling.col_scale if ir.scaling is not None else np.ones(ir.n_vars)
@@ -228,12 +272,6 @@ def step_model(rm: RecedingModel, past: Sequence[int], shift: np.ndarray,
     lo[blocks[0]] -= d
     hi[blocks[1]] -= d
     return replace(ir.with_bounds(lb, ub), row_lo=lo, row_hi=hi)
-
-
-def _levels_of(rm: RecedingModel, ir: IRModel, x: np.ndarray) -> np.ndarray:
-    z = rm.lowered.layout["levels"]
-    xu = unscale_x(ir.scaling, x)
-    return np.argmax(xu[z.slice].reshape(z.shape), axis=1)
 
 
 # --------------------------------------------------------------------------- solves
@@ -255,8 +293,8 @@ class StepSolver:
         ir = step_model(rm, past, shift)
         sol = self.be.solve(ir, rm.task, self.options)
         if sol.status.has_solution and sol.x is not None:
-            obj = None if sol.objective is None else sol.objective * (ir.scaling.obj_scale if ir.scaling else 1)
-            return (_levels_of(rm, ir, sol.x), sol.status.value, False, obj, "",
+            sol = rm.lowered.invert(sol)
+            return (sol.levels, sol.status.value, False, sol.objective, "",
                     time.perf_counter() - t0)
         reason = sol.message or f"re-optimisation {sol.status.value}"
         levels, _ = self.fallback(past, shift)
@@ -277,25 +315,26 @@ class StepSolver:
                 c[rm.violation.start + np.array(rows)] = rm.violation_weights[rows]
                 stages.append(c)
         stages.append(ir.c.copy())
-        model, x = ir, None
+        model, best = ir, None
         for i, c in enumerate(stages):
             sol = self.be.solve(replace(model, c=c, c0=0.0 if i < len(stages) - 1 else ir.c0),
                                 rm.task, self.options)
             if not (sol.status.has_solution and sol.x is not None):
-                if x is None:
+                if best is None:
                     raise RuntimeError(f"the minimum-error fallback failed: {sol.status.value} "
                                        f"{sol.message}".rstrip())
                 break  # keep the previous stage's answer
-            x = sol.x
+            best = sol
             if i < len(stages) - 1:  # cap this stage's value for the next ones
-                best = float(c @ x)
+                cap = float(c @ sol.x)
                 model, _ = model.add_rows(f"violation_cap{i}", sp.csr_matrix(c.reshape(1, -1)),
-                                          -np.inf, best * (1 + 1e-7) + 1e-9, "receding-fallback")
+                                          -np.inf, cap * (1 + 1e-7) + 1e-9, "receding-fallback")
                 if model.scaling is not None:
                     sc = model.scaling
                     model = replace(model, scaling=replace(
                         sc, row_scale=np.concatenate([sc.row_scale, [1.0]])))
-        return _levels_of(rm, ir, x), unscale_x(ir.scaling, x)[rm.violation]
+        best = rm.fallback.invert(best)
+        return best.levels, best.info["violation"]
 
 
 # --------------------------------------------------------------------------- loop

@@ -72,6 +72,26 @@ class Scaling:
     obj_scale: float = 1.0
 
 
+@dataclass(frozen=True)
+class Structure:
+    """What the lowering knows about the model's shape, stated for any solver.
+
+    Solvers that exploit structure read it here, not from pass or block names, so the
+    contract between the lowering and a solver is part of the IR it hands over, and it
+    survives what callers do to the IR with ``dataclasses.replace`` (receding-horizon
+    row shifts, fixed bounds, extra columns appended after the existing ones). A caller
+    that replaces the objective must reset ``sum_of_squares``.
+    """
+
+    one_hot: Optional[Block] = None
+    """Columns that, shaped as ``one_hot.shape`` = (steps, choices), hold exactly one 1
+    per step: the decision sequence is ``argmax(x[one_hot].reshape(shape), axis=1)``
+    (on the unscaled values ``x * scaling.col_scale``)."""
+    sum_of_squares: bool = False
+    """The objective c0 + c·x + ½xᵀQx is a weighted sum of squared affine functions of x
+    with nonnegative weights: convex and >= 0 by construction (``minimize error``)."""
+
+
 def _empty_csr(n_cols: int) -> sp.csr_matrix:
     return sp.csr_matrix((0, n_cols))
 
@@ -93,6 +113,7 @@ class IRModel:
     sense: str = "min"
     scaling: Optional[Scaling] = None
     passes: tuple[str, ...] = ()
+    structure: Structure = Structure()
 
     # ----------------------------------------------------------------- queries
     @property
@@ -241,6 +262,10 @@ class IRModel:
 
     def with_bounds(self, lb: np.ndarray, ub: np.ndarray) -> "IRModel":
         return replace(self, lb=np.asarray(lb, float), ub=np.asarray(ub, float))
+
+    def with_structure(self, **facts) -> "IRModel":
+        """A copy whose :class:`Structure` has ``facts`` set."""
+        return replace(self, structure=replace(self.structure, **facts))
 
     def mark_pass(self, name: str) -> "IRModel":
         return replace(self, passes=self.passes + (name,))

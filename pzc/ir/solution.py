@@ -28,14 +28,19 @@ class Status(str, Enum):
 @dataclass
 class Solution:
     status: Status
-    x: Optional[np.ndarray] = None  # values of the (scaled) IR variables; None from
-    # structured solvers (enumerate), which return ``levels`` instead
+    x: Optional[np.ndarray] = None  # values of the IR variables (scaled as a back end
+    # returns them, physical after Lowered.invert); None from structured solvers
+    # (enumerate), which return ``levels`` instead
     objective: Optional[float] = None  # in the units of the model that was solved
+    # (physical after Lowered.invert)
     solver: str = ""
     bound: Optional[float] = None  # dual bound, when the solver reports one
     nodes: Optional[int] = None
     message: str = ""
     solve_s: float = 0.0
     build_s: float = 0.0  # time to translate the IR into the back end's model
-    levels: Optional[np.ndarray] = None  # level index per step, from structured solvers
+    levels: Optional[np.ndarray] = None  # level (mode) index per step: from structured
+    # solvers, or decoded from x by the lowering chain's inverse (pzc.lower.chain)
+    state: Optional[np.ndarray] = None  # circuit state c(0..N-1) (rows) as the MILP computed
+    # it, decoded by the chain's inverse on circuits with a continuous state
     info: dict = field(default_factory=dict)

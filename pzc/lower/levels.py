@@ -1,4 +1,8 @@
-"""Semantic task -> DiscreteTask -> IR through an explicit, ordered pass chain."""
+"""Semantic task -> DiscreteTask -> IR through an explicit, ordered pass chain.
+
+The chain is a :class:`pzc.lower.chain.Chain` of reductions; the :class:`Lowered` that
+:func:`lower` returns inverts a back end's solution (``lowered.invert(solution)``): the
+scaling undone, the level sequence decoded from z[k, l]."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -9,7 +13,7 @@ import numpy as np
 from pzc.semantic import model
 from pzc.task.automaton import build_automaton
 from pzc.task.discretize import plant_for
-from pzc.lower.passes.base import Lowered, Pass
+from pzc.lower.chain import Chain, Lowered, Pass
 from pzc.lower.passes.charge_limit import ChargeLimit
 from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
 from pzc.lower.passes.final_box import FinalBox
@@ -103,18 +107,9 @@ def pass_chain(task: DiscreteTask, options: LoweringOptions) -> list[Pass]:
 
 
 def lower(task: DiscreteTask, options: LoweringOptions = LoweringOptions()) -> Lowered:
-    """Run the pass chain; the result's ``ir`` is what back ends receive."""
+    """Run the pass chain; the result's ``ir`` is what back ends receive, and its
+    ``invert`` maps their solutions back to the task."""
     options = options.resolved(modes=False)
     if options.transitions not in TRANSITIONS or options.dynamics not in DYNAMICS:
         raise ValueError(f"unknown formulation {options}")
-    lowered = Lowered(task, IRModel(name=task.name))
-    for p in pass_chain(task, options):
-        lowered = p.apply(lowered)
-    return lowered
-
-
-def decode_levels(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
-    """Level index per step from the values of the level indicators z[k, l]."""
-    z = lowered.layout["levels"]
-    Z = x_unscaled[z.slice].reshape(z.shape)
-    return np.argmax(Z, axis=1)
+    return Chain(pass_chain(task, options)).lower(Lowered(task, IRModel(name=task.name)))

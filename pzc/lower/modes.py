@@ -20,9 +20,13 @@ their coefficients are O(1) already, and scaling them by ~16 would multiply the 
 violation HiGHS tolerates in a MIP (mip_feasibility_tolerance, 1e-6) into ~2e-5 V on
 the final node an objective "final" maximises (measured on random_mode_task(16)).
 
-``lowered.layout`` then holds "modes" (Block w), "state" (Block c), "products",
-"bounds" (the :class:`pzc.task.bounds.ModeBounds` used), "formulation" and
-"transitions"; :func:`decode_modes` reads the mode sequence back.
+The voltages are Layout.circuit_state, a field of its own: the scaling pass scales
+Layout.plant_states (the sparse dynamics of the fixed-level chain) and nothing else.
+
+``lowered.layout`` then holds indicators (Block w), circuit_state (Block c), products,
+bounds (the :class:`pzc.task.bounds.ModeBounds` used), formulation and transitions;
+``lowered.invert(solution)`` gives the mode sequence, the circuit state and the
+objective in physical units.
 """
 from __future__ import annotations
 
@@ -44,7 +48,8 @@ from pzc.lower.mode_passes.state import CircuitState
 from pzc.lower.mode_passes.switches import ModeSwitchesObjective
 from pzc.lower.mode_passes.update import CircuitUpdate
 from pzc.task.switched import MODE_OBJECTIVES, ModeTask
-from pzc.lower.passes.base import Lowered, Pass
+from pzc.lower.chain import Chain, Lowered, Pass
+from pzc.lower.layout import Layout
 from pzc.lower.passes.scaling import ScaleModel
 from pzc.ir import IRModel
 
@@ -109,28 +114,18 @@ def mode_pass_chain(task: ModeTask, options: ModeLoweringOptions) -> list[Pass]:
 
 
 def lower_modes(task: ModeTask, options: ModeLoweringOptions = ModeLoweringOptions()) -> Lowered:
-    """Run the mode pass chain; ``result.ir`` is what back ends receive."""
+    """Run the mode pass chain; ``result.ir`` is what back ends receive, and
+    ``result.invert`` maps their solutions back to the task."""
     if options.transitions not in MODE_TRANSITIONS or options.products not in MODE_PRODUCTS:
         raise ValueError(f"unknown mode formulation {options}; transitions in "
                          f"{MODE_TRANSITIONS}, products in {MODE_PRODUCTS}")
     check_linearisable(task)
-    lowered = Lowered(task, IRModel(name=task.name), {"bounds": mode_bounds(task),
-                                                       "options": options})
-    for p in mode_pass_chain(task, options):
-        lowered = p.apply(lowered)
-    return lowered
+    return Chain(mode_pass_chain(task, options)).lower(mode_start(task))
 
 
-def decode_modes(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
-    """Mode index per step from the values of the mode indicators w[k, m]."""
-    w = lowered.layout["modes"]
-    return np.argmax(np.asarray(x_unscaled)[w.slice].reshape(w.shape), axis=1)
-
-
-def decode_state(lowered: Lowered, x_unscaled: np.ndarray) -> np.ndarray:
-    """Circuit state c(0..N-1) (rows) as the MILP computed it."""
-    c = lowered.layout["state"]
-    return np.asarray(x_unscaled)[c.slice].reshape(c.shape)
+def mode_start(task: ModeTask) -> Lowered:
+    """The chain's input: the task, an empty IR and the bounds every pass uses."""
+    return Lowered(task, IRModel(name=task.name), Layout(bounds=mode_bounds(task)))
 
 
 def product_residual(lowered: Lowered, x_unscaled: np.ndarray) -> float:
@@ -138,7 +133,7 @@ def product_residual(lowered: Lowered, x_unscaled: np.ndarray) -> float:
     linearised products are from the products they stand for (0 for an exact solution;
     of the order of HiGHS's mip_feasibility_tolerance times M otherwise). A switched-off
     mode that still moves the circuit shows up here."""
-    w, c, p = (lowered.layout[k] for k in ("modes", "state", "products"))
+    w, c, p = lowered.layout.indicators, lowered.layout.circuit_state, lowered.layout.products
     x = np.asarray(x_unscaled)
     if p.size == 0:
         return 0.0

@@ -109,10 +109,11 @@ class Quadratic:
 
 
 def check_convex(ir: "IRModel", f: Quadratic) -> None:
-    """Refuse a non-convex objective (tangents would cut off feasible points). The
-    ``error-objective`` pass writes Q = 2 F_wᵀ W F_w, convex by construction; other
-    quadratics are checked on Q's support by a dense eigendecomposition."""
-    if "error-objective" in ir.passes:
+    """Refuse a non-convex objective (tangents would cut off feasible points). An IR
+    that declares its objective a sum of squares (``ir.structure.sum_of_squares``, the
+    tracking error Q = 2 F_wᵀ W F_w) is convex by construction; other quadratics are
+    checked on Q's support by a dense eigendecomposition."""
+    if ir.structure.sum_of_squares:
         return
     support = np.unique(f.Q.nonzero()[0])
     if support.size > CONVEXITY_CHECK_MAX:
@@ -129,7 +130,8 @@ def check_convex(ir: "IRModel", f: Quadratic) -> None:
 
 class _Exact:
     """Exact upper bounds: the task's level sequence through ErrorTerms (eq 2.7 as
-    arrays, the rule enumerate and the osqp B&B use), else f at the rounded point."""
+    arrays, the rule enumerate and the osqp B&B use), else f at the rounded point. The
+    sequence is read from the IR's declared one-hot columns (``ir.structure.one_hot``)."""
 
     def __init__(self, ir: "IRModel", task, f: Quadratic):
         self.f, self.et, self.z = f, None, None
@@ -139,10 +141,10 @@ class _Exact:
         from pzc.task.plant import DiscreteTask
 
         if (isinstance(task, DiscreteTask) and getattr(task, "objective", None) == "error"
-                and ir.has_var_block("z") and ir.sense == "min"):
+                and ir.structure.one_hot is not None and ir.sense == "min"):
             from pzc.solvers.error_terms import ErrorTerms
 
-            self.et, self.z = ErrorTerms(task), ir.var_block("z")
+            self.et, self.z = ErrorTerms(task), ir.structure.one_hot
 
     def levels(self, x: np.ndarray) -> Optional[np.ndarray]:
         if self.z is None:
@@ -182,7 +184,7 @@ class OuterApproximation:
         self.node_budget = int(options.node_limit) if options.node_limit else NODE_BUDGET
         self.best_x, self.ub_value = None, np.inf
         # minimize error is a sum of squares: f >= 0 whatever f*'s rounding (-7e-14 at 60 steps)
-        self.lb_value = 0.0 if "error-objective" in ir.passes and ir.sense == "min" else -np.inf
+        self.lb_value = 0.0 if ir.structure.sum_of_squares and ir.sense == "min" else -np.inf
         self.nodes, self.rounds, self.rescales = 0, 0, 0
         self.last_status = ""
         self.active_cuts = 0

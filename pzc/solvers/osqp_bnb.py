@@ -328,8 +328,9 @@ def _edge_flow_pays(task: "DiscreteTask") -> bool:
 
 def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
               eps: float = EPS, max_iter: int = MAX_ITER, feasibility_check: bool = True) -> Solution:
-    """Exact branch and bound; see the module docstring. ``ir`` must hold the level
-    indicators as block "z" (the ``level-indicators`` pass)."""
+    """Exact branch and bound; see the module docstring. ``ir`` must declare the level
+    indicators as its one-hot columns (``ir.structure.one_hot``, the ``level-indicators``
+    pass)."""
     if np.any(np.asarray(ir.kinds) == VarKind.INTEGER):
         raise BackendRefused("the osqp branch and bound handles binary columns only")
     t0 = time.perf_counter()
@@ -337,7 +338,7 @@ def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
     col = scaling.col_scale if scaling is not None else np.ones(ir.n_vars)
     obj_scale = scaling.obj_scale if scaling is not None else 1.0
     rel = _Relaxation(ir, eps, max_iter)
-    inc = _Incumbents(task, ir.var_block("z"), col, obj_scale)
+    inc = _Incumbents(task, ir.structure.one_hot, col, obj_scale)
     node_limit = options.node_limit or NODE_LIMIT
     stats = {"nodes": 0, "pruned_bound": 0, "pruned_infeasible": 0, "unverified_infeasible": 0,
              "failed": 0, "leaves": 0, "max_depth": 0}

@@ -255,7 +255,7 @@ class Relaxation:
         import scipy.sparse as sp
 
         self.ir, self.N, self.M = ir, prob.N, len(prob.task.modes)
-        self.w = ir.var_block("w")
+        self.w = ir.structure.one_hot  # the mode indicators w[k, m]
         fb = ir.row_block("final") if any(b.name == "final" for b in ir.row_blocks) else None
         keep = np.ones(ir.n_rows, bool)
         n = ir.n_vars

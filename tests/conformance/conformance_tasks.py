@@ -12,7 +12,7 @@ lowering or any solver:
 
 A :class:`TaskCase` is built, lowered and brute-forced once (cached) and then run on
 each back end; :class:`LevelKind` and :class:`ModeKind` say, per task type, how to lower,
-decode, re-simulate and price an answer independently.
+re-simulate and price an answer independently (the lowering's ``invert`` decodes it).
 """
 from __future__ import annotations
 
@@ -36,12 +36,6 @@ class LevelKind:
         from pzc.lower.levels import lower
 
         return lower(task)
-
-    @staticmethod
-    def decode(lowered, x):
-        from pzc.lower.levels import decode_levels
-
-        return decode_levels(lowered, x)
 
     @staticmethod
     def brute_force(task):
@@ -87,12 +81,6 @@ class ModeKind:
         from pzc.lower.modes import lower_modes
 
         return lower_modes(task)
-
-    @staticmethod
-    def decode(lowered, x):
-        from pzc.lower.modes import decode_modes
-
-        return decode_modes(lowered, x)
 
     @staticmethod
     def brute_force(task):

@@ -27,19 +27,14 @@ CI = _pairs(CI_CASES)
 @lru_cache(maxsize=None)
 def run(backend: str, name: str) -> tuple[Status, Optional[float]]:
     """Solve case ``name`` with ``backend``, check everything, return (status, value)."""
-    from pzc.lower.passes.scaling import unscale_objective, unscale_x
-
     case, p = CASES[name], prepared(name)
     kind, ir = case.kind, p.lowered.ir
     sol = solve(backend, ir, p.task)
     check_status(backend, sol.status, feasible=p.optimum is not None)
     if not sol.status.has_solution:
         return sol.status, None
-    if sol.levels is not None:
-        seq, reported = list(sol.levels), sol.objective
-    else:
-        seq = list(kind.decode(p.lowered, unscale_x(ir.scaling, sol.x)))
-        reported = unscale_objective(ir.scaling, sol.objective)
+    answer = p.lowered.invert(sol)  # the sequence and the objective in physical units
+    seq, reported = list(answer.levels), answer.objective
     kind.check_answer(p.task, seq)
     value, unit = kind.value(p.task, seq), kind.unit(p.task)
     check_value(backend, sol.status, value, p.optimum, unit, kind.maximize(p.task))

@@ -91,7 +91,7 @@ def _level_start(chain: Chain):
     import pzc.api as api
     from pzc.task.discretize import plant_for
     from pzc.lower.levels import LoweringOptions, initial_state, lower, pass_chain
-    from pzc.lower.passes.base import Lowered
+    from pzc.lower.chain import Lowered
     from pzc.task.plant import Scenario
     from pzc.ir import IRModel
 
@@ -108,15 +108,11 @@ def _level_start(chain: Chain):
 def _mode_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a mode-circuit chain."""
     import pzc.api as api
-    from pzc.task.bounds import mode_bounds
-    from pzc.lower.modes import ModeLoweringOptions, lower_modes, mode_pass_chain
-    from pzc.lower.passes.base import Lowered
-    from pzc.ir import IRModel
+    from pzc.lower.modes import ModeLoweringOptions, lower_modes, mode_pass_chain, mode_start
 
     task = api.build(api.load(SMALL / "modes.pzs"), chain.task).discrete
     options = ModeLoweringOptions(**chain.options)
-    first = Lowered(task, IRModel(name=task.name), {"bounds": mode_bounds(task), "options": options})
-    return first, mode_pass_chain(task, options), lower_modes(task, options)
+    return mode_start(task), mode_pass_chain(task, options), lower_modes(task, options)
 
 
 def _chain_files(chain: Chain) -> dict[str, str]:
@@ -128,7 +124,8 @@ def _chain_files(chain: Chain) -> dict[str, str]:
     out = {}
     for p in passes:
         before = to_text(lowered.ir)
-        lowered = p.apply(lowered)
+        assert p.accepts(lowered), p.name
+        lowered, _ = p.apply(lowered)
         if p.name in chain.record:
             header = (f"# pass {p.name} on tests/golden/small/{chain.family}.pzs, task "
                       f"{chain.task}{' + scenario stiff_leg' if chain.scenario else ''}, "

@@ -70,8 +70,7 @@ def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: 
 def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
-    from pzc.lower.levels import decode_levels, lower
-    from pzc.lower.passes.scaling import unscale_x
+    from pzc.lower.levels import lower
     from pzc.ir import Status
 
     xhat, prev = item
@@ -85,7 +84,7 @@ def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
     if not sol.status.has_solution or (sol.levels is None and sol.x is None):
         raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
                             f"returned {sol.status.value}" + (f" ({sol.message})" if sol.message else ""))
-    levels = sol.levels if sol.levels is not None else decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
+    levels = lowered.invert(sol).levels
     bits = (task.voltages[np.asarray(levels, int)] > 0).astype(np.uint8)
     finals = task.free_response() + task.input_map() @ task.voltages[np.asarray(levels, int)]
     err = sum(r.weight * (finals[r.signal] - r.target) ** 2 for r in task.final)

@@ -12,31 +12,33 @@ Produces: edge flow: sum_k sum_{j = (a, b), a not charge, b charge} f[k, j] <= K
                      (at k = 0 the previous mode is the initial mode, a constant) and
                      sum_k closing[k] <= K. closing may exceed the true count only where
                      that makes the row harder, so the limit is exact.
+Inverse: none needed.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
-class ModeChargeLimit:
+class ModeChargeLimit(Reduction):
     name = "mode-charge-limit"
+    requires = ("indicators", "transitions")
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, ir, w = lowered.task, lowered.ir, lowered.layout["modes"]
+    def apply(self, lowered: Lowered):
+        task, ir, w = lowered.task, lowered.ir, lowered.layout.indicators
         K = task.charge_limit
         if K is None:
-            return lowered
+            return lowered, None
         N, M = task.steps, len(task.modes)
         charge = [m for m in range(M) if task.is_charge(m)]
         init_charge = task.is_charge(task.mode_index(task.initial_mode))
         rb, inf = RowBuilder(), float("inf")
-        if lowered.layout["transitions"] == "edgeflow":
-            f = lowered.layout["edge_block"]
-            closing = [j for j, (a, b) in enumerate(lowered.layout["edges"])
+        if lowered.layout.transitions == "edgeflow":
+            f = lowered.layout.edge_block
+            closing = [j for j, (a, b) in enumerate(lowered.layout.edges)
                        if task.closes_supply(a, b)]
             rb.row([(f.index(k, j), 1.0) for k in range(N) for j in closing], -inf, float(K))
             how = "edge flows into a charge mode from a non-charge mode"
@@ -52,4 +54,4 @@ class ModeChargeLimit:
             rb.row([(cl.index(k), 1.0) for k in range(N)], -inf, float(K))
             how = "closing[k] >= sum_charge w[k] - sum_charge w[k-1]"
         ir, _ = rb.add_to(ir, "charges", self.name, f"at most {K} closings of the supply switch")
-        return lowered.with_(ir.mark_pass(self.name), charge_rows=how)
+        return lowered.with_(ir.mark_pass(self.name), charge_rows=how), None

@@ -9,21 +9,23 @@ Produces: binaries f[k, j] for every edge j = (a, b) of the mode graph (self-loo
           f[k, j] is fixed to 0 when a is not reachable at k-1 or b not at k. With
           binary w the flows are exactly the transition indicators, which the charge
           limit and the switches objective then use directly.
+Inverse: none needed (the flows are implied by w).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
-class ModeEdgeFlow:
+class ModeEdgeFlow(Reduction):
     name = "mode-edge-flow"
+    requires = ("indicators", "bounds")
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, w, bounds = lowered.task, lowered.layout["modes"], lowered.layout["bounds"]
+    def apply(self, lowered: Lowered):
+        task, w, bounds = lowered.task, lowered.layout.indicators, lowered.layout.bounds
         N, M = task.steps, len(task.modes)
         succ = task.successors()
         init = task.mode_index(task.initial_mode)
@@ -51,5 +53,5 @@ class ModeEdgeFlow:
                 rb.row(terms + [(w.index(k, b), -1.0)], 0.0, 0.0)
         ir, _ = rb.add_to(ir, "flow", self.name,
                           "out of a at k-1 = w[k-1,a]; into b at k = w[k,b]")
-        return lowered.with_(ir.mark_pass(self.name), transitions="edgeflow", edges=edges,
-                             edge_block=f)
+        return lowered.with_(ir.mark_pass(self.name), transitions="edgeflow", edges=tuple(edges),
+                             edge_block=f), None

@@ -8,20 +8,22 @@ Produces: the objective (minimise, joules)
           plus the hold against leakage, hold_J[m]·w[k, m] (eq 3.13, ModeTask.hold_energies).
           Linear because p = w·c(k-1). The thesis's eq 3.12 (C·(Vs² - c(k-1)²)) is
           concave in c(k-1) and is refused before this pass runs (NotLinearisable).
+Inverse: none needed (the scaling pass brings the objective back to joules).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 
 
-class ModeEnergyObjective:
+class ModeEnergyObjective(Reduction):
     name = "mode-energy-objective"
+    requires = ("indicators", "products")
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def apply(self, lowered: Lowered):
         task, ir = lowered.task, lowered.ir
-        w, p = lowered.layout["modes"], lowered.layout["products"]
+        w, p = lowered.layout.indicators, lowered.layout.products
         # drawn energy W[m, i]·(Vs·w - p_i) per step (ModeTask.energy_weights; W = C_i·Vs)
         vs, c0, W = float(task.supply), task.c0.astype(float), task.energy_weights()
         coef, hold = np.zeros(ir.n_vars), task.hold_energies()
@@ -35,4 +37,4 @@ class ModeEnergyObjective:
                         coef[w.index(k, m)] += W[m, i] * vs
                         coef[p.index(k - 1, m, i)] -= W[m, i]
         ir = ir.add_objective(coef)
-        return lowered.with_(ir.mark_pass(self.name), objective_unit="J")
+        return lowered.with_(ir.mark_pass(self.name), objective_unit="J"), None

@@ -5,18 +5,20 @@ Produces: for each load j (actuator driven by node i_j) and final line r,
               lo_r - free_j[r] <= (Phi_j @ c[:, i_j])[r] <= hi_r - free_j[r]
           with Phi_j and free_j from ModeTask.input_maps / free_responses (eq 2.7:
           the signals at step N are the free response plus the input's contribution).
+Inverse: none needed (rows only).
 """
 from __future__ import annotations
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 
 
-class ModeFinalBox:
+class ModeFinalBox(Reduction):
     name = "mode-final-box"
+    requires = ("circuit_state",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, c = lowered.task, lowered.layout["state"]
+    def apply(self, lowered: Lowered):
+        task, c = lowered.task, lowered.layout.circuit_state
         rb = RowBuilder()
         for load, phi, free in zip(task.loads, task.input_maps(), task.free_responses()):
             for row in load.final:
@@ -27,4 +29,4 @@ class ModeFinalBox:
         if rb.n:
             ir, _ = rb.add_to(ir, "final", self.name,
                               "each load's signals at step N inside their boxes")
-        return lowered.with_(ir.mark_pass(self.name))
+        return lowered.with_(ir.mark_pass(self.name)), None

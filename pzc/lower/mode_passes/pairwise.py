@@ -5,20 +5,22 @@ Produces: w[k-1, a] + w[k, b] <= 1 for k >= 1 and every ordered pair (a, b) with
           edge a -> b, both reachable at their steps. At k = 0 the previous mode is the
           initial mode (a constant), which the indicator bounds already express
           (w[0, b] = 0 unless initial -> b is an edge).
+Inverse: none needed (rows only).
 The thesis's direct form (section 3.2.2.1); its LP relaxation is weak (w = 1/M
 satisfies every row).
 """
 from __future__ import annotations
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 
 
-class ModePairwiseExclusion:
+class ModePairwiseExclusion(Reduction):
     name = "mode-pairwise-exclusion"
+    requires = ("indicators", "bounds")
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, w, bounds = lowered.task, lowered.layout["modes"], lowered.layout["bounds"]
+    def apply(self, lowered: Lowered):
+        task, w, bounds = lowered.task, lowered.layout.indicators, lowered.layout.bounds
         M = len(task.modes)
         succ = task.successors()
         forbidden = [(a, b) for a in range(M) for b in range(M) if b not in succ[a]]
@@ -31,4 +33,4 @@ class ModePairwiseExclusion:
         if rb.n:
             ir, _ = rb.add_to(ir, "exclusion", self.name,
                               "w[k-1,a] + w[k,b] <= 1 for each forbidden a -> b")
-        return lowered.with_(ir.mark_pass(self.name), transitions="pairwise")
+        return lowered.with_(ir.mark_pass(self.name), transitions="pairwise"), None

@@ -1,6 +1,6 @@
 """Pass ``products-bigm``: eq 3.19's big-M linearisation of w_m(k)·c_i(k-1).
 
-Accepts: mode indicators w, circuit state c, layout "bounds".
+Accepts: mode indicators w, circuit state c (and its box), Layout.bounds.
 Produces: continuous p[k-1, m, i] for k = 1..N-1 with the four rows of eq 3.19,
               m_p·w <= p <= M_p·w
               c_i(k-1) - M_x·(1 - w) <= p <= c_i(k-1) - m_x·(1 - w),
@@ -13,6 +13,7 @@ Produces: continuous p[k-1, m, i] for k = 1..N-1 with the four rows of eq 3.19,
           M_g = max over the box of G_g c - h_g (the row is dropped when <= 0).
           At k = 0, c(-1) = c0 is data: no products.
 Requires: bounds that contain every reachable c(k-1) (ModeBounds guarantees it).
+Inverse: none needed (p is implied by w and c).
 """
 from __future__ import annotations
 
@@ -22,19 +23,21 @@ from pzc.task.bounds import affine_box
 from pzc.lower.mode_passes.products_hull import product_box
 from pzc.lower.mode_passes.rows import RowBuilder
 from pzc.lower.mode_passes.state import naive_box
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
-class BigMProducts:
+class BigMProducts(Reduction):
+    requires = ("indicators", "circuit_state", "state_box", "bounds")
+
     def __init__(self, naive: bool = False):
         self.naive = naive
         self.name = "products-naive" if naive else "products-bigm"
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, bounds = lowered.task, lowered.layout["bounds"]
-        w, c = lowered.layout["modes"], lowered.layout["state"]
-        xlo, xhi = lowered.layout["state_box"]
+    def apply(self, lowered: Lowered):
+        task, bounds = lowered.task, lowered.layout.bounds
+        w, c = lowered.layout.indicators, lowered.layout.circuit_state
+        xlo, xhi = lowered.layout.state_box
         N, M, n = task.steps, len(task.modes), task.n_nodes
         K = max(N - 1, 0)
         if self.naive:
@@ -69,4 +72,4 @@ class BigMProducts:
         if guard.n:
             ir, _ = guard.add_to(ir, "guards", self.name, "G_g c(k-1) <= h_g + M_g (1 - w)")
         return lowered.with_(ir.mark_pass(self.name), products=p, product_box=(plo, phi),
-                             formulation="naive" if self.naive else "bigm")
+                             formulation="naive" if self.naive else "bigm"), None

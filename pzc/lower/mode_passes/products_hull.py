@@ -1,6 +1,6 @@
 """Pass ``products-hull``: the disaggregated (convex-hull) form of w_m(k)·c(k-1).
 
-Accepts: mode indicators w, circuit state c, layout "bounds".
+Accepts: mode indicators w, circuit state c, Layout.bounds.
 Produces: continuous p[k-1, m, i] = w[k, m]·c_i(k-1) for k = 1..N-1 with
               c(k-1) = sum_m p[k-1, m]                       (disaggregation)
               pre_lo[k, m]·w[k, m] <= p[k-1, m] <= pre_hi[k, m]·w[k, m]
@@ -13,6 +13,7 @@ Produces: continuous p[k-1, m, i] = w[k, m]·c_i(k-1) for k = 1..N-1 with
           relaxation is the convex hull of the union of the mode boxes, never weaker
           than big-M with the same bounds. At k = 0, c(-1) = c0 is data: no products.
 Requires: pre boxes that contain every reachable c(k-1) (ModeBounds guarantees it).
+Inverse: none needed (p is implied by w and c).
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from pzc.lower.mode_passes.rows import RowBuilder
 from pzc.lower.mode_passes.state import charge_weights, cuts_box
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
@@ -31,12 +32,13 @@ def product_box(bounds, N: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-class HullProducts:
+class HullProducts(Reduction):
     name = "products-hull"
+    requires = ("indicators", "circuit_state", "bounds")
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, bounds = lowered.task, lowered.layout["bounds"]
-        w, c = lowered.layout["modes"], lowered.layout["state"]
+    def apply(self, lowered: Lowered):
+        task, bounds = lowered.task, lowered.layout.bounds
+        w, c = lowered.layout.indicators, lowered.layout.circuit_state
         N, M, n = task.steps, len(task.modes), task.n_nodes
         K = max(N - 1, 0)
         plo, phi = product_box(bounds, N)
@@ -80,4 +82,4 @@ class HullProducts:
         if guard.n:
             ir, _ = guard.add_to(ir, "guards", self.name, "G_m p[k-1,m] <= h_m w[k,m]")
         return lowered.with_(ir.mark_pass(self.name), products=p, product_box=(plo, phi),
-                             formulation="hull")
+                             formulation="hull"), None

@@ -1,6 +1,6 @@
 """Pass ``circuit-state``: continuous node voltages c[k, i] for k = 0..N-1.
 
-Accepts: layout "bounds".
+Accepts: Layout.bounds.
 Produces: c[k, i] with bounds lo_k <= c(k) <= hi_k from the reachability analysis
           (pzc.task.bounds), or the thesis's [Vmin, Vmax] per node when the products
           are formulated "naive". c(-1) = c0 is data, not a variable.
@@ -8,13 +8,17 @@ Produces: c[k, i] with bounds lo_k <= c(k) <= hi_k from the reachability analysi
           charge, C the node capacitances, written divided by max C so the row is in
           volts), added where they cut the box: under a charge limit they say e.g.
           u + us <= Vs, which the box [0, Vs] x [0, ...] does not.
+          Sets Layout.circuit_state (in volts: the scaling pass leaves it unscaled).
+Inverse: the circuit state c(0..N-1) as the MILP computed it (Solution.state).
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction, has_values
 from pzc.ir import VarKind
 
 
@@ -39,14 +43,15 @@ def naive_box(bounds) -> tuple[np.ndarray, np.ndarray]:
             np.maximum(bounds.naive_hi, bounds.hi.max(axis=0)))
 
 
-class CircuitState:
+class CircuitState(Reduction):
     name = "circuit-state"
+    requires = ("bounds",)
 
     def __init__(self, naive: bool = False):
         self.naive = naive
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, bounds = lowered.task, lowered.layout["bounds"]
+    def apply(self, lowered: Lowered):
+        task, bounds = lowered.task, lowered.layout.bounds
         N, n = task.steps, task.n_nodes
         if self.naive:
             vlo, vhi = naive_box(bounds)
@@ -68,4 +73,9 @@ class CircuitState:
             if rb.n:
                 ir, _ = rb.add_to(ir, "charge", self.name,
                                   "q_lo[k] <= C·c(k) / max C <= q_hi[k] (stored charge)")
-        return lowered.with_(ir.mark_pass(self.name), state=c, state_box=(lo, hi))
+        return lowered.with_(ir.mark_pass(self.name), circuit_state=c, state_box=(lo, hi)), c
+
+    def invert(self, solution, c):
+        if not has_values(solution):
+            return solution
+        return replace(solution, state=np.asarray(solution.x)[c.slice].reshape(c.shape))

@@ -7,6 +7,7 @@ Produces: edge flow: sum_k sum_{j not a self-loop} f[k, j] (f is exact);
                      (at k = 0, w[-1] is the initial mode: s[0, m] = w[0, init] for
                      m = init, else 0), and objective N - sum_{k, m} s[k, m].
           Exact for either sense. The IR sense follows task.sense.
+Inverse: none needed (the scaling pass brings the count back).
 """
 from __future__ import annotations
 
@@ -15,21 +16,22 @@ from dataclasses import replace
 import numpy as np
 
 from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
-class ModeSwitchesObjective:
+class ModeSwitchesObjective(Reduction):
     name = "mode-switches-objective"
+    requires = ("indicators", "transitions")
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, ir, w = lowered.task, lowered.ir, lowered.layout["modes"]
+    def apply(self, lowered: Lowered):
+        task, ir, w = lowered.task, lowered.ir, lowered.layout.indicators
         N, M = task.steps, len(task.modes)
         init = task.mode_index(task.initial_mode)
-        if lowered.layout["transitions"] == "edgeflow":
-            f = lowered.layout["edge_block"]
+        if lowered.layout.transitions == "edgeflow":
+            f = lowered.layout.edge_block
             coef = np.zeros(ir.n_vars)
-            for j, (a, b) in enumerate(lowered.layout["edges"]):
+            for j, (a, b) in enumerate(lowered.layout.edges):
                 if a != b:
                     coef[f.grid()[:, j]] = 1.0
             ir = ir.add_objective(coef)
@@ -51,4 +53,4 @@ class ModeSwitchesObjective:
             coef[s.slice] = -1.0
             ir = ir.add_objective(coef, constant=float(N))
         ir = replace(ir, sense="max" if task.sense == "maximize" else "min")
-        return lowered.with_(ir.mark_pass(self.name), objective_unit="switches")
+        return lowered.with_(ir.mark_pass(self.name), objective_unit="switches"), None

@@ -1,49 +1,14 @@
-"""Reformulation passes: small named steps that grow the IR from a DiscreteTask.
+"""Row-building helpers of the fixed-level passes (vectorised sparse selectors).
 
-Each pass is an object with a ``name``, a docstring stating what it *Accepts*,
-*Produces* and *Requires*, and ``apply(lowered) -> lowered`` returning a new
-:class:`Lowered` (never changing its input). The chain is explicit and ordered
-(``pzc.lower.levels.pass_chain``); ``Lowered.layout`` carries what later passes and
-the decoder need (which IR block means what), so no pass reaches back into an earlier
-stage.
+The passes themselves are reductions (:mod:`pzc.lower.chain`): each has a ``name``, a
+docstring stating what it *Accepts*, *Produces*, *Requires* and how it is inverted
+(*Inverse*), ``accepts``, ``apply(lowered) -> (lowered, inverse data)`` and ``invert``.
+The chain is explicit and ordered (``pzc.lower.levels.pass_chain``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Protocol
-
 import numpy as np
 import scipy.sparse as sp
-
-from pzc.task.plant import DiscreteTask
-from pzc.ir import IRModel
-
-
-@dataclass(frozen=True)
-class Lowered:
-    """The task, the IR built so far and the layout facts passes hand to each other.
-
-    layout keys (set by the pass named in brackets):
-      "levels"      Block of binaries z[k, l]                      [level-indicators]
-      "edges"       list of (from, to, attrs) for the edge block    [transitions]
-      "edge_block"  Block of transition indicators e[k, j]          [transitions/cost]
-      "final_map"   (F, f0): signals at step N = F @ x + f0         [dynamics/initial]
-      "states"      Block of x[k] for k = 1..N (sparse dynamics)    [dynamics]
-    """
-
-    task: DiscreteTask
-    ir: IRModel
-    layout: dict = field(default_factory=dict)
-
-    def with_(self, ir: IRModel | None = None, **layout) -> "Lowered":
-        new_layout = {**self.layout, **layout}
-        return replace(self, ir=self.ir if ir is None else ir, layout=new_layout)
-
-
-class Pass(Protocol):
-    name: str
-
-    def apply(self, lowered: Lowered) -> Lowered: ...
 
 
 def selector(n_cols: int, rows: list[int], cols: list[int], vals: list[float] | np.ndarray) -> sp.csr_matrix:

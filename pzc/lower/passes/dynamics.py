@@ -1,8 +1,10 @@
 """Passes ``condensed-dynamics`` and ``sparse-dynamics``: the plant over the horizon.
 
-Both accept level indicators z[k, l] (u(k) = sum_l V_l z[k, l]) and produce the layout
-entry "final_map" = (F, f0) with the named signals at step N equal to F @ x + f0, where
-f0 is completed by the ``initial-state`` pass.
+Accepts: level indicators z[k, l] (u(k) = sum_l V_l z[k, l]).
+Produces: Layout.final_map = (F, f0) with the named signals at step N equal to
+          F @ x + f0, where f0 is completed by the ``initial-state`` pass.
+Inverse: none needed (the plant states are not part of the task's answer; the
+         scaling pass unscales them).
 
 condensed (eq 2.7): no state variables; s(N) = S A^N x0 + sum_k S A^(N-k-1) B u(k).
 sparse (eq 2.3):    continuous x[k] (k = 1..N) with x(k) - A x(k-1) - B u(k-1) = 0;
@@ -13,13 +15,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
 def input_columns(lowered: Lowered) -> sp.csr_matrix:
     """U (N, n_vars) with u = U @ x: the plant input per step in volts."""
-    task, z, ir = lowered.task, lowered.layout["levels"], lowered.ir
+    task, z, ir = lowered.task, lowered.layout.indicators, lowered.ir
     N, L = task.steps, len(task.levels)
     V = task.voltages
     rows = np.repeat(np.arange(N), L)
@@ -27,21 +29,23 @@ def input_columns(lowered: Lowered) -> sp.csr_matrix:
     return sp.csr_matrix((np.tile(V, N), (rows, cols)), shape=(N, ir.n_vars))
 
 
-class CondensedDynamics:
+class CondensedDynamics(Reduction):
     name = "condensed-dynamics"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def apply(self, lowered: Lowered):
         Phi = lowered.task.input_map()  # (m, N), eq 2.7
         F = sp.csr_matrix(Phi) @ input_columns(lowered)
         m = Phi.shape[0]
         return lowered.with_(lowered.ir.mark_pass(self.name),
-                             final_map=(sp.csr_matrix(F), np.zeros(m)), dynamics="condensed")
+                             final_map=(sp.csr_matrix(F), np.zeros(m)), dynamics="condensed"), None
 
 
-class SparseDynamics:
+class SparseDynamics(Reduction):
     name = "sparse-dynamics"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def apply(self, lowered: Lowered):
         task = lowered.task
         A, B, S = task.plant.A, task.plant.B, task.plant.S
         n, N = A.shape[0], task.steps
@@ -61,4 +65,4 @@ class SparseDynamics:
         F = sp.hstack([sp.csr_matrix((S.shape[0], x.start)), last,
                        sp.csr_matrix((S.shape[0], ir.n_vars - x.start - N * n))], format="csr")
         return lowered.with_(ir.mark_pass(self.name), final_map=(F, np.zeros(S.shape[0])),
-                             states=x, dynamics_rows=rows, dynamics="sparse")
+                             plant_states=x, dynamics_rows=rows, dynamics="sparse"), None

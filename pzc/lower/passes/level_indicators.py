@@ -3,22 +3,31 @@
 Accepts: a DiscreteTask and an empty IR.
 Produces: binaries z[k, l] (k = 0..N-1, l over the circuit's levels) with
           sum_l z[k, l] = 1; the plant input is u(k) = sum_l V_l z[k, l].
+          The IR declares z as its one-hot decision columns (``Structure.one_hot``).
 Tightens: z[k, l] is fixed to 0 when level l cannot be reached from the initial level
           in k + 1 switch actions (breadth-first distance on the automaton).
+Inverse: the level index per step, argmax_l z[k, l] (unless the solver gave it).
 """
 from __future__ import annotations
 
 import networkx as nx
 import numpy as np
 
-from pzc.lower.passes.base import Lowered, selector
+from pzc.lower.chain import Lowered, Reduction, decode_sequence
+from pzc.lower.passes.base import selector
+from pzc.task.plant import DiscreteTask
 from pzc.ir import VarKind
 
 
-class LevelIndicators:
+class LevelIndicators(Reduction):
     name = "level-indicators"
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def refusal(self, lowered: Lowered) -> str:
+        if not isinstance(lowered.task, DiscreteTask):
+            return "it needs a DiscreteTask (a circuit with fixed levels)"
+        return "" if lowered.layout.indicators is None else "the model has indicators already"
+
+    def apply(self, lowered: Lowered):
         task = lowered.task
         N, L = task.steps, len(task.levels)
         dist = nx.single_source_shortest_path_length(task.graph, task.initial_level)
@@ -33,4 +42,8 @@ class LevelIndicators:
         one_hot = selector(ir.n_vars, rows, cols, np.ones(N * L))
         ir, _ = ir.add_rows("one_level", one_hot, 1.0, 1.0, self.name, (N,),
                             note="sum_l z[k,l] = 1")
-        return lowered.with_(ir.mark_pass(self.name), levels=z)
+        ir = ir.with_structure(one_hot=z)
+        return lowered.with_(ir.mark_pass(self.name), indicators=z), z
+
+    def invert(self, solution, z):
+        return decode_sequence(solution, z)

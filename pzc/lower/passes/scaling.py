@@ -2,8 +2,10 @@
 
 The raw SI model mixes coefficients like 1e-4 rad/V with 4e-7 J; HiGHS silently drops
 matrix entries below 1e-9 (``small_matrix_value``). This pass:
-  * scales continuous state columns by the largest magnitude the state can take
-    (the response to the highest level held over the whole horizon, and x0);
+  * scales the plant-state columns (Layout.plant_states, sparse dynamics only) by the
+    largest magnitude the state can take (the response to the highest level held over
+    the whole horizon, and x0); no other column is scaled, in particular not the
+    circuit voltages of a mode circuit (Layout.circuit_state, see pzc.lower.modes);
   * divides every row by its largest absolute coefficient;
   * divides the objective by its largest absolute coefficient, exactly (not rounded
     to a power of two): the dearest edge, an on-off charging, then costs exactly 1,
@@ -13,7 +15,13 @@ matrix entries below 1e-9 (``small_matrix_value``). This pass:
     e.g. targets equal to the free response); the constant c0 by the same factor.
 Row and column factors are powers of two, so those are exact in floating point. The recorded
 :class:`pzc.ir.Scaling` maps a scaled solution back (x = col_scale * x_scaled).
-Accepts: a complete IR. Produces: the scaled IR (last pass of the chain).
+Accepts: a complete, unscaled IR. Produces: the scaled IR (last pass of the chain) and
+Layout.unscaled.
+Inverse: x = col_scale * x_scaled, objective and bound times obj_scale. A solution
+with ``levels`` and no x comes from a structured solver that solved the task, not the
+IR (enumerate, the osqp heuristic and branch and bound), and is in physical units
+already. Every other solution is in the IR's units, also one without x: a MIP stopped
+by its time limit before an incumbent still reports its dual bound.
 """
 from __future__ import annotations
 
@@ -22,8 +30,8 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.lower.passes.base import Lowered
-from pzc.ir import Scaling
+from pzc.lower.chain import Lowered, Reduction
+from pzc.ir import Scaling, Solution
 
 
 def pow2(a: np.ndarray) -> np.ndarray:
@@ -47,14 +55,17 @@ def state_magnitudes(lowered: Lowered) -> np.ndarray:
     return np.where(peak > 0, peak, 1.0)
 
 
-class ScaleModel:
+class ScaleModel(Reduction):
     name = "scaling"
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def refusal(self, lowered: Lowered) -> str:
+        return "the IR is scaled already" if lowered.ir.scaling is not None else ""
+
+    def apply(self, lowered: Lowered):
         ir = lowered.ir
         col = np.ones(ir.n_vars)
-        if "states" in lowered.layout:
-            xb = lowered.layout["states"]
+        xb = lowered.layout.plant_states
+        if xb is not None:
             col[xb.slice] = np.tile(pow2(state_magnitudes(lowered)), lowered.task.steps)
         A = sp.csr_matrix(ir.A @ sp.diags(col))
         row_max = np.zeros(ir.n_rows)
@@ -77,7 +88,14 @@ class ScaleModel:
             Q=None if Qs is None else sp.csr_matrix(Qs / obj),
             scaling=Scaling(col_scale=col, row_scale=row, obj_scale=obj),
         )
-        return lowered.with_(scaled.mark_pass(self.name), unscaled=ir)
+        return lowered.with_(scaled.mark_pass(self.name), unscaled=ir), scaled.scaling
+
+    def invert(self, solution: Solution, scaling: Scaling) -> Solution:
+        if solution.x is None and solution.levels is not None:  # a structured solver's
+            return solution
+        x = None if solution.x is None else np.asarray(solution.x) * scaling.col_scale
+        return replace(solution, x=x, objective=unscale_objective(scaling, solution.objective),
+                       bound=unscale_objective(scaling, solution.bound))
 
 
 def objective_scale(c: np.ndarray, Q: sp.csr_matrix | None) -> float:
@@ -89,11 +107,8 @@ def objective_scale(c: np.ndarray, Q: sp.csr_matrix | None) -> float:
     return top if top > 0 else 1.0
 
 
-def unscale_x(scaling: Scaling | None, x: np.ndarray) -> np.ndarray:
-    return x if scaling is None else x * scaling.col_scale
-
-
 def unscale_objective(scaling: Scaling | None, value: float | None) -> float | None:
+    """An objective value of the scaled IR in physical units (used by ScaleModel.invert)."""
     if value is None or scaling is None:
         return value
     return value * scaling.obj_scale

@@ -5,13 +5,14 @@ Produces: for each Scenario j and final line i with a finite tolerance,
           lo_i - S_i A_j^N x0_j <= sum_k S_i A_j^(N-k-1) B_j u(k) <= hi_i - S_i A_j^N x0_j,
           the condensed dynamics of eq 2.7 on system j. Only the task's own plant has
           state variables (with sparse dynamics); the scenarios are always condensed.
+Inverse: none needed (rows only).
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.lower.passes.base import Lowered
+from pzc.lower.chain import Lowered, Reduction
 from pzc.lower.passes.dynamics import input_columns
 
 
@@ -25,14 +26,15 @@ def scenario_maps(task, scenario) -> tuple[np.ndarray, np.ndarray]:
     return S @ cols, S @ np.linalg.matrix_power(A, N) @ scenario.x0
 
 
-class ScenarioFinalBox:
+class ScenarioFinalBox(Reduction):
     name = "scenario-box"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
+    def apply(self, lowered: Lowered):
         task, ir = lowered.task, lowered.ir
         rows = [r for r in task.final if np.isfinite(r.tolerance)]
         if not task.scenarios or not rows:
-            return lowered.with_(ir.mark_pass(self.name))
+            return lowered.with_(ir.mark_pass(self.name)), None
         U = input_columns(lowered)
         idx = [r.signal for r in rows]
         blocks, lo, hi = [], [], []
@@ -44,4 +46,4 @@ class ScenarioFinalBox:
         ir, _ = ir.add_rows("scenario_final", sp.vstack(blocks, format="csr"), np.concatenate(lo),
                             np.concatenate(hi), self.name, (len(task.scenarios), len(rows)),
                             note="the final boxes on each worst-case system (eq 2.14)")
-        return lowered.with_(ir.mark_pass(self.name))
+        return lowered.with_(ir.mark_pass(self.name)), None

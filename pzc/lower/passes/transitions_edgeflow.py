@@ -11,20 +11,23 @@ Produces: binaries f[k, j] for every edge j (holds included) into step k,
           switching-cost linearisation at no extra cost. The flows are declared binary
           all the same: that changes no solution, but lets HiGHS see an integral
           objective (measured 4-9x faster on the thesis 5.2 study, docs/performance.md).
+Inverse: none needed (the flows are implied by z).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from pzc.lower.passes.base import Lowered, selector
+from pzc.lower.chain import Lowered, Reduction
+from pzc.lower.passes.base import selector
 from pzc.ir import VarKind
 
 
-class EdgeFlow:
+class EdgeFlow(Reduction):
     name = "edge-flow"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
+    def apply(self, lowered: Lowered):
+        task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
         N, L = task.steps, len(task.levels)
         edges = task.edges()
         init = task.levels.index(task.initial_level)
@@ -43,4 +46,5 @@ class EdgeFlow:
         rhs[init] = 1.0  # at k = 0 the flow leaves the initial level
         ir, _ = ir.add_rows("flow", M, rhs, rhs, self.name, (N, 2, L),
                             note="out of a at k-1 = z[k-1,a]; into b at k = z[k,b]")
-        return lowered.with_(ir.mark_pass(self.name), edges=edges, edge_block=f)
+        return lowered.with_(ir.mark_pass(self.name), transitions="edgeflow", edges=tuple(edges),
+                             edge_block=f), None

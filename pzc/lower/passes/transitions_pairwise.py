@@ -4,22 +4,26 @@ Accepts: level indicators z[k, l].
 Produces: for every step k and every ordered pair (a, b) without an edge a -> b,
           z[k-1, a] + z[k, b] <= 1; at k = 0 the previous level is the initial level,
           so z[0, b] is fixed to 0 when initial -> b is not an edge.
+Inverse: none needed (no new columns).
 This is the thesis's direct formulation; its LP relaxation is weak (z = 1/2 satisfies
-every row), which is why ``edge-flow`` is the default.
+every row). It is the measured default all the same (pzc.lower.levels.LoweringOptions:
+pairwise for both kinds of circuit); ``edge-flow`` is the alternative.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from pzc.lower.passes.base import Lowered, selector
+from pzc.lower.chain import Lowered, Reduction
+from pzc.lower.passes.base import selector
 from pzc.ir import VarKind
 
 
-class PairwiseExclusion:
+class PairwiseExclusion(Reduction):
     name = "pairwise-exclusion"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
+    def apply(self, lowered: Lowered):
+        task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
         L, N = len(task.levels), task.steps
         allowed = {(a, b) for a, b, _ in task.edges()}
         forbidden = [(a, b) for a in range(L) for b in range(L) if (a, b) not in allowed]
@@ -37,7 +41,7 @@ class PairwiseExclusion:
             M = selector(ir.n_vars, rows, cols, np.ones(rows.size))
             ir, _ = ir.add_rows("exclusion", M, -np.inf, 1.0, self.name, (N - 1, len(forbidden)),
                                 note="z[k-1,a] + z[k,b] <= 1 for each forbidden a -> b")
-        return lowered.with_(ir.mark_pass(self.name))
+        return lowered.with_(ir.mark_pass(self.name), transitions="pairwise"), None
 
 
 def _weighted(task, d: dict) -> bool:
@@ -50,7 +54,7 @@ def _weighted(task, d: dict) -> bool:
     return task.charge_limit is not None and bool(d["charges"])
 
 
-class TransitionIndicators:
+class TransitionIndicators(Reduction):
     """Pass ``transition-indicators``: linearise the product z[k-1, a]·z[k, b].
 
     Accepts: level indicators (and pairwise exclusion for legality).
@@ -60,12 +64,14 @@ class TransitionIndicators:
               linearisation; a minimised nonnegative cost drives e to the product).
               At k = 0 the previous level is the initial level (a constant).
     Requires: every objective or limit over e to be nondecreasing in e.
+    Inverse: none needed (e is implied by z at an optimum).
     """
 
     name = "transition-indicators"
+    requires = ("indicators",)
 
-    def apply(self, lowered: Lowered) -> Lowered:
-        task, ir, z = lowered.task, lowered.ir, lowered.layout["levels"]
+    def apply(self, lowered: Lowered):
+        task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
         N = task.steps
         init = task.levels.index(task.initial_level)
         edges = [(a, b, d) for a, b, d in task.edges() if _weighted(task, d)]
@@ -83,4 +89,4 @@ class TransitionIndicators:
             M = selector(ir.n_vars, rows, cols, vals)
             ir, _ = ir.add_rows("product", M, lo.ravel(), np.inf, self.name, (N, len(edges)),
                                 note="e[k,j] - z[k-1,a] - z[k,b] >= -1")
-        return lowered.with_(ir.mark_pass(self.name), edges=edges, edge_block=e)
+        return lowered.with_(ir.mark_pass(self.name), edges=tuple(edges), edge_block=e), None
