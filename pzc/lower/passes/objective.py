@@ -1,10 +1,11 @@
 """Passes ``energy-objective``, ``switches-objective`` and ``error-objective``.
 
+Accepts: level indicators and a transitions pass (Layout.indicators, edges, edge_block).
+Produces: the objective, by the one of the three that runs:
 energy (eqs 2.5 + 2.6 with pzc's convention, see pzc.task.automaton): the supply
 energy of every edge taken, sum_k sum_j energy_J[j] e[k, j], plus the holding loss
 sum_k sum_l V_l²/R·Ts z[k, l]. In joules; the scaling pass rescales it.
 switches: the number of level changes, sum_k sum_j switch[j] e[k, j].
-Accepts: level indicators and a transitions pass (Layout.indicators, edges, edge_block).
 error: sum_i w_i (s_i(N) - target_i)² over the weighted final lines (thesis eq 2.9 with
 weights, the open-loop objective eq 4.17), a convex quadratic in x through the final
 map (Layout.final_map); see :class:`ErrorObjective`.
