@@ -76,11 +76,15 @@ class Scaling:
 class Structure:
     """What the lowering knows about the model's shape, stated for any solver.
 
-    Solvers that exploit structure read it here, not from pass or block names, so the
-    contract between the lowering and a solver is part of the IR it hands over, and it
-    survives what callers do to the IR with ``dataclasses.replace`` (receding-horizon
-    row shifts, fixed bounds, extra columns appended after the existing ones). A caller
-    that replaces the objective must reset ``sum_of_squares``.
+    Solvers that exploit structure read it here, not from pass or block names. It is
+    declared on the IR rather than passed by the caller because the IR is a solver's
+    whole input: every caller of ``Backend.solve(ir, ...)`` (the API, the receding
+    horizon, the diagnosis, the sensing re-solves, the conformance suite) then hands it
+    over without knowing which solver needs what, like ``scaling``; and it survives
+    what callers do to the IR with ``dataclasses.replace`` (receding-horizon row shifts,
+    fixed bounds, extra columns appended after the existing ones). It is not part of the
+    text form (pzc.ir.text), which pins rows and columns. A caller that replaces the
+    objective must reset ``sum_of_squares``.
     """
 
     one_hot: Optional[Block] = None

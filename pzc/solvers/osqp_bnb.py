@@ -333,6 +333,9 @@ def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
     pass)."""
     if np.any(np.asarray(ir.kinds) == VarKind.INTEGER):
         raise BackendRefused("the osqp branch and bound handles binary columns only")
+    if ir.structure.one_hot is None:
+        raise BackendRefused("the osqp branch and bound needs an IR that declares its level "
+                             "indicators (IRModel.structure.one_hot, the level-indicators pass)")
     t0 = time.perf_counter()
     scaling = ir.scaling
     col = scaling.col_scale if scaling is not None else np.ones(ir.n_vars)
