@@ -27,6 +27,7 @@ from pzc.semantic.analyser import analyse
 from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.report import Result, build_result
+from pzc.codes import Code
 
 
 def load(path: str | Path) -> model.Spec:
@@ -37,7 +38,7 @@ def load(path: str | Path) -> model.Spec:
     try:
         source = read(path)
     except OSError as exc:
-        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
                                   help="check the file name")) from None
     return loads(source, str(path))
 
@@ -52,13 +53,13 @@ def loads(source: str, file: str = "<string>") -> model.Spec:
 def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
     """The task called ``name`` (or the first one); unknown names raise with suggestions."""
     if not spec.tasks:
-        raise PzcError(Diagnostic("E-missing-field", "the file declares no task", _whole_file(spec),
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, "the file declares no task", _whole_file(spec),
                                   expected="a `task NAME { ... }` block"))
     if name is None:
         return next(iter(spec.tasks.values()))
     if name not in spec.tasks:
         hint = suggest(name, spec.tasks) or "tasks in this file: " + ", ".join(spec.tasks)
-        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}'", _whole_file(spec),
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no task named '{name}'", _whole_file(spec),
                                   text=name, expected="one of: " + ", ".join(spec.tasks),
                                   help=hint))
     return spec.tasks[name]
@@ -116,20 +117,18 @@ def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) 
     if problem:
         span = t.span
         raise PzcError(Diagnostic(
-            "E-range", f"task '{t.name}' gives a model with {problem}", span,
+            Code.RANGE, f"task '{t.name}' gives a model with {problem}", span,
             text=span_text(spec.source, span), expected="physical values whose model solvers can represent",
             help="check the magnitudes and units of the actuator and circuit values this task uses"))
 
 
 def _build_modes(spec, t, options, t0) -> Compiled:
     from pzc import api_modes
-    from pzc.task.from_modes import ModeBuildError, mode_task
+    from pzc.task.from_modes import mode_task
 
-    try:
-        discrete = mode_task(spec, t)
-    except ModeBuildError as exc:
-        raise PzcError(Diagnostic("E-value", str(exc), exc.span, text=span_text(spec.source, exc.span),
-                                  expected=exc.expected)) from None
+    # the semantic stage has refused what the mode maps cannot express (a node without
+    # capacitance, an overdamped loop, a leaky hold without a source): Semantic.models_fit
+    discrete = mode_task(spec, t)
     options = options.resolved(modes=True)
     lowered, note = api_modes.lower_or_reason(discrete, options)
     _check_numbers(spec, t, lowered)

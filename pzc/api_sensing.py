@@ -17,6 +17,7 @@ from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
 from pzc.semantic import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
+from pzc.codes import Code
 
 
 def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str] = None,
@@ -32,7 +33,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     if backend not in step_one_backends():
         from pzc.diagnostics import suggest
 
-        raise PzcError(Diagnostic("E-usage", f"unknown step-1 back end {backend!r}", t.span,
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"unknown step-1 back end {backend!r}", t.span,
                                   expected=", ".join(step_one_backends()),
                                   help=suggest(backend, step_one_backends())))
     compiled = api.build(spec, t.name)
@@ -42,7 +43,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
                                  "updates would need the chargings left per sample")
         plant = stochastic_plant(spec, t, compiled.discrete)
     except NotSchedulable as exc:
-        raise PzcError(Diagnostic("E-usage", str(exc), t.spans.get("sensor", t.span),
+        raise PzcError(Diagnostic(Code.UNSUPPORTED, str(exc), t.spans.get("sensor", t.span),
                                   expected="an on-off task with `sensor` lines")) from None
     step = solve_step_one(compiled, plant, backend)
     result = api.finish(compiled, step.backend, step.solution, step.levels)
@@ -59,7 +60,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     except (HorizonTooLong, TableTooLarge):
         raise  # a solver's size limit, not the user's numbers (pzc schedule: exit 1)
     except ValueError as exc:
-        raise PzcError(Diagnostic("E-value", str(exc), s.span,
+        raise PzcError(Diagnostic(Code.SCHEDULE, str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None
     return replace(found, discrete=compiled.discrete), result
 

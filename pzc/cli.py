@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from pzc.diagnostics import Diagnostic, PzcError, render_all, suggest
+from pzc.codes import Code
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
@@ -60,6 +61,9 @@ def make_parser() -> argparse.ArgumentParser:
 
     k = sub.add_parser("check", help="parse and validate only")
     k.add_argument("spec")
+
+    x = sub.add_parser("explain", help="what a diagnostic code means (docs/diagnostics.md)")
+    x.add_argument("code", help="a code as printed, e.g. E-overdamped")
 
     g = sub.add_parser("graph", help="print the circuit automaton as Graphviz DOT")
     g.add_argument("spec")
@@ -232,6 +236,21 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
+def cmd_explain(args) -> int:
+    """`pzc explain CODE`: the code's stage and explanation; an unknown code is a usage
+    error naming close matches."""
+    from pzc.codes import close_matches, explain, lookup
+
+    code = lookup(args.code)
+    if code is None:
+        near = close_matches(args.code)
+        raise UsageError(f"unknown diagnostic code {args.code!r}; "
+                         + (f"did you mean {' or '.join(near)}?" if near else
+                            "the codes are listed in docs/diagnostics.md"))
+    print(explain(code))
+    return EXIT_OK
+
+
 def cmd_graph(args) -> int:
     import pzc.api as api
     from pzc.task.automaton import build_automaton, to_dot
@@ -250,11 +269,11 @@ def cmd_graph(args) -> int:
     if name not in spec.circuits:
         from pzc.diagnostics import suggest
 
-        raise PzcError(Diagnostic("E-unknown-name", f"no circuit named '{name}'", text=str(name),
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no circuit named '{name}'", text=str(name),
                                   help=suggest(str(name), spec.circuits)))
     circuit = spec.circuits[name]
     if not hasattr(circuit, "levels"):
-        raise PzcError(Diagnostic("E-missing-field", f"circuit '{name}' has modes: drawing it needs "
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, f"circuit '{name}' has modes: drawing it needs "
                                   "a task that uses it (capacitances come from the actuators)",
                                   circuit.span, help="add a task, or pass --task"))
     storage = circuit.components.storage  # computed levels without an actuator: equal C
@@ -343,7 +362,7 @@ def _compile_robust(args, spec, lowering, options) -> int:
 
 def _emit(compiled, path: str) -> None:
     if compiled.lowered is None:
-        raise PzcError(Diagnostic("E-usage", f"task '{compiled.task.name}' has no MILP model to "
+        raise PzcError(Diagnostic(Code.EMIT, f"task '{compiled.task.name}' has no MILP model to "
                                   f"write: {compiled.lowering_note}", text=path,
                                   expected="a task with `energy drawn`, a final-node or a "
                                   "switches objective"))
@@ -357,18 +376,18 @@ def _emit(compiled, path: str) -> None:
     try:
         emit_model(compiled.lowered.ir, path)
     except ValueError as exc:
-        raise PzcError(Diagnostic("E-usage", str(exc), text=path,
+        raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
                                   expected="a file name ending in .lp, .mps or .ir")) from None
 
 
 def _named_block(blocks: dict, name, kind: str, file: str, shape: str, example: str):
     """The block called ``name`` (the first when None) of a file's power or gait blocks."""
     if not blocks:
-        raise PzcError(Diagnostic("E-missing-field", f"{file} declares no {kind} block",
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, f"{file} declares no {kind} block",
                                   expected=shape, help=f"see {example}"))
     if name is not None and name not in blocks:
         hint = suggest(name, blocks) or f"{kind} blocks: " + ", ".join(blocks)
-        raise PzcError(Diagnostic("E-unknown-name", f"no {kind} block named '{name}'", text=name,
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no {kind} block named '{name}'", text=name,
                                   expected="one of: " + ", ".join(blocks), help=hint))
     return blocks[name or next(iter(blocks))]
 
@@ -578,7 +597,7 @@ def cmd_lqr(args) -> int:
     spec = api.load(args.spec)
     compiled = api.build(spec, args.task)
     if compiled.is_modes:
-        raise PzcError(Diagnostic("E-usage", f"`pzc lqr` compares an on-off controller with LQR; "
+        raise PzcError(Diagnostic(Code.UNSUPPORTED, f"`pzc lqr` compares an on-off controller with LQR; "
                                   f"task '{compiled.task.name}' drives a charge-recovery circuit "
                                   "with a continuous state", compiled.task.span,
                                   expected="a task on a circuit with fixed levels"))
@@ -707,14 +726,14 @@ def cmd_simulate(args) -> int:
         spec_dist = compiled.task.disturbance  # the spec's values; flags override them
         if compiled.task.objective.kind == "error":
             raise PzcError(Diagnostic(
-                "E-usage", "`pzc simulate` re-solves the task's final boxes with a linear "
+                Code.UNSUPPORTED, "`pzc simulate` re-solves the task's final boxes with a linear "
                 "objective at every step (by shifting the rows of one compiled MILP); it does not "
                 "take `minimize error`", compiled.task.spans.get("objective", compiled.task.span),
                 expected="a task with `minimize energy` or `minimize switches` and final boxes",
                 help="give every final line a tolerance and minimise energy for the closed loop"))
         if spec_dist.input_noise and args.noise is None:
             raise PzcError(Diagnostic(
-                "E-usage", "`pzc simulate` applies process noise per state signal; the task's "
+                Code.UNSUPPORTED, "`pzc simulate` applies process noise per state signal; the task's "
                 "`disturbance noise input` (noise through the input, thesis eq 4.1) is for sensor "
                 "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
                 help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
@@ -761,7 +780,7 @@ def cmd_simulate(args) -> int:
     return EXIT_OK if result.closed.ok else EXIT_FAILED
 
 
-COMMANDS = {"compile": cmd_compile, "check": cmd_check, "graph": cmd_graph, "lqr": cmd_lqr,
+COMMANDS = {"compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph, "lqr": cmd_lqr,
             "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
             "power": cmd_power, "gait": cmd_gait}
 

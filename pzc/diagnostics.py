@@ -10,6 +10,8 @@ import difflib
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
+from pzc.codes import Code
+
 
 @dataclass(frozen=True)
 class Span:
@@ -30,7 +32,7 @@ NO_SPAN = Span("<input>", 0, 0, 0, 0)
 
 @dataclass(frozen=True)
 class Diagnostic:
-    code: str  # stable identifier, e.g. "E-unit", "E-syntax"
+    code: Code  # stable identifier, rendered as error[E-unit] (pzc.codes, `pzc explain`)
     message: str
     span: Span = NO_SPAN
     text: str = ""  # the offending text
@@ -38,9 +40,12 @@ class Diagnostic:
     help: str = ""
     severity: str = "error"
 
+    def __post_init__(self) -> None:  # a code given by name must be one of pzc.codes
+        object.__setattr__(self, "code", Code(self.code))
+
     def to_dict(self) -> dict:
         return {
-            "code": self.code,
+            "code": self.code.value,
             "severity": self.severity,
             "message": self.message,
             "file": self.span.file,
@@ -72,7 +77,7 @@ class DiagnosticSink:
 
     items: list[Diagnostic] = field(default_factory=list)
 
-    def error(self, code: str, message: str, span: Span = NO_SPAN, **kw) -> None:
+    def error(self, code: Code, message: str, span: Span = NO_SPAN, **kw) -> None:
         self.items.append(Diagnostic(code, message, span, **kw))
 
     def raise_if_any(self) -> None:

@@ -80,9 +80,9 @@ task t {{
 
 @pytest.mark.parametrize("line,code,col,message", [
     ("disturbance offset 2 rad", "E-dimension", 26, "wrong unit for the input offset"),
-    ("disturbance noise y -0.1 rad", "E-value", 25, "a standard deviation cannot be negative"),
+    ("disturbance noise y -0.1 rad", "E-sign", 25, "a standard deviation cannot be negative"),
     ("disturbance noise theta 0.1 rad", "E-unknown-name", 23, "unknown signal 'theta'"),
-    ("disturbance seed 1.5", "E-value", 22, "seed 1.5 is not a whole number >= 0"),
+    ("disturbance seed 1.5", "E-whole", 22, "seed 1.5 is not a whole number >= 0"),
 ])
 def test_bad_disturbance_lines_have_positions(line, code, col, message):
     with pytest.raises(PzcError) as info:

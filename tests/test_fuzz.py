@@ -68,8 +68,8 @@ def test_front_end_refusals_are_positioned(tmp_path, data, code, message, line, 
 
 
 @pytest.mark.parametrize("old, new, code, message", [
-    ("horizon  2 ms", "horizon  1e308 s", "E-value", "horizon is 1e+308 s, outside the range"),
-    ("sample   0.1 ms", "sample   1e-300 s", "E-value", "is 1e-300 s, outside the range"),
+    ("horizon  2 ms", "horizon  1e308 s", "E-number", "horizon is 1e+308 s, outside the range"),
+    ("sample   0.1 ms", "sample   1e-300 s", "E-number", "is 1e-300 s, outside the range"),
     ("horizon  2 ms", "horizon  9223372036854775808 ms", "E-limit", "the horizon has 9.22337e+19 steps"),
     ("sample   0.1 ms", "sample   1e-29 s", "E-limit", "the horizon has 2e+26 steps"),
     ("horizon  2 ms", "steps 100000", "E-limit", "the horizon has 100000 steps"),
@@ -88,7 +88,7 @@ def test_deep_transfer_functions_hit_the_nesting_limit_or_parse(tmp_path, expr):
     try:
         api.load(path)
     except PzcError as exc:
-        assert exc.first.code in ("E-limit", "E-value"), exc.first
+        assert exc.first.code in ("E-limit", "E-number"), exc.first
         assert position_problem(exc.first, str(path), source_lines(spec.encode())) == ""
 
 

@@ -147,19 +147,19 @@ def test_minimize_energy_needs_capacitance():
 def test_negative_tolerance_and_duplicate_final():
     src = swap("+- 50 rad/s", "+- 0 rad/s").replace("    minimize", "    final theta 0 rad +- 1 rad\n    minimize")
     found = diags(src)
-    assert [where(d) for d in found] == [("E-value", 41, 31), ("E-duplicate", 42, 5)]
+    assert [where(d) for d in found] == [("E-sign", 41, 31), ("E-duplicate", 42, 5)]
 
 
 def test_mixed_forms_and_duplicate_field():
     src = swap("    capacitance 1 nF\n    leakage", "    transfer 1/(s+1)\n    gain 1 N*m/V\n    leakage")
     found = diags(src)
-    assert [where(d) for d in found] == [("E-value", 7, 5), ("E-duplicate", 8, 5)]
+    assert [where(d) for d in found] == [("E-actuator-form", 7, 5), ("E-duplicate", 8, 5)]
 
 
 def test_circuit_errors():
     src = swap("level on  20 V", "level on  30 V").replace("on  -> off  drain", "on -> off dran")
     found = diags(src)
-    assert [where(d) for d in found] == [("E-value", 29, 15), ("E-unknown-name", 31, 15)]
+    assert [where(d) for d in found] == [("E-level", 29, 15), ("E-unknown-name", 31, 15)]
     assert found[1].expected == "one of: charge, drain, transfer, return" and found[1].help == "did you mean 'drain'?"
 
 
@@ -192,6 +192,6 @@ def test_duplicate_block_name():
 def test_a_diagnostic_without_a_position_shows_no_made_up_location():
     from pzc.diagnostics import Diagnostic, Span, render
 
-    assert render(Diagnostic("E-usage", "no spec given")).startswith("pzc: error[E-usage]: no spec given")
+    assert render(Diagnostic("E-unsupported", "no spec given")).startswith("pzc: error[E-unsupported]: no spec given")
     at_file = Diagnostic("E-unknown-name", "no task named 'x'", Span("a.pzs", 0, 0, 0, 0))
     assert render(at_file, "task t {}").split("\n")[0] == "a.pzs: error[E-unknown-name]: no task named 'x'"

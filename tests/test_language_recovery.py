@@ -102,15 +102,6 @@ def with_map(rhs: str, target: str = "u") -> str:
     return swap(MODES, HOLD, f"    mode w5 hold    {{ {target} = {rhs} }}")
 
 
-def built_error(source):
-    """The PzcError of api.build (errors only known per task, after the semantic stage)."""
-    spec = api.loads(source, "bad.pzs")
-    with pytest.raises(PzcError) as info:
-        api.build(spec)
-    assert len(info.value.diagnostics) == 1
-    return info.value.diagnostics[0]
-
-
 def test_base_specs_are_valid():
     assert analyse(MODES, "ok.pzs").circuits["rec"].initial == "w2"
     assert [lv.name for lv in analyse(LEVELS, "ok.pzs").circuits["fixed"].levels] == ["off", "on", "i1", "i2"]
@@ -193,7 +184,7 @@ def test_plain_number_mu_help_does_not_show_the_placeholder():
 
 def test_exchange_of_a_node_with_itself():
     found = diags(swap(MODES, "exchange u us", "exchange u u"))
-    assert [where(d) for d in found] == [("E-value", 23, 23), ("E-duplicate", 23, 34)]
+    assert [where(d) for d in found] == [("E-self-edge", 23, 23), ("E-duplicate", 23, 34)]
     assert found[0].text == "exchange u u" and found[0].expected == "`exchange u us`"
     assert found[0].message == "an exchange needs two different nodes" and found[0].help == ""
 
@@ -219,7 +210,7 @@ def test_mu_without_an_inductance():
 
 def test_charge_mode_without_supply():
     d = one(swap(MODES, "{ u = supply, us = 0 V }", "{ u = 20 V, us = 0 V }"))
-    assert where(d) == ("E-value", 21, 5) and d.text == "mode w1 charge  { u = 20 V, us = 0 V }"
+    assert where(d) == ("E-mode-kind", 21, 5) and d.text == "mode w1 charge  { u = 20 V, us = 0 V }"
     assert d.message == "charge mode 'w1' connects no node to the supply"
     assert d.expected == "an assignment `NODE = supply`"
     assert d.help == "or give the mode another kind (recover, hold, drain)"
@@ -254,7 +245,7 @@ def test_level_after_transfer_from_unknown_level():
 
 def test_level_after_return_with_an_empty_storage():
     d = one(swap(LEVELS, "after return from i1", "after return from on"))
-    assert where(d) == ("E-value", 16, 33) and d.text == "on"
+    assert where(d) == ("E-level", 16, 33) and d.text == "on"
     assert d.message == "'on' leaves nothing in the storage to return"
     assert d.expected == "a level reached by a transfer (`level X after transfer from ...`)"
     assert d.help == "the storage holds charge only after a transfer (thesis Fig 3.3)"
@@ -392,39 +383,55 @@ def test_start_on_a_circuit_node_in_a_wrong_unit():
     assert where(d) == ("E-dimension", 34, 16) and d.text == "rad" and d.expected == "a quantity in V"
 
 
-# ---- errors only known per task: api.build -----------------------------------------------
+# ---- errors only the task's actuators decide: still the semantic stage (`pzc check`) -----
 
 
 def test_node_capacitance_conflicting_with_its_actuator():
-    d = built_error(swap(MODES, "    node u\n", "    node u 2 nF\n"))
-    assert where(d) == ("E-value", 19, 5) and d.span.file == "bad.pzs"
+    d = one(swap(MODES, "    node u\n", "    node u 2 nF\n"))
+    assert where(d) == ("E-node-capacitance", 19, 5) and d.span.file == "bad.pzs"
     assert d.message == "node 'u' is declared with 2e-09 F but actuator 'leg' on it has 1e-09 F"
 
 
 def test_node_without_capacitance_and_no_actuator():
-    d = built_error(swap(MODES, "node us 1 nF", "node us"))
-    assert where(d) == ("E-value", 20, 5)
+    d = one(swap(MODES, "node us 1 nF", "node us"))
+    assert where(d) == ("E-node-capacitance", 20, 5)
     assert d.message == ("node 'us' has no capacitance: give it one (`node us 1 nF`) or attach "
                          "an actuator with a capacitance")
 
 
 def test_overdamped_loop_is_a_positioned_error():
-    d = built_error(swap(MODES, "resistance 2 Ohm", "resistance 100 Ohm"))
-    assert where(d) == ("E-value", 17, 5)  # the recovery loop's first component line
+    d = one(swap(MODES, "resistance 2 Ohm", "resistance 100 Ohm"))
+    assert where(d) == ("E-overdamped", 18, 5)  # the resistance that damps the loop
     assert d.message == ("R = 100 Ohm is too large for L = 2e-07 H and Ceq = 5e-10 F: the loop is "
                          "not underdamped (needs R < 40 Ohm)")
+    assert d.expected.endswith("of nodes 'u' and 'us'")
 
 
-BUILD_ERRORS = {
+def test_overdamped_exchange_is_reported_at_the_exchange():
+    """A third node with a larger capacitance: the loop u-us rings, the exchange u-ub does not."""
+    src = swap(swap(MODES, "    node us 1 nF\n", "    node us 1 nF\n    node ub 1 uF\n"),
+               "mode w5 hold    { }", "mode w5 hold    { exchange u ub }")
+    d = one(src.replace("resistance 2 Ohm", "resistance 30 Ohm"))
+    assert where(d) == ("E-overdamped", 25, 23) and d.text == "exchange u ub"
+    assert "of nodes 'u' and 'ub'" in d.expected
+
+
+def test_minimize_error_on_a_mode_circuit_is_a_semantic_error():
+    d = one(swap(MODES, "minimize energy", "minimize error"))
+    assert where(d) == ("E-circuit-form", 34, 5)
+    assert "`minimize error` is not supported on circuit 'rec'" in d.message
+
+
+PER_TASK_ERRORS = {
     "capacitance conflict": swap(MODES, "    node u\n", "    node u 2 nF\n"),
     "no capacitance": swap(MODES, "node us 1 nF", "node us"),
     "overdamped": swap(MODES, "resistance 2 Ohm", "resistance 100 Ohm"),
 }
 
 
-@pytest.mark.parametrize("name", list(BUILD_ERRORS))
-def test_build_errors_have_text_and_expected(name):
-    d = built_error(BUILD_ERRORS[name])
+@pytest.mark.parametrize("name", list(PER_TASK_ERRORS))
+def test_per_task_errors_have_text_and_expected(name):
+    d = one(PER_TASK_ERRORS[name])
     assert d.text and d.expected
 
 
@@ -433,14 +440,14 @@ OVERDAMPED_LEVELS = swap(LEVELS, "resistance 354.3 Ohm", "resistance 5 kOhm")
 
 def test_overdamped_level_circuit_is_a_semantic_error_at_the_resistance():
     d = one(OVERDAMPED_LEVELS)  # found by `pzc check`, not only by compile
-    assert where(d) == ("E-value", 12, 5) and d.span.end_column == len("    resistance 5 kOhm") + 1
+    assert where(d) == ("E-overdamped", 12, 5) and d.span.end_column == len("    resistance 5 kOhm") + 1
     assert "5000 Ohm is too large" in d.message and "not underdamped" in d.message
     assert "R² < 4L/Ceq" in d.expected
 
 
 def test_computed_level_cycle_is_reported_at_the_level_lines():
     d = one(swap(LEVELS, "after transfer from on", "after transfer from i2"))
-    assert where(d) == ("E-value", 15, 5)
+    assert where(d) == ("E-level-cycle", 15, 5)
     assert d.message == "computed levels refer to each other in a cycle: i1, i2"
     assert "line 16: `level i2  after return from i1`" in d.help
 
@@ -473,12 +480,13 @@ def test_check_cli_exit_2_with_caret(tmp_path, capsys, source, position, caret):
     assert f"| {' ' * (column - 1)}{caret}\n" in err + "\n"
 
 
-def test_compile_cli_build_error_exit_2(tmp_path):
+@pytest.mark.parametrize("command", ["check", "compile"])
+def test_cli_per_task_error_exit_2(tmp_path, command):
     bad = tmp_path / "bad.pzs"
     bad.write_text(swap(MODES, "node us 1 nF", "node us"))
-    code, out, err = run_cli("compile", bad)
+    code, out, err = run_cli(command, bad)
     assert code == 2 and "Traceback" not in err and out == ""
-    assert f"{bad}:20:5: error[E-value]: node 'us' has no capacitance" in err
+    assert f"{bad}:20:5: error[E-node-capacitance]: node 'us' has no capacitance" in err
     assert "20 |     node us" in err
 
 
@@ -572,7 +580,7 @@ def test_random_affine_maps_match_numpy_or_raise_positioned(expr, points):
     except PzcError as err:
         d = err.diagnostics[0]
         if expr == ("name", "supply"):  # `u = supply` connects u to the supply: a charge mode
-            assert (d.code, d.span.line) == ("E-value", 24) and "declared 'hold'" in d.message
+            assert (d.code, d.span.line) == ("E-mode-kind", 24) and "declared 'hold'" in d.message
             return
         assert d.code == "E-mode-map" and d.span.line == 24 and d.span.column >= MAP_COLUMN, rhs
         assert d.span.file == "rand.pzs" and d.message
@@ -590,7 +598,7 @@ def test_a_mode_connecting_the_supply_must_be_a_charge_mode():
     """Only charge modes count as chargings and are drawn red: a mislabelled one would
     slip past `limit charges`."""
     d = one(swap(MODES, HOLD, "    mode w5 hold    { u = supply }"))
-    assert where(d) == ("E-value", 24, 13)
+    assert where(d) == ("E-mode-kind", 24, 13)
     assert d.message == "mode 'w5' connects node 'u' to the supply but is declared 'hold'"
     assert d.text == "hold" and d.expected == "kind `charge` for a mode that draws on the supply"
 
@@ -600,7 +608,7 @@ def test_pzc_graph_reports_per_task_errors_without_a_traceback(tmp_path, capsys)
     bad.write_text(MODES.replace("resistance 2 Ohm", "resistance 50 Ohm"), encoding="utf-8")
     assert main(["graph", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}:17:5: error[E-value]" in err and "not underdamped" in err
+    assert f"{bad}:18:5: error[E-overdamped]" in err and "not underdamped" in err
     assert "Traceback" not in err
 
 

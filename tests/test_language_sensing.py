@@ -51,7 +51,7 @@ def test_defaults():
 
 def test_more_updates_than_measurements():
     d = one(src(sensing="sensor theta 0.01 rad measurements 1 updates 2"))
-    assert where(d) == ("E-value", 18, 42) and "b <= a" in d.expected
+    assert where(d) == ("E-schedule", 18, 42) and "b <= a" in d.expected
 
 
 def test_sensing_fields_need_a_sensor():
@@ -61,7 +61,7 @@ def test_sensing_fields_need_a_sensor():
 
 def test_delay_must_be_whole_samples():
     d = one(src(sensing="sensor theta 0.01 rad delay 0.25 ms"))
-    assert d.code == "E-value" and "whole number of samples" in d.message
+    assert d.code == "E-whole" and "whole number of samples" in d.message
 
 
 def test_unknown_sensor_signal_suggests():
@@ -77,9 +77,9 @@ def test_sensor_noise_needs_the_signal_unit():
 def test_input_noise_is_in_volts_and_spread_is_not_allowed_in_noise():
     assert one(src(noise="disturbance noise input 3 rad")).code == "E-dimension"
     d = one(src(noise="disturbance noise theta 0.1 rad +- 1 rad"))
-    assert d.code == "E-value" and "no spread" in d.message
+    assert d.code == "E-spread" and "no spread" in d.message
 
 
 def test_negative_spread():
     d = one(src(start="start theta 0 rad +- -0.01 rad"))
-    assert where(d) == ("E-value", 12, 26) and "cannot be negative" in d.message
+    assert where(d) == ("E-sign", 12, 26) and "cannot be negative" in d.message

@@ -58,29 +58,29 @@ def test_robust_settings():
 
 def test_range_on_capacitance_is_refused():
     d = one(src(cap="1 nF +- 5 %"))
-    assert where(d) == ("E-value", 6, 17) and "cannot be given as a range" in d.message
+    assert where(d) == ("E-param-range", 6, 17) and "cannot be given as a range" in d.message
     assert "inertia, damping, stiffness or gain" in d.help
 
 
 def test_backwards_range():
     d = one(src(stiffness="3.6e-6 .. 2.8e-6 N*m/rad"))
-    assert where(d) == ("E-value", 4, 17) and "runs backwards" in d.message and d.help == "swap the two ends"
+    assert where(d) == ("E-param-range", 4, 17) and "runs backwards" in d.message and d.help == "swap the two ends"
 
 
 def test_nominal_outside_range():
     d = one(src(stiffness="4e-6 N*m/rad in 2.8e-6 .. 3.6e-6 N*m/rad"))
-    assert where(d) == ("E-value", 4, 17) and "outside its range" in d.message
+    assert where(d) == ("E-param-range", 4, 17) and "outside its range" in d.message
 
 
 def test_percent_out_of_bounds():
     d = one(src(stiffness="3.2e-6 N*m/rad +- 120 %"))
-    assert d.code == "E-value" and d.span.line == 4 and d.text == "120"
+    assert d.code == "E-percent" and d.span.line == 4 and d.text == "120"
 
 
 def test_inertia_range_reaching_zero_and_gain_crossing_zero():
     d = one(src(inertia="1e-12 .. 2e-12 kg*m^2 ", stiffness="3.2e-6 N*m/rad", extra="",
                 gain="-1e-8 .. 8e-8 N*m/V"))
-    assert where(d) == ("E-value", 5, 17) and "contains zero" in d.message
+    assert where(d) == ("E-zero-gain", 5, 17) and "contains zero" in d.message
 
 
 def test_range_unit_of_the_wrong_dimension():
@@ -90,7 +90,7 @@ def test_range_unit_of_the_wrong_dimension():
 
 def test_robust_without_ranges():
     d = one(src(stiffness="3.2e-6 N*m/rad"))
-    assert where(d) == ("E-value", 16, 5) and "no parameter ranges" in d.message
+    assert where(d) == ("E-param-range", 16, 5) and "no parameter ranges" in d.message
     assert "+- 10 %" in d.help
 
 
@@ -101,7 +101,7 @@ def test_unknown_robust_setting_suggests():
 
 def test_robust_setting_must_be_whole():
     d = one(src(extra="robust starts 2.5"))
-    assert d.code == "E-value" and d.text == "2.5"
+    assert d.code == "E-whole" and d.text == "2.5"
 
 
 # ---- minimize error / weight / target-only final lines -------------------------------
@@ -122,7 +122,7 @@ def test_target_without_tolerance_needs_minimize_error():
 
 def test_weight_without_minimize_error():
     d = one(src(extra="weight theta 2 s^-2"))
-    assert where(d) == ("E-value", 16, 5) and "only used by `minimize error`" in d.message
+    assert where(d) == ("E-unused-field", 16, 5) and "only used by `minimize error`" in d.message
 
 
 def test_weight_terms_must_share_a_unit():

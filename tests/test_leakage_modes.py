@@ -207,11 +207,11 @@ def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
 def test_leaky_node_held_at_another_constant_is_refused_with_its_position():
     text = SPEC.replace("LEAK", "leakage 2 MOhm").replace("mode w5 hold    { }", "mode w5 hold    { u = 5 V }")
     with pytest.raises(PzcError) as exc:
-        pzc.api.build(pzc.api.loads(text, "leak.pzs"), "short")
+        pzc.api.loads(text, "leak.pzs")  # the semantic stage: `pzc check` reports it
     d = exc.value.first
     assert "mode 'w5' holds node 'u' at 5 V from a source that is neither the supply nor ground" in d.message
     line = text.splitlines().index("    mode w5 hold    { u = 5 V }") + 1
-    assert (d.span.line, d.span.column) == (line, 5)
+    assert (d.code, d.span.line, d.span.column) == ("E-leaky-hold", line, 23)  # at `u = 5 V`
     assert "`u = supply` or `u = 0 V`" in d.expected
 
 

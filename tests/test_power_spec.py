@@ -34,7 +34,7 @@ def test_values_in_si():
 
 def test_window_must_run_upwards():
     d = one(src(window="19 V .. 18 V"))
-    assert where(d) == ("E-value", 3, 13) and "upwards" in d.message
+    assert where(d) == ("E-power-window", 3, 13) and "upwards" in d.message
 
 
 def test_unknown_setting_suggests():
@@ -44,15 +44,15 @@ def test_unknown_setting_suggests():
 
 def test_cell_count_is_a_whole_number():
     d = one(src(extra="light 200 lux solar cells .5, area 289 mm^2"))
-    assert where(d) == ("E-value", 4, 31) and "whole number" in d.message and d.help == "e.g. `cells 1`"
+    assert where(d) == ("E-whole", 4, 31) and "whole number" in d.message and d.help == "e.g. `cells 1`"
 
 
 def test_plain_numbers_stay_in_the_computed_range():
     # fuzzing: `cells 1e309` overflowed, `converter 1e-320 %` divided by zero in pzc power
     d = one(src(extra="light 200 lux solar cells 1e309, area 289 mm^2"))
-    assert where(d) == ("E-value", 4, 31) and "outside the range" in d.message
+    assert where(d) == ("E-number", 4, 31) and "outside the range" in d.message
     d = one(src(extra="battery voltage 3.8 V, resistance 1 kOhm converter 1e-320 %"))
-    assert d.code == "E-value" and d.text == "1e-320" and "outside the range" in d.message
+    assert d.code == "E-number" and d.text == "1e-320" and "outside the range" in d.message
 
 
 def test_units_are_checked():
@@ -65,17 +65,17 @@ def test_missing_window_and_bad_efficiency():
     d = one("power p { storage 1 uF }")
     assert d.code == "E-missing-field" and "window" in d.message
     d = one(src(extra="converter 120 %"))
-    assert d.code == "E-value" and d.text == "120"
+    assert d.code == "E-percent" and d.text == "120"
 
 
 def test_a_window_without_one_whole_charging_is_refused_at_its_cause():
     # 1 uF from 19 V shares down to 18.98 V; a 600 J loss (fuzzing found `loss 600 N*m/rad`,
     # which is joules) leaves nothing, so pzc power would have no per-charging figure
     d = one(src(extra="loss 600 J"))
-    assert where(d) == ("E-value", 4, 10) and "no whole charging" in d.message and "600 J" in d.message
+    assert where(d) == ("E-power-window", 4, 10) and "no whole charging" in d.message and "600 J" in d.message
     # no loss, but charge sharing alone leaves the narrow window: point at the window
     d = one(src(window="18.99 V .. 19 V", extra="load 10 nF loss 0 J"))
-    assert where(d) == ("E-value", 3, 13) and "charge sharing alone" in d.message
+    assert where(d) == ("E-power-window", 3, 13) and "charge sharing alone" in d.message
 
 
 @pytest.fixture(scope="module")

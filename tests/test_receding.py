@@ -211,4 +211,4 @@ def test_simulate_refuses_minimize_error_with_a_position():
     positioned usage error, no traceback (the objective line of examples/error.pzs)."""
     code, _, err = run_cli("simulate", "examples/error.pzs", "--task", "settle", "--offset", "2V")
     assert code == 2 and "Traceback" not in err
-    assert "error[E-usage]" in err and "minimize error" in err
+    assert "error[E-unsupported]" in err and "minimize error" in err

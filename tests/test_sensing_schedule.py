@@ -98,7 +98,7 @@ def test_cli_text_json_and_plot(tmp_path):
 
 def test_a_task_without_sensor_is_refused(tmp_path):
     code, _, err = run_cli("schedule", "examples/table21.pzs")
-    assert code == 2 and "error[E-usage]" in err and "Traceback" not in err
+    assert code == 2 and "error[E-unsupported]" in err and "Traceback" not in err
 
 
 def test_update_reduction_procedure():

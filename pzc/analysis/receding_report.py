@@ -13,6 +13,7 @@ from pzc.grammar import ast
 from pzc.outputs import save_figure
 from pzc.report import format_si
 from pzc.study.values import _values, arg_span
+from pzc.codes import Code
 
 OFFSET_FILE, NOISE_FILE = "<--offset>", "<--noise>"
 
@@ -21,7 +22,7 @@ def parse_offset(text: str) -> float:
     """``2V``, ``-4 V``, ``500mV`` -> volts."""
     values = _values(text, 1, OFFSET_FILE)
     if len(values) != 1 or not isinstance(values[0].node, ast.Quantity):
-        raise PzcError(Diagnostic("E-usage", f"--offset takes one voltage, got '{text}'",
+        raise PzcError(Diagnostic(Code.ARGUMENT, f"--offset takes one voltage, got '{text}'",
                                   arg_span(1, len(text) + 1, OFFSET_FILE), text=text,
                                   expected="a voltage with its unit, e.g. 2V or --offset=-4V"))
     return units.to_si(values[0].node, "V", "the input offset")
@@ -32,18 +33,18 @@ def parse_noise(text: str, signal_names, signal_units) -> tuple[float, ...]:
     values = _values(text, 1, NOISE_FILE)
     want = ", ".join(f"{n} [{u}]" for n, u in zip(signal_names, signal_units))
     if len(values) != len(signal_names):
-        raise PzcError(Diagnostic("E-usage", f"--noise needs {len(signal_names)} standard "
+        raise PzcError(Diagnostic(Code.ARGUMENT, f"--noise needs {len(signal_names)} standard "
                                   f"deviation(s), one per signal ({want}); got {len(values)}",
                                   arg_span(1, len(text) + 1, NOISE_FILE), text=text,
                                   expected="e.g. " + ",".join(f"0.001{u}" for u in signal_units)))
     out = []
     for w, name, unit in zip(values, signal_names, signal_units):
         if not isinstance(w.node, ast.Quantity):
-            raise PzcError(Diagnostic("E-dimension", f"the noise on {name} needs a unit",
+            raise PzcError(Diagnostic(Code.DIMENSION, f"the noise on {name} needs a unit",
                                       w.node.span, text=w.text, expected=f"a quantity in {unit}"))
         v = units.to_si(w.node, unit, f"the noise on {name}")
         if v < 0:
-            raise PzcError(Diagnostic("E-value", f"a standard deviation cannot be negative ({w.text})",
+            raise PzcError(Diagnostic(Code.SIGN, f"a standard deviation cannot be negative ({w.text})",
                                       w.node.span, text=w.text, expected="a value >= 0"))
         out.append(v)
     return tuple(out)

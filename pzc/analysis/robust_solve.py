@@ -23,6 +23,7 @@ from pzc.lower.levels import LoweringOptions, lower
 from pzc.task.plant import Scenario
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status
+from pzc.codes import Code
 
 #: largest tolerance scale the infeasibility diagnosis tries
 MAX_SCALE = 64.0
@@ -50,7 +51,7 @@ class ScenarioSolver:
         exact_osqp = backend == "osqp" and task.objective.kind == "error"
         if backend not in ROBUST_BACKENDS and not exact_osqp:
             raise PzcError(Diagnostic(
-                "E-usage", f"robust design needs an exact MILP back end; '{backend}' cannot take "
+                Code.UNSUPPORTED, f"robust design needs an exact MILP back end; '{backend}' cannot take "
                 "the extra final boxes of the worst-case systems", task.robust.span if task.robust else task.span,
                 expected="--backend " + " | ".join(ROBUST_BACKENDS) + " (or osqp for `minimize error`)"))
         self.spec, self.task, self.family, self.backend = spec, task, family, backend
@@ -61,7 +62,7 @@ class ScenarioSolver:
         self.last_compiled = self.nominal
         self.last_infeasible = None  # (Compiled, Solution) of the last infeasible round
         if self.nominal.is_modes and len(self.nominal.discrete.loads) != len(family.loads):
-            raise PzcError(Diagnostic("E-usage", "robust design needs each actuator on one node only",
+            raise PzcError(Diagnostic(Code.UNSUPPORTED, "robust design needs each actuator on one node only",
                                       task.span, expected="one `actuator NAME at NODE` line per actuator"))
 
     # -- one integer problem ------------------------------------------------------------
@@ -70,7 +71,7 @@ class ScenarioSolver:
         verdict, found = self.attempt(systems, 1.0, self.options)
         if verdict is None:
             sol = found
-            raise PzcError(Diagnostic("E-solver", f"robust round: {self.backend} returned "
+            raise PzcError(Diagnostic(Code.SOLVER, f"robust round: {self.backend} returned "
                                       f"{sol.status.value} ({sol.message})", self.task.span,
                                       help=("give the solver more time with --time-limit"
                                             if sol.status is Status.TIME_LIMIT else "")))

@@ -17,6 +17,7 @@ from lark.exceptions import LarkError, UnexpectedInput, VisitError
 from pzc.diagnostics import Diagnostic, PzcError, Span, span_text
 from pzc.grammar import ast
 from pzc.grammar.syntax_errors import translate
+from pzc.codes import Code
 
 GRAMMAR_PATH = Path(__file__).with_name("pzs.lark")
 MAX_DEPTH = 100  # nesting levels of the parse tree: every later stage may recurse this deep
@@ -41,7 +42,7 @@ def parse(source: str, file: str = "<input>") -> ast.Spec:
     except UnexpectedInput as err:
         raise PzcError(translate(err, source, file)) from None
     except LarkError as err:  # pragma: no cover - defensive: never a lark traceback
-        raise PzcError(Diagnostic("E-syntax", f"cannot parse: {err}", Span(file, 1, 1, 1, 2))) from None
+        raise PzcError(Diagnostic(Code.SYNTAX, f"cannot parse: {err}", Span(file, 1, 1, 1, 2))) from None
     _check_depth(tree, source, file)
     try:
         blocks = ToAst(file).transform(tree)
@@ -62,7 +63,7 @@ def _check_depth(tree: Tree, source: str, file: str) -> None:
             meta = node.meta
             span = Span(file, meta.line, meta.column, meta.line, meta.column + 1)
             raise PzcError(Diagnostic(
-                "E-limit", f"this expression is nested more than {MAX_DEPTH} levels deep",
+                Code.LIMIT, f"this expression is nested more than {MAX_DEPTH} levels deep",
                 span, text=span_text(source, span) or "(",
                 expected=f"at most {MAX_DEPTH} nested operations, parentheses or brackets",
                 help="write the polynomial in expanded form, or split the sum"))
@@ -397,7 +398,7 @@ class ToAst(Transformer):
         power = children[1].value if len(children) > 1 else 1
         if not abs(power) <= MAX_UNIT_POWER:  # also NaN and inf (1e309)
             span = children[1].span
-            raise PzcError(Diagnostic("E-unit", f"unit exponent {children[1].text} is out of range", span,
+            raise PzcError(Diagnostic(Code.UNIT, f"unit exponent {children[1].text} is out of range", span,
                                       text=children[1].text, expected=f"an exponent between "
                                       f"-{MAX_UNIT_POWER} and {MAX_UNIT_POWER}, e.g. s^-2"))
         if power == int(power):

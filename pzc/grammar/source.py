@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.codes import Code
 
 MAX_SOURCE_CHARS = 64 * 1024
 BOM = "\ufeff"
@@ -38,7 +39,7 @@ def decode(data: bytes, file: str) -> str:
         before = normalise(data[:exc.start].decode("utf-8", errors="replace"))
         line, col = position(before, len(before))
         raise PzcError(Diagnostic(
-            "E-encoding", f"byte 0x{data[exc.start]:02x} is not UTF-8 text", Span(file, line, col, line, col + 1),
+            Code.ENCODING, f"byte 0x{data[exc.start]:02x} is not UTF-8 text", Span(file, line, col, line, col + 1),
             text=data[exc.start:exc.end].decode("latin-1"), expected="a UTF-8 text file",
             help="save the file as UTF-8 (a .pzs file is text)")) from None
 
@@ -51,7 +52,7 @@ def check_size(text: str, file: str) -> None:
     at = len(head) - 1 if head else len(text) - len(text.lstrip())
     line, col = position(text, at)
     raise PzcError(Diagnostic(
-        "E-limit", f"the file has {len(text):,} characters, more than the {MAX_SOURCE_CHARS:,} pzc reads",
+        Code.LIMIT, f"the file has {len(text):,} characters, more than the {MAX_SOURCE_CHARS:,} pzc reads",
         Span(file, line, col, line, col + 1), text=text[at],
         expected=f"a spec of at most {MAX_SOURCE_CHARS:,} characters",
         help="split the file, or vary values with `pzc sweep` instead of writing out many tasks"))

@@ -13,6 +13,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 from lark.lexer import PatternStr
 
 from pzc.diagnostics import Diagnostic, Span, suggest
+from pzc.codes import Code
 
 #: Field keywords of each block, for "did you mean" help on a misspelled field.
 BLOCK_KEYWORDS = {
@@ -133,7 +134,7 @@ def translate(err: UnexpectedInput, source: str, file: str) -> Diagnostic:
     if isinstance(err, UnexpectedCharacters):
         return _unexpected_chars(err, source, file)
     span = _end_span(source, file)
-    return Diagnostic("E-syntax", "unexpected end of file", span, text="end of file",
+    return Diagnostic(Code.SYNTAX, "unexpected end of file", span, text="end of file",
                       expected=describe_expected(getattr(err, "expected", ()) or ()))
 
 
@@ -147,7 +148,7 @@ def _unexpected_chars(err: UnexpectedCharacters, source: str, file: str) -> Diag
     if word:
         help_ = suggest(text, _expected_keywords(err.allowed or ()))
     shown = text if text.isprintable() else f"character U+{ord(text[0]):04X}"  # e.g. a NUL or NEL
-    return Diagnostic("E-syntax", f"unexpected '{text}'" if text.isprintable() else f"unexpected {shown}",
+    return Diagnostic(Code.SYNTAX, f"unexpected '{text}'" if text.isprintable() else f"unexpected {shown}",
                       span, text=text, expected=expected, help=help_)
 
 
@@ -161,7 +162,7 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
     expected = describe_expected(expected_names)
     block = _enclosing_block(source, tok.line, tok.column)
     if expected_names == {"NAME"} and _previous_char(source, tok.line, tok.column)[:1].isdigit():
-        return Diagnostic("E-syntax", f"a unit is missing before '{text}'", span, text=text,
+        return Diagnostic(Code.SYNTAX, f"a unit is missing before '{text}'", span, text=text,
                           expected=_UNIT_EXAMPLES,
                           help="every quantity carries a unit, e.g. `sample 0.1 ms`")
     if tok.type == "NUMBER":
@@ -173,17 +174,17 @@ def _unexpected_token(err: UnexpectedToken, source: str, file: str) -> Diagnosti
         return kindless
     if expected_names == {_terminal_name("->")} and block == "circuit":
         return _unit_eaten_keyword(err, source, file) or _misspelled_circuit_field(err, source, file) or Diagnostic(
-            "E-syntax", f"unexpected '{text}'", span, text=text, expected="'->'")
+            Code.SYNTAX, f"unexpected '{text}'", span, text=text, expected="'->'")
     help_ = ""
     if tok.type == "NAME" or text[:1].isalpha():
         keywords = _expected_keywords(expected_names)
         help_ = suggest(text, keywords)
         if help_:
-            return Diagnostic("E-syntax", f"unknown field '{text}'", span, text=text,
+            return Diagnostic(Code.SYNTAX, f"unknown field '{text}'", span, text=text,
                               expected=expected, help=help_)
     if text in TOP_KEYWORDS and "RBRACE" in expected_names:
         help_ = "a '}' is missing: close the previous block before starting a new one"
-    return Diagnostic("E-syntax", f"unexpected '{text}'", span, text=text,
+    return Diagnostic(Code.SYNTAX, f"unexpected '{text}'", span, text=text,
                       expected=expected, help=help_)
 
 
@@ -209,7 +210,7 @@ def _edge_without_kind(tok, source: str, file: str):
         return None
     col = len(match.group(1)) + 1
     edge = match.group(2)
-    return Diagnostic("E-syntax", f"the edge `{edge}` has no kind",
+    return Diagnostic(Code.SYNTAX, f"the edge `{edge}` has no kind",
                       Span(file, row, col, row, col + len(edge)), text=edge,
                       expected=f"an edge kind ({EDGE_KIND_WORDS}) after the target level",
                       help=f"e.g. `{edge} charge`")
@@ -220,7 +221,7 @@ def _at_eof(expected_names, source: str, file: str) -> Diagnostic:
     help_ = ""
     if "RBRACE" in expected_names:
         help_ = "a block is not closed: add '}'"
-    return Diagnostic("E-syntax", "unexpected end of file", span, text="end of file",
+    return Diagnostic(Code.SYNTAX, "unexpected end of file", span, text="end of file",
                       expected=describe_expected(expected_names), help=help_)
 
 
@@ -234,7 +235,7 @@ def _misspelled_circuit_field(err: UnexpectedToken, source: str, file: str):
     if not help_:
         return None
     span = Span(file, line, col, line, col + len(word))
-    return Diagnostic("E-syntax", f"unknown field '{word}'", span, text=word,
+    return Diagnostic(Code.SYNTAX, f"unknown field '{word}'", span, text=word,
                       expected="a circuit field (supply, level, initial) or an edge `A -> B kind`",
                       help=help_)
 
@@ -249,7 +250,7 @@ def _unit_eaten_keyword(err: UnexpectedToken, source: str, file: str):
     if kw is None or kw[0] not in BLOCK_KEYWORDS["circuit"] or not _previous_char(source, kw[1], kw[2]).isdigit():
         return None
     word, line, col = kw
-    return Diagnostic("E-syntax", f"a unit is missing before '{word}'", Span(file, line, col, line, col + len(word)),
+    return Diagnostic(Code.SYNTAX, f"a unit is missing before '{word}'", Span(file, line, col, line, col + len(word)),
                       text=word, expected=_UNIT_EXAMPLES,
                       help="every quantity carries a unit, e.g. `level on 20 V`")
 
@@ -261,6 +262,6 @@ def _missing_unit(source: str, file: str, tok, block: str):
         return None
     word, line, col = prev
     span = Span(file, line, col, line, col + len(word))
-    return Diagnostic("E-syntax", f"a unit is missing before '{word}'", span, text=word,
+    return Diagnostic(Code.SYNTAX, f"a unit is missing before '{word}'", span, text=word,
                       expected=_UNIT_EXAMPLES,
                       help="every quantity carries a unit, e.g. `sample 0.1 ms`")

@@ -23,6 +23,7 @@ from pzc.diagnostics import NO_SPAN, DiagnosticSink, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
 from pzc.grammar.source import check_size
+from pzc.codes import Code
 
 PHYSICAL = {"inertia": "kg*m^2", "damping": "N*m*s/rad", "stiffness": "N*m/rad", "gain": "N*m/V"}
 TRANSFER = ("transfer", "output")
@@ -153,7 +154,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         end = span.end_column - 1 if span.end_line == span.line else len(line)
         return line[span.column - 1:end]
 
-    def error(self, code: str, message: str, span: Span, **kw) -> None:
+    def error(self, code: Code, message: str, span: Span, **kw) -> None:
         kw.setdefault("text", self.text(span))
         self.sink.error(code, message, span, **kw)
 
@@ -165,11 +166,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             self.sink.items.extend(err.diagnostics)
             return None
         if not math.isfinite(value):
-            self.error("E-value", "the value is not a finite number", quantity.value.span,
+            self.error(Code.NUMBER, "the value is not a finite number", quantity.value.span,
                        expected="a finite number")
             return None
         if not in_computed_range(value):
-            self.error("E-value", f"{what} is {value:.3g} {unit}, outside the range pzc computes with",
+            self.error(Code.NUMBER, f"{what} is {value:.3g} {unit}, outside the range pzc computes with",
                        quantity.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g} {unit}",
                        help="check the unit prefix and the exponent")
             return None
@@ -180,7 +181,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         every quantity (SI_MIN..SI_MAX or zero), or None after reporting it."""
         value = float(number.value)
         if not math.isfinite(value) or not in_computed_range(value):
-            self.error("E-value", f"{what} is {number.text}, outside the range pzc computes with",
+            self.error(Code.NUMBER, f"{what} is {number.text}, outside the range pzc computes with",
                        number.span, expected=f"zero or a magnitude between {SI_MIN:g} and {SI_MAX:g}",
                        help="check the exponent")
             return None
@@ -190,7 +191,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         value = self.si(quantity, unit, what)
         if value is not None and (value <= 0 if strict else value < 0):
             word = "positive" if strict else "zero or positive"
-            self.error("E-value", f"{what} must be {word}", quantity.span,
+            self.error(Code.SIGN, f"{what} must be {word}", quantity.span,
                        expected=f"a {word} quantity in {unit}")
             return None
         return value
@@ -200,7 +201,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         seen: dict[str, ast.Field] = {}
         for f in block.fields:
             if f.key in seen and f.key not in repeatable:
-                self.error("E-duplicate", f"'{f.key}' is given twice in {block.kind} '{block.name.text}'",
+                self.error(Code.DUPLICATE, f"'{f.key}' is given twice in {block.kind} '{block.name.text}'",
                            f.key_span, expected="each field at most once",
                            help=f"the first '{f.key}' is at line {seen[f.key].span.line}; remove one")
             seen.setdefault(f.key, f)
@@ -229,7 +230,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                 continue
             if block.name.text in found:
                 first = found[block.name.text]
-                self.error("E-duplicate", f"{kind} '{block.name.text}' is declared twice",
+                self.error(Code.DUPLICATE, f"{kind} '{block.name.text}' is declared twice",
                            block.name.span, expected=f"a unique {kind} name",
                            help=f"the first '{block.name.text}' is at line {first.span.line}; rename one")
                 continue
@@ -255,7 +256,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         missing = [k for k in FORMS[form] if k not in fields]
         for key in missing:
             hint = FIELD_HINT.get(key, "")
-            self.error("E-missing-field", f"{form} actuator '{block.name.text}' has no '{key}'",
+            self.error(Code.MISSING_FIELD, f"{form} actuator '{block.name.text}' has no '{key}'",
                        block.name.span, expected="the fields " + ", ".join(FORMS[form]),
                        help=f"add a line `{key} <value>{' ' + hint if hint else ''}`")
         if missing:
@@ -274,12 +275,12 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             if form is None:
                 form, first = f_form, f
             elif f_form != form:
-                self.error("E-value", f"'{f.key}' belongs to a {f_form} actuator, but "
+                self.error(Code.ACTUATOR_FORM, f"'{f.key}' belongs to a {f_form} actuator, but "
                            f"'{block.name.text}' is a {form} actuator (it has '{first.key}')",
                            f.key_span, expected=f"fields of a {form} actuator: {_words(FORMS[form])}",
                            help="an actuator is described in one way only; remove one of the two")
         if form is None:
-            self.error("E-missing-field", f"actuator '{block.name.text}' has no model",
+            self.error(Code.MISSING_FIELD, f"actuator '{block.name.text}' has no model",
                        block.name.span,
                        expected="inertia/damping/stiffness/gain, or transfer/output, or A/B/sample/states",
                        help="e.g. `transfer 64151 / (s^2 + 14*s + 40350)` with `output V`")
@@ -304,11 +305,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         v = {k: nominal for k, (nominal, _) in found.items()}
         ranges = tuple(r for _, r in found.values() if r is not None)
         if v["inertia"] is not None and v["inertia"] <= 0:
-            self.error("E-value", "inertia must be positive", fields["inertia"].value.span,
+            self.error(Code.SIGN, "inertia must be positive", fields["inertia"].value.span,
                        expected="a positive quantity in kg*m^2")
             return None
         if v["gain"] == 0:
-            self.error("E-value", "gain is zero: the input cannot move the actuator",
+            self.error(Code.ZERO_GAIN, "gain is zero: the input cannot move the actuator",
                        fields["gain"].value.span, expected="a nonzero quantity in N*m/V")
             return None
         if any(x is None for x in v.values()):
@@ -322,7 +323,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         try:
             num, den = (_trim(p) for p in rational(expr))
         except _TransferError as err:
-            self.error("E-transfer", str(err), err.node.span, expected=err.expected, help=err.help)
+            self.error(Code.TRANSFER, str(err), err.node.span, expected=err.expected, help=err.help)
             return None
         if not self.proper(expr, num, den):
             return None
@@ -332,7 +333,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         num = num / den[0] * units.si_factor(out_unit)
         den = den / den[0]
         if not max(np.max(np.abs(num)), np.max(np.abs(den))) <= SI_MAX:  # e.g. 1e308 or 1e-300*s^2
-            self.error("E-transfer", "the transfer function's coefficients (denominator made monic) "
+            self.error(Code.TRANSFER, "the transfer function's coefficients (denominator made monic) "
                        f"exceed {SI_MAX:g}", expr.span, expected=f"coefficients within ±{SI_MAX:g} "
                        "once the leading denominator coefficient is 1", help="check the exponents")
             return None
@@ -341,17 +342,17 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
 
     def proper(self, expr, num, den) -> bool:
         if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-            self.error("E-transfer", "the transfer function has non-finite coefficients", expr.span,
+            self.error(Code.TRANSFER, "the transfer function has non-finite coefficients", expr.span,
                        expected="finite coefficients")
             return False
         if _is_zero(num):
-            self.error("E-transfer", "the numerator is zero: the input does not move the output",
+            self.error(Code.TRANSFER, "the numerator is zero: the input does not move the output",
                        expr.span, expected="a nonzero numerator")
             return False
         dn, dd = len(num) - 1, len(den) - 1
         if dn >= dd:
             kind = "biproper" if dn == dd else "not proper"
-            self.error("E-transfer", f"the transfer function is {kind} (numerator degree {dn}, "
+            self.error(Code.TRANSFER, f"the transfer function is {kind} (numerator degree {dn}, "
                        f"denominator degree {dd})", expr.span,
                        expected="a strictly proper transfer function (numerator degree < denominator degree)",
                        help="the final output would depend on the input after the horizon; "
@@ -388,13 +389,13 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def matrix(self, array: ast.Array) -> Optional[np.ndarray]:
         rows = [self.numbers(r) if isinstance(r, ast.Array) else None for r in array.items]
         if not rows or any(r is None for r in rows):
-            self.error("E-matrix", "A must be a matrix: a list of rows of numbers", array.span,
+            self.error(Code.MATRIX, "A must be a matrix: a list of rows of numbers", array.span,
                        expected="a square matrix such as [[0.98, 1e-4], [-270, 0.95]]")
             return None
         n = len(rows)
         for row, item in zip(rows, array.items):
             if len(row) != n:
-                self.error("E-matrix", f"A has {n} rows, but this row has {len(row)} entries",
+                self.error(Code.MATRIX, f"A has {n} rows, but this row has {len(row)} entries",
                            item.span, expected=f"a square {n}x{n} matrix: {n} entries per row")
                 return None
         return np.array(rows, dtype=float)
@@ -406,11 +407,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             if rows and all(r is not None and len(r) == 1 for r in rows):
                 flat = [r[0] for r in rows]
         if not flat:
-            self.error("E-matrix", "B must be a vector of numbers", array.span,
+            self.error(Code.MATRIX, "B must be a vector of numbers", array.span,
                        expected="a vector such as [1.27e-4, 2.53] or a column [[1.27e-4], [2.53]]")
             return None
         if n is not None and len(flat) != n:
-            self.error("E-matrix", f"B has {len(flat)} entries, but A is {n}x{n}", array.span,
+            self.error(Code.MATRIX, f"B has {len(flat)} entries, but A is {n}x{n}", array.span,
                        expected=f"a vector of {n} entries")
             return None
         return np.array(flat, dtype=float)
@@ -420,7 +421,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         out, seen = [], set()
         for decl in field.value:
             if decl.name.text in seen:
-                self.error("E-duplicate", f"state '{decl.name.text}' is declared twice", decl.name.span,
+                self.error(Code.DUPLICATE, f"state '{decl.name.text}' is declared twice", decl.name.span,
                            expected="distinct state names")
                 return None
             seen.add(decl.name.text)
@@ -429,7 +430,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                 return None
             out.append((model.SignalInfo(decl.name.text, units.si_text(unit)), units.si_factor(unit)))
         if n is not None and len(out) != n:
-            self.error("E-matrix", f"{len(out)} states are declared, but A is {n}x{n}", field.span,
+            self.error(Code.MATRIX, f"{len(out)} states are declared, but A is {n}x{n}", field.span,
                        expected=f"one state (name and unit) per row of A: {n} states")
             return None
         return out
@@ -439,7 +440,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         fields = self.single_fields(block, repeatable=("level", "edge", "node", "mode", "next"))
         supply = None
         if "supply" not in fields:
-            self.error("E-missing-field", f"circuit '{block.name.text}' has no 'supply'", block.name.span,
+            self.error(Code.MISSING_FIELD, f"circuit '{block.name.text}' has no 'supply'", block.name.span,
                        expected="a supply voltage", help="add a line `supply 20 V`")
         else:
             supply = self.positive(fields["supply"].value, "V", "the supply voltage")
@@ -474,7 +475,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                                                      (decl.action.text, decl.source.text))
                 continue
             if decl.name.text in levels:
-                self.error("E-duplicate", f"level '{decl.name.text}' is declared twice", decl.name.span,
+                self.error(Code.DUPLICATE, f"level '{decl.name.text}' is declared twice", decl.name.span,
                            expected="distinct level names",
                            help=f"the first '{decl.name.text}' is at line {levels[decl.name.text].span.line}")
                 ok = False
@@ -485,14 +486,14 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             if volts is None:  # keep the name so edges to it are not "unknown"
                 ok, volts = False, 0.0
             elif supply is not None and volts > supply * (1 + 1e-12):
-                self.error("E-value", f"level '{decl.name.text}' ({volts:g} V) is above the supply "
+                self.error(Code.LEVEL, f"level '{decl.name.text}' ({volts:g} V) is above the supply "
                            f"({supply:g} V)", decl.voltage.span,
                            expected=f"a voltage between 0 V and the supply {supply:g} V")
                 ok = False
             levels[decl.name.text] = model.Level(decl.name.text, volts, f.span)
         ok &= self.computed_levels_acyclic(levels)
         if len(levels) < 2:
-            self.error("E-value", f"circuit '{block.name.text}' has {len(levels)} level(s)",
+            self.error(Code.LEVEL, f"circuit '{block.name.text}' has {len(levels)} level(s)",
                        block.name.span, expected="at least two levels",
                        help="e.g. `level off 0 V` and `level on 20 V`")
             return None, False
@@ -509,7 +510,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                 continue
             key = (e.source.text, e.target.text)
             if key in seen:
-                self.error("E-duplicate", f"edge {key[0]} -> {key[1]} is declared twice", f.span,
+                self.error(Code.DUPLICATE, f"edge {key[0]} -> {key[1]} is declared twice", f.span,
                            expected="each edge once", help=f"the first is at line {seen[key]}")
                 ok = False
                 continue
@@ -521,16 +522,16 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         ok = True
         for end in (e.source, e.target):
             if end.text not in levels:
-                self.error("E-unknown-name", f"unknown level '{end.text}'", end.span,
+                self.error(Code.UNKNOWN_NAME, f"unknown level '{end.text}'", end.span,
                            expected="one of: " + ", ".join(levels), help=suggest(end.text, levels))
                 ok = False
         if e.kind.text not in model.EDGE_KINDS:
-            self.error("E-unknown-name", f"unknown edge kind '{e.kind.text}'", e.kind.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown edge kind '{e.kind.text}'", e.kind.span,
                        expected="one of: " + ", ".join(model.EDGE_KINDS),
                        help=suggest(e.kind.text, model.EDGE_KINDS))
             ok = False
         if ok and e.source.text == e.target.text:
-            self.error("E-value", f"edge from '{e.source.text}' to itself", e.span,
+            self.error(Code.SELF_EDGE, f"edge from '{e.source.text}' to itself", e.span,
                        expected="an edge between two different levels",
                        help="holding a level is always allowed; remove this edge")
             ok = False
@@ -542,7 +543,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return min(fixed, key=lambda lv: lv.voltage or 0.0).name
         name = field.value
         if name.text not in levels:
-            self.error("E-unknown-name", f"unknown level '{name.text}'", name.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown level '{name.text}'", name.span,
                        expected="one of: " + ", ".join(levels), help=suggest(name.text, levels))
             return None
         return name.text
@@ -554,7 +555,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         reach = nx.descendants(graph, initial) | {initial}
         for name, level in levels.items():
             if name not in reach:
-                self.error("E-unreachable", f"level '{name}' cannot be reached from the initial "
+                self.error(Code.UNREACHABLE, f"level '{name}' cannot be reached from the initial "
                            f"level '{initial}'", level.span, text=name,
                            expected=f"a path of edges from '{initial}' to '{name}'",
                            help=f"add an edge, e.g. `{initial} -> {name} charge`")
@@ -595,14 +596,14 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
         refs = [f.value for f in block.all("actuator")]
         if not refs:
-            self.error("E-missing-field", f"task '{block.name.text}' names no actuator", block.name.span,
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' names no actuator", block.name.span,
                        expected="a line `actuator NAME`", help=self.name_help("actuator", ""))
             return []
         spans["actuator"] = block.all("actuator")[0].span
         out, seen = [], {}
         for ref in refs:
             if ref.name.text in seen:
-                self.error("E-duplicate", f"actuator '{ref.name.text}' is attached twice", ref.span,
+                self.error(Code.DUPLICATE, f"actuator '{ref.name.text}' is attached twice", ref.span,
                            expected="each actuator block once",
                            help="declare a second actuator block for the second actuator")
                 out.append((None, ref))
@@ -610,7 +611,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             seen[ref.name.text] = ref
             act = self.actuators.get(ref.name.text)
             if act is None and ref.name.text not in self.declared["actuator"]:
-                self.error("E-unknown-name", f"unknown actuator '{ref.name.text}'", ref.name.span,
+                self.error(Code.UNKNOWN_NAME, f"unknown actuator '{ref.name.text}'", ref.name.span,
                            expected="the name of a declared actuator",
                            help=self.name_help("actuator", ref.name.text))
             out.append((act, ref))
@@ -621,7 +622,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if not isinstance(circ, model.ModeCircuit):
             extra = [ref for _, ref in drives if ref.node is not None] + [ref for _, ref in drives[1:]]
             if extra:
-                self.error("E-circuit-form", f"circuit '{circ.name}' has fixed levels: it drives one "
+                self.error(Code.CIRCUIT_FORM, f"circuit '{circ.name}' has fixed levels: it drives one "
                            "actuator", extra[0].span,
                            expected="one `actuator NAME` line",
                            help="attach several actuators to a circuit with nodes (`node u`, `node us`)")
@@ -631,16 +632,16 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         for i, (act, ref) in enumerate(drives):
             node = ref.node.text if ref.node is not None else (names[0] if i == 0 else None)
             if node is None:
-                self.error("E-missing-field", f"actuator '{ref.name.text}' is not attached to a node",
+                self.error(Code.MISSING_FIELD, f"actuator '{ref.name.text}' is not attached to a node",
                            ref.span, expected=f"`actuator {ref.name.text} at NODE`",
                            help="nodes of the circuit: " + ", ".join(names))
                 ok = False
             elif node not in names:
-                self.error("E-unknown-name", f"unknown node '{node}'", ref.node.span,
+                self.error(Code.UNKNOWN_NAME, f"unknown node '{node}'", ref.node.span,
                            expected="one of: " + ", ".join(names), help=suggest(node, names))
                 ok = False
             elif node in used:
-                self.error("E-duplicate", f"node '{node}' already drives actuator '{used[node]}'",
+                self.error(Code.DUPLICATE, f"node '{node}' already drives actuator '{used[node]}'",
                            ref.span, expected="one actuator per node")
                 ok = False
             else:
@@ -650,7 +651,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def models_fit(self, drives, circ, start, sample, spans) -> bool:
         """What only the task's combination of actuators, circuit and sample decides, checked
         here so that `pzc check` reports it: a start the model can express, a resampling
-        that exists, a recovery loop that rings."""
+        that exists, a recovery loop that rings, node capacitances (pzc.task.from_modes)."""
         ok = True
         for i, (act, _) in enumerate(drives):
             own = ("", act.name) if i == 0 else (act.name,)
@@ -658,6 +659,8 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             ok &= self.resampling_exists(act, sample, spans.get("sample", act.span))
         if isinstance(circ, model.Circuit):
             ok &= self.recovery_loop_rings(circ, drives[0][0])
+        else:
+            ok &= self.mode_circuit_fits(drives, circ)
         return ok
 
     def start_expressible(self, act, start) -> bool:
@@ -667,7 +670,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return True
         moving = [sv for sv in start if sv.value != 0.0]
         for sv in moving:
-            self.error("E-value", "a transfer function with zeros can only start at rest", sv.span,
+            self.error(Code.START, "a transfer function with zeros can only start at rest", sv.span,
                        expected=f"`start {sv.signal} 0 ...` or no start line",
                        help=f"actuator '{act.name}' has a numerator with s: its signals do not "
                        "determine its state; give it as physical parameters or matrices to start elsewhere")
@@ -683,7 +686,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         try:
             discrete_to_continuous(np.array(act.A, float), np.array(act.B, float), act.sample)
         except ValueError as exc:
-            self.error("E-value", f"actuator '{act.name}' cannot be run at {sample:g} s: {exc}",
+            self.error(Code.RESAMPLING, f"actuator '{act.name}' cannot be run at {sample:g} s: {exc}",
                        span, expected=f"the actuator's sample time {act.sample:g} s, or one its "
                        "matrices can be resampled to", help="remove the task's `sample` line or give "
                        "the matrices at the task's sample time")
@@ -708,7 +711,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         for f in block.all("disturbance"):
             d: ast.DisturbanceDecl = f.value
             if d.what in seen:
-                self.error("E-duplicate", f"'disturbance {d.what}' is given twice", f.span,
+                self.error(Code.DUPLICATE, f"'disturbance {d.what}' is given twice", f.span,
                            expected=f"one `disturbance {d.what}` line",
                            help=f"the first is at line {seen[d.what]}")
                 return None
@@ -729,7 +732,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if d.what == "seed":
             n = d.value.value
             if not float(n).is_integer() or n < 0:
-                self.error("E-value", f"seed {d.value.text} is not a whole number >= 0", d.value.span,
+                self.error(Code.WHOLE, f"seed {d.value.text} is not a whole number >= 0", d.value.span,
                            expected="a whole number, e.g. 3")
                 return None
             return int(n)
@@ -742,7 +745,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         spans["energy"] = field.span
         word = field.value.text
         if word not in model.ENERGY_CONVENTIONS:
-            self.error("E-unknown-name", f"unknown energy convention '{word}'", field.value.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown energy convention '{word}'", field.value.span,
                        expected="drawn (C·Vs·Δu, what a constant-voltage supply delivers) or "
                        "quadratic (C·Δ(u²), thesis eq 3.12)",
                        help=suggest(word, model.ENERGY_CONVENTIONS))
@@ -752,7 +755,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def reference(self, block, fields, kind, known: dict, spans):
         field = fields.get(kind)
         if field is None:
-            self.error("E-missing-field", f"task '{block.name.text}' names no {kind}", block.name.span,
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' names no {kind}", block.name.span,
                        expected=f"a line `{kind} NAME`", help=self.name_help(kind, ""))
             return None
         spans[kind] = field.span
@@ -760,7 +763,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if name.text in known:
             return known[name.text]
         if name.text not in self.declared[kind]:
-            self.error("E-unknown-name", f"unknown {kind} '{name.text}'", name.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown {kind} '{name.text}'", name.span,
                        expected=f"the name of a declared {kind}", help=self.name_help(kind, name.text))
         return None  # declared but broken: its own errors are already reported
 
@@ -778,18 +781,18 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             spans["sample"] = spans["sample_default"] = act.span  # from the actuator
             return act.sample
         if act is not None:
-            self.error("E-missing-field", f"task '{block.name.text}' has no 'sample'", block.name.span,
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' has no 'sample'", block.name.span,
                        expected="a sample time", help="add a line such as `sample 0.1 ms`")
         return None
 
     def steps(self, block, fields, sample, spans) -> Optional[int]:
         has_h, has_s = "horizon" in fields, "steps" in fields
         if has_h and has_s:
-            self.error("E-duplicate", "both 'horizon' and 'steps' are given", fields["steps"].key_span,
+            self.error(Code.DUPLICATE, "both 'horizon' and 'steps' are given", fields["steps"].key_span,
                        expected="exactly one of horizon or steps", help="remove one of the two")
             return None
         if not (has_h or has_s):
-            self.error("E-missing-field", f"task '{block.name.text}' has no 'horizon' or 'steps'",
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' has no 'horizon' or 'steps'",
                        block.name.span, expected="`horizon <time>` or `steps <count>`",
                        help="add a line such as `horizon 2 ms` or `steps 20`")
             return None
@@ -799,11 +802,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
 
     def step_count(self, number: ast.Number) -> Optional[int]:
         if not float(number.value).is_integer():
-            self.error("E-value", f"steps {number.text} is not a whole number", number.span,
+            self.error(Code.WHOLE, f"steps {number.text} is not a whole number", number.span,
                        expected="a whole number of steps, e.g. 20")
             return None
         if number.value <= 0:
-            self.error("E-horizon", "zero horizon" if number.value == 0 else "negative horizon",
+            self.error(Code.HORIZON, "zero horizon" if number.value == 0 else "negative horizon",
                        number.span, expected="at least 1 step")
             return None
         return self.within_limit(number.value, number.span)
@@ -815,7 +818,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         help_ = "shorten the horizon, or sample more slowly"
         if sample is not None:
             help_ += f" (at {sample:g} s per sample, {MAX_STEPS} steps are {MAX_STEPS * sample:g} s)"
-        self.error("E-limit", f"the horizon has {steps:.6g} steps, more than the {MAX_STEPS} pzc "
+        self.error(Code.LIMIT, f"the horizon has {steps:.6g} steps, more than the {MAX_STEPS} pzc "
                    "compiles", span, expected=f"at most {MAX_STEPS} steps", help=help_)
         return None
 
@@ -824,7 +827,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if value is None:
             return None
         if value <= 0:
-            self.error("E-horizon", "zero horizon" if value == 0 else "negative horizon",
+            self.error(Code.HORIZON, "zero horizon" if value == 0 else "negative horizon",
                        quantity.span, expected="a positive time, at least one sample")
             return None
         if sample is None:
@@ -835,7 +838,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         k = round(ratio)
         if k >= 1 and abs(ratio - k) <= 1e-9 * max(1.0, ratio):
             return int(k)
-        self.error("E-horizon", f"horizon is not a whole number of samples ({ratio:.6g} samples "
+        self.error(Code.HORIZON, f"horizon is not a whole number of samples ({ratio:.6g} samples "
                    f"of {sample:g} s)", quantity.span,
                    expected="an integer multiple of the sample time",
                    help=self.horizon_help(quantity, sample, ratio))
@@ -854,7 +857,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if owner is not None:
             if owner.text not in signals or owner.text in ("", "circuit"):
                 known = [k for k in signals if k not in ("", "circuit")]
-                self.error("E-unknown-name", f"'{owner.text}' is not an actuator of this task", owner.span,
+                self.error(Code.UNKNOWN_NAME, f"'{owner.text}' is not an actuator of this task", owner.span,
                            expected="one of: " + ", ".join(known), help=suggest(owner.text, known))
                 return None
             table = signals[owner.text]
@@ -866,7 +869,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if name.text in table:
             return key, table[name.text]
         choices = list(table) + (list(signals.get("circuit", {})) if nodes and owner is None else [])
-        self.error("E-unknown-name", f"unknown signal '{name.text}'", name.span,
+        self.error(Code.UNKNOWN_NAME, f"unknown signal '{name.text}'", name.span,
                    expected="one of: " + ", ".join(choices), help=suggest(name.text, choices))
         return None
 
@@ -883,7 +886,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                 owner, info = found
                 label = f"{owner}.{info.name}" if owner else info.name
                 if label in seen:
-                    self.error("E-duplicate", f"start value of '{label}' is given twice", item.span,
+                    self.error(Code.DUPLICATE, f"start value of '{label}' is given twice", item.span,
                                expected="each signal once", help=f"the first is at line {seen[label]}")
                     continue
                 seen[label] = item.span.line
@@ -897,7 +900,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def final(self, block, signals, spans) -> Optional[tuple]:
         lines = block.all("final")
         if not lines:
-            self.error("E-missing-field", f"task '{block.name.text}' has no 'final'", block.name.span,
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' has no 'final'", block.name.span,
                        expected="at least one `final SIGNAL value +- tolerance` line",
                        help="e.g. `final theta 0.3 rad +- 0.03 rad`")
             return None
@@ -919,7 +922,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         owner, info = found
         label = f"{owner}.{info.name}" if owner else info.name
         if label in seen:
-            self.error("E-duplicate", f"'final {label}' is given twice", f.span,
+            self.error(Code.DUPLICATE, f"'final {label}' is given twice", f.span,
                        expected="one final box per signal", help=f"the first is at line {seen[label]}")
             return None
         seen[label] = f.span.line
@@ -928,7 +931,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return None if target is None else model.FinalBox(info.name, target, math.inf, f.span, owner)
         tol = self.si(decl.tolerance, info.unit, f"the tolerance of {info.name}")
         if tol is not None and tol <= 0:
-            self.error("E-value", "the tolerance must be positive", decl.tolerance.span,
+            self.error(Code.SIGN, "the tolerance must be positive", decl.tolerance.span,
                        expected=f"a positive quantity in {info.unit}",
                        help="a box of zero width is almost never reachable exactly; allow a margin")
             return None
@@ -939,11 +942,11 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def objective(self, block, fields, act, circ, spans) -> Optional[model.Objective]:
         given = [fields[k] for k in ("minimize", "maximize") if k in fields]
         if not given:
-            self.error("E-missing-field", f"task '{block.name.text}' has no objective", block.name.span,
+            self.error(Code.MISSING_FIELD, f"task '{block.name.text}' has no objective", block.name.span,
                        expected="`minimize energy`, `minimize switches`, `minimize error` or `maximize final NODE`")
             return None
         if len(given) > 1:
-            self.error("E-duplicate", "both 'minimize' and 'maximize' are given", given[1].key_span,
+            self.error(Code.DUPLICATE, "both 'minimize' and 'maximize' are given", given[1].key_span,
                        expected="one objective", help="remove one of the two")
             return None
         field = given[0]
@@ -954,15 +957,22 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             return None
         kind = field.value
         if kind.text not in model.OBJECTIVES:
-            self.error("E-unknown-name", f"unknown objective '{kind.text}'", kind.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown objective '{kind.text}'", kind.span,
                        expected="one of: " + ", ".join(model.OBJECTIVES),
                        help=suggest(kind.text, model.OBJECTIVES))
             return None
         if kind.text == "energy" and act is not None and act.electrical.capacitance is None:
-            self.error("E-missing-field", f"minimize energy needs the capacitance of actuator '{act.name}'",
+            self.error(Code.MISSING_FIELD, f"minimize energy needs the capacitance of actuator '{act.name}'",
                        field.span, expected="an actuator with a capacitance",
                        help="give the actuator a capacitance (e.g. `capacitance 1 nF`) or use "
                        "`minimize switches`")
+            return None
+        if kind.text == "error" and isinstance(circ, model.ModeCircuit):
+            # the mode DP and the mode IR have no quadratic objective (pzc.task.from_modes)
+            self.error(Code.CIRCUIT_FORM, f"`minimize error` is not supported on circuit '{circ.name}' "
+                       "with nodes and modes (thesis Case 2) yet", field.span,
+                       expected="`minimize energy`, `minimize switches` or `maximize final NODE`, or a "
+                       "circuit with fixed levels for `minimize error`")
             return None
         return model.Objective(kind.text, "minimize", field.span)
 
@@ -972,13 +982,13 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         if circ is None:
             return None
         if not isinstance(circ, model.ModeCircuit):
-            self.error("E-circuit-form", f"`{field.key} final` needs a circuit with nodes", field.span,
+            self.error(Code.CIRCUIT_FORM, f"`{field.key} final` needs a circuit with nodes", field.span,
                        expected="`minimize energy` or `minimize switches` for a circuit with fixed levels",
                        help="declare the circuit with `node` and `mode` lines (thesis Case 2)")
             return None
         names = [n.name for n in circ.nodes]
         if node.text not in names:
-            self.error("E-unknown-name", f"unknown node '{node.text}'", node.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown node '{node.text}'", node.span,
                        expected="one of: " + ", ".join(names), help=suggest(node.text, names))
             return None
         return model.Objective("final", field.key, field.span, node.text)
@@ -990,12 +1000,12 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         spans["limit"] = field.span
         decl: ast.LimitDecl = field.value
         if decl.what.text != "charges":
-            self.error("E-unknown-name", f"unknown limit '{decl.what.text}'", decl.what.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown limit '{decl.what.text}'", decl.what.span,
                        expected="charges", help=suggest(decl.what.text, ["charges"]))
             return False
         n = decl.count.value
         if not float(n).is_integer() or n < 0:
-            self.error("E-value", f"limit {decl.count.text} is not a whole number >= 0", decl.count.span,
+            self.error(Code.WHOLE, f"limit {decl.count.text} is not a whole number >= 0", decl.count.span,
                        expected="a whole number of charges, e.g. 1")
             return False
         return int(n)

@@ -19,6 +19,7 @@ from pzc.semantic import model
 from pzc.task.recovery import NotUnderdamped, RecoveryLoop
 from pzc.diagnostics import PzcError, suggest
 from pzc.grammar import ast
+from pzc.codes import Code
 
 COMPONENT_KEYS = ("storage", "inductance", "resistance", "diode")
 GENERIC_MU = math.e / 5  # 0.5437: no simple expression of it is zero
@@ -34,7 +35,7 @@ class CircuitChecks:
         has_modes = [f for f in block.fields if f.key in _MODE_FIELDS]
         has_levels = [f for f in block.fields if f.key in _LEVEL_FIELDS]
         if has_modes and has_levels:
-            self.error("E-circuit-form", f"circuit '{block.name.text}' mixes levels and modes",
+            self.error(Code.CIRCUIT_FORM, f"circuit '{block.name.text}' mixes levels and modes",
                        has_modes[0].key_span,
                        expected="either `level`/edge lines (fixed levels, thesis Case 1) or "
                        "`node`/`mode` lines (circuit state, Case 2)",
@@ -60,24 +61,24 @@ class CircuitChecks:
     def computed_level(self, block, decl: ast.ComputedLevel, declared, comps) -> bool:
         ok = True
         if decl.action.text not in model.LEVEL_ACTIONS:
-            self.error("E-unknown-name", f"unknown recovery action '{decl.action.text}'", decl.action.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown recovery action '{decl.action.text}'", decl.action.span,
                        expected="transfer or return", help=suggest(decl.action.text, model.LEVEL_ACTIONS))
             ok = False
         if decl.source.text not in declared:
-            self.error("E-unknown-name", f"unknown level '{decl.source.text}'", decl.source.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown level '{decl.source.text}'", decl.source.span,
                        expected="a level declared above", help=suggest(decl.source.text, declared))
             ok = False
         elif decl.action.text == "return":
             src = declared[decl.source.text]
             if not (isinstance(src, ast.ComputedLevel) and src.action.text == "transfer"):
-                self.error("E-value", f"'{decl.source.text}' leaves nothing in the storage to return",
+                self.error(Code.LEVEL, f"'{decl.source.text}' leaves nothing in the storage to return",
                            decl.source.span, expected="a level reached by a transfer "
                            "(`level X after transfer from ...`)",
                            help="the storage holds charge only after a transfer (thesis Fig 3.3)")
                 ok = False
         missing = [k for k in ("inductance", "storage") if getattr(comps, k) is None]
         if missing:
-            self.error("E-missing-field", f"level '{decl.name.text}' is computed from the recovery "
+            self.error(Code.MISSING_FIELD, f"level '{decl.name.text}' is computed from the recovery "
                        f"loop, but circuit '{block.name.text}' has no {' or '.join(missing)}",
                        decl.span, expected="`storage`, `inductance` (and `resistance`) lines",
                        help="add e.g. `storage 1 nF` and `inductance 1 mH`, or give the level in volts")
@@ -94,7 +95,7 @@ class CircuitChecks:
             members = sorted(cycle, key=lambda name: levels[name].span.line)
             first, rest = levels[members[0]], [levels[name] for name in members[1:]]
             others = "; ".join(f"line {lv.span.line}: `{self.text(lv.span)}`" for lv in rest)
-            self.error("E-value", "computed levels refer to each other in a cycle: "
+            self.error(Code.LEVEL_CYCLE, "computed levels refer to each other in a cycle: "
                        + ", ".join(members), first.span,
                        expected="each computed level computed from a level given in volts, "
                        "directly or through other computed levels",
@@ -112,7 +113,7 @@ class CircuitChecks:
         if not computed or comps.inductance is None or comps.storage is None:
             return True
         if capacitance is None:
-            self.error("E-missing-field", f"level '{computed[0].name}' is computed from the recovery "
+            self.error(Code.MISSING_FIELD, f"level '{computed[0].name}' is computed from the recovery "
                        f"loop, which needs the capacitance of actuator '{act.name}'", computed[0].span,
                        expected="an actuator with a capacitance",
                        help=f"give actuator '{act.name}' a capacitance (e.g. `capacitance 1 nF`) "
@@ -122,11 +123,104 @@ class CircuitChecks:
             RecoveryLoop(comps.inductance, comps.resistance, capacitance, comps.storage).beta
         except NotUnderdamped as exc:
             span = comps.resistance_span if comps.resistance_span.line else comps.span
-            self.error("E-value", str(exc), span, expected="an underdamped loop: R² < 4L/Ceq, "
+            self.error(Code.OVERDAMPED, str(exc), span, expected="an underdamped loop: R² < 4L/Ceq, "
                        f"with Ceq the series capacitance of actuator '{act.name}' and the storage",
                        help="lower the resistance, or raise the inductance")
             return False
         return True
+
+    # -- Case 2: what the task's actuators decide (pzc.task.from_modes builds from it) --------
+    def mode_circuit_fits(self, drives, circ: model.ModeCircuit) -> bool:
+        """A circuit with nodes, given the task's actuators: every node has a capacitance,
+        every recovery loop rings (eq 3.6), a leaky node is held only by the supply or
+        ground (docs/energy.md "Case 2"). Checked here so that `pzc check` reports it."""
+        caps = self.node_capacitances(drives, circ)
+        if caps is None or not self.mode_loops_ring(circ, caps):
+            return False
+        return self.leaky_holds_sourced(drives, circ, caps)
+
+    @staticmethod
+    def drive_nodes(drives, circ: model.ModeCircuit) -> dict:
+        """{node index: actuator}; a first actuator without ``at`` is on the first node."""
+        return {circ.node_index(ref.node.text) if ref.node is not None else 0: act
+                for act, ref in drives}
+
+    def node_capacitances(self, drives, circ: model.ModeCircuit) -> Optional[list]:
+        """Each node's capacitance: the attached actuator's, else the node's own."""
+        attached, caps, ok = self.drive_nodes(drives, circ), [], True
+        for i, node in enumerate(circ.nodes):
+            act = attached.get(i)
+            c_act = act.electrical.capacitance if act is not None else None
+            if c_act is not None and node.capacitance is not None and \
+                    abs(c_act - node.capacitance) > 1e-9 * c_act:
+                self.error(Code.NODE_CAPACITANCE, f"node '{node.name}' is declared with "
+                           f"{node.capacitance:g} F but actuator '{act.name}' on it has {c_act:g} F",
+                           node.span, expected=f"no capacitance on the node (it takes the actuator's) "
+                           f"or {c_act:g} F")
+                ok = False
+            cap = c_act if c_act is not None else node.capacitance
+            if cap is None:
+                self.error(Code.NODE_CAPACITANCE, f"node '{node.name}' has no capacitance: give it one "
+                           f"(`node {node.name} 1 nF`) or attach an actuator with a capacitance",
+                           node.span, expected=f"`node {node.name} CAPACITANCE` or "
+                           f"`actuator NAME at {node.name}` in the task")
+                ok = False
+            caps.append(cap)
+        return caps if ok else None
+
+    def mode_loops_ring(self, circ: model.ModeCircuit, caps: list) -> bool:
+        """The loop between the first two nodes (it defines ``mu``) and the loop of each
+        exchange must be underdamped; each pair of nodes is reported once."""
+        comps, names = circ.components, [n.name for n in circ.nodes]
+        if not comps.has_loop:
+            return True
+        pairs = {}  # (i, j) -> span of the first line that needs this loop
+        if len(names) >= 2:
+            pairs[(0, 1)] = comps.resistance_span if comps.resistance_span.line else comps.span
+        for mode in circ.modes:
+            for s in mode.statements:
+                if isinstance(s, model.ModeExchange):
+                    i, j = sorted((names.index(s.source), names.index(s.target)))
+                    pairs.setdefault((i, j), s.span)
+        ok = True
+        for (i, j), span in pairs.items():
+            try:
+                RecoveryLoop(comps.inductance, comps.resistance, caps[i], caps[j]).beta
+            except NotUnderdamped as exc:
+                self.error(Code.OVERDAMPED, str(exc), span, expected="an underdamped loop: R² < 4L/Ceq, "
+                           f"with Ceq the series capacitance of nodes '{names[i]}' and '{names[j]}'",
+                           help="lower the resistance, or raise the inductance")
+                ok = False
+        return ok
+
+    def leaky_holds_sourced(self, drives, circ: model.ModeCircuit, caps: list) -> bool:
+        """A mode that sets a leaky actuator's node to a constant holds it from a source for
+        the whole sample; pzc charges that hold to the supply (Vs²/R·Ts, eq 3.13) or to
+        nothing (ground), so any other constant is refused."""
+        leaky = {i for i, act in self.drive_nodes(drives, circ).items() if act.electrical.leakage}
+        if not leaky:
+            return True
+        names = tuple(n.name for n in circ.nodes)
+        comps = circ.components
+        mu = RecoveryLoop(comps.inductance, comps.resistance, caps[0], caps[1], comps.diode).mu \
+            if comps.has_loop and len(names) >= 2 else None
+        env = {"supply": circ.supply, "diode": comps.diode, "mu": mu}
+        ok = True
+        for mode in circ.modes:
+            for s in mode.statements:
+                if not isinstance(s, model.ModeAssign) or names.index(s.target) not in leaky \
+                        or affine.is_supply(s.expr):
+                    continue
+                row = affine.evaluate(s.expr, names, env)
+                if not row.coeffs.any() and row.const != 0.0:
+                    self.error(Code.LEAKY_HOLD, f"mode '{mode.name}' holds node '{s.target}' at "
+                               f"{row.const:g} V from a source that is neither the supply nor ground, "
+                               "so the hold loss through the actuator's leakage has no source pzc "
+                               "could charge it to", s.span, expected=f"`{s.target} = supply` or "
+                               f"`{s.target} = 0 V` in a mode that holds a leaky node, or no "
+                               "`leakage` on the actuator")
+                    ok = False
+        return ok
 
     # -- Case 2: nodes, modes, mode graph ---------------------------------------------------
     def mode_circuit(self, block: ast.Block, fields, supply, comps) -> Optional[model.ModeCircuit]:
@@ -147,7 +241,7 @@ class CircuitChecks:
         for f in block.all(key):
             d = f.value
             if d.name.text in seen:
-                self.error("E-duplicate", f"{what} '{d.name.text}' is declared twice", d.name.span,
+                self.error(Code.DUPLICATE, f"{what} '{d.name.text}' is declared twice", d.name.span,
                            expected=f"distinct {what} names")
                 continue
             seen.add(d.name.text)
@@ -161,7 +255,7 @@ class CircuitChecks:
             cap = None if d.capacitance is None else self.positive(d.capacitance, "F", "a node capacitance")
             out[d.name.text] = model.Node(d.name.text, cap, d.span)
         if not out:
-            self.error("E-missing-field", f"circuit '{block.name.text}' has modes but no nodes",
+            self.error(Code.MISSING_FIELD, f"circuit '{block.name.text}' has modes but no nodes",
                        block.name.span, expected="`node u` (the actuator) and e.g. `node us 1 nF`")
             return None
         return out if ok else None
@@ -175,7 +269,7 @@ class CircuitChecks:
             if mode is not None:
                 out[d.name.text] = mode
         if not block.all("mode"):
-            self.error("E-missing-field", f"circuit '{block.name.text}' has nodes but no modes",
+            self.error(Code.MISSING_FIELD, f"circuit '{block.name.text}' has nodes but no modes",
                        block.name.span, expected="`mode NAME KIND { node = ..., ... }` lines")
             return None
         return out if ok else None
@@ -183,7 +277,7 @@ class CircuitChecks:
     def mode(self, d: ast.ModeDecl, nodes, supply, comps) -> Optional[model.ModeDef]:
         ok = True
         if d.kind.text not in model.MODE_KINDS:
-            self.error("E-unknown-name", f"unknown mode kind '{d.kind.text}'", d.kind.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown mode kind '{d.kind.text}'", d.kind.span,
                        expected="one of: " + ", ".join(model.MODE_KINDS),
                        help=suggest(d.kind.text, model.MODE_KINDS))
             ok = False
@@ -197,11 +291,11 @@ class CircuitChecks:
             targets = [s.target] if isinstance(s, ast.Assign) else [s.source, s.target]
             for t in targets:
                 if t.text not in nodes:
-                    self.error("E-unknown-name", f"unknown node '{t.text}'", t.span,
+                    self.error(Code.UNKNOWN_NAME, f"unknown node '{t.text}'", t.span,
                                expected="one of: " + ", ".join(nodes), help=suggest(t.text, nodes))
                     ok = False
                 elif t.text in assigned:
-                    self.error("E-duplicate", f"mode '{d.name.text}' sets node '{t.text}' twice", t.span,
+                    self.error(Code.DUPLICATE, f"mode '{d.name.text}' sets node '{t.text}' twice", t.span,
                                expected="each node at most once per mode")
                     ok = False
                 assigned.setdefault(t.text, s)
@@ -215,24 +309,24 @@ class CircuitChecks:
                 stmts.append(model.ModeAssign(s.target.text, s.expr, s.span))
             else:
                 if s.source.text == s.target.text:
-                    self.error("E-value", "an exchange needs two different nodes", s.span,
+                    self.error(Code.SELF_EDGE, "an exchange needs two different nodes", s.span,
                                expected="`exchange u us`")
                     ok = False
                 if not comps.has_loop:
-                    self.error("E-missing-field", "an exchange needs the recovery loop", s.span,
+                    self.error(Code.MISSING_FIELD, "an exchange needs the recovery loop", s.span,
                                expected="an `inductance` (and `resistance`) line in the circuit")
                     ok = False
                 stmts.append(model.ModeExchange(s.source.text, s.target.text, s.span))
         supplied = [s for s in stmts if isinstance(s, model.ModeAssign) and affine.is_supply(s.expr)]
         if ok and d.kind.text in model.MODE_KINDS and d.kind.text != "charge" and supplied:
-            self.error("E-value", f"mode '{d.name.text}' connects node '{supplied[0].target}' to the "
+            self.error(Code.MODE_KIND, f"mode '{d.name.text}' connects node '{supplied[0].target}' to the "
                        f"supply but is declared '{d.kind.text}'", d.kind.span,
                        expected="kind `charge` for a mode that draws on the supply",
                        help="only charge modes count as chargings (`limit charges`) and are "
                        "costed and drawn as supply draws")
             ok = False
         if ok and d.kind.text == "charge" and not supplied:
-            self.error("E-value", f"charge mode '{d.name.text}' connects no node to the supply",
+            self.error(Code.MODE_KIND, f"charge mode '{d.name.text}' connects no node to the supply",
                        d.span, expected="an assignment `NODE = supply`",
                        help="or give the mode another kind (recover, hold, drain)")
             ok = False
@@ -253,7 +347,7 @@ class CircuitChecks:
             d: ast.NextDecl = f.value
             for name in (d.source, *d.targets):
                 if name.text not in modes:
-                    self.error("E-unknown-name", f"unknown mode '{name.text}'", name.span,
+                    self.error(Code.UNKNOWN_NAME, f"unknown mode '{name.text}'", name.span,
                                expected="one of: " + ", ".join(modes), help=suggest(name.text, modes))
                     ok = False
             if ok:
@@ -267,7 +361,7 @@ class CircuitChecks:
             return (drains[0] if drains else next(iter(modes.values()))).name
         name = field.value
         if name.text not in modes:
-            self.error("E-unknown-name", f"unknown mode '{name.text}'", name.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown mode '{name.text}'", name.span,
                        expected="one of: " + ", ".join(modes), help=suggest(name.text, modes))
             return None
         return name.text

@@ -22,6 +22,7 @@ from typing import Optional
 from pzc.semantic import model
 from pzc.diagnostics import suggest
 from pzc.grammar import ast
+from pzc.codes import Code
 
 #: setting name -> SI unit ("" for a plain number) per component
 GROUPS = {
@@ -47,7 +48,7 @@ class PowerChecks:
                   for k, unit in SINGLE.items() if k in fields}
         if "storage" not in fields or "window" not in fields:
             missing = "storage" if "storage" not in fields else "window"
-            self.error("E-missing-field", f"power '{block.name.text}' has no '{missing}'", block.name.span,
+            self.error(Code.MISSING_FIELD, f"power '{block.name.text}' has no '{missing}'", block.name.span,
                        expected="`storage CAPACITANCE` and `window VMIN .. VMAX`",
                        help="e.g. `storage 1 uF` and `window 18 V .. 19 V`")
             return None
@@ -79,7 +80,7 @@ class PowerChecks:
 
         def refuse(span, message, expected, help=""):
             nonlocal ok
-            self.error("E-unused-field", message, span, expected=expected, help=help)
+            self.error(Code.UNUSED_FIELD, message, span, expected=expected, help=help)
             ok = False
 
         if "solar" in fields and "light" not in fields:
@@ -117,7 +118,7 @@ class PowerChecks:
         bound = math.log(hi / lo) / math.log1p(ca / cs)
         if bound <= MAX_CHARGINGS:
             return True
-        self.error("E-limit", f"the storage gives up to {bound:.3g} chargings of the {ca:g} F load in "
+        self.error(Code.LIMIT, f"the storage gives up to {bound:.3g} chargings of the {ca:g} F load in "
                    f"its window, more than the {MAX_CHARGINGS:,} pzc power counts", field.value.span,
                    expected=f"at most {MAX_CHARGINGS:,} chargings per window",
                    help="check the storage capacitance and its unit prefix")
@@ -140,7 +141,7 @@ class PowerChecks:
             field, why = fields["window"], (f"charge sharing alone takes the storage from {hi:g} V "
                                             f"to {shared:.4g} V, below the window's {lo:g} V")
         field = field or fields["window"]  # the default 600 nJ loss: point at the window
-        self.error("E-value", f"the storage window gives no whole charging of the load: {why}",
+        self.error(Code.POWER_WINDOW, f"the storage window gives no whole charging of the load: {why}",
                    field.value.span, expected="a window, storage and loss that allow at least one charging",
                    help="widen the window, enlarge the storage, or check the loss and its unit prefix")
         return False
@@ -151,7 +152,7 @@ class PowerChecks:
         if lo is None or hi is None:
             return None
         if not 0 < lo < hi:
-            self.error("E-value", "the storage window must run upwards from a positive voltage", r.span,
+            self.error(Code.POWER_WINDOW, "the storage window must run upwards from a positive voltage", r.span,
                        expected="VMIN .. VMAX with 0 < VMIN < VMAX", help="e.g. `window 18 V .. 19 V`")
             return None
         return lo, hi
@@ -161,11 +162,11 @@ class PowerChecks:
         for pair in f.value.pairs:
             name = pair.name.text
             if name not in allowed:
-                self.error("E-unknown-name", f"unknown {kind} setting '{name}'", pair.name.span,
+                self.error(Code.UNKNOWN_NAME, f"unknown {kind} setting '{name}'", pair.name.span,
                            expected="one of: " + ", ".join(allowed), help=suggest(name, allowed))
                 return None
             if name in out:
-                self.error("E-duplicate", f"{kind} {name} is given twice", pair.span, expected="each once")
+                self.error(Code.DUPLICATE, f"{kind} {name} is given twice", pair.span, expected="each once")
                 return None
             value = self.pair_value(pair, allowed[name], f"{kind} {name}")
             if value is None:
@@ -176,21 +177,21 @@ class PowerChecks:
     def pair_value(self, pair: ast.Pair, unit: str, what: str) -> Optional[float]:
         if unit == "":
             if isinstance(pair.value, ast.Quantity):
-                self.error("E-dimension", f"{what} is a plain number", pair.value.span,
+                self.error(Code.DIMENSION, f"{what} is a plain number", pair.value.span,
                            expected="a number without a unit")
                 return None
             value = self.plain(pair.value, what)
         elif isinstance(pair.value, ast.Number):
-            self.error("E-dimension", f"{what} needs a unit", pair.value.span,
+            self.error(Code.DIMENSION, f"{what} needs a unit", pair.value.span,
                        expected=f"a quantity in {unit}")
             return None
         else:
             value = self.si(pair.value, unit, what)
         if value is not None and value <= 0:
-            self.error("E-value", f"{what} must be positive", pair.value.span, expected="a positive value")
+            self.error(Code.SIGN, f"{what} must be positive", pair.value.span, expected="a positive value")
             return None
         if value is not None and what in WHOLE and not float(value).is_integer():
-            self.error("E-value", f"{what} must be a whole number", pair.value.span,
+            self.error(Code.WHOLE, f"{what} must be a whole number", pair.value.span,
                        expected="a whole number, e.g. 32", help=f"e.g. `{pair.name.text} {max(1, round(value))}`")
             return None
         return value
@@ -203,7 +204,7 @@ class PowerChecks:
         if p is None:
             return None
         if not 0 < p <= 100:
-            self.error("E-value", f"a converter efficiency of {f.value.text} %", f.value.span,
+            self.error(Code.PERCENT, f"a converter efficiency of {f.value.text} %", f.value.span,
                        expected="0 < efficiency <= 100 %")
             return None
         return p / 100.0
@@ -216,7 +217,7 @@ class GaitChecks:
         fields = self.single_fields(block)
         missing = [k for k in ("power", "rate", "move") if k not in fields]
         for key in missing:
-            self.error("E-missing-field", f"gait '{block.name.text}' has no '{key}'", block.name.span,
+            self.error(Code.MISSING_FIELD, f"gait '{block.name.text}' has no '{key}'", block.name.span,
                        expected="`power NAME`, `rate STEPS_PER_SECOND` and `move TASK, ...`",
                        help="e.g. `power thesis`, `rate 5 Hz`, `move swing, swing, swing`")
         if missing:
@@ -234,7 +235,7 @@ class GaitChecks:
     def known(self, name: ast.Name, table, what: str) -> bool:
         if name.text in table:
             return True
-        self.error("E-unknown-name", f"no {what} named '{name.text}'", name.span,
+        self.error(Code.UNKNOWN_NAME, f"no {what} named '{name.text}'", name.span,
                    expected="one of: " + (", ".join(table) or f"(no {what} declared)"),
                    help=suggest(name.text, table))
         return False

@@ -16,6 +16,7 @@ from typing import Optional
 
 from pzc.semantic import model
 from pzc.grammar import ast
+from pzc.codes import Code
 
 SENSING_FIELDS = ("measurements", "updates", "delay", "montecarlo")
 INPUT = "input"  # the plant input, in a `disturbance noise` line
@@ -29,13 +30,13 @@ class SensingChecks:
         if item.spread is None:
             return 0.0
         if owner == "circuit":
-            self.error("E-value", "a circuit node starts at a known voltage", item.spread.span,
+            self.error(Code.SPREAD, "a circuit node starts at a known voltage", item.spread.span,
                        expected="no `+- SD` on a node's start value",
                        help="the spread describes an uncertain mechanical start (thesis 4.1)")
             return None
         sd = self.si(item.spread, info.unit, f"the spread of start {info.name}")
         if sd is not None and sd < 0:
-            self.error("E-value", "a standard deviation cannot be negative", item.spread.span,
+            self.error(Code.SIGN, "a standard deviation cannot be negative", item.spread.span,
                        expected=f"a quantity >= 0 in {info.unit}")
             return None
         return sd
@@ -43,7 +44,7 @@ class SensingChecks:
     def noise_item(self, item: ast.StartItem, signals) -> Optional[model.StartValue]:
         """One item of ``disturbance noise``: a signal's std, or ``input`` in volts."""
         if item.spread is not None:
-            self.error("E-value", "a noise level has no spread", item.spread.span,
+            self.error(Code.SPREAD, "a noise level has no spread", item.spread.span,
                        expected="`SIGNAL STD` items", help="remove the `+- ...` part")
             return None
         if item.signal.text == INPUT and INPUT not in (signals or {}).get("", {}):
@@ -61,7 +62,7 @@ class SensingChecks:
 
     def non_negative(self, std: float, quantity: ast.Quantity, unit: str) -> bool:
         if std < 0:
-            self.error("E-value", "a standard deviation cannot be negative", quantity.span,
+            self.error(Code.SIGN, "a standard deviation cannot be negative", quantity.span,
                        expected=f"a quantity >= 0 in {unit}")
             return False
         return True
@@ -72,7 +73,7 @@ class SensingChecks:
         extra = [fields[k] for k in SENSING_FIELDS if k in fields]
         if not sensors:
             for f in extra:
-                self.error("E-missing-field", f"'{f.key}' needs a `sensor` line", f.key_span,
+                self.error(Code.MISSING_FIELD, f"'{f.key}' needs a `sensor` line", f.key_span,
                            expected="`sensor SIGNAL NOISE`, e.g. `sensor theta 0.01 rad`",
                            help="sensor scheduling (thesis chapter IV) starts from what is measured")
             return False if extra else None
@@ -86,12 +87,12 @@ class SensingChecks:
         m = counts["measurements"] if fields.get("measurements") else 1
         u = counts["updates"] if fields.get("updates") else 1
         if u > m:
-            self.error("E-value", f"{u} updates but only {m} measurement(s)", fields["updates"].span,
+            self.error(Code.SCHEDULE, f"{u} updates but only {m} measurement(s)", fields["updates"].span,
                        expected="updates <= measurements (thesis 4.2: b <= a)",
                        help="an update without a new measurement learns nothing new")
             return False
         if steps is not None and m > steps:
-            self.error("E-value", f"{m} measurements in {steps} steps", fields["measurements"].span,
+            self.error(Code.SCHEDULE, f"{m} measurements in {steps} steps", fields["measurements"].span,
                        expected=f"at most one measurement per step ({steps})")
             return False
         mc = counts["montecarlo"] if fields.get("montecarlo") else 1000
@@ -115,7 +116,7 @@ class SensingChecks:
             return least
         n = field.value.value
         if not float(n).is_integer() or n < least:
-            self.error("E-value", f"{field.key} {field.value.text} is not a whole number >= {least}",
+            self.error(Code.WHOLE, f"{field.key} {field.value.text} is not a whole number >= {least}",
                        field.value.span, expected=f"a whole number >= {least}")
             return None
         return int(n)
@@ -127,7 +128,7 @@ class SensingChecks:
         v = field.value
         if isinstance(v, ast.Number):
             if not float(v.value).is_integer() or v.value < 0:
-                self.error("E-value", f"delay {v.text} is not a whole number of steps >= 0", v.span,
+                self.error(Code.WHOLE, f"delay {v.text} is not a whole number of steps >= 0", v.span,
                            expected="a whole number of steps, or a time such as 0.3 ms")
                 return None
             return int(v.value)
@@ -136,7 +137,7 @@ class SensingChecks:
             return None
         steps = t / sample
         if t < 0 or abs(steps - round(steps)) > 1e-9 * max(1.0, abs(steps)):
-            self.error("E-value", "the delay is not a whole number of samples", v.span,
+            self.error(Code.WHOLE, "the delay is not a whole number of samples", v.span,
                        expected=f"a multiple of the sample time ({sample:g} s)")
             return None
         return int(round(steps))

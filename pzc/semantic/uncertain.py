@@ -18,6 +18,7 @@ from typing import Optional
 from pzc.semantic import model, units
 from pzc.diagnostics import PzcError, suggest
 from pzc.grammar import ast
+from pzc.codes import Code
 
 UNCERTAIN_FIELDS = ("inertia", "damping", "stiffness", "gain")
 RANGE_EXAMPLE = "e.g. `stiffness 3.2e-6 N*m/rad +- 10 %` or `stiffness 127.9 .. 190.5 N*m/rad`"
@@ -32,7 +33,7 @@ class UncertainChecks:
         if not isinstance(f.value, ast.ParamRange):
             return self.si(f.value, unit, f.key), None
         if f.key not in UNCERTAIN_FIELDS:
-            self.error("E-value", f"'{f.key}' cannot be given as a range", f.value.span,
+            self.error(Code.PARAM_RANGE, f"'{f.key}' cannot be given as a range", f.value.span,
                        expected=f"a single value in {unit}",
                        help="ranges describe uncertain dynamics: inertia, damping, stiffness or gain")
             return None, None
@@ -53,13 +54,13 @@ class UncertainChecks:
             if lo is None or hi is None or (r.nominal is not None and nominal is None):
                 return None, None
             if lo > hi:
-                self.error("E-value", f"{what} runs backwards: {r.lo.value.text} is above "
+                self.error(Code.PARAM_RANGE, f"{what} runs backwards: {r.lo.value.text} is above "
                            f"{r.hi.value.text}", r.span, expected="LO .. HI with LO <= HI",
                            help="swap the two ends")
                 return None, None
             nominal = 0.5 * (lo + hi) if nominal is None else nominal
             if not lo <= nominal <= hi:
-                self.error("E-value", f"the nominal {f.key} lies outside its range", r.nominal.span,
+                self.error(Code.PARAM_RANGE, f"the nominal {f.key} lies outside its range", r.nominal.span,
                            expected=f"a nominal value between {r.lo.value.text} and {r.hi.value.text}")
                 return None, None
         if not self.range_allowed(f, lo, hi, unit):
@@ -70,13 +71,13 @@ class UncertainChecks:
         if r.percent is not None:
             p = r.percent.value
             if not 0 <= p < 100:
-                self.error("E-value", f"{what} of {r.percent.text} % is not between 0 and 100",
+                self.error(Code.PERCENT, f"{what} of {r.percent.text} % is not between 0 and 100",
                            r.percent.span, expected="a percentage 0 <= p < 100")
                 return None
             return None if nominal is None else abs(nominal) * p / 100.0
         half = self.si(r.spread, unit, what)
         if half is not None and half < 0:
-            self.error("E-value", f"{what} is negative", r.spread.span,
+            self.error(Code.SIGN, f"{what} is negative", r.spread.span,
                        expected=f"a spread >= 0 in {unit}")
             return None
         return half
@@ -84,11 +85,11 @@ class UncertainChecks:
     def range_allowed(self, f: ast.Field, lo: float, hi: float, unit: str) -> bool:
         """Inertia must stay positive and the gain must not cross zero over the range."""
         if f.key == "inertia" and lo <= 0:
-            self.error("E-value", "the inertia range reaches zero or below", f.value.span,
+            self.error(Code.SIGN, "the inertia range reaches zero or below", f.value.span,
                        expected=f"a range of positive values in {unit}")
             return False
         if f.key == "gain" and lo <= 0 <= hi:
-            self.error("E-value", "the gain range contains zero: the input could not move the "
+            self.error(Code.ZERO_GAIN, "the gain range contains zero: the input could not move the "
                        "actuator", f.value.span, expected=f"a range of one sign in {unit}")
             return False
         return True
@@ -104,7 +105,7 @@ class UncertainChecks:
         for s in decl.settings:
             ok = self.robust_setting(s, values) and ok
         if act is not None and not getattr(act, "ranges", ()):
-            self.error("E-value", f"task is robust but actuator '{act.name}' has no parameter ranges",
+            self.error(Code.PARAM_RANGE, f"task is robust but actuator '{act.name}' has no parameter ranges",
                        field.span, expected="an actuator with at least one uncertain field",
                        help=RANGE_EXAMPLE)
             return False
@@ -113,18 +114,18 @@ class UncertainChecks:
     def robust_setting(self, s: ast.Setting, values: dict) -> bool:
         name = s.name.text
         if name not in model.ROBUST_SETTINGS:
-            self.error("E-unknown-name", f"unknown robust setting '{name}'", s.name.span,
+            self.error(Code.UNKNOWN_NAME, f"unknown robust setting '{name}'", s.name.span,
                        expected="one of: " + ", ".join(model.ROBUST_SETTINGS),
                        help=suggest(name, model.ROBUST_SETTINGS))
             return False
         v = s.value.value
         least = 0 if name == "seed" else 1
         if not float(v).is_integer() or v < least:
-            self.error("E-value", f"robust {name} {s.value.text} is not a whole number >= {least}",
+            self.error(Code.WHOLE, f"robust {name} {s.value.text} is not a whole number >= {least}",
                        s.value.span, expected=f"a whole number >= {least}")
             return False
         if name in values:
-            self.error("E-duplicate", f"robust {name} is given twice", s.span, expected="each setting once")
+            self.error(Code.DUPLICATE, f"robust {name} is given twice", s.span, expected="each setting once")
             return False
         values[name] = int(v)
         return True
@@ -141,7 +142,7 @@ class UncertainChecks:
         if objective.kind != "error" and sensing:
             for f in block.all("final"):
                 if f.value.tolerance is None:
-                    self.error("E-missing-field", f"final {f.value.signal.text} has a target but no "
+                    self.error(Code.MISSING_FIELD, f"final {f.value.signal.text} has a target but no "
                                "tolerance", f.span, expected="`+- TOLERANCE` after the target",
                                help=f"`minimize {objective.kind}` needs final boxes; the sensing "
                                "error is measured from their targets")
@@ -149,12 +150,12 @@ class UncertainChecks:
         if objective.kind != "error":
             for f in block.all("final"):
                 if f.value.tolerance is None:
-                    self.error("E-missing-field", f"final {f.value.signal.text} has a target but no "
+                    self.error(Code.MISSING_FIELD, f"final {f.value.signal.text} has a target but no "
                                "tolerance", f.span, expected="`+- TOLERANCE` after the target",
                                help="a final line without a tolerance is a target for "
                                "`minimize error`; give it a box, e.g. `+- 0.01 rad`")
             for w in weights:
-                self.error("E-value", "'weight' is only used by `minimize error` and sensor "
+                self.error(Code.UNUSED_FIELD, "'weight' is only used by `minimize error` and sensor "
                            "scheduling", w.key_span,
                            expected=f"`minimize error` or a `sensor` line, or no weight lines for "
                            f"{objective.kind}",
@@ -172,7 +173,7 @@ class UncertainChecks:
                 return None
             key, value, dim, span = found
             if key in given:
-                self.error("E-duplicate", f"'weight {key[1]}' is given twice", span,
+                self.error(Code.DUPLICATE, f"'weight {key[1]}' is given twice", span,
                            expected="one weight per final signal")
                 return None
             given[key], dims[key] = value, (dim, span)
@@ -202,7 +203,7 @@ class UncertainChecks:
             if dim == ref_dim:
                 continue
             of_ref = f"line {ref_span.line}" + ("" if ref_weighted else f" (`final {ref.signal}`, weight 1)")
-            self.error("E-dimension", "the weighted error terms have different units", span,
+            self.error(Code.DIMENSION, "the weighted error terms have different units", span,
                        expected=f"weight × signal² in the unit of {of_ref}",
                        help="scale each weight so that every term has the same unit, e.g. "
                        "`weight theta 5.3e4 s^-2` next to an unweighted omega in rad/s"
@@ -217,7 +218,7 @@ class UncertainChecks:
             return None
         owner, info = found
         if (owner, info.name) not in by_label:
-            self.error("E-missing-field", f"weight {info.name} has no final line", w.span,
+            self.error(Code.MISSING_FIELD, f"weight {info.name} has no final line", w.span,
                        expected=f"a `final {info.name} TARGET` line for the target",
                        help="the error is measured from the final line's target")
             return None
@@ -228,7 +229,7 @@ class UncertainChecks:
             return None
         value = decl.value.value.value * units.si_factor(unit)
         if not math.isfinite(value) or value < 0:
-            self.error("E-value", "a weight must be zero or positive", decl.value.span,
+            self.error(Code.SIGN, "a weight must be zero or positive", decl.value.span,
                        expected="a finite weight >= 0")
             return None
         dim = (unit * units.parse_unit_text(info.unit) ** 2).dimensionality

@@ -15,6 +15,7 @@ from typing import Optional
 
 from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.grammar import ast
+from pzc.codes import Code
 
 ureg = pint.UnitRegistry(cache_folder=":auto:")  # definitions parsed once per machine
 # The capitalised spelling engineers write (pint only knows 'ohm'); prefixes apply:
@@ -38,7 +39,7 @@ _BASE_TEXT = {"kilogram": "kg", "meter": "m", "second": "s", "ampere": "A",
 
 def _unit_error(factor: ast.UnitFactor) -> Diagnostic:
     return Diagnostic(
-        "E-unit", f"unknown unit '{factor.name}'", factor.span, text=factor.name,
+        Code.UNIT, f"unknown unit '{factor.name}'", factor.span, text=factor.name,
         expected="a unit such as V, ms, nF, GOhm, rad, N*m/rad",
         help=suggest(factor.name, COMMON_UNITS + tuple(_case_matches(factor.name))),
     )
@@ -71,7 +72,7 @@ def resolve(unit: ast.Unit) -> pint.Unit:
             result = result * found ** factor.power
         except Exception:  # offset units (degC) cannot be multiplied
             problems.append(Diagnostic(
-                "E-unit", f"unit '{factor.name}' cannot be used in a product", factor.span,
+                Code.UNIT, f"unit '{factor.name}' cannot be used in a product", factor.span,
                 text=factor.name, expected="a multiplicative unit such as K, V, s"))
     if problems:
         raise PzcError(problems)
@@ -106,7 +107,7 @@ def to_si(quantity: ast.Quantity, expected: str, what: str = "this value") -> fl
     if have.dimensionality != want.dimensionality:
         text = unit_text(quantity.unit)
         raise PzcError(Diagnostic(
-            "E-dimension", f"wrong unit for {what}: '{text}' cannot be converted to {expected}",
+            Code.DIMENSION, f"wrong unit for {what}: '{text}' cannot be converted to {expected}",
             quantity.unit.span, text=text, expected=f"a quantity in {expected}",
             help=f"write the value in {expected} or a unit convertible to it"))
     value = (quantity.value.value * have).to(want).magnitude
@@ -187,5 +188,5 @@ def quantity_factor(unit_name: str, expected: str) -> float:
     (without a position: the caller has one) when it is unknown or of another dimension."""
     factor = _conversion(((unit_name, 1),), expected)
     if factor is None:
-        raise PzcError(Diagnostic("E-dimension", f"'{unit_name}' cannot be converted to {expected}"))
+        raise PzcError(Diagnostic(Code.DIMENSION, f"'{unit_name}' cannot be converted to {expected}"))
     return factor

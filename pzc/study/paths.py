@@ -26,6 +26,7 @@ from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.study.values import Written
+from pzc.codes import Code
 
 Leaf = Union[ast.Quantity, ast.Number, ast.Name]
 _LEAVES = (ast.Quantity, ast.Number)
@@ -91,32 +92,32 @@ def resolve(tree: ast.Spec, path: str, span: Span) -> Target:
     spans = _segment_spans(path, span)
     kinds = sorted({b.kind for b in tree.blocks} | set(ast.BLOCK_KINDS))
     if any(not s for s in segs):
-        raise _err("E-path", f"empty part in the spec path '{path}'", span, path,
+        raise _err(Code.PATH, f"empty part in the spec path '{path}'", span, path,
                    expected="KIND.NAME.FIELD..., e.g. task.strict.horizon")
     if segs[0] not in kinds:
-        raise _err("E-path", f"a spec path starts with a block kind, not '{segs[0]}'", spans[0],
+        raise _err(Code.PATH, f"a spec path starts with a block kind, not '{segs[0]}'", spans[0],
                    segs[0], expected="one of: " + ", ".join(kinds), help=suggest(segs[0], kinds))
     kind = segs[0]
     blocks = [(i, b) for i, b in enumerate(tree.blocks) if b.kind == kind]
     names = [b.name.text for _, b in blocks]
     if len(segs) < 2:
-        raise _err("E-path", f"say which {kind}: the path needs a name after '{kind}'", span, path,
+        raise _err(Code.PATH, f"say which {kind}: the path needs a name after '{kind}'", span, path,
                    expected=f"{kind}.NAME.FIELD", help=("declared: " + ", ".join(names)) if names else "")
     found = [(i, b) for i, b in blocks if b.name.text == segs[1]]
     if not found:
         hint = suggest(segs[1], names) or (("declared: " + ", ".join(names)) if names
                                            else f"the spec declares no {kind}")
-        raise _err("E-path", f"no {kind} named '{segs[1]}'", spans[1], segs[1],
+        raise _err(Code.PATH, f"no {kind} named '{segs[1]}'", spans[1], segs[1],
                    expected=f"the name of a declared {kind}", help=hint)
     bi, block = found[0]
     keys = list(dict.fromkeys(f.key for f in block.fields if f.key != "edge"))
     if len(segs) < 3:
-        raise _err("E-path", f"say which field of {kind} '{block.name.text}'", span, path,
+        raise _err(Code.PATH, f"say which field of {kind} '{block.name.text}'", span, path,
                    expected="one of: " + ", ".join(keys))
     key = segs[2]
     fields = [(fi, f) for fi, f in enumerate(block.fields) if f.key == key]
     if not fields:
-        raise _err("E-path", f"{kind} '{block.name.text}' has no field '{key}'", spans[2], key,
+        raise _err(Code.PATH, f"{kind} '{block.name.text}' has no field '{key}'", spans[2], key,
                    expected="one of the fields it writes: " + ", ".join(keys),
                    help=suggest(key, keys) or "a sweep varies values the spec writes; "
                                               "add the field to the spec first")
@@ -140,24 +141,24 @@ def resolve(tree: ast.Spec, path: str, span: Span) -> Target:
         labels = sorted({n for _, _, node in cands for n in _names(node)})
         if used == 0:
             if not rest:
-                raise _err("E-path", f"say which '{key}' of {kind} '{block.name.text}'", spans[2], key,
+                raise _err(Code.PATH, f"say which '{key}' of {kind} '{block.name.text}'", spans[2], key,
                            expected=f"{path}.NAME with NAME one of: " + ", ".join(labels))
-            raise _err("E-path", f"no '{key}' for '{rest[0]}' in {kind} '{block.name.text}'",
+            raise _err(Code.PATH, f"no '{key}' for '{rest[0]}' in {kind} '{block.name.text}'",
                        rest_spans[0], rest[0], expected="one of: " + ", ".join(labels),
                        help=suggest(rest[0], labels))
         if len(cands) > 1:
-            raise _err("E-path", f"'{'.'.join(segs[:3 + used])}' matches {len(cands)} values",
+            raise _err(Code.PATH, f"'{'.'.join(segs[:3 + used])}' matches {len(cands)} values",
                        spans[2 + used], segs[2 + used], expected="one more name to tell them apart: "
                        + ", ".join(sorted({n for _, _, c in cands for n in _names(c)} - set(rest[:used]))))
     elif len(cands) > 1:
-        raise _err("E-path", f"{kind} '{block.name.text}' writes '{key}' {len(cands)} times", spans[2], key,
+        raise _err(Code.PATH, f"{kind} '{block.name.text}' writes '{key}' {len(cands)} times", spans[2], key,
                    expected="a field written once")
     fi, ii, node = cands[0]
     attrs: list[str] = []
     rest, rest_spans = rest[used:], rest_spans[used:]
     while not isinstance(node, _LEAVES + (ast.Name,)):
         if not dataclasses.is_dataclass(node):
-            raise _err("E-path", f"'{key}' of {kind} '{block.name.text}' cannot be varied", spans[2], key,
+            raise _err(Code.PATH, f"'{key}' of {kind} '{block.name.text}' cannot be varied", spans[2], key,
                        expected="a quantity, a plain number or a name",
                        help="matrices, expressions and lists are not swept")
         options = _leaf_attrs(node) + [f.name for f in dataclasses.fields(node)
@@ -171,12 +172,12 @@ def resolve(tree: ast.Spec, path: str, span: Span) -> Target:
                 node = getattr(node, options[0])
                 continue
             if not options:
-                raise _err("E-path", f"'{here}' holds no value to vary", span, path,
+                raise _err(Code.PATH, f"'{here}' holds no value to vary", span, path,
                            expected="a path to a quantity, a plain number or a name")
-            raise _err("E-path", f"say which part of '{here}'", span, path,
+            raise _err(Code.PATH, f"say which part of '{here}'", span, path,
                        expected="one of: " + ", ".join(f"{here}.{o}" for o in options))
         if rest[0] not in options:
-            raise _err("E-path", f"'{here}' has no part '{rest[0]}'", rest_spans[0], rest[0],
+            raise _err(Code.PATH, f"'{here}' has no part '{rest[0]}'", rest_spans[0], rest[0],
                        expected="one of: " + ", ".join(options) if options else "nothing more",
                        help=suggest(rest[0], options))
         attrs.append(rest[0])
@@ -184,7 +185,7 @@ def resolve(tree: ast.Spec, path: str, span: Span) -> Target:
         rest, rest_spans = rest[1:], rest_spans[1:]
     if rest:
         here = ".".join(segs[:len(segs) - len(rest)])
-        raise _err("E-path", f"'{here}' is a single value; nothing is inside it", rest_spans[0],
+        raise _err(Code.PATH, f"'{here}' is a single value; nothing is inside it", rest_spans[0],
                    rest[0], expected=f"the path {here}")
     return Target(path, bi, fi, ii, tuple(attrs), node, kind, block.name.text)
 
@@ -195,7 +196,7 @@ def check_value(target: Target, written: Written) -> Union[float, str]:
     node = written.node
     if target.kind == "quantity":
         if not isinstance(node, ast.Quantity):
-            raise _err("E-dimension", f"{target.path} needs a quantity with a unit, got '{written.text}'",
+            raise _err(Code.DIMENSION, f"{target.path} needs a quantity with a unit, got '{written.text}'",
                        node.span, written.text, expected=f"a quantity in {target.si_unit}",
                        help=f"write e.g. {written.text}{units.unit_text(target.leaf.unit)}")
         units.resolve(node.unit)  # unknown unit factors: E-unit at their position
@@ -203,11 +204,11 @@ def check_value(target: Target, written: Written) -> Union[float, str]:
         return float(f"{si:.15g}")  # 56 nH is 5.6e-08 H, not 5.6000000000000005e-08
     if target.kind == "number":
         if not isinstance(node, ast.Number):
-            raise _err("E-dimension", f"{target.path} is a plain number, got '{written.text}'",
+            raise _err(Code.DIMENSION, f"{target.path} is a plain number, got '{written.text}'",
                        node.span, written.text, expected="a number without a unit")
         return float(node.value)
     if not isinstance(node, ast.Name):
-        raise _err("E-value", f"{target.path} is a name, got '{written.text}'", node.span,
+        raise _err(Code.VARIATION, f"{target.path} is a name, got '{written.text}'", node.span,
                    written.text, expected="a name, e.g. " + target.leaf.text)
     return node.text
 

@@ -21,6 +21,7 @@ from pzc.grammar import ast
 from pzc.grammar.parser import parse
 from pzc.study import paths
 from pzc.study.values import ARG_FILE, Written, arg_span, split_variation
+from pzc.codes import Code
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,7 @@ def _source(spec_path: Union[str, Path]) -> tuple[str, str]:
         check_size(source, str(path))
         return source, str(path)
     except OSError as exc:
-        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
                                   help="check the file name")) from None
 
 
@@ -114,7 +115,7 @@ def make_variations(tree: ast.Spec, arguments: Sequence[str]) -> list[Variation]
         target = paths.resolve(tree, text.path, text.path_span)
         key = (target.block, target.field, target.item, target.attrs)
         if key in seen:
-            raise PzcError(Diagnostic("E-usage", f"'{text.path}' is varied twice", text.path_span,
+            raise PzcError(Diagnostic(Code.SWEEP_PLAN, f"'{text.path}' is varied twice", text.path_span,
                                       text=text.path, expected="each spec value in one variation",
                                       help=f"the first is '{seen[key]}'; merge the two value lists"))
         seen[key] = text.path
@@ -139,7 +140,7 @@ def _check_relevance(tree: ast.Spec, task: str, variations: list[Variation]) -> 
         else:
             continue
         span = arg_span(1, len(t.path) + 1, variation_file(i, len(variations)))
-        raise PzcError(Diagnostic("E-usage", f"{t.path} does not change the task: {problem}", span,
+        raise PzcError(Diagnostic(Code.SWEEP_PLAN, f"{t.path} does not change the task: {problem}", span,
                                   text=t.path, expected=f"a value that task '{task}' uses",
                                   help=f"pick the task with --task {t.block_name}"
                                   if t.block_kind == "task" else ""))
@@ -163,11 +164,11 @@ def zip_groups(variations: Sequence[Variation], zipped: Zip) -> tuple[tuple[int,
         members = []
         for path in group:
             if path not in index:
-                raise PzcError(Diagnostic("E-usage", f"--zip-group names '{path}', which no variation varies",
+                raise PzcError(Diagnostic(Code.SWEEP_PLAN, f"--zip-group names '{path}', which no variation varies",
                                           text=path, expected="one of: " + ", ".join(index),
                                           help=suggest(path, index)))
             if index[path] in owner:
-                raise PzcError(Diagnostic("E-usage", f"'{path}' is in two zip groups", text=path,
+                raise PzcError(Diagnostic(Code.SWEEP_PLAN, f"'{path}' is in two zip groups", text=path,
                                           expected="each varied path in at most one group"))
             owner[index[path]] = len(groups)
             members.append(index[path])
@@ -190,7 +191,7 @@ def combinations(variations: Sequence[Variation], zipped: Zip) -> list[tuple[int
         lengths = {len(variations[i].written) for i in group}
         if len(lengths) > 1:
             sizes = ", ".join(f"{variations[i].path}: {len(variations[i].written)}" for i in group)
-            raise PzcError(Diagnostic("E-usage", f"zipped variations need equal lengths ({sizes})",
+            raise PzcError(Diagnostic(Code.SWEEP_PLAN, f"zipped variations need equal lengths ({sizes})",
                                       expected="the same number of values in every zipped variation",
                                       help="drop --zip (or take the path out of its --zip-group) "
                                            "for the cartesian product"))
@@ -209,7 +210,7 @@ def plan(spec_path: Union[str, Path], variations: Sequence[str], task: Optional[
          zipped: Zip = False) -> Study:
     """Parse the spec and the variations, and check every point of the study."""
     if not variations:
-        raise PzcError(Diagnostic("E-usage", "a sweep needs at least one variation",
+        raise PzcError(Diagnostic(Code.SWEEP_PLAN, "a sweep needs at least one variation",
                                   expected="PATH=VALUES, e.g. task.strict.horizon=1ms:3ms:0.5ms"))
     source, file = _source(spec_path)
     tree = parse(source, file)

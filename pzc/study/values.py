@@ -20,6 +20,7 @@ from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, Span
 from pzc.grammar import ast
 from pzc.grammar.printer import unit_text
+from pzc.codes import Code
 
 #: Pseudo file name of a variation argument in spans (rendered with the argument text).
 ARG_FILE = "<sweep argument>"
@@ -58,12 +59,12 @@ def split_variation(argument: str, file: str = ARG_FILE) -> VariationText:
     """``PATH=VALUES`` -> path and the list of written values (ranges expanded)."""
     if "=" not in argument:
         raise PzcError(Diagnostic(
-            "E-usage", f"a variation is PATH=VALUES, got '{argument}'", arg_span(1, len(argument) + 1, file),
+            Code.VARIATION, f"a variation is PATH=VALUES, got '{argument}'", arg_span(1, len(argument) + 1, file),
             text=argument, expected="e.g. task.strict.final.theta.tolerance=0.01rad,0.001rad",
             help="separate the spec path and its values with '='"))
     path, values = argument.split("=", 1)
     if not path.strip():
-        raise PzcError(Diagnostic("E-usage", "a variation needs a spec path before '='",
+        raise PzcError(Diagnostic(Code.VARIATION, "a variation needs a spec path before '='",
                                   arg_span(1, 2, file), text=argument,
                                   expected="e.g. circuit.onoff.supply=10V,20V"))
     offset = len(path) + 2  # column of the first value character
@@ -77,7 +78,7 @@ def _values(text: str, offset: int, file: str) -> list[Written]:
     col = offset
     for item in text.split(","):
         if not item.strip():
-            raise PzcError(Diagnostic("E-usage", "empty value in the list", arg_span(col, col + 1, file),
+            raise PzcError(Diagnostic(Code.VARIATION, "empty value in the list", arg_span(col, col + 1, file),
                                       text=text, expected="values separated by single commas"))
         parts = item.split(":")
         if len(parts) == 1:
@@ -85,12 +86,12 @@ def _values(text: str, offset: int, file: str) -> list[Written]:
         elif len(parts) == 3:
             out.extend(_range(parts, col, file))
         else:
-            raise PzcError(Diagnostic("E-usage", f"a range is start:stop:step, got '{item.strip()}'",
+            raise PzcError(Diagnostic(Code.VARIATION, f"a range is start:stop:step, got '{item.strip()}'",
                                       arg_span(col, col + len(item), file), text=item.strip(),
                                       expected="three parts, e.g. 1ms:3ms:0.5ms"))
         col += len(item) + 1
         if len(out) > MAX_VALUES:
-            raise PzcError(Diagnostic("E-usage", f"more than {MAX_VALUES} values in one variation",
+            raise PzcError(Diagnostic(Code.VARIATION, f"more than {MAX_VALUES} values in one variation",
                                       arg_span(offset, col, file), text=text,
                                       expected="a coarser step"))
     return out
@@ -106,7 +107,7 @@ def _one(text: str, col: int, file: str, default_unit: Optional[ast.Unit]) -> Wr
     if m is None:
         if _NAME.fullmatch(body):
             return Written(ast.Name(body, span), body)
-        raise PzcError(Diagnostic("E-usage", f"cannot read '{body}' as a value", span, text=body,
+        raise PzcError(Diagnostic(Code.VARIATION, f"cannot read '{body}' as a value", span, text=body,
                                   expected="a number with a unit (56nH, 0.5 ms), a plain number or a name"))
     number = ast.Number(float(m.group(0)), m.group(0).lstrip("+"),
                         arg_span(start, start + m.end(), file))
@@ -149,7 +150,7 @@ def parse_unit(text: str, col: int, file: str = ARG_FILE) -> ast.Unit:
         first = False
     if i < len(text) or not factors:
         bad = text[i:].strip() or text.strip()
-        raise PzcError(Diagnostic("E-unit", f"cannot read the unit at '{bad}'",
+        raise PzcError(Diagnostic(Code.UNIT, f"cannot read the unit at '{bad}'",
                                   arg_span(col + i, col + len(text.rstrip()), file), text=bad,
                                   expected="a unit such as V, ms, nH, rad, N*m/rad, kg*m^2"))
     return ast.Unit(tuple(factors), arg_span(factors[0].span.column, factors[-1].span.end_column, file))
@@ -171,7 +172,7 @@ def _range(parts: list[str], col: int, file: str) -> list[Written]:
     written = [_one(p, pc, file, last_unit) for p, pc in zip(parts, cols)]
     span = arg_span(col, c - 1, file)
     if any(isinstance(w.node, ast.Name) for w in written):
-        raise PzcError(Diagnostic("E-usage", "a range needs numbers", span, text=":".join(parts),
+        raise PzcError(Diagnostic(Code.VARIATION, "a range needs numbers", span, text=":".join(parts),
                                   expected="start:stop:step, e.g. 1ms:3ms:0.5ms"))
     start, stop, step = (w.node for w in written)
     if isinstance(start, ast.Number):  # plain numbers (steps 10:40:10)
@@ -185,16 +186,16 @@ def _range(parts: list[str], col: int, file: str) -> list[Written]:
         b = units.to_si(stop, target, "the range's stop") / factor
         d = units.to_si(step, target, "the range's step") / factor
     if d == 0 or not math.isfinite(d):
-        raise PzcError(Diagnostic("E-usage", "the range's step is zero", written[2].node.span,
+        raise PzcError(Diagnostic(Code.VARIATION, "the range's step is zero", written[2].node.span,
                                   text=parts[2].strip(), expected="a non-zero step"))
     count = (b - a) / d
     if count < -1e-9:
-        raise PzcError(Diagnostic("E-usage", "the range's step goes away from its stop",
+        raise PzcError(Diagnostic(Code.VARIATION, "the range's step goes away from its stop",
                                   written[2].node.span, text=parts[2].strip(),
                                   expected=f"a step of sign {'+' if b >= a else '-'}"))
     n = int(math.floor(count + 1e-9)) + 1
     if n > MAX_VALUES:
-        raise PzcError(Diagnostic("E-usage", f"the range has {n} values (at most {MAX_VALUES})",
+        raise PzcError(Diagnostic(Code.VARIATION, f"the range has {n} values (at most {MAX_VALUES})",
                                   span, text=":".join(parts), expected="a coarser step"))
     out = []
     for k in range(n):

@@ -16,6 +16,7 @@ import numpy as np
 from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.grammar import ast
+from pzc.codes import Code
 
 #: names usable in a mode map besides the nodes: voltages and plain numbers
 VOLTAGE_CONSTANTS = ("supply", "diode")
@@ -38,7 +39,7 @@ MAX_MAGNITUDE = 1e30  # as the semantic checks' SI_MAX: float products stay fini
 
 
 def _fail(message: str, node, expected: str, help: str = "") -> None:
-    raise NotAffine(Diagnostic("E-mode-map", message, node.span, expected=expected, help=help))
+    raise NotAffine(Diagnostic(Code.MODE_MAP, message, node.span, expected=expected, help=help))
 
 
 def evaluate(expr, nodes: tuple[str, ...], env: dict) -> Linear:

@@ -18,6 +18,8 @@ import signal
 import threading
 from typing import Any, Callable, Iterator, Optional, Sequence
 
+from pzc.codes import Code
+
 #: on_result(done, total, index, result): called as results arrive (for progress bars)
 OnResult = Callable[[int, int, int, Any], None]
 
@@ -79,7 +81,7 @@ def _client(workers: int, scheduler: Optional[str]):
         from pzc.diagnostics import Diagnostic, PzcError
 
         raise PzcError(Diagnostic(
-            "E-usage", f"cannot reach the Dask scheduler at {scheduler}: {exc}", text=scheduler,
+            Code.SCHEDULER, f"cannot reach the Dask scheduler at {scheduler}: {exc}", text=scheduler,
             expected="the address of a running scheduler, e.g. tcp://127.0.0.1:8786",
             help="start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
                  "or leave out --scheduler for local processes")) from None

@@ -61,13 +61,13 @@ def test_annotations_pin_line_column_width_code_and_text(tmp_path):
     from ui_cases import Rendered, read_case
 
     path = tmp_path / "case.pzs"
-    path.write_text("#$ pzc compile --task t\n#! error[E-usage]: no position\n"
+    path.write_text("#$ pzc compile --task t\n#! error[E-argument]: no position\n"
                     "actuator a {     # error[E-missing-field]: has no 'gain'\n"
                     "    gain 1 V\n#        ^^^ error[E-dimension]: wrong unit\n#! warning[W-x]: y\n")
     case = read_case(path)
     assert case.argv == ("compile", str(path), "--task", "t")
     assert [(e.line, e.column, e.width, e.code) for e in case.expected] == [
-        (0, None, None, "E-usage"), (3, None, None, "E-missing-field"), (4, 10, 3, "E-dimension"),
+        (0, None, None, "E-argument"), (3, None, None, "E-missing-field"), (4, 10, 3, "E-dimension"),
         (0, None, None, "W-x")]
     caret = case.expected[2]
     hit = Rendered(4, 10, "error", "E-dimension", "wrong unit for gain", 3)

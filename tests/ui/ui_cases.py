@@ -3,7 +3,7 @@
 The annotation language is described in tests/ui/README.md. In short, inside a case
 ``<case>.pzs``:
 
-    stiffness -3 N*m/rad        # error[E-value]: stiffness must be positive
+    stiffness -3 N*m/rad        # error[E-sign]: stiffness must be positive
     final omega 0 rad
     #                   ^^^ error[E-dimension]: final value of 'omega'
     #! error[E-unknown-name]: no task named 'x'
