@@ -64,11 +64,19 @@ class PzcError(Exception):
         if isinstance(diagnostics, Diagnostic):
             diagnostics = [diagnostics]
         self.diagnostics: list[Diagnostic] = list(diagnostics)
+        #: source texts of spans outside the spec files, e.g. ``pzc sweep``'s PATH=VALUES
+        #: arguments; the renderer shows their lines as it shows a file's
+        self.sources: dict[str, str] = {}
         super().__init__("\n".join(d.message for d in self.diagnostics))
 
     @property
     def first(self) -> Diagnostic:
         return self.diagnostics[0]
+
+
+class UsageError(Exception):
+    """A command line that cannot run (a bad flag value, an output path that cannot be
+    written, an unknown back end): printed as ``pzc: error: MESSAGE``, exit 2."""
 
 
 @dataclass

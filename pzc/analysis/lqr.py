@@ -288,6 +288,35 @@ class LqrStudy:
             out.append(row)
         return out
 
+    def text(self) -> str:
+        """The table of :meth:`table` as aligned columns (``pzc lqr``)."""
+        rows = self.table()
+        keys = [k for k in rows[0] if k != "controller"]
+        lines = ["controller  " + "  ".join(f"{k:>14}" for k in keys)]
+        for row in rows:
+            cells = [f"{v:>14.4g}" if isinstance(v, (int, float)) else f"{str(v):>14}"
+                     for v in (row.get(k) for k in keys)]
+            lines.append(f"{row.get('controller', ''):<10}  " + "  ".join(cells))
+        return "\n".join(lines)
+
+
+def parse_r_values(text: str) -> list[float]:
+    """``pzc lqr --r``: comma-separated weights, each a finite number r > 0: the
+    input-change weight R_du = r C/2 must be positive for the Riccati equation.
+    Raises ValueError with the message the command prints."""
+    values = []
+    for item in text.split(","):
+        try:
+            r = float(item)
+        except ValueError:
+            raise ValueError(f"--r expects comma-separated numbers, got {item.strip()!r} "
+                             f"in {text!r}") from None
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(f"--r {text!r}: the LQR weight {item.strip()!r} is not allowed; "
+                             "expected a finite number r > 0, e.g. --r 1,10,100")
+        values.append(r)
+    return values
+
 
 # --------------------------------------------------------------------------- simulation
 def _supply(task: DiscreteTask) -> float:

@@ -55,6 +55,25 @@ class SweepResult:
     def table(self) -> str:
         return output.text_table(self.study, self.rows)
 
+    def write(self, csv_path: str, plot_path: Optional[str] = None) -> None:
+        """The CSV and the plot; a second Ctrl-C must not cut the files short."""
+        from pzc.util.parallel import interrupts_deferred
+
+        with interrupts_deferred():
+            self.write_csv(csv_path)
+            if plot_path:
+                self.write_plot(plot_path)
+
+    def report(self, csv_path: str, plot_path: Optional[str], as_json: bool,
+               interrupted: bool = False) -> str:
+        """What `pzc sweep` prints: the JSON summary, or the text table."""
+        if not as_json:
+            return self.table()
+        import json
+
+        return json.dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted},
+                          indent=2, default=float)
+
 
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`sweep`: ``result`` holds the rows of the points that had
@@ -63,6 +82,13 @@ class SweepInterrupted(KeyboardInterrupt):
     def __init__(self, result: SweepResult, total: int):
         super().__init__(f"sweep interrupted: {len(result.rows)} of {total} points finished")
         self.result, self.total = result, total
+
+    def note(self, csv_path: str, plot_path: Optional[str]) -> str:
+        """The line `pzc sweep` prints on Ctrl-C: what finished and where it was kept."""
+        finished = len(self.result.rows)
+        kept = (f"their rows are in {csv_path}" + (f", the plot in {plot_path}" if plot_path else "")
+                if finished else "nothing written")
+        return f"pzc: interrupted: {finished} of {self.total} points had finished; {kept}"
 
 
 def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str] = None, *,

@@ -20,6 +20,22 @@ SOLAR_NAMES = {"cells": "cells", "ideality": "n", "saturation": "i0", "photocurr
                "shunt": "rsh", "series": "rs", "temperature": "temperature", "exponent": "lux_exponent"}
 
 
+def named_block(blocks: dict, name: Optional[str], kind: str, file: str, shape: str, example: str):
+    """The block called ``name`` (the first when None) of a file's power or gait blocks
+    (`pzc power --name`, `pzc gait --name`)."""
+    from pzc.codes import Code
+    from pzc.diagnostics import Diagnostic, PzcError, suggest
+
+    if not blocks:
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, f"{file} declares no {kind} block",
+                                  expected=shape, help=f"see {example}"))
+    if name is not None and name not in blocks:
+        hint = suggest(name, blocks) or f"{kind} blocks: " + ", ".join(blocks)
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no {kind} block named '{name}'", text=name,
+                                  expected="one of: " + ", ".join(blocks), help=hint))
+    return blocks[name or next(iter(blocks))]
+
+
 @lru_cache(maxsize=1)
 def fitted_array() -> solar.SolarArray:
     """The default array: fitted to 18.88 V / 0.804 uA (200 lux) and 19.64 V / 1.75 uA (400 lux)."""

@@ -1,0 +1,78 @@
+"""`pzc simulate`'s decisions: which compiled tasks the receding-horizon loop takes, the
+disturbance from the spec and the command line, and the loop for the task's kind
+(pzc.analysis.receding for fixed levels, pzc.analysis.receding_modes for nodes and modes;
+docs/receding.md)."""
+from __future__ import annotations
+
+from typing import Optional
+
+from pzc.analysis import receding as rh
+from pzc.analysis import receding_report as rr
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError, UsageError
+
+
+def disturbance(compiled, offset: Optional[str], noise: Optional[str], seed: Optional[int],
+                backend: str) -> rh.Disturbance:
+    """The plant's disturbance: the task's ``disturbance`` lines, each overridden by its
+    flag (``offset``, ``noise`` as written on the command line). Refuses what the loop
+    cannot take; a PzcError carries the flags' texts as sources for its positions."""
+    try:
+        return _disturbance(compiled, offset, noise, seed, backend)
+    except PzcError as exc:
+        exc.sources.update(rr.argument_sources(offset, noise))
+        raise
+
+
+def _disturbance(compiled, offset, noise, seed, backend) -> rh.Disturbance:
+    task = compiled.task
+    spec_dist = task.disturbance  # the spec's values; flags override them
+    if task.objective.kind == "error":
+        raise PzcError(Diagnostic(
+            Code.UNSUPPORTED, "`pzc simulate` re-solves the task's final boxes with a linear "
+            "objective at every step (by shifting the rows of one compiled MILP); it does not "
+            "take `minimize error`", task.spans.get("objective", task.span),
+            expected="a task with `minimize energy` or `minimize switches` and final boxes",
+            help="give every final line a tolerance and minimise energy for the closed loop"))
+    if spec_dist.input_noise and noise is None:
+        raise PzcError(Diagnostic(
+            Code.UNSUPPORTED, "`pzc simulate` applies process noise per state signal; the task's "
+            "`disturbance noise input` (noise through the input, thesis eq 4.1) is for sensor "
+            "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
+            help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
+    offset_V = rr.parse_offset(offset) if offset is not None else spec_dist.offset
+    if compiled.is_modes and backend != "highs":
+        raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "
+                         "mode DP; --backend does not apply")
+    plant, std = _plant(compiled), None
+    if noise is not None:
+        std = rr.parse_noise(noise, plant.signal_names, plant.signal_units)
+    elif spec_dist.noise:
+        named = {sv.signal: sv.value for sv in spec_dist.noise}
+        std = tuple(named.get(name, 0.0) for name in plant.signal_names)
+    if std is not None:
+        try:
+            std = rr.noise_on_state(std, plant.S)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    return rh.Disturbance(offset_V, std, seed if seed is not None else spec_dist.seed)
+
+
+def _plant(compiled):
+    """What the disturbance arguments refer to: the plant, or for a circuit with modes
+    the actuators' mechanics (signal names, units, S)."""
+    if compiled.is_modes:
+        from pzc.analysis.receding_modes import mechanics
+
+        return mechanics(compiled.discrete)
+    return compiled.discrete.plant
+
+
+def run(compiled, dist: rh.Disturbance, backend: str):
+    """Open loop vs closed loop for the task's kind; raises rh.RecedingInfeasible when
+    the nominal task has no solution."""
+    if compiled.is_modes:
+        from pzc.analysis.receding_modes import run_receding_modes
+
+        return run_receding_modes(compiled, dist)
+    return rh.run_receding(compiled, dist, backend)

@@ -1,0 +1,33 @@
+"""`pzc graph`: the Graphviz DOT text of a task's automaton or of a circuit's."""
+from __future__ import annotations
+
+from typing import Optional
+
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError, suggest
+
+
+def spec_dot(spec, circuit: Optional[str] = None, task: Optional[str] = None) -> str:
+    """A task's automaton, built through api.build so that per-task errors are positioned
+    diagnostics (the task named, else the first that uses ``circuit``, else the first);
+    without tasks a level circuit's, with equal capacitances for computed levels."""
+    import pzc.api as api
+    from pzc.semantic.model import Electrical
+    from pzc.task.automaton import build_automaton, to_dot
+    from pzc.task.dot import to_dot_modes
+
+    if circuit and not task:  # a task using that circuit gives capacitances and costs
+        task = next((t.name for t in spec.tasks.values() if t.circuit == circuit), None)
+    if (task or not circuit) and spec.tasks:
+        compiled = api.build(spec, api.pick_task(spec, task).name)
+        return to_dot_modes(compiled.discrete) if compiled.is_modes else to_dot(compiled.discrete.graph)
+    name = circuit or next(iter(spec.circuits), None)
+    if name not in spec.circuits:
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no circuit named '{name}'", text=str(name),
+                                  help=suggest(str(name), spec.circuits)))
+    chosen = spec.circuits[name]
+    if not hasattr(chosen, "levels"):
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, f"circuit '{name}' has modes: drawing it needs "
+                                  "a task that uses it (capacitances come from the actuators)",
+                                  chosen.span, help="add a task, or pass --task"))
+    return to_dot(build_automaton(chosen, Electrical(capacitance=chosen.components.storage), 1.0))
