@@ -150,3 +150,52 @@ def save_figure(fig, path: PathLike, **savefig_kw) -> Path:
     with atomic_path(target) as tmp:
         fig.savefig(tmp, format=target.suffix.lstrip(".").lower() or None, **savefig_kw)
     return target
+
+
+def checked_option(path: PathLike, kind: str, option: str) -> Path:
+    """:func:`check_output` for a command-line option: a bad path is a usage error."""
+    from pzc.diagnostics import UsageError
+
+    try:
+        return check_output(path, kind, option)
+    except OutputPathError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def writes(**kinds: str):
+    """Declare a command's output options (argument name -> kind of file). Every path
+    given is checked before the command does any work, so a bad one is a usage error
+    (exit 2), not a result lost after the solve; the writers then write atomically."""
+    import functools
+
+    def wrap(command):
+        @functools.wraps(command)
+        def checked(args) -> int:
+            for name, kind in kinds.items():
+                if getattr(args, name, None) is not None:
+                    checked_option(getattr(args, name), kind, "--" + name.replace("_", "-"))
+            return command(args)
+        return checked
+    return wrap
+
+
+def write_model(compiled, path: str) -> None:
+    """`pzc compile --emit`: the compiled IR as text (.ir) or as an LP / MPS file."""
+    from pzc.codes import Code
+    from pzc.diagnostics import Diagnostic, PzcError
+
+    if compiled.lowered is None:
+        raise PzcError(Diagnostic(Code.EMIT, f"task '{compiled.task.name}' has no MILP model to "
+                                  f"write: {compiled.lowering_note}", text=path,
+                                  expected="a task with `energy drawn`, a final-node or a "
+                                  "switches objective"))
+    if path.endswith(".ir"):
+        write_text(path, compiled.lowered.ir.dump() + "\n")
+        return
+    from pzc.solvers.emit import emit_model
+
+    try:
+        emit_model(compiled.lowered.ir, path)
+    except ValueError as exc:  # the writer names the extensions it takes
+        raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
+                                  expected="a file name ending in .lp, .mps or .ir")) from None

@@ -64,3 +64,32 @@ def test_explain_an_unknown_code_names_close_matches():
     assert close_matches("overdamped") == ["E-overdamped"]
     status, _, err = run_cli("explain", "zzzz")
     assert status == 2 and "docs/diagnostics.md" in err
+
+
+def test_a_back_end_refusal_is_a_diagnostic_with_help_exit_1():
+    status, out, err = run_cli("compile", "examples/table21.pzs", "--backend", "osqp", "--solver", "foo")
+    assert (status, out) == (1, "")
+    head, help_line = err.strip().split("\n")
+    assert head == ("examples/table21.pzs: error[E-refused]: osqp: the osqp back end has the "
+                    "methods 'improved', 'faithful'; got 'foo'")
+    assert help_line.startswith("  = help: back ends that prove their answers: highs, ")
+
+
+def test_a_missing_solver_is_a_diagnostic_naming_what_to_install_exit_1():
+    status, out, err = run_cli("compile", "examples/table21.pzs", "--backend", "highs", "--solver", "scip")
+    assert (status, out) == (1, "")
+    assert err.startswith("examples/table21.pzs: error[E-unavailable]: highs: the highs back end only runs HiGHS")
+    assert "= help: without --solver the highs back end runs highs" in err and "pzc[solvers]" in err
+
+
+def test_solver_choices_come_from_the_registry_by_capability():
+    from pzc.cli.parser import make_parser
+    from pzc.solvers import REGISTRY, names_with
+
+    sub = make_parser()._subparsers._group_actions[0].choices
+    backend = {name: next(a for a in p._actions if a.dest == "backend").choices
+               for name, p in sub.items() if name in ("compile", "sweep", "simulate")}
+    assert backend["compile"] == backend["sweep"] == list(REGISTRY)
+    assert backend["simulate"] == names_with("exact", without=("task",)) == ["highs", "pyomo", "cvxpy"]
+    with pytest.raises(ValueError):
+        names_with("fast")

@@ -300,6 +300,20 @@ class LqrStudy:
         return "\n".join(lines)
 
 
+def levels_only(compiled):
+    """The compiled task, if its circuit has fixed levels: the LQR compares an on-off
+    controller, and a charge-recovery circuit with a continuous state has none."""
+    if compiled.is_modes:
+        from pzc.codes import Code
+        from pzc.diagnostics import Diagnostic, PzcError
+
+        raise PzcError(Diagnostic(Code.UNSUPPORTED, f"`pzc lqr` compares an on-off controller with "
+                                  f"LQR; task '{compiled.task.name}' drives a charge-recovery circuit "
+                                  "with a continuous state", compiled.task.span,
+                                  expected="a task on a circuit with fixed levels"))
+    return compiled
+
+
 def parse_r_values(text: str) -> list[float]:
     """``pzc lqr --r``: comma-separated weights, each a finite number r > 0: the
     input-change weight R_du = r C/2 must be positive for the Riccati equation.

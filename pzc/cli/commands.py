@@ -4,41 +4,15 @@ errors). The decisions and the computations are in the modules each command call
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import sys
 from pathlib import Path
 
-from pzc.codes import Code
-from pzc.diagnostics import Diagnostic, PzcError, UsageError, suggest
+from pzc.diagnostics import PzcError, UsageError, suggest
+from pzc.outputs import checked_option, writes
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
-
-
-def writes(**kinds: str):
-    """Declare a command's output options (argument name -> kind of file, see
-    :func:`pzc.outputs.check_output`). Every path given is checked before the command
-    does any work, so a bad one is a usage error (exit 2), not a result lost after the
-    solve; the writers then write atomically (:mod:`pzc.outputs`)."""
-    def wrap(command):
-        @functools.wraps(command)
-        def checked(args) -> int:
-            for name, kind in kinds.items():
-                if getattr(args, name, None) is not None:
-                    check_output(getattr(args, name), kind, "--" + name.replace("_", "-"))
-            return command(args)
-        return checked
-    return wrap
-
-
-def check_output(path: str, kind: str, option: str) -> None:
-    from pzc.outputs import OutputPathError, check_output as check
-
-    try:
-        check(path, kind, option)
-    except OutputPathError as exc:
-        raise UsageError(str(exc)) from None
 
 
 @contextlib.contextmanager
@@ -90,6 +64,7 @@ def cmd_graph(args) -> int:
 def cmd_compile(args) -> int:
     import pzc.api as api
     from pzc.lower.levels import LoweringOptions
+    from pzc.outputs import write_model
     from pzc.report import plot, render_text
     from pzc.solvers import SolveOptions
 
@@ -102,7 +77,7 @@ def cmd_compile(args) -> int:
     with stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
         compiled = api.build(spec, args.task, lowering)
         if args.emit:
-            _emit(compiled, args.emit)
+            write_model(compiled, args.emit)
         result = api.finish(compiled, args.backend, *api.solve(compiled, args.backend, options))
     if args.plot and result.sequence:
         plot(result, args.plot)
@@ -122,24 +97,6 @@ def _compile_robust(args, spec, lowering, options) -> int:
         plot_robust(outcome, args.plot)
     print(result.to_json() if args.json else render_text(result) + "\n" + robust_text(outcome))
     return EXIT_OK if result.ok else EXIT_FAILED
-
-
-def _emit(compiled, path: str) -> None:
-    from pzc.outputs import write_text
-    from pzc.solvers.emit import emit_model
-
-    if compiled.lowered is None:
-        raise PzcError(Diagnostic(Code.EMIT, f"task '{compiled.task.name}' has no MILP model to "
-                                  f"write: {compiled.lowering_note}", text=path,
-                                  expected="a task with `energy drawn`, a final-node or a "
-                                  "switches objective"))
-    if path.endswith(".ir"):
-        return write_text(path, compiled.lowered.ir.dump() + "\n")
-    try:
-        emit_model(compiled.lowered.ir, path)
-    except ValueError as exc:  # the writer names the extensions it takes
-        raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
-                                  expected="a file name ending in .lp, .mps or .ir")) from None
 
 
 @writes(plot="directory")
@@ -216,18 +173,13 @@ def cmd_schedule(args) -> int:
 
 def cmd_lqr(args) -> int:
     import pzc.api as api
-    from pzc.analysis.lqr import default_r_values, lqr_sweep, parse_r_values
+    from pzc.analysis.lqr import default_r_values, levels_only, lqr_sweep, parse_r_values
 
     try:  # bad weights fail before the solve
         r_values = parse_r_values(args.r) if args.r else None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    compiled = api.build(api.load(args.spec), args.task)
-    if compiled.is_modes:
-        raise PzcError(Diagnostic(Code.UNSUPPORTED, f"`pzc lqr` compares an on-off controller with "
-                                  f"LQR; task '{compiled.task.name}' drives a charge-recovery circuit "
-                                  "with a continuous state", compiled.task.span,
-                                  expected="a task on a circuit with fixed levels"))
+    compiled = levels_only(api.build(api.load(args.spec), args.task))
     with stdout_guard(args.json):
         _, levels = api.solve(compiled, "highs")
     study = lqr_sweep(compiled.discrete, r_values or default_r_values(compiled.discrete),
@@ -247,7 +199,7 @@ def cmd_sweep(args) -> int:
     from pzc.study.plan import argument_sources
 
     out = args.out or f"{Path(args.spec).stem}_sweep.csv"
-    check_output(out, "csv", "--out")  # the default, in the current directory
+    checked_option(out, "csv", "--out")  # the default, in the current directory
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers must be at least 1")
     variations = args.variations + args.vary

@@ -59,8 +59,8 @@ def not_solved(exc: BackendRefused | BackendUnavailable, backend: str, file: str
 def _install_help(be: Backend) -> str:
     if not be.available():
         return f"install the {be.name} back end's packages: pip install {' '.join(be.requires)}"
-    return (f"without --solver it runs {be.default_solver}; pzc's `solvers` extra adds SCIP: "
-            "pip install 'pzc[solvers]'")
+    return (f"without --solver the {be.name} back end runs {be.default_solver}; another solver "
+            "must be installed first (pzc's `solvers` extra installs SCIP: pip install 'pzc[solvers]')")
 
 
 def get_backend(name: str) -> Backend:
