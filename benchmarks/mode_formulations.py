@@ -18,7 +18,7 @@ it lowers the task once and reports, using the highs back end:
     nodes       branch-and-bound nodes
     solve_s     MILP solve time (the same limit for every variant)
 
-and the exact mode DP (pzc.solvers.enumerate_modes, the enumerate back end): time to
+and the exact mode DP (pzc.solvers.dp_circuit, the enumerate back end): time to
 the certified optimum (median of --dp-repeats warm calls, plus the first call), states
 kept and expanded. Ratios are to the reference formulation (--reference, by default the
 ModeLoweringOptions default) measured in the same run. The DP is the certificate: every
@@ -138,13 +138,13 @@ def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
 def measure_dp(task, repeats: int) -> dict:
     """The exact DP: first call, then the median of ``repeats`` further calls (each on a
     freshly built task, so no per-task cache carries over)."""
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
 
     times, cpu, sol = [], [], None
     for i in range(repeats + 1):
         t = task if i == 0 else replace(task)
         c0, w0 = time.process_time(), time.perf_counter()
-        sol = solve_modes(t)
+        sol = solve_circuit(t)
         times.append(time.perf_counter() - w0)
         cpu.append(time.process_time() - c0)
     return {"status": sol.status.value, "objective": sol.objective,

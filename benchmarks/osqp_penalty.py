@@ -148,11 +148,11 @@ def mode_example_tasks():
 def run_mode_reference(task, highs_limit: float):
     """The DP's certified optimum and HiGHS's time on the mode IR (lowering included)."""
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
     from pzc.lower.modes import lower_modes
     from pzc.ir import Status
 
-    dp = solve_modes(task, SolveOptions(time_limit=60.0))
+    dp = solve_circuit(task, SolveOptions(time_limit=60.0))
     t0 = time.perf_counter()
     lowered = lower_modes(task)
     sol = get_backend("highs").solve(lowered.ir, task, SolveOptions(time_limit=highs_limit))

@@ -36,7 +36,7 @@ SAFETY_TIME_LIMIT_S = 600.0
 #: whether ``proved_by`` names the MILP too.
 CERTIFIED_MILP_LIMIT_S = 2.0
 #: a MILP and the exact DP agree within this relative tolerance, or this tolerance
-#: times the objective's scale (C·Vs², Vs or 1: enumerate_modes.objective_scale), HiGHS's
+#: times the objective's scale (C·Vs², Vs or 1: exact.objective_scale), HiGHS's
 #: primal feasibility tolerance on the scaled model: an optimum of 0 V proved as
 #: 8.7e-14 V is the same optimum, 400 nJ and 800 nJ are not
 AGREE_REL_TOL = 1e-6
@@ -66,11 +66,11 @@ def _clock(options: SolveOptions) -> tuple[float, str]:
 def _exact(task, options: SolveOptions, max_expanded: int):
     """(Solution, None) of the exact DP within ``max_expanded`` children and the clock
     of :func:`_clock`, or (None, the SearchCutShort / refusal that stopped it)."""
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
 
     limit, _ = _clock(options)
     try:
-        return solve_modes(task, replace(options, time_limit=limit), max_expanded=max_expanded), None
+        return solve_circuit(task, replace(options, time_limit=limit), max_expanded=max_expanded), None
     except BackendRefused as exc:
         return None, exc
 
@@ -160,7 +160,7 @@ def _either(ways: list) -> str:
 def _only_exact(compiled, backend: str, options: SolveOptions):
     """No MILP can express the task (eq 3.12 on a dynamic circuit): the exact DP alone,
     with its full deterministic budget."""
-    from pzc.solvers.enumerate_modes import DEFAULT_MAX_EXPANDED
+    from pzc.solvers.dp_circuit import DEFAULT_MAX_EXPANDED
 
     cert, stop = _exact(compiled.discrete, options, DEFAULT_MAX_EXPANDED)
     if cert is None:
@@ -202,7 +202,7 @@ def _exact_info(cert: Solution) -> dict:
 
 def _combine(task, sol: Solution, modes, cert: Optional[Solution], why_not: str, milp_limit: str):
     """Pick the answer and say who proved what."""
-    from pzc.solvers.enumerate_modes import objective_scale
+    from pzc.solvers.exact import objective_scale
 
     info = {"milp": {"solver": sol.solver, "status": sol.status.value, "objective": sol.objective,
                      "bound": sol.bound, "solve_s": sol.solve_s, "time_limit": milp_limit}}

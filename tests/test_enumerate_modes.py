@@ -12,7 +12,7 @@ from mode_tasks import brute_force, random_mode_task, seven_mode_task
 from pzc.analysis.horizon import shortest_feasible_steps
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.enumerate import EnumerateBackend
-from pzc.solvers.enumerate_modes import solve_modes
+from pzc.solvers.dp_circuit import solve_circuit as solve_modes
 from pzc.task.switched import Load
 from pzc.task.plant import FinalRow
 from pzc.ir import Status

@@ -166,7 +166,7 @@ LONG_FAITHFUL = (3, 3)
 
 @pytest.mark.slow
 def test_longer_random_tasks_against_the_exact_dp():
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
 
     be = get_backend("osqp")
     counts = {"faithful": [0, 0], "improved": [0, 0]}
@@ -174,7 +174,7 @@ def test_longer_random_tasks_against_the_exact_dp():
         task = random_mode_task(seed, 6 + seed % 3)
         if task.objective == "energy":
             task = replace(task, energy_convention="drawn")
-        ref = solve_modes(task)
+        ref = solve_circuit(task)
         assert ref.status == Status.OPTIMAL
         ir = lower_modes(task).ir
         for method in counts:

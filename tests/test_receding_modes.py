@@ -15,7 +15,7 @@ from pzc.analysis.receding_modes import (ModeStepSolver, mechanics, min_error_ta
                                          run_receding_modes, violations, final_signals)
 from pzc.analysis.receding_modes_text import ModeTextStepSolver
 from pzc.analysis.receding_report import render_text
-from pzc.solvers.enumerate_modes import solve_modes
+from pzc.solvers.dp_circuit import solve_circuit
 from pzc.cli import main
 
 SPEC = EXAMPLES / "receding_recovery.pzs"
@@ -37,7 +37,7 @@ def test_zero_disturbance_closed_loop_is_the_open_loop(compiled):
     assert r.closed.final == r.open.final and r.fallbacks == []
     assert np.array_equal(r.closed_nodes, r.open_nodes)
     # the open loop is the certified optimum of the nominal task (3.3.4's objective)
-    exact = solve_modes(compiled.discrete)
+    exact = solve_circuit(compiled.discrete)
     assert np.array_equal(r.open.levels, exact.levels)
     assert r.open_nodes[-1, 1] == pytest.approx(exact.objective, abs=1e-9)  # us = 18.5447 V
     assert r.open_nodes[-1, 1] == pytest.approx(18.5447, abs=1e-4)

@@ -168,7 +168,7 @@ def test_outer_approximation_at_45_steps_on_the_printed_target(tmp_path):
     relaxation reaches the target until nearly every step is fixed, so the node budget
     ends the search: `feasible`, the gap said, the sequence re-simulates to the reported
     objective and the bound lies below it (the 40-step optimum is 3.7e-9)."""
-    from pzc.solvers.error_terms import ErrorTerms
+    from pzc.solvers.final_error import FinalError
 
     path = tmp_path / "single45.pzs"
     path.write_text(longer(45), encoding="utf-8")
@@ -176,7 +176,7 @@ def test_outer_approximation_at_45_steps_on_the_printed_target(tmp_path):
     sol = found.solution
     assert sol.status.value in ("optimal", "feasible"), sol.message
     spec = api.load(path)
-    exact = ErrorTerms(api.build(spec, "single").discrete).sequence_error(found.levels)
+    exact = FinalError(api.build(spec, "single").discrete).sequence_error(found.levels)
     assert sol.objective == pytest.approx(exact, rel=1e-12)
     assert 0 <= sol.bound <= sol.objective
     if sol.status.value == "feasible":

@@ -20,7 +20,7 @@ from mode_tasks import random_mode_task
 from test_conformance_spec import spec_text
 from pzc import api_modes
 from pzc.solvers import SolveOptions
-from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
+from pzc.solvers.dp_circuit import SOLVER_NAME, solve_circuit
 from pzc.cli import main
 from pzc.ir import Solution, Status
 from pzc.report import _status, check_failure_message
@@ -132,7 +132,7 @@ def test_milp_and_dp_agree_on_an_optimum_of_zero(solver, proved):
     """The values the issue saw: the MILP proved 8.7e-14 V / 5.4e-12 V, the DP 0 V
     (relative tolerance alone called that a disagreement and reported `error`)."""
     task = _zero_optimum_task()
-    cert = solve_modes(task)
+    cert = solve_circuit(task)
     assert cert.status is Status.OPTIMAL and cert.objective == 0.0
     milp = Solution(Status.OPTIMAL, objective=proved, bound=proved, solver=solver)
     sol, modes, info = api_modes._combine(task, milp, cert.levels, cert, "", "test")
@@ -142,7 +142,7 @@ def test_milp_and_dp_agree_on_an_optimum_of_zero(solver, proved):
 
 def test_a_real_disagreement_is_still_an_error():
     task = _zero_optimum_task()
-    cert = solve_modes(task)
+    cert = solve_circuit(task)
     milp = Solution(Status.OPTIMAL, objective=0.5, bound=0.5, solver="highs")
     sol, _, info = api_modes._combine(task, milp, cert.levels, cert, "", "test")
     assert sol.status is Status.ERROR

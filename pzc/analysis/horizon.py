@@ -36,9 +36,9 @@ DIAGNOSIS_MAX_HALF_PATHS = 2**16
 
 
 def _mode_feasible(task, options: SolveOptions) -> bool:
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
 
-    sol = solve_modes(task, options, feasible_only=True)
+    sol = solve_circuit(task, options, feasible_only=True)
     return sol.status.has_solution
 
 

@@ -12,7 +12,7 @@ a constant offset and process noise,
 while the circuit itself is not disturbed (the offset is what the mechanics see, as in
 the thesis's input disturbance of 2.5.3, not a change of the charge in the circuit).
 
-Re-solver: the exact mode DP (:mod:`pzc.solvers.enumerate_modes`) on the nominal
+Re-solver: the exact mode DP (:mod:`pzc.solvers.dp_circuit`) on the nominal
 :class:`ModeTask` re-targeted with :func:`dataclasses.replace` (:func:`retarget`):
 ``c0`` = c(k-1), ``initial_mode`` = the mode applied at k-1, ``steps`` = N - k, each
 load's ``x0`` = its measured state, ``charge_limit`` less the closings already used.
@@ -52,8 +52,8 @@ from pzc.analysis.receding import (Disturbance, Loop, RecedingInfeasible, Recedi
                                    StepSolve, task_notes)
 from pzc.analysis.simulate import BOX_SLACK
 from pzc.solvers.base import BackendRefused, SolveOptions
-from pzc.solvers.enumerate import final_tolerance
-from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
+from pzc.solvers.dp_circuit import SOLVER_NAME, solve_circuit
+from pzc.solvers.exact import final_tolerance
 from pzc.task.switched import ModeTask
 from pzc.ir import Status
 
@@ -210,8 +210,8 @@ def _least_widening(task: ModeTask, fixed: dict, free: list[int], seq: np.ndarra
         return float(np.max(violations(task, s)[free] / units))
 
     def probe(tau):
-        sol = solve_modes(_widened(task, {**fixed, **{i: tau for i in free}}), options,
-                          feasible_only=True)
+        sol = solve_circuit(_widened(task, {**fixed, **{i: tau for i in free}}), options,
+                            feasible_only=True)
         return sol.levels if sol.status == Status.FEASIBLE else None
 
     lo, hi, best, calls = 0.0, tau_of(seq), np.asarray(seq, int), 1
@@ -241,7 +241,7 @@ def min_error_tail(sub: ModeTask, plan_tail: np.ndarray, options: SolveOptions =
         tau1, seq, c2 = _least_widening(sub, fixed, others, seq, options)
         calls += c2
         fixed.update({i: tau1 * (1 + 1e-9) + 1e-12 for i in others})
-    sol = solve_modes(_widened(sub, fixed), options)  # (3) the objective at those errors
+    sol = solve_circuit(_widened(sub, fixed), options)  # (3) the objective at those errors
     calls += 1
     if sol.status.has_solution and sol.levels is not None:
         seq = np.asarray(sol.levels, int)
@@ -273,7 +273,7 @@ class ModeStepSolver:
         sub = self.remaining(past, c_prev, x_meas)
         prefix = np.asarray(past, int)
         try:
-            sol = solve_modes(sub, self.options)
+            sol = solve_circuit(sub, self.options)
         except BackendRefused as exc:  # budget: keep the plan, say so
             if plan is None:
                 raise

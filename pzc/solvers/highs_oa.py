@@ -5,7 +5,7 @@ a mixed-integer QP.
 Accepts: a (scaled) IR ``min c0 + c·x + ½xᵀQx`` with Q positive semidefinite (or
 ``max`` with Q negative semidefinite), linear rows, binary/integer columns; optionally
 the :class:`~pzc.task.plant.DiscreteTask`, whose exact sequence evaluation
-(:class:`~pzc.solvers.error_terms.ErrorTerms`) then gives the upper bound.
+(:class:`~pzc.solvers.final_error.FinalError`) then gives the upper bound.
 
 The objective of ``minimize error`` is f = sum_i w_i (s_i - t_i)² of the final signals
 s = F x + f0 (``error-objective`` pass), i.e. f(x) = c0 + c·x + ½xᵀQx with
@@ -24,7 +24,7 @@ weighted, |rho_j| <= 1) final residuals, and the cuts are written in rho:
 Each tangent lies below rho_j² everywhere, so the MILP's bound plus f* is a lower bound
 LB of the MIQP (HiGHS's tolerances only relax the MILP: still a bound); each MILP
 solution is feasible, so f there is an upper bound UB, exact from the level sequence
-when the task is given (ErrorTerms, the rule enumerate uses). The cuts are separable
+when the task is given (FinalError, the rule enumerate uses). The cuts are separable
 (one epigraph per residual), so a ladder of tangents at 0 and ±2^(-k/2) down to
 LADDER_FLOOR, set before any round, underestimates each rho_j² by at most 3 %; every
 round adds the tangents at the residuals of the MILP's incumbent and of the improving
@@ -128,7 +128,7 @@ def check_convex(ir: "IRModel", f: Quadratic) -> None:
 
 
 class _Exact:
-    """Exact upper bounds: the task's level sequence through ErrorTerms (eq 2.7 as
+    """Exact upper bounds: the task's level sequence through FinalError (eq 2.7 as
     arrays, the rule enumerate and the osqp B&B use), else f at the rounded point."""
 
     def __init__(self, ir: "IRModel", task, f: Quadratic):
@@ -140,9 +140,9 @@ class _Exact:
 
         if (isinstance(task, DiscreteTask) and getattr(task, "objective", None) == "error"
                 and ir.has_var_block("z") and ir.sense == "min"):
-            from pzc.solvers.error_terms import ErrorTerms
+            from pzc.solvers.final_error import FinalError
 
-            self.et, self.z = ErrorTerms(task), ir.var_block("z")
+            self.et, self.z = FinalError(task), ir.var_block("z")
 
     def levels(self, x: np.ndarray) -> Optional[np.ndarray]:
         if self.z is None:
@@ -431,7 +431,7 @@ class OuterApproximation:
                 "upper_bound": float(self.ub_value * self.exact.obj),
                 # HiGHS's bound can pass UB within the tolerance: then UB is the bound
                 "lower_bound": float(min(self.lb_value, self.ub_value) * self.exact.obj),
-                "exact_values": "level sequence (ErrorTerms)" if self.exact.et is not None
+                "exact_values": "level sequence (FinalError)" if self.exact.et is not None
                 else "objective at the rounded point"}
 
     def _infeasible(self, why: str) -> Solution:

@@ -54,7 +54,7 @@ Branching on the most fractional integer column. Incumbents: at the root and at 
 node the relaxed level indicators z are rounded to a legal sequence (per-step argmax
 and the legal path maximising sum_k z[k, l_k], a Viterbi over the automaton),
 improved by a best-improvement local search over legal one-step changes, evaluated
-exactly on the linear map (:class:`~pzc.solvers.error_terms.ErrorTerms`, the rule
+exactly on the linear map (:class:`~pzc.solvers.final_error.FinalError`, the rule
 the enumerate back end uses for the boxes). A node whose relaxed z are integral is a
 leaf candidate: its sequence is evaluated exactly, and the node is closed when that
 value is within the tolerance of its bound (else it is branched on as usual).
@@ -204,9 +204,9 @@ class _Incumbents:
     """Level sequences from relaxed indicators, evaluated exactly (scaled objective)."""
 
     def __init__(self, task: "DiscreteTask", z_block, col_scale: np.ndarray, obj_scale: float):
-        from pzc.solvers.error_terms import ErrorTerms
+        from pzc.solvers.final_error import FinalError
 
-        self.et = ErrorTerms(task)
+        self.et = FinalError(task)
         self.z, self.col_scale, self.obj_scale = z_block, col_scale, obj_scale
         self.best_value, self.best_seq, self.found = np.inf, None, 0
         self.seen: set = set()  # roundings already improved (nodes of one dive share them)
@@ -252,8 +252,9 @@ class _Incumbents:
         segment or two adjacent segments set to levels: ``_MultiProblem.moves``)."""
         if self.moves is None:
             from pzc.solvers.osqp import _MultiProblem
+            from pzc.task.from_levels import as_discrete
 
-            self.moves = _MultiProblem(self.et.task).moves
+            self.moves = _MultiProblem(as_discrete(self.et.task)).moves  # bridge: goes with DiscreteTask
         best = seq.copy()
         for _ in range(rounds):
             M = self.moves(best)

@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pzc.solvers.base import BackendRefused, SolveOptions
-from pzc.solvers.enumerate import final_tolerance
+from pzc.solvers.exact import final_tolerance
 from pzc.solvers.osqp import REFERENCE_OFF, reference_wanted
 from pzc.ir import Solution, Status
 
@@ -225,13 +225,13 @@ def reference_gap(task: "ModeTask", objective: float, options: SolveOptions) -> 
     """Relative distance to the exact optimum of the mode DP, when it answers within
     REFERENCE_BUDGET_S: (objective - optimum) / |optimum| when minimising, (optimum -
     objective) / |optimum| when maximising -- >= 0 and 0 at the optimum either way."""
-    from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
+    from pzc.solvers.dp_circuit import SOLVER_NAME, solve_circuit
 
     t0 = time.perf_counter()
     budget = REFERENCE_BUDGET_S if options.time_limit is None else min(REFERENCE_BUDGET_S,
                                                                         options.time_limit)
     try:
-        ref = solve_modes(task, SolveOptions(time_limit=budget))
+        ref = solve_circuit(task, SolveOptions(time_limit=budget))
     except BackendRefused as exc:
         return {"reference": f"none: {str(exc).split(';')[0]}",
                 "reference_s": time.perf_counter() - t0}
@@ -324,7 +324,7 @@ class Relaxation:
 class ModeProblem:
     """A ModeTask as arrays for batched exact evaluation of many mode sequences (rows of
     U): the circuit maps, the mode graph, the final rows and their acceptance tolerance
-    (the rule of the exact solvers, ``enumerate.final_tolerance``)."""
+    (the rule of the exact solvers, ``exact.final_tolerance``)."""
 
     def __init__(self, task: "ModeTask"):
         self.task, self.N, M, n = task, int(task.steps), len(task.modes), task.n_nodes

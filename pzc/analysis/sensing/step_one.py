@@ -58,7 +58,7 @@ class StepOne:
 def kdtree_misfit(discrete) -> str:
     """Why the KD-tree search cannot solve step 1 of ``discrete`` ("" when it can)."""
     from pzc.analysis.sensing_solve import MAX_MITM_M
-    from pzc.solvers.error_terms import ErrorTerms
+    from pzc.solvers.final_error import FinalError
 
     if discrete.objective != "error":
         return "it minimises the final error only (the task has `minimize energy`)"
@@ -66,7 +66,7 @@ def kdtree_misfit(discrete) -> str:
         return "it has no charge limit"
     if any(row.is_box for row in discrete.final):
         return "it takes target-only final lines (the task has a final box)"
-    et = ErrorTerms(discrete)
+    et = FinalError(discrete)
     if et.L != 2 or not np.isfinite(et.legal_cost).all():
         return "it needs two levels with every transition legal"
     if discrete.steps > MAX_MITM_M:
@@ -76,11 +76,11 @@ def kdtree_misfit(discrete) -> str:
 
 def solve_kdtree(discrete, plant) -> Solution:
     """Eq 4.7 from x(0) over all N steps by the exact KD-tree meet-in-the-middle search;
-    the error is recomputed from the level sequence (ErrorTerms, as enumerate does)."""
+    the error is recomputed from the level sequence (FinalError, as enumerate does)."""
     import time
 
     from pzc.analysis.sensing_solve import Resolver
-    from pzc.solvers.error_terms import ErrorTerms
+    from pzc.solvers.final_error import FinalError
 
     misfit = kdtree_misfit(discrete)
     if misfit:
@@ -90,7 +90,7 @@ def solve_kdtree(discrete, plant) -> Solution:
                      samples_hint=1).solve(plant.x0[None, :])
     on, off = int(np.argmax(discrete.voltages)), int(np.argmin(discrete.voltages))
     levels = np.where(found.sequences[0] == 1, on, off).astype(int)
-    error = float(ErrorTerms(discrete).sequence_error(levels))
+    error = float(FinalError(discrete).sequence_error(levels))
     return Solution(Status.OPTIMAL, objective=error, bound=error, levels=levels,
                     solver=f"kdtree ({found.method})", solve_s=time.perf_counter() - t0,
                     message="exact: every one of the 2^N sequences is covered by the "

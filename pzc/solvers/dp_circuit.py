@@ -1,14 +1,17 @@
-"""Exact search over mode sequences of a circuit with a continuous state (thesis Case 2).
+"""Exact dynamic program over circuit states of a switched task (thesis Case 2).
 
-Accepts: a :class:`~pzc.task.switched.ModeTask` (affine modes with guards, a mode
-graph, loads with final boxes, objective "energy" in either convention, "final" or
-"switches", optional limit on closings of the supply switch).
+Accepts: a :class:`~pzc.task.switched.SwitchedTask` (affine modes with guards, a mode
+graph whose edges carry constant energies, closings of the supply and switches, loads
+with final boxes, objective "energy" in either convention, "final" or "switches",
+optional limit on closings of the supply switch). The ``enumerate`` back end sends it
+the tasks with a continuous circuit state and the finite-state ones with objective
+"final"; the other finite-state tasks go to :mod:`pzc.solvers.dp_finite`.
 
 Produces: a :class:`~pzc.ir.Solution` with ``levels`` (mode index per step),
 ``objective`` in physical units (J, V or a count), status OPTIMAL or INFEASIBLE, and
 ``info`` with the search statistics and ``certified`` (True: optimality is proven).
 Nothing else is ever returned: when the state budget or the time limit runs out the
-search raises :class:`SearchCutShort` (a :class:`~pzc.solvers.base.BackendRefused`
+search raises :class:`~pzc.solvers.exact.SearchCutShort` (a :class:`~pzc.solvers.base.BackendRefused`
 that says which limit it was; the caller words the advice, as only it knows what else
 ran). The budgets ``max_states`` / ``max_expanded`` are counts, so they decide the same
 way on every machine; ``options.time_limit`` is wall clock.
@@ -21,15 +24,16 @@ Method: a forward dynamic program over the steps. A state after k steps is
 where the final signals are affine in the node inputs, s_l(N) = S A^N x0 +
 sum_k Phi_l[:, k] c_node(l)(k) (eq 2.7), so the partial sum *is* the actuator state as
 far as the future is concerned. The class of a mode is what of it the future can see:
-its successor set in the graph, whether it is a charge mode (only with a charge limit),
-and the mode itself for the "switches" objective. States with identical keys (c and
+its successor set in the graph, the constant energies of its out-edges (objective
+"energy"), whether it is a charge mode and which out-edges close the supply (only with a
+charge limit), and the mode itself for the "switches" objective. States with identical keys (c and
 contributions rounded far below the acceptance tolerance) have the same futures and
 are merged, keeping the best objective so far ("final": the past costs nothing, so they
 merge outright).
 
 Every new state is then bounded by interval reasoning from its own c: boxes of the
 circuit state per previous mode are pushed through the mode graph for the remaining
-steps (guards ignored, charge modes only from charge modes when no closing is left),
+steps (guards ignored, no edge that closes the supply when no closing is left),
 which bounds every later node voltage. That gives (a) the range of each final signal
 still reachable, so states whose box cannot be hit are dropped, and (b) an optimistic
 bound on the objective: the last value of the objective node, or the energy so far plus
@@ -40,9 +44,13 @@ narrow beam run of the same search first; the exact run then proves it or improv
 A beam run that never had to cut (no step had more states than the width) is itself the
 exact run from its starting incumbent, and certifies without a further pass.
 
-Feasibility tolerance: the rule of :mod:`pzc.solvers.enumerate` (``REL_TOL`` relative
-to the box, or to the signal's largest magnitude for a box ``[0, 0]``). The returned
-sequence is re-run with :meth:`ModeTask.run` and re-checked against that rule.
+The cost of a step is :meth:`SwitchedTask.step_energy`: the edge's constant, the state
+part W·terms(c(k-1)) and the hold (eq 3.13); the bounds add each mode's cheapest
+in-edge constant.
+
+Feasibility tolerance: the rule of :mod:`pzc.solvers.exact` (``REL_TOL`` relative to
+the box, or to the signal's largest magnitude for a box ``[0, 0]``). The returned
+sequence is re-run with :meth:`SwitchedTask.run` and re-checked against that rule.
 """
 from __future__ import annotations
 
@@ -52,10 +60,11 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.solvers.base import BackendRefused, SolveOptions
-from pzc.solvers.enumerate import REL_TOL, final_tolerance
-from pzc.task.switched import ModeTask
 from pzc.ir import Solution, Status
+from pzc.solvers.base import BackendRefused, SolveOptions
+from pzc.solvers.exact import (FinalRows, SearchCutShort, check_initial_mode, empty_box,
+                               final_tolerance, objective_scale, voltage_scale)
+from pzc.task.switched import SwitchedTask
 
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
@@ -126,28 +135,9 @@ class _Refused(Exception):
         self.by_clock = by_clock
 
 
-class SearchCutShort(BackendRefused):
-    """The DP stopped before it decided the task. ``by_clock``: the wall-clock
-    ``time_limit`` stopped it (load-dependent); otherwise a deterministic state or
-    expansion budget. ``expanded``: children generated until then."""
-
-    def __init__(self, message: str, by_clock: bool, expanded: int):
-        super().__init__(message)
-        self.by_clock, self.expanded = by_clock, expanded
-
-
-def objective_scale(task: ModeTask) -> float:
-    """Typical magnitude of the task's objective: C·Vs² (J) for energy, the largest
-    voltage (V) for a final node voltage, 1 for switches. Ties and agreement between
-    solvers are judged against it, so an optimum of 0 has a meaningful tolerance."""
-    vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
-    if task.objective == "energy":
-        scale = float(np.max(task.capacitances)) * task.supply**2 if task.n_nodes else 1.0
-    elif task.objective == "final":
-        scale = vscale
-    else:
-        scale = 1.0
-    return scale if scale > 0 else 1.0
+def accepts(task: SwitchedTask) -> bool:
+    """Any objective but ``minimize error`` (a finite-state task's, see dp_finite)."""
+    return task.objective in ("energy", "final", "switches")
 
 
 @dataclass
@@ -180,39 +170,47 @@ class _Prep:
     AnT: np.ndarray = None
     AT: np.ndarray = None
     pred_groups: tuple = ()  # ((targets, predecessors), ...): target modes sharing a pred set
-    pred_groups_nc: tuple = ()  # charge targets, predecessors restricted to charge modes
+    pred_groups_nc: tuple = ()  # closing targets, predecessors over edges that do not close
     cost_w: np.ndarray = None  # (M, n): per-node weight of the step's supply energy
     guarded: tuple = ()  # modes with a guard G c <= h
     hold: np.ndarray = None  # (M,): supply energy of holding the mode's supplied nodes (eq 3.13)
+    edge_J: np.ndarray = None  # (M, M): constant energy of the edge a -> b (0 off the graph)
+    edge_J_in: np.ndarray = None  # (M,): the cheapest constant of an edge into the mode
+    closes: np.ndarray = None  # (M, M) int64: the edge a -> b closes the supply (eq 3.21)
+    switch: np.ndarray = None  # (M, M) int64: the edge a -> b changes the mode
+    closing_targets: np.ndarray = None  # (M,) bool: charge modes and modes a closing enters
 
 
-def _prepare(task: ModeTask) -> _Prep:
+def _edge_arrays(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(constant energy, closes the supply, switches) of every edge a -> b as (M, M)
+    arrays, 0 where b may not follow a."""
+    M = len(task.modes)
+    energy, closes, switch = np.zeros((M, M)), np.zeros((M, M), np.int64), np.zeros((M, M), np.int64)
+    for a, b, d in task.edges():
+        energy[a, b], closes[a, b], switch[a, b] = d["energy_J"], d["charges"], d["switch"]
+    return energy, closes, switch
+
+
+def _prepare(task: SwitchedTask) -> _Prep:
     M, N = len(task.modes), int(task.steps)
     A = np.array([m.A for m in task.modes], dtype=float).reshape(M, task.n_nodes, task.n_nodes)
     b = np.array([m.b for m in task.modes], dtype=float).reshape(M, task.n_nodes)
     succ = task.successors()
     preds = [[p for p in range(M) if m in succ[p]] for m in range(M)]
     is_charge = np.array([task.is_charge(m) for m in range(M)], bool)
+    edge_J, closes, switch = _edge_arrays(task)
     limit = task.charge_limit
     keys, cls = {}, np.empty(M, np.int64)
     for m in range(M):
         key = (tuple(succ[m]), bool(is_charge[m]) if limit is not None else False,
-               m if task.objective == "switches" else -1)
+               m if task.objective == "switches" else -1,
+               edge_J[m].tobytes() if task.objective == "energy" else b"",
+               closes[m].tobytes() if limit is not None else b"")
         cls[m] = keys.setdefault(key, len(keys))
 
-    phis, frees = task.input_maps(), task.free_responses()
-    nodes, Phi, free, lo, hi = [], [], [], [], []
-    for load, phi, fr in zip(task.loads, phis, frees):
-        for row in load.final:
-            nodes.append(load.node)
-            Phi.append(phi[row.signal] if N else np.zeros(0))
-            free.append(fr[row.signal])
-            lo.append(row.lo)
-            hi.append(row.hi)
-    R = len(nodes)
-    Phi = np.array(Phi, dtype=float).reshape(R, N)
-    free, lo, hi = (np.array(v, dtype=float).reshape(R) for v in (free, lo, hi))
-    vscale = max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
+    rows = FinalRows.of(task)
+    R, nodes, Phi, free, lo, hi = len(rows), rows.nodes, rows.Phi, rows.free, rows.lo, rows.hi
+    vscale = voltage_scale(task)
     scale = np.abs(free) + np.abs(Phi).sum(axis=1) * vscale
     tol = final_tolerance(lo, hi, scale)
     slack = tol + 1e-12 * np.maximum(scale, 1.0)
@@ -223,29 +221,35 @@ def _prepare(task: ModeTask) -> _Prep:
     Apos, Aneg = np.clip(A, 0, None), np.clip(A, None, 0)
     # supply energy of entering m from c_prev: cost_w[m] @ task.energy_terms(c_prev)
     cost_w = task.energy_weights()
+    edge_J_in = np.array([edge_J[pred_mask[:, m], m].min() if pred_mask[:, m].any() else 0.0
+                          for m in range(M)]).reshape(M)
+    # without a closing left, the relaxation only takes edges that do not close the supply
+    closing_targets = is_charge | closes.any(axis=0).astype(bool)
     return _Prep(M, A, b, Apos, Aneg, succ, preds, is_charge, pred_mask,
-                 cls, np.array(nodes, np.int64), Phi, free, lo, hi, tol, slack,
+                 cls, nodes, Phi, free, lo, hi, tol, slack,
                  1e-10 * vscale, 1e-3 * tol, limit, -1.0 if task.sense == "maximize" else 1.0,
                  obj_scale, Apos.transpose(0, 2, 1).copy(), Aneg.transpose(0, 2, 1).copy(),
-                 A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool), None),
-                 _pred_groups(pred_mask, is_charge, is_charge), cost_w,
-                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies())
+                 A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool)),
+                 _pred_groups(pred_mask & (closes == 0), closing_targets), cost_w,
+                 tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies(),
+                 edge_J, edge_J_in, closes, switch, closing_targets)
 
 
-def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray, allowed_preds) -> tuple:
-    """Target modes (where ``targets``) grouped by their set of predecessors (restricted
-    to ``allowed_preds`` when given): ((target indices, predecessor indices), ...)."""
+def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray) -> tuple:
+    """Target modes (where ``targets``) grouped by their set of predecessors in
+    ``pred_mask``: ((target indices, predecessor indices), ...)."""
     groups = {}
     for m in np.flatnonzero(targets):
-        col = pred_mask[:, m] if allowed_preds is None else pred_mask[:, m] & allowed_preds
+        col = pred_mask[:, m]
         groups.setdefault(col.tobytes(), (col, []))[1].append(m)
     return tuple((np.array(ms, np.int64), np.flatnonzero(col)) for col, ms in groups.values())
 
 
-def _cost_lb(task: ModeTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
+def _cost_lb(task: SwitchedTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
              modes: Optional[np.ndarray] = None) -> np.ndarray:
     """Lower bound of the supply energy of entering a mode from any c_prev in [lo, hi]
-    (boxes of shape (..., n)), minimised over ``modes`` (default: every mode): shape (...)."""
+    (boxes of shape (..., n)) along any of its in-edges, minimised over ``modes``
+    (default: every mode): shape (...)."""
     vs = task.supply
     if task.energy_convention == "quadratic":
         f = vs**2 - np.maximum(lo**2, hi**2)
@@ -253,11 +257,12 @@ def _cost_lb(task: ModeTask, p: _Prep, lo: np.ndarray, hi: np.ndarray,
         f = vs - hi
     w = p.cost_w if modes is None else p.cost_w[modes]
     hold = p.hold if modes is None else p.hold[modes]
-    return (f @ w.T + hold).min(axis=-1)
+    edge = p.edge_J_in if modes is None else p.edge_J_in[modes]
+    return (f @ w.T + hold + edge).min(axis=-1)
 
 
 class _Search:
-    def __init__(self, task: ModeTask, options: SolveOptions, max_states: int,
+    def __init__(self, task: SwitchedTask, options: SolveOptions, max_states: int,
                  max_expanded: int, t0: float):
         self.task, self.options, self.t0 = task, options, t0
         self.p = _prepare(task)
@@ -436,7 +441,7 @@ class _Search:
                 out["nc_lo"], out["nc_hi"] = self._rem(k, nlo, nhi)
                 if steps:
                     hl, hh = nlo[:steps].min(axis=0), nhi[:steps].max(axis=0)
-                    charge = np.flatnonzero(p.is_charge)
+                    charge = np.flatnonzero(p.closing_targets)
                     if charge.size:
                         close = _cost_lb(task, p, hl, hh, charge)
                         extra = np.maximum(0.0, close - base.max(axis=0))
@@ -529,7 +534,7 @@ class _Search:
                 okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
                 self.stats["guard_blocked"] += int((col & ~okg).sum())
                 allowed[:, m] = col & okg
-            closes = p.is_charge[None, :] & ~p.is_charge[prev][:, None]  # (S, M)
+            closes = p.closes[prev]  # (S, M): the edge prev -> m closes the supply
             if p.limit is not None:
                 allowed &= closings[:, None] + closes <= p.limit
             mm, par = np.nonzero(allowed.T)
@@ -539,9 +544,10 @@ class _Search:
             c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
             closings = closings[par] + closes[par, mm]
             if task.objective == "energy":
-                g = g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
+                g = (g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
+                     + p.edge_J[prev[par], mm])  # task.step_energy, vectorised
             elif task.objective == "switches":
-                g = g[par] + (prev[par] != mm)
+                g = g[par] + p.switch[prev[par], mm]
             else:
                 g = g[par]
             contrib = contrib[par] + p.Phi[:, k] * c[:, p.nodes] if R else contrib[par]
@@ -599,7 +605,7 @@ class _Search:
         return float(val[idx].min()), seq[::-1]
 
 
-def _verify(task: ModeTask, seq, prep: _Prep) -> tuple[bool, dict]:
+def _verify(task: SwitchedTask, seq, prep: _Prep) -> tuple[bool, dict]:
     """Re-run the sequence from c0 with the task's own maps and recount everything."""
     cost = task.sequence_cost(seq)
     ok = task.legal(seq)
@@ -621,24 +627,21 @@ def _verify(task: ModeTask, seq, prep: _Prep) -> tuple[bool, dict]:
     return bool(ok), dict(cost, value=value, final_signals=s.tolist())
 
 
-def _validate(task: ModeTask):
-    if task.objective not in ("energy", "final", "switches"):
-        raise BackendRefused(f"unknown objective {task.objective!r} for a mode task")
+def _validate(task: SwitchedTask) -> Optional[Solution]:
+    """Refuse what the DP cannot take; INFEASIBLE at once for an empty final box."""
+    if not accepts(task):
+        raise BackendRefused(f"the circuit DP cannot minimise {task.objective!r} (task "
+                             f"{task.name!r}); `minimize error` needs a circuit with fixed levels")
     if task.objective == "final" and task.objective_node is None:
         raise BackendRefused("objective 'final' needs objective_node")
-    if task.initial_mode not in task.mode_names:
-        raise BackendRefused(f"initial mode {task.initial_mode!r} is not a mode of the circuit")
-    for load in task.loads:
-        bad = [r for r in load.final if r.lo > r.hi]
-        if bad:
-            return Solution(Status.INFEASIBLE, message=f"empty final box for load {load.name!r}")
-    return None
+    check_initial_mode(task)
+    return empty_box(task, lambda bad: f"empty final box for load {bad[0][0].name!r}")
 
 
-def solve_modes(task: ModeTask, options: SolveOptions = SolveOptions(), *,
-                max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
-                feasible_only: bool = False) -> Solution:
-    """Exact optimum (or proof of infeasibility) of a mode task; see the module docstring.
+def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
+                  max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
+                  feasible_only: bool = False) -> Solution:
+    """Exact optimum (or proof of infeasibility) of a switched task; see the module docstring.
 
     ``feasible_only``: stop at the first sequence that meets every final box (the
     objective is ignored and the returned one is just that sequence's value); status
