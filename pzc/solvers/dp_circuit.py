@@ -26,10 +26,10 @@ sum_k Phi_l[:, k] c_node(l)(k) (eq 2.7), so the partial sum *is* the actuator st
 far as the future is concerned. The class of a mode is what of it the future can see:
 its successor set in the graph, the constant energies of its out-edges (objective
 "energy"), whether it is a charge mode and which out-edges close the supply (only with a
-charge limit), and the mode itself for the "switches" objective. States with identical keys (c and
-contributions rounded far below the acceptance tolerance) have the same futures and
-are merged, keeping the best objective so far ("final": the past costs nothing, so they
-merge outright).
+charge limit), and the mode itself for the "switches" objective. States with identical
+keys (c and contributions rounded far below the acceptance tolerance) have the same
+futures and are merged, keeping the best objective so far ("final": the past costs
+nothing, so they merge outright).
 
 Every new state is then bounded by interval reasoning from its own c: boxes of the
 circuit state per previous mode are pushed through the mode graph for the remaining
