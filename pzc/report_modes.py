@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.analysis.mode_check import next_step_power, signal_label
+from pzc.check import next_step_power, signal_label
 from pzc.ir import Solution
 from pzc.report import Result, _status, check_failure_message, plain_info
 
@@ -45,7 +45,7 @@ def build_mode_result(compiled, backend: str, sol: Solution, modes, cost, check,
         units += list(load.plant.signal_units)
         for r in load.final:
             targets[signal_label(task, j, load.plant.signal_names[r.signal])] = [r.lo, r.hi]
-    states = np.hstack(check.signals).tolist() if has else []
+    states = check.signals.tolist() if has else []
     node0 = task.loads[0].node
     metrics = {}
     if has:
