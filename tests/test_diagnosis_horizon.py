@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 import pzc
+import pzc.diagnose
 from pzc.cli import main
 from pzc.report import render_text
 
@@ -73,9 +74,7 @@ def test_the_search_stops_at_its_own_work_budget_and_says_so(monkeypatch):
     """The search's budget is a count of paths, not a clock: with it lowered below what 12
     steps need (2**6 half paths over 2 levels), the same task stops there, deterministically,
     and the note names the refusal without a compile's advice."""
-    from pzc.analysis import horizon
-
-    monkeypatch.setattr(horizon, "DIAGNOSIS_MAX_HALF_PATHS", 2**4)
+    monkeypatch.setattr(pzc.diagnose, "DIAGNOSIS_MAX_HALF_PATHS", 2**4)
     r = pzc.compile(pzc.load(TABLE21), task="too_short")
     shortest = r.diagnosis["shortest_horizon"]
     assert r.status == "infeasible" and shortest["steps"] is None

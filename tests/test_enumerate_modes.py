@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mode_tasks import brute_force, random_mode_task, seven_mode_task
-from pzc.analysis.horizon import shortest_feasible_steps
+from pzc.diagnose import shortest_feasible_steps
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.enumerate import EnumerateBackend
 from pzc.solvers.enumerate_modes import solve_modes
