@@ -1,5 +1,6 @@
-"""Random small tasks: every lowering formulation against naive brute force, scaling, and
-the exact signal range. (Every back end against brute force is tests/conformance.)
+"""Random small tasks: every lowering formulation against naive brute force, and scaling.
+(Every back end against brute force is tests/conformance; the exact signal range is
+tests/test_diagnose.py.)
 
 The brute force (tests/brute.py) shares no code with the compiler: it walks every
 level sequence, simulates x <- A x + B u and prices steps from the graph itself.
@@ -85,19 +86,3 @@ def test_scaled_model_is_exact_and_the_unscaled_one_never_better():
     status, raw = solve_with(task, "highs", LoweringOptions(scale=False), check_objective=False)
     if raw is not None:
         assert recount(task, raw) >= recount(task, scaled) * (1 - 1e-12)
-
-
-@pytest.mark.parametrize("three", [False, True])
-def test_signal_range_is_the_exact_extreme_over_legal_sequences(three):
-    import itertools
-
-    from brute import is_legal
-
-    graph = three_level_graph() if three else onoff_graph()
-    task = make_task(7, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph, x0=[0.01, -2.0])
-    finals = np.array([simulate(task, seq) for seq in itertools.product(range(len(task.levels)), repeat=7)
-                       if is_legal(task, seq)])
-    for signal in (0, 1):
-        lo, hi = task.signal_range(signal)
-        assert lo == pytest.approx(finals[:, signal].min(), rel=1e-12, abs=1e-15)
-        assert hi == pytest.approx(finals[:, signal].max(), rel=1e-12, abs=1e-15)
