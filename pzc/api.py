@@ -187,7 +187,7 @@ def finish(compiled: Compiled, backend: str, sol: Solution, levels: Optional[np.
         check = check_sequence(compiled.discrete, levels)
     diagnosis = None
     if diagnose and sol.status == Status.INFEASIBLE:
-        from pzc.analysis.diagnose import diagnose_infeasible
+        from pzc.diagnose import diagnose as diagnose_infeasible
 
         diagnosis = diagnose_infeasible(compiled.discrete)
     timings = solve_timings(compiled, sol)
@@ -215,7 +215,7 @@ def _finish_modes(compiled: Compiled, backend: str, sol: Solution, modes, diagno
         check = check_modes(task, modes, sol.info.get("state"))
     diagnosis = None
     if diagnose and sol.status == Status.INFEASIBLE:
-        from pzc.analysis.diagnose_modes import diagnose_modes
+        from pzc.diagnose import diagnose as diagnose_modes
 
         diagnosis = diagnose_modes(task)
     timings = solve_timings(compiled, sol)
