@@ -26,6 +26,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from pzc.check import signal_label
+from pzc.task.bounds import mode_bounds
 from pzc.task.from_levels import as_discrete, from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Load, Objective, SwitchedTask
@@ -90,11 +91,7 @@ def _bounded_range(phi: np.ndarray, free: float, lo_u: np.ndarray, hi_u: np.ndar
 def reachable_ranges(task: SwitchedTask) -> list[dict]:
     """One row per boxed final line of every load: the box asked and the range reachable
     (exact for finite-state tasks, outer bounds from the node intervals otherwise)."""
-    bounds = None
-    if not task.is_finite_state:
-        from pzc.task.bounds import mode_bounds
-
-        bounds = mode_bounds(task)
+    bounds = None if task.is_finite_state else mode_bounds(task)
     rows = []
     for j, load in enumerate(task.loads):
         phi, free = task.input_map(load), task.free_response(load)
