@@ -25,7 +25,7 @@ import brute
 import mode_tasks
 from brute import in_box, is_legal, make_task, onoff_graph, sequence_cost, simulate, three_level_graph
 from mode_tasks import random_mode_task, seven_mode_task
-from pzc.analysis.horizon import shortest_feasible_steps
+from pzc.diagnose import shortest_feasible_steps
 from pzc.ir import Status
 from pzc.solvers import get_backend
 from pzc.solvers.base import BackendRefused, SolveOptions
