@@ -5,9 +5,9 @@ Both loops run the same closed loop (examples/receding.pzs, thesis 2.5.3) on the
 disturbed plant, one re-solve per step:
 
     text     edit the spec text (steps N-k, start at the measured signals, initial
-             level, charges left), then loads + build + solve            (TextStepSolver)
+             level, charges left), then loads + build + solve  (rebuild.TextStepSolver)
     reuse    the IR built once; per step new bounds on z[j] (j < k) and shifted final
-             rows, then solve                                             (StepSolver)
+             rows, then solve                          (resolve_ir.RowShiftSolver)
 
 It checks that both take the same decision at every step and prints the median time
 per re-solve of each and their ratio, in this one run.
@@ -17,8 +17,8 @@ The same comparison for a circuit with modes (thesis 3.3.5, examples/receding_re
 remaining problem comes from:
 
     text     the spec text edited (steps, start at the measured signals and the node
-             voltages, initial mode, charges left), then loads + build   (ModeTextStepSolver)
-    reuse    the nominal ModeTask re-targeted with dataclasses.replace   (ModeStepSolver)
+             voltages, initial mode, charges left), then loads + build (rebuild.TextStepSolver)
+    reuse    the nominal task re-targeted with dataclasses.replace (resolve_dp.RetargetSolver)
 
     python benchmarks/receding_reuse.py              # both cases, +2 V and -4 V, 5 repeats
     python benchmarks/receding_reuse.py --quick      # fixed levels, +2 V, 1 repeat (smoke run)
@@ -65,26 +65,26 @@ def compare(loops, offsets, repeats: int) -> dict:
 def run(offsets, repeats: int, backend: str = "highs") -> dict:
     """The fixed-level loop: text rebuild vs the reused compiled MILP."""
     import pzc
-    from pzc.analysis.receding import StepSolver, run_receding
-    from pzc.analysis.receding_text import TextStepSolver
+    from pzc.analysis.receding import run_receding, step_solver
+    from pzc.analysis.receding.rebuild import TextStepSolver
     from pzc.solvers.quiet import fd_stdout_to_stderr
 
     compiled = pzc.build(pzc.load(SPEC))
-    loops = {name: (lambda dist, cls=cls: run_receding(compiled, dist, backend, solver=cls(compiled, backend)))
-             for name, cls in (("text", TextStepSolver), ("reuse", StepSolver))}
+    loops = {name: (lambda dist, make=make: run_receding(compiled, dist, solver=make(compiled, backend)))
+             for name, make in (("text", TextStepSolver), ("reuse", step_solver))}
     with fd_stdout_to_stderr():  # HiGHS banners
         return compare(loops, offsets, repeats)
 
 
 def run_modes(offsets, repeats: int) -> dict:
-    """The Case-2 loop: text rebuild vs re-targeted ModeTask, both solved by the DP."""
+    """The Case-2 loop: text rebuild vs the re-targeted task, both solved by the DP."""
     import pzc
-    from pzc.analysis.receding_modes import ModeStepSolver, run_receding_modes
-    from pzc.analysis.receding_modes_text import ModeTextStepSolver
+    from pzc.analysis.receding import run_receding, step_solver
+    from pzc.analysis.receding.rebuild import TextStepSolver
 
     compiled = pzc.build(pzc.load(MODE_SPEC))
-    loops = {name: (lambda dist, cls=cls: run_receding_modes(compiled, dist, solver=cls(compiled)))
-             for name, cls in (("text", ModeTextStepSolver), ("reuse", ModeStepSolver))}
+    loops = {name: (lambda dist, make=make: run_receding(compiled, dist, solver=make(compiled)))
+             for name, make in (("text", TextStepSolver), ("reuse", step_solver))}
     return compare(loops, offsets, repeats)
 
 
@@ -102,7 +102,9 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one offset, one repeat")
     ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--backend", default="highs", choices=["highs", "pyomo", "cvxpy"])
+    from pzc.analysis.receding.loop import ir_backends
+
+    ap.add_argument("--backend", default="highs", choices=ir_backends())
     ap.add_argument("--case", choices=["levels", "modes", "both"], default=None,
                     help="fixed levels (receding.pzs), modes (receding_recovery.pzs) or both "
                     "(default: both; levels with --quick)")

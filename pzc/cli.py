@@ -687,7 +687,7 @@ def _simulate_plant(compiled):
     """What the disturbance arguments refer to: the plant, or for a circuit with modes
     the actuators' mechanics (signal names, units, S)."""
     if compiled.is_modes:
-        from pzc.analysis.receding_modes import mechanics
+        from pzc.analysis.receding import mechanics
 
         return mechanics(compiled.discrete)
     return compiled.discrete.plant
@@ -699,7 +699,7 @@ def cmd_simulate(args) -> int:
     misses one or the nominal task has no solution, 2 for bad input."""
     import pzc.api as api
     from pzc.analysis import receding as rh
-    from pzc.analysis import receding_report as rr
+    from pzc.analysis.receding import report as rr
 
     spec = api.load(args.spec)
     try:
@@ -743,7 +743,7 @@ def cmd_simulate(args) -> int:
             seed = args.seed if args.seed is not None else spec_dist.seed
             dist = rh.Disturbance(offset, std, seed)
             if compiled.is_modes:
-                from pzc.analysis.receding_modes import run_receding_modes
+                from pzc.analysis.receding import run_receding as run_receding_modes
 
                 result = run_receding_modes(compiled, dist)
             else:

@@ -196,9 +196,9 @@ def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
     open-loop energy with the hold cost (they use the task's maps and step energy)."""
     res = pzc.api.compile(spec(), "case2", backend="osqp")
     assert res.checked and res.energy_J == pytest.approx(960e-9, rel=1e-9)
-    from pzc.analysis.receding_modes import run_receding_modes
+    from pzc.analysis.receding import run_receding
 
-    loop = run_receding_modes(pzc.api.build(spec(), "short"))
+    loop = run_receding(pzc.api.build(spec(), "short"))
     assert loop.closed.energy_J == pytest.approx(420e-9, rel=1e-12) == loop.open.energy_J
     np.testing.assert_allclose(loop.closed_nodes[1:], hand_run([loop.levels[m] for m in loop.closed.levels])[0],
                                atol=1e-9)

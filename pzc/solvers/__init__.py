@@ -36,6 +36,11 @@ def get_backend(name: str) -> Backend:
     return getattr(importlib.import_module(module), cls)()
 
 
+def names_with(capability: str) -> list[str]:
+    """The registered back ends that declare ``capability`` (base.CAPABILITIES), in order."""
+    return [name for name in REGISTRY if capability in get_backend(name).capabilities]
+
+
 __all__ = [
     "Backend",
     "BackendRefused",
@@ -45,4 +50,5 @@ __all__ = [
     "UnknownBackend",
     "backend_names",
     "get_backend",
+    "names_with",
 ]

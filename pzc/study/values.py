@@ -69,10 +69,12 @@ def split_variation(argument: str, file: str = ARG_FILE) -> VariationText:
     offset = len(path) + 2  # column of the first value character
     lead = len(path) - len(path.lstrip())
     pspan = arg_span(1 + lead, 1 + len(path.rstrip()), file)
-    return VariationText(path.strip(), pspan, tuple(_values(values, offset, file)), argument)
+    return VariationText(path.strip(), pspan, tuple(parse_values(values, offset, file)), argument)
 
 
-def _values(text: str, offset: int, file: str) -> list[Written]:
+def parse_values(text: str, offset: int, file: str) -> list[Written]:
+    """The comma-separated values of a command-line argument starting at column
+    ``offset`` of ``file``: quantities, plain numbers, names and start:stop:step ranges."""
     out: list[Written] = []
     col = offset
     for item in text.split(","):

@@ -1,4 +1,4 @@
-"""`pzc simulate`: reading the disturbance arguments, the text report and the plot
+"""`pzc simulate` for any circuit: reading the disturbance arguments, the text report and the plot
 (both responses and both inputs, like thesis Figs 2.10-2.13)."""
 from __future__ import annotations
 
@@ -6,20 +6,20 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.analysis.receding import RecedingResult
+from pzc.analysis.receding.loop import RecedingResult
 from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
 from pzc.outputs import save_figure
 from pzc.report import format_si
-from pzc.study.values import _values, arg_span
+from pzc.study.values import arg_span, parse_values
 
 OFFSET_FILE, NOISE_FILE = "<--offset>", "<--noise>"
 
 
 def parse_offset(text: str) -> float:
     """``2V``, ``-4 V``, ``500mV`` -> volts."""
-    values = _values(text, 1, OFFSET_FILE)
+    values = parse_values(text, 1, OFFSET_FILE)
     if len(values) != 1 or not isinstance(values[0].node, ast.Quantity):
         raise PzcError(Diagnostic("E-usage", f"--offset takes one voltage, got '{text}'",
                                   arg_span(1, len(text) + 1, OFFSET_FILE), text=text,
@@ -29,7 +29,7 @@ def parse_offset(text: str) -> float:
 
 def parse_noise(text: str, signal_names, signal_units) -> tuple[float, ...]:
     """One standard deviation per signal, in order (``0.001rad,0.1rad/s``) -> SI."""
-    values = _values(text, 1, NOISE_FILE)
+    values = parse_values(text, 1, NOISE_FILE)
     want = ", ".join(f"{n} [{u}]" for n, u in zip(signal_names, signal_units))
     if len(values) != len(signal_names):
         raise PzcError(Diagnostic("E-usage", f"--noise needs {len(signal_names)} standard "
@@ -82,7 +82,7 @@ def render_text(r: RecedingResult) -> str:
             unit = r.signal_units[r.signal_names.index(name)]
             out.append(f"    final {name} = {_num(v)} {unit}  in [{_num(lo)}, {_num(hi)}]  "
                        + ("ok" if lp.inside[name] else "MISSED"))
-        out += r.loop_notes(lp) if hasattr(r, "loop_notes") else []  # Case 2: the circuit
+        out += r.loop_notes(lp)  # a circuit with a state: where it ends
     if r.fallbacks:
         reason = next(s.reason for s in r.solves if s.fallback)
         out.append(f"  fallback (minimum final error) at step(s) {', '.join(map(str, r.fallbacks))}: "
@@ -90,8 +90,7 @@ def render_text(r: RecedingResult) -> str:
     else:
         out.append("  every re-optimisation was feasible (no fallback)")
     t = np.array(r.solve_times)
-    where = getattr(r, "resolved_on", "the compiled model")
-    out.append(f"  {len(t)} re-solves on {where}: mean {format_si(float(t.mean()), 's')}, "
+    out.append(f"  {len(t)} re-solves on {r.resolved_on}: mean {format_si(float(t.mean()), 's')}, "
                f"max {format_si(float(t.max()), 's')}")
     out += [f"  note: {note}" for note in r.notes]
     return "\n".join(out)
@@ -104,7 +103,7 @@ def plot(r: RecedingResult, path: str) -> None:
     import matplotlib.pyplot as plt
 
     n = len(r.signal_names)
-    nodes = getattr(r, "node_names", ())  # Case 2: one more panel, the circuit's nodes
+    nodes = r.node_names  # a circuit with a state: one more panel, its nodes
     t = np.arange(r.steps + 1) * r.sample_s * 1e3
     rows = n + 1 + bool(nodes)
     fig, axes = plt.subplots(rows, 1, figsize=(7, 2.2 * rows), sharex=True)
