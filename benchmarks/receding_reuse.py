@@ -102,9 +102,9 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one offset, one repeat")
     ap.add_argument("--repeats", type=int, default=None)
-    from pzc.analysis.receding.loop import ir_backends
+    from pzc.analysis.choose import ir_exact_backends
 
-    ap.add_argument("--backend", default="highs", choices=ir_backends())
+    ap.add_argument("--backend", default="highs", choices=ir_exact_backends())
     ap.add_argument("--case", choices=["levels", "modes", "both"], default=None,
                     help="fixed levels (receding.pzs), modes (receding_recovery.pzs) or both "
                     "(default: both; levels with --quick)")

@@ -4,8 +4,8 @@ The min-max problem (eq 2.13) over binary inputs is solved by alternating two
 optimisations, as the thesis does:
 
 1. the integer problem with the final boxes of the nominal system *and* of every
-   worst-case system found so far (eq 2.14; ``scenario-box`` pass, or extra loads on
-   a circuit with modes);
+   worst-case system found so far (eq 2.14; each one extra loads of the switched task,
+   with ``scenario`` set, on either kind of circuit);
 2. for its sequence, worst-case systems: continuous maximisation of each final
    signal's signed miss over the parameter box (L-BFGS-B from several random starts,
    plus the box's corners as starts — the maximisation is not convex);
@@ -29,8 +29,6 @@ from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions
 from pzc.ir import Status
-
-ROBUST_BACKENDS = ("highs", "pyomo", "cvxpy")
 
 
 @dataclass(frozen=True)
@@ -170,7 +168,10 @@ def _reported(solver):
     """The Compiled the Result is built on: with the scenario rows on fixed levels (its
     model size is the robust one; the check uses the nominal plant), the nominal task on
     a circuit with modes (whose check would otherwise list every worst case as a load)."""
-    return solver.nominal if solver.nominal.is_modes else solver.last_compiled
+    from pzc.analysis.robust_solve import switched
+
+    finite = switched(solver.nominal.discrete).is_finite_state
+    return solver.last_compiled if finite else solver.nominal
 
 
 def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -> list:

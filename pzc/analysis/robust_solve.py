@@ -1,11 +1,13 @@
 """The integer half of Fig 2.8: one sequence for the nominal and the worst-case systems.
 
-Eq 2.14 asks the final boxes of every system found so far of one input sequence. On a
-circuit with fixed levels the systems become :class:`pzc.task.plant.Scenario`
-entries (the ``scenario-box`` pass adds their rows); on a circuit with modes they
-become extra loads on the same node, which the mode passes and the exact DP already
-treat like any other actuator. The nominal task is compiled once; each round only
-rebuilds the IR from the already discretised task (no parsing, no semantic checks).
+Eq 2.14 asks the final boxes of every system found so far of one input sequence. On
+either kind of circuit the systems become extra loads of the switched task on the
+uncertain actuator's node, with ``scenario`` set (:class:`pzc.task.switched.Load`):
+the mode passes and the exact DP treat them like any other actuator; a circuit with
+fixed levels is still lowered through ``as_discrete`` (its ``scenario-box`` pass adds
+their rows) until the lowering takes the switched task. The nominal task is compiled
+once; each round only rebuilds the IR from the already discretised task (no parsing,
+no semantic checks).
 """
 from __future__ import annotations
 
@@ -15,12 +17,15 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.analysis.robust import ROBUST_BACKENDS, ToleranceBracket, replace_tolerances
+from pzc.analysis.choose import ir_exact_backends
+from pzc.analysis.robust import ToleranceBracket, replace_tolerances
 from pzc.analysis.robust_family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions, lower
-from pzc.task.plant import Scenario
+from pzc.task.from_levels import as_discrete, from_discrete
+from pzc.task.plant import DiscreteTask
+from pzc.task.switched import SwitchedTask
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status
 
@@ -39,20 +44,30 @@ DIAGNOSIS_NODES = 20_000
 DIAGNOSIS_SAFETY_S = 300.0
 
 
+def takes_scenario_rows(backend: str, task: model.Task) -> bool:
+    """Does ``backend`` answer with the worst-case systems' final boxes? A back end that
+    translates the IR and proves its answers sees them as rows. osqp, which declares
+    "task" and "relaxation", is the one exception its capabilities cannot say: on a
+    quadratic objective (``minimize error``) it hands the IR, scenario rows included, to
+    its exact branch and bound (:mod:`pzc.solvers.osqp`); on a linear one it is the
+    penalty heuristic on the nominal task alone."""
+    return backend in ir_exact_backends() or (backend == "osqp" and task.objective.kind == "error")
+
+
+def switched(task) -> SwitchedTask:
+    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+
+
 class ScenarioSolver:
     def __init__(self, spec: model.Spec, task: model.Task, family: Family, backend: str,
                  solve_options: Optional[SolveOptions], lowering: LoweringOptions):
         import pzc.api as api
 
-        # osqp on a quadratic objective is the exact branch and bound over the IR, which
-        # holds the scenario rows; on a linear one it is the penalty heuristic, which
-        # works on the nominal task alone
-        exact_osqp = backend == "osqp" and task.objective.kind == "error"
-        if backend not in ROBUST_BACKENDS and not exact_osqp:
+        if not takes_scenario_rows(backend, task):
             raise PzcError(Diagnostic(
                 "E-usage", f"robust design needs an exact MILP back end; '{backend}' cannot take "
                 "the extra final boxes of the worst-case systems", task.robust.span if task.robust else task.span,
-                expected="--backend " + " | ".join(ROBUST_BACKENDS) + " (or osqp for `minimize error`)"))
+                expected="--backend " + " | ".join(ir_exact_backends()) + " (or osqp for `minimize error`)"))
         self.spec, self.task, self.family, self.backend = spec, task, family, backend
         self.options = solve_options or SolveOptions()
         self.settings = task.robust or model.Robust()
@@ -60,7 +75,7 @@ class ScenarioSolver:
         self.lowering = self.nominal.options
         self.last_compiled = self.nominal
         self.last_infeasible = None  # (Compiled, Solution) of the last infeasible round
-        if self.nominal.is_modes and len(self.nominal.discrete.loads) != len(family.loads):
+        if len(switched(self.nominal.discrete).actuators) != len(family.loads):
             raise PzcError(Diagnostic("E-usage", "robust design needs each actuator on one node only",
                                       task.span, expected="one `actuator NAME at NODE` line per actuator"))
 
@@ -94,45 +109,43 @@ class ScenarioSolver:
         return True, (sol, np.asarray(seq), self.inputs(seq))
 
     def compiled_for(self, systems: list, scale: float):
-        """The nominal Compiled with the systems' final boxes added (tolerances × scale)."""
+        """The nominal Compiled with the systems' final boxes added (tolerances × scale):
+        one load per worst-case system and uncertain actuator, ``scenario`` set."""
         from pzc.api import Compiled
 
-        if self.nominal.is_modes:
-            return self._modes_compiled(systems, scale)
-        d = self.nominal.discrete
-        scenarios = tuple(Scenario(plant, x0, f"w{j + 1}")
-                          for j, theta in enumerate(systems)
-                          for plant, x0 in self.family.plants(theta))
-        d = replace(d, scenarios=scenarios, final=replace_tolerances(d.final, scale))
+        task = self.robust_task(systems, scale)
         t0 = time.perf_counter()
-        lowered = lower(d, self.lowering)
-        return Compiled(self.spec, self.task, d, lowered, self.lowering, time.perf_counter() - t0)
+        if task.is_finite_state:
+            discrete = as_discrete(task)  # bridge: goes with DiscreteTask
+            lowered, note = lower(discrete, self.lowering), None
+        else:
+            from pzc import api_modes
 
-    def _modes_compiled(self, systems: list, scale: float):
-        from pzc import api_modes
-        from pzc.api import Compiled
+            discrete = task
+            lowered, note = api_modes.lower_or_reason(task, self.lowering)
+        return Compiled(self.spec, self.task, discrete, lowered, self.lowering,
+                        time.perf_counter() - t0, note or "")
 
-        mt = self.nominal.discrete
-        loads = list(mt.loads)
+    def robust_task(self, systems: list, scale: float) -> SwitchedTask:
+        """The nominal switched task plus a load per worst-case system on each uncertain
+        actuator's node (eq 2.14), every tolerance multiplied by ``scale``."""
+        nominal = switched(self.nominal.discrete)
+        loads = list(nominal.loads)
         uncertain = {p.actuator for p in self.family.box.params}
         for j, theta in enumerate(systems):
-            for load, (plant, x0) in zip(mt.loads, self.family.plants(theta)):
+            for load, (plant, x0) in zip(nominal.actuators, self.family.plants(theta)):
                 if load.name in uncertain:  # a certain actuator's copy would repeat its rows
-                    loads.append(replace(load, name=f"{load.name}#w{j + 1}", plant=plant, x0=x0))
+                    label = f"w{j + 1}"
+                    loads.append(replace(load, name=f"{load.name}#{label}", plant=plant, x0=x0,
+                                         scenario=label))
         loads = [replace(ld, final=replace_tolerances(ld.final, scale)) for ld in loads]
-        mt = replace(mt, loads=tuple(loads))
-        t0 = time.perf_counter()
-        lowered, note = api_modes.lower_or_reason(mt, self.lowering)
-        return Compiled(self.spec, self.task, mt, lowered, self.lowering, time.perf_counter() - t0,
-                        note or "")
+        return replace(nominal, loads=tuple(loads))
 
     def inputs(self, seq) -> list[np.ndarray]:
         """The volts each actuator sees per step under the sequence."""
-        d = self.nominal.discrete
-        if self.nominal.is_modes:
-            c = d.run(seq)
-            return [c[:, load.node] for load in d.loads]
-        return [d.voltages[np.asarray(seq, int)]]
+        task = switched(self.nominal.discrete)
+        c = task.run(np.asarray(seq, int))
+        return [c[:, load.node] for load in task.actuators]
 
     # -- the diagnosis ------------------------------------------------------------------
     def least_tolerance_scale(self, systems: list) -> ToleranceBracket:

@@ -34,7 +34,8 @@ import numpy as np
 import scipy.linalg
 
 from pzc.analysis.simulate import BOX_SLACK
-from pzc.solvers import SolveOptions, get_backend, names_with
+from pzc.analysis.choose import ir_exact_backends, task_exact_backends
+from pzc.solvers import SolveOptions, get_backend
 from pzc.task.from_levels import from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
@@ -248,16 +249,6 @@ class RecedingResult:
 
 
 # --------------------------------------------------------------------------- solvers
-def exact_task_backends() -> list[str]:
-    """Back ends that work on the task and prove their answers (the exact DP)."""
-    return [n for n in names_with("task") if n in names_with("exact")]
-
-
-def ir_backends() -> list[str]:
-    """Back ends that translate the IR and prove their answers (the MILP solvers)."""
-    return [n for n in names_with("exact") if n not in names_with("task")]
-
-
 def step_solver(compiled, backend: Optional[str] = None, options: SolveOptions = SolveOptions()):
     """The re-solver of a compiled task, chosen by the back end's capabilities (module
     docstring). ``backend`` None: the MILP on a level circuit (the compile's default),
@@ -267,13 +258,13 @@ def step_solver(compiled, backend: Optional[str] = None, options: SolveOptions =
     from pzc.analysis.receding.resolve_ir import RowShiftSolver
 
     finite = switched_task(compiled.discrete).is_finite_state
-    name = backend or (ir_backends() if finite else exact_task_backends())[0]
+    name = backend or (ir_exact_backends() if finite else task_exact_backends())[0]
     caps = get_backend(name).capabilities
     if "exact" in caps and "task" in caps and not finite:
         return RetargetSolver(compiled, options)
     if "exact" in caps and "task" not in caps and finite:
         return RowShiftSolver(compiled, name, options)
-    usable = ir_backends() if finite else exact_task_backends()
+    usable = ir_exact_backends() if finite else task_exact_backends()
     kind = ("on a circuit with fixed levels they shift the rows of one compiled MILP"
             if finite else "on a circuit with modes they use the exact mode DP")
     raise ValueError(f"receding horizon re-solves need an exact back end; {kind} "

@@ -1,0 +1,16 @@
+"""Which back ends a study can use, from their declared capabilities
+(:data:`pzc.solvers.base.CAPABILITIES`), never from a list of names."""
+from __future__ import annotations
+
+from pzc.solvers import names_with
+
+
+def ir_exact_backends() -> list[str]:
+    """Back ends that translate the IR and prove their answers (the MILP solvers): they
+    see every row of the lowered model, a robust design's scenario rows included."""
+    return [n for n in names_with("exact") if n not in names_with("task")]
+
+
+def task_exact_backends() -> list[str]:
+    """Back ends that work on the task's structure and prove their answers (the exact DP)."""
+    return [n for n in names_with("exact") if n in names_with("task")]
