@@ -9,7 +9,8 @@ Its cost is eq 2.11, sampled as eq 2.12::
     sum_i  [ (theta(i) - theta_ref)^2 + r u(i)^2 / R ] Ts  +  r 1/2 C u(i) du(i),
     du(i) = u(i+1) - u(i).
 
-This module builds that controller for a :class:`~pzc.task.plant.DiscreteTask`,
+This module builds that controller for a task on a circuit with fixed levels (a
+finite-state :class:`~pzc.task.switched.SwitchedTask` with one actuator),
 simulates it, and reports its energy next to the energy of an on-off level sequence
 measured the same ways.
 
@@ -102,8 +103,9 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg
 
-from pzc.analysis.simulate import sequence_cost
+from pzc.task.from_levels import from_discrete
 from pzc.task.plant import DiscreteTask
+from pzc.task.switched import Load, SwitchedTask
 
 ENERGY_KEYS = ("supply_J", "thesis_eq2_5_J", "half_CuDu_J", "hold_J", "total_J")
 
@@ -133,17 +135,34 @@ def energy_measures(u, C: float, R: Optional[float], Vs: float, Ts: float, u_pre
 
 
 # --------------------------------------------------------------------------- design
-def _tracked_row(task: DiscreteTask):
-    if not task.final:
+def _level(task) -> tuple[SwitchedTask, Load]:
+    """The switched task and its one actuator: the comparison is with an on-off
+    controller, a circuit with fixed levels (the voltage is the plant input)."""
+    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    if not task.is_finite_state or len(task.actuators) != 1:
+        raise ValueError(f"task '{task.name}': the LQR comparison needs one actuator on a "
+                         "circuit with fixed levels")
+    return task, task.actuators[0]
+
+
+def _tracked_row(task: SwitchedTask):
+    final = _level(task)[1].final
+    if not final:
         raise ValueError(f"task '{task.name}': LQR tracking needs a 'final' line naming the "
                          "signal to track and its target")
-    return task.final[0]
+    return final[0]
 
 
-def reference(task: DiscreteTask) -> tuple[np.ndarray, float, float]:
+def _voltages(task: SwitchedTask) -> np.ndarray:
+    """Each level's voltage (the actuator node's value of each constant mode)."""
+    return task.mode_values()[:, _level(task)[1].node]
+
+
+def reference(task: SwitchedTask) -> tuple[np.ndarray, float, float]:
     """(x_ref, u_ref, g): the equilibrium whose tracked signal equals its target, and the
     DC gain g = S[sig] (I - A)^-1 B of that signal (units per volt)."""
-    p = task.plant
+    task, act = _level(task)
+    p = act.plant
     row = _tracked_row(task)
     n = p.order
     M = np.eye(n) - p.A
@@ -163,9 +182,9 @@ def reference(task: DiscreteTask) -> tuple[np.ndarray, float, float]:
     return xb * u_ref, float(u_ref), g
 
 
-def augmented(task: DiscreteTask) -> tuple[np.ndarray, np.ndarray]:
+def augmented(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray]:
     """(Aa, Ba) of z(k+1) = Aa z(k) + Ba du(k), z = [x - x_ref; u - u_ref]."""
-    p = task.plant
+    p = _level(task)[1].plant
     n = p.order
     Aa = np.zeros((n + 1, n + 1))
     Aa[:n, :n] = p.A
@@ -176,49 +195,53 @@ def augmented(task: DiscreteTask) -> tuple[np.ndarray, np.ndarray]:
     return Aa, Ba
 
 
-def _capacitance(task: DiscreteTask) -> float:
-    if not task.capacitance:
+def _capacitance(task: SwitchedTask) -> float:
+    capacitance = _level(task)[1].capacitance
+    if not capacitance:
         raise ValueError(f"task '{task.name}': the LQR weights its input by the capacitive "
                          "energy 1/2 C du^2; give the actuator a capacitance")
-    return float(task.capacitance)
+    return float(capacitance)
 
 
-def lqr_weights(task: DiscreteTask, r: float) -> tuple[np.ndarray, np.ndarray]:
+def lqr_weights(task: SwitchedTask, r: float) -> tuple[np.ndarray, np.ndarray]:
     """(Q, R_du) of the design (see the module docstring), unscaled, in joule-like units."""
     if not (np.isfinite(r) and r > 0):
         raise ValueError(f"LQR weight r must be a positive number, got {r!r}")
-    p = task.plant
+    task, act = _level(task)
+    p = act.plant
     n = p.order
     row = _tracked_row(task)
     s = p.S[row.signal].astype(float)
     Q = np.zeros((n + 1, n + 1))
     Q[:n, :n] = p.Ts * np.outer(s, s)
-    Q[n, n] = 0.0 if not task.leakage else r * p.Ts / float(task.leakage)
+    Q[n, n] = 0.0 if not act.leakage else r * p.Ts / float(act.leakage)
     Rdu = np.array([[r * 0.5 * _capacitance(task)]])
     return Q, Rdu
 
 
-def lqr_gain(task: DiscreteTask, r: float) -> np.ndarray:
+def lqr_gain(task: SwitchedTask, r: float) -> np.ndarray:
     """Infinite-horizon gain K (n+1,) with du = -K z, from the discrete algebraic Riccati
     equation on the augmented system."""
+    task = _level(task)[0]
     Aa, Ba = augmented(task)
     Q, Rdu = lqr_weights(task, r)
-    scale = task.plant.Ts  # common scale: K is invariant, numbers stay near one
+    scale = task.Ts  # common scale: K is invariant, numbers stay near one
     Qs, Rs = Q / scale, Rdu / scale
     P = scipy.linalg.solve_discrete_are(Aa, Ba, Qs, Rs)
     K = np.linalg.solve(Rs + Ba.T @ P @ Ba, Ba.T @ P @ Aa)
     return K.ravel()
 
 
-def natural_r(task: DiscreteTask) -> float:
+def natural_r(task: SwitchedTask) -> float:
     """r0 = 2 Ts g^2 / C: the weight at which one sample of a tracking error g·dU costs as
     much as the capacitive loss 1/2 C dU^2 of the step dU that removes it (g is the DC
     gain of the tracked signal). Independent of the target."""
+    task = _level(task)[0]
     _, _, g = reference(task)
-    return 2.0 * task.plant.Ts * g**2 / _capacitance(task)
+    return 2.0 * task.Ts * g**2 / _capacitance(task)
 
 
-def default_r_values(task: DiscreteTask, decades: tuple[float, float] = (-2.0, 6.0),
+def default_r_values(task: SwitchedTask, decades: tuple[float, float] = (-2.0, 6.0),
                      num: int = 9) -> np.ndarray:
     """Log-spaced sweep r0·10^decades[0] .. r0·10^decades[1] (one value per decade by
     default), r0 = :func:`natural_r`.
@@ -290,33 +313,35 @@ class LqrStudy:
 
 
 # --------------------------------------------------------------------------- simulation
-def _supply(task: DiscreteTask) -> float:
+def _supply(task: SwitchedTask) -> float:
     if task.supply:
         return float(task.supply)
-    v = task.voltages
+    v = _voltages(task)
     return float(np.max(np.abs(v))) if v.size else 0.0
 
 
-def _finals(task: DiscreteTask, x_end: np.ndarray) -> tuple[dict, dict]:
-    p = task.plant
+def _finals(task: SwitchedTask, x_end: np.ndarray) -> tuple[dict, dict]:
+    act = _level(task)[1]
+    p = act.plant
     sig = p.S @ x_end
     final = {name: float(sig[i]) for i, name in enumerate(p.signal_names)}
-    err = {p.signal_names[fr.signal]: float(sig[fr.signal] - fr.target) for fr in task.final}
+    err = {p.signal_names[fr.signal]: float(sig[fr.signal] - fr.target) for fr in act.final}
     return final, err
 
 
-def simulate_inputs(task: DiscreteTask, u) -> np.ndarray:
-    """States (len(u)+1, n) of x(k+1) = A x(k) + B u(k) from task.x0."""
-    p = task.plant
+def simulate_inputs(task: SwitchedTask, u) -> np.ndarray:
+    """States (len(u)+1, n) of x(k+1) = A x(k) + B u(k) from the actuator's x0."""
+    act = _level(task)[1]
+    p = act.plant
     u = np.asarray(u, dtype=float).ravel()
     X = np.empty((u.size + 1, p.order))
-    X[0] = np.asarray(task.x0, dtype=float)
+    X[0] = np.asarray(act.x0, dtype=float)
     for k in range(u.size):
         X[k + 1] = p.A @ X[k] + p.B * u[k]
     return X
 
 
-def lqr_response(task: DiscreteTask, r: float, *, steps: Optional[int] = None,
+def lqr_response(task: SwitchedTask, r: float, *, steps: Optional[int] = None,
                  clip: bool = False, u0: float = 0.0) -> LqrResult:
     """Simulate the LQR tracking controller with weight ``r`` from task.x0 and u(0) = u0.
 
@@ -325,7 +350,8 @@ def lqr_response(task: DiscreteTask, r: float, *, steps: Optional[int] = None,
     ``clip`` the voltage state is saturated to [0, Vs] (the integrator is the voltage,
     so saturating it is also the anti-windup).
     """
-    p = task.plant
+    task, act = _level(task)
+    p = act.plant
     N = int(task.steps if steps is None else steps)
     if N < 1:
         raise ValueError(f"LQR simulation needs at least one step, got {N}")
@@ -336,7 +362,7 @@ def lqr_response(task: DiscreteTask, r: float, *, steps: Optional[int] = None,
     Vs = _supply(task)
     n = p.order
     X = np.empty((N + 1, n))
-    X[0] = np.asarray(task.x0, dtype=float)
+    X[0] = np.asarray(act.x0, dtype=float)
     u = np.empty(N)
     du = np.empty(N)
     uk = float(u0)
@@ -351,38 +377,40 @@ def lqr_response(task: DiscreteTask, r: float, *, steps: Optional[int] = None,
         du[k] = nxt - uk
         uk = nxt
     final, err = _finals(task, X[-1])
-    energies = energy_measures(u, _capacitance(task), task.leakage, Vs, p.Ts, u_prev=0.0)
+    energies = energy_measures(u, _capacitance(task), act.leakage, Vs, p.Ts, u_prev=0.0)
     return LqrResult(r=float(r), K=K, u=u, du=du, states=X, final=final, final_error=err,
                      energies=energies, peak_u=float(np.max(np.abs(u))), spectral_radius=rho,
                      x_ref=x_ref, u_ref=u_ref, clipped=bool(clip))
 
 
-def automaton_energy(task: DiscreteTask, levels) -> Optional[float]:
+def automaton_energy(task: SwitchedTask, levels) -> Optional[float]:
     """The on-off sequence's energy recounted on the automaton (edge supply energy +
     holds), or None if a step is not an edge: the same count pzc reports."""
-    cost = sequence_cost(task, np.asarray(levels, dtype=int).ravel())
-    return float(cost.energy_J) if cost.legal else None
+    task = _level(task)[0]
+    levels = np.asarray(levels, dtype=int).ravel()
+    return float(task.sequence_cost(levels)["energy_J"]) if task.legal(levels) else None
 
 
-def lqr_sweep(task: DiscreteTask, r_values: Optional[Sequence[float]] = None,
+def lqr_sweep(task: SwitchedTask, r_values: Optional[Sequence[float]] = None,
               onoff_levels: Optional[np.ndarray] = None, *, clip: bool = False,
               steps: Optional[int] = None) -> LqrStudy:
     """LQR responses for each r (default :func:`default_r_values`) and, when an on-off
     level-index sequence is given, its voltages priced by the same energy measures."""
+    task, act = _level(task)
     r_values = default_r_values(task) if r_values is None else np.asarray(r_values, dtype=float)
     rows = [lqr_response(task, float(r), steps=steps, clip=clip) for r in r_values]
     study = LqrStudy(task=task.name, rows=rows, r0=natural_r(task),
-                     signal_names=tuple(task.plant.signal_names))
+                     signal_names=tuple(act.plant.signal_names))
     if onoff_levels is not None:
         lv = np.asarray(onoff_levels, dtype=int).ravel()
-        if lv.size and (lv.min() < 0 or lv.max() >= len(task.levels)):
-            raise ValueError(f"on-off sequence has level indices outside 0..{len(task.levels) - 1}")
-        volts = task.voltages[lv]
-        v_prev = float(task.graph.nodes[task.initial_level]["voltage"])
+        if lv.size and (lv.min() < 0 or lv.max() >= len(task.modes)):
+            raise ValueError(f"on-off sequence has level indices outside 0..{len(task.modes) - 1}")
+        volts = _voltages(task)[lv]
+        v_prev = float(task.c0[act.node])
         study.onoff_levels = lv
         study.onoff_u = volts
-        study.onoff_energies = energy_measures(volts, _capacitance(task), task.leakage,
-                                               _supply(task), task.plant.Ts, u_prev=v_prev)
+        study.onoff_energies = energy_measures(volts, _capacitance(task), act.leakage,
+                                               _supply(task), task.Ts, u_prev=v_prev)
         study.onoff_final, study.onoff_final_error = _finals(task, simulate_inputs(task, volts)[-1])
         study.onoff_automaton_J = automaton_energy(task, lv)
     return study

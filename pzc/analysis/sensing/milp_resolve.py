@@ -20,7 +20,9 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing_solve.resolve import Resolution
+from pzc.task.from_levels import as_discrete, from_discrete
 from pzc.task.plant import DiscreteTask
+from pzc.task.switched import Objective, SwitchedTask
 
 from .step_one import FALLBACK
 
@@ -31,11 +33,15 @@ class ResolveFailed(RuntimeError):
 
 @dataclass
 class MilpResolver:
-    discrete: DiscreteTask  # step 1's task (its plant, circuit and final lines)
+    discrete: SwitchedTask  # step 1's task (its plant, circuit and final lines)
     T_u: int
     backend: str = FALLBACK
     workers: int = 1
     scheduler: Optional[str] = None
+
+    def __post_init__(self):
+        if isinstance(self.discrete, DiscreteTask):
+            self.discrete = from_discrete(self.discrete)  # bridge: goes with DiscreteTask
 
     @property
     def method(self) -> str:
@@ -56,18 +62,22 @@ class MilpResolver:
         return Resolution(seqs, np.array([f[1] for f in found]), method)
 
 
-def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: int) -> DiscreteTask:
-    """The update at T_u as a task of its own: minimise the weighted final error from x̂."""
-    volts = discrete.voltages
+def remaining_task(task: SwitchedTask, T_u: int, xhat: np.ndarray, prev_on: int) -> SwitchedTask:
+    """The update at T_u as a task of its own: minimise the weighted final error from x̂
+    (the step-1 task re-targeted: N - T_u steps from the highest level when the sample is
+    on, else the lowest; robust scenario loads and the charge limit dropped)."""
+    volts = task.mode_values()[:, task.actuators[0].node]
     start = int(np.argmax(volts)) if prev_on else int(np.argmin(volts))
+    actuator = task.actuators[0]
     final = tuple(replace(r, tolerance=np.inf, weight=r.weight if r.weight is not None else 1.0)
-                  for r in discrete.final)
-    return replace(discrete, name=f"{discrete.name}@{T_u}", steps=discrete.steps - T_u, x0=xhat,
-                   initial_level=discrete.levels[start], final=final, objective="error",
-                   charge_limit=None, scenarios=())
+                  for r in actuator.final)
+    return replace(task, name=f"{task.name}@{T_u}", steps=task.steps - T_u,
+                   loads=(replace(actuator, x0=np.asarray(xhat, float), final=final),),
+                   initial_mode=task.mode_names[start], c0=task.modes[start].b.copy(),
+                   objective=Objective.ERROR, charge_limit=None)
 
 
-def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
+def _one(item, task: SwitchedTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
     from pzc.lower.levels import decode_levels, lower
@@ -75,10 +85,11 @@ def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
     from pzc.ir import Status
 
     xhat, prev = item
-    task = remaining_task(discrete, T_u, xhat, int(prev))
-    lowered = lower(task)
+    task = remaining_task(task, T_u, xhat, int(prev))
+    discrete = as_discrete(task)  # bridge: goes with DiscreteTask
+    lowered = lower(discrete)
     try:
-        sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+        sol = get_backend(backend).solve(lowered.ir, discrete, SolveOptions())
     except BackendRefused as exc:
         raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
                             f"refused it: {exc}") from None
@@ -86,7 +97,7 @@ def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
         raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
                             f"returned {sol.status.value}" + (f" ({sol.message})" if sol.message else ""))
     levels = sol.levels if sol.levels is not None else decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
-    bits = (task.voltages[np.asarray(levels, int)] > 0).astype(np.uint8)
-    finals = task.free_response() + task.input_map() @ task.voltages[np.asarray(levels, int)]
-    err = sum(r.weight * (finals[r.signal] - r.target) ** 2 for r in task.final)
+    levels = np.asarray(levels, int)
+    bits = (task.run(levels)[:, task.actuators[0].node] > 0).astype(np.uint8)
+    err = task.final_error(task.final_signals(levels, task.actuators))
     return bits, float(err), sol.status == Status.OPTIMAL
