@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Optional
 
 from pzc.analysis.robust import RobustOutcome, run_robust
-from pzc.analysis.robust_report import robust_summary
+from pzc.analysis.robust.report import robust_summary
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions

@@ -319,7 +319,7 @@ def cmd_compile(args) -> int:
 
 def _compile_robust(args, spec, lowering, options) -> int:
     """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
-    from pzc.analysis.robust_report import plot_robust, robust_text
+    from pzc.analysis.robust.report import plot_robust, robust_text
     from pzc.api_robust import compile_robust
     from pzc.report import render_text
 

@@ -11,7 +11,7 @@ import pytest
 import pzc.api as api
 from conftest import EXAMPLES, run_cli
 from pzc.analysis.robust import run_robust, worst_cases
-from pzc.analysis.robust_family import batch_zoh, family_for, physical_batch
+from pzc.analysis.robust.family import batch_zoh, family_for, physical_batch
 from pzc.analysis.simulate import recursion
 from pzc.task.discretize import plant_for, zoh
 
@@ -99,7 +99,7 @@ def test_round_count_depends_only_on_ties(spec, monkeypatch, start):
     same 400.0533 nJ (one charging plus four steps of leakage) and meets the nominal box.
     HiGHS 1.16.0 returned the pulse from 0.9 ms (robust after 3 rounds), 1.16.1 the one
     from 0.7 ms (4 rounds): started from either, the loop ends at the same robust design."""
-    from pzc.analysis.robust_solve import ScenarioSolver
+    from pzc.analysis.robust.solve import ScenarioSolver
 
     real = ScenarioSolver.solve
 
@@ -172,7 +172,7 @@ def test_tolerance_bracket_json_says_which_end_is_a_bound():
 def test_tolerance_bracket_cut_by_the_safety_net_says_so(tmp_path, monkeypatch, capsys):
     """A machine so slow that the wall-clock safety net stops a feasibility solve: the
     bracket found so far is reported, and JSON and text say the search was cut short."""
-    from pzc.analysis.robust_solve import DIAGNOSIS_SAFETY_S
+    from pzc.analysis.robust.solve import DIAGNOSIS_SAFETY_S
     from pzc.cli import main
 
     _slow_machine(monkeypatch, 10 * DIAGNOSIS_SAFETY_S)

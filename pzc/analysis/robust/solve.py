@@ -18,8 +18,8 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.choose import ir_exact_backends
-from pzc.analysis.robust import ToleranceBracket, replace_tolerances
-from pzc.analysis.robust_family import Family
+from pzc.analysis.robust.loop import ToleranceBracket, replace_tolerances
+from pzc.analysis.robust.family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions, lower

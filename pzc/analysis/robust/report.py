@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.analysis.robust import RobustOutcome
+from pzc.analysis.robust.loop import RobustOutcome
 from pzc.outputs import save_figure
 
 #: random systems drawn in the plot (the Monte Carlo itself uses all its samples)
@@ -46,7 +46,7 @@ def _settings(out: RobustOutcome) -> dict:
 def _bracket_summary(bracket) -> dict:
     """Only ``infeasible_at`` bounds the whole box; ``feasible_at`` (= tolerance_scale)
     holds for the worst cases found."""
-    from pzc.analysis.robust_solve import BRACKET_RATIO
+    from pzc.analysis.robust.solve import BRACKET_RATIO
 
     return {"infeasible_at": bracket.infeasible_at, "feasible_at": bracket.feasible_at,
             "lower_bound_for_the_box": bracket.infeasible_at, "solves": bracket.solves,

@@ -25,7 +25,7 @@ from typing import Optional
 import numpy as np
 import scipy.optimize
 
-from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
+from pzc.analysis.robust.family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions
 from pzc.ir import Status
@@ -97,7 +97,7 @@ class ToleranceBracket:
 def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
                solve_options=None, lowering: LoweringOptions = LoweringOptions()) -> RobustOutcome:
     """The loop of Fig 2.8 for a task with a ``robust`` line."""
-    from pzc.analysis.robust_solve import ScenarioSolver
+    from pzc.analysis.robust.solve import ScenarioSolver
 
     settings = task.robust or model.Robust()
     family = family_for(spec, task)
@@ -168,7 +168,7 @@ def _reported(solver):
     """The Compiled the Result is built on: with the scenario rows on fixed levels (its
     model size is the robust one; the check uses the nominal plant), the nominal task on
     a circuit with modes (whose check would otherwise list every worst case as a load)."""
-    from pzc.analysis.robust_solve import switched
+    from pzc.analysis.robust.solve import switched
 
     finite = switched(solver.nominal.discrete).is_finite_state
     return solver.last_compiled if finite else solver.nominal
