@@ -154,7 +154,7 @@ def test_step_solver_is_chosen_by_capability(built):
     assert isinstance(step_solver(built["levels"]), RowShiftSolver)
     assert isinstance(step_solver(built["levels"], "pyomo"), RowShiftSolver)
     assert isinstance(step_solver(built["modes"]), RetargetSolver)
-    with pytest.raises(ValueError, match="exact back end.*fixed levels.*highs, pyomo, cvxpy.*'osqp'"):
+    with pytest.raises(ValueError, match="fixed levels.*exact back end.*\\(highs, pyomo, cvxpy\\), not 'osqp'"):
         step_solver(built["levels"], "osqp")
     with pytest.raises(ValueError, match="exact mode DP \\(enumerate\\), not 'highs'"):
         step_solver(built["modes"], "highs")

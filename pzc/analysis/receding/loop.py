@@ -264,11 +264,12 @@ def step_solver(compiled, backend: Optional[str] = None, options: SolveOptions =
         return RetargetSolver(compiled, options)
     if "exact" in caps and "task" not in caps and finite:
         return RowShiftSolver(compiled, name, options)
-    usable = ir_exact_backends() if finite else task_exact_backends()
-    kind = ("on a circuit with fixed levels they shift the rows of one compiled MILP"
-            if finite else "on a circuit with modes they use the exact mode DP")
-    raise ValueError(f"receding horizon re-solves need an exact back end; {kind} "
-                     f"({', '.join(usable)}), not {name!r}")
+    if finite:
+        raise ValueError("receding horizon re-solves on a circuit with fixed levels shift the "
+                         "rows of one compiled MILP: they need an exact back end that translates "
+                         f"the IR ({', '.join(ir_exact_backends())}), not {name!r}")
+    raise ValueError("receding horizon re-solves on a circuit with modes use the exact mode DP "
+                     f"({', '.join(task_exact_backends())}), not {name!r}")
 
 
 # --------------------------------------------------------------------------- loop
