@@ -62,7 +62,7 @@ class Result:
     solver_info: dict = field(default_factory=dict)  # what the back end reports (osqp: method, weights, iterations, gap)
     # ``minimize error``: signal -> {target, weight, value, term} from the independent check
     error_terms: dict = field(default_factory=dict)
-    # robust tasks (thesis Fig 2.8): rounds, worst-case systems, Monte Carlo (pzc.analysis.robust_report)
+    # robust tasks (thesis Fig 2.8): rounds, worst-case systems, Monte Carlo (pzc.analysis.robust.report)
     robust: Optional[dict] = None
 
     def to_dict(self) -> dict:

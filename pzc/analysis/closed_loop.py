@@ -1,13 +1,12 @@
 """`pzc simulate`'s decisions: which compiled tasks the receding-horizon loop takes, the
 disturbance from the spec and the command line, and the loop for the task's kind
-(pzc.analysis.receding for fixed levels, pzc.analysis.receding_modes for nodes and modes;
-docs/receding.md)."""
+(pzc.analysis.receding, one loop for both circuit kinds; docs/receding.md)."""
 from __future__ import annotations
 
 from typing import Optional
 
 from pzc.analysis import receding as rh
-from pzc.analysis import receding_report as rr
+from pzc.analysis.receding import report as rr
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, UsageError
 
@@ -62,7 +61,7 @@ def _plant(compiled):
     """What the disturbance arguments refer to: the plant, or for a circuit with modes
     the actuators' mechanics (signal names, units, S)."""
     if compiled.is_modes:
-        from pzc.analysis.receding_modes import mechanics
+        from pzc.analysis.receding import mechanics
 
         return mechanics(compiled.discrete)
     return compiled.discrete.plant
@@ -71,8 +70,5 @@ def _plant(compiled):
 def run(compiled, dist: rh.Disturbance, backend: str):
     """Open loop vs closed loop for the task's kind; raises rh.RecedingInfeasible when
     the nominal task has no solution."""
-    if compiled.is_modes:
-        from pzc.analysis.receding_modes import run_receding_modes
-
-        return run_receding_modes(compiled, dist)
-    return rh.run_receding(compiled, dist, backend)
+    # circuits with modes re-solve by the exact DP whatever --backend says (checked above)
+    return rh.run_receding(compiled, dist, None if compiled.is_modes else backend)

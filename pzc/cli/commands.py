@@ -87,7 +87,7 @@ def cmd_compile(args) -> int:
 
 def _compile_robust(args, spec, lowering, options) -> int:
     """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
-    from pzc.analysis.robust_report import plot_robust, robust_text
+    from pzc.analysis.robust.report import plot_robust, robust_text
     from pzc.api_robust import compile_robust
     from pzc.report import render_text
 
@@ -232,7 +232,8 @@ def cmd_simulate(args) -> int:
     """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
     misses one or the nominal task has no solution, 2 for bad input."""
     import pzc.api as api
-    from pzc.analysis import closed_loop, receding_report as rr
+    from pzc.analysis import closed_loop
+    from pzc.analysis.receding import report as rr
     from pzc.analysis.receding import RecedingInfeasible
 
     compiled = api.build(api.load(args.spec), args.task)
