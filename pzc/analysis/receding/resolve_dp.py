@@ -39,7 +39,7 @@ import numpy as np
 from pzc.analysis.receding.loop import RecedingInfeasible, switched_task
 from pzc.ir import Status
 from pzc.solvers.base import BackendRefused, SolveOptions
-from pzc.solvers.enumerate import final_tolerance
+from pzc.solvers.exact import final_tolerance
 from pzc.solvers.dp_circuit import SOLVER_NAME, solve_circuit
 from pzc.task.switched import SwitchedTask
 
