@@ -16,6 +16,7 @@ from typing import Optional, Union
 import numpy as np
 
 from pzc.analysis.simulate import check_sequence, sequence_cost
+from pzc.certify import reference_gap, wants_reference
 from pzc.solvers import SolveOptions, get_backend
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions, decode_levels, lower
@@ -150,15 +151,32 @@ def solve(compiled: Compiled, backend: str = "highs",
         sol.info["certificate"] = cert
         return sol, modes
     be = get_backend(backend)
-    sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
+    lowered, relowered = _lowered_for(compiled, be)
+    sol = be.solve(lowered.ir, compiled.discrete, options)
+    if relowered:
+        sol.info["relaxation"] = relowered
     levels = sol.levels
     if levels is None and sol.x is not None and sol.status.has_solution:
-        levels = decode_levels(compiled.lowered, unscale_x(compiled.lowered.ir.scaling, sol.x))
+        levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
     if sol.x is not None:  # objective and bound back in physical units
-        scaling = compiled.lowered.ir.scaling
+        scaling = lowered.ir.scaling
         sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
                       bound=unscale_objective(scaling, sol.bound))
+    if wants_reference(be):  # a heuristic's optimality gap, computed above the back ends
+        sol.info.update(reference_gap(compiled.discrete, compiled.lowered, sol, options))
     return sol, levels
+
+
+def _lowered_for(compiled: Compiled, be) -> tuple[Lowered, str]:
+    """(lowering, "" or what was lowered again): the compiled lowering, or the task lowered
+    again with the transitions a back end's relaxation asks for (``relaxation_transitions``:
+    the osqp branch and bound wants edge flow on several levels with a charge limit); back
+    ends never lower."""
+    wanted = getattr(be, "relaxation_transitions", lambda task: None)(compiled.discrete)
+    if wanted is None or wanted == compiled.options.transitions:
+        return compiled.lowered, ""
+    lowered = lower(compiled.discrete, replace(compiled.options, transitions=wanted))
+    return lowered, {"edgeflow": "edge flow"}.get(wanted, wanted) + " (re-lowered)"
 
 
 def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = "highs",

@@ -176,11 +176,15 @@ def _only_exact(compiled, backend: str, options: SolveOptions):
 
 
 def _heuristic(compiled, be, options: SolveOptions):
-    """The osqp penalty method on the mode IR (pzc.solvers.osqp_modes): no certificate
-    replaces its answer; the exact DP only gives its gap (``info["gap"]``). It refuses
-    itself when there is no IR (eq 3.12 on a dynamic circuit)."""
+    """The osqp penalty method on the mode IR (pzc.solvers.penalty): no certificate
+    replaces its answer; the exact DP only gives its gap (``info["gap"]``,
+    :func:`pzc.certify.reference_gap`). It refuses itself when there is no IR (eq 3.12
+    on a dynamic circuit)."""
+    from pzc.certify import reference_gap
+
     ir = compiled.lowered.ir if compiled.lowered is not None else None
     sol = be.solve(ir, compiled.discrete, options)
+    sol.info.update(reference_gap(compiled.discrete, compiled.lowered, sol, options))
     modes = sol.levels if sol.status.has_solution else None
     return sol, modes, {"proved_by": None,
                         "milp": _not_used("--backend osqp (a heuristic answers for itself)"),

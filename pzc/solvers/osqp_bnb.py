@@ -4,8 +4,10 @@ HiGHS cannot solve.
 
 Accepts: a scaled IR with a convex quadratic objective ½xᵀQx + cᵀx + c0 (Q positive
 semidefinite, as the ``error-objective`` pass writes it), linear rows, binary/integer
-columns; and a :class:`~pzc.task.plant.DiscreteTask` (fixed levels: on-off or
-thesis Case 1), which the incumbent heuristics and the exact evaluation of a leaf use.
+columns; and a finite-state :class:`~pzc.task.switched.SwitchedTask` (fixed levels:
+on-off or thesis Case 1), which the incumbent heuristics and the exact evaluation of a
+leaf use. The IR comes from the caller: this module never lowers a task. Which lowering
+relaxes best is :func:`edge_flow_pays` (the caller lowers with edge flow when it says so).
 
 Produces: a :class:`~pzc.ir.Solution` with ``levels`` and ``objective`` / ``bound`` in
 physical units (x is None: the answer is a level sequence). OPTIMAL only when the tree
@@ -66,9 +68,10 @@ infeasible only through integrality (a box met by fractional pulses under a char
 limit) would otherwise be enumerated to the bottom. INFEASIBLE from it is returned as
 such; a feasible point becomes the first incumbent (``info["feasibility"]``).
 
-Relaxation choice (``solve_error_task``, the back end's entry): the IR as compiled,
-except for several levels with a charge limit, where the task is re-lowered with edge
-flow (a much tighter charge row; measured in ``_edge_flow_pays``); ``info["relaxation"]``.
+Relaxation choice: the IR it is given. For several levels with a charge limit an
+edge-flow lowering relaxes much tighter (its charge row is over exact transition flows;
+measured in :func:`edge_flow_pays`), so the caller that needs the branch and bound
+lowers the task that way (``pzc.api``); ``info["relaxation"]`` says which IR was used.
 
 Limits: ``SolveOptions.node_limit`` (default ``NODE_LIMIT``) and ``time_limit``.
 """
@@ -86,9 +89,12 @@ import scipy.sparse as sp
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.ir import Solution, Status, VarKind
 
+from pzc.task.from_levels import as_discrete, from_discrete
+from pzc.task.plant import DiscreteTask
+
 if TYPE_CHECKING:
-    from pzc.task.plant import DiscreteTask
     from pzc.ir import IRModel
+    from pzc.task.switched import SwitchedTask
 
 NODE_LIMIT = 100_000  # ~2-3 minutes on the tasks of benchmarks/osqp_bnb.py
 FEASIBILITY_S = 5.0  # time limit of the HiGHS feasibility MILP before branching
@@ -203,10 +209,11 @@ class _Relaxation:
 class _Incumbents:
     """Level sequences from relaxed indicators, evaluated exactly (scaled objective)."""
 
-    def __init__(self, task: "DiscreteTask", z_block, col_scale: np.ndarray, obj_scale: float):
+    def __init__(self, task: "SwitchedTask", z_block, col_scale: np.ndarray, obj_scale: float):
         from pzc.solvers.error_terms import ErrorTerms
 
-        self.et = ErrorTerms(task)
+        self.task = task
+        self.et = ErrorTerms(as_discrete(task))  # bridge: goes with DiscreteTask
         self.z, self.col_scale, self.obj_scale = z_block, col_scale, obj_scale
         self.best_value, self.best_seq, self.found = np.inf, None, 0
         self.seen: set = set()  # roundings already improved (nodes of one dive share them)
@@ -249,11 +256,11 @@ class _Incumbents:
     def descend_segments(self, seq: np.ndarray, val: float, rounds: int = 100):
         """A new incumbent, improved by best-improvement local search over the legal
         neighbourhood of the osqp penalty method's repair (one or two steps changed, a
-        segment or two adjacent segments set to levels: ``_MultiProblem.moves``)."""
+        segment or two adjacent segments set to levels: ``PenaltyProblem.moves``)."""
         if self.moves is None:
-            from pzc.solvers.osqp import _MultiProblem
+            from pzc.solvers.penalty import PenaltyProblem
 
-            self.moves = _MultiProblem(self.et.task).moves
+            self.moves = PenaltyProblem(self.task).moves
         best = seq.copy()
         for _ in range(rounds):
             M = self.moves(best)
@@ -297,39 +304,40 @@ class _Incumbents:
         return best
 
 
-def solve_error_task(ir: Optional["IRModel"], task: "DiscreteTask", options: SolveOptions) -> Solution:
+def solve_error_task(ir: Optional["IRModel"], task: "SwitchedTask", options: SolveOptions) -> Solution:
     """The osqp back end's entry for ``minimize error`` (a quadratic objective with
     binaries): this exact branch and bound instead of the penalty heuristic, which is
-    for linear objectives. Lowers the task when no IR is given."""
+    for linear objectives. It relaxes the IR it is given (``info["relaxation"]``: "the
+    given IR"; a caller that lowered with edge flow for it says so there)."""
     if options.solver not in (None, "bnb"):
         raise BackendRefused(f"minimize error runs the osqp back end's exact branch and bound "
                              f"(solver 'bnb'); the penalty method {options.solver!r} is for "
                              "linear objectives")
-    from pzc.lower.levels import LoweringOptions, lower
-
-    relaxation = "the given IR"
-    if ir is None or (_edge_flow_pays(task) and "pairwise-exclusion" in ir.passes):
-        ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
-        relaxation = "edge flow (re-lowered)" if _edge_flow_pays(task) else "default lowering"
+    if ir is None or not task.is_finite_state:
+        raise BackendRefused(f"the osqp branch and bound for minimize error relaxes the MILP of "
+                             f"a circuit with fixed levels; task {task.name!r} came without one. "
+                             "Use --backend enumerate")
     sol = solve_bnb(ir, task, options)
-    sol.info["relaxation"] = relaxation
+    sol.info["relaxation"] = "the given IR"
     return sol
 
 
-def _edge_flow_pays(task: "DiscreteTask") -> bool:
+def edge_flow_pays(task) -> bool:
     """Several levels and a charge limit: the edge-flow relaxation (whose charge row is
     over exact transition flows) prunes far earlier than pairwise exclusion. Measured on
     examples/error.pzs ``recovery`` (4 levels, 1 charging): 267 nodes / 2 s against
     13,206 nodes / > 85 s; on the benchmark's three-level tasks with a limit 1.5-2.3x
     faster; without a limit, and on two levels (settle_box: 35 vs 261 nodes), pairwise
     is better."""
-    return len(task.levels) > 2 and task.charge_limit is not None
+    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    return task.is_finite_state and len(task.modes) > 2 and task.charge_limit is not None
 
 
-def solve_bnb(ir: "IRModel", task: "DiscreteTask", options: SolveOptions,
+def solve_bnb(ir: "IRModel", task: "SwitchedTask", options: SolveOptions,
               eps: float = EPS, max_iter: int = MAX_ITER, feasibility_check: bool = True) -> Solution:
     """Exact branch and bound; see the module docstring. ``ir`` must hold the level
     indicators as block "z" (the ``level-indicators`` pass)."""
+    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
     if np.any(np.asarray(ir.kinds) == VarKind.INTEGER):
         raise BackendRefused("the osqp branch and bound handles binary columns only")
     t0 = time.perf_counter()
