@@ -57,11 +57,11 @@ def task_set(quick: bool):
 def run(name: str, task, time_limit: float) -> dict:
     from pzc.solvers import SolveOptions
     from pzc.solvers.enumerate import EnumerateBackend
-    from pzc.solvers.osqp_bnb import _edge_flow_pays, solve_bnb
+    from pzc.solvers.osqp_bnb import edge_flow_pays, solve_bnb
     from pzc.lower.levels import LoweringOptions, lower
 
-    # the relaxation the osqp back end picks (osqp_bnb.solve_error_task), lowered untimed
-    ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
+    # the relaxation the pipeline lowers for the osqp branch and bound (pzc.api), untimed
+    ir = lower(task, LoweringOptions(transitions="edgeflow" if edge_flow_pays(task) else None)).ir
     t0 = time.perf_counter()
     b = solve_bnb(ir, task, SolveOptions(time_limit=time_limit))
     t_bnb = time.perf_counter() - t0

@@ -14,14 +14,14 @@ and prints per method and per class of task (one-pulse: the optimum charges once
 multi-pulse: more than once; thesis): the success rate (rounded sequence passes the
 independent check AND its objective equals the optimum, rel 1e-7), the feasible rate,
 the mean gap (objective - optimum) / optimum over the feasible answers, and the speed
-ratio (total osqp solve time / total HiGHS solve time; HiGHS's build included, the
-osqp back end made with ``reference=False`` so its own gap computation is not timed).
+ratio (total osqp solve time / total HiGHS solve time; HiGHS's build included; the
+back end never computes a gap itself, pzc.certify does that above it, so nothing else is timed).
 
     python benchmarks/osqp_penalty.py              # 80 random tasks + 4 thesis tasks
     python benchmarks/osqp_penalty.py --quick      # 4 random tasks + table21 loose
     python benchmarks/osqp_penalty.py --random 200 --json out.json
 
-Mode circuits (thesis Case 2, ``pzc/solvers/osqp_modes.py``): a second section runs
+Mode circuits (thesis Case 2, the mode-IR relaxation of ``pzc/solvers/penalty.py``): a second section runs
 both methods on random mode tasks (tests/mode_tasks.py ``random_mode_task``, N = 6..9,
 eq 3.12 replaced by the drawn energy, the MILP's) and on examples/recovery_dynamic.pzs
 least_energy. The reference optimum there is the exact mode DP (``enumerate``); the
@@ -109,7 +109,7 @@ def run_osqp(task, method: str):
     from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
-    sol = OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=method))
+    sol = OsqpBackend().solve(None, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
     checked = bool(sol.levels is not None and check_sequence(task, sol.levels).ok)
     return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked,
@@ -167,7 +167,7 @@ def run_osqp_modes(task, ir, method: str):
     from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
-    sol = OsqpBackend(reference=False).solve(ir, task, SolveOptions(solver=method))
+    sol = OsqpBackend().solve(ir, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
     checked = bool(sol.levels is not None and task.legal(sol.levels)
                    and check_modes(task, sol.levels).ok)

@@ -134,11 +134,13 @@ def test_node_limit_gives_feasible_with_a_gap():
 
 
 def test_backend_dispatch_bnb_for_error_penalty_for_energy():
-    backend = OsqpBackend(reference=False)
+    backend = OsqpBackend()
     task = random_error_task(1)
     sol = backend.solve(lower(task).ir, task, SolveOptions())
     assert sol.solver == "bnb" and sol.status == Status.OPTIMAL
-    assert backend.solve(None, task, SolveOptions()).objective == pytest.approx(sol.objective, rel=1e-9)
+    assert sol.info["relaxation"] == "the given IR"
+    with pytest.raises(BackendRefused, match="came without one"):  # it never lowers itself
+        backend.solve(None, task, SolveOptions())
     with pytest.raises(BackendRefused, match="branch and bound"):
         backend.solve(None, task, SolveOptions(solver="faithful"))
     energy = make_task(8, [(0, 0.05, 0.02), (1, 0.0, 200.0)])
@@ -179,7 +181,8 @@ def test_sparse_dynamics_closes_with_the_margin_fallback():
 
 
 def test_osqp_backend_on_the_case1_example_equals_enumerate():
-    # several levels with a charge limit: the back end re-lowers with edge flow
+    # several levels with a charge limit: the pipeline lowers again with edge flow for the
+    # branch and bound (the back end asks for it, it never lowers)
     spec = pzc.load(ROOT / "examples" / "error.pzs")
     a = pzc.compile(spec, task="recovery", backend="osqp")
     b = pzc.compile(spec, task="recovery", backend="enumerate")

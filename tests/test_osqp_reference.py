@@ -1,7 +1,8 @@
-"""The osqp penalty method's exact reference solve (the optimality gap) can be switched
-off, `--no-reference` / SolveOptions(reference=False), and its time is reported next to
-the solve: `timings.reference_s` and `solver_info.reference_s` in JSON, "(+ exact
-reference ... s)" in the text report (issue 11 item 6)."""
+"""The osqp penalty method's exact reference solve (the optimality gap, computed above the
+back end by :func:`pzc.certify.reference_gap`) can be switched off, `--no-reference` /
+SolveOptions(reference=False), and its time is reported next to the solve:
+`timings.reference_s` and `solver_info.reference_s` in JSON, "(+ exact reference ... s)"
+in the text report (issue 11 item 6), on both kinds of task."""
 from __future__ import annotations
 
 import json
@@ -12,17 +13,18 @@ import pytest
 
 pytest.importorskip("osqp")
 
-from mode_tasks import random_mode_task  # noqa: E402
-
-import pzc.solvers.osqp as osqp_backend  # noqa: E402
-import pzc.solvers.osqp_modes as osqp_modes  # noqa: E402
-from pzc.solvers import SolveOptions, get_backend  # noqa: E402
+import pzc.certify as certify  # noqa: E402
 from pzc.cli import main  # noqa: E402
-from pzc.lower.modes import lower_modes  # noqa: E402
-from pzc.ir import Status  # noqa: E402
 
-TABLE21 = str(Path(__file__).resolve().parent.parent / "examples" / "table21.pzs")
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+TABLE21 = str(EXAMPLES / "table21.pzs")
 LOOSE = ["compile", "--backend", "osqp", TABLE21, "--task", "loose"]
+#: per kind: the command, its answer's (chargings, energy) and the exact solver of the gap
+KINDS = {
+    "levels": (LOOSE, (1, 4.000533e-7), "enumerate"),
+    "modes": (["compile", "--backend", "osqp", str(EXAMPLES / "recovery_dynamic.pzs"), "--task",
+               "least_energy"], (3, 8e-7), "enumerate (exact DP)"),
+}
 
 
 def never(*args, **kwargs):
@@ -46,29 +48,23 @@ def test_text_shows_the_reference_time_with_the_solve(capsys):
                      r"\(\+ exact reference [\d.]+ s\)$", out, re.M)
 
 
-def test_no_reference_skips_the_solve(capsys, monkeypatch):
-    monkeypatch.setattr(osqp_backend, "_reference_gap", never)
-    assert main([*LOOSE, "--no-reference", "--json"]) == 0
+@pytest.mark.parametrize("kind", KINDS)
+def test_no_reference_skips_the_solve(capsys, monkeypatch, kind):
+    command, (charges, energy), reference = KINDS[kind]
+    assert main([*command, "--json"]) == 0
+    on = json.loads(capsys.readouterr().out)
+    assert on["solver_info"]["reference"] == reference and on["solver_info"]["reference_s"] >= 0.0
+    monkeypatch.setattr(certify, "_finite_state_gap", never)
+    monkeypatch.setattr(certify, "_circuit_gap", never)
+    assert main([*command, "--no-reference", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["status"] == "feasible" and doc["checked"] is True
-    assert doc["charges"] == 1 and doc["energy_J"] == pytest.approx(4.000533e-7, rel=1e-6)
+    assert doc["charges"] == charges and doc["energy_J"] == pytest.approx(energy, rel=1e-6)
+    assert doc["energy_J"] == on["energy_J"]  # the method itself is unchanged
     info = doc["solver_info"]
     assert info["reference"] == "off" and "gap" not in info and "reference_s" not in info
     assert "reference_s" not in doc["timings"]
-    assert main([*LOOSE, "--no-reference"]) == 0
+    assert main([*command, "--no-reference"]) == 0
     out = capsys.readouterr().out
     assert "  improved heuristic: optimality gap not computed (exact reference solve off)" in out
     assert "exact reference " not in out.split("  time:")[1]
-
-
-def test_mode_circuits_switch_the_reference_off_the_same_way(monkeypatch):
-    task = random_mode_task(3, 4)
-    ir = lower_modes(task).ir
-    on = get_backend("osqp").solve(ir, task, SolveOptions())
-    assert on.status == Status.FEASIBLE and on.info["reference"] == "enumerate (exact DP)"
-    assert on.info["reference_s"] >= 0.0
-    monkeypatch.setattr(osqp_modes, "reference_gap", never)
-    off = get_backend("osqp").solve(ir, task, SolveOptions(reference=False))
-    assert off.status == Status.FEASIBLE and off.info["reference"] == "off"
-    assert "gap" not in off.info and "reference_s" not in off.info
-    assert off.objective == on.objective  # the method itself is unchanged
