@@ -31,27 +31,22 @@ def reference_gap(task, lowered, solution: Solution, options: SolveOptions) -> d
     maximising (>= 0, 0 at the optimum), and ``reference_s``, the time of that solve
     (outside the heuristic's ``solve_s``). ``lowered`` is the task's lowering (or None);
     its IR is the fallback reference of a finite-state task."""
-    from pzc.task.from_levels import from_discrete
     from pzc.task.plant import DiscreteTask
 
     if solution.status != Status.FEASIBLE:
         return {}
     if not options.reference:
         return {"reference": REFERENCE_OFF}
-    switched = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
-    if switched.is_finite_state:
+    if isinstance(task, DiscreteTask):  # bridge: goes with DiscreteTask (then: task.is_finite_state)
         return _finite_state_gap(task, lowered.ir if lowered is not None else None, solution.objective)
-    return _circuit_gap(switched, solution.objective, options)
+    return _circuit_gap(task, solution.objective, options)
 
 
 def _finite_state_gap(task, ir, objective: float) -> dict:
     """Against the meet-in-the-middle search when its half-path count is small, else
     direct HiGHS on the IR."""
     from pzc.solvers.enumerate import EnumerateBackend
-    from pzc.task.from_levels import as_discrete
-    from pzc.task.plant import DiscreteTask
 
-    task = task if isinstance(task, DiscreteTask) else as_discrete(task)  # bridge: goes with DiscreteTask
     t0 = time.perf_counter()
     ref, name = None, None
     try:

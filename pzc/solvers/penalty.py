@@ -132,8 +132,12 @@ def solve_penalty(task: "SwitchedTask", ir: Optional["IRModel"], method: str,
 
 
 def relaxation_for(prob: "PenaltyProblem", ir: Optional["IRModel"], settings: PenaltySettings):
-    """The relaxation the task's structure calls for (the module docstring)."""
-    if prob.task.is_finite_state:
+    """The relaxation the task's structure calls for (the module docstring). A mode
+    circuit whose maps happen to be constant (every A_m = 0, e.g. tests/test_leakage_modes
+    case2) keeps the mode-IR relaxation: measured there, 960 nJ (the optimum) with it
+    against 1.76 uJ with the on-off relaxation; the finite-state relaxations are for
+    circuits with fixed levels (modes of kind "level")."""
+    if prob.finite:
         return OnOffRelaxation(prob, settings) if prob.M == 2 else EdgeFlowRelaxation(prob, settings)
     if ir is None:
         raise BackendRefused(
@@ -249,7 +253,9 @@ class PenaltyProblem:
 
     def __init__(self, task: "SwitchedTask"):
         self.task, self.N, self.M = task, int(task.steps), len(task.modes)
-        self.finite = task.is_finite_state
+        # the cheaper finite-state evaluation and neighbourhoods are for circuits with
+        # fixed levels; see relaxation_for for a mode circuit whose maps are constant
+        self.finite = task.is_finite_state and all(m.kind == "level" for m in task.modes)
         M, n = self.M, task.n_nodes
         self.A = np.array([m.A for m in task.modes], float).reshape(M, n, n)
         self.b = np.array([m.b for m in task.modes], float).reshape(M, n)
