@@ -63,7 +63,9 @@ relaxations and the convex-concave procedure live in :mod:`pzc.solvers.penalty_r
 evaluation of many mode sequences, the roundings read off relaxed indicators, the legal
 neighbourhoods of the local search. Where a finite-state task allows a cheaper exact
 evaluation (the circuit state after a step is the mode's b_m, so every step cost is an
-edge constant) it branches on ``task.is_finite_state``.
+edge constant) it branches on ``task.is_finite_state`` (for circuits with fixed levels;
+a mode circuit whose maps happen to be constant keeps the circuit path, see
+:func:`relaxation_for`).
 """
 from __future__ import annotations
 
