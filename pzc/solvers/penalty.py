@@ -78,7 +78,7 @@ import numpy as np
 from pzc.ir import Solution, Status
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.penalty_relaxations import EdgeFlowRelaxation, ModeIRRelaxation, OnOffRelaxation
-from pzc.solvers.enumerate import final_tolerance
+from pzc.solvers.exact import final_tolerance
 
 if TYPE_CHECKING:
     from pzc.ir import IRModel
