@@ -44,12 +44,10 @@ AGREE_ABS_TOL = 1e-7
 
 def lower_or_reason(task, options):
     """(Lowered, None) or (None, why the MILP back ends cannot take the task)."""
-    from pzc.lower.modes import ModeLoweringOptions, NotLinearisable, lower_modes
+    from pzc.lower import NotLinearisable, lower
 
-    mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
-                                       products=options.products, scale=options.scale)
     try:
-        return lower_modes(task, mode_options), None
+        return lower(task, options), None  # bridge: pzc.lower.lower is the one chain
     except NotLinearisable as exc:
         return None, str(exc)
 

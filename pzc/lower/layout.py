@@ -52,7 +52,7 @@ class Layout:
     dynamics_rows: Optional[Block] = _fact("sparse-dynamics")
     """The rows x(k) - A x(k-1) - B u(k-1) = 0 (initial-state sets the first ones' side)."""
     # the circuit's continuous state (modes)
-    bounds: Optional["ModeBounds"] = _fact("pzc.lower.modes.mode_start")
+    bounds: Optional["ModeBounds"] = _fact("pzc.lower.driver.start")
     """Reachable modes and node boxes used for every M and variable bound."""
     circuit_state: Optional[Block] = _fact("circuit-state")
     """c[k, i] = voltage of node i in step k, in volts (never column-scaled)."""

@@ -12,7 +12,7 @@ Two kinds of file, both written by :func:`pzc.ir.text.to_text`:
   the first chain below that runs it.
 
 The chains are re-run pass by pass here, and the last IR of each is checked against
-the package's own ``lower`` / ``lower_modes``, so the per-pass files describe the
+package's own ``pzc.lower.lower``, so the per-pass files describe the
 chain the compiler really runs.
 """
 from __future__ import annotations
@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 from conftest import EXAMPLES, ROOT
+from pzc.task.from_levels import from_discrete
 
 GOLDEN = ROOT / "tests" / "golden"
 SMALL = GOLDEN / "small"
@@ -86,40 +87,37 @@ MODE_CHAINS = (
 )
 
 
-def _level_start(chain: Chain):
-    """(first Lowered, passes, the package's own lowering) of a fixed-level chain."""
+def _start(chain: Chain):
+    """(first Lowered, passes, the package's own lowering) of a chain on its small model."""
     import pzc.api as api
-    from pzc.task.discretize import plant_for
-    from pzc.lower.levels import LoweringOptions, lower, pass_chain
-    from pzc.task.from_levels import initial_state
-    from pzc.lower.chain import Lowered
-    from pzc.task.plant import Scenario
-    from pzc.ir import IRModel
+    from pzc.lower import LoweringOptions, default_chain, lower
+    from pzc.lower.driver import start
 
-    spec = api.load(SMALL / "levels.pzs")
+    spec = api.load(SMALL / f"{chain.family}.pzs")
     task = api.build(spec, chain.task).discrete
+    if chain.family == "levels":
+        task = from_discrete(task)  # bridge: goes with DiscreteTask
     if chain.scenario:
-        t = spec.tasks[chain.task]
-        plant = plant_for(spec.actuators["stiff_leg"], t.sample)
-        task = replace(task, scenarios=(Scenario(plant, initial_state(plant, t.start), "stiff_leg"),))
+        task = replace(task, loads=task.loads + (_stiff_leg(spec, chain.task, task),))
     options = LoweringOptions(**chain.options)
-    return Lowered(task, IRModel(name=task.name)), pass_chain(task, options), lower(task, options)
+    return start(task), default_chain(task, options), lower(task, options)
 
 
-def _mode_start(chain: Chain):
-    """(first Lowered, passes, the package's own lowering) of a mode-circuit chain."""
-    import pzc.api as api
-    from pzc.lower.modes import ModeLoweringOptions, lower_modes, mode_pass_chain, mode_start
+def _stiff_leg(spec, task_name: str, task):
+    """The stiff_leg actuator as a robust scenario load of the task's actuator node."""
+    from pzc.task.discretize import plant_for
+    from pzc.task.from_levels import initial_state
 
-    task = api.build(api.load(SMALL / "modes.pzs"), chain.task).discrete
-    options = ModeLoweringOptions(**chain.options)
-    return mode_start(task), mode_pass_chain(task, options), lower_modes(task, options)
+    t, (load,) = spec.tasks[task_name], task.actuators
+    plant = plant_for(spec.actuators["stiff_leg"], t.sample)
+    return replace(load, name=f"{load.name}#stiff_leg", plant=plant,
+                   x0=initial_state(plant, t.start), scenario="stiff_leg")
 
 
 def _chain_files(chain: Chain) -> dict[str, str]:
     from pzc.ir.text import to_text
 
-    lowered, passes, reference = (_level_start if chain.family == "levels" else _mode_start)(chain)
+    lowered, passes, reference = _start(chain)
     names = [p.name for p in passes]
     options = ", ".join(f"{k}={v}" for k, v in chain.options.items()) or "defaults"
     out = {}

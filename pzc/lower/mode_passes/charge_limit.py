@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.lower.mode_passes.rows import RowBuilder
+from pzc.lower.rows import RowBuilder
 from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 

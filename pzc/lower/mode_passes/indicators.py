@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.lower.chain import Lowered, Reduction, decode_sequence
-from pzc.lower.passes.base import selector
+from pzc.lower.rows import selector
 from pzc.task.switched import ModeTask
 from pzc.ir import VarKind
 

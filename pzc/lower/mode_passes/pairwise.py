@@ -11,7 +11,7 @@ satisfies every row).
 """
 from __future__ import annotations
 
-from pzc.lower.mode_passes.rows import RowBuilder
+from pzc.lower.rows import RowBuilder
 from pzc.lower.chain import Lowered, Reduction
 
 

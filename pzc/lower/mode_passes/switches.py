@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from pzc.lower.mode_passes.rows import RowBuilder
+from pzc.lower.rows import RowBuilder
 from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 

@@ -19,11 +19,19 @@ from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 
 
-def input_columns(lowered: Lowered) -> sp.csr_matrix:
-    """U (N, n_vars) with u = U @ x: the plant input per step in volts."""
+def actuator(task):
+    """The one actuator whose plant the dynamics passes write (a level circuit drives
+    one actuator; robust scenarios are further loads, see ``final-box``)."""
+    (load,) = task.actuators
+    return load
+
+
+def input_columns(lowered: Lowered, node: int = 0) -> sp.csr_matrix:
+    """U (N, n_vars) with u = U @ x: the voltage of ``node`` per step, u(k) = sum_l V_l
+    z[k, l] with V = the modes' values at that node (A_m = 0, c(k) = b_m)."""
     task, z, ir = lowered.task, lowered.layout.indicators, lowered.ir
-    N, L = task.steps, len(task.levels)
-    V = task.voltages
+    N, L = task.steps, len(task.modes)
+    V = task.mode_values()[:, node]
     rows = np.repeat(np.arange(N), L)
     cols = z.start + np.arange(N * L)
     return sp.csr_matrix((np.tile(V, N), (rows, cols)), shape=(N, ir.n_vars))
@@ -34,8 +42,9 @@ class CondensedDynamics(Reduction):
     requires = ("indicators",)
 
     def apply(self, lowered: Lowered):
-        Phi = lowered.task.input_map()  # (m, N), eq 2.7
-        F = sp.csr_matrix(Phi) @ input_columns(lowered)
+        load = actuator(lowered.task)
+        Phi = lowered.task.input_map(load)  # (m, N), eq 2.7
+        F = sp.csr_matrix(Phi) @ input_columns(lowered, load.node)
         m = Phi.shape[0]
         return lowered.with_(lowered.ir.mark_pass(self.name),
                              final_map=(sp.csr_matrix(F), np.zeros(m)), dynamics="condensed"), None
@@ -47,11 +56,12 @@ class SparseDynamics(Reduction):
 
     def apply(self, lowered: Lowered):
         task = lowered.task
-        A, B, S = task.plant.A, task.plant.B, task.plant.S
+        load = actuator(task)
+        A, B, S = load.plant.A, load.plant.B, load.plant.S
         n, N = A.shape[0], task.steps
         ir, x = lowered.ir.add_vars("x", (N, n), VarKind.CONTINUOUS, -np.inf, np.inf, self.name,
                                     note="x[k-1] is the plant state at step k (x(0) is data)")
-        U = input_columns(lowered.with_(ir))
+        U = input_columns(lowered.with_(ir), load.node)
         I_N = sp.identity(N, format="csr")
         shift = sp.diags(np.ones(N - 1), -1, shape=(N, N), format="csr")
         Xpart = sp.kron(I_N, sp.identity(n)) - sp.kron(shift, sp.csr_matrix(A))

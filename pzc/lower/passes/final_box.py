@@ -12,7 +12,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.lower.chain import Lowered, Reduction
-from pzc.lower.passes.base import pad_columns
+from pzc.lower.passes.dynamics import actuator
+from pzc.lower.rows import pad_columns
 
 
 class FinalBox(Reduction):
@@ -23,7 +24,7 @@ class FinalBox(Reduction):
         task, ir = lowered.task, lowered.ir
         F, f0 = lowered.layout.final_map
         F = pad_columns(F, ir.n_vars)
-        boxes = [row for row in task.final if row.is_box]
+        boxes = [row for row in actuator(task).final if row.is_box]
         idx = [row.signal for row in boxes]
         lo = np.array([row.lo for row in boxes], dtype=float) - f0[idx]
         hi = np.array([row.hi for row in boxes], dtype=float) - f0[idx]

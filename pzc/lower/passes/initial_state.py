@@ -11,6 +11,7 @@ import numpy as np
 from dataclasses import replace
 
 from pzc.lower.chain import Lowered, Reduction
+from pzc.lower.passes.dynamics import actuator
 
 
 class InitialState(Reduction):
@@ -19,12 +20,13 @@ class InitialState(Reduction):
 
     def apply(self, lowered: Lowered):
         task, ir = lowered.task, lowered.ir
+        load = actuator(task)
         F, f0 = lowered.layout.final_map
         if lowered.layout.dynamics == "condensed":
-            return lowered.with_(ir.mark_pass(self.name), final_map=(F, f0 + task.free_response())), None
+            return lowered.with_(ir.mark_pass(self.name), final_map=(F, f0 + task.free_response(load))), None
         rows = lowered.layout.dynamics_rows
-        n = task.plant.order
-        rhs = task.plant.A @ task.x0
+        n = load.plant.order
+        rhs = load.plant.A @ load.x0
         lo, hi = ir.row_lo.copy(), ir.row_hi.copy()
         lo[rows.start:rows.start + n] = rhs
         hi[rows.start:rows.start + n] = rhs

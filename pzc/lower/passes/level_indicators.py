@@ -1,6 +1,6 @@
 """Pass ``level-indicators``: one binary per (step, level), exactly one level per step.
 
-Accepts: a DiscreteTask and an empty IR.
+Accepts: a finite-state SwitchedTask and an empty IR.
 Produces: binaries z[k, l] (k = 0..N-1, l over the circuit's levels) with
           sum_l z[k, l] = 1; the plant input is u(k) = sum_l V_l z[k, l].
           The IR declares z as its one-hot decision columns (``Structure.one_hot``).
@@ -14,8 +14,7 @@ import networkx as nx
 import numpy as np
 
 from pzc.lower.chain import Lowered, Reduction, decode_sequence
-from pzc.lower.passes.base import selector
-from pzc.task.plant import DiscreteTask
+from pzc.lower.rows import selector
 from pzc.ir import VarKind
 
 
@@ -23,16 +22,16 @@ class LevelIndicators(Reduction):
     name = "level-indicators"
 
     def refusal(self, lowered: Lowered) -> str:
-        if not isinstance(lowered.task, DiscreteTask):
-            return "it needs a DiscreteTask (a circuit with fixed levels)"
+        if not lowered.task.is_finite_state:
+            return "it needs a finite-state task (a circuit with fixed levels)"
         return "" if lowered.layout.indicators is None else "the model has indicators already"
 
     def apply(self, lowered: Lowered):
         task = lowered.task
-        N, L = task.steps, len(task.levels)
-        dist = nx.single_source_shortest_path_length(task.graph, task.initial_level)
+        N, L = task.steps, len(task.modes)
+        dist = nx.single_source_shortest_path_length(task.graph, task.initial_mode)
         ub = np.zeros((N, L))
-        for l, level in enumerate(task.levels):
+        for l, level in enumerate(task.mode_names):
             first = dist.get(level, N + 1)  # step index from which level l is reachable
             ub[max(first - 1, 0):, l] = 1.0
         ir, z = lowered.ir.add_vars("z", (N, L), VarKind.BINARY, 0.0, ub.ravel(), self.name,

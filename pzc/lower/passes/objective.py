@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.lower.chain import Lowered, Reduction
-from pzc.lower.passes.base import pad_columns
+from pzc.lower.rows import pad_columns
 
 
 def _edge_weights(lowered: Lowered, key: str) -> np.ndarray:
@@ -36,7 +36,7 @@ class EnergyObjective(Reduction):
     def apply(self, lowered: Lowered):
         task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
         c = _edge_weights(lowered, "energy_J")
-        hold = np.array([task.graph.nodes[lv]["hold_J"] for lv in task.levels])
+        hold = task.hold_energies()
         c[z.slice] += np.tile(hold, task.steps)
         return lowered.with_(ir.add_objective(c).mark_pass(self.name), objective_unit="J"), None
 

@@ -46,9 +46,10 @@ def pow2(a: np.ndarray) -> np.ndarray:
 def state_magnitudes(lowered: Lowered) -> np.ndarray:
     """Per-state magnitude: peak |x| over the horizon under the largest input, or |x0|."""
     task = lowered.task
-    A, B = task.plant.A, task.plant.B
-    vmax = float(np.max(np.abs(task.voltages))) or 1.0
-    x, peak = task.x0.astype(float).copy(), np.abs(task.x0).astype(float)
+    (load,) = task.actuators
+    A, B = load.plant.A, load.plant.B
+    vmax = float(np.max(np.abs(task.mode_values()[:, load.node]))) or 1.0
+    x, peak = load.x0.astype(float).copy(), np.abs(load.x0).astype(float)
     for _ in range(task.steps):
         x = A @ x + B * vmax
         peak = np.maximum(peak, np.abs(x))

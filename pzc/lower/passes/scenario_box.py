@@ -13,17 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.lower.chain import Lowered, Reduction
-from pzc.lower.passes.dynamics import input_columns
-
-
-def scenario_maps(task, scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi_j (m, N), free_j (m,)) of one scenario: eq 2.7 on its plant."""
-    A, B, S, N = scenario.plant.A, scenario.plant.B, scenario.plant.S, task.steps
-    cols, v = np.empty((A.shape[0], N)), B.copy()
-    for k in range(N - 1, -1, -1):
-        cols[:, k] = v
-        v = A @ v
-    return S @ cols, S @ np.linalg.matrix_power(A, N) @ scenario.x0
+from pzc.lower.passes.dynamics import actuator, input_columns
 
 
 class ScenarioFinalBox(Reduction):
@@ -32,14 +22,14 @@ class ScenarioFinalBox(Reduction):
 
     def apply(self, lowered: Lowered):
         task, ir = lowered.task, lowered.ir
-        rows = [r for r in task.final if np.isfinite(r.tolerance)]
+        rows = [r for r in actuator(task).final if np.isfinite(r.tolerance)]
         if not task.scenarios or not rows:
             return lowered.with_(ir.mark_pass(self.name)), None
-        U = input_columns(lowered)
+        U = input_columns(lowered, actuator(task).node)
         idx = [r.signal for r in rows]
         blocks, lo, hi = [], [], []
         for scenario in task.scenarios:
-            phi, free = scenario_maps(task, scenario)
+            phi, free = task.input_map(scenario), task.free_response(scenario)
             blocks.append(sp.csr_matrix(phi[idx]) @ U)
             lo.append(np.array([r.lo for r in rows]) - free[idx])
             hi.append(np.array([r.hi for r in rows]) - free[idx])

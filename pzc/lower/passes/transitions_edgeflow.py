@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.lower.chain import Lowered, Reduction
-from pzc.lower.passes.base import selector
+from pzc.lower.rows import selector
 from pzc.ir import VarKind
 
 
@@ -28,9 +28,9 @@ class EdgeFlow(Reduction):
 
     def apply(self, lowered: Lowered):
         task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
-        N, L = task.steps, len(task.levels)
+        N, L = task.steps, len(task.modes)
         edges = task.edges()
-        init = task.levels.index(task.initial_level)
+        init = task.mode_index(task.initial_mode)
         ir, f = ir.add_vars("f", (N, len(edges)), VarKind.BINARY, 0.0, 1.0, self.name,
                             note="f[k,j] = 1 when edge j is taken into step k")
         src = np.array([a for a, _, _ in edges])

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.lower.chain import Lowered, Reduction
-from pzc.lower.passes.base import selector
+from pzc.lower.rows import selector
 from pzc.ir import VarKind
 
 
@@ -24,11 +24,11 @@ class PairwiseExclusion(Reduction):
 
     def apply(self, lowered: Lowered):
         task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
-        L, N = len(task.levels), task.steps
+        L, N = len(task.modes), task.steps
         allowed = {(a, b) for a, b, _ in task.edges()}
         forbidden = [(a, b) for a in range(L) for b in range(L) if (a, b) not in allowed]
         ub = ir.ub.copy()
-        init = task.levels.index(task.initial_level)
+        init = task.mode_index(task.initial_mode)
         for a, b in forbidden:
             if a == init:
                 ub[z.index(0, b)] = 0.0
@@ -73,7 +73,7 @@ class TransitionIndicators(Reduction):
     def apply(self, lowered: Lowered):
         task, ir, z = lowered.task, lowered.ir, lowered.layout.indicators
         N = task.steps
-        init = task.levels.index(task.initial_level)
+        init = task.mode_index(task.initial_mode)
         edges = [(a, b, d) for a, b, d in task.edges() if _weighted(task, d)]
         ir, e = ir.add_vars("e", (N, len(edges)), VarKind.CONTINUOUS, 0.0, 1.0, self.name,
                             note="e[k,j] >= indicator of taking edge j into step k")

@@ -8,7 +8,7 @@ Inverse: none needed (rows only).
 """
 from __future__ import annotations
 
-from pzc.lower.mode_passes.rows import RowBuilder
+from pzc.lower.rows import RowBuilder
 from pzc.lower.chain import Lowered, Reduction
 
 

@@ -20,9 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.task.bounds import affine_box
-from pzc.lower.mode_passes.products_hull import product_box
-from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.mode_passes.state import naive_box
+from pzc.lower.passes.products_hull import product_box
+from pzc.lower.rows import RowBuilder
+from pzc.lower.passes.circuit_state import naive_box
 from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.lower.mode_passes.rows import RowBuilder
-from pzc.lower.mode_passes.state import charge_weights, cuts_box
+from pzc.lower.rows import RowBuilder
+from pzc.lower.passes.circuit_state import charge_weights, cuts_box
 from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
 

@@ -17,7 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from pzc.lower.mode_passes.rows import RowBuilder
+from pzc.lower.rows import RowBuilder
 from pzc.lower.chain import Lowered, Reduction, has_values
 from pzc.ir import VarKind
 
