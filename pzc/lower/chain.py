@@ -23,12 +23,15 @@ This is the only place where scaling and decoding are undone
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Iterable, Protocol
+from typing import TYPE_CHECKING, Any, Iterable, Protocol
 
 import numpy as np
 
 from pzc.ir import Block, IRModel, Solution
 from pzc.lower.layout import Layout, set_facts
+
+if TYPE_CHECKING:
+    from pzc.task.switched import SwitchedTask
 
 
 class NotAccepted(ValueError):
@@ -42,12 +45,9 @@ class NotAccepted(ValueError):
 @dataclass(frozen=True)
 class Lowered:
     """The task, the IR built so far, the layout facts passes hand to each other, and the
-    trail of (pass, inverse data) that :meth:`invert` undoes.
+    trail of (pass, inverse data) that :meth:`invert` undoes."""
 
-    ``task`` is a :class:`pzc.task.plant.DiscreteTask` on the fixed-level chain and a
-    :class:`pzc.task.switched.ModeTask` on the mode chain."""
-
-    task: Any
+    task: "SwitchedTask"
     ir: IRModel
     layout: Layout = field(default_factory=Layout)
     trail: tuple[tuple["Pass", Any], ...] = ()
@@ -99,6 +99,31 @@ class Reduction:
 
     def invert(self, solution: Solution, inverse_data: Any) -> Solution:
         return solution
+
+
+class BothKinds(Reduction):
+    """A pass that writes one reformulation for both kinds of switched task.
+
+    It is set up for one kind (``finite_state``: every A_m = 0, thesis Case 1; else a
+    circuit with a continuous state) and refuses the other. Its pass, block and note
+    names are the ones each kind's IR has always carried (``names``: the finite-state
+    name first), so the goldens of both kinds pin the merge byte for byte."""
+
+    names: tuple[str, str] = ("", "")  # (finite-state task, circuit)
+
+    def __init__(self, finite_state: bool):
+        self.finite_state = bool(finite_state)
+        self.name = self.names[0 if self.finite_state else 1]
+
+    @property
+    def kind(self) -> str:
+        return "finite-state task" if self.finite_state else "circuit with a continuous state"
+
+    def refusal(self, lowered: Lowered) -> str:
+        task = lowered.task
+        if getattr(task, "is_finite_state", None) != self.finite_state:
+            return f"it was set up for a {self.kind}"
+        return super().refusal(lowered)
 
 
 class Chain:

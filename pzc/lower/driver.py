@@ -90,13 +90,9 @@ def lower(task: SwitchedTask, options: LoweringOptions = LoweringOptions()) -> L
 
 
 def _indicators(task):
-    if task.is_finite_state:
-        from pzc.lower.passes.level_indicators import LevelIndicators
+    from pzc.lower.passes.mode_indicators import ModeIndicators
 
-        return [LevelIndicators()]
-    from pzc.lower.mode_passes.indicators import ModeIndicators
-
-    return [ModeIndicators()]
+    return [ModeIndicators(task.is_finite_state)]
 
 
 def _transitions(task, o):
