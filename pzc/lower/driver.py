@@ -96,21 +96,15 @@ def _indicators(task):
 
 
 def _transitions(task, o):
-    if task.is_finite_state:
-        if o.transitions == "edgeflow":
-            from pzc.lower.passes.transitions_edgeflow import EdgeFlow
+    """Legal transitions; finite-state tasks also get the edge indicators e their edge
+    costs are written on (circuits write theirs on w, the products and the flows)."""
+    from pzc.lower.passes.transitions_edgeflow import EdgeFlow
+    from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
 
-            return [EdgeFlow()]
-        from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
-
-        return [PairwiseExclusion(), TransitionIndicators()]
+    finite = task.is_finite_state
     if o.transitions == "edgeflow":
-        from pzc.lower.mode_passes.edgeflow import ModeEdgeFlow
-
-        return [ModeEdgeFlow()]
-    from pzc.lower.mode_passes.pairwise import ModePairwiseExclusion
-
-    return [ModePairwiseExclusion()]
+        return [EdgeFlow(finite)]
+    return [PairwiseExclusion(finite)] + ([TransitionIndicators()] if finite else [])
 
 
 def _finite_state_plant(o):
@@ -134,44 +128,36 @@ def _circuit(o):
 
 
 def _final_boxes(task):
-    if task.is_finite_state:
-        from pzc.lower.passes.final_box import FinalBox
-        from pzc.lower.passes.scenario_box import ScenarioFinalBox
+    from pzc.lower.passes.final_box import FinalBox
 
-        return [FinalBox()] + ([ScenarioFinalBox()] if task.scenarios else [])
-    from pzc.lower.mode_passes.final_box import ModeFinalBox
-
-    return [ModeFinalBox()]
+    return [FinalBox(task.is_finite_state)]
 
 
 def _objective(task):
-    objective = Objective(task.objective)
-    if task.is_finite_state:
-        from pzc.lower.passes.objective import EnergyObjective, ErrorObjective, SwitchesObjective
+    """The objective's pass: energy and switches on both kinds, the final error on
+    finite-state tasks (a quadratic in the indicators), the final node value on circuits."""
+    from pzc.lower.passes.objective_energy import EnergyObjective
+    from pzc.lower.passes.objective_error import ErrorObjective
+    from pzc.lower.passes.objective_final_node import FinalNodeObjective
+    from pzc.lower.passes.objective_switches import SwitchesObjective
 
-        passes = {Objective.ENERGY: EnergyObjective, Objective.SWITCHES: SwitchesObjective,
-                  Objective.ERROR: ErrorObjective}
-    else:
-        from pzc.lower.mode_passes.energy import ModeEnergyObjective
-        from pzc.lower.mode_passes.switches import ModeSwitchesObjective
-        from pzc.lower.passes.objective_final_node import ModeFinalObjective
-
-        passes = {Objective.ENERGY: ModeEnergyObjective, Objective.SWITCHES: ModeSwitchesObjective,
-                  Objective.FINAL_NODE: ModeFinalObjective}
-    if objective not in passes:
-        raise NotLinearisable(f"task {task.name!r}: objective {objective.value!r} has no "
-                              f"MILP on a {'finite-state task' if task.is_finite_state else 'circuit'}")
-    return passes[objective]()
+    objective, finite = Objective(task.objective), task.is_finite_state
+    if objective == Objective.ENERGY:
+        return EnergyObjective(finite)
+    if objective == Objective.SWITCHES:
+        return SwitchesObjective(finite)
+    if objective == Objective.ERROR and finite:
+        return ErrorObjective()
+    if objective == Objective.FINAL_NODE and not finite:
+        return FinalNodeObjective()
+    raise NotLinearisable(f"task {task.name!r}: objective {objective.value!r} has no MILP on "
+                          f"a {'finite-state task' if finite else 'circuit with a continuous state'}")
 
 
 def _charge_limit(task):
-    if task.is_finite_state:
-        from pzc.lower.passes.charge_limit import ChargeLimit
+    from pzc.lower.passes.charge_limit import ChargeLimit
 
-        return [ChargeLimit()]
-    from pzc.lower.mode_passes.charge_limit import ModeChargeLimit
-
-    return [ModeChargeLimit()]
+    return [ChargeLimit(task.is_finite_state)]
 
 
 def product_residual(lowered: Lowered, x_unscaled: np.ndarray) -> float:

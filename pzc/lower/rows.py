@@ -55,3 +55,14 @@ class RowBuilder:
         """Add the rows as block ``name`` (shape (n,) unless given)."""
         return ir.add_rows(name, self.matrix(ir.n_vars), np.array(self.lo), np.array(self.hi),
                            origin, shape or (self.n,), note)
+
+
+def edge_weights(lowered, values) -> np.ndarray:
+    """An objective (or row) vector over the edge indicators: ``values[j]`` on e[k, j]
+    (or f[k, j]) at every step k, zero elsewhere. ``values``: per edge of Layout.edges,
+    or a function of an edge's attributes."""
+    ir, e, edges = lowered.ir, lowered.layout.edge_block, lowered.layout.edges
+    w = np.array([float(values(d)) for _, _, d in edges]) if callable(values) else np.asarray(values, float)
+    c = np.zeros(ir.n_vars)
+    c[e.slice] = np.tile(w, lowered.task.steps)
+    return c

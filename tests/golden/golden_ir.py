@@ -68,7 +68,7 @@ LEVEL_CHAINS = (
         "initial-state", "final-box", "energy-objective", "charge-limit", "scaling")}),
     Chain("levels", "energy", {"transitions": "edgeflow", "dynamics": "sparse"},
           {"edge-flow": "edge-flow", "sparse-dynamics": "sparse-dynamics"}),
-    Chain("levels", "energy", {}, {"scenario-box": "scenario-box"}, scenario=True),
+    Chain("levels", "energy", {}, {"final-box": "final-box-scenario"}, scenario=True),
     Chain("levels", "switches", {}, {"switches-objective": "switches-objective"}),
     Chain("levels", "error", {}, {"error-objective": "error-objective"}),
 )

@@ -1,6 +1,6 @@
 """Pass ``mode-final-objective``: maximise (or minimise) a node's voltage at the last step.
 
-Accepts: circuit state c; a ModeTask with objective "final" and objective_node.
+Accepts: circuit state c; a SwitchedTask with objective "final" and objective_node.
 Produces: objective c[N-1, objective_node] with the IR sense set from task.sense
           (eq 3.20: maximise the final storage voltage u_s(n)). In volts.
 Inverse: none needed.
@@ -14,7 +14,7 @@ import numpy as np
 from pzc.lower.chain import Lowered, Reduction
 
 
-class ModeFinalObjective(Reduction):
+class FinalNodeObjective(Reduction):
     name = "mode-final-objective"
     requires = ("circuit_state",)
 
