@@ -13,10 +13,10 @@ from conftest import EXAMPLES
 from pzc.ir import IRModel, Solution, Status
 from pzc.lower.chain import Chain, Lowered, NotAccepted, Reduction
 from pzc.lower.layout import Layout
-from pzc.lower.levels import LoweringOptions, lower
-from pzc.lower.mode_passes.indicators import ModeIndicators
+from pzc.lower import LoweringOptions, default_chain, lower
 from pzc.lower.passes.final_box import FinalBox
-from pzc.lower.passes.level_indicators import LevelIndicators
+from pzc.lower.passes.mode_indicators import ModeIndicators
+from pzc.task.from_levels import from_discrete
 from pzc.solvers import SolveOptions, get_backend
 
 
@@ -57,26 +57,26 @@ def test_lowered_invert_undoes_every_chain_it_went_through():
 
 
 def test_a_pass_refuses_a_model_without_its_prerequisite():
-    task = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete
+    task = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
     calls: list = []
-    chain = Chain([LevelIndicators(), FinalBox(), Toy("after", calls)])
+    chain = Chain([ModeIndicators(True), FinalBox(True), Toy("after", calls)])
     with pytest.raises(NotAccepted) as err:
         chain.apply(Lowered(task, IRModel()))
     assert err.value.pass_name == "final-box"
     assert "Layout.final_map (set by a dynamics pass)" in str(err.value)
     assert calls == []  # nothing after the refusal ran
-    assert not FinalBox().accepts(Lowered(task, IRModel()))
+    assert not FinalBox(True).accepts(Lowered(task, IRModel()))
 
 
 def test_indicator_passes_refuse_the_other_kind_of_circuit():
-    levels = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete
+    levels = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
     modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").discrete
-    with pytest.raises(NotAccepted, match="needs a ModeTask"):
-        Chain([ModeIndicators()]).apply(Lowered(levels, IRModel(), Layout(bounds=object())))
-    with pytest.raises(NotAccepted, match="needs a DiscreteTask"):
-        Chain([LevelIndicators()]).apply(Lowered(modes, IRModel()))
-    with pytest.raises(NotAccepted, match=r"Layout.bounds \(set by pzc.lower.modes.mode_start\)"):
-        Chain([ModeIndicators()]).apply(Lowered(modes, IRModel()))
+    with pytest.raises(NotAccepted, match="set up for a circuit with a continuous state"):
+        Chain([ModeIndicators(False)]).apply(Lowered(levels, IRModel(), Layout(bounds=object())))
+    with pytest.raises(NotAccepted, match="set up for a finite-state task"):
+        Chain([ModeIndicators(True)]).apply(Lowered(modes, IRModel()))
+    with pytest.raises(NotAccepted, match=r"Layout.bounds \(set by pzc.lower.driver.start\)"):
+        Chain([ModeIndicators(False)]).apply(Lowered(modes, IRModel()))
 
 
 def test_layout_facts_are_typed():
@@ -124,7 +124,7 @@ def test_invert_of_recovery_dynamic_gives_modes_state_and_volts():
 
 
 def test_scaling_scales_plant_states_and_never_circuit_voltages():
-    task = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete
+    task = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
     sparse = lower(task, LoweringOptions(dynamics="sparse"))
     x = sparse.layout.plant_states
     assert np.any(sparse.ir.scaling.col_scale[x.slice] != 1.0)
@@ -156,15 +156,14 @@ def test_every_pass_states_accepts_produces_and_inverse():
     """The docstring is the pass's spec (MOI style): what it takes, makes and undoes."""
     import inspect
 
-    from pzc.lower.levels import pass_chain
-    from pzc.lower.modes import ModeLoweringOptions, mode_pass_chain
-
-    levels = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete
+    levels = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
+    error = from_discrete(api.build(api.load(EXAMPLES / "error.pzs"), "settle").discrete)  # bridge: goes with DiscreteTask
     modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").discrete
-    passes = [p for o in (LoweringOptions(), LoweringOptions(transitions="edgeflow", dynamics="sparse"))
-              for p in pass_chain(levels, o)]
-    passes += [p for t in ("pairwise", "edgeflow") for pr in ("hull", "bigm")
-               for p in mode_pass_chain(modes, ModeLoweringOptions(t, pr))]
+    passes = [p for task in (levels, error)
+              for o in (LoweringOptions(), LoweringOptions(transitions="edgeflow", dynamics="sparse"))
+              for p in default_chain(task, o)]
+    passes += [p for t in ("pairwise", "edgeflow") for pr in ("hull", "bigm", "naive")
+               for p in default_chain(modes, LoweringOptions(t, products=pr))]
     for p in passes:
         text = (inspect.getmodule(type(p)).__doc__ or "") + (type(p).__doc__ or "")
         for word in ("Accepts:", "Produces:", "Inverse:"):
