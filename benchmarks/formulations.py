@@ -63,7 +63,7 @@ def lp_relaxation(ir):
 def measure(inst: Instance, variant, time_limit: float) -> dict:
     import pzc.api as api
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
 
     t, d, s = variant
     spec = api.loads(inst.spec_text())

@@ -1,7 +1,7 @@
 """Formulation comparison for the dynamic (Case-2) automaton: MILP variants and the exact DP.
 
 For each instance (the thesis section 3.3.4 task: seven modes w1..w7 on the Table 3.2
-micro-actuator, final box 0.14 +- 0.001 rad / 0 +- 1 rad/s) and each ModeLoweringOptions
+micro-actuator, final box 0.14 +- 0.001 rad / 0 +- 1 rad/s) and each LoweringOptions
 variant
 
     transitions  pairwise (w[k-1,a] + w[k,b] <= 1) | edgeflow (time-expanded binary flows)
@@ -21,7 +21,7 @@ it lowers the task once and reports, using the highs back end:
 and the exact mode DP (pzc.solvers.enumerate_modes, the enumerate back end): time to
 the certified optimum (median of --dp-repeats warm calls, plus the first call), states
 kept and expanded. Ratios are to the reference formulation (--reference, by default the
-ModeLoweringOptions default) measured in the same run. The DP is the certificate: every
+LoweringOptions default) measured in the same run. The DP is the certificate: every
 MILP optimum is compared with it (rel 1e-6), and an unproven MILP's bound must not cut it
 off; the exit status is 1 otherwise.
 
@@ -100,9 +100,9 @@ def variants() -> list[tuple[str, str]]:
 
 
 def default_variant() -> tuple[str, str]:
-    from pzc.lower.modes import ModeLoweringOptions
+    from pzc.lower import LoweringOptions
 
-    d = ModeLoweringOptions()
+    d = LoweringOptions().resolved()
     return d.transitions, d.products
 
 
@@ -113,10 +113,10 @@ def lp_relaxation(ir):
 
 def measure_milp(inst: Instance, task, variant, time_limit: float) -> dict:
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.lower.modes import ModeLoweringOptions, lower_modes
+    from pzc.lower import LoweringOptions, lower
 
     t0 = time.perf_counter()
-    lowered = lower_modes(task, ModeLoweringOptions(transitions=variant[0], products=variant[1]))
+    lowered = lower(task, LoweringOptions(transitions=variant[0], products=variant[1]))
     compile_s = time.perf_counter() - t0
     ir = lowered.ir
     highs = get_backend("highs")
@@ -258,7 +258,7 @@ def main(argv=None, console=None) -> dict:
     p.add_argument("--time-limit", type=float, default=60.0, help="per MILP solve, seconds")
     p.add_argument("--dp-repeats", type=int, default=5)
     p.add_argument("--reference", default=None,
-                   help="TRANSITIONS/PRODUCTS the ratios refer to (default: ModeLoweringOptions())")
+                   help="TRANSITIONS/PRODUCTS the ratios refer to (default: LoweringOptions())")
     p.add_argument("--variants", default=None, help="comma list, e.g. pairwise/hull,edgeflow/hull")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)

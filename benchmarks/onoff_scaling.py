@@ -247,7 +247,7 @@ def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
     """loads + build + solve + finish through the public API, timed end to end."""
     import pzc.api as api
     from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
 
     lowering = lowering or LoweringOptions()
     src = inst.spec_text()

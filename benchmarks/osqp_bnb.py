@@ -58,7 +58,8 @@ def run(name: str, task, time_limit: float) -> dict:
     from pzc.solvers import SolveOptions
     from pzc.solvers.enumerate import EnumerateBackend
     from pzc.solvers.osqp_bnb import _edge_flow_pays, solve_bnb
-    from pzc.lower.levels import LoweringOptions, lower
+    from pzc.lower import LoweringOptions
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 
     # the relaxation the osqp back end picks (osqp_bnb.solve_error_task), lowered untimed
     ir = lower(task, LoweringOptions(transitions="edgeflow" if _edge_flow_pays(task) else None)).ir
@@ -94,7 +95,7 @@ def run_oa(task, time_limit: float) -> tuple[dict, float]:
     """The highs back end (outer approximation) on the default lowering, timed."""
     from pzc.solvers import SolveOptions
     from pzc.solvers.highs import HighsBackend
-    from pzc.lower.levels import lower
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 
     ir = lower(task).ir
     t0 = time.perf_counter()

@@ -83,7 +83,7 @@ def thesis_tasks(quick: bool):
 
 def run_highs(task):
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.lower.levels import lower
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
     from pzc.ir import Status
 
     t0 = time.perf_counter()
@@ -145,12 +145,12 @@ def run_mode_reference(task, highs_limit: float):
     """The DP's certified optimum and HiGHS's time on the mode IR (lowering included)."""
     from pzc.solvers import SolveOptions, get_backend
     from pzc.solvers.enumerate_modes import solve_modes
-    from pzc.lower.modes import lower_modes
+    from pzc.lower import lower
     from pzc.ir import Status
 
     dp = solve_modes(task, SolveOptions(time_limit=60.0))
     t0 = time.perf_counter()
-    lowered = lower_modes(task)
+    lowered = lower(task)
     sol = get_backend("highs").solve(lowered.ir, task, SolveOptions(time_limit=highs_limit))
     return {"status": dp.status.value, "objective": dp.objective if dp.status == Status.OPTIMAL else None,
             "dp_s": dp.solve_s, "time_s": time.perf_counter() - t0, "highs_status": sol.status.value,

@@ -11,7 +11,8 @@ import pytest
 from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
-from pzc.lower.levels import LoweringOptions, lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]

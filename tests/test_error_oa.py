@@ -22,7 +22,8 @@ from pzc.solvers import highs_oa  # noqa: E402
 from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
 from pzc.solvers.highs import HighsBackend  # noqa: E402
 from pzc.solvers.highs_oa import Quadratic, solve_oa  # noqa: E402
-from pzc.lower.levels import LoweringOptions, lower  # noqa: E402
+from pzc.lower import LoweringOptions  # noqa: E402
+from pzc.lower.levels import lower  # noqa: E402  # bridge: goes with DiscreteTask
 from pzc.ir import Status  # noqa: E402
 from test_error_objective import EXAMPLE, brute_error, random_error_task, same  # noqa: E402
 

@@ -22,7 +22,8 @@ from brute import error_task, random_legal_sequence, sequence_cost, simulate
 from conftest import EXAMPLES, run_cli
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
 from pzc.solvers.enumerate import EnumerateBackend
-from pzc.lower.levels import lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.diagnostics import PzcError
 from pzc.ir import Status
 
@@ -102,7 +103,7 @@ def test_weights_and_target_only_lines_reach_the_discrete_task():
 @pytest.mark.parametrize("dynamics", ["condensed", "sparse"])
 def test_quadratic_objective_equals_the_weighted_error_of_every_sequence(dynamics):
     task = random_error_task(3)
-    lowered = lower(task, pzc.lower.levels.LoweringOptions(dynamics=dynamics, scale=True))
+    lowered = lower(task, LoweringOptions(dynamics=dynamics, scale=True))
     ir, raw = lowered.ir, lowered.layout.unscaled
     rng = np.random.default_rng(0)
     for _ in range(5):

@@ -168,7 +168,7 @@ def test_cli_compile_osqp_table21_loose_json():
 
 
 def test_gap_against_highs_when_enumeration_is_too_large():
-    from pzc.lower.levels import lower
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 
     task = make_task(40, [(0, 0.3, 0.02), (1, 0.0, 30.0)])  # 2^20 half paths > 2^16
     sol = get_backend("osqp").solve(lower(task).ir, task, SolveOptions())

@@ -20,7 +20,7 @@ from pzc.solvers import BackendRefused, SolveOptions  # noqa: E402
 from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
 from pzc.solvers.osqp import OsqpBackend  # noqa: E402
 from pzc.solvers.osqp_bnb import _Relaxation, solve_bnb  # noqa: E402
-from pzc.lower.levels import lower  # noqa: E402
+from pzc.lower.levels import lower  # noqa: E402  # bridge: goes with DiscreteTask
 from pzc.ir import Status, VarKind  # noqa: E402
 from conftest import ROOT  # noqa: E402
 from test_error_objective import brute_error, random_error_task, same  # noqa: E402
@@ -168,7 +168,7 @@ def test_benchmark_quick_agrees_with_enumerate(capsys):
 
 
 def test_sparse_dynamics_closes_with_the_margin_fallback():
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
 
     task = random_error_task(1)
     ref = bnb(task)

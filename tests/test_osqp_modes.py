@@ -18,7 +18,7 @@ from conftest import EXAMPLES, run_cli  # noqa: E402
 from mode_tasks import brute_force, random_mode_task  # noqa: E402
 
 from pzc.solvers import BackendRefused, SolveOptions, get_backend  # noqa: E402
-from pzc.lower.modes import lower_modes  # noqa: E402
+from pzc.lower import lower  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
 SEEDS = range(10)
@@ -43,7 +43,7 @@ def _outcomes():
     out = {}
     for seed in SEEDS:
         task = _task(seed)
-        ir = lower_modes(task).ir
+        ir = lower(task).ir
         best, _ = brute_force(task)
         out[seed] = (task, best, {m: be.solve(ir, task, SolveOptions(solver=m))
                                   for m in ("faithful", "improved")})
@@ -104,14 +104,14 @@ def test_minimize_switches_reaches_brute_force():
         task = replace(random_mode_task(seed, STEPS), objective="switches", sense="minimize",
                        objective_node=None, energy_convention="drawn")
         best, _ = brute_force(task)
-        sol = get_backend("osqp").solve(lower_modes(task).ir, task, SolveOptions())
+        sol = get_backend("osqp").solve(lower(task).ir, task, SolveOptions())
         assert sol.status == Status.FEASIBLE and sol.objective == best == 2.0
         assert sol.info["gap"] == 0.0
 
 
 def test_info_carries_method_weights_iterations_and_gap():
     task = _task(3)
-    ir = lower_modes(task).ir
+    ir = lower(task).ir
     sol = get_backend("osqp").solve(ir, task, SolveOptions())
     assert sol.status == Status.FEASIBLE and sol.solver == "improved"
     info = sol.info
@@ -176,7 +176,7 @@ def test_longer_random_tasks_against_the_exact_dp():
             task = replace(task, energy_convention="drawn")
         ref = solve_modes(task)
         assert ref.status == Status.OPTIMAL
-        ir = lower_modes(task).ir
+        ir = lower(task).ir
         for method in counts:
             sol = be.solve(ir, task, SolveOptions(solver=method))
             assert sol.status in (Status.FEASIBLE, Status.ERROR)

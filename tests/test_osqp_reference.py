@@ -18,7 +18,7 @@ import pzc.solvers.osqp as osqp_backend  # noqa: E402
 import pzc.solvers.osqp_modes as osqp_modes  # noqa: E402
 from pzc.solvers import SolveOptions, get_backend  # noqa: E402
 from pzc.cli import main  # noqa: E402
-from pzc.lower.modes import lower_modes  # noqa: E402
+from pzc.lower import lower  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 
 TABLE21 = str(Path(__file__).resolve().parent.parent / "examples" / "table21.pzs")
@@ -63,7 +63,7 @@ def test_no_reference_skips_the_solve(capsys, monkeypatch):
 
 def test_mode_circuits_switch_the_reference_off_the_same_way(monkeypatch):
     task = random_mode_task(3, 4)
-    ir = lower_modes(task).ir
+    ir = lower(task).ir
     on = get_backend("osqp").solve(ir, task, SolveOptions())
     assert on.status == Status.FEASIBLE and on.info["reference"] == "enumerate (exact DP)"
     assert on.info["reference_s"] >= 0.0

@@ -13,7 +13,7 @@ from pzc.analysis.receding import (Disturbance, RecedingInfeasible, StepSolver, 
                                    receding_model, run_receding, step_model)
 from pzc.analysis.receding_text import TextStepSolver, remaining_source
 from pzc.cli import main
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 
 SPEC = EXAMPLES / "receding.pzs"
 TEXT = SPEC.read_text()

@@ -151,9 +151,9 @@ def test_a_real_disagreement_is_still_an_error():
 
 def test_zero_optimum_task_end_to_end_is_optimal():
     task = _zero_optimum_task()
-    from pzc.lower.modes import lower_modes
+    from pzc.lower import lower
 
-    compiled = SimpleNamespace(discrete=task, lowered=lower_modes(task), lowering_note="")
+    compiled = SimpleNamespace(discrete=task, lowered=lower(task), lowering_note="")
     sol, _, info = api_modes.solve(compiled, "highs", SolveOptions())
     assert sol.status is Status.OPTIMAL and info["exact"]["objective"] == 0.0
     assert abs(sol.objective) <= 1e-9

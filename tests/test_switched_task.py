@@ -14,7 +14,7 @@ from conftest import EXAMPLES
 from pzc.analysis.simulate import sequence_cost
 from pzc.api import load
 from pzc.ir.text import to_text
-from pzc.lower.levels import lower
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.semantic import model
 from pzc.task.from_levels import as_discrete, from_discrete, level_discrete_task
 from pzc.task.plant import Scenario

@@ -3,14 +3,15 @@
 A pass reads the facts earlier passes set and sets its own through
 :meth:`pzc.lower.chain.Lowered.with_`; an unknown name is a ``TypeError``, a fact not
 yet set is ``None``, and :meth:`pzc.lower.chain.Reduction.refusal` names the pass that
-should have set it (the ``by`` metadata below). Both chains use the same fields
-(:mod:`pzc.lower.levels`: fixed levels, :mod:`pzc.lower.modes`: circuits with a
-continuous state), so one fact has one name whichever circuit it comes from.
+should have set it (the ``by`` metadata below). The one chain (:mod:`pzc.lower.driver`)
+uses the same fields on both kinds of switched task (finite-state, a level circuit;
+circuits with a continuous state), so one fact has one name whichever circuit it comes
+from.
 
 Two facts that look alike are deliberately apart: ``plant_states`` (the actuator's
 state x[k] of sparse dynamics, which the scaling pass scales by its magnitude) and
 ``circuit_state`` (node voltages c[k, i], which stay in volts: see
-:mod:`pzc.lower.modes`).
+:mod:`pzc.lower.driver`).
 """
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ class Layout:
     transitions: Optional[str] = _fact("a transitions pass")
     """"pairwise" or "edgeflow": how legal transitions are written."""
     edges: Optional[tuple] = _fact("transition-indicators / edge-flow / mode-edge-flow")
-    """The edges behind ``edge_block``: (from, to, attrs) on fixed levels, (a, b) on modes."""
+    """The edges behind ``edge_block``: (from, to, attributes of SwitchedTask.edges)."""
     edge_block: Optional[Block] = _fact("transition-indicators / edge-flow / mode-edge-flow")
     """e[k, j] or f[k, j]: the indicator of taking edge j into step k."""
     # the actuator's plant (fixed levels)
@@ -64,7 +65,7 @@ class Layout:
     """(lo, hi) arrays (N-1, M, n) used as m and M."""
     formulation: Optional[str] = _fact("products-*")
     """"hull", "bigm" or "naive"."""
-    charge_rows: Optional[str] = _fact("mode-charge-limit")
+    charge_rows: Optional[str] = _fact("charge-limit / mode-charge-limit")
     """How the supply closings are counted."""
     # the objective and the scaling
     objective_unit: Optional[str] = _fact("an objective pass")

@@ -33,7 +33,7 @@ class LevelKind:
 
     @staticmethod
     def lower(task):
-        from pzc.lower.levels import lower
+        from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 
         return lower(task)
 
@@ -78,9 +78,9 @@ class ModeKind:
 
     @staticmethod
     def lower(task):
-        from pzc.lower.modes import lower_modes
+        from pzc.lower import lower
 
-        return lower_modes(task)
+        return lower(task)
 
     @staticmethod
     def brute_force(task):

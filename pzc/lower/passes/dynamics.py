@@ -1,7 +1,8 @@
 """Passes ``condensed-dynamics`` and ``sparse-dynamics``: the plant over the horizon.
 
-Accepts: level indicators z[k, l] (u(k) = sum_l V_l z[k, l]).
-Produces: Layout.final_map = (F, f0) with the named signals at step N equal to
+Accepts: a finite-state task (one actuator; its node voltage is u(k) = sum_l V_l z[k, l]
+         with V_l = b_l, A_l = 0) and its level indicators z[k, l].
+Produces: Layout.final_map = (F, f0) with the actuator's named signals at step N equal to
           F @ x + f0, where f0 is completed by the ``initial-state`` pass.
 Inverse: none needed (the plant states are not part of the task's answer; the
          scaling pass unscales them).

@@ -5,7 +5,7 @@ matrix entries below 1e-9 (``small_matrix_value``). This pass:
   * scales the plant-state columns (Layout.plant_states, sparse dynamics only) by the
     largest magnitude the state can take (the response to the highest level held over
     the whole horizon, and x0); no other column is scaled, in particular not the
-    circuit voltages of a mode circuit (Layout.circuit_state, see pzc.lower.modes);
+    circuit voltages of a mode circuit (Layout.circuit_state, see pzc.lower.driver);
   * divides every row by its largest absolute coefficient;
   * divides the objective by its largest absolute coefficient, exactly (not rounded
     to a power of two): the dearest edge, an on-off charging, then costs exactly 1,
