@@ -19,7 +19,8 @@ from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
 from pzc.semantic import model
 from pzc.lower.chain import Lowered
-from pzc.lower.levels import LoweringOptions, lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.task.from_levels import level_discrete_task
 from pzc.task.switched import ModeTask
 from pzc.task.plant import DiscreteTask

@@ -12,7 +12,7 @@ from pzc.analysis.robust import RobustOutcome, run_robust
 from pzc.analysis.robust_report import robust_summary
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 from pzc.report import Result
 
 

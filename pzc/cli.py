@@ -289,7 +289,7 @@ def _stdout_guard(enabled: bool):
 def cmd_compile(args) -> int:
     import pzc.api as api
     from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
     from pzc.report import plot, render_text
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
@@ -625,7 +625,7 @@ def cmd_sweep(args) -> int:
     point solved and verified, 1 when some did not (the files still hold every row), 130
     on Ctrl-C (the files then hold the rows of the points that had finished)."""
     from pzc.solvers import SolveOptions
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
     from pzc.study import SweepInterrupted, progress_bar, sweep
     from pzc.study.plan import argument_sources
 

@@ -22,7 +22,8 @@ import scipy.sparse as sp
 from pzc.analysis.horizon import shortest_horizon, shortest_horizon_help
 from pzc.solvers import SolveOptions, get_backend
 from pzc.lower.chain import Chain, Lowered, Reduction, has_values
-from pzc.lower.levels import LoweringOptions, pass_chain
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import pass_chain  # bridge: goes with DiscreteTask
 from pzc.lower.rows import pad_columns
 from pzc.lower.passes.scaling import ScaleModel
 from pzc.task.plant import DiscreteTask

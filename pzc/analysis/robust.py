@@ -27,7 +27,7 @@ import scipy.optimize
 
 from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 from pzc.ir import Status
 
 ROBUST_BACKENDS = ("highs", "pyomo", "cvxpy")

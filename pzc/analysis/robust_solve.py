@@ -19,7 +19,8 @@ from pzc.analysis.robust import ROBUST_BACKENDS, ToleranceBracket, replace_toler
 from pzc.analysis.robust_family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions, lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.task.plant import Scenario
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status

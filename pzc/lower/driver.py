@@ -32,6 +32,23 @@ from pzc.ir import IRModel
 from pzc.lower.chain import Chain, Lowered, Pass
 from pzc.lower.layout import Layout
 from pzc.lower.options import LoweringOptions
+from pzc.lower.passes.charge_limit import ChargeLimit
+from pzc.lower.passes.circuit_state import CircuitState
+from pzc.lower.passes.circuit_update import CircuitUpdate
+from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
+from pzc.lower.passes.final_box import FinalBox
+from pzc.lower.passes.initial_state import InitialState
+from pzc.lower.passes.mode_indicators import ModeIndicators
+from pzc.lower.passes.objective_energy import EnergyObjective
+from pzc.lower.passes.objective_error import ErrorObjective
+from pzc.lower.passes.objective_final_node import FinalNodeObjective
+from pzc.lower.passes.objective_switches import SwitchesObjective
+from pzc.lower.passes.products_bigm import BigMProducts
+from pzc.lower.passes.products_hull import HullProducts
+from pzc.lower.passes.scaling import ScaleModel
+from pzc.lower.passes.transitions_edgeflow import EdgeFlow
+from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
+from pzc.task.bounds import mode_bounds
 from pzc.task.switched import Objective, SwitchedTask
 
 
@@ -63,22 +80,16 @@ def start(task: SwitchedTask) -> Lowered:
     node boxes (:func:`pzc.task.bounds.mode_bounds`) every M and variable bound uses."""
     if task.is_finite_state:
         return Lowered(task, IRModel(name=task.name))
-    from pzc.task.bounds import mode_bounds
-
     return Lowered(task, IRModel(name=task.name), Layout(bounds=mode_bounds(task)))
 
 
 def default_chain(task: SwitchedTask, options: LoweringOptions = LoweringOptions()) -> list[Pass]:
     """The passes that lower ``task`` under ``options``, in order."""
-    o = options.validate()
-    chain: list[Pass] = [*_indicators(task), *_transitions(task, o)]
-    chain += _finite_state_plant(o) if task.is_finite_state else _circuit(o)
-    chain += [*_final_boxes(task), _objective(task), *_charge_limit(task)]
-    if o.scale:
-        from pzc.lower.passes.scaling import ScaleModel
-
-        chain.append(ScaleModel())
-    return chain
+    o, finite = options.validate(), task.is_finite_state
+    chain: list[Pass] = [ModeIndicators(finite), *_transitions(finite, o)]
+    chain += _finite_state_plant(o) if finite else _circuit(o)
+    chain += [FinalBox(finite), _objective(task), ChargeLimit(finite)]
+    return chain + [ScaleModel()] if o.scale else chain
 
 
 def lower(task: SwitchedTask, options: LoweringOptions = LoweringOptions()) -> Lowered:
@@ -89,58 +100,29 @@ def lower(task: SwitchedTask, options: LoweringOptions = LoweringOptions()) -> L
     return Chain(chain).lower(start(task))
 
 
-def _indicators(task):
-    from pzc.lower.passes.mode_indicators import ModeIndicators
-
-    return [ModeIndicators(task.is_finite_state)]
-
-
-def _transitions(task, o):
+def _transitions(finite: bool, o: LoweringOptions) -> list[Pass]:
     """Legal transitions; finite-state tasks also get the edge indicators e their edge
     costs are written on (circuits write theirs on w, the products and the flows)."""
-    from pzc.lower.passes.transitions_edgeflow import EdgeFlow
-    from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
-
-    finite = task.is_finite_state
     if o.transitions == "edgeflow":
         return [EdgeFlow(finite)]
     return [PairwiseExclusion(finite)] + ([TransitionIndicators()] if finite else [])
 
 
-def _finite_state_plant(o):
+def _finite_state_plant(o: LoweringOptions) -> list[Pass]:
     """The actuator's plant on u(k) = Σ V_l z[k, l] (eq 2.7 condensed, eq 2.3 sparse)."""
-    from pzc.lower.passes.dynamics import CondensedDynamics, SparseDynamics
-    from pzc.lower.passes.initial_state import InitialState
-
     return [SparseDynamics() if o.dynamics == "sparse" else CondensedDynamics(), InitialState()]
 
 
-def _circuit(o):
+def _circuit(o: LoweringOptions) -> list[Pass]:
     """Circuit state, products w·c(k-1) and the circuit update (eqs 3.16-3.19)."""
-    from pzc.lower.passes.circuit_state import CircuitState
-    from pzc.lower.passes.circuit_update import CircuitUpdate
-    from pzc.lower.passes.products_bigm import BigMProducts
-    from pzc.lower.passes.products_hull import HullProducts
-
     naive = o.products == "naive"
     products = HullProducts() if o.products == "hull" else BigMProducts(naive=naive)
     return [CircuitState(naive=naive), products, CircuitUpdate()]
 
 
-def _final_boxes(task):
-    from pzc.lower.passes.final_box import FinalBox
-
-    return [FinalBox(task.is_finite_state)]
-
-
-def _objective(task):
+def _objective(task: SwitchedTask) -> Pass:
     """The objective's pass: energy and switches on both kinds, the final error on
     finite-state tasks (a quadratic in the indicators), the final node value on circuits."""
-    from pzc.lower.passes.objective_energy import EnergyObjective
-    from pzc.lower.passes.objective_error import ErrorObjective
-    from pzc.lower.passes.objective_final_node import FinalNodeObjective
-    from pzc.lower.passes.objective_switches import SwitchesObjective
-
     objective, finite = Objective(task.objective), task.is_finite_state
     if objective == Objective.ENERGY:
         return EnergyObjective(finite)
@@ -152,12 +134,6 @@ def _objective(task):
         return FinalNodeObjective()
     raise NotLinearisable(f"task {task.name!r}: objective {objective.value!r} has no MILP on "
                           f"a {'finite-state task' if finite else 'circuit with a continuous state'}")
-
-
-def _charge_limit(task):
-    from pzc.lower.passes.charge_limit import ChargeLimit
-
-    return [ChargeLimit(task.is_finite_state)]
 
 
 def product_residual(lowered: Lowered, x_unscaled: np.ndarray) -> float:

@@ -305,7 +305,7 @@ def solve_error_task(ir: Optional["IRModel"], task: "DiscreteTask", options: Sol
         raise BackendRefused(f"minimize error runs the osqp back end's exact branch and bound "
                              f"(solver 'bnb'); the penalty method {options.solver!r} is for "
                              "linear objectives")
-    from pzc.lower.levels import LoweringOptions, lower
+    from pzc.lower.levels import LoweringOptions, lower  # bridge: goes with DiscreteTask
 
     relaxation = "the given IR"
     if ir is None or (_edge_flow_pays(task) and "pairwise-exclusion" in ir.passes):

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 from pzc.solvers import SolveOptions
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 from pzc.util.parallel import Interrupted
 from pzc.study import output
 from pzc.study.plan import Point, Study, Variation, Zip, plan

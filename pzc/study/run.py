@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 from pzc.solvers import SolveOptions
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 from pzc.study.plan import Point, Study
 
 #: Result fields already in the row under another name, or not numbers.

@@ -70,7 +70,7 @@ def remaining_task(discrete: DiscreteTask, T_u: int, xhat: np.ndarray, prev_on: 
 def _one(item, discrete: DiscreteTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
-    from pzc.lower.levels import lower
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
     from pzc.ir import Status
 
     xhat, prev = item
