@@ -20,7 +20,8 @@ from pzc.certify import reference_gap, wants_reference
 from pzc.solvers import SolveOptions, get_backend
 from pzc.semantic import model
 from pzc.lower.chain import Lowered
-from pzc.lower.levels import LoweringOptions, lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.task.from_levels import level_discrete_task
 from pzc.task.switched import ModeTask
 from pzc.task.plant import DiscreteTask

@@ -125,7 +125,7 @@ class ToleranceFactor(Reduction):
         import scipy.sparse as sp
 
         from pzc.ir import VarKind
-        from pzc.lower.passes.base import pad_columns
+        from pzc.lower.rows import pad_columns
 
         task = lowered.task
         ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, self.name)

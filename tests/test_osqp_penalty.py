@@ -31,7 +31,7 @@ from pzc.analysis.mode_check import check_modes  # noqa: E402
 from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
 from pzc.certify import reference_gap  # noqa: E402
 from pzc.ir import Status  # noqa: E402
-from pzc.lower.modes import lower_modes  # noqa: E402
+from pzc.lower import lower as lower_modes  # noqa: E402
 from pzc.solvers import BackendRefused, SolveOptions, get_backend  # noqa: E402
 from pzc.solvers.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
 from pzc.task.from_levels import from_discrete  # noqa: E402

@@ -21,7 +21,7 @@ from pzc.analysis.receding.report import render_text
 from pzc.analysis.receding.resolve_dp import RetargetSolver, min_error_tail, retarget, violations
 from pzc.analysis.receding.resolve_ir import RowShiftSolver, receding_model, step_model
 from pzc.cli import main
-from pzc.lower.levels import LoweringOptions
+from pzc.lower import LoweringOptions
 from pzc.solvers.dp_circuit import solve_circuit
 
 LEVELS = EXAMPLES / "receding.pzs"

@@ -63,7 +63,7 @@ def cmd_graph(args) -> int:
 @writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
     import pzc.api as api
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
     from pzc.outputs import write_model
     from pzc.report import plot, render_text
     from pzc.solvers import SolveOptions
@@ -193,7 +193,7 @@ def cmd_sweep(args) -> int:
     """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
     point solved and verified, 1 when some did not (the files still hold every row), 130
     on Ctrl-C (the files then hold the rows of the points that had finished)."""
-    from pzc.lower.levels import LoweringOptions
+    from pzc.lower import LoweringOptions
     from pzc.solvers import SolveOptions
     from pzc.study import SweepInterrupted, progress_bar, sweep
     from pzc.study.plan import argument_sources

@@ -22,7 +22,8 @@ from pzc.analysis.robust.loop import ToleranceBracket, replace_tolerances
 from pzc.analysis.robust.family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
-from pzc.lower.levels import LoweringOptions, lower
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.task.from_levels import as_discrete, from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask

@@ -80,7 +80,7 @@ def remaining_task(task: SwitchedTask, T_u: int, xhat: np.ndarray, prev_on: int)
 def _one(item, task: SwitchedTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
-    from pzc.lower.levels import lower
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
     from pzc.ir import Status
 
     xhat, prev = item
