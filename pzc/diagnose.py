@@ -28,7 +28,7 @@ import numpy as np
 from pzc.check import signal_label
 from pzc.lower.chain import Chain, Lowered, Reduction, has_values
 from pzc.task.bounds import mode_bounds
-from pzc.task.from_levels import as_discrete, from_discrete
+from pzc.task.from_levels import from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Load, Objective, SwitchedTask
 
@@ -43,12 +43,11 @@ HORIZON_SEARCH_BUDGET_S = 20.0
 DIAGNOSIS_MAX_HALF_PATHS = 2**16
 
 
-def _level_discrete(task: SwitchedTask) -> Optional[DiscreteTask]:
-    """The DiscreteTask of a level task, for the lowering and search that still take one;
-    None for a mode circuit (even one whose modes are all constant)."""
-    if task.is_finite_state and task.n_nodes == 1 and all(m.kind == "level" for m in task.modes):
-        return as_discrete(task)  # bridge: goes with DiscreteTask
-    return None
+def _is_level_task(task: SwitchedTask) -> bool:
+    """A level circuit (every mode a constant ``level`` mode on one node): the smallest
+    tolerance MILP and the level search apply; a mode circuit whose modes are all
+    constant still takes the circuit DP."""
+    return task.is_finite_state and task.n_nodes == 1 and all(m.kind == "level" for m in task.modes)
 
 
 # ------------------------------------------------------------ reachable ranges
@@ -127,11 +126,11 @@ class ToleranceFactor(Reduction):
         from pzc.ir import VarKind
         from pzc.lower.rows import pad_columns
 
-        task = lowered.task
+        rows = lowered.task.actuators[0].final  # final_map is the actuator's (a level task's one load)
         ir, t = lowered.ir.add_vars("t", 1, VarKind.CONTINUOUS, 0.0, np.inf, self.name)
         F, f0 = lowered.layout.final_map
         F = pad_columns(F, ir.n_vars)
-        for row in task.final:
+        for row in rows:
             tol_col = sp.csr_matrix(([-row.tolerance], ([0], [t.start])), shape=(1, ir.n_vars))
             f = sp.csr_matrix(F[row.signal])
             ir, _ = ir.add_rows("upper", f + tol_col, -np.inf, row.target - f0[row.signal], "diagnose")
@@ -147,15 +146,21 @@ class ToleranceFactor(Reduction):
                                        "tolerance_factor": float(solution.x[t.start])})
 
 
-def smallest_tolerance_factor(task: DiscreteTask, time_limit: float = 20.0) -> float | None:
-    """min t with every |s_i(N) - target_i| <= t·tol_i (None if the MILP gives up)."""
+def smallest_tolerance_factor(task: SwitchedTask, time_limit: float = 20.0) -> float | None:
+    """min t with every |s_i(N) - target_i| <= t·tol_i of a level task (None if the MILP
+    gives up): the default chain up to the plant, then :class:`ToleranceFactor` instead
+    of the final boxes and the objective."""
     from pzc.ir import IRModel
-    from pzc.lower.levels import LoweringOptions, pass_chain
+    from pzc.lower import LoweringOptions, default_chain
+    from pzc.lower.passes.final_box import FinalBox
+    from pzc.lower.passes.objective_energy import EnergyObjective
+    from pzc.lower.passes.objective_error import ErrorObjective
+    from pzc.lower.passes.objective_switches import SwitchesObjective
     from pzc.lower.passes.scaling import ScaleModel
     from pzc.solvers import SolveOptions, get_backend
 
-    passes = [p for p in pass_chain(task, LoweringOptions(scale=False))  # minus box and objective
-              if p.name not in ("final-box", "energy-objective", "switches-objective")]
+    replaced = (FinalBox, EnergyObjective, SwitchesObjective, ErrorObjective)
+    passes = [p for p in default_chain(task, LoweringOptions(scale=False)) if not isinstance(p, replaced)]
     chain = Chain(passes + [ToleranceFactor(), ScaleModel()])
     lowered = chain.lower(Lowered(task, IRModel(name=f"{task.name}-tolerance")))
     sol = get_backend("highs").solve(lowered.ir, lowered.task,
@@ -171,13 +176,12 @@ def is_feasible(task: SwitchedTask, options=None, solver: Optional[Callable] = N
     options = SolveOptions() if options is None else options
     if solver is not None:
         return bool(solver(task, options))
-    level = _level_discrete(task)
-    if level is not None:
+    if _is_level_task(task):
         from pzc.solvers.enumerate import EnumerateBackend
 
         # the back end first tests the exact reachable range of every final signal and
         # only then enumerates, here within the diagnosis's own size limit
-        sol = EnumerateBackend(max_half_paths=DIAGNOSIS_MAX_HALF_PATHS).solve(None, level, options)
+        sol = EnumerateBackend(max_half_paths=DIAGNOSIS_MAX_HALF_PATHS).solve(None, task, options)
     else:
         from pzc.solvers.dp_circuit import solve_circuit
 
@@ -192,7 +196,6 @@ def shortest_feasible_steps(task: SwitchedTask, max_steps: int, solver: Optional
     the default exact feasibility oracle (it must be exact for the answer to be the
     shortest). Refusals of the oracle (state budget, time limit) propagate as
     :class:`~pzc.solvers.base.BackendRefused`: an undecided horizon is never skipped."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
     for N in range(int(min_steps), int(max_steps) + 1):
         if is_feasible(replace(task, steps=N), options, solver):
             return N
@@ -262,16 +265,16 @@ def diagnose(task: SwitchedTask) -> dict:
     ``summary``, ``signals`` (reachable ranges), ``tolerance_factor`` and
     ``smallest_tolerance`` (level tasks; None and {} otherwise), ``shortest_horizon``
     and ``help``."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with pzc/api.py's DiscreteTask
     task = boxes_only(task)
     rows = reachable_ranges(task)
     outside = [r["signal"] for r in rows if r["reach_max"] < r["lo"] or r["reach_min"] > r["hi"]]
-    level = _level_discrete(task)
-    factor = smallest_tolerance_factor(level) if level is not None else None
+    factor = smallest_tolerance_factor(task) if _is_level_task(task) else None
     smallest = {}
     if factor is not None:
-        names = level.plant.signal_names
-        smallest = {names[r.signal]: r.tolerance * factor for r in level.final}
+        actuator = task.actuators[0]
+        names = actuator.plant.signal_names
+        smallest = {names[r.signal]: r.tolerance * factor for r in actuator.final}
     shortest = shortest_horizon(task)
     helps = shortest_horizon_help(shortest, task.steps)
     if factor is not None:

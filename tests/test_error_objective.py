@@ -113,7 +113,7 @@ def test_quadratic_objective_equals_the_weighted_error_of_every_sequence(dynamic
         x[z.slice] = np.eye(len(task.levels))[seq].ravel()
         if dynamics == "sparse":  # the state columns follow the recursion
             xs = lowered.layout.plant_states
-            from pzc.analysis.simulate import recursion
+            from pzc.check import recursion
 
             x[xs.slice] = recursion(task.plant, task.x0, task.voltages[seq])[1:].ravel()
         err = task.final_error(simulate(task, seq))

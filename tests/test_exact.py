@@ -491,7 +491,8 @@ def _mode_scan(seed):
 
 def _level_scan():
     task = make_task(12, [(0, 0.1, 0.01), (1, 0.0, 50.0)])
-    return task, 12, [n for n in range(1, 13) if brute.brute_force(replace(task, steps=n))[0] is not None]
+    scan = [n for n in range(1, 13) if brute.brute_force(replace(task, steps=n))[0] is not None]
+    return from_discrete(task), 12, scan
 
 
 @pytest.mark.parametrize("make", [lambda: _mode_scan(2), lambda: _mode_scan(7), _level_scan],
@@ -501,7 +502,7 @@ def test_shortest_horizon_matches_brute_scan(make):
     expected = scan[0] if scan else None
     got = shortest_feasible_steps(task, cap)
     assert got == expected
-    if got is None or isinstance(task, DiscreteTask):
+    if got is None or task.is_finite_state:
         return
     # monotone-consistent: N-1 infeasible, N feasible (proven)
     assert solve_circuit(replace(task, steps=got), OPTS, feasible_only=True).status is Status.FEASIBLE

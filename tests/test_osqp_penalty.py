@@ -27,7 +27,7 @@ pytest.importorskip("osqp")
 import brute  # noqa: E402
 import mode_tasks  # noqa: E402
 from conftest import EXAMPLES, run_cli  # noqa: E402
-from pzc.analysis.mode_check import check_modes  # noqa: E402
+from pzc.check import check as check_modes  # noqa: E402
 from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
 from pzc.certify import reference_gap  # noqa: E402
 from pzc.ir import Status  # noqa: E402

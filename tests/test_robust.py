@@ -12,7 +12,7 @@ import pzc.api as api
 from conftest import EXAMPLES, run_cli
 from pzc.analysis.robust import run_robust, worst_cases
 from pzc.analysis.robust.family import batch_zoh, family_for, physical_batch
-from pzc.analysis.simulate import recursion
+from pzc.check import recursion
 from pzc.task.discretize import plant_for, zoh
 
 EXAMPLE = EXAMPLES / "robust.pzs"

@@ -138,7 +138,7 @@ def energy_measures(u, C: float, R: Optional[float], Vs: float, Ts: float, u_pre
 def _level(task) -> tuple[SwitchedTask, Load]:
     """The switched task and its one actuator: the comparison is with an on-off
     controller, a circuit with fixed levels (the voltage is the plant input)."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
     if not task.is_finite_state or len(task.actuators) != 1:
         raise ValueError(f"task '{task.name}': the LQR comparison needs one actuator on a "
                          "circuit with fixed levels")

@@ -1,3 +1,2 @@
-"""Bridge to :mod:`pzc.check` for the callers of the former mode-circuit check (the API's
-mode path and the Case-2 OSQP heuristic); goes when they call pzc.check."""
-from pzc.check import check as check_modes, next_step_power, signal_label  # noqa: F401  # bridge: goes with the twin callers
+"""Adapter for pzc/api.py's mode path (goes when it calls pzc.check.check)."""
+from pzc.check import check as check_modes  # noqa: F401  # bridge: goes with pzc/api.py

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Optional, Protocol
 from pzc.ir import IRModel, Solution, Status
 
 if TYPE_CHECKING:  # structured back ends (enumerate) also look at the discrete task
-    from pzc.task.plant import DiscreteTask
+    from pzc.task.switched import SwitchedTask
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class Backend(Protocol):
 
     def available(self) -> bool: ...
 
-    def solve(self, ir: IRModel, task: "DiscreteTask", options: SolveOptions) -> Solution: ...
+    def solve(self, ir: IRModel, task: "SwitchedTask", options: SolveOptions) -> Solution: ...
 
 
 def modules_available(modules: tuple) -> bool:

@@ -46,7 +46,7 @@ class EnumerateBackend:
         return modules_available(self.requires)
 
     def solve(self, ir: "IRModel", task: SwitchedTask, options: SolveOptions) -> Solution:
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         if dp_finite.accepts(task):
             check_solver(options, dp_finite.SOLVER_NAME)
             return self.finite.solve(task, options)

@@ -23,7 +23,7 @@ from pzc.task.switched import SwitchedTask
 
 class FinalError:
     def __init__(self, task: SwitchedTask):
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         self.task = task
         self.L, self.N = len(task.modes), int(task.steps)
         self.init = task.mode_index(task.initial_mode)

@@ -4,7 +4,7 @@ a mixed-integer QP.
 
 Accepts: a (scaled) IR ``min c0 + c·x + ½xᵀQx`` with Q positive semidefinite (or
 ``max`` with Q negative semidefinite), linear rows, binary/integer columns; optionally
-the :class:`~pzc.task.plant.DiscreteTask`, whose exact sequence evaluation
+the :class:`~pzc.task.switched.SwitchedTask`, whose exact sequence evaluation
 (:class:`~pzc.solvers.final_error.FinalError`) then gives the upper bound.
 
 The objective of ``minimize error`` is f = sum_i w_i (s_i - t_i)² of the final signals

@@ -51,7 +51,7 @@ class OsqpBackend:
         return "edgeflow" if task.objective == "error" and edge_flow_pays(task) else None
 
     def solve(self, ir: Optional["IRModel"], task: "SwitchedTask", options: SolveOptions) -> Solution:
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         if task.objective == "error":  # quadratic: the exact branch and bound
             from pzc.solvers.osqp_bnb import solve_error_task
 

@@ -7,9 +7,9 @@ supply energy of every edge (eq 2.5 in the drawn convention, or eq 3.12), the
 chargings eq 3.21 counts and the holds against leakage (eq 2.6); all of it sits in the
 edge constants and the modes' ``hold_J``, so the state part W of the energy is zero.
 
-:func:`level_discrete_task` still builds the older ``DiscreteTask`` for the code that
-has not moved to the switched task; :func:`from_discrete` and :func:`as_discrete`
-convert between the two while both exist.
+:func:`from_discrete`, :func:`as_discrete` and :func:`level_discrete_task` serve only
+the API and report modules (pzc/api.py, pzc/report.py) that still hold the older
+``DiscreteTask``; they go with it.
 """
 from __future__ import annotations
 
@@ -27,28 +27,41 @@ ACTUATOR_NODE = "u"
 
 
 def level_task(spec: model.Spec, task: model.Task) -> SwitchedTask:
-    """Discretise the task's actuator and build its level automaton as a switched task."""
-    return from_discrete(level_discrete_task(spec, task))
-
-
-def level_discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
-    """Discretise the task's actuator and build its circuit automaton."""
+    """Discretise the task's actuator and build its level automaton as a switched task:
+    levels as constant modes on one node, the automaton's edge costs as the mode graph's."""
     act = spec.actuators[task.actuator]
     circuit = spec.circuits[task.circuit]
     plant = plant_for(act, task.sample)
     graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
-    x0 = initial_state(plant, task.start)
     final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
                   for f in task.final)
-    return DiscreteTask(
-        name=task.name, plant=plant, graph=graph,
-        levels=tuple(lv.name for lv in circuit.levels), initial_level=circuit.initial,
-        steps=task.steps, x0=x0, final=final, objective=task.objective.kind,
-        charge_limit=task.charge_limit, capacitance=act.electrical.capacitance,
-        leakage=act.electrical.leakage, supply=circuit.supply,
-        actuator=act.name, circuit=circuit.name, energy_convention=task.energy,
-        spans=dict(task.spans),
-    )
+    actuator = Load(act.name, plant, 0, initial_state(plant, task.start), final,
+                    act.electrical.capacitance, act.electrical.leakage)
+    return _switched(task.name, graph, tuple(lv.name for lv in circuit.levels), circuit.initial,
+                     actuator, (), task.steps, task.objective.kind, task.charge_limit,
+                     circuit.supply, circuit.name, task.energy, dict(task.spans))
+
+
+def _switched(name, graph, levels, initial_level, actuator: Load, scenarios: tuple, steps,
+              objective, charge_limit, supply, circuit, energy_convention, spans) -> SwitchedTask:
+    """The switched task of a level automaton ``graph`` (node attributes ``voltage`` and
+    ``hold_J``) driving ``actuator`` (and the robust ``scenarios``, loads on node 0)."""
+    graph = nx.DiGraph(graph)
+    modes = tuple(level_mode(lv, graph.nodes[lv]["voltage"], graph.nodes[lv]["hold_J"])
+                  for lv in levels)
+    c0 = np.array([graph.nodes[initial_level]["voltage"]], float)
+    return SwitchedTask(
+        name=name, node_names=(ACTUATOR_NODE,),
+        capacitances=np.array([actuator.capacitance or 0.0]),  # no capacitance: no charging energy
+        supply=supply, modes=modes, graph=graph, initial_mode=initial_level, c0=c0,
+        loads=(actuator,) + scenarios, steps=steps, Ts=actuator.plant.Ts, objective=objective,
+        energy_convention=energy_convention, charge_limit=charge_limit,
+        circuit=circuit, spans=spans)
+
+
+def level_discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
+    """The older DiscreteTask of :func:`level_task`, for pzc/api.py only (goes with it)."""
+    return as_discrete(level_task(spec, task))  # bridge: goes with DiscreteTask
 
 
 def initial_state(plant: DiscretePlant, start: tuple) -> np.ndarray:
@@ -75,23 +88,14 @@ def level_mode(name: str, voltage: float, hold_J: float) -> Mode:
 
 
 def from_discrete(d: DiscreteTask) -> SwitchedTask:
-    """The switched task of a level task: levels as constant modes on one node, the
-    automaton's edge costs as the mode graph's, robust scenarios as extra loads."""
-    graph = nx.DiGraph(d.graph)
-    modes = tuple(level_mode(lv, graph.nodes[lv]["voltage"], graph.nodes[lv]["hold_J"])
-                  for lv in d.levels)
+    """The switched task of an older DiscreteTask (robust scenarios as extra loads)."""
     actuator = Load(d.actuator, d.plant, 0, d.x0, d.final, d.capacitance, d.leakage)
     scenarios = tuple(Load(f"{d.actuator}#{s.label}", s.plant, 0, s.x0, d.final,
                            d.capacitance, d.leakage, scenario=s.label or f"w{j + 1}")
                       for j, s in enumerate(d.scenarios))
-    c0 = np.array([graph.nodes[d.initial_level]["voltage"]], float)
-    return SwitchedTask(
-        name=d.name, node_names=(ACTUATOR_NODE,),
-        capacitances=np.array([d.capacitance or 0.0]),  # no capacitance: no charging energy
-        supply=d.supply, modes=modes, graph=graph, initial_mode=d.initial_level, c0=c0,
-        loads=(actuator,) + scenarios, steps=d.steps, Ts=d.plant.Ts, objective=d.objective,
-        energy_convention=d.energy_convention, charge_limit=d.charge_limit,
-        circuit=d.circuit, spans=dict(d.spans))
+    return _switched(d.name, d.graph, d.levels, d.initial_level, actuator, scenarios, d.steps,
+                     d.objective, d.charge_limit, d.supply, d.circuit, d.energy_convention,
+                     dict(d.spans))
 
 
 def as_discrete(t: SwitchedTask) -> DiscreteTask:

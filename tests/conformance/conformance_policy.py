@@ -59,7 +59,7 @@ REPORTED = Tolerance(rtol=1e-6, atol=1e-9)
 PRIMAL = Tolerance(rtol=1e-6, atol=1e-6)
 #: how far outside its final box a re-simulated answer may end, as a fraction of the
 #: line's tolerance: the same slack as pzc's own verification
-#: (pzc.analysis.simulate.BOX_SLACK)
+#: (pzc.check.BOX_SLACK)
 BOX_SLACK = 1e-6
 
 

@@ -33,7 +33,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg
 
-from pzc.analysis.simulate import BOX_SLACK
+from pzc.check import BOX_SLACK
 from pzc.analysis.choose import ir_exact_backends, task_exact_backends
 from pzc.solvers import SolveOptions, get_backend
 from pzc.task.from_levels import from_discrete
@@ -92,7 +92,7 @@ class Mechanics:
 
 def switched_task(task) -> SwitchedTask:
     """The switched task of a compiled task's ``discrete`` (either type)."""
-    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
 
 
 def mechanics(task) -> Mechanics:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pzc.analysis.simulate import recursion
+from pzc.check import recursion
 from pzc.semantic import model
 from pzc.task.discretize import plant_for, zoh
 from pzc.task.from_levels import initial_state

@@ -4,8 +4,8 @@ Eq 2.14 asks the final boxes of every system found so far of one input sequence.
 either kind of circuit the systems become extra loads of the switched task on the
 uncertain actuator's node, with ``scenario`` set (:class:`pzc.task.switched.Load`):
 the mode passes and the exact DP treat them like any other actuator; a circuit with
-fixed levels is still lowered through ``as_discrete`` (its ``scenario-box`` pass adds
-their rows) until the lowering takes the switched task. The nominal task is compiled
+fixed levels is lowered by the same chain (its final-box pass adds their rows); only
+the Compiled handed to pzc/api.py holds the older DiscreteTask. The nominal task is compiled
 once; each round only rebuilds the IR from the already discretised task (no parsing,
 no semantic checks).
 """
@@ -23,7 +23,7 @@ from pzc.analysis.robust.family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower import LoweringOptions
-from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+from pzc.lower import lower
 from pzc.task.from_levels import as_discrete, from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
@@ -57,7 +57,7 @@ def takes_scenario_rows(backend: str, task: model.Task) -> bool:
 
 
 def switched(task) -> SwitchedTask:
-    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with DiscreteTask
+    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
 
 
 class ScenarioSolver:
@@ -118,8 +118,8 @@ class ScenarioSolver:
         task = self.robust_task(systems, scale)
         t0 = time.perf_counter()
         if task.is_finite_state:
-            discrete = as_discrete(task)  # bridge: goes with DiscreteTask
-            lowered, note = lower(discrete, self.lowering), None
+            discrete = as_discrete(task)  # bridge: goes with Compiled.discrete
+            lowered, note = lower(task, self.lowering), None
         else:
             from pzc import api_modes
 

@@ -20,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.semantic import model
+from pzc.task.from_levels import from_discrete
 from pzc.task.plant import DiscreteTask
+from pzc.task.switched import SwitchedTask
 
 from .model import StochasticPlant
 
@@ -29,11 +31,15 @@ class NotSchedulable(ValueError):
     """The task cannot be a sensor-scheduling task (a message for the user)."""
 
 
-def stochastic_plant(spec: model.Spec, task: model.Task, discrete: DiscreteTask) -> StochasticPlant:
+def stochastic_plant(spec: model.Spec, task: model.Task, level: SwitchedTask) -> StochasticPlant:
+    """The sensing model of ``task`` on its level task ``level`` (one actuator, on-off)."""
+    if isinstance(level, DiscreteTask):
+        level = from_discrete(level)  # bridge: goes with Compiled.discrete
     if task.sensing is None:
         raise NotSchedulable(f"task '{task.name}' has no `sensor` line")
-    u_on = _on_voltage(discrete)
-    plant = discrete.plant
+    u_on = _on_voltage(level)
+    actuator = level.actuators[0]
+    plant = actuator.plant
     S = plant.S
     if S.shape[0] != S.shape[1]:
         raise NotSchedulable("sensor scheduling needs the signals to determine the state "
@@ -48,14 +54,14 @@ def stochastic_plant(spec: model.Spec, task: model.Task, discrete: DiscreteTask)
     P0 = S_inv @ np.diag(spread ** 2) @ S_inv.T
     weights = np.zeros(plant.order)
     targets = np.zeros(plant.order)
-    for row in discrete.final:
+    for row in actuator.final:
         weights[row.signal] = row.weight if row.weight is not None else 1.0
         targets[row.signal] = row.target
     W = S.T @ np.diag(weights) @ S
     Bw, Q = _disturbance(task, plant, S_inv)
     return StochasticPlant(A=plant.A, B=plant.B, C=C, Q=Q, Bw=Bw,
-                           R=R, P0=P0, N=discrete.steps, x_d=S_inv @ targets, W=W, u_on=u_on,
-                           x0=discrete.x0, name=task.name)
+                           R=R, P0=P0, N=level.steps, x_d=S_inv @ targets, W=W, u_on=u_on,
+                           x0=actuator.x0, name=task.name)
 
 
 def _disturbance(task: model.Task, plant, S_inv: np.ndarray):
@@ -68,8 +74,8 @@ def _disturbance(task: model.Task, plant, S_inv: np.ndarray):
     return np.stack(cols, axis=1), np.diag(var)
 
 
-def _on_voltage(discrete: DiscreteTask) -> float:
-    volts = sorted(set(float(v) for v in discrete.voltages))
+def _on_voltage(level: SwitchedTask) -> float:
+    volts = sorted(set(float(v) for v in level.mode_values()[:, level.actuators[0].node]))
     if len(volts) != 2 or volts[0] != 0.0:
         raise NotSchedulable("sensor scheduling re-solves on-off inputs: the circuit needs exactly "
                              f"two levels, 0 V and the supply (it has {', '.join(f'{v:g} V' for v in volts)})")

@@ -20,7 +20,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing_solve.resolve import Resolution
-from pzc.task.from_levels import as_discrete, from_discrete
+from pzc.task.from_levels import from_discrete
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Objective, SwitchedTask
 
@@ -41,7 +41,7 @@ class MilpResolver:
 
     def __post_init__(self):
         if isinstance(self.discrete, DiscreteTask):
-            self.discrete = from_discrete(self.discrete)  # bridge: goes with DiscreteTask
+            self.discrete = from_discrete(self.discrete)  # bridge: goes with Compiled.discrete
 
     @property
     def method(self) -> str:
@@ -80,15 +80,14 @@ def remaining_task(task: SwitchedTask, T_u: int, xhat: np.ndarray, prev_on: int)
 def _one(item, task: SwitchedTask, T_u: int, backend: str):
     """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
-    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+    from pzc.lower import lower
     from pzc.ir import Status
 
     xhat, prev = item
     task = remaining_task(task, T_u, xhat, int(prev))
-    discrete = as_discrete(task)  # bridge: goes with DiscreteTask
-    lowered = lower(discrete)
+    lowered = lower(task)
     try:
-        sol = get_backend(backend).solve(lowered.ir, discrete, SolveOptions())
+        sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
     except BackendRefused as exc:
         raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
                             f"refused it: {exc}") from None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pzc.analysis.simulate import recursion
+from pzc.check import recursion
 from pzc.outputs import save_figure
 
 from .model import StochasticPlant
