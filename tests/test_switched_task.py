@@ -1,23 +1,22 @@
 """A level circuit is a switched task with constant modes (A_m = 0, b_m = V_l).
 
-For every example task on a level circuit, the switched task of
-:func:`pzc.task.from_levels.from_discrete` must give the same sequence costs, final
-signals and legality as the level task it came from, on random sequences (legal and
-not), and converting back must lower to the same IR text.
+For every example task on a level circuit, :func:`pzc.task.from_levels.level_task` must
+give the sequence costs, final signals and legality that a direct recomputation from
+its automaton and plant gives, on random sequences (legal and not): the edge and hold
+energies of the automaton, the node voltages of the levels and the final signals of
+eq 2.7, s(N) = S A^N x0 + sum_k S A^(N-k-1) B V(k).
 """
 from __future__ import annotations
 
+import networkx as nx
 import numpy as np
 import pytest
 
 from conftest import EXAMPLES
-from pzc.analysis.simulate import sequence_cost
 from pzc.api import load
-from pzc.ir.text import to_text
-from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.semantic import model
-from pzc.task.from_levels import as_discrete, from_discrete, level_discrete_task
-from pzc.task.plant import Scenario
+from pzc.task.automaton import build_automaton
+from pzc.task.from_levels import level_task
 
 
 def level_tasks():
@@ -30,45 +29,65 @@ def level_tasks():
     return out
 
 
-def random_walks(d, rng, count=40):
+def random_walks(graph: nx.DiGraph, levels: tuple, initial: str, steps: int, rng, count=40):
     """Random sequences that follow the automaton, plus as many that need not."""
-    pos = {lv: i for i, lv in enumerate(d.levels)}
-    succ = {i: [pos[b] for b in d.graph.successors(lv)] for lv, i in pos.items()}
+    pos = {lv: i for i, lv in enumerate(levels)}
+    succ = {i: [pos[b] for b in graph.successors(lv)] for lv, i in pos.items()}
     walks = []
     for _ in range(count):
-        k, seq = pos[d.initial_level], []
-        for _ in range(d.steps):
+        k, seq = pos[initial], []
+        for _ in range(steps):
             k = int(rng.choice(succ[k]))
             seq.append(k)
         walks.append(np.array(seq))
-        walks.append(rng.integers(0, len(d.levels), d.steps))
+        walks.append(rng.integers(0, len(levels), steps))
     return walks
 
 
+def automaton_cost(graph: nx.DiGraph, levels: tuple, initial: str, seq) -> dict | None:
+    """Energy (edge energy + hold energy of the level entered, eq 2.5/2.6), chargings
+    (eq 3.21) and level changes of ``seq`` read off the automaton; None when illegal."""
+    energy, charges, switches, prev = 0.0, 0, 0, initial
+    for k in map(int, seq):
+        lv = levels[k]
+        if not graph.has_edge(prev, lv):
+            return None
+        data = graph.edges[prev, lv]
+        energy += float(data["energy_J"]) + float(graph.nodes[lv]["hold_J"])
+        charges += int(data["charges"])
+        switches += int(data["switch"])
+        prev = lv
+    return {"energy_J": energy, "charges": charges, "switches": switches}
+
+
+def final_signals(plant, x0: np.ndarray, volts: np.ndarray) -> np.ndarray:
+    """Eq 2.7: s(N) = S A^N x0 + sum_k S A^(N-k-1) B u(k), u(k) the volts of step k."""
+    A, B, N = plant.A, plant.B, len(volts)
+    x = np.linalg.matrix_power(A, N) @ x0
+    for k, u in enumerate(volts):
+        x = x + np.linalg.matrix_power(A, N - k - 1) @ B * u
+    return plant.S @ x
+
+
 @pytest.mark.parametrize("spec,task", level_tasks())
-def test_switched_task_costs_and_signals_match_the_level_task(spec, task):
-    d = level_discrete_task(spec, task)
-    sw = from_discrete(d)
-    assert sw.is_finite_state and sw.mode_names == d.levels
-    np.testing.assert_array_equal(sw.mode_values()[:, 0], d.voltages)
-    phi, free = d.input_map(), d.free_response()
-    rows = [r.signal for r in d.final]
-    for seq in random_walks(d, np.random.default_rng(0)):
-        old = sequence_cost(d, seq)
-        assert sw.legal(seq) == old.legal
-        if not old.legal:
+def test_level_task_costs_and_signals_match_the_automaton(spec, task):
+    sw = level_task(spec, task)
+    circuit, act = spec.circuits[task.circuit], spec.actuators[task.actuator]
+    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
+    levels = tuple(lv.name for lv in circuit.levels)
+    volts = np.array([graph.nodes[lv]["voltage"] for lv in levels], float)
+    assert sw.is_finite_state and sw.mode_names == levels and len(sw.actuators) == 1
+    np.testing.assert_array_equal(sw.mode_values()[:, 0], volts)
+    load = sw.actuators[0]
+    rows = [r.signal for r in load.final]
+    assert [r.signal for r in load.final] == [load.plant.signal_index(f.signal) for f in task.final]
+    for seq in random_walks(graph, levels, circuit.initial, task.steps, np.random.default_rng(0)):
+        want = automaton_cost(graph, levels, circuit.initial, seq)
+        assert sw.legal(seq) == (want is not None)
+        if want is None:
             continue
-        new = sw.sequence_cost(seq)
-        assert new["energy_J"] == pytest.approx(old.energy_J, rel=1e-12, abs=1e-18)
-        assert (new["charges"], new["switches"]) == (old.charges, old.switches)
-        signals = free + phi @ d.voltages[seq]
-        np.testing.assert_allclose(sw.final_signals(seq), signals[rows], rtol=1e-12, atol=1e-15)
-
-
-@pytest.mark.parametrize("spec,task", level_tasks()[:6])
-def test_converting_back_lowers_to_the_same_ir(spec, task):
-    d = level_discrete_task(spec, task)
-    d = d.__class__(**{**d.__dict__, "scenarios": (Scenario(d.plant, d.x0 * 0.5, "half"),)})
-    back = as_discrete(from_discrete(d))
-    assert to_text(lower(back).ir) == to_text(lower(d).ir)
-    assert from_discrete(d).scenarios[0].scenario == "half"
+        got = sw.sequence_cost(seq)
+        assert got["energy_J"] == pytest.approx(want["energy_J"], rel=1e-12, abs=1e-18)
+        assert (got["charges"], got["switches"]) == (want["charges"], want["switches"])
+        signals = final_signals(load.plant, load.x0, volts[seq])
+        np.testing.assert_allclose(sw.final_signals(seq), signals[rows], rtol=1e-9, atol=1e-12)
