@@ -61,7 +61,7 @@ def lp_relaxation(ir):
 
 
 def measure(inst: Instance, variant, time_limit: float) -> dict:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.solvers import SolveOptions, get_backend
     from pzc.lower.levels import LoweringOptions
     from pzc.lower.passes.scaling import unscale_objective

@@ -6,7 +6,7 @@ zero final velocity, N = 20, 40, 80, 160, 320 steps (sample 0.4 ms .. 25 us), a 
 and a tight tolerance box, objective: supply energy (C·U² per charging; no leakage is
 given, so there is no hold cost).
 
-For every instance and back end it measures, through the public API (pzc.api):
+For every instance and back end it measures, through the public API (pzc.pipeline):
 
     parse_s    loads(text)                        median over --repeats (cheap)
     compile_s  build(spec) -> scaled IR           median over --repeats (cheap)
@@ -231,7 +231,7 @@ def _ref_status(status: str, has_x: bool) -> str:
 # ------------------------------------------------------------------ pzc back ends
 def median_front_end(src: str, repeats: int, lowering) -> tuple[float, float]:
     """Median parse_s and compile_s over ``repeats`` (they are cheap and deterministic)."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     parse, comp = [], []
     for _ in range(max(repeats, 1)):
@@ -245,7 +245,7 @@ def median_front_end(src: str, repeats: int, lowering) -> tuple[float, float]:
 def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
             lowering=None) -> Run:
     """loads + build + solve + finish through the public API, timed end to end."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
     from pzc.lower.levels import LoweringOptions
 

@@ -49,7 +49,7 @@ def task_set(quick: bool):
     three = [(f"three{i:02d}(N={7 + i % 4})", random_task(100 + i, True, 7 + i % 4))
              for i in range(2 if quick else 8)]
     spec = pzc.load(ROOT / "examples" / "error.pzs")
-    examples = [(f"error.pzs:{t}", pzc.api.build(spec, t).discrete)
+    examples = [(f"error.pzs:{t}", pzc.pipeline.build(spec, t).discrete)
                 for t in (("settle",) if quick else ("settle", "settle_box", "recovery"))]
     return two + three + examples
 

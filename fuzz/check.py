@@ -1,9 +1,9 @@
 """What the harness runs on one input, in-process, and how it classifies the outcome.
 
-Per input: ``pzc.api.load`` (the API's contract: only :class:`~pzc.diagnostics.PzcError`
+Per input: ``pzc.pipeline.load`` (the API's contract: only :class:`~pzc.diagnostics.PzcError`
 escapes, and every diagnostic points into the file), ``pzc check`` through the CLI (exit
 0/1/2 only; 3 is the last-resort guard and a failure), and for an input that checks clean
-``pzc.api.build`` of its tasks (the compile path up to the model) and, for a seeded share
+``pzc.pipeline.build`` of its tasks (the compile path up to the model) and, for a seeded share
 of inputs, a full ``pzc compile`` of one task under a small time limit, plus ``pzc power``,
 ``pzc gait`` and ``pzc schedule`` where the file has those blocks. Hangs, memory blow-ups
 and interpreter crashes are caught one level up, by the runner's worker processes.
@@ -38,7 +38,7 @@ class Outcome:
 class Budget:
     """How much of the compile path to run per input (deterministic shares, not clocks)."""
 
-    tasks: int = 3  # tasks per input taken through pzc.api.build
+    tasks: int = 3  # tasks per input taken through pzc.pipeline.build
     solve_share: float = 0.25  # share of clean inputs that also get a full `pzc compile`
     time_limit: float = 5.0  # --time-limit of that compile: only a safety net
     seed: int = 0
@@ -142,14 +142,14 @@ def run_command(data: bytes, path: Path, argv: tuple) -> Outcome:
 
 def run_input(data: bytes, path: Path, budget: Budget = Budget(), index: int = 0, argv: tuple = ()) -> Outcome:
     """Write ``data`` to ``path`` and run the checks; the first failure wins."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     if argv:
         return run_command(data, path, argv)
     path.write_bytes(data)
     file, lines = str(path), source_lines(data)
     outcome = Outcome("ok")
-    spec, failure = _api_call("pzc.api.load", lambda: api.load(file), file, lines)
+    spec, failure = _api_call("pzc.pipeline.load", lambda: api.load(file), file, lines)
     if failure and failure.failed:
         return failure
     failure = _cli_outcome(["check", file], outcome)
@@ -162,7 +162,7 @@ def run_input(data: bytes, path: Path, budget: Budget = Budget(), index: int = 0
     tasks = list(spec.tasks)
     chosen = rng.sample(tasks, min(budget.tasks, len(tasks)))
     for name in chosen:
-        _, failure = _api_call(f"pzc.api.build(task {name})", lambda: api.build(spec, name), file, lines)
+        _, failure = _api_call(f"pzc.pipeline.build(task {name})", lambda: api.build(spec, name), file, lines)
         if failure and failure.failed:
             return failure
         _worst(outcome, 2 if failure else 0)

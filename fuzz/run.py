@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     inputs = generate(args.seed, args.count, args.grammar_share, not args.no_arguments)
-    import pzc.api  # noqa: F401 - imported once here, shared by the forked workers
+    import pzc.pipeline  # noqa: F401 - imported once here, shared by the forked workers
     import pzc.cli  # noqa: F401
 
     counts, kinds, failures = Counter(), Counter(), []

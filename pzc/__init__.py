@@ -3,18 +3,37 @@
 Public API (see docs/api.md):
     load(path) / loads(text)   -> checked Spec (raises PzcError with positions)
     compile(spec_or_path, task=None, backend="highs") -> Result (solved and re-verified)
-    build(spec, task) / solve(compiled, backend)       -> the two halves of compile
+    build(spec, task) / solve(compiled, backend) / finish(...) -> the stages of compile
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
 
 __version__ = "0.1.0"
 
 
-def __getattr__(name):  # import the pipeline on first use: `import pzc` stays light
-    if name in ("load", "loads", "compile", "build", "solve", "finish", "Compiled"):
-        import pzc.api as api
+def compile(spec, task=None, backend="highs", solve_options=None, lowering=None, diagnose=True):
+    """Compile, solve, re-verify by independent simulation and return the Result
+    (:func:`pzc.pipeline.compile`); a task with a ``robust`` line runs the robust design
+    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.api_robust.compile_robust`)."""
+    from pzc import pipeline
+    from pzc.lower.levels import LoweringOptions
+    from pzc.solvers import SolveOptions
 
-        return getattr(api, name)
+    solve_options = solve_options if solve_options is not None else SolveOptions()
+    lowering = lowering if lowering is not None else LoweringOptions()
+    if isinstance(spec, str) or hasattr(spec, "__fspath__"):
+        spec = pipeline.load(spec)
+    if pipeline.pick_task(spec, task).robust is not None:
+        from pzc.api_robust import compile_robust
+
+        return compile_robust(spec, task, backend, solve_options, lowering)[0]
+    return pipeline.compile(spec, task, backend, solve_options, lowering, diagnose)
+
+
+def __getattr__(name):  # import the pipeline on first use: `import pzc` stays light
+    if name in ("load", "loads", "build", "solve", "finish", "Compiled"):
+        import pzc.pipeline as pipeline
+
+        return getattr(pipeline, name)
     if name == "Result":
         from pzc.report import Result
 
@@ -22,4 +41,5 @@ def __getattr__(name):  # import the pipeline on first use: `import pzc` stays l
     raise AttributeError(f"module 'pzc' has no attribute {name!r}")
 
 
-__all__ = ["load", "loads", "compile", "build", "solve", "Result", "PzcError", "Diagnostic", "Span"]
+__all__ = ["load", "loads", "compile", "build", "solve", "finish", "Compiled", "Result", "PzcError",
+           "Diagnostic", "Span"]

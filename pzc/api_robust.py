@@ -1,6 +1,6 @@
 """The API's path for tasks with a ``robust`` line (thesis 2.5.1, Fig 2.8).
 
-``pzc.api.compile`` dispatches here. The Result is the usual checked report of the
+``pzc.compile`` dispatches here. The Result is the usual checked report of the
 robust sequence on the nominal system, with a ``robust`` section: the rounds of the
 algorithm, the worst-case systems and the Monte-Carlo check over the parameter box.
 """
@@ -20,7 +20,7 @@ def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = 
                    solve_options: SolveOptions = SolveOptions(),
                    lowering: LoweringOptions = LoweringOptions()) -> tuple[Result, RobustOutcome]:
     """Run the robust design and report its sequence (checked on the nominal system)."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     t = api.pick_task(spec, task)
     outcome = run_robust(spec, t, backend, solve_options, lowering)

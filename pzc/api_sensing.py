@@ -25,7 +25,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     one of :func:`step_one_backends` (None: ``auto``, the fastest exact one, see
     :mod:`pzc.analysis.sensing.step_one`); its ``solver_info["route"]`` says which ran
     and why. Raises StepOneFailed when a chosen route cannot take the task."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     backend = backend or AUTO
     t = api.pick_task(spec, task)

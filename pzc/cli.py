@@ -1,6 +1,6 @@
 """The `pzc` command: arguments -> API calls -> exit codes (0 solved, 1 infeasible or
 solver failure, 2 bad input or usage, 3 internal error, 130 interrupted by Ctrl-C).
-Thin on purpose; the work is in pzc.api."""
+Thin on purpose; the work is in pzc.pipeline."""
 from __future__ import annotations
 
 import argparse
@@ -224,7 +224,7 @@ def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
 
 
 def cmd_check(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
 
     spec = api.load(args.spec)
     print(f"{args.spec}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} "
@@ -233,7 +233,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_graph(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.task.automaton import build_automaton, to_dot
     from pzc.semantic.model import Electrical
 
@@ -265,12 +265,13 @@ def cmd_graph(args) -> int:
 def _task_dot(spec, t) -> str:
     """The task's automaton; built through api.build so per-task errors (an overdamped
     loop, a node without capacitance) are positioned diagnostics."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.task.automaton import to_dot
     from pzc.task.dot import to_dot_modes
+    from pzc.task.from_levels import is_level_task
 
     compiled = api.build(spec, t.name)
-    return to_dot_modes(compiled.discrete) if compiled.is_modes else to_dot(compiled.discrete.graph)
+    return to_dot_modes(compiled.discrete) if not is_level_task(compiled.switched) else to_dot(compiled.discrete.graph)
 
 
 @contextlib.contextmanager
@@ -287,7 +288,7 @@ def _stdout_guard(enabled: bool):
 
 @writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions
     from pzc.lower.levels import LoweringOptions
     from pzc.report import plot, render_text
@@ -376,7 +377,7 @@ def _named_block(blocks: dict, name, kind: str, file: str, shape: str, example: 
 @writes(plot="directory")
 def cmd_power(args) -> int:
     """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.power.from_spec import report, text
 
     spec = api.load(args.spec)
@@ -397,7 +398,7 @@ def cmd_power(args) -> int:
 
 def cmd_gait(args) -> int:
     """Thesis 5.2-5.4 and Fig 5.8: a gait's tasks against its power system."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.power.gait import gait_report, text
 
     _check_backend(args.backend)  # before any task is solved
@@ -427,7 +428,7 @@ def _check_backend(name: str) -> None:
         table_plot="plot")
 def cmd_schedule(args) -> int:
     """Sensor scheduling (thesis chapter IV): the three steps of section 4.3."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.sensing.step_one import step_one_backends
     from pzc.api_sensing import schedule
 
@@ -486,7 +487,7 @@ def _schedule_extras(args, spec, found) -> dict:
 
     from pzc.analysis.sensing import schedule as sch
 
-    import pzc.api as api
+    import pzc.pipeline as api
 
     out: dict = {"lines": []}
     task = api.pick_task(spec, args.task)
@@ -548,7 +549,7 @@ def _brute_force(args, found) -> dict:
 
 def _write_update_table(args, spec, found) -> None:
     """--table FILE.json, --header FILE.h, --table-plot FILE.png (thesis 4.4.2.4)."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.sensing.tables import c_header, plot_table, table_json
     from pzc.api_sensing import update_table
     from pzc.outputs import write_text
@@ -570,14 +571,15 @@ def _write_update_table(args, spec, found) -> None:
 
 
 def cmd_lqr(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.lqr import default_r_values, lqr_sweep
     from pzc.report import format_si
+    from pzc.task.from_levels import is_level_task
 
     r_values = _lqr_weights(args.r) if args.r else None  # bad weights fail before the solve
     spec = api.load(args.spec)
     compiled = api.build(spec, args.task)
-    if compiled.is_modes:
+    if not is_level_task(compiled.switched):
         raise PzcError(Diagnostic("E-usage", f"`pzc lqr` compares an on-off controller with LQR; "
                                   f"task '{compiled.task.name}' drives a charge-recovery circuit "
                                   "with a continuous state", compiled.task.span,
@@ -686,7 +688,9 @@ def _sweep_interrupted(args, stop, out: str) -> int:
 def _simulate_plant(compiled):
     """What the disturbance arguments refer to: the plant, or for a circuit with modes
     the actuators' mechanics (signal names, units, S)."""
-    if compiled.is_modes:
+    from pzc.task.from_levels import is_level_task
+
+    if not is_level_task(compiled.switched):
         from pzc.analysis.receding_modes import mechanics
 
         return mechanics(compiled.discrete)
@@ -697,9 +701,10 @@ def _simulate_plant(compiled):
 def cmd_simulate(args) -> int:
     """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
     misses one or the nominal task has no solution, 2 for bad input."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis import receding as rh
     from pzc.analysis import receding_report as rr
+    from pzc.task.from_levels import is_level_task
 
     spec = api.load(args.spec)
     try:
@@ -719,7 +724,7 @@ def cmd_simulate(args) -> int:
                 "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
                 help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
         offset = rr.parse_offset(args.offset) if args.offset is not None else spec_dist.offset
-        if compiled.is_modes and args.backend != "highs":
+        if not is_level_task(compiled.switched) and args.backend != "highs":
             raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "
                              "mode DP; --backend does not apply")
         plant, std = _simulate_plant(compiled), None
@@ -742,7 +747,7 @@ def cmd_simulate(args) -> int:
         try:
             seed = args.seed if args.seed is not None else spec_dist.seed
             dist = rh.Disturbance(offset, std, seed)
-            if compiled.is_modes:
+            if not is_level_task(compiled.switched):
                 from pzc.analysis.receding_modes import run_receding_modes
 
                 result = run_receding_modes(compiled, dist)

@@ -40,7 +40,7 @@ def test_lower_stages_do_not_import_the_cli_or_report():
     for sub in ("solvers", "semantic", "task", "lower", "grammar", "ir"):
         for f in (PKG / sub).rglob("*.py"):
             mods = imports_of(f)
-            assert not any(m in ("pzc.cli", "pzc.report", "pzc.api") for m in mods), f
+            assert not any(m in ("pzc.cli", "pzc.report", "pzc.pipeline", "pzc.certify") for m in mods), f
 
 
 def test_grammar_does_not_import_the_compiler():

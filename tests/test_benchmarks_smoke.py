@@ -34,7 +34,7 @@ def test_reference_plant_matches_given_model_and_pzc_resampling():
     assert np.allclose(A2 @ A2, onoff_scaling.A_GIVEN, rtol=1e-9, atol=1e-12)
     assert np.allclose(A2 @ B2 + B2, onoff_scaling.B_GIVEN, rtol=1e-9, atol=1e-12)
     # and pzc's own resampling of the generated spec gives the same plant
-    import pzc.api as api
+    import pzc.pipeline as api
 
     inst = onoff_scaling.Instance(160, 0.12, "loose")
     compiled = api.build(api.loads(inst.spec_text()))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-import pzc.api
+import pzc.pipeline
 from pzc.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,7 +101,7 @@ def test_gait_with_a_window_above_the_open_circuit_voltage_falls_back_to_the_bat
 @pytest.mark.parametrize("name, hint", [("foo", "known back ends: highs, pyomo"),
                                         ("higs", "did you mean 'highs'?")])
 def test_gait_unknown_backend_is_a_usage_error_with_close_matches(monkeypatch, capsys, name, hint):
-    monkeypatch.setattr(pzc.api, "compile", _no_work)
+    monkeypatch.setattr(pzc, "compile", _no_work)
     assert main(["gait", str(EXAMPLES / "tripod.pzs"), "--backend", name]) == 2
     err = capsys.readouterr().err
     assert f"--backend: unknown back end '{name}'; {hint}" in err and "Traceback" not in err
@@ -116,7 +116,7 @@ def _no_work(*args, **kwargs):
 @pytest.mark.parametrize("r, bad", [("0", "0"), ("-1", "-1"), ("1,0", "0"), ("10,-2.5", "-2.5"),
                                     ("nan", "nan"), ("inf", "inf")])
 def test_lqr_nonpositive_r_is_a_usage_error_before_the_solve(monkeypatch, capsys, r, bad):
-    monkeypatch.setattr(pzc.api, "solve", _no_work)
+    monkeypatch.setattr(pzc.pipeline, "solve", _no_work)
     assert main(["lqr", str(TABLE21), "--r", r]) == 2
     err = capsys.readouterr().err
     assert f"--r '{r}': the LQR weight '{bad}' is not allowed; expected a finite number r > 0" in err
@@ -148,7 +148,8 @@ def test_bad_output_paths_are_usage_errors_before_any_work(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile.txt").write_text("not a directory")
     for name in ("load", "build", "solve", "compile"):
-        monkeypatch.setattr(pzc.api, name, _no_work)
+        monkeypatch.setattr(pzc.pipeline, name, _no_work)
+    monkeypatch.setattr(pzc, "compile", _no_work)
     assert main([str(a) for a in argv]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
@@ -247,7 +248,7 @@ def test_ctrl_c_elsewhere_is_one_line_and_exit_130(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pzc.api, "solve", interrupted)
+    monkeypatch.setattr(pzc.pipeline, "solve", interrupted)
     assert main(["compile", str(TABLE21)]) == 130
     captured = capsys.readouterr()
     assert captured.err == "pzc: interrupted\n" and captured.out == ""

@@ -88,7 +88,7 @@ def same(a: float, b: float, rel: float = 1e-9) -> bool:
 def test_weights_and_target_only_lines_reach_the_discrete_task():
     spec = spec_of("horizon 1 ms final theta 0.3 rad final omega 0 rad/s +- 50 rad/s "
                    "weight theta 5.3e4 s^-2 minimize error")
-    c = pzc.api.build(spec)
+    c = pzc.pipeline.build(spec)
     theta, omega = c.discrete.final
     assert theta.weight == pytest.approx(5.3e4) and omega.weight == 1.0
     assert not theta.is_box and (theta.lo, theta.hi) == (-np.inf, np.inf)
@@ -195,7 +195,7 @@ def test_modelling_layers_with_highs_use_the_outer_approximation(backend):
     be = get_backend(backend)
     if not be.available():
         pytest.skip(f"{backend} not installed")
-    c = pzc.api.build(pzc.load(EXAMPLE), "settle")
+    c = pzc.pipeline.build(pzc.load(EXAMPLE), "settle")
     sol = be.solve(c.lowered.ir, c.discrete, SolveOptions())
     assert sol.status == Status.OPTIMAL and sol.solver == "highs-oa"
     assert "outer approximation" in sol.info["route"]

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.cli import main
 from pzc.diagnostics import PzcError
 
@@ -130,7 +130,7 @@ def test_a_model_no_solver_takes_is_refused_at_compile(tmp_path, capsys):
 
 
 def test_short_budget_of_mutated_examples_in_process(tmp_path):
-    """200 seeded mutations through pzc.api.load, `pzc check` and pzc.api.build: only
+    """200 seeded mutations through pzc.pipeline.load, `pzc check` and pzc.pipeline.build: only
     PzcError, only exits 0/1/2, every diagnostic positioned."""
     failures = []
     budget = Budget(tasks=2, solve_share=0.0, seed=11)

@@ -2,7 +2,7 @@
 switching frequency, the source decision and the range on the battery."""
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from conftest import EXAMPLES
 from pzc.analysis.power.gait import gait_report
 from tests.test_language_errors import one, where

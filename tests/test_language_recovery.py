@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import pzc.api as api
+import pzc.pipeline as api
 from conftest import run_cli
 from pzc.cli import main
 from pzc.task.from_modes import mode_task

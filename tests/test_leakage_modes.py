@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import pzc.api
+import pzc.pipeline
 from pzc import cli
 from pzc.solvers import SolveOptions, get_backend
 from pzc.task.recovery import RecoveryLoop
@@ -93,7 +93,7 @@ task short {
 
 
 def spec(leakage: str | None = "2 MOhm"):
-    return pzc.api.loads(SPEC.replace("LEAK", f"leakage {leakage}" if leakage else ""), "leak.pzs")
+    return pzc.pipeline.loads(SPEC.replace("LEAK", f"leakage {leakage}" if leakage else ""), "leak.pzs")
 
 
 def test_supply_ground_mode_circuit_gives_the_case1_number():
@@ -101,8 +101,8 @@ def test_supply_ground_mode_circuit_gives_the_case1_number():
     on-off circuit and must cost the same: 2 chargings (C·Vs² each) plus 8 samples held
     at 20 V (Vs²/R·Ts = 20 nJ each) = 960 nJ; without leakage both are 800 nJ."""
     leaky, ideal = spec(), spec(None)
-    r1 = pzc.api.compile(leaky, "case1", backend="enumerate")
-    r2 = pzc.api.compile(leaky, "case2", backend="enumerate")
+    r1 = pzc.pipeline.compile(leaky, "case1", backend="enumerate")
+    r2 = pzc.pipeline.compile(leaky, "case2", backend="enumerate")
     assert r1.sequence == r2.sequence
     held = sum(v == VS for v in r2.input_V)
     by_hand = r2.charges * C * VS**2 + held * VS**2 / R * TS
@@ -112,12 +112,12 @@ def test_supply_ground_mode_circuit_gives_the_case1_number():
     assert r2.objective == pytest.approx(r1.objective, rel=1e-12)
     assert r2.checked and r2.status == "optimal"
     for name in ("case1", "case2"):
-        assert pzc.api.compile(ideal, name, backend="enumerate").energy_J == pytest.approx(800e-9, rel=1e-12)
+        assert pzc.pipeline.compile(ideal, name, backend="enumerate").energy_J == pytest.approx(800e-9, rel=1e-12)
 
 
 def test_milp_and_dp_agree_on_the_hold_energy():
     """The MILP's energy pass counts the same hold: HiGHS and the exact DP prove 960 nJ."""
-    compiled = pzc.api.build(spec(), "case2")
+    compiled = pzc.pipeline.build(spec(), "case2")
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
     dp = get_backend("enumerate").solve(None, compiled.discrete, SolveOptions())
     scale = compiled.lowered.ir.scaling
@@ -164,7 +164,7 @@ def test_recovery_circuit_with_leakage_matches_a_hand_simulation():
     """The exact DP's optimum on the seven-mode circuit lets u float (and discharge);
     its energy, node voltages and final state equal the hand simulation, the
     independent check passes, and the energy is above the leakage-free optimum."""
-    res = pzc.api.compile(spec(), "short", backend="enumerate")
+    res = pzc.pipeline.compile(spec(), "short", backend="enumerate")
     assert res.status == "optimal" and res.checked
     circuit, energy = hand_run(res.sequence)
     np.testing.assert_allclose(res.circuit_V, circuit, rtol=0, atol=1e-9)
@@ -176,7 +176,7 @@ def test_recovery_circuit_with_leakage_matches_a_hand_simulation():
     assert res.final["theta"] == pytest.approx(theta, abs=1e-9)
     assert res.final["omega"] == pytest.approx(omega, abs=1e-6)
     assert any("leakage 2e+06 Ohm on node u" in n and "0.951229" in n for n in res.notes)
-    ideal = pzc.api.compile(spec(None), "short", backend="enumerate")
+    ideal = pzc.pipeline.compile(spec(None), "short", backend="enumerate")
     assert ideal.energy_J == pytest.approx(400e-9, rel=1e-12) and ideal.energy_J < res.energy_J
 
 
@@ -184,7 +184,7 @@ def test_recovery_circuit_with_leakage_matches_a_hand_simulation():
 def test_recovery_circuit_milp_proves_the_dp_optimum():
     """HiGHS on the lowered MILP (its big-M bounds from the decaying maps) reaches the
     DP's 420 nJ on the floating-node task."""
-    compiled = pzc.api.build(spec(), "short")
+    compiled = pzc.pipeline.build(spec(), "short")
     from pzc.lower.passes.scaling import unscale_objective
 
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
@@ -194,11 +194,11 @@ def test_recovery_circuit_milp_proves_the_dp_optimum():
 def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
     """The OSQP heuristic's recount and the closed loop without disturbance reproduce the
     open-loop energy with the hold cost (they use the task's maps and step energy)."""
-    res = pzc.api.compile(spec(), "case2", backend="osqp")
+    res = pzc.pipeline.compile(spec(), "case2", backend="osqp")
     assert res.checked and res.energy_J == pytest.approx(960e-9, rel=1e-9)
     from pzc.analysis.receding_modes import run_receding_modes
 
-    loop = run_receding_modes(pzc.api.build(spec(), "short"))
+    loop = run_receding_modes(pzc.pipeline.build(spec(), "short"))
     assert loop.closed.energy_J == pytest.approx(420e-9, rel=1e-12) == loop.open.energy_J
     np.testing.assert_allclose(loop.closed_nodes[1:], hand_run([loop.levels[m] for m in loop.closed.levels])[0],
                                atol=1e-9)
@@ -207,7 +207,7 @@ def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
 def test_leaky_node_held_at_another_constant_is_refused_with_its_position():
     text = SPEC.replace("LEAK", "leakage 2 MOhm").replace("mode w5 hold    { }", "mode w5 hold    { u = 5 V }")
     with pytest.raises(PzcError) as exc:
-        pzc.api.build(pzc.api.loads(text, "leak.pzs"), "short")
+        pzc.pipeline.build(pzc.pipeline.loads(text, "leak.pzs"), "short")
     d = exc.value.first
     assert "mode 'w5' holds node 'u' at 5 V from a source that is neither the supply nor ground" in d.message
     line = text.splitlines().index("    mode w5 hold    { u = 5 V }") + 1
@@ -227,9 +227,9 @@ def test_cli_json_reports_the_hold_energy(tmp_path, capsys):
 def test_dynamic_leaky_example_loses_storage_voltage():
     """examples/recovery_dynamic.pzs: Table 3.2's 3 GΩ costs the storage 3.7 mV
     (16.2386 V ideal, the thesis's 16.24 V) and one held sample (13.3 pJ)."""
-    spec = pzc.api.load("examples/recovery_dynamic.pzs")
-    leaky = pzc.api.compile(spec, "dynamic_leaky", backend="enumerate")
-    ideal = pzc.api.compile(spec, "dynamic", backend="enumerate")
+    spec = pzc.pipeline.load("examples/recovery_dynamic.pzs")
+    leaky = pzc.pipeline.compile(spec, "dynamic_leaky", backend="enumerate")
+    ideal = pzc.pipeline.compile(spec, "dynamic", backend="enumerate")
     assert leaky.status == ideal.status == "optimal" and leaky.checked and ideal.checked
     assert ideal.objective == pytest.approx(16.2386, abs=5e-5)
     assert leaky.objective == pytest.approx(16.23485, abs=5e-6)

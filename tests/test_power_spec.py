@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from conftest import EXAMPLES, run_cli
 from pzc.analysis.power.from_spec import report
 from pzc.semantic.analyser import analyse

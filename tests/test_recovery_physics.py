@@ -23,7 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.task.automaton import level_voltages
 from pzc.task.from_modes import mode_task
 from pzc.task.recovery import NotUnderdamped, RecoveryLoop, fixed_levels

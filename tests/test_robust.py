@@ -8,7 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc
+import pzc.pipeline as api
 from conftest import EXAMPLES, run_cli
 from pzc.analysis.robust import run_robust, worst_cases
 from pzc.analysis.robust_family import batch_zoh, family_for, physical_batch
@@ -163,7 +164,7 @@ def test_tolerance_bracket_json_says_which_end_is_a_bound():
     """+-0.005 rad against a +-10 % gain spread: infeasible in round 2; the bisection
     proves 4x infeasible (the lower bound for the whole box) and finds 4.011x enough for
     the worst cases found."""
-    bracket = api.compile(api.loads(TIGHT), "tight").robust["tolerance_bracket"]
+    bracket = pzc.compile(api.loads(TIGHT), "tight").robust["tolerance_bracket"]
     assert bracket["infeasible_at"] == bracket["lower_bound_for_the_box"] == 4.0
     assert bracket["feasible_at"] == pytest.approx(4 * 2 ** (1 / 256), rel=1e-12)
     assert bracket["cut_short"] is None and bracket["node_budget_per_solve"] == 20_000
@@ -176,7 +177,7 @@ def test_tolerance_bracket_cut_by_the_safety_net_says_so(tmp_path, monkeypatch, 
     from pzc.cli import main
 
     _slow_machine(monkeypatch, 10 * DIAGNOSIS_SAFETY_S)
-    robust = api.compile(api.loads(TIGHT), "tight").robust
+    robust = pzc.compile(api.loads(TIGHT), "tight").robust
     assert robust["status"] == "infeasible"
     assert robust["tolerance_bracket"]["infeasible_at"] == 1.0
     assert robust["tolerance_bracket"]["feasible_at"] is None is robust["tolerance_scale"]
@@ -242,7 +243,7 @@ actuator leg { inertia 1.4e-12 kg*m^2 +- 10 %  damping 3.4e-11 N*m*s/rad
 circuit onoff { supply 20 V level off 0 V level on 20 V off -> on charge on -> off drain }
 task r { actuator leg circuit onoff sample 0.1 ms horizon 1 ms
          final theta 0.2 rad +- 0.05 rad minimize error robust }""")
-    result = api.compile(spec, "r", backend="osqp")
+    result = pzc.compile(spec, "r", backend="osqp")
     assert result.ok and result.robust["status"] == "robust"
     assert result.robust["monte_carlo"]["inside"] == 500
     assert result.solver == "bnb" and result.status == "optimal"

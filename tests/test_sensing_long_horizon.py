@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.step_one import solve_step_one
 from pzc.solvers.highs_oa import OuterApproximation

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.analysis.sensing import section_4_4
 from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.onoff import onoff_closed_loop

@@ -4,7 +4,7 @@ finished). The integrated final state must still equal the ZOH recursion's."""
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.analysis.simulate import STIFF_STEPS, integrate, recursion
 
 STIFF = """

@@ -18,12 +18,12 @@ import pytest
 import pzc
 from mode_tasks import random_mode_task
 from test_conformance_spec import spec_text
-from pzc import api_modes
+from pzc import certify, pipeline
 from pzc.solvers import SolveOptions
 from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
 from pzc.cli import main
 from pzc.ir import Solution, Status
-from pzc.report import _status, check_failure_message
+from pzc.report.result import _status, check_failure_message
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 TWO, TABLE33 = EXAMPLES / "two_actuators.pzs", EXAMPLES / "table33.pzs"
@@ -135,7 +135,7 @@ def test_milp_and_dp_agree_on_an_optimum_of_zero(solver, proved):
     cert = solve_modes(task)
     assert cert.status is Status.OPTIMAL and cert.objective == 0.0
     milp = Solution(Status.OPTIMAL, objective=proved, bound=proved, solver=solver)
-    sol, modes, info = api_modes._combine(task, milp, cert.levels, cert, "", "test")
+    sol, modes, info = certify.combine(task, milp, cert.levels, cert, "", "test")
     assert sol.status is Status.OPTIMAL and "disagreement" not in info
     assert info["proved_by"] == f"{solver} and {SOLVER_NAME}"
 
@@ -144,7 +144,7 @@ def test_a_real_disagreement_is_still_an_error():
     task = _zero_optimum_task()
     cert = solve_modes(task)
     milp = Solution(Status.OPTIMAL, objective=0.5, bound=0.5, solver="highs")
-    sol, _, info = api_modes._combine(task, milp, cert.levels, cert, "", "test")
+    sol, _, info = certify.combine(task, milp, cert.levels, cert, "", "test")
     assert sol.status is Status.ERROR
     assert info["disagreement"] == "the MILP proved 0.5, the exact DP 0"
 
@@ -153,8 +153,9 @@ def test_zero_optimum_task_end_to_end_is_optimal():
     task = _zero_optimum_task()
     from pzc.lower.modes import lower_modes
 
-    compiled = SimpleNamespace(discrete=task, lowered=lower_modes(task), lowering_note="")
-    sol, _, info = api_modes.solve(compiled, "highs", SolveOptions())
+    compiled = SimpleNamespace(switched=task, lowered=lower_modes(task), lowering_note="")
+    sol, _ = pipeline.solve(compiled, "highs", SolveOptions())
+    info = sol.info["certificate"]
     assert sol.status is Status.OPTIMAL and info["exact"]["objective"] == 0.0
     assert abs(sol.objective) <= 1e-9
 
@@ -162,7 +163,7 @@ def test_zero_optimum_task_end_to_end_is_optimal():
 # ------------------------------------------------- messages that match what ran
 
 def test_a_certificate_out_of_budget_in_a_highs_run_does_not_advise_highs(monkeypatch, tmp_path):
-    monkeypatch.setattr(api_modes, "CERTIFICATE_MAX_EXPANDED", 100)
+    monkeypatch.setattr(certify, "CERTIFICATE_MAX_EXPANDED", 100)
     r = pzc.compile(pzc.load(short_task(tmp_path)), backend="highs")
     assert r.status == "optimal" and r.certificate["proved_by"] == "highs"
     reason = r.certificate["exact"]["reason"]
@@ -210,7 +211,7 @@ def test_certificate_is_the_same_under_a_slow_clock(monkeypatch):
 
 def test_the_safety_time_limit_is_named_when_it_cuts_the_certificate_short(monkeypatch, tmp_path):
     spec = pzc.load(short_task(tmp_path))
-    _fake_clock(monkeypatch, api_modes.SAFETY_TIME_LIMIT_S / 3)
+    _fake_clock(monkeypatch, certify.SAFETY_TIME_LIMIT_S / 3)
     r = pzc.compile(spec, backend="highs")
     reason = r.certificate["exact"]["reason"]
     assert reason.startswith("search cut short by the safety time limit (600 s; no "

@@ -12,7 +12,7 @@ import pytest
 
 from conftest import EXAMPLES
 from pzc.analysis.simulate import sequence_cost
-from pzc.api import load
+from pzc.pipeline import load
 from pzc.ir.text import to_text
 from pzc.lower.levels import lower
 from pzc.semantic import model

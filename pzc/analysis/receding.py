@@ -6,7 +6,7 @@ applied, and so on to the end. The open-loop optimum applied to the same disturb
 plant is the comparison. The plant sees u(k) + d (a constant input offset in volts)
 and x(k+1) = A x(k) + B (u(k) + d) + w(k), w(k) Gaussian with a given std per state.
 
-Re-solves reuse the compiled IR (:func:`pzc.api.build` once), never the text: the
+Re-solves reuse the compiled IR (:func:`pzc.pipeline.build` once), never the text: the
 lowering is linear, so for the condensed dynamics (eq 2.7) a measured state only shifts
 the final rows by S·A^(N-k)·(x_meas(k) - x_pred(k)), where x_pred(k) is the nominal
 state under the applied inputs, and the past is fixed through the bounds of the level
@@ -33,6 +33,7 @@ from pzc.analysis.simulate import BOX_SLACK, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
 from pzc.lower.passes.scaling import unscale_x
 from pzc.ir import IRModel, VarKind
+from pzc.task.from_levels import is_level_task
 
 #: Back ends that translate the IR (the re-solves are bound changes on the IR).
 IR_BACKENDS = ("highs", "pyomo", "cvxpy")
@@ -164,7 +165,7 @@ class RecedingModel:
 
 def receding_model(compiled) -> RecedingModel:
     """Prepare a compiled on-off task for re-solves (condensed dynamics only)."""
-    if compiled.is_modes or compiled.lowered is None:
+    if not is_level_task(compiled.switched) or compiled.lowered is None:
         raise ValueError("receding horizon works on circuits with fixed levels (on-off, Case 1)")
     if compiled.discrete.objective == "error" or not all(r.is_box for r in compiled.discrete.final):
         raise ValueError("receding horizon re-solves final boxes with a linear objective; "

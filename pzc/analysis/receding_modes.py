@@ -54,6 +54,7 @@ from pzc.analysis.simulate import BOX_SLACK
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.enumerate import final_tolerance
 from pzc.solvers.enumerate_modes import SOLVER_NAME, solve_modes
+from pzc.task.from_levels import is_level_task
 from pzc.task.switched import ModeTask
 from pzc.ir import Status
 
@@ -256,7 +257,7 @@ class ModeStepSolver:
     backend = SOLVER_NAME
 
     def __init__(self, compiled, options: SolveOptions = SolveOptions()):
-        if not compiled.is_modes:
+        if is_level_task(compiled.switched):
             raise ValueError("ModeStepSolver needs a task on a circuit with nodes and modes")
         self.task: ModeTask = compiled.discrete
         self.mech = mechanics(self.task)

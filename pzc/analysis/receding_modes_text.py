@@ -33,7 +33,7 @@ class ModeTextStepSolver(ModeStepSolver):
                              "determine its state")
 
     def remaining(self, past: Sequence[int], c_prev: np.ndarray, x_meas: np.ndarray) -> ModeTask:
-        import pzc.api as api
+        import pzc.pipeline as api
 
         task, spec = self.task, self.compiled.spec
         k = len(past)

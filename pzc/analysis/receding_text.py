@@ -77,7 +77,7 @@ class TextStepSolver:
                              "(a transfer function without zeros)")
 
     def solve(self, past: Sequence[int], shift: np.ndarray, x_meas: np.ndarray):
-        import pzc.api as api
+        import pzc.pipeline as api
         from pzc.analysis.receding import StepSolver
 
         t0 = time.perf_counter()

@@ -29,6 +29,7 @@ from pzc.analysis.robust_family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions
 from pzc.ir import Status
+from pzc.task.from_levels import is_level_task
 
 ROBUST_BACKENDS = ("highs", "pyomo", "cvxpy")
 
@@ -71,7 +72,7 @@ class RobustOutcome:
     sequence: Optional[np.ndarray]  # levels or modes of the last feasible round
     inputs: Optional[list]  # applied volts per load under ``sequence``
     solution: object  # pzc.ir.Solution the Result reports (the infeasible one when infeasible)
-    compiled: object  # the pzc.api.Compiled the Result is built on
+    compiled: object  # the pzc.pipeline.Compiled the Result is built on
     family: Family
     tolerance_scale: Optional[float] = None  # when infeasible: a common tolerance scale that suffices for the systems found (None: not found)
     note: str = ""
@@ -170,7 +171,7 @@ def _reported(solver):
     """The Compiled the Result is built on: with the scenario rows on fixed levels (its
     model size is the robust one; the check uses the nominal plant), the nominal task on
     a circuit with modes (whose check would otherwise list every worst case as a load)."""
-    return solver.nominal if solver.nominal.is_modes else solver.last_compiled
+    return solver.nominal if not is_level_task(solver.nominal.switched) else solver.last_compiled
 
 
 def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -> list:

@@ -20,6 +20,7 @@ from pzc.analysis.robust_family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower.levels import LoweringOptions, lower
+from pzc.task.from_levels import is_level_task
 from pzc.task.plant import Scenario
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status
@@ -42,7 +43,7 @@ DIAGNOSIS_SAFETY_S = 300.0
 class ScenarioSolver:
     def __init__(self, spec: model.Spec, task: model.Task, family: Family, backend: str,
                  solve_options: Optional[SolveOptions], lowering: LoweringOptions):
-        import pzc.api as api
+        import pzc.pipeline as api
 
         # osqp on a quadratic objective is the exact branch and bound over the IR, which
         # holds the scenario rows; on a linear one it is the penalty heuristic, which
@@ -60,7 +61,7 @@ class ScenarioSolver:
         self.lowering = self.nominal.options
         self.last_compiled = self.nominal
         self.last_infeasible = None  # (Compiled, Solution) of the last infeasible round
-        if self.nominal.is_modes and len(self.nominal.discrete.loads) != len(family.loads):
+        if not is_level_task(self.nominal.switched) and len(self.nominal.discrete.loads) != len(family.loads):
             raise PzcError(Diagnostic("E-usage", "robust design needs each actuator on one node only",
                                       task.span, expected="one `actuator NAME at NODE` line per actuator"))
 
@@ -79,7 +80,7 @@ class ScenarioSolver:
     def attempt(self, systems: list, scale: float, options: SolveOptions):
         """(True, (Solution, sequence, inputs)) | (False, None) when infeasible |
         (None, Solution) when the solver stopped without an answer (time limit)."""
-        import pzc.api as api
+        import pzc.pipeline as api
 
         compiled = self.compiled_for(systems, scale)
         sol, seq = api.solve(compiled, self.backend, options)
@@ -95,9 +96,9 @@ class ScenarioSolver:
 
     def compiled_for(self, systems: list, scale: float):
         """The nominal Compiled with the systems' final boxes added (tolerances × scale)."""
-        from pzc.api import Compiled
+        from pzc.pipeline import Compiled
 
-        if self.nominal.is_modes:
+        if not is_level_task(self.nominal.switched):
             return self._modes_compiled(systems, scale)
         d = self.nominal.discrete
         scenarios = tuple(Scenario(plant, x0, f"w{j + 1}")
@@ -109,8 +110,8 @@ class ScenarioSolver:
         return Compiled(self.spec, self.task, d, lowered, self.lowering, time.perf_counter() - t0)
 
     def _modes_compiled(self, systems: list, scale: float):
-        from pzc import api_modes
-        from pzc.api import Compiled
+        from pzc.pipeline import lower_task
+        from pzc.pipeline import Compiled
 
         mt = self.nominal.discrete
         loads = list(mt.loads)
@@ -122,14 +123,14 @@ class ScenarioSolver:
         loads = [replace(ld, final=replace_tolerances(ld.final, scale)) for ld in loads]
         mt = replace(mt, loads=tuple(loads))
         t0 = time.perf_counter()
-        lowered, note = api_modes.lower_or_reason(mt, self.lowering)
+        lowered, note = lower_task(mt, self.lowering)
         return Compiled(self.spec, self.task, mt, lowered, self.lowering, time.perf_counter() - t0,
                         note or "")
 
     def inputs(self, seq) -> list[np.ndarray]:
         """The volts each actuator sees per step under the sequence."""
         d = self.nominal.discrete
-        if self.nominal.is_modes:
+        if not is_level_task(self.nominal.switched):
             c = d.run(seq)
             return [c[:, load.node] for load in d.loads]
         return [d.voltages[np.asarray(seq, int)]]

@@ -41,6 +41,10 @@ CAPABILITIES = {
     "exact": "proves its answers: `optimal` and `infeasible` are certificates, never a guess",
     "relaxation": "solves continuous relaxations and rounds them: answers are `feasible` at best",
     "task": "works on the task's structure (levels, modes, automaton), not on the IR alone",
+    # added for pzc.pipeline, which routes by capability and never by name: a heuristic's
+    # answer is its own (checked, `feasible` at best), no certificate replaces it
+    "heuristic": "answers for itself by a heuristic on the task (it reports its own gap); "
+                 "no exact certificate replaces its answer",
 }
 
 

@@ -427,7 +427,7 @@ class OuterApproximation:
                 "residuals": self.r, "gap": float(max(gap, 0.0)), "eta_rescales": self.rescales,
                 "gap_floor": float(self._gap_floor() * self.exact.obj),  # physical units
                 # physical units (the Solution's objective and bound are scaled, like
-                # every MILP back end's, and unscaled by pzc.api.solve)
+                # every MILP back end's, and unscaled by pzc.pipeline.solve)
                 "upper_bound": float(self.ub_value * self.exact.obj),
                 # HiGHS's bound can pass UB within the tolerance: then UB is the bound
                 "lower_bound": float(min(self.lb_value, self.ub_value) * self.exact.obj),

@@ -112,7 +112,7 @@ def reference_wanted(backend: "OsqpBackend", options: SolveOptions) -> bool:
 class OsqpBackend:
     name = "osqp"
     description = "relaxed penalty method (thesis 2.3.1) on OSQP, rounded: a heuristic"
-    capabilities = frozenset({"integer", "quadratic", "relaxation", "task"})
+    capabilities = frozenset({"integer", "quadratic", "relaxation", "task", "heuristic"})
     requires = ("osqp",)
     default_solver = "improved"
 

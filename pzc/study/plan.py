@@ -237,7 +237,7 @@ def plan(spec_path: Union[str, Path], variations: Sequence[str], task: Optional[
 
 def _pick_task(base: model.Spec, task: Optional[str], varied: list[Variation]) -> str:
     """--task, else the one task the variations name, else the first task."""
-    from pzc.api import pick_task
+    from pzc.pipeline import pick_task
 
     if task is None:
         named = list(dict.fromkeys(v.target.block_name for v in varied if v.target.block_kind == "task"))

@@ -1,7 +1,7 @@
 """Running a study's points: inline, on a local Dask cluster of processes, or on an
 existing Dask scheduler; one flat row per point.
 
-Each point is one ``pzc.api.compile`` call. Its row holds the varied values (in SI
+Each point is one ``pzc.compile`` call. Its row holds the varied values (in SI
 under the path, as written under ``PATH.given``), the result's headline numbers, the
 average power over the horizon, and every numeric field the Result has (scalars, and
 dicts of scalars flattened to ``name.key``), so fields added to Result later appear
@@ -78,7 +78,7 @@ def result_row(result) -> dict:
 
 def run_point(point: Point, config: RunConfig) -> dict:
     """Solve one point; never raises (a failure becomes a row with status 'error')."""
-    from pzc.api import compile as compile_task
+    from pzc import compile as compile_task  # routes robust tasks (thesis Fig 2.8)
     from pzc.solvers.quiet import fd_stdout_to_stderr
     from pzc.diagnostics import PzcError
 

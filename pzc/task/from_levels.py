@@ -107,3 +107,12 @@ def as_discrete(t: SwitchedTask) -> DiscreteTask:
         capacitance=actuator.capacitance, leakage=actuator.leakage, supply=t.supply,
         actuator=actuator.name, circuit=t.circuit, energy_convention=t.energy_convention,
         scenarios=scenarios, spans=dict(t.spans))
+
+
+def is_level_task(t: SwitchedTask) -> bool:  # bridge: goes with DiscreteTask
+    """Was ``t`` built from a level circuit (:func:`level_task`: every mode a constant
+    ``level`` mode), so that :func:`as_discrete` can take it? Not the same as
+    ``is_finite_state``: a mode circuit with only charge and drain modes has A_m = 0
+    too, but keeps its energy in the state part W and its mode graph has no level
+    voltages, so until the two lowering chains merge it takes the circuit path."""
+    return t.is_finite_state and all(m.kind == "level" for m in t.modes)

@@ -2,7 +2,7 @@
 
 Two kinds of file, both written by :func:`pzc.ir.text.to_text`:
 
-- ``<example>.<task>.ir``: every task of ``examples/*.pzs`` built by ``pzc.api.build``
+- ``<example>.<task>.ir``: every task of ``examples/*.pzs`` built by ``pzc.pipeline.build``
   with the default lowering options (what ``pzc compile --emit x.ir`` writes). A task
   no MILP can express records its lowering note as ``<example>.<task>.note``.
 - ``pass.<family>.<label>.ir``: one reformulation pass on a small model
@@ -29,14 +29,14 @@ SMALL = GOLDEN / "small"
 @lru_cache(maxsize=1)
 def example_specs() -> tuple:
     """(file stem, analysed spec) of every example, parsed once per test session."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     return tuple((path.stem, api.load(path)) for path in sorted(EXAMPLES.glob("*.pzs")))
 
 
 def example_goldens() -> dict[str, str]:
     """``<example>.<task>.ir`` (or ``.note``) for every task of every example."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.ir.text import to_text
 
     out = {}
@@ -88,7 +88,7 @@ MODE_CHAINS = (
 
 def _level_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a fixed-level chain."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.task.discretize import plant_for
     from pzc.lower.levels import LoweringOptions, lower, pass_chain
     from pzc.task.from_levels import initial_state
@@ -108,7 +108,7 @@ def _level_start(chain: Chain):
 
 def _mode_start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a mode-circuit chain."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.task.bounds import mode_bounds
     from pzc.lower.modes import ModeLoweringOptions, lower_modes, mode_pass_chain
     from pzc.lower.passes.base import Lowered

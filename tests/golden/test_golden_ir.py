@@ -5,7 +5,7 @@ module's docstring): every variable with its kind, bounds and column scale, ever
 with its coefficients (``%.12g``) and row scale, the objective, the passes. What the
 files are and which model each comes from: ``golden_ir.py``.
 
-- ``<example>.<task>.ir``: ``pzc.api.build`` of every task of ``examples/*.pzs`` with the
+- ``<example>.<task>.ir``: ``pzc.pipeline.build`` of every task of ``examples/*.pzs`` with the
   default lowering options (``<example>.<task>.note``: the lowering note of a task no
   MILP expresses).
 - ``pass.<family>.<label>.ir``: one pass on ``small/levels.pzs`` or ``small/modes.pzs``,

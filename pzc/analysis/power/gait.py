@@ -16,7 +16,7 @@ from .from_spec import report
 
 
 def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> dict:
-    import pzc.api as api
+    import pzc as api
 
     solved = {name: api.compile(spec, name, backend) for name in dict.fromkeys(gait.moves)}
     failed = [n for n, r in solved.items() if not r.ok]

@@ -101,7 +101,7 @@ def solve_kdtree(discrete, plant) -> Solution:
 def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
     """Step 1 on the route ``backend`` names, or on the fastest exact one (``auto``).
     Raises :class:`StepOneFailed` when an explicitly chosen route cannot take the task."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.solvers import BackendRefused, BackendUnavailable
 
     discrete = compiled.discrete

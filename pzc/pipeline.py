@@ -1,0 +1,378 @@
+"""The pipeline: spec -> SwitchedTask -> IR -> solve -> invert -> certify -> check -> Result.
+
+    import pzc
+    spec = pzc.load("examples/table21_loose.pzs")
+    result = pzc.compile(spec, task="loose", backend="highs")
+    print(result.energy_J, result.sequence)
+    print(result.to_json())
+
+One path for every circuit (thesis Cases 1 and 2): :func:`build` turns the task into a
+:class:`~pzc.task.switched.SwitchedTask` and lowers it, :func:`solve` runs one back end
+(chosen by what it declares, ``pzc.solvers.base.CAPABILITIES``, never by its name) and
+maps its answer back to a mode sequence in physical units, :mod:`pzc.certify` adds the
+exact DP's certificate where its policy asks for one, and :func:`finish` hands the
+independent check and the diagnosis to the report as data. Robust tasks run the design
+loop of thesis Fig 2.8 on top of this module (``pzc.compile`` routes them).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from pzc import certify
+from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
+from pzc.ir import Solution, Status
+from pzc.lower.levels import LoweringOptions
+from pzc.lower.passes.base import Lowered
+from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.report import Checked, Lowering, Result, build_result
+from pzc.semantic import model
+from pzc.semantic.analyser import analyse
+from pzc.solvers import BackendRefused, SolveOptions, get_backend
+from pzc.task.from_levels import as_discrete, from_discrete, is_level_task, level_task
+from pzc.task.plant import DiscreteTask
+from pzc.task.switched import SwitchedTask
+
+
+# ------------------------------------------------------------------------- input
+def load(path: str | Path) -> model.Spec:
+    """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
+    from pzc.grammar.source import read
+
+    path = Path(path)
+    try:
+        source = read(path)
+    except OSError as exc:
+        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+                                  help="check the file name")) from None
+    return loads(source, str(path))
+
+
+def loads(source: str, file: str = "<string>") -> model.Spec:
+    """Check .pzs text given as a string."""
+    t0 = time.perf_counter()
+    spec = analyse(source, file)
+    return replace(spec, parse_s=time.perf_counter() - t0)
+
+
+def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
+    """The task called ``name`` (or the first one); unknown names raise with suggestions."""
+    if not spec.tasks:
+        raise PzcError(Diagnostic("E-missing-field", "the file declares no task", _whole_file(spec),
+                                  expected="a `task NAME { ... }` block"))
+    if name is None:
+        return next(iter(spec.tasks.values()))
+    if name not in spec.tasks:
+        hint = suggest(name, spec.tasks) or "tasks in this file: " + ", ".join(spec.tasks)
+        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}'", _whole_file(spec),
+                                  text=name, expected="one of: " + ", ".join(spec.tasks),
+                                  help=hint))
+    return spec.tasks[name]
+
+
+def _whole_file(spec: model.Spec) -> Span:
+    """The spec's file without a position (rendered as the file name alone)."""
+    return Span(spec.file, 0, 0, 0, 0)
+
+
+# ------------------------------------------------------------------------- build
+@dataclass(frozen=True)
+class Compiled:
+    """A task built as a SwitchedTask and lowered to the IR, ready for any back end;
+    reusable across solves. ``lowered`` is None when no MILP can express the objective
+    (eq 3.12 on a dynamic circuit: ``lowering_note`` says why; the exact DP still can)."""
+
+    spec: model.Spec
+    task: model.Task
+    switched: SwitchedTask
+    lowered: Optional[Lowered]
+    options: LoweringOptions
+    compile_s: float
+    lowering_note: str = ""
+
+    def __post_init__(self):
+        if isinstance(self.switched, DiscreteTask):  # bridge: goes with DiscreteTask
+            object.__setattr__(self, "switched", from_discrete(self.switched))
+
+    @cached_property
+    def discrete(self):  # bridge: goes with DiscreteTask
+        """The older task type, for the code that has not moved to SwitchedTask yet: the
+        DiscreteTask the level chain lowered for a level task, else the switched task."""
+        if not is_level_task(self.switched):
+            return self.switched
+        return self.lowered.task if self.lowered is not None else as_discrete(self.switched)
+
+
+def build(spec: model.Spec, task: Optional[str] = None,
+          options: LoweringOptions = LoweringOptions()) -> Compiled:
+    """Discretise, build the switched task and lower it to the (scaled) IR."""
+    t = pick_task(spec, task)
+    t0 = time.perf_counter()
+    switched = switched_task(spec, t)
+    options = options.resolved(modes=not is_level_task(switched))
+    lowered, note = lower_task(switched, options)
+    _check_numbers(spec, t, lowered)
+    return Compiled(spec, t, switched, lowered, options, time.perf_counter() - t0, note)
+
+
+def switched_task(spec: model.Spec, t: model.Task) -> SwitchedTask:
+    """The task as a SwitchedTask: a level circuit's levels become constant modes
+    (pzc.task.from_levels), a mode circuit's modes keep their maps (pzc.task.from_modes)."""
+    if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
+        from pzc.task.from_modes import ModeBuildError, mode_task
+
+        try:
+            return mode_task(spec, t)
+        except ModeBuildError as exc:
+            raise PzcError(Diagnostic("E-value", str(exc), exc.span, text=span_text(spec.source, exc.span),
+                                      expected=exc.expected)) from None
+    # the semantic stage has refused what the automaton and the plant cannot express
+    # (computed-level cycles, an overdamped loop, a start a transfer function cannot
+    # take, a resampling without a real equivalent): Semantic.models_fit
+    with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
+        return level_task(spec, t)
+
+
+def lower_task(task: SwitchedTask, options: LoweringOptions) -> tuple[Optional[Lowered], str]:
+    """(Lowered, "") or (None, why the MILP back ends cannot take the task)."""
+    if is_level_task(task):
+        from pzc.lower.levels import lower
+
+        with np.errstate(all="ignore"):
+            return lower(as_discrete(task), options), ""  # bridge: goes with DiscreteTask
+    from pzc.lower.modes import ModeLoweringOptions, NotLinearisable, lower_modes
+
+    mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
+                                       products=options.products, scale=options.scale)
+    try:
+        return lower_modes(task, mode_options), ""
+    except NotLinearisable as exc:
+        return None, str(exc)
+
+
+def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) -> None:
+    """Refuse a model whose numbers no solver takes (e.g. an inertia of 1e19 kg*m^2 makes
+    final-box rows of 1e31 after scaling) instead of handing it to one."""
+    problem = lowered.ir.numeric_problem() if lowered is not None else ""
+    if problem:
+        span = t.span
+        raise PzcError(Diagnostic(
+            "E-range", f"task '{t.name}' gives a model with {problem}", span,
+            text=span_text(spec.source, span), expected="physical values whose model solvers can represent",
+            help="check the magnitudes and units of the actuator and circuit values this task uses"))
+
+
+# ------------------------------------------------------------------------- solve
+def solve(compiled: Compiled, backend: str = "highs",
+          options: SolveOptions = SolveOptions()) -> tuple[Solution, Optional[np.ndarray]]:
+    """Run one back end; returns its Solution (objective and bound in physical units) and
+    the decoded mode sequence (level indices on a level circuit).
+
+    Where :func:`pzc.certify.wanted` asks for it, the Solution's ``info["certificate"]``
+    says which solver proved optimality (see :mod:`pzc.certify`)."""
+    be = get_backend(backend)
+    if not certify.wanted(compiled.switched):
+        sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
+        sol, sequence, _ = _invert(compiled, sol)
+        return sol, sequence
+    sol, sequence, cert = _solve_certified(compiled, be, backend, options)
+    sol.info["certificate"] = cert
+    return sol, sequence
+
+
+def _invert(compiled: Compiled, sol: Solution) -> tuple[Solution, Optional[np.ndarray], Optional[np.ndarray]]:
+    """(Solution in physical units, mode sequence, circuit state or None): a structured
+    back end's own sequence, or the one decoded from the unscaled IR values."""
+    lowered, sequence, state = compiled.lowered, sol.levels, None
+    if sol.x is None:
+        return sol, sequence, state
+    if sol.status.has_solution:
+        x = unscale_x(lowered.ir.scaling, sol.x)
+        if is_level_task(compiled.switched):
+            from pzc.lower.levels import decode_levels
+
+            sequence = sequence if sequence is not None else decode_levels(lowered, x)
+        else:
+            from pzc.lower.modes import decode_modes, decode_state
+
+            sequence, state = decode_modes(lowered, x), decode_state(lowered, x)
+    scaling = lowered.ir.scaling
+    sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
+                  bound=unscale_objective(scaling, sol.bound))
+    return sol, sequence, state
+
+
+def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions):
+    """(Solution, sequence, certificate dict) on a task the certificate policy covers. A
+    heuristic answers for itself, an exact structured back end alone; an IR back end is
+    certified by the exact DP first (pzc.certify), or replaced by it when no MILP can
+    express the task."""
+    if "heuristic" in be.capabilities:
+        return _heuristic(compiled, be, backend, options)
+    if "task" in be.capabilities:
+        return _exact_alone(compiled, be, backend, options)
+    if compiled.lowered is None:  # eq 3.12 on a dynamic circuit: only the exact DP applies
+        return _only_exact(compiled, backend, options)
+    task = compiled.switched
+    cert, why_not = certify.before_milp(task, options)
+    milp_options, milp_limit = certify.milp_limits(options, cert)
+    sol, sequence, state = _invert(compiled, be.solve(compiled.lowered.ir, task, milp_options))
+    sol.info["state"] = state
+    return certify.combine(task, sol, sequence, cert, why_not, milp_limit)
+
+
+def _exact_alone(compiled: Compiled, be, backend: str, options: SolveOptions):
+    """An exact structured back end (``--backend enumerate``) answers alone; its refusal
+    says what else could."""
+    try:
+        sol = be.solve(None, compiled.switched, options)
+    except BackendRefused as exc:
+        raise BackendRefused(f"{certify.why_stopped(exc, options)}. {_advice(compiled, exc)}") from None
+    info = {"proved_by": certify.proved_by(sol), "milp": certify.not_used(f"--backend {backend}"),
+            "exact": certify.exact_info(sol)}
+    return sol, sol.levels, info
+
+
+def _advice(compiled: Compiled, exc: BackendRefused) -> str:
+    """What to do when the DP stopped, for what actually ran and what can run."""
+    ways = ["give it more time with --time-limit"] if getattr(exc, "by_clock", False) else []
+    ways.append("shorten the horizon")
+    if compiled.lowered is not None:
+        ways.insert(0, "use a MILP back end (`--backend highs`)")
+        text = _either(ways)
+        return text[0].upper() + text[1:]
+    ways.append("use `energy drawn` for a MILP")
+    return f"No MILP can express this task: {_either(ways)}"
+
+
+def _either(ways: list) -> str:
+    return ways[0] if len(ways) == 1 else ", ".join(ways[:-1]) + " or " + ways[-1]
+
+
+def _only_exact(compiled: Compiled, backend: str, options: SolveOptions):
+    """No MILP can express the task (eq 3.12 on a dynamic circuit): the exact DP alone,
+    with its full deterministic budget."""
+    from pzc.solvers.enumerate_modes import DEFAULT_MAX_EXPANDED
+
+    cert, stop = certify.exact(compiled.switched, options, DEFAULT_MAX_EXPANDED)
+    if cert is None:
+        raise BackendRefused(f"{compiled.lowering_note} The exact DP could not decide it either: "
+                             f"{certify.why_stopped(stop, options)}. {_advice(compiled, stop)}")
+    info = {"milp": {"status": "not applicable", "reason": compiled.lowering_note},
+            "exact": certify.exact_info(cert), "proved_by": certify.proved_by(cert),
+            "answer_from": cert.solver}
+    note = (f"{backend} cannot express this objective (eq 3.12 on a dynamic circuit is not "
+            f"linear); the exact DP solved it")
+    return replace(cert, message=note), cert.levels, info
+
+
+def _heuristic(compiled: Compiled, be, backend: str, options: SolveOptions):
+    """A heuristic back end (osqp's penalty method): no certificate replaces its answer;
+    the exact DP only gives its gap (``info["gap"]``). It refuses itself when there is
+    no IR (eq 3.12 on a dynamic circuit)."""
+    ir = compiled.lowered.ir if compiled.lowered is not None else None
+    sol = be.solve(ir, compiled.switched, options)
+    sequence = sol.levels if sol.status.has_solution else None
+    return sol, sequence, {"proved_by": None,
+                           "milp": certify.not_used(f"--backend {backend} (a heuristic answers for itself)"),
+                           "exact": certify.not_used("a heuristic's answer; its gap to the exact DP is in solver_info")}
+
+
+# ------------------------------------------------------------------------- finish
+def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = "highs",
+            solve_options: SolveOptions = SolveOptions(),
+            lowering: LoweringOptions = LoweringOptions(), diagnose: bool = True) -> Result:
+    """Compile, solve, re-verify by independent simulation and return the Result.
+
+    A task with a ``robust`` line needs the design loop of thesis Fig 2.8, which runs on
+    top of this module: ``pzc.compile`` routes it there, this function refuses it."""
+    if not isinstance(spec, model.Spec):
+        spec = load(spec)
+    t = pick_task(spec, task)
+    if t.robust is not None:
+        raise ValueError(f"task '{t.name}' has a robust line: use pzc.compile, which runs the "
+                         "robust design (pzc.api_robust.compile_robust)")
+    compiled = build(spec, t.name, lowering)
+    sol, sequence = solve(compiled, backend, solve_options)
+    return finish(compiled, backend, sol, sequence, diagnose)
+
+
+def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[np.ndarray],
+           diagnose: bool = True) -> Result:
+    """Check the sequence independently and assemble the Result (and a diagnosis)."""
+    task = compiled.switched
+    checked = None if sequence is None else check(task, sequence, sol.info.get("state"))
+    diagnosis = diagnose_infeasible(task) if diagnose and sol.status == Status.INFEASIBLE else None
+    return build_result(task, backend, sol, sequence, checked, lowering_summary(compiled), diagnosis,
+                        solve_timings(compiled, sol))
+
+
+def check(task: SwitchedTask, sequence, solver_state: Optional[np.ndarray] = None) -> Checked:
+    """The independent check of a sequence, as the report's data: costs recounted on the
+    mode graph, the plant integrated in physical units (pzc.analysis.simulate for a
+    level task, pzc.analysis.mode_check for a circuit)."""
+    if is_level_task(task):
+        from pzc.analysis.simulate import check_sequence, sequence_cost
+
+        d = as_discrete(task)  # bridge: goes with DiscreteTask
+        levels = np.asarray(sequence, int)
+        cost, c = sequence_cost(d, levels), check_sequence(d, levels)
+        return Checked(cost.energy_J, cost.charges, cost.switches, cost.legal, cost.illegal_step,
+                       d.voltages[levels].reshape(-1, 1), c.signals, c.final, c.inside, c.ok,
+                       c.method, error=c.error)
+    from pzc.analysis.mode_check import check_modes, next_step_power
+
+    cost, c = task.sequence_cost(sequence), check_modes(task, sequence, solver_state)
+    return Checked(cost["energy_J"], cost["charges"], cost["switches"], c.legal, -1, c.circuit,
+                   np.hstack(c.signals), c.final, c.inside, c.ok, c.method,
+                   state_deviation=c.state_deviation,
+                   next_step_power_W=next_step_power(task, c.circuit[-1]))
+
+
+def diagnose_infeasible(task: SwitchedTask) -> dict:
+    """Why an infeasible task is infeasible (reachable ranges, least tolerance factor,
+    shortest horizon): pzc.analysis.diagnose or diagnose_modes."""
+    if is_level_task(task):
+        from pzc.analysis.diagnose import diagnose_infeasible as diagnose_levels
+
+        return diagnose_levels(as_discrete(task))  # bridge: goes with DiscreteTask
+    from pzc.analysis.diagnose_modes import diagnose_modes
+
+    return diagnose_modes(task)
+
+
+def lowering_summary(compiled: Compiled) -> Lowering:
+    """How the task was compiled, as the Result reports it: the formulation (the level
+    chain's dynamics, or the circuit chain's products), the IR's coefficient range, the
+    discretisation notes and, on a mode circuit, its nodes, leakage and big-M bounds."""
+    task, o, lowered = compiled.switched, compiled.options, compiled.lowered
+    passes = list(lowered.ir.passes) if lowered is not None else []
+    coefficients = lowered.ir.coefficient_range() if lowered is not None else {}
+    notes = tuple(ld.plant.note for ld in task.actuators)
+    if is_level_task(task):
+        formulation = {"transitions": o.transitions, "dynamics": o.dynamics, "scaled": o.scale,
+                       "passes": passes}
+        return Lowering(formulation, coefficients, notes)
+    formulation = {"transitions": o.transitions, "products": o.products, "scaled": o.scale,
+                   "passes": passes}
+    if lowered is None:
+        formulation["milp"] = compiled.lowering_note
+    bounds = (lowered.layout["bounds"].summary()
+              if lowered is not None and "bounds" in lowered.layout else None)
+    return Lowering(formulation, coefficients, notes + tuple(task.leakage_notes()),
+                    tuple(task.node_names), bounds)
+
+
+def solve_timings(compiled: Compiled, sol: Solution) -> dict:
+    """The Result's ``timings``: the stages, plus ``reference_s`` when a heuristic back end
+    (osqp) also solved the task exactly for its optimality gap (outside ``solve_s``)."""
+    timings = {"parse_s": compiled.spec.parse_s,
+               "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
+    if "reference_s" in sol.info:
+        timings["reference_s"] = float(sol.info["reference_s"])
+    return timings

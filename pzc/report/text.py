@@ -1,0 +1,110 @@
+"""A Result as readable text: status, sequence, energy, final states against their boxes,
+who proved what and why a task is infeasible."""
+from __future__ import annotations
+
+import numpy as np
+
+from pzc.report.result import Result
+
+CONVENTION_TEXT = {"drawn": "drawn from the supply, C·Vs·Δu",
+                   "quadratic": "thesis eq 3.12, C·Δ(u²)"}
+
+
+def format_si(value: float, unit: str) -> str:
+    """Engineering notation: 4e-07 J -> '400 nJ'."""
+    if value == 0 or not np.isfinite(value):
+        return f"{value:g} {unit}"
+    prefixes = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, "u"), (1e-3, "m"), (1.0, "")]
+    scale, prefix = 1.0, ""
+    for s, p in prefixes:
+        if abs(value) >= s:
+            scale, prefix = s, p
+    return f"{value / scale:.4g} {prefix}{unit}"
+
+
+def render_text(result: Result) -> str:
+    """A readable report: status, sequence, energy, final states against their boxes."""
+    lines = [f"task {result.task}: {result.status}  (backend {result.backend}, "
+             f"solver {result.solver})"]
+    if result.message:
+        lines.append(f"  {result.message}")
+    if result.sequence:
+        lines.append(f"  sequence ({result.steps} steps of {format_si(result.sample_s, 's')}): "
+                     + " ".join(result.sequence))
+        lines.append(f"  input V: " + " ".join(f"{v:.6g}" for v in result.input_V))
+        for i, node in enumerate(result.circuit_nodes[1:], start=1):
+            lines.append(f"  {node} V: " + " ".join(f"{row[i]:.6g}" for row in result.circuit_V))
+        lines.append(f"  energy {format_si(result.energy_J, 'J')} ({CONVENTION_TEXT[result.energy_convention]}), "
+                     f"{result.charges} charging(s) from the supply, {result.switches} switch(es)")
+        if result.objective_unit == "switches":
+            lines.append(f"  objective: {result.objective:g} switches")
+        elif result.objective_unit == "V":
+            lines.append(f"  objective: {result.objective_name} = {result.objective:.6g} V")
+        elif result.error_terms and result.objective is not None:
+            lines.append(f"  objective: {result.objective_name} = {result.objective:.6g} "
+                         "(sum of w·(final - target)², SI, independent simulation)")
+        for key, label in (("average_power_W", "average power"), ("next_step_power_W",
+                           "power of the next steps (storage reused, thesis 3.3.4)")):
+            if key in result.metrics:
+                lines.append(f"  {label}: {format_si(result.metrics[key], 'W')}")
+        for name, unit in zip(result.signal_names, result.signal_units):
+            term = result.error_terms.get(name)
+            if term is not None and not term["box"]:
+                lines.append(f"  final {name} = {result.final[name]:.6g} {unit}  target "
+                             f"{term['target']:.6g}, weight {term['weight']:.4g}, term {term['term']:.4g}")
+            if name in result.targets:
+                lo, hi = result.targets[name]
+                val = result.final[name]
+                mark = "ok" if result.final_inside.get(name) else "OUTSIDE"
+                extra = f", target {term['target']:.6g}, term {term['term']:.4g}" if term else ""
+                lines.append(f"  final {name} = {val:.6g} {unit}  in [{lo:.6g}, {hi:.6g}]  {mark}{extra}")
+        lines.append(f"  checked: {'yes' if result.checked else 'NO'} ({result.check_method})")
+    info = result.solver_info
+    if "gap" in info and info.get("reference"):
+        lines.append(f"  {info.get('method', result.solver)} heuristic: {100 * info['gap']:.3g} % above the "
+                     f"optimum ({info['reference']})")
+    elif info.get("reference"):
+        why = "exact reference solve off" if info["reference"] == "off" else info["reference"]
+        lines.append(f"  {info.get('method', result.solver)} heuristic: optimality gap not computed ({why})")
+    if result.bounds and result.bounds.get("nodes"):
+        lines.append(bounds_line(result))
+    if result.certificate and result.certificate.get("proved_by"):
+        what = "infeasibility" if result.status == "infeasible" else "optimality"
+        lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
+    if result.diagnosis:
+        lines.append(render_diagnosis(result.diagnosis))
+    t = result.timings
+    lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
+                 f" solve {t.get('solve_s', 0):.3f} s"
+                 + (f" (+ exact reference {t['reference_s']:.3f} s)" if "reference_s" in t else ""))
+    return "\n".join(lines)
+
+
+def bounds_line(result: Result) -> str:
+    """Which M and m the products used (eq 3.19): derived boxes, or the naive range."""
+    products = result.formulation.get("products", "")
+    nodes = result.bounds["nodes"]
+    derived = "; ".join(f"{n} in [{b['widest'][0]:.4g}, {b['widest'][1]:.4g}] V"
+                        for n, b in nodes.items())
+    naive = "; ".join(f"{n} in [{b['naive'][0]:.4g}, {b['naive'][1]:.4g}] V" for n, b in nodes.items())
+    if products == "naive":
+        return f"  big-M bounds (eq 3.19, products naive: M = Vmax, m = Vmin): {naive}"
+    return (f"  big-M bounds (eq 3.19, products {products}, from the mode graph and horizon): "
+            f"{derived} (naive: {naive})")
+
+
+def render_diagnosis(diag: dict) -> str:
+    lines = ["  why: " + diag.get("summary", "")]
+    for row in diag.get("signals", []):
+        lines.append(f"    {row['signal']}: asked [{row['lo']:.6g}, {row['hi']:.6g}] {row['unit']}, "
+                     f"reachable [{row['reach_min']:.6g}, {row['reach_max']:.6g}] {row['unit']}")
+    if diag.get("smallest_tolerance"):
+        tol = ", ".join(f"{k} +- {v:.4g}" for k, v in diag["smallest_tolerance"].items())
+        lines.append(f"    smallest tolerances feasible at this horizon "
+                     f"(all scaled together by {diag['tolerance_factor']:.4g}x): {tol}")
+    shortest = diag.get("shortest_horizon") or {}
+    if shortest and shortest.get("steps") is None:
+        lines.append(f"    shortest feasible horizon: not found ({shortest.get('note', '')})")
+    for h in diag.get("help", []):
+        lines.append(f"  help: {h}")
+    return "\n".join(lines)
