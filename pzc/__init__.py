@@ -13,7 +13,7 @@ __version__ = "0.1.0"
 def compile(spec, task=None, backend="highs", solve_options=None, lowering=None, diagnose=True):
     """Compile, solve, re-verify by independent simulation and return the Result
     (:func:`pzc.pipeline.compile`); a task with a ``robust`` line runs the robust design
-    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.api_robust.compile_robust`)."""
+    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_robust`)."""
     from pzc import pipeline
     from pzc.lower.levels import LoweringOptions
     from pzc.solvers import SolveOptions
@@ -23,7 +23,7 @@ def compile(spec, task=None, backend="highs", solve_options=None, lowering=None,
     if isinstance(spec, str) or hasattr(spec, "__fspath__"):
         spec = pipeline.load(spec)
     if pipeline.pick_task(spec, task).robust is not None:
-        from pzc.api_robust import compile_robust
+        from pzc.analysis.robust_compile import compile_robust
 
         return compile_robust(spec, task, backend, solve_options, lowering)[0]
     return pipeline.compile(spec, task, backend, solve_options, lowering, diagnose)

@@ -321,7 +321,7 @@ def cmd_compile(args) -> int:
 def _compile_robust(args, spec, lowering, options) -> int:
     """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
     from pzc.analysis.robust_report import plot_robust, robust_text
-    from pzc.api_robust import compile_robust
+    from pzc.analysis.robust_compile import compile_robust
     from pzc.report import render_text
 
     from pzc.solvers import BackendRefused, BackendUnavailable
@@ -430,7 +430,7 @@ def cmd_schedule(args) -> int:
     """Sensor scheduling (thesis chapter IV): the three steps of section 4.3."""
     import pzc.pipeline as api
     from pzc.analysis.sensing.step_one import step_one_backends
-    from pzc.api_sensing import schedule
+    from pzc.analysis.sensing.schedule_task import schedule
 
     if args.backend not in step_one_backends():
         raise UsageError(f"unknown back end {args.backend!r} for --backend: "
@@ -460,7 +460,7 @@ def _schedule_failures() -> tuple:
 
 def _schedule_report(args, spec, found, result) -> int:
     """Plots, tables, extras and the report of `pzc schedule` (steps 1-3 done)."""
-    from pzc.api_sensing import summary, text
+    from pzc.analysis.sensing.schedule_task import summary, text
 
     if args.plot:
         from pzc.analysis.sensing.plots import plot_single_measurement, plot_two_measurements
@@ -551,7 +551,7 @@ def _write_update_table(args, spec, found) -> None:
     """--table FILE.json, --header FILE.h, --table-plot FILE.png (thesis 4.4.2.4)."""
     import pzc.pipeline as api
     from pzc.analysis.sensing.tables import c_header, plot_table, table_json
-    from pzc.api_sensing import update_table
+    from pzc.analysis.sensing.schedule_task import update_table
     from pzc.outputs import write_text
 
     task = api.pick_task(spec, args.task)

@@ -296,7 +296,7 @@ def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: 
     t = pick_task(spec, task)
     if t.robust is not None:
         raise ValueError(f"task '{t.name}' has a robust line: use pzc.compile, which runs the "
-                         "robust design (pzc.api_robust.compile_robust)")
+                         "robust design (pzc.analysis.robust_compile.compile_robust)")
     compiled = build(spec, t.name, lowering)
     sol, sequence = solve(compiled, backend, solve_options)
     return finish(compiled, backend, sol, sequence, diagnose)

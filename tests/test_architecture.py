@@ -43,6 +43,14 @@ def test_lower_stages_do_not_import_the_cli_or_report():
             assert not any(m in ("pzc.cli", "pzc.report", "pzc.pipeline", "pzc.certify") for m in mods), f
 
 
+def test_report_receives_the_check_as_data():
+    """The report builds a Result from the solution and the check's data: it runs no
+    check, no diagnosis and no solver, so it imports neither analysis nor the pipeline."""
+    for f in (PKG / "report").glob("*.py"):
+        banned = ("pzc.analysis", "pzc.pipeline", "pzc.certify", "pzc.solvers", "pzc.cli")
+        assert not any(m.startswith(banned) for m in imports_of(f)), f
+
+
 def test_grammar_does_not_import_the_compiler():
     for f in (PKG / "grammar").glob("*.py"):
         assert not any(m.startswith(("pzc.semantic", "pzc.task", "pzc.lower")) for m in imports_of(f)), f

@@ -348,7 +348,7 @@ AUDIT: dict[tuple[str, str], tuple[Probe, ...]] = {
     ("task", "updates"): (Probe("SensingTask.updates", SCHED, "updates  1", "updates  2"),),
     ("task", "delay"): (Probe("SensingTask.delay", SCHED, "delay    1", "delay    2"),),
     ("task", "montecarlo"): (Probe("SensingTask.montecarlo", SCHED, "montecarlo 200", "montecarlo 300"),),
-    ("task", "robust"): (Probe("Task.robust -> api_robust (Fig 2.8)", ROBUST,
+    ("task", "robust"): (Probe("Task.robust -> analysis.robust_compile (Fig 2.8)", ROBUST,
                                "robust   starts 2, samples 30, seed 0, iterations 4", "", slow=True),),
     # ---- power
     ("power", "storage"): (power_probe("storage", "storage   1 uF", "storage   2 uF"),),

@@ -98,7 +98,7 @@ def test_kdtree_refuses_what_it_does_not_solve(capsys):
 
 
 def test_api_rejects_an_unknown_step_one_backend():
-    from pzc.api_sensing import schedule
+    from pzc.analysis.sensing.schedule_task import schedule
     from pzc.diagnostics import PzcError
 
     with pytest.raises(PzcError, match="unknown step-1 back end 'highz'") as info:

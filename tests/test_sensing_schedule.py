@@ -9,7 +9,7 @@ from pzc.analysis.sensing import section_4_4
 from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.onoff import onoff_closed_loop
 from pzc.analysis.sensing.schedule import brute_force_pairs
-from pzc.api_sensing import schedule, summary
+from pzc.analysis.sensing.schedule_task import schedule, summary
 from conftest import EXAMPLES, run_cli
 
 EXAMPLE = EXAMPLES / "sensing.pzs"

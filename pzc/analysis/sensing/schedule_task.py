@@ -1,4 +1,5 @@
-"""The API's path for sensor-scheduling tasks (thesis chapter IV, ``pzc schedule``).
+"""The path for sensor-scheduling tasks (thesis chapter IV, ``pzc schedule``), on top of
+the pipeline (was pzc/api_sensing.py).
 
 Step 1 runs through the normal pipeline (compile, solve, independent check); steps 2
 and 3 run on the StochasticPlant the task describes (``pzc.analysis.sensing``).

@@ -1,8 +1,9 @@
-"""The API's path for tasks with a ``robust`` line (thesis 2.5.1, Fig 2.8).
+"""The path for tasks with a ``robust`` line (thesis 2.5.1, Fig 2.8), on top of the pipeline.
 
-``pzc.compile`` dispatches here. The Result is the usual checked report of the
-robust sequence on the nominal system, with a ``robust`` section: the rounds of the
-algorithm, the worst-case systems and the Monte-Carlo check over the parameter box.
+``pzc.compile`` dispatches here (was pzc/api_robust.py). The Result is the usual checked
+report of the robust sequence on the nominal system, with a ``robust`` section: the
+rounds of the algorithm, the worst-case systems and the Monte-Carlo check over the
+parameter box.
 """
 from __future__ import annotations
 
