@@ -1,7 +1,7 @@
 """The pipeline: spec -> SwitchedTask -> IR -> solve -> invert -> certify -> check -> Result.
 
     import pzc
-    spec = pzc.load("examples/table21_loose.pzs")
+    spec = pzc.load("examples/table21.pzs")
     result = pzc.compile(spec, task="loose", backend="highs")
     print(result.energy_J, result.sequence)
     print(result.to_json())
