@@ -14,14 +14,14 @@ and prints per method and per class of task (one-pulse: the optimum charges once
 multi-pulse: more than once; thesis): the success rate (rounded sequence passes the
 independent check AND its objective equals the optimum, rel 1e-7), the feasible rate,
 the mean gap (objective - optimum) / optimum over the feasible answers, and the speed
-ratio (total osqp solve time / total HiGHS solve time; HiGHS's build included, the
-osqp back end made with ``reference=False`` so its own gap computation is not timed).
+ratio (total osqp solve time / total HiGHS solve time; HiGHS's build included; the
+back end never computes a gap itself, pzc.certify does that above it, so nothing else is timed).
 
     python benchmarks/osqp_penalty.py              # 80 random tasks + 4 thesis tasks
     python benchmarks/osqp_penalty.py --quick      # 4 random tasks + table21 loose
     python benchmarks/osqp_penalty.py --random 200 --json out.json
 
-Mode circuits (thesis Case 2, ``pzc/solvers/osqp_modes.py``): a second section runs
+Mode circuits (thesis Case 2, the mode-IR relaxation of ``pzc/solvers/penalty.py``): a second section runs
 both methods on random mode tasks (tests/mode_tasks.py ``random_mode_task``, N = 6..9,
 eq 3.12 replaced by the drawn energy, the MILP's) and on examples/recovery_dynamic.pzs
 least_energy. The reference optimum there is the exact mode DP (``enumerate``); the
@@ -83,8 +83,7 @@ def thesis_tasks(quick: bool):
 
 def run_highs(task):
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.lower.levels import lower
-    from pzc.lower.passes.scaling import unscale_objective
+    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
     from pzc.ir import Status
 
     t0 = time.perf_counter()
@@ -94,13 +93,10 @@ def run_highs(task):
     if sol.status != Status.OPTIMAL:
         return {"status": sol.status.value, "time_s": dt, "objective": None, "charges": None}
     from pzc.analysis.simulate import sequence_cost
-    from pzc.lower.levels import decode_levels
-    from pzc.lower.passes.scaling import unscale_x
 
-    levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
-    return {"status": "optimal", "time_s": dt,
-            "objective": unscale_objective(lowered.ir.scaling, sol.objective),
-            "charges": sequence_cost(task, levels).charges}
+    sol = lowered.invert(sol)
+    return {"status": "optimal", "time_s": dt, "objective": sol.objective,
+            "charges": sequence_cost(task, sol.levels).charges}
 
 
 def run_osqp(task, method: str):
@@ -109,7 +105,7 @@ def run_osqp(task, method: str):
     from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
-    sol = OsqpBackend(reference=False).solve(None, task, SolveOptions(solver=method))
+    sol = OsqpBackend().solve(None, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
     checked = bool(sol.levels is not None and check_sequence(task, sol.levels).ok)
     return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked,
@@ -148,13 +144,13 @@ def mode_example_tasks():
 def run_mode_reference(task, highs_limit: float):
     """The DP's certified optimum and HiGHS's time on the mode IR (lowering included)."""
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.solvers.enumerate_modes import solve_modes
-    from pzc.lower.modes import lower_modes
+    from pzc.solvers.dp_circuit import solve_circuit
+    from pzc.lower import lower
     from pzc.ir import Status
 
-    dp = solve_modes(task, SolveOptions(time_limit=60.0))
+    dp = solve_circuit(task, SolveOptions(time_limit=60.0))
     t0 = time.perf_counter()
-    lowered = lower_modes(task)
+    lowered = lower(task)
     sol = get_backend("highs").solve(lowered.ir, task, SolveOptions(time_limit=highs_limit))
     return {"status": dp.status.value, "objective": dp.objective if dp.status == Status.OPTIMAL else None,
             "dp_s": dp.solve_s, "time_s": time.perf_counter() - t0, "highs_status": sol.status.value,
@@ -167,7 +163,7 @@ def run_osqp_modes(task, ir, method: str):
     from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
-    sol = OsqpBackend(reference=False).solve(ir, task, SolveOptions(solver=method))
+    sol = OsqpBackend().solve(ir, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
     checked = bool(sol.levels is not None and task.legal(sol.levels)
                    and check_modes(task, sol.levels).ok)

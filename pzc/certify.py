@@ -11,16 +11,21 @@ The budget that decides whether the DP certifies is a count of expanded states
 load; wall clocks (the user's --time-limit, else ``SAFETY_TIME_LIMIT_S``) are only a
 safety net, and the certificate says when one cut a search short.
 
+Reference gap (``pzc.pipeline.solve`` for heuristic back ends, the osqp penalty method):
+how far a heuristic's objective is from the exact optimum, :func:`reference_gap`.
+
 Nothing here chooses the user's back end or decodes its answer: the pipeline does
 that, and hands this module the task, the options and the Solutions.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Optional
 
 from pzc.ir import Solution, Status
 from pzc.solvers import BackendRefused, SolveOptions
+from pzc.solvers.base import modules_available
 from pzc.task.from_levels import is_level_task
 from pzc.task.switched import SwitchedTask
 
@@ -41,7 +46,7 @@ SAFETY_TIME_LIMIT_S = 600.0
 #: only whether ``proved_by`` names the MILP too.
 CERTIFIED_MILP_LIMIT_S = 2.0
 #: a MILP and the exact DP agree within this relative tolerance, or this tolerance
-#: times the objective's scale (C·Vs², Vs or 1: enumerate_modes.objective_scale), HiGHS's
+#: times the objective's scale (C·Vs², Vs or 1: exact.objective_scale), HiGHS's
 #: primal feasibility tolerance on the scaled model: an optimum of 0 V proved as
 #: 8.7e-14 V is the same optimum, 400 nJ and 800 nJ are not
 AGREE_REL_TOL = 1e-6
@@ -73,11 +78,11 @@ def clock(options: SolveOptions) -> tuple[float, str]:
 def exact(task: SwitchedTask, options: SolveOptions, max_expanded: int):
     """(Solution, None) of the exact DP within ``max_expanded`` children and the clock
     of :func:`clock`, or (None, the SearchCutShort / refusal that stopped it)."""
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit
 
     limit, _ = clock(options)
     try:
-        return solve_modes(task, replace(options, time_limit=limit), max_expanded=max_expanded), None
+        return solve_circuit(task, replace(options, time_limit=limit), max_expanded=max_expanded), None
     except BackendRefused as exc:
         return None, exc
 
@@ -173,7 +178,7 @@ def _infeasible(sol: Solution, modes, cert: Solution, info: dict):
 def _optimal(task: SwitchedTask, sol: Solution, modes, cert: Solution, info: dict, milp_limit: str):
     """The DP proved the optimum: the MILP reached it, disagrees, or stopped short (then
     the DP's sequence is the answer)."""
-    from pzc.solvers.enumerate_modes import objective_scale
+    from pzc.solvers.exact import objective_scale
 
     milp_ok = sol.status.has_solution and agrees(sol.objective, cert.objective, objective_scale(task))
     proved = [s for s, ok in ((sol.solver, sol.status == Status.OPTIMAL), (cert.solver, True)) if ok]
@@ -192,3 +197,98 @@ def _optimal(task: SwitchedTask, sol: Solution, modes, cert: Solution, info: dic
                    f"{cert.solve_s:.3g} s and its sequence is reported",
                    solve_s=sol.solve_s + cert.solve_s, build_s=sol.build_s)
     return cert, cert.levels, info
+
+
+# ---------------------------------------------------------------- reference gap (heuristics)
+
+#: info["reference"] when the exact reference solve is switched off (--no-reference)
+REFERENCE_OFF = "off"
+#: finite-state tasks: the meet-in-the-middle search gives the reference up to this many
+#: half paths; beyond it direct HiGHS on the IR does (REFERENCE_HIGHS_S at most)
+REFERENCE_MAX_HALF_PATHS = 2**16
+REFERENCE_HIGHS_S = 5.0
+#: circuits with a continuous state: seconds the exact mode DP may take for the reference
+REFERENCE_BUDGET_S = 5.0
+
+
+def reference_gap(task, lowered, solution: Solution, options: SolveOptions) -> dict:
+    """The entries a heuristic's FEASIBLE answer adds to its ``info`` (nothing for any
+    other status): ``reference`` (the exact solver used, why none was, or "off" when
+    ``options.reference`` is False), ``reference_objective``, ``gap`` = (objective -
+    optimum) / |optimum| when minimising, (optimum - objective) / |optimum| when
+    maximising (>= 0, 0 at the optimum), and ``reference_s``, the time of that solve
+    (outside the heuristic's ``solve_s``). ``lowered`` is the task's lowering (or None);
+    its IR is the fallback reference of a finite-state task."""
+    from pzc.task.plant import DiscreteTask
+
+    if solution.status != Status.FEASIBLE:
+        return {}
+    if not options.reference:
+        return {"reference": REFERENCE_OFF}
+    if isinstance(task, DiscreteTask):  # bridge: goes with DiscreteTask (then: task.is_finite_state)
+        return _finite_state_gap(task, lowered.ir if lowered is not None else None, solution.objective)
+    return _circuit_gap(task, solution.objective, options)
+
+
+def _finite_state_gap(task, ir, objective: float) -> dict:
+    """Against the meet-in-the-middle search when its half-path count is small, else
+    direct HiGHS on the IR."""
+    from pzc.solvers.enumerate import EnumerateBackend
+
+    t0 = time.perf_counter()
+    ref, name = None, None
+    try:
+        ref = EnumerateBackend(max_half_paths=REFERENCE_MAX_HALF_PATHS).solve(None, task, SolveOptions())
+        name = "enumerate"
+    except BackendRefused:
+        if ir is not None and modules_available(("highspy",)):
+            ref, name = _highs_optimum(ir, task), "highs"
+    out = {"reference_s": time.perf_counter() - t0}
+    if ref is None:
+        out["reference"] = "none: enumeration too large and no IR/HiGHS to compare with"
+    elif ref.status != Status.OPTIMAL or ref.objective is None:
+        out["reference"] = f"{name}: {ref.status.value}, no gap computed"
+    else:
+        out["reference"] = name
+        out["reference_objective"] = float(ref.objective)
+        out["gap"] = float((objective - ref.objective) / max(abs(ref.objective), 1e-300))
+    return out
+
+
+def _highs_optimum(ir, task) -> Solution:
+    """HiGHS on the IR, its objective back in physical units when optimal."""
+    from pzc.lower.passes.scaling import unscale_objective
+    from pzc.solvers.highs import HighsBackend
+
+    sol = HighsBackend().solve(ir, task, SolveOptions(time_limit=REFERENCE_HIGHS_S))
+    if sol.status == Status.OPTIMAL:
+        sol.objective = unscale_objective(ir.scaling, sol.objective)
+    return sol
+
+
+def _circuit_gap(task, objective: float, options: SolveOptions) -> dict:
+    """Against the exact mode DP, when it answers within REFERENCE_BUDGET_S (or the
+    user's smaller time limit)."""
+    from pzc.solvers.dp_circuit import SOLVER_NAME, solve_circuit
+
+    t0 = time.perf_counter()
+    budget = REFERENCE_BUDGET_S if options.time_limit is None else min(REFERENCE_BUDGET_S,
+                                                                        options.time_limit)
+    try:
+        ref = solve_circuit(task, SolveOptions(time_limit=budget))
+    except BackendRefused as exc:
+        return {"reference": f"none: {str(exc).split(';')[0]}",
+                "reference_s": time.perf_counter() - t0}
+    out: dict = {"reference_s": time.perf_counter() - t0}
+    if ref.status != Status.OPTIMAL or ref.objective is None:
+        out["reference"] = f"{SOLVER_NAME}: {ref.status.value}, no gap computed"
+        return out
+    sign = -1.0 if task.sense == "maximize" else 1.0
+    out.update(reference=SOLVER_NAME, reference_objective=float(ref.objective),
+               gap=float(sign * (objective - ref.objective) / max(abs(ref.objective), 1e-300)))
+    return out
+
+
+def wants_reference(backend) -> bool:
+    """A back end whose answers are relaxations rounded (a heuristic) gets a reference gap."""
+    return "relaxation" in getattr(backend, "capabilities", ())

@@ -25,11 +25,11 @@ from typing import Optional
 import numpy as np
 
 from pzc import certify
+from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
 from pzc.ir import Solution, Status
-from pzc.lower.levels import LoweringOptions
-from pzc.lower.passes.base import Lowered
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.lower import LoweringOptions, NotLinearisable, lower
+from pzc.lower.chain import Lowered
 from pzc.report import Checked, Lowering, Result, build_result
 from pzc.semantic import model
 from pzc.semantic.analyser import analyse
@@ -48,7 +48,7 @@ def load(path: str | Path) -> model.Spec:
     try:
         source = read(path)
     except OSError as exc:
-        raise PzcError(Diagnostic("E-io", f"cannot read {path}: {exc.strerror}",
+        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
                                   help="check the file name")) from None
     return loads(source, str(path))
 
@@ -63,13 +63,13 @@ def loads(source: str, file: str = "<string>") -> model.Spec:
 def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
     """The task called ``name`` (or the first one); unknown names raise with suggestions."""
     if not spec.tasks:
-        raise PzcError(Diagnostic("E-missing-field", "the file declares no task", _whole_file(spec),
+        raise PzcError(Diagnostic(Code.MISSING_FIELD, "the file declares no task", _whole_file(spec),
                                   expected="a `task NAME { ... }` block"))
     if name is None:
         return next(iter(spec.tasks.values()))
     if name not in spec.tasks:
         hint = suggest(name, spec.tasks) or "tasks in this file: " + ", ".join(spec.tasks)
-        raise PzcError(Diagnostic("E-unknown-name", f"no task named '{name}'", _whole_file(spec),
+        raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no task named '{name}'", _whole_file(spec),
                                   text=name, expected="one of: " + ", ".join(spec.tasks),
                                   help=hint))
     return spec.tasks[name]
@@ -102,10 +102,8 @@ class Compiled:
     @cached_property
     def discrete(self):  # bridge: goes with DiscreteTask
         """The older task type, for the code that has not moved to SwitchedTask yet: the
-        DiscreteTask the level chain lowered for a level task, else the switched task."""
-        if not is_level_task(self.switched):
-            return self.switched
-        return self.lowered.task if self.lowered is not None else as_discrete(self.switched)
+        DiscreteTask of a level task, else the switched task."""
+        return as_discrete(self.switched) if is_level_task(self.switched) else self.switched
 
 
 def build(spec: model.Spec, task: Optional[str] = None,
@@ -114,7 +112,7 @@ def build(spec: model.Spec, task: Optional[str] = None,
     t = pick_task(spec, task)
     t0 = time.perf_counter()
     switched = switched_task(spec, t)
-    options = options.resolved(modes=not is_level_task(switched))
+    options = options.resolved()
     lowered, note = lower_task(switched, options)
     _check_numbers(spec, t, lowered)
     return Compiled(spec, t, switched, lowered, options, time.perf_counter() - t0, note)
@@ -124,13 +122,11 @@ def switched_task(spec: model.Spec, t: model.Task) -> SwitchedTask:
     """The task as a SwitchedTask: a level circuit's levels become constant modes
     (pzc.task.from_levels), a mode circuit's modes keep their maps (pzc.task.from_modes)."""
     if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
-        from pzc.task.from_modes import ModeBuildError, mode_task
+        from pzc.task.from_modes import mode_task
 
-        try:
-            return mode_task(spec, t)
-        except ModeBuildError as exc:
-            raise PzcError(Diagnostic("E-value", str(exc), exc.span, text=span_text(spec.source, exc.span),
-                                      expected=exc.expected)) from None
+        # the semantic stage has refused what the mode maps cannot express (a node without
+        # capacitance, an overdamped loop, a leaky hold without a source): Semantic.models_fit
+        return mode_task(spec, t)
     # the semantic stage has refused what the automaton and the plant cannot express
     # (computed-level cycles, an overdamped loop, a start a transfer function cannot
     # take, a resampling without a real equivalent): Semantic.models_fit
@@ -139,18 +135,11 @@ def switched_task(spec: model.Spec, t: model.Task) -> SwitchedTask:
 
 
 def lower_task(task: SwitchedTask, options: LoweringOptions) -> tuple[Optional[Lowered], str]:
-    """(Lowered, "") or (None, why the MILP back ends cannot take the task)."""
-    if is_level_task(task):
-        from pzc.lower.levels import lower
-
-        with np.errstate(all="ignore"):
-            return lower(as_discrete(task), options), ""  # bridge: goes with DiscreteTask
-    from pzc.lower.modes import ModeLoweringOptions, NotLinearisable, lower_modes
-
-    mode_options = ModeLoweringOptions(transitions=options.transitions or ModeLoweringOptions().transitions,
-                                       products=options.products, scale=options.scale)
+    """(Lowered, "") by the one chain (:func:`pzc.lower.lower`), or (None, why the MILP
+    back ends cannot take the task)."""
     try:
-        return lower_modes(task, mode_options), ""
+        with np.errstate(all="ignore"):  # overflow shows as inf/NaN, refused by _check_numbers
+            return lower(task, options), ""
     except NotLinearisable as exc:
         return None, str(exc)
 
@@ -162,7 +151,7 @@ def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) 
     if problem:
         span = t.span
         raise PzcError(Diagnostic(
-            "E-range", f"task '{t.name}' gives a model with {problem}", span,
+            Code.RANGE, f"task '{t.name}' gives a model with {problem}", span,
             text=span_text(spec.source, span), expected="physical values whose model solvers can represent",
             help="check the magnitudes and units of the actuator and circuit values this task uses"))
 
@@ -177,34 +166,34 @@ def solve(compiled: Compiled, backend: str = "highs",
     says which solver proved optimality (see :mod:`pzc.certify`)."""
     be = get_backend(backend)
     if not certify.wanted(compiled.switched):
-        sol = be.solve(compiled.lowered.ir, compiled.discrete, options)
-        sol, sequence, _ = _invert(compiled, sol)
-        return sol, sequence
+        return _solve_alone(compiled, be, options)
     sol, sequence, cert = _solve_certified(compiled, be, backend, options)
     sol.info["certificate"] = cert
     return sol, sequence
 
 
-def _invert(compiled: Compiled, sol: Solution) -> tuple[Solution, Optional[np.ndarray], Optional[np.ndarray]]:
-    """(Solution in physical units, mode sequence, circuit state or None): a structured
-    back end's own sequence, or the one decoded from the unscaled IR values."""
-    lowered, sequence, state = compiled.lowered, sol.levels, None
-    if sol.x is None:
-        return sol, sequence, state
-    if sol.status.has_solution:
-        x = unscale_x(lowered.ir.scaling, sol.x)
-        if is_level_task(compiled.switched):
-            from pzc.lower.levels import decode_levels
+def _solve_alone(compiled: Compiled, be, options: SolveOptions) -> tuple[Solution, Optional[np.ndarray]]:
+    """The chosen back end answers alone (a level task): its solution inverted by the
+    chain (physical units, the decoded sequence), plus a heuristic's reference gap."""
+    lowered, relowered = _lowered_for(compiled, be)
+    sol = lowered.invert(be.solve(lowered.ir, compiled.discrete, options))
+    if relowered:
+        sol.info["relaxation"] = relowered
+    if certify.wants_reference(be):  # a heuristic's optimality gap, computed above the back ends
+        sol.info.update(certify.reference_gap(compiled.discrete, compiled.lowered, sol, options))
+    return sol, sol.levels
 
-            sequence = sequence if sequence is not None else decode_levels(lowered, x)
-        else:
-            from pzc.lower.modes import decode_modes, decode_state
 
-            sequence, state = decode_modes(lowered, x), decode_state(lowered, x)
-    scaling = lowered.ir.scaling
-    sol = replace(sol, objective=unscale_objective(scaling, sol.objective),
-                  bound=unscale_objective(scaling, sol.bound))
-    return sol, sequence, state
+def _lowered_for(compiled: Compiled, be) -> tuple[Lowered, str]:
+    """(lowering, "" or what was lowered again): the compiled lowering, or the task lowered
+    again with the transitions a back end's relaxation asks for (``relaxation_transitions``:
+    the osqp branch and bound wants edge flow on several levels with a charge limit); back
+    ends never lower."""
+    wanted = getattr(be, "relaxation_transitions", lambda task: None)(compiled.discrete)
+    if wanted is None or wanted == compiled.options.transitions:
+        return compiled.lowered, ""
+    lowered = lower(compiled.switched, replace(compiled.options, transitions=wanted))
+    return lowered, {"edgeflow": "edge flow"}.get(wanted, wanted) + " (re-lowered)"
 
 
 def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions):
@@ -221,8 +210,8 @@ def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions
     task = compiled.switched
     cert, why_not = certify.before_milp(task, options)
     milp_options, milp_limit = certify.milp_limits(options, cert)
-    sol, sequence, state = _invert(compiled, be.solve(compiled.lowered.ir, task, milp_options))
-    sol.info["state"] = state
+    sol = compiled.lowered.invert(be.solve(compiled.lowered.ir, task, milp_options))
+    sequence = sol.levels if sol.x is not None and sol.status.has_solution else None
     return certify.combine(task, sol, sequence, cert, why_not, milp_limit)
 
 
@@ -257,7 +246,7 @@ def _either(ways: list) -> str:
 def _only_exact(compiled: Compiled, backend: str, options: SolveOptions):
     """No MILP can express the task (eq 3.12 on a dynamic circuit): the exact DP alone,
     with its full deterministic budget."""
-    from pzc.solvers.enumerate_modes import DEFAULT_MAX_EXPANDED
+    from pzc.solvers.dp_circuit import DEFAULT_MAX_EXPANDED
 
     cert, stop = certify.exact(compiled.switched, options, DEFAULT_MAX_EXPANDED)
     if cert is None:
@@ -273,10 +262,11 @@ def _only_exact(compiled: Compiled, backend: str, options: SolveOptions):
 
 def _heuristic(compiled: Compiled, be, backend: str, options: SolveOptions):
     """A heuristic back end (osqp's penalty method): no certificate replaces its answer;
-    the exact DP only gives its gap (``info["gap"]``). It refuses itself when there is
-    no IR (eq 3.12 on a dynamic circuit)."""
+    the exact DP only gives its gap (``info["gap"]``, :func:`pzc.certify.reference_gap`).
+    It refuses itself when there is no IR (eq 3.12 on a dynamic circuit)."""
     ir = compiled.lowered.ir if compiled.lowered is not None else None
     sol = be.solve(ir, compiled.switched, options)
+    sol.info.update(certify.reference_gap(compiled.switched, compiled.lowered, sol, options))
     sequence = sol.levels if sol.status.has_solution else None
     return sol, sequence, {"proved_by": None,
                            "milp": certify.not_used(f"--backend {backend} (a heuristic answers for itself)"),
@@ -306,44 +296,34 @@ def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[n
            diagnose: bool = True) -> Result:
     """Check the sequence independently and assemble the Result (and a diagnosis)."""
     task = compiled.switched
-    checked = None if sequence is None else check(task, sequence, sol.info.get("state"))
+    checked = None if sequence is None else check(task, sequence, sol.state)
     diagnosis = diagnose_infeasible(task) if diagnose and sol.status == Status.INFEASIBLE else None
     return build_result(task, backend, sol, sequence, checked, lowering_summary(compiled), diagnosis,
                         solve_timings(compiled, sol))
 
 
 def check(task: SwitchedTask, sequence, solver_state: Optional[np.ndarray] = None) -> Checked:
-    """The independent check of a sequence, as the report's data: costs recounted on the
-    mode graph, the plant integrated in physical units (pzc.analysis.simulate for a
-    level task, pzc.analysis.mode_check for a circuit)."""
-    if is_level_task(task):
-        from pzc.analysis.simulate import check_sequence, sequence_cost
+    """The independent check of a sequence (:func:`pzc.check.check`: costs recounted on
+    the mode graph, the circuit re-run from the mode maps, every load integrated in
+    physical units), as the report's data."""
+    from pzc.check import check as independent_check
+    from pzc.check import next_step_power
 
-        d = as_discrete(task)  # bridge: goes with DiscreteTask
-        levels = np.asarray(sequence, int)
-        cost, c = sequence_cost(d, levels), check_sequence(d, levels)
-        return Checked(cost.energy_J, cost.charges, cost.switches, cost.legal, cost.illegal_step,
-                       d.voltages[levels].reshape(-1, 1), c.signals, c.final, c.inside, c.ok,
-                       c.method, error=c.error)
-    from pzc.analysis.mode_check import check_modes, next_step_power
-
-    cost, c = task.sequence_cost(sequence), check_modes(task, sequence, solver_state)
-    return Checked(cost["energy_J"], cost["charges"], cost["switches"], c.legal, -1, c.circuit,
-                   np.hstack(c.signals), c.final, c.inside, c.ok, c.method,
-                   state_deviation=c.state_deviation,
-                   next_step_power_W=next_step_power(task, c.circuit[-1]))
+    c = independent_check(task, sequence, solver_state)
+    cost = c.cost
+    # thesis 3.3.4's "remaining steps" power is a charge-recovery figure: level circuits have none
+    power = None if is_level_task(task) else next_step_power(task, c.circuit[-1])
+    return Checked(cost.energy_J, cost.charges, cost.switches, c.legal, cost.illegal_step, c.circuit,
+                   c.signals, c.final, c.inside, c.ok, c.method, error=c.error,
+                   state_deviation=c.state_deviation, next_step_power_W=power)
 
 
 def diagnose_infeasible(task: SwitchedTask) -> dict:
     """Why an infeasible task is infeasible (reachable ranges, least tolerance factor,
-    shortest horizon): pzc.analysis.diagnose or diagnose_modes."""
-    if is_level_task(task):
-        from pzc.analysis.diagnose import diagnose_infeasible as diagnose_levels
+    shortest horizon): :func:`pzc.diagnose.diagnose`."""
+    from pzc.diagnose import diagnose
 
-        return diagnose_levels(as_discrete(task))  # bridge: goes with DiscreteTask
-    from pzc.analysis.diagnose_modes import diagnose_modes
-
-    return diagnose_modes(task)
+    return diagnose(task)
 
 
 def lowering_summary(compiled: Compiled) -> Lowering:
@@ -351,7 +331,7 @@ def lowering_summary(compiled: Compiled) -> Lowering:
     chain's dynamics, or the circuit chain's products), the IR's coefficient range, the
     discretisation notes and, on a mode circuit, its nodes, leakage and big-M bounds."""
     task, o, lowered = compiled.switched, compiled.options, compiled.lowered
-    passes = list(lowered.ir.passes) if lowered is not None else []
+    passes = list(lowered.passes) if lowered is not None else []
     coefficients = lowered.ir.coefficient_range() if lowered is not None else {}
     notes = tuple(ld.plant.note for ld in task.actuators)
     if is_level_task(task):
@@ -362,8 +342,8 @@ def lowering_summary(compiled: Compiled) -> Lowering:
                    "passes": passes}
     if lowered is None:
         formulation["milp"] = compiled.lowering_note
-    bounds = (lowered.layout["bounds"].summary()
-              if lowered is not None and "bounds" in lowered.layout else None)
+    bounds = (lowered.layout.bounds.summary()
+              if lowered is not None and lowered.layout.bounds is not None else None)
     return Lowering(formulation, coefficients, notes + tuple(task.leakage_notes()),
                     tuple(task.node_names), bounds)
 

@@ -1,5 +1,6 @@
-"""Random small tasks: every lowering formulation against naive brute force, scaling, and
-the exact signal range. (Every back end against brute force is tests/conformance.)
+"""Random small tasks: every lowering formulation against naive brute force, and scaling.
+(Every back end against brute force is tests/conformance; the exact signal range is
+tests/test_diagnose.py.)
 
 The brute force (tests/brute.py) shares no code with the compiler: it walks every
 level sequence, simulates x <- A x + B u and prices steps from the graph itself.
@@ -11,8 +12,8 @@ import pytest
 from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
 from pzc.analysis.simulate import check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
-from pzc.lower.levels import LoweringOptions, decode_levels, lower
-from pzc.lower.passes.scaling import unscale_objective, unscale_x
+from pzc.lower import LoweringOptions
+from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]
@@ -27,14 +28,13 @@ def random_task(rng: np.random.Generator, three_levels: bool, objective: str, li
 def solve_with(task, backend: str, options: LoweringOptions = LoweringOptions(),
                check_objective: bool = True):
     lowered = lower(task, options)
-    sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
-    if not sol.status.has_solution:
-        return sol.status, None
+    raw = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+    if not raw.status.has_solution:
+        return raw.status, None
+    sol = lowered.invert(raw)
     levels = sol.levels
-    if levels is None:
-        levels = decode_levels(lowered, unscale_x(lowered.ir.scaling, sol.x))
-    if sol.levels is None and check_objective:
-        assert unscale_objective(lowered.ir.scaling, sol.objective) == pytest.approx(
+    if raw.levels is None and check_objective:
+        assert sol.objective == pytest.approx(
             sequence_cost(task, levels).energy_J if task.objective == "energy"
             else sequence_cost(task, levels).switches, rel=1e-6, abs=1e-12)
     return sol.status, levels
@@ -85,19 +85,3 @@ def test_scaled_model_is_exact_and_the_unscaled_one_never_better():
     status, raw = solve_with(task, "highs", LoweringOptions(scale=False), check_objective=False)
     if raw is not None:
         assert recount(task, raw) >= recount(task, scaled) * (1 - 1e-12)
-
-
-@pytest.mark.parametrize("three", [False, True])
-def test_signal_range_is_the_exact_extreme_over_legal_sequences(three):
-    import itertools
-
-    from brute import is_legal
-
-    graph = three_level_graph() if three else onoff_graph()
-    task = make_task(7, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph, x0=[0.01, -2.0])
-    finals = np.array([simulate(task, seq) for seq in itertools.product(range(len(task.levels)), repeat=7)
-                       if is_legal(task, seq)])
-    for signal in (0, 1):
-        lo, hi = task.signal_range(signal)
-        assert lo == pytest.approx(finals[:, signal].min(), rel=1e-12, abs=1e-15)
-        assert hi == pytest.approx(finals[:, signal].max(), rel=1e-12, abs=1e-15)

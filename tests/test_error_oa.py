@@ -22,7 +22,8 @@ from pzc.solvers import highs_oa  # noqa: E402
 from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
 from pzc.solvers.highs import HighsBackend  # noqa: E402
 from pzc.solvers.highs_oa import Quadratic, solve_oa  # noqa: E402
-from pzc.lower.levels import LoweringOptions, lower  # noqa: E402
+from pzc.lower import LoweringOptions  # noqa: E402
+from pzc.lower.levels import lower  # noqa: E402  # bridge: goes with DiscreteTask
 from pzc.ir import Status  # noqa: E402
 from test_error_objective import EXAMPLE, brute_error, random_error_task, same  # noqa: E402
 
@@ -65,8 +66,7 @@ def test_oa_equals_the_naive_brute_force():
         best, _ = brute_error(task)
         sol, value = oa(task)
         assert sol.status == Status.OPTIMAL and same(value, best)
-        z = lower(task).layout["levels"]
-        levels = np.argmax((sol.x * lower(task).ir.scaling.col_scale)[z.slice].reshape(z.shape), axis=1)
+        levels = lower(task).invert(sol).levels
         assert same(task.final_error(simulate(task, levels)), best)
 
 

@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 import pzc.pipeline
 from pzc import cli
 from pzc.solvers import SolveOptions, get_backend
-from pzc.task.recovery import RecoveryLoop
+from pzc.physics.recovery import RecoveryLoop
 from pzc.diagnostics import PzcError
 
 C, VS, R, TS = 1e-9, 20.0, 2e6, 1e-4  # 1 nF, 20 V, 2 MΩ, 0.1 ms: R·C = 2 ms
@@ -120,10 +120,7 @@ def test_milp_and_dp_agree_on_the_hold_energy():
     compiled = pzc.pipeline.build(spec(), "case2")
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
     dp = get_backend("enumerate").solve(None, compiled.discrete, SolveOptions())
-    scale = compiled.lowered.ir.scaling
-    from pzc.lower.passes.scaling import unscale_objective
-
-    assert unscale_objective(scale, milp.objective) == pytest.approx(960e-9, rel=1e-9)
+    assert compiled.lowered.invert(milp).objective == pytest.approx(960e-9, rel=1e-9)
     assert dp.objective == pytest.approx(960e-9, rel=1e-12)
 
 
@@ -185,10 +182,8 @@ def test_recovery_circuit_milp_proves_the_dp_optimum():
     """HiGHS on the lowered MILP (its big-M bounds from the decaying maps) reaches the
     DP's 420 nJ on the floating-node task."""
     compiled = pzc.pipeline.build(spec(), "short")
-    from pzc.lower.passes.scaling import unscale_objective
-
     milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
-    assert unscale_objective(compiled.lowered.ir.scaling, milp.objective) == pytest.approx(420e-9, rel=1e-9)
+    assert compiled.lowered.invert(milp).objective == pytest.approx(420e-9, rel=1e-9)
 
 
 def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
@@ -196,9 +191,9 @@ def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
     open-loop energy with the hold cost (they use the task's maps and step energy)."""
     res = pzc.pipeline.compile(spec(), "case2", backend="osqp")
     assert res.checked and res.energy_J == pytest.approx(960e-9, rel=1e-9)
-    from pzc.analysis.receding_modes import run_receding_modes
+    from pzc.analysis.receding import run_receding
 
-    loop = run_receding_modes(pzc.pipeline.build(spec(), "short"))
+    loop = run_receding(pzc.pipeline.build(spec(), "short"))
     assert loop.closed.energy_J == pytest.approx(420e-9, rel=1e-12) == loop.open.energy_J
     np.testing.assert_allclose(loop.closed_nodes[1:], hand_run([loop.levels[m] for m in loop.closed.levels])[0],
                                atol=1e-9)
@@ -207,11 +202,11 @@ def test_osqp_heuristic_and_receding_loop_see_the_same_maps():
 def test_leaky_node_held_at_another_constant_is_refused_with_its_position():
     text = SPEC.replace("LEAK", "leakage 2 MOhm").replace("mode w5 hold    { }", "mode w5 hold    { u = 5 V }")
     with pytest.raises(PzcError) as exc:
-        pzc.pipeline.build(pzc.pipeline.loads(text, "leak.pzs"), "short")
+        pzc.pipeline.loads(text, "leak.pzs")  # the semantic stage: `pzc check` reports it
     d = exc.value.first
     assert "mode 'w5' holds node 'u' at 5 V from a source that is neither the supply nor ground" in d.message
     line = text.splitlines().index("    mode w5 hold    { u = 5 V }") + 1
-    assert (d.span.line, d.span.column) == (line, 5)
+    assert (d.code, d.span.line, d.span.column) == ("E-leaky-hold", line, 23)  # at `u = 5 V`
     assert "`u = supply` or `u = 0 V`" in d.expected
 
 
