@@ -357,7 +357,7 @@ LONG_FAITHFUL = (3, 3)
 
 @pytest.mark.slow
 def test_longer_random_circuit_tasks_against_the_exact_dp():
-    from pzc.solvers.enumerate_modes import solve_modes
+    from pzc.solvers.dp_circuit import solve_circuit as solve_modes
 
     be = get_backend("osqp")
     counts = {"faithful": [0, 0], "improved": [0, 0]}
