@@ -49,7 +49,7 @@ def task_set(quick: bool):
     three = [(f"three{i:02d}(N={7 + i % 4})", random_task(100 + i, True, 7 + i % 4))
              for i in range(2 if quick else 8)]
     spec = pzc.load(ROOT / "examples" / "error.pzs")
-    examples = [(f"error.pzs:{t}", pzc.api.build(spec, t).discrete)
+    examples = [(f"error.pzs:{t}", pzc.pipeline.build(spec, t).discrete)
                 for t in (("settle",) if quick else ("settle", "settle_box", "recovery"))]
     return two + three + examples
 
@@ -61,7 +61,7 @@ def run(name: str, task, time_limit: float) -> dict:
     from pzc.lower import LoweringOptions
     from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
 
-    # the relaxation the pipeline lowers for the osqp branch and bound (pzc.api), untimed
+    # the relaxation the pipeline lowers for the osqp branch and bound (pzc.pipeline), untimed
     ir = lower(task, LoweringOptions(transitions="edgeflow" if edge_flow_pays(task) else None)).ir
     t0 = time.perf_counter()
     b = solve_bnb(ir, task, SolveOptions(time_limit=time_limit))

@@ -20,7 +20,7 @@ class Stage(str, Enum):
     SOURCE = "source"  # reading the file: pzc.grammar.source
     SYNTAX = "syntax"  # parsing: pzc.grammar
     SEMANTIC = "semantic"  # checking names, units and values: pzc.semantic (`pzc check`)
-    TASK = "task"  # building the task's model: pzc.api.build
+    TASK = "task"  # building the task's model: pzc.pipeline.build
     COMMAND = "command"  # what a command or its arguments cannot take: pzc.cli, pzc.study
     SOLVE = "solve"  # a back end that refuses the task or is not installed
 

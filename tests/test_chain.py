@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from conftest import EXAMPLES
 from pzc.ir import IRModel, Solution, Status
 from pzc.lower.chain import Chain, Lowered, NotAccepted, Reduction

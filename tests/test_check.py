@@ -14,7 +14,7 @@ import pytest
 
 import brute
 import mode_tasks
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.check import BOX_SLACK, STIFF_STEPS, check, integrate, objective_value, recursion, sequence_cost
 from pzc.task.from_levels import from_discrete
 from pzc.task.plant import FinalRow

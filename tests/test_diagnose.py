@@ -17,7 +17,7 @@ import pytest
 import brute
 import mode_tasks
 import pzc
-import pzc.api as api
+import pzc.pipeline as api
 import pzc.diagnose
 from conftest import EXAMPLES
 from pzc.cli import main

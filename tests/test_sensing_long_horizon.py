@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import pzc.api as api
+import pzc.pipeline as api
 from pzc.analysis.sensing.from_spec import stochastic_plant
 from pzc.analysis.sensing.step_one import solve_step_one
 from pzc.solvers.highs_oa import OuterApproximation
@@ -98,7 +98,7 @@ def test_kdtree_refuses_what_it_does_not_solve(capsys):
 
 
 def test_api_rejects_an_unknown_step_one_backend():
-    from pzc.api_sensing import schedule
+    from pzc.analysis.sensing.schedule_task import schedule
     from pzc.diagnostics import PzcError
 
     with pytest.raises(PzcError, match="unknown step-1 back end 'highz'") as info:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import EXAMPLES
-from pzc.api import load
+from pzc.pipeline import load
 from pzc.semantic import model
 from pzc.task.automaton import build_automaton
 from pzc.task.from_levels import level_task

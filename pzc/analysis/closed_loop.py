@@ -9,6 +9,7 @@ from pzc.analysis import receding as rh
 from pzc.analysis.receding import report as rr
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, UsageError
+from pzc.task.from_levels import is_level_task
 
 
 def disturbance(compiled, offset: Optional[str], noise: Optional[str], seed: Optional[int],
@@ -40,7 +41,7 @@ def _disturbance(compiled, offset, noise, seed, backend) -> rh.Disturbance:
             "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
             help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
     offset_V = rr.parse_offset(offset) if offset is not None else spec_dist.offset
-    if compiled.is_modes and backend != "highs":
+    if not is_level_task(compiled.switched) and backend != "highs":
         raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "
                          "mode DP; --backend does not apply")
     plant, std = _plant(compiled), None
@@ -60,7 +61,7 @@ def _disturbance(compiled, offset, noise, seed, backend) -> rh.Disturbance:
 def _plant(compiled):
     """What the disturbance arguments refer to: the plant, or for a circuit with modes
     the actuators' mechanics (signal names, units, S)."""
-    if compiled.is_modes:
+    if not is_level_task(compiled.switched):
         from pzc.analysis.receding import mechanics
 
         return mechanics(compiled.discrete)
@@ -71,4 +72,4 @@ def run(compiled, dist: rh.Disturbance, backend: str):
     """Open loop vs closed loop for the task's kind; raises rh.RecedingInfeasible when
     the nominal task has no solution."""
     # circuits with modes re-solve by the exact DP whatever --backend says (checked above)
-    return rh.run_receding(compiled, dist, None if compiled.is_modes else backend)
+    return rh.run_receding(compiled, dist, None if not is_level_task(compiled.switched) else backend)

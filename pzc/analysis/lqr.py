@@ -103,7 +103,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg
 
-from pzc.task.from_levels import from_discrete
+from pzc.task.from_levels import from_discrete, is_level_task
 from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Load, SwitchedTask
 
@@ -326,7 +326,7 @@ class LqrStudy:
 def levels_only(compiled):
     """The compiled task, if its circuit has fixed levels: the LQR compares an on-off
     controller, and a charge-recovery circuit with a continuous state has none."""
-    if compiled.is_modes:
+    if not is_level_task(compiled.switched):
         from pzc.codes import Code
         from pzc.diagnostics import Diagnostic, PzcError
 

@@ -32,7 +32,7 @@ def print_json(document) -> None:
 
 
 def cmd_check(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
 
     spec = api.load(args.spec)
     print(f"{args.spec}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} "
@@ -53,7 +53,7 @@ def cmd_explain(args) -> int:
 
 
 def cmd_graph(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.graph import spec_dot
 
     print(spec_dot(api.load(args.spec), args.circuit, args.task))
@@ -62,7 +62,7 @@ def cmd_graph(args) -> int:
 
 @writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.lower import LoweringOptions
     from pzc.outputs import write_model
     from pzc.report import plot, render_text
@@ -88,7 +88,7 @@ def cmd_compile(args) -> int:
 def _compile_robust(args, spec, lowering, options) -> int:
     """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
     from pzc.analysis.robust.report import plot_robust, robust_text
-    from pzc.api_robust import compile_robust
+    from pzc.analysis.robust_compile import compile_robust
     from pzc.report import render_text
 
     with stdout_guard(not args.verbose):
@@ -102,7 +102,7 @@ def _compile_robust(args, spec, lowering, options) -> int:
 @writes(plot="directory")
 def cmd_power(args) -> int:
     """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.power.from_spec import named_block, report, text, write_plots
 
     spec = api.load(args.spec)
@@ -118,7 +118,7 @@ def cmd_power(args) -> int:
 
 def cmd_gait(args) -> int:
     """Thesis 5.2-5.4 and Fig 5.8: a gait's tasks against its power system."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.power.from_spec import named_block
     from pzc.analysis.power.gait import gait_report, text
     from pzc.solvers import UnknownBackend, get_backend
@@ -141,12 +141,12 @@ def cmd_gait(args) -> int:
 def cmd_schedule(args) -> int:
     """Sensor scheduling (thesis chapter IV): the three steps of section 4.3, then what
     the flags ask for; exit 1 when step 1 or a re-solve fails or refuses its size."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.sensing.extras import Requests, schedule_extras
     from pzc.analysis.sensing.milp_resolve import ResolveFailed
     from pzc.analysis.sensing.step_one import StepOneFailed, step_one_backends
     from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
-    from pzc.api_sensing import schedule, summary, text
+    from pzc.analysis.sensing.schedule_task import schedule, summary, text
 
     if args.backend not in step_one_backends():
         raise UsageError(f"unknown back end {args.backend!r} for --backend: "
@@ -172,7 +172,7 @@ def cmd_schedule(args) -> int:
 
 
 def cmd_lqr(args) -> int:
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis.lqr import default_r_values, levels_only, lqr_sweep, parse_r_values
 
     try:  # bad weights fail before the solve
@@ -231,7 +231,7 @@ def cmd_sweep(args) -> int:
 def cmd_simulate(args) -> int:
     """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
     misses one or the nominal task has no solution, 2 for bad input."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.analysis import closed_loop
     from pzc.analysis.receding import report as rr
     from pzc.analysis.receding import RecedingInfeasible

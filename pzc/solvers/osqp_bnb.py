@@ -71,7 +71,7 @@ such; a feasible point becomes the first incumbent (``info["feasibility"]``).
 Relaxation choice: the IR it is given. For several levels with a charge limit an
 edge-flow lowering relaxes much tighter (its charge row is over exact transition flows;
 measured in :func:`edge_flow_pays`), so the caller that needs the branch and bound
-lowers the task that way (``pzc.api``); ``info["relaxation"]`` says which IR was used.
+lowers the task that way (``pzc.pipeline``); ``info["relaxation"]`` says which IR was used.
 
 Limits: ``SolveOptions.node_limit`` (default ``NODE_LIMIT``) and ``time_limit``.
 """

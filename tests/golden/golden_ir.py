@@ -2,7 +2,7 @@
 
 Two kinds of file, both written by :func:`pzc.ir.text.to_text`:
 
-- ``<example>.<task>.ir``: every task of ``examples/*.pzs`` built by ``pzc.api.build``
+- ``<example>.<task>.ir``: every task of ``examples/*.pzs`` built by ``pzc.pipeline.build``
   with the default lowering options (what ``pzc compile --emit x.ir`` writes). A task
   no MILP can express records its lowering note as ``<example>.<task>.note``.
 - ``pass.<family>.<label>.ir``: one reformulation pass on a small model
@@ -21,7 +21,6 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 from conftest import EXAMPLES, ROOT
-from pzc.task.from_levels import from_discrete
 
 GOLDEN = ROOT / "tests" / "golden"
 SMALL = GOLDEN / "small"
@@ -30,14 +29,14 @@ SMALL = GOLDEN / "small"
 @lru_cache(maxsize=1)
 def example_specs() -> tuple:
     """(file stem, analysed spec) of every example, parsed once per test session."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     return tuple((path.stem, api.load(path)) for path in sorted(EXAMPLES.glob("*.pzs")))
 
 
 def example_goldens() -> dict[str, str]:
     """``<example>.<task>.ir`` (or ``.note``) for every task of every example."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.ir.text import to_text
 
     out = {}
@@ -89,14 +88,12 @@ MODE_CHAINS = (
 
 def _start(chain: Chain):
     """(first Lowered, passes, the package's own lowering) of a chain on its small model."""
-    import pzc.api as api
+    import pzc.pipeline as api
     from pzc.lower import LoweringOptions, default_chain, lower
     from pzc.lower.driver import start
 
     spec = api.load(SMALL / f"{chain.family}.pzs")
-    task = api.build(spec, chain.task).discrete
-    if chain.family == "levels":
-        task = from_discrete(task)  # bridge: goes with DiscreteTask
+    task = api.build(spec, chain.task).switched
     if chain.scenario:
         task = replace(task, loads=task.loads + (_stiff_leg(spec, chain.task, task),))
     options = LoweringOptions(**chain.options)

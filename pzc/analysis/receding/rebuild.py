@@ -79,7 +79,7 @@ class TextStepSolver:
 
     def remaining(self, past: Sequence[int], c_prev: np.ndarray, x_meas: np.ndarray):
         """The Compiled remaining problem at step len(past), from edited text."""
-        import pzc.api as api
+        import pzc.pipeline as api
 
         task, spec = self.task, self.compiled.spec
         k = len(past)

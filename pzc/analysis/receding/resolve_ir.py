@@ -2,7 +2,7 @@
 
 This is the lowered form of the loop's re-targeting (:func:`~pzc.analysis.receding.
 resolve_dp.retarget`), kept as an optimisation for the back ends that translate the IR:
-instead of lowering the remaining task at every step, the nominal IR (:func:`pzc.api.
+instead of lowering the remaining task at every step, the nominal IR (:func:`pzc.pipeline.
 build` once) is changed in its bounds only. The lowering is linear, so for the
 condensed dynamics (eq 2.7) a measured state only shifts the final rows by
 S·A^(N-k)·(x_meas(k) - x_pred(k)), where x_pred(k) is the nominal state under the

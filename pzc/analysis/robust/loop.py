@@ -69,7 +69,7 @@ class RobustOutcome:
     sequence: Optional[np.ndarray]  # levels or modes of the last feasible round
     inputs: Optional[list]  # applied volts per load under ``sequence``
     solution: object  # pzc.ir.Solution the Result reports (the infeasible one when infeasible)
-    compiled: object  # the pzc.api.Compiled the Result is built on
+    compiled: object  # the pzc.pipeline.Compiled the Result is built on
     family: Family
     tolerance_scale: Optional[float] = None  # when infeasible: a common tolerance scale that suffices for the systems found (None: not found)
     note: str = ""
@@ -168,9 +168,7 @@ def _reported(solver):
     """The Compiled the Result is built on: with the scenario rows on fixed levels (its
     model size is the robust one; the check uses the nominal plant), the nominal task on
     a circuit with modes (whose check would otherwise list every worst case as a load)."""
-    from pzc.analysis.robust.solve import switched
-
-    finite = switched(solver.nominal.discrete).is_finite_state
+    finite = solver.nominal.switched.is_finite_state
     return solver.last_compiled if finite else solver.nominal
 
 

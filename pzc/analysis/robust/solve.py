@@ -3,9 +3,8 @@
 Eq 2.14 asks the final boxes of every system found so far of one input sequence. On
 either kind of circuit the systems become extra loads of the switched task on the
 uncertain actuator's node, with ``scenario`` set (:class:`pzc.task.switched.Load`):
-the mode passes and the exact DP treat them like any other actuator; a circuit with
-fixed levels is lowered by the same chain (its final-box pass adds their rows); only
-the Compiled handed to pzc/api.py holds the older DiscreteTask. The nominal task is compiled
+the one lowering chain (its final-box pass adds their rows) and the exact DP treat them
+like any other actuator. The nominal task is compiled
 once; each round only rebuilds the IR from the already discretised task (no parsing,
 no semantic checks).
 """
@@ -23,9 +22,6 @@ from pzc.analysis.robust.family import Family
 from pzc.solvers import SolveOptions
 from pzc.semantic import model
 from pzc.lower import LoweringOptions
-from pzc.lower import lower
-from pzc.task.from_levels import as_discrete, from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.ir import Status
@@ -56,14 +52,10 @@ def takes_scenario_rows(backend: str, task: model.Task) -> bool:
     return backend in ir_exact_backends() or (backend == "osqp" and task.objective.kind == "error")
 
 
-def switched(task) -> SwitchedTask:
-    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
-
-
 class ScenarioSolver:
     def __init__(self, spec: model.Spec, task: model.Task, family: Family, backend: str,
                  solve_options: Optional[SolveOptions], lowering: LoweringOptions):
-        import pzc.api as api
+        import pzc.pipeline as api
 
         if not takes_scenario_rows(backend, task):
             raise PzcError(Diagnostic(
@@ -77,7 +69,7 @@ class ScenarioSolver:
         self.lowering = self.nominal.options
         self.last_compiled = self.nominal
         self.last_infeasible = None  # (Compiled, Solution) of the last infeasible round
-        if len(switched(self.nominal.discrete).actuators) != len(family.loads):
+        if len(self.nominal.switched.actuators) != len(family.loads):
             raise PzcError(Diagnostic(Code.UNSUPPORTED, "robust design needs each actuator on one node only",
                                       task.span, expected="one `actuator NAME at NODE` line per actuator"))
 
@@ -96,7 +88,7 @@ class ScenarioSolver:
     def attempt(self, systems: list, scale: float, options: SolveOptions):
         """(True, (Solution, sequence, inputs)) | (False, None) when infeasible |
         (None, Solution) when the solver stopped without an answer (time limit)."""
-        import pzc.api as api
+        import pzc.pipeline as api
 
         compiled = self.compiled_for(systems, scale)
         sol, seq = api.solve(compiled, self.backend, options)
@@ -113,25 +105,18 @@ class ScenarioSolver:
     def compiled_for(self, systems: list, scale: float):
         """The nominal Compiled with the systems' final boxes added (tolerances × scale):
         one load per worst-case system and uncertain actuator, ``scenario`` set."""
-        from pzc.api import Compiled
+        from pzc.pipeline import Compiled, lower_task
 
         task = self.robust_task(systems, scale)
         t0 = time.perf_counter()
-        if task.is_finite_state:
-            discrete = as_discrete(task)  # bridge: goes with Compiled.discrete
-            lowered, note = lower(task, self.lowering), None
-        else:
-            from pzc import api_modes
-
-            discrete = task
-            lowered, note = api_modes.lower_or_reason(task, self.lowering)
-        return Compiled(self.spec, self.task, discrete, lowered, self.lowering,
-                        time.perf_counter() - t0, note or "")
+        lowered, note = lower_task(task, self.lowering)
+        return Compiled(self.spec, self.task, task, lowered, self.lowering,
+                        time.perf_counter() - t0, note)
 
     def robust_task(self, systems: list, scale: float) -> SwitchedTask:
         """The nominal switched task plus a load per worst-case system on each uncertain
         actuator's node (eq 2.14), every tolerance multiplied by ``scale``."""
-        nominal = switched(self.nominal.discrete)
+        nominal = self.nominal.switched
         loads = list(nominal.loads)
         uncertain = {p.actuator for p in self.family.box.params}
         for j, theta in enumerate(systems):
@@ -145,7 +130,7 @@ class ScenarioSolver:
 
     def inputs(self, seq) -> list[np.ndarray]:
         """The volts each actuator sees per step under the sequence."""
-        task = switched(self.nominal.discrete)
+        task = self.nominal.switched
         c = task.run(np.asarray(seq, int))
         return [c[:, load.node] for load in task.actuators]
 

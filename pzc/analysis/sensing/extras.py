@@ -99,10 +99,10 @@ def brute_force(found, asked: Requests) -> tuple[dict, str]:
 
 def write_update_table(found, task, json_path: Optional[str] = None,
                        header_path: Optional[str] = None, plot_path: Optional[str] = None) -> None:
-    """The update table (:func:`pzc.api_sensing.update_table`) as JSON, as a C header
+    """The update table (:func:`pzc.analysis.sensing.schedule_task.update_table`) as JSON, as a C header
     for a microcontroller (an interval table only) and as a plot (Figs 4.9-4.11)."""
     from pzc.analysis.sensing.tables import c_header, plot_table, table_json
-    from pzc.api_sensing import update_table
+    from pzc.analysis.sensing.schedule_task import update_table
     from pzc.outputs import write_text
 
     table = update_table(found)

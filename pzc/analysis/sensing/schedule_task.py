@@ -1,4 +1,5 @@
-"""The API's path for sensor-scheduling tasks (thesis chapter IV, ``pzc schedule``).
+"""The path for sensor-scheduling tasks (thesis chapter IV, ``pzc schedule``), on top of
+the pipeline (was pzc/api_sensing.py).
 
 Step 1 runs through the normal pipeline (compile, solve, independent check); steps 2
 and 3 run on the StochasticPlant the task describes (``pzc.analysis.sensing``).
@@ -26,7 +27,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     one of :func:`step_one_backends` (None: ``auto``, the fastest exact one, see
     :mod:`pzc.analysis.sensing.step_one`); its ``solver_info["route"]`` says which ran
     and why. Raises StepOneFailed when a chosen route cannot take the task."""
-    import pzc.api as api
+    import pzc.pipeline as api
 
     backend = backend or AUTO
     t = api.pick_task(spec, task)
