@@ -80,7 +80,7 @@ class Instance:
         return value if self.objective == "max_us" else value * 1e9
 
     def task(self):
-        """The ModeTask, built through the language from the shipped example with this
+        """The SwitchedTask, built through the language from the shipped example with this
         instance's sample time and number of steps."""
         import pzc
 

@@ -13,20 +13,10 @@ __version__ = "0.1.0"
 def compile(spec, task=None, backend="highs", solve_options=None, lowering=None, diagnose=True):
     """Compile, solve, re-verify by independent simulation and return the Result
     (:func:`pzc.pipeline.compile`); a task with a ``robust`` line runs the robust design
-    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_robust`)."""
-    from pzc import pipeline
-    from pzc.lower.levels import LoweringOptions
-    from pzc.solvers import SolveOptions
+    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_task`)."""
+    from pzc.analysis.robust_compile import compile_task
 
-    solve_options = solve_options if solve_options is not None else SolveOptions()
-    lowering = lowering if lowering is not None else LoweringOptions()
-    if isinstance(spec, str) or hasattr(spec, "__fspath__"):
-        spec = pipeline.load(spec)
-    if pipeline.pick_task(spec, task).robust is not None:
-        from pzc.analysis.robust_compile import compile_robust
-
-        return compile_robust(spec, task, backend, solve_options, lowering)[0]
-    return pipeline.compile(spec, task, backend, solve_options, lowering, diagnose)
+    return compile_task(spec, task, backend, solve_options, lowering, diagnose)
 
 
 def __getattr__(name):  # import the pipeline on first use: `import pzc` stays light

@@ -356,3 +356,24 @@ def solve_timings(compiled: Compiled, sol: Solution) -> dict:
     if "reference_s" in sol.info:
         timings["reference_s"] = float(sol.info["reference_s"])
     return timings
+
+
+def write_model(compiled, path: str) -> None:
+    """`pzc compile --emit`: the compiled IR as text (.ir) or as an LP / MPS file."""
+    if compiled.lowered is None:
+        raise PzcError(Diagnostic(Code.EMIT, f"task '{compiled.task.name}' has no MILP model to "
+                                  f"write: {compiled.lowering_note}", text=path,
+                                  expected="a task with `energy drawn`, a final-node or a "
+                                  "switches objective"))
+    if path.endswith(".ir"):
+        from pzc.outputs import write_text
+
+        write_text(path, compiled.lowered.ir.dump() + "\n")
+        return
+    from pzc.solvers.emit import emit_model
+
+    try:
+        emit_model(compiled.lowered.ir, path)
+    except ValueError as exc:  # the writer names the extensions it takes
+        raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
+                                  expected="a file name ending in .lp, .mps or .ir")) from None

@@ -1,4 +1,4 @@
-"""ModeTask builders for tests and benchmarks, written directly in Python (no .pzs),
+"""SwitchedTask builders for tests and benchmarks, written directly in Python (no .pzs),
 so the Case-2 passes and solvers can be tested independently of the language.
 
 ``seven_mode_task`` is the thesis's automaton w1..w7 (eqs 3.16-3.17) on the Table 3.2
@@ -13,7 +13,7 @@ import numpy as np
 
 from pzc.semantic import model
 from pzc.task.discretize import plant_for
-from pzc.task.switched import Load, Mode, ModeTask
+from pzc.task.switched import Load, Mode, SwitchedTask
 from pzc.task.plant import FinalRow
 from pzc.physics.recovery import RecoveryLoop
 
@@ -75,7 +75,7 @@ def complete_graph(names) -> nx.DiGraph:
 def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
                     tol: tuple = (0.001, 1.0), L: float = 200e-9, R: float = 2.0,
                     objective: str = "final", charge_limit: int | None = 1,
-                    convention: str = "quadratic", actuator=TABLE_32) -> ModeTask:
+                    convention: str = "quadratic", actuator=TABLE_32) -> SwitchedTask:
     """Section 3.3.4: maximise us(N) with one supply closing, (0.14 ± 0.001 rad,
     0 ± 1 rad/s) at 2 ms. ``objective="energy"`` gives the minimum-energy variant."""
     C = actuator.electrical.capacitance
@@ -84,7 +84,7 @@ def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
     plant = plant_for(actuator, Ts)
     final = (FinalRow(0, target, tol[0]), FinalRow(1, 0.0, tol[1]))
     load = Load(actuator.name, plant, 0, np.zeros(2), final, C, actuator.electrical.leakage)
-    return ModeTask(
+    return SwitchedTask(
         name="section_3_3_4", node_names=("u", "us"), capacitances=np.array([C, C]),
         supply=20.0, modes=modes, graph=complete_graph([m.name for m in modes]),
         initial_mode="w2", c0=np.zeros(2), loads=(load,), steps=steps, Ts=Ts,
@@ -93,7 +93,7 @@ def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
         charge_limit=charge_limit, circuit="recovery")
 
 
-def random_mode_task(seed: int, steps: int = 5) -> ModeTask:
+def random_mode_task(seed: int, steps: int = 5) -> SwitchedTask:
     """A small random instance: random mu, a random sparse mode graph over w1..w7,
     a final box centred on a random legal sequence (so it is feasible)."""
     rng = np.random.default_rng(seed)
@@ -131,7 +131,7 @@ def random_mode_task(seed: int, steps: int = 5) -> ModeTask:
     return replace(task, graph=g, loads=(replace(load, final=final),), name=f"random_{seed}")
 
 
-def brute_force(task: ModeTask, tol: float = 1e-9):
+def brute_force(task: SwitchedTask, tol: float = 1e-9):
     """Every mode sequence of length N, independently of any solver: returns
     (best objective, best sequence) or (None, None) when no sequence is feasible.
 

@@ -253,7 +253,7 @@ AUDIT: dict[tuple[str, str], tuple[Probe, ...]] = {
                             "stiffness   3.0e-6 N*m/rad\n    gain        8e-8"),
                            ("gain", "gain        8e-8", "gain        9e-8")]},
     ("actuator", "capacitance"): (
-        compile_probe("Electrical.capacitance -> automaton.charge_energy / ModeTask.capacitances",
+        compile_probe("Electrical.capacitance -> automaton.charge_energy / SwitchedTask.capacitances",
                       "step", "capacitance 1 nF\n    leakage     3 GOhm", "capacitance 2 nF\n    leakage     3 GOhm"),),
     ("actuator", "leakage"): (
         compile_probe("Electrical.leakage -> automaton.hold_energy (eq 2.6)", "step",
@@ -299,7 +299,7 @@ AUDIT: dict[tuple[str, str], tuple[Probe, ...]] = {
                                         "    i1  -> on  charge\n", ""),),
     ("circuit", "initial"): (compile_probe("Circuit.initial -> the level before step 0", "step",
                                            "on  -> off  drain\n}", "on  -> off  drain\n    initial on\n}"),),
-    ("circuit", "node"): (compile_probe("ModeCircuit.nodes -> ModeTask.capacitances", "store",
+    ("circuit", "node"): (compile_probe("ModeCircuit.nodes -> SwitchedTask.capacitances", "store",
                                         "node us 1 nF", "node us 3 nF"),),
     ("circuit", "mode"): (compile_probe("ModeDef -> mode_build.compile_mode (eqs 3.16-3.17)", "store",
                                         "mode w3 recover { exchange u us }",

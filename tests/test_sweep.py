@@ -18,7 +18,7 @@ from pzc.grammar.printer import to_text
 from pzc.study import plan, sweep
 from pzc.study import paths
 from pzc.study.run import result_row
-from pzc.study.values import split_variation
+from pzc.semantic.values import split_variation
 
 TABLE21 = EXAMPLES / "table21.pzs"
 

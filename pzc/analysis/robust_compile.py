@@ -31,3 +31,22 @@ def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = 
     if outcome.note:
         result.notes.append(outcome.note)
     return result, outcome
+
+
+def compile_task(spec, task=None, backend="highs", solve_options=None, lowering=None,
+                 diagnose=True):
+    """Any task to its Result: :func:`pzc.pipeline.compile`, or for a task with a
+    ``robust`` line the robust design of thesis Fig 2.8 (:func:`compile_robust`). This is
+    ``pzc.compile``; the studies that solve whatever task a spec holds (sweeps, gaits)
+    call it here."""
+    from pzc import pipeline
+    from pzc.lower import LoweringOptions
+    from pzc.solvers import SolveOptions
+
+    solve_options = solve_options if solve_options is not None else SolveOptions()
+    lowering = lowering if lowering is not None else LoweringOptions()
+    if isinstance(spec, str) or hasattr(spec, "__fspath__"):
+        spec = pipeline.load(spec)
+    if pipeline.pick_task(spec, task).robust is not None:
+        return compile_robust(spec, task, backend, solve_options, lowering)[0]
+    return pipeline.compile(spec, task, backend, solve_options, lowering, diagnose)

@@ -64,7 +64,7 @@ def cmd_graph(args) -> int:
 def cmd_compile(args) -> int:
     import pzc.pipeline as api
     from pzc.lower import LoweringOptions
-    from pzc.outputs import write_model
+    from pzc.pipeline import write_model
     from pzc.report import plot, render_text
     from pzc.solvers import SolveOptions
 

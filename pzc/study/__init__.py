@@ -23,8 +23,8 @@ from pzc.lower import LoweringOptions
 from pzc.util.parallel import Interrupted
 from pzc.study import output
 from pzc.study.plan import Point, Study, Variation, Zip, plan
-from pzc.study.progress import progress_bar
 from pzc.study.run import Progress, RunConfig, execute, row_ok
+from pzc.util.progress import progress_bar as _bar
 
 
 @dataclass
@@ -125,3 +125,8 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
 
 __all__ = ["sweep", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point", "RunConfig",
            "progress_bar"]
+
+
+def progress_bar(enabled: bool = True, label: str = "sweep"):
+    """The sweep's progress bar on stderr: rows that did not solve are counted."""
+    return _bar(enabled, label, solved=row_ok)

@@ -25,7 +25,7 @@ from typing import Optional, Union
 from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
-from pzc.study.values import Written
+from pzc.semantic.values import Written
 from pzc.codes import Code
 
 Leaf = Union[ast.Quantity, ast.Number, ast.Name]

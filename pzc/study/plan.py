@@ -20,7 +20,7 @@ from pzc.diagnostics import Diagnostic, PzcError, Span, suggest
 from pzc.grammar import ast
 from pzc.grammar.parser import parse
 from pzc.study import paths
-from pzc.study.values import ARG_FILE, Written, arg_span, split_variation
+from pzc.semantic.values import ARG_FILE, Written, arg_span, split_variation
 from pzc.codes import Code
 
 

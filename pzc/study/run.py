@@ -78,7 +78,7 @@ def result_row(result) -> dict:
 
 def run_point(point: Point, config: RunConfig) -> dict:
     """Solve one point; never raises (a failure becomes a row with status 'error')."""
-    from pzc import compile as compile_task  # routes robust tasks (thesis Fig 2.8)
+    from pzc.analysis.robust_compile import compile_task  # routes robust tasks (thesis Fig 2.8)
     from pzc.solvers.quiet import fd_stdout_to_stderr
     from pzc.diagnostics import PzcError
 

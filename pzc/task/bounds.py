@@ -7,7 +7,7 @@ tighter at early steps, for nodes the graph only fills slowly (the storage volta
 until a recovery mode has run) and, under a charge limit, for everything charged once.
 
 The abstract state of step k is a set of (mode m, closings used j) pairs (BFS layers
-over the graph; j counts closings of the supply switch, ModeTask.closes_supply, and
+over the graph; j counts closings of the supply switch, SwitchedTask.closes_supply, and
 pairs with j > charge_limit are dropped), each with a polytope
 
     P = { c : lo <= c <= hi,  q_lo <= C·c <= q_hi }     (box and stored charge C·c)
@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pzc.task.switched import ModeTask
+from pzc.task.switched import SwitchedTask
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,7 @@ def clip_box(G: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, round
     return lo, hi
 
 
-def naive_range(task: ModeTask) -> tuple[np.ndarray, np.ndarray]:
+def naive_range(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray]:
     """The thesis's [Vmin, Vmax] (eq 3.19: M = Vmax, m = Vmin): 0 and the supply,
     widened to the initial state and to every mode's constant term."""
     consts = np.concatenate([[0.0, task.supply], task.c0] + [m.b for m in task.modes])
@@ -230,7 +230,7 @@ def _post(mode, lo, hi, qlo, qhi, C):
     return tighten(plo, np.maximum(phi, plo), float(vmin[-1]), float(vmax[-1]), C)
 
 
-def mode_bounds(task: ModeTask) -> ModeBounds:
+def mode_bounds(task: SwitchedTask) -> ModeBounds:
     """Reachable modes per step and bounds of the circuit state (module docstring)."""
     N, M, n = task.steps, len(task.modes), task.n_nodes
     succ = task.successors()

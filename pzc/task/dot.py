@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.task.automaton import EDGE_COLOURS
-from pzc.task.switched import ModeTask
+from pzc.task.switched import SwitchedTask
 
 
-def map_text(task: ModeTask, m: int) -> str:
+def map_text(task: SwitchedTask, m: int) -> str:
     """``u := 0.07 u + 0.93 us`` per changed node; unchanged nodes are left out."""
     mode, names, parts = task.modes[m], task.node_names, []
     for i, name in enumerate(names):
@@ -38,7 +38,7 @@ def _signed_sum(terms) -> str:
     return "".join(out)
 
 
-def to_dot_modes(task: ModeTask) -> str:
+def to_dot_modes(task: SwitchedTask) -> str:
     lines = [f'digraph "{task.circuit or task.name}" {{', "  rankdir=LR;"]
     for m, mode in enumerate(task.modes):
         shape = "doublecircle" if mode.name == task.initial_mode else "box"

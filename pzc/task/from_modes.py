@@ -1,4 +1,4 @@
-"""Semantic task on a mode circuit -> :class:`pzc.task.switched.ModeTask`.
+"""Semantic task on a mode circuit -> :class:`pzc.task.switched.SwitchedTask`.
 
 Discretises every actuator of the task, gives each circuit node its capacitance (the
 attached actuator's, else the node's own), and turns each mode into its affine map:
@@ -18,7 +18,7 @@ from pzc.semantic import affine
 from pzc.semantic import model
 from pzc.task.discretize import plant_for
 from pzc.task.from_levels import initial_state
-from pzc.task.switched import Load, Mode, ModeTask
+from pzc.task.switched import Load, Mode, SwitchedTask
 from pzc.task.plant import FinalRow
 from pzc.physics.recovery import RecoveryLoop
 
@@ -160,7 +160,7 @@ def mode_graph(circuit: model.ModeCircuit) -> nx.DiGraph:
     return g
 
 
-def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
+def mode_task(spec: model.Spec, task: model.Task) -> SwitchedTask:
     circuit: model.ModeCircuit = spec.circuits[task.circuit]
     if task.objective.kind == "error":  # the mode DP and mode IR have no quadratic objective
         raise ModeBuildError(
@@ -187,7 +187,7 @@ def mode_task(spec: model.Spec, task: model.Task) -> ModeTask:
         loads.append(Load(act.name, plant, node, initial_state(plant, starts), finals,
                           float(caps[node]), act.electrical.leakage))
     obj = task.objective
-    return ModeTask(
+    return SwitchedTask(
         name=task.name, node_names=tuple(n.name for n in circuit.nodes), capacitances=caps,
         supply=circuit.supply, modes=modes, graph=mode_graph(circuit),
         initial_mode=circuit.initial, c0=c0, loads=tuple(loads), steps=task.steps, Ts=task.sample,

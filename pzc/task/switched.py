@@ -379,7 +379,3 @@ class SwitchedTask:
     def free_responses(self) -> list[np.ndarray]:
         """Per load, the final signals with every input at 0 V: S A^N x0."""
         return [self.free_response(ld) for ld in self.loads]
-
-
-#: the name the mode-circuit code still uses; goes when every caller says SwitchedTask
-ModeTask = SwitchedTask

@@ -74,7 +74,7 @@ class LevelKind:
 
 
 class ModeKind:
-    """Mode circuits with a continuous circuit state (ModeTask): Case 2."""
+    """Mode circuits with a continuous circuit state (SwitchedTask): Case 2."""
 
     @staticmethod
     def lower(task):

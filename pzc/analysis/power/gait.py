@@ -16,9 +16,9 @@ from .from_spec import report
 
 
 def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> dict:
-    import pzc as api
+    from pzc.analysis.robust_compile import compile_task
 
-    solved = {name: api.compile(spec, name, backend) for name in dict.fromkeys(gait.moves)}
+    solved = {name: compile_task(spec, name, backend) for name in dict.fromkeys(gait.moves)}
     failed = [n for n, r in solved.items() if not r.ok]
     tasks = [{"task": n, "status": solved[n].status, "chargings": solved[n].charges,
               "energy_J": solved[n].energy_J} for n in gait.moves]

@@ -12,7 +12,7 @@ from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
 from pzc.outputs import save_figure
 from pzc.report import format_si
-from pzc.study.values import arg_span, parse_values
+from pzc.semantic.values import arg_span, parse_values
 from pzc.codes import Code
 
 OFFSET_FILE, NOISE_FILE = "<--offset>", "<--noise>"

@@ -174,7 +174,7 @@ class RetargetSolver:
 
     backend = SOLVER_NAME
     resolved_on = "the re-targeted mode task (exact DP)"
-    resolver = "exact mode DP on the re-targeted ModeTask"
+    resolver = "exact mode DP on the re-targeted SwitchedTask"
 
     def __init__(self, compiled, options: SolveOptions = SolveOptions()):
         self.task = switched_task(compiled.discrete)

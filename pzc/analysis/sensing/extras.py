@@ -80,7 +80,7 @@ def full_measurement(found, path: str, resolvers, first: int = 8) -> tuple[dict,
 
 def brute_force(found, asked: Requests) -> tuple[dict, str]:
     """Fig 4.4: every (T_l, T_u) pair, with a progress bar on stderr."""
-    from pzc.study.progress import progress_bar
+    from pzc.util.progress import progress_bar
 
     with progress_bar(asked.progress, label="pairs") as bar:
         on = (lambda done, total, i, row: bar(done, total, {"status": "optimal", "checked": True})) \
