@@ -222,3 +222,16 @@ def test_milp_fallback_equals_the_tables(spec):
     assert milp.method.startswith("milp")
     make = resolver_factory(p.with_(N=60), discrete)
     assert isinstance(make(10, 5), MilpResolver) and isinstance(make(30, 5), Resolver)
+
+
+def test_a_sensor_line_that_leaves_no_room_is_reported_at_it(tmp_path):
+    """25 measurements on 25 steps leave no room for the plant's 2 steps before the end:
+    a diagnostic at the task's sensor line (exit 2), not a traceback."""
+    text = EXAMPLE.read_text().replace("    measurements 2\n", "    measurements 25\n", 1)
+    spec = tmp_path / "crowded.pzs"
+    spec.write_text(text)
+    code, out, err = run_cli("schedule", str(spec), "--task", "two")
+    line = next(i for i, l in enumerate(text.splitlines(), 1) if "measurements 25" in l) - 1
+    assert code == 2 and out == ""
+    assert "leave no room for 25 measurement(s)" in err
+    assert f"crowded.pzs:{line}:" in err  # the sensor line of task `two`

@@ -81,13 +81,18 @@ def resolver_factory(plant: StochasticPlant, discrete=None, workers: int = 1,
     return make
 
 
+class NoRoomForMeasurements(ValueError):
+    """The horizon is too short for the sensor line: every measurement needs n steps
+    plus the delay before the end (the task's sensor line is where to change it)."""
+
+
 def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates: int,
          delay: int, samples: int, seed: int, max_rises: Optional[int] = None,
          resolver_for=None) -> Schedule:
     """Steps 2 and 3 for a given open-loop sequence (step 1 is the caller's)."""
     latest = plant.N - plant.n - delay
     if latest < measurements - 1:
-        raise ValueError(f"{plant.N} steps leave no room for {measurements} measurement(s) "
+        raise NoRoomForMeasurements(f"{plant.N} steps leave no room for {measurements} measurement(s) "
                          f"{plant.n} steps plus a delay of {delay} before the end")
     found = scan(plant, measurements, latest=latest)
     times = found.best_times

@@ -12,7 +12,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing.from_spec import NotSchedulable, stochastic_plant
-from pzc.analysis.sensing.schedule import Schedule, plan, resolver_factory
+from pzc.analysis.sensing.schedule import NoRoomForMeasurements, Schedule, plan, resolver_factory
 from pzc.analysis.sensing.step_one import AUTO, StepOneFailed, solve_step_one, step_one_backends
 from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
 from pzc.semantic import model
@@ -60,7 +60,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
                      resolver_for=resolver_factory(plant, compiled.discrete, workers, scheduler))
     except (HorizonTooLong, TableTooLarge):
         raise  # a solver's size limit, not the user's numbers (pzc schedule: exit 1)
-    except ValueError as exc:
+    except NoRoomForMeasurements as exc:  # the numbers of the sensor line at s.span
         raise PzcError(Diagnostic(Code.SCHEDULE, str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None
     return replace(found, discrete=compiled.discrete), result
