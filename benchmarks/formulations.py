@@ -71,7 +71,7 @@ def measure(inst: Instance, variant, time_limit: float) -> dict:
     ir = compiled.lowered.ir
     highs = get_backend("highs")
     options = SolveOptions(time_limit=time_limit)
-    lp = highs.solve(lp_relaxation(ir), compiled.discrete, options)
+    lp = highs.solve(lp_relaxation(ir), compiled.switched, options)
     lp_J = compiled.lowered.invert(lp).objective if lp.status.value == "optimal" else None
     mip, _ = api.solve(compiled, "highs", options)
     status = mip.status.value

@@ -88,7 +88,7 @@ class Instance:
         text = text.replace("sample   0.1 ms", f"sample   {self.Ts * 1e3:g} ms")
         text = text.replace("horizon  2 ms", f"steps    {self.steps}")
         name = "dynamic" if self.objective == "max_us" else "least_energy"
-        return pzc.build(pzc.loads(text, str(SPEC)), name).discrete
+        return pzc.build(pzc.loads(text, str(SPEC)), name).switched
 
 
 def label(v) -> str:

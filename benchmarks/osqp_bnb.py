@@ -49,7 +49,7 @@ def task_set(quick: bool):
     three = [(f"three{i:02d}(N={7 + i % 4})", random_task(100 + i, True, 7 + i % 4))
              for i in range(2 if quick else 8)]
     spec = pzc.load(ROOT / "examples" / "error.pzs")
-    examples = [(f"error.pzs:{t}", pzc.pipeline.build(spec, t).discrete)
+    examples = [(f"error.pzs:{t}", pzc.pipeline.build(spec, t).switched)
                 for t in (("settle",) if quick else ("settle", "settle_box", "recovery"))]
     return two + three + examples
 
@@ -58,8 +58,7 @@ def run(name: str, task, time_limit: float) -> dict:
     from pzc.solvers import SolveOptions
     from pzc.solvers.enumerate import EnumerateBackend
     from pzc.solvers.osqp_bnb import edge_flow_pays, solve_bnb
-    from pzc.lower import LoweringOptions
-    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+    from pzc.lower import LoweringOptions, lower
 
     # the relaxation the pipeline lowers for the osqp branch and bound (pzc.pipeline), untimed
     ir = lower(task, LoweringOptions(transitions="edgeflow" if edge_flow_pays(task) else None)).ir
@@ -71,7 +70,7 @@ def run(name: str, task, time_limit: float) -> dict:
     t_enum = time.perf_counter() - t0
     oa, t_oa = run_oa(task, time_limit)
     info = b.info
-    return {"task": name, "steps": task.steps, "levels": len(task.levels),
+    return {"task": name, "steps": task.steps, "levels": len(task.modes),
             "limit": task.charge_limit, "bnb_status": b.status.value, "enum_status": e.status.value,
             "bnb_objective": b.objective, "enum_objective": e.objective,
             "agrees": bool(_agree(b.status.value, b.objective, e)
@@ -95,7 +94,7 @@ def run_oa(task, time_limit: float) -> tuple[dict, float]:
     """The highs back end (outer approximation) on the default lowering, timed."""
     from pzc.solvers import SolveOptions
     from pzc.solvers.highs import HighsBackend
-    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+    from pzc.lower import lower
 
     ir = lower(task).ir
     t0 = time.perf_counter()

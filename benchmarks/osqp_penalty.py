@@ -78,12 +78,12 @@ def thesis_tasks(quick: bool):
     import pzc
 
     picks = THESIS[:1] if quick else THESIS
-    return [(f"{Path(f).stem}:{t}", pzc.build(pzc.load(ROOT / f), t).discrete) for f, t in picks]
+    return [(f"{Path(f).stem}:{t}", pzc.build(pzc.load(ROOT / f), t).switched) for f, t in picks]
 
 
 def run_highs(task):
     from pzc.solvers import SolveOptions, get_backend
-    from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+    from pzc.lower import lower
     from pzc.ir import Status
 
     t0 = time.perf_counter()
@@ -92,7 +92,7 @@ def run_highs(task):
     dt = time.perf_counter() - t0
     if sol.status != Status.OPTIMAL:
         return {"status": sol.status.value, "time_s": dt, "objective": None, "charges": None}
-    from pzc.analysis.simulate import sequence_cost
+    from pzc.check import sequence_cost
 
     sol = lowered.invert(sol)
     return {"status": "optimal", "time_s": dt, "objective": sol.objective,
@@ -100,14 +100,14 @@ def run_highs(task):
 
 
 def run_osqp(task, method: str):
-    from pzc.analysis.simulate import check_sequence
+    from pzc.check import check
     from pzc.solvers import SolveOptions
     from pzc.solvers.osqp import OsqpBackend
 
     t0 = time.perf_counter()
     sol = OsqpBackend().solve(None, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
-    checked = bool(sol.levels is not None and check_sequence(task, sol.levels).ok)
+    checked = bool(sol.levels is not None and check(task, sol.levels).ok)
     return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked,
             "qp_solves": sol.info.get("iterations", {}).get("qp_solves")}
 
@@ -138,7 +138,7 @@ def mode_example_tasks():
     import pzc
 
     return [("recovery_dynamic:least_energy",
-             pzc.build(pzc.load(ROOT / "examples/recovery_dynamic.pzs"), "least_energy").discrete)]
+             pzc.build(pzc.load(ROOT / "examples/recovery_dynamic.pzs"), "least_energy").switched)]
 
 
 def run_mode_reference(task, highs_limit: float):
@@ -158,7 +158,7 @@ def run_mode_reference(task, highs_limit: float):
 
 
 def run_osqp_modes(task, ir, method: str):
-    from pzc.analysis.mode_check import check_modes
+    from pzc.check import check
     from pzc.solvers import SolveOptions
     from pzc.solvers.osqp import OsqpBackend
 
@@ -166,7 +166,7 @@ def run_osqp_modes(task, ir, method: str):
     sol = OsqpBackend().solve(ir, task, SolveOptions(solver=method))
     dt = time.perf_counter() - t0
     checked = bool(sol.levels is not None and task.legal(sol.levels)
-                   and check_modes(task, sol.levels).ok)
+                   and check(task, sol.levels).ok)
     return {"status": sol.status.value, "time_s": dt, "objective": sol.objective, "checked": checked}
 
 

@@ -1,4 +1,4 @@
-"""Test helpers: DiscreteTask builders (no compiler needed) and a naive brute force.
+"""Test helpers: level-task builders (SwitchedTask, no compiler needed) and a naive brute force.
 
 ``brute_force`` is deliberately independent of the ``enumerate`` back end: it walks
 ``itertools.product`` over every level sequence, checks legality edge by edge against
@@ -9,13 +9,16 @@ for N <= 12 (two levels) or N <= 10 (three levels).
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 from typing import Optional
 
 import networkx as nx
 import numpy as np
 from scipy.signal import cont2discrete
 
-from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow
+from pzc.task.from_levels import level_mode
+from pzc.task.plant import DiscretePlant, FinalRow
+from pzc.task.switched import Load, SwitchedTask
 
 # Thesis Table 2.1, simulation system
 J, b, k, G = 1.4e-12, 3.4e-11, 3.2e-6, 8e-8
@@ -87,48 +90,85 @@ def make_task(
     x0=None,
     Ts: float = TS,
     name: str = "t",
-) -> DiscreteTask:
-    """A DiscreteTask on the Table 2.1 simulation system; ``final`` = (signal, target, tol)."""
+) -> SwitchedTask:
+    """A level task on the Table 2.1 simulation system; ``final`` = (signal, target, tol).
+
+    The levels, sorted by voltage, are the modes (A = 0, b = V, :func:`level_mode`); the
+    graph's edge energies C·Vs·Δu and holds V²/R·Ts are the whole energy (no state part)."""
     g = graph if graph is not None else onoff_graph(Ts)
     levels = tuple(sorted(g.nodes, key=lambda n: g.nodes[n]["voltage"]))
-    return DiscreteTask(
-        name=name, plant=leg_plant(Ts), graph=g, levels=levels, initial_level=initial_level,
-        steps=steps, x0=np.zeros(2) if x0 is None else np.asarray(x0, float),
-        final=tuple(FinalRow(s, t, w) for s, t, w in final), objective=objective,
-        charge_limit=charge_limit, capacitance=C, leakage=R, supply=VS,
-        actuator="leg", circuit="onoff",
+    leg = Load("leg", leg_plant(Ts), 0, np.zeros(2) if x0 is None else np.asarray(x0, float),
+               tuple(FinalRow(s, t, w) for s, t, w in final), C, R)
+    return SwitchedTask(
+        name=name, node_names=("u",), capacitances=np.array([C]), supply=VS,
+        modes=tuple(level_mode(lv, g.nodes[lv]["voltage"], g.nodes[lv]["hold_J"]) for lv in levels),
+        graph=g, initial_mode=initial_level, c0=np.array([g.nodes[initial_level]["voltage"]], float),
+        loads=(leg,), steps=steps, Ts=Ts, objective=objective, charge_limit=charge_limit,
+        circuit="onoff",
     )
+
+
+def actuator(task: SwitchedTask) -> Load:
+    """The task's (only) actuator load."""
+    return task.actuators[0]
+
+
+def final_rows(task: SwitchedTask) -> tuple[FinalRow, ...]:
+    """The actuator's final lines."""
+    return actuator(task).final
+
+
+def with_final(task: SwitchedTask, final) -> SwitchedTask:
+    """The task with the actuator's final lines (and every scenario's) replaced."""
+    rows = tuple(final)
+    return replace(task, loads=tuple(replace(ld, final=rows) for ld in task.loads))
+
+
+def with_scenario(task: SwitchedTask, plant: DiscretePlant, x0, label: str) -> SwitchedTask:
+    """The task plus a robust scenario: a load on the actuator's node with the same final
+    lines and its own plant and initial state (thesis eq 2.14)."""
+    leg = actuator(task)
+    scenario = replace(leg, name=f"{leg.name}#{label}", plant=plant,
+                       x0=np.asarray(x0, float), scenario=label)
+    return replace(task, loads=task.loads + (scenario,))
+
+
+def voltages(task: SwitchedTask) -> np.ndarray:
+    """(L,) the level voltages, in mode order."""
+    return np.array([task.graph.nodes[n]["voltage"] for n in task.mode_names], float)
 
 
 # ---------------------------------------------------------------- independent checks
 
-def simulate(task: DiscreteTask, seq) -> np.ndarray:
-    """Final signals S x(N) of a level-index sequence, by stepping x <- A x + B u."""
-    p = task.plant
-    volts = [task.graph.nodes[task.levels[i]]["voltage"] for i in seq]
-    x = np.array(task.x0, dtype=float)
+def simulate(task: SwitchedTask, seq, load: Optional[Load] = None) -> np.ndarray:
+    """Final signals S x(N) of ``load`` (default: the actuator) under a level-index
+    sequence, by stepping x <- A x + B u with the graph's level voltages."""
+    load = actuator(task) if load is None else load
+    p = load.plant
+    volts = [task.graph.nodes[task.mode_names[i]]["voltage"] for i in seq]
+    x = np.array(load.x0, dtype=float)
     for u in volts:
         x = p.A @ x + p.B * u
     return p.S @ x
 
 
-def box_tolerance(task: DiscreteTask) -> np.ndarray:
+def box_tolerance(task: SwitchedTask) -> np.ndarray:
     tol = []
-    for r in task.final:
+    for r in final_rows(task):
         t = REL_TOL * max(abs(r.lo), abs(r.hi))
         tol.append(t)
     return np.array(tol)
 
 
-def in_box(task: DiscreteTask, s: np.ndarray, slack: float = 1.0) -> bool:
+def in_box(task: SwitchedTask, s: np.ndarray, slack: float = 1.0) -> bool:
     tol = box_tolerance(task) * slack
-    return all(r.lo - t <= s[r.signal] <= r.hi + t for r, t in zip(task.final, tol))
+    return all(r.lo - t <= s[r.signal] <= r.hi + t for r, t in zip(final_rows(task), tol))
 
 
-def sequence_cost(task: DiscreteTask, seq) -> tuple[float, int]:
+def sequence_cost(task: SwitchedTask, seq) -> tuple[float, int]:
     """(objective, external charges) of a legal sequence, from the graph attributes."""
-    g, names = task.graph, task.levels
-    prev, cost, charges = task.initial_level, 0.0, 0
+    g, names = task.graph, task.mode_names
+    prev, cost, charges = task.initial_mode, 0.0, 0
     for i in seq:
         cur = names[i]
         d = g.edges[prev, cur]
@@ -141,28 +181,29 @@ def sequence_cost(task: DiscreteTask, seq) -> tuple[float, int]:
     return cost, charges
 
 
-def final_error(task: DiscreteTask, s: np.ndarray) -> float:
+def final_error(task: SwitchedTask, s: np.ndarray) -> float:
     """sum_i w_i (s_i - target_i)^2 over the weighted final lines (``minimize error``)."""
-    return float(sum(r.weight * (s[r.signal] - r.target) ** 2 for r in task.final
+    return float(sum(r.weight * (s[r.signal] - r.target) ** 2 for r in final_rows(task)
                      if r.weight is not None))
 
 
-def is_legal(task: DiscreteTask, seq) -> bool:
-    prev = task.initial_level
+def is_legal(task: SwitchedTask, seq) -> bool:
+    prev = task.initial_mode
     for i in seq:
-        cur = task.levels[i]
+        cur = task.mode_names[i]
         if not task.graph.has_edge(prev, cur):
             return False
         prev = cur
     return True
 
 
-def brute_force(task: DiscreteTask):
+def brute_force(task: SwitchedTask):
     """(best objective, best sequence) over every legal sequence, or (None, None).
 
     The objective is the task's: energy or switches from the graph, or for ``minimize
-    error`` the weighted squared final error of the simulated signals."""
-    L, N = len(task.levels), task.steps
+    error`` the weighted squared final error of the actuator's simulated signals; robust
+    scenario loads must end in the box too."""
+    L, N = len(task.modes), task.steps
     best, best_seq = None, None
     for seq in itertools.product(range(L), repeat=N):
         if not is_legal(task, seq):
@@ -177,14 +218,14 @@ def brute_force(task: DiscreteTask):
             cost = final_error(task, s)
             if best is not None and cost >= best:
                 continue
-        if in_box(task, s):
+        if in_box(task, s) and all(in_box(task, simulate(task, seq, ld)) for ld in task.scenarios):
             best, best_seq = cost, seq
     return best, best_seq
 
 
-def random_legal_sequence(task: DiscreteTask, rng: np.random.Generator) -> list[int]:
-    pos = {n: i for i, n in enumerate(task.levels)}
-    prev, seq = task.initial_level, []
+def random_legal_sequence(task: SwitchedTask, rng: np.random.Generator) -> list[int]:
+    pos = {n: i for i, n in enumerate(task.mode_names)}
+    prev, seq = task.initial_mode, []
     for _ in range(task.steps):
         succ = sorted(task.graph.successors(prev), key=pos.get)
         prev = succ[rng.integers(len(succ))]
@@ -193,7 +234,7 @@ def random_legal_sequence(task: DiscreteTask, rng: np.random.Generator) -> list[
 
 
 def random_box_task(rng: np.random.Generator, graph: nx.DiGraph, steps: int,
-                    objective: str = "energy", limit: Optional[int] = None) -> DiscreteTask:
+                    objective: str = "energy", limit: Optional[int] = None) -> SwitchedTask:
     """A random small task on ``graph``: a final box around where a random legal sequence
     ends, 2-30 % wide and shifted by up to half its width (so sometimes infeasible
     under a charge limit), objective ``energy`` or ``switches``."""
@@ -208,12 +249,10 @@ def random_box_task(rng: np.random.Generator, graph: nx.DiGraph, steps: int,
 OMEGA_N2 = 3.2e-6 / 1.4e-12  # k/J of the Table 2.1 leg, s^-2
 
 
-def error_task(rng: np.random.Generator, steps: int, three: bool = False, name: str = "t") -> DiscreteTask:
+def error_task(rng: np.random.Generator, steps: int, three: bool = False, name: str = "t") -> SwitchedTask:
     """A random small ``minimize error`` task: theta a target only (weight 1, k/J or
     5e4), omega a target with a box half the time, a charge limit 40 % of the time; the
     targets are near the signals of a random legal sequence, so they are reachable."""
-    from dataclasses import replace
-
     graph = three_level_graph() if three else onoff_graph()
     probe = make_task(steps, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=graph)
     s = simulate(probe, random_legal_sequence(probe, rng))
@@ -223,4 +262,4 @@ def error_task(rng: np.random.Generator, steps: int, three: bool = False, name: 
     task = make_task(steps, [(0, target[0], np.inf), (1, target[1], tol)], graph=graph,
                      objective="error", charge_limit=limit, name=name)
     weights = [float(rng.choice([1.0, OMEGA_N2, 5e4])), 1.0]
-    return replace(task, final=tuple(replace(r, weight=w) for r, w in zip(task.final, weights)))
+    return with_final(task, tuple(replace(r, weight=w) for r, w in zip(final_rows(task), weights)))

@@ -39,8 +39,8 @@ def test_reference_plant_matches_given_model_and_pzc_resampling():
     inst = onoff_scaling.Instance(160, 0.12, "loose")
     compiled = api.build(api.loads(inst.spec_text()))
     Ar, Br = onoff_scaling.reference_plant(inst.sample)
-    assert np.allclose(compiled.discrete.plant.A, Ar, rtol=1e-9, atol=1e-12)
-    assert np.allclose(compiled.discrete.plant.B, Br, rtol=1e-9, atol=1e-12)
+    assert np.allclose(compiled.switched.actuators[0].plant.A, Ar, rtol=1e-9, atol=1e-12)
+    assert np.allclose(compiled.switched.actuators[0].plant.B, Br, rtol=1e-9, atol=1e-12)
 
 
 def test_onoff_scaling_quick_agrees_with_reference():

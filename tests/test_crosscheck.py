@@ -10,10 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from brute import brute_force, make_task, onoff_graph, random_box_task, simulate, three_level_graph
-from pzc.analysis.simulate import check_sequence, sequence_cost
+from pzc.check import check, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
-from pzc.lower import LoweringOptions
-from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+from pzc.lower import LoweringOptions, lower
 from pzc.ir import Status
 
 FORMULATIONS = [LoweringOptions(t, d) for t in ("edgeflow", "pairwise") for d in ("condensed", "sparse")]
@@ -54,7 +53,7 @@ def assert_matches_brute(task, status, levels, best):
         return
     assert status == Status.OPTIMAL
     assert recount(task, levels) == pytest.approx(best, rel=1e-7, abs=1e-15)
-    assert check_sequence(task, levels).ok
+    assert check(task, levels).ok
 
 
 CASES = [(seed, three, obj, limit)

@@ -15,15 +15,14 @@ import pytest
 pytest.importorskip("highspy")
 
 import pzc  # noqa: E402
-from brute import simulate  # noqa: E402
+from brute import final_error, final_rows, simulate, with_final  # noqa: E402
 from conftest import run_cli  # noqa: E402
 from pzc.solvers import SolveOptions, get_backend  # noqa: E402
 from pzc.solvers import highs_oa  # noqa: E402
 from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
 from pzc.solvers.highs import HighsBackend  # noqa: E402
 from pzc.solvers.highs_oa import Quadratic, solve_oa  # noqa: E402
-from pzc.lower import LoweringOptions  # noqa: E402
-from pzc.lower.levels import lower  # noqa: E402  # bridge: goes with DiscreteTask
+from pzc.lower import LoweringOptions, lower  # noqa: E402
 from pzc.ir import Status  # noqa: E402
 from test_error_objective import EXAMPLE, brute_error, random_error_task, same  # noqa: E402
 
@@ -67,7 +66,7 @@ def test_oa_equals_the_naive_brute_force():
         sol, value = oa(task)
         assert sol.status == Status.OPTIMAL and same(value, best)
         levels = lower(task).invert(sol).levels
-        assert same(task.final_error(simulate(task, levels)), best)
+        assert same(final_error(task, simulate(task, levels)), best)
 
 
 @pytest.mark.parametrize("lowering", [LoweringOptions(dynamics="sparse"),
@@ -132,7 +131,8 @@ def test_unreachable_box_is_infeasible():
     from dataclasses import replace
 
     task = random_error_task(2)
-    task = replace(task, final=(task.final[0], replace(task.final[1], target=1e4, tolerance=1.0)))
+    theta, omega = final_rows(task)
+    task = with_final(task, (theta, replace(omega, target=1e4, tolerance=1.0)))
     sol, _ = oa(task)
     assert sol.status == Status.INFEASIBLE
     assert EnumerateBackend().solve(None, task, SolveOptions()).status == Status.INFEASIBLE

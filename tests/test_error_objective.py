@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 import pzc
-from brute import error_task, random_legal_sequence, sequence_cost, simulate
+from brute import (actuator, error_task, final_error, final_rows, random_legal_sequence,
+                   sequence_cost, simulate, voltages)
 from conftest import EXAMPLES, run_cli
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
 from pzc.solvers.enumerate import EnumerateBackend
-from pzc.lower import LoweringOptions
-from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+from pzc.lower import LoweringOptions, lower
 from pzc.diagnostics import PzcError
 from pzc.ir import Status
 
@@ -52,22 +52,22 @@ def brute_error(task):
     """(least error, sequence) over all legal sequences within the charge limit whose
     boxed finals hold (1e-9 relative, as tests/brute.py); (None, None) if none."""
     best, best_seq = None, None
-    for seq in itertools.product(range(len(task.levels)), repeat=task.steps):
-        prev, legal = task.initial_level, True
+    for seq in itertools.product(range(len(task.modes)), repeat=task.steps):
+        prev, legal = task.initial_mode, True
         for i in seq:
-            legal = legal and task.graph.has_edge(prev, task.levels[i])
-            prev = task.levels[i]
+            legal = legal and task.graph.has_edge(prev, task.mode_names[i])
+            prev = task.mode_names[i]
         if not legal:
             continue
         if task.charge_limit is not None and sequence_cost(task, seq)[1] > task.charge_limit:
             continue
         s = simulate(task, seq)
         inside = all(r.lo - 1e-9 * max(abs(r.lo), abs(r.hi)) <= s[r.signal]
-                     <= r.hi + 1e-9 * max(abs(r.lo), abs(r.hi)) for r in task.final
+                     <= r.hi + 1e-9 * max(abs(r.lo), abs(r.hi)) for r in final_rows(task)
                      if np.isfinite(r.tolerance))
         if not inside:
             continue
-        err = sum(r.weight * (s[r.signal] - r.target) ** 2 for r in task.final)
+        err = sum(r.weight * (s[r.signal] - r.target) ** 2 for r in final_rows(task))
         if best is None or err < best:
             best, best_seq = err, seq
     return best, best_seq
@@ -86,11 +86,11 @@ def same(a: float, b: float, rel: float = 1e-9) -> bool:
 
 # ------------------------------------------------------------------ compiler
 
-def test_weights_and_target_only_lines_reach_the_discrete_task():
+def test_weights_and_target_only_lines_reach_the_level_task():
     spec = spec_of("horizon 1 ms final theta 0.3 rad final omega 0 rad/s +- 50 rad/s "
                    "weight theta 5.3e4 s^-2 minimize error")
     c = pzc.pipeline.build(spec)
-    theta, omega = c.discrete.final
+    theta, omega = c.switched.actuators[0].final
     assert theta.weight == pytest.approx(5.3e4) and omega.weight == 1.0
     assert not theta.is_box and (theta.lo, theta.hi) == (-np.inf, np.inf)
     assert omega.is_box
@@ -110,13 +110,14 @@ def test_quadratic_objective_equals_the_weighted_error_of_every_sequence(dynamic
         seq = np.array(random_legal_sequence(task, rng))
         x = np.zeros(raw.n_vars)
         z = lowered.layout.indicators
-        x[z.slice] = np.eye(len(task.levels))[seq].ravel()
+        x[z.slice] = np.eye(len(task.modes))[seq].ravel()
         if dynamics == "sparse":  # the state columns follow the recursion
             xs = lowered.layout.plant_states
             from pzc.check import recursion
 
-            x[xs.slice] = recursion(task.plant, task.x0, task.voltages[seq])[1:].ravel()
-        err = task.final_error(simulate(task, seq))
+            leg = actuator(task)
+            x[xs.slice] = recursion(leg.plant, leg.x0, voltages(task)[seq])[1:].ravel()
+        err = final_error(task, simulate(task, seq))
         assert same(raw.objective_value(x), err, 1e-9)
         # the scaled model gives the same value once unscaled (x = col_scale * x_scaled)
         scaled = ir.objective_value(x / ir.scaling.col_scale) * ir.scaling.obj_scale
@@ -131,9 +132,12 @@ def test_scaling_normalises_the_quadratic_objective():
 
 
 def test_step_cost_of_the_error_objective_is_zero():
+    # no per-step part: a sequence's objective is the weighted error of its final state
     task = random_error_task(1)
-    for a, b, d in task.edges():
-        assert task.step_cost(d, b) == 0.0
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        seq = random_legal_sequence(task, rng)
+        assert same(task.objective_value(seq), final_error(task, simulate(task, seq)))
 
 
 # ------------------------------------------------------------------ enumerate
@@ -149,7 +153,7 @@ def test_enumerate_equals_brute_force(three):
             continue
         assert sol.status == Status.OPTIMAL, (seed, sol.message)
         assert same(sol.objective, best), (seed, sol.objective, best)
-        assert same(task.final_error(simulate(task, sol.levels)), best)
+        assert same(final_error(task, simulate(task, sol.levels)), best)
 
 
 def test_enumerate_refuses_above_its_pair_budget_naming_osqp():
@@ -198,7 +202,7 @@ def test_modelling_layers_with_highs_use_the_outer_approximation(backend):
     if not be.available():
         pytest.skip(f"{backend} not installed")
     c = pzc.pipeline.build(pzc.load(EXAMPLE), "settle")
-    sol = be.solve(c.lowered.ir, c.discrete, SolveOptions())
+    sol = be.solve(c.lowered.ir, c.switched, SolveOptions())
     assert sol.status == Status.OPTIMAL and sol.solver == "highs-oa"
     assert "outer approximation" in sol.info["route"]
 

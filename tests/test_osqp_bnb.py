@@ -15,12 +15,12 @@ import pytest
 pytest.importorskip("osqp")
 
 import pzc  # noqa: E402
-from brute import make_task, simulate  # noqa: E402
+from brute import final_error, final_rows, make_task, simulate, with_final  # noqa: E402
 from pzc.solvers import BackendRefused, SolveOptions  # noqa: E402
 from pzc.solvers.enumerate import EnumerateBackend  # noqa: E402
 from pzc.solvers.osqp import OsqpBackend  # noqa: E402
 from pzc.solvers.osqp_bnb import _Relaxation, solve_bnb  # noqa: E402
-from pzc.lower.levels import lower  # noqa: E402  # bridge: goes with DiscreteTask
+from pzc.lower import lower  # noqa: E402
 from pzc.ir import Status, VarKind  # noqa: E402
 from conftest import ROOT  # noqa: E402
 from test_error_objective import brute_error, random_error_task, same  # noqa: E402
@@ -43,7 +43,7 @@ def test_bnb_equals_brute_force_and_enumerate(three):
         assert sol.status == Status.OPTIMAL, (seed, sol.message)
         assert same(sol.objective, best), (seed, sol.objective, best)
         assert same(sol.objective, ref.objective), (seed, sol.objective, ref.objective)
-        assert same(task.final_error(simulate(task, sol.levels)), best)
+        assert same(final_error(task, simulate(task, sol.levels)), best)
         assert sol.info["gap"] == 0.0 and sol.info["unverified_infeasible"] == 0
         assert sol.info["qp_solves"] == sol.nodes  # one warm-started OSQP solve per node
 
@@ -103,7 +103,8 @@ def test_node_bound_is_a_valid_lower_bound(seed):
 
 def test_unreachable_box_is_proved_infeasible():
     task = random_error_task(2)
-    task = replace(task, final=(task.final[0], replace(task.final[1], target=1e4, tolerance=1.0)))
+    theta, omega = final_rows(task)
+    task = with_final(task, (theta, replace(omega, target=1e4, tolerance=1.0)))
     # OSQP's certificate, verified by pzc (Farkas), closes the root
     sol = solve_bnb(lower(task).ir, task, SolveOptions(), feasibility_check=False)
     assert sol.status == Status.INFEASIBLE, sol.message

@@ -1,9 +1,8 @@
 """Each reformulation pass of the one chain (pzc.lower), on both kinds of switched task
 where it applies: what it adds, and that it adds only that.
 
-Finite-state tasks (a level circuit, thesis Case 1) come from ``brute.make_task``
-through ``from_discrete``; circuits with a continuous state (Case 2) from
-``mode_tasks``. What is proved here, besides each pass's rows:
+Finite-state tasks (a level circuit, thesis Case 1) come from ``brute.make_task``;
+circuits with a continuous state (Case 2) from ``mode_tasks``. What is proved here, besides each pass's rows:
   * a legal sequence is a point of the lowered model, on both kinds and both transition
     formulations, with the sequence's own energy, switch count and supply closings;
   * the energy's state part W_b·terms(c(k-1)) folds into the edge constants on a
@@ -44,7 +43,6 @@ from pzc.lower.passes.transitions_edgeflow import EdgeFlow
 from pzc.lower.passes.transitions_pairwise import PairwiseExclusion, TransitionIndicators
 from pzc.solvers import SolveOptions, get_backend
 from pzc.task.bounds import mode_bounds
-from pzc.task.from_levels import from_discrete
 from pzc.task.plant import FinalRow
 from pzc.task.switched import Mode
 
@@ -54,7 +52,7 @@ HIGHS = get_backend("highs")
 
 def level(steps, final, **kw):
     """A finite-state task on the Table 2.1 system (brute.make_task's level circuit)."""
-    return from_discrete(make_task(steps, final, **kw))  # bridge: goes with DiscreteTask
+    return make_task(steps, final, **kw)
 
 
 def run(task, *passes) -> Lowered:
