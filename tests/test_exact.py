@@ -5,7 +5,7 @@ the meet in the middle (pzc.solvers.dp_finite, thesis 2.4); circuits with a cont
 state go to the circuit DP (pzc.solvers.dp_circuit, thesis Case 2).
 
 The references share no code with the solvers: tests/brute.py walks every level
-sequence of a DiscreteTask and steps x <- A x + B u; tests/mode_tasks.py walks every mode
+sequence of a level task and steps x <- A x + B u; tests/mode_tasks.py walks every mode
 sequence of any SwitchedTask through its own run/legal/sequence_cost.
 """
 from __future__ import annotations
@@ -31,8 +31,7 @@ from pzc.solvers import get_backend
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.dp_circuit import solve_circuit
 from pzc.solvers.enumerate import EnumerateBackend
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask, FinalRow, Scenario
+from pzc.task.plant import FinalRow
 from pzc.task.switched import Load, Mode, SwitchedTask
 
 OPTS = SolveOptions()
@@ -40,9 +39,8 @@ FINITE, CIRCUIT = "meet-in-the-middle", "enumerate (exact DP)"
 
 
 def solve(task, **kw):
-    """The back end on the switched task (a DiscreteTask converted by from_levels)."""
-    sw = from_discrete(task) if isinstance(task, DiscreteTask) else task
-    return EnumerateBackend(**kw).solve(None, sw, OPTS)
+    """The ``enumerate`` back end on a switched task."""
+    return EnumerateBackend(**kw).solve(None, task, OPTS)
 
 
 # ------------------------------------------------------------------ level tasks (Case 1)
@@ -68,7 +66,7 @@ def random_level_task(rng: np.random.Generator, *, feasible: bool = True):
     limit = None if rng.random() < 0.4 else int(rng.integers(0, 3))
     probe = make_task(N, [], graph=graph, initial_level=initial)
     # signal scales from the all-on response, targets from a random legal sequence
-    on = simulate(make_task(N, [], graph=graph, initial_level="on"), [probe.levels.index("on")] * N)
+    on = simulate(make_task(N, [], graph=graph, initial_level="on"), [probe.mode_index("on")] * N)
     seq = brute.random_legal_sequence(probe, rng)
     s = simulate(probe, seq)
     rows = []
@@ -191,7 +189,7 @@ def constant_mode_task(seed: int, steps: int = 5) -> SwitchedTask:
 @lru_cache(maxsize=None)
 def _level_case(seed):
     task = random_level_task(np.random.default_rng(seed))
-    return from_discrete(task), brute.brute_force(task)[0], task
+    return task, brute.brute_force(task)[0], task
 
 
 @lru_cache(maxsize=None)
@@ -285,8 +283,9 @@ def robust_case(seed):
     task with both loads, brute-force optima of both)."""
     rng = np.random.default_rng(500 + seed)
     nominal = brute.random_box_task(rng, onoff_graph(), int(rng.integers(6, 10)))
-    offset = np.array([rng.uniform(-1, 1) * nominal.final[0].tolerance, 0.0])
-    sw = from_discrete(replace(nominal, scenarios=(Scenario(nominal.plant, offset, "shifted"),)))
+    leg = brute.actuator(nominal)
+    offset = np.array([rng.uniform(-1, 1) * leg.final[0].tolerance, 0.0])
+    sw = brute.with_scenario(nominal, leg.plant, offset, "shifted")
     return nominal, sw, brute.brute_force(nominal)[0], mode_tasks.brute_force(sw)[0]
 
 
@@ -385,10 +384,8 @@ def test_finite_state_guard_and_start_state_are_respected():
 
 def test_dispatch_by_what_the_task_is():
     """Finite-state tasks go to the meet in the middle unless they maximise a node's last
-    value (the circuit DP's objective); the others go to the circuit DP; an old
-    DiscreteTask goes through the bridge."""
+    value (the circuit DP's objective); the others go to the circuit DP."""
     level = make_task(6, [(0, 0.05, 0.02)])
-    assert EnumerateBackend().solve(None, level, OPTS).solver == FINITE  # bridge
     assert solve(level).solver == FINITE
     final = replace(constant_mode_task(2), objective="final", sense="maximize", objective_node=1)
     sol = solve(final)
@@ -492,7 +489,7 @@ def _mode_scan(seed):
 def _level_scan():
     task = make_task(12, [(0, 0.1, 0.01), (1, 0.0, 50.0)])
     scan = [n for n in range(1, 13) if brute.brute_force(replace(task, steps=n))[0] is not None]
-    return from_discrete(task), 12, scan
+    return task, 12, scan
 
 
 @pytest.mark.parametrize("make", [lambda: _mode_scan(2), lambda: _mode_scan(7), _level_scan],
@@ -567,7 +564,7 @@ def test_three_level_legality_is_respected():
     check_level_solution(task, sol)
     assert sol.objective == 0  # hold on
     seq_target = [2, 0, 1, 1, 1, 1]  # on, off, mid, ...
-    names = task.levels
+    names = task.mode_names
     assert names == ("off", "mid", "on")
     s = simulate(task, seq_target)
     task = make_task(6, [(0, s[0], 1e-6 * abs(s[0])), (1, s[1], 1e-6 * abs(s[1]))], graph=g,
@@ -585,7 +582,7 @@ def test_matches_vectorised_brute_force_at_16_steps():
     seqs = np.array(list(itertools.product((0, 1), repeat=N)), dtype=np.int64)
     V = np.array([0.0, 20.0])
     X = np.zeros((len(seqs), 2))
-    A, B = task.plant.A, task.plant.B
+    A, B = brute.actuator(task).plant.A, brute.actuator(task).plant.B
     for k in range(N):
         X = X @ A.T + V[seqs[:, k]][:, None] * B
     ok = (np.abs(X[:, 0] - 0.2) <= 0.01 * (1 + 1e-9)) & (np.abs(X[:, 1]) <= 30.0)
