@@ -16,7 +16,6 @@ from pzc.lower.layout import Layout
 from pzc.lower import LoweringOptions, default_chain, lower
 from pzc.lower.passes.final_box import FinalBox
 from pzc.lower.passes.mode_indicators import ModeIndicators
-from pzc.task.from_levels import from_discrete
 from pzc.solvers import SolveOptions, get_backend
 
 
@@ -57,7 +56,7 @@ def test_lowered_invert_undoes_every_chain_it_went_through():
 
 
 def test_a_pass_refuses_a_model_without_its_prerequisite():
-    task = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
+    task = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").switched
     calls: list = []
     chain = Chain([ModeIndicators(True), FinalBox(True), Toy("after", calls)])
     with pytest.raises(NotAccepted) as err:
@@ -69,8 +68,8 @@ def test_a_pass_refuses_a_model_without_its_prerequisite():
 
 
 def test_indicator_passes_refuse_the_other_kind_of_circuit():
-    levels = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
-    modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").discrete
+    levels = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").switched
+    modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").switched
     with pytest.raises(NotAccepted, match="set up for a circuit with a continuous state"):
         Chain([ModeIndicators(False)]).apply(Lowered(levels, IRModel(), Layout(bounds=object())))
     with pytest.raises(NotAccepted, match="set up for a finite-state task"):
@@ -89,7 +88,7 @@ def test_invert_of_table21_gives_the_sequence_and_energy_in_joules():
     unscaling and decoding gave before (numbers from the commit before the chain)."""
     compiled = api.build(api.load(EXAMPLES / "table21.pzs"), "loose")
     lowered = compiled.lowered
-    raw = get_backend("highs").solve(lowered.ir, compiled.discrete, SolveOptions())
+    raw = get_backend("highs").solve(lowered.ir, compiled.switched, SolveOptions())
     sol = lowered.invert(raw)
     assert sol.levels.tolist() == [0] * 8 + [1] * 4 + [0] * 8
     assert sol.objective == pytest.approx(4.000533333333333e-07, rel=1e-9)
@@ -106,7 +105,7 @@ def test_invert_of_recovery_dynamic_gives_modes_state_and_volts():
     optimum HiGHS found there (16.238601505537257 V, the sequence below, before the
     chain): the mode sequence, the circuit state and the objective come back."""
     compiled = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic")
-    task, lowered = compiled.discrete, compiled.lowered
+    task, lowered = compiled.switched, compiled.lowered
     seq = np.array([1, 1, 1, 1, 1, 1, 5, 2, 2, 4, 4, 4, 4, 4, 4, 2, 4, 4, 4, 6])
     state = task.run(seq)
     assert state[-1] == pytest.approx([0.0, 16.238601505537257], abs=1e-9)
@@ -124,7 +123,7 @@ def test_invert_of_recovery_dynamic_gives_modes_state_and_volts():
 
 
 def test_scaling_scales_plant_states_and_never_circuit_voltages():
-    task = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
+    task = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").switched
     sparse = lower(task, LoweringOptions(dynamics="sparse"))
     x = sparse.layout.plant_states
     assert np.any(sparse.ir.scaling.col_scale[x.slice] != 1.0)
@@ -156,9 +155,9 @@ def test_every_pass_states_accepts_produces_and_inverse():
     """The docstring is the pass's spec (MOI style): what it takes, makes and undoes."""
     import inspect
 
-    levels = from_discrete(api.build(api.load(EXAMPLES / "table21.pzs"), "loose").discrete)  # bridge: goes with DiscreteTask
-    error = from_discrete(api.build(api.load(EXAMPLES / "error.pzs"), "settle").discrete)  # bridge: goes with DiscreteTask
-    modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").discrete
+    levels = api.build(api.load(EXAMPLES / "table21.pzs"), "loose").switched
+    error = api.build(api.load(EXAMPLES / "error.pzs"), "settle").switched
+    modes = api.build(api.load(EXAMPLES / "recovery_dynamic.pzs"), "dynamic").switched
     passes = [p for task in (levels, error)
               for o in (LoweringOptions(), LoweringOptions(transitions="edgeflow", dynamics="sparse"))
               for p in default_chain(task, o)]

@@ -16,15 +16,15 @@ import brute
 import mode_tasks
 import pzc.pipeline as api
 from pzc.check import BOX_SLACK, STIFF_STEPS, check, integrate, objective_value, recursion, sequence_cost
-from pzc.task.from_levels import from_discrete
 from pzc.task.plant import FinalRow
 
 KINDS = ["levels", "circuit"]
 
 
 def level_task():
-    d = brute.make_task(12, [(0, 0.1, 0.05), (1, 0.0, 50.0)], graph=brute.three_level_graph())
-    return from_discrete(d), d
+    """(task, the same task for tests/brute.py's graph prices)."""
+    task = brute.make_task(12, [(0, 0.1, 0.05), (1, 0.0, 50.0)], graph=brute.three_level_graph())
+    return task, task
 
 
 def circuit_task():
@@ -67,7 +67,7 @@ def make(kind):
 
 
 def test_recount_and_final_state_agree_with_an_independent_simulation(kind):
-    task, discrete = make(kind)
+    task, level = make(kind)
     rng = np.random.default_rng(3)
     for _ in range(5):
         seq = random_walk(task, rng)
@@ -85,8 +85,8 @@ def test_recount_and_final_state_agree_with_an_independent_simulation(kind):
             assert got.inside[names[row.signal]] == bool(row.lo - slack <= got.final[names[row.signal]]
                                                          <= row.hi + slack)
         assert got.ok == all(got.inside.values())
-        if discrete is not None:  # the graph's own prices (tests/brute.py)
-            energy, charges = brute.sequence_cost(discrete, seq)
+        if level is not None:  # the graph's own prices (tests/brute.py)
+            energy, charges = brute.sequence_cost(level, seq)
             assert (got.cost.energy_J, got.cost.charges) == (pytest.approx(energy, rel=1e-12), charges)
         else:
             counted = task.sequence_cost(seq)
@@ -185,8 +185,7 @@ def test_a_stiff_actuator_is_integrated_implicitly_and_agrees_with_the_recursion
     and the explicit DOP853 run never finished. The integrated final state must still
     equal the ZOH recursion's, and the compile's check passes, on both kinds."""
     spec = api.loads(STIFF.replace("CIRCUIT", kind))
-    plant = api.build(spec, "t").discrete.loads[0].plant if kind == "circuit" else \
-        api.build(spec, "t").discrete.plant
+    plant = api.build(spec, "t").switched.loads[0].plant
     assert np.max(np.abs(np.linalg.eigvals(plant.Ac))) * plant.Ts > STIFF_STEPS  # really stiff
     u = np.array([20.0] * 5 + [0.0] * 10 + [20.0] * 5)
     x0 = np.zeros(plant.Ac.shape[0])

@@ -23,7 +23,6 @@ from conftest import EXAMPLES
 from pzc.cli import main
 from pzc.diagnose import diagnose, final_range, reachable_ranges
 from pzc.report import render_text
-from pzc.task.from_levels import from_discrete
 
 TABLE21 = EXAMPLES / "table21.pzs"
 
@@ -56,15 +55,14 @@ task t {
 
 
 def level_task():
-    d = brute.make_task(7, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=brute.three_level_graph(), x0=[0.01, -2.0])
-    return from_discrete(d), d
+    return brute.make_task(7, [(0, 0.0, 1.0), (1, 0.0, 1.0)], graph=brute.three_level_graph(), x0=[0.01, -2.0])
 
 
 def range_task(kind):
     if kind == "levels":
-        return level_task()[0]
+        return level_task()
     if kind == "constant modes":  # a mode circuit whose maps are all constant
-        return api.build(api.loads(CONSTANT_MODES), "t").discrete
+        return api.build(api.loads(CONSTANT_MODES), "t").switched
     return mode_tasks.seven_mode_task(steps=4, objective="energy", charge_limit=None)
 
 
@@ -89,9 +87,6 @@ def test_the_reachable_range_is_exact_when_finite_state_and_an_outer_bound_other
             assert final_range(task, task.loads[0], signal) == (row["reach_min"], row["reach_max"])
         else:
             assert row["reach_min"] <= lo + 1e-12 and row["reach_max"] >= hi - 1e-12
-    if kind == "levels":  # the DiscreteTask's own DP, kept for the level search until it goes
-        d = level_task()[1]
-        assert [d.signal_range(s) for s in (0, 1)] == [(r["reach_min"], r["reach_max"]) for r in rows]
 
 
 #: (spec, steps asked, shortest, summary, help lines, tolerance factor) per kind
@@ -119,7 +114,7 @@ def test_the_diagnosis_names_the_shortest_horizon(kind):
     assert d["summary"] == summary and d["help"] == helps
     assert d["tolerance_factor"] == (None if factor is None else pytest.approx(factor, rel=1e-5))
     assert all(isinstance(row["line"], int) and row["line"] > 0 for row in d["signals"])
-    assert diagnose(api.build(pzc.load(EXAMPLES / spec), "too_short").discrete) == d
+    assert diagnose(api.build(pzc.load(EXAMPLES / spec), "too_short").switched) == d
 
 
 def test_two_actuators_ranges_are_pinned():
