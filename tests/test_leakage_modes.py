@@ -118,8 +118,8 @@ def test_supply_ground_mode_circuit_gives_the_case1_number():
 def test_milp_and_dp_agree_on_the_hold_energy():
     """The MILP's energy pass counts the same hold: HiGHS and the exact DP prove 960 nJ."""
     compiled = pzc.pipeline.build(spec(), "case2")
-    milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
-    dp = get_backend("enumerate").solve(None, compiled.discrete, SolveOptions())
+    milp = get_backend("highs").solve(compiled.lowered.ir, compiled.switched, SolveOptions())
+    dp = get_backend("enumerate").solve(None, compiled.switched, SolveOptions())
     assert compiled.lowered.invert(milp).objective == pytest.approx(960e-9, rel=1e-9)
     assert dp.objective == pytest.approx(960e-9, rel=1e-12)
 
@@ -182,7 +182,7 @@ def test_recovery_circuit_milp_proves_the_dp_optimum():
     """HiGHS on the lowered MILP (its big-M bounds from the decaying maps) reaches the
     DP's 420 nJ on the floating-node task."""
     compiled = pzc.pipeline.build(spec(), "short")
-    milp = get_backend("highs").solve(compiled.lowered.ir, compiled.discrete, SolveOptions())
+    milp = get_backend("highs").solve(compiled.lowered.ir, compiled.switched, SolveOptions())
     assert compiled.lowered.invert(milp).objective == pytest.approx(420e-9, rel=1e-9)
 
 

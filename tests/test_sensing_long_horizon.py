@@ -38,7 +38,7 @@ def spec30(tmp_path_factory):
 def step_one(path, backend):
     spec = api.load(path)
     compiled = api.build(spec, "single")
-    plant = stochastic_plant(spec, spec.tasks["single"], compiled.discrete)
+    plant = stochastic_plant(spec, spec.tasks["single"], compiled.switched)
     return solve_step_one(compiled, plant, backend)
 
 
@@ -121,7 +121,7 @@ def test_the_printed_task_on_the_outer_approximation_is_not_claimed_optimal():
     value (numerics at an objective 1e-8 of its free response); enumerate proves 6.16e-6."""
     spec = api.load(EXAMPLE)
     compiled = api.build(spec, "single")
-    plant = stochastic_plant(spec, spec.tasks["single"], compiled.discrete)
+    plant = stochastic_plant(spec, spec.tasks["single"], compiled.switched)
     exact = solve_step_one(compiled, plant, "enumerate").solution
     assert exact.status.value == "optimal" and exact.objective == pytest.approx(6.158111e-6, rel=1e-6)
     oa = solve_step_one(compiled, plant, "highs").solution
@@ -176,7 +176,7 @@ def test_outer_approximation_at_45_steps_on_the_printed_target(tmp_path):
     sol = found.solution
     assert sol.status.value in ("optimal", "feasible"), sol.message
     spec = api.load(path)
-    exact = FinalError(api.build(spec, "single").discrete).sequence_error(found.levels)
+    exact = FinalError(api.build(spec, "single").switched).sequence_error(found.levels)
     assert sol.objective == pytest.approx(exact, rel=1e-12)
     assert 0 <= sol.bound <= sol.objective
     if sol.status.value == "feasible":

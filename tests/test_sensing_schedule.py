@@ -23,7 +23,7 @@ def spec():
 def test_the_spec_gives_the_section_4_4_plant(spec):
     """The language path builds the same StochasticPlant as the library's constructor."""
     t = spec.tasks["single"]
-    plant = stochastic_plant(spec, t, api.build(spec, "single").discrete)
+    plant = stochastic_plant(spec, t, api.build(spec, "single").switched)
     ref = section_4_4("check")
     for name in ("A", "B", "C", "R", "P0", "W", "x_d", "Bw"):
         assert np.allclose(getattr(plant, name), getattr(ref, name), rtol=1e-4, atol=1e-12), name
@@ -200,7 +200,7 @@ def test_per_signal_process_noise_adds_disturbance_columns(spec, tmp_path):
     assert "omega 5 rad/s" in text
     (tmp_path / "s.pzs").write_text(text)
     noisy = api.load(tmp_path / "s.pzs")
-    plant = stochastic_plant(noisy, noisy.tasks["single"], api.build(noisy, "single").discrete)
+    plant = stochastic_plant(noisy, noisy.tasks["single"], api.build(noisy, "single").switched)
     assert np.allclose(plant.Bw[:, 1], [0, 1]) and np.allclose(np.diag(plant.Q), [10.0, 25.0], rtol=1e-4)
     found, _ = schedule(noisy, "single")
     assert found.expected > schedule(spec, "single")[0].expected
@@ -213,7 +213,7 @@ def test_milp_fallback_equals_the_tables(spec):
     from pzc.analysis.sensing.schedule import resolver_factory
     from pzc.analysis.sensing_solve import Resolver
 
-    discrete = api.build(spec, "single").discrete
+    discrete = api.build(spec, "single").switched
     p = section_4_4("check")
     xhat = np.array([0.08, 5.0]) + np.random.default_rng(0).normal(size=(3, 2)) * [0.01, 20]
     milp = MilpResolver(discrete, 14).solve(xhat, prev=[0, 1, 0])
