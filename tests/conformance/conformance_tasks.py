@@ -29,11 +29,11 @@ from conformance_policy import BOX_SLACK
 
 # ------------------------------------------------------------------ the two task types
 class LevelKind:
-    """Fixed-level circuits (DiscreteTask): on-off and Case 1."""
+    """Fixed-level circuits (finite-state SwitchedTask): on-off and Case 1."""
 
     @staticmethod
     def lower(task):
-        from pzc.lower.levels import lower  # bridge: goes with DiscreteTask
+        from pzc.lower import lower
 
         return lower(task)
 
@@ -48,7 +48,7 @@ class LevelKind:
         _, charges = brute.sequence_cost(task, seq)
         assert task.charge_limit is None or charges <= task.charge_limit
         s = brute.simulate(task, seq)
-        for r in task.final:
+        for r in brute.final_rows(task):
             slack = BOX_SLACK * r.tolerance
             assert r.lo - slack <= s[r.signal] <= r.hi + slack, (r, s[r.signal])
 
@@ -67,9 +67,9 @@ class LevelKind:
         """One on-off charging (C·Vs²) for energy, one switch, or the error of the
         targets themselves for ``minimize error``."""
         if task.objective == "energy":
-            return task.capacitance * task.supply ** 2
+            return float(task.capacitances[0]) * task.supply ** 2
         if task.objective == "error":
-            return sum(r.weight * r.target ** 2 for r in task.final if r.weight is not None)
+            return sum(r.weight * r.target ** 2 for r in brute.final_rows(task) if r.weight is not None)
         return 1.0
 
 
@@ -161,11 +161,9 @@ def _unreachable(make: Callable) -> Callable:
     """The task of ``make`` with its first final line moved far out of reach."""
     def moved():
         task = make()
-        if hasattr(task, "loads"):
-            load = task.loads[0]
-            final = (_far(load.final[0]),) + load.final[1:]
-            return replace(task, loads=(replace(load, final=final),))
-        return replace(task, final=(_far(task.final[0]),) + task.final[1:])
+        load = task.loads[0]
+        final = (_far(load.final[0]),) + load.final[1:]
+        return replace(task, loads=(replace(load, final=final),))
     return moved
 
 

@@ -73,7 +73,7 @@ def spec_text(name: str) -> str:
 
     text, objective, seq, _ = SPECS[name]
     probe = pzc.build(pzc.loads(text.replace("THETA", "0").replace("OMEGA", "0")
-                                .replace("OBJECTIVE", objective))).discrete
+                                .replace("OBJECTIVE", objective))).switched
     s = final_signals(probe, seq)
     return (text.replace("THETA", f"{s[0]:.6f}").replace("OMEGA", f"{s[1]:.6f}")
             .replace("OBJECTIVE", objective))
@@ -86,7 +86,7 @@ def specs():
     out = {}
     for name, (_, _, _, kind) in SPECS.items():
         spec = pzc.loads(spec_text(name))
-        task = pzc.build(spec).discrete
+        task = pzc.build(spec).switched
         best = (mode_tasks.brute_force(task) if kind is ModeKind else brute.brute_force(task))[0]
         assert best is not None
         out[name] = (spec, task, kind, best)
@@ -105,7 +105,7 @@ def test_spec_task(specs, backend, name):
     if result.status not in ("optimal", "feasible"):
         return
     assert result.checked, f"{backend}: pzc's own check failed"
-    names = task.mode_names if kind is ModeKind else task.levels
+    names = task.mode_names
     seq = [names.index(n) for n in result.sequence]
     kind.check_answer(task, seq)
     unit = kind.unit(task)
