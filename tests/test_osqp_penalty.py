@@ -27,20 +27,18 @@ pytest.importorskip("osqp")
 import brute  # noqa: E402
 import mode_tasks  # noqa: E402
 from conftest import EXAMPLES, run_cli  # noqa: E402
-from pzc.check import check as check_modes  # noqa: E402
-from pzc.analysis.simulate import check_sequence, sequence_cost  # noqa: E402
+from pzc.check import check, sequence_cost  # noqa: E402
 from pzc.certify import reference_gap  # noqa: E402
 from pzc.ir import Status  # noqa: E402
-from pzc.lower import lower as lower_modes  # noqa: E402
+from pzc.lower import lower  # noqa: E402
 from pzc.solvers import BackendRefused, SolveOptions, get_backend  # noqa: E402
 from pzc.solvers.osqp import NO_ROUNDING, OsqpBackend  # noqa: E402
-from pzc.task.from_levels import from_discrete  # noqa: E402
-from pzc.task.plant import DiscreteTask  # noqa: E402
+from pzc.task.switched import SwitchedTask  # noqa: E402
 
 METHODS = ("improved", "faithful")
 
 
-def random_onoff_task(seed: int) -> DiscreteTask:
+def random_onoff_task(seed: int) -> SwitchedTask:
     rng = np.random.default_rng(seed)
     steps = int(rng.integers(6, 12))
     objective = "switches" if seed % 4 == 3 else "energy"
@@ -53,7 +51,7 @@ def random_onoff_task(seed: int) -> DiscreteTask:
                            objective=objective, charge_limit=limit)
 
 
-def random_three_level_task(seed: int) -> DiscreteTask:
+def random_three_level_task(seed: int) -> SwitchedTask:
     rng = np.random.default_rng(1000 + seed)
     steps = int(rng.integers(5, 9))
     objective = "switches" if seed % 4 == 3 else "energy"
@@ -105,7 +103,7 @@ class Family:
     mode_ir: bool = False  # the relaxation is the lowered mode MILP
 
     def solve(self, task, method: str):
-        ir = lower_modes(task).ir if self.mode_ir else None
+        ir = lower(task).ir if self.mode_ir else None
         return OsqpBackend().solve(ir, task, SolveOptions(solver=method))
 
 
@@ -138,15 +136,9 @@ def outcomes(name: str) -> list:
     return out
 
 
-def switched(task):
-    return from_discrete(task) if isinstance(task, DiscreteTask) else task
-
-
 def independent_check_ok(task, seq) -> bool:
     """The pipeline's independent check (re-simulation of the plant)."""
-    if isinstance(task, DiscreteTask):
-        return check_sequence(task, seq).ok
-    return check_modes(task, seq).ok
+    return check(task, seq).ok
 
 
 
@@ -155,7 +147,7 @@ def independent_check_ok(task, seq) -> bool:
 @pytest.mark.parametrize("family", FAMILIES)
 def test_answers_are_legal_inside_checked_and_never_better_than_brute_force(family, method):
     for seed, task, best, _, sols in outcomes(family):
-        sol, sw = sols[method], switched(task)
+        sol, sw = sols[method], task
         assert sol.status in (Status.FEASIBLE, Status.ERROR), (seed, sol.status)
         assert sol.solver == method
         if sol.status == Status.ERROR:
@@ -214,7 +206,7 @@ def _gap_cases():
     onoff = brute.make_task(16, [(0, 0.3, 0.03), (1, 0.0, 50.0)])
     circuit = random_circuit_task(3)
     return {"onoff": (onoff, None, "enumerate"),
-            "modes": (circuit, lower_modes(circuit), "enumerate (exact DP)")}
+            "modes": (circuit, lower(circuit), "enumerate (exact DP)")}
 
 
 @pytest.mark.parametrize("kind", ["onoff", "modes"])
@@ -229,7 +221,7 @@ def test_info_reports_weights_iterations_method_and_the_gap(kind):
     assert "reference" not in info  # no back end runs another one
     gap = reference_gap(task, lowered, sol, SolveOptions())
     assert gap["reference"] == reference and gap["reference_s"] >= 0.0
-    sign = -1.0 if switched(task).sense == "maximize" else 1.0
+    sign = -1.0 if task.sense == "maximize" else 1.0
     ref = gap["reference_objective"]
     assert gap["gap"] == pytest.approx(sign * (sol.objective - ref) / abs(ref), abs=1e-12)
     assert gap["gap"] >= -1e-9
@@ -240,8 +232,6 @@ def test_info_reports_weights_iterations_method_and_the_gap(kind):
 
 
 def test_gap_against_highs_when_enumeration_is_too_large():
-    from pzc.lower.levels import lower
-
     task = brute.make_task(40, [(0, 0.3, 0.02), (1, 0.0, 30.0)])  # 2^20 half paths > 2^16
     lowered = lower(task)
     sol = get_backend("osqp").solve(lowered.ir, task, SolveOptions())
@@ -259,7 +249,7 @@ def test_minimize_switches_on_a_circuit_reaches_brute_force():
         task = replace(mode_tasks.random_mode_task(seed, 4), objective="switches", sense="minimize",
                        objective_node=None, energy_convention="drawn")
         best, _ = mode_tasks.brute_force(task)
-        lowered = lower_modes(task)
+        lowered = lower(task)
         sol = get_backend("osqp").solve(lowered.ir, task, SolveOptions())
         assert sol.status == Status.FEASIBLE and sol.objective == best == 2.0
         assert reference_gap(task, lowered, sol, SolveOptions())["gap"] == 0.0
@@ -365,7 +355,7 @@ def test_longer_random_circuit_tasks_against_the_exact_dp():
         task = random_circuit_task(seed, 6 + seed % 3)
         ref = solve_modes(task)
         assert ref.status == Status.OPTIMAL
-        lowered = lower_modes(task)
+        lowered = lower(task)
         for method in counts:
             sol = be.solve(lowered.ir, task, SolveOptions(solver=method))
             assert sol.status in (Status.FEASIBLE, Status.ERROR)
