@@ -16,7 +16,7 @@ import pytest
 from scipy.linalg import expm
 
 import pzc
-from pzc.analysis.simulate import check_sequence, sequence_cost
+from pzc.check import check as check_sequence, sequence_cost
 from pzc.solvers import SolveOptions, get_backend
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -140,9 +140,10 @@ def test_macro_thesis_two_charging_sequence_is_legal_but_dearer():
     15.4 to 20 V" (0.2814 µJ = ½·C·Δ(u²)), as sequences off* on+ i1+ i2+ on+ (off|i1)*:
     such sequences exist and meet the box, and pzc's one-charging optimum is cheaper."""
     s = spec("recovery_macro")
-    d = pzc.build(s, "measured").discrete
-    N, pos, V = d.steps, {n: i for i, n in enumerate(d.levels)}, d.voltages
-    phi, free = d.input_map(), d.free_response()
+    d = pzc.build(s, "measured").switched
+    leg = d.actuators[0]
+    N, pos, V = d.steps, {n: i for i, n in enumerate(d.mode_names)}, d.mode_values()[:, leg.node]
+    phi, free = d.input_map(leg), d.free_response(leg)
     prefix = np.hstack([np.zeros((phi.shape[0], 1)), np.cumsum(phi, axis=1)])
     free_steps = N - 4  # each of on, i1, i2, on at least once; stars and bars for the rest
     cuts = np.array(list(itertools.combinations(range(free_steps + 5), 5)))
@@ -157,10 +158,10 @@ def test_macro_thesis_two_charging_sequence_is_legal_but_dearer():
         sig = free[:, None] + sum(V[pos[l]] * (prefix[:, ends[:, j]] - prefix[:, starts[:, j]])
                                   for j, l in enumerate(labels))
         inside = np.all([(row.lo <= sig[row.signal]) & (sig[row.signal] <= row.hi)
-                         for row in d.final], axis=0)
+                         for row in leg.final], axis=0)
         found += [np.repeat([pos[l] for l in labels], lens[i]) for i in np.flatnonzero(inside)]
     assert found, "no legal two-charging sequence of the thesis's shape meets the box"
-    names = [[d.levels[i] for i in seq] for seq in found]
+    names = [[d.mode_names[i] for i in seq] for seq in found]
     assert names == [["on"] * 2 + ["i1"] * 11 + ["i2"] * 2 + ["on"] * 4 + ["off"]]  # the only one
     thesis_energy = CU2 + C * (VS**2 - 15.4**2)  # 0 -> 20 V, then 15.4 -> 20 V
     assert thesis_energy / 2 == pytest.approx(0.2814e-6, abs=5e-11)  # the printed µJ
@@ -177,14 +178,14 @@ def test_macro_computed_levels_from_fitted_components():
     empty storage, then take back from it without draining (charge conserved, the
     difference turned by -mu each half period): 6.988 V and 15.394 V."""
     s = spec("recovery_macro")
-    d = pzc.build(s, "computed").discrete
+    d = pzc.build(s, "computed").switched
     ca, cs = 1.53e-9, 1e-9
     m = mu(1e-3, 354.3, ca, cs)
     assert m == pytest.approx(0.646, abs=5e-4)
     i1 = (ca * VS - cs * m * VS) / (ca + cs)
     us1 = i1 + m * VS
     i2 = (ca * i1 + cs * us1 + cs * m * (us1 - i1)) / (ca + cs)
-    volts = {n: d.graph.nodes[n]["voltage"] for n in d.levels}
+    volts = {n: d.graph.nodes[n]["voltage"] for n in d.mode_names}
     assert volts["i1"] == pytest.approx(i1, rel=1e-9) and volts["i1"] == pytest.approx(6.988, abs=5e-4)
     assert volts["i2"] == pytest.approx(i2, rel=1e-9) and volts["i2"] == pytest.approx(15.394, abs=5e-4)
     r = pzc.compile(s, task="computed")

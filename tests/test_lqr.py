@@ -8,7 +8,9 @@ import pytest
 from scipy.signal import cont2discrete
 
 from pzc.analysis import lqr
-from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow
+from pzc.task.from_levels import level_mode
+from pzc.task.plant import DiscretePlant, FinalRow
+from pzc.task.switched import Load, SwitchedTask
 
 # Thesis Table 2.1, simulation system
 Jm, b, k, G = 1.4e-12, 3.4e-11, 3.2e-6, 8e-8
@@ -32,11 +34,24 @@ def table21_task(leakage=R, A=None, B=None):
     plant = DiscretePlant(A=Ad if A is None else A, B=Bd[:, 0] if B is None else B, Ts=Ts,
                           S=np.eye(2), signal_names=("theta", "omega"),
                           signal_units=("rad", "rad/s"), Ac=Ac, Bc=Bc[:, 0])
-    return DiscreteTask(
-        name="step", plant=plant, graph=onoff_graph(R=leakage), levels=("off", "on"),
-        initial_level="off", steps=N, x0=np.zeros(2),
-        final=(FinalRow(0, 0.3, 0.03), FinalRow(1, 0.0, 50.0)), objective="energy",
-        capacitance=C, leakage=leakage, supply=Vs, actuator="leg", circuit="onoff")
+    graph = onoff_graph(R=leakage)
+    modes = tuple(level_mode(lv, graph.nodes[lv]["voltage"], graph.nodes[lv]["hold_J"])
+                  for lv in ("off", "on"))
+    leg = Load("leg", plant, 0, np.zeros(2), (FinalRow(0, 0.3, 0.03), FinalRow(1, 0.0, 50.0)),
+               C, leakage)
+    return SwitchedTask(
+        name="step", node_names=("u",), capacitances=np.array([C]), supply=Vs, modes=modes,
+        graph=graph, initial_mode="off", c0=np.zeros(1), loads=(leg,), steps=N, Ts=Ts,
+        objective="energy", circuit="onoff")
+
+
+def with_leg(task, **changes):
+    """The task with its actuator's load changed (plant, final rows, capacitance)."""
+    return replace(task, loads=(replace(task.loads[0], **changes),))
+
+
+def voltages(task):
+    return task.mode_values()[:, 0]
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +91,7 @@ def test_energy_measures_hold_and_u_prev():
 
 def test_supply_measure_matches_automaton_energy(task):
     levels = np.array([1, 1, 0, 0, 1, 0, 1, 1] + [0] * 12)
-    volts = task.voltages[levels]
+    volts = voltages(task)[levels]
     e = lqr.energy_measures(volts, C, R, Vs, Ts)
     assert e["total_J"] == pytest.approx(lqr.automaton_energy(task, levels), rel=1e-12)
 
@@ -92,7 +107,7 @@ def test_indefinite_term_identity():
 
 def test_reference_equilibrium(task):
     x_ref, u_ref, g = lqr.reference(task)
-    A, B = task.plant.A, task.plant.B
+    A, B = task.loads[0].plant.A, task.loads[0].plant.B
     assert np.allclose(A @ x_ref + B * u_ref, x_ref)
     assert x_ref[0] == pytest.approx(0.3)
     assert g == pytest.approx(G / k, rel=1e-9)  # static gain of eq 2.1
@@ -100,16 +115,16 @@ def test_reference_equilibrium(task):
 
 
 def test_pole_at_one_is_rejected(task):
-    bad = replace(task, plant=replace(task.plant, A=np.array([[1.0, Ts], [0.0, 0.9]])))
+    bad = with_leg(task, plant=replace(task.loads[0].plant, A=np.array([[1.0, Ts], [0.0, 0.9]])))
     with pytest.raises(ValueError, match="pole at z = 1"):
         lqr.lqr_response(bad, 1.0)
 
 
 def test_missing_final_or_capacitance_is_a_clear_error(task):
     with pytest.raises(ValueError, match="final"):
-        lqr.lqr_gain(replace(task, final=()), 1.0)
+        lqr.lqr_gain(with_leg(task, final=()), 1.0)
     with pytest.raises(ValueError, match="capacitance"):
-        lqr.lqr_gain(replace(task, capacitance=None), 1.0)
+        lqr.lqr_gain(with_leg(task, capacitance=None), 1.0)
     with pytest.raises(ValueError, match="positive"):
         lqr.lqr_gain(task, -1.0)
 
@@ -146,8 +161,8 @@ def test_gain_matches_riccati_iteration(rel, leak):
 
 def test_augmented_structure(task):
     Aa, Ba = lqr.augmented(task)
-    assert np.allclose(Aa[:2, :2], task.plant.A)
-    assert np.allclose(Aa[:2, 2], task.plant.B)
+    assert np.allclose(Aa[:2, :2], task.loads[0].plant.A)
+    assert np.allclose(Aa[:2, 2], task.loads[0].plant.B)
     assert np.allclose(Aa[2], [0, 0, 1])
     assert np.allclose(Ba.ravel(), [0, 0, 1])
 
@@ -209,7 +224,7 @@ def test_clipping_keeps_voltage_in_supply_range(task):
 
 def test_sweep_table_with_onoff_row(task):
     # a feasible on-off sequence for the task box, found by brute force over 12-step prefixes
-    Phi = task.input_map() * Vs
+    Phi = task.input_map(task.loads[0]) * Vs
     best = None
     for m in range(1 << 12):
         lv = np.array([(m >> i) & 1 for i in range(12)] + [0] * 8)

@@ -15,7 +15,7 @@ import pzc
 from conftest import EXAMPLES, ROOT, run_cli
 from pzc.analysis.receding import (Disturbance, RecedingInfeasible, mechanics, run_receding,
                                    step_solver)
-from pzc.analysis.receding.loop import circuit_run, plant_run, switched_task
+from pzc.analysis.receding.loop import circuit_run, plant_run
 from pzc.analysis.receding.rebuild import TextStepSolver, remaining_source
 from pzc.analysis.receding.report import render_text
 from pzc.analysis.receding.resolve_dp import RetargetSolver, min_error_tail, retarget, violations
@@ -49,7 +49,7 @@ def test_zero_disturbance_closed_loop_is_the_open_loop(built, kind):
     assert np.array_equal(r.closed.levels, r.open.levels)
     assert r.closed.final == r.open.final and r.fallbacks == []
     assert r.open.ok and r.closed.ok and len(r.solves) == steps
-    task = switched_task(compiled.discrete)
+    task = compiled.switched
     # the loop's mechanics agree with the task's condensed map (eq 2.7)
     s = task.final_signals(r.open.levels)
     assert np.allclose(s, [r.nominal_final[n] for n in r.boxes], rtol=1e-9)
@@ -63,7 +63,7 @@ def test_zero_disturbance_closed_loop_is_the_open_loop(built, kind):
         assert np.array_equal(z.closed.levels, r.closed.levels)
     else:  # the certified optimum of the nominal task (3.3.4's objective)
         assert np.array_equal(r.closed_nodes, r.open_nodes)
-        exact = solve_circuit(compiled.discrete)
+        exact = solve_circuit(compiled.switched)
         assert np.array_equal(r.open.levels, exact.levels)
         assert r.open_nodes[-1, 1] == pytest.approx(exact.objective, abs=1e-9)  # us = 18.5447 V
         assert r.open_nodes[-1, 1] == pytest.approx(18.5447, abs=1e-4)
@@ -90,7 +90,7 @@ def test_offsets_closed_loop_ends_inside(built, kind, offset, open_s, closed_s, 
     assert not r.open.ok and r.closed.ok
     assert r.closed.charges == 1 and r.open.charges == 1  # the charge limit holds over the loop
     # the mechanics see the node voltage plus the offset; the circuit is undisturbed
-    task, mech = switched_task(compiled.discrete), mechanics(compiled.discrete)
+    task, mech = compiled.switched, mechanics(compiled.switched)
     c = circuit_run(task, r.closed.levels)
     assert np.allclose(c[1:], task.run(r.closed.levels))
     xs = r.closed.states
@@ -111,7 +111,7 @@ def _levels_spec(extra: str, circuit_initial: bool = False):
 def test_reuse_takes_the_decisions_of_rebuilding_from_text_at_every_step(built, kind, extra, initial):
     compiled = built[kind] if kind == "modes" else pzc.build(_levels_spec(extra, initial))
     reuse, text = step_solver(compiled), TextStepSolver(compiled)
-    task = switched_task(compiled.discrete)
+    task = compiled.switched
     dist = Disturbance(offset_V=-4.0)
     r = run_receding(compiled, dist, solver=reuse)
     c, xs = circuit_run(task, r.closed.levels), r.closed.states
@@ -204,7 +204,7 @@ def test_levels_unreachable_box_falls_back_to_minimum_final_error(built):
     assert all(s.reason for s in r.solves if s.fallback)
     # at a fallback step with few steps left, no legal continuation predicts a smaller
     # position error than the fallback's (brute force over every on/off continuation)
-    task, mech = switched_task(compiled.discrete), mechanics(compiled.discrete)
+    task, mech = compiled.switched, mechanics(compiled.switched)
     plant, rows, V = task.actuators[0].plant, task.actuators[0].final, task.mode_values()[:, 0]
     A, B, S = plant.A, plant.B, plant.S
     N = task.steps
@@ -234,10 +234,10 @@ def test_levels_unreachable_box_falls_back_to_minimum_final_error(built):
 def test_retarget_is_the_rebuilt_task_at_a_step_with_a_charge_used(built):
     compiled = built["modes"]
     a = run_receding(compiled, Disturbance(offset_V=-4.0))
-    k, task = 12, compiled.discrete
+    k, task = 12, compiled.switched
     past, c, x = list(a.closed.levels[:k]), a.closed_nodes[k], a.closed.states[k]
     mine = retarget(task, past, c, x)
-    text = switched_task(TextStepSolver(compiled).remaining(past, c, x).discrete)
+    text = TextStepSolver(compiled).remaining(past, c, x).switched
     assert (mine.steps, mine.initial_mode, mine.charge_limit) == (text.steps, text.initial_mode,
                                                                   text.charge_limit) == (8, "w1", 0)
     assert np.allclose(mine.c0, text.c0) and np.allclose(mine.loads[0].x0, text.loads[0].x0)
@@ -252,7 +252,7 @@ def test_modes_unreachable_box_falls_back_to_minimum_final_error(built, minus10)
     assert "fallback (minimum final error) at step(s) 10, 11" in render_text(r)
     # at a fallback step with 5 steps left, no legal continuation (graph, charge limit)
     # predicts a smaller position error than the fallback's, and none meets every box
-    task, k = compiled.discrete, 15
+    task, k = compiled.switched, 15
     sub = retarget(task, list(r.closed.levels[:k]), r.closed_nodes[k], r.closed.states[k])
     tail, viol, _ = min_error_tail(sub, r.closed.levels[k:])
     tails = [t for t in itertools.product(range(len(task.modes)), repeat=sub.steps)

@@ -212,8 +212,8 @@ def test_case_1_levels_with_unequal_capacitances_reproduce_7_and_15_4_volts():
     volts = level_voltages(spec.circuits["computed"], spec.actuators["bimorph_fitted"].electrical.capacitance)
     assert volts["i1"] == (pytest.approx(u1, abs=1e-12), pytest.approx(s1, abs=1e-12))
     assert volts["i2"] == (pytest.approx(u2, abs=1e-12), pytest.approx(s2, abs=1e-12))
-    task = api.build(spec, "computed").discrete
-    assert dict(zip(task.levels, np.round(task.voltages, 2))) == {"off": 0, "on": 20, "i1": 6.99, "i2": 15.39}
+    task = api.build(spec, "computed").switched
+    assert dict(zip(task.mode_names, np.round(task.mode_values()[:, 0], 2))) == {"off": 0, "on": 20, "i1": 6.99, "i2": 15.39}
 
 
 def test_case_1_levels_with_equal_capacitances_cannot_give_7_and_15_4_volts():
