@@ -178,7 +178,7 @@ def test_time_limit_is_respected():
 
 
 def test_no_task_still_exact():
-    """Without the DiscreteTask the upper bound is the IR's objective at the rounded point."""
+    """Without a task the upper bound is the IR's objective at the rounded point."""
     task = random_error_task(5, True)
     ir = lower(task).ir
     sol = solve_oa(ir, None, SolveOptions())
