@@ -219,13 +219,11 @@ def reference_gap(task, lowered, solution: Solution, options: SolveOptions) -> d
     maximising (>= 0, 0 at the optimum), and ``reference_s``, the time of that solve
     (outside the heuristic's ``solve_s``). ``lowered`` is the task's lowering (or None);
     its IR is the fallback reference of a finite-state task."""
-    from pzc.task.plant import DiscreteTask
-
     if solution.status != Status.FEASIBLE:
         return {}
     if not options.reference:
         return {"reference": REFERENCE_OFF}
-    if isinstance(task, DiscreteTask):  # bridge: goes with DiscreteTask (then: task.is_finite_state)
+    if is_level_task(task):  # the level circuit's exact search or its IR (eq 2.7)
         return _finite_state_gap(task, lowered.ir if lowered is not None else None, solution.objective)
     return _circuit_gap(task, solution.objective, options)
 

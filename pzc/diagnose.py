@@ -28,8 +28,6 @@ import numpy as np
 from pzc.check import signal_label
 from pzc.lower.chain import Chain, Lowered, Reduction, has_values
 from pzc.task.bounds import mode_bounds
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Load, Objective, SwitchedTask
 
 #: how far beyond the asked horizon the diagnosis's shortest-horizon search looks
@@ -265,7 +263,6 @@ def diagnose(task: SwitchedTask) -> dict:
     ``summary``, ``signals`` (reachable ranges), ``tolerance_factor`` and
     ``smallest_tolerance`` (level tasks; None and {} otherwise), ``shortest_horizon``
     and ``help``."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with pzc/api.py's DiscreteTask
     task = boxes_only(task)
     rows = reachable_ranges(task)
     outside = [r["signal"] for r in rows if r["reach_max"] < r["lo"] or r["reach_min"] > r["hi"]]

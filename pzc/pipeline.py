@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from functools import cached_property
 from pathlib import Path
 from typing import Optional
 
@@ -34,8 +33,7 @@ from pzc.report import Checked, Lowering, Result, build_result
 from pzc.semantic import model
 from pzc.semantic.analyser import analyse
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
-from pzc.task.from_levels import as_discrete, from_discrete, is_level_task, level_task
-from pzc.task.plant import DiscreteTask
+from pzc.task.from_levels import is_level_task, level_task
 from pzc.task.switched import SwitchedTask
 
 
@@ -94,16 +92,6 @@ class Compiled:
     options: LoweringOptions
     compile_s: float
     lowering_note: str = ""
-
-    def __post_init__(self):
-        if isinstance(self.switched, DiscreteTask):  # bridge: goes with DiscreteTask
-            object.__setattr__(self, "switched", from_discrete(self.switched))
-
-    @cached_property
-    def discrete(self):  # bridge: goes with DiscreteTask
-        """The older task type, for the code that has not moved to SwitchedTask yet: the
-        DiscreteTask of a level task, else the switched task."""
-        return as_discrete(self.switched) if is_level_task(self.switched) else self.switched
 
 
 def build(spec: model.Spec, task: Optional[str] = None,
@@ -176,11 +164,11 @@ def _solve_alone(compiled: Compiled, be, options: SolveOptions) -> tuple[Solutio
     """The chosen back end answers alone (a level task): its solution inverted by the
     chain (physical units, the decoded sequence), plus a heuristic's reference gap."""
     lowered, relowered = _lowered_for(compiled, be)
-    sol = lowered.invert(be.solve(lowered.ir, compiled.discrete, options))
+    sol = lowered.invert(be.solve(lowered.ir, compiled.switched, options))
     if relowered:
         sol.info["relaxation"] = relowered
     if certify.wants_reference(be):  # a heuristic's optimality gap, computed above the back ends
-        sol.info.update(certify.reference_gap(compiled.discrete, compiled.lowered, sol, options))
+        sol.info.update(certify.reference_gap(compiled.switched, compiled.lowered, sol, options))
     return sol, sol.levels
 
 
@@ -189,7 +177,7 @@ def _lowered_for(compiled: Compiled, be) -> tuple[Lowered, str]:
     again with the transitions a back end's relaxation asks for (``relaxation_transitions``:
     the osqp branch and bound wants edge flow on several levels with a charge limit); back
     ends never lower."""
-    wanted = getattr(be, "relaxation_transitions", lambda task: None)(compiled.discrete)
+    wanted = getattr(be, "relaxation_transitions", lambda task: None)(compiled.switched)
     if wanted is None or wanted == compiled.options.transitions:
         return compiled.lowered, ""
     lowered = lower(compiled.switched, replace(compiled.options, transitions=wanted))

@@ -64,8 +64,8 @@ def _plant(compiled):
     if not is_level_task(compiled.switched):
         from pzc.analysis.receding import mechanics
 
-        return mechanics(compiled.discrete)
-    return compiled.discrete.plant
+        return mechanics(compiled.switched)
+    return compiled.switched.actuators[0].plant
 
 
 def run(compiled, dist: rh.Disturbance, backend: str):

@@ -103,8 +103,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg
 
-from pzc.task.from_levels import from_discrete, is_level_task
-from pzc.task.plant import DiscreteTask
+from pzc.task.from_levels import is_level_task
 from pzc.task.switched import Load, SwitchedTask
 
 ENERGY_KEYS = ("supply_J", "thesis_eq2_5_J", "half_CuDu_J", "hold_J", "total_J")
@@ -138,7 +137,6 @@ def energy_measures(u, C: float, R: Optional[float], Vs: float, Ts: float, u_pre
 def _level(task) -> tuple[SwitchedTask, Load]:
     """The switched task and its one actuator: the comparison is with an on-off
     controller, a circuit with fixed levels (the voltage is the plant input)."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
     if not task.is_finite_state or len(task.actuators) != 1:
         raise ValueError(f"task '{task.name}': the LQR comparison needs one actuator on a "
                          "circuit with fixed levels")

@@ -182,7 +182,7 @@ def cmd_lqr(args) -> int:
     compiled = levels_only(api.build(api.load(args.spec), args.task))
     with stdout_guard(args.json):
         _, levels = api.solve(compiled, "highs")
-    study = lqr_sweep(compiled.discrete, r_values or default_r_values(compiled.discrete),
+    study = lqr_sweep(compiled.switched, r_values or default_r_values(compiled.switched),
                       onoff_levels=levels)
     print_json(study.table()) if args.json else print(study.text())
     return EXIT_OK

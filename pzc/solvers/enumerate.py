@@ -22,8 +22,6 @@ from pzc.ir import Solution
 from pzc.solvers import dp_circuit, dp_finite
 from pzc.solvers.base import BackendRefused, SolveOptions, modules_available
 from pzc.solvers.exact import check_solver
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
 
 if TYPE_CHECKING:
@@ -46,7 +44,6 @@ class EnumerateBackend:
         return modules_available(self.requires)
 
     def solve(self, ir: "IRModel", task: SwitchedTask, options: SolveOptions) -> Solution:
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         if dp_finite.accepts(task):
             check_solver(options, dp_finite.SOLVER_NAME)
             return self.finite.solve(task, options)

@@ -16,14 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.solvers.exact import FinalRows, final_tolerance
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
 
 
 class FinalError:
     def __init__(self, task: SwitchedTask):
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         self.task = task
         self.L, self.N = len(task.modes), int(task.steps)
         self.init = task.mode_index(task.initial_mode)

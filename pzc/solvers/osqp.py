@@ -16,8 +16,6 @@ from typing import TYPE_CHECKING, Optional
 from pzc.ir import Solution
 from pzc.solvers.base import BackendRefused, SolveOptions, modules_available
 from pzc.solvers.penalty import METHODS, NO_ROUNDING, PenaltySettings, solve_penalty
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 
 if TYPE_CHECKING:
     from pzc.ir import IRModel
@@ -51,7 +49,6 @@ class OsqpBackend:
         return "edgeflow" if task.objective == "error" and edge_flow_pays(task) else None
 
     def solve(self, ir: Optional["IRModel"], task: "SwitchedTask", options: SolveOptions) -> Solution:
-        task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
         if task.objective == "error":  # quadratic: the exact branch and bound
             from pzc.solvers.osqp_bnb import solve_error_task
 

@@ -89,8 +89,6 @@ import scipy.sparse as sp
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.ir import Solution, Status, VarKind
 
-from pzc.task.from_levels import as_discrete, from_discrete
-from pzc.task.plant import DiscreteTask
 
 if TYPE_CHECKING:
     from pzc.ir import IRModel
@@ -329,7 +327,6 @@ def edge_flow_pays(task) -> bool:
     13,206 nodes / > 85 s; on the benchmark's three-level tasks with a limit 1.5-2.3x
     faster; without a limit, and on two levels (settle_box: 35 vs 261 nodes), pairwise
     is better."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
     return task.is_finite_state and len(task.modes) > 2 and task.charge_limit is not None
 
 
@@ -338,7 +335,6 @@ def solve_bnb(ir: "IRModel", task: "SwitchedTask", options: SolveOptions,
     """Exact branch and bound; see the module docstring. ``ir`` must declare the level
     indicators as its one-hot columns (``ir.structure.one_hot``, the ``level-indicators``
     pass)."""
-    task = from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
     if np.any(np.asarray(ir.kinds) == VarKind.INTEGER):
         raise BackendRefused("the osqp branch and bound handles binary columns only")
     if ir.structure.one_hot is None:

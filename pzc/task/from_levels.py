@@ -6,10 +6,6 @@ b_l = V_l). The automaton (:mod:`pzc.task.automaton`) gives the mode graph with 
 supply energy of every edge (eq 2.5 in the drawn convention, or eq 3.12), the
 chargings eq 3.21 counts and the holds against leakage (eq 2.6); all of it sits in the
 edge constants and the modes' ``hold_J``, so the state part W of the energy is zero.
-
-:func:`from_discrete`, :func:`as_discrete` and :func:`level_discrete_task` serve only
-the API and report modules (pzc/api.py, pzc/report.py) that still hold the older
-``DiscreteTask``; they go with it.
 """
 from __future__ import annotations
 
@@ -19,7 +15,7 @@ import numpy as np
 from pzc.semantic import model
 from pzc.task.automaton import build_automaton
 from pzc.task.discretize import plant_for
-from pzc.task.plant import DiscretePlant, DiscreteTask, FinalRow, Scenario
+from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.task.switched import Load, Mode, SwitchedTask
 
 #: the circuit state of a level circuit: the actuator's voltage
@@ -59,11 +55,6 @@ def _switched(name, graph, levels, initial_level, actuator: Load, scenarios: tup
         circuit=circuit, spans=spans)
 
 
-def level_discrete_task(spec: model.Spec, task: model.Task) -> DiscreteTask:
-    """The older DiscreteTask of :func:`level_task`, for pzc/api.py only (goes with it)."""
-    return as_discrete(level_task(spec, task))  # bridge: goes with DiscreteTask
-
-
 def initial_state(plant: DiscretePlant, start: tuple) -> np.ndarray:
     """x(0) from the start values of the named signals (unnamed signals start at 0).
 
@@ -87,36 +78,13 @@ def level_mode(name: str, voltage: float, hold_J: float) -> Mode:
                 np.zeros((0, 1)), np.zeros(0), hold_J=float(hold_J))
 
 
-def from_discrete(d: DiscreteTask) -> SwitchedTask:
-    """The switched task of an older DiscreteTask (robust scenarios as extra loads)."""
-    actuator = Load(d.actuator, d.plant, 0, d.x0, d.final, d.capacitance, d.leakage)
-    scenarios = tuple(Load(f"{d.actuator}#{s.label}", s.plant, 0, s.x0, d.final,
-                           d.capacitance, d.leakage, scenario=s.label or f"w{j + 1}")
-                      for j, s in enumerate(d.scenarios))
-    return _switched(d.name, d.graph, d.levels, d.initial_level, actuator, scenarios, d.steps,
-                     d.objective, d.charge_limit, d.supply, d.circuit, d.energy_convention,
-                     dict(d.spans))
-
-
-def as_discrete(t: SwitchedTask) -> DiscreteTask:
-    """The older DiscreteTask of a finite-state switched task built by :func:`from_discrete`
-    (for the code that has not moved to the switched task yet)."""
-    assert t.is_finite_state and t.n_nodes == 1, f"task '{t.name}' is not a level task"
-    actuator = t.actuators[0]
-    scenarios = tuple(Scenario(ld.plant, ld.x0, ld.scenario) for ld in t.scenarios)
-    return DiscreteTask(
-        name=t.name, plant=actuator.plant, graph=t.graph, levels=t.mode_names,
-        initial_level=t.initial_mode, steps=t.steps, x0=actuator.x0, final=actuator.final,
-        objective=t.objective.value, charge_limit=t.charge_limit,
-        capacitance=actuator.capacitance, leakage=actuator.leakage, supply=t.supply,
-        actuator=actuator.name, circuit=t.circuit, energy_convention=t.energy_convention,
-        scenarios=scenarios, spans=dict(t.spans))
-
-
-def is_level_task(t: SwitchedTask) -> bool:  # bridge: goes with DiscreteTask
+def is_level_task(t: SwitchedTask) -> bool:
     """Was ``t`` built from a level circuit (:func:`level_task`: every mode a constant
-    ``level`` mode), so that :func:`as_discrete` can take it? Not the same as
-    ``is_finite_state``: a mode circuit with only charge and drain modes has A_m = 0
-    too, but keeps its energy in the state part W and its mode graph has no level
-    voltages, so until the two lowering chains merge it takes the circuit path."""
+    ``level`` mode)? The predicate where a level circuit really differs from a mode
+    circuit, and not the same as ``is_finite_state``: a mode circuit with only charge
+    and drain modes has A_m = 0 too, but it still keeps its energy in the state part W
+    (eq 3.19's products; a level task has all of it in the edge constants and W = 0)
+    and its mode graph has no level voltages, so it takes the circuit chain and is
+    certified by the circuit DP (:func:`pzc.certify.wanted`), where a level task gets
+    the level passes, the level search and its own report."""
     return t.is_finite_state and all(m.kind == "level" for m in t.modes)

@@ -36,8 +36,6 @@ import scipy.linalg
 from pzc.check import BOX_SLACK
 from pzc.analysis.choose import ir_exact_backends, task_exact_backends
 from pzc.solvers import SolveOptions, get_backend
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
 
 
@@ -90,15 +88,10 @@ class Mechanics:
         return self.A.shape[0]
 
 
-def switched_task(task) -> SwitchedTask:
-    """The switched task of a compiled task's ``discrete`` (either type)."""
-    return from_discrete(task) if isinstance(task, DiscreteTask) else task  # bridge: goes with Compiled.discrete
-
-
-def mechanics(task) -> Mechanics:
+def mechanics(task: SwitchedTask) -> Mechanics:
     """The task's actuators (robust scenarios left out) as one plant. Signals keep their
     names for one actuator and become ``load.signal`` for more."""
-    loads = switched_task(task).actuators
+    loads = task.actuators
     A = scipy.linalg.block_diag(*[ld.plant.A for ld in loads])
     S = scipy.linalg.block_diag(*[ld.plant.S for ld in loads])
     B = np.zeros((A.shape[0], len(loads)))
@@ -113,7 +106,7 @@ def mechanics(task) -> Mechanics:
         units += list(ld.plant.signal_units)
     x0 = np.concatenate([ld.x0 for ld in loads]).astype(float)
     return Mechanics(A, B, S, x0, tuple(states), tuple(names), tuple(units),
-                     np.array([ld.node for ld in loads], int), switched_task(task).Ts)
+                     np.array([ld.node for ld in loads], int), task.Ts)
 
 
 def final_rows(task: SwitchedTask) -> list[tuple[int, object]]:
@@ -257,7 +250,7 @@ def step_solver(compiled, backend: Optional[str] = None, options: SolveOptions =
     from pzc.analysis.receding.resolve_dp import RetargetSolver
     from pzc.analysis.receding.resolve_ir import RowShiftSolver
 
-    finite = switched_task(compiled.discrete).is_finite_state
+    finite = compiled.switched.is_finite_state
     name = backend or (ir_exact_backends() if finite else task_exact_backends())[0]
     caps = get_backend(name).capabilities
     if "exact" in caps and "task" in caps and not finite:
@@ -300,7 +293,7 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: Op
     by default); ``on_step(k, N)`` is called after each re-solve (progress)."""
     t_start = time.perf_counter()
     solver = solver or step_solver(compiled, backend, options)
-    task = switched_task(compiled.discrete)
+    task = compiled.switched
     mech = mechanics(task)
     N = task.steps
     noise = disturbance.noise(N, mech.order)

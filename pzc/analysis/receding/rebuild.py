@@ -15,7 +15,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from pzc.analysis.receding.loop import mechanics, step_solver, switched_task
+from pzc.analysis.receding.loop import mechanics, step_solver
 from pzc.diagnostics import Span
 from pzc.grammar.parser import parse
 from pzc.solvers import SolveOptions
@@ -70,7 +70,7 @@ class TextStepSolver:
         self.compiled, self.chosen, self.options = compiled, backend, options
         self.backend = self.inner.backend
         self.resolved_on, self.resolver = self.inner.resolved_on, self.inner.resolver
-        self.task = switched_task(compiled.discrete)
+        self.task = compiled.switched
         self.mech = mechanics(self.task)
         S = self.mech.S
         if S.shape[0] != S.shape[1] or len(self.task.actuators) != 1:
@@ -104,7 +104,7 @@ class TextStepSolver:
         t0, k = time.perf_counter(), len(past)
         rebuilt = self.remaining(past, c_prev, x_meas)
         fresh = step_solver(rebuilt, self.chosen, self.options)
-        rest = switched_task(rebuilt.discrete)
+        rest = rebuilt.switched
         tail_plan = None if plan is None else np.asarray(plan[k:], int)
         tail, status, fb, obj, reason, _ = fresh.solve([], rest.c0, mechanics(rest).x0, tail_plan)
         full = np.concatenate([np.asarray(past, int), np.asarray(tail, int)])

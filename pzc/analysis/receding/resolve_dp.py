@@ -36,7 +36,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from pzc.analysis.receding.loop import RecedingInfeasible, switched_task
+from pzc.analysis.receding.loop import RecedingInfeasible
 from pzc.ir import Status
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.exact import final_tolerance
@@ -177,7 +177,7 @@ class RetargetSolver:
     resolver = "exact mode DP on the re-targeted SwitchedTask"
 
     def __init__(self, compiled, options: SolveOptions = SolveOptions()):
-        self.task = switched_task(compiled.discrete)
+        self.task = compiled.switched
         if self.task.is_finite_state:
             raise ValueError("the exact mode DP re-solves tasks on a circuit with nodes and "
                              "modes; a level circuit re-solves by row shifts of its MILP")

@@ -29,7 +29,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.analysis.receding.loop import RecedingInfeasible, switched_task
+from pzc.analysis.receding.loop import RecedingInfeasible
 from pzc.ir import IRModel, Solution, VarKind
 from pzc.lower.chain import Chain, Lowered, Reduction
 from pzc.solvers import SolveOptions, get_backend
@@ -98,7 +98,7 @@ class ElasticFinal(Reduction):
 
 def receding_model(compiled) -> RecedingModel:
     """Prepare a compiled level task for re-solves (condensed dynamics only)."""
-    task = switched_task(compiled.discrete)
+    task = compiled.switched
     if not task.is_finite_state or compiled.lowered is None:
         raise ValueError("receding horizon row shifts work on circuits with fixed levels "
                          "(on-off, Case 1)")
@@ -180,7 +180,7 @@ class RowShiftSolver:
     def __init__(self, compiled, backend: str = "highs", options: SolveOptions = SolveOptions()):
         self.rm = receding_model(compiled)
         self.backend, self.be, self.options = backend, get_backend(backend), options
-        task = switched_task(self.rm.task)
+        task = self.rm.task
         plant = task.actuators[0].plant
         self.A, self.B, self.S, self.x0 = plant.A, plant.B, plant.S, task.actuators[0].x0
         self.voltages = task.mode_values()[:, 0]

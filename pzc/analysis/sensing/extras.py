@@ -87,7 +87,7 @@ def brute_force(found, asked: Requests) -> tuple[dict, str]:
             if bar else None
         grid = sch.brute_force_pairs(found.plant, found.nominal, found.samples, found.seed,
                                      workers=asked.workers, scheduler=asked.scheduler, on_result=on,
-                                     discrete=found.discrete)
+                                     level_task=found.level_task)
     T_l, T_u = (int(v) for v in np.unravel_index(np.nanargmin(grid), grid.shape))
     best = float(grid[T_l, T_u])
     problems = sch.brute_force_problems(found.plant, found.samples)
@@ -106,7 +106,7 @@ def write_update_table(found, task, json_path: Optional[str] = None,
     from pzc.outputs import write_text
 
     table = update_table(found)
-    plant = found.discrete.plant
+    plant = found.level_task.actuators[0].plant
     sensor = task.sensing.sensors[0].signal
     if json_path:
         write_text(json_path, json.dumps(table_json(table, task.name, sensor), indent=2) + "\n")

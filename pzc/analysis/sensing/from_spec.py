@@ -20,8 +20,6 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.semantic import model
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import SwitchedTask
 
 from .model import StochasticPlant
@@ -33,8 +31,6 @@ class NotSchedulable(ValueError):
 
 def stochastic_plant(spec: model.Spec, task: model.Task, level: SwitchedTask) -> StochasticPlant:
     """The sensing model of ``task`` on its level task ``level`` (one actuator, on-off)."""
-    if isinstance(level, DiscreteTask):
-        level = from_discrete(level)  # bridge: goes with Compiled.discrete
     if task.sensing is None:
         raise NotSchedulable(f"task '{task.name}' has no `sensor` line")
     u_on = _on_voltage(level)

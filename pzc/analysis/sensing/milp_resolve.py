@@ -20,8 +20,6 @@ from typing import Optional
 import numpy as np
 
 from pzc.analysis.sensing_solve.resolve import Resolution
-from pzc.task.from_levels import from_discrete
-from pzc.task.plant import DiscreteTask
 from pzc.task.switched import Objective, SwitchedTask
 
 from .step_one import FALLBACK
@@ -33,15 +31,11 @@ class ResolveFailed(RuntimeError):
 
 @dataclass
 class MilpResolver:
-    discrete: SwitchedTask  # step 1's task (its plant, circuit and final lines)
+    level_task: SwitchedTask  # step 1's task (its plant, circuit and final lines)
     T_u: int
     backend: str = FALLBACK
     workers: int = 1
     scheduler: Optional[str] = None
-
-    def __post_init__(self):
-        if isinstance(self.discrete, DiscreteTask):
-            self.discrete = from_discrete(self.discrete)  # bridge: goes with Compiled.discrete
 
     @property
     def method(self) -> str:
@@ -53,7 +47,7 @@ class MilpResolver:
         xhat = np.atleast_2d(np.asarray(xhat_batch, dtype=float))
         prev = np.broadcast_to(np.asarray(prev, dtype=int), (len(xhat),))
         items = list(zip(xhat, prev))
-        found = parallel_map(_one, items, args=(self.discrete, self.T_u, self.backend),
+        found = parallel_map(_one, items, args=(self.level_task, self.T_u, self.backend),
                              workers=self.workers, scheduler=self.scheduler)
         seqs = np.array([f[0] for f in found], dtype=np.uint8).reshape(len(xhat), -1)
         unproved = sum(not f[2] for f in found)

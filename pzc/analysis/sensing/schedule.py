@@ -43,11 +43,11 @@ class Schedule:
     open_loop_error: float  # the same samples without feedback
     samples: int
     seed: int
-    discrete: Optional[object] = None  # step 1's DiscreteTask: MILP re-solves beyond 40 steps
+    level_task: Optional[object] = None  # step 1's level task (SwitchedTask): MILP re-solves beyond 40 steps
 
     def resolvers(self, workers: int = 1, scheduler: Optional[str] = None):
         """The re-solver factory of this schedule's updates (:func:`resolver_factory`)."""
-        return resolver_factory(self.plant, self.discrete, workers, scheduler)
+        return resolver_factory(self.plant, self.level_task, workers, scheduler)
 
     @property
     def assumption_holds(self) -> bool:
@@ -63,21 +63,21 @@ class Schedule:
         return 1 + self.samples * pairs
 
 
-def resolver_factory(plant: StochasticPlant, discrete=None, workers: int = 1,
+def resolver_factory(plant: StochasticPlant, level_task=None, workers: int = 1,
                      scheduler: Optional[str] = None):
     """Exact re-solvers per update time: the enumeration tables / meet-in-the-middle up to
     their 40 remaining steps, beyond that one exact ``minimize error`` task per sample
-    through the compiler (needs step 1's DiscreteTask)."""
+    through the compiler (needs step 1's level task)."""
     from pzc.analysis.sensing_solve import Resolver
     from pzc.analysis.sensing_solve.meet_middle import MAX_MITM_M
 
     def make(T_u: int, samples: int):
-        if plant.N - T_u <= MAX_MITM_M or discrete is None:
+        if plant.N - T_u <= MAX_MITM_M or level_task is None:
             return Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T_u, plant.x_d,
                             samples_hint=samples)
         from .milp_resolve import MilpResolver
 
-        return MilpResolver(discrete, T_u, workers=workers, scheduler=scheduler)
+        return MilpResolver(level_task, T_u, workers=workers, scheduler=scheduler)
     return make
 
 
@@ -100,11 +100,11 @@ def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates
 
 
 def _pair_row(T_l: int, plant: StochasticPlant, nominal, samples: int, seed: int,
-              max_rises: Optional[int], discrete=None) -> np.ndarray:
+              max_rises: Optional[int], level_task=None) -> np.ndarray:
     """Fig 4.4's row for one measurement time: the Monte-Carlo error for every T_u >= T_l
-    (remainders over 40 steps re-solved through the compiler when ``discrete`` is given;
+    (remainders over 40 steps re-solved through the compiler when ``level_task`` is given;
     the factory is built here because a closure does not travel to a worker process)."""
-    resolver_for = resolver_factory(plant, discrete) if discrete is not None and max_rises is None else None
+    resolver_for = resolver_factory(plant, level_task) if level_task is not None and max_rises is None else None
     row = np.full(plant.N, np.nan)
     for T_u in range(T_l, plant.N):
         row[T_u] = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
@@ -114,16 +114,16 @@ def _pair_row(T_l: int, plant: StochasticPlant, nominal, samples: int, seed: int
 
 def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int, seed: int,
                       max_rises: Optional[int] = None, workers: int = 1,
-                      scheduler: Optional[str] = None, on_result=None, discrete=None) -> np.ndarray:
+                      scheduler: Optional[str] = None, on_result=None, level_task=None) -> np.ndarray:
     """Fig 4.4: Monte-Carlo error for one measurement at T_l and one update at T_u >= T_l
     ((N, N) array, NaN below the diagonal), every pair on the same random numbers; one
-    row per task, inline, on local processes or on a Dask scheduler. ``discrete`` (step
+    row per task, inline, on local processes or on a Dask scheduler. ``level_task`` (step
     1's task) lets updates with more than 40 remaining steps run as MILP re-solves
     (:func:`resolver_factory`); without it they are refused (HorizonTooLong)."""
     from pzc.util.parallel import parallel_map
 
     rows = parallel_map(_pair_row, list(range(plant.N)),
-                        args=(plant, nominal, samples, seed, max_rises, discrete),
+                        args=(plant, nominal, samples, seed, max_rises, level_task),
                         workers=workers, scheduler=scheduler, on_result=on_result)
     return np.array(rows)
 

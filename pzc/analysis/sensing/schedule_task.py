@@ -42,7 +42,7 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
         if t.charge_limit is not None:
             raise NotSchedulable("`limit charges` with sensor scheduling is not supported yet: the "
                                  "updates would need the chargings left per sample")
-        plant = stochastic_plant(spec, t, compiled.discrete)
+        plant = stochastic_plant(spec, t, compiled.switched)
     except NotSchedulable as exc:
         raise PzcError(Diagnostic(Code.UNSUPPORTED, str(exc), t.spans.get("sensor", t.span),
                                   expected="an on-off task with `sensor` lines")) from None
@@ -52,18 +52,19 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     if not result.ok:
         raise StepOneFailed(f"step 1 (the open-loop sequence, {step.backend}) failed: "
                             f"{result.status}" + (f" ({result.message})" if result.message else ""))
-    nominal = (compiled.discrete.voltages[np.asarray(step.levels, int)] > 0).astype(np.uint8)
+    voltages = compiled.switched.run(np.asarray(step.levels, int))[:, compiled.switched.actuators[0].node]
+    nominal = (voltages > 0).astype(np.uint8)
     s = t.sensing
     seed = t.disturbance.seed if t.disturbance.seed is not None else 0
     try:
         found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed,
-                     resolver_for=resolver_factory(plant, compiled.discrete, workers, scheduler))
+                     resolver_for=resolver_factory(plant, compiled.switched, workers, scheduler))
     except (HorizonTooLong, TableTooLarge):
         raise  # a solver's size limit, not the user's numbers (pzc schedule: exit 1)
     except ValueError as exc:
         raise PzcError(Diagnostic(Code.SCHEDULE, str(exc), s.span,
                                   expected="fewer measurements, a shorter delay or more steps")) from None
-    return replace(found, discrete=compiled.discrete), result
+    return replace(found, level_task=compiled.switched), result
 
 
 def update_table(found: Schedule):

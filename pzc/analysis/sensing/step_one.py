@@ -55,26 +55,26 @@ class StepOne:
     reason: str  # why this route ran (for the report)
 
 
-def kdtree_misfit(discrete) -> str:
-    """Why the KD-tree search cannot solve step 1 of ``discrete`` ("" when it can)."""
+def kdtree_misfit(task) -> str:
+    """Why the KD-tree search cannot solve step 1 of ``task`` (a level task) ("" when it can)."""
     from pzc.analysis.sensing_solve import MAX_MITM_M
     from pzc.solvers.final_error import FinalError
 
-    if discrete.objective != "error":
+    if task.objective != "error":
         return "it minimises the final error only (the task has `minimize energy`)"
-    if discrete.charge_limit is not None:
+    if task.charge_limit is not None:
         return "it has no charge limit"
-    if any(row.is_box for row in discrete.final):
+    if any(row.is_box for row in task.actuators[0].final):
         return "it takes target-only final lines (the task has a final box)"
-    et = FinalError(discrete)
+    et = FinalError(task)
     if et.L != 2 or not np.isfinite(et.legal_cost).all():
         return "it needs two levels with every transition legal"
-    if discrete.steps > MAX_MITM_M:
-        return f"it is limited to {MAX_MITM_M} steps (the task has {discrete.steps})"
+    if task.steps > MAX_MITM_M:
+        return f"it is limited to {MAX_MITM_M} steps (the task has {task.steps})"
     return ""
 
 
-def solve_kdtree(discrete, plant) -> Solution:
+def solve_kdtree(task, plant) -> Solution:
     """Eq 4.7 from x(0) over all N steps by the exact KD-tree meet-in-the-middle search;
     the error is recomputed from the level sequence (FinalError, as enumerate does)."""
     import time
@@ -82,15 +82,16 @@ def solve_kdtree(discrete, plant) -> Solution:
     from pzc.analysis.sensing_solve import Resolver
     from pzc.solvers.final_error import FinalError
 
-    misfit = kdtree_misfit(discrete)
+    misfit = kdtree_misfit(task)
     if misfit:
-        raise StepOneFailed(f"kdtree cannot solve step 1 of task '{discrete.name}': {misfit}")
+        raise StepOneFailed(f"kdtree cannot solve step 1 of task '{task.name}': {misfit}")
     t0 = time.perf_counter()
     found = Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N, plant.x_d,
                      samples_hint=1).solve(plant.x0[None, :])
-    on, off = int(np.argmax(discrete.voltages)), int(np.argmin(discrete.voltages))
+    voltages = task.mode_values()[:, task.actuators[0].node]  # the actuator's level voltages
+    on, off = int(np.argmax(voltages)), int(np.argmin(voltages))
     levels = np.where(found.sequences[0] == 1, on, off).astype(int)
-    error = float(FinalError(discrete).sequence_error(levels))
+    error = float(FinalError(task).sequence_error(levels))
     return Solution(Status.OPTIMAL, objective=error, bound=error, levels=levels,
                     solver=f"kdtree ({found.method})", solve_s=time.perf_counter() - t0,
                     message="exact: every one of the 2^N sequences is covered by the "
@@ -104,9 +105,9 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
     import pzc.pipeline as api
     from pzc.solvers import BackendRefused, BackendUnavailable
 
-    discrete = compiled.discrete
+    task = compiled.switched
     if backend == KDTREE:
-        sol = solve_kdtree(discrete, plant)
+        sol = solve_kdtree(task, plant)
         return StepOne(KDTREE, sol, sol.levels, "chosen with --backend")
     if backend != AUTO:
         try:
@@ -118,7 +119,7 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
                                 f"`--backend {AUTO}` goes on to an exact route that takes "
                                 "this horizon") from None
         return StepOne(backend, sol, levels, "chosen with --backend")
-    if discrete.objective != "error":
+    if task.objective != "error":
         sol, levels = api.solve(compiled, FALLBACK)
         return StepOne(FALLBACK, sol, levels, "minimize energy is a MILP: HiGHS")
     try:
@@ -126,9 +127,9 @@ def solve_step_one(compiled, plant, backend: str = AUTO) -> StepOne:
         return StepOne("enumerate", sol, levels, "the horizon is within the enumeration's limits")
     except BackendRefused as exc:
         refused = f"enumerate refused ({exc})"
-    misfit = kdtree_misfit(discrete)
+    misfit = kdtree_misfit(task)
     if not misfit:
-        sol = solve_kdtree(discrete, plant)
+        sol = solve_kdtree(task, plant)
         return StepOne(KDTREE, sol, sol.levels, f"{refused}; the exact KD-tree "
                        "meet-in-the-middle search takes up to 40 steps")
     sol, levels = api.solve(compiled, FALLBACK)
