@@ -358,10 +358,10 @@ def write_model(compiled, path: str) -> None:
 
         write_text(path, compiled.lowered.ir.dump() + "\n")
         return
-    from pzc.solvers.emit import emit_model
+    from pzc.solvers.emit import UnknownModelFormat, emit_model
 
     try:
         emit_model(compiled.lowered.ir, path)
-    except ValueError as exc:  # the writer names the extensions it takes
+    except UnknownModelFormat as exc:  # the writer names the extensions it takes
         raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
                                   expected="a file name ending in .lp, .mps or .ir")) from None

@@ -11,6 +11,8 @@ import sys
 import textwrap
 
 import pytest
+
+from pzc.solvers import names_with
 import scipy.sparse as sp
 
 from conftest import ROOT
@@ -19,7 +21,8 @@ from pzc.solvers import BackendRefused, BackendUnavailable, SolveOptions, get_ba
 from pzc.ir import Status
 
 #: the back ends built on HiGHS (their quadratic route and their HiGHS options)
-MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
+#: the back ends that translate the IR and prove their answers (the MILP solvers)
+IR_EXACT = names_with("exact", without=("task",))
 
 
 def _solve(backend: str, ir, **kw):
@@ -38,7 +41,7 @@ def test_highs_status_table_is_explicit_and_complete():
 
 
 # ------------------------------------------------------------------ quadratic
-@pytest.mark.parametrize("backend", MILP_BACKENDS)
+@pytest.mark.parametrize("backend", IR_EXACT)
 def test_mixed_integer_quadratic_by_outer_approximation(backend):
     """HiGHS has no MIQP: every HiGHS route runs the outer approximation of
     pzc.solvers.highs_oa (a general convex Q, no task); the optimum itself is checked
@@ -76,7 +79,7 @@ def test_cvxpy_second_solver_scipy_agrees():
 
 
 def test_time_limit_is_accepted():
-    for backend in MILP_BACKENDS:
+    for backend in IR_EXACT:
         sol = _solve(backend, knapsack(), time_limit=30.0)
         assert sol.status == Status.OPTIMAL
         assert sol.objective == pytest.approx(MODELS["knapsack"].optimum)
@@ -131,7 +134,7 @@ def test_pyomo_warnings_go_to_stderr_while_pzc_calls_pyomo():
     assert "old flag inside" in out.stderr
 
 
-@pytest.mark.parametrize("backend", MILP_BACKENDS)
+@pytest.mark.parametrize("backend", IR_EXACT)
 def test_backends_print_nothing_to_stdout(backend):
     code = textwrap.dedent(
         f"""

@@ -15,6 +15,8 @@ from types import SimpleNamespace
 
 import pytest
 
+from pzc.solvers import names_with
+
 import pzc
 from mode_tasks import random_mode_task
 from test_conformance_spec import spec_text
@@ -28,7 +30,8 @@ from pzc.report.result import _status, check_failure_message
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 TWO, TABLE33 = EXAMPLES / "two_actuators.pzs", EXAMPLES / "table33.pzs"
 DYNAMIC = EXAMPLES / "recovery_dynamic.pzs"
-MILP_BACKENDS = ["highs", "pyomo", "cvxpy"]
+#: the back ends that translate the IR and prove their answers (the MILP solvers)
+IR_EXACT = names_with("exact", without=("task",))
 
 
 def short_task(tmp_path) -> str:
@@ -45,7 +48,7 @@ def compile_json(capfd, *args: str) -> tuple[int, dict]:
 
 # ------------------------------------------------- a limit without an incumbent
 
-@pytest.mark.parametrize("backend", MILP_BACKENDS)
+@pytest.mark.parametrize("backend", IR_EXACT)
 def test_time_limit_without_incumbent_is_time_limit_with_no_objective(backend):
     """HiGHS stops at once with a zero time limit (deterministic). cvxpy used to hand
     back HiGHS's empty column values as `feasible`, objective 0.0, bound -inf."""

@@ -45,6 +45,10 @@ CAPABILITIES = {
     # answer is its own (checked, `feasible` at best), no certificate replaces it
     "heuristic": "answers for itself by a heuristic on the task (it reports its own gap); "
                  "no exact certificate replaces its answer",
+    # osqp: a heuristic on linear objectives, but `minimize error` goes to its exact branch
+    # and bound over the IR, which sees every row (a robust design's scenario rows too)
+    "exact-quadratic": "proves `minimize error` (a mixed-integer QP) over the IR, with every "
+                       "row of the lowered model, even where its linear answers are heuristic",
 }
 
 

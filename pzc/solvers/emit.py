@@ -15,6 +15,10 @@ from pzc.ir import IRModel
 from pzc.outputs import atomic_path
 
 SUPPORTED = (".lp", ".mps")
+
+
+class UnknownModelFormat(ValueError):
+    """The file name's extension is none of SUPPORTED (the message names them)."""
 _BAD = re.compile(r"[^A-Za-z0-9_]")
 
 
@@ -53,7 +57,7 @@ def emit_model(ir: IRModel, path: str) -> None:
     """Write ``ir`` to ``path``; the extension (.lp or .mps) picks the format."""
     ext = os.path.splitext(str(path))[1].lower()
     if ext not in SUPPORTED:
-        raise ValueError(
+        raise UnknownModelFormat(
             f"cannot write {path!r}: unknown model format {ext or '(no extension)'!r}; "
             f"supported: {', '.join(SUPPORTED)}"
         )

@@ -27,7 +27,8 @@ __all__ = ["METHODS", "NO_ROUNDING", "OsqpBackend"]
 class OsqpBackend:
     name = "osqp"
     description = "relaxed penalty method (thesis 2.3.1) on OSQP, rounded: a heuristic"
-    capabilities = frozenset({"integer", "quadratic", "relaxation", "task", "heuristic"})
+    capabilities = frozenset({"integer", "quadratic", "relaxation", "task", "heuristic",
+                              "exact-quadratic"})
     requires = ("osqp",)
     default_solver = "improved"
 

@@ -44,12 +44,13 @@ DIAGNOSIS_SAFETY_S = 300.0
 
 def takes_scenario_rows(backend: str, task: model.Task) -> bool:
     """Does ``backend`` answer with the worst-case systems' final boxes? A back end that
-    translates the IR and proves its answers sees them as rows. osqp, which declares
-    "task" and "relaxation", is the one exception its capabilities cannot say: on a
-    quadratic objective (``minimize error``) it hands the IR, scenario rows included, to
-    its exact branch and bound (:mod:`pzc.solvers.osqp`); on a linear one it is the
-    penalty heuristic on the nominal task alone."""
-    return backend in ir_exact_backends() or (backend == "osqp" and task.objective.kind == "error")
+    translates the IR and proves its answers sees them as rows; on ``minimize error`` so
+    does one that declares "exact-quadratic" (osqp's branch and bound over the IR, while
+    on a linear objective it is the penalty heuristic on the nominal task alone)."""
+    from pzc.solvers import names_with
+
+    return backend in ir_exact_backends() or (
+        task.objective.kind == "error" and backend in names_with("exact-quadratic"))
 
 
 class ScenarioSolver:
