@@ -267,6 +267,8 @@ def test_local_workers_are_spawned_with_sigint_blocked(capfd):
 
     from pzc.util.parallel import _spawned_without_sigint
 
+    before = signal.getsignal(signal.SIGINT)  # default_int_handler; SIG_IGN under `nohup ... &`
+
     def spawn():  # Dask spawns its workers from a thread of its own
         proc = multiprocessing.get_context("spawn").Process(target=_spawned_mask)
         proc.start()
@@ -278,7 +280,7 @@ def test_local_workers_are_spawned_with_sigint_blocked(capfd):
         thread.join()
     mask = int(capfd.readouterr().out.split()[-1], 16)
     assert mask & (1 << (signal.SIGINT - 1))
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # ours unchanged
+    assert signal.getsignal(signal.SIGINT) is before  # ours unchanged
 
 
 @pytest.mark.slow
