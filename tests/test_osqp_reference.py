@@ -19,11 +19,17 @@ from pzc.cli import main  # noqa: E402
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 TABLE21 = str(EXAMPLES / "table21.pzs")
 LOOSE = ["compile", "--backend", "osqp", TABLE21, "--task", "loose"]
-#: per kind: the command, its answer's (chargings, energy) and the exact solver of the gap
+#: the 3.3.4 least-energy task at 0.2 ms (10 steps instead of 20: the penalty method and
+#: its exact reference run three times per test, and the property is the same)
+COARSE = (EXAMPLES / "recovery_dynamic.pzs").read_text().replace(
+    "task least_energy {\n    actuator leg\n    circuit  recovery\n    sample   0.1 ms",
+    "task least_energy {\n    actuator leg\n    circuit  recovery\n    sample   0.2 ms")
+#: per kind: the command (a spec file, or the text of one), its answer's (chargings,
+#: energy) and the exact solver of the gap
 KINDS = {
     "levels": (LOOSE, (1, 4.000533e-7), "enumerate"),
-    "modes": (["compile", "--backend", "osqp", str(EXAMPLES / "recovery_dynamic.pzs"), "--task",
-               "least_energy"], (3, 8e-7), "enumerate (exact DP)"),
+    "modes": (["compile", "--backend", "osqp", COARSE, "--task", "least_energy"],
+              (2, 7.708935786e-7), "enumerate (exact DP)"),
 }
 
 
@@ -49,8 +55,12 @@ def test_text_shows_the_reference_time_with_the_solve(capsys):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_no_reference_skips_the_solve(capsys, monkeypatch, kind):
+def test_no_reference_skips_the_solve(capsys, monkeypatch, tmp_path, kind):
     command, (charges, energy), reference = KINDS[kind]
+    if command[3] == COARSE:
+        spec = tmp_path / "recovery_dynamic_coarse.pzs"
+        spec.write_text(COARSE)
+        command = [*command[:3], str(spec), *command[4:]]
     assert main([*command, "--json"]) == 0
     on = json.loads(capsys.readouterr().out)
     assert on["solver_info"]["reference"] == reference and on["solver_info"]["reference_s"] >= 0.0
