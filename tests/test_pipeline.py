@@ -64,7 +64,11 @@ def test_a_back_end_is_routed_by_its_capabilities_not_its_name(monkeypatch):
 
     monkeypatch.setattr(pipeline, "get_backend", lambda name: _Heuristic(get_backend("osqp")))
     monkeypatch.setattr(certify, "exact", no_dp)
-    compiled = pipeline.build(pipeline.load(EXAMPLES / "recovery_dynamic.pzs"), "least_energy")
+    coarse = (EXAMPLES / "recovery_dynamic.pzs").read_text().replace(  # 10 steps, not 20
+        "    circuit  recovery\n    sample   0.1 ms\n    horizon  2 ms\n    final    theta 0.14",
+        "    circuit  recovery\n    sample   0.2 ms\n    horizon  2 ms\n    final    theta 0.14")
+    assert "sample   0.2 ms" in coarse
+    compiled = pipeline.build(pipeline.loads(coarse, "recovery_dynamic.pzs"), "least_energy")
     sol, modes = pipeline.solve(compiled, "made-up", SolveOptions(reference=False))
     cert = sol.info["certificate"]
     assert cert["proved_by"] is None
