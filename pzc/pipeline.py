@@ -108,9 +108,9 @@ def build(spec: model.Spec, task: Optional[str] = None,
 
 def switched_task(spec: model.Spec, t: model.Task) -> SwitchedTask:
     """The task as a SwitchedTask: a level circuit's levels become constant modes
-    (pzc.task.from_levels), a mode circuit's modes keep their maps (pzc.task.from_modes)."""
+    (pzc.task.from_levels), a mode circuit's modes keep their maps (pzc.task.from_circuit)."""
     if isinstance(spec.circuits[t.circuit], model.ModeCircuit):
-        from pzc.task.from_modes import mode_task
+        from pzc.task.from_circuit import mode_task
 
         # the semantic stage has refused what the mode maps cannot express (a node without
         # capacitance, an overdamped loop, a leaky hold without a source): Semantic.models_fit

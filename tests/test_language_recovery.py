@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import pzc.pipeline as api
 from conftest import run_cli
 from pzc.cli import main
-from pzc.task.from_modes import mode_task
+from pzc.task.from_circuit import mode_task
 from pzc.physics.recovery import RecoveryLoop
 from pzc.semantic.analyser import analyse
 from pzc.diagnostics import PzcError

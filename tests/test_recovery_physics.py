@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 import pzc.pipeline as api
 from pzc.task.automaton import level_voltages
-from pzc.task.from_modes import mode_task
+from pzc.task.from_circuit import mode_task
 from pzc.physics.recovery import NotUnderdamped, RecoveryLoop, fixed_levels
 from tests.mode_tasks import TABLE_32, TABLE_32_LEAKY, seven_mode_task
 

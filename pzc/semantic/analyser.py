@@ -651,7 +651,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
     def models_fit(self, drives, circ, start, sample, spans) -> bool:
         """What only the task's combination of actuators, circuit and sample decides, checked
         here so that `pzc check` reports it: a start the model can express, a resampling
-        that exists, a recovery loop that rings, node capacitances (pzc.task.from_modes)."""
+        that exists, a recovery loop that rings, node capacitances (pzc.task.from_circuit)."""
         ok = True
         for i, (act, _) in enumerate(drives):
             own = ("", act.name) if i == 0 else (act.name,)
@@ -968,7 +968,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                        "`minimize switches`")
             return None
         if kind.text == "error" and isinstance(circ, model.ModeCircuit):
-            # the mode DP and the mode IR have no quadratic objective (pzc.task.from_modes)
+            # the mode DP and the mode IR have no quadratic objective (pzc.task.from_circuit)
             self.error(Code.CIRCUIT_FORM, f"`minimize error` is not supported on circuit '{circ.name}' "
                        "with nodes and modes (thesis Case 2) yet", field.span,
                        expected="`minimize energy`, `minimize switches` or `maximize final NODE`, or a "

@@ -129,7 +129,7 @@ class CircuitChecks:
             return False
         return True
 
-    # -- Case 2: what the task's actuators decide (pzc.task.from_modes builds from it) --------
+    # -- Case 2: what the task's actuators decide (pzc.task.from_circuit builds from it) --------
     def mode_circuit_fits(self, drives, circ: model.ModeCircuit) -> bool:
         """A circuit with nodes, given the task's actuators: every node has a capacitance,
         every recovery loop rings (eq 3.6), a leaky node is held only by the supply or
