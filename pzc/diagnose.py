@@ -28,6 +28,7 @@ import numpy as np
 from pzc.check import signal_label
 from pzc.lower.chain import Chain, Lowered, Reduction, has_values
 from pzc.task.bounds import mode_bounds
+from pzc.task.from_levels import is_level_task
 from pzc.task.switched import Load, Objective, SwitchedTask
 
 #: how far beyond the asked horizon the diagnosis's shortest-horizon search looks
@@ -39,13 +40,6 @@ HORIZON_SEARCH_BUDGET_S = 20.0
 #: whose search ran 49 s at the full limit). A horizon beyond it ends the search with
 #: "enumeration too large" in the note, never a guess.
 DIAGNOSIS_MAX_HALF_PATHS = 2**16
-
-
-def _is_level_task(task: SwitchedTask) -> bool:
-    """A level circuit (every mode a constant ``level`` mode on one node): the smallest
-    tolerance MILP and the level search apply; a mode circuit whose modes are all
-    constant still takes the circuit DP."""
-    return task.is_finite_state and task.n_nodes == 1 and all(m.kind == "level" for m in task.modes)
 
 
 # ------------------------------------------------------------ reachable ranges
@@ -174,7 +168,7 @@ def is_feasible(task: SwitchedTask, options=None, solver: Optional[Callable] = N
     options = SolveOptions() if options is None else options
     if solver is not None:
         return bool(solver(task, options))
-    if _is_level_task(task):
+    if is_level_task(task):
         from pzc.solvers.enumerate import EnumerateBackend
 
         # the back end first tests the exact reachable range of every final signal and
@@ -266,7 +260,7 @@ def diagnose(task: SwitchedTask) -> dict:
     task = boxes_only(task)
     rows = reachable_ranges(task)
     outside = [r["signal"] for r in rows if r["reach_max"] < r["lo"] or r["reach_min"] > r["hi"]]
-    factor = smallest_tolerance_factor(task) if _is_level_task(task) else None
+    factor = smallest_tolerance_factor(task) if is_level_task(task) else None
     smallest = {}
     if factor is not None:
         actuator = task.actuators[0]
