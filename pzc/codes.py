@@ -133,6 +133,11 @@ class Code(str, Enum):
     POWER_WINDOW = ("E-power-window", Stage.SEMANTIC,
                     "a storage voltage window that gives no whole charging of the load, or does not run "
                     "upwards from a positive voltage")
+    EMPTY_BOX = ("E-empty-box", Stage.SEMANTIC,
+                 "a `family` range that holds no value: its low end above its high end")
+    UNBOUNDED_BOX = ("E-unbounded-box", Stage.SEMANTIC,
+                     "a `family` box that leaves a state of the task without a range (every actuator "
+                     "state and every circuit node needs one, so the on-board law's domain is bounded)")
     RANGE = ("E-range", Stage.TASK,
              "a model with numbers no solver takes (NaN, coefficients above 1e15, bounds above 1e20 "
              "after scaling), e.g. from an inertia of 1e19 kg·m²")

@@ -26,6 +26,7 @@ LAYERS = {
     "pipeline": 8,
     "analysis": 9,
     "study": 10,
+    "codegen": 10,
     "cli": 11,
     "__init__": 12, "__main__": 12,
 }

@@ -106,6 +106,7 @@ task step {
     final    theta 0.3 rad +- 0.03 rad
     final    omega 0 rad/s +- 50 rad/s
     minimize energy
+    family   { theta -0.001 .. 0.001 rad; omega -1 .. 1 rad/s }
 }
 task levels {
     actuator leg
@@ -348,6 +349,9 @@ AUDIT: dict[tuple[str, str], tuple[Probe, ...]] = {
     ("task", "updates"): (Probe("SensingTask.updates", SCHED, "updates  1", "updates  2"),),
     ("task", "delay"): (Probe("SensingTask.delay", SCHED, "delay    1", "delay    2"),),
     ("task", "montecarlo"): (Probe("SensingTask.montecarlo", SCHED, "montecarlo 200", "montecarlo 300"),),
+    ("task", "family {"): (Probe("Task.family -> codegen.family.state_box (the law's box)", ("check", "{spec}"),
+                                "family   { theta -0.001 .. 0.001", "family   { theta 0.001 .. -0.001",
+                                refused="is empty"),),
     ("task", "robust"): (Probe("Task.robust -> analysis.robust_compile (Fig 2.8)", ROBUST,
                                "robust   starts 2, samples 30, seed 0, iterations 4", "", slow=True),),
     # ---- power

@@ -312,6 +312,24 @@ class ParamRange:
 
 
 @dataclass(frozen=True)
+class FamilyItem:
+    """``SIG LO .. HI`` inside a ``family`` block: the range of one state of the box."""
+
+    signal: Name
+    bounds: ParamRange  # lo and hi only
+    span: Span = _span()
+    owner: Optional[Name] = None  # the actuator, in tasks with several
+
+
+@dataclass(frozen=True)
+class FamilyDecl:
+    """``family { SIG LO .. HI; ... }``: the box of states an on-board law must handle."""
+
+    items: tuple[FamilyItem, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True)
 class LimitDecl:
     what: Name
     count: Number
@@ -321,7 +339,7 @@ class LimitDecl:
 Value = Union[
     Quantity, Unit, Expr, Array, Name, Number, LevelDecl, EdgeDecl, FinalDecl, LimitDecl,
     ComputedLevel, NodeDecl, ModeDecl, NextDecl, ActuatorRef, FinalObjective, DisturbanceDecl,
-    WeightDecl, RobustDecl, ParamRange, SensorDecl, GroupDecl,
+    WeightDecl, RobustDecl, ParamRange, SensorDecl, GroupDecl, FamilyDecl,
     tuple,  # states: tuple[StateDecl, ...]; start: tuple[StartItem, ...]
 ]
 

@@ -333,6 +333,23 @@ class ToAst(Transformer):
         return ast.StartItem(self._name(name), quantity, self._span(meta),
                              spread=spread[0] if spread else None)
 
+    def family_field(self, meta, children):
+        items = tuple(c for c in children if c is not None)
+        return self._field(meta, "family", ast.FamilyDecl(items, self._span(meta)))
+
+    def _bounds_span(self, bounds: ast.ParamRange) -> ast.ParamRange:
+        lo, hi = bounds.lo.span, bounds.hi.span
+        return replace(bounds, span=Span(self.file, lo.line, lo.column, hi.end_line, hi.end_column))
+
+    def family_item(self, meta, children):
+        name, bounds = children
+        return ast.FamilyItem(self._name(name), self._bounds_span(bounds), self._span(meta))
+
+    def qualified_family_item(self, meta, children):
+        owner, name, bounds = children
+        return ast.FamilyItem(self._name(name), self._bounds_span(bounds), self._span(meta),
+                              self._name(owner))
+
     def sensor_field(self, meta, children):
         name, noise = children
         return self._field(meta, "sensor", ast.SensorDecl(self._name(name), noise, self._span(meta)))

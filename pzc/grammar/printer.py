@@ -73,6 +73,10 @@ def field_text(f: ast.Field) -> str:
             (f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {quantity_text(i.value)}"
             + (f" +- {quantity_text(i.spread)}" if i.spread is not None else "")
             for i in v)
+    if f.key == "family":
+        return "family { " + "; ".join(
+            (f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {range_text(i.bounds)}"
+            for i in v.items) + " }"
     if f.key == "sensor":
         owner = f"{v.owner.text} " if v.owner is not None else ""
         return f"sensor {owner}{v.signal.text} {quantity_text(v.noise)}"

@@ -581,16 +581,18 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         energy = self.energy_convention(fields.get("energy"), spans)
         disturbance = self.disturbance(block, signals)
         robust = self.robust(fields.get("robust"), act, spans)
+        family = self.family(fields.get("family"), signals)
         resolved = drives and all(a is not None for a, _ in drives)
         if not resolved or None in (circ, sample, steps, start, final, objective, energy, disturbance) \
-                or limit is False or robust is False or sensing is False \
+                or limit is False or robust is False or sensing is False or family is False \
                 or not self.drives_fit(drives, circ) or not self.models_fit(drives, circ, start, sample, spans):
             return None
         drive_models = tuple(model.Drive(a.name, ref.node.text if ref.node else None, ref.span)
                              for a, ref in drives)
         return model.Task(block.name.text, act.name, circ.name, sample, steps, start, final,
                           objective, limit, spans.get("limit", Span(self.file, 0, 0, 0, 0)),
-                          block.span, energy, drive_models, disturbance, robust, sensing, spans)
+                          block.span, energy, drive_models, disturbance, robust, sensing, spans,
+                          family)
 
     def drives(self, block, spans) -> list:
         """[(actuator model or None, ActuatorRef)] in order; reports unknown names."""
@@ -872,6 +874,50 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         self.error(Code.UNKNOWN_NAME, f"unknown signal '{name.text}'", name.span,
                    expected="one of: " + ", ".join(choices), help=suggest(name.text, choices))
         return None
+
+    def family(self, field: Optional[ast.Field], signals):
+        """The ``family`` box (None without one, False after an error): one SI range per
+        actuator state and circuit node, none empty, none missing."""
+        if field is None or signals is None:
+            return None
+        decl: ast.FamilyDecl = field.value
+        out, seen, ok = [], {}, True
+        for item in decl.items:
+            found = self.signal(item.signal, signals, item.owner, nodes=True)
+            if found is None:
+                ok = False
+                continue
+            owner, info = found
+            owner = owner or next(iter(k for k in signals if k not in ("", "circuit")))
+            label = f"{owner}.{info.name}"
+            if label in seen:
+                self.error(Code.DUPLICATE, f"the family range of '{info.name}' is given twice", item.span,
+                           expected="each state once", help=f"the first is at line {seen[label]}")
+                ok = False
+                continue
+            seen[label] = item.span.line
+            lo = self.si(item.bounds.lo, info.unit, f"the family range of {info.name}")
+            hi = None if lo is None else self.si(item.bounds.hi, info.unit, f"the family range of {info.name}")
+            if lo is None or hi is None:
+                ok = False
+            elif lo > hi:
+                self.error(Code.EMPTY_BOX, f"the family range of '{info.name}' is empty: "
+                           f"{lo:g} > {hi:g} {info.unit}", item.bounds.span,
+                           expected=f"LO .. HI with LO <= HI in {info.unit}", help="swap the two ends")
+                ok = False
+            else:
+                out.append(model.FamilyBound(info.name, lo, hi, item.span, owner))
+        missing = [f"{owner}.{name}" if owner != "circuit" else name
+                   for owner, table in signals.items() if owner != ""
+                   for name in table if f"{owner}.{name}" not in seen]
+        if ok and missing:
+            self.error(Code.UNBOUNDED_BOX, "the family box leaves " + ", ".join(f"'{m}'" for m in missing)
+                       + " without a range", field.key_span,
+                       expected="a range `NAME LO .. HI UNIT` for every actuator state and circuit node",
+                       help="the on-board law is built for a bounded box of states; add "
+                            + "; ".join(f"`{m.split('.')[-1]} LO .. HI`" for m in missing))
+            ok = False
+        return model.Family(tuple(out), field.span) if ok else False
 
     def start(self, block, signals, spans) -> Optional[tuple]:
         out, seen = [], {}

@@ -215,6 +215,26 @@ class StartValue:
 
 
 @dataclass(frozen=True)
+class FamilyBound:
+    """lo <= signal <= hi (SI) at every decision of an on-board law (``family``)."""
+
+    signal: str
+    lo: float
+    hi: float
+    span: Span = NO_SPAN
+    owner: str = ""  # actuator name; "" = the task's first actuator, "circuit" = a node
+
+
+@dataclass(frozen=True)
+class Family:
+    """The ``family`` block: the box of states the on-board law of ``pzc codegen`` must
+    handle at each decision step, one bound per actuator state and circuit node."""
+
+    bounds: tuple[FamilyBound, ...]
+    span: Span = NO_SPAN
+
+
+@dataclass(frozen=True)
 class FinalBox:
     """target - tolerance <= signal(N) <= target + tolerance."""
 
@@ -315,6 +335,7 @@ class Task:
     robust: Optional["Robust"] = None  # design for every system in the ranges (thesis 2.5.1)
     sensing: Optional["Sensing"] = None  # sensor scheduling (thesis chapter IV)
     spans: dict = field(default_factory=dict, compare=False, hash=False)  # field name -> Span
+    family: Optional[Family] = None  # the on-board law's box of states (`pzc codegen`)
 
 
 @dataclass(frozen=True)

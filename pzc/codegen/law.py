@@ -1,0 +1,413 @@
+"""The on-board law: per decision step, the candidate sequences and their polytopes.
+
+Why a small table is an exact law (thesis chapter III model). On a circuit with fixed
+levels every mode sets the actuator node to its level, c(k) = b_m (eqs 3.16-3.17 with
+A_m = 0), so for a fixed remaining sequence sigma of n = N - k steps the final signals
+are affine in the plant state x at step k (eq 2.7):
+
+    s(N) = S A^n x + sum_j Phi_n[:, j] b_{sigma_j} = M_k x + c_sigma,
+
+with M_k = S A^n shared by every sequence of step k: only the offset c_sigma differs.
+Its final-box rows lo <= M_k x + c_sigma <= hi are a polytope in x (a slab per final
+line), and its cost is a constant (the edge energies of eq 2.5 / eq 3.12 or the switch
+count), given the mode applied before step k. The exact optimum at x is the cheapest
+sequence whose polytope contains x. The law stores, for each step k and previous mode p,
+candidate sequences in cost order with their windows [lower, upper] on z = M_k x, and
+returns the first that holds: a few multiply-adds and compares.
+
+Which sequences are stored (each step keeps exactness, or says that it only measures it):
+
+1. Generation, exact. The legal sequences are built backwards from the last step (a
+   tail from step j+1 extended by the mode at step j, as the meet-in-the-middle search
+   of :mod:`pzc.solvers.dp_finite` extends its halves), and a tail is dropped as soon as
+   no start step k <= j can bring it into the box: its offset plus the exact range of
+   any prefix contribution (a per-row interval, eq 2.7) misses the interval hull of the
+   needed offsets [lo - max M_k x, hi - min M_k x] over the box. Only provably useless
+   tails go, so every sequence feasible somewhere in the box survives.
+2. LP test, exact. A survivor is relevant at step k when its polytope meets the box: an
+   LP (scipy's HiGHS) over x in the box. Irrelevant ones can never be chosen.
+3. Dominance, exact. A candidate whose polytope, intersected with the box, lies inside
+   the polytope of one candidate before it in cost order is never the first feasible
+   one, so it is dropped. The test uses an outer interval bound of the polytope's
+   z-range, so "inside" is proved, never guessed.
+   After 1-3 the table is exact: every point of the box where a feasible sequence exists
+   gets a cheapest one (ties go to the first in a fixed order).
+4. Reduction, measured. Only when the exact table is larger than the byte budget, the
+   candidates are cut to those that are the first feasible at sample points of the box
+   (the corners and random points, refined in rounds with the misses of fresh points).
+   Points between the samples may then get a dearer sequence or none: exactness is then
+   measured by :mod:`pzc.codegen.exactness`, not proved, and the law says so.
+
+Number formats: the C law evaluates z = M_k x in the chosen format. Its windows are
+shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets the final
+box in double precision; near a window's edge it may pick a dearer sequence (measured).
+
+Case 2 (a continuous circuit state: the coefficient of the node voltages depends on the
+sequence) and `minimize error` are refused here with a message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from pzc.codegen.family import StateBox
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.solvers.exact import final_tolerance
+from pzc.task.switched import Objective, SwitchedTask
+
+#: legal tails kept at once during the backward generation (refused beyond)
+MAX_PATHS = 2 ** 22
+#: sample points per decision step for the measured reduction (step 4)
+REDUCTION_SAMPLES = 3000
+REFINE_ROUNDS = 4
+EPS32 = 2.0 ** -24
+
+
+@dataclass(frozen=True)
+class Table:
+    """The candidates of one decision step k after previous mode ``prev``, in the order
+    the law tries them (cost, then sequence): sequence i holds at x when
+    lower[i] <= M_k x <= upper[i] row by row."""
+
+    k: int
+    prev: int
+    lower: np.ndarray  # (C, R)
+    upper: np.ndarray  # (C, R)
+    cost: np.ndarray  # (C,)
+    plans: np.ndarray  # (C, N - k) mode indices
+
+    def __len__(self) -> int:
+        return int(self.cost.shape[0])
+
+    def take(self, idx) -> "Table":
+        idx = np.asarray(idx, int)
+        return replace(self, lower=self.lower[idx], upper=self.upper[idx], cost=self.cost[idx],
+                       plans=self.plans[idx])
+
+
+@dataclass(frozen=True)
+class Law:
+    """Everything the C emitter and the exactness check need."""
+
+    task: str
+    kind: str  # "receding" or "open-loop"
+    box: StateBox
+    actions: tuple[str, ...]
+    voltages: np.ndarray  # (M,) each level's voltage: the previous level is read from u
+    rows: tuple[str, ...]  # the final lines, "signal" per row
+    M: tuple[np.ndarray, ...]  # per step k: (R, nx) map z = M_k x
+    tables: dict  # (k, prev) -> Table
+    steps: int
+    exact: bool  # True when steps 1-3 alone built it (no measured reduction)
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def sequences(self) -> int:
+        return int(sum(len(t) for t in self.tables.values()))
+
+    def prev_mode(self, x: np.ndarray) -> int:
+        """The level applied before: the one nearest the actuator voltage x[-1]."""
+        return int(np.argmin(np.abs(self.voltages - x[self.box.plant])))
+
+    def decide(self, k: int, x: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
+        """(action, plan) as the C law decides in double; (-1, None) without a feasible one."""
+        table = self.tables.get((k, self.prev_mode(x)))
+        if table is None or not len(table):
+            return -1, None
+        z = self.M[k] @ x
+        ok = np.all((table.lower <= z) & (z <= table.upper), axis=1)
+        if not ok.any():
+            return -1, None
+        i = int(np.argmax(ok))
+        return int(table.plans[i, 0]), table.plans[i]
+
+
+def _refuse(message: str, help: str = "") -> PzcError:
+    return PzcError(Diagnostic(Code.UNSUPPORTED, message, expected="a task on a circuit with "
+                               "fixed levels minimising energy or switches, without a charge limit",
+                               help=help))
+
+
+def check_supported(task: SwitchedTask, box: StateBox) -> None:
+    if not box.levels:
+        raise _refuse(f"task '{task.name}' has a circuit with a continuous state (thesis Case 2): "
+                      "the on-board law is generated for circuits with fixed levels",
+                      "use a circuit of `level` lines")
+    if task.objective not in (Objective.ENERGY, Objective.SWITCHES):
+        raise _refuse(f"task '{task.name}' minimises {task.objective.value}: the law stores "
+                      "sequences with a constant cost", "use `minimize energy` or `minimize switches`")
+    if task.charge_limit is not None:
+        raise _refuse(f"task '{task.name}' limits the chargings: the charges left are a state "
+                      "the law's input x does not carry", "remove the `limit charges` line")
+
+
+# ----------------------------------------------------------------------------- pieces
+def edge_costs(task: SwitchedTask) -> np.ndarray:
+    """E[a, b]: the objective of one step entering mode b after a (inf where illegal)."""
+    M = len(task.modes)
+    E = np.full((M, M), np.inf)
+    values = task.mode_values()
+    for a, b, d in task.edges():
+        if task.modes[b].allows(values[a]):
+            E[a, b] = float(d["switch"]) if task.objective == "switches" \
+                else task.step_energy(a, b, values[a])
+    return E
+
+
+def final_maps(task: SwitchedTask, box: StateBox):
+    """(rows, Phi (R, N), M_k per k (R, nx), lo, hi) for the boxed final lines (eq 2.7)."""
+    ld = task.actuators[0]
+    rows = [r for r in ld.final if r.is_box]
+    sig = [r.signal for r in rows]
+    Phi = task.input_map(ld)[sig]
+    A, S, N = ld.plant.A, ld.plant.S, task.steps
+    maps = []
+    for k in range(N + 1):
+        Mk = np.zeros((len(rows), box.size))
+        Mk[:, :box.plant] = (S @ np.linalg.matrix_power(A, N - k))[sig]
+        maps.append(Mk)
+    lo = np.array([r.lo for r in rows])
+    hi = np.array([r.hi for r in rows])
+    return rows, Phi, maps, lo, hi
+
+
+def z_range(Mk: np.ndarray, box: StateBox) -> tuple[np.ndarray, np.ndarray]:
+    """Exact per-row min and max of M_k x over the box (interval arithmetic is exact for
+    one linear form over a box)."""
+    a, b = Mk * box.lo, Mk * box.hi
+    return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
+
+
+@dataclass
+class _Tails:
+    offset: np.ndarray  # (P, R)
+    cost: np.ndarray  # (P,) objective of the steps after the first (edges inside the tail)
+    plans: np.ndarray  # (P, len) modes
+
+    @property
+    def first(self) -> np.ndarray:
+        return self.plans[:, 0]
+
+
+def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, progress=None):
+    """Step 1: {k: _Tails} of the legal sequences from step k that can end in the box from
+    some state of the box (see the module docstring), built backwards from step N-1."""
+    N, R = task.steps, Phi.shape[0]
+    M = len(V)
+    need_lo, need_hi = [], []  # interval hull of the offsets step k needs
+    for k in range(N):
+        zmin, zmax = z_range(maps[k], box)
+        need_lo.append(lo_w - zmax)
+        need_hi.append(hi_w - zmin)
+    step_min = np.minimum.reduce([Phi * v for v in V])  # (R, N) least contribution per step
+    step_max = np.maximum.reduce([Phi * v for v in V])
+    out = {}
+    tails = _Tails(np.zeros((1, R)), np.zeros(1), np.zeros((1, 0), np.int16))
+    for j in range(N - 1, -1, -1):
+        parts = []
+        for a in range(M):
+            if j == N - 1:
+                sel = np.zeros(1, int)
+                inner = np.zeros(1)
+            else:
+                inner_cost = E[a, tails.first]
+                sel = np.flatnonzero(np.isfinite(inner_cost))
+                inner = inner_cost[sel] + tails.cost[sel]
+            plans = np.concatenate([np.full((sel.size, 1), a, np.int16), tails.plans[sel]], axis=1)
+            parts.append(_Tails(tails.offset[sel] + Phi[:, j] * V[a], inner, plans))
+        tails = _Tails(np.concatenate([p.offset for p in parts]), np.concatenate([p.cost for p in parts]),
+                       np.concatenate([p.plans for p in parts]))
+        keep = np.zeros(len(tails.cost), bool)
+        for k in range(j + 1):  # some start step k <= j must be able to use the tail
+            pre_lo = step_min[:, k:j].sum(axis=1)
+            pre_hi = step_max[:, k:j].sum(axis=1)
+            keep |= np.all((tails.offset + pre_hi >= need_lo[k]) & (tails.offset + pre_lo <= need_hi[k]),
+                           axis=1)
+        tails = _Tails(tails.offset[keep], tails.cost[keep], tails.plans[keep])
+        if len(tails.cost) > max_paths:
+            raise PzcError(Diagnostic(
+                Code.REFUSED, f"the family box of task '{task.name}' keeps {len(tails.cost):,} "
+                f"candidate sequences from step {j} (limit {max_paths:,})",
+                expected="a narrower `family` box or a shorter horizon",
+                help="every sequence that can meet the final box from some state of the box is a "
+                     "candidate; narrow the box where the controller really operates"))
+        out[j] = tails
+        if progress:
+            progress(N - j, N)
+    return out
+
+
+def meets_box(Mk, lower, upper, box: StateBox) -> np.ndarray:
+    """Step 2: (C,) does lower <= M_k x <= upper hold for some x in the box? One LP each
+    (HiGHS), after the exact per-row interval screen."""
+    from scipy.optimize import linprog
+
+    zmin, zmax = z_range(Mk, box)
+    ok = np.all((upper >= zmin) & (lower <= zmax), axis=1)
+    if Mk.shape[0] <= 1:
+        return ok  # one row: the interval screen is exact
+    A = np.vstack([Mk[:, :box.plant], -Mk[:, :box.plant]])
+    bounds = list(zip(box.lo[:box.plant], box.hi[:box.plant]))
+    for i in np.flatnonzero(ok):
+        res = linprog(np.zeros(box.plant), A_ub=A, b_ub=np.concatenate([upper[i], -lower[i]]),
+                      bounds=bounds, method="highs")
+        ok[i] = res.status == 0
+    return ok
+
+
+def undominated(table: Table, Mk, box: StateBox) -> np.ndarray:
+    """Step 3: (C,) mask of the candidates no earlier candidate dominates. The z-range of
+    candidate i's polytope within the box lies inside [max(lower_i, zmin), min(upper_i,
+    zmax)]; when that interval lies inside an earlier window, i is never first."""
+    zmin, zmax = z_range(Mk, box)
+    lo_i = np.maximum(table.lower, zmin)
+    hi_i = np.minimum(table.upper, zmax)
+    keep = np.ones(len(table), bool)
+    kept = []
+    for i in range(len(table)):
+        if kept:
+            K = np.array(kept)
+            inside = np.all((table.lower[K] <= lo_i[i]) & (hi_i[i] <= table.upper[K]), axis=1)
+            if inside.any():
+                keep[i] = False
+                continue
+        kept.append(i)
+    return keep
+
+
+def first_feasible(table: Table, z: np.ndarray, block: int = 512) -> np.ndarray:
+    """(P,) index of the first candidate whose window holds z (points, R); -1 for none."""
+    out = np.full(z.shape[0], -1)
+    if not len(table):
+        return out
+    for s in range(0, z.shape[0], block):
+        zz = z[s:s + block]
+        ok = np.all((table.lower[None, :, :] <= zz[:, None, :]) & (zz[:, None, :] <= table.upper[None, :, :]),
+                    axis=2)
+        hit = ok.any(axis=1)
+        out[s:s + block] = np.where(hit, np.argmax(ok, axis=1), -1)
+    return out
+
+
+def _cost_at(table: Table, idx: np.ndarray) -> np.ndarray:
+    """The cost of candidate idx per point (inf for -1: none feasible)."""
+    if not len(table):
+        return np.full(idx.shape, np.inf)
+    return np.where(idx >= 0, table.cost[np.maximum(idx, 0)], np.inf)
+
+
+def reduce_sampled(table: Table, Mk, box: StateBox, rng, samples=REDUCTION_SAMPLES,
+                   rounds=REFINE_ROUNDS) -> np.ndarray:
+    """Step 4 (measured, not proved): the candidates that are the first feasible at a
+    sample point of the box (corners, random points, then misses of fresh points)."""
+    if not len(table):
+        return np.zeros(0, int)
+    pts = np.vstack([box.corners(), box.sample(samples, rng)])
+    chosen = set(first_feasible(table, pts @ Mk.T).tolist()) - {-1}
+    for _ in range(rounds):
+        pts = box.sample(samples, rng)
+        want = first_feasible(table, pts @ Mk.T)
+        sub = table.take(sorted(chosen))
+        got = first_feasible(sub, pts @ Mk.T)
+        got_cost = _cost_at(sub, got)
+        want_cost = _cost_at(table, want)
+        miss = set(want[(got_cost > want_cost)].tolist()) - {-1}
+        if not miss:
+            break
+        chosen |= miss
+    return np.array(sorted(chosen), int)
+
+
+def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np.ndarray]) -> np.ndarray:
+    """(R,) a bound on |z_C - M_k x| for the C evaluation in format ``fmt`` over the box:
+    float32 adds nx + 2 roundings of magnitude up to sum |M x| (and the stored window);
+    Q15 rounds x to scale/2^15 and the coefficients to the Q15 grid of the emitter."""
+    mag = np.abs(Mk) @ np.maximum(np.abs(box.lo), np.abs(box.hi))
+    if fmt == "double":
+        return 4 * (box.size + 2) * 2.0 ** -53 * (mag + 1e-300)
+    if fmt == "float32":
+        return 2 * (box.size + 3) * EPS32 * mag
+    # q15: x quantised to scale/32768 (half an LSB), coefficients as the emitter rounds them
+    from pzc.codegen.emit_c import q15_row_scale
+
+    lsb_x = np.abs(Mk) @ (scales / 32768.0) * 0.5
+    zs = q15_row_scale(Mk, scales)
+    lsb_c = zs / 32768.0 * 0.5 * box.size  # each coefficient half an LSB of its row scale
+    return 2 * (lsb_x + lsb_c) + 4 * EPS32 * mag
+
+
+def build_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
+              max_candidates: Optional[int] = None, seed: int = 0, progress=None) -> Law:
+    """The law of ``task`` over ``box`` (steps 1-4 of the module docstring). At most
+    ``max_candidates`` sequences are stored in all (None: no limit); beyond it step 4 cuts
+    each table."""
+    check_supported(task, box)
+    rng = np.random.default_rng(seed)
+    N = task.steps
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
+    tol = final_tolerance(lo, hi, scale)
+    lo_w, hi_w = lo - tol, hi + tol
+    V = np.array([float(m.b[0]) for m in task.modes])
+    E = edge_costs(task)
+    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, progress=progress)
+    scales = np.maximum(np.abs(box.lo), np.abs(box.hi))
+    scales = np.where(scales > 0, scales, 1.0)
+    steps = [0] if kind == "open-loop" else list(range(N))
+    screened = {}
+    for k in steps:
+        tk = tails[k]
+        lower, upper = lo_w - tk.offset, hi_w - tk.offset
+        zmin, zmax = z_range(maps[k], box)
+        live = np.all((upper >= zmin) & (lower <= zmax), axis=1)  # exact interval screen
+        for p in range(len(V)):
+            cost = E[p, tk.first] + tk.cost
+            idx = np.flatnonzero(live & np.isfinite(cost))
+            order = idx[np.lexsort(tuple(tk.plans[idx].T[::-1]) + (cost[idx],))]
+            screened[(k, p)] = Table(k, p, lower[order], upper[order], cost[order], tk.plans[order])
+    relevant = sum(len(t) for t in screened.values())
+    exact = max_candidates is None or relevant <= max_candidates
+    tables = {}
+    for key, t in screened.items():
+        Mk = maps[key[0]]
+        if exact:  # steps 2 and 3: provably useless candidates only
+            t = t.take(np.flatnonzero(meets_box(Mk, t.lower, t.upper, box)))
+            t = t.take(np.flatnonzero(undominated(t, Mk, box)))
+        else:  # step 4: measured
+            t = t.take(reduce_sampled(t, Mk, box, rng))
+        margin = rounding_margin(Mk, box, fmt, scales)
+        tables[key] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
+        if progress:
+            progress(key[0] + 1, N)
+    stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()),
+             "generated": {k: int(len(v.cost)) for k, v in tails.items()}}
+    return Law(task.name, kind, box, task.mode_names, V, tuple(str(r.signal) for r in rows),
+               tuple(maps), tables, N, exact, stats)
+
+
+def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple]:
+    """The exact reference of the exactness check: for each step in ``ks`` and previous
+    mode, every candidate of steps 1-2 (no dominance, no reduction, no rounding margin), in
+    cost order. The cheapest one feasible at x is the optimum of the remaining-horizon task
+    (every sequence feasible somewhere in the box is among them)."""
+    check_supported(task, box)
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
+    tol = final_tolerance(lo, hi, scale)
+    lo_w, hi_w = lo - tol, hi + tol
+    V = np.array([float(m.b[0]) for m in task.modes])
+    E = edge_costs(task)
+    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E)
+    out = {}
+    for k in ks:
+        tk = tails[k]
+        for p in range(len(V)):
+            cost = E[p, tk.first] + tk.cost
+            idx = np.flatnonzero(np.isfinite(cost))
+            order = idx[np.lexsort(tuple(tk.plans[idx].T[::-1]) + (cost[idx],))]
+            out[(k, p)] = Table(k, p, lo_w - tk.offset[order], hi_w - tk.offset[order], cost[order],
+                                tk.plans[order])
+    return out, tuple(maps)
