@@ -158,6 +158,9 @@ class Code(str, Enum):
     SWEEP_PLAN = ("E-sweep-plan", Stage.COMMAND,
                   "variations that do not make a sweep: none, one path varied twice, a value that "
                   "does not change the task, zip groups that do not match")
+    LAW_SIZE = ("E-law-size", Stage.COMMAND,
+                "`pzc codegen`: the law's tables would exceed --max-bytes; narrow the family box or "
+                "choose a smaller format")
     SCHEDULER = ("E-scheduler", Stage.COMMAND, "the Dask scheduler given with --scheduler cannot be reached")
     # -- back ends -------------------------------------------------------------------------
     REFUSED = ("E-refused", Stage.SOLVE,

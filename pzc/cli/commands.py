@@ -251,6 +251,23 @@ def cmd_simulate(args) -> int:
     return EXIT_OK if result.closed.ok else EXIT_FAILED
 
 
-COMMANDS = {"compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
+def cmd_codegen(args) -> int:
+    """`pzc codegen`: 0 when the law meets the final box on every feasible point checked,
+    1 when it does not or gcc is missing, 2 for bad input."""
+    from pzc.codegen import generate, progress_bar, render
+    from pzc.codegen.exactness import ToolchainMissing
+
+    try:
+        with progress_bar() as progress:
+            gen = generate(args.spec, args.task, args.out, args.law, args.format, args.max_bytes,
+                           progress=progress)
+    except ToolchainMissing as exc:
+        print(f"pzc: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(render(gen))
+    return EXIT_OK if gen.ok else EXIT_FAILED
+
+
+COMMANDS = {"codegen": cmd_codegen, "compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
             "lqr": cmd_lqr, "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
             "power": cmd_power, "gait": cmd_gait}

@@ -20,7 +20,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="show the Python traceback of an internal error (exit code 3); "
                    "accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for add in (_compile, _check, _explain, _graph, _lqr, _sweep, _power, _gait, _schedule, _simulate):
+    for add in (_compile, _check, _explain, _graph, _lqr, _sweep, _power, _gait, _schedule, _simulate, _codegen):
         add(sub)
     return p
 
@@ -163,3 +163,13 @@ def _simulate(sub) -> None:
     m.add_argument("--backend", default="highs", choices=names_with("exact", without=("task",)))
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
+
+
+def _codegen(sub) -> None:
+    c = sub.add_parser("codegen", help="compile a task family to an on-board C law (docs/onboard.md)")
+    c.add_argument("spec")
+    c.add_argument("--task")
+    c.add_argument("--out", required=True, help="the directory to write (replaced whole)")
+    c.add_argument("--law", default="receding", choices=("receding", "open-loop"))
+    c.add_argument("--format", default="double", choices=("double", "float32", "q15"))
+    c.add_argument("--max-bytes", type=int, default=16384, help="largest table size accepted")

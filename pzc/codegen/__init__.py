@@ -1,0 +1,171 @@
+"""`pzc codegen`: a task family compiled to an allocation-free C law (issue 14).
+
+:func:`generate` builds the law (:mod:`pzc.codegen.law`) over the task's ``family`` box
+(:mod:`pzc.codegen.family`), writes it as C (:mod:`pzc.codegen.emit_c`), builds it with
+the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`), and
+writes pzc_law.h, pzc_law.c, main.c and certificate.json. Everything goes to a temporary
+directory beside the output first and is renamed into place at the end, so a failure
+never leaves a partial output directory.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Optional
+
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError
+
+LAWS = ("receding", "open-loop")
+DEFAULT_MAX_BYTES = 16 * 1024
+#: at most this many screened candidates go through the exact steps 2-3 (LPs); more are
+#: cut by the measured reduction (step 4 of pzc.codegen.law)
+EXACT_LIMIT = 1500
+
+
+@dataclass(frozen=True)
+class GeneratedLaw:
+    out_dir: Path
+    certificate: dict
+    seconds: dict
+
+    @property
+    def ok(self) -> bool:
+        ex = self.certificate["exactness"]
+        return ex["final_box_met_share"] == 1.0
+
+
+def _size_error(law, table_bytes: int, max_bytes: int) -> PzcError:
+    return PzcError(Diagnostic(
+        Code.LAW_SIZE, f"the law of task '{law.task}' needs {table_bytes:,} bytes of tables "
+        f"({law.sequences} sequences), over --max-bytes {max_bytes:,}",
+        expected=f"tables of at most {max_bytes:,} bytes",
+        help="narrow the `family` box, use --format float32 or q15, --law open-loop, or raise --max-bytes"))
+
+
+def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str = "double",
+             max_bytes: int = DEFAULT_MAX_BYTES, points: Optional[int] = None,
+             progress: Optional[Callable[[str, int, int], None]] = None) -> GeneratedLaw:
+    """Build, emit, compile and check the law of ``task``; returns what was written."""
+    import pzc.pipeline as api
+    from pzc.codegen import emit_c, exactness
+    from pzc.codegen.family import state_box
+    from pzc.codegen.law import build_law
+
+    if law not in LAWS or fmt not in emit_c.FORMATS:
+        raise PzcError(Diagnostic(Code.ARGUMENT, f"unknown law {law!r} or format {fmt!r}",
+                                  expected=f"--law {'|'.join(LAWS)}, --format {'|'.join(emit_c.FORMATS)}"))
+    spec = spec if hasattr(spec, "tasks") else api.load(spec)
+    t = api.pick_task(spec, task)
+    switched = api.switched_task(spec, t)
+    box = state_box(t, switched)
+    exactness.find_gcc()  # before the work: a missing compiler is said at once
+    t0 = time.perf_counter()
+    built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT,
+                      progress=(lambda i, n: progress("law", i, n)) if progress else None)
+    files = emit_c.emit(built, fmt, Path(spec.file).name)
+    t1 = time.perf_counter()
+    if files.table_bytes > max_bytes:
+        raise _size_error(built, files.table_bytes, max_bytes)
+    out_dir = Path(out_dir)
+    parent = out_dir.resolve().parent
+    if not parent.is_dir():
+        raise PzcError(Diagnostic(Code.IO, f"cannot write {out_dir}: {parent} is not a directory",
+                                  expected="--out in an existing directory"))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
+    try:
+        for name, text in (("pzc_law.h", files.header), ("pzc_law.c", files.source), ("main.c", files.main)):
+            (tmp / name).write_text(text)
+        with tempfile.TemporaryDirectory() as build:
+            lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
+            result = exactness.check(switched, built, lib, fmt, points or exactness.MIN_POINTS,
+                                     progress=(lambda i, n: progress("check", i, n)) if progress else None)
+        t2 = time.perf_counter()
+        cert = certificate(spec.file, built, fmt, files.table_bytes, result)
+        (tmp / "certificate.json").write_text(json.dumps(cert, indent=2) + "\n")
+        _replace_dir(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return GeneratedLaw(out_dir, cert, {"generation_s": t1 - t0, "check_s": t2 - t1})
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    """Rename ``new`` to ``target``; an existing target is moved aside first and removed
+    after, so the target is whole at every moment it exists."""
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.resolve().parent))
+        os.replace(target, old / "x")
+        os.replace(new, target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(new, target)
+
+
+def _gcc_version() -> str:
+    from pzc.codegen.exactness import find_gcc
+
+    res = subprocess.run([find_gcc(), "--version"], capture_output=True, text=True)
+    return res.stdout.splitlines()[0] if res.stdout else "unknown"
+
+
+def certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> dict:
+    """The law's part of certificate.json (docs/onboard.md); the cross-compiled sizes and
+    instruction counts are measured by the toolchain step, not here."""
+    return {"spec": str(spec_file), "task": law.task, "law": law.kind, "format": fmt,
+            "state": list(law.box.names),
+            "box": {n: [float(a), float(b)] for n, a, b in zip(law.box.names, law.box.lo, law.box.hi)},
+            "actions": list(law.actions), "sequences": law.sequences, "table_bytes": table_bytes,
+            "pruning": {"screened": law.stats["relevant"], "stored": law.stats["stored"],
+                        "proved_exact": law.exact},
+            "exactness": exact.to_json(),
+            "targets": {"cortex-m0plus": None, "cortex-m4": None,
+                        "reason": "cross-compiled sizes and instruction counts are not measured by "
+                                  "this step"},
+            "measured_with": {"gcc": _gcc_version()}}
+
+
+@contextlib.contextmanager
+def progress_bar():
+    """Yields a ``(stage, done, total)`` callback drawing rich bars on stderr when stderr
+    is a terminal (None otherwise), so stdout keeps only the summary."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bars = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), console=Console(stderr=True))
+    ids = {}
+
+    def on_step(stage: str, done: int, total: int) -> None:
+        if stage not in ids:
+            ids[stage] = bars.add_task(stage, total=total)
+        bars.update(ids[stage], completed=done, total=total)
+
+    with bars:
+        yield on_step
+
+
+def render(gen: GeneratedLaw) -> str:
+    """The lines `pzc codegen` prints."""
+    c, ex = gen.certificate, gen.certificate["exactness"]
+    gap = ex["worst_energy_gap"]
+    return "\n".join([
+        f"law of task '{c['task']}' ({c['law']}, {c['format']}) in {gen.out_dir}: "
+        f"{c['sequences']} sequences, {c['table_bytes']:,} bytes of tables "
+        f"({'proved exact' if c['pruning']['proved_exact'] else 'reduced by sampling'})",
+        f"exactness over {ex['points']:,} points: exact {ex['exact_share']:.2%} "
+        f"({ex['exact_share_feasible']:.2%} of the feasible ones), worst energy gap "
+        f"{'none' if gap is None else f'{gap:.3%}'}, final box met on {ex['final_box_met_share']:.2%} "
+        f"of the feasible points, {ex['infeasible_points']:,} points without a feasible sequence",
+        f"generation {gen.seconds['generation_s']:.1f} s, check {gen.seconds['check_s']:.1f} s"])

@@ -1,0 +1,343 @@
+"""C text of a :class:`~pzc.codegen.law.Law`: pzc_law.h, pzc_law.c and an example main.c.
+
+C99, no malloc, no recursion, no libm, every table ``const`` (docs/onboard.md). The
+decision at step k reads the previous level from the actuator voltage (the nearest
+level), forms z = M_k x over the plant states, and scans the candidates of table (k, p)
+in cost order for the first whose window holds z: R multiply-adds per row and at most
+2R compares per candidate. Formats: ``double`` and ``float32`` compute in that type;
+``q15`` takes x as int16 (x_phys = x * scale / 32768), multiplies by int16 coefficients
+(one scale per row) into an int64 sum and compares against integer windows.
+
+No feasible sequence: the function returns PZC_NO_FEASIBLE and, if ``plan`` is given,
+writes the fallback plan: the candidate of the table with the least largest violation
+of a final line in units of its tolerance (the minimum final error in the box's own
+norm), or holding the previous level when the step has no candidate at all.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pzc.codegen.law import Law
+
+FORMATS = ("double", "float32", "q15")
+C_TYPE = {"double": "double", "float32": "float", "q15": "int16_t"}
+
+
+@dataclass(frozen=True)
+class CFiles:
+    header: str
+    source: str
+    main: str
+    table_bytes: int
+
+
+def q15_state_scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per state: x_phys = x_q15 * scale / 32768, so the box fits int16 (never 0)."""
+    s = np.maximum(np.abs(lo), np.abs(hi)) * (32768.0 / 32767.0)
+    return np.where(s > 0, s, 1.0)
+
+
+def q15_row_scale(Mk: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """Per final row r: the scale zs_r of its int16 coefficients, Mq = M·scale/zs·32768."""
+    a = np.abs(Mk * scales[None, :])
+    zs = a.max(axis=1) * (32768.0 / 32767.0) if a.size else np.ones(Mk.shape[0])
+    return np.where(zs > 0, zs, 1.0)
+
+
+def _real(v: float, fmt: str) -> str:
+    if fmt == "float32":
+        return repr(float(np.float32(v))) + "f"
+    return repr(float(v))
+
+
+def _array(ctype: str, name: str, values, fmt_item) -> str:
+    items = ", ".join(fmt_item(v) for v in values)
+    return f"static const {ctype} {name}[{max(len(values), 1)}] = {{{items or '0'}}};\n"
+
+
+def _plans(law: Law, bits: int) -> tuple[list[int], int]:
+    words = max(1, math.ceil(law.steps * bits / 32))
+    out = []
+    for key in sorted(law.tables):
+        for plan in law.tables[key].plans:
+            v = 0
+            for j, m in enumerate(plan):
+                v |= int(m) << (j * bits)
+            out += [(v >> (32 * w)) & 0xFFFFFFFF for w in range(words)]
+    return out, words
+
+
+def emit(law: Law, fmt: str, spec_name: str) -> CFiles:
+    """The three files of the law in number format ``fmt``."""
+    assert fmt in FORMATS, fmt
+    box, N, P = law.box, law.steps, box_plant(law)
+    R, M = len(law.rows), len(law.actions)
+    ks = sorted({k for k, _ in law.tables})
+    q15 = fmt == "q15"
+    real = C_TYPE[fmt]
+    bits = max(1, math.ceil(math.log2(max(M, 2))))
+    scales = q15_state_scale(box.lo, box.hi) if q15 else np.ones(box.size)
+    keys = [(k, p) for k in ks for p in range(M)]
+    start, lower, upper, n = [], [], [], 0
+    for key in keys:
+        t = law.tables.get(key)
+        start.append(n)
+        if t is not None:
+            lower.append(t.lower)
+            upper.append(t.upper)
+            n += len(t)
+    start.append(n)
+    lower = np.vstack(lower) if lower else np.zeros((0, R))
+    upper = np.vstack(upper) if upper else np.zeros((0, R))
+    tol = _row_tolerances(law)
+    sizes = {}
+    parts = []
+
+    def add(ctype, name, values, item, size):
+        parts.append(_array(ctype, name, values, item))
+        sizes[name] = max(len(values), 1) * size
+
+    step_of = {k: i for i, k in enumerate(ks)}
+    if q15:
+        maps, lo_q, hi_q, weights = [], [], [], []
+        row_scales = {}
+        for k in ks:
+            zs = q15_row_scale(law.M[k][:, :P], scales[:P])
+            row_scales[k] = zs
+            maps += [int(round(v)) for v in (law.M[k][:, :P] * scales[None, :P] / zs[:, None] * 32768).ravel()]
+        for key in keys:
+            t = law.tables.get(key)
+            if t is None:
+                continue
+            zs = row_scales[key[0]]
+            f = 2.0 ** 30 / zs
+            lo_q += [int(np.clip(math.ceil(v), -2**31 + 1, 2**31 - 1)) for v in (t.lower * f).ravel()]
+            hi_q += [int(np.clip(math.floor(v), -2**31 + 1, 2**31 - 1)) for v in (t.upper * f).ravel()]
+        for k in ks:
+            w = row_scales[k] / tol
+            weights += [int(max(1, round(v))) for v in (w / w.max() * 32767)]
+        add("int16_t", "pzc_map", maps, str, 2)
+        add("int32_t", "pzc_lower", lo_q, str, 4)
+        add("int32_t", "pzc_upper", hi_q, str, 4)
+        add("int32_t", "pzc_weight", weights, str, 4)
+        volts = [int(round(v / scales[P] * 32768)) for v in law.voltages]
+        add("int32_t", "pzc_level", volts, str, 4)
+    else:
+        maps = [v for k in ks for v in law.M[k][:, :P].ravel()]
+        add(real, "pzc_map", maps, lambda v: _real(v, fmt), np.dtype(np.float32 if fmt == "float32" else float).itemsize)
+        isz = 4 if fmt == "float32" else 8
+        add(real, "pzc_lower", list(lower.ravel()), lambda v: _real(max(v, -1e30), fmt), isz)
+        add(real, "pzc_upper", list(upper.ravel()), lambda v: _real(min(v, 1e30), fmt), isz)
+        add(real, "pzc_inv_tol", list(1.0 / tol), lambda v: _real(v, fmt), isz)
+        add(real, "pzc_level", list(law.voltages), lambda v: _real(v, fmt), isz)
+    add("uint16_t", "pzc_start", start, str, 2)
+    plans, words = _plans(law, bits)
+    add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
+    header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name)
+    source = _source(law, fmt, real, scales, parts, step_of, ks, q15)
+    return CFiles(header, source, _main(law, fmt), int(sum(sizes.values())))
+
+
+def box_plant(law: Law) -> int:
+    return law.box.plant
+
+
+def _row_tolerances(law: Law) -> np.ndarray:
+    """Half the width of each final line's window (its tolerance), from any table."""
+    for t in law.tables.values():
+        if len(t):
+            return np.maximum((t.upper[0] - t.lower[0]) / 2, 1e-300)
+    return np.ones(len(law.rows))
+
+
+def _header(law, fmt, real, R, P, M, bits, words, nsteps, spec_name) -> str:
+    return f"""/* pzc_law.h: on-board law of task '{law.task}' ({spec_name}), generated by pzc codegen.
+   {law.kind} law, format {fmt}; see docs/onboard.md. */
+#ifndef PZC_LAW_H
+#define PZC_LAW_H
+#include <stdint.h>
+
+#define PZC_NX        {law.box.size}
+#define PZC_STEPS     {law.steps}
+#define PZC_NO_FEASIBLE (-1)
+#define PZC_ROWS      {R}
+#define PZC_PLANT     {P}
+#define PZC_ACTIONS   {M}
+#define PZC_PLAN_BITS {bits}
+#define PZC_PLAN_WORDS {words}
+#define PZC_TABLE_STEPS {nsteps}
+
+typedef {real} pzc_real;
+
+extern const char *const pzc_state_names[PZC_NX];
+/* q15 only: x_phys = x * scale / 32768 (1 for double and float32) */
+extern const pzc_real pzc_state_scale[PZC_NX];
+
+/* Decide at step k (0 <= k < PZC_STEPS) from the state x (SI units for double and
+   float32, in the order of pzc_state_names; the last entry is the actuator voltage, which
+   names the level applied before). Returns the action to apply now (an index into the
+   actions of certificate.json) or PZC_NO_FEASIBLE; if plan is not NULL, writes
+   plan[0..PZC_STEPS-k-1] (on PZC_NO_FEASIBLE: the fallback of docs/onboard.md). */
+int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan);
+
+#endif
+"""
+
+
+def _source(law, fmt, real, scales, parts, step_of, ks, q15) -> str:
+    names = ", ".join(f'"{n}"' for n in law.box.names)
+    if q15:
+        scale_items = ", ".join("1" for _ in scales)  # int16 cannot hold the SI scale
+        scale_comment = "/* the SI scales: " + ", ".join(f"{s:.9g}" for s in scales) + " */\n"
+    else:
+        scale_items = ", ".join("1" for _ in scales)
+        scale_comment = ""
+    open_loop = law.kind == "open-loop"
+    step_index = "0" if open_loop else "k"
+    acc_t = "int64_t" if q15 else "pzc_real"
+    dot = ("(int64_t)pzc_map[m + i] * x[i]" if q15 else "pzc_map[m + i] * x[i]")
+    viol_t = "int64_t" if q15 else "pzc_real"
+    weight = "pzc_weight[s * PZC_ROWS + r]" if q15 else "pzc_inv_tol[r]"
+    dist_t = "int32_t" if q15 else "pzc_real"
+    body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */
+#include "pzc_law.h"
+
+const char *const pzc_state_names[PZC_NX] = {{{names}}};
+{scale_comment}const pzc_real pzc_state_scale[PZC_NX] = {{{scale_items}}};
+
+{''.join(parts)}
+static int pzc_prev_level(const pzc_real x[PZC_NX])
+{{
+    int p = 0, m;
+    {dist_t} best = 0;
+    for (m = 0; m < PZC_ACTIONS; ++m) {{
+        {dist_t} d = ({dist_t})x[PZC_NX - 1] - ({dist_t})pzc_level[m];
+        if (d < 0) d = -d;
+        if (m == 0 || d < best) {{ best = d; p = m; }}
+    }}
+    return p;
+}}
+
+static void pzc_write_plan(int c, int from, int k, int8_t *plan)
+{{
+    int j;
+    for (j = 0; j < PZC_STEPS - k; ++j) {{
+        int bit = (from + j) * PZC_PLAN_BITS;
+        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+    }}
+}}
+
+static int pzc_plan_action(int c, int j)
+{{
+    int bit = j * PZC_PLAN_BITS;
+    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+}}
+
+/* the first candidate of table (s, p) whose window holds z = M x; -1 for none, and then
+   *fallback is the candidate with the least largest weighted violation (-1: none) */
+static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
+{{
+    {acc_t} z[PZC_ROWS];
+    {viol_t} least = 0;
+    int r, i, c, t = s * PZC_ACTIONS + p;
+    for (r = 0; r < PZC_ROWS; ++r) {{
+        int m = (s * PZC_ROWS + r) * PZC_PLANT;
+        {acc_t} acc = 0;
+        for (i = 0; i < PZC_PLANT; ++i) acc += {dot};
+        z[r] = acc;
+    }}
+    *fallback = -1;
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{
+        {viol_t} worst = 0;
+        for (r = 0; r < PZC_ROWS; ++r) {{
+            {viol_t} v = 0;
+            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = ({viol_t})pzc_lower[c * PZC_ROWS + r] - z[r];
+            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = z[r] - ({viol_t})pzc_upper[c * PZC_ROWS + r];
+            v = v * {weight};
+            if (v > worst) worst = v;
+        }}
+        if (worst == 0) return c;
+        if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
+    }}
+    return -1;
+}}
+"""
+    if open_loop:
+        body += """
+static int pzc_chosen = -1;
+
+int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
+{
+    int fallback, c;
+    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
+    if (k == 0) {
+        int p = pzc_prev_level(x);
+        pzc_chosen = pzc_scan(0, p, x, &fallback);
+        if (pzc_chosen < 0) {
+            if (plan) {
+                int j;
+                if (fallback >= 0) pzc_write_plan(fallback, 0, 0, plan);
+                else for (j = 0; j < PZC_STEPS; ++j) plan[j] = (int8_t)p;
+            }
+            return PZC_NO_FEASIBLE;
+        }
+    }
+    if (pzc_chosen < 0) return PZC_NO_FEASIBLE;
+    c = pzc_chosen;
+    if (plan) pzc_write_plan(c, k, k, plan);
+    return pzc_plan_action(c, k);
+}
+"""
+    else:
+        body += """
+int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
+{
+    int fallback, c, p;
+    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
+    p = pzc_prev_level(x);
+    c = pzc_scan(k, p, x, &fallback);
+    if (c < 0) {
+        if (plan) {
+            int j;
+            if (fallback >= 0) pzc_write_plan(fallback, 0, k, plan);
+            else for (j = 0; j < PZC_STEPS - k; ++j) plan[j] = (int8_t)p;
+        }
+        return PZC_NO_FEASIBLE;
+    }
+    if (plan) pzc_write_plan(c, 0, k, plan);
+    return pzc_plan_action(c, 0);
+}
+"""
+    return body
+
+
+def _main(law: Law, fmt: str) -> str:
+    mid = (law.box.lo + law.box.hi) / 2
+    mid[law.box.plant] = law.voltages[0] if len(law.voltages) else 0.0
+    if fmt == "q15":
+        scales = q15_state_scale(law.box.lo, law.box.hi)
+        items = ", ".join(str(int(round(v / s * 32767 / 32768 * 32768))) for v, s in zip(mid, scales))
+    else:
+        items = ", ".join(_real(v, fmt) for v in mid)
+    return f"""/* main.c: calls the law once from the middle of the family box, level '{law.actions[0]}'
+   applied before, and prints the action and the plan. */
+#include <stdio.h>
+#include "pzc_law.h"
+
+int main(void)
+{{
+    const pzc_real x[PZC_NX] = {{{items}}};
+    int8_t plan[PZC_STEPS];
+    int j, a = pzc_law_decide(0, x, plan);
+    if (a == PZC_NO_FEASIBLE) printf("no feasible sequence; fallback plan:");
+    else printf("action %d; plan:", a);
+    for (j = 0; j < PZC_STEPS; ++j) printf(" %d", plan[j]);
+    printf("\\n");
+    return 0;
+}}
+"""

@@ -1,0 +1,210 @@
+"""The exactness check: the compiled C law against the exact solver over the box.
+
+The generated pzc_law.c is built with the host gcc as a shared library and loaded with
+ctypes. At >= 10,000 random points of the family box (spread over the decision steps and
+the previous levels) plus every corner of the plant box at every step, its decision is
+compared with the exact optimum of the remaining-horizon task there: the cheapest of
+every sequence that can meet the final box from some state of the box (steps 1-2 of
+:mod:`pzc.codegen.law`, in double, without dominance, reduction or rounding margin),
+which a few points also cross-check against the ``enumerate`` back end of the pipeline
+(the meet-in-the-middle search, solved from scratch). The C law's plan is re-simulated
+from the point in double precision in physical units (:meth:`SwitchedTask.final_signals`
+of the remaining-horizon task): its final box, by the exact solvers' acceptance rule,
+and its cost.
+
+Counted: ``exact_share`` (points where the law's plan costs what the optimum costs,
+ties allowed; points without a feasible sequence count when the law says so),
+``worst_energy_gap`` (relative, over the points where both exist and the optimum is
+positive; a miss where a feasible sequence exists counts as an infinite gap),
+``final_box_met_share`` (over the points where a feasible sequence exists: the law's
+plan meets the box) and ``infeasible_points``.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pzc.codegen.emit_c import q15_state_scale
+from pzc.codegen.family import StateBox, at_state
+from pzc.codegen.law import Law, first_feasible, reference_tables
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.solvers.exact import final_tolerance
+from pzc.task.switched import SwitchedTask
+
+MIN_POINTS = 10_000
+CROSS_CHECKS = 6
+CTYPE = {"double": ctypes.c_double, "float32": ctypes.c_float, "q15": ctypes.c_int16}
+
+
+@dataclass(frozen=True)
+class Exactness:
+    points: int
+    exact_share: float
+    exact_share_feasible: float
+    worst_energy_gap: float
+    final_box_met_share: float
+    infeasible_points: int
+    cross_checked: int
+    cross_agreed: int
+
+    def to_json(self) -> dict:
+        gap = self.worst_energy_gap
+        return {"points": self.points, "exact_share": self.exact_share,
+                "exact_share_feasible": self.exact_share_feasible,
+                "worst_energy_gap": gap if math.isfinite(gap) else None,
+                "final_box_met_share": self.final_box_met_share,
+                "infeasible_points": self.infeasible_points,
+                "cross_checked_with_enumerate": {"points": self.cross_checked, "agreed": self.cross_agreed}}
+
+
+class ToolchainMissing(PzcError):
+    """The host C compiler the exactness check needs is not installed."""
+
+
+def find_gcc() -> str:
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        raise ToolchainMissing(Diagnostic(Code.UNAVAILABLE, "no host C compiler (gcc) on PATH: the exactness "
+                                  "check builds the generated law", expected="gcc on PATH",
+                                  help="install gcc (Debian: `apt-get install gcc`)"))
+    return gcc
+
+
+def build_shared(src_dir: Path, out: Path) -> Path:
+    """Compile pzc_law.c (C99, warnings as errors) into a shared library; main.c too, as a
+    check that the example builds."""
+    gcc = find_gcc()
+    flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+    for cmd in ([gcc, *flags, "-shared", "-fPIC", str(src_dir / "pzc_law.c"), "-o", str(out)],
+                [gcc, *flags, str(src_dir / "main.c"), str(src_dir / "pzc_law.c"),
+                 "-o", str(out.with_suffix(".main"))]):
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise PzcError(Diagnostic(Code.UNAVAILABLE, "the generated C does not build with "
+                                      f"{gcc}: {res.stderr.strip()[:400]}", expected="C99 that gcc accepts"))
+    return out
+
+
+class CLaw:
+    """The compiled law, called through ctypes."""
+
+    def __init__(self, lib: Path, law: Law, fmt: str):
+        self.lib = ctypes.CDLL(str(lib))
+        self.fn = self.lib.pzc_law_decide
+        self.fn.restype = ctypes.c_int
+        self.real = CTYPE[fmt]
+        self.fmt, self.law = fmt, law
+        self.scale = q15_state_scale(law.box.lo, law.box.hi)
+
+    def encode(self, x: np.ndarray):
+        if self.fmt == "q15":
+            q = np.clip(np.round(x / self.scale * 32768), -32768, 32767).astype(int)
+            return (self.real * len(x))(*q.tolist())
+        return (self.real * len(x))(*x.tolist())
+
+    def decide(self, k: int, x: np.ndarray) -> tuple[int, np.ndarray]:
+        plan = (ctypes.c_int8 * self.law.steps)()
+        a = self.fn(ctypes.c_int(k), self.encode(x), plan)
+        return int(a), np.array(plan[: self.law.steps - k], int)
+
+
+def sample_points(box: StateBox, law: Law, total: int, rng) -> list[tuple[int, np.ndarray]]:
+    """(k, x) pairs: every corner of the plant box with every previous level at every step,
+    then random points, ``total`` at least in all."""
+    ks = sorted({k for k, _ in law.tables})
+    out = []
+    for k in ks:
+        for v in law.voltages:
+            for x in box.corners():
+                x = x.copy()
+                x[box.plant] = v
+                out.append((k, x))
+    per = math.ceil(max(total - len(out), 0) / len(ks))
+    for k in ks:
+        xs = box.sample(per, rng)
+        xs[:, box.plant] = rng.choice(law.voltages, per)
+        out += [(k, x) for x in xs]
+    return out
+
+
+def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_POINTS,
+          seed: int = 1, progress=None) -> Exactness:
+    """Run the comparison of the module docstring."""
+    rng = np.random.default_rng(seed)
+    box = law.box
+    claw = CLaw(lib, law, fmt)
+    pts = sample_points(box, law, points, rng)
+    ks = sorted({k for k, _ in pts})
+    ref, maps = reference_tables(task, box, ks)
+    lo = np.array([r.lo for r in task.actuators[0].final if r.is_box])
+    hi = np.array([r.hi for r in task.actuators[0].final if r.is_box])
+    sig = [r.signal for r in task.actuators[0].final if r.is_box]
+    exact = met = feasible = infeasible = exact_feasible = 0
+    worst = 0.0
+    for n, (k, x) in enumerate(pts):
+        p = law.prev_mode(x)
+        table = ref[(k, p)]
+        best = first_feasible(table, (maps[k] @ x)[None, :])[0]
+        a, plan = claw.decide(k, x)
+        if best < 0:
+            infeasible += 1
+            exact += int(a < 0)
+            continue
+        feasible += 1
+        if a < 0:
+            worst = math.inf
+            continue
+        sub = at_state(task, box, x, k, p)
+        s = sub.final_signals(plan, sub.actuators)
+        s = np.array([s[i] for i, r in enumerate(task.actuators[0].final) if r.is_box])
+        tol = final_tolerance(lo, hi, np.abs(s) + 1.0)
+        ok = bool(np.all((s >= lo - tol) & (s <= hi + tol))) and sub.legal(plan)
+        met += int(ok)
+        cost, opt = sub.objective_value(plan), float(table.cost[best])
+        if not ok:
+            worst = math.inf
+            continue
+        if cost <= opt + 1e-12 * max(1.0, abs(opt)):
+            exact += 1
+            exact_feasible += 1
+        elif opt > 0:
+            worst = max(worst, (cost - opt) / opt)
+        else:
+            worst = math.inf
+        if progress and n % 500 == 0:
+            progress(n, len(pts))
+    agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
+    return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst, met / feasible if feasible else 1.0,
+                     infeasible, checked, agreed)
+
+
+def _cross_check(task, box, ref, maps, pts, rng) -> tuple[int, int]:
+    """Solve a few points from scratch with the enumerate back end (meet in the middle) and
+    compare its optimum (or its proof of infeasibility) with the reference's."""
+    from pzc.ir import Status
+    from pzc.solvers.base import SolveOptions
+    from pzc.solvers.enumerate import EnumerateBackend
+
+    backend = EnumerateBackend()
+    picks = rng.choice(len(pts), min(CROSS_CHECKS, len(pts)), replace=False)
+    agreed = 0
+    for i in picks:
+        k, x = pts[int(i)]
+        p = int(np.argmin(np.abs(np.array([m.b[0] for m in task.modes]) - x[box.plant])))
+        table = ref[(k, p)]
+        best = first_feasible(table, (maps[k] @ x)[None, :])[0]
+        sol = backend.solve(None, at_state(task, box, x, k, p), SolveOptions())
+        if best < 0:
+            agreed += int(sol.status is Status.INFEASIBLE)
+        else:
+            opt = float(table.cost[best])
+            agreed += int(sol.status is Status.OPTIMAL
+                          and abs(sol.objective - opt) <= 1e-9 * max(1.0, abs(opt)))
+    return agreed, len(picks)
