@@ -92,3 +92,14 @@ def test_sweep_json_only_on_stdout(tmp_path):
     doc = json.loads(proc.stdout)  # fails if a banner or the progress bar reached stdout
     assert doc["points"] == 2 and doc["statuses"] == {"infeasible": 1, "optimal": 1}
     assert out.stat().st_size > 0
+
+
+def test_codegen_writes_the_law(tmp_path):
+    from test_codegen import SPEC
+
+    spec = tmp_path / "small.pzs"
+    spec.write_text(SPEC)
+    proc = pzc("codegen", spec, "--task", "small", "--out", tmp_path / "law", "--format", "float32")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("law of task 'small' (receding, float32)")
+    assert json.loads((tmp_path / "law" / "certificate.json").read_text())["exactness"]["final_box_met_share"] == 1.0
