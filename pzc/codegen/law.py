@@ -23,7 +23,8 @@ Which sequences are stored (each step keeps exactness, or says that it only meas
    no start step k <= j can bring it into the box: its offset plus the exact range of
    any prefix contribution (a per-row interval, eq 2.7) misses the interval hull of the
    needed offsets [lo - max M_k x, hi - min M_k x] over the box. Only provably useless
-   tails go, so every sequence feasible somewhere in the box survives.
+   tails go, so every sequence feasible somewhere in the box survives (the extension is
+   the one the meet-in-the-middle halves use, written here for tails of every length).
 2. LP test, exact. A survivor is relevant at step k when its polytope meets the box: an
    LP (scipy's HiGHS) over x in the box. Irrelevant ones can never be chosen.
 3. Dominance, exact. A candidate whose polytope, intersected with the box, lies inside
@@ -32,8 +33,9 @@ Which sequences are stored (each step keeps exactness, or says that it only meas
    z-range, so "inside" is proved, never guessed.
    After 1-3 the table is exact: every point of the box where a feasible sequence exists
    gets a cheapest one (ties go to the first in a fixed order).
-4. Reduction, measured. Only when the exact table is larger than the byte budget, the
-   candidates are cut to those that are the first feasible at sample points of the box
+4. Reduction, measured. Only when more candidates pass the screen of step 1 than
+   ``max_candidates`` (pzc.codegen.EXACT_LIMIT: the LPs of step 2 would be too many), the
+   candidates are cut instead to those that are the first feasible at sample points of the box
    (the corners and random points, refined in rounds with the misses of fresh points).
    Points between the samples may then get a dearer sequence or none: exactness is then
    measured by :mod:`pzc.codegen.exactness`, not proved, and the law says so.
