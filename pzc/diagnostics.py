@@ -79,6 +79,34 @@ class UsageError(Exception):
     written, an unknown back end): printed as ``pzc: error: MESSAGE``, exit 2."""
 
 
+class Unanswered(Exception):
+    """A command that ran and has no answer to give (a failed solve, a size it refuses):
+    printed as ``pzc: MESSAGE``, exit 1."""
+
+
+def internal_error(exc: BaseException, where: dict) -> str:
+    """The one line of a bug of pzc's own (exit 3), naming what it ran on (``where``:
+    label -> value, e.g. the spec and the task; empty values are left out)."""
+    place = ", ".join(f"{label} {value}" for label, value in where.items() if value)
+    message = " ".join(str(exc).split())[:300]
+    return (f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({place})" if place else "")
+            + "; please report it at the pzc issue tracker with the command and the spec; "
+            "rerun with --debug for the traceback")
+
+
+def explain_code(name: str) -> str:
+    """`pzc explain`'s text for the code called ``name``; an unknown name is a usage
+    error naming the codes spelled like it."""
+    from pzc.codes import close_matches, explain, lookup
+
+    code = lookup(name)
+    if code is None:
+        near = close_matches(name)
+        raise UsageError(f"unknown diagnostic code {name!r}; " + (
+            f"did you mean {' or '.join(near)}?" if near else "the codes are listed in docs/diagnostics.md"))
+    return explain(code)
+
+
 @dataclass
 class DiagnosticSink:
     """Collects the diagnostics of one stage so a user sees all errors at once."""

@@ -39,16 +39,11 @@ from pzc.task.switched import SwitchedTask
 
 # ------------------------------------------------------------------------- input
 def load(path: str | Path) -> model.Spec:
-    """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
-    from pzc.grammar.source import read
+    """Read and check a .pzs file (``-``: standard input, named ``<stdin>`` in
+    diagnostics); raises PzcError with positioned diagnostics."""
+    from pzc.grammar.source import read_spec
 
-    path = Path(path)
-    try:
-        source = read(path)
-    except OSError as exc:
-        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
-                                  help="check the file name")) from None
-    return loads(source, str(path))
+    return loads(*read_spec(path))
 
 
 def loads(source: str, file: str = "<string>") -> model.Spec:

@@ -1,12 +1,17 @@
-"""The command line: exit codes, JSON-only stdout, diagnostics without tracebacks, files
-(in process; the real-process checks are in test_cli_smoke.py)."""
+"""The command line: exit codes, JSON-only stdout, diagnostics without tracebacks, files,
+and the conventions of issue 16 (--version, `-` for stdin, completion, help with defaults
+and an example, exit 3 for a crash, Ctrl-C); in process, the real-process checks are in
+test_cli_smoke.py."""
 from __future__ import annotations
 
+import contextlib
+import csv
+import io
 import json
 
 import pytest
 
-from conftest import EXAMPLES
+from conftest import EXAMPLES, run_cli
 from pzc.cli import main
 
 BRIEF = EXAMPLES / "brief.pzs"
@@ -93,3 +98,138 @@ def test_unscaled_model_is_still_verified_but_never_better(capsys):
     if raw["status"] in ("optimal", "feasible"):
         assert raw["checked"] is True
         assert raw["energy_J"] >= scaled["energy_J"] * (1 - 1e-12)
+
+
+# --------------------------------------------------------------- conventions (issue 16)
+
+def test_version_is_the_installed_distributions():
+    from importlib.metadata import version
+
+    assert run_cli("--version") == (0, f"pzc {version('pzc')}\n", "")
+
+
+def test_a_dash_reads_the_spec_from_standard_input(monkeypatch):
+    monkeypatch.setattr("sys.stdin", io.StringIO(BRIEF.read_text()))
+    assert run_cli("check", "-") == (0, "<stdin>: ok — 3 actuator(s), 1 circuit(s), 1 task(s): step\n", "")
+    monkeypatch.setattr("sys.stdin", io.StringIO(BRIEF.read_text()))
+    code, dot, _ = run_cli("graph", "-")
+    assert code == 0 and dot.startswith('digraph "onoff"')
+
+
+def test_diagnostics_of_standard_input_point_into_it(monkeypatch):
+    bad = BRIEF.read_text().replace("3.2e-6 N*m/rad", "3.2e-6 N*m/s")
+    monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(bad.encode())))  # with .buffer
+    code, out, err = run_cli("compile", "-", "--json")
+    assert (code, out) == (2, "")
+    assert err.startswith("<stdin>:5:24: error[E-dimension]: wrong unit for stiffness")
+    assert "5 |     stiffness   3.2e-6 N*m/s" in err  # the line, read from stdin, with carets
+
+
+def test_a_sweep_reads_its_spec_from_standard_input(monkeypatch, tmp_path):
+    monkeypatch.setattr("sys.stdin", io.StringIO((EXAMPLES / "table21.pzs").read_text()))
+    out = tmp_path / "rows.csv"
+    code, text, _ = run_cli("sweep", "-", "task.strict.horizon=2ms", "--workers", "1", "--quiet",
+                            "--out", out)
+    assert code == 0 and "1/1 points solved and verified" in text
+    assert len(out.read_text().splitlines()) == 2
+
+
+def test_an_error_outside_a_file_has_no_made_up_location():
+    code, out, err = run_cli("check", "no/such/file.pzs")
+    assert (code, out) == (2, "")
+    assert err.startswith("pzc: error[E-io]: cannot read no/such/file.pzs: No such file")
+    assert "<input>" not in err and ":0:0" not in err
+
+
+@pytest.mark.parametrize("shell", ["bash", "zsh", "tcsh"])
+def test_shell_completion_scripts_name_every_command(shell):
+    from pzc.cli.parser import COMMANDS
+
+    code, script, err = run_cli("completion", shell)
+    assert code == 0 and err == ""
+    assert all(name in script for name in COMMANDS) and "--backend" in script
+    if shell == "bash":  # the spec arguments complete file names
+        assert "_shtab_compgen_files" in script and "complete" in script
+
+
+def _subcommands():
+    from pzc.cli.parser import make_parser
+
+    return make_parser()._subparsers._group_actions[0].choices
+
+
+def test_every_option_has_help_that_shows_its_default():
+    for name, parser in _subcommands().items():
+        text = " ".join(parser.format_help().split())
+        for action in parser._actions:
+            if action.dest == "help":
+                continue
+            assert action.help, (name, action.dest)
+            if action.option_strings and action.nargs != 0:  # flags are off unless given
+                shown = " ".join(parser.formatter_class("pzc")._get_help_string(action).split())
+                assert "default" in shown, (name, action.dest)
+                assert shown.replace("%(default)s", str(action.default)) in text, (name, action.dest)
+
+
+def test_every_command_shows_one_example_that_parses():
+    from pzc.cli.parser import make_parser
+
+    for name, parser in _subcommands().items():
+        example = parser.format_help().split("example:\n")[1].strip()
+        words = example.split("|")[-1 if example.startswith("cat ") else 0].split(">")[0].split()
+        assert words[:2] == ["pzc", name], example
+        assert make_parser([name]).parse_args(words[1:]).command == name
+
+
+def _crash(*args, **kwargs):
+    raise ZeroDivisionError("float division by zero")
+
+
+@pytest.mark.parametrize("traceback", [[], ["--debug"], ["--verbose"], "PZC_TRACEBACK"])
+def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, traceback):
+    import pzc.pipeline
+
+    monkeypatch.setattr(pzc.pipeline, "build", _crash)
+    if traceback == "PZC_TRACEBACK":
+        monkeypatch.setenv("PZC_TRACEBACK", "1")
+    else:
+        monkeypatch.delenv("PZC_TRACEBACK", raising=False)
+    code, out, err = run_cli("compile", BRIEF, *(traceback if isinstance(traceback, list) else []))
+    assert (code, out) == (3, "")
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"pzc: internal error: ZeroDivisionError: float division by zero (spec {BRIEF})")
+    assert "please report it" in last
+    assert ("Traceback" in err) == bool(traceback)
+    assert len(err.strip().splitlines()) == 1 or traceback
+
+
+def test_ctrl_c_during_a_sweep_writes_exactly_the_finished_points(tmp_path, monkeypatch):
+    import pzc.study
+
+    @contextlib.contextmanager
+    def interrupted_after_three(enabled=True, label="sweep"):
+        def on_done(done, total, row):
+            if done == 3:
+                raise KeyboardInterrupt
+        yield on_done
+
+    monkeypatch.setattr(pzc.study, "progress_bar", interrupted_after_three)
+    out = tmp_path / "rows.csv"
+    code, text, err = run_cli("sweep", EXAMPLES / "table21.pzs", "task.strict.horizon=1.5ms:2.4ms:0.1ms",
+                              "--workers", "1", "--out", out)
+    assert code == 130
+    assert err == f"pzc: interrupted: 3 of 10 points had finished; their rows are in {out}\n"
+    rows = list(csv.DictReader(out.open()))
+    assert [r["point"] for r in rows] == ["0", "1", "2"]
+    assert [r["task.strict.horizon.given"] for r in rows] == ["1.5ms", "1.6ms", "1.7ms"]
+    assert text.count("\n") == 4  # the table of the three finished points under its head
+
+
+def test_ctrl_c_elsewhere_is_one_line_and_exit_130(monkeypatch):
+    import pzc.pipeline
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pzc.pipeline, "loads", interrupted)
+    assert run_cli("check", BRIEF) == (130, "", "pzc: interrupted\n")

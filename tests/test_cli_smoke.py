@@ -1,12 +1,15 @@
-"""One real `python -m pzc.cli` process per command: the entry point, the exit code the
+"""One real `python -m pzc` process per command: the entry point, the exit code the
 shell sees, and stdout read from file descriptor 1 itself (a banner that a C solver
 prints there would break `pzc ... --json | jq`, and only a separate process shows it).
 Everything else about the commands is tested in process with conftest's ``run_cli``."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
+from importlib.metadata import version
+from pathlib import Path
 
 import pytest
 
@@ -16,7 +19,7 @@ BRIEF = EXAMPLES / "brief.pzs"
 
 
 def pzc(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pzc.cli", *map(str, args)], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "pzc", *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
 
 
@@ -92,3 +95,25 @@ def test_sweep_json_only_on_stdout(tmp_path):
     doc = json.loads(proc.stdout)  # fails if a banner or the progress bar reached stdout
     assert doc["points"] == 2 and doc["statuses"] == {"infeasible": 1, "optimal": 1}
     assert out.stat().st_size > 0
+
+
+def test_python_dash_m_pzc_version():
+    proc = pzc("--version")
+    assert (proc.returncode, proc.stdout, proc.stderr) == (0, f"pzc {version('pzc')}\n", "")
+
+
+def test_the_installed_pzc_script_version():
+    script = shutil.which("pzc", path=str(Path(sys.executable).parent)) or shutil.which("pzc")
+    assert script, "the `pzc` console script is not installed beside this Python"
+    proc = subprocess.run([script, "--version"], capture_output=True, text=True, timeout=60)
+    assert (proc.returncode, proc.stdout) == (0, f"pzc {version('pzc')}\n")
+
+
+def test_help_imports_no_solver_and_no_unit_library():
+    """`pzc --help` builds the commands' names only: no solver registry, pint or numpy."""
+    probe = ("import sys\nfrom pzc.cli import main\nassert main(['--help']) == 0\n"
+             "print(sorted(m for m in ('numpy', 'scipy', 'pint', 'pzc.solvers', 'pzc.pipeline') "
+             "if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "[]"

@@ -12,6 +12,23 @@ from pzc.diagnostics import Diagnostic, PzcError, UsageError
 from pzc.task.from_levels import is_level_task
 
 
+def simulate_from_file(path, task: Optional[str] = None, offset: Optional[str] = None,
+                       noise: Optional[str] = None, seed: Optional[int] = None, backend: str = "highs"):
+    """`pzc simulate`: the spec file's task in the closed loop and the open loop against
+    the :func:`disturbance`; a nominal task without a solution is
+    :class:`~pzc.diagnostics.Unanswered` (exit 1: nothing to compare)."""
+    import pzc.pipeline as api
+    from pzc.diagnostics import Unanswered
+
+    compiled = api.build(api.load(path), task)
+    dist = disturbance(compiled, offset, noise, seed, backend)
+    try:
+        return run(compiled, dist, backend)
+    except rh.RecedingInfeasible as exc:
+        raise Unanswered(f"task '{compiled.task.name}': {exc}; nothing to compare "
+                         "(`pzc compile` diagnoses the nominal task)") from None
+
+
 def disturbance(compiled, offset: Optional[str], noise: Optional[str], seed: Optional[int],
                 backend: str) -> rh.Disturbance:
     """The plant's disturbance: the task's ``disturbance`` lines, each overridden by its

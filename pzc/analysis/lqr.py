@@ -321,6 +321,23 @@ class LqrStudy:
         return "\n".join(lines)
 
 
+def lqr_from_file(path, task: Optional[str] = None, r_text: Optional[str] = None) -> LqrStudy:
+    """`pzc lqr`: :func:`lqr_sweep` of the spec file's task against its on-off optimum
+    (solved by HiGHS), over the weights ``r_text`` (``--r``; bad weights are a usage
+    error before the solve) or :func:`default_r_values`."""
+    import pzc.pipeline as api
+    from pzc.diagnostics import UsageError
+
+    try:
+        r_values = parse_r_values(r_text) if r_text else None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    compiled = levels_only(api.build(api.load(path), task))
+    _, levels = api.solve(compiled, "highs")
+    return lqr_sweep(compiled.switched, r_values or default_r_values(compiled.switched),
+                     onoff_levels=levels)
+
+
 def levels_only(compiled):
     """The compiled task, if its circuit has fixed levels: the LQR compares an on-off
     controller, and a charge-recovery circuit with a continuous state has none."""

@@ -7,6 +7,7 @@ parameter box.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional
 
 from pzc.analysis.robust import RobustOutcome, run_robust
@@ -50,3 +51,45 @@ def compile_task(spec, task=None, backend="highs", solve_options=None, lowering=
     if pipeline.pick_task(spec, task).robust is not None:
         return compile_robust(spec, task, backend, solve_options, lowering)[0]
     return pipeline.compile(spec, task, backend, solve_options, lowering, diagnose)
+
+
+@dataclass
+class Compilation:
+    """What `pzc compile` reports: the Result, and for a robust task the design loop's
+    outcome (its rounds and Fig 2.9)."""
+
+    result: Result
+    robust: Optional[RobustOutcome] = None
+
+    def text(self) -> str:
+        from pzc.analysis.robust.report import robust_text
+        from pzc.report import render_text
+
+        return render_text(self.result) + ("\n" + robust_text(self.robust) if self.robust is not None else "")
+
+    def plot(self, path: str) -> None:
+        """The signals and input (Fig 2.9 for a robust task), when there is a sequence."""
+        from pzc.analysis.robust.report import plot_robust
+        from pzc.report import plot
+
+        if self.robust is not None and self.robust.inputs is not None:
+            plot_robust(self.robust, path)
+        elif self.robust is None and self.result.sequence:
+            plot(self.result, path)
+
+
+def compile_spec(path, task: Optional[str] = None, backend: str = "highs",
+                 solve_options: SolveOptions = SolveOptions(),
+                 lowering: LoweringOptions = LoweringOptions(), emit: Optional[str] = None) -> Compilation:
+    """`pzc compile`: the spec file's task solved, checked and reported; ``emit`` also
+    writes the compiled model (of the nominal task: a robust task is then solved as its
+    nominal task, whose model that is)."""
+    import pzc.pipeline as api
+
+    spec = api.load(path)
+    if api.pick_task(spec, task).robust is not None and not emit:
+        return Compilation(*compile_robust(spec, task, backend, solve_options, lowering))
+    compiled = api.build(spec, task, lowering)
+    if emit:
+        api.write_model(compiled, emit)
+    return Compilation(api.finish(compiled, backend, *api.solve(compiled, backend, solve_options)))

@@ -1,41 +1,40 @@
-"""The `pzc` command: arguments -> API calls -> exit codes (0 solved, 1 infeasible or
-solver failure, 2 bad input or usage, 3 internal error, 130 interrupted by Ctrl-C).
-
-``parser`` defines the arguments, ``commands`` runs one command each; :func:`main`
-renders every error once: diagnostics (pzc.diagnostics.render, exit 2), a back end that
-refused the task or is not installed (a diagnostic with a help line, exit 1), usage
-errors, Ctrl-C, and anything else as an internal error (exit 3)."""
+"""The `pzc` command: arguments -> one call -> rendering -> exit code (0 solved, 1
+infeasible, solver failure or no answer, 2 bad input or usage, 3 internal error, 130
+Ctrl-C). ``parser`` defines the arguments, ``commands`` runs one command each;
+:func:`main` renders every error once."""
 from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
 
-from pzc.cli.commands import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED,
-                              EXIT_OK, COMMANDS)
-from pzc.diagnostics import Diagnostic, PzcError, UsageError, render_all
+from pzc.cli.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
+from pzc.diagnostics import PzcError, Unanswered, UsageError, internal_error
+from pzc.grammar.source import render_error
 
 __all__ = ["main", "UsageError"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pzc.cli import commands
     from pzc.cli.parser import make_parser
-    from pzc.solvers.base import BackendRefused, BackendUnavailable
 
     argv, args = list(sys.argv[1:] if argv is None else argv), None
-    try:  # --debug is accepted anywhere on the line
-        args = make_parser().parse_args([a for a in argv if a != "--debug"])
-        return COMMANDS[args.command](args)
+    words = [a for a in argv if a != "--debug"]  # --debug is accepted anywhere on the line
+    try:
+        try:
+            command = next((word for word in words if not word.startswith("-")), None)
+            args = make_parser([command]).parse_args(words)  # only this command's options
+        except SystemExit as done:  # --help, --version
+            return done.code or EXIT_OK
+        return getattr(commands, "cmd_" + args.command)(args)
     except UsageError as exc:
         print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except PzcError as exc:
-        _render(exc)
+    except PzcError as exc:  # bad input: positioned diagnostics
+        print(render_error(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (BackendRefused, BackendUnavailable) as exc:  # not bad input: the task stands
-        from pzc.solvers import not_solved
-
-        _render(not_solved(exc, args.backend, getattr(args, "spec", "")))
+    except Unanswered as exc:  # a failed solve or a refused size: one line
+        print(f"pzc: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:  # Ctrl-C: one line, no traceback (a sweep keeps its finished rows)
         print("pzc: interrupted", file=sys.stderr)
@@ -43,40 +42,25 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
-    except Exception as exc:  # last resort: a bug of ours must never read as "infeasible"
-        return _internal_error(exc, args, "--debug" in argv)
+    except Exception as exc:  # a back end's refusal, else a bug of ours: never read as "infeasible"
+        from pzc.solvers import refusal  # imported on failure only: `pzc --help` imports no solver
+
+        refused = refusal(exc, getattr(args, "backend", None), getattr(args, "spec", ""))
+        if refused is not None:  # not bad input: the task stands
+            print(render_error(refused), file=sys.stderr)
+            return EXIT_FAILED
+        return _internal_error(exc, args, "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1"
+                               or getattr(args, "verbose", False))
 
 
-def _render(exc: PzcError) -> None:
-    """The diagnostics with their source lines: the spec files', and the texts the error
-    carries for spans outside them (command-line arguments)."""
-    print(render_all(exc.diagnostics, {**_sources_for(exc.diagnostics), **exc.sources}), file=sys.stderr)
+def _internal_error(exc: Exception, args, traceback: bool) -> int:
+    """One line on stderr (exit 3); the traceback above it only with --debug, --verbose or
+    PZC_TRACEBACK=1. The fuzz harness (fuzz/) fails on any input that gets here."""
+    if traceback:
+        import traceback as tb
 
-
-def _sources_for(diags: list[Diagnostic]) -> dict[str, str]:
-    from pzc.grammar.source import for_display
-
-    out = {}
-    for d in diags:
-        path = Path(d.span.file)
-        if d.span.file not in out and path.is_file():
-            out[d.span.file] = for_display(path)
-    return out
-
-
-def _internal_error(exc: Exception, args, debug: bool) -> int:
-    """One line on stderr naming the exception, the spec and the task (exit 3); the
-    traceback only with --debug. The fuzz harness (fuzz/) fails on any input that gets here."""
-    if debug:
-        import traceback
-
-        traceback.print_exc()
-    where = ", ".join(f"{label} {value}" for label, value in
-                      (("spec", getattr(args, "spec", None)), ("task", getattr(args, "task", None)),
-                       ("block", getattr(args, "name", None)))
-                      if value)
-    message = " ".join(str(exc).split())[:300]
-    print(f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({where})" if where else "")
-          + "; please report it at the pzc issue tracker with the command and the spec; "
-          "rerun with --debug for the traceback", file=sys.stderr)
+        tb.print_exc()
+    where = {label: getattr(args, name, None) for label, name in (("spec", "spec"), ("task", "task"),
+                                                                  ("block", "name"))}
+    print(internal_error(exc, where), file=sys.stderr)
     return EXIT_INTERNAL

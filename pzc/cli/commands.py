@@ -1,54 +1,48 @@
-"""One function per `pzc` command: arguments -> API or analysis call -> output -> exit code
-(0 solved, 1 infeasible or solver failure, 2 bad input or usage; pzc.cli.main renders
-errors). The decisions and the computations are in the modules each command calls."""
+"""One ``cmd_NAME`` per `pzc` command NAME: options -> one pipeline, analysis or study call ->
+rendering -> exit code (pzc.cli.main renders the errors). The decisions and computations
+are in the modules called."""
 from __future__ import annotations
 
 import contextlib
 import json
 import sys
-from pathlib import Path
 
-from pzc.diagnostics import PzcError, UsageError, suggest
-from pzc.outputs import checked_option, writes
+from pzc.outputs import writes
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
-@contextlib.contextmanager
 def stdout_guard(enabled: bool = True):
     """Keep C-level solver banners (HiGHS prints one on fd 1) off stdout: to stderr."""
-    if not enabled:
-        yield
-        return
     from pzc.solvers.quiet import fd_stdout_to_stderr
 
-    with fd_stdout_to_stderr():
-        yield
+    return fd_stdout_to_stderr() if enabled else contextlib.nullcontext()
 
 
 def print_json(document) -> None:
     sys.stdout.write(json.dumps(document, indent=2, default=float) + "\n")
 
 
+def answer(args, document, text, ok: bool) -> int:
+    """``document()`` as JSON with --json, else ``text()``, on stdout; exit 0 when ``ok``, else 1."""
+    print_json(document()) if getattr(args, "json", False) else print(text())
+    return EXIT_OK if ok else EXIT_FAILED
+
+
 def cmd_check(args) -> int:
     import pzc.pipeline as api
 
     spec = api.load(args.spec)
-    print(f"{args.spec}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} "
-          f"circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
+    print(f"{spec.file if args.spec == '-' else args.spec}: ok — {len(spec.actuators)} actuator(s), "
+          f"{len(spec.circuits)} circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
     return EXIT_OK
 
 
 def cmd_explain(args) -> int:
-    from pzc.codes import close_matches, explain, lookup
+    from pzc.diagnostics import explain_code
 
-    code = lookup(args.code)
-    if code is None:
-        near = close_matches(args.code)
-        raise UsageError(f"unknown diagnostic code {args.code!r}; " + (
-            f"did you mean {' or '.join(near)}?" if near else "the codes are listed in docs/diagnostics.md"))
-    print(explain(code))
+    print(explain_code(args.code))
     return EXIT_OK
 
 
@@ -62,195 +56,102 @@ def cmd_graph(args) -> int:
 
 @writes(plot="plot", emit="model")
 def cmd_compile(args) -> int:
-    import pzc.pipeline as api
+    from pzc.analysis.robust_compile import compile_spec
     from pzc.lower import LoweringOptions
-    from pzc.pipeline import write_model
-    from pzc.report import plot, render_text
     from pzc.solvers import SolveOptions
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
                            certify=not args.no_certify, reference=not args.no_reference)
-    spec = api.load(args.spec)
-    if api.pick_task(spec, args.task).robust is not None and not args.emit:
-        return _compile_robust(args, spec, lowering, options)
     with stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
-        compiled = api.build(spec, args.task, lowering)
-        if args.emit:
-            write_model(compiled, args.emit)
-        result = api.finish(compiled, args.backend, *api.solve(compiled, args.backend, options))
-    if args.plot and result.sequence:
-        plot(result, args.plot)
-    print(result.to_json() if args.json else render_text(result))
-    return EXIT_OK if result.ok else EXIT_FAILED
-
-
-def _compile_robust(args, spec, lowering, options) -> int:
-    """A task with a ``robust`` line: the loop of thesis Fig 2.8, then its report."""
-    from pzc.analysis.robust.report import plot_robust, robust_text
-    from pzc.analysis.robust_compile import compile_robust
-    from pzc.report import render_text
-
-    with stdout_guard(not args.verbose):
-        result, outcome = compile_robust(spec, args.task, args.backend, options, lowering)
-    if args.plot and outcome.inputs is not None:
-        plot_robust(outcome, args.plot)
-    print(result.to_json() if args.json else render_text(result) + "\n" + robust_text(outcome))
-    return EXIT_OK if result.ok else EXIT_FAILED
+        done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit)
+    if args.plot:
+        done.plot(args.plot)
+    print(done.result.to_json() if args.json else done.text())
+    return EXIT_OK if done.result.ok else EXIT_FAILED
 
 
 @writes(plot="directory")
 def cmd_power(args) -> int:
-    """Thesis chapter V: what a `power` block's storage, solar array and battery give."""
-    import pzc.pipeline as api
-    from pzc.analysis.power.from_spec import named_block, report, text, write_plots
+    from pzc.analysis.power.from_spec import power_from_file, power_ok, text
 
-    spec = api.load(args.spec)
-    chosen = named_block(spec.powers, args.name, "power", spec.file,
-                          "a `power NAME { storage ... window ... }` block", "examples/power.pzs")
     with stdout_guard():
-        rep = report(chosen)
-    if args.plot:
-        rep["plots"] = [str(p) for p in write_plots(chosen, args.plot)]
-    print_json(rep) if args.json else print(text(rep))
-    return EXIT_FAILED if rep.get("battery", {}).get("warnings") else EXIT_OK
+        rep = power_from_file(args.spec, args.name, args.plot)
+    return answer(args, lambda: rep, lambda: text(rep), power_ok(rep))
 
 
 def cmd_gait(args) -> int:
-    """Thesis 5.2-5.4 and Fig 5.8: a gait's tasks against its power system."""
-    import pzc.pipeline as api
-    from pzc.analysis.power.from_spec import named_block
-    from pzc.analysis.power.gait import gait_report, text
-    from pzc.solvers import UnknownBackend, get_backend
+    from pzc.analysis.power.gait import gait_from_file, gait_ok, text
 
-    try:  # before any task is solved
-        get_backend(args.backend)
-    except UnknownBackend as exc:
-        raise UsageError(f"--backend: unknown back end {exc.name!r}; {exc.help}") from None
-    spec = api.load(args.spec)
-    gait = named_block(spec.gaits, args.name, "gait", spec.file,
-                        "a `gait NAME { power P rate R move TASK, ... }` block", "examples/tripod.pzs")
     with stdout_guard():
-        rep = gait_report(spec, gait, args.backend)
-    print_json(rep) if args.json else print(text(rep))
-    return EXIT_OK if rep["source"] != "neither" and not rep["failed"] else EXIT_FAILED
+        rep = gait_from_file(args.spec, args.name, args.backend)
+    return answer(args, lambda: rep, lambda: text(rep), gait_ok(rep))
 
 
 @writes(plot="plot", responses="plot", full_measurement="plot", table="json", header="header",
         table_plot="plot")
 def cmd_schedule(args) -> int:
-    """Sensor scheduling (thesis chapter IV): the three steps of section 4.3, then what
-    the flags ask for; exit 1 when step 1 or a re-solve fails or refuses its size."""
-    import pzc.pipeline as api
-    from pzc.analysis.sensing.extras import Requests, schedule_extras
-    from pzc.analysis.sensing.milp_resolve import ResolveFailed
-    from pzc.analysis.sensing.step_one import StepOneFailed, step_one_backends
-    from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
-    from pzc.analysis.sensing.schedule_task import schedule, summary, text
+    from pzc.analysis.sensing.extras import Requests
+    from pzc.analysis.sensing.schedule_task import schedule_from_file
 
-    if args.backend not in step_one_backends():
-        raise UsageError(f"unknown back end {args.backend!r} for --backend: "
-                         + (suggest(args.backend, step_one_backends())
-                            or f"expected one of {', '.join(step_one_backends())}"))
-    spec = api.load(args.spec)
-    try:
-        with stdout_guard():
-            found, result = schedule(spec, args.task, backend=args.backend, workers=args.workers,
-                                     scheduler=args.scheduler)
-        extras = schedule_extras(found, api.pick_task(spec, args.task), Requests(
-            args.plot, args.table, args.header, args.table_plot, args.reduce_updates, args.brute_force,
-            args.responses, args.full_measurement, args.workers, args.scheduler, progress=not args.json))
-    except (StepOneFailed, ResolveFailed, HorizonTooLong, TableTooLarge) as exc:
-        print(f"pzc: schedule: {exc}", file=sys.stderr)  # a refusal or a failed solve
-        return EXIT_FAILED
-    lines = extras.pop("lines")
-    if args.json:
-        print_json({**summary(found, result), **extras})
-    else:
-        print("\n".join([text(found, result)] + ["  " + line for line in lines]))
-    return EXIT_OK if found.assumption_holds else EXIT_FAILED
+    asked = Requests(args.plot, args.table, args.header, args.table_plot, args.reduce_updates,
+                     args.brute_force, args.responses, args.full_measurement, args.workers,
+                     args.scheduler, progress=not args.json)
+    with stdout_guard():
+        done = schedule_from_file(args.spec, args.task, args.backend, asked)
+    return answer(args, done.document, done.text, done.ok)
 
 
 def cmd_lqr(args) -> int:
-    import pzc.pipeline as api
-    from pzc.analysis.lqr import default_r_values, levels_only, lqr_sweep, parse_r_values
+    from pzc.analysis.lqr import lqr_from_file
 
-    try:  # bad weights fail before the solve
-        r_values = parse_r_values(args.r) if args.r else None
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    compiled = levels_only(api.build(api.load(args.spec), args.task))
     with stdout_guard(args.json):
-        _, levels = api.solve(compiled, "highs")
-    study = lqr_sweep(compiled.switched, r_values or default_r_values(compiled.switched),
-                      onoff_levels=levels)
-    print_json(study.table()) if args.json else print(study.text())
-    return EXIT_OK
+        study = lqr_from_file(args.spec, args.task, args.r)
+    return answer(args, study.table, study.text, True)
 
 
 @writes(out="csv", plot="plot")
 def cmd_sweep(args) -> int:
-    """`pzc sweep`: plan (all points checked first), run, write CSV/plot; exit 0 when every
-    point solved and verified, 1 when some did not (the files still hold every row), 130
-    on Ctrl-C (the files then hold the rows of the points that had finished)."""
+    """Exit 0 when every point solved and verified, 1 when some did not (the files still
+    hold every row), 130 on Ctrl-C (the files then hold the finished points)."""
     from pzc.lower import LoweringOptions
     from pzc.solvers import SolveOptions
-    from pzc.study import SweepInterrupted, progress_bar, sweep
-    from pzc.study.plan import argument_sources
+    from pzc.study import SweepInterrupted, progress_bar, sweep_to_files
 
-    out = args.out or f"{Path(args.spec).stem}_sweep.csv"
-    checked_option(out, "csv", "--out")  # the default, in the current directory
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers must be at least 1")
-    variations = args.variations + args.vary
     try:
-        with progress_bar(enabled=not args.quiet) as on_done:
-            zipped = args.zip or [[p.strip() for p in g.split(",")] for g in args.zip_group]
-            result = sweep(args.spec, variations, args.task, zipped=zipped, backend=args.backend,
-                           solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
-                           lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling),
-                           workers=args.workers, scheduler=args.scheduler, on_done=on_done)
-    except PzcError as exc:  # positions may point into the PATH=VALUES arguments
-        exc.sources.update(argument_sources(variations))
-        raise
-    except SweepInterrupted as stop:  # keep the finished points, one line on stderr
+        result, out = sweep_to_files(
+            args.spec, args.variations + args.vary, args.task, out=args.out, plot=args.plot,
+            workers=args.workers, progress=lambda: progress_bar(enabled=not args.quiet),
+            zipped=args.zip or args.zip_group, backend=args.backend, scheduler=args.scheduler,
+            solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
+            lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling))
+    except SweepInterrupted as stop:  # one line on stderr
         if stop.result.rows:
-            stop.result.write(out, args.plot)
-            print(stop.result.report(out, args.plot, args.json, interrupted=True))
-        print(stop.note(out, args.plot), file=sys.stderr)
+            print(stop.result.report(stop.csv_path, args.plot, args.json, interrupted=True))
+        print(stop.note(stop.csv_path, args.plot), file=sys.stderr)
         return EXIT_INTERRUPTED
-    result.write(out, args.plot)
     print(result.report(out, args.plot, args.json))
     if not args.json:
-        print(f"{result.solved}/{len(result.rows)} points solved and verified in "
-              f"{result.elapsed_s:.1f} s; rows in {out}" + (f", plot in {args.plot}" if args.plot else ""))
+        print(result.footer(out, args.plot))
     return EXIT_OK if result.ok else EXIT_FAILED
 
 
 @writes(plot="plot")
 def cmd_simulate(args) -> int:
-    """`pzc simulate`: 0 when the closed loop ends inside every final box, 1 when it
-    misses one or the nominal task has no solution, 2 for bad input."""
-    import pzc.pipeline as api
-    from pzc.analysis import closed_loop
-    from pzc.analysis.receding import report as rr
-    from pzc.analysis.receding import RecedingInfeasible
+    from pzc.analysis.closed_loop import simulate_from_file
+    from pzc.analysis.receding import report
 
-    compiled = api.build(api.load(args.spec), args.task)
-    dist = closed_loop.disturbance(compiled, args.offset, args.noise, args.seed, args.backend)
     with stdout_guard():
-        try:
-            result = closed_loop.run(compiled, dist, args.backend)
-        except RecedingInfeasible as exc:
-            print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare "
-                  f"(`pzc compile` diagnoses the nominal task)", file=sys.stderr)
-            return EXIT_FAILED
+        result = simulate_from_file(args.spec, args.task, args.offset, args.noise, args.seed, args.backend)
     if args.plot:
-        rr.plot(result, args.plot)
-    print_json(result.to_dict()) if args.json else print(rr.render_text(result))
-    return EXIT_OK if result.closed.ok else EXIT_FAILED
+        report.plot(result, args.plot)
+    return answer(args, result.to_dict, lambda: report.render_text(result), result.closed.ok)
 
 
-COMMANDS = {"compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
-            "lqr": cmd_lqr, "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
-            "power": cmd_power, "gait": cmd_gait}
+def cmd_completion(args) -> int:
+    import shtab  # spec arguments complete file names
+
+    from pzc.cli.parser import make_parser
+
+    print(shtab.complete(make_parser(files=shtab.FILE), args.shell))
+    return EXIT_OK

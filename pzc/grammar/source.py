@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.diagnostics import Diagnostic, PzcError, Span, render_all
 from pzc.codes import Code
 
 MAX_SOURCE_CHARS = 64 * 1024
@@ -63,6 +63,50 @@ def read(path: Path) -> str:
     return decode(path.read_bytes(), str(path))
 
 
+#: the file name of a spec read from standard input (``pzc check -``) in diagnostics
+STDIN = "<stdin>"
+_stdin_text: dict[str, str] = {}  # what was read there, to show its lines in diagnostics
+
+
+def spec_name(path) -> str:
+    """The name diagnostics give the spec at ``path``: ``<stdin>`` for ``-``."""
+    return STDIN if str(path) == "-" else str(path)
+
+
+def read_spec(path) -> tuple[str, str]:
+    """(text, name) of the spec at ``path``, or of standard input for ``-``; a file
+    that cannot be read is an E-io diagnostic without a position."""
+    name = spec_name(path) if str(path) == "-" else str(Path(path))
+    try:
+        if name != STDIN:
+            return read(Path(path)), name
+        import sys
+
+        stream = sys.stdin.buffer if hasattr(sys.stdin, "buffer") else None
+        text = decode(stream.read(), STDIN) if stream else normalise(sys.stdin.read())
+        _stdin_text[STDIN] = text
+        return text, name
+    except OSError as exc:
+        raise PzcError(Diagnostic(Code.IO, f"cannot read {name}: {exc.strerror}",
+                                  help="check the file name")) from None
+
+
 def for_display(path: Path) -> str:
     """The text of a file for rendering diagnostics: as :func:`read`, never raising."""
     return normalise(path.read_bytes().decode("utf-8", errors="replace"))
+
+
+def display_text(name: str) -> str | None:
+    """The text diagnostics at file ``name`` show their lines from, if it can be read."""
+    if name == STDIN:
+        return _stdin_text.get(STDIN)
+    path = Path(name)
+    return for_display(path) if path.is_file() else None
+
+
+def render_error(exc: PzcError) -> str:
+    """The error's diagnostics with their source lines: the spec files' (or standard
+    input's), and the texts the error carries for spans outside them (arguments)."""
+    files = dict.fromkeys(d.span.file for d in exc.diagnostics)
+    texts = {file: text for file in files if (text := display_text(file)) is not None}
+    return render_all(exc.diagnostics, {**texts, **exc.sources})

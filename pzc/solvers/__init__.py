@@ -56,6 +56,16 @@ def not_solved(exc: BackendRefused | BackendUnavailable, backend: str, file: str
     return PzcError(Diagnostic(code, f"{backend}: {exc}", span, help=help))
 
 
+def refusal(exc: BaseException, backend: str, spec: str = ""):
+    """:func:`not_solved` for a back end that refused the task or is not installed (``spec``
+    as given on the command line; ``-`` is standard input), None for any other exception."""
+    if not isinstance(exc, (BackendRefused, BackendUnavailable)):
+        return None
+    from pzc.grammar.source import spec_name
+
+    return not_solved(exc, backend, spec_name(spec) if spec else "")
+
+
 def _install_help(be: Backend) -> str:
     if not be.available():
         return f"install the {be.name} back end's packages: pip install {' '.join(be.requires)}"

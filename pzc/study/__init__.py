@@ -13,10 +13,11 @@ value in the AST), :mod:`plan` (points, each re-checked by the semantic stage),
 """
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence, Union
+from typing import Callable, ContextManager, Optional, Sequence, Union
 
 from pzc.solvers import SolveOptions
 from pzc.lower import LoweringOptions
@@ -75,13 +76,22 @@ class SweepResult:
                           indent=2, default=float)
 
 
+    def footer(self, csv_path: str, plot_path: Optional[str]) -> str:
+        """`pzc sweep`'s last line under the text table."""
+        return (f"{self.solved}/{len(self.rows)} points solved and verified in {self.elapsed_s:.1f} s; "
+                f"rows in {csv_path}" + (f", plot in {plot_path}" if plot_path else ""))
+
+
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`sweep`: ``result`` holds the rows of the points that had
-    finished (in point order), ``total`` the number of points planned."""
+    finished (in point order), ``total`` the number of points planned;
+    :func:`sweep_to_files` sets where it wrote them (``csv_path``, ``plot_path``)."""
 
     def __init__(self, result: SweepResult, total: int):
         super().__init__(f"sweep interrupted: {len(result.rows)} of {total} points finished")
         self.result, self.total = result, total
+        self.csv_path: Optional[str] = None
+        self.plot_path: Optional[str] = None
 
     def note(self, csv_path: str, plot_path: Optional[str]) -> str:
         """The line `pzc sweep` prints on Ctrl-C: what finished and where it was kept."""
@@ -123,8 +133,40 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     return SweepResult(study, config, rows, time.perf_counter() - t0)
 
 
-__all__ = ["sweep", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point", "RunConfig",
-           "progress_bar"]
+def sweep_to_files(spec: Union[str, Path], arguments: Sequence[str], task: Optional[str] = None, *,
+                   out: Optional[str] = None, plot: Optional[str] = None, workers: Optional[int] = None,
+                   progress: Optional[Callable[[], ContextManager[Optional[Progress]]]] = None,
+                   **options) -> tuple[SweepResult, str]:
+    """`pzc sweep`: :func:`sweep` (``options``: its keyword arguments) under ``progress()``,
+    a context manager yielding the ``on_done`` callback, then the CSV at ``out`` (default
+    ``<spec stem>_sweep.csv``, checked first) and the plot. On Ctrl-C the finished points'
+    rows are written and :class:`SweepInterrupted` is raised with the paths; a PzcError
+    carries the PATH=VALUES ``arguments`` as sources (its positions point into them)."""
+    from pzc.diagnostics import PzcError, UsageError
+    from pzc.outputs import checked_option
+    from pzc.study.plan import argument_sources
+
+    out = out or f"{'stdin' if str(spec) == '-' else Path(spec).stem}_sweep.csv"
+    checked_option(out, "csv", "--out")  # the default, in the current directory
+    if workers is not None and workers < 1:
+        raise UsageError("--workers must be at least 1")
+    try:
+        with (progress or contextlib.nullcontext)() as on_done:
+            result = sweep(spec, arguments, task, workers=workers, on_done=on_done, **options)
+    except PzcError as exc:
+        exc.sources.update(argument_sources(arguments))
+        raise
+    except SweepInterrupted as stop:  # keep the finished points
+        if stop.result.rows:
+            stop.result.write(out, plot)
+        stop.csv_path, stop.plot_path = out, plot
+        raise
+    result.write(out, plot)
+    return result, out
+
+
+__all__ = ["sweep", "sweep_to_files", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point",
+           "RunConfig", "progress_bar"]
 
 
 def progress_bar(enabled: bool = True, label: str = "sweep"):

@@ -81,16 +81,12 @@ class Study:
 
 
 def _source(spec_path: Union[str, Path]) -> tuple[str, str]:
-    from pzc.grammar.source import check_size, read
+    """(text, name) of the spec file, or of standard input for ``-``."""
+    from pzc.grammar.source import check_size, read_spec
 
-    path = Path(spec_path)
-    try:
-        source = read(path)
-        check_size(source, str(path))
-        return source, str(path)
-    except OSError as exc:
-        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
-                                  help="check the file name")) from None
+    source, file = read_spec(spec_path)
+    check_size(source, file)
+    return source, file
 
 
 def analyse_tree(tree: ast.Spec, source: str, file: str) -> model.Spec:

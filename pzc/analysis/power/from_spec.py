@@ -36,6 +36,25 @@ def named_block(blocks: dict, name: Optional[str], kind: str, file: str, shape: 
     return blocks[name or next(iter(blocks))]
 
 
+def power_from_file(path, name: Optional[str] = None, plot_dir=None) -> dict:
+    """`pzc power`: :func:`report` of the spec file's power block called ``name`` (the
+    first when None), with the paths of its Figs 5.3, 5.6 and 5.7 when ``plot_dir`` is given."""
+    import pzc.pipeline as api
+
+    spec = api.load(path)
+    chosen = named_block(spec.powers, name, "power", spec.file,
+                         "a `power NAME { storage ... window ... }` block", "examples/power.pzs")
+    rep = report(chosen)
+    if plot_dir:
+        rep["plots"] = [str(p) for p in write_plots(chosen, plot_dir)]
+    return rep
+
+
+def power_ok(rep: dict) -> bool:
+    """No plausibility warning on the battery path (`pzc power` exits 1 otherwise)."""
+    return not rep.get("battery", {}).get("warnings")
+
+
 @lru_cache(maxsize=1)
 def fitted_array() -> solar.SolarArray:
     """The default array: fitted to 18.88 V / 0.804 uA (200 lux) and 19.64 V / 1.75 uA (400 lux)."""

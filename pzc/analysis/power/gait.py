@@ -10,9 +10,33 @@ and the battery path give (:mod:`pzc.analysis.power.from_spec`).
 """
 from __future__ import annotations
 
+from typing import Optional
+
 from pzc.semantic import model
 
-from .from_spec import report
+from .from_spec import named_block, report
+
+
+def gait_from_file(path, name: Optional[str] = None, backend: str = "highs") -> dict:
+    """`pzc gait`: :func:`gait_report` of the spec file's gait called ``name`` (the first
+    when None); an unknown back end is a usage error before any task is solved."""
+    import pzc.pipeline as api
+    from pzc.diagnostics import UsageError
+    from pzc.solvers import UnknownBackend, get_backend
+
+    try:
+        get_backend(backend)
+    except UnknownBackend as exc:
+        raise UsageError(f"--backend: unknown back end {exc.name!r}; {exc.help}") from None
+    spec = api.load(path)
+    gait = named_block(spec.gaits, name, "gait", spec.file,
+                       "a `gait NAME { power P rate R move TASK, ... }` block", "examples/tripod.pzs")
+    return gait_report(spec, gait, backend)
+
+
+def gait_ok(rep: dict) -> bool:
+    """Every task solved and a source (solar or battery) keeps up (`pzc gait` exits 1 otherwise)."""
+    return rep["source"] != "neither" and not rep["failed"]
 
 
 def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> dict:

@@ -6,7 +6,7 @@ and 3 run on the StochasticPlant the task describes (``pzc.analysis.sensing``).
 """
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -19,6 +19,53 @@ from pzc.semantic import model
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.report import Result
 from pzc.codes import Code
+
+
+@dataclass
+class ScheduleReport:
+    """What `pzc schedule` reports: the schedule, step 1's Result, and what the flags
+    asked for (:func:`pzc.analysis.sensing.extras.schedule_extras`)."""
+
+    found: Schedule
+    result: Result
+    extras: dict = field(default_factory=dict)
+    lines: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """The schedule's assumption (eq 4.12) holds (`pzc schedule` exits 1 otherwise)."""
+        return self.found.assumption_holds
+
+    def document(self) -> dict:
+        return {**summary(self.found, self.result), **self.extras}
+
+    def text(self) -> str:
+        return "\n".join([text(self.found, self.result)] + ["  " + line for line in self.lines])
+
+
+def schedule_from_file(path, task: Optional[str] = None, backend: str = AUTO, asked=None) -> ScheduleReport:
+    """`pzc schedule`: :func:`schedule` of the spec file's task, then what ``asked``
+    (a :class:`~pzc.analysis.sensing.extras.Requests`) names. An unknown back end is a
+    usage error before the file is read; a failed solve or a size a solver refuses is
+    :class:`~pzc.diagnostics.Unanswered` (exit 1)."""
+    import pzc.pipeline as api
+    from pzc.analysis.sensing.extras import Requests, schedule_extras
+    from pzc.analysis.sensing.milp_resolve import ResolveFailed
+    from pzc.diagnostics import Unanswered, UsageError, suggest
+
+    if backend not in step_one_backends():
+        raise UsageError(f"unknown back end {backend!r} for --backend: "
+                         + (suggest(backend, step_one_backends())
+                            or f"expected one of {', '.join(step_one_backends())}"))
+    spec = api.load(path)
+    asked = asked or Requests()
+    try:
+        found, result = schedule(spec, task, backend=backend, workers=asked.workers,
+                                 scheduler=asked.scheduler)
+        extras = schedule_extras(found, api.pick_task(spec, task), asked)
+    except (StepOneFailed, ResolveFailed, HorizonTooLong, TableTooLarge) as exc:
+        raise Unanswered(f"schedule: {exc}") from None  # a refusal or a failed solve
+    return ScheduleReport(found, result, extras, extras.pop("lines"))
 
 
 def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str] = None,

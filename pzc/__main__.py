@@ -1,0 +1,6 @@
+"""`python -m pzc ARGS`: the `pzc` command."""
+import sys
+
+from pzc.cli import main
+
+sys.exit(main())
