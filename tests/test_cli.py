@@ -116,6 +116,17 @@ def test_a_dash_reads_the_spec_from_standard_input(monkeypatch):
     assert code == 0 and dot.startswith('digraph "onoff"')
 
 
+@pytest.mark.parametrize("command", ["compile", "check", "graph", "lqr", "sweep", "power", "gait",
+                                     "schedule", "simulate"])
+def test_every_command_that_reads_a_spec_reads_standard_input(monkeypatch, command):
+    monkeypatch.setattr("sys.stdin", io.StringIO("task t {\n    horizon 2 ms\n"))  # unfinished
+    extra = ["task.t.horizon=1ms", "--quiet"] if command == "sweep" else []
+    code, out, err = run_cli(command, "-", *extra)
+    assert (code, out) == (2, "")
+    assert err.startswith("<stdin>:2:17: error[E-syntax]: unexpected end of file\n"
+                          "  |\n2 |     horizon 2 ms\n"), err
+
+
 def test_diagnostics_of_standard_input_point_into_it(monkeypatch):
     bad = BRIEF.read_text().replace("3.2e-6 N*m/rad", "3.2e-6 N*m/s")
     monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(bad.encode())))  # with .buffer

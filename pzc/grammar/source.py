@@ -65,7 +65,7 @@ def read(path: Path) -> str:
 
 #: the file name of a spec read from standard input (``pzc check -``) in diagnostics
 STDIN = "<stdin>"
-_stdin_text: dict[str, str] = {}  # what was read there, to show its lines in diagnostics
+_streamed: dict[str, str] = {}  # texts read from a stream, by name: diagnostics show their lines
 
 
 def spec_name(path) -> str:
@@ -76,19 +76,21 @@ def spec_name(path) -> str:
 def read_spec(path) -> tuple[str, str]:
     """(text, name) of the spec at ``path``, or of standard input for ``-``; a file
     that cannot be read is an E-io diagnostic without a position."""
-    name = spec_name(path) if str(path) == "-" else str(Path(path))
+    name = STDIN if str(path) == "-" else str(Path(path))
     try:
-        if name != STDIN:
-            return read(Path(path)), name
-        import sys
-
-        stream = sys.stdin.buffer if hasattr(sys.stdin, "buffer") else None
-        text = decode(stream.read(), STDIN) if stream else normalise(sys.stdin.read())
-        _stdin_text[STDIN] = text
-        return text, name
+        return (_read_stdin() if name == STDIN else read(Path(path))), name
     except OSError as exc:
         raise PzcError(Diagnostic(Code.IO, f"cannot read {name}: {exc.strerror}",
                                   help="check the file name")) from None
+
+
+def _read_stdin() -> str:
+    import sys
+
+    stream = getattr(sys.stdin, "buffer", None)  # bytes, decoded as a file's are
+    text = decode(stream.read(), STDIN) if stream is not None else normalise(sys.stdin.read())
+    _streamed[STDIN] = text
+    return text
 
 
 def for_display(path: Path) -> str:
@@ -98,8 +100,8 @@ def for_display(path: Path) -> str:
 
 def display_text(name: str) -> str | None:
     """The text diagnostics at file ``name`` show their lines from, if it can be read."""
-    if name == STDIN:
-        return _stdin_text.get(STDIN)
+    if name in _streamed:
+        return _streamed[name]
     path = Path(name)
     return for_display(path) if path.is_file() else None
 

@@ -75,7 +75,6 @@ class SweepResult:
         return json.dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted},
                           indent=2, default=float)
 
-
     def footer(self, csv_path: str, plot_path: Optional[str]) -> str:
         """`pzc sweep`'s last line under the text table."""
         return (f"{self.solved}/{len(self.rows)} points solved and verified in {self.elapsed_s:.1f} s; "
@@ -165,8 +164,8 @@ def sweep_to_files(spec: Union[str, Path], arguments: Sequence[str], task: Optio
     return result, out
 
 
-__all__ = ["sweep", "sweep_to_files", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation", "Point",
-           "RunConfig", "progress_bar"]
+__all__ = ["sweep", "sweep_to_files", "plan", "SweepResult", "SweepInterrupted", "Study", "Variation",
+           "Point", "RunConfig", "progress_bar"]
 
 
 def progress_bar(enabled: bool = True, label: str = "sweep"):
