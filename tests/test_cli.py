@@ -8,10 +8,12 @@ import contextlib
 import csv
 import io
 import json
+import shutil
+import subprocess
 
 import pytest
 
-from conftest import EXAMPLES, run_cli
+from conftest import EXAMPLES, ROOT, run_cli
 from pzc.cli import main
 
 BRIEF = EXAMPLES / "brief.pzs"
@@ -161,6 +163,24 @@ def test_shell_completion_scripts_name_every_command(shell):
     assert all(name in script for name in COMMANDS) and "--backend" in script
     if shell == "bash":  # the spec arguments complete file names
         assert "_shtab_compgen_files" in script and "complete" in script
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_bash_completes_commands_options_choices_and_spec_files(tmp_path):
+    script = tmp_path / "pzc.bash"
+    script.write_text(run_cli("completion", "bash")[1])
+
+    def complete(*words: str) -> list[str]:  # what bash offers for the last word
+        previous = words[-2] if len(words) > 1 else "pzc"
+        line = (f"source {script}; COMP_WORDS=(pzc {' '.join(repr(w) for w in words)}); "
+                f"COMP_CWORD={len(words)}; _shtab_pzc pzc {words[-1]!r} {previous!r}; "
+                'printf "%s\\n" "${COMPREPLY[@]}"')
+        return subprocess.run(["bash", "-c", line], capture_output=True, text=True, cwd=ROOT).stdout.split()
+
+    assert complete("com") == ["compile", "completion"]
+    assert complete("compile", "--back") == ["--backend"]
+    assert complete("compile", "--backend", "") == ["highs", "pyomo", "cvxpy", "enumerate", "osqp"]
+    assert complete("check", "examples/bri") == ["examples/brief.pzs"]
 
 
 def _subcommands():

@@ -7,6 +7,7 @@ import contextlib
 import json
 import sys
 
+from pzc.cli.parser import make_parser
 from pzc.outputs import writes
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -150,8 +151,6 @@ def cmd_simulate(args) -> int:
 
 def cmd_completion(args) -> int:
     import shtab  # spec arguments complete file names
-
-    from pzc.cli.parser import make_parser
 
     print(shtab.complete(make_parser(files=shtab.FILE), args.shell))
     return EXIT_OK

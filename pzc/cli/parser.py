@@ -5,6 +5,7 @@ back-end choices come from the registry by capability (pzc.solvers.names_with)."
 from __future__ import annotations
 
 import argparse
+import textwrap
 
 from pzc.diagnostics import UsageError
 
@@ -137,7 +138,7 @@ class Formatter(argparse.RawDescriptionHelpFormatter):
         text = action.help or ""
         if not action.option_strings or "default" in text or action.nargs == 0:
             return text  # positionals, flags, and texts that say the default in words
-        return text + (" (default: none)" if action.default is None else " (default: %(default)s)")
+        return text + (" (default: none)" if action.default in (None, []) else " (default: %(default)s)")
 
 
 def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
@@ -150,8 +151,8 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
                    "error (exit code 3; also PZC_TRACEBACK=1); accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name, (summary, example, arguments) in COMMANDS.items():
-        c = sub.add_parser(name, help=summary, description=summary, epilog=f"example:\n  {example}",
-                           formatter_class=Formatter)
+        c = sub.add_parser(name, help=summary, description=textwrap.fill(summary, 79),
+                           epilog=f"example:\n  {example}", formatter_class=Formatter)
         for argument in arguments if commands is None or name in commands else ():
             names, kwargs = argument() if callable(argument) else argument
             action = c.add_argument(*names, **kwargs)
@@ -161,8 +162,7 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
 
 
 class Version(argparse.Action):
-    """``--version``: the installed distribution's version, looked up only when asked for
-    (importlib.metadata scans every installed distribution)."""
+    """``--version``: the installed version, looked up only when asked for (it is slow)."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         from importlib.metadata import version
