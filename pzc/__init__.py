@@ -2,7 +2,8 @@
 
 Public API (see docs/api.md):
     load(path) / loads(text)   -> checked Spec (raises PzcError with positions)
-    compile(spec_or_path, task=None, backend="highs") -> Result (solved and re-verified)
+    compile(spec_or_path, task=None, backend="auto") -> Result (solved and re-verified;
+                               "auto": the back end is chosen from the task, pzc.solvers.choose)
     build(spec, task) / solve(compiled, backend) / finish(...) -> the stages of compile
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
@@ -10,7 +11,7 @@ from pzc.diagnostics import Diagnostic, PzcError, Span
 __version__ = "0.1.0"
 
 
-def compile(spec, task=None, backend="highs", solve_options=None, lowering=None, diagnose=True):
+def compile(spec, task=None, backend="auto", solve_options=None, lowering=None, diagnose=True):
     """Compile, solve, re-verify by independent simulation and return the Result
     (:func:`pzc.pipeline.compile`); a task with a ``robust`` line runs the robust design
     of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_task`)."""

@@ -2,7 +2,7 @@
 
     import pzc
     spec = pzc.load("examples/table21.pzs")
-    result = pzc.compile(spec, task="loose", backend="highs")
+    result = pzc.compile(spec, task="loose")  # backend "auto": chosen from the task
     print(result.energy_J, result.sequence)
     print(result.to_json())
 
@@ -33,6 +33,7 @@ from pzc.report import Checked, Lowering, Result, build_result
 from pzc.semantic import model
 from pzc.semantic.analyser import analyse
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
+from pzc.solvers.choose import AUTO
 from pzc.task.from_levels import is_level_task, level_task
 from pzc.task.switched import SwitchedTask
 
@@ -145,13 +146,17 @@ def _check_numbers(spec: model.Spec, t: model.Task, lowered: Optional[Lowered]) 
 
 
 # ------------------------------------------------------------------------- solve
-def solve(compiled: Compiled, backend: str = "highs",
+def solve(compiled: Compiled, backend: str = AUTO,
           options: SolveOptions = SolveOptions()) -> tuple[Solution, Optional[np.ndarray]]:
     """Run one back end; returns its Solution (objective and bound in physical units) and
     the decoded mode sequence (level indices on a level circuit).
 
     Where :func:`pzc.certify.wanted` asks for it, the Solution's ``info["certificate"]``
-    says which solver proved optimality (see :mod:`pzc.certify`)."""
+    says which solver proved optimality (see :mod:`pzc.certify`). ``backend`` "auto"
+    (the default) lets :mod:`pzc.solvers.choose` pick one from the task: what ran and
+    why are ``info["backend"]`` and ``info["chosen_by"]``."""
+    if backend == AUTO:
+        return _solve_auto(compiled, options)
     be = get_backend(backend)
     if not certify.wanted(compiled.switched):
         return _solve_alone(compiled, be, options)
@@ -184,6 +189,55 @@ def _lowered_for(compiled: Compiled, be) -> tuple[Lowered, str]:
     return lowered, {"edgeflow": "edge flow"}.get(wanted, wanted) + " (re-lowered)"
 
 
+def _solve_auto(compiled: Compiled, options: SolveOptions) -> tuple[Solution, Optional[np.ndarray]]:
+    """``--backend auto``: the back end :func:`pzc.solvers.choose.choose` picks; when the
+    exact search refuses or stops at its budget, the MILP answers and the reason says so.
+    The circuit DP runs within the certificate's budget, and a stop there is the MILP's
+    certificate outcome (the same search is not run twice)."""
+    from pzc.solvers.choose import choose
+
+    task = compiled.switched
+    choice = choose(task, compiled.lowered is not None, certify.CERTIFICATE_MAX_EXPANDED,
+                    options.solver, options.certify)
+    if choice.backend is None:
+        raise BackendRefused("auto: no exact back end is installed (install highspy)")
+    if compiled.lowered is None and certify.wanted(task):  # eq 3.12 on a dynamic circuit
+        sol, sequence, info = _only_exact(compiled, "a MILP", options)
+        sol.info["certificate"] = info
+    elif choice.exact_first:
+        sol, sequence = _circuit_dp_first(compiled, choice, options)
+    elif choice.fallback is None:  # no MILP can express the task
+        sol, sequence = solve(compiled, choice.backend, options)
+    else:
+        try:
+            sol, sequence = solve(compiled, choice.backend, options)
+        except BackendRefused as exc:
+            sol, sequence = solve(compiled, choice.fallback, options)
+            sol.info["chosen_by"] = f"{choice.reason}; {choice.backend} refused ({exc}), so {choice.fallback} answered"
+            sol.info["backend"] = choice.fallback
+            return sol, sequence
+    sol.info.setdefault("backend", choice.backend)
+    sol.info.setdefault("chosen_by", choice.reason)
+    return sol, sequence
+
+
+def _circuit_dp_first(compiled: Compiled, choice, options: SolveOptions):
+    """The circuit DP within the certificate's budget; its answer alone when it decides
+    the task, else the MILP with the DP's stop as its certificate outcome."""
+    cert, why_not = certify.before_milp(compiled.switched, options)
+    if cert is not None and cert.status in (Status.OPTIMAL, Status.INFEASIBLE):
+        info = {"proved_by": certify.proved_by(cert), "milp": certify.not_used(choice.reason),
+                "exact": certify.exact_info(cert)}
+        cert.info.update(certificate=info, backend=choice.backend, chosen_by=choice.reason)
+        return cert, cert.levels
+    be = get_backend(choice.fallback)
+    sol, sequence, info = _milp_certified(compiled, be, options, cert, why_not)
+    stopped = why_not.split("; the MILP")[0] if cert is None else f"the DP returned {cert.status.value}"
+    sol.info.update(certificate=info, backend=choice.fallback,
+                    chosen_by=f"{choice.reason}; {stopped}, so {choice.fallback} answered")
+    return sol, sequence
+
+
 def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions):
     """(Solution, sequence, certificate dict) on a task the certificate policy covers. A
     heuristic answers for itself, an exact structured back end alone; an IR back end is
@@ -195,8 +249,15 @@ def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions
         return _exact_alone(compiled, be, backend, options)
     if compiled.lowered is None:  # eq 3.12 on a dynamic circuit: only the exact DP applies
         return _only_exact(compiled, backend, options)
+    cert, why_not = certify.before_milp(compiled.switched, options)
+    return _milp_certified(compiled, be, options, cert, why_not)
+
+
+def _milp_certified(compiled: Compiled, be, options: SolveOptions, cert: Optional[Solution],
+                    why_not: str):
+    """The MILP on the lowered task, combined with the exact DP's outcome (``cert``, or
+    None and why)."""
     task = compiled.switched
-    cert, why_not = certify.before_milp(task, options)
     milp_options, milp_limit = certify.milp_limits(options, cert)
     sol = compiled.lowered.invert(be.solve(compiled.lowered.ir, task, milp_options))
     sequence = sol.levels if sol.x is not None and sol.status.has_solution else None
@@ -262,7 +323,7 @@ def _heuristic(compiled: Compiled, be, backend: str, options: SolveOptions):
 
 
 # ------------------------------------------------------------------------- finish
-def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = "highs",
+def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: str = AUTO,
             solve_options: SolveOptions = SolveOptions(),
             lowering: LoweringOptions = LoweringOptions(), diagnose: bool = True) -> Result:
     """Compile, solve, re-verify by independent simulation and return the Result.
@@ -282,8 +343,10 @@ def compile(spec: model.Spec | str | Path, task: Optional[str] = None, backend: 
 
 def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[np.ndarray],
            diagnose: bool = True) -> Result:
-    """Check the sequence independently and assemble the Result (and a diagnosis)."""
+    """Check the sequence independently and assemble the Result (and a diagnosis). After
+    ``backend`` "auto" the Result names the back end that ran (``sol.info["backend"]``)."""
     task = compiled.switched
+    backend = sol.info.get("backend", backend) if backend == AUTO else backend
     checked = None if sequence is None else check(task, sequence, sol.state)
     diagnosis = diagnose_infeasible(task) if diagnose and sol.status == Status.INFEASIBLE else None
     return build_result(task, backend, sol, sequence, checked, lowering_summary(compiled), diagnosis,

@@ -94,7 +94,7 @@ def test_infeasible_two_actuator_task_exits_1_with_the_shortest_horizon(capfd):
 
 
 def test_infeasibility_proved_by_both_solvers_names_both(capfd):
-    code, doc = compile_json(capfd, str(TWO), "--task", "too_short")
+    code, doc = compile_json(capfd, str(TWO), "--task", "too_short", "--backend", "highs")
     assert code == 1 and doc["certificate"]["milp"]["status"] == "infeasible"
     assert doc["certificate"]["exact"]["status"] == "infeasible"
     assert "highs" in doc["certificate"]["proved_by"]
@@ -212,7 +212,7 @@ FORMULATIONS = [["--products", "hull"], ["--products", "bigm"], ["--products", "
 @pytest.mark.parametrize("option", FORMULATIONS, ids=lambda o: o[1])
 def test_formulations_give_the_same_certified_optimum(option, tmp_path, capfd):
     code, doc = compile_json(capfd, str(small_dynamic(tmp_path)), "--task", "dynamic",
-                             "--time-limit", "30", *option)
+                             "--backend", "highs", "--time-limit", "30", *option)
     assert code == 0 and doc["status"] == "optimal" and doc["checked"] is True
     assert doc["formulation"][option[0][2:]] == option[1]
     assert doc["objective"] == pytest.approx(US_3_3_4, rel=1e-9) and doc["charges"] == 1

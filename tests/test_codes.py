@@ -89,7 +89,9 @@ def test_solver_choices_come_from_the_registry_by_capability():
     sub = make_parser()._subparsers._group_actions[0].choices
     backend = {name: next(a for a in p._actions if a.dest == "backend").choices
                for name, p in sub.items() if name in ("compile", "sweep", "simulate")}
-    assert backend["compile"] == backend["sweep"] == list(REGISTRY)
-    assert backend["simulate"] == names_with("exact", without=("task",)) == ["highs", "pyomo", "cvxpy"]
+    # "auto" (the default) is not a back end: pzc.solvers.choose picks one of the others
+    assert backend["compile"] == backend["sweep"] == ["auto"] + list(REGISTRY)
+    assert backend["simulate"] == ["auto"] + names_with("exact", without=("task",)) == [
+        "auto", "highs", "pyomo", "cvxpy"]
     with pytest.raises(ValueError):
         names_with("fast")

@@ -371,7 +371,7 @@ def test_two_actuators_too_short_names_the_shortest_horizon():
 
 
 def test_two_actuators_hot_start_eq_3_12_answered_by_the_dp():
-    r = pzc.compile(spec("two_actuators"), task="hot_start")  # default back end highs
+    r = pzc.compile(spec("two_actuators"), task="hot_start")  # default back end auto
     assert r.status == "optimal" and r.checked and r.energy_convention == "quadratic"
     assert r.energy_J == pytest.approx(852.135e-9, abs=0.01e-9)
     assert r.certificate["proved_by"].startswith("enumerate")

@@ -9,6 +9,7 @@ from pzc.analysis import receding as rh
 from pzc.analysis.receding import report as rr
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, UsageError
+from pzc.solvers.choose import AUTO
 from pzc.task.from_levels import is_level_task
 
 
@@ -41,7 +42,7 @@ def _disturbance(compiled, offset, noise, seed, backend) -> rh.Disturbance:
             "scheduling", spec_dist.span, expected="`disturbance noise SIGNAL STD, ...` or --noise",
             help="give the noise per signal with --noise, e.g. --noise 0.001rad,0.1rad/s"))
     offset_V = rr.parse_offset(offset) if offset is not None else spec_dist.offset
-    if not is_level_task(compiled.switched) and backend != "highs":
+    if not is_level_task(compiled.switched) and backend != AUTO:
         raise UsageError("on a circuit with modes (Case 2) the re-solves use the exact "
                          "mode DP; --backend does not apply")
     plant, std = _plant(compiled), None
@@ -71,5 +72,7 @@ def _plant(compiled):
 def run(compiled, dist: rh.Disturbance, backend: str):
     """Open loop vs closed loop for the task's kind; raises rh.RecedingInfeasible when
     the nominal task has no solution."""
-    # circuits with modes re-solve by the exact DP whatever --backend says (checked above)
-    return rh.run_receding(compiled, dist, None if not is_level_task(compiled.switched) else backend)
+    # circuits with modes re-solve by the exact DP whatever --backend says (checked above);
+    # "auto" is the loop's own choice by capability (rh.step_solver with no back end)
+    chosen = None if backend == AUTO or not is_level_task(compiled.switched) else backend
+    return rh.run_receding(compiled, dist, chosen)

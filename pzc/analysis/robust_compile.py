@@ -17,7 +17,7 @@ from pzc.lower import LoweringOptions
 from pzc.report import Result
 
 
-def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = "highs",
+def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = "auto",
                    solve_options: SolveOptions = SolveOptions(),
                    lowering: LoweringOptions = LoweringOptions()) -> tuple[Result, RobustOutcome]:
     """Run the robust design and report its sequence (checked on the nominal system)."""
@@ -33,7 +33,7 @@ def compile_robust(spec: model.Spec, task: Optional[str] = None, backend: str = 
     return result, outcome
 
 
-def compile_task(spec, task=None, backend="highs", solve_options=None, lowering=None,
+def compile_task(spec, task=None, backend="auto", solve_options=None, lowering=None,
                  diagnose=True):
     """Any task to its Result: :func:`pzc.pipeline.compile`, or for a task with a
     ``robust`` line the robust design of thesis Fig 2.8 (:func:`compile_robust`). This is

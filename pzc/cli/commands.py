@@ -123,8 +123,9 @@ def cmd_gait(args) -> int:
     from pzc.analysis.power.gait import gait_report, text
     from pzc.solvers import UnknownBackend, get_backend
 
-    try:  # before any task is solved
-        get_backend(args.backend)
+    try:  # before any task is solved ("auto" chooses per task)
+        if args.backend != "auto":
+            get_backend(args.backend)
     except UnknownBackend as exc:
         raise UsageError(f"--backend: unknown back end {exc.name!r}; {exc.help}") from None
     spec = api.load(args.spec)

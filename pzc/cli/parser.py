@@ -27,11 +27,12 @@ def make_parser() -> argparse.ArgumentParser:
 
 def _compile(sub) -> None:
     from pzc.solvers import names_with
+    from pzc.solvers.choose import AUTO
 
     c = sub.add_parser("compile", help="compile, solve, verify by simulation and report")
     c.add_argument("spec", help=".pzs file")
     c.add_argument("--task", help="task name (default: the first task)")
-    c.add_argument("--backend", default="highs", choices=names_with())
+    c.add_argument("--backend", default=AUTO, choices=[AUTO] + names_with())
     c.add_argument("--solver", help="solver of the back end (default HiGHS)")
     c.add_argument("--json", action="store_true", help="print the result as JSON only")
     c.add_argument("--plot", metavar="FILE.png", help="draw signals and input")
@@ -77,6 +78,7 @@ def _lqr(sub) -> None:
 
 def _sweep(sub) -> None:
     from pzc.solvers import names_with
+    from pzc.solvers.choose import AUTO
 
     w = sub.add_parser("sweep", help="solve a task over variations of spec values (docs/studies.md)")
     w.add_argument("spec")
@@ -88,7 +90,7 @@ def _sweep(sub) -> None:
     w.add_argument("--zip", action="store_true", help="vary equal-length lists together (default: product)")
     w.add_argument("--zip-group", action="append", metavar="PATH,PATH", default=[],
                    help="vary these paths together; product with the rest (repeatable)")
-    w.add_argument("--backend", default="highs", choices=names_with())
+    w.add_argument("--backend", default=AUTO, choices=[AUTO] + names_with())
     w.add_argument("--solver")
     w.add_argument("--time-limit", type=float, help="solver time limit per point, seconds")
     w.add_argument("--transitions", choices=["edgeflow", "pairwise"], default="pairwise")
@@ -116,7 +118,7 @@ def _gait(sub) -> None:
                         "vs available switching frequency, source, range (thesis 5.2-5.4)")
     ga.add_argument("spec")
     ga.add_argument("--name", help="the gait block (default: the first)")
-    ga.add_argument("--backend", default="highs")
+    ga.add_argument("--backend", default="auto")
     ga.add_argument("--json", action="store_true")
 
 
@@ -148,6 +150,7 @@ def _schedule(sub) -> None:
 
 def _simulate(sub) -> None:
     from pzc.solvers import names_with
+    from pzc.solvers.choose import AUTO
 
     m = sub.add_parser("simulate", help="receding-horizon closed loop vs open loop on a disturbed "
                        "plant (docs/receding.md)")
@@ -160,6 +163,6 @@ def _simulate(sub) -> None:
     m.add_argument("--seed", type=int, help="seed of the process noise (default: the task's "
                    "`disturbance seed`)")
     # the loop shifts the rows of one compiled MILP: exact solvers of the IR alone
-    m.add_argument("--backend", default="highs", choices=names_with("exact", without=("task",)))
+    m.add_argument("--backend", default=AUTO, choices=[AUTO] + names_with("exact", without=("task",)))
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")

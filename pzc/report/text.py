@@ -28,6 +28,8 @@ def render_text(result: Result) -> str:
              f"solver {result.solver})"]
     if result.message:
         lines.append(f"  {result.message}")
+    if result.solver_info.get("chosen_by"):  # --backend auto: what ran and why
+        lines.append(f"  back end chosen by {result.solver_info['chosen_by']}")
     if result.sequence:
         lines.append(f"  sequence ({result.steps} steps of {format_si(result.sample_s, 's')}): "
                      + " ".join(result.sequence))

@@ -92,7 +92,7 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str] = None, *,
-          zipped: Zip = False, backend: str = "highs",
+          zipped: Zip = False, backend: str = "auto",
           solve_options: SolveOptions = SolveOptions(), lowering: LoweringOptions = LoweringOptions(),
           workers: Optional[int] = None, scheduler: Optional[str] = None,
           on_done: Optional[Progress] = None) -> SweepResult:
@@ -109,8 +109,10 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
     with the finished points' rows.
     """
     from pzc.solvers import get_backend
+    from pzc.solvers.choose import AUTO
 
-    get_backend(backend)  # an unknown back end fails here, not once per point
+    if backend != AUTO:  # "auto" chooses per point
+        get_backend(backend)  # an unknown back end fails here, not once per point
     t0 = time.perf_counter()
     study = plan(spec, variations, task, zipped)
     config = RunConfig(study.task, backend, solve_options, lowering)

@@ -30,7 +30,7 @@ _SKIP = {"objective", "energy_J", "charges", "switches", "checked", "status", "s
 @dataclass(frozen=True)
 class RunConfig:
     task: str
-    backend: str = "highs"
+    backend: str = "auto"
     solve_options: SolveOptions = SolveOptions()
     lowering: LoweringOptions = LoweringOptions()
 

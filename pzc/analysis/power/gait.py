@@ -15,7 +15,7 @@ from pzc.semantic import model
 from .from_spec import report
 
 
-def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> dict:
+def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "auto") -> dict:
     from pzc.analysis.robust_compile import compile_task
 
     solved = {name: compile_task(spec, name, backend) for name in dict.fromkeys(gait.moves)}

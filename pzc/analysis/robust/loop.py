@@ -94,7 +94,7 @@ class ToleranceBracket:
     cut_short: str = ""
 
 
-def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
+def run_robust(spec: model.Spec, task: model.Task, backend: str = "auto",
                solve_options=None, lowering: LoweringOptions = LoweringOptions()) -> RobustOutcome:
     """The loop of Fig 2.8 for a task with a ``robust`` line."""
     from pzc.analysis.robust.solve import ScenarioSolver

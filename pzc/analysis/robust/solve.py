@@ -16,7 +16,8 @@ from typing import Optional
 
 import numpy as np
 
-from pzc.analysis.choose import ir_exact_backends
+from pzc.analysis.choose import ir_exact_backends, robust_backend
+from pzc.solvers.choose import AUTO
 from pzc.analysis.robust.loop import ToleranceBracket, replace_tolerances
 from pzc.analysis.robust.family import Family
 from pzc.solvers import SolveOptions
@@ -58,6 +59,9 @@ class ScenarioSolver:
                  solve_options: Optional[SolveOptions], lowering: LoweringOptions):
         import pzc.pipeline as api
 
+        self.chosen_by = ""
+        if backend == AUTO:
+            backend, self.chosen_by = robust_backend(task)
         if not takes_scenario_rows(backend, task):
             raise PzcError(Diagnostic(
                 Code.UNSUPPORTED, f"robust design needs an exact MILP back end; '{backend}' cannot take "
@@ -93,6 +97,8 @@ class ScenarioSolver:
 
         compiled = self.compiled_for(systems, scale)
         sol, seq = api.solve(compiled, self.backend, options)
+        if self.chosen_by:
+            sol.info.update(backend=self.backend, chosen_by=self.chosen_by)
         if sol.status == Status.INFEASIBLE:
             if scale == 1.0:
                 self.last_infeasible = (compiled, sol)
