@@ -23,6 +23,12 @@ remaining problem comes from:
     python benchmarks/receding_reuse.py              # both cases, +2 V and -4 V, 5 repeats
     python benchmarks/receding_reuse.py --quick      # fixed levels, +2 V, 1 repeat (smoke run)
     python benchmarks/receding_reuse.py --case modes --repeats 3
+    python benchmarks/receding_reuse.py --cvxpy-parameters   # cvxpy: per-step canonicalisation vs DPP
+
+``--cvxpy-parameters`` compares, on the fixed-level loop, the cvxpy back end building and
+canonicalising a new problem at every re-solve (as before issue 13) with its parametric
+problem (column and row bounds as ``cp.Parameter``, canonicalised once), HiGHS on the
+same row shifts beside them; the "text" column is then "before" and "reuse" "after".
 """
 from __future__ import annotations
 
@@ -76,6 +82,55 @@ def run(offsets, repeats: int, backend: str = "highs") -> dict:
         return compare(loops, offsets, repeats)
 
 
+class _EveryStepCanonicalised:
+    """The cvxpy back end as it was before parameters: every re-solve builds a new
+    problem and cvxpy canonicalises it again (the structures it remembers are dropped
+    before each solve)."""
+
+    def __init__(self):
+        from pzc.solvers import get_backend
+
+        self.be = get_backend("cvxpy")
+
+    def solve(self, ir, task, options):
+        from pzc.solvers.cvxpy import forget_structures
+
+        forget_structures()
+        return self.be.solve(ir, task, options)
+
+
+def run_cvxpy_parameters(offsets, repeats: int) -> dict:
+    """The fixed-level loop on cvxpy: a new problem canonicalised at every re-solve
+    ("text" column: before) against one DPP problem whose parameters change ("reuse":
+    after), and HiGHS on the same row shifts as the reference of the same run."""
+    import pzc
+    from pzc.analysis.receding import run_receding
+    from pzc.analysis.receding.resolve_ir import RowShiftSolver
+    from pzc.solvers.quiet import fd_stdout_to_stderr
+
+    compiled = pzc.build(pzc.load(SPEC))
+
+    def before(c, _backend):
+        solver = RowShiftSolver(c, "cvxpy")
+        solver.be = _EveryStepCanonicalised()
+        return solver
+
+    loops = {name: (lambda dist, make=make: run_receding(compiled, dist, solver=make(compiled, "cvxpy")))
+             for name, make in (("text", before), ("reuse", RowShiftSolver))}
+    with fd_stdout_to_stderr():
+        out = compare(loops, offsets, repeats)
+        highs = [t for offset in offsets for _ in range(repeats) for t in run_receding(
+            compiled, _disturbance(offset), solver=RowShiftSolver(compiled, "highs")).solve_times]
+    out["highs_s"] = statistics.median(highs)
+    return out
+
+
+def _disturbance(offset: float):
+    from pzc.analysis.receding import Disturbance
+
+    return Disturbance(offset_V=offset)
+
+
 def run_modes(offsets, repeats: int) -> dict:
     """The Case-2 loop: text rebuild vs the re-targeted task, both solved by the DP."""
     import pzc
@@ -105,6 +160,9 @@ def main(argv=None) -> dict:
     from pzc.analysis.choose import ir_exact_backends
 
     ap.add_argument("--backend", default="highs", choices=ir_exact_backends())
+    ap.add_argument("--cvxpy-parameters", action="store_true",
+                    help="instead: the fixed-level loop on cvxpy, a problem canonicalised per "
+                    "re-solve (before) vs one DPP problem with parameters (after), HiGHS beside")
     ap.add_argument("--case", choices=["levels", "modes", "both"], default=None,
                     help="fixed levels (receding.pzs), modes (receding_recovery.pzs) or both "
                     "(default: both; levels with --quick)")
@@ -112,6 +170,14 @@ def main(argv=None) -> dict:
     offsets = [2.0] if args.quick else [2.0, -4.0]
     repeats = args.repeats or (1 if args.quick else 5)
     case = args.case or ("levels" if args.quick else "both")
+    if args.cvxpy_parameters:
+        out = run_cvxpy_parameters(offsets, repeats)
+        _print(f"receding horizon on {SPEC.name}, cvxpy: canonicalised per re-solve (text column: "
+               f"before) vs parameters (reuse column: after), {out['resolves']} re-solves", out)
+        print(f"highs on the same row shifts: {1e3 * out['highs_s']:.2f} ms per re-solve; cvxpy "
+              f"before/highs {out['text_s'] / out['highs_s']:.2f}x, after/highs "
+              f"{out['reuse_s'] / out['highs_s']:.2f}x")
+        return out
     out = {"disagreements": 0}
     if case in ("levels", "both"):
         out = run(offsets, repeats, args.backend)

@@ -168,10 +168,16 @@ def test_the_report_says_what_ran_and_why():
     status, out, _ = run_cli("compile", "examples/brief.pzs", "--json")
     res = json.loads(out)
     assert status == 0 and res["backend"] == "enumerate" and res["solver"] == "meet-in-the-middle"
-    assert res["solver_info"]["chosen_by"] == "auto: predicted 1,024 paths in the larger half <= 32,768"
+    assert res["solver_info"]["chosen_by"] == "auto: predicted 1,024 paths in the larger half <= 65,536"
     status, out, _ = run_cli("compile", "examples/brief.pzs")
     assert out.splitlines()[:2] == [
         "task step: optimal  (backend enumerate, solver meet-in-the-middle)",
-        "  back end chosen by auto: predicted 1,024 paths in the larger half <= 32,768"]
+        "  back end chosen by auto: predicted 1,024 paths in the larger half <= 65,536"]
     status, out, _ = run_cli("compile", "examples/brief.pzs", "--backend", "highs")
     assert "chosen by" not in out and "(backend highs, solver highs)" in out
+
+
+def test_minimize_error_goes_to_the_exact_search_up_to_its_own_budget():
+    """No crossover on the calibration grid (benchmarks/auto_choice.py): the pairs limit
+    of the choice is the search's refusal limit."""
+    assert choose.MAX_PAIRS == dp_finite.DEFAULT_MAX_PAIRS

@@ -17,6 +17,7 @@ import onoff_scaling  # noqa: E402
 import formulations  # noqa: E402
 import mode_formulations  # noqa: E402
 import receding_reuse  # noqa: E402
+import auto_choice  # noqa: E402
 
 
 def _console():
@@ -120,3 +121,11 @@ def test_osqp_penalty_quick_is_consistent_with_highs():
                 assert rec[m]["objective"] >= rec["highs"]["objective"] * (1 - 1e-7)
     loose = next(r for r in out["records"] if r["task"] == "table21:loose")
     assert loose["improved"]["objective"] == pytest.approx(loose["highs"]["objective"], rel=1e-7)
+
+
+def test_auto_choice_smoke_agrees_and_picks_the_exact_search_on_small_tasks(capsys):
+    out = auto_choice.main(["--steps", "12", "--error-steps", "8"])
+    assert out["disagreements"] == 0
+    rows = out["energy"]["rows"] + out["error"]["rows"]
+    assert all(r["agree"] and r["auto"] == "enumerate" for r in rows)
+    assert "crossover" in capsys.readouterr().out

@@ -6,11 +6,20 @@ attribute (binaries are integer columns clipped to [0, 1]). Rows are split by ty
 equalities, upper-bounded, lower-bounded (a ranged row appears in both) — and each group
 is one sparse ``A_group @ x`` constraint: no Python loop over rows or nonzeros. The
 default solver is HiGHS; ``options.solver`` picks any of ``cp.installed_solvers()``.
+
+Re-solves (the receding horizon's row shifts, the robust design's tolerance bisection)
+change only bounds: the second time a model of the same structure comes (the matrix,
+objective and kinds, :func:`structure_key`), it is built with its column and row bounds
+as ``cp.Parameter``s, a DPP problem that cvxpy canonicalises once; every later solve of
+that structure only sets the parameter values (:func:`reusable_problem`).
 """
 from __future__ import annotations
 
+import hashlib
 import time
 import warnings
+from collections import OrderedDict
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -91,19 +100,40 @@ def _mi_capable(cp, solver: str, quadratic: bool) -> bool:
     return solver in defines.MI_SOLVERS
 
 
-def build_problem(ir: IRModel):
-    """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve."""
+def build_problem(ir: IRModel, parametric: bool = False):
+    """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve.
+
+    ``parametric``: the column bounds and the row bounds are ``cp.Parameter``s (the
+    problem is DPP, so cvxpy canonicalises it once and a re-solve with new values only
+    refills the solver's data: :func:`reusable_problem`); ``values.parameters`` then holds
+    them in the order of :func:`_bound_values`."""
     import cvxpy as cp
 
     n = ir.n_vars
-    lb, ub, is_int = integer_bounds(ir)
+    _, _, is_int = integer_bounds(ir)
     # one Variable per kind (cvxpy marks a whole Variable integer); columns of A split alike
     groups = [(np.flatnonzero(~is_int), {}), (np.flatnonzero(is_int), {"integer": True})]
     A = canonical_csr(ir.A).tocsc()
+    lo, hi = np.asarray(ir.row_lo, float), np.asarray(ir.row_hi, float)
+    eq = lo == hi
+    up = np.flatnonzero(np.isfinite(hi) & ~eq)
+    dn = np.flatnonzero(np.isfinite(lo) & ~eq)
+    layout = _BoundLayout(tuple(idx for idx, _ in groups if idx.size), eq, up, dn)
+    given = iter(_bound_values(ir, layout))
+    parameters = []
+
+    def bound():
+        """The next bound array, as a constant or as a Parameter holding it."""
+        value = next(given)
+        if not parametric:
+            return value
+        parameters.append(cp.Parameter(value.shape, value=value))
+        return parameters[-1]
+
     parts = []  # (column indices, cvxpy variable, A's columns)
     for idx, attrs in groups:
         if idx.size:
-            var = cp.Variable(idx.size, bounds=[lb[idx], ub[idx]], **attrs)
+            var = cp.Variable(idx.size, bounds=[bound(), bound()], **attrs)
             parts.append((idx, var, A[:, idx].tocsr()))
 
     def linear(rows: np.ndarray, sign: np.ndarray | None = None):
@@ -114,18 +144,14 @@ def build_problem(ir: IRModel):
             terms.append(block @ v)
         return sum(terms[1:], terms[0])
 
-    lo, hi = np.asarray(ir.row_lo, float), np.asarray(ir.row_hi, float)
-    eq = lo == hi
-    up = np.flatnonzero(np.isfinite(hi) & ~eq)
-    dn = np.flatnonzero(np.isfinite(lo) & ~eq)
     cons = []
     if parts:
         if eq.any():
-            cons.append(linear(eq) == lo[eq])
+            cons.append(linear(eq) == bound())
         if up.size or dn.size:  # one stacked G x <= h: fewer atoms for cvxpy to canonicalise
             rows = np.concatenate([up, dn])
             sign = np.concatenate([np.ones(up.size), -np.ones(dn.size)])
-            cons.append(linear(rows, sign) <= np.concatenate([hi[up], -lo[dn]]))
+            cons.append(linear(rows, sign) <= bound())
 
     expr = cp.Constant(float(ir.c0))
     for idx, v, _ in parts:
@@ -150,7 +176,94 @@ def build_problem(ir: IRModel):
             x[idx] = np.asarray(v.value, dtype=float).reshape(-1)
         return x
 
+    values.parameters, values.layout = tuple(parameters), layout
     return cp.Problem(objective, cons), values
+
+
+# ------------------------------------------------- re-solves: one canonicalisation (DPP)
+@dataclass(frozen=True)
+class _BoundLayout:
+    """Which columns and rows each bound array of :func:`_bound_values` covers."""
+
+    groups: tuple  # column indices of each variable kind (continuous, integer) present
+    eq: np.ndarray  # rows with lo == hi
+    up: np.ndarray  # finite upper bounds of the other rows
+    dn: np.ndarray  # finite lower bounds of the other rows
+
+
+def _bound_values(ir: IRModel, layout: _BoundLayout) -> list[np.ndarray]:
+    """The IR's numbers that re-solves change, in the order :func:`build_problem` uses
+    them: per variable kind its lower and upper column bounds, then the equality rows'
+    right-hand side (if any), then the stacked G x <= h right-hand side (if any)."""
+    lb, ub, _ = integer_bounds(ir)
+    lo, hi = np.asarray(ir.row_lo, float), np.asarray(ir.row_hi, float)
+    out = [b[idx] for idx in layout.groups for b in (lb, ub)]
+    if layout.eq.any():
+        out.append(lo[layout.eq])
+    if layout.up.size or layout.dn.size:
+        out.append(np.concatenate([hi[layout.up], -lo[layout.dn]]))
+    return out
+
+
+#: structures solved recently -> their parametric problem (None: solved once, without
+#: parameters). A model whose structure comes back is a re-solve (receding horizon,
+#: robust bisection): it is built once more with parameters and from then on only the
+#: parameter values change. A one-off solve never pays for parameters.
+_STRUCTURES: "OrderedDict[str, object]" = OrderedDict()
+_STRUCTURES_KEPT = 4
+
+
+def structure_key(ir: IRModel) -> str:
+    """A digest of everything of the IR that a parametric problem fixes: sizes, the
+    matrix, objective, variable kinds and which row bounds are finite or equal (so the
+    same rows are equalities and the same ones are stacked as G x <= h)."""
+    A = canonical_csr(ir.A)
+    lo, hi = np.asarray(ir.row_lo, float), np.asarray(ir.row_hi, float)
+    _, _, is_int = integer_bounds(ir)
+    h = hashlib.blake2b(digest_size=20)
+    for arr in (np.array([ir.n_vars, A.shape[0], ir.c0]), A.indptr, A.indices, A.data,
+                np.asarray(ir.c, float), is_int, lo == hi, np.isfinite(lo), np.isfinite(hi)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(ir.sense.encode())
+    if ir.is_quadratic:
+        Q = sp.csr_matrix(ir.Q)
+        for arr in (Q.indptr, Q.indices, Q.data):
+            h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def reusable_problem(ir: IRModel):
+    """(problem, values, parametric) for the IR: a new problem without parameters the
+    first time a structure is seen, the parametric problem of that structure (built on
+    its second solve) with the IR's bounds as parameter values afterwards."""
+    key = structure_key(ir)
+    known = _STRUCTURES.pop(key, False)
+    if known is False:
+        _keep(key, None)
+        prob, values = build_problem(ir)
+        return prob, values, False
+    if known is None:
+        known = build_problem(ir, parametric=True)
+        if not known[0].is_dpp():  # cvxpy would canonicalise every solve anyway
+            _keep(key, None)
+            prob, values = build_problem(ir)
+            return prob, values, False
+    prob, values = known
+    for p, v in zip(values.parameters, _bound_values(ir, values.layout)):
+        p.value = v
+    _keep(key, known)
+    return prob, values, True
+
+
+def _keep(key: str, entry) -> None:
+    _STRUCTURES[key] = entry
+    while len(_STRUCTURES) > _STRUCTURES_KEPT:
+        _STRUCTURES.popitem(last=False)
+
+
+def forget_structures() -> None:
+    """Drop every remembered structure (the next solve of each builds a new problem)."""
+    _STRUCTURES.clear()
 
 
 @lru_cache(maxsize=1)
@@ -202,12 +315,12 @@ class CvxpyBackend:
             absorb_highs_banner()
 
         t0 = time.perf_counter()
-        prob, values = build_problem(ir)
+        prob, values, parametric = reusable_problem(ir)
         t1 = time.perf_counter()
         try:
             with warnings.catch_warnings():  # the status below says it, with the reason
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
+                prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=not parametric,
                            **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
@@ -232,6 +345,8 @@ class CvxpyBackend:
                        build_s=build_s, solve_s=solve_s, info={"cvxpy_status": prob.status})
         if limit is not None:
             sol.info["limit"] = limit
+        if parametric:  # a re-solve: new parameter values, no new canonicalisation
+            sol.info["reused_problem"] = True
         if status.has_solution:
             if not has_values:
                 sol.status, sol.message = Status.ERROR, f"{prob.status} without values"
