@@ -41,13 +41,13 @@ AUTO = "auto"
 
 # --- calibrated by benchmarks/auto_choice.py (docs/performance.md, "Automatic choice")
 #: meet in the middle answers a per-step objective when its larger half holds at most
-#: this many legal paths: the crossover of the fitted solve times on the on-off grid,
-#: 9.3e4 = 2^16.5, rounded down to a power of two
+#: this many legal paths: the crossover of the fitted solve times on the on-off grid
+#: (8.5e4-9.3e4 = 2^16.4-2^16.5 in two runs), rounded down to a power of two
 MAX_HALF_PATHS = 2**16
 #: ... and ``minimize error`` when the exhaustive join has at most this many pairs: the
 #: exact search's own budget (pzc.solvers.dp_finite.DEFAULT_MAX_PAIRS), as HiGHS's outer
-#: approximation was slower on every instance of the grid (no crossover: 6-60x at
-#: 2^16-2^24 pairs)
+#: approximation was slower on every instance of the grid (no crossover: 6-72x at
+#: 2^8-2^24 pairs)
 MAX_PAIRS = 2**26
 #: counts saturate here (a path count of 2^N for N = 1280 is never needed exactly)
 _CAP = 2**80

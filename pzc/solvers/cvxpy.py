@@ -320,8 +320,11 @@ class CvxpyBackend:
         try:
             with warnings.catch_warnings():  # the status below says it, with the reason
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                # warm_start=False: a reused problem would otherwise hand HiGHS the previous
+                # re-solve's answer (cvxpy's solver cache), and the search would differ
+                # from a fresh solve's
                 prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=not parametric,
-                           **_solver_kwargs(solver, options))
+                           warm_start=False, **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",
