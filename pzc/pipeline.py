@@ -206,16 +206,15 @@ def _solve_auto(compiled: Compiled, options: SolveOptions) -> tuple[Solution, Op
         sol.info["certificate"] = info
     elif choice.exact_first:
         sol, sequence = _circuit_dp_first(compiled, choice, options)
-    elif choice.fallback is None:  # no MILP can express the task
-        sol, sequence = solve(compiled, choice.backend, options)
     else:
         try:
             sol, sequence = solve(compiled, choice.backend, options)
         except BackendRefused as exc:
+            if choice.fallback is None:  # no MILP can express the task
+                raise
             sol, sequence = solve(compiled, choice.fallback, options)
-            sol.info["chosen_by"] = f"{choice.reason}; {choice.backend} refused ({exc}), so {choice.fallback} answered"
-            sol.info["backend"] = choice.fallback
-            return sol, sequence
+            sol.info.update(backend=choice.fallback, chosen_by=(
+                f"{choice.reason}; {choice.backend} refused ({exc}), so {choice.fallback} answered"))
     sol.info.setdefault("backend", choice.backend)
     sol.info.setdefault("chosen_by", choice.reason)
     return sol, sequence

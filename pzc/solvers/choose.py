@@ -32,9 +32,10 @@ docs/performance.md ("Automatic choice").
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-from pzc.task.switched import Objective, SwitchedTask
+if TYPE_CHECKING:  # the CLI's parser imports AUTO: no task types (numpy, networkx) for --help
+    from pzc.task.switched import SwitchedTask
 
 #: the name the user writes (`--backend auto`, ``pzc.compile(backend="auto")``)
 AUTO = "auto"
@@ -80,7 +81,7 @@ class Choice:
     exact_first: bool = False
 
 
-def choose(task: SwitchedTask, has_milp: bool, dp_budget: int, solver: Optional[str] = None,
+def choose(task: "SwitchedTask", has_milp: bool, dp_budget: int, solver: Optional[str] = None,
            certify: bool = True) -> Choice:
     """The back end for ``task``. ``has_milp``: the task was lowered to an IR, so a MILP
     can express it; ``dp_budget``: the expanded states the circuit DP may use first (the
@@ -90,6 +91,8 @@ def choose(task: SwitchedTask, has_milp: bool, dp_budget: int, solver: Optional[
     exact, milp = exact_backend(), milp_backend(task) if has_milp else None
     if not has_milp:
         return Choice(exact, "auto: no MILP can express this task; the exact search answers")
+    if milp is None:
+        return Choice(exact, "auto: no MILP back end is installed; the exact search answers")
     if solver is not None or exact is None:
         why = f"--solver {solver} is a MILP solver" if solver is not None else "no exact search installed"
         return Choice(milp, f"auto: {why}")
@@ -110,10 +113,10 @@ def exact_backend() -> Optional[str]:
     return _first_available(("exact", "task"), ())
 
 
-def milp_backend(task: SwitchedTask) -> Optional[str]:
+def milp_backend(task: "SwitchedTask") -> Optional[str]:
     """The first available back end that proves answers over the IR (with a quadratic
     objective where the task has one)."""
-    need = ("exact", "integer") + (("quadratic",) if task.objective is Objective.ERROR else ())
+    need = ("exact", "integer") + (("quadratic",) if task.objective == "error" else ())
     return _first_available(need, ("task",))
 
 
@@ -124,25 +127,25 @@ def _first_available(capabilities: tuple, without: tuple) -> Optional[str]:
                 None)
 
 
-def uses_circuit_dp(task: SwitchedTask) -> bool:
+def uses_circuit_dp(task: "SwitchedTask") -> bool:
     """Does the exact search take the circuit DP (else meet in the middle)? The same
     predicate as the ``enumerate`` back end's dispatch (pzc.solvers.dp_finite.accepts)."""
-    return not (task.is_finite_state and task.objective is not Objective.FINAL_NODE)
+    return not (task.is_finite_state and task.objective != "final")
 
 
 # ------------------------------------------------------------------ the prediction
-def predicted_work(task: SwitchedTask, dp_budget: int) -> Work:
+def predicted_work(task: "SwitchedTask", dp_budget: int) -> Work:
     """The exact search's work on ``task`` as a count (module docstring); the circuit
     DP's bound is compared with ``dp_budget`` expanded states."""
     if uses_circuit_dp(task):
         return Work(circuit_children(task), "DP children (bound)", dp_budget)
     n1, n2 = half_paths(task)
-    if task.objective is Objective.ERROR:
+    if task.objective == "error":
         return Work(min(n1 * n2, _CAP), "head-tail pairs", MAX_PAIRS)
     return Work(max(n1, n2), "paths in the larger half", MAX_HALF_PATHS)
 
 
-def adjacency(task: SwitchedTask, guards: bool) -> list[list[Optional[int]]]:
+def adjacency(task: "SwitchedTask", guards: bool) -> list[list[Optional[int]]]:
     """(M+1)x(M+1): None where b may not follow a, else the closings of the supply on
     the edge a -> b (eq 3.21), with a virtual start M (the initial mode at c0), as the
     meet-in-the-middle search builds it. ``guards``: test each guard at the state the
@@ -183,7 +186,7 @@ def _counts(adj: list, steps: int, limit: Optional[int], forward: bool) -> list:
     return out
 
 
-def half_paths(task: SwitchedTask) -> tuple[int, int]:
+def half_paths(task: "SwitchedTask") -> tuple[int, int]:
     """(heads, tails) the meet-in-the-middle search enumerates: the legal paths of steps
     0..h-1 and the tails from every mode reachable at step h, each within the charge
     limit, at the split h that pzc.solvers.dp_finite chooses (the one minimising (max,
@@ -210,7 +213,7 @@ def half_paths(task: SwitchedTask) -> tuple[int, int]:
     return heads, tails
 
 
-def circuit_children(task: SwitchedTask) -> int:
+def circuit_children(task: "SwitchedTask") -> int:
     """An upper bound on the children the circuit DP generates: per step, the legal
     paths of that length (the mode graph, guards ignored) or the live-state limit times
     the largest out-degree, whichever is smaller (merging and pruning only lower it)."""
