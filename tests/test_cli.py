@@ -179,7 +179,7 @@ def test_bash_completes_commands_options_choices_and_spec_files(tmp_path):
 
     assert complete("com") == ["compile", "completion"]
     assert complete("compile", "--back") == ["--backend"]
-    assert complete("compile", "--backend", "") == ["highs", "pyomo", "cvxpy", "enumerate", "osqp"]
+    assert complete("compile", "--backend", "") == ["auto", "highs", "pyomo", "cvxpy", "enumerate", "osqp"]
     assert complete("check", "examples/bri") == ["examples/brief.pzs"]
 
 

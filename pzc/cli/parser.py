@@ -25,8 +25,10 @@ def backend(*capabilities: str, without: tuple = (), help: str = "the back end t
     """``--backend``: the back ends declaring ``capabilities``, when the parser is built."""
     def option() -> tuple:
         from pzc.solvers import names_with
+        from pzc.solvers.choose import AUTO
 
-        return a("--backend", default="highs", choices=names_with(*capabilities, without=without), help=help)
+        return a("--backend", default=AUTO, choices=[AUTO, *names_with(*capabilities, without=without)],
+                 help=help)
     return option
 
 
@@ -89,7 +91,7 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
     "gait": ("a gait against its power system: chargings per step, required vs available switching "
              "frequency, source, range (thesis 5.2-5.4)", "pzc gait examples/tripod.pzs --name fast", [
         SPEC, a("--name", help="the gait block (default: the first)"),
-        a("--backend", default="highs", help="the back end that solves the gait's tasks"),
+        a("--backend", default="auto", help="the back end that solves the gait's tasks"),
         flag("--json", "the gait against its power system as JSON on stdout")]),
     "schedule": ("sensor scheduling (thesis chapter IV): measurement times, Monte Carlo with integer "
                  "updates (docs/sensing.md)", "pzc schedule examples/sensing.pzs --task single --json", [

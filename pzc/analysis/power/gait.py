@@ -17,15 +17,16 @@ from pzc.semantic import model
 from .from_spec import named_block, report
 
 
-def gait_from_file(path, name: Optional[str] = None, backend: str = "highs") -> dict:
+def gait_from_file(path, name: Optional[str] = None, backend: str = "auto") -> dict:
     """`pzc gait`: :func:`gait_report` of the spec file's gait called ``name`` (the first
     when None); an unknown back end is a usage error before any task is solved."""
     import pzc.pipeline as api
     from pzc.diagnostics import UsageError
     from pzc.solvers import UnknownBackend, get_backend
 
-    try:
-        get_backend(backend)
+    try:  # before any task is solved ("auto" chooses per task)
+        if backend != "auto":
+            get_backend(backend)
     except UnknownBackend as exc:
         raise UsageError(f"--backend: unknown back end {exc.name!r}; {exc.help}") from None
     spec = api.load(path)
@@ -39,7 +40,7 @@ def gait_ok(rep: dict) -> bool:
     return rep["source"] != "neither" and not rep["failed"]
 
 
-def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "highs") -> dict:
+def gait_report(spec: model.Spec, gait: model.Gait, backend: str = "auto") -> dict:
     from pzc.analysis.robust_compile import compile_task
 
     solved = {name: compile_task(spec, name, backend) for name in dict.fromkeys(gait.moves)}
