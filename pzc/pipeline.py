@@ -164,7 +164,8 @@ def _solve_alone(compiled: Compiled, be, options: SolveOptions) -> tuple[Solutio
     """The chosen back end answers alone (a level task): its solution inverted by the
     chain (physical units, the decoded sequence), plus a heuristic's reference gap."""
     lowered, relowered = _lowered_for(compiled, be)
-    sol = lowered.invert(be.solve(lowered.ir, compiled.switched, options))
+    options, start = with_start(compiled.switched, lowered, be, options)
+    sol = report_start(lowered.invert(be.solve(lowered.ir, compiled.switched, options)), start)
     if relowered:
         sol.info["relaxation"] = relowered
     if certify.wants_reference(be):  # a heuristic's optimality gap, computed above the back ends
@@ -198,9 +199,68 @@ def _solve_certified(compiled: Compiled, be, backend: str, options: SolveOptions
     task = compiled.switched
     cert, why_not = certify.before_milp(task, options)
     milp_options, milp_limit = certify.milp_limits(options, cert)
-    sol = compiled.lowered.invert(be.solve(compiled.lowered.ir, task, milp_options))
+    milp_options, start = with_start(task, compiled.lowered, be, milp_options, _certified_start(cert))
+    sol = report_start(compiled.lowered.invert(be.solve(compiled.lowered.ir, task, milp_options)),
+                        start)
     sequence = sol.levels if sol.x is not None and sol.status.has_solution else None
-    return certify.combine(task, sol, sequence, cert, why_not, milp_limit)
+    answer, sequence, info = certify.combine(task, sol, sequence, cert, why_not, milp_limit)
+    if start is not None:  # the MILP's start, also when the DP's sequence is the answer
+        answer.info["warm_start"] = sol.info["warm_start"]
+    return answer, sequence, info
+
+
+def _certified_start(cert: Optional[Solution]):
+    """The exact DP's optimum as the MILP's start, when the certificate found one."""
+    if cert is None or cert.status != Status.OPTIMAL or cert.levels is None:
+        return None
+    from pzc.solvers.start import Found
+
+    return Found(np.asarray(cert.levels, dtype=int), "exact DP", cert.objective)
+
+
+def with_start(task: SwitchedTask, lowered: Optional[Lowered], be, options: SolveOptions,
+                found=None) -> tuple[SolveOptions, Optional[dict]]:
+    """(options, the start's report) for a back end that takes a starting solution: a
+    cheap sequence (``found``, else :func:`pzc.solvers.start.find_start`) encoded in the
+    IR's columns and checked against every row (:func:`pzc.lower.encode.encode_start`);
+    a sequence that fails the check is dropped and the report says why. Unchanged
+    options and no report when the back end takes no start or ``options.warm_start``
+    is off."""
+    if not takes_start(be, options) or options.start is not None or lowered is None:
+        return options, None
+    from pzc.lower.encode import encode_start
+    from pzc.solvers.start import find_start
+
+    found = found if found is not None else find_start(task, options)
+    report = {"source": found.source, "objective": found.objective, "search_s": found.search_s}
+    if found.modes is None:
+        return options, dict(report, accepted=False, reason=found.why)
+    start, why = encode_start(lowered, found.modes, found.source, found.objective)
+    if start is None:
+        return options, dict(report, accepted=False, reason=why)
+    return replace(options, start=start), report
+
+
+def takes_start(be, options: SolveOptions) -> bool:
+    """Is a start looked for: the back end declares "start", its solver takes one (its
+    ``takes_start``, when it has one) and ``options.warm_start`` is on?"""
+    return ("start" in be.capabilities and options.warm_start
+            and getattr(be, "takes_start", lambda o: True)(options))
+
+
+def report_start(sol: Solution, report: Optional[dict]) -> Solution:
+    """``sol.info["warm_start"]``: what the start was and whether the solver took it."""
+    if report is None:
+        return sol
+    loaded = sol.info.pop("warm_start", None)
+    if "accepted" not in report:
+        report["accepted"] = bool(loaded and loaded["loaded"])
+        if loaded and loaded.get("note"):
+            report["reason"] = loaded["note"]
+        elif loaded is None:
+            report["reason"] = "the solver took no start on this route"
+    sol.info["warm_start"] = report
+    return sol
 
 
 def _exact_alone(compiled: Compiled, be, backend: str, options: SolveOptions):
@@ -343,6 +403,8 @@ def solve_timings(compiled: Compiled, sol: Solution) -> dict:
                "compile_s": compiled.compile_s, "build_s": sol.build_s, "solve_s": sol.solve_s}
     if "reference_s" in sol.info:
         timings["reference_s"] = float(sol.info["reference_s"])
+    if "warm_start" in sol.info:  # the search for a starting solution, before the solve
+        timings["start_s"] = float(sol.info["warm_start"]["search_s"])
     return timings
 
 

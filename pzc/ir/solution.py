@@ -44,3 +44,21 @@ class Solution:
     state: Optional[np.ndarray] = None  # circuit state c(0..N-1) (rows) as the MILP computed
     # it, decoded by the chain's inverse on circuits with a continuous state
     info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class Start:
+    """A starting solution for a back end: a value for every column of the IR it solves
+    (scaled, as the back end sees them), checked against every row and bound of that IR
+    before it is handed over (:func:`pzc.lower.encode.encode_start`)."""
+
+    x: np.ndarray
+    source: str  # what found the mode sequence ("pulse-search", "exact DP", ...)
+    objective: float  # of x in the IR's (scaled) units
+    objective_physical: Optional[float] = None  # the same, in the task's units
+
+    def report(self, accepted: bool, **extra) -> dict:
+        """The ``warm_start`` entry of a Solution's info."""
+        out = {"source": self.source, "objective": self.objective_physical, "accepted": accepted}
+        out.update(extra)
+        return out

@@ -9,7 +9,7 @@ import importlib.util
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional, Protocol
 
-from pzc.ir import IRModel, Solution, Status
+from pzc.ir import IRModel, Solution, Start, Status
 
 if TYPE_CHECKING:  # structured back ends (enumerate) also look at the discrete task
     from pzc.task.switched import SwitchedTask
@@ -32,6 +32,11 @@ class SolveOptions:
     # osqp penalty method: also solve the task exactly, for the optimality gap (info["gap"],
     # its time info["reference_s"]); False skips that solve (`pzc compile --no-reference`)
     reference: bool = True
+    # a starting solution: the pipeline looks for one (pzc.solvers.start) for back ends
+    # declaring "start" unless warm_start is False, and hands it over as ``start`` (every
+    # IR column, checked against every row); it never changes an optimum
+    warm_start: bool = True
+    start: Optional[Start] = None
 
 
 #: what a back end may declare in ``Backend.capabilities``
@@ -49,6 +54,8 @@ CAPABILITIES = {
     # and bound over the IR, which sees every row (a robust design's scenario rows too)
     "exact-quadratic": "proves `minimize error` (a mixed-integer QP) over the IR, with every "
                        "row of the lowered model, even where its linear answers are heuristic",
+    "start": "takes a starting solution of the IR (SolveOptions.start) and reports in "
+             "info['warm_start'] whether its solver loaded it",
 }
 
 
@@ -79,6 +86,11 @@ def limit_outcome(has_solution: bool, timed_out: bool, message: str) -> tuple[St
         return Status.FEASIBLE, message
     return (Status.TIME_LIMIT if timed_out else Status.UNKNOWN,
             f"{message} before a feasible solution was found")
+
+
+def start_report(loaded: bool, note: str = "") -> dict:
+    """A back end's ``info["warm_start"]``: did its solver take SolveOptions.start?"""
+    return {"loaded": bool(loaded), **({"note": note} if note else {})}
 
 
 class BackendUnavailable(RuntimeError):

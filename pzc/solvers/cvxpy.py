@@ -17,12 +17,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.solvers.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
-                                modules_available)
+                                modules_available, start_report)
 from pzc.solvers.highs import MIQP_REFUSAL, canonical_csr, integer_bounds
 from pzc.ir import IRModel, Solution, Status
 
 LIMIT = "limit"  # FEASIBLE when the solver holds a solution, else TIME_LIMIT or UNKNOWN
 _HIGHS_SOLUTION_FEASIBLE = 2  # HiGHS kSolutionStatusFeasible
+#: cvxpy solvers that start from the variables' values with ``warm_start=True`` (cvxpy's
+#: HIGHS interface starts only from its own previous solve, so it gets no start)
+VALUE_WARM_START = ("GUROBI", "XPRESS")
 
 # cvxpy status string -> (pzc status, message)
 STATUS_TABLE: dict[str, tuple[object, str]] = {
@@ -91,8 +94,9 @@ def _mi_capable(cp, solver: str, quadratic: bool) -> bool:
     return solver in defines.MI_SOLVERS
 
 
-def build_problem(ir: IRModel):
-    """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve."""
+def build_problem(ir: IRModel, start=None):
+    """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve.
+    ``start`` (a :class:`pzc.ir.Start`) becomes the variables' values (a warm start)."""
     import cvxpy as cp
 
     n = ir.n_vars
@@ -104,6 +108,8 @@ def build_problem(ir: IRModel):
     for idx, attrs in groups:
         if idx.size:
             var = cp.Variable(idx.size, bounds=[lb[idx], ub[idx]], **attrs)
+            if start is not None:
+                var.value = np.asarray(start.x, float)[idx]
             parts.append((idx, var, A[:, idx].tocsr()))
 
     def linear(rows: np.ndarray, sign: np.ndarray | None = None):
@@ -164,12 +170,16 @@ def _installed_solvers() -> tuple:
 class CvxpyBackend:
     name = "cvxpy"
     description = "cvxpy with sparse matrix constraints; HiGHS by default, any installed solver"
-    capabilities = frozenset({"integer", "quadratic", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact", "start"})
     requires = ("cvxpy", "highspy")
     default_solver = "HIGHS"
 
     def available(self) -> bool:
         return modules_available(self.requires)
+
+    def takes_start(self, options: SolveOptions) -> bool:
+        """Does the chosen solver start from the variables' values?"""
+        return (options.solver or self.default_solver).upper() in VALUE_WARM_START
 
     def solve(self, ir: IRModel, task=None, options: SolveOptions = SolveOptions()) -> Solution:
         import cvxpy as cp
@@ -201,14 +211,15 @@ class CvxpyBackend:
 
             absorb_highs_banner()
 
+        warm = options.start is not None and solver in VALUE_WARM_START
         t0 = time.perf_counter()
-        prob, values = build_problem(ir)
+        prob, values = build_problem(ir, options.start if warm else None)
         t1 = time.perf_counter()
         try:
             with warnings.catch_warnings():  # the status below says it, with the reason
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
                 prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
-                           **_solver_kwargs(solver, options))
+                           **_solver_kwargs(solver, options))  # warm_start=True: the default
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",
@@ -232,6 +243,9 @@ class CvxpyBackend:
                        build_s=build_s, solve_s=solve_s, info={"cvxpy_status": prob.status})
         if limit is not None:
             sol.info["limit"] = limit
+        if options.start is not None:
+            sol.info["warm_start"] = start_report(warm, "" if warm else
+                                                  f"cvxpy's {solver} interface takes no start")
         if status.has_solution:
             if not has_values:
                 sol.status, sol.message = Status.ERROR, f"{prob.status} without values"

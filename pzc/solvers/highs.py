@@ -14,7 +14,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from pzc.solvers.base import BackendRefused, SolveOptions, limit_outcome, modules_available
+from pzc.solvers.base import (BackendRefused, SolveOptions, limit_outcome, modules_available,
+                               start_report)
 from pzc.ir import IRModel, Solution, Status, VarKind
 
 _ROWWISE = 2  # HiGHS MatrixFormat::kRowwise
@@ -164,7 +165,7 @@ def set_options(h, options: SolveOptions) -> None:
 class HighsBackend:
     name = "highs"
     description = "direct HiGHS through highspy (MILP, continuous QP; MIQP by outer approximation)"
-    capabilities = frozenset({"integer", "quadratic", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact", "start"})
     requires = ("highspy",)
     default_solver = "highs"
 
@@ -187,12 +188,32 @@ class HighsBackend:
         h = new_highs(options.verbose)
         set_options(h, options)
         pass_ir(h, ir)
+        started = set_start(h, options.start, ir.n_vars)
         t1 = time.perf_counter()
         h.run()
         t2 = time.perf_counter()
         empty_ok = ir.max_violation(np.zeros(ir.n_vars)) == 0.0 if ir.n_vars == 0 else True
-        return read_solution(h, ir.is_mip, ir.n_vars, float(ir.c0), empty_ok,
-                             build_s=t1 - t0, solve_s=t2 - t1)
+        sol = read_solution(h, ir.is_mip, ir.n_vars, float(ir.c0), empty_ok,
+                            build_s=t1 - t0, solve_s=t2 - t1)
+        if started is not None:
+            sol.info["warm_start"] = started
+        return sol
+
+
+def set_start(h, start, n_vars: int) -> dict | None:
+    """Hand a starting solution (values of every column, in the loaded model's column
+    order) to HiGHS (``setSolution``); None without one, else the back end's report."""
+    if start is None:
+        return None
+    import highspy
+
+    x = _f64(start.x)
+    if x.size != n_vars:
+        return start_report(False, f"the start has {x.size} values for {n_vars} columns")
+    status = h.setSolution(n_vars, np.arange(n_vars, dtype=np.int32), x)
+    if status == highspy.HighsStatus.kError:
+        return start_report(False, "HiGHS rejected the start (setSolution)")
+    return start_report(True)
 
 
 def read_solution(h, is_mip: bool, n_vars: int, c0: float, empty_feasible: bool,

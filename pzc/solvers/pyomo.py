@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from pzc.solvers.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
-                                modules_available)
+                                modules_available, start_report)
 from pzc.solvers.highs import MIQP_REFUSAL, canonical_csr, integer_bounds
 from pzc.ir import IRModel, Solution, Status, VarKind
 
@@ -220,7 +220,7 @@ def _mixed_standard_form(model):
 class PyomoBackend:
     name = "pyomo"
     description = "Pyomo ConcreteModel; HiGHS by default, any installed Pyomo solver"
-    capabilities = frozenset({"integer", "quadratic", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact", "start"})
     requires = ("pyomo", "highspy")
     default_solver = "highs"
 
@@ -248,6 +248,7 @@ class PyomoBackend:
             absorb_highs_banner()
         t0 = time.perf_counter()
         model, xs = build_model(ir)
+        started = set_start_values(xs, options.start)
         build_s = time.perf_counter() - t0
         lb, ub, _ = integer_bounds(ir)
         if solver_name == "highs" and not ir.is_quadratic:
@@ -256,6 +257,8 @@ class PyomoBackend:
             sol = self._solve_contrib(solver_name, model, xs, lb, ub, options)
         else:
             sol = self._solve_legacy(solver_name, model, xs, lb, ub, options)
+        if started and "warm_start" not in sol.info:
+            sol.info["warm_start"] = start_report(False, f"Pyomo's {solver_name} interface takes no start")
         sol.build_s += build_s
         sol.solver = solver_name
         if ir.is_mip is False and sol.status == Status.OPTIMAL and sol.bound is None:
@@ -329,12 +332,15 @@ class PyomoBackend:
         set_options(h, options)
         pass_arrays(h, A, row_lo, row_hi, c, c0, col_lb, col_ub, col_int,
                     obj.sense == pyo.maximize, None, model.name)
+        started = _start_in_columns(h, cols, options.start)
         t1 = time.perf_counter()
         h.run()
         t2 = time.perf_counter()
         sol = read_solution(h, bool(col_int.any()), len(cols), c0, True,
                             build_s=t1 - t0, solve_s=t2 - t1)
         sol.info["route"] = "pyomo standard form + highspy"
+        if started is not None:
+            sol.info["warm_start"] = started
         if sol.x is not None:
             pos = {id(v): j for j, v in enumerate(xs)}
             where = np.fromiter((pos[id(v)] for v in cols), dtype=np.int64, count=len(cols))
@@ -412,9 +418,11 @@ class PyomoBackend:
                          (tl, options.time_limit), (th, options.threads)):
             if key is not None and val is not None:
                 opt.options[key] = val
+        warm = options.start is not None and _warm_start_capable(opt)
         t0 = time.perf_counter()
         try:
-            res = opt.solve(model, tee=options.verbose, load_solutions=False)
+            res = opt.solve(model, tee=options.verbose, load_solutions=False,
+                            **({"warmstart": True} if warm else {}))
         except Exception as exc:
             return Solution(Status.ERROR, message=f"{name} via Pyomo failed: {exc}",
                             solve_s=time.perf_counter() - t0)
@@ -425,6 +433,8 @@ class PyomoBackend:
         status, message, limit = _at_limit(status, has_sol, tc)
         sol = Solution(status, message=message, solve_s=solve_s,
                        info={"termination": tc, "route": f"pyomo SolverFactory {name}"})
+        if warm:
+            sol.info["warm_start"] = start_report(True)
         if limit is not None:
             sol.info["limit"] = limit
         if status.has_solution:
@@ -442,6 +452,35 @@ class PyomoBackend:
             except Exception:
                 pass
         return sol
+
+
+def set_start_values(xs, start) -> bool:
+    """The start as the Pyomo variables' values (what a Pyomo warm start hands over)."""
+    if start is None or len(start.x) != len(xs):
+        return False
+    for v, value in zip(xs, np.asarray(start.x, dtype=float).tolist()):
+        v.set_value(value, skip_validation=True)
+    return True
+
+
+def _start_in_columns(h, cols, start) -> dict | None:
+    """The Pyomo variables' start values in the standard form's column order, to HiGHS."""
+    if start is None:
+        return None
+    from pzc.solvers.highs import set_start
+    from pzc.ir import Start
+
+    values = np.array([np.nan if v.value is None else v.value for v in cols], dtype=float)
+    if np.isnan(values).any():
+        return start_report(False, "a column of Pyomo's standard form has no start value")
+    return set_start(h, Start(values, start.source, start.objective), len(cols))
+
+
+def _warm_start_capable(opt) -> bool:
+    try:
+        return bool(opt.warm_start_capable())
+    except Exception:
+        return False
 
 
 def sp_csc(A):
