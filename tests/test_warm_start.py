@@ -20,7 +20,7 @@ from pzc.lower import LoweringOptions, lower
 from pzc.lower.encode import START_TOLERANCE, encode, encode_start
 from pzc.pipeline import report_start, with_start
 from pzc.solvers import SolveOptions, get_backend
-from pzc.solvers.start import PULSE_SEARCH, find_start
+from pzc.solvers.start import MAX_PULSES, PULSE_SEARCH, pulse_search
 
 LEVEL_FORMULATIONS = [LoweringOptions(t, d) for t in ("pairwise", "edgeflow")
                       for d in ("condensed", "sparse")]
@@ -69,7 +69,7 @@ def test_a_start_never_changes_the_optimum_of_a_level_task(seed, three, objectiv
 @pytest.mark.parametrize("formulation", LEVEL_FORMULATIONS, ids=lambda o: f"{o.transitions}-{o.dynamics}")
 def test_the_encoded_pulse_train_is_a_point_of_the_ir_with_its_own_cost(formulation):
     task = random_box_task(np.random.default_rng(7), three_level_graph(), 8, "energy", 2)
-    found = find_start(task)
+    found = pulse_search(task, MAX_PULSES)
     assert found.source == PULSE_SEARCH and found.modes is not None
     lowered = lower(task, formulation)
     start, why = encode_start(lowered, found.modes, found.source, found.objective)
@@ -79,6 +79,27 @@ def test_the_encoded_pulse_train_is_a_point_of_the_ir_with_its_own_cost(formulat
     sol = lowered.invert(replace(get_backend("highs").solve(lowered.ir, task, SolveOptions()),
                                  x=start.x, levels=None, status=Status.FEASIBLE))
     assert list(sol.levels) == list(found.modes)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), three=st.booleans(), limit=st.sampled_from([None, 1, 2]))
+def test_a_few_pulse_train_is_legal_feasible_and_never_below_the_optimum(seed, three, limit):
+    rng = np.random.default_rng(seed)
+    task = random_box_task(rng, three_level_graph() if three else onoff_graph(),
+                           int(rng.integers(4, 8 if three else 11)), "energy", limit)
+    best, _ = brute_force(task)
+    found = pulse_search(task, MAX_PULSES)
+    if best is None:
+        assert found.modes is None
+        return
+    if found.modes is None:
+        return  # the optimum needs more than MAX_PULSES pulses
+    pulses = int(np.sum(np.diff(np.concatenate([[0], found.modes != 0]).astype(int)) == 1))
+    assert pulses <= MAX_PULSES and task.legal(found.modes)
+    assert found.objective == pytest.approx(task.objective_value(found.modes))
+    assert found.objective >= best * (1 - 1e-9)
+    start, why = encode_start(lower(task), found.modes, found.source)
+    assert why == ""
 
 
 @pytest.mark.parametrize("formulation", CIRCUIT_FORMULATIONS, ids=lambda o: f"{o.transitions}-{o.products}")

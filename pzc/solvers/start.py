@@ -41,10 +41,17 @@ import numpy as np
 from pzc.solvers.base import SolveOptions
 from pzc.task.switched import Objective, SwitchedTask
 
-#: trains of one pulse count evaluated at most (in one numpy pass each)
+#: trains of two or more pulses evaluated at most per pulse count (one numpy pass);
+#: beyond it their boundaries come from an evenly spaced subset of the steps
 TRAIN_BUDGET = 400_000
-#: most pulses in a train
+#: most pulses in a train the search can try (:func:`pulse_search`)
 MAX_PULSES = 3
+#: most pulses in the start handed to a MILP. A one-pulse start is optimal whenever
+#: resting misses the box and one charging suffices, and HiGHS then proves it at the
+#: root; a start of two or more chargings left HiGHS slower on most of the thesis 5.2
+#: study's tight instances (it skips the root restart it makes when its own heuristics
+#: find that incumbent: docs/performance.md, "Warm starts"), so none is handed over
+START_MAX_PULSES = 1
 #: cheapest candidates recounted exactly before the search gives up
 VERIFY = 16
 #: a candidate's final signals must lie this fraction of the box width inside the box
@@ -149,8 +156,9 @@ def _grid(N: int, r: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, N, g)).astype(int))
 
 
-def pulse_search(task: SwitchedTask) -> Found:
-    """The cheapest pulse train found that meets every final box (module doc)."""
+def pulse_search(task: SwitchedTask, max_pulses: int = START_MAX_PULSES) -> Found:
+    """The cheapest train of at most ``max_pulses`` pulses found that meets every final
+    box, fewer pulses first (module doc)."""
     base = task.mode_index(task.initial_mode)
     C, C0 = _step_costs(task)
     if not np.isfinite(C[base, base]):
@@ -165,18 +173,15 @@ def pulse_search(task: SwitchedTask) -> Found:
         if resting is not None:
             return resting
     pulses = [m for m in range(len(task.modes)) if m != base and np.isfinite(C[base, m])]
-    for k in range(1, MAX_PULSES + 1):
-        r = 2 * k
-        if comb(N + 1, r) > TRAIN_BUDGET and k > 2:
+    for k in range(1, max_pulses + 1):
+        grid = np.arange(N + 1) if k == 1 else _grid(N, 2 * k)
+        if grid.size < 2 * k:
             break
-        grid = _grid(N, r)
-        if grid.size < r:
-            break
-        trains = grid[_increasing_tuples(grid.size, r)]
-        found = _best_train(task, boxes, P, s_base, C, C0, base, pulses, trains)
+        found = _best_train(task, boxes, P, s_base, C, C0, base, pulses, k, grid)
         if found is not None:
             return found
-    return Found(None, PULSE_SEARCH, why=f"no train of at most {MAX_PULSES} pulses meets the final boxes")
+    return Found(None, PULSE_SEARCH,
+                 why=f"no train of at most {max_pulses} pulse(s) meets the final boxes")
 
 
 def _inside(s: np.ndarray, boxes: _Boxes) -> np.ndarray:
@@ -185,34 +190,65 @@ def _inside(s: np.ndarray, boxes: _Boxes) -> np.ndarray:
     return np.all((s >= (boxes.lo + m)[:, None]) & (s <= (boxes.hi - m)[:, None]), axis=0)
 
 
-def _best_train(task, boxes, P, s_base, C, C0, base, pulses, trains) -> Optional[Found]:
-    """The cheapest train of ``trains`` (boundaries, (K, 2k)) over every pulse mode."""
+def _feasible_trains(boxes: _Boxes, P, s_base, step, k: int, grid: np.ndarray) -> np.ndarray:
+    """Trains of k pulses with boundaries on ``grid`` whose final signals lie inside every
+    box, as boundaries (K, 2k): every increasing tuple of grid points."""
+    if k == 1:
+        return _feasible_pulses(boxes, P, s_base, step, grid)
+    trains = grid[_increasing_tuples(grid.size, 2 * k)]
+    swing = (P[:, trains[:, 1::2]] - P[:, trains[:, 0::2]]).sum(axis=2)  # (R, K)
+    return trains[_inside(s_base[:, None] + step[:, None] * swing, boxes)]
+
+
+def _feasible_pulses(boxes: _Boxes, P, s_base, step, grid: np.ndarray) -> np.ndarray:
+    """One-pulse trains (start, end) inside every box: the matrix of prefix-sum
+    differences P[end] - P[start] against the row whose box is narrowest for its
+    spread, the other rows only at the pairs that survive it."""
+    active = np.flatnonzero(step != 0)
+    margin = INSIDE_MARGIN * (boxes.hi - boxes.lo)
+    lo = (boxes.lo + margin - s_base)  # the swing step·(P[end] - P[start]) must lie in [lo, hi]
+    hi = (boxes.hi - margin - s_base)
+    if np.any((step == 0) & ((lo > 0) | (hi < 0))):  # a row no pulse can move is missed
+        return np.zeros((0, 2), int)
+    if not active.size:
+        a, b = np.triu_indices(grid.size, 1)
+        return np.column_stack([grid[a], grid[b]])
+    spread = np.ptp(P[active][:, grid], axis=1) * np.abs(step[active])
+    first = active[np.argmin((hi[active] - lo[active]) / np.maximum(spread, 1e-300))]
+    Pg = P[first, grid] * step[first]
+    d = Pg[None, :] - Pg[:, None]  # [start, end]
+    a, b = np.nonzero((d >= lo[first]) & (d <= hi[first]))
+    keep = a < b
+    a, b = grid[a[keep]], grid[b[keep]]
+    swing = step[:, None] * (P[:, b] - P[:, a])
+    ok = np.all((swing >= lo[:, None]) & (swing <= hi[:, None]), axis=0)
+    return np.column_stack([a[ok], b[ok]])
+
+
+def _best_train(task, boxes, P, s_base, C, C0, base, pulses, k, grid) -> Optional[Found]:
+    """The cheapest feasible train of k pulses over every pulse mode, recounted."""
     N, V = task.steps, task.mode_values()
-    starts, ends = trains[:, 0::2], trains[:, 1::2]
-    swing = (P[:, ends] - P[:, starts]).sum(axis=2)  # (R, K)
-    lengths = ends - starts
-    n_after = (ends < N).sum(axis=1)
-    base_steps = N - lengths.sum(axis=1)
-    costs, modes, rows = [], [], []
+    costs, modes, kept = [], [], []
     for m in pulses:
         step = V[m, boxes.node] - V[base, boxes.node]  # (R,) volts the pulse adds
-        ok = _inside(s_base[:, None] + step[:, None] * swing, boxes)
-        ok &= _legal_shape(C, base, m, lengths, n_after)
-        idx = np.flatnonzero(ok)
-        costs.append(_train_cost(C, C0, base, m, starts[idx], lengths[idx], n_after[idx],
-                                 base_steps[idx]))
-        modes.append(np.full(idx.size, m))
-        rows.append(idx)
-    cost = np.concatenate(costs) if costs else np.zeros(0)
-    order = np.argsort(cost, kind="stable")[:VERIFY]
-    modes, rows = np.concatenate(modes)[order], np.concatenate(rows)[order] if costs else ([], [])
-    for m, i in zip(modes, rows):
+        trains = _feasible_trains(boxes, P, s_base, step, k, grid)
+        starts, ends = trains[:, 0::2], trains[:, 1::2]
+        lengths, n_after = ends - starts, (ends < N).sum(axis=1)
+        keep = _legal_shape(C, base, m, lengths, n_after)
+        trains, starts, lengths, n_after = trains[keep], starts[keep], lengths[keep], n_after[keep]
+        costs.append(_train_cost(C, C0, base, m, starts, lengths, n_after, N - lengths.sum(axis=1)))
+        modes.append(np.full(len(trains), m))
+        kept.append(trains)
+    if not costs:
+        return None
+    cost, modes, kept = np.concatenate(costs), np.concatenate(modes), np.concatenate(kept)
+    for i in np.argsort(cost, kind="stable")[:VERIFY]:
         seq = np.full(N, base, dtype=int)
-        for a, b in zip(starts[i], ends[i]):
-            seq[a:b] = m
-        found = _verified(task, boxes, V, seq)
-        if found is not None:
-            return found
+        for a, b in zip(kept[i, 0::2], kept[i, 1::2]):
+            seq[a:b] = modes[i]
+        verified = _verified(task, boxes, V, seq)
+        if verified is not None:
+            return verified
     return None
 
 
@@ -241,10 +277,12 @@ def _train_cost(C, C0, base, m, starts, lengths, n_after, base_steps) -> np.ndar
 
 
 def _verified(task: SwitchedTask, boxes: _Boxes, V: np.ndarray, seq: np.ndarray) -> Optional[Found]:
-    """The sequence as a Found when it is legal on the mode graph and the guards, within
+    """The sequence as a Found when it is legal on the guards (trains follow the mode
+    graph by construction; the IR check of the encoded start sees every row), within
     the charge limit and inside every final box (signals summed step by step, eq 2.7, not
     from the prefix sums)."""
-    if not task.legal(seq):
+    guarded = any(mode.G.size for mode in task.modes)  # trains follow the graph's edges
+    if guarded and not task.legal(seq):
         return None
     if task.charge_limit is not None and task.sequence_cost(seq)["charges"] > task.charge_limit:
         return None
