@@ -38,6 +38,7 @@ import sys
 import time
 import tracemalloc
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Optional
 
@@ -143,15 +144,24 @@ class Run:
 
 
 # -------------------------------------------------------- the hand-written reference
-def reference_plant(Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Resample the 0.1 ms model to Ts: continuous equivalent by the matrix logarithm of
-    the ZOH block matrix [[A, B], [0, 1]], then its exponential at Ts (exact ZOH)."""
+@lru_cache(maxsize=1)
+def continuous_model() -> np.ndarray:
+    """The continuous equivalent of the 0.1 ms model, computed once per process (a hand
+    modeller keeps it; scipy.linalg.logm costs 45-90 ms): the matrix logarithm of the ZOH
+    block matrix [[A, B], [0, 1]], per 0.1 ms."""
     M = np.zeros((3, 3))
     M[:2, :2], M[:2, 2], M[2, 2] = A_GIVEN, B_GIVEN, 1.0
+    L = np.real(scipy.linalg.logm(M))
+    L.setflags(write=False)
+    return L
+
+
+def reference_plant(Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample the 0.1 ms model to Ts: the exponential of the cached continuous model
+    at Ts (exact ZOH)."""
     if abs(Ts - SAMPLE_GIVEN) <= 1e-12 * SAMPLE_GIVEN:
         return A_GIVEN.copy(), B_GIVEN.copy()
-    L = np.real(scipy.linalg.logm(M)) * (Ts / SAMPLE_GIVEN)
-    E = scipy.linalg.expm(L)
+    E = scipy.linalg.expm(continuous_model() * (Ts / SAMPLE_GIVEN))
     return E[:2, :2], E[:2, 2]
 
 
@@ -183,12 +193,13 @@ def reference_model(inst: Instance):
     return c, Am, lo, hi, integrality
 
 
-def solve_reference(inst: Instance, time_limit: float) -> Run:
+def solve_reference(inst: Instance, time_limit: float, quiet: bool = True) -> Run:
     import highspy
 
-    from pzc.solvers.quiet import absorb_highs_banner  # only keeps the banner off stdout
+    if quiet:  # in process: keep HiGHS's banner off stdout (a child's stdout is a file)
+        from pzc.solvers.quiet import absorb_highs_banner
 
-    absorb_highs_banner()
+        absorb_highs_banner()
     t0 = time.perf_counter()
     c, Am, lo, hi, integrality = reference_model(inst)
     n, m = c.size, lo.size
@@ -251,7 +262,8 @@ def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
 
     lowering = lowering or LoweringOptions()
     src = inst.spec_text()
-    options = SolveOptions(time_limit=time_limit)
+    label, (backend, warm) = backend, backend_variant(backend)
+    options = SolveOptions(time_limit=time_limit, warm_start=warm)
     t0 = time.perf_counter()
     try:
         spec = api.loads(src)
@@ -259,23 +271,34 @@ def run_pzc(inst: Instance, backend: str, time_limit: float, repeats: int = 3,
         sol, levels = api.solve(compiled, backend, options)
         result = api.finish(compiled, backend, sol, levels, diagnose=False)
     except BackendRefused as exc:
-        return Run(backend, "refused", message=str(exc).split(".")[0])
+        return Run(label, "refused", message=str(exc).split(".")[0])
     except BackendUnavailable as exc:
-        return Run(backend, "unavailable", message=str(exc))
+        return Run(label, "unavailable", message=str(exc))
     e2e = time.perf_counter() - t0
     status = result.status
     if sol.status.value == "feasible" and "time limit" in sol.message:
         status = "timeout"
     elif sol.status.value == "time-limit":
         status = "timeout-nosol"
-    run = Run(backend, status, objective_J=result.energy_J, charges=result.charges,
+    run = Run(label, status, objective_J=result.energy_J, charges=result.charges,
               parse_s=spec.parse_s, compile_s=compiled.compile_s, build_s=sol.build_s,
               solve_s=sol.solve_s, e2e_s=e2e, nodes=sol.nodes, message=sol.message)
     run.extra["checked"] = result.checked
+    if "warm_start" in sol.info:
+        start = sol.info["warm_start"]
+        run.extra["warm_start"] = {k: start.get(k) for k in ("source", "objective", "accepted", "search_s")}
     if repeats > 1:  # steady-state front-end cost, from repeats of the cheap part only
         run.parse_s, run.compile_s = median_front_end(src, repeats, lowering)
         run.extra["parse_first_s"], run.extra["compile_first_s"] = spec.parse_s, compiled.compile_s
     return run
+
+
+def backend_variant(label: str) -> tuple[str, bool]:
+    """("highs", True) for "highs"; ("highs", False) for "highs:cold" (no warm start)."""
+    name, _, variant = label.partition(":")
+    if variant not in ("", "cold"):
+        raise SystemExit(f"unknown back-end variant {label!r} (NAME or NAME:cold)")
+    return name, variant != "cold"
 
 
 def compare(run: Run, ref: Run) -> Optional[bool]:
@@ -314,6 +337,97 @@ def peak_python_memory(inst: Instance, backend: str, time_limit: float) -> Optio
 def maxrss_mib() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return r / 2**20 if sys.platform == "darwin" else r / 1024
+
+
+# ------------------------------------------------------------ whole processes
+#: a small Python process that forks the measured command and reports the kernel's
+#: accounting of it (os.wait4). Forked from this small launcher, not from the benchmark
+#: itself, so the child's peak RSS is its own: Linux keeps a process's RSS high-water
+#: mark across exec, and a child forked from this large process would start with it.
+_LAUNCHER = """
+import json, os, sys, time
+t0 = time.perf_counter()
+pid = os.fork()
+if pid == 0:
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    os.execv(sys.argv[1], sys.argv[1:])
+_, status, usage = os.wait4(pid, 0)
+print(json.dumps({"cpu_s": usage.ru_utime + usage.ru_stime, "wall_s": time.perf_counter() - t0,
+                  "maxrss_kib": usage.ru_maxrss, "exit": os.waitstatus_to_exitcode(status)}))
+"""
+
+
+def run_process(argv: list[str]) -> dict:
+    """Run ``argv`` as a process: its CPU seconds (user + sys) and peak resident memory
+    from the kernel's accounting of the finished process, its wall seconds and exit code
+    (Linux; ``_LAUNCHER``)."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", _LAUNCHER, *argv], capture_output=True,
+                          text=True, cwd=ROOT, check=True)
+    out = json.loads(done.stdout)
+    return {"cpu_s": out["cpu_s"], "wall_s": out["wall_s"], "maxrss_mib": out["maxrss_kib"] / 1024,
+            "exit": out["exit"]}
+
+
+def pzc_command() -> str:
+    """The ``pzc`` console script of this interpreter's environment."""
+    import shutil
+
+    here = Path(sys.executable).with_name("pzc")
+    return str(here) if here.exists() else (shutil.which("pzc") or "pzc")
+
+
+def process_commands(inst: Instance, backends, time_limit: float, spec_path: Path) -> dict:
+    """label -> argv: the reference as a process (this file, numpy/scipy/highspy only)
+    and ``pzc compile --json`` per back end on the same instance."""
+    cmds = {"reference": [sys.executable, str(Path(__file__).resolve()), "--reference-process",
+                          f"{inst.N},{inst.angle},{inst.tolerance}", "--time-limit", str(time_limit)]}
+    for b in backends:
+        name, warm = backend_variant(b)
+        cmds[b] = ([pzc_command(), "compile", "--json", str(spec_path), "--backend",
+                    name, "--time-limit", str(time_limit)] + ([] if warm else ["--no-warm-start"]))
+    return cmds
+
+
+def process_study(insts, backends, time_limit: float, repeats: int) -> list[dict]:
+    """Whole-process CPU, wall and peak RSS, medians over ``repeats`` runs taken in turn
+    (reference, back end, reference, ...), with each back end's ratio to the reference."""
+    import tempfile
+
+    rows = []
+    for inst in insts:
+        with tempfile.NamedTemporaryFile("w", suffix=".pzs", delete=False) as f:
+            f.write(inst.spec_text())
+        cmds = process_commands(inst, backends, time_limit, Path(f.name))
+        runs = {label: [] for label in cmds}
+        for _ in range(repeats):
+            for label, argv in cmds.items():
+                runs[label].append(run_process(argv))
+        Path(f.name).unlink()
+        med = {label: {k: statistics.median(r[k] for r in rs) for k in ("cpu_s", "wall_s", "maxrss_mib")}
+               | {"exit": max(r["exit"] for r in rs)} for label, rs in runs.items()}
+        ref = med["reference"]
+        for label, m in med.items():
+            rows.append({"instance": inst.name, "command": label, **m,
+                         "cpu_ratio": m["cpu_s"] / ref["cpu_s"], "rss_ratio": m["maxrss_mib"] / ref["maxrss_mib"]})
+    return rows
+
+
+def reference_process(argv: list[str]) -> int:
+    """``--reference-process N,angle,tolerance [--time-limit S]``: solve one instance with
+    the hand-written reference alone, in a process that imports no pzc, and print its
+    charges and status as JSON."""
+    p = argparse.ArgumentParser()
+    p.add_argument("--reference-process", required=True)
+    p.add_argument("--time-limit", type=float, default=60.0)
+    args = p.parse_args(argv)
+    N, angle, tol = args.reference_process.split(",")
+    run = solve_reference(Instance(int(N), float(angle), tol), args.time_limit, quiet=False)
+    print(json.dumps({"status": run.status, "charges": run.charges, "objective_J": run.objective_J}))
+    return 0 if run.status == "optimal" else 1
 
 
 # ---------------------------------------------------------------------- the study
@@ -378,13 +492,40 @@ def summarise(records, backends) -> list[dict]:
                 "build_s": sum(x["build_s"] for x in runs),
                 "solve_s": solve, "e2e_s": e2e,
                 "ratio": e2e / ref_sub if ref_sub > 0 else None,
-                "median_ratio": statistics.median(
-                    x["e2e_s"] / r["reference"]["e2e_s"] for x, r in zip(runs, solved)),
+                **ratio_spread([x["e2e_s"] / r["reference"]["e2e_s"] for x, r in zip(runs, solved)]),
                 "front_frac": front / solve if solve > 0 else None,
                 "nodes": sum(x["nodes"] or 0 for x in runs),
                 "timeouts": sum(x["status"].startswith("timeout") for x in runs),
                 "disagree": sum(x["agrees"] is False for x in runs),
             })
+    return out
+
+
+def ratio_spread(ratios: list[float]) -> dict:
+    """Per-instance ratios (back end e2e / reference e2e): min, median, max and geometric
+    mean. Single instances are branch-and-bound luck; the spread says how much."""
+    r = np.asarray(ratios, float)
+    return {"min_ratio": float(r.min()), "median_ratio": float(np.median(r)),
+            "max_ratio": float(r.max()), "geomean_ratio": float(np.exp(np.mean(np.log(r))))}
+
+
+def distributions(records, backends) -> list[dict]:
+    """Per back end over every instance it solved: the sum ratio beside the per-instance
+    ratio distribution (quartiles), and how often it was faster than the reference."""
+    out = []
+    for b in backends:
+        pairs = [(r["runs"][b]["e2e_s"], r["reference"]["e2e_s"]) for r in records
+                 if r["runs"][b]["status"] not in ("refused", "unavailable")]
+        if not pairs:
+            continue
+        mine, ref = np.array(pairs).T
+        ratio = mine / ref
+        q = np.quantile(ratio, [0.0, 0.25, 0.5, 0.75, 1.0])
+        out.append({"backend": b, "n": int(ratio.size), "sum_s": float(mine.sum()),
+                    "reference_sum_s": float(ref.sum()), "sum_ratio": float(mine.sum() / ref.sum()),
+                    "quantiles": [float(v) for v in q],
+                    "geomean_ratio": float(np.exp(np.mean(np.log(ratio)))),
+                    "faster": int(np.sum(ratio < 1.0))})
     return out
 
 
@@ -401,8 +542,8 @@ def print_tables(records, summary, backends, memory, console=None) -> None:
     console = console or Console()
     table = Table(title="on-off scaling (sums over the angles of each row; ratio = e2e / reference e2e)")
     for col in ("tol", "N", "back end", "inst", "parse s", "compile s", "build s", "solve s",
-                "e2e s", "ratio", "median ratio", "(parse+compile)/solve", "nodes", "timeouts",
-                "disagree"):
+                "e2e s", "ratio", "per inst. min/med/max", "(parse+compile)/solve", "nodes",
+                "timeouts", "disagree"):
         table.add_column(col, justify="right")
     for s in summary:
         if s.get("n", 0) == 0:
@@ -413,7 +554,7 @@ def print_tables(records, summary, backends, memory, console=None) -> None:
             s["tolerance"], str(s["N"]), s["backend"], str(s["n"]),
             _fmt(s["parse_s"], ".4f"), _fmt(s["compile_s"], ".4f"), _fmt(s["build_s"], ".4f"),
             _fmt(s["solve_s"]), _fmt(s["e2e_s"]), _fmt(s["ratio"], ".2f"),
-            _fmt(s.get("median_ratio"), ".2f"),
+            "/".join(_fmt(s.get(k), ".2f") for k in ("min_ratio", "median_ratio", "max_ratio")),
             _fmt(None if s["front_frac"] is None else 100 * s["front_frac"], ".2f") + ("%" if s["front_frac"] is not None else ""),
             str(s["nodes"]), str(s["timeouts"]), f"{flag}{s['disagree']}",
         )
@@ -437,6 +578,16 @@ def print_tables(records, summary, backends, memory, console=None) -> None:
         detail.add_row(r["name"], *cells)
     console.print(detail)
 
+    spread = Table(title="per back end over all instances: sum ratio and per-instance e2e ratios")
+    for col in ("back end", "inst", "Σ e2e s", "Σ ref s", "sum ratio", "min", "q1", "median",
+                "q3", "max", "geomean", "faster than ref"):
+        spread.add_column(col, justify="right")
+    for d in distributions(records, backends):
+        spread.add_row(d["backend"], str(d["n"]), _fmt(d["sum_s"]), _fmt(d["reference_sum_s"]),
+                       _fmt(d["sum_ratio"], ".2f"), *(_fmt(v, ".2f") for v in d["quantiles"]),
+                       _fmt(d["geomean_ratio"], ".2f"), f"{d['faster']}/{d['n']}")
+    console.print(spread)
+
     if memory:
         mem = Table(title="peak memory")
         mem.add_column("instance")
@@ -446,6 +597,20 @@ def print_tables(records, summary, backends, memory, console=None) -> None:
             mem.add_row(name, b, _fmt(v, ".1f"))
         console.print(mem)
         console.print(f"process ru_maxrss at the end: {memory['maxrss_mib']:.1f} MiB")
+
+
+def print_processes(rows, console) -> None:
+    from rich.table import Table
+
+    table = Table(title="whole processes (medians; ratio = back end / reference process)")
+    for col in ("instance", "command", "CPU s", "wall s", "peak RSS MiB", "CPU ratio",
+                "RSS ratio", "exit"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r["instance"], r["command"], _fmt(r["cpu_s"]), _fmt(r["wall_s"]),
+                      _fmt(r["maxrss_mib"], ".1f"), _fmt(r["cpu_ratio"], ".2f"),
+                      _fmt(r["rss_ratio"], ".2f"), str(r["exit"]))
+    console.print(table)
 
 
 def main(argv=None, console=None) -> dict:
@@ -459,6 +624,9 @@ def main(argv=None, console=None) -> dict:
     p.add_argument("--repeats", type=int, default=5, help="repeats of parse + compile (median)")
     p.add_argument("--no-memory", action="store_true", help="skip the tracemalloc runs")
     p.add_argument("--json", default=None, help="also write all records to this file")
+    p.add_argument("--processes", type=int, default=0, metavar="K",
+                   help="also time whole processes (the reference vs `pzc compile --json`), "
+                        "K runs each, on the smallest and largest N of both boxes (0: off)")
     args = p.parse_args(argv)
 
     steps = (20, 40) if args.quick else STEPS
@@ -493,11 +661,18 @@ def main(argv=None, console=None) -> dict:
         for b in backends:
             tm[(big.name, b)] = peak_python_memory(big, b, args.time_limit)
         memory = {"tracemalloc": tm, "maxrss_mib": maxrss_mib()}
+    processes = None
+    if args.processes:
+        picks = [Instance(N, angles[0], t) for t in tolerances for N in sorted({min(steps), max(steps)})]
+        processes = process_study(picks, backends, args.time_limit, args.processes)
     print_tables(records, summary, backends, memory, console)
+    if processes:
+        print_processes(processes, console)
     disagreements = sum(s.get("disagree", 0) for s in summary)
     if disagreements:
         console.print(f"[red]{disagreements} objective disagreement(s) with the reference")
     out = {"records": records, "summary": summary, "disagreements": disagreements,
+           "distributions": distributions(records, backends), "processes": processes,
            "memory": None if memory is None else {
                "tracemalloc_mib": {f"{k[0]}/{k[1]}": v for k, v in memory["tracemalloc"].items()},
                "maxrss_mib": memory["maxrss_mib"]}}
@@ -507,5 +682,7 @@ def main(argv=None, console=None) -> dict:
 
 
 if __name__ == "__main__":
+    if "--reference-process" in sys.argv[1:]:
+        sys.exit(reference_process(sys.argv[1:]))
     result = main()
     sys.exit(1 if result["disagreements"] else 0)

@@ -70,7 +70,8 @@ def cmd_compile(args) -> int:
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
-                           certify=not args.no_certify, reference=not args.no_reference)
+                           certify=not args.no_certify, reference=not args.no_reference,
+                           warm_start=not args.no_warm_start)
     spec = api.load(args.spec)
     if api.pick_task(spec, args.task).robust is not None and not args.emit:
         return _compile_robust(args, spec, lowering, options)

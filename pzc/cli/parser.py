@@ -44,6 +44,8 @@ def _compile(sub) -> None:
                    "M = Vmax as in eq 3.19)")
     c.add_argument("--no-certify", action="store_true",
                    help="mode circuits: skip the exact DP certificate")
+    c.add_argument("--no-warm-start", action="store_true",
+                   help="MILP back ends: no starting solution (pulse search, DP incumbent)")
     c.add_argument("--no-reference", action="store_true",
                    help="--backend osqp: skip the exact reference solve behind its optimality gap")
     c.add_argument("--dynamics", choices=["condensed", "sparse"], default="condensed")
