@@ -157,3 +157,10 @@ def test_no_start_is_looked_for_when_the_solver_takes_none():
     task = random_box_task(np.random.default_rng(5), onoff_graph(), 8, "energy")
     options, report = with_start(task, lower(task), get_backend("cvxpy"), SolveOptions())
     assert report is None and options.start is None
+
+
+def test_no_warm_start_switches_the_search_off():
+    code, out, _ = run_cli("compile", "examples/brief.pzs", "--json", "--no-warm-start")
+    assert code == 0
+    result = json.loads(out)
+    assert "warm_start" not in result["solver_info"] and "start_s" not in result["timings"]
