@@ -15,12 +15,14 @@ with the prefix sums P[:, t] = Σ_{k<t} Φ[:, k] a train's final signals are
 
     s = s_β + (V_π - V_β) · Σ_i (P[:, t(2i+1)] - P[:, t(2i)]),
 
-a difference of prefix sums: every train of one and two pulses (three on short
-horizons) is evaluated with numpy at once, the ones inside every final box are ranked
-by their cost (the step costs of the mode graph, eq 2.5-2.6) and the cheapest that
-passes the exact recount (:meth:`SwitchedTask.legal`, the charge limit, the final
-boxes) is the start. Beyond ``TRAIN_BUDGET`` trains the boundaries of the longer trains
-are taken from an evenly spaced subset of the steps.
+a difference of prefix sums. One pulse: every (start, end) pair is an entry of the
+difference matrix P[end] - P[start], filtered with numpy at once; trains of two or three
+pulses (``max_pulses``) are evaluated as every increasing tuple of boundaries (beyond
+``TRAIN_BUDGET`` trains on an evenly spaced subset of the steps). The trains inside
+every final box are ranked by their cost (the step costs of the mode graph, eqs 2.5-2.6)
+and the cheapest that passes the recount (guards, the charge limit, the final boxes
+summed step by step) is the start. The MILP gets one-pulse starts only
+(``START_MAX_PULSES``).
 
 Circuits with a continuous state (Case 2): the circuit DP's first incumbent, one pass of
 its beam search (:mod:`pzc.solvers.dp_circuit`), or the DP's own answer when the
