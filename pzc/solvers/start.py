@@ -296,20 +296,23 @@ def _verified(task: SwitchedTask, boxes: _Boxes, V: np.ndarray, seq: np.ndarray)
 
 # ------------------------------------------------------------------ circuits (Case 2)
 def circuit_incumbent(task: SwitchedTask, options: SolveOptions) -> Found:
-    """The circuit DP's first incumbent: one pass of its beam search, ranked by the
-    objective bound (:func:`pzc.solvers.dp_circuit.solve_circuit` runs the same pass
-    first and proves or improves it)."""
+    """The circuit DP's first incumbent: one pass of its beam search ranked by the
+    objective bound, then, when that finds nothing, its beams ranked by the feasibility
+    margin alone (:func:`pzc.solvers.dp_circuit.solve_circuit` runs the same passes
+    first and proves or improves their answer), within INCUMBENT_MAX_EXPANDED children."""
     from pzc.solvers import dp_circuit
 
     if not dp_circuit.accepts(task):
         return Found(None, DP_INCUMBENT, why=f"the circuit DP does not take objective {task.objective}")
     search = dp_circuit._Search(task, options, dp_circuit.DEFAULT_MAX_STATES,
                                 INCUMBENT_MAX_EXPANDED, time.perf_counter())
+    passes = [(dp_circuit.BEAM_WIDTHS[0], False)] + [(w, True) for w in dp_circuit.FEASIBILITY_BEAM_WIDTHS]
     try:
-        value, seq = search.run(None, beam=dp_circuit.BEAM_WIDTHS[0], feasible_only=False)
+        for width, feasible_only in passes:
+            _, seq = search.run(None, beam=width, feasible_only=feasible_only)
+            if seq is not None:
+                seq = np.asarray(seq, dtype=int)
+                return Found(seq, DP_INCUMBENT, task.objective_value(seq))
     except dp_circuit._Refused as exc:
-        return Found(None, DP_INCUMBENT, why=f"the DP's incumbent pass stopped: {exc}")
-    if seq is None:
-        return Found(None, DP_INCUMBENT, why="the DP's beam pass found no sequence inside the final boxes")
-    seq = np.asarray(seq, dtype=int)
-    return Found(seq, DP_INCUMBENT, task.objective_value(seq))
+        return Found(None, DP_INCUMBENT, why=f"the DP's incumbent passes stopped: {exc}")
+    return Found(None, DP_INCUMBENT, why="the DP's beam passes found no sequence inside the final boxes")
