@@ -137,13 +137,15 @@ def _slow_machine(monkeypatch, seconds_per_solve: float) -> None:
 
 
 def test_sim_infimum_bracket_is_the_same_on_a_slow_machine(spec, monkeypatch):
-    """0.03 rad is the infimum (pure gain corner): infeasible in round 3 and the least
-    tolerance scale lies in (1, 2^(1/256)] = (1, 1.0027], the bracket an idle machine
-    gets, also when every solve takes a minute: what decides it is the verdicts and a
-    node budget, not a clock."""
+    """0.03 rad is the infimum (pure gain corner): infeasible in round 3 or 4 and the
+    least tolerance scale lies in (1, 2^(1/256)] = (1, 1.0027], the bracket an idle
+    machine gets, also when every solve takes a minute: what decides it is the verdicts
+    and a node budget, not a clock. (The first round has tied optima; HiGHS started from
+    the one-pulse warm start returns another one than without, and the loop needs a
+    round more to the same verdict.)"""
     _slow_machine(monkeypatch, 60.0)
     out = run_robust(spec, spec.tasks["sim_infimum"])
-    assert out.status == "infeasible" and len(out.rounds) == 3
+    assert out.status == "infeasible" and len(out.rounds) in (3, 4)
     assert out.bracket.infeasible_at == 1.0
     assert out.bracket.feasible_at == pytest.approx(2 ** (1 / 256), rel=1e-12)
     assert out.tolerance_scale == out.bracket.feasible_at
