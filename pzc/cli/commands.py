@@ -64,7 +64,8 @@ def cmd_compile(args) -> int:
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
-                           certify=not args.no_certify, reference=not args.no_reference)
+                           certify=not args.no_certify, reference=not args.no_reference,
+                           warm_start=not args.no_warm_start)
     with stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
         done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit)
     if args.plot:

@@ -51,6 +51,7 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--products", choices=["hull", "bigm", "naive"], default="hull", help="mode circuits: products "
           "w·c (hull, big-M from derived bounds, or M = Vmax as in eq 3.19)"),
         flag("--no-certify", "mode circuits: skip the exact DP certificate"),
+        flag("--no-warm-start", "MILP back ends: no starting solution (pulse search, DP incumbent)"),
         flag("--no-reference", "--backend osqp: skip the exact reference solve behind its optimality gap"),
         DYNAMICS, flag("--no-scaling", "solve the raw SI model"),
         flag("--verbose", "show the solver log (on stderr with --json)")]),

@@ -26,12 +26,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from pzc.solvers.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
-                                modules_available)
+                                modules_available, start_report)
 from pzc.solvers.highs import MIQP_REFUSAL, canonical_csr, integer_bounds
 from pzc.ir import IRModel, Solution, Status
 
 LIMIT = "limit"  # FEASIBLE when the solver holds a solution, else TIME_LIMIT or UNKNOWN
 _HIGHS_SOLUTION_FEASIBLE = 2  # HiGHS kSolutionStatusFeasible
+#: cvxpy solvers that start from the variables' values with ``warm_start=True`` (cvxpy's
+#: HIGHS interface starts only from its own previous solve, so it gets no start)
+VALUE_WARM_START = ("GUROBI", "XPRESS")
 
 # cvxpy status string -> (pzc status, message)
 STATUS_TABLE: dict[str, tuple[object, str]] = {
@@ -100,13 +103,14 @@ def _mi_capable(cp, solver: str, quadratic: bool) -> bool:
     return solver in defines.MI_SOLVERS
 
 
-def build_problem(ir: IRModel, parametric: bool = False):
+def build_problem(ir: IRModel, parametric: bool = False, start=None):
     """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve.
 
     ``parametric``: the column bounds and the row bounds are ``cp.Parameter``s (the
     problem is DPP, so cvxpy canonicalises it once and a re-solve with new values only
     refills the solver's data: :func:`reusable_problem`); ``values.parameters`` then holds
-    them in the order of :func:`_bound_values`."""
+    them in the order of :func:`_bound_values`. ``start`` (a :class:`pzc.ir.Start`)
+    becomes the variables' values (a warm start)."""
     import cvxpy as cp
 
     n = ir.n_vars
@@ -134,6 +138,8 @@ def build_problem(ir: IRModel, parametric: bool = False):
     for idx, attrs in groups:
         if idx.size:
             var = cp.Variable(idx.size, bounds=[bound(), bound()], **attrs)
+            if start is not None:
+                var.value = np.asarray(start.x, float)[idx]
             parts.append((idx, var, A[:, idx].tocsr()))
 
     def linear(rows: np.ndarray, sign: np.ndarray | None = None):
@@ -277,12 +283,16 @@ def _installed_solvers() -> tuple:
 class CvxpyBackend:
     name = "cvxpy"
     description = "cvxpy with sparse matrix constraints; HiGHS by default, any installed solver"
-    capabilities = frozenset({"integer", "quadratic", "exact"})
+    capabilities = frozenset({"integer", "quadratic", "exact", "start"})
     requires = ("cvxpy", "highspy")
     default_solver = "HIGHS"
 
     def available(self) -> bool:
         return modules_available(self.requires)
+
+    def takes_start(self, options: SolveOptions) -> bool:
+        """Does the chosen solver start from the variables' values?"""
+        return (options.solver or self.default_solver).upper() in VALUE_WARM_START
 
     def solve(self, ir: IRModel, task=None, options: SolveOptions = SolveOptions()) -> Solution:
         import cvxpy as cp
@@ -314,17 +324,21 @@ class CvxpyBackend:
 
             absorb_highs_banner()
 
+        warm = options.start is not None and solver in VALUE_WARM_START
         t0 = time.perf_counter()
-        prob, values, parametric = reusable_problem(ir)
+        if warm:  # a start is this model's own: a fresh problem carries it
+            (prob, values), parametric = build_problem(ir, start=options.start), False
+        else:
+            prob, values, parametric = reusable_problem(ir)
         t1 = time.perf_counter()
         try:
             with warnings.catch_warnings():  # the status below says it, with the reason
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                # warm_start=False: a reused problem would otherwise hand HiGHS the previous
-                # re-solve's answer (cvxpy's solver cache), and the search would differ
-                # from a fresh solve's
+                # warm_start only with a start of our own: a reused problem would otherwise
+                # hand HiGHS the previous re-solve's answer (cvxpy's solver cache), and the
+                # search would differ from a fresh solve's
                 prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=not parametric,
-                           warm_start=False, **_solver_kwargs(solver, options))
+                           warm_start=warm, **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",
@@ -350,6 +364,9 @@ class CvxpyBackend:
             sol.info["limit"] = limit
         if parametric:  # a re-solve: new parameter values, no new canonicalisation
             sol.info["reused_problem"] = True
+        if options.start is not None:
+            sol.info["warm_start"] = start_report(warm, "" if warm else
+                                                  f"cvxpy's {solver} interface takes no start")
         if status.has_solution:
             if not has_values:
                 sol.status, sol.message = Status.ERROR, f"{prob.status} without values"
