@@ -151,8 +151,20 @@ def solve(compiled: Compiled, backend: str = "highs",
     the decoded mode sequence (level indices on a level circuit).
 
     Where :func:`pzc.certify.wanted` asks for it, the Solution's ``info["certificate"]``
-    says which solver proved optimality (see :mod:`pzc.certify`)."""
+    says which solver proved optimality (see :mod:`pzc.certify`). The solver libraries'
+    banners, logs and warnings stay off the terminal (``pzc.solvers.quiet``); their
+    warnings about this answer are in ``info["warnings"]``."""
+    from pzc.solvers.quiet import solver_output_captured
+
     be = get_backend(backend)
+    with solver_output_captured() as warned:
+        sol, sequence = _solve_routed(compiled, be, backend, options)
+    if warned:
+        sol.info["warnings"] = sol.info.get("warnings", []) + warned
+    return sol, sequence
+
+
+def _solve_routed(compiled: Compiled, be, backend: str, options: SolveOptions):
     if not certify.wanted(compiled.switched):
         return _solve_alone(compiled, be, options)
     sol, sequence, cert = _solve_certified(compiled, be, backend, options)

@@ -22,9 +22,12 @@ def main(argv: list[str] | None = None) -> int:
     from pzc.cli.parser import make_parser
     from pzc.solvers.base import BackendRefused, BackendUnavailable
 
+    from pzc.solvers.quiet import show_solver_output
+
     argv, args = list(sys.argv[1:] if argv is None else argv), None
-    try:  # --debug is accepted anywhere on the line
-        args = make_parser().parse_args([a for a in argv if a != "--debug"])
+    show_solver_output(bool({"-v", "--solver-log", "--verbose"} & set(argv)))  # solver banners, logs
+    try:  # --debug, -v and --solver-log are accepted anywhere on the line
+        args = make_parser().parse_args([a for a in argv if a not in ("--debug", "-v", "--solver-log")])
         return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)

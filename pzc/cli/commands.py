@@ -4,7 +4,6 @@ errors). The decisions and the computations are in the modules each command call
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 from pathlib import Path
 
@@ -28,7 +27,9 @@ def stdout_guard(enabled: bool = True):
 
 
 def print_json(document) -> None:
-    sys.stdout.write(json.dumps(document, indent=2, default=float) + "\n")
+    from pzc.report.strict_json import dumps
+
+    sys.stdout.write(dumps(document) + "\n")
 
 
 def cmd_check(args) -> int:
@@ -69,7 +70,9 @@ def cmd_compile(args) -> int:
     from pzc.solvers import SolveOptions
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
+    from pzc.solvers.quiet import solver_output_shown
+
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=solver_output_shown(),
                            certify=not args.no_certify, reference=not args.no_reference)
     spec = api.load(args.spec)
     if api.pick_task(spec, args.task).robust is not None and not args.emit:

@@ -19,6 +19,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true",
                    help="show the Python traceback of an internal error (exit code 3); "
                    "accepted anywhere on the line")
+    p.add_argument("-v", "--solver-log", action="store_true", help="show the solver libraries' "
+                   "banners, logs and warnings on stderr (default: captured; accuracy warnings in the "
+                   "report); accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     for add in (_compile, _check, _explain, _graph, _lqr, _sweep, _power, _gait, _schedule, _simulate):
         add(sub)

@@ -8,7 +8,6 @@ recount and the :class:`Lowering` summary as data (``pzc.pipeline.finish``).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from typing import Optional
 
@@ -61,25 +60,22 @@ class Result:
     error_terms: dict = field(default_factory=dict)
     # robust tasks (thesis Fig 2.8): rounds, worst-case systems, Monte Carlo (pzc.analysis.robust.report)
     robust: Optional[dict] = None
+    # what the solver libraries warned about this answer: [{source, message}] (pzc.solvers.quiet)
+    warnings: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent, default=_jsonable)
+        """Strict JSON (pzc.report.strict_json: no Infinity/NaN, ``null`` with a reason)."""
+        from pzc.report.strict_json import dumps
+
+        return dumps(self.to_dict(), indent=indent)
 
     @property
     def ok(self) -> bool:
         robust_ok = self.robust is None or self.robust["status"] == "robust"
         return self.status in (Status.OPTIMAL.value, Status.FEASIBLE.value) and self.checked and robust_ok
-
-
-def _jsonable(v):
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    raise TypeError(f"not JSON serialisable: {type(v)}")
 
 
 def _status(sol: Solution, check) -> str:
@@ -188,9 +184,19 @@ def build_result(task: SwitchedTask, backend: str, sol: Solution, sequence, chec
         metrics=_metrics(task, checked) if has else {},
         certificate=_certificate(sol.info.get("certificate")), bounds=lowering.bounds,
         objective_name=_objective_name(task),
-        solver_info=plain_info({k: v for k, v in sol.info.items() if k != "certificate"}),
+        solver_info=_solver_info(sol),
         error_terms=error_terms(task, checked.final if has else None),
+        warnings=list(sol.info.get("warnings", [])),
     )
+
+
+def _solver_info(sol: Solution) -> dict:
+    """What the back end reports, as data; a MIP gap without an incumbent (HiGHS reports
+    +inf) says why it has no value (strict JSON writes it as null, pzc.report.strict_json)."""
+    info = plain_info({k: v for k, v in sol.info.items() if k not in ("certificate", "warnings")})
+    if "mip_gap" in info and not np.isfinite(info["mip_gap"]):
+        info["mip_gap_reason"] = "no gap: the solver found no feasible solution to measure it from"
+    return info
 
 
 def _signals(task: SwitchedTask) -> tuple[list, list, dict]:

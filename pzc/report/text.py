@@ -73,6 +73,7 @@ def render_text(result: Result) -> str:
         lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
     if result.diagnosis:
         lines.append(render_diagnosis(result.diagnosis))
+    lines += [f"  warning ({w['source']}): {w['message']}" for w in result.warnings]
     t = result.timings
     lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
                  f" solve {t.get('solve_s', 0):.3f} s"

@@ -10,7 +10,6 @@ default solver is HiGHS; ``options.solver`` picks any of ``cp.installed_solvers(
 from __future__ import annotations
 
 import time
-import warnings
 from functools import lru_cache
 
 import numpy as np
@@ -205,10 +204,9 @@ class CvxpyBackend:
         prob, values = build_problem(ir)
         t1 = time.perf_counter()
         try:
-            with warnings.catch_warnings():  # the status below says it, with the reason
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
-                           **_solver_kwargs(solver, options))
+            # an accuracy warning reaches the Result as a structured warning (pzc.solvers.quiet)
+            prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=True,  # no parameters
+                       **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",

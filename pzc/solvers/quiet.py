@@ -1,4 +1,10 @@
-"""Keep solver chatter off standard output.
+"""Keep solver chatter off the user's terminal.
+
+By default (:func:`solver_output_captured`, where the pipeline calls a back end) every
+banner, log line and warning of the solver libraries is taken off both standard streams;
+what matters about the answer (a solver's accuracy warning) is returned as structured
+warnings for the Result instead. ``pzc -v`` / ``--solver-log``
+(:func:`show_solver_output`) lets all of it through, on stderr.
 
 HiGHS prints a banner from C++ on file descriptor 1 the first time a ``Highs`` object is
 created in a process, before any option can switch it off. ``pzc ... --json`` must keep
@@ -10,13 +16,35 @@ writes to ``sys.stdout``; while pzc calls Pyomo, those records go to stderr inst
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
+import io
 import logging
 import os
 import sys
+import warnings
 from contextlib import contextmanager
+from pathlib import PurePath
 from typing import Iterator
+
+#: the loggers of the solver libraries whose records are captured
+SOLVER_LOGGERS = ("pyomo", "cvxpy", "__cvxpy__", "highspy", "osqp", "pyscipopt")
+#: warnings about the libraries' own APIs, not about an answer: dropped (shown with -v)
+API_WARNINGS = (DeprecationWarning, PendingDeprecationWarning, FutureWarning)
+
+_shown = False
+
+
+def show_solver_output(shown: bool) -> None:
+    """Let the solver libraries' output through (on stderr) for the rest of the process
+    (`pzc -v` / `--solver-log` / `compile --verbose`), or capture it again."""
+    global _shown
+    _shown = bool(shown)
+
+
+def solver_output_shown() -> bool:
+    return _shown
 
 _libc = None
 
@@ -79,9 +107,99 @@ def absorb_highs_banner() -> None:
         return
     import highspy
 
-    with fd_stdout_to_stderr():
+    with fd_stdout_to_stderr() if _shown else _fds_to_devnull():
         highspy.Highs()
     _banner_shown = True
+
+
+@contextmanager
+def _fds_to_devnull() -> Iterator[None]:
+    """File descriptors 1 and 2 sent to the null device meanwhile (C-level output)."""
+    _flush_python_stdout()
+    _flush_c_stdio()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:
+        yield
+        return
+    sink = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(sink, 1)
+        os.dup2(sink, 2)
+        yield
+    finally:
+        _flush_python_stdout()
+        _flush_c_stdio()
+        for fd, old in zip((1, 2), saved):
+            os.dup2(old, fd)
+            os.close(old)
+        os.close(sink)
+
+
+class _Recorder(logging.Handler):
+    """Collects the solver libraries' log records of level WARNING and above."""
+
+    def __init__(self, found: list):
+        super().__init__(logging.WARNING)
+        self.found = found
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = " ".join(record.getMessage().split())
+        if not message.upper().startswith("DEPRECATED"):  # pyomo's API notices
+            self.found.append({"source": record.name.strip("_").split(".")[0], "message": message})
+
+
+@contextmanager
+def solver_output_captured() -> Iterator[list]:
+    """Around a back end: yields the list that receives, on exit, the structured warnings
+    ``{"source": library, "message": text}`` (warnings and log records of the solver
+    libraries, API deprecations left out, each once). Meanwhile their banners and logs
+    reach neither stdout nor stderr: file descriptors 1 and 2 go to the null device, and
+    Python's streams to a buffer. With :func:`show_solver_output` on, everything passes,
+    fd 1 sent to stderr (stdout stays the report's), and the list stays empty."""
+    found: list = []
+    if _shown:
+        with fd_stdout_to_stderr():
+            yield found
+        return
+    recorder = _Recorder(found)
+    loggers = [logging.getLogger(name) for name in SOLVER_LOGGERS]
+    sink = io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, _fds_to_devnull(), \
+            contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        warnings.simplefilter("always")
+        for logger in loggers:
+            logger.addHandler(recorder)
+        try:
+            yield found
+        finally:
+            for logger in loggers:
+                logger.removeHandler(recorder)
+            found += [_structured(w) for w in caught if not issubclass(w.category, API_WARNINGS)]
+            found[:] = _once(found)
+
+
+def _structured(w: warnings.WarningMessage) -> dict:
+    """A caught warning as data: the package that issued it and the message, no path."""
+    return {"source": _package(w.filename), "message": " ".join(str(w.message).split())}
+
+
+def _package(filename: str) -> str:
+    parts = PurePath(filename).parts
+    for marker in ("site-packages", "dist-packages"):
+        if marker in parts and parts.index(marker) + 1 < len(parts):
+            return PurePath(parts[parts.index(marker) + 1]).stem
+    return "pzc" if "pzc" in parts else PurePath(filename).stem
+
+
+def _once(found: list) -> list:
+    seen, out = set(), []
+    for item in found:
+        key = (item["source"], item["message"])
+        if key not in seen:
+            seen.add(key)
+            out.append(item)
+    return out
 
 
 class _CurrentStderrHandler(logging.StreamHandler):

@@ -69,10 +69,9 @@ class SweepResult:
         """What `pzc sweep` prints: the JSON summary, or the text table."""
         if not as_json:
             return self.table()
-        import json
+        from pzc.report.strict_json import dumps
 
-        return json.dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted},
-                          indent=2, default=float)
+        return dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted})
 
 
 class SweepInterrupted(KeyboardInterrupt):

@@ -4,7 +4,6 @@ updates (4.3 case 2), the brute force over every time pair (Fig 4.4), the respon
 (Figs 4.7, 4.8) and the full-measurement curve (Fig 4.2)."""
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import Optional
 
@@ -104,12 +103,13 @@ def write_update_table(found, task, json_path: Optional[str] = None,
     from pzc.analysis.sensing.tables import c_header, plot_table, table_json
     from pzc.analysis.sensing.schedule_task import update_table
     from pzc.outputs import write_text
+    from pzc.report.strict_json import dumps
 
     table = update_table(found)
     plant = found.level_task.actuators[0].plant
     sensor = task.sensing.sensors[0].signal
     if json_path:
-        write_text(json_path, json.dumps(table_json(table, task.name, sensor), indent=2) + "\n")
+        write_text(json_path, dumps(table_json(table, task.name, sensor)) + "\n")
     if header_path:
         if table.lower is None:
             raise UsageError("--header needs one scalar measurement and one update "
