@@ -33,6 +33,20 @@ def test_compile_json_stdout_is_only_the_result_document():
     assert doc["solver_objective"] == pytest.approx(doc["objective"], rel=1e-9)
     assert doc["bound"] == pytest.approx(doc["objective"], rel=1e-6)
     assert set(doc["timings"]) >= {"parse_s", "compile_s", "solve_s"}
+    assert proc.stderr == ""  # quiet by default: no HiGHS banner, no Pyomo warning
+
+
+def test_solver_log_flag_shows_the_banner_on_stderr_only():
+    proc = pzc("compile", "--backend", "pyomo", BRIEF, "--json", "-v")
+    assert proc.returncode == 0, proc.stderr
+    assert "Running HiGHS" in proc.stderr  # the once-per-process banner, and the solver log
+    assert json.loads(proc.stdout)["status"] == "optimal"  # stdout still the document alone
+
+
+def test_schema():
+    proc = pzc("schema", "compile")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["title"] == "pzc compile --json"
 
 
 def test_check():

@@ -48,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     except Exception as exc:  # last resort: a bug of ours must never read as "infeasible"
         return _internal_error(exc, args, "--debug" in argv)
+    finally:  # the API called after main (tests, a notebook) is quiet again
+        show_solver_output(False)
 
 
 def _render(exc: PzcError) -> None:

@@ -254,6 +254,13 @@ def cmd_simulate(args) -> int:
     return EXIT_OK if result.closed.ok else EXIT_FAILED
 
 
-COMMANDS = {"compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
+def cmd_schema(args) -> int:
+    from pzc.report.schemas import schema_text
+
+    sys.stdout.write(schema_text(args.of))
+    return EXIT_OK
+
+
+COMMANDS = {"schema": cmd_schema, "compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
             "lqr": cmd_lqr, "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
             "power": cmd_power, "gait": cmd_gait}

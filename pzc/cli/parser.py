@@ -23,7 +23,8 @@ def make_parser() -> argparse.ArgumentParser:
                    "banners, logs and warnings on stderr (default: captured; accuracy warnings in the "
                    "report); accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for add in (_compile, _check, _explain, _graph, _lqr, _sweep, _power, _gait, _schedule, _simulate):
+    for add in (_compile, _check, _explain, _graph, _lqr, _sweep, _power, _gait, _schedule, _simulate,
+                _schema):
         add(sub)
     return p
 
@@ -166,3 +167,13 @@ def _simulate(sub) -> None:
     m.add_argument("--backend", default="highs", choices=names_with("exact", without=("task",)))
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
+
+
+def _schema(sub) -> None:
+    from pzc.report.schemas import schema_names
+
+    names = schema_names()
+    sub.add_parser("schema", help="print the JSON Schema of a command's --json output "
+                   "(e.g. `pzc schema compile`)").add_argument(
+        "of", metavar="COMMAND", choices=names, nargs="?", default="compile",
+        help=f"one of: {', '.join(names)} (default: compile)")
