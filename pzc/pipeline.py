@@ -155,9 +155,10 @@ def solve(compiled: Compiled, backend: str = "highs",
     banners, logs and warnings stay off the terminal (``pzc.solvers.quiet``); their
     warnings about this answer are in ``info["warnings"]``."""
     from pzc.solvers.quiet import solver_output_captured
+    from pzc.util.progress import activity
 
     be = get_backend(backend)
-    with solver_output_captured() as warned:
+    with activity(f"solving {compiled.switched.name} ({backend})"), solver_output_captured() as warned:
         sol, sequence = _solve_routed(compiled, be, backend, options)
     if warned:
         sol.info["warnings"] = sol.info.get("warnings", []) + warned

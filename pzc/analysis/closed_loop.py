@@ -71,5 +71,9 @@ def _plant(compiled):
 def run(compiled, dist: rh.Disturbance, backend: str):
     """Open loop vs closed loop for the task's kind; raises rh.RecedingInfeasible when
     the nominal task has no solution."""
+    from pzc.util.progress import activity
+
     # circuits with modes re-solve by the exact DP whatever --backend says (checked above)
-    return rh.run_receding(compiled, dist, None if not is_level_task(compiled.switched) else backend)
+    with activity(f"receding horizon {compiled.switched.name}") as say:
+        return rh.run_receding(compiled, dist, None if not is_level_task(compiled.switched) else backend,
+                               on_step=lambda k, n: say(f"step {k}/{n}"))

@@ -29,6 +29,7 @@ from pzc.analysis.robust.family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
 from pzc.lower import LoweringOptions
 from pzc.ir import Status
+from pzc.util.progress import activity
 
 
 @dataclass(frozen=True)
@@ -102,17 +103,27 @@ def run_robust(spec: model.Spec, task: model.Task, backend: str = "highs",
     settings = task.robust or model.Robust()
     family = family_for(spec, task)
     solver = ScenarioSolver(spec, task, family, backend, solve_options, lowering)
+    with activity("robust design") as say:  # on a terminal only
+        return _rounds(solver, family, settings, say)
+
+
+def _rounds(solver, family: Family, settings: model.Robust, say) -> RobustOutcome:
+    """The rounds of :func:`run_robust`: solve against the systems found, look for
+    violating ones, add them; Monte Carlo on the sequence that no system violates."""
     rng = np.random.default_rng(settings.seed)
     systems: list[np.ndarray] = []
     rounds, last = [], None
-    for _ in range(settings.iterations):
+    for k in range(settings.iterations):
+        say(f"round {k + 1}/{settings.iterations}, {len(systems)} worst case(s)")
         t0 = time.perf_counter()
         found = solver.solve(systems)
         if found is None:
             rounds.append(Round(len(systems), "infeasible", None, float("nan"), (), time.perf_counter() - t0))
+            say(f"round {k + 1} infeasible: bracketing the tolerance")
             return _infeasible(solver, family, systems, rounds, last)
         sol, seq, inputs = found
         last = (sol, seq, inputs)
+        say(f"round {k + 1}: searching for violating systems")
         worst = worst_cases(family, inputs, settings.starts, rng)
         sampled = family.box.sample(rng, settings.samples)
         viol = family.violations(sampled, inputs)

@@ -56,9 +56,12 @@ def schedule(spec: model.Spec, task: Optional[str] = None, backend: Optional[str
     nominal = (voltages > 0).astype(np.uint8)
     s = t.sensing
     seed = t.disturbance.seed if t.disturbance.seed is not None else 0
+    from pzc.util.progress import activity
+
     try:
-        found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed,
-                     resolver_for=resolver_factory(plant, compiled.switched, workers, scheduler))
+        with activity(f"schedule {t.name}: measurement times, Monte Carlo ({s.montecarlo} runs)"):
+            found = plan(plant, nominal, s.measurements, s.updates, s.delay, s.montecarlo, seed,
+                         resolver_for=resolver_factory(plant, compiled.switched, workers, scheduler))
     except (HorizonTooLong, TableTooLarge):
         raise  # a solver's size limit, not the user's numbers (pzc schedule: exit 1)
     except NoRoomForMeasurements as exc:  # the numbers of the sensor line at s.span
