@@ -82,3 +82,47 @@ def test_the_schema_rejects_what_breaks_the_contract():
     for doc in broken:
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate(doc, schema("compile"), cls=jsonschema.Draft202012Validator)
+
+
+def _quick_sensing(tmp_path) -> str:
+    """examples/sensing.pzs at 16 steps instead of 25 and with 100 Monte Carlo runs per
+    task instead of 20000: documents with every key of the schedule schema, in a second
+    (the full example runs under -m slow)."""
+    text = (EXAMPLES / "sensing.pzs").read_text(encoding="utf-8")
+    text = re.sub(r"montecarlo\s+\d+", "montecarlo 100", re.sub(r"steps\s+25", "steps 16", text))
+    path = tmp_path / "sensing.pzs"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+OTHER_COMMANDS = [
+    pytest.param("power", ["power.pzs", "--name", "thesis"], id="power.thesis"),
+    pytest.param("power", ["power.pzs", "--name", "sharing"], id="power.sharing"),
+    pytest.param("power", ["power.pzs", "--name", "implied"], id="power.implied"),
+    pytest.param("gait", ["tripod.pzs", "--name", "slow"], id="gait.slow"),
+    pytest.param("gait", ["tripod.pzs", "--name", "fast"], id="gait.fast"),
+    pytest.param("lqr", ["table21.pzs", "--task", "loose"], id="lqr.loose"),
+    pytest.param("simulate", ["receding.pzs", "--task", "plus2"], id="simulate.plus2"),
+    pytest.param("simulate", ["receding.pzs", "--task", "minus4"], id="simulate.minus4", marks=pytest.mark.slow),
+    pytest.param("simulate", ["receding_recovery.pzs", "--task", "plus2"], id="simulate.recovery_plus2",
+                 marks=pytest.mark.slow),
+    pytest.param("schedule", ["QUICK_SENSING", "--task", "single"], id="schedule.single"),
+    pytest.param("schedule", ["QUICK_SENSING", "--task", "two"], id="schedule.two", marks=pytest.mark.slow),
+    pytest.param("schedule", ["sensing.pzs", "--task", "single"], id="schedule.single_full",
+                 marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize("command, args", OTHER_COMMANDS)
+def test_json_of_the_other_commands(command, args, tmp_path):
+    spec = _quick_sensing(tmp_path) if args[0] == "QUICK_SENSING" else EXAMPLES / args[0]
+    code, out, err = run_cli(command, spec, *args[1:], "--json")
+    assert code in (0, 1), err
+    validated(command, out)
+
+
+def test_sweep_json(tmp_path):
+    code, out, err = run_cli("sweep", EXAMPLES / "brief.pzs", "task.step.horizon=1.5ms,2ms", "--workers", "1",
+                             "--out", tmp_path / "rows.csv", "--json")
+    assert code == 0, err
+    assert validated("sweep", out)["points"] == 2
