@@ -21,7 +21,6 @@ __all__ = ["main", "UsageError"]
 def main(argv: list[str] | None = None) -> int:
     from pzc.cli.parser import make_parser
     from pzc.solvers.base import BackendRefused, BackendUnavailable
-
     from pzc.solvers.quiet import show_solver_output
 
     argv, args = list(sys.argv[1:] if argv is None else argv), None

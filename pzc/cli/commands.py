@@ -68,10 +68,9 @@ def cmd_compile(args) -> int:
     from pzc.pipeline import write_model
     from pzc.report import plot, render_text
     from pzc.solvers import SolveOptions
-
-    lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     from pzc.solvers.quiet import solver_output_shown
 
+    lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=solver_output_shown(),
                            certify=not args.no_certify, reference=not args.no_reference)
     spec = api.load(args.spec)
@@ -261,6 +260,6 @@ def cmd_schema(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"schema": cmd_schema, "compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
+COMMANDS = {"compile": cmd_compile, "check": cmd_check, "explain": cmd_explain, "graph": cmd_graph,
             "lqr": cmd_lqr, "sweep": cmd_sweep, "simulate": cmd_simulate, "schedule": cmd_schedule,
-            "power": cmd_power, "gait": cmd_gait}
+            "power": cmd_power, "gait": cmd_gait, "schema": cmd_schema}
