@@ -149,10 +149,23 @@ def solve(compiled: Compiled, backend: str = AUTO,
     Where :func:`pzc.certify.wanted` asks for it, the Solution's ``info["certificate"]``
     says which solver proved optimality (see :mod:`pzc.certify`). ``backend`` "auto"
     (the default) lets :mod:`pzc.solvers.choose` pick one from the task: what ran and
-    why are ``info["backend"]`` and ``info["chosen_by"]``."""
-    if backend == AUTO:
-        return _solve_auto(compiled, options)
-    be = get_backend(backend)
+    why are ``info["backend"]`` and ``info["chosen_by"]``. The solver libraries'
+    banners, logs and warnings stay off the terminal (``pzc.solvers.quiet``); their
+    warnings about this answer are in ``info["warnings"]``."""
+    from pzc.solvers.quiet import solver_output_captured
+    from pzc.util.progress import activity
+
+    with activity(f"solving {compiled.switched.name} ({backend})"), solver_output_captured() as warned:
+        if backend == AUTO:
+            sol, sequence = _solve_auto(compiled, options)
+        else:
+            sol, sequence = _solve_routed(compiled, get_backend(backend), backend, options)
+    if warned:
+        sol.info["warnings"] = sol.info.get("warnings", []) + warned
+    return sol, sequence
+
+
+def _solve_routed(compiled: Compiled, be, backend: str, options: SolveOptions):
     if not certify.wanted(compiled.switched):
         return _solve_alone(compiled, be, options)
     sol, sequence, cert = _solve_certified(compiled, be, backend, options)

@@ -42,7 +42,9 @@ def assert_auto_agrees(compiled, backends=EXACT):
     assert sol.info["backend"] in EXACT and sol.info["chosen_by"].startswith("auto: ")
     for name in backends:
         other, _ = solve(compiled, name, SolveOptions())
-        assert other.status == sol.status, (name, other.status, sol.status, other.message)
+        unproved = sol.status == Status.OPTIMAL and other.status == Status.FEASIBLE  # e.g. the OA
+        # stopping at a relative gap of 1e-8 ("no new cut point"): honest, and the same optimum
+        assert other.status == sol.status or unproved, (name, other.status, sol.status, other.message)
         if sol.status == Status.OPTIMAL:
             assert same(sol.objective, other.objective, compiled.switched), (name, sol.objective,
                                                                              other.objective)

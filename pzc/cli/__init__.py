@@ -19,7 +19,13 @@ def main(argv: list[str] | None = None) -> int:
     from pzc.cli.parser import make_parser
 
     argv, args = list(sys.argv[1:] if argv is None else argv), None
-    words = [a for a in argv if a != "--debug"]  # --debug is accepted anywhere on the line
+    # --debug, -v and --solver-log are accepted anywhere on the line
+    words = [a for a in argv if a not in ("--debug", "-v", "--solver-log")]
+    shown = bool({"-v", "--solver-log", "--verbose"} & set(argv))  # solver banners, logs
+    if shown:  # imported only then: `pzc --help` imports no solver
+        from pzc.solvers.quiet import show_solver_output
+
+        show_solver_output(True)
     try:
         try:
             command = next((word for word in words if not word.startswith("-")), None)
@@ -51,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_FAILED
         return _internal_error(exc, args, "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1"
                                or getattr(args, "verbose", False))
+    finally:  # the API called after main (tests, a notebook) is quiet again
+        if shown:
+            show_solver_output(False)
 
 
 def _internal_error(exc: Exception, args, traceback: bool) -> int:

@@ -4,7 +4,6 @@ are in the modules called."""
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 
 from pzc.cli.parser import make_parser
@@ -23,7 +22,9 @@ def stdout_guard(enabled: bool = True):
 
 
 def print_json(document) -> None:
-    sys.stdout.write(json.dumps(document, indent=2, default=float) + "\n")
+    from pzc.report.strict_json import dumps
+
+    sys.stdout.write(dumps(document) + "\n")
 
 
 def answer(args, document, text, ok: bool) -> int:
@@ -63,7 +64,10 @@ def cmd_compile(args) -> int:
     from pzc.solvers import SolveOptions
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=args.verbose,
+    from pzc.solvers.quiet import solver_output_shown
+
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit,
+                           verbose=args.verbose or solver_output_shown(),
                            certify=not args.no_certify, reference=not args.no_reference,
                            warm_start=not args.no_warm_start)
     with stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
@@ -164,6 +168,13 @@ def cmd_codegen(args) -> int:
         raise Unanswered(str(exc)) from None
     print(render(gen))
     return EXIT_OK if gen.ok else EXIT_FAILED
+
+
+def cmd_schema(args) -> int:
+    from pzc.report.schemas import schema_text
+
+    sys.stdout.write(schema_text(args.of))
+    return EXIT_OK
 
 
 def cmd_completion(args) -> int:

@@ -32,6 +32,14 @@ def backend(*capabilities: str, without: tuple = (), help: str = "the back end t
     return option
 
 
+def schema_of() -> tuple:
+    from pzc.report.schemas import schema_names
+
+    names = schema_names()
+    return a("of", metavar="COMMAND", choices=names, nargs="?", default="compile",
+             help=f"one of: {', '.join(names)} (default: compile)")
+
+
 SPEC = a("spec", help="the .pzs file; - reads it from standard input")
 TASK = a("--task", help="task name (default: the first task)")
 TRANSITIONS = ("edgeflow", "pairwise")
@@ -130,6 +138,7 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--law", default="receding", choices=("receding", "open-loop"), help="decide at every step, or once"),
         a("--format", default="double", choices=("double", "float32", "q15"), help="the C number format"),
         a("--max-bytes", type=int, default=16384, help="largest table size accepted")]),
+    "schema": ("print the JSON Schema of a command's --json output", "pzc schema compile", [schema_of]),
     "completion": ("print a shell completion script (shtab)", "pzc completion bash > ~/.pzc-completion",
                    [a("shell", choices=["bash", "zsh", "tcsh"], help="the shell to complete in")]),
 }
@@ -156,6 +165,9 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
     p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators",
                formatter_class=Formatter)
     p.add_argument("--version", action=Version, nargs=0, default=argparse.SUPPRESS, help="print the version")
+    p.add_argument("-v", "--solver-log", action="store_true", help="show the solver libraries' banners, "
+                   "logs and warnings on stderr (default: captured; accuracy warnings in the report); "
+                   "accepted anywhere on the line")
     p.add_argument("--debug", action="store_true", help="show the Python traceback of an internal "
                    "error (exit code 3; also PZC_TRACEBACK=1); accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)

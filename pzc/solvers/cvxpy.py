@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import time
-import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
@@ -332,13 +331,12 @@ class CvxpyBackend:
             prob, values, parametric = reusable_problem(ir)
         t1 = time.perf_counter()
         try:
-            with warnings.catch_warnings():  # the status below says it, with the reason
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                # warm_start only with a start of our own: a reused problem would otherwise
-                # hand HiGHS the previous re-solve's answer (cvxpy's solver cache), and the
-                # search would differ from a fresh solve's
-                prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=not parametric,
-                           warm_start=warm, **_solver_kwargs(solver, options))
+            # an accuracy warning reaches the Result as a structured warning (pzc.solvers.quiet);
+            # warm_start only with a start of our own: a reused problem would otherwise hand
+            # HiGHS the previous re-solve's answer (cvxpy's solver cache), and the search
+            # would differ from a fresh solve's
+            prob.solve(solver=solver, verbose=options.verbose, ignore_dpp=not parametric,
+                       warm_start=warm, **_solver_kwargs(solver, options))
         except cp.error.SolverError as exc:
             t2 = time.perf_counter()
             return Solution(Status.ERROR, solver=solver.lower(), message=f"cvxpy: {exc}",

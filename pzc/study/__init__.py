@@ -70,10 +70,9 @@ class SweepResult:
         """What `pzc sweep` prints: the JSON summary, or the text table."""
         if not as_json:
             return self.table()
-        import json
+        from pzc.report.strict_json import dumps
 
-        return json.dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted},
-                          indent=2, default=float)
+        return dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted})
 
     def footer(self, csv_path: str, plot_path: Optional[str]) -> str:
         """`pzc sweep`'s last line under the text table."""
