@@ -1,0 +1,122 @@
+"""certificate.json of a generated law (docs/onboard.md): what the law stores (from the
+law), its exactness over the box (from pzc.codegen.exactness), and what this module
+measures on the compiled C: section sizes per target (arm-none-eabi-size) and
+instructions per decision over the verification points (the emulator), with the
+emulated decisions checked against the host build's on every point.
+
+Every figure is measured; one that cannot be (a toolchain or the emulator missing) is
+``null`` with a ``"reason"`` beside it, never an estimate.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import tempfile
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from pzc.codegen import emulate, toolchain
+from pzc.outputs import write_text
+
+CERTIFICATE = "certificate.json"
+#: the law's part, in the order of docs/onboard.md
+LAW_KEYS = ("spec", "task", "law", "format", "state", "box", "actions", "sequences", "table_bytes")
+SIZE_KEYS = ("text", "data", "bss")
+COUNT_KEYS = ("instructions_worst", "instructions_mean")
+
+
+def unmeasured(reason: str, keys: Sequence[str] = SIZE_KEYS + COUNT_KEYS) -> dict:
+    """Figures that could not be measured: each null, and why."""
+    return {**{k: None for k in keys}, "reason": reason}
+
+
+def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.HostLaw,
+                   steps: Sequence[int], states: np.ndarray, host_actions: Sequence[int]) -> dict:
+    """Sizes and instruction counts of the law on one target (null + reason where the
+    cross toolchain or the emulator is missing), and ``host_mismatches``: the points
+    where the emulated decision differs from the host build's (0 when the figures
+    describe the law that was checked for exactness; the first such point is named)."""
+    reason = toolchain.cross_missing_reason()
+    if reason:
+        return unmeasured(reason)
+    build = toolchain.cross_compile(law_dir, target, build_dir)
+    image, obj = build.image_sections, build.object_sections
+    out = {**image.to_dict(), "flash": image.flash, "object": obj.to_dict(),
+           "float_abi": build.target.float_abi, "flags": " ".join(("-O2",) + build.target.flags)}
+    reason = emulate.missing_reason()
+    if reason:
+        return {**out, **unmeasured(reason, COUNT_KEYS + ("ram",))}
+    m = emulate.measure(emulate.EmulatedLaw(build, host.header, host.scale), steps, states, host_actions)
+    out.update(m.to_dict(), ram=image.data + image.bss + m.stack_worst)
+    if m.mismatches:
+        i = m.mismatches[0]
+        out["first_mismatch"] = {"k": int(steps[i]), "x": [float(v) for v in states[i]]}
+    return out
+
+
+def tool_versions() -> dict:
+    """The compilers and emulator the figures were measured with; null + reason if absent."""
+    versions, reasons = {"gcc": toolchain.version_line(toolchain.host_compiler())}, {}
+    cross = toolchain.cross_tool("gcc")
+    versions["arm-none-eabi-gcc"] = toolchain.version_line(cross) if cross else None
+    if cross is None:
+        reasons["arm-none-eabi-gcc"] = toolchain.cross_missing_reason()
+    emulator = emulate.missing_reason()
+    if emulator is None:
+        import unicorn
+
+        versions["unicorn"] = unicorn.__version__
+    else:
+        versions["unicorn"], reasons["unicorn"] = None, emulator
+    versions["python"] = platform.python_version()
+    return {**versions, **({"reason": reasons} if reasons else {})}
+
+
+def measure(law_dir: Path, steps: Sequence[int], states: np.ndarray,
+            targets: Sequence[str] = tuple(toolchain.TARGETS)) -> dict:
+    """``targets`` and ``measured_with`` of the certificate: the law of ``law_dir``
+    built for the host (its decisions on the points (steps[i], states[i]) are the
+    reference) and for each target."""
+    host = toolchain.HostLaw(law_dir)
+    try:
+        actions = [host.decide(int(k), x)[0] for k, x in zip(steps, states)]
+        with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
+            figures = {t: target_figures(law_dir, t, Path(build_dir), host, steps, states, actions)
+                       for t in targets}
+    finally:
+        host.close()
+    return {"targets": figures, "measured_with": tool_versions()}
+
+
+def assemble(law_part: Mapping, exactness: Optional[Mapping], measured: Mapping,
+             exactness_reason: str = "") -> dict:
+    """The certificate: the law's part (LAW_KEYS, then anything else it adds), the
+    exactness results (or null + reason) and the measurements of :func:`measure`."""
+    missing = [k for k in LAW_KEYS if k not in law_part]
+    if missing:
+        raise ValueError(f"the law's part of the certificate lacks {', '.join(missing)}")
+    ordered = {k: law_part[k] for k in LAW_KEYS}
+    ordered.update({k: v for k, v in law_part.items() if k not in ordered})
+    if exactness is None:
+        ordered["exactness"] = {"points": None, "reason": exactness_reason or "not checked"}
+    else:
+        ordered["exactness"] = dict(exactness)
+    return {**ordered, "targets": dict(measured["targets"]),
+            "measured_with": dict(measured["measured_with"])}
+
+
+def write(out_dir: Path, certificate: Mapping) -> Path:
+    """certificate.json in ``out_dir`` (written atomically)."""
+    path = Path(out_dir) / CERTIFICATE
+    write_text(path, json.dumps(certificate, indent=2, default=_jsonable) + "\n")
+    return path
+
+
+def _jsonable(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")

@@ -1,0 +1,173 @@
+"""Instructions per decision, measured by running the cross-compiled law in an
+instruction-set emulator (unicorn, Thumb, M-class; docs/onboard.md).
+
+The bare-metal image of :func:`pzc.codegen.toolchain.cross_compile` is loaded segment
+by segment (.data at its RAM address, as a reset handler would copy it; RAM starts
+zeroed, so .bss is cleared), the state is written to RAM, and pzc_law_decide(k, x, plan)
+is called as the AAPCS says: r0 = k, r1 = &x, r2 = &plan, lr = a return address outside
+the image (Thumb bit set), sp at the top of RAM. Emulation stops when the law returns
+there. On the Cortex-M4 the FPU is enabled first (CPACR CP10/CP11 full access, what the
+startup code of a Cortex-M4F does), so hard-float code runs.
+
+What is counted: every instruction the core issues inside the image, from the entry
+to the return. A basic-block hook adds the number of Thumb instructions of each block
+(16- or 32-bit by the first halfword, ARMv7-M A5.1), cached per block; an instruction
+inside an IT block whose condition fails is counted, as the core issues it (it takes a
+cycle on a Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The stack depth is measured by
+painting: the RAM above the image's .data/.bss is filled with STACK_PAINT before each
+call, and the depth is the distance from the initial sp to the lowest byte that differs
+after it (a push of the paint byte itself at the very bottom would go unseen).
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+from pzc.codegen.toolchain import (FLASH_BASE, FLASH_SIZE, RAM_BASE, RAM_SIZE, CrossBuild,
+                                   LawHeader, encode_state)
+
+#: where pzc_law_decide returns to: a mapped page past the flash, never executed
+RETURN_ADDRESS = FLASH_BASE + FLASH_SIZE
+#: the caller's x and plan, in a page of their own (the image's .data/.bss start at RAM_BASE)
+ARGS_BASE = 0x30000000
+STATE_ADDRESS, PLAN_ADDRESS = ARGS_BASE, ARGS_BASE + 0x100
+STACK_TOP = RAM_BASE + RAM_SIZE
+#: a deterministic budget per decision: a law that runs longer is reported, not waited for
+MAX_INSTRUCTIONS = 5_000_000
+_PACK = {"double": "d", "float": "f", "int16_t": "h"}
+_CPACR_FULL_ACCESS = 0xF << 20  # CP10 and CP11
+STACK_PAINT = 0xA5
+
+
+def missing_reason() -> Optional[str]:
+    """Why the emulator cannot run here, or None."""
+    try:
+        import unicorn  # noqa: F401
+        import elftools  # noqa: F401
+    except ImportError as exc:
+        return (f"the Python package {exc.name} is not installed; "
+                "install the emulator with pip install 'pzc[embedded]'")
+    return None
+
+
+def thumb_instructions(code: bytes) -> int:
+    """Number of Thumb instructions in ``code``: a halfword starting 0b11101, 0b11110 or
+    0b11111 opens a 32-bit instruction (ARMv7-M A5.1), any other is a 16-bit one."""
+    count = at = 0
+    while at + 1 < len(code):
+        first = code[at] | code[at + 1] << 8
+        at += 4 if first >> 11 in (0b11101, 0b11110, 0b11111) else 2
+        count += 1
+    return count
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One emulated call."""
+
+    action: int
+    plan: tuple[int, ...]
+    instructions: int
+    stack_bytes: int
+
+
+class EmulatedLaw:
+    """The image of one target in unicorn, ready to call pzc_law_decide repeatedly."""
+
+    def __init__(self, build: CrossBuild, header: LawHeader, scale: Sequence[float]):
+        from elftools.elf.elffile import ELFFile
+        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc
+        from unicorn import arm_const as arm
+
+        self.build, self.header, self.scale = build, header, tuple(scale)
+        self._arm = arm
+        uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
+        cortex_m4 = build.target.name == "cortex-m4"
+        uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M4 if cortex_m4 else arm.UC_CPU_ARM_CORTEX_M0)
+        uc.mem_map(FLASH_BASE, FLASH_SIZE + 0x1000)  # + the page holding RETURN_ADDRESS
+        uc.mem_map(RAM_BASE, RAM_SIZE)
+        uc.mem_map(ARGS_BASE, 0x1000)
+        with open(build.elf, "rb") as f:
+            elf = ELFFile(f)
+            for seg in elf.iter_segments():
+                if seg["p_type"] == "PT_LOAD" and seg["p_filesz"]:
+                    uc.mem_write(seg["p_vaddr"], seg.data())
+            symbols = elf.get_section_by_name(".symtab").get_symbol_by_name("pzc_law_decide")
+            if not symbols:
+                raise ValueError(f"{build.elf}: no symbol pzc_law_decide")
+            self.entry = symbols[0]["st_value"] | 1
+        if cortex_m4:
+            uc.reg_write(arm.UC_ARM_REG_C1_C0_2, _CPACR_FULL_ACCESS)
+        ram_end = RAM_BASE + build.image_sections.data + build.image_sections.bss
+        self._blocks: dict[tuple[int, int], int] = {}
+        self._count = 0
+        uc.hook_add(UC_HOOK_BLOCK, self._on_block, begin=FLASH_BASE, end=FLASH_BASE + FLASH_SIZE - 1)
+        self.uc, self._stack_base = uc, ram_end
+        self._pristine_ram = (bytes(uc.mem_read(RAM_BASE, ram_end - RAM_BASE))
+                              + bytes([STACK_PAINT]) * (STACK_TOP - ram_end))
+
+    def _on_block(self, uc, address: int, size: int, _user) -> None:
+        n = self._blocks.get((address, size))
+        if n is None:
+            n = self._blocks[(address, size)] = thumb_instructions(bytes(uc.mem_read(address, size)))
+        self._count += n
+
+    def _stack_depth(self) -> int:
+        stack = np.frombuffer(bytes(self.uc.mem_read(self._stack_base, STACK_TOP - self._stack_base)),
+                              np.uint8)
+        touched = np.flatnonzero(stack != STACK_PAINT)
+        return int(len(stack) - touched[0]) if len(touched) else 0
+
+    def decide(self, k: int, x_phys: Iterable[float]) -> Decision:
+        """pzc_law_decide(k, x, plan) from a fresh RAM (the image's .data, zeroed .bss)."""
+        arm, uc, header = self._arm, self.uc, self.header
+        uc.mem_write(RAM_BASE, self._pristine_ram)
+        x = encode_state(header, list(x_phys), self.scale)
+        uc.mem_write(STATE_ADDRESS, struct.pack(f"<{header.nx}{_PACK[header.real]}", *x))
+        for reg, value in ((arm.UC_ARM_REG_R0, k & 0xFFFFFFFF), (arm.UC_ARM_REG_R1, STATE_ADDRESS),
+                           (arm.UC_ARM_REG_R2, PLAN_ADDRESS), (arm.UC_ARM_REG_SP, STACK_TOP),
+                           (arm.UC_ARM_REG_LR, RETURN_ADDRESS | 1)):
+            uc.reg_write(reg, value)
+        self._count = 0
+        uc.emu_start(self.entry, RETURN_ADDRESS, count=MAX_INSTRUCTIONS)
+        if uc.reg_read(arm.UC_ARM_REG_PC) & ~1 != RETURN_ADDRESS:
+            raise RuntimeError(f"{self.build.target.name}: pzc_law_decide did not return within "
+                               f"{MAX_INSTRUCTIONS} instructions (k = {k})")
+        action = struct.unpack("<i", struct.pack("<I", uc.reg_read(arm.UC_ARM_REG_R0)))[0]
+        n_plan = max(0, header.steps - k)
+        plan = struct.unpack(f"<{n_plan}b", bytes(uc.mem_read(PLAN_ADDRESS, n_plan)))
+        return Decision(action, tuple(plan), self._count, self._stack_depth())
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Instructions per decision of one target over the verification points."""
+
+    target: str
+    points: int
+    instructions_worst: int
+    instructions_mean: float
+    stack_worst: int
+    mismatches: tuple[int, ...]  # indices of points where the emulated action != the host's
+
+    def to_dict(self) -> dict:
+        return {"points": self.points, "instructions_worst": self.instructions_worst,
+                "instructions_mean": self.instructions_mean, "stack_bytes_worst": self.stack_worst,
+                "host_mismatches": len(self.mismatches)}
+
+
+def measure(law: EmulatedLaw, steps: Sequence[int], states: np.ndarray,
+            host_actions: Sequence[int]) -> Measurement:
+    """Emulate every point (k_i, x_i) and compare each returned action with the host
+    build's ``host_actions[i]``."""
+    counts, stack, mismatches = np.zeros(len(steps), int), 0, []
+    for i, (k, x) in enumerate(zip(steps, states)):
+        d = law.decide(int(k), x)
+        counts[i], stack = d.instructions, max(stack, d.stack_bytes)
+        if d.action != int(host_actions[i]):
+            mismatches.append(i)
+    return Measurement(law.build.target.name, len(steps), int(counts.max(initial=0)),
+                       float(counts.mean()) if len(counts) else 0.0, stack, tuple(mismatches))
