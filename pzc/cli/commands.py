@@ -238,6 +238,9 @@ def cmd_simulate(args) -> int:
 
     compiled = api.build(api.load(args.spec), args.task)
     dist = closed_loop.disturbance(compiled, args.offset, args.noise, args.seed, args.backend)
+    if args.law:  # the compiled C law decides (docs/onboard.md)
+        from pzc.codegen.closed_loop import simulate
+        return simulate(compiled, dist, args.law, args.backend, args.json, args.plot)
     with stdout_guard():
         try:
             result = closed_loop.run(compiled, dist, args.backend)

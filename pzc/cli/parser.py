@@ -163,3 +163,5 @@ def _simulate(sub) -> None:
     m.add_argument("--backend", default="highs", choices=names_with("exact", without=("task",)))
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
+    m.add_argument("--law", metavar="DIR", help="the C law of `pzc codegen --out DIR` makes every "
+                   "decision (host gcc), compared with the exact loop (docs/onboard.md)")

@@ -1,0 +1,246 @@
+"""The compiled law in the loop (`pzc simulate SPEC --law DIR`, docs/onboard.md): the
+receding-horizon closed loop of docs/receding.md (pzc.analysis.receding) with the C law
+of DIR, built for the host and loaded with ctypes, making every decision, under the same
+disturbance as the Python exact loop, and where the two differ.
+
+The law is one more step solver of :func:`pzc.analysis.receding.run_receding`: at step
+k it reads the state the loop measures, the actuators' plant states x(k) followed by the
+circuit's node voltages c(k-1) (the order of ``pzc_state_names``; on a level circuit the
+node is the previous level's voltage), and returns the action and the planned remainder.
+At every step the exact re-solver of the Python loop is asked the same question from the
+same state, so a disagreement is seen where it happens, not only through the diverging
+trajectories that follow it. A disagreement is an *exact tie* when the law's remainder is
+legal, meets every final box from the measured state and costs the same as the exact
+optimum (relative 1e-9, the rule of pzc.analysis.receding.resolve_dp for keeping a plan);
+the report names every tie, and any other disagreement is a failure of the law.
+
+When the law has no feasible sequence (PZC_NO_FEASIBLE) the loop keeps the previous
+plan's next action, the open-loop law's rule, and counts the step as a fallback; the
+Python loop's minimum-final-error fallback may choose otherwise there, which the report
+says rather than counts as a disagreement.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from pzc.analysis.receding import RecedingInfeasible, RecedingResult, run_receding, step_solver
+from pzc.analysis.receding.resolve_dp import retarget
+from pzc.diagnostics import UsageError
+from pzc.solvers.exact import final_tolerance
+from pzc.task.switched import SwitchedTask
+
+PZC_NO_FEASIBLE = -1
+TIE_REL = 1e-9  # as pzc.analysis.receding.resolve_dp keeps a plan
+
+
+def law_state_names(task: SwitchedTask) -> tuple[str, ...]:
+    """The names the law's state vector must have for this task (pzc.codegen.family):
+    ``actuator.signal`` per plant state, then ``circuit.node``."""
+    plant = tuple(f"{ld.name}.{s}" for ld in task.actuators for s in ld.plant.signal_names)
+    return plant + tuple(f"{task.circuit}.{n}" for n in task.node_names)
+
+
+def check_law_fits(task: SwitchedTask, law) -> None:
+    """A usage error when the law was generated for another task (state or horizon)."""
+    want = law_state_names(task)
+    if tuple(law.state_names) != want or law.steps != task.steps:
+        raise UsageError(f"the law reads the state ({', '.join(law.state_names)}) over "
+                         f"{law.steps} steps, task '{task.name}' has ({', '.join(want)}) over "
+                         f"{task.steps} steps; generate the law for this task with "
+                         f"`pzc codegen SPEC --task {task.name} --out DIR`")
+
+
+@dataclass(frozen=True)
+class StepComparison:
+    """What the law and the exact re-solver decide at one step of the law's loop."""
+
+    step: int
+    law_action: int  # PZC_NO_FEASIBLE when the law has no feasible sequence
+    exact_action: int
+    exact_status: str
+    tie: bool  # a disagreement where the law's remainder is as good (module docstring)
+
+    @property
+    def agrees(self) -> bool:
+        return self.law_action == self.exact_action
+
+
+def is_exact_tie(sub: SwitchedTask, tail: Sequence[int], exact_tail: Sequence[int]) -> bool:
+    """Is ``tail`` as good a remainder of ``sub`` as the exact ``exact_tail``: legal,
+    within the charge limit, inside every final box (the exact solvers' acceptance,
+    pzc.solvers.exact.final_tolerance) and of the same objective (relative TIE_REL)?"""
+    tail = np.asarray(tail, int)
+    if len(tail) != sub.steps or not sub.legal(tail):
+        return False
+    if sub.charge_limit is not None and sub.sequence_cost(tail)["charges"] > sub.charge_limit:
+        return False
+    rows = [row for ld in sub.loads for row in ld.final]
+    lo, hi = np.array([r.lo for r in rows]), np.array([r.hi for r in rows])
+    s, tol = sub.final_signals(tail), final_tolerance(lo, hi, np.ones_like(lo))
+    if np.any((s < lo - tol) | (s > hi + tol)):
+        return False
+    v, best = sub.objective_value(tail), sub.objective_value(exact_tail)
+    return abs(v - best) <= TIE_REL * max(abs(best), abs(v)) + 1e-15
+
+
+class LawStepSolver:
+    """A step solver of run_receding that asks the compiled law (``law.decide(k, x)``
+    -> (action, plan)) and, at the same state, the exact re-solver ``exact``."""
+
+    backend = "C law (host build)"
+    resolved_on = "the compiled C law (host gcc, ctypes)"
+    resolver = "compiled C law"
+
+    def __init__(self, compiled, law, exact):
+        self.task, self.law, self.exact = compiled.switched, law, exact
+        check_law_fits(self.task, law)
+        self.comparisons: list[StepComparison] = []
+
+    def solve(self, past: Sequence[int], c_prev: np.ndarray, x_meas: np.ndarray,
+              plan: Optional[np.ndarray]):
+        """(modes, status, fallback, objective, reason, solve_s) at step k = len(past)."""
+        k, prefix = len(past), np.asarray(past, int)
+        x = np.concatenate([np.asarray(x_meas, float), np.asarray(c_prev, float)])
+        t0 = time.perf_counter()
+        action, law_plan = self.law.decide(k, x)
+        dt = time.perf_counter() - t0
+        exact_modes, exact_status = self._exact(past, c_prev, x_meas, plan)
+        if action == PZC_NO_FEASIBLE:
+            if plan is None:
+                raise RecedingInfeasible("the law has no feasible sequence from the initial state")
+            self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, False))
+            return plan, "no feasible sequence (law): previous plan kept", True, None, \
+                "PZC_NO_FEASIBLE", dt
+        full = np.concatenate([prefix, np.asarray(law_plan, int)])
+        tie = action != int(exact_modes[k]) and is_exact_tie(
+            retarget(self.task, past, c_prev, x_meas), law_plan, exact_modes[k:])
+        self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, tie))
+        return full, "law", False, self.task.objective_value(full), "", dt
+
+    def _exact(self, past, c_prev, x_meas, plan) -> tuple[np.ndarray, str]:
+        modes, status, *_ = self.exact.solve(past, c_prev, x_meas, plan)
+        return np.asarray(modes, int), status
+
+
+@dataclass(frozen=True)
+class LawLoop:
+    """The law's closed loop, the Python exact loop under the same disturbance, and the
+    comparison at every step of the law's loop."""
+
+    law: RecedingResult
+    exact: RecedingResult
+    steps: tuple[StepComparison, ...]
+    law_dir: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def ties(self) -> list[int]:
+        return [s.step for s in self.steps if not s.agrees and s.tie]
+
+    @property
+    def disagreements(self) -> list[int]:
+        """Steps where the law decided otherwise than the exact re-solver, not a tie
+        (a step where the law had no feasible sequence is counted if the exact solver had one)."""
+        return [s.step for s in self.steps if not s.agrees and not s.tie
+                and not (s.law_action == PZC_NO_FEASIBLE and s.exact_status == "fallback")]
+
+    @property
+    def no_feasible(self) -> list[int]:
+        return [s.step for s in self.steps if s.law_action == PZC_NO_FEASIBLE]
+
+    @property
+    def same_sequence(self) -> bool:
+        return bool(np.array_equal(self.law.closed.levels, self.exact.closed.levels))
+
+    @property
+    def ok(self) -> bool:
+        """The law's loop ends inside every box and never disagrees beyond a tie."""
+        return self.law.closed.ok and not self.disagreements
+
+    def to_dict(self) -> dict:
+        names = self.law.levels
+
+        def action(a: int) -> Optional[str]:
+            return None if a == PZC_NO_FEASIBLE else names[a]
+
+        return {"law_dir": self.law_dir, "law_loop": self.law.to_dict(),
+                "exact_closed": {"sequence": [names[int(m)] for m in self.exact.closed.levels],
+                                 "final": self.exact.closed.final, "ok": self.exact.closed.ok,
+                                 "energy_J": self.exact.closed.energy_J},
+                "same_sequence": self.same_sequence, "ties": self.ties,
+                "disagreements": self.disagreements, "no_feasible": self.no_feasible,
+                "steps": [{"step": s.step, "law": action(s.law_action),
+                           "exact": names[s.exact_action], "exact_status": s.exact_status,
+                           "tie": s.tie} for s in self.steps],
+                "ok": self.ok}
+
+
+def run_with_law(compiled, disturbance, law, backend: Optional[str] = None,
+                 law_dir: str = "") -> LawLoop:
+    """The law's closed loop and the Python exact loop (``backend`` as `pzc simulate`)
+    under ``disturbance``; ``law`` is a :class:`pzc.codegen.toolchain.HostLaw` or any
+    object with ``state_names``, ``steps`` and ``decide(k, x) -> (action, plan)``."""
+    exact = run_receding(compiled, disturbance, backend)
+    solver = LawStepSolver(compiled, law, step_solver(compiled, backend))
+    law_run = run_receding(compiled, disturbance, solver=solver)
+    return LawLoop(law_run, exact, tuple(solver.comparisons), law_dir)
+
+
+def render_text(loop: LawLoop) -> str:
+    """The law loop's report (as `pzc simulate`) and its comparison with the exact loop."""
+    from pzc.analysis.receding import report as rr
+
+    names = loop.law.levels
+    out = [rr.render_text(loop.law).replace("(backend C law (host build))",
+                                            f"(the C law of {loop.law_dir or 'DIR'})")]
+    exact_seq = " ".join(names[int(m)] for m in loop.exact.closed.levels)
+    out.append(f"  Python exact closed loop: {exact_seq}"
+               + ("  (the same sequence)" if loop.same_sequence else ""))
+    n = len(loop.steps)
+    agree = sum(s.agrees for s in loop.steps)
+    out.append(f"  the law decided as the exact re-solver at {agree} of {n} steps of its loop")
+    for s in loop.steps:
+        if s.agrees:
+            continue
+        law = "no feasible sequence" if s.law_action == PZC_NO_FEASIBLE else names[s.law_action]
+        kind = ("an exact tie (same objective, boxes met)" if s.tie
+                else "the exact loop fell back too" if s.exact_status == "fallback"
+                else "NOT a tie: the law is not exact here")
+        out.append(f"    step {s.step}: law {law}, exact {names[s.exact_action]} ({s.exact_status}): {kind}")
+    return "\n".join(out)
+
+
+def simulate(compiled, disturbance, law_dir: str, backend: Optional[str], as_json: bool,
+             plot: Optional[str]) -> int:
+    """`pzc simulate ... --law DIR`: print the report (or JSON), draw the law's loop if
+    asked; 0 when the law's loop ends inside every box and agrees with the exact
+    re-solver up to exact ties, 1 otherwise (also when the nominal task or the law has
+    no feasible sequence from the initial state: nothing to compare)."""
+    import json
+    import sys
+
+    from pzc.task.from_levels import is_level_task
+
+    from pzc.analysis.receding import report as rr
+    from pzc.codegen.toolchain import HostLaw
+    from pzc.solvers.quiet import fd_stdout_to_stderr
+
+    # circuits with modes re-solve by the exact DP whatever --backend says (as pzc simulate)
+    backend = backend if is_level_task(compiled.switched) else None
+    law = HostLaw(law_dir)
+    try:
+        with fd_stdout_to_stderr():  # solver banners of the exact loop stay off stdout
+            loop = run_with_law(compiled, disturbance, law, backend, str(law_dir))
+    except RecedingInfeasible as exc:
+        print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare", file=sys.stderr)
+        return 1
+    finally:
+        law.close()
+    if plot:
+        rr.plot(loop.law, plot)
+    print(json.dumps(loop.to_dict(), indent=2, default=float) if as_json else render_text(loop))
+    return 0 if loop.ok else 1
