@@ -13,7 +13,7 @@ import json
 import platform
 import tempfile
 from pathlib import Path
-from typing import Mapping, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -33,7 +33,8 @@ def unmeasured(reason: str, keys: Sequence[str] = SIZE_KEYS + COUNT_KEYS) -> dic
 
 
 def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.HostLaw,
-                   steps: Sequence[int], states: np.ndarray, host_actions: Sequence[int]) -> dict:
+                   steps: Sequence[int], states: np.ndarray, host_actions: Sequence[int],
+                   progress: Optional[Callable[[int], None]] = None) -> dict:
     """Sizes and instruction counts of the law on one target (null + reason where the
     cross toolchain or the emulator is missing), and ``host_mismatches``: the points
     where the emulated decision differs from the host build's (0 when the figures
@@ -48,7 +49,8 @@ def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.
     reason = emulate.missing_reason()
     if reason:
         return {**out, **unmeasured(reason, COUNT_KEYS + ("ram",))}
-    m = emulate.measure(emulate.EmulatedLaw(build, host.header, host.scale), steps, states, host_actions)
+    m = emulate.measure(emulate.EmulatedLaw(build, host.header, host.scale), steps, states,
+                        host_actions, progress)
     out.update(m.to_dict(), ram=image.data + image.bss + m.stack_worst)
     if m.mismatches:
         i = m.mismatches[0]
@@ -75,16 +77,18 @@ def tool_versions() -> dict:
 
 
 def measure(law_dir: Path, steps: Sequence[int], states: np.ndarray,
-            targets: Sequence[str] = tuple(toolchain.TARGETS)) -> dict:
+            targets: Sequence[str] = tuple(toolchain.TARGETS),
+            progress: Optional[Callable[[int], None]] = None) -> dict:
     """``targets`` and ``measured_with`` of the certificate: the law of ``law_dir``
     built for the host (its decisions on the points (steps[i], states[i]) are the
-    reference) and for each target."""
+    reference) and for each target; ``progress(n)`` after n emulated points (a
+    progress bar over len(steps) * len(targets))."""
     host = toolchain.HostLaw(law_dir)
     try:
         actions = [host.decide(int(k), x)[0] for k, x in zip(steps, states)]
         with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
-            figures = {t: target_figures(law_dir, t, Path(build_dir), host, steps, states, actions)
-                       for t in targets}
+            figures = {t: target_figures(law_dir, t, Path(build_dir), host, steps, states, actions,
+                                         progress) for t in targets}
     finally:
         host.close()
     return {"targets": figures, "measured_with": tool_versions()}
@@ -120,3 +124,14 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def certify(law_dir: Path, law_part: Mapping, exactness: Optional[Mapping], steps: Sequence[int],
+            states: np.ndarray, exactness_reason: str = "",
+            progress: Optional[Callable[[int], None]] = None) -> dict:
+    """Measure the law of ``law_dir`` on the verification points (steps[i], states[i])
+    and write its certificate.json there (:func:`measure`, :func:`assemble`)."""
+    cert = assemble(law_part, exactness, measure(law_dir, steps, states, progress=progress),
+                    exactness_reason)
+    write(law_dir, cert)
+    return cert

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-from typing import Iterable, Optional, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 
@@ -160,12 +160,14 @@ class Measurement:
 
 
 def measure(law: EmulatedLaw, steps: Sequence[int], states: np.ndarray,
-            host_actions: Sequence[int]) -> Measurement:
+            host_actions: Sequence[int], progress: Optional[Callable[[int], None]] = None) -> Measurement:
     """Emulate every point (k_i, x_i) and compare each returned action with the host
-    build's ``host_actions[i]``."""
+    build's ``host_actions[i]``; ``progress(1)`` after each point (a progress bar)."""
     counts, stack, mismatches = np.zeros(len(steps), int), 0, []
     for i, (k, x) in enumerate(zip(steps, states)):
         d = law.decide(int(k), x)
+        if progress is not None:
+            progress(1)
         counts[i], stack = d.instructions, max(stack, d.stack_bytes)
         if d.action != int(host_actions[i]):
             mismatches.append(i)
