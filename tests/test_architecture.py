@@ -25,7 +25,8 @@ LAYERS = {
     "certify": 7, "diagnose": 7, "report": 7,
     "pipeline": 8,
     "analysis": 9,
-    "study": 10, "codegen": 10,
+    "study": 10,
+    "codegen": 10,
     "cli": 11,
     "__init__": 12, "__main__": 12,
 }
