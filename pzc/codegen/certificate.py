@@ -78,12 +78,14 @@ def tool_versions() -> dict:
 
 def measure(law_dir: Path, steps: Sequence[int], states: np.ndarray,
             targets: Sequence[str] = tuple(toolchain.TARGETS),
-            progress: Optional[Callable[[int], None]] = None) -> dict:
+            progress: Optional[Callable[[int], None]] = None,
+            scale: Optional[Sequence[float]] = None) -> dict:
     """``targets`` and ``measured_with`` of the certificate: the law of ``law_dir``
     built for the host (its decisions on the points (steps[i], states[i]) are the
     reference) and for each target; ``progress(n)`` after n emulated points (a
-    progress bar over len(steps) * len(targets))."""
-    host = toolchain.HostLaw(law_dir)
+    progress bar over len(steps) * len(targets)); ``scale`` the q15 state scales
+    (default: the law's pzc_state_scale)."""
+    host = toolchain.HostLaw(law_dir, scale)
     try:
         actions = [host.decide(int(k), x)[0] for k, x in zip(steps, states)]
         with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
@@ -124,6 +126,17 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def complete(law_dir: Path, law_certificate: Mapping, steps: Sequence[int], states: np.ndarray,
+             scale: Optional[Sequence[float]] = None,
+             progress: Optional[Callable[[int], None]] = None) -> dict:
+    """A certificate with the law's part and exactness (as `pzc codegen` writes them)
+    and the measured ``targets`` and ``measured_with`` of :func:`measure` on the
+    verification points, in place of whatever it had there."""
+    measured = measure(law_dir, steps, states, progress=progress, scale=scale)
+    kept = {k: v for k, v in law_certificate.items() if k not in ("targets", "measured_with")}
+    return {**kept, **measured}
 
 
 def certify(law_dir: Path, law_part: Mapping, exactness: Optional[Mapping], steps: Sequence[int],

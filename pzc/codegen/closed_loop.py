@@ -14,10 +14,14 @@ legal, meets every final box from the measured state and costs the same as the e
 optimum (relative 1e-9, the rule of pzc.analysis.receding.resolve_dp for keeping a plan);
 the report names every tie, and any other disagreement is a failure of the law.
 
-When the law has no feasible sequence (PZC_NO_FEASIBLE) the loop keeps the previous
-plan's next action, the open-loop law's rule, and counts the step as a fallback; the
-Python loop's minimum-final-error fallback may choose otherwise there, which the report
-says rather than counts as a disagreement.
+The law is exact over its family box (certificate.json ``box``, the same at every step);
+a step whose state lies outside it is named with the entry that leaves the box, and a
+disagreement there is reported as such, not as a failure of the law. When the law has no
+feasible sequence (PZC_NO_FEASIBLE) the loop applies the fallback plan the law writes
+(docs/onboard.md; the previous plan when a law writes none) and counts the step as a
+fallback; where the Python loop falls back
+too (its minimum final error) the two may choose otherwise, which the report says rather
+than counts as a disagreement.
 """
 from __future__ import annotations
 
@@ -63,10 +67,23 @@ class StepComparison:
     exact_action: int
     exact_status: str
     tie: bool  # a disagreement where the law's remainder is as good (module docstring)
+    outside: str = ""  # why the state is outside the law's family box ("" inside)
 
     @property
     def agrees(self) -> bool:
         return self.law_action == self.exact_action
+
+
+def outside_box(names: Sequence[str], box: Optional[dict], x: np.ndarray) -> str:
+    """The first entry of x outside the family box, as text ("" inside, or no box)."""
+    if not box:
+        return ""
+    for name, v in zip(names, x):
+        lo, hi = box.get(name, (-np.inf, np.inf))
+        slack = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+        if not lo - slack <= v <= hi + slack:
+            return f"{name} = {v:.6g} outside [{lo:.6g}, {hi:.6g}]"
+    return ""
 
 
 def is_exact_tie(sub: SwitchedTask, tail: Sequence[int], exact_tail: Sequence[int]) -> bool:
@@ -95,8 +112,8 @@ class LawStepSolver:
     resolved_on = "the compiled C law (host gcc, ctypes)"
     resolver = "compiled C law"
 
-    def __init__(self, compiled, law, exact):
-        self.task, self.law, self.exact = compiled.switched, law, exact
+    def __init__(self, compiled, law, exact, box: Optional[dict] = None):
+        self.task, self.law, self.exact, self.box = compiled.switched, law, exact, box
         check_law_fits(self.task, law)
         self.comparisons: list[StepComparison] = []
 
@@ -109,16 +126,22 @@ class LawStepSolver:
         action, law_plan = self.law.decide(k, x)
         dt = time.perf_counter() - t0
         exact_modes, exact_status = self._exact(past, c_prev, x_meas, plan)
+        outside = outside_box(self.law.state_names, self.box, x)
+        full = np.concatenate([prefix, np.asarray(law_plan, int)])
         if action == PZC_NO_FEASIBLE:
             if plan is None:
-                raise RecedingInfeasible("the law has no feasible sequence from the initial state")
-            self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, False))
-            return plan, "no feasible sequence (law): previous plan kept", True, None, \
-                "PZC_NO_FEASIBLE", dt
-        full = np.concatenate([prefix, np.asarray(law_plan, int)])
+                raise RecedingInfeasible("the law has no feasible sequence from the initial state"
+                                         + (f" ({outside})" if outside else ""))
+            self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status,
+                                                   False, outside))
+            why = "PZC_NO_FEASIBLE" + (f": {outside}" if outside else "")
+            if len(law_plan) != self.task.steps - k:  # no fallback plan given: keep the last one
+                return plan, "no feasible sequence (law): previous plan kept", True, None, why, dt
+            return full, "no feasible sequence (law): its fallback plan", True, None, why, dt
         tie = action != int(exact_modes[k]) and is_exact_tie(
             retarget(self.task, past, c_prev, x_meas), law_plan, exact_modes[k:])
-        self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, tie))
+        self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, tie,
+                                               outside))
         return full, "law", False, self.task.objective_value(full), "", dt
 
     def _exact(self, past, c_prev, x_meas, plan) -> tuple[np.ndarray, str]:
@@ -143,10 +166,14 @@ class LawLoop:
 
     @property
     def disagreements(self) -> list[int]:
-        """Steps where the law decided otherwise than the exact re-solver, not a tie
-        (a step where the law had no feasible sequence is counted if the exact solver had one)."""
-        return [s.step for s in self.steps if not s.agrees and not s.tie
+        """Steps inside the family box where the law decided otherwise than the exact
+        re-solver, not a tie (no feasible sequence counts where the exact solver had one)."""
+        return [s.step for s in self.steps if not s.agrees and not s.tie and not s.outside
                 and not (s.law_action == PZC_NO_FEASIBLE and s.exact_status == "fallback")]
+
+    @property
+    def outside_box(self) -> list[int]:
+        return [s.step for s in self.steps if s.outside]
 
     @property
     def no_feasible(self) -> list[int]:
@@ -173,19 +200,21 @@ class LawLoop:
                                  "energy_J": self.exact.closed.energy_J},
                 "same_sequence": self.same_sequence, "ties": self.ties,
                 "disagreements": self.disagreements, "no_feasible": self.no_feasible,
+                "outside_box": self.outside_box,
                 "steps": [{"step": s.step, "law": action(s.law_action),
                            "exact": names[s.exact_action], "exact_status": s.exact_status,
-                           "tie": s.tie} for s in self.steps],
+                           "tie": s.tie, "outside_box": s.outside or None} for s in self.steps],
                 "ok": self.ok}
 
 
 def run_with_law(compiled, disturbance, law, backend: Optional[str] = None,
-                 law_dir: str = "") -> LawLoop:
+                 law_dir: str = "", box: Optional[dict] = None) -> LawLoop:
     """The law's closed loop and the Python exact loop (``backend`` as `pzc simulate`)
     under ``disturbance``; ``law`` is a :class:`pzc.codegen.toolchain.HostLaw` or any
-    object with ``state_names``, ``steps`` and ``decide(k, x) -> (action, plan)``."""
+    object with ``state_names``, ``steps`` and ``decide(k, x) -> (action, plan)``;
+    ``box`` the law's family box (state name -> (lo, hi)), if known."""
     exact = run_receding(compiled, disturbance, backend)
-    solver = LawStepSolver(compiled, law, step_solver(compiled, backend))
+    solver = LawStepSolver(compiled, law, step_solver(compiled, backend), box)
     law_run = run_receding(compiled, disturbance, solver=solver)
     return LawLoop(law_run, exact, tuple(solver.comparisons), law_dir)
 
@@ -203,15 +232,40 @@ def render_text(loop: LawLoop) -> str:
     n = len(loop.steps)
     agree = sum(s.agrees for s in loop.steps)
     out.append(f"  the law decided as the exact re-solver at {agree} of {n} steps of its loop")
+    if loop.outside_box:
+        out.append(f"  the state left the law's family box at step(s) "
+                   f"{', '.join(map(str, loop.outside_box))} (the law is exact inside it)")
     for s in loop.steps:
         if s.agrees:
             continue
-        law = "no feasible sequence" if s.law_action == PZC_NO_FEASIBLE else names[s.law_action]
+        law = ("no feasible sequence, its fallback " + names[applied_at(loop, s)]
+               if s.law_action == PZC_NO_FEASIBLE else names[s.law_action])
         kind = ("an exact tie (same objective, boxes met)" if s.tie
+                else f"the state is outside the law's family box ({s.outside})" if s.outside
                 else "the exact loop fell back too" if s.exact_status == "fallback"
                 else "NOT a tie: the law is not exact here")
         out.append(f"    step {s.step}: law {law}, exact {names[s.exact_action]} ({s.exact_status}): {kind}")
     return "\n".join(out)
+
+
+def applied_at(loop: LawLoop, s: StepComparison) -> int:
+    """The action the law's loop applied at the step of ``s``."""
+    return int(loop.law.closed.levels[s.step])
+
+
+def read_box(law_dir) -> Optional[dict]:
+    """The family box of the law's certificate.json (state name -> (lo, hi)), if any."""
+    import json
+    from pathlib import Path
+
+    path = Path(law_dir) / "certificate.json"
+    if not path.is_file():
+        return None
+    try:
+        box = json.loads(path.read_text()).get("box")
+    except (ValueError, AttributeError):
+        return None
+    return {name: (float(lo), float(hi)) for name, (lo, hi) in box.items()} if box else None
 
 
 def simulate(compiled, disturbance, law_dir: str, backend: Optional[str], as_json: bool,
@@ -234,7 +288,7 @@ def simulate(compiled, disturbance, law_dir: str, backend: Optional[str], as_jso
     law = HostLaw(law_dir)
     try:
         with fd_stdout_to_stderr():  # solver banners of the exact loop stay off stdout
-            loop = run_with_law(compiled, disturbance, law, backend, str(law_dir))
+            loop = run_with_law(compiled, disturbance, law, backend, str(law_dir), read_box(law_dir))
     except RecedingInfeasible as exc:
         print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare", file=sys.stderr)
         return 1

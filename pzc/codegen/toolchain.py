@@ -22,7 +22,7 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 from pzc.diagnostics import UsageError
 
@@ -251,7 +251,9 @@ class HostLaw:
     """A law directory built for the host and loaded with ctypes: :meth:`decide` is
     pzc_law_decide on a physical state. The build directory lives as long as this object."""
 
-    def __init__(self, law_dir: Path):
+    def __init__(self, law_dir: Path, scale: Optional[Sequence[float]] = None):
+        """``scale``: the q15 scale per state when the caller knows it better than the
+        library's pzc_state_scale (which holds it in pzc_real)."""
         import ctypes
         import tempfile
 
@@ -266,7 +268,8 @@ class HostLaw:
         self._decide.restype = ctypes.c_int
         names = (ctypes.c_char_p * nx).in_dll(self._lib, "pzc_state_names")
         self.state_names = tuple(n.decode() for n in names)
-        self.scale = tuple((real * nx).in_dll(self._lib, "pzc_state_scale"))
+        self.scale = tuple(float(v) for v in
+                           (scale if scale is not None else (real * nx).in_dll(self._lib, "pzc_state_scale")))
 
     @property
     def steps(self) -> int:

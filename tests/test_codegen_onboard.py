@@ -1,0 +1,139 @@
+"""A generated law measured and run in the loop (docs/onboard.md): `pzc codegen`'s C for a
+small family (the Table 3.2 leg on on-off control, 8 steps, a box that holds the whole
+trajectory, since the law's box is the same at every step) built for the host,
+cross-compiled and emulated on both targets with every emulated decision equal to the
+host build's, its certificate completed with the measured figures, and `pzc simulate
+--law` deciding the receding loop as the exact re-solver does."""
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from pzc.codegen import certificate, emulate, toolchain
+
+codegen = importlib.import_module("pzc.codegen")
+pytestmark = pytest.mark.skipif(not hasattr(codegen, "generate"),
+                                reason="the law generator pzc.codegen.generate is not in this tree")
+CROSS_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
+needs_emulator = pytest.mark.skipif(CROSS_MISSING is not None, reason=CROSS_MISSING or "")
+
+SPEC = """
+actuator leg {
+    inertia     1.4e-12 kg*m^2
+    damping     2.7e-10 N*m*s/rad
+    stiffness   4.4e-6 N*m/rad
+    gain        2.8e-8 N*m/V
+    capacitance 1 nF
+    leakage     3 GOhm
+}
+circuit onoff {
+    supply 20 V
+    level off 0 V
+    level on  20 V
+    off -> on  charge
+    on  -> off drain
+}
+task small {
+    actuator leg
+    circuit  onoff
+    sample   0.1 ms
+    horizon  0.8 ms
+    final    theta 0.02 rad +- 0.002 rad
+    final    omega 0 rad/s +- 20 rad/s
+    minimize energy
+    energy   quadratic
+    family   { theta -0.002 .. 0.025 rad; omega -70 .. 70 rad/s }
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def spec_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("onboard") / "small.pzs"
+    path.write_text(SPEC)
+    return path
+
+
+STEPS = 8
+
+
+@pytest.fixture(scope="module")
+def laws(spec_file, tmp_path_factory):
+    """format -> the generated law (made on first use)."""
+    made = {}
+
+    def law(fmt: str):
+        if fmt not in made:
+            out = tmp_path_factory.mktemp(f"law-{fmt}") / "law"
+            made[fmt] = codegen.generate(spec_file, "small", out, fmt=fmt, points=1000)
+        return made[fmt]
+
+    return law
+
+
+@pytest.fixture(scope="module")
+def generated(laws):
+    return laws("double")
+
+
+def box_points(cert: dict, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """n (k, x) points over the certificate's box, every step, the level read from u."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (np.array([cert["box"][s][i] for s in cert["state"]]) for i in (0, 1))
+    steps = rng.integers(0, STEPS, n)
+    states = rng.uniform(lo, hi, (n, len(lo)))
+    states[:, -1] = rng.choice([lo[-1], hi[-1]], n)  # the actuator voltage at a level
+    return steps, states
+
+
+@needs_emulator
+@pytest.mark.parametrize("fmt", ("float32", pytest.param("double", marks=pytest.mark.slow)))
+def test_generated_law_measured_on_both_targets(laws, fmt):
+    law_dir, cert = laws(fmt).out_dir, laws(fmt).certificate
+    n = 60
+    steps, states = box_points(cert, n)
+    done = []
+    full = certificate.complete(law_dir, cert, steps, states, progress=done.append)
+    assert sum(done) == 2 * n
+    assert full["exactness"] == cert["exactness"] and full["sequences"] == cert["sequences"]
+    for name, fig in full["targets"].items():
+        assert fig["host_mismatches"] == 0 and fig["points"] == n
+        assert fig["flash"] >= fig["object"]["text"] >= cert["table_bytes"]
+        assert fig["data"] == fig["bss"] == 0  # const tables, no state: RAM is the stack
+        assert fig["instructions_worst"] >= fig["instructions_mean"] > 10
+        assert 0 < fig["stack_bytes_worst"] <= fig["ram"] < 1024
+    # the M4F (FPU, Thumb-2) needs fewer instructions than the soft-float M0+
+    m0, m4 = full["targets"]["cortex-m0plus"], full["targets"]["cortex-m4"]
+    assert m4["instructions_worst"] < m0["instructions_worst"]
+    path = certificate.write(law_dir, full)
+    assert json.loads(path.read_text())["measured_with"]["unicorn"] == "2.1.4"
+
+
+def test_generated_law_in_the_loop(generated, spec_file):
+    code, out, err = run_cli("simulate", str(spec_file), "--task", "small",
+                             "--law", str(generated.out_dir))
+    assert "Traceback" not in err and code == 0, out + err
+    assert f"(the C law of {generated.out_dir})" in out
+    assert "(the same sequence)" in out
+    assert f"the law decided as the exact re-solver at {STEPS} of {STEPS} steps" in out
+
+
+@pytest.mark.parametrize("offset", ("0.5V", "-0.5V"))
+def test_generated_law_loop_json_under_an_offset(generated, spec_file, offset):
+    code, out, _ = run_cli("simulate", str(spec_file), "--task", "small", "--json",
+                           f"--offset={offset}", "--law", str(generated.out_dir))
+    d = json.loads(out)
+    assert d["disagreements"] == [] and d["outside_box"] == [] and len(d["steps"]) == STEPS
+    # where they differ, both loops fell back (the box out of reach): the law's fallback
+    # (its least violating candidate) and the Python loop's (lexicographic minimum
+    # final error) may then choose otherwise; the steps before agree
+    differ = [s["step"] for s in d["steps"] if s["law"] != s["exact"]]
+    assert all(s["law"] is None and s["exact_status"] == "fallback"
+               for s in d["steps"] if s["step"] in differ)
+    assert d["no_feasible"] == differ or d["same_sequence"]
+    # the exit code says whether the law's loop ends in the box (here as the exact loop's)
+    assert code == (0 if d["exact_closed"]["ok"] else 1) and d["ok"] == d["exact_closed"]["ok"]
