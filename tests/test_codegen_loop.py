@@ -107,3 +107,23 @@ def test_simulate_law_option_without_a_law_directory(tmp_path):
     assert code == 2 and out == ""
     assert "pzc_law.h, pzc_law.c not found; expected the output directory of `pzc codegen`" in err
     assert "Traceback" not in err
+
+
+def test_simulate_law_without_a_host_compiler(tmp_path, monkeypatch):
+    import codegen_fixture as fx
+
+    law = fx.write_law(tmp_path / "law")
+    monkeypatch.setenv("CC", "no-such-cc")
+    code, out, err = run_cli("simulate", str(MODES), "--task", "plus2", "--law", str(law))
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert "pzc: error: no host C compiler found (tried no-such-cc on PATH)" in err
+
+
+def test_simulate_law_for_another_task(tmp_path):
+    import codegen_fixture as fx
+
+    law = fx.write_law(tmp_path / "law")
+    code, out, err = run_cli("simulate", str(MODES), "--task", "plus2", "--law", str(law))
+    assert code == 2 and out == ""
+    assert ("the law reads the state (m.theta, m.omega) over 3 steps, task 'plus2' has "
+            "(leg.theta, leg.omega, recovery.u, recovery.us) over 20 steps") in err
