@@ -224,8 +224,11 @@ def render_text(loop: LawLoop) -> str:
     from pzc.analysis.receding import report as rr
 
     names = loop.law.levels
-    out = [rr.render_text(loop.law).replace("(backend C law (host build))",
-                                            f"(the C law of {loop.law_dir or 'DIR'})")]
+    text = rr.render_text(loop.law).replace("(backend C law (host build))",
+                                            f"(the C law of {loop.law_dir or 'DIR'})")
+    # a fallback step of this loop is the law's no-feasible answer, not the Python fallback
+    out = [text.replace("  fallback (minimum final error) at step(s)",
+                        "  the law's fallback plan (no feasible sequence) at step(s)")]
     exact_seq = " ".join(names[int(m)] for m in loop.exact.closed.levels)
     out.append(f"  Python exact closed loop: {exact_seq}"
                + ("  (the same sequence)" if loop.same_sequence else ""))
