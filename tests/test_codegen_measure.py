@@ -164,3 +164,21 @@ def test_certificate_figures_of_the_fixture_law(tmp_path):
     assert back["targets"]["cortex-m4"]["float_abi"].startswith("hard, fpv4-sp-d16")
     assert back["measured_with"]["arm-none-eabi-gcc"].startswith("arm-none-eabi-gcc")
     assert "reason" not in back["measured_with"]
+
+
+@needs_cross
+def test_without_the_emulator_the_sizes_stay_and_the_counts_are_null(tmp_path, monkeypatch):
+    import sys
+
+    law = fx.write_law(tmp_path / "law", "float32")
+    monkeypatch.setitem(sys.modules, "unicorn", None)  # as if not installed
+    reason = emulate.missing_reason()
+    assert reason == ("the Python package unicorn is not installed; install the emulator with "
+                      "pip install 'pzc[embedded]'")
+    measured = certificate.measure(law, *points(5))
+    for fig in measured["targets"].values():
+        assert fig["text"] > 0 and fig["flash"] == fig["text"] + fig["data"]
+        assert fig["instructions_worst"] is None and fig["instructions_mean"] is None
+        assert fig["ram"] is None and fig["reason"] == reason
+    assert measured["measured_with"]["unicorn"] is None
+    assert measured["measured_with"]["reason"] == {"unicorn": reason}
