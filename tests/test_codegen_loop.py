@@ -127,3 +127,12 @@ def test_simulate_law_for_another_task(tmp_path):
     assert code == 2 and out == ""
     assert ("the law reads the state (m.theta, m.omega) over 3 steps, task 'plus2' has "
             "(leg.theta, leg.omega, recovery.u, recovery.us) over 20 steps") in err
+
+
+def test_simulate_q15_law_needs_its_scales(tmp_path):
+    import codegen_fixture as fx
+
+    law = fx.write_law(tmp_path / "law", "q15")
+    code, out, err = run_cli("simulate", str(MODES), "--task", "plus2", "--law", str(law))
+    assert code == 2 and out == ""
+    assert "a q15 law reads x * 32768 / scale, and its certificate.json gives no state_scale" in err

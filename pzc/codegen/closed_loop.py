@@ -256,19 +256,39 @@ def applied_at(loop: LawLoop, s: StepComparison) -> int:
     return int(loop.law.closed.levels[s.step])
 
 
-def read_box(law_dir) -> Optional[dict]:
-    """The family box of the law's certificate.json (state name -> (lo, hi)), if any."""
+def read_certificate(law_dir) -> dict:
+    """The law's certificate.json as a dict ({} when absent or unreadable)."""
     import json
     from pathlib import Path
 
     path = Path(law_dir) / "certificate.json"
-    if not path.is_file():
-        return None
     try:
-        box = json.loads(path.read_text()).get("box")
-    except (ValueError, AttributeError):
-        return None
+        cert = json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        return {}
+    return cert if isinstance(cert, dict) else {}
+
+
+def read_box(cert: dict) -> Optional[dict]:
+    """The family box of a certificate (state name -> (lo, hi)), if it has one."""
+    box = cert.get("box")
     return {name: (float(lo), float(hi)) for name, (lo, hi) in box.items()} if box else None
+
+
+def q15_scale(law_dir, cert: dict) -> Optional[list]:
+    """The scales a q15 law's state is encoded with: certificate.json ``state_scale``
+    (pzc_state_scale is int16 there and cannot hold an SI scale); a usage error when a
+    q15 law's directory does not say them."""
+    from pzc.codegen.toolchain import read_header
+
+    if read_header(law_dir).fmt != "q15":
+        return None
+    scale = cert.get("state_scale")
+    if not scale:
+        raise UsageError(f"--law {str(law_dir)!r}: a q15 law reads x * 32768 / scale, and its "
+                         "certificate.json gives no state_scale to encode the measured state "
+                         "with; use a double or float32 law in the loop")
+    return [float(v) for v in scale]
 
 
 def simulate(compiled, disturbance, law_dir: str, backend: Optional[str], as_json: bool,
@@ -288,10 +308,11 @@ def simulate(compiled, disturbance, law_dir: str, backend: Optional[str], as_jso
 
     # circuits with modes re-solve by the exact DP whatever --backend says (as pzc simulate)
     backend = backend if is_level_task(compiled.switched) else None
-    law = HostLaw(law_dir)
+    cert = read_certificate(law_dir)
+    law = HostLaw(law_dir, q15_scale(law_dir, cert))
     try:
         with fd_stdout_to_stderr():  # solver banners of the exact loop stay off stdout
-            loop = run_with_law(compiled, disturbance, law, backend, str(law_dir), read_box(law_dir))
+            loop = run_with_law(compiled, disturbance, law, backend, str(law_dir), read_box(cert))
     except RecedingInfeasible as exc:
         print(f"pzc: task '{compiled.task.name}': {exc}; nothing to compare", file=sys.stderr)
         return 1
