@@ -26,7 +26,7 @@ than counts as a disagreement.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
@@ -158,7 +158,6 @@ class LawLoop:
     exact: RecedingResult
     steps: tuple[StepComparison, ...]
     law_dir: str = ""
-    notes: tuple[str, ...] = field(default=())
 
     @property
     def ties(self) -> list[int]:
