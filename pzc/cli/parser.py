@@ -159,9 +159,9 @@ def _simulate(sub) -> None:
                    "default: the task's `disturbance noise`")
     m.add_argument("--seed", type=int, help="seed of the process noise (default: the task's "
                    "`disturbance seed`)")
+    m.add_argument("--law", metavar="DIR", help="the C law of `pzc codegen --out DIR` makes every "
+                   "decision (host gcc), compared with the exact loop (docs/onboard.md)")
     # the loop shifts the rows of one compiled MILP: exact solvers of the IR alone
     m.add_argument("--backend", default="highs", choices=names_with("exact", without=("task",)))
     m.add_argument("--json", action="store_true", help="print the comparison as JSON only")
     m.add_argument("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")
-    m.add_argument("--law", metavar="DIR", help="the C law of `pzc codegen --out DIR` makes every "
-                   "decision (host gcc), compared with the exact loop (docs/onboard.md)")
