@@ -148,6 +148,15 @@ def cmd_simulate(args) -> int:
     from pzc.analysis.closed_loop import simulate_from_file
     from pzc.analysis.receding import report
 
+    if args.law:  # the compiled C law decides (docs/onboard.md)
+        from pzc.codegen import closed_loop as law
+
+        with stdout_guard():
+            loop = law.simulate_from_file(args.spec, args.task, args.offset, args.noise, args.seed,
+                                          args.backend, args.law)
+        if args.plot:
+            report.plot(loop.law, args.plot)
+        return answer(args, loop.to_dict, lambda: law.render_text(loop), loop.ok)
     with stdout_guard():
         result = simulate_from_file(args.spec, args.task, args.offset, args.noise, args.seed, args.backend)
     if args.plot:

@@ -131,7 +131,9 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         # the loop shifts the rows of one compiled MILP: exact solvers of the IR alone
         backend("exact", without=("task",), help="the exact solver of each re-solve"),
         flag("--json", "print the comparison as JSON only"),
-        a("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)")]),
+        a("--plot", metavar="FILE.png", help="both responses and inputs (Figs 2.10-2.13)"),
+        a("--law", metavar="DIR", help="the C law of `pzc codegen --out DIR` makes every decision "
+          "(host gcc), compared with the exact loop (docs/onboard.md)")]),
     "codegen": ("compile a task family to an on-board C law (docs/onboard.md)",
                 "pzc codegen examples/onboard_micro.pzs --out law --format float32", [
         SPEC, TASK, a("--out", required=True, help="the directory to write (replaced whole)"),

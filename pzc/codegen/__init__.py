@@ -89,7 +89,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
             result = exactness.check(switched, built, lib, fmt, points or exactness.MIN_POINTS,
                                      progress=(lambda i, n: progress("check", i, n)) if progress else None)
         t2 = time.perf_counter()
-        cert = certificate(spec.file, built, fmt, files.table_bytes, result)
+        cert = law_certificate(spec.file, built, fmt, files.table_bytes, result)
         (tmp / "certificate.json").write_text(json.dumps(cert, indent=2) + "\n")
         _replace_dir(tmp, out_dir)
     except BaseException:
@@ -117,7 +117,7 @@ def _gcc_version() -> str:
     return res.stdout.splitlines()[0] if res.stdout else "unknown"
 
 
-def certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> dict:
+def law_certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> dict:
     """The law's part of certificate.json (docs/onboard.md); the cross-compiled sizes and
     instruction counts are measured by the toolchain step, not here."""
     return {"spec": str(spec_file), "task": law.task, "law": law.kind, "format": fmt,
