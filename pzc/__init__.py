@@ -19,8 +19,12 @@ def compile(spec, task=None, backend="highs", solve_options=None, lowering=None,
     return compile_task(spec, task, backend, solve_options, lowering, diagnose)
 
 
-def __getattr__(name):  # import the pipeline on first use: `import pzc` stays light
-    if name in ("load", "loads", "build", "solve", "finish", "Compiled"):
+def __getattr__(name):  # import each stage on first use: `import pzc` stays light
+    if name in ("load", "loads"):  # the parse and analyse stages alone (pzc.pipeline's first)
+        import pzc.semantic.load as front
+
+        return getattr(front, name)
+    if name in ("build", "solve", "finish", "Compiled"):
         import pzc.pipeline as pipeline
 
         return getattr(pipeline, name)

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-import scipy.integrate
 
 from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.task.switched import Load, SwitchedTask
@@ -134,6 +133,8 @@ def constant_runs(u: np.ndarray) -> list[tuple[float, int]]:
 def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Final state by integrating dx/dt = Ac x + Bc u (DOP853), one call per run of a
     held voltage: a switching sequence has few runs, so this stays cheap for long N."""
+    import scipy.integrate
+
     Ac, Bc, Ts = plant.Ac, plant.Bc, plant.Ts
     x = np.asarray(x0, dtype=float).copy()
     fastest = float(np.max(np.abs(np.linalg.eigvals(Ac)))) if Ac.size else 0.0

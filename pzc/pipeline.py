@@ -31,33 +31,13 @@ from pzc.lower import LoweringOptions, NotLinearisable, lower
 from pzc.lower.chain import Lowered
 from pzc.report import Checked, Lowering, Result, build_result
 from pzc.semantic import model
-from pzc.semantic.analyser import analyse
+from pzc.semantic.load import load, loads  # noqa: F401 - the pipeline's first stage
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
 from pzc.task.from_levels import is_level_task, level_task
 from pzc.task.switched import SwitchedTask
 
 
 # ------------------------------------------------------------------------- input
-def load(path: str | Path) -> model.Spec:
-    """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
-    from pzc.grammar.source import read
-
-    path = Path(path)
-    try:
-        source = read(path)
-    except OSError as exc:
-        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
-                                  help="check the file name")) from None
-    return loads(source, str(path))
-
-
-def loads(source: str, file: str = "<string>") -> model.Spec:
-    """Check .pzs text given as a string."""
-    t0 = time.perf_counter()
-    spec = analyse(source, file)
-    return replace(spec, parse_s=time.perf_counter() - t0)
-
-
 def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
     """The task called ``name`` (or the first one); unknown names raise with suggestions."""
     if not spec.tasks:

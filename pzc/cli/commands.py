@@ -32,9 +32,9 @@ def print_json(document) -> None:
 
 
 def cmd_check(args) -> int:
-    import pzc.pipeline as api
+    from pzc.semantic.load import load  # the parse and analyse stages only: a fast check
 
-    spec = api.load(args.spec)
+    spec = load(args.spec)
     print(f"{args.spec}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} "
           f"circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
     return EXIT_OK

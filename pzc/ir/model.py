@@ -14,10 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:  # imported where used: the CLI's parser asks the registry without it
+    import scipy.sparse as sp
 
 INF = np.inf
 
@@ -97,6 +99,8 @@ class Structure:
 
 
 def _empty_csr(n_cols: int) -> sp.csr_matrix:
+    import scipy.sparse as sp
+
     return sp.csr_matrix((0, n_cols))
 
 
@@ -210,6 +214,8 @@ class IRModel:
         block = Block(name, self.n_vars, size, origin, shape, note)
         lb_arr = np.broadcast_to(np.asarray(lb, dtype=float), (size,)).ravel()
         ub_arr = np.broadcast_to(np.asarray(ub, dtype=float), (size,)).ravel()
+        import scipy.sparse as sp
+
         A = self.A
         A = sp.csr_matrix((A.data, A.indices, A.indptr), shape=(A.shape[0], A.shape[1] + size))
         new = replace(
@@ -239,6 +245,8 @@ class IRModel:
         note: str = "",
     ) -> tuple["IRModel", Block]:
         """Return a new model with the rows ``lo <= rows @ x <= hi`` appended."""
+        import scipy.sparse as sp
+
         rows = sp.csr_matrix(rows)
         if rows.shape[1] != self.n_vars:
             raise ValueError(f"rows have {rows.shape[1]} columns, model has {self.n_vars} variables")
@@ -261,6 +269,8 @@ class IRModel:
         return replace(self, c=self.c + coeffs, c0=self.c0 + constant)
 
     def add_quadratic(self, Q: sp.spmatrix) -> "IRModel":
+        import scipy.sparse as sp
+
         Q = sp.csr_matrix(Q)
         return replace(self, Q=Q if self.Q is None else (self.Q + Q).tocsr())
 

@@ -4,17 +4,22 @@ continuous equivalent; the task stage uses both to discretise actuators)."""
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 
 def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq 2.3: exact discretisation for inputs held constant over each sample."""
+    """Eq 2.3: exact discretisation for inputs held constant over each sample, as the
+    exponential of the block matrix: expm(Ts [[Ac, Bc], [0, 0]]) = [[Ad, Bd], [0, 1]].
+
+    The same product Ts * M handed to the same ``scipy.linalg.expm`` as
+    ``scipy.signal.cont2discrete(..., method="zoh")``, so the numbers are the same to the
+    last bit, without importing scipy.signal (a large share of pzc's start-up)."""
+    import scipy.linalg
+
     n = Ac.shape[0]
-    Ad, Bd, *_ = scipy.signal.cont2discrete(
-        (Ac, Bc.reshape(n, 1), np.eye(n), np.zeros((n, 1))), Ts, method="zoh"
-    )
-    return np.asarray(Ad), np.asarray(Bd)[:, 0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = Ac, Bc
+    E = scipy.linalg.expm(Ts * M)
+    return E[:n, :n], E[:n, n]
 
 
 def matrix_log(M: np.ndarray) -> np.ndarray:
@@ -26,6 +31,8 @@ def matrix_log(M: np.ndarray) -> np.ndarray:
         if np.allclose(V @ np.diag(w) @ V_inv, M, rtol=1e-10, atol=1e-12 * np.abs(M).max()):
             L = V @ np.diag(np.log(w.astype(complex))) @ V_inv
             return L if np.max(np.abs(L.imag)) > 1e-9 * max(1.0, np.max(np.abs(L.real))) else L.real
+    import scipy.linalg
+
     return scipy.linalg.logm(M)
 
 

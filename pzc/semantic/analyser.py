@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-import networkx as nx
 import numpy as np
 
 from pzc.semantic.circuits import CircuitChecks
@@ -61,6 +60,22 @@ class _TransferError(Exception):
     def __init__(self, message: str, node, expected: str = "", help: str = ""):
         super().__init__(message)
         self.node, self.expected, self.help = node, expected, help
+
+
+def reachable_from(start: str, edges) -> set[str]:
+    """``start`` and every level a path of ``edges`` (``source -> target``) leads to. A
+    plain graph search rather than networkx, whose import would be a third of a ``pzc
+    check`` (docs/performance.md)."""
+    successors: dict[str, list[str]] = {}
+    for e in edges:
+        successors.setdefault(e.source, []).append(e.target)
+    reach, todo = {start}, [start]
+    while todo:
+        for target in successors.get(todo.pop(), ()):
+            if target not in reach:
+                reach.add(target)
+                todo.append(target)
+    return reach
 
 
 def _trim(p: np.ndarray) -> np.ndarray:
@@ -549,10 +564,7 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
         return name.text
 
     def reachable(self, levels, edges, initial) -> None:
-        graph = nx.DiGraph()
-        graph.add_nodes_from(levels)
-        graph.add_edges_from((e.source, e.target) for e in edges)
-        reach = nx.descendants(graph, initial) | {initial}
+        reach = reachable_from(initial, edges)
         for name, level in levels.items():
             if name not in reach:
                 self.error(Code.UNREACHABLE, f"level '{name}' cannot be reached from the initial "

@@ -12,8 +12,6 @@ import math
 from dataclasses import replace
 from typing import Optional
 
-import networkx as nx
-
 from pzc.semantic import affine
 from pzc.semantic import model
 from pzc.physics.recovery import NotUnderdamped, RecoveryLoop
@@ -88,8 +86,13 @@ class CircuitChecks:
     def computed_levels_acyclic(self, levels: dict) -> bool:
         """Reports computed levels that refer to each other in a cycle (each needs its
         source's voltage first, eqs 3.6-3.9), at the first level line of the cycle."""
-        graph = nx.DiGraph((lv.name, lv.computed[1]) for lv in levels.values()
-                           if lv.computed is not None and lv.computed[1] in levels)
+        sources = [(lv.name, lv.computed[1]) for lv in levels.values()
+                   if lv.computed is not None and lv.computed[1] in levels]
+        if not sources:  # no computed level refers to another: no cycle, no networkx import
+            return True
+        import networkx as nx
+
+        graph = nx.DiGraph(sources)
         ok = True
         for cycle in nx.simple_cycles(graph):
             members = sorted(cycle, key=lambda name: levels[name].span.line)

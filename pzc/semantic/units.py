@@ -8,8 +8,7 @@ differ (1/time). Problems are raised as :class:`PzcError` at the offending unit 
 from __future__ import annotations
 
 import math
-
-import pint
+import sys
 from functools import lru_cache
 from typing import Optional
 
@@ -17,6 +16,29 @@ from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.grammar import ast
 from pzc.codes import Code
 
+
+def _import_pint():
+    """pint without Dask. pint imports ``dask.base`` at import time whenever Dask is
+    installed (``pint.compat``: ``HAS_DASK = find_spec("dask") is not None``), for
+    quantities of Dask arrays, which pzc never makes; that import is a large share of a
+    ``pzc check`` (docs/performance.md). While pint loads, ``sys.modules["dask"]`` is
+    None, so ``find_spec`` answers "not installed"; pint then keeps its Dask methods
+    (``Quantity.compute``) unset in this process. A process that has already imported
+    Dask loads pint as it is."""
+    if "pint" in sys.modules or "dask" in sys.modules:
+        import pint
+
+        return pint
+    sys.modules["dask"] = None
+    try:
+        import pint
+    finally:
+        if sys.modules.get("dask", 0) is None:
+            del sys.modules["dask"]
+    return pint
+
+
+pint = _import_pint()
 ureg = pint.UnitRegistry(cache_folder=":auto:")  # definitions parsed once per machine
 # The capitalised spelling engineers write (pint only knows 'ohm'); prefixes apply:
 # kOhm, MOhm, GOhm.

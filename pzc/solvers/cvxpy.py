@@ -14,7 +14,6 @@ import warnings
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from pzc.solvers.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
                                 modules_available)
@@ -94,6 +93,7 @@ def _mi_capable(cp, solver: str, quadratic: bool) -> bool:
 def build_problem(ir: IRModel):
     """(problem, values) for the IR; ``values()`` gives x in IR column order after a solve."""
     import cvxpy as cp
+    import scipy.sparse as sp
 
     n = ir.n_vars
     lb, ub, is_int = integer_bounds(ir)

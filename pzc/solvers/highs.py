@@ -10,12 +10,15 @@ with tangent cuts (:mod:`pzc.solvers.highs_oa`, solver name "highs-oa").
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from pzc.solvers.base import BackendRefused, SolveOptions, limit_outcome, modules_available
 from pzc.ir import IRModel, Solution, Status, VarKind
+
+if TYPE_CHECKING:  # imported where used: the CLI's parser asks the registry without it
+    import scipy.sparse as sp
 
 _ROWWISE = 2  # HiGHS MatrixFormat::kRowwise
 _TRIANGULAR = 1  # HiGHS HessianFormat::kTriangular
@@ -71,6 +74,8 @@ def _f64(a) -> np.ndarray:
 
 
 def canonical_csr(A: sp.spmatrix) -> sp.csr_matrix:
+    import scipy.sparse as sp
+
     A = sp.csr_matrix(A)
     if not A.has_canonical_format:
         A = A.copy()
@@ -91,6 +96,8 @@ def integer_bounds(ir: IRModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def hessian_lower(Q: sp.spmatrix, n: int) -> sp.csc_matrix:
     """Lower triangle (column-wise) of (Q + Qᵀ)/2, which HiGHS reads as ½xᵀHx."""
+    import scipy.sparse as sp
+
     Q = sp.csr_matrix(Q)
     H = sp.tril((Q + Q.T) * 0.5, format="csc")
     H.eliminate_zeros()
@@ -107,6 +114,7 @@ def pass_arrays(h, A, row_lo, row_hi, c, c0: float, lb, ub, is_int, maximize: bo
     """Load ``row_lo <= A x <= row_hi`` (A CSR or CSC, canonical) into a ``highspy.Highs``
     in one call; H is the lower triangle of the Hessian (objective ½xᵀHx)."""
     import highspy
+    import scipy.sparse as sp
 
     m, n = A.shape
     fmt = _COLWISE if sp.isspmatrix_csc(A) or getattr(A, "format", "") == "csc" else _ROWWISE

@@ -1,6 +1,6 @@
 """Actuator models -> sampled linear plants (thesis eqs 2.1-2.4).
 
-Continuous models are discretised with a zero-order hold (``scipy.signal.cont2discrete``),
+Continuous models are discretised with a zero-order hold (:func:`pzc.physics.sampling.zoh`),
 which is exact for the piecewise-constant voltages a switching circuit applies. A
 discrete actuator sampled at another rate than the task's is resampled through its
 continuous equivalent (matrix logarithm of the ZOH block matrix).
@@ -8,7 +8,6 @@ continuous equivalent (matrix logarithm of the ZOH block matrix).
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 from pzc.semantic import model
 from pzc.physics.sampling import discrete_to_continuous, zoh
@@ -32,6 +31,8 @@ def continuous_transfer(act: model.TransferActuator) -> tuple[np.ndarray, np.nda
     numerator is constant, r = n and S is invertible, so the state *is* [y, y', ...];
     otherwise the state stays canonical and S picks the named signals.
     """
+    import scipy.signal  # only for transfer functions: a large import
+
     Ac, Bc, Cc, Dc = scipy.signal.tf2ss(np.asarray(act.num, float), np.asarray(act.den, float))
     n = Ac.shape[0]
     r = len(act.den) - 1 - (len(np.trim_zeros(np.asarray(act.num, float), "f")) - 1)

@@ -33,13 +33,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cached_property
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-import networkx as nx
 import numpy as np
 
 from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.diagnostics import NO_SPAN, Span
+
+if TYPE_CHECKING:  # the mode graph is built by the task builders; here it is only a field
+    import networkx as nx
 
 MODE_KINDS = ("charge", "recover", "hold", "drain", "level")
 ENERGY_CONVENTIONS = ("drawn", "quadratic")

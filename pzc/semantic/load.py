@@ -1,0 +1,35 @@
+"""The front of the pipeline: a .pzs file or text -> the checked ``semantic.model.Spec``.
+
+Its own module so that `pzc check` (and an editor's check on every edit) loads only
+the parse and analyse stages, none of the lowering, the solvers or the report
+(:mod:`pzc.pipeline` re-exports both functions)."""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.semantic import model
+from pzc.semantic.analyser import analyse
+
+
+def load(path: str | Path) -> model.Spec:
+    """Read and check a .pzs file; raises PzcError with positioned diagnostics."""
+    from pzc.grammar.source import read
+
+    path = Path(path)
+    try:
+        source = read(path)
+    except OSError as exc:
+        raise PzcError(Diagnostic(Code.IO, f"cannot read {path}: {exc.strerror}",
+                                  help="check the file name")) from None
+    return loads(source, str(path))
+
+
+def loads(source: str, file: str = "<string>") -> model.Spec:
+    """Check .pzs text given as a string."""
+    t0 = time.perf_counter()
+    spec = analyse(source, file)
+    return replace(spec, parse_s=time.perf_counter() - t0)

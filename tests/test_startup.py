@@ -1,0 +1,114 @@
+"""Start-up stays light (issue 13 item 1, issue 16 item 4): which modules a process loads
+for `import pzc`, `pzc check` and `pzc --help`, and the zero-order hold that replaced
+scipy.signal's, on the examples' plants."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import EXAMPLES, ROOT
+
+#: heavy modules that only a solve, the check of a sequence, a study or a plot needs
+HEAVY = ("scipy.signal", "scipy.stats", "scipy.integrate", "scipy.optimize", "scipy.sparse",
+         "networkx", "dask", "distributed", "pyomo", "cvxpy", "osqp", "highspy", "matplotlib")
+#: the stages after the task types, and the studies
+LATER_STAGES = ("pzc.lower", "pzc.certify", "pzc.check", "pzc.report", "pzc.pipeline",
+                "pzc.analysis", "pzc.study")
+#: what the CLI's argument parser loads to list the --backend choices by capability: the
+#: registry's back-end classes (their solver libraries are imported only by a solve)
+REGISTRY = ("pzc.solvers", "pzc.task")
+#: `pzc --help` and `pzc explain` need no unit registry either
+NOT_FOR_HELP = HEAVY + LATER_STAGES + ("pint", "pzc.semantic")
+
+#: Each probe is one fresh interpreter that runs its cases from the lightest to the
+#: heaviest and lists the modules loaded after each: a list holds what every case so far
+#: loaded, so a later case is only judged more strictly, never less. The library's load
+#: of a spec runs apart from the CLI, whose argument parser asks the back-end registry
+#: (pzc.solvers.names_with) for the --backend choices.
+LIBRARY = r"""
+import json, sys
+out = {"import pzc": sorted(sys.modules)}
+import pzc
+pzc.load(sys.argv[1])
+out["pzc.load"] = sorted(sys.modules)
+print(json.dumps(out))
+"""
+CLI = r"""
+import contextlib, io, json, sys
+from pzc.cli import main
+
+def run(*argv):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
+        main(list(argv))
+    return sorted(sys.modules)
+
+out = {"pzc explain": run("explain", "E-unit"), "pzc --help": run("--help")}
+out["pzc check"] = run("check", sys.argv[1])
+print(json.dumps(out))
+"""
+
+
+def loaded(modules: list[str], forbidden: tuple[str, ...]) -> list[str]:
+    """The forbidden packages present, a package counting when any of its submodules is."""
+    return sorted({f for f in forbidden for m in modules if m == f or m.startswith(f + ".")})
+
+
+@pytest.fixture(scope="module")
+def modules() -> dict[str, list[str]]:
+    out = {}
+    for probe in (LIBRARY, CLI):
+        run = subprocess.run([sys.executable, "-c", probe, str(EXAMPLES / "brief.pzs")],
+                             capture_output=True, text=True, cwd=ROOT, check=True)
+        out.update(json.loads(run.stdout))
+    return out
+
+
+def test_import_and_load_run_only_the_parse_and_analyse_stages(modules):
+    assert "pzc.semantic.analyser" in modules["pzc.load"]  # the probe really checked the spec
+    assert loaded(modules["import pzc"], NOT_FOR_HELP + REGISTRY) == []
+    assert loaded(modules["pzc.load"], HEAVY + LATER_STAGES + REGISTRY) == []
+
+
+def test_pzc_check_loads_no_solver_signal_processing_or_study(modules):
+    assert loaded(modules["pzc check"], HEAVY + LATER_STAGES) == []
+
+
+def test_help_and_explain_load_no_unit_registry(modules):
+    for case in ("pzc --help", "pzc explain"):
+        assert loaded(modules[case], NOT_FOR_HELP) == [], case
+
+
+def example_plants():
+    """(name, continuous Ac, Bc, Ts, the plant pzc sampled) for every actuator of every
+    example at every sample time a task of its file uses (given discrete matrices at their
+    own rate have no continuous model and are left out)."""
+    import pzc
+    from pzc.task.discretize import plant_for
+
+    for path in sorted(EXAMPLES.glob("*.pzs")):
+        spec = pzc.load(path)
+        for Ts in sorted({t.sample for t in spec.tasks.values()}):
+            for name, act in spec.actuators.items():
+                plant = plant_for(act, Ts)
+                if plant.Ac is not None:
+                    yield f"{path.name}:{name}@{Ts:g}", plant.Ac, plant.Bc, Ts, plant
+
+
+def test_zoh_is_scipy_cont2discrete_on_the_examples_plants():
+    """Eq 2.3 by the block-matrix exponential gives scipy.signal's numbers (to 1e-12
+    relative; in fact bit for bit, as both exponentiate the same matrix)."""
+    import scipy.signal
+
+    plants = list(example_plants())
+    assert len(plants) >= 10
+    for name, Ac, Bc, Ts, plant in plants:
+        n = Ac.shape[0]
+        Ad, Bd, *_ = scipy.signal.cont2discrete((Ac, Bc.reshape(n, 1), np.eye(n), np.zeros((n, 1))),
+                                                Ts, method="zoh")
+        np.testing.assert_allclose(plant.A, Ad, rtol=1e-12, atol=1e-12 * np.abs(Ad).max(), err_msg=name)
+        np.testing.assert_allclose(plant.B, Bd[:, 0], rtol=1e-12, atol=1e-12 * np.abs(Bd).max(),
+                                   err_msg=name)
