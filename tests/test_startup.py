@@ -112,3 +112,33 @@ def test_zoh_is_scipy_cont2discrete_on_the_examples_plants():
         np.testing.assert_allclose(plant.A, Ad, rtol=1e-12, atol=1e-12 * np.abs(Ad).max(), err_msg=name)
         np.testing.assert_allclose(plant.B, Bd[:, 0], rtol=1e-12, atol=1e-12 * np.abs(Bd).max(),
                                    err_msg=name)
+
+
+def example_transfer_functions():
+    import pzc
+    from pzc.semantic import model
+
+    for path in sorted(EXAMPLES.glob("*.pzs")):
+        for name, act in pzc.load(path).actuators.items():
+            if isinstance(act, model.TransferActuator):
+                yield f"{path.name}:{name}", act.num, act.den
+
+
+def test_canonical_form_is_scipy_tf2ss():
+    """The realisation of a transfer function (eqs 2.15, 2.16) is scipy.signal.tf2ss's,
+    bit for bit: on the examples' and on numerators with zeros and a denominator that is
+    not monic."""
+    import scipy.signal
+
+    from pzc.task.discretize import controllable_canonical
+
+    cases = list(example_transfer_functions())
+    assert len(cases) >= 4
+    cases += [("zeros", (2.0, 3.0), (1.0, 4.0, 5.0, 6.0)), ("not monic", (1.5, -2.0, 7.0), (2.0, 3.0, 5.0, 7.0)),
+              ("first order", (4.0,), (0.5, 3.0))]
+    for name, num, den in cases:
+        Ac, Bc, Cc = controllable_canonical(np.asarray(num, float), np.asarray(den, float))
+        A, B, C, D = scipy.signal.tf2ss(np.asarray(num, float), np.asarray(den, float))
+        for ours, theirs in ((Ac, A), (Bc, B), (Cc, C)):
+            assert ours.shape == theirs.shape and np.array_equal(ours, theirs), name
+        assert not D.any(), name

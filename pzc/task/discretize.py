@@ -26,14 +26,12 @@ def continuous_physical(act: model.PhysicalActuator) -> tuple[np.ndarray, np.nda
 def continuous_transfer(act: model.TransferActuator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A state-space realisation of num/den whose signals are y and its derivatives.
 
-    Start from the controllable canonical form (scipy.signal.tf2ss), then change
-    coordinates to x' = S x with S rows C Ac^i (i < relative degree r). When the
+    Start from the controllable canonical form (:func:`controllable_canonical`), then
+    change coordinates to x' = S x with S rows C Ac^i (i < relative degree r). When the
     numerator is constant, r = n and S is invertible, so the state *is* [y, y', ...];
     otherwise the state stays canonical and S picks the named signals.
     """
-    import scipy.signal  # only for transfer functions: a large import
-
-    Ac, Bc, Cc, Dc = scipy.signal.tf2ss(np.asarray(act.num, float), np.asarray(act.den, float))
+    Ac, Bc, Cc = controllable_canonical(np.asarray(act.num, float), np.asarray(act.den, float))
     n = Ac.shape[0]
     r = len(act.den) - 1 - (len(np.trim_zeros(np.asarray(act.num, float), "f")) - 1)
     rows, row = [], Cc[0]
@@ -45,6 +43,20 @@ def continuous_transfer(act: model.TransferActuator) -> tuple[np.ndarray, np.nda
         T_inv = np.linalg.inv(S)
         return S @ Ac @ T_inv, S @ Bc[:, 0], np.eye(n)
     return Ac, Bc[:, 0], S
+
+
+def controllable_canonical(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Ac, Bc as a column, Cc as a row) of a strictly proper num/den (the semantic stage
+    refuses any other), highest power first: Ac's first row is -den[1:] / den[0] with
+    ones below the diagonal, Bc = e1, Cc the numerator over den[0] padded to n. The
+    realisation scipy.signal.tf2ss returns, with the same arithmetic (a test compares
+    them), written out so that discretising does not import scipy.signal, a large share
+    of pzc's start-up (docs/performance.md)."""
+    num, den = num / den[0], den / den[0]
+    n = len(den) - 1
+    Ac = np.vstack([-den[1:], np.eye(n - 1, n)])
+    Cc = np.concatenate([np.zeros(n - len(num)), num])[np.newaxis, :]
+    return Ac, np.eye(n, 1), Cc
 
 
 def plant_for(act: model.Actuator, Ts: float) -> DiscretePlant:
