@@ -38,7 +38,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import quad
 
 from .solar import SolarArray, mpp
 from .storage import count_chargings, count_fixed_draw, storage_energy
@@ -87,6 +86,8 @@ def recharge_time(array: SolarArray, lux: float, cs: float, v_from: float, v_to:
         raise ValueError("need v_to > v_from >= 0")
     if v_to >= array.open_circuit_voltage(lux):
         raise ValueError(f"{v_to} V is not below the open-circuit voltage at {lux} lux")
+    from scipy.integrate import quad
+
     t, _ = quad(lambda v: cs / array.current(v, lux), v_from, v_to, epsabs=0.0, epsrel=1e-10)
     return t
 

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
-import scipy.optimize
 
 from pzc.analysis.robust.family import VIOLATION_TOL, Family, family_for
 from pzc.semantic import model
@@ -188,6 +187,8 @@ def worst_cases(family: Family, inputs, starts: int, rng: np.random.Generator) -
     z_starts += list(rng.random((starts, len(box.params))))
     n_rows = family.errors(box.nominal, inputs).size
     found = [(corner, family.violation(corner, inputs))]
+    import scipy.optimize
+
     for row in range(n_rows):
         for sign in (1.0, -1.0):
             errs = family.errors_batch(np.array([to_theta(z) for z in z_starts]), inputs)[:, row]

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
 
 from pzc.analysis.sensing_solve import Resolver
 from pzc.outputs import save_figure
@@ -79,6 +78,8 @@ def interval_table(plant: StochasticPlant, T_l: int, T_u: int, u_nominal, span: 
     edges = np.concatenate([[-np.inf], cuts, [np.inf]])
     mids = np.concatenate([[y[0]], (edges[1:-2] + edges[2:-1]) / 2, [y[-1]]]) if cuts else y[:1]
     seqs = solver.solve(base + np.outer(mids, slope)).sequences
+    from scipy.stats import norm
+
     prob = np.diff(norm.cdf((edges - mean) / sd))
     order = np.argsort(-prob, kind="stable")
     return UpdateTable(T_l, T_u, seqs[order], prob[order], edges[:-1][order], edges[1:][order],
