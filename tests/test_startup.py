@@ -35,6 +35,8 @@ out = {"import pzc": sorted(sys.modules)}
 import pzc
 pzc.load(sys.argv[1])
 out["pzc.load"] = sorted(sys.modules)
+import importlib.util
+out["dask findable"] = importlib.util.find_spec("dask") is not None  # pint loaded with it hidden
 print(json.dumps(out))
 """
 CLI = r"""
@@ -58,7 +60,7 @@ def loaded(modules: list[str], forbidden: tuple[str, ...]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def modules() -> dict[str, list[str]]:
+def modules() -> dict:
     out = {}
     for probe in (LIBRARY, CLI):
         run = subprocess.run([sys.executable, "-c", probe, str(EXAMPLES / "brief.pzs")],
@@ -71,6 +73,13 @@ def test_import_and_load_run_only_the_parse_and_analyse_stages(modules):
     assert "pzc.semantic.analyser" in modules["pzc.load"]  # the probe really checked the spec
     assert loaded(modules["import pzc"], NOT_FOR_HELP + REGISTRY) == []
     assert loaded(modules["pzc.load"], HEAVY + LATER_STAGES + REGISTRY) == []
+
+
+def test_dask_is_hidden_only_while_pint_loads(modules):
+    """pzc.semantic.units hides Dask from pint's import-time probe and then restores it."""
+    import importlib.util
+
+    assert modules["dask findable"] == (importlib.util.find_spec("dask") is not None)
 
 
 def test_pzc_check_loads_no_solver_signal_processing_or_study(modules):

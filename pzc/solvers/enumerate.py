@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from pzc.ir import Solution
-from pzc.solvers import dp_circuit, dp_finite
+from pzc.solvers import dp_finite
 from pzc.solvers.base import BackendRefused, SolveOptions, modules_available
 from pzc.solvers.exact import check_solver
 from pzc.task.switched import SwitchedTask
@@ -47,6 +47,8 @@ class EnumerateBackend:
         if dp_finite.accepts(task):
             check_solver(options, dp_finite.SOLVER_NAME)
             return self.finite.solve(task, options)
+        from pzc.solvers import dp_circuit  # here: listing the back ends (`pzc --help`) stays light
+
         if dp_circuit.accepts(task):
             check_solver(options, dp_circuit.SOLVER_NAME)
             return dp_circuit.solve_circuit(task, options)
