@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 import pzc.pipeline as api
+import pzc.semantic.load as front
 from pzc.cli import main
 from pzc.diagnostics import PzcError
 
@@ -44,6 +45,7 @@ def test_guard_turns_an_unexpected_exception_into_one_line_and_exit_3(monkeypatc
         raise KeyError("levels")
 
     monkeypatch.setattr(api, "load", broken)
+    monkeypatch.setattr(front, "load", broken)  # `pzc check` runs the front stages alone
     assert main(["check", "examples/brief.pzs"]) == 3
     err = capsys.readouterr().err.strip()
     assert err == ("pzc: internal error: KeyError: 'levels' (spec examples/brief.pzs); please report "
