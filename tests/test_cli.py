@@ -257,10 +257,10 @@ def test_ctrl_c_during_a_sweep_writes_exactly_the_finished_points(tmp_path, monk
 
 
 def test_ctrl_c_elsewhere_is_one_line_and_exit_130(monkeypatch):
-    import pzc.pipeline
+    import pzc.semantic.load
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pzc.pipeline, "loads", interrupted)
+    monkeypatch.setattr(pzc.semantic.load, "loads", interrupted)  # what `pzc check` runs
     assert run_cli("check", BRIEF) == (130, "", "pzc: interrupted\n")

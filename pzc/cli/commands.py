@@ -34,9 +34,9 @@ def answer(args, document, text, ok: bool) -> int:
 
 
 def cmd_check(args) -> int:
-    import pzc.pipeline as api
+    from pzc.semantic.load import load  # the parse and analyse stages only: a fast check
 
-    spec = api.load(args.spec)
+    spec = load(args.spec)
     print(f"{spec.file if args.spec == '-' else args.spec}: ok — {len(spec.actuators)} actuator(s), "
           f"{len(spec.circuits)} circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
     return EXIT_OK

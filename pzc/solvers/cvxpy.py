@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
 
 from pzc.solvers.base import (BackendRefused, BackendUnavailable, SolveOptions, limit_outcome,
                                 modules_available, start_report)
@@ -111,6 +110,7 @@ def build_problem(ir: IRModel, parametric: bool = False, start=None):
     them in the order of :func:`_bound_values`. ``start`` (a :class:`pzc.ir.Start`)
     becomes the variables' values (a warm start)."""
     import cvxpy as cp
+    import scipy.sparse as sp
 
     n = ir.n_vars
     _, _, is_int = integer_bounds(ir)
@@ -231,6 +231,8 @@ def structure_key(ir: IRModel) -> str:
         h.update(np.ascontiguousarray(arr).tobytes())
     h.update(ir.sense.encode())
     if ir.is_quadratic:
+        import scipy.sparse as sp
+
         Q = sp.csr_matrix(ir.Q)
         for arr in (Q.indptr, Q.indices, Q.data):
             h.update(np.ascontiguousarray(arr).tobytes())
