@@ -86,31 +86,50 @@ def _row_hash(key: np.ndarray) -> np.ndarray:
     return h
 
 
+def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` along the first axis. np.take: for a 2-D ``a`` numpy's fancy indexing
+    is an order of magnitude slower (measured, docs/performance.md)."""
+    return np.take(a, idx, axis=0)
+
+
 def _runs(key: np.ndarray, perm: np.ndarray) -> np.ndarray:
     """Mask over ``perm`` (rows sorted by hash): True where a row starts a new key. Only
     rows with identical keys are ever put in one run (a hash collision merely splits)."""
-    ks = key[perm]
+    ks = _rows(key, perm)
     new = np.ones(len(perm), bool)
     if len(perm) > 1:
         new[1:] = np.any(ks[1:] != ks[:-1], axis=1)
     return new
 
 
+def _groups(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows sorted by hash: (the order ``perm``, the start of each run of identical keys
+    in it, the run number of each position)."""
+    perm = np.argsort(_row_hash(key))
+    new = _runs(key, perm)
+    return perm, np.flatnonzero(new), np.cumsum(new) - 1
+
+
 def _first_of_runs(key: np.ndarray, rank: Optional[np.ndarray]) -> np.ndarray:
-    """Indices of one row per distinct key: the smallest ``rank`` (then the first)."""
-    h = _row_hash(key)
-    perm = np.lexsort((rank, h)) if rank is not None else np.argsort(h, kind="stable")
-    return perm[_runs(key, perm)]
+    """Indices of one row per distinct key: the smallest ``rank``, then the smallest
+    index (the same row whatever order the sort left equal hashes in)."""
+    if not len(key):
+        return np.zeros(0, np.int64)
+    perm, starts, gid = _groups(key)
+    pick = np.ones(len(perm), bool)
+    if rank is not None:
+        r = np.take(rank, perm)
+        pick = r == np.take(np.minimum.reduceat(r, starts), gid)
+    return np.minimum.reduceat(np.where(pick, perm, np.iinfo(np.int64).max), starts)
 
 
 def _group_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(representative row per group of identical keys, group number of every row)."""
-    perm = np.argsort(_row_hash(key), kind="stable")
-    new = _runs(key, perm)
-    gid = np.cumsum(new) - 1
+    """(representative row per group of identical keys: its smallest index, group
+    number of every row)."""
+    perm, starts, gid = _groups(key)
     inv = np.empty(len(perm), np.int64)
     inv[perm] = gid
-    return perm[new], inv
+    return np.minimum.reduceat(perm, starts), inv
 
 
 def _close_raw(a: np.ndarray, b: np.ndarray, q: float) -> bool:
@@ -179,6 +198,11 @@ class _Prep:
     closes: np.ndarray = None  # (M, M) int64: the edge a -> b closes the supply (eq 3.21)
     switch: np.ndarray = None  # (M, M) int64: the edge a -> b changes the mode
     closing_targets: np.ndarray = None  # (M,) bool: charge modes and modes a closing enters
+    # per-edge arrays, flat index a * M + b, read by one gather per child
+    step_J_flat: np.ndarray = None  # (M*M,): edge constant plus the hold of b (eq 3.13)
+    closes_flat: np.ndarray = None  # (M*M,) int64: closes the supply
+    switch_flat: np.ndarray = None  # (M*M,) int64: changes the mode
+    supplies: np.ndarray = None  # (M,) bool: the mode draws energy from the supply (W[m] != 0)
 
 
 def _edge_arrays(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -232,7 +256,9 @@ def _prepare(task: SwitchedTask) -> _Prep:
                  A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool)),
                  _pred_groups(pred_mask & (closes == 0), closing_targets), cost_w,
                  tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies(),
-                 edge_J, edge_J_in, closes, switch, closing_targets)
+                 edge_J, edge_J_in, closes, switch, closing_targets,
+                 (edge_J + task.hold_energies()[None, :]).ravel(), closes.ravel(), switch.ravel(),
+                 np.any(cost_w != 0, axis=1))
 
 
 def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray) -> tuple:
@@ -292,7 +318,7 @@ class _Search:
         slots = np.array([cache.get(kb, -1) for kb in keys], np.int64)
         miss = np.flatnonzero((slots < 0) | (self.pool_len[np.maximum(slots, 0)] < need))
         if miss.size:
-            lo, hi = self._boxes_now(c[miss], prev[miss], allow[miss], steps)
+            lo, hi = self._boxes_now(_rows(c, miss), prev[miss], allow[miss], steps)
             for j, i in enumerate(miss.tolist()):
                 slot = cache.get(keys[i], -1)
                 if slot < 0:
@@ -301,8 +327,8 @@ class _Search:
                 self.pool_hi[slot, :need] = hi[:, j]
                 self.pool_len[slot] = need
                 slots[i] = slot
-        H_lo = self.pool_lo[slots, :need].transpose(1, 0, 2)
-        H_hi = self.pool_hi[slots, :need].transpose(1, 0, 2)
+        H_lo = _rows(self.pool_lo, slots)[:, :need].transpose(1, 0, 2)
+        H_hi = _rows(self.pool_hi, slots)[:, :need].transpose(1, 0, 2)
         return H_lo, H_hi
 
     def _new_slot(self) -> int:
@@ -343,22 +369,26 @@ class _Search:
             # hull over the predecessors of every target mode, one reduction per group of
             # targets sharing a predecessor set (one group on a complete graph)
             for idx, pr in groups:
-                if pr.size:
-                    ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
-                else:
-                    ga, gz = empty_lo, empty_hi
+                ga, gz = over(lo, hi, pr)
                 if where is None:
                     a[idx], z[idx] = ga, gz
                 else:
-                    a[idx], z[idx] = ga[where], gz[where]
+                    a[idx], z[idx] = _rows(ga, where), _rows(gz, where)
+
+        def over(lo, hi, pr):
+            """Hull of the boxes of the modes ``pr``."""
+            if pr.size == M:
+                return lo.min(axis=0), hi.max(axis=0)
+            if pr.size:
+                return _rows(lo, pr).min(axis=0), _rows(hi, pr).max(axis=0)
+            return empty_lo, empty_hi
 
         uniform = len(p.pred_groups) == 1 and p.pred_groups[0][0].size == M
         bM = p.b[:, None, :]
 
         def step(lo, hi):
             if uniform:  # every mode has the same predecessors (complete graph): one hull
-                tg, pr = p.pred_groups[0]
-                ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                ga, gz = over(lo, hi, p.pred_groups[0][1])
                 if split:
                     a, z = np.repeat(ga[None], M, axis=0), np.repeat(gz[None], M, axis=0)
                     hull(lo, hi, groups_nc, a, z, bsel)
@@ -369,10 +399,9 @@ class _Search:
                 hull(lo, hi, groups_all, a, z)
                 if split:
                     hull(lo, hi, groups_nc, a, z, bsel)
-            ne = np.all(a <= z, axis=2)[:, :, None]  # (M or 1, G, 1)
-            if ne.all():
+            if (a <= z).all():
                 return a @ p.ApT + z @ p.AnT + bM, z @ p.ApT + a @ p.AnT + bM
-            ne = np.broadcast_to(ne, (M, G, 1))
+            ne = np.broadcast_to(np.all(a <= z, axis=2)[:, :, None], (M, G, 1))  # box not empty
             af = np.where(ne, a, 0.0)
             zf = np.where(ne, z, 0.0)
             l2 = af @ p.ApT + zf @ p.AnT + bM
@@ -475,19 +504,20 @@ class _Search:
         parts = []
         for s0 in range(0, first.size, _BOUND_CHUNK):
             sel = first[s0:s0 + _BOUND_CHUNK]
-            parts.append(self._group_bounds(k, c[sel], prev[sel], allow[sel], need_energy, need_final))
-        gb = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
+            parts.append(self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel], need_energy,
+                                            need_final))
+        gb = {key: _rows(np.concatenate([d[key] for d in parts]), inv) for key in parts[0]}
         s_now = p.free + contrib
-        rlo, rhi = gb["rem_lo"][inv], gb["rem_hi"][inv]
+        rlo, rhi = gb["rem_lo"], gb["rem_hi"]
         ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
         self.stats["pruned_unreachable"] += int(S - ok.sum())
         # optimistic objective (in minimisation form) and a margin for the beam
         if need_final:
-            bound = p.sign * gb["final"][inv]
+            bound = p.sign * gb["final"]
         elif need_energy:
-            nlo, nhi = gb["nc_lo"][inv], gb["nc_hi"][inv]
+            nlo, nhi = gb["nc_lo"], gb["nc_hi"]
             nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
-            bound = g + gb["base"][inv] + np.where(nc_ok, 0.0, gb["extra"][inv])
+            bound = g + gb["base"] + np.where(nc_ok, 0.0, gb["extra"])
         elif feasible_only:
             bound = np.zeros(S)  # beams rank by the feasibility margin alone
         else:
@@ -508,6 +538,64 @@ class _Search:
             raise _Refused(f"time limit of {tl:g} s reached after {self.expanded:,} states "
                            f"expanded ({self.stats['states']:,} kept)", by_clock=True)
 
+    def _children(self, k, c, prev, closings, contrib, g):
+        """Every (state, mode) pair the graph, the guards and the charge limit allow, in
+        mode-major order (all children of mode 0, then mode 1, ...): (parent, mode,
+        circuit state, closings, contributions, objective so far) of each child, or None
+        when there is none. Costs come from the per-edge arrays of _Prep (one gather each)."""
+        task, p = self.task, self.p
+        allowed = _rows(p.pred_mask, prev)  # (S, M)
+        for m in p.guarded:
+            mode = task.modes[m]
+            col = allowed[:, m]
+            okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
+            self.stats["guard_blocked"] += int((col & ~okg).sum())
+            allowed[:, m] = col & okg
+        if p.limit is not None:
+            allowed &= closings[:, None] + _rows(p.closes, prev) <= p.limit
+        mm, par = np.nonzero(allowed.T)
+        if not par.size:
+            return None
+        edge = np.take(prev, par) * p.n_modes + mm  # flat index of the edge prev -> m
+        cp = _rows(c, par)
+        c = np.empty_like(cp)
+        spent = np.zeros(par.size) if task.objective == "energy" else None
+        cuts = np.searchsorted(mm, np.arange(p.n_modes + 1))
+        for m in range(p.n_modes):  # A_m c + b_m, one block of children per mode
+            lo, hi = cuts[m], cuts[m + 1]
+            if lo == hi:
+                continue
+            np.matmul(cp[lo:hi], p.AT[m], out=c[lo:hi])
+            c[lo:hi] += p.b[m]
+            if spent is not None and p.supplies[m]:  # W[m] . terms(c(k-1)), eq 3.12
+                spent[lo:hi] = task.energy_terms(cp[lo:hi]) @ p.cost_w[m]
+        closings = np.take(closings, par)
+        if p.limit is not None:
+            closings += np.take(p.closes_flat, edge)
+        if spent is not None:  # task.step_energy, vectorised
+            g = np.take(g, par) + spent + np.take(p.step_J_flat, edge)
+        elif task.objective == "switches":
+            g = np.take(g, par) + np.take(p.switch_flat, edge)
+        else:
+            g = np.take(g, par)
+        contrib = _rows(contrib, par)
+        if len(p.nodes):
+            contrib += p.Phi[:, k] * c[:, p.nodes]
+        return par, mm, c, closings, contrib, g
+
+    def _merge_key(self, c, prev, closings, contrib):
+        """Integer key of each state: equal keys have the same futures (module docstring)."""
+        p = self.p
+        n, R = c.shape[1], contrib.shape[1]
+        key = np.empty((c.shape[0], n + 1 + (p.limit is not None) + R), np.int64)
+        key[:, :n] = np.round(c / p.q_c)
+        key[:, n] = np.take(p.cls, prev)
+        if p.limit is not None:
+            key[:, n + 1] = closings
+        if R:
+            key[:, key.shape[1] - R:] = np.round(contrib / p.q_s)
+        return key
+
     def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
         """One pass of the DP. Returns (objective in minimisation form, mode sequence)
         of the best feasible final state, or (None, None)."""
@@ -525,47 +613,20 @@ class _Search:
         self.truncated, self.pass_states = False, 0
         for k in range(N):
             self._check_time()
-            # children: every (state, mode) pair the graph, the guards and the charge limit
-            # allow, in mode-major order (all children of mode 0, then mode 1, ...)
-            allowed = p.pred_mask[prev]  # (S, M)
-            for m in p.guarded:
-                mode = task.modes[m]
-                col = allowed[:, m]
-                okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
-                self.stats["guard_blocked"] += int((col & ~okg).sum())
-                allowed[:, m] = col & okg
-            closes = p.closes[prev]  # (S, M): the edge prev -> m closes the supply
-            if p.limit is not None:
-                allowed &= closings[:, None] + closes <= p.limit
-            mm, par = np.nonzero(allowed.T)
-            if not par.size:
+            kids = self._children(k, c, prev, closings, contrib, g)
+            if kids is None:
                 return None, None
-            cp = c[par]
-            c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
-            closings = closings[par] + closes[par, mm]
-            if task.objective == "energy":
-                g = (g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
-                     + p.edge_J[prev[par], mm])  # task.step_energy, vectorised
-            elif task.objective == "switches":
-                g = g[par] + p.switch[prev[par], mm]
-            else:
-                g = g[par]
-            contrib = contrib[par] + p.Phi[:, k] * c[:, p.nodes] if R else contrib[par]
+            par, mm, c, closings, contrib, g = kids
             prev = mm
             self.expanded += par.size
             if self.expanded > self.max_expanded:
                 raise _Refused(f"{self.expanded:,} states expanded by step {k + 1} of {N} "
                                f"(budget {self.max_expanded:,})")
             # merge identical states, keeping the best objective so far
-            keycols = [np.round(c / p.q_c).astype(np.int64), p.cls[prev][:, None]]
-            if p.limit is not None:
-                keycols.append(closings[:, None])
-            if R:
-                keycols.append(np.round(contrib / p.q_s).astype(np.int64))
-            key = np.column_stack(keycols)
+            key = self._merge_key(c, prev, closings, contrib)
             sel = np.sort(_first_of_runs(key, g if merge_cost else None))
             self.stats["merged"] += int(g.size - sel.size)
-            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
             # prune: unreachable final box, objective bound
             ok, bound, margin = self._assess(k + 1, c, prev, closings, contrib, g,
                                              None if feasible_only else best, feasible_only)
@@ -575,7 +636,7 @@ class _Search:
                 sel = np.sort(sel[pr[:beam]])
                 self.truncated = True
             self.pass_states += int(sel.size)
-            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
             back.append((par, prev))
             if beam is None:
                 self.stats["states"] += int(sel.size)
@@ -603,6 +664,11 @@ class _Search:
             seq.append(int(mode_k[w]))
             w = int(par_k[w])
         return float(val[idx].min()), seq[::-1]
+
+
+def _take_all(sel, *arrays):
+    """Each array's rows ``sel``."""
+    return tuple(_rows(a, sel) for a in arrays)
 
 
 def _verify(task: SwitchedTask, seq, prep: _Prep) -> tuple[bool, dict]:
