@@ -15,6 +15,7 @@ state x[k] of sparse dynamics, which the scaling pass scales by its magnitude) a
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
@@ -79,7 +80,17 @@ class Layout:
 
 
 def set_facts(layout: Layout, facts: dict[str, Any]) -> Layout:
-    """``layout`` with ``facts`` set; an unknown fact name is a TypeError."""
-    from dataclasses import replace
+    """``layout`` with ``facts`` set; an unknown fact name is a TypeError.
 
-    return replace(layout, **facts) if facts else layout
+    A shallow copy with the fields set, which is what ``dataclasses.replace`` does for
+    this frozen dataclass without ``__post_init__`` (at a fifth of its cost: every
+    pass sets facts, docs/performance.md)."""
+    if not facts:
+        return layout
+    unknown = facts.keys() - Layout.__dataclass_fields__.keys()
+    if unknown:
+        raise TypeError(f"unknown layout fact(s) {sorted(unknown)}")
+    new = copy.copy(layout)
+    for name, value in facts.items():
+        object.__setattr__(new, name, value)
+    return new

@@ -11,8 +11,26 @@ def selector(n_cols: int, rows: list[int], cols: list[int], vals: list[float] | 
     """A sparse matrix with ``vals`` at (rows, cols), sized (max row + 1, n_cols)."""
     rows = np.asarray(rows, dtype=np.int64)
     n_rows = int(rows.max()) + 1 if rows.size else 0
-    return sp.csr_matrix((np.asarray(vals, float), (rows, np.asarray(cols, dtype=np.int64))),
-                         shape=(n_rows, n_cols))
+    return triplets(rows, cols, vals, (n_rows, n_cols))
+
+
+def triplets(rows, cols, vals, shape: tuple[int, int]) -> sp.csr_matrix:
+    """``csr_matrix((vals, (rows, cols)), shape)``: the same canonical matrix (entries
+    sorted by row and column, duplicates summed), built by one sort instead of scipy's
+    COO conversion when no (row, col) repeats, which halves the cost of the small
+    blocks every pass adds (docs/performance.md)."""
+    r = np.asarray(rows, dtype=np.int64)
+    c = np.asarray(cols, dtype=np.int64)
+    v = np.asarray(vals, dtype=float)
+    if shape[0] >= 2**31 or shape[1] >= 2**31 or r.size >= 2**31:
+        return sp.csr_matrix((v, (r, c)), shape=shape)
+    order = np.lexsort((c, r))
+    r, c, v = r[order], c[order], v[order]
+    if r.size > 1 and np.any((r[1:] == r[:-1]) & (c[1:] == c[:-1])):
+        return sp.csr_matrix((v, (r, c)), shape=shape)  # duplicates: scipy sums them
+    indptr = np.zeros(shape[0] + 1, np.int32)
+    np.cumsum(np.bincount(r, minlength=shape[0]), out=indptr[1:])
+    return sp.csr_matrix((v, c.astype(np.int32), indptr), shape=shape)
 
 
 def pad_columns(M: sp.spmatrix, n_cols: int) -> sp.csr_matrix:
@@ -47,9 +65,7 @@ class RowBuilder:
         self.hi.append(float(hi))
 
     def matrix(self, n_cols: int) -> sp.csr_matrix:
-        return sp.csr_matrix((np.array(self.v, float), (np.array(self.r, np.int64),
-                                                         np.array(self.c, np.int64))),
-                             shape=(self.n, n_cols))
+        return triplets(self.r, self.c, self.v, (self.n, n_cols))
 
     def add_to(self, ir, name: str, origin: str, note: str = "", shape: tuple | None = None):
         """Add the rows as block ``name`` (shape (n,) unless given)."""

@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from pzc.lower.chain import Lowered, Reduction
 from pzc.ir import VarKind
+from pzc.lower.rows import triplets
 
 
 def actuator(task):
@@ -35,7 +36,7 @@ def input_columns(lowered: Lowered, node: int = 0) -> sp.csr_matrix:
     V = task.mode_values()[:, node]
     rows = np.repeat(np.arange(N), L)
     cols = z.start + np.arange(N * L)
-    return sp.csr_matrix((np.tile(V, N), (rows, cols)), shape=(N, ir.n_vars))
+    return triplets(rows, cols, np.tile(V, N), (N, ir.n_vars))
 
 
 class CondensedDynamics(Reduction):
@@ -43,10 +44,15 @@ class CondensedDynamics(Reduction):
     requires = ("indicators",)
 
     def apply(self, lowered: Lowered):
-        load = actuator(lowered.task)
-        Phi = lowered.task.input_map(load)  # (m, N), eq 2.7
-        F = sp.csr_matrix(Phi) @ input_columns(lowered, load.node)
-        m = Phi.shape[0]
+        task, z = lowered.task, lowered.layout.indicators
+        load = actuator(task)
+        Phi = task.input_map(load)  # (m, N), eq 2.7
+        # F = Phi @ U (input_columns): column z[k, l] is Phi[:, k]·V_l, one product each,
+        # written densely; csr_matrix drops the zeros as the sparse product would
+        m, V = Phi.shape[0], task.mode_values()[:, load.node]
+        dense = np.zeros((m, lowered.ir.n_vars))
+        dense[:, z.slice] = (Phi[:, :, None] * V[None, None, :]).reshape(m, -1)
+        F = sp.csr_matrix(dense)
         return lowered.with_(lowered.ir.mark_pass(self.name),
                              final_map=(sp.csr_matrix(F), np.zeros(m)), dynamics="condensed"), None
 

@@ -38,12 +38,18 @@ def reachable_modes(lowered: Lowered) -> tuple[frozenset, ...]:
         return tuple(bounds.reachable)
     task = lowered.task
     succ, values = task.successors(), task.mode_values()
-    layer = {task.mode_index(task.initial_mode): task.c0.astype(float)}
-    out = []
-    for _ in range(task.steps):
-        nxt = {b for a, c in layer.items() for b in succ[a] if task.modes[b].allows(c)}
-        out.append(frozenset(nxt))
-        layer = {b: values[b] for b in nxt}
+    guarded = [bool(m.G.size) for m in task.modes]
+
+    def after(layer):
+        return frozenset(b for a, c in layer for b in succ[a] if not guarded[b] or task.modes[b].allows(c))
+
+    out = [after([(task.mode_index(task.initial_mode), task.c0.astype(float))])] if task.steps else []
+    while len(out) < task.steps:
+        nxt = after([(b, values[b]) for b in sorted(out[-1])])
+        if nxt == out[-1]:  # from step 1 on a layer depends on the layer before only
+            out += [nxt] * (task.steps - len(out))
+        else:
+            out.append(nxt)
     return tuple(out)
 
 
@@ -64,7 +70,7 @@ class ModeIndicators(BothKinds):
         N, M = task.steps, len(task.modes)
         ub = np.zeros((N, M))
         for k, reach in enumerate(reachable_modes(lowered)):
-            ub[k, sorted(reach)] = 1.0
+            ub[k, list(reach)] = 1.0
         var, rows_name, var_note, row_note = BLOCKS[self.finite_state]
         ir, w = lowered.ir.add_vars(var, (N, M), VarKind.BINARY, 0.0, ub.ravel(), self.name,
                                     note=var_note)
