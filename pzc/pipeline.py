@@ -35,6 +35,7 @@ from pzc.semantic.analyser import analyse
 from pzc.solvers import BackendRefused, SolveOptions, get_backend
 from pzc.task.from_levels import is_level_task, level_task
 from pzc.task.switched import SwitchedTask
+from pzc.util.blas import one_blas_thread
 
 
 # ------------------------------------------------------------------------- input
@@ -99,10 +100,11 @@ def build(spec: model.Spec, task: Optional[str] = None,
     """Discretise, build the switched task and lower it to the (scaled) IR."""
     t = pick_task(spec, task)
     t0 = time.perf_counter()
-    switched = switched_task(spec, t)
-    options = options.resolved()
-    lowered, note = lower_task(switched, options)
-    _check_numbers(spec, t, lowered)
+    with one_blas_thread(with_scipy=True):  # small dense work: pzc/util/blas.py
+        switched = switched_task(spec, t)
+        options = options.resolved()
+        lowered, note = lower_task(switched, options)
+        _check_numbers(spec, t, lowered)
     return Compiled(spec, t, switched, lowered, options, time.perf_counter() - t0, note)
 
 

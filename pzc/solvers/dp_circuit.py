@@ -65,6 +65,7 @@ from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.exact import (FinalRows, SearchCutShort, check_initial_mode, empty_box,
                                final_tolerance, objective_scale, voltage_scale)
 from pzc.task.switched import SwitchedTask
+from pzc.util.blas import in_one_blas_thread
 
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
@@ -704,6 +705,7 @@ def _validate(task: SwitchedTask) -> Optional[Solution]:
     return empty_box(task, lambda bad: f"empty final box for load {bad[0][0].name!r}")
 
 
+@in_one_blas_thread
 def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
                   max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
                   feasible_only: bool = False) -> Solution:

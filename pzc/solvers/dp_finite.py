@@ -56,6 +56,7 @@ from pzc.ir import Solution, Status
 from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.exact import FinalRows, check_initial_mode, empty_box, final_tolerance, sequence_word
 from pzc.task.switched import Objective, SwitchedTask
+from pzc.util.blas import in_one_blas_thread
 
 SOLVER_NAME = "meet-in-the-middle"
 DEFAULT_MAX_HALF_PATHS = 2**22
@@ -203,6 +204,7 @@ class MeetInTheMiddle:
         self.max_pairs = int(max_pairs)
         self.probe = int(probe)  # cheapest tails checked directly before the tree query
 
+    @in_one_blas_thread
     def solve(self, task: SwitchedTask, options: SolveOptions) -> Solution:
         assert accepts(task), f"task '{task.name}' is not for the meet-in-the-middle search"
         t0 = time.perf_counter()
