@@ -204,6 +204,8 @@ class _Prep:
     closes_flat: np.ndarray = None  # (M*M,) int64: closes the supply
     switch_flat: np.ndarray = None  # (M*M,) int64: changes the mode
     supplies: np.ndarray = None  # (M,) bool: the mode draws energy from the supply (W[m] != 0)
+    pairs: np.ndarray = None  # (P, 2): final rows of one load, both with a finite box
+    row_scale: np.ndarray = None  # (R,): the largest magnitude each final signal can take
 
 
 def _edge_arrays(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -259,7 +261,16 @@ def _prepare(task: SwitchedTask) -> _Prep:
                  tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies(),
                  edge_J, edge_J_in, closes, switch, closing_targets,
                  (edge_J + task.hold_energies()[None, :]).ravel(), closes.ravel(), switch.ravel(),
-                 np.any(cost_w != 0, axis=1))
+                 np.any(cost_w != 0, axis=1), _row_pairs(rows), scale)
+
+
+def _row_pairs(rows: FinalRows) -> np.ndarray:
+    """(P, 2) index pairs of final rows that belong to one load and have finite boxes:
+    the signals the joint reachability test of :meth:`_Search._joint` looks at together."""
+    finite = np.isfinite(rows.lo) & np.isfinite(rows.hi)
+    pairs = [(i, j) for i in range(len(rows)) for j in range(i + 1, len(rows))
+             if rows.load[i] == rows.load[j] and finite[i] and finite[j]]
+    return np.array(pairs, np.int64).reshape(len(pairs), 2)
 
 
 def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray) -> tuple:
@@ -303,7 +314,7 @@ class _Search:
         self.q_box = 1e-6 * max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
         self.expanded = 0
         self.stats = {"states": 0, "merged": 0, "pruned_unreachable": 0, "pruned_bound": 0,
-                      "guard_blocked": 0}
+                      "guard_blocked": 0, "dominated": 0, "pruned_jointly": 0}
 
     # ---------------------------------------------------------------- bounds
     def _boxes(self, c, prev, allow, steps):
@@ -456,6 +467,8 @@ class _Search:
         else:
             H_lo, H_hi = self._boxes(c, prev, allow, steps)
         out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
+        if len(p.pairs) and steps > 1:
+            out["zgap"], out["zreach"] = self._zonotope(k, H_lo, H_hi)
         if need_final:
             node = task.objective_node
             out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
@@ -479,6 +492,63 @@ class _Search:
                 out["nc_lo"], out["nc_hi"] = out["rem_lo"], out["rem_hi"]
             out["extra"] = extra
         return out
+
+    def _directions(self, k):
+        """Per row pair and remaining step j: the normal n_j of the pair's generator
+        g_j = Phi[pair, k + j] (the direction a step's input moves the two signals), and
+        a[j, t] = n_j . g_t split into its positive and negative parts; cached per k."""
+        cache = self.__dict__.setdefault("_dir_cache", {})
+        if k not in cache:
+            p = self.p
+            g = p.Phi[p.pairs][:, :, k:]  # (P, 2, steps)
+            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, steps, 2)
+            a = np.einsum("pji,pit->pjt", normal, g)  # (P, D, steps)
+            rs = p.row_scale[p.pairs]  # (P, 2)
+            span = np.abs(a).sum(axis=2) * voltage_scale(self.task) + np.einsum("pji,pi->pj", np.abs(normal), rs)
+            # the slack-widened box of the pair, as centre and radius along each normal
+            mid, rad = (p.lo + p.hi)[p.pairs] / 2, ((p.hi - p.lo) / 2 + p.slack)[p.pairs]
+            box_mid = np.einsum("pji,pi->pj", normal, mid)
+            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad) + 1e-9 * span
+            cache[k] = (normal, np.clip(a, 0, None), np.clip(a, None, 0), box_mid, box_rad)
+        return cache[k]
+
+    def _zonotope(self, k, H_lo, H_hi):
+        """Range of n_j . (the pair's remaining contribution) per group, pair and
+        direction j (:meth:`_directions`), each later node input anywhere in its box:
+        shapes (G, P, D). Infinite where a box is not finite (no test)."""
+        p = self.p
+        normal, apos, aneg, box_mid, box_rad = self._directions(k)
+        node = p.nodes[p.pairs[:, 0]]  # (P,) the load's node
+        lo = H_lo[1:][:, :, node].transpose(1, 2, 0)  # (G, P, steps)
+        hi = H_hi[1:][:, :, node].transpose(1, 2, 0)
+        finite = np.all(np.isfinite(lo) & np.isfinite(hi), axis=2)[:, :, None]
+        lo, hi = np.where(finite, lo, 0.0), np.where(finite, hi, 0.0)
+        zlo, zhi = np.empty(lo.shape[:2] + apos.shape[1:2]), np.empty(lo.shape[:2] + apos.shape[1:2])
+        for q in range(len(p.pairs)):  # a few pairs: one matrix product each
+            zlo[:, q] = lo[:, q] @ apos[q].T + hi[:, q] @ aneg[q].T
+            zhi[:, q] = hi[:, q] @ apos[q].T + lo[:, q] @ aneg[q].T
+        # per group: centre of the box minus the zonotope's centre, and the two radii
+        # summed; where a box is not finite the radius is infinite (no test)
+        gap = box_mid[None] - (zlo + zhi) / 2
+        reach = np.where(finite, box_rad[None] + (zhi - zlo) / 2, np.inf)
+        return np.where(finite, gap, 0.0), reach
+
+    def _joint(self, k, s_now, gap, reach):
+        """Keep mask of the joint test: for each load's pair of final signals, the set
+        the remaining inputs can still add is (in the relaxation of independent inputs
+        in their boxes) a zonotope with one generator per step, and the pair must land
+        in the (slack-widened) box. Two convex polygons are disjoint exactly when one of
+        their edge normals separates them (the separating axis theorem), so besides the
+        two axes (the per-signal test of :meth:`_assess`) the normals of the generators
+        are tested. Only states no completion can bring into the box are dropped: a
+        relaxation of the reachable set can only keep too many."""
+        p = self.p
+        normal = self._directions(k)[0]
+        # along n: the box minus s_now has centre box_mid - n.s_now, the contribution
+        # zonotope its own centre; they overlap when the centres are within both radii
+        s_pair = s_now[:, p.pairs]  # (S, P, 2)
+        along = s_pair[:, :, None, 0] * normal[None, :, :, 0] + s_pair[:, :, None, 1] * normal[None, :, :, 1]
+        return np.all(np.abs(gap - along) <= reach, axis=(1, 2))
 
     def _rem(self, k, H_lo, H_hi):
         """Range of the contribution of steps k..N-1 to every final row, each node input
@@ -507,11 +577,19 @@ class _Search:
             sel = first[s0:s0 + _BOUND_CHUNK]
             parts.append(self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel], need_energy,
                                             need_final))
-        gb = {key: _rows(np.concatenate([d[key] for d in parts]), inv) for key in parts[0]}
+        per_group = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
+        gb = {key: _rows(v, inv) for key, v in per_group.items() if key not in ("zgap", "zreach")}
         s_now = p.free + contrib
         rlo, rhi = gb["rem_lo"], gb["rem_hi"]
         ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
         self.stats["pruned_unreachable"] += int(S - ok.sum())
+        if "zgap" in per_group:  # the joint test, on the states the per-signal test kept
+            idx = np.flatnonzero(ok)
+            g_idx = np.take(inv, idx)
+            joint = self._joint(k, _rows(s_now, idx), _rows(per_group["zgap"], g_idx),
+                                _rows(per_group["zreach"], g_idx))
+            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
+            ok[idx[~joint]] = False
         # optimistic objective (in minimisation form) and a margin for the beam
         if need_final:
             bound = p.sign * gb["final"]
@@ -584,6 +662,37 @@ class _Search:
             contrib += p.Phi[:, k] * c[:, p.nodes]
         return par, mm, c, closings, contrib, g
 
+    def _undominated(self, c, prev, closings, contrib, g):
+        """Indices (ascending) of the states no other state dominates.
+
+        State A dominates state B when both have the same merge key but for the closings
+        (circuit state c and contributions equal on the key's grid, previous modes of one
+        class) and A has used no more closings and has an objective so far no worse
+        (``g``; None: the past costs nothing). Why dropping B cannot lose the optimum:
+        the class fixes the successor sets, the edges' constants and which edges close
+        the supply, and c fixes every later circuit state along a given mode sequence, so
+        A and B have the same continuations with the same final signals (the
+        contributions so far are equal) and the same costs from here on; every
+        continuation B may take under the charge limit A may take too (it has used no
+        more closings), and it ends with A's objective <= B's. B's best completion is
+        therefore matched by A's. The key's rounding grid is the one the merge uses
+        already (1e-10 of the voltage scale, far below the acceptance tolerance)."""
+        key = self._merge_key(c, prev, np.zeros_like(closings), contrib)
+        perm, starts, gid_sorted = _groups(key)
+        gid = np.empty(len(perm), np.int64)
+        gid[perm] = gid_sorted
+        cost = np.zeros(len(gid)) if g is None else g
+        best = np.full(starts.size, np.inf)
+        keep = np.zeros(len(gid), bool)
+        for used in range(int(self.p.limit) + 1):  # fewest closings first
+            rows = np.flatnonzero(closings == used)
+            if not rows.size:
+                continue
+            grp, val = gid[rows], cost[rows]
+            keep[rows] = val < best[grp]
+            np.minimum.at(best, grp, val)
+        return np.flatnonzero(keep)
+
     def _merge_key(self, c, prev, closings, contrib):
         """Integer key of each state: equal keys have the same futures (module docstring)."""
         p = self.p
@@ -628,6 +737,10 @@ class _Search:
             sel = np.sort(_first_of_runs(key, g if merge_cost else None))
             self.stats["merged"] += int(g.size - sel.size)
             par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
+            if p.limit is not None:
+                sel = self._undominated(c, prev, closings, contrib, g if merge_cost else None)
+                self.stats["dominated"] += int(g.size - sel.size)
+                par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
             # prune: unreachable final box, objective bound
             ok, bound, margin = self._assess(k + 1, c, prev, closings, contrib, g,
                                              None if feasible_only else best, feasible_only)
