@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 import brute
 import mode_tasks
+from conftest import EXAMPLES
 from brute import in_box, is_legal, make_task, onoff_graph, sequence_cost, simulate, three_level_graph
 from mode_tasks import random_mode_task, seven_mode_task
 from pzc.diagnose import shortest_feasible_steps
@@ -681,3 +682,107 @@ def test_section_3_3_4_minimum_energy(convention):
     seq = [int(m) for m in sol.levels]
     assert task.sequence_cost(seq)["charges"] == 1
     assert_meets_box(task, seq)
+
+
+# ============================================ circuit DP: the strengthened bounds (issue 13)
+def two_load_variant(seed: int, steps: int, shrink: float) -> SwitchedTask:
+    """``variant`` with a second Table 3.2 actuator on the storage node whose box is
+    centred on the final signals of a random legal sequence, its tolerances scaled by
+    ``shrink``: two loads, so two pairs of final signals for the joint test, and boxes
+    tight enough that the joint test prunes."""
+    task = variant(seed, steps)
+    rng = np.random.default_rng(5000 + seed)
+    succ, prev, seq = task.successors(), task.mode_index(task.initial_mode), []
+    for _ in range(steps):
+        prev = int(rng.choice(succ[prev]))
+        seq.append(prev)
+    a1 = task.loads[0]
+    x0 = np.array([float(rng.uniform(-0.1, 0.1)), 0.0])
+    probe = replace(a1, name="leg2", node=1, x0=x0, final=())
+    probe_task = replace(task, loads=(a1, probe))
+    s = probe_task.free_responses()[1] + probe_task.input_maps()[1] @ task.run(seq)[:, 1]
+    tol = (np.abs(s) * 0.05 + np.array([2e-4, 2.0])) * shrink
+    rows = tuple(FinalRow(i, float(s[i] + rng.uniform(-0.5, 0.5) * tol[i]), float(tol[i])) for i in range(2))
+    return replace(task, loads=(a1, replace(probe, final=rows)), name=f"two_loads_{seed}")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), steps=st.integers(2, 4), shrink=st.sampled_from([1.0, 0.2, 0.02]),
+       limit=st.sampled_from(["task", None, 0, 1, 2]))
+def test_strengthened_dp_equals_brute_force_on_random_case_2_tasks(seed, steps, shrink, limit):
+    """The joint final-box test and the dominance on closings never drop an optimum:
+    random two-load circuit tasks (every objective, both conventions, charge limits)
+    against the enumeration of every mode sequence."""
+    task = two_load_variant(seed, steps, shrink)
+    if limit != "task":
+        task = replace(task, charge_limit=limit)
+    best, _ = mode_tasks.brute_force(task)
+    sol = solve_circuit(task, OPTS)
+    if best is None:
+        assert sol.status is Status.INFEASIBLE and sol.info["certified"]
+    else:
+        check_switched_solution(task, sol, best)
+
+
+def test_joint_test_and_dominance_prune_and_keep_the_optimum():
+    """On tight two-load boxes with two closings allowed the joint test removes states
+    the per-signal test keeps and some states are dominated; every optimum is still the
+    brute force's."""
+    pruned = dominated = 0
+    for seed in range(4):
+        task = replace(two_load_variant(seed, 4, 0.05), charge_limit=2)
+        best, _ = mode_tasks.brute_force(task)
+        sol = solve_circuit(task, OPTS)
+        if best is None:
+            assert sol.status is Status.INFEASIBLE and sol.info["certified"]
+        else:
+            check_switched_solution(task, sol, best)
+        pruned += sol.info["pruned_jointly"]
+        dominated += sol.info["dominated"]
+    assert pruned > 0 and dominated > 0
+
+
+def test_the_joint_test_prunes_on_the_two_actuator_example():
+    """two_actuators hot_start (14 steps, two loads, eq 3.12): certified with a count of
+    expanded states the per-signal test alone needed 1.18 M for (docs/performance.md)."""
+    from pzc import pipeline
+
+    spec = pipeline.load(str(EXAMPLES / "two_actuators.pzs"))
+    task = pipeline.switched_task(spec, pipeline.pick_task(spec, "hot_start"))
+    sol = solve_circuit(task, OPTS)
+    assert sol.status is Status.OPTIMAL and sol.info["certified"]
+    assert sol.objective == pytest.approx(8.521350e-07, rel=1e-6)
+    assert sol.info["pruned_jointly"] > 0
+    assert sol.nodes < 200_000
+    assert_meets_box(task, [int(m) for m in sol.levels])
+
+
+@pytest.mark.slow
+def test_section_3_3_4_with_two_closings_is_certified():
+    """3.3.4 with `limit charges 2` (thesis eq 3.21 with two closings): the storage ends
+    at 19.8941 V, proved by the exact DP within its default budgets (25.4 M expanded
+    states; refused before the joint test, at 30 M)."""
+    task = seven_mode_task(charge_limit=2)
+    sol = solve_circuit(task, OPTS)
+    assert sol.status is Status.OPTIMAL and sol.info["certified"]
+    assert sol.objective == pytest.approx(19.894102, abs=1e-5)
+    seq = [int(m) for m in sol.levels]
+    assert task.sequence_cost(seq)["charges"] == 2
+    assert_meets_box(task, seq)
+
+
+def test_predicted_work_is_the_count_the_budgets_count():
+    """predicted_work: the meet in the middle's larger half exactly (80 on-off steps:
+    2^40, the number its refusal names; 20 steps: 1,024), and for the circuit DP an
+    upper bound of the states it expands."""
+    from pzc.solvers.enumerate import predicted_work
+
+    huge, small = make_task(80, [(0, 0.3, 0.03)]), make_task(20, [(0, 0.3, 0.03)])
+    assert predicted_work(huge).work == 2**40 and not predicted_work(huge).within_budget
+    assert predicted_work(small).work == 1024 and predicted_work(small).within_budget
+    assert predicted_work(small).solver == FINITE
+    for seed in range(4):
+        task = variant(seed, 4)
+        sol = solve_circuit(task, OPTS)
+        w = predicted_work(task)
+        assert w.solver == CIRCUIT and w.within_budget and sol.nodes <= w.work

@@ -16,6 +16,7 @@ their deterministic budgets rather than guess. The IR is ignored.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from pzc.ir import Solution
@@ -26,6 +27,50 @@ from pzc.task.switched import SwitchedTask
 
 if TYPE_CHECKING:
     from pzc.ir import IRModel
+
+
+@dataclass(frozen=True)
+class PredictedWork:
+    """What the exact search for a task would cost at worst, before running it.
+
+    ``work`` counts what the search's deterministic budget counts: legal half paths of
+    the larger half for the meet in the middle (exact, by powers of the mode graph's
+    adjacency; the search refuses beyond ``budget``), or, for the circuit DP, the legal
+    mode sequences of every length 1..N, the states it would expand if no two ever
+    merged and none were pruned (an upper bound; merging and pruning make the real
+    count far smaller on circuits: two_actuators hot_start bounds 7.9e11 and expands
+    85 k, docs/performance.md). Guards and the charge limit are ignored, so ``work`` is
+    never below the real count."""
+
+    solver: str  # the search that would run: dp_finite.SOLVER_NAME or dp_circuit.SOLVER_NAME
+    work: float
+    budget: int
+
+    @property
+    def within_budget(self) -> bool:
+        """The search surely finishes within its budget (it can never be refused for size)."""
+        return self.work <= self.budget
+
+
+def predicted_work(task: SwitchedTask) -> PredictedWork:
+    """The worst-case work of the exact search :class:`EnumerateBackend` would run on
+    ``task``; costs microseconds (a few products of the mode graph's adjacency)."""
+    M, N = len(task.modes), int(task.steps)
+    succ = task.successors()
+    adj = [[int(b in succ[a]) for b in range(M)] for a in range(M)]
+    init = task.mode_index(task.initial_mode) if task.initial_mode in task.mode_names else 0
+    start = [int(m == init) for m in range(M)]
+    if dp_finite.accepts(task):
+        if N == 0:
+            return PredictedWork(dp_finite.SOLVER_NAME, 1.0, dp_finite.DEFAULT_MAX_HALF_PATHS)
+        _, heads, tails, _ = dp_finite._split(adj, init, N)
+        return PredictedWork(dp_finite.SOLVER_NAME, float(max(heads, tails)),
+                             dp_finite.DEFAULT_MAX_HALF_PATHS)
+    total, v = 0, start
+    for _ in range(N):
+        v = [sum(v[i] * adj[i][j] for i in range(M)) for j in range(M)]
+        total += sum(v)
+    return PredictedWork(dp_circuit.SOLVER_NAME, float(total), dp_circuit.DEFAULT_MAX_EXPANDED)
 
 
 class EnumerateBackend:
