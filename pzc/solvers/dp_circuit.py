@@ -29,13 +29,18 @@ its successor set in the graph, the constant energies of its out-edges (objectiv
 charge limit), and the mode itself for the "switches" objective. States with identical
 keys (c and contributions rounded far below the acceptance tolerance) have the same
 futures and are merged, keeping the best objective so far ("final": the past costs
-nothing, so they merge outright).
+nothing, so they merge outright). With a charge limit a state is also dropped when a
+state with the same key but for the closings has used no more closings and has an
+objective so far no worse (:meth:`_Search._undominated` says why that is safe).
 
 Every new state is then bounded by interval reasoning from its own c: boxes of the
 circuit state per previous mode are pushed through the mode graph for the remaining
 steps (guards ignored, no edge that closes the supply when no closing is left),
 which bounds every later node voltage. That gives (a) the range of each final signal
-still reachable, so states whose box cannot be hit are dropped, and (b) an optimistic
+still reachable, so states whose box cannot be hit are dropped, and the same test for
+each load's pairs of final signals together (the contribution the later inputs can
+still add is a zonotope in the pair's plane; it must meet the box, which is tested on
+the separating axes of both, :meth:`_Search._joint`), and (b) an optimistic
 bound on the objective: the last value of the objective node, or the energy so far plus
 a lower bound of the energy still to draw (the cheapest step costs over the boxes, plus
 one charging if the box cannot be hit without closing the supply again). States that
@@ -496,7 +501,7 @@ class _Search:
     def _directions(self, k):
         """Per row pair and remaining step j: the normal n_j of the pair's generator
         g_j = Phi[pair, k + j] (the direction a step's input moves the two signals), and
-        a[j, t] = n_j . g_t split into its positive and negative parts; cached per k."""
+        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products); cached per k."""
         cache = self.__dict__.setdefault("_dir_cache", {})
         if k not in cache:
             p = self.p
@@ -509,7 +514,8 @@ class _Search:
             mid, rad = (p.lo + p.hi)[p.pairs] / 2, ((p.hi - p.lo) / 2 + p.slack)[p.pairs]
             box_mid = np.einsum("pji,pi->pj", normal, mid)
             box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad) + 1e-9 * span
-            cache[k] = (normal, np.clip(a, 0, None), np.clip(a, None, 0), box_mid, box_rad)
+            cache[k] = (normal, a.transpose(0, 2, 1).copy(), np.abs(a).transpose(0, 2, 1).copy(),
+                        box_mid, box_rad)
         return cache[k]
 
     def _zonotope(self, k, H_lo, H_hi):
@@ -517,21 +523,18 @@ class _Search:
         direction j (:meth:`_directions`), each later node input anywhere in its box:
         shapes (G, P, D). Infinite where a box is not finite (no test)."""
         p = self.p
-        normal, apos, aneg, box_mid, box_rad = self._directions(k)
-        node = p.nodes[p.pairs[:, 0]]  # (P,) the load's node
-        lo = H_lo[1:][:, :, node].transpose(1, 2, 0)  # (G, P, steps)
-        hi = H_hi[1:][:, :, node].transpose(1, 2, 0)
-        finite = np.all(np.isfinite(lo) & np.isfinite(hi), axis=2)[:, :, None]
-        lo, hi = np.where(finite, lo, 0.0), np.where(finite, hi, 0.0)
-        zlo, zhi = np.empty(lo.shape[:2] + apos.shape[1:2]), np.empty(lo.shape[:2] + apos.shape[1:2])
-        for q in range(len(p.pairs)):  # a few pairs: one matrix product each
-            zlo[:, q] = lo[:, q] @ apos[q].T + hi[:, q] @ aneg[q].T
-            zhi[:, q] = hi[:, q] @ apos[q].T + lo[:, q] @ aneg[q].T
-        # per group: centre of the box minus the zonotope's centre, and the two radii
-        # summed; where a box is not finite the radius is infinite (no test)
-        gap = box_mid[None] - (zlo + zhi) / 2
-        reach = np.where(finite, box_rad[None] + (zhi - zlo) / 2, np.inf)
-        return np.where(finite, gap, 0.0), reach
+        _, a, a_abs, box_mid, box_rad = self._directions(k)
+        G, P = H_lo.shape[1], len(p.pairs)
+        gap, reach = np.empty((G, P, a.shape[2])), np.empty((G, P, a.shape[2]))
+        for q, node in enumerate(p.nodes[p.pairs[:, 0]]):  # a few pairs: two products each
+            lo, hi = H_lo[1:, :, node].T, H_hi[1:, :, node].T  # (G, steps)
+            # the zonotope's centre and radius along each normal, against the box's
+            gap[:, q] = box_mid[q] - ((lo + hi) / 2) @ a[q]
+            reach[:, q] = box_rad[q] + ((hi - lo) / 2) @ a_abs[q]
+        bad = ~np.isfinite(gap) | ~np.isfinite(reach)
+        if bad.any():  # a box that is not finite: no test for that group and pair
+            gap[bad], reach[bad] = 0.0, np.inf
+        return gap, reach
 
     def _joint(self, k, s_now, gap, reach):
         """Keep mask of the joint test: for each load's pair of final signals, the set
