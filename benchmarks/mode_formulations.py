@@ -34,6 +34,11 @@ Instances (both objectives of section 3.3.4, horizon 2 ms):
     python benchmarks/mode_formulations.py                 # both objectives, N = 20 and 10
     python benchmarks/mode_formulations.py --quick         # N = 8 only, 2 s limit
     python benchmarks/mode_formulations.py --time-limit 120 --instances max_us
+    python benchmarks/mode_formulations.py --examples      # the DP alone on the example tasks
+
+``--examples`` times only the exact DP on the circuit examples (EXAMPLE_TASKS: the
+largest searches of examples/recovery_dynamic.pzs and examples/two_actuators.pzs),
+median of --dp-repeats calls, wall and process CPU, with the states it expanded.
 """
 from __future__ import annotations
 
@@ -155,6 +160,26 @@ def measure_dp(task, repeats: int) -> dict:
             "sequence": None if sol.levels is None else [int(m) for m in sol.levels]}
 
 
+EXAMPLE_TASKS = (("recovery_dynamic", "dynamic"), ("recovery_dynamic", "least_energy"),
+                 ("two_actuators", "coordinated"), ("two_actuators", "hot_start"))
+
+
+def run_examples(repeats: int, console) -> list[dict]:
+    """measure_dp on each of EXAMPLE_TASKS, built from the example files."""
+    import pzc.pipeline as api
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    rows = []
+    for file, name in EXAMPLE_TASKS:
+        spec = api.load(root / f"{file}.pzs")
+        dp = measure_dp(api.switched_task(spec, api.pick_task(spec, name)), repeats)
+        rows.append(dict(dp, task=f"{file} {name}"))
+        console.print(f"{file} {name}: {dp['status']} {dp['objective']:.6g}, "
+                      f"{1e3 * dp['solve_s']:.1f} ms wall, {1e3 * dp['cpu_s']:.1f} ms CPU, "
+                      f"{dp['expanded']:,} expanded", highlight=False)
+    return rows
+
+
 def check(inst: Instance, row: dict, dp: dict) -> bool | None:
     """True/False: the MILP's proven optimum equals the DP's, or its bound does not cut off
     the DP's optimum (not proven); None when there is nothing to compare."""
@@ -261,6 +286,8 @@ def main(argv=None, console=None) -> dict:
                    help="TRANSITIONS/PRODUCTS the ratios refer to (default: LoweringOptions())")
     p.add_argument("--variants", default=None, help="comma list, e.g. pairwise/hull,edgeflow/hull")
     p.add_argument("--json", default=None)
+    p.add_argument("--examples", action="store_true",
+                   help="only the exact DP on the example tasks (EXAMPLE_TASKS)")
     args = p.parse_args(argv)
     steps = tuple(int(s) for s in args.steps.split(","))
     time_limit, repeats = args.time_limit, args.dp_repeats
@@ -276,6 +303,11 @@ def main(argv=None, console=None) -> dict:
     from rich.console import Console
 
     console = console or Console(width=220)
+    if args.examples:
+        out = {"examples": run_examples(repeats, console), "disagreements": 0}
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=1, default=str))
+        return out
 
     def progress(inst, r):
         console.print(f"{inst.name} {r['variant']}: {r['status']} {r['solve_s']:.2f}s "
