@@ -29,13 +29,18 @@ its successor set in the graph, the constant energies of its out-edges (objectiv
 charge limit), and the mode itself for the "switches" objective. States with identical
 keys (c and contributions rounded far below the acceptance tolerance) have the same
 futures and are merged, keeping the best objective so far ("final": the past costs
-nothing, so they merge outright).
+nothing, so they merge outright). With a charge limit a state is also dropped when a
+state with the same key but for the closings has used no more closings and has an
+objective so far no worse (:meth:`_Search._undominated` says why that is safe).
 
 Every new state is then bounded by interval reasoning from its own c: boxes of the
 circuit state per previous mode are pushed through the mode graph for the remaining
 steps (guards ignored, no edge that closes the supply when no closing is left),
 which bounds every later node voltage. That gives (a) the range of each final signal
-still reachable, so states whose box cannot be hit are dropped, and (b) an optimistic
+still reachable, so states whose box cannot be hit are dropped, and the same test for
+each load's pairs of final signals together (the contribution the later inputs can
+still add is a zonotope in the pair's plane; it must meet the box, which is tested on
+the separating axes of both, :meth:`_Search._joint`), and (b) an optimistic
 bound on the objective: the last value of the objective node, or the energy so far plus
 a lower bound of the energy still to draw (the cheapest step costs over the boxes, plus
 one charging if the box cannot be hit without closing the supply again). States that
@@ -65,6 +70,7 @@ from pzc.solvers.base import BackendRefused, SolveOptions
 from pzc.solvers.exact import (FinalRows, SearchCutShort, check_initial_mode, empty_box,
                                final_tolerance, objective_scale, voltage_scale)
 from pzc.task.switched import SwitchedTask
+from pzc.util.blas import in_one_blas_thread
 
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
@@ -86,31 +92,50 @@ def _row_hash(key: np.ndarray) -> np.ndarray:
     return h
 
 
+def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` along the first axis. np.take: for a 2-D ``a`` numpy's fancy indexing
+    is an order of magnitude slower (measured, docs/performance.md)."""
+    return np.take(a, idx, axis=0)
+
+
 def _runs(key: np.ndarray, perm: np.ndarray) -> np.ndarray:
     """Mask over ``perm`` (rows sorted by hash): True where a row starts a new key. Only
     rows with identical keys are ever put in one run (a hash collision merely splits)."""
-    ks = key[perm]
+    ks = _rows(key, perm)
     new = np.ones(len(perm), bool)
     if len(perm) > 1:
         new[1:] = np.any(ks[1:] != ks[:-1], axis=1)
     return new
 
 
+def _groups(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows sorted by hash: (the order ``perm``, the start of each run of identical keys
+    in it, the run number of each position)."""
+    perm = np.argsort(_row_hash(key))
+    new = _runs(key, perm)
+    return perm, np.flatnonzero(new), np.cumsum(new) - 1
+
+
 def _first_of_runs(key: np.ndarray, rank: Optional[np.ndarray]) -> np.ndarray:
-    """Indices of one row per distinct key: the smallest ``rank`` (then the first)."""
-    h = _row_hash(key)
-    perm = np.lexsort((rank, h)) if rank is not None else np.argsort(h, kind="stable")
-    return perm[_runs(key, perm)]
+    """Indices of one row per distinct key: the smallest ``rank``, then the smallest
+    index (the same row whatever order the sort left equal hashes in)."""
+    if not len(key):
+        return np.zeros(0, np.int64)
+    perm, starts, gid = _groups(key)
+    pick = np.ones(len(perm), bool)
+    if rank is not None:
+        r = np.take(rank, perm)
+        pick = r == np.take(np.minimum.reduceat(r, starts), gid)
+    return np.minimum.reduceat(np.where(pick, perm, np.iinfo(np.int64).max), starts)
 
 
 def _group_index(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(representative row per group of identical keys, group number of every row)."""
-    perm = np.argsort(_row_hash(key), kind="stable")
-    new = _runs(key, perm)
-    gid = np.cumsum(new) - 1
+    """(representative row per group of identical keys: its smallest index, group
+    number of every row)."""
+    perm, starts, gid = _groups(key)
     inv = np.empty(len(perm), np.int64)
     inv[perm] = gid
-    return perm[new], inv
+    return np.minimum.reduceat(perm, starts), inv
 
 
 def _close_raw(a: np.ndarray, b: np.ndarray, q: float) -> bool:
@@ -179,6 +204,13 @@ class _Prep:
     closes: np.ndarray = None  # (M, M) int64: the edge a -> b closes the supply (eq 3.21)
     switch: np.ndarray = None  # (M, M) int64: the edge a -> b changes the mode
     closing_targets: np.ndarray = None  # (M,) bool: charge modes and modes a closing enters
+    # per-edge arrays, flat index a * M + b, read by one gather per child
+    step_J_flat: np.ndarray = None  # (M*M,): edge constant plus the hold of b (eq 3.13)
+    closes_flat: np.ndarray = None  # (M*M,) int64: closes the supply
+    switch_flat: np.ndarray = None  # (M*M,) int64: changes the mode
+    supplies: np.ndarray = None  # (M,) bool: the mode draws energy from the supply (W[m] != 0)
+    pairs: np.ndarray = None  # (P, 2): final rows of one load, both with a finite box
+    row_scale: np.ndarray = None  # (R,): the largest magnitude each final signal can take
 
 
 def _edge_arrays(task: SwitchedTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -232,7 +264,18 @@ def _prepare(task: SwitchedTask) -> _Prep:
                  A.transpose(0, 2, 1).copy(), _pred_groups(pred_mask, np.ones(M, bool)),
                  _pred_groups(pred_mask & (closes == 0), closing_targets), cost_w,
                  tuple(m for m, mode in enumerate(task.modes) if mode.G.size), task.hold_energies(),
-                 edge_J, edge_J_in, closes, switch, closing_targets)
+                 edge_J, edge_J_in, closes, switch, closing_targets,
+                 (edge_J + task.hold_energies()[None, :]).ravel(), closes.ravel(), switch.ravel(),
+                 np.any(cost_w != 0, axis=1), _row_pairs(rows), scale)
+
+
+def _row_pairs(rows: FinalRows) -> np.ndarray:
+    """(P, 2) index pairs of final rows that belong to one load and have finite boxes:
+    the signals the joint reachability test of :meth:`_Search._joint` looks at together."""
+    finite = np.isfinite(rows.lo) & np.isfinite(rows.hi)
+    pairs = [(i, j) for i in range(len(rows)) for j in range(i + 1, len(rows))
+             if rows.load[i] == rows.load[j] and finite[i] and finite[j]]
+    return np.array(pairs, np.int64).reshape(len(pairs), 2)
 
 
 def _pred_groups(pred_mask: np.ndarray, targets: np.ndarray) -> tuple:
@@ -276,7 +319,7 @@ class _Search:
         self.q_box = 1e-6 * max(1.0, abs(task.supply), float(np.abs(task.c0).max()) if task.n_nodes else 0.0)
         self.expanded = 0
         self.stats = {"states": 0, "merged": 0, "pruned_unreachable": 0, "pruned_bound": 0,
-                      "guard_blocked": 0}
+                      "guard_blocked": 0, "dominated": 0, "pruned_jointly": 0}
 
     # ---------------------------------------------------------------- bounds
     def _boxes(self, c, prev, allow, steps):
@@ -292,7 +335,7 @@ class _Search:
         slots = np.array([cache.get(kb, -1) for kb in keys], np.int64)
         miss = np.flatnonzero((slots < 0) | (self.pool_len[np.maximum(slots, 0)] < need))
         if miss.size:
-            lo, hi = self._boxes_now(c[miss], prev[miss], allow[miss], steps)
+            lo, hi = self._boxes_now(_rows(c, miss), prev[miss], allow[miss], steps)
             for j, i in enumerate(miss.tolist()):
                 slot = cache.get(keys[i], -1)
                 if slot < 0:
@@ -301,8 +344,8 @@ class _Search:
                 self.pool_hi[slot, :need] = hi[:, j]
                 self.pool_len[slot] = need
                 slots[i] = slot
-        H_lo = self.pool_lo[slots, :need].transpose(1, 0, 2)
-        H_hi = self.pool_hi[slots, :need].transpose(1, 0, 2)
+        H_lo = _rows(self.pool_lo, slots)[:, :need].transpose(1, 0, 2)
+        H_hi = _rows(self.pool_hi, slots)[:, :need].transpose(1, 0, 2)
         return H_lo, H_hi
 
     def _new_slot(self) -> int:
@@ -343,22 +386,26 @@ class _Search:
             # hull over the predecessors of every target mode, one reduction per group of
             # targets sharing a predecessor set (one group on a complete graph)
             for idx, pr in groups:
-                if pr.size:
-                    ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
-                else:
-                    ga, gz = empty_lo, empty_hi
+                ga, gz = over(lo, hi, pr)
                 if where is None:
                     a[idx], z[idx] = ga, gz
                 else:
-                    a[idx], z[idx] = ga[where], gz[where]
+                    a[idx], z[idx] = _rows(ga, where), _rows(gz, where)
+
+        def over(lo, hi, pr):
+            """Hull of the boxes of the modes ``pr``."""
+            if pr.size == M:
+                return lo.min(axis=0), hi.max(axis=0)
+            if pr.size:
+                return _rows(lo, pr).min(axis=0), _rows(hi, pr).max(axis=0)
+            return empty_lo, empty_hi
 
         uniform = len(p.pred_groups) == 1 and p.pred_groups[0][0].size == M
         bM = p.b[:, None, :]
 
         def step(lo, hi):
             if uniform:  # every mode has the same predecessors (complete graph): one hull
-                tg, pr = p.pred_groups[0]
-                ga, gz = lo[pr].min(axis=0), hi[pr].max(axis=0)
+                ga, gz = over(lo, hi, p.pred_groups[0][1])
                 if split:
                     a, z = np.repeat(ga[None], M, axis=0), np.repeat(gz[None], M, axis=0)
                     hull(lo, hi, groups_nc, a, z, bsel)
@@ -369,10 +416,9 @@ class _Search:
                 hull(lo, hi, groups_all, a, z)
                 if split:
                     hull(lo, hi, groups_nc, a, z, bsel)
-            ne = np.all(a <= z, axis=2)[:, :, None]  # (M or 1, G, 1)
-            if ne.all():
+            if (a <= z).all():
                 return a @ p.ApT + z @ p.AnT + bM, z @ p.ApT + a @ p.AnT + bM
-            ne = np.broadcast_to(ne, (M, G, 1))
+            ne = np.broadcast_to(np.all(a <= z, axis=2)[:, :, None], (M, G, 1))  # box not empty
             af = np.where(ne, a, 0.0)
             zf = np.where(ne, z, 0.0)
             l2 = af @ p.ApT + zf @ p.AnT + bM
@@ -426,6 +472,8 @@ class _Search:
         else:
             H_lo, H_hi = self._boxes(c, prev, allow, steps)
         out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
+        if len(p.pairs) and steps > 1:
+            out["zgap"], out["zreach"] = self._zonotope(k, H_lo, H_hi)
         if need_final:
             node = task.objective_node
             out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
@@ -449,6 +497,61 @@ class _Search:
                 out["nc_lo"], out["nc_hi"] = out["rem_lo"], out["rem_hi"]
             out["extra"] = extra
         return out
+
+    def _directions(self, k):
+        """Per row pair and remaining step j: the normal n_j of the pair's generator
+        g_j = Phi[pair, k + j] (the direction a step's input moves the two signals), and
+        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products); cached per k."""
+        cache = self.__dict__.setdefault("_dir_cache", {})
+        if k not in cache:
+            p = self.p
+            g = p.Phi[p.pairs][:, :, k:]  # (P, 2, steps)
+            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, steps, 2)
+            a = np.einsum("pji,pit->pjt", normal, g)  # (P, D, steps)
+            rs = p.row_scale[p.pairs]  # (P, 2)
+            span = np.abs(a).sum(axis=2) * voltage_scale(self.task) + np.einsum("pji,pi->pj", np.abs(normal), rs)
+            # the slack-widened box of the pair, as centre and radius along each normal
+            mid, rad = (p.lo + p.hi)[p.pairs] / 2, ((p.hi - p.lo) / 2 + p.slack)[p.pairs]
+            box_mid = np.einsum("pji,pi->pj", normal, mid)
+            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad) + 1e-9 * span
+            cache[k] = (normal, a.transpose(0, 2, 1).copy(), np.abs(a).transpose(0, 2, 1).copy(),
+                        box_mid, box_rad)
+        return cache[k]
+
+    def _zonotope(self, k, H_lo, H_hi):
+        """Range of n_j . (the pair's remaining contribution) per group, pair and
+        direction j (:meth:`_directions`), each later node input anywhere in its box:
+        shapes (G, P, D). Infinite where a box is not finite (no test)."""
+        p = self.p
+        _, a, a_abs, box_mid, box_rad = self._directions(k)
+        G, P = H_lo.shape[1], len(p.pairs)
+        gap, reach = np.empty((G, P, a.shape[2])), np.empty((G, P, a.shape[2]))
+        for q, node in enumerate(p.nodes[p.pairs[:, 0]]):  # a few pairs: two products each
+            lo, hi = H_lo[1:, :, node].T, H_hi[1:, :, node].T  # (G, steps)
+            # the zonotope's centre and radius along each normal, against the box's
+            gap[:, q] = box_mid[q] - ((lo + hi) / 2) @ a[q]
+            reach[:, q] = box_rad[q] + ((hi - lo) / 2) @ a_abs[q]
+        bad = ~np.isfinite(gap) | ~np.isfinite(reach)
+        if bad.any():  # a box that is not finite: no test for that group and pair
+            gap[bad], reach[bad] = 0.0, np.inf
+        return gap, reach
+
+    def _joint(self, k, s_now, gap, reach):
+        """Keep mask of the joint test: for each load's pair of final signals, the set
+        the remaining inputs can still add is (in the relaxation of independent inputs
+        in their boxes) a zonotope with one generator per step, and the pair must land
+        in the (slack-widened) box. Two convex polygons are disjoint exactly when one of
+        their edge normals separates them (the separating axis theorem), so besides the
+        two axes (the per-signal test of :meth:`_assess`) the normals of the generators
+        are tested. Only states no completion can bring into the box are dropped: a
+        relaxation of the reachable set can only keep too many."""
+        p = self.p
+        normal = self._directions(k)[0]
+        # along n: the box minus s_now has centre box_mid - n.s_now, the contribution
+        # zonotope its own centre; they overlap when the centres are within both radii
+        s_pair = s_now[:, p.pairs]  # (S, P, 2)
+        along = s_pair[:, :, None, 0] * normal[None, :, :, 0] + s_pair[:, :, None, 1] * normal[None, :, :, 1]
+        return np.all(np.abs(gap - along) <= reach, axis=(1, 2))
 
     def _rem(self, k, H_lo, H_hi):
         """Range of the contribution of steps k..N-1 to every final row, each node input
@@ -475,19 +578,28 @@ class _Search:
         parts = []
         for s0 in range(0, first.size, _BOUND_CHUNK):
             sel = first[s0:s0 + _BOUND_CHUNK]
-            parts.append(self._group_bounds(k, c[sel], prev[sel], allow[sel], need_energy, need_final))
-        gb = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
+            parts.append(self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel], need_energy,
+                                            need_final))
+        per_group = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
+        gb = {key: _rows(v, inv) for key, v in per_group.items() if key not in ("zgap", "zreach")}
         s_now = p.free + contrib
-        rlo, rhi = gb["rem_lo"][inv], gb["rem_hi"][inv]
+        rlo, rhi = gb["rem_lo"], gb["rem_hi"]
         ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
         self.stats["pruned_unreachable"] += int(S - ok.sum())
+        if "zgap" in per_group:  # the joint test, on the states the per-signal test kept
+            idx = np.flatnonzero(ok)
+            g_idx = np.take(inv, idx)
+            joint = self._joint(k, _rows(s_now, idx), _rows(per_group["zgap"], g_idx),
+                                _rows(per_group["zreach"], g_idx))
+            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
+            ok[idx[~joint]] = False
         # optimistic objective (in minimisation form) and a margin for the beam
         if need_final:
-            bound = p.sign * gb["final"][inv]
+            bound = p.sign * gb["final"]
         elif need_energy:
-            nlo, nhi = gb["nc_lo"][inv], gb["nc_hi"][inv]
+            nlo, nhi = gb["nc_lo"], gb["nc_hi"]
             nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
-            bound = g + gb["base"][inv] + np.where(nc_ok, 0.0, gb["extra"][inv])
+            bound = g + gb["base"] + np.where(nc_ok, 0.0, gb["extra"])
         elif feasible_only:
             bound = np.zeros(S)  # beams rank by the feasibility margin alone
         else:
@@ -508,6 +620,95 @@ class _Search:
             raise _Refused(f"time limit of {tl:g} s reached after {self.expanded:,} states "
                            f"expanded ({self.stats['states']:,} kept)", by_clock=True)
 
+    def _children(self, k, c, prev, closings, contrib, g):
+        """Every (state, mode) pair the graph, the guards and the charge limit allow, in
+        mode-major order (all children of mode 0, then mode 1, ...): (parent, mode,
+        circuit state, closings, contributions, objective so far) of each child, or None
+        when there is none. Costs come from the per-edge arrays of _Prep (one gather each)."""
+        task, p = self.task, self.p
+        allowed = _rows(p.pred_mask, prev)  # (S, M)
+        for m in p.guarded:
+            mode = task.modes[m]
+            col = allowed[:, m]
+            okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
+            self.stats["guard_blocked"] += int((col & ~okg).sum())
+            allowed[:, m] = col & okg
+        if p.limit is not None:
+            allowed &= closings[:, None] + _rows(p.closes, prev) <= p.limit
+        mm, par = np.nonzero(allowed.T)
+        if not par.size:
+            return None
+        edge = np.take(prev, par) * p.n_modes + mm  # flat index of the edge prev -> m
+        cp = _rows(c, par)
+        c = np.empty_like(cp)
+        spent = np.zeros(par.size) if task.objective == "energy" else None
+        cuts = np.searchsorted(mm, np.arange(p.n_modes + 1))
+        for m in range(p.n_modes):  # A_m c + b_m, one block of children per mode
+            lo, hi = cuts[m], cuts[m + 1]
+            if lo == hi:
+                continue
+            np.matmul(cp[lo:hi], p.AT[m], out=c[lo:hi])
+            c[lo:hi] += p.b[m]
+            if spent is not None and p.supplies[m]:  # W[m] . terms(c(k-1)), eq 3.12
+                spent[lo:hi] = task.energy_terms(cp[lo:hi]) @ p.cost_w[m]
+        closings = np.take(closings, par)
+        if p.limit is not None:
+            closings += np.take(p.closes_flat, edge)
+        if spent is not None:  # task.step_energy, vectorised
+            g = np.take(g, par) + spent + np.take(p.step_J_flat, edge)
+        elif task.objective == "switches":
+            g = np.take(g, par) + np.take(p.switch_flat, edge)
+        else:
+            g = np.take(g, par)
+        contrib = _rows(contrib, par)
+        if len(p.nodes):
+            contrib += p.Phi[:, k] * c[:, p.nodes]
+        return par, mm, c, closings, contrib, g
+
+    def _undominated(self, c, prev, closings, contrib, g):
+        """Indices (ascending) of the states no other state dominates.
+
+        State A dominates state B when both have the same merge key but for the closings
+        (circuit state c and contributions equal on the key's grid, previous modes of one
+        class) and A has used no more closings and has an objective so far no worse
+        (``g``; None: the past costs nothing). Why dropping B cannot lose the optimum:
+        the class fixes the successor sets, the edges' constants and which edges close
+        the supply, and c fixes every later circuit state along a given mode sequence, so
+        A and B have the same continuations with the same final signals (the
+        contributions so far are equal) and the same costs from here on; every
+        continuation B may take under the charge limit A may take too (it has used no
+        more closings), and it ends with A's objective <= B's. B's best completion is
+        therefore matched by A's. The key's rounding grid is the one the merge uses
+        already (1e-10 of the voltage scale, far below the acceptance tolerance)."""
+        key = self._merge_key(c, prev, np.zeros_like(closings), contrib)
+        perm, starts, gid_sorted = _groups(key)
+        gid = np.empty(len(perm), np.int64)
+        gid[perm] = gid_sorted
+        cost = np.zeros(len(gid)) if g is None else g
+        best = np.full(starts.size, np.inf)
+        keep = np.zeros(len(gid), bool)
+        for used in range(int(self.p.limit) + 1):  # fewest closings first
+            rows = np.flatnonzero(closings == used)
+            if not rows.size:
+                continue
+            grp, val = gid[rows], cost[rows]
+            keep[rows] = val < best[grp]
+            np.minimum.at(best, grp, val)
+        return np.flatnonzero(keep)
+
+    def _merge_key(self, c, prev, closings, contrib):
+        """Integer key of each state: equal keys have the same futures (module docstring)."""
+        p = self.p
+        n, R = c.shape[1], contrib.shape[1]
+        key = np.empty((c.shape[0], n + 1 + (p.limit is not None) + R), np.int64)
+        key[:, :n] = np.round(c / p.q_c)
+        key[:, n] = np.take(p.cls, prev)
+        if p.limit is not None:
+            key[:, n + 1] = closings
+        if R:
+            key[:, key.shape[1] - R:] = np.round(contrib / p.q_s)
+        return key
+
     def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
         """One pass of the DP. Returns (objective in minimisation form, mode sequence)
         of the best feasible final state, or (None, None)."""
@@ -525,47 +726,24 @@ class _Search:
         self.truncated, self.pass_states = False, 0
         for k in range(N):
             self._check_time()
-            # children: every (state, mode) pair the graph, the guards and the charge limit
-            # allow, in mode-major order (all children of mode 0, then mode 1, ...)
-            allowed = p.pred_mask[prev]  # (S, M)
-            for m in p.guarded:
-                mode = task.modes[m]
-                col = allowed[:, m]
-                okg = np.all(c @ mode.G.T <= mode.h + 1e-9, axis=1)
-                self.stats["guard_blocked"] += int((col & ~okg).sum())
-                allowed[:, m] = col & okg
-            closes = p.closes[prev]  # (S, M): the edge prev -> m closes the supply
-            if p.limit is not None:
-                allowed &= closings[:, None] + closes <= p.limit
-            mm, par = np.nonzero(allowed.T)
-            if not par.size:
+            kids = self._children(k, c, prev, closings, contrib, g)
+            if kids is None:
                 return None, None
-            cp = c[par]
-            c = (c[None] @ p.AT + p.b[:, None, :])[mm, par]  # A_m c + b_m of every child
-            closings = closings[par] + closes[par, mm]
-            if task.objective == "energy":
-                g = (g[par] + np.einsum("ei,ei->e", task.energy_terms(cp), p.cost_w[mm]) + p.hold[mm]
-                     + p.edge_J[prev[par], mm])  # task.step_energy, vectorised
-            elif task.objective == "switches":
-                g = g[par] + p.switch[prev[par], mm]
-            else:
-                g = g[par]
-            contrib = contrib[par] + p.Phi[:, k] * c[:, p.nodes] if R else contrib[par]
+            par, mm, c, closings, contrib, g = kids
             prev = mm
             self.expanded += par.size
             if self.expanded > self.max_expanded:
                 raise _Refused(f"{self.expanded:,} states expanded by step {k + 1} of {N} "
                                f"(budget {self.max_expanded:,})")
             # merge identical states, keeping the best objective so far
-            keycols = [np.round(c / p.q_c).astype(np.int64), p.cls[prev][:, None]]
-            if p.limit is not None:
-                keycols.append(closings[:, None])
-            if R:
-                keycols.append(np.round(contrib / p.q_s).astype(np.int64))
-            key = np.column_stack(keycols)
+            key = self._merge_key(c, prev, closings, contrib)
             sel = np.sort(_first_of_runs(key, g if merge_cost else None))
             self.stats["merged"] += int(g.size - sel.size)
-            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
+            if p.limit is not None:
+                sel = self._undominated(c, prev, closings, contrib, g if merge_cost else None)
+                self.stats["dominated"] += int(g.size - sel.size)
+                par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
             # prune: unreachable final box, objective bound
             ok, bound, margin = self._assess(k + 1, c, prev, closings, contrib, g,
                                              None if feasible_only else best, feasible_only)
@@ -575,7 +753,7 @@ class _Search:
                 sel = np.sort(sel[pr[:beam]])
                 self.truncated = True
             self.pass_states += int(sel.size)
-            par, prev, c, closings, contrib, g = par[sel], prev[sel], c[sel], closings[sel], contrib[sel], g[sel]
+            par, prev, c, closings, contrib, g = _take_all(sel, par, prev, c, closings, contrib, g)
             back.append((par, prev))
             if beam is None:
                 self.stats["states"] += int(sel.size)
@@ -603,6 +781,11 @@ class _Search:
             seq.append(int(mode_k[w]))
             w = int(par_k[w])
         return float(val[idx].min()), seq[::-1]
+
+
+def _take_all(sel, *arrays):
+    """Each array's rows ``sel``."""
+    return tuple(_rows(a, sel) for a in arrays)
 
 
 def _verify(task: SwitchedTask, seq, prep: _Prep) -> tuple[bool, dict]:
@@ -638,6 +821,7 @@ def _validate(task: SwitchedTask) -> Optional[Solution]:
     return empty_box(task, lambda bad: f"empty final box for load {bad[0][0].name!r}")
 
 
+@in_one_blas_thread
 def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
                   max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
                   feasible_only: bool = False) -> Solution:
