@@ -184,3 +184,44 @@ def test_onboard_micro_meets_the_issue_targets(tmp_path, fmt):
     assert ex["points"] >= 10_000 and ex["exact_share_feasible"] >= 0.99
     assert ex["worst_energy_gap"] is not None and ex["worst_energy_gap"] <= 0.01
     assert ex["final_box_met_share"] == 1.0
+
+
+def test_cost_pruning_keeps_the_optimum(small):
+    """The cost bound, the merging of duplicates and the union dominance drop only
+    sequences that are never the optimum: the pruned reference's optimum equals the
+    unpruned generation's (every sequence that can meet the box) at random states."""
+    from pzc.codegen import law as lawmod
+
+    task, box = small
+    rows, Phi, maps, lo, hi = lawmod.final_maps(task, box)
+    _, _, lo_w, hi_w, V, E, pruned = lawmod.candidate_tails(task, box)
+    full = lawmod.generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E)
+    assert sum(len(t.cost) for t in pruned.values()) < sum(len(t.cost) for t in full.values())
+    rng = np.random.default_rng(11)
+    feasible = 0
+    for k in (0, 4, 9):
+        z = box.sample(300, rng) @ maps[k].T
+        for p in (0, 1):
+            best = []
+            for tails in (pruned[k], full[k]):
+                cost = E[p, tails.first] + tails.cost
+                ok = np.all((lo_w - tails.offset[None] <= z[:, None]) & (z[:, None] <= hi_w - tails.offset[None]),
+                            axis=2)
+                best.append(np.where(ok, cost[None, :], np.inf).min(axis=1))
+            feasible += int(np.isfinite(best[1]).sum())
+            np.testing.assert_allclose(best[0], best[1], rtol=1e-12)
+    assert feasible > 300
+
+
+def test_candidate_budget_refusal_exits_1(spec_file, tmp_path, monkeypatch):
+    """Running out of the candidate budget is a refusal of the method (E-refused, exit 1),
+    not bad input, as docs/diagnostics.md says."""
+    from pzc.codegen import law as lawmod
+
+    monkeypatch.setattr(lawmod, "MAX_PATHS", 3)
+    monkeypatch.setattr(lawmod.generate_tails, "__defaults__",
+                        (3,) + lawmod.generate_tails.__defaults__[1:])
+    code, out, err = run_cli("codegen", spec_file, "--task", "small", "--out", tmp_path / "o")
+    assert code == 1 and out == ""
+    assert "error[E-refused]" in err and "candidate sequences from step" in err
+    assert list(tmp_path.iterdir()) == []

@@ -253,9 +253,12 @@ def cmd_simulate(args) -> int:
 
 def cmd_codegen(args) -> int:
     """`pzc codegen`: 0 when the law meets the final box on every feasible point checked,
-    1 when it does not or gcc is missing, 2 for bad input."""
+    1 when it does not, gcc is missing or the method refuses the family (E-refused: its
+    deterministic candidate budget ran out), 2 for bad input."""
     from pzc.codegen import generate, progress_bar, render
     from pzc.codegen.exactness import ToolchainMissing
+    from pzc.codegen.law import LawRefused
+    from pzc.diagnostics import render_all
 
     try:
         with progress_bar() as progress:
@@ -263,6 +266,9 @@ def cmd_codegen(args) -> int:
                            progress=progress)
     except ToolchainMissing as exc:
         print(f"pzc: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except LawRefused as exc:  # the method's budget, not the input: exit 1 (docs/diagnostics.md)
+        print(render_all(exc.diagnostics), file=sys.stderr)
         return EXIT_FAILED
     print(render(gen))
     return EXIT_OK if gen.ok else EXIT_FAILED

@@ -28,7 +28,7 @@ LAWS = ("receding", "open-loop")
 DEFAULT_MAX_BYTES = 16 * 1024
 #: at most this many screened candidates go through the exact steps 2-3 (LPs); more are
 #: cut by the measured reduction (step 4 of pzc.codegen.law)
-EXACT_LIMIT = 1500
+EXACT_LIMIT = 4000
 
 
 @dataclass(frozen=True)

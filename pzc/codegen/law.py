@@ -183,6 +183,11 @@ def z_range(Mk: np.ndarray, box: StateBox) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
 
 
+class LawRefused(PzcError):
+    """The method refuses the family: its deterministic candidate budget ran out
+    (E-refused). The input stands, so `pzc codegen` exits 1, as a refusing back end does."""
+
+
 @dataclass
 class _Tails:
     offset: np.ndarray  # (P, R)
@@ -193,10 +198,129 @@ class _Tails:
     def first(self) -> np.ndarray:
         return self.plans[:, 0]
 
+    def take(self, mask) -> "_Tails":
+        return _Tails(self.offset[mask], self.cost[mask], self.plans[mask])
 
-def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, progress=None):
+
+def min_plus_paths(E: np.ndarray, n: int) -> list[np.ndarray]:
+    """D[m][p, b]: the least objective of m steps entered from mode p whose last mode is b
+    (m = 1..n; D[0] unused): the least-cost prefix of a tail, feasibility ignored."""
+    D = [np.full_like(E, np.inf), E.copy()]
+    for _ in range(2, n + 1):
+        D.append(np.min(D[-1][:, :, None] + E[None, :, :], axis=1))
+    return D
+
+
+def _rect_cells(lo: np.ndarray, hi: np.ndarray, zmin, h, G: int, inside: bool):
+    """Cell index ranges [i0, i1] per row of the z-boxes [lo, hi] (P, R): the cells lying
+    wholly inside them (``inside``) or the cells meeting them; i1 < i0 when none."""
+    a, b = (lo - zmin) / h, (hi - zmin) / h
+    if inside:
+        i0, i1 = np.ceil(a), np.floor(b) - 1
+    else:
+        i0, i1 = np.floor(a), np.floor(b)
+    i0, i1 = np.clip(i0, 0, G - 1).astype(int), np.clip(i1, -1, G - 1).astype(int)
+    return i0, i1, i1 >= i0
+
+
+class CostBound:
+    """An upper bound on the optimum at step k after mode p, per cell of a grid over the
+    exact z-range [zmin_k, zmax_k] of z = M_k x over the box (G cells per final row): the
+    least cost of a known sequence whose window holds the whole cell, inf where none is
+    known. It is a true bound wherever it is finite: every state x with M_k x in the cell
+    has that sequence feasible, so its optimum costs no more.
+
+    Why pruning with it keeps the law exact: a tail T from step j, started at step k <= j
+    after mode p, serves at most the z-box where some prefix can bring it into the final
+    box, and every sequence through it costs at least LB = D[j-k+1][p, first] + cost(T)
+    (:func:`min_plus_paths`, with the edge objectives >= 0). If LB exceeds the largest
+    bound over the cells meeting that z-box, every state T could serve has a cheaper
+    feasible sequence: T is never the optimum there (ties excepted, which the law may break
+    either way) and is dropped."""
+
+    def __init__(self, maps, box, E, grid: int):
+        self.maps, self.box, self.E, self.G = maps, box, E, grid
+        self.ranges = [z_range(Mk, box) for Mk in maps]
+        self.h = [np.maximum((zx - zn) / grid, 1e-300) for zn, zx in self.ranges]
+        self.ub = {}  # (k, p) -> grid of bounds (G,)*R
+
+    def add(self, k: int, tails: "_Tails", lo_w, hi_w) -> None:
+        """Bounds from the full sequences ``tails`` starting at step k."""
+        G, R = self.G, lo_w.size
+        zmin = self.ranges[k][0]
+        i0, i1, some = _rect_cells(lo_w - tails.offset, hi_w - tails.offset, zmin, self.h[k], G, True)
+        whole = np.all(some, axis=1)
+        corners = list(np.ndindex(*(2,) * R))
+        for p in range(self.E.shape[0]):
+            cost = self.E[p, tails.first] + tails.cost
+            ub = np.full((G,) * R, np.inf)
+            ok = whole & np.isfinite(cost)
+            for level in np.unique(cost[ok]):
+                sel = ok & (cost == level)
+                diff = np.zeros((G + 1,) * R)
+                for c in corners:  # an R-dimensional difference array of the rectangles
+                    idx = tuple(np.where(np.array(c, bool)[r], i1[sel, r] + 1, i0[sel, r]) for r in range(R))
+                    np.add.at(diff, idx, (-1) ** sum(c))
+                for r in range(R):
+                    diff = np.cumsum(diff, axis=r)
+                covered = diff[(slice(0, G),) * R] > 0
+                ub = np.where(np.isinf(ub) & covered, level, ub)
+            self.ub[(k, p)] = ub
+
+    def useless(self, k: int, p: int, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray) -> np.ndarray:
+        """(P,) mask of the tails whose least cost ``lb`` exceeds every bound over the
+        cells meeting their z-boxes [lo, hi] (the part inside the z-range)."""
+        ub = self.ub.get((k, p))
+        if ub is None or not np.isfinite(ub).any():
+            return np.zeros(lb.shape, bool)
+        G, R = self.G, ub.ndim
+        zmin, zmax = self.ranges[k]
+        i0, i1, some = _rect_cells(np.maximum(lo, zmin), np.minimum(hi, zmax), zmin, self.h[k], G, False)
+        top = np.full(lb.shape, -np.inf)
+        levels = np.unique(ub)[::-1]  # inf first
+        undecided = np.all(some, axis=1)
+        for level in levels:
+            if not undecided.any():
+                break
+            sat = np.pad(ub >= level, [(1, 0)] * R).astype(np.int64)
+            for r in range(R):
+                sat = np.cumsum(sat, axis=r)
+            count = np.zeros(lb.shape, np.int64)
+            for c in np.ndindex(*(2,) * R):  # inclusion-exclusion over the box corners
+                idx = tuple(np.where(np.array(c, bool)[r], i1[:, r] + 1, i0[:, r]) for r in range(R))
+                count += (-1) ** (R - sum(c)) * sat[idx]
+            hit = undecided & (count > 0)
+            top[hit] = level
+            undecided &= ~hit
+        return np.isfinite(top) & (lb > top + 1e-12 * np.abs(top))
+
+
+def merge_duplicates(tails: "_Tails", quantum: np.ndarray) -> "_Tails":
+    """Of tails with the same first mode whose offsets agree to ``quantum`` (a millionth
+    of the final lines' acceptance tolerance), keep the cheapest (then the first in plan
+    order). Exact: any prefix that brings the dropped one into the final box brings the
+    kept one there too (up to the quantum, far inside the acceptance tolerance of the exact
+    solvers), enters it by the same edge and costs no more: the dropped one is never
+    needed. (Dominance by cost and offset: with windows all of one width, a tail's window
+    holds another's only when their offsets agree, so this is that dominance test.)"""
+    if len(tails.cost) < 2:
+        return tails
+    key = np.column_stack([tails.first.astype(float), np.round(tails.offset / quantum)])
+    order = np.lexsort(tuple(tails.plans.T[::-1]) + (tails.cost,) + tuple(key.T[::-1]))
+    k = key[order]
+    first_of_group = np.ones(len(order), bool)
+    first_of_group[1:] = np.any(k[1:] != k[:-1], axis=1)
+    return tails.take(np.sort(order[first_of_group]))
+
+
+def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, progress=None,
+                   cost_cap: float = np.inf, bound: Optional[CostBound] = None):
     """Step 1: {k: _Tails} of the legal sequences from step k that can end in the box from
-    some state of the box (see the module docstring), built backwards from step N-1."""
+    some state of the box (see the module docstring), built backwards from step N-1.
+    ``cost_cap`` keeps only tails whose own objective is at most it (exact for "every
+    sequence of cost <= cap": edge objectives are >= 0); ``bound`` drops the tails it
+    proves useless (:class:`CostBound`). Tails of equal offset are merged
+    (:func:`merge_duplicates`)."""
     N, R = task.steps, Phi.shape[0]
     M = len(V)
     need_lo, need_hi = [], []  # interval hull of the offsets step k needs
@@ -206,6 +330,8 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, 
         need_hi.append(hi_w - zmin)
     step_min = np.minimum.reduce([Phi * v for v in V])  # (R, N) least contribution per step
     step_max = np.maximum.reduce([Phi * v for v in V])
+    quantum = 1e-6 * (hi_w - lo_w)
+    D = min_plus_paths(E, N + 1) if bound is not None else None
     out = {}
     tails = _Tails(np.zeros((1, R)), np.zeros(1), np.zeros((1, 0), np.int16))
     for j in range(N - 1, -1, -1):
@@ -215,9 +341,9 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, 
                 sel = np.zeros(1, int)
                 inner = np.zeros(1)
             else:
-                inner_cost = E[a, tails.first]
-                sel = np.flatnonzero(np.isfinite(inner_cost))
-                inner = inner_cost[sel] + tails.cost[sel]
+                inner_cost = E[a, tails.first] + tails.cost
+                sel = np.flatnonzero(inner_cost <= cost_cap)
+                inner = inner_cost[sel]
             plans = np.concatenate([np.full((sel.size, 1), a, np.int16), tails.plans[sel]], axis=1)
             parts.append(_Tails(tails.offset[sel] + Phi[:, j] * V[a], inner, plans))
         tails = _Tails(np.concatenate([p.offset for p in parts]), np.concatenate([p.cost for p in parts]),
@@ -226,20 +352,60 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, 
         for k in range(j + 1):  # some start step k <= j must be able to use the tail
             pre_lo = step_min[:, k:j].sum(axis=1)
             pre_hi = step_max[:, k:j].sum(axis=1)
-            keep |= np.all((tails.offset + pre_hi >= need_lo[k]) & (tails.offset + pre_lo <= need_hi[k]),
-                           axis=1)
-        tails = _Tails(tails.offset[keep], tails.cost[keep], tails.plans[keep])
+            hits = np.all((tails.offset + pre_hi >= need_lo[k]) & (tails.offset + pre_lo <= need_hi[k]),
+                          axis=1)
+            if bound is None:
+                keep |= hits
+                continue
+            todo = np.flatnonzero(hits & ~keep)
+            if not todo.size:
+                continue
+            lo_z = lo_w - tails.offset[todo] - pre_hi
+            hi_z = hi_w - tails.offset[todo] - pre_lo
+            for p in range(M):
+                lb = D[j - k + 1][p, tails.first[todo]] + tails.cost[todo]
+                usable = np.isfinite(lb) & ~bound.useless(k, p, lo_z, hi_z, lb)
+                keep[todo[usable]] = True
+        tails = merge_duplicates(tails.take(keep), quantum)
         if len(tails.cost) > max_paths:
-            raise PzcError(Diagnostic(
+            raise LawRefused(Diagnostic(
                 Code.REFUSED, f"the family box of task '{task.name}' keeps {len(tails.cost):,} "
                 f"candidate sequences from step {j} (limit {max_paths:,})",
                 expected="a narrower `family` box or a shorter horizon",
-                help="every sequence that can meet the final box from some state of the box is a "
+                help="every sequence that can be the optimum from some state of the box is a "
                      "candidate; narrow the box where the controller really operates"))
         out[j] = tails
         if progress:
             progress(N - j, N)
     return out
+
+
+def cost_bound(task, Phi, maps, lo_w, hi_w, box, V, E, grid: int = 32, rounds: int = 3):
+    """The :class:`CostBound` of the cheap sequences: every legal sequence of cost at most
+    a cap (the dearest single step, doubled while the bound still has unknown cells at
+    step 0 and the cheap sequences stay few), generated exactly by
+    :func:`generate_tails` with ``cost_cap``. None when an edge objective is negative
+    (the lower bounds of the pruning need them >= 0) or no step costs anything."""
+    finite = E[np.isfinite(E)]
+    if finite.size == 0 or finite.min() < 0 or finite.max() <= 0:
+        return None
+    R = Phi.shape[0]
+    grid = max(2, min(grid, int(round(4096 ** (1.0 / R)))))
+    cap, bound = float(finite.max()), None
+    for _ in range(rounds):
+        try:
+            cheap = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS // 8,
+                                   cost_cap=cap * (1 + 1e-9))
+        except LawRefused:
+            break
+        bound = CostBound(maps, box, E, grid)
+        for k, tails in cheap.items():
+            bound.add(k, tails, lo_w, hi_w)
+        if all(np.isfinite(bound.ub[(0, p)]).all() for p in range(len(V))
+               if np.isfinite(E[p]).any()):
+            break
+        cap *= 2
+    return bound
 
 
 def meets_box(Mk, lower, upper, box: StateBox) -> np.ndarray:
@@ -261,23 +427,46 @@ def meets_box(Mk, lower, upper, box: StateBox) -> np.ndarray:
 
 
 def undominated(table: Table, Mk, box: StateBox) -> np.ndarray:
-    """Step 3: (C,) mask of the candidates no earlier candidate dominates. The z-range of
-    candidate i's polytope within the box lies inside [max(lower_i, zmin), min(upper_i,
-    zmax)]; when that interval lies inside an earlier window, i is never first."""
+    """Step 3: (C,) mask of the candidates that the earlier ones (cheaper or equal) do not
+    cover. Candidate i can only hold where z = M_k x lies in its window clipped to the
+    exact z-range of the box, Q_i; when the union of the earlier windows covers Q_i, i is
+    never the first feasible one. The test is exact for axis-aligned windows: the edges
+    of the earlier windows cut Q_i into cells that each window holds wholly or not at all
+    (on its inside), so checking each cell's centre decides coverage; the cells' shared
+    faces are covered too, the windows being closed."""
     zmin, zmax = z_range(Mk, box)
     lo_i = np.maximum(table.lower, zmin)
     hi_i = np.minimum(table.upper, zmax)
     keep = np.ones(len(table), bool)
-    kept = []
+    kept: list[int] = []
     for i in range(len(table)):
         if kept:
             K = np.array(kept)
-            inside = np.all((table.lower[K] <= lo_i[i]) & (hi_i[i] <= table.upper[K]), axis=1)
-            if inside.any():
+            meets = np.all((table.lower[K] <= hi_i[i]) & (lo_i[i] <= table.upper[K]), axis=1)
+            if meets.any() and _covered(lo_i[i], hi_i[i], table.lower[K[meets]], table.upper[K[meets]]):
                 keep[i] = False
                 continue
         kept.append(i)
     return keep
+
+
+def _covered(lo: np.ndarray, hi: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Does the union of the boxes [lower_j, upper_j] cover the box [lo, hi]?"""
+    axes = []
+    for r in range(lo.size):
+        if hi[r] <= lo[r]:
+            axes.append(np.array([lo[r]]))
+            continue
+        cuts = np.concatenate([[lo[r], hi[r]], lower[:, r], upper[:, r]])
+        cuts = np.unique(cuts[(cuts >= lo[r]) & (cuts <= hi[r])])
+        axes.append((cuts[1:] + cuts[:-1]) / 2)
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, lo.size)
+    for s in range(0, centres.shape[0], 4096):
+        c = centres[s:s + 4096]
+        inside = np.all((lower[None, :, :] <= c[:, None, :]) & (c[:, None, :] <= upper[None, :, :]), axis=2)
+        if not inside.any(axis=1).all():
+            return False
+    return True
 
 
 def first_feasible(table: Table, z: np.ndarray, block: int = 512) -> np.ndarray:
@@ -341,6 +530,21 @@ def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np
     return 2 * (lsb_x + lsb_c) + 4 * EPS32 * mag
 
 
+def candidate_tails(task: SwitchedTask, box: StateBox, progress=None):
+    """(rows, maps, lo_w, hi_w, V, E, tails): the final maps, the final windows widened by
+    the exact solvers' acceptance tolerance, the level voltages, the edge objectives and
+    the tails of step 1, pruned by the cost bound of the cheap sequences."""
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
+    tol = final_tolerance(lo, hi, scale)
+    lo_w, hi_w = lo - tol, hi + tol
+    V = np.array([float(m.b[0]) for m in task.modes])
+    E = edge_costs(task)
+    bound = cost_bound(task, Phi, maps, lo_w, hi_w, box, V, E)
+    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, progress=progress, bound=bound)
+    return rows, maps, lo_w, hi_w, V, E, tails
+
+
 def build_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
               max_candidates: Optional[int] = None, seed: int = 0, progress=None) -> Law:
     """The law of ``task`` over ``box`` (steps 1-4 of the module docstring). At most
@@ -349,13 +553,7 @@ def build_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: st
     check_supported(task, box)
     rng = np.random.default_rng(seed)
     N = task.steps
-    rows, Phi, maps, lo, hi = final_maps(task, box)
-    scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
-    tol = final_tolerance(lo, hi, scale)
-    lo_w, hi_w = lo - tol, hi + tol
-    V = np.array([float(m.b[0]) for m in task.modes])
-    E = edge_costs(task)
-    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, progress=progress)
+    rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, box, progress)
     scales = np.maximum(np.abs(box.lo), np.abs(box.hi))
     scales = np.where(scales > 0, scales, 1.0)
     steps = [0] if kind == "open-loop" else list(range(N))
@@ -396,13 +594,7 @@ def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple
     cost order. The cheapest one feasible at x is the optimum of the remaining-horizon task
     (every sequence feasible somewhere in the box is among them)."""
     check_supported(task, box)
-    rows, Phi, maps, lo, hi = final_maps(task, box)
-    scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
-    tol = final_tolerance(lo, hi, scale)
-    lo_w, hi_w = lo - tol, hi + tol
-    V = np.array([float(m.b[0]) for m in task.modes])
-    E = edge_costs(task)
-    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E)
+    rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, box)
     out = {}
     for k in ks:
         tk = tails[k]
