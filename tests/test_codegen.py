@@ -162,16 +162,132 @@ def test_task_without_family_is_refused(spec_file, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_case2_is_refused_with_a_message(tmp_path):
-    """A circuit with a continuous state (thesis Case 2) is not generated yet: said, not guessed."""
+SPEC2 = """
+actuator leg {
+    inertia     1.4e-12 kg*m^2
+    damping     2.7e-10 N*m*s/rad
+    stiffness   4.4e-6 N*m/rad
+    gain        2.8e-8 N*m/V
+    capacitance 1 nF
+}
+circuit recovery {
+    supply     20 V
+    inductance 200 nH
+    resistance 2 Ohm
+    node u
+    node us 1 nF
+    mode w3 recover { exchange u us }
+    mode w5 hold    { }
+    mode w6 charge  { u = supply }
+    mode w7 drain   { u = 0 V }
+    initial w7
+}
+task small {
+    actuator leg
+    circuit  recovery
+    sample   0.2 ms
+    horizon  1.2 ms
+    final    theta 0.1 rad +- 0.01 rad
+    final    omega 0 rad/s +- 40 rad/s
+    minimize energy
+    energy   ENERGY
+    family   { theta -0.002 .. 0.002 rad; omega -2 .. 2 rad/s; u 0 .. 2 V; us 0 .. 5 V }
+}
+"""
+
+
+@pytest.fixture(scope="module", params=["drawn", "quadratic"])
+def case2_file(tmp_path_factory, request):
+    path = tmp_path_factory.mktemp("codegen2") / f"case2_{request.param}.pzs"
+    path.write_text(SPEC2.replace("ENERGY", request.param))
+    return path
+
+
+def _brute_force(sub):
+    """(cost, feasible) of every mode sequence of the remaining-horizon task, vectorised:
+    the circuit run from the mode maps (eqs 3.16-3.17), the final signals (eq 2.7) and the
+    energy recounted as SwitchedTask.step_energy counts it."""
+    n, ld = sub.steps, sub.actuators[0]
+    seqs = np.array(list(itertools.product(range(len(sub.modes)), repeat=n)))
+    A = np.array([m.A for m in sub.modes])
+    b = np.array([m.b for m in sub.modes])
+    c = np.tile(sub.c0, (len(seqs), 1))
+    s = np.tile(sub.free_response(ld)[[r.signal for r in ld.final]], (len(seqs), 1))
+    phi = sub.input_map(ld)[[r.signal for r in ld.final]]
+    energy = np.zeros(len(seqs))
+    for i in range(n):
+        m = seqs[:, i]
+        energy += np.array([sub.charge_energy(int(mm), cc) for mm, cc in zip(m, c)])
+        c = np.einsum("sij,sj->si", A[m], c) + b[m]
+        s += phi[:, i][None, :] * c[:, [ld.node]]
+    lo = np.array([r.lo for r in ld.final]) - 1e-9
+    hi = np.array([r.hi for r in ld.final]) + 1e-9
+    return energy, np.all((lo <= s) & (s <= hi), axis=1), seqs
+
+
+def test_case2_reference_is_the_brute_force_optimum(case2_file):
+    """Case 2 (a continuous node state): the exact reference (every sequence the interval
+    screen keeps, merged by affine function) gives the optimum over all 4^n sequences,
+    with the energy affine (drawn) or quadratic (eq 3.12) in the node voltages."""
+    from pzc.codegen import law_affine
+
+    spec = pipeline.load(case2_file)
+    t = spec.tasks["small"]
+    task = pipeline.switched_task(spec, t)
+    box = state_box(t, task)
+    ref, maps = law_affine.reference_tables(task, box, [0, 2])
+    rng = np.random.default_rng(4)
+    found = 0
+    for k in (0, 2):
+        for x in box.sample(3, rng):
+            sub = at_state(task, box, x, k, task.mode_index(task.initial_mode))
+            energy, ok, seqs = _brute_force(sub)
+            idx, cost = law_affine.best_at(ref[k], maps[k], box, x[None, :])
+            if not ok.any():
+                assert idx[0] < 0
+                continue
+            found += 1
+            assert cost[0] == pytest.approx(energy[ok].min(), rel=1e-9)
+            assert sub.objective_value(ref[k].plans[idx[0]]) == pytest.approx(cost[0], rel=1e-9)
+    assert found >= 3
+
+
+@pytest.mark.parametrize("fmt", ["double", "float32"])
+def test_case2_generate_builds_and_checks_the_c_law(case2_file, tmp_path, fmt):
+    out = tmp_path / "law"
+    gen = generate(case2_file, "small", out, fmt=fmt, points=2000)
+    cert = json.loads((out / "certificate.json").read_text())
+    ex = cert["exactness"]
+    assert cert["state"] == ["leg.theta", "leg.omega", "recovery.u", "recovery.us"]
+    assert cert["actions"] == ["w3", "w5", "w6", "w7"]
+    assert cert["pruning"]["proved_exact"] and ex["points"] >= 2000
+    assert ex["exact_share"] == 1.0 and ex["worst_energy_gap"] == 0.0
+    assert ex["final_box_met_share"] == 1.0 and ex["infeasible_points"] < ex["points"]
+    assert ex["cross_checked_with_enumerate"]["agreed"] == ex["cross_checked_with_enumerate"]["points"] > 0
+    c = (out / "pzc_law.c").read_text()
+    assert "malloc(" not in c and "#include <math.h>" not in c
+    assert ("pzc_Q[" in c) == ("quadratic" in case2_file.name)
+
+
+def test_case2_q15_is_refused(case2_file, tmp_path):
+    code, out, err = run_cli("codegen", case2_file, "--task", "small", "--out", tmp_path / "o",
+                             "--format", "q15")
+    assert code == 2 and "--format q15 is generated for circuits with fixed levels only" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_case2_charge_limit_is_refused_with_a_message(tmp_path):
+    """`limit charges` (the charges left are a state x does not carry) is refused, said."""
     text = (EXAMPLES / "recovery_dynamic.pzs").read_text().replace(
-        "    minimize energy\n    energy   drawn\n",
-        "    minimize energy\n    energy   drawn\n"
-        "    family { theta -0.001 .. 0.001 rad; omega -1 .. 1 rad/s; u 0 .. 1 V; us 0 .. 1 V }\n")
+        "    limit    charges 1\n    energy   quadratic\n}\n\n# The same motion",
+        "    limit    charges 1\n    energy   quadratic\n"
+        "    family { theta -0.001 .. 0.001 rad; omega -1 .. 1 rad/s; u 0 .. 1 V; us 0 .. 1 V }\n}\n\n"
+        "# The same motion", 1)
     spec = tmp_path / "case2.pzs"
     spec.write_text(text)
-    code, _, err = run_cli("codegen", spec, "--task", "least_energy", "--out", tmp_path / "o")
-    assert code == 2 and "a circuit with a continuous state (thesis Case 2)" in err
+    assert "family" in text
+    code, _, err = run_cli("codegen", spec, "--task", "dynamic", "--out", tmp_path / "o")
+    assert code == 2 and "error[E-unsupported]" in err and "limits the chargings" in err
     assert [p.name for p in tmp_path.iterdir()] == ["case2.pzs"]
 
 
@@ -225,3 +341,26 @@ def test_candidate_budget_refusal_exits_1(spec_file, tmp_path, monkeypatch):
     assert code == 1 and out == ""
     assert "error[E-refused]" in err and "candidate sequences from step" in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["double", "float32"])
+def test_onboard_recovery_meets_the_issue_targets(tmp_path, fmt):
+    """Case 2 on board (examples/onboard_recovery.pzs): the measured figures of
+    docs/performance.md."""
+    gen = generate(EXAMPLES / "onboard_recovery.pzs", "reach", tmp_path / "law", fmt=fmt)
+    cert, ex = gen.certificate, gen.certificate["exactness"]
+    assert cert["table_bytes"] <= 16 * 1024
+    assert ex["points"] >= 10_000 and ex["exact_share_feasible"] >= 0.99
+    assert ex["worst_energy_gap"] is not None and ex["worst_energy_gap"] <= 0.01
+    assert ex["final_box_met_share"] == 1.0
+
+
+@pytest.mark.slow
+def test_recovery_levels_law_is_proved_exact(tmp_path):
+    """Case 1 with four levels (examples/recovery_micro.pzs): the cost-bound pruning keeps
+    generation within budget and the law is proved exact."""
+    gen = generate(EXAMPLES / "recovery_micro.pzs", "recovery", tmp_path / "law")
+    cert, ex = gen.certificate, gen.certificate["exactness"]
+    assert cert["pruning"]["proved_exact"] and cert["table_bytes"] <= 16 * 1024
+    assert ex["exact_share"] == 1.0 and ex["final_box_met_share"] == 1.0

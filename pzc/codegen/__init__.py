@@ -59,6 +59,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     from pzc.codegen import emit_c, exactness
     from pzc.codegen.family import state_box
     from pzc.codegen.law import build_law
+    from pzc.codegen.law_affine import build_affine_law, reduced
 
     if law not in LAWS or fmt not in emit_c.FORMATS:
         raise PzcError(Diagnostic(Code.ARGUMENT, f"unknown law {law!r} or format {fmt!r}",
@@ -69,9 +70,16 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     box = state_box(t, switched)
     exactness.find_gcc()  # before the work: a missing compiler is said at once
     t0 = time.perf_counter()
-    built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT,
-                      progress=(lambda i, n: progress("law", i, n)) if progress else None)
-    files = emit_c.emit(built, fmt, Path(spec.file).name)
+    on_step = (lambda i, n: progress("law", i, n)) if progress else None
+    if box.levels:  # thesis Case 1: fixed levels
+        built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
+        files = emit_c.emit(built, fmt, Path(spec.file).name)
+    else:  # Case 2: a continuous node state
+        built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
+        files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
+        if files.table_bytes > max_bytes and built.exact:  # the measured reduction instead
+            built = reduced(built)
+            files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
@@ -86,8 +94,9 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
             (tmp / name).write_text(text)
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
-            result = exactness.check(switched, built, lib, fmt, points or exactness.MIN_POINTS,
-                                     progress=(lambda i, n: progress("check", i, n)) if progress else None)
+            run = exactness.check if box.levels else exactness.check_affine
+            result = run(switched, built, lib, fmt, points or exactness.MIN_POINTS,
+                         progress=(lambda i, n: progress("check", i, n)) if progress else None)
         t2 = time.perf_counter()
         cert = certificate(spec.file, built, fmt, files.table_bytes, result)
         (tmp / "certificate.json").write_text(json.dumps(cert, indent=2) + "\n")

@@ -208,3 +208,88 @@ def _cross_check(task, box, ref, maps, pts, rng) -> tuple[int, int]:
             agreed += int(sol.status is Status.OPTIMAL
                           and abs(sol.objective - opt) <= 1e-9 * max(1.0, abs(opt)))
     return agreed, len(picks)
+
+
+def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN_POINTS,
+                 seed: int = 1, progress=None, cross_checks: int = CROSS_CHECKS) -> Exactness:
+    """The comparison of the module docstring for a Case-2 law
+    (:mod:`pzc.codegen.law_affine`): points drawn over the whole box (plant states and node
+    voltages) at every step, plus every corner of the box at every step; the reference is
+    every candidate of the exact generation, its optimum the cheapest feasible one."""
+    from pzc.codegen import law_affine
+
+    rng = np.random.default_rng(seed)
+    box = law.box
+    claw = CLaw(lib, law, fmt)
+    ks = sorted(law.tables)
+    per = math.ceil(max(points - len(ks) * 2 ** box.size, 0) / len(ks))
+    pts = [(k, x) for k in ks for x in np.vstack([box.corners(), box.sample(per, rng)])]
+    ref, maps = law_affine.reference_tables(task, box, ks)
+    best = {}
+    for k in ks:
+        xs = np.array([x for kk, x in pts if kk == k])
+        best[k] = iter(zip(*law_affine.best_at(ref[k], maps[k], box, xs)))
+    prev = task.mode_index(task.initial_mode)
+    rows = [i for i, r in enumerate(task.actuators[0].final) if r.is_box]
+    lo = np.array([task.actuators[0].final[i].lo for i in rows])
+    hi = np.array([task.actuators[0].final[i].hi for i in rows])
+    exact = met = feasible = infeasible = exact_feasible = 0
+    worst = 0.0
+    optimum = []
+    for n, (k, x) in enumerate(pts):
+        i, opt = next(best[k])
+        optimum.append(opt)
+        a, plan = claw.decide(k, x)
+        if i < 0:
+            infeasible += 1
+            exact += int(a < 0)
+            continue
+        feasible += 1
+        if a < 0:
+            worst = math.inf
+            continue
+        sub = at_state(task, box, x, k, prev)
+        s = sub.final_signals(plan, sub.actuators)[rows]
+        tol = final_tolerance(lo, hi, np.abs(s) + 1.0)
+        ok = bool(np.all((s >= lo - tol) & (s <= hi + tol))) and sub.legal(plan)
+        met += int(ok)
+        cost = sub.objective_value(plan)
+        if not ok:
+            worst = math.inf
+        elif cost <= opt + 1e-9 * max(abs(opt), 1e-300):
+            exact += 1
+            exact_feasible += 1
+        else:
+            worst = max(worst, (cost - opt) / opt) if opt > 0 else math.inf
+        if progress and n % 500 == 0:
+            progress(n, len(pts))
+    agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)
+    return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst,
+                     met / feasible if feasible else 1.0, infeasible, checked, agreed)
+
+
+def _cross_check_affine(task, box, pts, optimum, prev, rng, count) -> tuple[int, int]:
+    """Solve ``count`` points from scratch with the enumerate back end (the exact circuit
+    dynamic program of pzc.solvers.dp_circuit) and compare its optimum or its proof of
+    infeasibility with the reference's."""
+    from pzc.ir import Status
+    from pzc.solvers.base import SolveOptions
+    from pzc.solvers.enumerate import EnumerateBackend
+
+    backend = EnumerateBackend()
+    feasible = [i for i, c in enumerate(optimum) if math.isfinite(c)]
+    others = [i for i, c in enumerate(optimum) if not math.isfinite(c)]
+    half = min(len(feasible), count - count // 3)
+    picks = list(rng.choice(feasible, half, replace=False)) if half else []
+    if others and count - half:
+        picks += list(rng.choice(others, min(len(others), count - half), replace=False))
+    agreed = 0
+    for i in picks:
+        k, x = pts[int(i)]
+        sol = backend.solve(None, at_state(task, box, x, k, prev), SolveOptions())
+        opt = optimum[int(i)]
+        if not math.isfinite(opt):
+            agreed += int(sol.status is Status.INFEASIBLE)
+        else:
+            agreed += int(sol.status is Status.OPTIMAL and abs(sol.objective - opt) <= 1e-7 * max(1e-300, abs(opt)))
+    return agreed, len(picks)

@@ -39,18 +39,19 @@ class StateBox:
 
     def corners(self, dims: int | None = None) -> np.ndarray:
         """(2^d, nx): every corner of the box over its first ``dims`` entries (default the
-        plant states; the others at their midpoints)."""
-        d = self.plant if dims is None else dims
+        plant states on a level task, every entry otherwise; the others at their midpoints)."""
+        d = (self.plant if self.levels else self.size) if dims is None else dims
         bits = (np.arange(2 ** d)[:, None] >> np.arange(d)[None, :]) & 1
         out = np.tile((self.lo + self.hi) / 2, (2 ** d, 1))
         out[:, :d] = np.where(bits, self.hi[:d], self.lo[:d])
         return out
 
     def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """(count, nx) points drawn uniformly over the plant states (nodes at midpoints)."""
+        """(count, nx) points drawn uniformly over the box (on a level task over the plant
+        states, the level node at its midpoint: the caller picks the levels)."""
+        d = self.plant if self.levels else self.size
         out = np.tile((self.lo + self.hi) / 2, (count, 1))
-        out[:, :self.plant] = rng.uniform(self.lo[:self.plant], self.hi[:self.plant],
-                                          (count, self.plant))
+        out[:, :d] = rng.uniform(self.lo[:d], self.hi[:d], (count, d))
         return out
 
 

@@ -1,0 +1,456 @@
+"""The on-board law for circuits with a continuous node state (thesis Case 2).
+
+Why a small table is still an exact law. Each mode m maps the node voltages affinely,
+c(k) = A_m c(k-1) + b_m (eqs 3.16-3.18), so for a fixed remaining sequence sigma of
+n = N - k steps every c(k + i) is affine in the node voltages c = c(k-1) the law reads at
+step k, and so are
+
+- the final signals (eq 2.7): s(N) = M_k x_p + G_sigma c + o_sigma, with M_k = S A^n on
+  the plant state x_p shared by every sequence of the step, and (G_sigma, o_sigma) the
+  sequence's own node coefficients and offset;
+- the energy (eq 3.21 with the energy terms of chapter 3, :meth:`SwitchedTask.step_energy`):
+  q0 + q·c for the drawn convention (C·Vs·(Vs - u)), plus c'Qc for the quadratic one
+  (C·(Vs² - u²), eq 3.12), each step's node voltage being affine in c.
+
+A candidate is feasible at x when lower <= M_k x_p + G c <= upper row by row (a polytope
+in x); the exact optimum at x is the cheapest feasible candidate, now with a cost that
+depends on x. The law stores, per step k, the candidates with (G, lower, upper, q0, q,
+Q) and a lower bound of their cost over the box, in the order of that bound, and at run
+time keeps the cheapest feasible one, stopping once the bound reaches the best found.
+
+Which sequences are stored (each keeps exactness):
+
+1. Generation, exact. Tails are built backwards from the last step, each as the affine
+   functions above of the node voltages entering its first step. The node voltages
+   reachable j steps after a state of the box lie in an interval hull (the box's node
+   ranges pushed through every mode by interval arithmetic), so a tail's contribution to
+   the final signals, and every prefix's, has an exact-or-wider interval; a tail whose
+   interval misses the offsets some start step k <= j needs is dropped (as in Case 1).
+2. Merging, exact. Tails whose affine functions (G, o and the cost coefficients) agree to
+   far below the acceptance tolerance are the same function of (x, c): any prefix makes
+   them feasible at the same states at the same cost, so one is kept (many mode
+   sequences coincide: a drain after a drain, a hold of a node at 0 V, ...).
+3. LP test, exact: a candidate whose polytope misses the box is never chosen.
+4. Dominance, exact: a candidate with the same node coefficients G as an earlier one, a
+   window inside that one's and a cost no lower anywhere in the box (its cost minus the
+   other's, bounded below over the box by interval arithmetic, is >= 0) is never needed.
+
+The mode graph must let every mode follow every mode with equal edge constants, so
+neither legality nor cost depends on the mode applied before (the C interface passes
+x only); other tasks are refused with a message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from pzc.codegen.family import StateBox
+from pzc.codegen.law import LawRefused, final_maps, z_range
+from pzc.codes import Code
+from pzc.diagnostics import Diagnostic, PzcError
+from pzc.solvers.exact import final_tolerance
+from pzc.task.switched import Objective, SwitchedTask
+
+#: tails kept at once during the backward generation (refused beyond)
+MAX_TAILS = 2 ** 20
+
+
+@dataclass
+class AffineTails:
+    """Tails from one step as functions of the node voltages c entering it: final
+    contribution G c + off, cost q0 + ql·c + c'Qc."""
+
+    G: np.ndarray  # (P, R, nc)
+    off: np.ndarray  # (P, R)
+    q0: np.ndarray  # (P,)
+    ql: np.ndarray  # (P, nc)
+    Q: np.ndarray  # (P, nc, nc)
+    plans: np.ndarray  # (P, len)
+
+    def __len__(self) -> int:
+        return int(self.q0.shape[0])
+
+    def take(self, idx) -> "AffineTails":
+        return AffineTails(self.G[idx], self.off[idx], self.q0[idx], self.ql[idx], self.Q[idx],
+                           self.plans[idx])
+
+    @staticmethod
+    def concat(parts) -> "AffineTails":
+        return AffineTails(*(np.concatenate([getattr(p, f) for p in parts])
+                             for f in ("G", "off", "q0", "ql", "Q", "plans")))
+
+    def cost(self, c: np.ndarray) -> np.ndarray:
+        """(points, P) cost at node voltages c (points, nc)."""
+        return (self.q0[None, :] + c @ self.ql.T
+                + np.einsum("pi,cij,pj->pc", c, self.Q, c))
+
+
+@dataclass(frozen=True)
+class AffineTable:
+    """The candidates of step k in the order of ``bound`` (their least cost over the box):
+    candidate i holds at x when lower[i] <= M_k x_p + G[i] c <= upper[i]."""
+
+    k: int
+    G: np.ndarray  # (C, R, nc)
+    lower: np.ndarray  # (C, R)
+    upper: np.ndarray  # (C, R)
+    q0: np.ndarray
+    ql: np.ndarray
+    Q: np.ndarray
+    bound: np.ndarray  # (C,)
+    plans: np.ndarray  # (C, N - k)
+
+    def __len__(self) -> int:
+        return int(self.q0.shape[0])
+
+    def take(self, idx) -> "AffineTable":
+        idx = np.asarray(idx, int)
+        return replace(self, G=self.G[idx], lower=self.lower[idx], upper=self.upper[idx],
+                       q0=self.q0[idx], ql=self.ql[idx], Q=self.Q[idx], bound=self.bound[idx],
+                       plans=self.plans[idx])
+
+    def cost(self, c: np.ndarray) -> np.ndarray:
+        return (self.q0[None, :] + c @ self.ql.T + np.einsum("pi,cij,pj->pc", c, self.Q, c))
+
+
+@dataclass(frozen=True)
+class AffineLaw:
+    """Everything the C emitter and the exactness check need (Case 2)."""
+
+    task: str
+    kind: str
+    box: StateBox
+    actions: tuple[str, ...]
+    rows: tuple[str, ...]
+    M: tuple[np.ndarray, ...]  # per step: (R, nx), zero on the node columns
+    tables: dict  # k -> AffineTable
+    steps: int
+    quadratic: bool
+    exact: bool = True
+    stats: dict = field(default_factory=dict)
+    affine: bool = True
+
+    @property
+    def sequences(self) -> int:
+        return int(sum(len(t) for t in self.tables.values()))
+
+    def feasible(self, k: int, x: np.ndarray) -> np.ndarray:
+        t = self.tables[k]
+        z = self.M[k] @ x + t.G @ x[self.box.plant:]
+        return np.all((t.lower <= z) & (z <= t.upper), axis=1)
+
+    def decide(self, k: int, x: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
+        """(action, plan) as the C law decides in double; (-1, None) without a feasible one."""
+        t = self.tables.get(k)
+        if t is None or not len(t):
+            return -1, None
+        ok = self.feasible(k, x)
+        if not ok.any():
+            return -1, None
+        cost = np.where(ok, t.cost(x[None, self.box.plant:])[0], np.inf)
+        i = int(np.argmin(cost))
+        return int(t.plans[i, 0]), t.plans[i]
+
+
+def _refuse(message: str, help: str = "") -> PzcError:
+    return PzcError(Diagnostic(Code.UNSUPPORTED, message, expected="a task on an unguarded mode circuit "
+                               "minimising energy, without a charge limit", help=help))
+
+
+def check_supported(task: SwitchedTask, box: StateBox) -> None:
+    """Refuse (E-unsupported) what the Case-2 law does not take, with the reason."""
+    if task.charge_limit is not None:
+        raise _refuse(f"task '{task.name}' limits the chargings: the charges left are a state "
+                      "the law's input x does not carry", "remove the `limit charges` line")
+    if task.objective is not Objective.ENERGY:
+        raise _refuse(f"task '{task.name}' {task.sense}s {task.objective.value}: the law for a circuit "
+                      "with a continuous state stores sequences with an energy cost",
+                      "use `minimize energy`")
+    M = len(task.modes)
+    table = {(a, b): d for a, b, d in task.edges()}
+    for b in range(M):
+        consts = {table[(a, b)]["energy_J"] for a in range(M) if (a, b) in table}
+        if len(table) != M * M or len(consts) > 1:
+            raise _refuse(f"task '{task.name}': the mode applied before changes which modes may follow "
+                          "or what they cost, and the law's input x does not carry it",
+                          "a mode circuit in which any mode may follow any mode")
+    if any(m.G.size for m in task.modes):
+        raise _refuse(f"task '{task.name}' has guarded modes: the law for a circuit with a continuous "
+                      "state takes unguarded modes", "drop the mode guards")
+
+
+# ------------------------------------------------------------------------ pieces
+def node_hulls(task: SwitchedTask, box: StateBox, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of shape (steps + 1, nc): interval hulls of the node voltages d steps after
+    a state of the box (d = 0: the box's node ranges), over every mode sequence."""
+    lo, hi = [box.lo[box.plant:].copy()], [box.hi[box.plant:].copy()]
+    for _ in range(steps):
+        los, his = [], []
+        for m in task.modes:
+            a, b = m.A * lo[-1][None, :], m.A * hi[-1][None, :]
+            los.append(np.minimum(a, b).sum(axis=1) + m.b)
+            his.append(np.maximum(a, b).sum(axis=1) + m.b)
+        lo.append(np.min(los, axis=0))
+        hi.append(np.max(his, axis=0))
+    return np.array(lo), np.array(hi)
+
+
+def _interval(G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact range of G c (G: (..., nc)) over the box lo <= c <= hi."""
+    a, b = G * lo, G * hi
+    return np.minimum(a, b).sum(axis=-1), np.maximum(a, b).sum(axis=-1)
+
+
+def step_cost_terms(task: SwitchedTask, a: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """(q0, q, Q) of the energy of a step in mode a entered from node voltages c
+    (:meth:`SwitchedTask.step_energy`: edge constant + W_a · terms(c) + hold, eq 3.12/3.13)."""
+    W = task.energy_weights()[a]
+    const = next(d["energy_J"] for x, b, d in task.edges() if b == a) + task.modes[a].hold_J
+    vs = task.supply
+    if task.energy_convention == "quadratic":
+        return const + vs ** 2 * W.sum(), np.zeros_like(W), -np.diag(W)
+    return const + vs * W.sum(), -W, np.zeros((W.size, W.size))
+
+
+def prepend(tails: AffineTails, task: SwitchedTask, a: int, phi_j: np.ndarray, node: int) -> AffineTails:
+    """Tails with mode a put in front (at step j, whose final-signal weight is phi_j):
+    c(j) = A_a c + b_a substituted into the tails' functions of c(j)."""
+    m = task.modes[a]
+    A, b = m.A, m.b
+    G = phi_j[None, :, None] * A[node][None, None, :] + tails.G @ A
+    off = phi_j[None, :] * b[node] + tails.G @ b + tails.off
+    s0, sl, sQ = step_cost_terms(task, a)
+    q0 = s0 + tails.q0 + tails.ql @ b + np.einsum("i,pij,j->p", b, tails.Q, b)
+    ql = sl[None, :] + tails.ql @ A + 2 * np.einsum("i,pij,jk->pk", b, tails.Q, A)
+    Q = sQ[None] + np.einsum("ji,pjk,kl->pil", A, tails.Q, A)
+    plans = np.concatenate([np.full((len(tails), 1), a, np.int16), tails.plans], axis=1)
+    return AffineTails(G, off, q0, ql, Q, plans)
+
+
+def merge_equal(tails: AffineTails, quanta: tuple) -> AffineTails:
+    """Step 2: one tail per affine function (rounded to ``quanta``), the first in plan order."""
+    if len(tails) < 2:
+        return tails
+    qG, qo, qc = quanta
+    key = np.column_stack([np.round(tails.G.reshape(len(tails), -1) / qG), np.round(tails.off / qo),
+                           np.round(tails.q0 / qc)[:, None], np.round(tails.ql / qc),
+                           np.round(tails.Q.reshape(len(tails), -1) / qc)])
+    order = np.lexsort(tuple(tails.plans.T[::-1]) + tuple(key.T[::-1]))
+    k = key[order]
+    first = np.ones(len(order), bool)
+    first[1:] = np.any(k[1:] != k[:-1], axis=1)
+    return tails.take(np.sort(order[first]))
+
+
+def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = MAX_TAILS):
+    """Steps 1-2: {k: AffineTails} for every start step, plus (rows, maps, lo_w, hi_w)."""
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    node = task.actuators[0].node
+    nc, R, N = task.n_nodes, Phi.shape[0], task.steps
+    vmax = max(float(np.max(np.abs(np.concatenate([box.lo[box.plant:], box.hi[box.plant:]])))),
+               task.supply, 1e-12)
+    tol = final_tolerance(lo, hi, np.abs(Phi).sum(axis=1) * vmax)
+    lo_w, hi_w = lo - tol, hi + tol
+    width = hi_w - lo_w
+    energy_scale = float(np.max(task.capacitances)) * task.supply ** 2
+    quanta = (1e-6 * width[None, :, None] / vmax, 1e-6 * width, 1e-12 * energy_scale)
+    quanta = (np.broadcast_to(quanta[0], (1, R, nc)).reshape(1, -1), quanta[1][None, :], quanta[2])
+    hl, hh = node_hulls(task, box, N)
+    need = [(lo_w - z_range(maps[k], box)[1], hi_w - z_range(maps[k], box)[0]) for k in range(N)]
+    out = {}
+    tails = AffineTails(np.zeros((1, R, nc)), np.zeros((1, R)), np.zeros(1), np.zeros((1, nc)),
+                        np.zeros((1, nc, nc)), np.zeros((1, 0), np.int16))
+    for j in range(N - 1, -1, -1):
+        tails = AffineTails.concat([prepend(tails, task, a, Phi[:, j], node) for a in range(len(task.modes))])
+        keep = np.zeros(len(tails), bool)
+        for k in range(j + 1):  # start k: c(j-1) in the hull j-k steps after the box
+            pre_lo = np.zeros(R)
+            pre_hi = np.zeros(R)
+            for i in range(k, j):  # u(i) in the hull i-k+1 steps after the box
+                a_, b_ = Phi[:, i] * hl[i - k + 1, node], Phi[:, i] * hh[i - k + 1, node]
+                pre_lo += np.minimum(a_, b_)
+                pre_hi += np.maximum(a_, b_)
+            glo, ghi = _interval(tails.G, hl[j - k], hh[j - k])
+            keep |= np.all((tails.off + ghi + pre_hi >= need[k][0]) & (tails.off + glo + pre_lo <= need[k][1]),
+                           axis=1)
+        tails = merge_equal(tails.take(np.flatnonzero(keep)), quanta)
+        if len(tails) > max_tails:
+            raise LawRefused(Diagnostic(
+                Code.REFUSED, f"the family box of task '{task.name}' keeps {len(tails):,} candidate "
+                f"sequences from step {j} (limit {max_tails:,})",
+                expected="a narrower `family` box or a shorter horizon",
+                help="every sequence that can meet the final box from some state of the box is a "
+                     "candidate; narrow the box where the controller really operates"))
+        out[j] = tails
+        if progress:
+            progress(N - j, N)
+    return out, rows, maps, lo_w, hi_w
+
+
+# -------------------------------------------------------------------------- tables
+def cost_lower_bound(t: AffineTable | AffineTails, box: StateBox) -> np.ndarray:
+    """(C,) a lower bound of each candidate's cost over the box's node ranges (interval
+    arithmetic, exact for the affine part; the quadratic part bounded term by term)."""
+    lo, hi = box.lo[box.plant:], box.hi[box.plant:]
+    lin = _interval(t.ql, lo, hi)[0]
+    prod_lo = np.minimum.reduce([lo[:, None] * lo[None, :], lo[:, None] * hi[None, :],
+                                 hi[:, None] * lo[None, :], hi[:, None] * hi[None, :]])
+    prod_hi = np.maximum.reduce([lo[:, None] * lo[None, :], lo[:, None] * hi[None, :],
+                                 hi[:, None] * lo[None, :], hi[:, None] * hi[None, :]])
+    sq = np.minimum(t.Q * prod_lo[None], t.Q * prod_hi[None]).sum(axis=(1, 2))
+    return t.q0 + lin + sq
+
+
+def table_of(k: int, tails: AffineTails, maps, lo_w, hi_w, box: StateBox) -> AffineTable:
+    """The candidates of step k in the order of their cost bound (then plan), after the
+    exact interval screen over the box."""
+    zmin, zmax = z_range(maps[k], box)
+    glo, ghi = _interval(tails.G, box.lo[box.plant:], box.hi[box.plant:])
+    lower, upper = lo_w - tails.off, hi_w - tails.off
+    live = np.flatnonzero(np.all((upper >= zmin + glo) & (lower <= zmax + ghi), axis=1))
+    t = tails.take(live)
+    bound = cost_lower_bound(t, box)
+    order = np.lexsort(tuple(t.plans.T[::-1]) + (bound,))
+    t = t.take(order)
+    return AffineTable(k, t.G, lower[live][order], upper[live][order], t.q0, t.ql, t.Q, bound[order],
+                       t.plans)
+
+
+def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
+    """Step 3: (C,) does candidate i's polytope meet the box? One LP each (HiGHS)."""
+    from scipy.optimize import linprog
+
+    P = box.plant
+    bounds = list(zip(box.lo, box.hi))
+    ok = np.zeros(len(t), bool)
+    for i in range(len(t)):
+        A = np.hstack([Mk[:, :P], t.G[i]])
+        res = linprog(np.zeros(box.size), A_ub=np.vstack([A, -A]),
+                      b_ub=np.concatenate([t.upper[i], -t.lower[i]]), bounds=bounds, method="highs")
+        ok[i] = res.status == 0
+    return ok
+
+
+def undominated(t: AffineTable, box: StateBox) -> np.ndarray:
+    """Step 4: (C,) mask of the candidates no other one dominates: same node coefficients
+    G, a window holding this one's, and a cost no higher anywhere in the box (the cost
+    difference's lower bound over the box >= 0); of two equal ones the first stays."""
+    keep = np.ones(len(t), bool)
+    if not len(t):
+        return keep
+    key = np.round(t.G.reshape(len(t), -1), 12)
+    groups: dict = {}
+    for i in range(len(t)):
+        groups.setdefault(key[i].tobytes(), []).append(i)
+    for members in groups.values():
+        for i in members:
+            for j in members:
+                if j == i or not keep[j]:
+                    continue
+                if not (np.all(t.lower[j] <= t.lower[i]) and np.all(t.upper[i] <= t.upper[j])):
+                    continue
+                diff = AffineTable(t.k, t.G[[i]], t.lower[[i]], t.upper[[i]], t.q0[[i]] - t.q0[[j]],
+                                   t.ql[[i]] - t.ql[[j]], t.Q[[i]] - t.Q[[j]], t.bound[[i]], t.plans[[i]])
+                gap = cost_lower_bound(diff, box)[0]
+                if gap > 0 or (gap >= 0 and j < i):
+                    keep[i] = False
+                    break
+    return keep
+
+
+def best_at(t: AffineTable, Mk, box: StateBox, x: np.ndarray, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """(index, cost) per point x (P, nx) of the cheapest feasible candidate; -1, inf for none."""
+    idx = np.full(x.shape[0], -1)
+    cost = np.full(x.shape[0], np.inf)
+    if not len(t):
+        return idx, cost
+    for s in range(0, x.shape[0], block):
+        xx = x[s:s + block]
+        z = (xx @ Mk.T)[:, None, :] + np.einsum("crn,pn->pcr", t.G, xx[:, box.plant:])
+        ok = np.all((t.lower[None] <= z) & (z <= t.upper[None]), axis=2)
+        c = np.where(ok, t.cost(xx[:, box.plant:]), np.inf)
+        i = np.argmin(c, axis=1)
+        best = c[np.arange(len(i)), i]
+        idx[s:s + block] = np.where(np.isfinite(best), i, -1)
+        cost[s:s + block] = best
+    return idx, cost
+
+
+def reduce_sampled(t: AffineTable, Mk, box: StateBox, rng, samples: int, rounds: int) -> np.ndarray:
+    """The measured reduction (as step 4 of :mod:`pzc.codegen.law`): the candidates that
+    are the cheapest feasible at a sample point of the box (corners, random points, then
+    the misses of fresh points). Exactness is then measured, not proved."""
+    pts = np.vstack([box.corners(), box.sample(samples, rng)])
+    chosen = set(best_at(t, Mk, box, pts)[0].tolist()) - {-1}
+    for _ in range(rounds):
+        pts = box.sample(samples, rng)
+        want, want_cost = best_at(t, Mk, box, pts)
+        got_cost = best_at(t.take(sorted(chosen)), Mk, box, pts)[1]
+        miss = set(want[got_cost > want_cost * (1 + 1e-12) + 1e-300].tolist()) - {-1}
+        if not miss:
+            break
+        chosen |= miss
+    return np.array(sorted(chosen), int)
+
+
+def rounding_margin(t: AffineTable, Mk, box: StateBox, fmt: str) -> np.ndarray:
+    """(C, R) a bound on the rounding of z = M_k x_p + G c in format ``fmt`` over the box
+    (as :func:`pzc.codegen.law.rounding_margin`, with each candidate's own G)."""
+    amax = np.maximum(np.abs(box.lo), np.abs(box.hi))
+    mag = (np.abs(Mk) @ amax)[None, :] + np.abs(t.G) @ amax[box.plant:] + np.abs(t.lower)
+    eps = 2.0 ** -53 if fmt == "double" else 2.0 ** -24
+    return 4 * (box.size + 3) * eps * mag
+
+
+def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
+                     max_candidates: Optional[int] = None, seed: int = 0, progress=None,
+                     samples: int = 3000, rounds: int = 4) -> AffineLaw:
+    """The Case-2 law of ``task`` over ``box`` (steps 1-4 of the module docstring; above
+    ``max_candidates`` screened candidates, the measured reduction instead of 3-4)."""
+    check_supported(task, box)
+    if fmt == "q15":
+        raise _refuse("--format q15 is generated for circuits with fixed levels only: the node "
+                      "coefficients of a continuous circuit state need a per-sequence scale",
+                      "use --format double or float32")
+    rng = np.random.default_rng(seed)
+    tails, rows, maps, lo_w, hi_w = generate(task, box, progress)
+    N = task.steps
+    steps = [0] if kind == "open-loop" else list(range(N))
+    screened = {k: table_of(k, tails[k], maps, lo_w, hi_w, box) for k in steps}
+    relevant = sum(len(t) for t in screened.values())
+    exact = max_candidates is None or relevant <= max_candidates
+    tables = {}
+    for k, t in screened.items():
+        if exact:
+            t = t.take(np.flatnonzero(meets_box(t, maps[k], box)))
+            t = t.take(np.flatnonzero(undominated(t, box)))
+        else:
+            t = t.take(reduce_sampled(t, maps[k], box, rng, samples, rounds))
+        margin = rounding_margin(t, maps[k], box, fmt)
+        tables[k] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
+    stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()),
+             "generated": {k: len(v) for k, v in tails.items()}}
+    quadratic = bool(any(np.any(t.Q) for t in tables.values()))
+    return AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
+                     tuple(maps), tables, N, quadratic, exact, stats)
+
+
+def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8) -> AffineLaw:
+    """The law cut by the measured reduction (exactness then measured, not proved): what
+    `pzc codegen` stores when the proved-exact tables exceed --max-bytes."""
+    rng = np.random.default_rng(seed)
+    tables = {k: t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds))
+              for k, t in law.tables.items()}
+    stats = {**law.stats, "stored": sum(len(t) for t in tables.values()), "proved_exact_stored": law.sequences}
+    return replace(law, tables=tables, exact=False, stats=stats)
+
+
+def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple]:
+    """The exact reference of the exactness check: per step, every candidate of steps 1-2
+    (no LP test, dominance, reduction or rounding margin). The cheapest feasible one at x
+    is the optimum of the remaining-horizon task."""
+    check_supported(task, box)
+    tails, rows, maps, lo_w, hi_w = generate(task, box)
+    return {k: table_of(k, tails[k], maps, lo_w, hi_w, box) for k in ks}, tuple(maps)
