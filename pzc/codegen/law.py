@@ -25,12 +25,19 @@ Which sequences are stored (each step keeps exactness, or says that it only meas
    needed offsets [lo - max M_k x, hi - min M_k x] over the box. Only provably useless
    tails go, so every sequence feasible somewhere in the box survives (the extension is
    the one the meet-in-the-middle halves use, written here for tails of every length).
+   Two exact prunings run with it. (a) Cost bound (:class:`CostBound`): the cheap
+   sequences (cost up to a cap, generated first) bound the optimum from above on a grid
+   of cells of z = M_k x; a tail whose least possible cost, over every prefix, exceeds
+   the bound on every cell it could serve is never the optimum. (b) Merging
+   (:func:`merge_duplicates`): of tails with the same first mode and equal offsets the
+   cheapest stays; that is also the dominance by cost and offset, since windows of one
+   width hold one another only when their offsets agree.
 2. LP test, exact. A survivor is relevant at step k when its polytope meets the box: an
    LP (scipy's HiGHS) over x in the box. Irrelevant ones can never be chosen.
-3. Dominance, exact. A candidate whose polytope, intersected with the box, lies inside
-   the polytope of one candidate before it in cost order is never the first feasible
-   one, so it is dropped. The test uses an outer interval bound of the polytope's
-   z-range, so "inside" is proved, never guessed.
+3. Dominance, exact. A candidate whose window, clipped to the exact z-range of the box,
+   lies inside the union of the windows before it in cost order is never the first
+   feasible one, so it is dropped (:func:`undominated`; the union test is exact for
+   boxes), so "inside" is proved, never guessed.
    After 1-3 the table is exact: every point of the box where a feasible sequence exists
    gets a cheapest one (ties go to the first in a fixed order).
 4. Reduction, measured. Only when more candidates pass the screen of step 1 than
@@ -45,7 +52,8 @@ shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets th
 box in double precision; near a window's edge it may pick a dearer sequence (measured).
 
 Case 2 (a continuous circuit state: the coefficient of the node voltages depends on the
-sequence) and `minimize error` are refused here with a message.
+sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` and `limit charges` are
+refused with a message (the charges left are a state the C interface does not pass).
 """
 from __future__ import annotations
 
