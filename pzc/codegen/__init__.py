@@ -1,6 +1,8 @@
 """`pzc codegen`: a task family compiled to an allocation-free C law (issue 14).
 
-:func:`generate` builds the law (:mod:`pzc.codegen.law`) over the task's ``family`` box
+:func:`generate` builds the law (:mod:`pzc.codegen.law` for circuits with fixed levels,
+:mod:`pzc.codegen.law_affine` for circuits with a continuous node state; when the
+latter's proved-exact tables exceed --max-bytes, its measured reduction) over the task's ``family`` box
 (:mod:`pzc.codegen.family`), writes it as C (:mod:`pzc.codegen.emit_c`), builds it with
 the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`), and
 writes pzc_law.h, pzc_law.c, main.c and certificate.json. Everything goes to a temporary

@@ -11,7 +11,9 @@ in cost order for the first whose window holds z: R multiply-adds per row and at
 No feasible sequence: the function returns PZC_NO_FEASIBLE and, if ``plan`` is given,
 writes the fallback plan: the candidate of the table with the least largest violation
 of a final line in units of its tolerance (the minimum final error in the box's own
-norm), or holding the previous level when the step has no candidate at all.
+norm), or holding the previous level when the step has no candidate at all. It is a
+second scan of the table, run only on that path, so the scan for the first feasible
+candidate leaves each one at its first failing row.
 """
 from __future__ import annotations
 
@@ -252,7 +254,12 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
         z[r] = acc;
     }}
     *fallback = -1;
-    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* the first whose window holds z */
+        for (r = 0; r < PZC_ROWS; ++r)
+            if (z[r] < pzc_lower[c * PZC_ROWS + r] || z[r] > pzc_upper[c * PZC_ROWS + r]) break;
+        if (r == PZC_ROWS) return c;
+    }}
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* none: the least largest violation */
         {viol_t} worst = 0;
         for (r = 0; r < PZC_ROWS; ++r) {{
             {viol_t} v = 0;
@@ -261,7 +268,6 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
             v = v * {weight};
             if (v > worst) worst = v;
         }}
-        if (worst == 0) return c;
         if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
     }}
     return -1;
@@ -350,7 +356,9 @@ def emit_affine(law, fmt: str, spec_name: str) -> CFiles:
     step k: its node coefficients G (R x nc), its window, its cost q0 + q·c (+ c'Qc in
     the quadratic convention) and a lower bound of that cost over the box; the decision
     forms z0 = M_k x_p once, scans the candidates in the order of the bound, keeps the
-    cheapest feasible one and stops when the bound reaches it."""
+    cheapest feasible one and stops when the bound reaches it. Without a feasible one the
+    fallback is that of the level laws (the least largest violation); a step without any
+    candidate leaves ``plan`` as it was."""
     assert fmt in ("double", "float32"), fmt
     box, N, P = law.box, law.steps, law.box.plant
     R, M, NC = len(law.rows), len(law.actions), box.size - box.plant

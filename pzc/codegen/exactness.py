@@ -12,6 +12,11 @@ from the point in double precision in physical units (:meth:`SwitchedTask.final_
 of the remaining-horizon task): its final box, by the exact solvers' acceptance rule,
 and its cost.
 
+On a circuit with a continuous node state (:func:`check_affine`) the points cover the
+node voltages too, the reference is every candidate of the exact Case-2 generation
+(:mod:`pzc.codegen.law_affine`), and the cross-check solves with the exact circuit
+dynamic program (pzc.solvers.dp_circuit, through the same ``enumerate`` back end).
+
 Counted: ``exact_share`` (points where the law's plan costs what the optimum costs,
 ties allowed; points without a feasible sequence count when the law says so),
 ``worst_energy_gap`` (relative, over the points where both exist and the optimum is
