@@ -51,7 +51,7 @@ def test_bnb_equals_brute_force_and_enumerate(three):
 def test_bnb_on_a_case1_recovery_circuit_equals_enumerate():
     text = (ROOT / "examples" / "recovery_micro.pzs").read_text()
     start = text.index("task recovery")
-    end = text.index("}", start)
+    end = text.index("\n}", start) + 1  # the task's closing brace (its family block has braces too)
     text = text[:start] + """task recovery {
     actuator joint
     circuit  recovery
