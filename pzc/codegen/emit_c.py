@@ -11,7 +11,9 @@ in cost order for the first whose window holds z: R multiply-adds per row and at
 No feasible sequence: the function returns PZC_NO_FEASIBLE and, if ``plan`` is given,
 writes the fallback plan: the candidate of the table with the least largest violation
 of a final line in units of its tolerance (the minimum final error in the box's own
-norm), or holding the previous level when the step has no candidate at all.
+norm), or holding the previous level when the step has no candidate at all. It is a
+second scan of the table, run only on that path, so the scan for the first feasible
+candidate leaves each one at its first failing row.
 """
 from __future__ import annotations
 
@@ -252,7 +254,12 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
         z[r] = acc;
     }}
     *fallback = -1;
-    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* the first whose window holds z */
+        for (r = 0; r < PZC_ROWS; ++r)
+            if (z[r] < pzc_lower[c * PZC_ROWS + r] || z[r] > pzc_upper[c * PZC_ROWS + r]) break;
+        if (r == PZC_ROWS) return c;
+    }}
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* none: the least largest violation */
         {viol_t} worst = 0;
         for (r = 0; r < PZC_ROWS; ++r) {{
             {viol_t} v = 0;
@@ -261,7 +268,6 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
             v = v * {weight};
             if (v > worst) worst = v;
         }}
-        if (worst == 0) return c;
         if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
     }}
     return -1;
@@ -333,6 +339,190 @@ int main(void)
 {{
     const pzc_real x[PZC_NX] = {{{items}}};
     int8_t plan[PZC_STEPS];
+    int j, a = pzc_law_decide(0, x, plan);
+    if (a == PZC_NO_FEASIBLE) printf("no feasible sequence; fallback plan:");
+    else printf("action %d; plan:", a);
+    for (j = 0; j < PZC_STEPS; ++j) printf(" %d", plan[j]);
+    printf("\\n");
+    return 0;
+}}
+"""
+
+
+# ----------------------------------------------------------- Case 2 (affine) laws
+def emit_affine(law, fmt: str, spec_name: str) -> CFiles:
+    """The three files of a :class:`~pzc.codegen.law_affine.AffineLaw` (a circuit with a
+    continuous node state, thesis Case 2) in ``double`` or ``float32``. Per candidate of
+    step k: its node coefficients G (R x nc), its window, its cost q0 + q·c (+ c'Qc in
+    the quadratic convention) and a lower bound of that cost over the box; the decision
+    forms z0 = M_k x_p once, scans the candidates in the order of the bound, keeps the
+    cheapest feasible one and stops when the bound reaches it. Without a feasible one the
+    fallback is that of the level laws (the least largest violation); a step without any
+    candidate leaves ``plan`` as it was."""
+    assert fmt in ("double", "float32"), fmt
+    box, N, P = law.box, law.steps, law.box.plant
+    R, M, NC = len(law.rows), len(law.actions), box.size - box.plant
+    ks = sorted(law.tables)
+    real = C_TYPE[fmt]
+    isz = 4 if fmt == "float32" else 8
+    bits = max(1, math.ceil(math.log2(max(M, 2))))
+    sizes, parts = {}, []
+
+    def add(ctype, name, values, item, size):
+        parts.append(_array(ctype, name, values, item))
+        sizes[name] = max(len(values), 1) * size
+
+    tabs = [law.tables[k] for k in ks]
+    cat = (lambda f: np.concatenate([getattr(t, f).ravel() for t in tabs]) if tabs else np.zeros(0))
+    start = np.concatenate([[0], np.cumsum([len(t) for t in tabs])]).astype(int)
+    r = (lambda v: _real(v, fmt))
+    add(real, "pzc_map", [v for k in ks for v in law.M[k][:, :P].ravel()], r, isz)
+    add(real, "pzc_G", list(cat("G")), r, isz)
+    add(real, "pzc_lower", list(cat("lower")), lambda v: _real(max(v, -1e30), fmt), isz)
+    add(real, "pzc_upper", list(cat("upper")), lambda v: _real(min(v, 1e30), fmt), isz)
+    add(real, "pzc_q0", list(cat("q0")), r, isz)
+    add(real, "pzc_ql", list(cat("ql")), r, isz)
+    if law.quadratic:
+        add(real, "pzc_Q", list(cat("Q")), r, isz)
+    add(real, "pzc_bound", list(cat("bound")), r, isz)
+    add(real, "pzc_inv_tol", list(1.0 / _row_tolerances(law)), r, isz)
+    add("uint16_t", "pzc_start", list(start), str, 2)
+    plans, words = _plans(law, bits)
+    add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
+    header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name).replace(
+        "the last entry is the actuator voltage, which\n   names the level applied before",
+        "the last entries are the circuit's node voltages,\n   which the candidates' costs and windows depend on").replace(
+        f"#define PZC_PLAN_WORDS {words}", f"#define PZC_PLAN_WORDS {words}\n#define PZC_NODES     {NC}")
+    return CFiles(header, _affine_source(law, real, parts), _main_affine(law, fmt), int(sum(sizes.values())))
+
+
+def _affine_source(law, real: str, parts) -> str:
+    names = ", ".join(f'"{n}"' for n in law.box.names)
+    ones = ", ".join("1" for _ in law.box.names)
+    quad = """
+        for (n = 0; n < PZC_NODES; ++n)
+            for (m = 0; m < PZC_NODES; ++m)
+                cost += pzc_Q[(c * PZC_NODES + n) * PZC_NODES + m] * x[PZC_PLANT + n] * x[PZC_PLANT + m];""" \
+        if law.quadratic else ""
+    step = "0" if law.kind == "open-loop" else "k"
+    body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */
+#include "pzc_law.h"
+
+const char *const pzc_state_names[PZC_NX] = {{{names}}};
+const pzc_real pzc_state_scale[PZC_NX] = {{{ones}}};
+
+{''.join(parts)}
+static void pzc_write_plan(int c, int from, int k, int8_t *plan)
+{{
+    int j;
+    for (j = 0; j < PZC_STEPS - k; ++j) {{
+        int bit = (from + j) * PZC_PLAN_BITS;
+        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+    }}
+}}
+
+static int pzc_plan_action(int c, int j)
+{{
+    int bit = j * PZC_PLAN_BITS;
+    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+}}
+
+/* the cheapest candidate of step table s feasible at x (-1: none; then *fallback is
+   the one with the least largest violation of a final line in units of its tolerance) */
+static int pzc_scan(int s, const pzc_real x[PZC_NX], int *fallback)
+{{
+    pzc_real z0[PZC_ROWS], best_cost = 0, least = 0;
+    int r, i, n, c, best = -1;
+    for (r = 0; r < PZC_ROWS; ++r) {{
+        pzc_real acc = 0;
+        for (i = 0; i < PZC_PLANT; ++i) acc += pzc_map[(s * PZC_ROWS + r) * PZC_PLANT + i] * x[i];
+        z0[r] = acc;
+    }}
+    for (c = pzc_start[s]; c < pzc_start[s + 1]; ++c) {{
+        pzc_real cost;
+        int ok = 1;
+        if (best >= 0 && pzc_bound[c] >= best_cost) break;  /* no later one is cheaper */
+        for (r = 0; r < PZC_ROWS && ok; ++r) {{
+            pzc_real z = z0[r];
+            for (n = 0; n < PZC_NODES; ++n) z += pzc_G[(c * PZC_ROWS + r) * PZC_NODES + n] * x[PZC_PLANT + n];
+            ok = z >= pzc_lower[c * PZC_ROWS + r] && z <= pzc_upper[c * PZC_ROWS + r];
+        }}
+        if (!ok) continue;
+        cost = pzc_q0[c];
+        for (n = 0; n < PZC_NODES; ++n) cost += pzc_ql[c * PZC_NODES + n] * x[PZC_PLANT + n];{quad}
+        if (best < 0 || cost < best_cost) {{ best = c; best_cost = cost; }}
+    }}
+    *fallback = -1;
+    if (best >= 0) return best;
+    for (c = pzc_start[s]; c < pzc_start[s + 1]; ++c) {{
+        pzc_real worst = 0;
+        for (r = 0; r < PZC_ROWS; ++r) {{
+            pzc_real z = z0[r], v = 0;
+            for (n = 0; n < PZC_NODES; ++n) z += pzc_G[(c * PZC_ROWS + r) * PZC_NODES + n] * x[PZC_PLANT + n];
+            if (z < pzc_lower[c * PZC_ROWS + r]) v = pzc_lower[c * PZC_ROWS + r] - z;
+            else if (z > pzc_upper[c * PZC_ROWS + r]) v = z - pzc_upper[c * PZC_ROWS + r];
+            v = v * pzc_inv_tol[r];
+            if (v > worst) worst = v;
+        }}
+        if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
+    }}
+    return -1;
+}}
+"""
+    if law.quadratic:
+        body = body.replace("int r, i, n, c, best = -1;", "int r, i, n, m, c, best = -1;")
+    if law.kind == "open-loop":
+        body += """
+static int pzc_chosen = -1;
+
+int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
+{
+    int fallback;
+    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
+    if (k == 0) {
+        pzc_chosen = pzc_scan(0, x, &fallback);
+        if (pzc_chosen < 0) {
+            if (plan && fallback >= 0) pzc_write_plan(fallback, 0, 0, plan);
+            return PZC_NO_FEASIBLE;
+        }
+    }
+    if (pzc_chosen < 0) return PZC_NO_FEASIBLE;
+    if (plan) pzc_write_plan(pzc_chosen, k, k, plan);
+    return pzc_plan_action(pzc_chosen, k);
+}
+"""
+    else:
+        body += """
+int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
+{
+    int fallback, c;
+    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
+    c = pzc_scan(k, x, &fallback);
+    if (c < 0) {
+        if (plan && fallback >= 0) pzc_write_plan(fallback, 0, k, plan);
+        return PZC_NO_FEASIBLE;
+    }
+    if (plan) pzc_write_plan(c, 0, k, plan);
+    return pzc_plan_action(c, 0);
+}
+"""
+    return body
+
+
+def _main_affine(law, fmt: str) -> str:
+    mid = (law.box.lo + law.box.hi) / 2
+    items = ", ".join(_real(v, fmt) for v in mid)
+    return f"""/* main.c: calls the law once from the middle of the family box and prints the
+   action and the plan. */
+#include <stdio.h>
+#include "pzc_law.h"
+
+int main(void)
+{{
+    const pzc_real x[PZC_NX] = {{{items}}};
+    int8_t plan[PZC_STEPS] = {{0}};
     int j, a = pzc_law_decide(0, x, plan);
     if (a == PZC_NO_FEASIBLE) printf("no feasible sequence; fallback plan:");
     else printf("action %d; plan:", a);
