@@ -319,7 +319,14 @@ EXAMPLES_PINNED = {
 }
 
 
-@pytest.mark.parametrize("name", EXAMPLES_PINNED)
+#: the slowest pinned example (its tightening sweep alone is most of a minute under load);
+#: recovery_dynamic keeps the same path, a circuit with modes whose tightening finds
+#: nothing, in the default suite
+SLOW_EXAMPLES = {"recovery_micro"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_EXAMPLES else n
+                                  for n in EXAMPLES_PINNED])
 def test_cli_compile_osqp_example_json(name):
     ex = EXAMPLES_PINNED[name]
     code, out, err = run_cli("compile", "--backend", "osqp", f"examples/{ex.file}", "--task", ex.task,
