@@ -5,7 +5,7 @@
 - ``run_cli(*args) -> (exit code, stdout, stderr)``: ``pzc.cli.main([...])`` in this
   process, from the repository root (so relative spec paths in messages read the same
   as from a shell there), with ``sys.stdout`` / ``sys.stderr`` captured. Prefer it to a
-  subprocess: the one real ``python -m pzc.cli`` process per command is in
+  subprocess: the one real ``python -m pzc`` process per command is in
   ``tests/test_cli_smoke.py``. What a C library writes to file descriptor 1 does not reach
   ``run_cli``'s stdout; to check that in process, call ``main`` under ``capfd``.
 - ``--bless``: regenerate the snapshot files of ``tests/golden`` (IR texts) and
