@@ -7,44 +7,37 @@ from __future__ import annotations
 import os
 import sys
 
-from pzc.cli.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
+from pzc.cli import commands
+from pzc.cli.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, say
+from pzc.cli.parser import make_parser
 from pzc.diagnostics import PzcError, Unanswered, UsageError, internal_error
 from pzc.grammar.source import render_error
 
 __all__ = ["main", "UsageError"]
 
+#: options accepted anywhere on the line (taken out before the command's parser runs)
+ANYWHERE = ("--debug", "-v", "--solver-log")
+
 
 def main(argv: list[str] | None = None) -> int:
-    from pzc.cli import commands
-    from pzc.cli.parser import make_parser
-
     argv, args = list(sys.argv[1:] if argv is None else argv), None
-    # --debug, -v and --solver-log are accepted anywhere on the line
-    words = [a for a in argv if a not in ("--debug", "-v", "--solver-log")]
-    shown = bool({"-v", "--solver-log", "--verbose"} & set(argv))  # solver banners, logs
-    if shown:  # imported only then: `pzc --help` imports no solver
-        from pzc.solvers.quiet import show_solver_output
-
-        show_solver_output(True)
+    words = [a for a in argv if a not in ANYWHERE]
     try:
         try:
             command = next((word for word in words if not word.startswith("-")), None)
             args = make_parser([command]).parse_args(words)  # only this command's options
         except SystemExit as done:  # --help, --version
             return done.code or EXIT_OK
-        return getattr(commands, "cmd_" + args.command)(args)
+        with commands.solver_log(bool({"-v", "--solver-log"} & set(argv)) or getattr(args, "verbose", False)):
+            return getattr(commands, "cmd_" + args.command)(args)
     except UsageError as exc:
-        print(f"pzc: error: {exc}\n(see `pzc --help`)", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return say(f"pzc: error: {exc}\n(see `pzc --help`)", EXIT_BAD_INPUT, sys.stderr)
     except PzcError as exc:  # bad input: positioned diagnostics
-        print(render_error(exc), file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return say(render_error(exc), EXIT_BAD_INPUT, sys.stderr)
     except Unanswered as exc:  # a failed solve or a refused size: one line
-        print(f"pzc: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return say(f"pzc: {exc}", EXIT_FAILED, sys.stderr)
     except KeyboardInterrupt:  # Ctrl-C: one line, no traceback (a sweep keeps its finished rows)
-        print("pzc: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return say("pzc: interrupted", EXIT_INTERRUPTED, sys.stderr)
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
@@ -53,23 +46,17 @@ def main(argv: list[str] | None = None) -> int:
 
         refused = refusal(exc, getattr(args, "backend", None), getattr(args, "spec", ""))
         if refused is not None:  # not bad input: the task stands
-            print(render_error(refused), file=sys.stderr)
-            return EXIT_FAILED
-        return _internal_error(exc, args, "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1"
-                               or getattr(args, "verbose", False))
-    finally:  # the API called after main (tests, a notebook) is quiet again
-        if shown:
-            show_solver_output(False)
+            return say(render_error(refused), EXIT_FAILED, sys.stderr)
+        return _internal_error(exc, args, argv)
 
 
-def _internal_error(exc: Exception, args, traceback: bool) -> int:
+def _internal_error(exc: Exception, args, argv: list[str]) -> int:
     """One line on stderr (exit 3); the traceback above it only with --debug, --verbose or
     PZC_TRACEBACK=1. The fuzz harness (fuzz/) fails on any input that gets here."""
-    if traceback:
-        import traceback as tb
+    if "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1" or getattr(args, "verbose", False):
+        import traceback
 
-        tb.print_exc()
+        traceback.print_exc()
     where = {label: getattr(args, name, None) for label, name in (("spec", "spec"), ("task", "task"),
                                                                   ("block", "name"))}
-    print(internal_error(exc, where), file=sys.stderr)
-    return EXIT_INTERNAL
+    return say(internal_error(exc, where), EXIT_INTERNAL, sys.stderr)

@@ -7,18 +7,29 @@ import contextlib
 import sys
 
 from pzc.cli.parser import make_parser
-from pzc.diagnostics import Unanswered
 from pzc.outputs import writes
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
-def stdout_guard(enabled: bool = True):
-    """Keep C-level solver banners (HiGHS prints one on fd 1) off stdout: to stderr."""
+def guarded(call, *arguments, guard: bool = True):
+    """``call(*arguments)`` with C-level solver banners (HiGHS prints one on fd 1) kept off
+    stdout (to stderr) when ``guard``."""
     from pzc.solvers.quiet import fd_stdout_to_stderr
 
-    return fd_stdout_to_stderr() if enabled else contextlib.nullcontext()
+    with fd_stdout_to_stderr() if guard else contextlib.nullcontext():
+        return call(*arguments)
+
+
+def solver_log(shown: bool):
+    """When ``shown`` (-v, --solver-log or compile --verbose), the solver libraries' output
+    on stderr while the command runs; the API called after main (tests, a notebook) is quiet again."""
+    if not shown:  # pzc.solvers imported only when asked: `pzc --help` imports no solver
+        return contextlib.nullcontext()
+    from pzc.solvers.quiet import solver_output_shown_meanwhile
+
+    return solver_output_shown_meanwhile()
 
 
 def print_json(document) -> None:
@@ -27,34 +38,37 @@ def print_json(document) -> None:
     sys.stdout.write(dumps(document) + "\n")
 
 
-def answer(args, document, text, ok: bool) -> int:
+def answer(args, document, text, ok: bool = True) -> int:
     """``document()`` as JSON with --json, else ``text()``, on stdout; exit 0 when ``ok``, else 1."""
     print_json(document()) if getattr(args, "json", False) else print(text())
     return EXIT_OK if ok else EXIT_FAILED
+
+
+def say(text: str, code: int = EXIT_OK, file=None, end: str = "\n") -> int:
+    """``text`` on stdout (or ``file``); returns the exit code ``code``."""
+    print(text, file=file, end=end)
+    return code
 
 
 def cmd_check(args) -> int:
     from pzc.semantic.load import load  # the parse and analyse stages only: a fast check
 
     spec = load(args.spec)
-    print(f"{spec.file if args.spec == '-' else args.spec}: ok — {len(spec.actuators)} actuator(s), "
-          f"{len(spec.circuits)} circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
-    return EXIT_OK
+    return say(f"{spec.file if args.spec == '-' else args.spec}: ok — {len(spec.actuators)} actuator(s), "
+               f"{len(spec.circuits)} circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
 
 
 def cmd_explain(args) -> int:
     from pzc.diagnostics import explain_code
 
-    print(explain_code(args.code))
-    return EXIT_OK
+    return say(explain_code(args.code))
 
 
 def cmd_graph(args) -> int:
     import pzc.pipeline as api
     from pzc.analysis.graph import spec_dot
 
-    print(spec_dot(api.load(args.spec), args.circuit, args.task))
-    return EXIT_OK
+    return say(spec_dot(api.load(args.spec), args.circuit, args.task))
 
 
 @writes(plot="plot", emit="model")
@@ -62,36 +76,31 @@ def cmd_compile(args) -> int:
     from pzc.analysis.robust_compile import compile_spec
     from pzc.lower import LoweringOptions
     from pzc.solvers import SolveOptions
+    from pzc.solvers.quiet import solver_output_shown  # -v, --solver-log or --verbose (pzc.cli.main)
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
-    from pzc.solvers.quiet import solver_output_shown
-
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit,
-                           verbose=args.verbose or solver_output_shown(),
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=solver_output_shown(),
                            certify=not args.no_certify, reference=not args.no_reference,
                            warm_start=not args.no_warm_start)
-    with stdout_guard(not args.verbose):  # solver banners go to stderr, not the report
-        done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit)
+    done = guarded(compile_spec, args.spec, args.task, args.backend, options, lowering, args.emit,
+                   guard=not args.verbose)  # solver banners go to stderr, not the report
     if args.plot:
         done.plot(args.plot)
-    print(done.result.to_json() if args.json else done.text())
-    return EXIT_OK if done.result.ok else EXIT_FAILED
+    return say(done.result.to_json() if args.json else done.text(), EXIT_OK if done.result.ok else EXIT_FAILED)
 
 
 @writes(plot="directory")
 def cmd_power(args) -> int:
     from pzc.analysis.power.from_spec import power_from_file, power_ok, text
 
-    with stdout_guard():
-        rep = power_from_file(args.spec, args.name, args.plot)
+    rep = guarded(power_from_file, args.spec, args.name, args.plot)
     return answer(args, lambda: rep, lambda: text(rep), power_ok(rep))
 
 
 def cmd_gait(args) -> int:
     from pzc.analysis.power.gait import gait_from_file, gait_ok, text
 
-    with stdout_guard():
-        rep = gait_from_file(args.spec, args.name, args.backend)
+    rep = guarded(gait_from_file, args.spec, args.name, args.backend)
     return answer(args, lambda: rep, lambda: text(rep), gait_ok(rep))
 
 
@@ -104,17 +113,15 @@ def cmd_schedule(args) -> int:
     asked = Requests(args.plot, args.table, args.header, args.table_plot, args.reduce_updates,
                      args.brute_force, args.responses, args.full_measurement, args.workers,
                      args.scheduler, progress=not args.json)
-    with stdout_guard():
-        done = schedule_from_file(args.spec, args.task, args.backend, asked)
+    done = guarded(schedule_from_file, args.spec, args.task, args.backend, asked)
     return answer(args, done.document, done.text, done.ok)
 
 
 def cmd_lqr(args) -> int:
     from pzc.analysis.lqr import lqr_from_file
 
-    with stdout_guard(args.json):
-        study = lqr_from_file(args.spec, args.task, args.r)
-    return answer(args, study.table, study.text, True)
+    study = guarded(lqr_from_file, args.spec, args.task, args.r, guard=args.json)
+    return answer(args, study.table, study.text)
 
 
 @writes(out="csv", plot="plot")
@@ -135,8 +142,7 @@ def cmd_sweep(args) -> int:
     except SweepInterrupted as stop:  # one line on stderr
         if stop.result.rows:
             print(stop.result.report(stop.csv_path, args.plot, args.json, interrupted=True))
-        print(stop.note(stop.csv_path, args.plot), file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return say(stop.note(stop.csv_path, args.plot), EXIT_INTERRUPTED, sys.stderr)
     print(result.report(out, args.plot, args.json))
     if not args.json:
         print(result.footer(out, args.plot))
@@ -145,49 +151,30 @@ def cmd_sweep(args) -> int:
 
 @writes(plot="plot")
 def cmd_simulate(args) -> int:
-    from pzc.analysis.closed_loop import simulate_from_file
-    from pzc.analysis.receding import report
+    from pzc.codegen.closed_loop import simulate  # --law DIR: the compiled C law decides (docs/onboard.md)
 
-    if args.law:  # the compiled C law decides (docs/onboard.md)
-        from pzc.codegen import closed_loop as law
-
-        with stdout_guard():
-            loop = law.simulate_from_file(args.spec, args.task, args.offset, args.noise, args.seed,
-                                          args.backend, args.law)
-        if args.plot:
-            report.plot(loop.law, args.plot)
-        return answer(args, loop.to_dict, lambda: law.render_text(loop), loop.ok)
-    with stdout_guard():
-        result = simulate_from_file(args.spec, args.task, args.offset, args.noise, args.seed, args.backend)
+    run = guarded(simulate, args.spec, args.task, args.offset, args.noise, args.seed, args.backend, args.law)
     if args.plot:
-        report.plot(result, args.plot)
-    return answer(args, result.to_dict, lambda: report.render_text(result), result.closed.ok)
+        run.plot(args.plot)
+    return answer(args, run.document, run.text, run.ok)
 
 
 def cmd_codegen(args) -> int:
     """0 when the law meets the final box on every feasible point checked, 1 when it does
     not or gcc is missing, 2 for bad input."""
-    from pzc.codegen import generate, progress_bar, render
-    from pzc.codegen.exactness import ToolchainMissing
+    from pzc.codegen import generate_for_command
 
-    try:
-        with progress_bar() as progress:
-            gen = generate(args.spec, args.task, args.out, args.law, args.format, args.max_bytes, progress=progress)
-    except ToolchainMissing as exc:
-        raise Unanswered(str(exc)) from None
-    print(render(gen))
-    return EXIT_OK if gen.ok else EXIT_FAILED
+    gen = generate_for_command(args.spec, args.task, args.out, args.law, args.format, args.max_bytes)
+    return answer(args, None, gen.text, gen.ok)  # no --json: the text
 
 
 def cmd_schema(args) -> int:
     from pzc.report.schemas import schema_text
 
-    sys.stdout.write(schema_text(args.of))
-    return EXIT_OK
+    return say(schema_text(args.of), end="")
 
 
 def cmd_completion(args) -> int:
     import shtab  # spec arguments complete file names
 
-    print(shtab.complete(make_parser(files=shtab.FILE), args.shell))
-    return EXIT_OK
+    return say(shtab.complete(make_parser(files=shtab.FILE), args.shell))

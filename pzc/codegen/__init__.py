@@ -5,7 +5,9 @@
 the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`), and
 writes pzc_law.h, pzc_law.c, main.c and certificate.json. Everything goes to a temporary
 directory beside the output first and is renamed into place at the end, so a failure
-never leaves a partial output directory.
+never leaves a partial output directory. `pzc codegen` is :func:`generate_for_command`
+(progress bars on stderr, a missing compiler as exit 1) and prints
+:meth:`GeneratedLaw.text`.
 """
 from __future__ import annotations
 
@@ -41,6 +43,20 @@ class GeneratedLaw:
     def ok(self) -> bool:
         ex = self.certificate["exactness"]
         return ex["final_box_met_share"] == 1.0
+
+    def text(self) -> str:
+        """The lines `pzc codegen` prints."""
+        c, ex = self.certificate, self.certificate["exactness"]
+        gap = ex["worst_energy_gap"]
+        return "\n".join([
+            f"law of task '{c['task']}' ({c['law']}, {c['format']}) in {self.out_dir}: "
+            f"{c['sequences']} sequences, {c['table_bytes']:,} bytes of tables "
+            f"({'proved exact' if c['pruning']['proved_exact'] else 'reduced by sampling'})",
+            f"exactness over {ex['points']:,} points: exact {ex['exact_share']:.2%} "
+            f"({ex['exact_share_feasible']:.2%} of the feasible ones), worst energy gap "
+            f"{'none' if gap is None else f'{gap:.3%}'}, final box met on {ex['final_box_met_share']:.2%} "
+            f"of the feasible points, {ex['infeasible_points']:,} points without a feasible sequence",
+            f"generation {self.seconds['generation_s']:.1f} s, check {self.seconds['check_s']:.1f} s"])
 
 
 def _size_error(law, table_bytes: int, max_bytes: int) -> PzcError:
@@ -96,6 +112,20 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return GeneratedLaw(out_dir, cert, {"generation_s": t1 - t0, "check_s": t2 - t1})
+
+
+def generate_for_command(spec, task: Optional[str], out_dir, law: str, fmt: str, max_bytes: int) -> GeneratedLaw:
+    """`pzc codegen`: :func:`generate` with progress bars on stderr (:func:`progress_bar`). A
+    missing host compiler is :class:`~pzc.diagnostics.Unanswered` (exit 1): the input is
+    good, this machine cannot build and check the law."""
+    from pzc.codegen.exactness import ToolchainMissing
+    from pzc.diagnostics import Unanswered
+
+    try:
+        with progress_bar() as progress:
+            return generate(spec, task, out_dir, law, fmt, max_bytes, progress=progress)
+    except ToolchainMissing as exc:
+        raise Unanswered(str(exc)) from None
 
 
 def _replace_dir(new: Path, target: Path) -> None:
@@ -154,18 +184,3 @@ def progress_bar():
 
     with bars:
         yield on_step
-
-
-def render(gen: GeneratedLaw) -> str:
-    """The lines `pzc codegen` prints."""
-    c, ex = gen.certificate, gen.certificate["exactness"]
-    gap = ex["worst_energy_gap"]
-    return "\n".join([
-        f"law of task '{c['task']}' ({c['law']}, {c['format']}) in {gen.out_dir}: "
-        f"{c['sequences']} sequences, {c['table_bytes']:,} bytes of tables "
-        f"({'proved exact' if c['pruning']['proved_exact'] else 'reduced by sampling'})",
-        f"exactness over {ex['points']:,} points: exact {ex['exact_share']:.2%} "
-        f"({ex['exact_share_feasible']:.2%} of the feasible ones), worst energy gap "
-        f"{'none' if gap is None else f'{gap:.3%}'}, final box met on {ex['final_box_met_share']:.2%} "
-        f"of the feasible points, {ex['infeasible_points']:,} points without a feasible sequence",
-        f"generation {gen.seconds['generation_s']:.1f} s, check {gen.seconds['check_s']:.1f} s"])

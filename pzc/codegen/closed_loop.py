@@ -22,12 +22,15 @@ feasible sequence (PZC_NO_FEASIBLE) the loop applies the fallback plan the law w
 fallback; where the Python loop falls back
 too (its minimum final error) the two may choose otherwise, which the report says rather
 than counts as a disagreement.
+
+:func:`simulate` is `pzc simulate` with or without ``--law``: it lives here, above both
+loops (pzc.analysis.closed_loop and this one), so the command makes one call.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -316,3 +319,34 @@ def simulate_from_file(path, task: Optional[str], offset: Optional[str], noise: 
         raise Unanswered(f"task '{compiled.task.name}': {exc}; nothing to compare") from None
     finally:
         law.close()
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """`pzc simulate`'s answer, with or without ``--law``: the loop ``--plot`` draws (the
+    law's with ``--law``), whether it passed, and the report as JSON and as text."""
+
+    loop: RecedingResult
+    ok: bool
+    document: Callable[[], dict]
+    text: Callable[[], str]
+
+    def plot(self, path: str) -> None:
+        from pzc.analysis.receding import report
+
+        report.plot(self.loop, path)
+
+
+def simulate(path, task: Optional[str], offset: Optional[str], noise: Optional[str],
+             seed: Optional[int], backend: str, law_dir: Optional[str] = None) -> Simulation:
+    """`pzc simulate`: the closed loop against the open loop (pzc.analysis.closed_loop), or
+    with ``law_dir`` the C law of that directory deciding beside the exact loop
+    (:func:`simulate_from_file`, docs/onboard.md)."""
+    from pzc.analysis.closed_loop import simulate_from_file as exact_loop
+    from pzc.analysis.receding import report
+
+    if law_dir:
+        law = simulate_from_file(path, task, offset, noise, seed, backend, law_dir)
+        return Simulation(law.law, law.ok, law.to_dict, lambda: render_text(law))
+    result = exact_loop(path, task, offset, noise, seed, backend)
+    return Simulation(result, result.closed.ok, result.to_dict, lambda: report.render_text(result))

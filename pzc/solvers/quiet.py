@@ -4,7 +4,8 @@ By default (:func:`solver_output_captured`, where the pipeline calls a back end)
 banner, log line and warning of the solver libraries is taken off both standard streams;
 what matters about the answer (a solver's accuracy warning) is returned as structured
 warnings for the Result instead. ``pzc -v`` / ``--solver-log``
-(:func:`show_solver_output`) lets all of it through, on stderr.
+(:func:`show_solver_output`, :func:`solver_output_shown_meanwhile`) lets all of it
+through, on stderr.
 
 HiGHS prints a banner from C++ on file descriptor 1 the first time a ``Highs`` object is
 created in a process, before any option can switch it off. ``pzc ... --json`` must keep
@@ -45,6 +46,18 @@ def show_solver_output(shown: bool) -> None:
 
 def solver_output_shown() -> bool:
     return _shown
+
+
+@contextmanager
+def solver_output_shown_meanwhile() -> Iterator[None]:
+    """:func:`show_solver_output` while the block runs (one `pzc -v` command), captured
+    again after it, so the API called next (tests, a notebook) is quiet."""
+    show_solver_output(True)
+    try:
+        yield
+    finally:
+        show_solver_output(False)
+
 
 _libc = None
 
