@@ -84,14 +84,20 @@ class Unanswered(Exception):
     printed as ``pzc: MESSAGE``, exit 1."""
 
 
-def internal_error(exc: BaseException, where: dict) -> str:
+def internal_error(exc: BaseException, where: dict, traceback: bool = False) -> str:
     """The one line of a bug of pzc's own (exit 3), naming what it ran on (``where``:
-    label -> value, e.g. the spec and the task; empty values are left out)."""
+    label -> value, e.g. the spec and the task; empty values are left out); with
+    ``traceback`` (`pzc --debug`), the Python traceback of ``exc`` above it."""
     place = ", ".join(f"{label} {value}" for label, value in where.items() if value)
     message = " ".join(str(exc).split())[:300]
-    return (f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({place})" if place else "")
+    line = (f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({place})" if place else "")
             + "; please report it at the pzc issue tracker with the command and the spec; "
             "rerun with --debug for the traceback")
+    if not traceback:
+        return line
+    import traceback as tb
+
+    return "".join(tb.format_exception(type(exc), exc, exc.__traceback__)) + line
 
 
 def explain_code(name: str) -> str:

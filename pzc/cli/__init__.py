@@ -23,13 +23,12 @@ def main(argv: list[str] | None = None) -> int:
     argv, args = list(sys.argv[1:] if argv is None else argv), None
     words = [a for a in argv if a not in ANYWHERE]
     try:
-        try:
-            command = next((word for word in words if not word.startswith("-")), None)
-            args = make_parser([command]).parse_args(words)  # only this command's options
-        except SystemExit as done:  # --help, --version
-            return done.code or EXIT_OK
+        command = next((word for word in words if not word.startswith("-")), None)
+        args = make_parser([command]).parse_args(words)  # only this command's options
         with commands.solver_log(bool({"-v", "--solver-log"} & set(argv)) or getattr(args, "verbose", False)):
             return getattr(commands, "cmd_" + args.command)(args)
+    except SystemExit as done:  # --help, --version
+        return done.code or EXIT_OK
     except UsageError as exc:
         return say(f"pzc: error: {exc}\n(see `pzc --help`)", EXIT_BAD_INPUT, sys.stderr)
     except PzcError as exc:  # bad input: positioned diagnostics
@@ -53,10 +52,7 @@ def main(argv: list[str] | None = None) -> int:
 def _internal_error(exc: Exception, args, argv: list[str]) -> int:
     """One line on stderr (exit 3); the traceback above it only with --debug, --verbose or
     PZC_TRACEBACK=1. The fuzz harness (fuzz/) fails on any input that gets here."""
-    if "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1" or getattr(args, "verbose", False):
-        import traceback
-
-        traceback.print_exc()
+    traceback = "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1" or getattr(args, "verbose", False)
     where = {label: getattr(args, name, None) for label, name in (("spec", "spec"), ("task", "task"),
                                                                   ("block", "name"))}
-    return say(internal_error(exc, where), EXIT_INTERNAL, sys.stderr)
+    return say(internal_error(exc, where, traceback), EXIT_INTERNAL, sys.stderr)

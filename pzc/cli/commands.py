@@ -32,16 +32,12 @@ def solver_log(shown: bool):
     return solver_output_shown_meanwhile()
 
 
-def print_json(document) -> None:
+def answer(args, document, text, ok: bool = True) -> int:
+    """``document()`` as strict JSON with --json, else ``text()``, on stdout; exit 0 when
+    ``ok``, else 1."""
     from pzc.report.strict_json import dumps
 
-    sys.stdout.write(dumps(document) + "\n")
-
-
-def answer(args, document, text, ok: bool = True) -> int:
-    """``document()`` as JSON with --json, else ``text()``, on stdout; exit 0 when ``ok``, else 1."""
-    print_json(document()) if getattr(args, "json", False) else print(text())
-    return EXIT_OK if ok else EXIT_FAILED
+    return say(dumps(document()) if getattr(args, "json", False) else text(), EXIT_OK if ok else EXIT_FAILED)
 
 
 def say(text: str, code: int = EXIT_OK, file=None, end: str = "\n") -> int:
@@ -143,10 +139,7 @@ def cmd_sweep(args) -> int:
         if stop.result.rows:
             print(stop.result.report(stop.csv_path, args.plot, args.json, interrupted=True))
         return say(stop.note(stop.csv_path, args.plot), EXIT_INTERRUPTED, sys.stderr)
-    print(result.report(out, args.plot, args.json))
-    if not args.json:
-        print(result.footer(out, args.plot))
-    return EXIT_OK if result.ok else EXIT_FAILED
+    return say(result.report(out, args.plot, args.json), EXIT_OK if result.ok else EXIT_FAILED)
 
 
 @writes(plot="plot")

@@ -46,6 +46,7 @@ TRANSITIONS = ("edgeflow", "pairwise")
 DYNAMICS = a("--dynamics", choices=["condensed", "sparse"], default="condensed",
              help="level circuits: the plant as condensed rows or as state variables")
 SOLVER = a("--solver", help="solver of the back end (default: the back end's own, HiGHS)")
+NO_SCALING = flag("--no-scaling", "solve the raw SI model")
 
 #: name -> (help, example, arguments); an argument is an :func:`a` tuple or a function returning one
 COMMANDS: dict[str, tuple[str, str, list]] = {
@@ -54,15 +55,13 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--plot", metavar="FILE.png", help="draw signals and input"),
         a("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)"),
         a("--time-limit", type=float, metavar="SECONDS", help="solver time limit in seconds"),
-        a("--transitions", choices=TRANSITIONS,
-          help="transition rows (default chosen by measurement: pairwise)"),
+        a("--transitions", choices=TRANSITIONS, help="transition rows (default chosen by measurement: pairwise)"),
         a("--products", choices=["hull", "bigm", "naive"], default="hull", help="mode circuits: products "
           "w·c (hull, big-M from derived bounds, or M = Vmax as in eq 3.19)"),
         flag("--no-certify", "mode circuits: skip the exact DP certificate"),
         flag("--no-warm-start", "MILP back ends: no starting solution (pulse search, DP incumbent)"),
         flag("--no-reference", "--backend osqp: skip the exact reference solve behind its optimality gap"),
-        DYNAMICS, flag("--no-scaling", "solve the raw SI model"),
-        flag("--verbose", "show the solver log (on stderr with --json)")]),
+        DYNAMICS, NO_SCALING, flag("--verbose", "show the solver log (on stderr with --json)")]),
     "check": ("parse and validate only", "cat examples/brief.pzs | pzc check -", [SPEC]),
     "explain": ("what a diagnostic code means (docs/diagnostics.md)", "pzc explain E-unit",
                 [a("code", help="a code as printed, e.g. E-overdamped")]),
@@ -70,9 +69,9 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         SPEC, a("--circuit", help="circuit name (default: the first circuit)"),
         a("--task", help="use this task's circuit, actuator and sample for edge costs")]),
     "lqr": ("compare the on-off optimum with a discrete LQR over a sweep of r",
-            "pzc lqr examples/brief.pzs --r 1,100,10000",
-            [SPEC, TASK, a("--r", help="comma-separated weights r (default: a log sweep)"),
-             flag("--json", "print the controllers as JSON only")]),
+            "pzc lqr examples/brief.pzs --r 1,100,10000", [
+        SPEC, TASK, a("--r", help="comma-separated weights r (default: a log sweep)"),
+        flag("--json", "print the controllers as JSON only")]),
     "sweep": ("solve a task over variations of spec values (docs/studies.md)",
               "pzc sweep examples/table21.pzs task.strict.horizon=1ms:3ms:0.5ms --workers 2", [
         SPEC, a("variations", nargs="+", metavar="PATH=VALUES",
@@ -84,7 +83,7 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--zip-group", action="append", metavar="PATH,PATH", default=[],
           type=lambda group: [path.strip() for path in group.split(",")],
           help="vary these paths together; product with the rest (repeatable)"),
-        backend(), SOLVER, DYNAMICS, flag("--no-scaling", "solve the raw SI model"),
+        backend(), SOLVER, DYNAMICS, NO_SCALING,
         a("--time-limit", type=float, metavar="SECONDS", help="solver time limit per point"),
         a("--transitions", choices=TRANSITIONS, default="pairwise", help="transition rows"),
         a("--workers", type=int, help="local processes (default: CPU count; 1 runs inline)"),
@@ -104,10 +103,9 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         flag("--json", "the gait against its power system as JSON on stdout")]),
     "schedule": ("sensor scheduling (thesis chapter IV): measurement times, Monte Carlo with integer "
                  "updates (docs/sensing.md)", "pzc schedule examples/sensing.pzs --task single --json", [
-        SPEC, TASK,
-        a("--backend", default="auto", help="step 1's solver: auto (default: enumerate while it accepts "
-          "the horizon, then the exact KD-tree search up to 40 steps, then the outer approximation on "
-          "HiGHS), kdtree, or a back end (highs, osqp, ...)"),
+        SPEC, TASK, a("--backend", default="auto", help="step 1's solver: auto (default: enumerate while it "
+                      "accepts the horizon, then the exact KD-tree search up to 40 steps, then the outer "
+                      "approximation on HiGHS), kdtree, or a back end (highs, osqp, ...)"),
         flag("--json", "the schedule as JSON on stdout"),
         a("--plot", help=f"the reduced objective against the measurement time(s), {IMAGE}"),
         flag("--reduce-updates", "the thesis's procedure for the fewest updates (4.3, case 2)"),
@@ -125,8 +123,8 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
                  "pzc simulate examples/receding.pzs --offset 2V --json", [
         SPEC, TASK, a("--offset", help="constant input offset the plant sees, e.g. 2V (negative: "
                       "--offset=-4V); default: the task's `disturbance offset`, else 0 V"),
-        a("--noise", help="process noise std per state signal, e.g. 0.001rad,0.1rad/s; default: the "
-          "task's `disturbance noise`"),
+        a("--noise", help="process noise std per state signal, e.g. 0.001rad,0.1rad/s; default: the task's "
+          "`disturbance noise`"),
         a("--seed", type=int, help="seed of the process noise (default: the task's `disturbance seed`)"),
         # the loop shifts the rows of one compiled MILP: exact solvers of the IR alone
         backend("exact", without=("task",), help="the exact solver of each re-solve"),
@@ -167,9 +165,9 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
     p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators",
                formatter_class=Formatter)
     p.add_argument("--version", action=Version, nargs=0, default=argparse.SUPPRESS, help="print the version")
-    p.add_argument("-v", "--solver-log", action="store_true", help="show the solver libraries' banners, "
-                   "logs and warnings on stderr (default: captured; accuracy warnings in the report); "
-                   "accepted anywhere on the line")
+    p.add_argument("-v", "--solver-log", action="store_true", help="show the solver libraries' banners, logs "
+                   "and warnings on stderr (default: captured; accuracy warnings in the report); accepted "
+                   "anywhere on the line")
     p.add_argument("--debug", action="store_true", help="show the Python traceback of an internal "
                    "error (exit code 3; also PZC_TRACEBACK=1); accepted anywhere on the line")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)

@@ -67,9 +67,10 @@ class SweepResult:
 
     def report(self, csv_path: str, plot_path: Optional[str], as_json: bool,
                interrupted: bool = False) -> str:
-        """What `pzc sweep` prints: the JSON summary, or the text table."""
+        """What `pzc sweep` prints: the JSON summary, or the text table with the
+        :meth:`footer` under it when the sweep finished."""
         if not as_json:
-            return self.table()
+            return self.table() + ("" if interrupted else "\n" + self.footer(csv_path, plot_path))
         from pzc.report.strict_json import dumps
 
         return dumps({**self.summary(csv_path, plot_path), "interrupted": interrupted})
