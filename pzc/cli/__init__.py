@@ -4,6 +4,7 @@ Ctrl-C). ``parser`` defines the arguments, ``commands`` runs one command each;
 :func:`main` renders every error once."""
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 
@@ -15,17 +16,16 @@ from pzc.grammar.source import render_error
 
 __all__ = ["main", "UsageError"]
 
-#: options accepted anywhere on the line (taken out before the command's parser runs)
-ANYWHERE = ("--debug", "-v", "--solver-log")
-
 
 def main(argv: list[str] | None = None) -> int:
     argv, args = list(sys.argv[1:] if argv is None else argv), None
-    words = [a for a in argv if a not in ANYWHERE]
+    words = [a for a in argv if a not in ("--debug", "-v", "--solver-log")]  # accepted anywhere on the line
     try:
         command = next((word for word in words if not word.startswith("-")), None)
         args = make_parser([command]).parse_args(words)  # only this command's options
-        with commands.solver_log(bool({"-v", "--solver-log"} & set(argv)) or getattr(args, "verbose", False)):
+        # -v, --solver-log or compile --verbose: the solver libraries' output on stderr meanwhile
+        shown = bool({"-v", "--solver-log"} & set(argv)) or getattr(args, "verbose", False)
+        with commands.quiet().solver_output_shown_meanwhile() if shown else contextlib.nullcontext():
             return getattr(commands, "cmd_" + args.command)(args)
     except SystemExit as done:  # --help, --version
         return done.code or EXIT_OK

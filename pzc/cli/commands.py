@@ -13,23 +13,19 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
+def quiet():
+    """pzc.solvers.quiet (the solver libraries' output), imported only when a command asks
+    for it: `pzc --help` imports no solver."""
+    from pzc.solvers import quiet
+
+    return quiet
+
+
 def guarded(call, *arguments, guard: bool = True):
     """``call(*arguments)`` with C-level solver banners (HiGHS prints one on fd 1) kept off
     stdout (to stderr) when ``guard``."""
-    from pzc.solvers.quiet import fd_stdout_to_stderr
-
-    with fd_stdout_to_stderr() if guard else contextlib.nullcontext():
+    with quiet().fd_stdout_to_stderr() if guard else contextlib.nullcontext():
         return call(*arguments)
-
-
-def solver_log(shown: bool):
-    """When ``shown`` (-v, --solver-log or compile --verbose), the solver libraries' output
-    on stderr while the command runs; the API called after main (tests, a notebook) is quiet again."""
-    if not shown:  # pzc.solvers imported only when asked: `pzc --help` imports no solver
-        return contextlib.nullcontext()
-    from pzc.solvers.quiet import solver_output_shown_meanwhile
-
-    return solver_output_shown_meanwhile()
 
 
 def answer(args, document, text, ok: bool = True) -> int:
@@ -72,10 +68,10 @@ def cmd_compile(args) -> int:
     from pzc.analysis.robust_compile import compile_spec
     from pzc.lower import LoweringOptions
     from pzc.solvers import SolveOptions
-    from pzc.solvers.quiet import solver_output_shown  # -v, --solver-log or --verbose (pzc.cli.main)
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, verbose=solver_output_shown(),
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit,
+                           verbose=quiet().solver_output_shown(),  # -v, --solver-log or --verbose
                            certify=not args.no_certify, reference=not args.no_reference,
                            warm_start=not args.no_warm_start)
     done = guarded(compile_spec, args.spec, args.task, args.backend, options, lowering, args.emit,
@@ -106,9 +102,7 @@ def cmd_schedule(args) -> int:
     from pzc.analysis.sensing.extras import Requests
     from pzc.analysis.sensing.schedule_task import schedule_from_file
 
-    asked = Requests(args.plot, args.table, args.header, args.table_plot, args.reduce_updates,
-                     args.brute_force, args.responses, args.full_measurement, args.workers,
-                     args.scheduler, progress=not args.json)
+    asked = Requests.of(args, progress=not args.json)
     done = guarded(schedule_from_file, args.spec, args.task, args.backend, asked)
     return answer(args, done.document, done.text, done.ok)
 

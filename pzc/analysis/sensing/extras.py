@@ -4,7 +4,7 @@ updates (4.3 case 2), the brute force over every time pair (Fig 4.4), the respon
 (Figs 4.7, 4.8) and the full-measurement curve (Fig 4.2)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Optional
 
 import numpy as np
@@ -28,6 +28,13 @@ class Requests:
     workers: int = 1
     scheduler: Optional[str] = None
     progress: bool = True  # a progress bar on stderr for the brute force
+
+    @classmethod
+    def of(cls, options, progress: bool = True) -> "Requests":
+        """The requests among ``options``, an object with an attribute per field but
+        ``progress`` (`pzc schedule`'s parsed arguments)."""
+        return cls(**{f.name: getattr(options, f.name) for f in fields(cls) if f.name != "progress"},
+                   progress=progress)
 
 
 def schedule_extras(found, task, asked: Requests) -> dict:
