@@ -195,6 +195,8 @@ class LawRefused(PzcError):
     """The method refuses the family: its deterministic candidate budget ran out
     (E-refused). The input stands, so `pzc codegen` exits 1, as a refusing back end does."""
 
+    exit_code = 1
+
 
 @dataclass
 class _Tails:
