@@ -18,7 +18,7 @@ LAYERS = {
     "codes": 0,
     "diagnostics": 1, "ir": 1,
     "grammar": 2, "physics": 2, "util": 2, "outputs": 2,
-    "semantic": 3,
+    "semantic": 3, "editors": 3,
     "task": 4,
     "lower": 5, "solvers": 5,
     "check": 6,
@@ -27,7 +27,7 @@ LAYERS = {
     "analysis": 9,
     "study": 10,
     "codegen": 10,
-    "cli": 11,
+    "cli": 11, "lsp": 11,
     "__init__": 12, "__main__": 12,
 }
 
