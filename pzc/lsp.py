@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 from typing import Iterator, Optional
 
+from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, Span
 from pzc.grammar import ast
 
@@ -151,23 +152,31 @@ def lsp_diagnostic(diag: Diagnostic):
 
 
 class Documents:
-    """The syntax tree of each open document, kept from its last text that parsed, so
-    hover, completion and definition keep working while an edit is half typed."""
+    """The syntax tree of each open document, from its last text that parsed, so hover,
+    completion and definition keep working while an edit is half typed. Trees are built
+    on demand (a hover, a completion), not on every edit."""
 
     def __init__(self):
+        self._parsed: dict[str, str] = {}  # uri -> the last text without a syntax error
         self._trees: dict[str, tuple[str, Optional[ast.Spec]]] = {}
+
+    def checked(self, uri: str, source: str, found: list[Diagnostic]) -> None:
+        """Note the diagnostics of ``source``: it parses unless one of them is E-syntax."""
+        if not any(d.code is Code.SYNTAX for d in found):
+            self._parsed[uri] = source
 
     def tree(self, uri: str, source: str, file: str) -> Optional[ast.Spec]:
         cached = self._trees.get(uri)
         if cached is not None and cached[0] == source:
             return cached[1]
         tree = parse_tree(source, file)
-        if tree is None and cached is not None:
-            tree = cached[1]
+        if tree is None and uri in self._parsed:
+            tree = parse_tree(self._parsed[uri], file)
         self._trees[uri] = (source, tree)
         return tree
 
     def forget(self, uri: str) -> None:
+        self._parsed.pop(uri, None)
         self._trees.pop(uri, None)
 
 
@@ -187,8 +196,10 @@ def build_server():
 
     def publish(uri: str) -> None:
         source, file = text_of(uri)
-        found = [lsp_diagnostic(d) for d in diagnostics_of(source, file)]
-        server.text_document_publish_diagnostics(types.PublishDiagnosticsParams(uri=uri, diagnostics=found))
+        found = diagnostics_of(source, file)
+        documents.checked(uri, source, found)
+        server.text_document_publish_diagnostics(types.PublishDiagnosticsParams(
+            uri=uri, diagnostics=[lsp_diagnostic(d) for d in found]))
 
     def tree_at(uri: str):
         source, file = text_of(uri)
