@@ -198,10 +198,24 @@ def median_latency_ms(client: LspClient, path: Path, edits: int) -> float:
     return statistics.median(times)
 
 
+def check_process_ms(path: Path, runs: int) -> float:
+    """The reference: median wall time of a whole `pzc check` process on ``path``."""
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "pzc", "check", str(path)], cwd=ROOT, capture_output=True, check=False)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
 if __name__ == "__main__":  # the measurement of docs/performance.md
     c = LspClient()
     c.request("initialize", {"processId": None, "rootUri": ROOT.as_uri(), "capabilities": {}})
     c.notify("initialized", {})
+    t0 = time.perf_counter()
+    c.open(EXAMPLES / "brief.pzs")
+    print(f"first didOpen (brief.pzs)  {(time.perf_counter() - t0) * 1e3:7.1f} ms")
     for example in sorted(EXAMPLES.glob("*.pzs")):
         print(f"{example.name:24s} {median_latency_ms(c, example, 15):7.1f} ms")
     c.close()
+    print(f"reference: `pzc check examples/brief.pzs` process {check_process_ms(EXAMPLES / 'brief.pzs', 5):7.1f} ms")
