@@ -185,6 +185,15 @@ def test_completion_words_without_a_tree_are_the_keywords():
     assert [w for w, _ in lsp.completion_words(None)] == list(grammar_keywords())
 
 
+def test_definition_of_a_gaits_power_block_and_hover_of_a_bad_unit():
+    tree = lsp.parse_tree((EXAMPLES / "tripod.pzs").read_text(), "tripod.pzs")
+    power, = [b for b in tree.blocks if b.kind == "power"]
+    use = next(b for b in tree.blocks if b.kind == "gait").get("power").value.span
+    assert lsp.definition_span(tree, use.line, use.column) == power.name.span
+    bad = lsp.parse_tree("actuator a { capacitance 1 nFx }", "a.pzs")
+    assert lsp.hover_text(bad, 1, 27) == "**1 nFx**: unknown unit 'nFx'"
+
+
 def median_latency_ms(client: LspClient, path: Path, edits: int) -> float:
     """Median time from a didChange (a comment appended) to its publishDiagnostics."""
     text = path.read_text()
