@@ -27,7 +27,8 @@ LAYERS = {
     "analysis": 9,
     "study": 10,
     "codegen": 10,
-    "cli": 11, "lsp": 11,
+    "lsp": 10,  # below cli, so `pzc lsp` (pzc.cli) may call pzc.lsp.main
+    "cli": 11,
     "__init__": 12, "__main__": 12,
 }
 
