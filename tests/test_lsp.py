@@ -28,8 +28,8 @@ WAIT_S = 120  # a safety net against a hung server, never an expected duration
 class LspClient:
     """A minimal LSP client: requests wait for their response; notifications queue up."""
 
-    def __init__(self):
-        self.proc = subprocess.Popen([sys.executable, "-m", "pzc.lsp"], cwd=ROOT, stdin=subprocess.PIPE,
+    def __init__(self, command: tuple = ("-m", "pzc.lsp")):
+        self.proc = subprocess.Popen([sys.executable, *command], cwd=ROOT, stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         self.messages: queue.Queue = queue.Queue()
         self.next_id = 0
@@ -98,6 +98,19 @@ def client():
 
 def at(line: int, character: int) -> dict:
     return {"line": line, "character": character}
+
+
+def test_pzc_lsp_is_the_same_server():
+    """`pzc lsp --stdio` (the CLI's command) serves the same protocol and diagnostics."""
+    c = LspClient(("-m", "pzc", "lsp", "--stdio"))
+    try:
+        assert "hoverProvider" in c.request("initialize", {"processId": None, "rootUri": ROOT.as_uri(),
+                                                           "capabilities": {}})["capabilities"]
+        c.notify("initialized", {})
+        _, diagnostics = c.open(EXAMPLES / "brief.pzs", "actuator a { inertia 1 kg }\n")
+        assert diagnostics and all("range" in d for d in diagnostics)
+    finally:
+        c.close()
 
 
 def test_initialize_announces_the_features(client):

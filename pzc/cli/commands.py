@@ -162,6 +162,12 @@ def cmd_schema(args) -> int:
     return say(schema_text(args.of), end="")
 
 
+def cmd_lsp(args) -> int:
+    from pzc.lsp import main  # pygls: the [lsp] extra
+
+    return main([])
+
+
 def cmd_completion(args) -> int:
     import shtab  # spec arguments complete file names
 

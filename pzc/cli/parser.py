@@ -139,6 +139,8 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--format", default="double", choices=("double", "float32", "q15"), help="the C number format"),
         a("--max-bytes", type=int, default=16384, help="largest table size accepted")]),
     "schema": ("print the JSON Schema of a command's --json output", "pzc schema compile", [schema_of]),
+    "lsp": ("serve the .pzs language server to an editor over stdin/stdout (docs/editors.md)",
+            "pzc lsp --stdio", [flag("--stdio", "talk LSP over stdin/stdout (the default and only transport)")]),
     "completion": ("print a shell completion script (shtab)", "pzc completion bash > ~/.pzc-completion",
                    [a("shell", choices=["bash", "zsh", "tcsh"], help="the shell to complete in")]),
 }
