@@ -4,18 +4,19 @@
 :mod:`pzc.codegen.law_affine` for circuits with a continuous node state; when the
 latter's proved-exact tables exceed --max-bytes, its measured reduction) over the task's ``family`` box
 (:mod:`pzc.codegen.family`), writes it as C (:mod:`pzc.codegen.emit_c`), builds it with
-the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`), and
-writes pzc_law.h, pzc_law.c, main.c and certificate.json. Everything goes to a temporary
+the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`),
+measures it on the check's verification points (:mod:`pzc.codegen.certificate`: the
+Cortex-M0+/M4 sections and the emulated instructions per decision, null with the reason
+where arm-none-eabi-gcc or unicorn is missing), and writes pzc_law.h, pzc_law.c, main.c
+and certificate.json. Everything goes to a temporary
 directory beside the output first and is renamed into place at the end, so a failure
 never leaves a partial output directory.
 """
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -58,7 +59,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
              progress: Optional[Callable[[str, int, int], None]] = None) -> GeneratedLaw:
     """Build, emit, compile and check the law of ``task``; returns what was written."""
     import pzc.pipeline as api
-    from pzc.codegen import emit_c, exactness
+    from pzc.codegen import certificate, emit_c, exactness
     from pzc.codegen.family import state_box
     from pzc.codegen.law import build_law
     from pzc.codegen.law_affine import build_affine_law, reduced
@@ -100,13 +101,40 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
             result = run(switched, built, lib, fmt, points or exactness.MIN_POINTS,
                          progress=(lambda i, n: progress("check", i, n)) if progress else None)
         t2 = time.perf_counter()
-        cert = law_certificate(spec.file, built, fmt, files.table_bytes, result)
-        (tmp / "certificate.json").write_text(json.dumps(cert, indent=2) + "\n")
+        cert = measured_certificate(tmp, law_certificate(spec.file, built, fmt, files.table_bytes, result),
+                                    result, progress)
+        certificate.write(tmp, cert)
         _replace_dir(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return GeneratedLaw(out_dir, cert, {"generation_s": t1 - t0, "check_s": t2 - t1})
+    seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
+    return GeneratedLaw(out_dir, cert, seconds)
+
+
+def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) -> dict:
+    """The certificate with the targets measured on the exactness check's points, in
+    :func:`pzc.codegen.certificate.emulation_order` within its EMULATION_BUDGET."""
+    from pzc.codegen import certificate, toolchain
+
+    order = certificate.emulation_order(exact.corner)
+    total = len(order) * len(toolchain.TARGETS)
+    done = [0]
+
+    def on_point(n: int) -> None:
+        done[0] += n
+        if done[0] % 200 == 0:
+            progress("measure", done[0], total)
+
+    part = {**law_part, "emulated_points": certificate.emulated_points(
+        len(order), int(exact.corner.sum()), certificate.EMULATION_BUDGET)}
+    cert = certificate.complete(law_dir, part, exact.steps[order], exact.states[order],
+                                scale=law_part.get("state_scale"),
+                                progress=on_point if progress else None,
+                                max_instructions=certificate.EMULATION_BUDGET)
+    if progress and done[0]:
+        progress("measure", total, total)
+    return cert
 
 
 def _replace_dir(new: Path, target: Path) -> None:
@@ -121,27 +149,24 @@ def _replace_dir(new: Path, target: Path) -> None:
         os.replace(new, target)
 
 
-def _gcc_version() -> str:
-    from pzc.codegen.exactness import find_gcc
-
-    res = subprocess.run([find_gcc(), "--version"], capture_output=True, text=True)
-    return res.stdout.splitlines()[0] if res.stdout else "unknown"
-
-
 def law_certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> dict:
-    """The law's part of certificate.json (docs/onboard.md); the cross-compiled sizes and
-    instruction counts are measured by the toolchain step, not here."""
-    return {"spec": str(spec_file), "task": law.task, "law": law.kind, "format": fmt,
-            "state": list(law.box.names),
-            "box": {n: [float(a), float(b)] for n, a, b in zip(law.box.names, law.box.lo, law.box.hi)},
-            "actions": list(law.actions), "sequences": law.sequences, "table_bytes": table_bytes,
+    """The law's part of certificate.json (docs/onboard.md) and its exactness; the
+    targets and tool versions are added by :func:`measured_certificate`. A q15 law
+    carries ``state_scale``, the box's per-entry scales its state is encoded with
+    (x_phys = x * scale / 32768): its pzc_state_scale is int16 and holds 1s."""
+    from pzc.codegen.emit_c import q15_state_scale
+
+    box = law.box
+    cert = {"spec": str(spec_file), "task": law.task, "law": law.kind, "format": fmt,
+            "state": list(box.names),
+            "box": {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}}
+    if fmt == "q15":
+        cert["state_scale"] = [float(v) for v in q15_state_scale(box.lo, box.hi)]
+    return {**cert, "actions": list(law.actions), "sequences": law.sequences,
+            "table_bytes": table_bytes,
             "pruning": {"screened": law.stats["relevant"], "stored": law.stats["stored"],
                         "proved_exact": law.exact},
-            "exactness": exact.to_json(),
-            "targets": {"cortex-m0plus": None, "cortex-m4": None,
-                        "reason": "cross-compiled sizes and instruction counts are not measured by "
-                                  "this step"},
-            "measured_with": {"gcc": _gcc_version()}}
+            "exactness": exact.to_json()}
 
 
 @contextlib.contextmanager
@@ -179,4 +204,18 @@ def render(gen: GeneratedLaw) -> str:
         f"({ex['exact_share_feasible']:.2%} of the feasible ones), worst energy gap "
         f"{'none' if gap is None else f'{gap:.3%}'}, final box met on {ex['final_box_met_share']:.2%} "
         f"of the feasible points, {ex['infeasible_points']:,} points without a feasible sequence",
-        f"generation {gen.seconds['generation_s']:.1f} s, check {gen.seconds['check_s']:.1f} s"])
+        *(target_line(name, fig) for name, fig in c["targets"].items()),
+        f"generation {gen.seconds['generation_s']:.1f} s, check {gen.seconds['check_s']:.1f} s, "
+        f"measurement {gen.seconds['measure_s']:.1f} s"])
+
+
+def target_line(name: str, fig: dict) -> str:
+    """One target's measured figures, or why they are missing."""
+    if fig.get("text") is None:
+        return f"{name}: not measured ({fig['reason']})"
+    line = f"{name}: flash {fig['flash']:,} B"
+    if fig.get("instructions_worst") is None:
+        return f"{line}; instructions not measured ({fig['reason']})"
+    return (f"{line}, RAM {fig['ram']:,} B, instructions per decision worst "
+            f"{fig['instructions_worst']:,} / mean {fig['instructions_mean']:,.0f} over "
+            f"{fig['points']:,} emulated points")

@@ -25,6 +25,12 @@ CERTIFICATE = "certificate.json"
 LAW_KEYS = ("spec", "task", "law", "format", "state", "box", "actions", "sequences", "table_bytes")
 SIZE_KEYS = ("text", "data", "bss")
 COUNT_KEYS = ("instructions_worst", "instructions_mean")
+#: instructions emulated per target at most when `pzc codegen` measures its law (a
+#: deterministic budget; about 15 s of unicorn per target on the development machine,
+#: docs/performance.md): a law whose decisions are long is measured on a prefix of
+#: :func:`emulation_order`, and its certificate says how many points each target ran
+EMULATION_BUDGET = 40_000_000
+ORDER_SEED = 0
 
 
 def unmeasured(reason: str, keys: Sequence[str] = SIZE_KEYS + COUNT_KEYS) -> dict:
@@ -32,9 +38,29 @@ def unmeasured(reason: str, keys: Sequence[str] = SIZE_KEYS + COUNT_KEYS) -> dic
     return {**{k: None for k in keys}, "reason": reason}
 
 
+def emulation_order(corner: np.ndarray, seed: int = ORDER_SEED) -> np.ndarray:
+    """Indices of the verification points in the order they are emulated: the box
+    corners first (in the check's order), then the others in a seeded random
+    permutation, so any prefix is the corners plus a uniform sample of the rest."""
+    corner = np.asarray(corner, bool)
+    rest = np.flatnonzero(~corner)
+    return np.concatenate([np.flatnonzero(corner), np.random.default_rng(seed).permutation(rest)])
+
+
+def emulated_points(total: int, corners: int, budget: Optional[int]) -> dict:
+    """What the certificate says about the points the targets were emulated on."""
+    order = (f"the {corners:,} box corners of the exactness check first, then its other "
+             f"points in a seeded random order (numpy default_rng({ORDER_SEED}).permutation)")
+    return {"of": total, "order": order, "instruction_budget_per_target": budget,
+            "rule": "each target emulates the points in this order until the instructions "
+                    "emulated reach the budget; its `points` says how many it ran (all "
+                    "when it equals `of`)"}
+
+
 def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.HostLaw,
                    steps: Sequence[int], states: np.ndarray, host_actions: Sequence[int],
-                   progress: Optional[Callable[[int], None]] = None) -> dict:
+                   progress: Optional[Callable[[int], None]] = None,
+                   max_instructions: Optional[int] = None) -> dict:
     """Sizes and instruction counts of the law on one target (null + reason where the
     cross toolchain or the emulator is missing), and ``host_mismatches``: the points
     where the emulated decision differs from the host build's (0 when the figures
@@ -50,7 +76,7 @@ def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.
     if reason:
         return {**out, **unmeasured(reason, COUNT_KEYS + ("ram",))}
     m = emulate.measure(emulate.EmulatedLaw(build, host.header, host.scale), steps, states,
-                        host_actions, progress)
+                        host_actions, progress, max_instructions)
     out.update(m.to_dict(), ram=image.data + image.bss + m.stack_worst)
     if m.mismatches:
         i = m.mismatches[0]
@@ -79,18 +105,19 @@ def tool_versions() -> dict:
 def measure(law_dir: Path, steps: Sequence[int], states: np.ndarray,
             targets: Sequence[str] = tuple(toolchain.TARGETS),
             progress: Optional[Callable[[int], None]] = None,
-            scale: Optional[Sequence[float]] = None) -> dict:
+            scale: Optional[Sequence[float]] = None, max_instructions: Optional[int] = None) -> dict:
     """``targets`` and ``measured_with`` of the certificate: the law of ``law_dir``
     built for the host (its decisions on the points (steps[i], states[i]) are the
-    reference) and for each target; ``progress(n)`` after n emulated points (a
+    reference) and for each target; ``progress(1)`` after each emulated point (a
     progress bar over len(steps) * len(targets)); ``scale`` the q15 state scales
-    (default: the law's pzc_state_scale)."""
+    (default: the law's pzc_state_scale); ``max_instructions`` the emulation budget
+    per target (:func:`pzc.codegen.emulate.measure`; None: every point)."""
     host = toolchain.HostLaw(law_dir, scale)
     try:
         actions = [host.decide(int(k), x)[0] for k, x in zip(steps, states)]
         with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
             figures = {t: target_figures(law_dir, t, Path(build_dir), host, steps, states, actions,
-                                         progress) for t in targets}
+                                         progress, max_instructions) for t in targets}
     finally:
         host.close()
     return {"targets": figures, "measured_with": tool_versions()}
@@ -130,11 +157,13 @@ def _jsonable(value):
 
 def complete(law_dir: Path, law_certificate: Mapping, steps: Sequence[int], states: np.ndarray,
              scale: Optional[Sequence[float]] = None,
-             progress: Optional[Callable[[int], None]] = None) -> dict:
+             progress: Optional[Callable[[int], None]] = None,
+             max_instructions: Optional[int] = None) -> dict:
     """A certificate with the law's part and exactness (as `pzc codegen` writes them)
     and the measured ``targets`` and ``measured_with`` of :func:`measure` on the
     verification points, in place of whatever it had there."""
-    measured = measure(law_dir, steps, states, progress=progress, scale=scale)
+    measured = measure(law_dir, steps, states, progress=progress, scale=scale,
+                       max_instructions=max_instructions)
     kept = {k: v for k, v in law_certificate.items() if k not in ("targets", "measured_with")}
     return {**kept, **measured}
 

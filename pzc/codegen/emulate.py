@@ -160,16 +160,25 @@ class Measurement:
 
 
 def measure(law: EmulatedLaw, steps: Sequence[int], states: np.ndarray,
-            host_actions: Sequence[int], progress: Optional[Callable[[int], None]] = None) -> Measurement:
-    """Emulate every point (k_i, x_i) and compare each returned action with the host
-    build's ``host_actions[i]``; ``progress(1)`` after each point (a progress bar)."""
+            host_actions: Sequence[int], progress: Optional[Callable[[int], None]] = None,
+            max_instructions: Optional[int] = None) -> Measurement:
+    """Emulate the points (k_i, x_i) in order and compare each returned action with the
+    host build's ``host_actions[i]``; ``progress(1)`` after each point (a progress bar).
+    With ``max_instructions`` (a deterministic budget: the counts do not depend on the
+    clock) the points stop at the first whose emulation brings the instructions emulated
+    so far to the budget; ``points`` of the result says how many were emulated."""
     counts, stack, mismatches = np.zeros(len(steps), int), 0, []
+    done = total = 0
     for i, (k, x) in enumerate(zip(steps, states)):
+        if max_instructions is not None and total >= max_instructions:
+            break
         d = law.decide(int(k), x)
         if progress is not None:
             progress(1)
         counts[i], stack = d.instructions, max(stack, d.stack_bytes)
+        done, total = i + 1, total + d.instructions
         if d.action != int(host_actions[i]):
             mismatches.append(i)
-    return Measurement(law.build.target.name, len(steps), int(counts.max(initial=0)),
+    counts = counts[:done]
+    return Measurement(law.build.target.name, done, int(counts.max(initial=0)),
                        float(counts.mean()) if len(counts) else 0.0, stack, tuple(mismatches))

@@ -30,7 +30,7 @@ import ctypes
 import math
 import shutil
 import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,12 @@ class Exactness:
     infeasible_points: int
     cross_checked: int
     cross_agreed: int
+    #: the verification points (steps[i], states[i]) in the order checked, and which of
+    #: them are box corners: the toolchain step (pzc.codegen.certificate) emulates the
+    #: compiled law on them
+    steps: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False, compare=False)
+    states: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False, compare=False)
+    corner: np.ndarray = field(default_factory=lambda: np.zeros(0, bool), repr=False, compare=False)
 
     def to_json(self) -> dict:
         gap = self.worst_energy_gap
@@ -120,9 +126,14 @@ class CLaw:
         return int(a), np.array(plan[: self.law.steps - k], int)
 
 
+def corners_at(box: StateBox, law: Law) -> int:
+    """How many corner points :func:`sample_points` puts first."""
+    return len({k for k, _ in law.tables}) * len(law.voltages) * len(box.corners())
+
+
 def sample_points(box: StateBox, law: Law, total: int, rng) -> list[tuple[int, np.ndarray]]:
-    """(k, x) pairs: every corner of the plant box with every previous level at every step,
-    then random points, ``total`` at least in all."""
+    """(k, x) pairs: every corner of the plant box with every previous level at every step
+    (the first ``corners_at(box, law)`` of them), then random points, ``total`` at least in all."""
     ks = sorted({k for k, _ in law.tables})
     out = []
     for k in ks:
@@ -187,7 +198,13 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
             progress(n, len(pts))
     agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
     return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst, met / feasible if feasible else 1.0,
-                     infeasible, checked, agreed)
+                     infeasible, checked, agreed, *_verification(pts, np.arange(len(pts)) < corners_at(box, law)))
+
+
+def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, states, corner) arrays of the checked points."""
+    return (np.array([k for k, _ in pts], int), np.array([x for _, x in pts], float),
+            np.asarray(corner, bool))
 
 
 def _cross_check(task, box, ref, maps, pts, rng) -> tuple[int, int]:
@@ -228,7 +245,9 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
     claw = CLaw(lib, law, fmt)
     ks = sorted(law.tables)
     per = math.ceil(max(points - len(ks) * 2 ** box.size, 0) / len(ks))
-    pts = [(k, x) for k in ks for x in np.vstack([box.corners(), box.sample(per, rng)])]
+    corners = box.corners()
+    pts = [(k, x) for k in ks for x in np.vstack([corners, box.sample(per, rng)])]
+    corner = np.tile(np.arange(len(corners) + per) < len(corners), len(ks))
     ref, maps = law_affine.reference_tables(task, box, ks)
     best = {}
     for k in ks:
@@ -270,7 +289,8 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
             progress(n, len(pts))
     agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)
     return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst,
-                     met / feasible if feasible else 1.0, infeasible, checked, agreed)
+                     met / feasible if feasible else 1.0, infeasible, checked, agreed,
+                     *_verification(pts, corner))
 
 
 def _cross_check_affine(task, box, pts, optimum, prev, rng, count) -> tuple[int, int]:
