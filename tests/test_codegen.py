@@ -13,10 +13,14 @@ import numpy as np
 import pytest
 
 from pzc import pipeline
-from pzc.codegen import generate
+from pzc.codegen import certificate, emulate, generate, toolchain
 from pzc.codegen.family import at_state, state_box
 from pzc.codegen.law import build_law, first_feasible, reference_tables
 from tests.conftest import EXAMPLES, run_cli
+
+MEASURE_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
+needs_measurement = pytest.mark.skipif(MEASURE_MISSING is not None, reason=MEASURE_MISSING or "")
+TARGETS = ("cortex-m0plus", "cortex-m4")
 
 SPEC = """
 actuator leg {
@@ -133,12 +137,87 @@ def test_generate_builds_and_checks_the_c_law(spec_file, tmp_path, fmt):
     assert [p.name for p in tmp_path.iterdir()] == ["law"]  # no temporary directory left
 
 
-def test_cli_codegen_prints_the_summary(spec_file, tmp_path):
+def test_cli_codegen_prints_the_summary(spec_file, tmp_path, monkeypatch):
+    monkeypatch.setattr(certificate, "EMULATION_BUDGET", 100_000)  # a prefix of the points
     code, out, err = run_cli("codegen", spec_file, "--task", "small", "--out", tmp_path / "o",
                              "--format", "q15", "--law", "open-loop")
     assert code in (0, 1), err
     assert "law of task 'small' (open-loop, q15)" in out
     assert (tmp_path / "o" / "pzc_law.h").read_text().count("typedef int16_t pzc_real;") == 1
+    cert = json.loads((tmp_path / "o" / "certificate.json").read_text())
+    for name in TARGETS:
+        fig = cert["targets"][name]
+        if MEASURE_MISSING:
+            assert f"{name}: not measured ({MEASURE_MISSING})" in out
+            continue
+        assert (f"{name}: flash {fig['flash']:,} B, RAM {fig['ram']:,} B, instructions per decision "
+                f"worst {fig['instructions_worst']:,} / mean {fig['instructions_mean']:,.0f} over "
+                f"{fig['points']:,} emulated points") in out
+        # the budget stops a target at the first point that reaches it
+        n, mean, worst = fig["points"], fig["instructions_mean"], fig["instructions_worst"]
+        assert n < cert["emulated_points"]["of"] and n * mean >= 100_000 > n * mean - worst
+
+
+def box_scale(cert: dict) -> list[float]:
+    return [max(abs(lo), abs(hi)) * 32768 / 32767 for lo, hi in cert["box"].values()]
+
+
+@needs_measurement
+@pytest.mark.parametrize("fmt", ["float32", "q15"])
+def test_generated_certificate_carries_the_measured_targets(spec_file, tmp_path, fmt):
+    gen = generate(spec_file, "small", tmp_path / "law", fmt=fmt, points=1000)
+    cert = json.loads((tmp_path / "law" / "certificate.json").read_text())
+    assert cert == json.loads(json.dumps(gen.certificate))
+    assert list(cert)[-2:] == ["targets", "measured_with"]
+    points = cert["emulated_points"]
+    assert points["of"] == cert["exactness"]["points"] >= 1000
+    assert points["instruction_budget_per_target"] == certificate.EMULATION_BUDGET
+    for name in TARGETS:
+        fig = cert["targets"][name]
+        assert "reason" not in fig
+        assert fig["points"] == points["of"]  # a small law: every point within the budget
+        assert fig["host_mismatches"] == 0  # the emulated decision is the host build's
+        assert fig["flash"] >= fig["object"]["text"] >= cert["table_bytes"]
+        assert fig["instructions_worst"] >= fig["instructions_mean"] > 10
+        assert 0 < fig["stack_bytes_worst"] <= fig["ram"] < 1024
+    assert (cert["targets"]["cortex-m4"]["instructions_worst"]
+            < cert["targets"]["cortex-m0plus"]["instructions_worst"])
+    tools = cert["measured_with"]
+    assert "reason" not in tools and tools["arm-none-eabi-gcc"].startswith("arm-none-eabi-gcc")
+    assert tools["unicorn"] and tools["gcc"]
+    if fmt == "q15":  # the SI scales the state is encoded with (pzc_state_scale holds 1s)
+        assert cert["state_scale"] == pytest.approx(box_scale(cert), rel=1e-12)
+    else:
+        assert "state_scale" not in cert
+
+
+def test_generation_without_the_cross_toolchain_says_why(spec_file, tmp_path, monkeypatch):
+    monkeypatch.setattr(toolchain, "CROSS_PREFIX", "no-such-arm-")  # as if not installed
+    reason = toolchain.cross_missing_reason()
+    gen = generate(spec_file, "small", tmp_path / "law", fmt="float32", points=500)
+    cert = json.loads((tmp_path / "law" / "certificate.json").read_text())
+    assert gen.ok and cert["exactness"]["exact_share"] == 1.0
+    nulls = {k: None for k in ("text", "data", "bss", "instructions_worst", "instructions_mean")}
+    assert cert["targets"] == {name: {**nulls, "reason": reason} for name in TARGETS}
+    tools = cert["measured_with"]
+    assert tools["arm-none-eabi-gcc"] is None and tools["reason"]["arm-none-eabi-gcc"] == reason
+    assert "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi" in reason
+
+
+@pytest.mark.skipif(toolchain.cross_missing_reason() is not None,
+                    reason=toolchain.cross_missing_reason() or "")
+def test_generation_without_the_emulator_keeps_the_sizes(spec_file, tmp_path, monkeypatch):
+    reason = "the Python package unicorn is not installed; install the emulator with pip install 'pzc[embedded]'"
+    monkeypatch.setattr(emulate, "missing_reason", lambda: reason)
+    generate(spec_file, "small", tmp_path / "law", fmt="float32", points=500)
+    cert = json.loads((tmp_path / "law" / "certificate.json").read_text())
+    for name in TARGETS:
+        fig = cert["targets"][name]
+        assert fig["text"] > 0 and fig["flash"] >= cert["table_bytes"]
+        assert fig["instructions_worst"] is None and fig["instructions_mean"] is None
+        assert fig["ram"] is None and fig["reason"] == reason
+    assert cert["measured_with"]["unicorn"] is None
+    assert cert["measured_with"]["reason"]["unicorn"] == reason
 
 
 def test_max_bytes_exceeded_leaves_no_directory(spec_file, tmp_path):

@@ -137,3 +137,18 @@ def test_generated_law_loop_json_under_an_offset(generated, spec_file, offset):
     assert d["no_feasible"] == differ or d["same_sequence"]
     # the exit code says whether the law's loop ends in the box (here as the exact loop's)
     assert code == (0 if d["exact_closed"]["ok"] else 1) and d["ok"] == d["exact_closed"]["ok"]
+
+
+def test_a_q15_law_runs_in_the_loop(laws, spec_file):
+    """certificate.json carries the box's scales (pzc_state_scale is int16, holds 1s), so
+    `pzc simulate --law` encodes the measured state and the q15 law decides the loop."""
+    gen = laws("q15")
+    scale = gen.certificate["state_scale"]
+    assert scale == pytest.approx([max(abs(lo), abs(hi)) * 32768 / 32767
+                                   for lo, hi in gen.certificate["box"].values()], rel=1e-12)
+    code, out, err = run_cli("simulate", str(spec_file), "--task", "small", "--json",
+                             "--law", str(gen.out_dir))
+    assert "Traceback" not in err and code == 0, out + err
+    d = json.loads(out)
+    assert d["same_sequence"] and d["disagreements"] == [] and d["outside_box"] == []
+    assert len(d["steps"]) == STEPS and d["ok"]

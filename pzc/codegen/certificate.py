@@ -26,9 +26,9 @@ LAW_KEYS = ("spec", "task", "law", "format", "state", "box", "actions", "sequenc
 SIZE_KEYS = ("text", "data", "bss")
 COUNT_KEYS = ("instructions_worst", "instructions_mean")
 #: instructions emulated per target at most when `pzc codegen` measures its law (a
-#: deterministic budget; about 15 s of unicorn per target on the development machine,
-#: docs/performance.md): a law whose decisions are long is measured on a prefix of
-#: :func:`emulation_order`, and its certificate says how many points each target ran
+#: deterministic budget that keeps generation within the issue's minute, docs/onboard.md):
+#: a law whose decisions are long is measured on a prefix of :func:`emulation_order`, and
+#: its certificate says how many points each target ran
 EMULATION_BUDGET = 40_000_000
 ORDER_SEED = 0
 
