@@ -36,6 +36,26 @@ class CFiles:
     table_bytes: int
 
 
+
+#: C of both law kinds: a candidate's stored plan, PZC_PLAN_BITS per action
+PLAN_DECODE = """static void pzc_write_plan(int c, int from, int k, int8_t *plan)
+{
+    int j;
+    for (j = 0; j < PZC_STEPS - k; ++j) {
+        int bit = (from + j) * PZC_PLAN_BITS;
+        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+    }
+}
+
+static int pzc_plan_action(int c, int j)
+{
+    int bit = j * PZC_PLAN_BITS;
+    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
+    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+}
+"""
+
 def q15_state_scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Per state: x_phys = x_q15 * scale / 32768, so the box fits int16 (never 0)."""
     s = np.maximum(np.abs(lo), np.abs(hi)) * (32768.0 / 32767.0)
@@ -223,23 +243,7 @@ static int pzc_prev_level(const pzc_real x[PZC_NX])
     return p;
 }}
 
-static void pzc_write_plan(int c, int from, int k, int8_t *plan)
-{{
-    int j;
-    for (j = 0; j < PZC_STEPS - k; ++j) {{
-        int bit = (from + j) * PZC_PLAN_BITS;
-        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
-    }}
-}}
-
-static int pzc_plan_action(int c, int j)
-{{
-    int bit = j * PZC_PLAN_BITS;
-    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
-}}
-
+{PLAN_DECODE}
 /* the first candidate of table (s, p) whose window holds z = M x; -1 for none, and then
    *fallback is the candidate with the least largest weighted violation (-1: none) */
 static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
@@ -412,23 +416,7 @@ const char *const pzc_state_names[PZC_NX] = {{{names}}};
 const pzc_real pzc_state_scale[PZC_NX] = {{{ones}}};
 
 {''.join(parts)}
-static void pzc_write_plan(int c, int from, int k, int8_t *plan)
-{{
-    int j;
-    for (j = 0; j < PZC_STEPS - k; ++j) {{
-        int bit = (from + j) * PZC_PLAN_BITS;
-        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
-    }}
-}}
-
-static int pzc_plan_action(int c, int j)
-{{
-    int bit = j * PZC_PLAN_BITS;
-    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
-}}
-
+{PLAN_DECODE}
 /* the cheapest candidate of step table s feasible at x (-1: none; then *fallback is
    the one with the least largest violation of a final line in units of its tolerance) */
 static int pzc_scan(int s, const pzc_real x[PZC_NX], int *fallback)
