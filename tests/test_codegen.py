@@ -22,7 +22,8 @@ MEASURE_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
 needs_measurement = pytest.mark.skipif(MEASURE_MISSING is not None, reason=MEASURE_MISSING or "")
 TARGETS = ("cortex-m0plus", "cortex-m4")
 
-SPEC = """
+#: the micro on-off plant and circuit of the small laws (test_codegen_onboard.py too)
+PLANT = """
 actuator leg {
     inertia     1.4e-12 kg*m^2
     damping     2.7e-10 N*m*s/rad
@@ -38,7 +39,8 @@ circuit onoff {
     off -> on  charge
     on  -> off drain
 }
-task small {
+"""
+SPEC = PLANT + """task small {
     actuator leg
     circuit  onoff
     sample   0.1 ms

@@ -6,38 +6,19 @@ host build's, its certificate completed with the measured figures, and `pzc simu
 --law` deciding the receding loop as the exact re-solver does."""
 from __future__ import annotations
 
-import importlib
 import json
 
 import numpy as np
 import pytest
 
 from conftest import run_cli
-from pzc.codegen import certificate, emulate, toolchain
+from test_codegen import PLANT
+from pzc.codegen import certificate, emulate, generate, toolchain
 
-codegen = importlib.import_module("pzc.codegen")
-pytestmark = pytest.mark.skipif(not hasattr(codegen, "generate"),
-                                reason="the law generator pzc.codegen.generate is not in this tree")
 CROSS_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
 needs_emulator = pytest.mark.skipif(CROSS_MISSING is not None, reason=CROSS_MISSING or "")
 
-SPEC = """
-actuator leg {
-    inertia     1.4e-12 kg*m^2
-    damping     2.7e-10 N*m*s/rad
-    stiffness   4.4e-6 N*m/rad
-    gain        2.8e-8 N*m/V
-    capacitance 1 nF
-    leakage     3 GOhm
-}
-circuit onoff {
-    supply 20 V
-    level off 0 V
-    level on  20 V
-    off -> on  charge
-    on  -> off drain
-}
-task small {
+SPEC = PLANT + """task small {
     actuator leg
     circuit  onoff
     sample   0.1 ms
@@ -69,7 +50,7 @@ def laws(spec_file, tmp_path_factory):
     def law(fmt: str):
         if fmt not in made:
             out = tmp_path_factory.mktemp(f"law-{fmt}") / "law"
-            made[fmt] = codegen.generate(spec_file, "small", out, fmt=fmt, points=1000)
+            made[fmt] = generate(spec_file, "small", out, fmt=fmt, points=1000)
         return made[fmt]
 
     return law
