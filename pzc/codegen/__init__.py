@@ -87,6 +87,10 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
                                   expected=f"--law {'|'.join(LAWS)}, --format {'|'.join(emit_c.FORMATS)}"))
     spec = spec if hasattr(spec, "tasks") else api.load(spec)
     t = api.pick_task(spec, task)
+    if t.sensing is not None:  # thesis chapter IV: the update law (pzc.codegen.update_check)
+        from pzc.codegen.update_check import generate_update_law
+
+        return generate_update_law(spec, t, out_dir, law, fmt, max_bytes, points, progress)
     switched = api.switched_task(spec, t)
     box = state_box(t, switched)
     exactness.find_gcc()  # before the work: a missing compiler is said at once
