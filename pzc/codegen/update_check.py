@@ -230,13 +230,17 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
     from pzc.codegen import (DEFAULT_MAX_BYTES, _replace_dir, _size_error, certificate, exactness,
                              measured_certificate, toolchain)
     from pzc.codegen.update_c import FORMATS, emit_update
-    from pzc.codegen.update_law import build_update_law
+    from pzc.codegen.update_law import build_update_law, require_update
 
-    if law_kind != "receding" or fmt not in FORMATS:
-        raise PzcError(Diagnostic(Code.ARGUMENT, f"task '{t.name}' is a sensor-scheduling task: its "
-                                  f"law is the chapter-IV update law, in {' or '.join(FORMATS)} "
-                                  f"(not --law {law_kind} --format {fmt})",
-                                  expected=f"--format {'|'.join(FORMATS)} and no --law open-loop"))
+    if law_kind != "receding":
+        raise PzcError(Diagnostic(Code.ARGUMENT, f"task '{t.name}' is a sensor-scheduling task: its law "
+                                  f"is the chapter-IV update law, which has no --law {law_kind}",
+                                  expected="no --law (the update law decides at the update steps)"))
+    if fmt not in FORMATS:
+        raise PzcError(Diagnostic(Code.ARGUMENT, f"the update law of task '{t.name}' is generated in "
+                                  f"{' or '.join(FORMATS)}, not --format {fmt}",
+                                  expected=f"--format {'|'.join(FORMATS)}"))
+    require_update(t)
     exactness.find_gcc()
     t0 = time.perf_counter()
     try:

@@ -139,6 +139,16 @@ def _refuse(code: Code, message: str, span, expected: str, help: str = "") -> Pz
     return kind(Diagnostic(code, message, span, expected=expected, help=help))
 
 
+def require_update(t) -> None:
+    """The law decides at the task's updates: a sensing task with `updates 0` has none
+    (refused at its sensor line, before any solve)."""
+    if t.sensing.updates < 1:
+        raise _refuse(Code.UNSUPPORTED, f"task '{t.name}' has no update (`updates 0`): the on-board "
+                      "law decides at the updates", t.spans.get("sensor", t.span),
+                      "`updates 1` or more (thesis 4.2: b >= 1)",
+                      "remove `updates 0`; the open-loop sequence alone needs no law (`pzc solve`)")
+
+
 def estimate_distribution_at(plant, times, nominal_bits, T_u: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean and covariance of x̂(T_u) when every input before T_u is the nominal one (eq
     4.19 propagated with eq 4.3): the exact distribution at the first update."""
@@ -262,10 +272,7 @@ def build_update_law(found, t, level_task, progress=None) -> UpdateLaw:
 
     span = t.spans.get("sensor", t.span)
     plant = found.plant
-    if not found.update_times:
-        raise _refuse(Code.UNSUPPORTED, f"task '{t.name}' has no update (`updates 0`): the on-board "
-                      "law decides at the updates", span, "`updates 1` or more (thesis 4.2: b >= 1)",
-                      "remove `updates 0`; the open-loop sequence alone needs no law (`pzc solve`)")
+    require_update(t)
     volts = level_task.mode_values()[:, level_task.actuators[0].node]
     on, off = int(np.argmax(volts)), int(np.argmin(volts))
     first, later = found.update_times[0], found.update_times[1:]
