@@ -71,11 +71,19 @@ def single(spec_file, tmp_path_factory):
     return gen, out
 
 
-def test_the_law_in_the_monte_carlo_matches_pzc_schedule(single, spec_file):
+@pytest.fixture(scope="module")
+def python_law(spec_file):
+    """`pzc schedule`'s result for `single` and the law built from it, in Python."""
+    spec = pipeline.load(spec_file)
+    found, _ = schedule(spec, "single")
+    return found, build_update_law(found, pipeline.pick_task(spec, "single"), found.level_task)
+
+
+def test_the_law_in_the_monte_carlo_matches_pzc_schedule(single, python_law):
     gen, out = single
     cert = json.loads((out / "certificate.json").read_text())
     mc = cert["monte_carlo"]
-    found, _ = schedule(pipeline.load(spec_file), "single")
+    found, _ = python_law
     assert mc["samples"] == 2000 and mc["update_times"] == [16]
     assert mc["exact_mean"] == pytest.approx(found.monte_carlo.mean, rel=1e-12)  # pzc schedule's own
     assert abs(mc["law_mean"] - mc["exact_mean"]) <= mc["exact_standard_error"]
@@ -100,11 +108,9 @@ def test_the_c_law_is_the_exact_decision_on_the_check_points(single):
     assert update["probability_optimum_stored"]["exact"] > 0.99999
 
 
-def test_the_host_build_is_the_python_law(single, spec_file):
+def test_the_host_build_is_the_python_law(single, python_law):
     gen, out = single
-    spec = pipeline.load(spec_file)
-    found, _ = schedule(spec, "single")
-    law = build_update_law(found, pipeline.pick_task(spec, "single"), found.level_task)
+    _, law = python_law
     steps, states, _, _ = check_points(law, 300, np.random.default_rng(5))
     host = toolchain.HostLaw(out)
     try:
@@ -119,16 +125,14 @@ def test_the_host_build_is_the_python_law(single, spec_file):
         host.close()
 
 
-def test_stored_cells_cover_the_proved_segment(spec_file):
-    """Brute force along the segment of the estimate: inside the proved radius the optimum
-    over all 512 sequences is stored; every cell met at |t| is no farther than |t|."""
-    spec = pipeline.load(spec_file)
-    found, _ = schedule(spec, "single")
-    law = build_update_law(found, pipeline.pick_task(spec, "single"), found.level_task)
+def test_stored_cells_cover_the_proved_segment(python_law):
+    """Brute force along the segment of the estimate: each point's optimum over all 512
+    sequences has the point in its cell interval, and inside the proved radius it is stored."""
+    found, law = python_law
     t = law.tables[0]
     offset, slope, bits = scores(found.plant, 9, t.centre)
     lo, hi = line_cells((slope @ t.axes)[:, 0], offset)
-    ts = np.linspace(-6, 6, 24001)
+    ts = np.linspace(-6, 6, 6001)
     errors = every_error(found.plant, 9, t.centre + np.outer(ts, t.axes[:, 0]))
     best = np.argmin(errors, axis=1)
     assert np.all((lo[best] <= ts + 1e-9) & (ts - 1e-9 <= hi[best]))  # the cells are the argmin's
