@@ -151,8 +151,9 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
 def _main(law, fmt: str) -> str:
     t = law.tables[0]
     items = ", ".join(_real(v, fmt) for v in t.centre)
-    return f"""/* main.c: runs the law over the steps of one motion with the estimate at the first
-   update step ({t.step}) at its expected value, and prints each step's action. */
+    return f"""/* main.c: runs the law over the steps of one motion, passing the expected estimate
+   at the first update step ({t.step}) at every step (the law reads x only at its update
+   steps), and prints each step's action. */
 #include <stdio.h>
 #include "pzc_law.h"
 

@@ -48,6 +48,7 @@ class UpdateExactness:
     points: int
     region_points: int
     region_exact: int
+    region_within_rounding: int  # gap at most the bound on the C format's rounding of the scores
     distribution_points: int
     distribution_exact: int
     worst_gap: float  # (rad/s)²-like units of the weighted error: e_C - e*
@@ -64,7 +65,8 @@ class UpdateExactness:
     def to_json(self) -> dict:
         return {"points": self.points, "exact_share": self.exact_share,
                 "proved_region": {"points": self.region_points, "exact": self.region_exact,
-                                  "exact_share": self.region_exact / max(self.region_points, 1)},
+                                  "exact_share": self.region_exact / max(self.region_points, 1),
+                                  "within_rounding": self.region_within_rounding},
                 "estimate_distribution": {"points": self.distribution_points,
                                           "exact": self.distribution_exact,
                                           "exact_share": self.distribution_exact / max(self.distribution_points, 1)},
@@ -128,6 +130,8 @@ def check(law, host, points: int, seed: int = 1, progress=None) -> UpdateExactne
     steps, states, corner, region = check_points(law, points, rng)
     plant = law.plant
     exact = np.zeros(len(steps), bool)
+    rounded = np.zeros(len(steps), bool)
+    eps = 2.0 ** -24 if host.header.real == "float" else 2.0 ** -53
     gap = rel = 0.0
     agrees = 0
     for n, t in enumerate(law.tables):
@@ -141,11 +145,15 @@ def check(law, host, points: int, seed: int = 1, progress=None) -> UpdateExactne
         codes = np.array([_code(law.bits(host.decide(t.step, x)[1])) for x in X])
         e_law = errors[np.arange(len(X)), codes]
         exact[at] = e_law <= best + SAME * (1 + best)
+        # the C scores carry at most (n + 3) roundings of magnitude |e(μ)| + |g|·|δ| each
+        mag = np.max(np.abs(t.offset)[None, :] + np.abs(X - t.centre) @ np.abs(t.slope).T, axis=1)
+        rounded[at] = e_law <= best + SAME * (1 + best) + 2 * (X.shape[1] + 3) * eps * mag
         gap = max(gap, float(np.max(e_law - best)))
         rel = max(rel, float(np.max((e_law - best) / np.maximum(best, 1e-300))))
         if progress:
             progress(n + 1, len(law.tables))
-    return UpdateExactness(len(steps), int(region.sum()), int(exact[region].sum()), int((~region).sum()),
+    return UpdateExactness(len(steps), int(region.sum()), int(exact[region].sum()),
+                           int(rounded[region].sum()), int((~region).sum()),
                            int(exact[~region].sum()), gap, rel, agrees, steps, states, corner)
 
 
@@ -286,14 +294,14 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
 
 class GeneratedUpdateLaw(GeneratedLaw):
     """What `pzc codegen` wrote for a sensing task: ok when the C law is exact on every
-    point of the proved regions and its Monte Carlo mean is within one standard error of
-    the exact one."""
+    point of the proved regions (up to its number format's rounding of the scores) and
+    its Monte Carlo mean is within one standard error of the exact one."""
 
     @property
     def ok(self) -> bool:
         c = self.certificate
         region = c["exactness"]["proved_region"]
-        return region["exact"] == region["points"] and c["monte_carlo"]["within_one_standard_error"]
+        return region["within_rounding"] == region["points"] and c["monte_carlo"]["within_one_standard_error"]
 
     def text(self) -> str:
         c, ex, mc = self.certificate, self.certificate["exactness"], self.certificate["monte_carlo"]
@@ -303,8 +311,10 @@ class GeneratedUpdateLaw(GeneratedLaw):
             f"update law of task '{c['task']}' (thesis chapter IV, {c['format']}) in {self.out_dir}: "
             f"{c['sequences']} sequences, {c['table_bytes']:,} bytes of tables ({ups})",
             f"decisions over {ex['points']:,} points: exact on {ex['proved_region']['exact_share']:.2%} "
-            f"of the proved region's and {ex['estimate_distribution']['exact_share']:.2%} of the "
-            f"estimate's draws; worst error gap {ex['worst_error_gap']:.3g}",
+            f"of the proved region's ({ex['proved_region']['within_rounding']:,} of "
+            f"{ex['proved_region']['points']:,} within the format's rounding) and "
+            f"{ex['estimate_distribution']['exact_share']:.2%} of the estimate's draws; worst error "
+            f"gap {ex['worst_error_gap']:.3g}",
             f"Monte Carlo ({mc['samples']:,} samples, seed {mc['seed']}): law {mc['law_mean']:.6g} "
             f"± {mc['law_standard_error']:.3g}, exact {mc['exact_mean']:.6g} ± "
             f"{mc['exact_standard_error']:.3g}: difference {mc['difference']:.3g} "

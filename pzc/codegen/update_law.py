@@ -76,7 +76,7 @@ class UpdateTable:
     candidates: int  # 2^m
     radius: float  # κ*: exact for ||t|| <= radius (inf: every sequence stored, exact everywhere)
     #: P(the estimate's optimum is stored): "exact" (one measurement, Gaussian cell
-    #: measures) or "sampled", and "lower_bound" = chi²_d(radius²)
+    #: measures) or "sampled" (with its "draws"), and "lower_bound" = chi²_d(radius²)
     probability: dict
 
     def __len__(self) -> int:
@@ -302,7 +302,8 @@ def build_update_law(found, t, level_task, progress=None) -> UpdateLaw:
             keep, radius = choose(kappa, cell_p, budget)
             stored_p = float(cell_p[keep].sum())
             bound = float(chi2.cdf(radius ** 2, axes.shape[1])) if np.isfinite(radius) else 1.0
-            prob = {"exact" if exact_p else "sampled": stored_p, "lower_bound": bound}
+            prob = ({"exact": stored_p} if exact_p else {"sampled": stored_p, "draws": PROBABILITY_SAMPLES})
+            prob["lower_bound"] = bound
         else:
             keep, radius, prob = np.arange(len(offset)), np.inf, {"exact": 1.0, "lower_bound": 1.0}
         order = keep[np.argsort(offset[keep], kind="stable")]  # the likeliest optimum first
