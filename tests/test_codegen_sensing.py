@@ -10,12 +10,16 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pzc import pipeline
 from pzc.analysis.sensing.schedule_task import schedule
 from pzc.codegen import certificate, generate, toolchain
 from pzc.codegen.update_check import check_points, every_error
-from pzc.codegen.update_law import SEQUENCE_LIMIT, build_update_law, line_cells, scores
+from pzc.analysis.sensing.cases import section_4_4
+from pzc.codegen.update_law import (SEQUENCE_LIMIT, build_update_law, cell_distances, choose,
+                                    line_cells, scores)
 from tests.conftest import EXAMPLES, run_cli
 
 SOURCE = (EXAMPLES / "sensing.pzs").read_text()
@@ -23,7 +27,7 @@ PLANT = SOURCE[:SOURCE.index("# 4.4.2.1")]
 TASK = """task {name} {{
     actuator leg
     circuit  {circuit}
-    steps    25
+    steps    {steps}
     start    theta 0 rad +- 0.01 rad, omega 0 rad/s +- 10 rad/s
     final    theta 0.1 rad
     final    omega 0 rad/s
@@ -47,8 +51,10 @@ THREE = """circuit three {
     half -> off drain
 }
 """
-SPEC = PLANT + THREE + "".join(TASK.format(name=n, circuit=c, extra=e, samples=s) for n, c, e, s in (
-    ("single", "onoff", "", 2000), ("none", "onoff", "updates 0", 200), ("levels", "three", "", 200)))
+SPEC = PLANT + THREE + "".join(TASK.format(name=n, circuit=c, extra=e, samples=s, steps=k)
+                               for n, c, e, s, k in (
+    ("single", "onoff", "", 2000, 25), ("tiny", "onoff", "", 100, 12),
+    ("none", "onoff", "updates 0", 200, 25), ("levels", "three", "", 200, 25)))
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +145,45 @@ def test_stored_cells_cover_the_proved_segment(python_law):
     stored = {tuple(p) for p in law.bits(t.plans)}
     inside = np.abs(ts) < t.radius
     assert all(tuple(bits[b]) in stored for b in best[inside])
+
+
+def test_the_summary_names_the_figures(single):
+    gen, out = single
+    text = gen.text()
+    assert f"update law of task 'single' (thesis chapter IV, float32) in {out}: 64 sequences" in text
+    assert "step 16: 64 of 512, for every estimate within 4.3" in text
+    mc = gen.certificate["monte_carlo"]
+    assert f"law {mc['law_mean']:.6g} ± {mc['law_standard_error']:.3g}, exact {mc['exact_mean']:.6g}" in text
+    assert "(within one standard error)" in text
+
+
+@settings(max_examples=5, deadline=None)
+@given(st.floats(0.2, 3.0), st.floats(-1.0, 1.0), st.integers(4, 40), st.integers(0, 2 ** 16))
+def test_stored_cells_cover_the_proved_disc(scale, skew, budget, seed):
+    """Brute force on a two-dimensional estimate (the LP path): for any axes and budget,
+    the optimum over all 64 remainders of every point inside the proved radius is stored,
+    and no point lies closer to the mean than its optimum's cell distance."""
+    plant = section_4_4()
+    rng = np.random.default_rng(seed)
+    centre = np.array([0.14, -10.0])
+    axes = np.array([[0.01 * scale, 0.002 * skew], [2.0 * skew, 3.0 * scale]])
+    offset, slope, _ = scores(plant, 6, centre)
+    kappa = cell_distances(offset, slope, axes)
+    keep, radius = choose(kappa, rng.uniform(size=64), budget)
+    assert len(keep) <= budget
+    ts = rng.standard_normal((4000, 2)) * 3
+    best = np.argmin(every_error(plant, 6, centre + ts @ axes.T), axis=1)
+    norm = np.linalg.norm(ts, axis=1)
+    assert np.all(kappa[best] <= norm + 1e-9)
+    assert set(best[norm < radius]) <= set(keep.tolist())
+
+
+def test_tables_over_max_bytes_leave_no_directory(spec_file, tmp_path):
+    code, out, err = run_cli("codegen", spec_file, "--task", "tiny", "--out", tmp_path / "o",
+                             "--max-bytes", "100")
+    assert code == 2 and out == ""
+    assert "error[E-law-size]" in err and "over --max-bytes 100" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_sensing_task_without_an_update_is_refused_at_its_sensor_line(spec_file, tmp_path):

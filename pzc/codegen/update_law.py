@@ -30,16 +30,20 @@ distribution (eq 4.19 with the step-1 inputs: mean A^{T_u} x0 + Σ A^{T_u-1-i} B
 covariance A^d [Cov x(T_l) - P_{T_l/T_l}] A'^d, d = T_u - T_l, the last measurement T_l <=
 T_u). Write x̂ = μ + L t with L L' that covariance (t has rank(L) entries, one per
 independent measurement, so one scalar measurement gives a segment). The cell of sequence
-u (where it is the optimum) is the polytope {t : score_u <= score_v for all v}; its
-distance from the centre, κ_u = min ||t|| over the cell, is one LP per sequence (the exact
-interval for one measurement; for two, a 64-gon norm that never exceeds the Euclidean one;
-beyond, the max norm). Storing every u with κ_u < κ* makes the law exact on the whole
-ellipsoid ||t|| <= κ* (every cell that meets it is stored), which holds the estimate with
-probability at least chi²_d(κ*²). κ* is the largest radius that the sequence budget
-(:data:`SEQUENCE_LIMIT`, 64) allows, capped at :data:`RADIUS` (6 standard deviations, the
-exact range of the interval tables); a table whose 2^m sequences fit is stored whole
-(exact for every x̂). Later updates (their estimate depends on the first update's integer
-choice, so it is not Gaussian) are stored whole, within the budget, or refused.
+u (where it is the optimum) is the polytope {t : score_u <= score_v for all v}. Its
+probability under t ~ N(0, I) is exact for one measurement (the cell is an interval of t:
+Fig 4.9's bars) and estimated from seeded draws otherwise; its distance from the centre,
+κ_u = min ||t|| over the cell, is exact for one measurement and one LP per sequence
+otherwise (a 64-gon norm for two, the max norm beyond: each at most the Euclidean norm, so
+κ_u never overstates the distance). The law stores the most probable cells within
+:data:`RADIUS` (6 standard deviations, the exact range of the interval tables), at most
+:data:`SEQUENCE_LIMIT` (64) sequences in all: Fig 4.11's choice. It is proved exact on the
+ellipsoid ||t|| < κ*, κ* the distance of the nearest cell left out (every cell meeting it
+is stored), which holds the estimate with probability at least chi²_d(κ*²); the
+probability that the optimum is stored is the stored cells' sum. A table whose 2^m
+sequences fit the budget is stored whole (exact for every x̂). Later updates (their
+estimate depends on the first update's integer choice, so it is not Gaussian) are stored
+whole, within the budget, or refused.
 """
 from __future__ import annotations
 
