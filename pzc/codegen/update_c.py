@@ -4,7 +4,7 @@ The same files and interface as the other laws (docs/onboard.md): pzc_law.h, pzc
 (C99, no malloc, no recursion, no libm, ``const`` tables) and an example main.c. The state
 x is the estimate x̂(k) of the actuator's states (SI units). At an update step the law
 forms δ = x - μ and scans the stored sequences of that step for the least score
-e_u(μ) + g_u·δ (n multiply-adds each); it remembers the chosen sequence (one static int)
+e_u(μ) + g_u·δ (n multiply-adds each); it remembers the chosen sequence and its step (two static ints)
 and, at the steps after it, returns that sequence's next action and remainder; before
 the first update it returns the step-1 sequence's. Minimising the estimated error has no
 final box, so every step in 0..N-1 has an action; PZC_NO_FEASIBLE only for k outside.
