@@ -145,6 +145,10 @@ class Code(str, Enum):
     ARGUMENT = ("E-argument", Stage.COMMAND,
                 "a command-line value that cannot be read (an --offset that is not one voltage, an "
                 "--noise of the wrong length)")
+    API_ARGUMENT = ("E-api-argument", Stage.COMMAND,
+                    "a Python API call given an argument it cannot take: a wrong type (e.g. a "
+                    "control.TransferFunction where a spec or a path is expected), or a wrong number of "
+                    "matplotlib Axes for a plot")
     UNSUPPORTED = ("E-unsupported", Stage.COMMAND,
                    "a well-formed task the command or back end does not take (e.g. `pzc lqr` on a "
                    "circuit with modes, `pzc simulate` with `minimize error`)")

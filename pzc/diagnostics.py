@@ -77,6 +77,17 @@ class PzcError(Exception):
         return self.diagnostics[0]
 
 
+#: the span of a Python API call's argument (there is no file to point into)
+API_CALL = Span("<python call>", 0, 0, 0, 0)
+
+
+def wrong_argument(message: str, text: str, expected: str, help: str = "") -> PzcError:
+    """A Python API call given an argument it cannot take (a wrong type, a wrong count):
+    a PzcError whose message says what was expected, raised before pzc works on it."""
+    return PzcError(Diagnostic(Code.API_ARGUMENT, message, API_CALL, text=text, expected=expected,
+                               help=help))
+
+
 class UsageError(Exception):
     """A command line that cannot run (a bad flag value, an output path that cannot be
     written, an unknown back end): printed as ``pzc: error: MESSAGE``, exit 2."""

@@ -8,7 +8,13 @@ lost. The writers (:func:`write_text`, :func:`write_bytes`, :func:`save_figure`,
 file beside the target and rename it into place when complete, so a failure or an
 interrupt mid-write leaves no partial file.
 
-This module imports nothing heavy; matplotlib is imported only to list its formats.
+Figures: every plot function of pzc draws on :func:`panels` (a
+``matplotlib.figure.Figure`` of its own, or the caller's Axes) and returns the Figure,
+saving it only when given a path (:func:`finish_figure`). None goes through pyplot or
+calls ``matplotlib.use``: the process's backend (a notebook's inline one) is left alone,
+and ``savefig`` picks a canvas by the file's format.
+
+This module imports nothing heavy; matplotlib is imported inside the functions that use it.
 """
 from __future__ import annotations
 
@@ -150,6 +156,48 @@ def save_figure(fig, path: PathLike, **savefig_kw) -> Path:
     with atomic_path(target) as tmp:
         fig.savefig(tmp, format=target.suffix.lstrip(".").lower() or None, **savefig_kw)
     return target
+
+
+def new_figure(**figure_kw):
+    """A ``matplotlib.figure.Figure`` not registered with pyplot: drawing and saving it
+    neither selects nor switches the process's backend, and a notebook shows it as the
+    value of a cell."""
+    from matplotlib.figure import Figure
+
+    return Figure(**figure_kw)
+
+
+def panels(ax, count: int, figsize: tuple, what: str, shape: tuple | None = None, **subplots_kw) -> tuple:
+    """(Figure, list of ``count`` Axes) to draw ``what`` on: a new Figure of panels
+    (stacked, or ``shape`` rows x columns) when ``ax`` is None, else the caller's Axes
+    (one, or a sequence of ``count``, like python-control's ``ax=``) and their Figure."""
+    if ax is None:
+        subplots_kw.setdefault("sharex", True)
+        fig = new_figure(figsize=figsize)
+        rows, cols = shape or (count, 1)
+        return fig, list(fig.subplots(rows, cols, squeeze=False, **subplots_kw).ravel())
+    import numpy as np
+    from matplotlib.axes import Axes
+
+    axes = list(np.ravel(np.asarray(ax, dtype=object)))
+    if len(axes) != count or not all(isinstance(a, Axes) for a in axes):
+        from pzc.diagnostics import wrong_argument
+
+        got = ", ".join(type(a).__name__ for a in axes)
+        raise wrong_argument(f"ax= of {what}: expected {count} matplotlib Axes "
+                             f"(one per panel), got {len(axes)} ({got})", repr(ax)[:80],
+                             f"{count} matplotlib Axes, e.g. fig.subplots({count}, 1)")
+    return axes[0].figure, axes
+
+
+def finish_figure(fig, path: PathLike | None = None, own: bool = True, **savefig_kw):
+    """``fig`` laid out (when pzc made it: ``own``) and saved atomically to ``path`` when
+    one is given (:func:`save_figure`); returns the Figure."""
+    if own:
+        fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path, **savefig_kw)
+    return fig
 
 
 def checked_option(path: PathLike, kind: str, option: str) -> Path:

@@ -85,7 +85,7 @@ def test_finish_reports_the_check_as_data_for_both_kinds():
     assert set(level.formulation) == {"transitions", "dynamics", "scaled", "passes"}
     assert circuit.circuit_nodes == ["u", "us"] and circuit.certificate["proved_by"]
     assert set(circuit.formulation) == {"transitions", "products", "scaled", "passes"}
-    assert np.array(circuit.circuit_V)[:, 0].tolist() == circuit.input_V
+    assert np.array_equal(circuit.circuit_V[:, 0], circuit.input_V)
     assert circuit.objective == pytest.approx(16.2386, abs=1e-4)
 
 

@@ -228,13 +228,13 @@ def test_thesis_lower_bound_chain():
 def test_plots_are_written(tmp_path, array):
     from pzc.analysis.power import plots
     dv = np.linspace(0.1, 1.5, 6)
-    files = [
-        plots.plot_iv_pv([solar.curves(array, x, 60) for x in (200, 400)], tmp_path / "f53.png"),
+    files = [tmp_path / "f53.png", tmp_path / "f56.png", tmp_path / "f57.png"]
+    figures = [
+        plots.plot_iv_pv([solar.curves(array, x, 60) for x in (200, 400)], files[0]),
         plots.plot_frequency_vs_half_width(
-            [frequency.frequency_vs_half_width(array, x, dv) for x in (200, 400)],
-            tmp_path / "f56.png"),
-        plots.plot_max_frequency_vs_lux(
-            frequency.max_frequency_vs_lux(array, [200, 300, 400], dv), tmp_path / "f57.png"),
+            [frequency.frequency_vs_half_width(array, x, dv) for x in (200, 400)], files[1]),
+        plots.plot_max_frequency_vs_lux(frequency.max_frequency_vs_lux(array, [200, 300, 400], dv), files[2]),
     ]
+    assert [len(f.axes) for f in figures] == [2, 1, 1]
     for f in files:
         assert f.exists() and f.stat().st_size > 1000

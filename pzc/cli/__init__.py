@@ -18,6 +18,7 @@ __all__ = ["main", "UsageError"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MPLBACKEND", "agg")  # the CLI's own figures: a non-interactive backend
     argv, args = list(sys.argv[1:] if argv is None else argv), None
     words = [a for a in argv if a not in ("--debug", "-v", "--solver-log")]  # accepted anywhere on the line
     try:

@@ -1,46 +1,71 @@
-"""A Result as a figure: signals and inputs against time (thesis Figs 2.4/2.5, 3.11)."""
+"""A Result as a figure: signals and inputs against time (thesis Figs 2.4/2.5, 3.11).
+
+The figure is a ``matplotlib.figure.Figure`` of its own or the caller's Axes
+(:func:`pzc.outputs.panels`): pzc never switches the process's matplotlib backend.
+"""
 from __future__ import annotations
+
+from typing import Optional, Sequence
 
 import numpy as np
 
-from pzc.outputs import save_figure
-from pzc.report.result import Result
+from pzc.outputs import finish_figure, panels
+from pzc.report.result import INPUT_PANEL, Result
 from pzc.report.text import format_si
 
-def plot(result: Result, path: str) -> None:
-    """Signals and input against time, like thesis Figs 2.4/2.5."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    states = np.array(result.states)
-    n = states.shape[1] if states.size else 0
-    t = np.arange(result.steps + 1) * result.sample_s * 1e3
-    fig, axes = plt.subplots(n + 1, 1, figsize=(7, 2.2 * (n + 1)), sharex=True)
-    axes = np.atleast_1d(axes)
-    for i in range(n):
-        ax = axes[i]
-        name, unit = result.signal_names[i], result.signal_units[i]
-        ax.plot(t, states[:, i], "b.-")
-        if name in result.targets:
-            lo, hi = result.targets[name]
-            ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
-            ax.legend(loc="best", fontsize=8)
-        ax.set_ylabel(f"{name} [{unit}]")
-        ax.grid(True, alpha=0.3)
-    u = list(result.input_V) + ([result.input_V[-1]] if result.input_V else [])
-    axes[-1].step(t[: len(u)], u, where="post", color="r", label="actuator")
-    for i, node in enumerate(result.circuit_nodes[1:], start=1):  # storage etc. (Fig 3.11)
-        v = [row[i] for row in result.circuit_V]
-        axes[-1].step(t[: len(v) + 1], v + v[-1:], where="post", label=node)
-    if len(result.circuit_nodes) > 1:
-        axes[-1].legend(loc="best", fontsize=8)
-    axes[-1].set_ylabel("voltage [V]")
+def plot(result: Result, path: Optional[str] = None, *, ax=None,
+         signals: Optional[Sequence[str]] = None):
+    """Signals and input against time, like thesis Figs 2.4/2.5: one panel per signal
+    (``signals``: the names to draw, default all; ``"input"`` is the input panel with
+    the circuit's other nodes), the final boxes shaded. ``ax``: the caller's Axes, one
+    per panel. Saved to ``path`` when given; returns the Figure."""
+    chosen = result.panel_names() if signals is None else list(signals)
+    _check_panels(result, chosen)
+    fig, axes = panels(ax, len(chosen), (7, 2.2 * len(chosen)), "Result.plot")
+    t_ms = result.t * 1e3
+    for axis, name in zip(axes, chosen):
+        if name == INPUT_PANEL:
+            _input_panel(axis, result, t_ms)
+        else:
+            _signal_panel(axis, result, name, t_ms)
     axes[-1].set_xlabel("time [ms]")
-    axes[-1].grid(True, alpha=0.3)
-    fig.suptitle(f"{result.task}: {result.status}, energy "
-                 f"{format_si(result.energy_J or 0.0, 'J')}, {result.charges} charging(s)")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    if ax is None:
+        energy = format_si(result.energy_J or 0.0, "J")
+        fig.suptitle(f"{result.task}: {result.status}, energy {energy}, {result.charges} charging(s)")
+    return finish_figure(fig, path, own=ax is None, dpi=110)
+
+
+def _check_panels(result: Result, chosen: list) -> None:
+    from pzc.diagnostics import wrong_argument
+
+    known = result.panel_names()
+    unknown = [n for n in chosen if n not in known]
+    if unknown or not chosen:
+        raise wrong_argument(f"Result.plot: signals={chosen!r} names no panel of task "
+                             f"{result.task}" + (f" ({', '.join(map(repr, unknown))})" if unknown else ""),
+                             repr(chosen), "some of " + ", ".join(map(repr, known)))
+
+
+def _signal_panel(ax, result: Result, name: str, t_ms: np.ndarray) -> None:
+    unit = result.signal_units[result.signal_names.index(name)]
+    ax.plot(t_ms, result.signals[name], "b.-")
+    if name in result.targets:
+        lo, hi = result.targets[name]
+        ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
+        ax.legend(loc="best", fontsize=8)
+    ax.set_ylabel(f"{name} [{unit}]")
+    ax.grid(True, alpha=0.3)
+
+
+def _input_panel(ax, result: Result, t_ms: np.ndarray) -> None:
+    """The input (and the circuit's other nodes, Fig 3.11), held over each step."""
+    held = lambda v: np.append(v, v[-1:])  # noqa: E731  (the last step's value to t_N)
+    if result.input_V.size:
+        ax.step(t_ms, held(result.input_V), where="post", color="r", label="actuator")
+    for node, v in list(result.node_V.items())[1:]:
+        ax.step(t_ms, held(v), where="post", label=node)
+    if len(result.circuit_nodes) > 1:
+        ax.legend(loc="best", fontsize=8)
+    ax.set_ylabel("voltage [V]")
+    ax.grid(True, alpha=0.3)

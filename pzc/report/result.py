@@ -16,8 +16,22 @@ import numpy as np
 from pzc.ir import Solution, Status
 from pzc.task.switched import Objective, SwitchedTask
 
-@dataclass
+#: the name of the input panel of :meth:`Result.plot` (beside the signal names)
+INPUT_PANEL = "input"
+
+#: the fields held as numpy arrays (lists of numbers in the JSON)
+ARRAY_FIELDS = ("input_V", "states", "circuit_V")
+
+
+@dataclass(eq=False)
 class Result:
+    """One checked answer. The arrays: ``t`` (s, the N+1 sample times from t0 = 0),
+    ``states`` (N+1 x signals, columns ``signal_names``; ``signals`` by name),
+    ``input_V`` (N, the input held over step k), ``circuit_V`` (N x nodes, circuits with
+    continuous state; ``node_V`` by name) and ``sequence`` (the N mode/level names).
+    ``plot()``, ``to_pandas()`` and ``_repr_html_`` show them; ``to_json()`` is the
+    CLI's ``--json`` document."""
+
     task: str
     backend: str
     solver: str
@@ -28,10 +42,10 @@ class Result:
     charges: Optional[int]
     switches: Optional[int]
     sequence: list
-    input_V: list
+    input_V: np.ndarray  # (N,) volts: the actuator's input held over step k
     signal_names: list
     signal_units: list
-    states: list  # N+1 rows of the named signals
+    states: np.ndarray  # (N+1, signals): the named signals at t0..tN
     final: dict
     targets: dict  # signal -> [lo, hi]
     final_inside: dict  # signal -> bool, from the independent check
@@ -50,7 +64,7 @@ class Result:
     notes: list = field(default_factory=list)
     energy_convention: str = "drawn"  # "drawn" C·Vs·Δu | "quadratic" C·Δ(u²), eq 3.12
     circuit_nodes: list = field(default_factory=list)  # mode circuits: node names
-    circuit_V: list = field(default_factory=list)  # mode circuits: N rows of node voltages
+    circuit_V: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))  # mode circuits: (N, nodes) volts
     metrics: dict = field(default_factory=dict)  # e.g. average_power_W, next_step_power_W
     certificate: Optional[dict] = None  # mode circuits: who proved optimality
     bounds: Optional[dict] = None  # mode circuits: interval bounds behind big-M
@@ -63,8 +77,117 @@ class Result:
     # what the solver libraries warned about this answer: [{source, message}] (pzc.solvers.quiet)
     warnings: list = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        self.input_V = _array(self.input_V, None)
+        self.states = _array(self.states, len(self.signal_names))
+        self.circuit_V = _array(self.circuit_V, len(self.circuit_nodes))
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Result) and self.to_dict() == other.to_dict()
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        for name in ARRAY_FIELDS:
+            d[name] = d[name].tolist()
+        return d
+
+    # ------------------------------------------------------------------ arrays
+    @property
+    def t(self) -> np.ndarray:
+        """The sample times in seconds, t0 = 0 to tN = N·Ts (N+1 values)."""
+        return np.arange(self.steps + 1) * self.sample_s
+
+    @property
+    def signals(self) -> dict:
+        """Signal name -> its N+1 values (columns of ``states``; empty without a sequence)."""
+        return {name: self.states[:, i] for i, name in enumerate(self.signal_names)}
+
+    @property
+    def node_V(self) -> dict:
+        """Circuit node name -> its N voltages, held over each step (circuits with
+        continuous state; {} on a level circuit, whose node is ``input_V``)."""
+        return {name: self.circuit_V[:, i] for i, name in enumerate(self.circuit_nodes)}
+
+    def panel_names(self) -> list:
+        """The panels :meth:`plot` can draw: the signals, then ``"input"``."""
+        return list(self.signal_names) + [INPUT_PANEL]
+
+    # ------------------------------------------------------------------ views
+    def plot(self, ax=None, *, signals=None, path=None):
+        """The signals and the input against time (thesis Figs 2.4/2.5) as a matplotlib
+        Figure (:func:`pzc.report.figure.plot`): ``ax`` the Axes to draw in, one per
+        panel; ``signals`` the panels (names, ``"input"``); ``path`` also saves it."""
+        from pzc.report.figure import plot
+
+        return plot(self, path, ax=ax, signals=signals)
+
+    def to_pandas(self):
+        """A DataFrame indexed by ``t_s`` (N+1 rows): the signals, then the step that
+        starts at t (``mode``, ``input_V`` and, on circuits, ``<node>_V``; empty at tN).
+        Needs pandas (the ``pandas`` extra)."""
+        from pzc.util.views import pandas
+
+        pd = pandas()
+        per_step = lambda v: np.append(v, np.nan) if len(v) else np.full(self.steps + 1, np.nan)  # noqa: E731
+        columns = {name: (v if len(v) else np.full(self.steps + 1, np.nan)) for name, v in self.signals.items()}
+        columns["mode"] = list(self.sequence) + [None] if self.sequence else [None] * (self.steps + 1)
+        columns["input_V"] = per_step(self.input_V)
+        for node, v in self.node_V.items():
+            columns[f"{node}_V"] = per_step(v)
+        return pd.DataFrame(columns, index=pd.Index(self.t, name="t_s"))
+
+    def objective_text(self, micro: str = "u") -> str:
+        """The objective with its unit, SI-prefixed where it is joules or volts."""
+        from pzc.report.text import format_si
+
+        if self.objective is None:
+            return "-"
+        if self.objective_unit in ("J", "V"):
+            return format_si(self.objective, self.objective_unit, micro)
+        if self.objective_unit == "switches":
+            return f"{self.objective:g} switches"
+        return f"{self.objective:.6g} {self.objective_unit}"
+
+    def __repr__(self) -> str:
+        from pzc.report.text import format_si
+
+        answer = "" if not self.sequence else (
+            f", {self.objective_name} = {self.objective_text()}, {self.charges} charging(s), "
+            f"{'checked' if self.checked else 'NOT verified'}")
+        return (f"<pzc.Result task {self.task!r}: {self.status}{answer}; {self.steps} steps of "
+                f"{format_si(self.sample_s, 's')}, backend {self.backend}>")
+
+    def _repr_html_(self) -> str:
+        """The notebook's table: status, objective, chargings, final states against their
+        boxes, timings."""
+        from pzc.report.text import format_si
+        from pzc.util.views import html_table, mark
+
+        mu = "\u00b5"
+        verified = "checked by independent simulation" if self.checked else "NOT verified"
+        body = [["status", f"{self.status} ({verified})" if self.sequence else self.status],
+                ["objective", f"{self.objective_name}: {self.objective_text(mu)}"]]
+        if self.sequence:
+            body += [["energy", format_si(self.energy_J, "J", mu)],
+                     ["chargings / switches", f"{self.charges} / {self.switches}"]]
+        body.append(["horizon", f"{self.steps} steps of {format_si(self.sample_s, 's', mu)}"])
+        body.append(["back end", f"{self.backend} ({self.solver})"])
+        if self.message:
+            body.append(["message", self.message])
+        t = self.timings
+        body.append(["time", f"parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s, "
+                             f"solve {t.get('solve_s', 0):.3f} s"])
+        table = html_table(f"pzc result: task {self.task}", body)
+        if not self.final:
+            return table
+        finals = []
+        for name, unit in zip(self.signal_names, self.signal_units):
+            if name in self.final:
+                box = self.targets.get(name)
+                finals.append([name, f"{self.final[name]:.6g} {unit}",
+                               "-" if box is None else f"[{box[0]:.6g}, {box[1]:.6g}]",
+                               mark(self.final_inside.get(name)) if box is not None else "-"])
+        return table + "\n" + html_table("final states", finals, ["signal", "value", "box", "inside"])
 
     def to_json(self, indent: int | None = 2) -> str:
         """Strict JSON (pzc.report.strict_json: no Infinity/NaN, ``null`` with a reason)."""
@@ -76,6 +199,14 @@ class Result:
     def ok(self) -> bool:
         robust_ok = self.robust is None or self.robust["status"] == "robust"
         return self.status in (Status.OPTIMAL.value, Status.FEASIBLE.value) and self.checked and robust_ok
+
+
+def _array(values, columns: Optional[int]) -> np.ndarray:
+    """A float copy of ``values``: 1-D, or rows of ``columns`` (no rows without a sequence)."""
+    a = np.array(values, dtype=float)
+    if columns is None:
+        return a.reshape(-1)
+    return a.reshape(-1, columns) if a.size else np.empty((0, columns))
 
 
 def _status(sol: Solution, check) -> str:
@@ -167,9 +298,9 @@ def build_result(task: SwitchedTask, backend: str, sol: Solution, sequence, chec
         charges=int(checked.charges) if has else None,
         switches=int(checked.switches) if has else None,
         sequence=[task.modes[int(m)].name for m in sequence] if has else [],
-        input_V=[float(v) for v in circuit[:, node0]] if has else [],
+        input_V=circuit[:, node0] if has else [],
         signal_names=names, signal_units=units,
-        states=checked.signals.tolist() if has else [],
+        states=checked.signals if has else [],
         final=checked.final if has else {}, targets=targets,
         final_inside=dict(checked.inside) if has else {},
         checked=bool(has and checked.ok and checked.legal),
@@ -180,7 +311,7 @@ def build_result(task: SwitchedTask, backend: str, sol: Solution, sequence, chec
         message=_message(sol, checked if has else None), diagnosis=diagnosis,
         notes=list(lowering.notes), energy_convention=task.energy_convention,
         circuit_nodes=list(lowering.circuit_nodes),
-        circuit_V=circuit.tolist() if has and lowering.circuit_nodes else [],
+        circuit_V=circuit if has and lowering.circuit_nodes else [],
         metrics=_metrics(task, checked) if has else {},
         certificate=_certificate(sol.info.get("certificate")), bounds=lowering.bounds,
         objective_name=_objective_name(task),

@@ -10,11 +10,12 @@ CONVENTION_TEXT = {"drawn": "drawn from the supply, C·Vs·Δu",
                    "quadratic": "thesis eq 3.12, C·Δ(u²)"}
 
 
-def format_si(value: float, unit: str) -> str:
-    """Engineering notation: 4e-07 J -> '400 nJ'."""
+def format_si(value: float, unit: str, micro: str = "u") -> str:
+    """Engineering notation: 4e-07 J -> '400 nJ' (``micro``: the prefix of 1e-6; the
+    text report writes "u", the notebook tables "µ")."""
     if value == 0 or not np.isfinite(value):
         return f"{value:g} {unit}"
-    prefixes = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, "u"), (1e-3, "m"), (1.0, "")]
+    prefixes = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, micro), (1e-3, "m"), (1.0, "")]
     scale, prefix = 1.0, ""
     for s, p in prefixes:
         if abs(value) >= s:

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from pzc.outputs import save_figure, write_text
+from pzc.outputs import write_text
 from pzc.study.run import is_missing, row_ok
 
 
@@ -38,12 +38,15 @@ _PANELS = (("objective", "objective"), ("energy_J", "energy [J]"), ("power_W", "
 
 
 def write_plot(study, rows: Sequence[dict], path: str) -> None:
-    """Objective, energy and average power against the first varied value; one line
-    per combination of the other varied values. Infeasible points leave gaps."""
-    import matplotlib
+    """:func:`figure` saved to ``path``."""
+    figure(study, rows, path)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def figure(study, rows: Sequence[dict], path=None, *, ax=None):
+    """Objective, energy and average power against the first varied value; one line
+    per combination of the other varied values. Infeasible points leave gaps. ``ax``:
+    the caller's three Axes. Saved to ``path`` when given; returns the Figure."""
+    from pzc.outputs import finish_figure, panels
 
     first, others = study.variations[0], study.variations[1:]
     numeric = first.target.kind != "name"
@@ -52,25 +55,24 @@ def write_plot(study, rows: Sequence[dict], path: str) -> None:
         key = tuple(row[f"{v.path}.given"] for v in others)
         groups.setdefault(key, []).append(row)
     objective_unit = next((r.get("objective_unit") for r in rows if r.get("objective_unit")), "")
-    fig, axes = plt.subplots(len(_PANELS), 1, figsize=(7, 2.4 * len(_PANELS)), sharex=True)
-    for ax, (key, label) in zip(axes, _PANELS):
+    fig, axes = panels(ax, len(_PANELS), (7, 2.4 * len(_PANELS)), "SweepResult.plot")
+    for panel, (key, label) in zip(axes, _PANELS):
         for group, members in groups.items():
             members = sorted(members, key=lambda r: r[first.path]) if numeric else members
             xs = [r[first.path] if numeric else r[f"{first.path}.given"] for r in members]
             ys = [math.nan if is_missing(r.get(key)) or not row_ok(r) else r[key] for r in members]
             name = ", ".join(f"{v.path.split('.', 2)[-1]}={g}" for v, g in zip(others, group))
-            ax.plot(xs, ys, "o-", label=name or None)
-        ax.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
-        ax.grid(True, alpha=0.3)
+            panel.plot(xs, ys, "o-", label=name or None)
+        panel.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
+        panel.grid(True, alpha=0.3)
         if others:
-            ax.legend(fontsize=7, loc="best")
+            panel.legend(fontsize=7, loc="best")
     unit = f" [{first.unit}]" if first.unit else ""
     axes[-1].set_xlabel(first.path + unit)
     solved = sum(row_ok(r) for r in rows)
-    fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    if ax is None:
+        fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
+    return finish_figure(fig, path, own=ax is None, dpi=110)
 
 
 def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, elapsed=None) -> dict:

@@ -223,10 +223,10 @@ def write_plots(p: model.PowerSystem, directory) -> list:
     array, light = solar_array(p), p.light or 200.0
     kw = dict(cs=p.storage, ca=p.load, switching_loss=p.loss)
     widths = np.linspace(0.05, 2.0, 40)
-    return [plots.plot_iv_pv([solar.curves(array, light), solar.curves(array, 2 * light)], out / "fig5_3.png"),
-            plots.plot_frequency_vs_half_width(
-                [frequency.frequency_vs_half_width(array, x, widths, **kw) for x in (light, 2 * light)],
-                out / "fig5_6.png"),
-            plots.plot_max_frequency_vs_lux(
-                frequency.max_frequency_vs_lux(array, np.linspace(100, 800, 8), widths, **kw),
-                out / "fig5_7.png")]
+    paths = [out / "fig5_3.png", out / "fig5_6.png", out / "fig5_7.png"]
+    plots.plot_iv_pv([solar.curves(array, light), solar.curves(array, 2 * light)], paths[0])
+    plots.plot_frequency_vs_half_width(
+        [frequency.frequency_vs_half_width(array, x, widths, **kw) for x in (light, 2 * light)], paths[1])
+    plots.plot_max_frequency_vs_lux(
+        frequency.max_frequency_vs_lux(array, np.linspace(100, 800, 8), widths, **kw), paths[2])
+    return paths

@@ -195,6 +195,11 @@ class RecedingResult:
     objective: str = ""
 
     @property
+    def t(self) -> np.ndarray:
+        """The sample times in seconds, t0 = 0 to tN (N+1 values, the loops' signal rows)."""
+        return np.arange(self.steps + 1) * self.sample_s
+
+    @property
     def fallbacks(self) -> list[int]:
         return [s.step for s in self.solves if s.fallback]
 

@@ -10,7 +10,7 @@ from pzc.analysis.receding.loop import RecedingResult
 from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
-from pzc.outputs import save_figure
+from pzc.outputs import finish_figure, panels
 from pzc.report import format_si
 from pzc.semantic.values import arg_span, parse_values
 from pzc.codes import Code
@@ -97,43 +97,38 @@ def render_text(r: RecedingResult) -> str:
     return "\n".join(out)
 
 
-def plot(r: RecedingResult, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def plot(r: RecedingResult, path: Optional[str] = None, *, ax=None):
+    """Both loops' signals, inputs (and node voltages on a circuit with a state) against
+    time, like thesis Figs 2.10-2.13; ``ax``: the caller's Axes, one per panel. Saved to
+    ``path`` when given; returns the Figure."""
     n = len(r.signal_names)
     nodes = r.node_names  # a circuit with a state: one more panel, its nodes
-    t = np.arange(r.steps + 1) * r.sample_s * 1e3
+    t = r.t * 1e3
     rows = n + 1 + bool(nodes)
-    fig, axes = plt.subplots(rows, 1, figsize=(7, 2.2 * rows), sharex=True)
-    axes = np.atleast_1d(axes)
+    fig, axes = panels(ax, rows, (7, 2.2 * rows), "RecedingResult.plot")
     for i, (name, unit) in enumerate(zip(r.signal_names, r.signal_units)):
-        ax = axes[i]
-        ax.plot(t, r.open.signals[:, i], "r.-", label="open loop")
-        ax.plot(t, r.closed.signals[:, i], "b.-", label="closed loop")
+        ax_i = axes[i]
+        ax_i.plot(t, r.open.signals[:, i], "r.-", label="open loop")
+        ax_i.plot(t, r.closed.signals[:, i], "b.-", label="closed loop")
         if name in r.boxes:
             lo, hi = r.boxes[name]
-            ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
-        ax.set_ylabel(f"{name} [{unit}]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+            ax_i.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
+        ax_i.set_ylabel(f"{name} [{unit}]")
+        ax_i.grid(True, alpha=0.3)
+        ax_i.legend(loc="best", fontsize=8)
     off = r.disturbance.offset_V
     for lp, style in ((r.open, "r"), (r.closed, "b")):
         u = list(lp.input_V + off) + [lp.input_V[-1] + off]
         axes[n].step(t, u, where="post", color=style, label=f"{lp.name} loop input + offset")
     if nodes:
         _plot_nodes(axes[-1], r, t)
-    ax = axes[n]
-    ax.set_ylabel("plant input [V]")
+    axes[n].set_ylabel("plant input [V]")
     axes[-1].set_xlabel("time [ms]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    axes[n].grid(True, alpha=0.3)
+    axes[n].legend(loc="best", fontsize=8)
+    if ax is None:
+        fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
+    return finish_figure(fig, path, own=ax is None, dpi=110)
 
 
 def _plot_nodes(ax, r, t) -> None:

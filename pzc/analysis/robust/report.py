@@ -1,10 +1,12 @@
 """A robust outcome as JSON, as text and as the plot of thesis Fig 2.9."""
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from pzc.analysis.robust.loop import RobustOutcome
-from pzc.outputs import save_figure
+from pzc.outputs import finish_figure, panels
 
 #: random systems drawn in the plot (the Monte Carlo itself uses all its samples)
 PLOT_SYSTEMS = 40
@@ -96,14 +98,10 @@ def robust_text(out: RobustOutcome) -> str:
     return "\n".join(lines)
 
 
-def plot_robust(out: RobustOutcome, path: str) -> None:
+def plot_robust(out: RobustOutcome, path: Optional[str] = None, *, ax=None):
     """Fig 2.9: (a) responses of random systems (grey), the worst cases (red) and the
-    nominal system (black) with the final box; (b) the robust sequence."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    nominal system (black) with the final box; (b) the robust sequence. ``ax``: the
+    caller's two Axes. Saved to ``path`` when given; returns the Figure."""
     fam, inputs = out.family, out.inputs
     if inputs is None:
         raise ValueError("no sequence to plot: the robust design found none")
@@ -111,8 +109,8 @@ def plot_robust(out: RobustOutcome, path: str) -> None:
     row = load.rows[0] if load.rows else None
     sig = row.signal if row is not None else 0
     t = np.arange(fam.N + 1) * fam.Ts * 1e3
-    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
-                                 gridspec_kw={"height_ratios": [3, 1]})
+    own = ax is None
+    fig, (ax, bx) = panels(ax, 2, (7, 6), "plot_robust", gridspec_kw={"height_ratios": [3, 1]})
     rng = np.random.default_rng(out.monte_carlo.seed if out.monte_carlo else 0)
     for theta in fam.box.sample(rng, PLOT_SYSTEMS):
         ax.plot(t, fam.trajectories(theta, inputs)[0][:, sig], color="0.75", lw=0.8)
@@ -128,6 +126,4 @@ def plot_robust(out: RobustOutcome, path: str) -> None:
     bx.step(t, np.append(inputs[0], inputs[0][-1]), where="post", color="tab:blue")
     bx.set_ylabel("input (V)")
     bx.set_xlabel("time (ms)")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    return finish_figure(fig, path, own=own, dpi=120)

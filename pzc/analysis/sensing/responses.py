@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pzc.check import recursion
-from pzc.outputs import save_figure
+from pzc.outputs import finish_figure, panels
 
 from .model import StochasticPlant
 from .onoff import Draws, draws, onoff_closed_loop, open_loop
@@ -41,16 +41,13 @@ def _nominal(plant: StochasticPlant, nominal) -> np.ndarray:
     return recursion(plant, plant.x0, np.asarray(nominal, dtype=float) * plant.u_on)
 
 
-def plot_responses(data: dict, path, Ts: float, names=("theta", "omega"), units=("rad", "rad/s")) -> None:
-    """One panel per state (Fig 4.7: the angle, Fig 4.8: the velocity)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def plot_responses(data: dict, path=None, Ts: float = 1.0, names=("theta", "omega"), units=("rad", "rad/s"),
+                   *, ax=None):
+    """One panel per state (Fig 4.7: the angle, Fig 4.8: the velocity); ``ax``: the
+    caller's Axes, one per state. Saved to ``path`` when given; returns the Figure."""
     states = data["states"]
     n = next(iter(states.values())).shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 3 * n), sharex=True)
+    fig, axes = panels(ax, n, (7, 3 * n), "plot_responses")
     styles = ["-", "--", ":", "-."]
     for (label, xs), style in zip(states.items(), styles):
         t = np.arange(len(xs)) * Ts * 1e3
@@ -64,6 +61,4 @@ def plot_responses(data: dict, path, Ts: float, names=("theta", "omega"), units=
     np.atleast_1d(axes)[0].legend()
     np.atleast_1d(axes)[0].set_title(f"sample {data['sample']}: the worst open loop of the Monte Carlo")
     np.atleast_1d(axes)[-1].set_xlabel("time (ms)")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    return finish_figure(fig, path, own=ax is None, dpi=120)

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from pzc.analysis.sensing_solve import Resolver
-from pzc.outputs import save_figure
 
 from .kalman import predict, schedule_covariances
 from .model import StochasticPlant
@@ -171,23 +170,20 @@ def c_header(table: UpdateTable, task: str, signal: str, unit: str) -> str:
     ])
 
 
-def plot_table(table: UpdateTable, path, title: str = "") -> None:
+def plot_table(table: UpdateTable, path=None, title: str = "", *, ax=None):
     """Figs 4.9-4.11: probability of each stored update and the cumulative probability
-    that the optimal update is stored, against the number stored."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    that the optimal update is stored, against the number stored; ``ax``: the caller's
+    two Axes. Saved to ``path`` when given; returns the Figure."""
+    from pzc.outputs import finish_figure, panels
 
     _, prob = table.by_sequence()
     k = np.arange(1, len(prob) + 1)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    own = ax is None
+    fig, (ax, bx) = panels(ax, 2, (10, 4), "plot_table", shape=(1, 2), sharex=False)
     ax.bar(k, prob, color="tab:blue")
     ax.set(xlabel="update sequence (most likely first)", ylabel="probability",
            title=title or f"measure at {table.measurement_step}, update at {table.update_step}")
     bx.step(k, np.cumsum(prob), where="post", color="tab:red")
     bx.set(xlabel="sequences stored", ylabel="P(optimal update stored)", ylim=(0, 1.02))
     bx.grid(True, alpha=0.3)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    return finish_figure(fig, path, own=own, dpi=120)
