@@ -14,8 +14,22 @@ __version__ = "0.1.0"
 def compile(spec, task=None, backend="auto", solve_options=None, lowering=None, diagnose=True):
     """Compile, solve, re-verify by independent simulation and return the Result
     (:func:`pzc.pipeline.compile`); a task with a ``robust`` line runs the robust design
-    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_task`)."""
+    of thesis Fig 2.8 on top of the pipeline (:func:`pzc.analysis.robust_compile.compile_task`).
+    A wrong-typed argument raises PzcError (E-api-argument) saying what was expected."""
     from pzc.analysis.robust_compile import compile_task
+    from pzc.diagnostics import expect_type
+    from pzc.lower import LoweringOptions
+    from pzc.pipeline import expect_spec, expect_task_name
+    from pzc.solvers import SolveOptions
+
+    expect_spec(spec, "pzc.compile(spec)")
+    expect_task_name(task, "pzc.compile(task=...)")
+    expect_type(backend, str, "pzc.compile(backend=...)", 'a back end name, e.g. "auto" or "highs"')
+    expect_type(solve_options, (SolveOptions, type(None)), "pzc.compile(solve_options=...)",
+                "a pzc.solvers.SolveOptions or None")
+    expect_type(lowering, (LoweringOptions, type(None)), "pzc.compile(lowering=...)",
+                "a pzc.lower.LoweringOptions or None")
+    expect_type(diagnose, bool, "pzc.compile(diagnose=...)", "True or False")
 
     return compile_task(spec, task, backend, solve_options, lowering, diagnose)
 

@@ -88,6 +88,27 @@ def wrong_argument(message: str, text: str, expected: str, help: str = "") -> Pz
                                help=help))
 
 
+def type_name(value: object) -> str:
+    """The type of ``value`` as a user knows it: ``str``, ``control.TransferFunction``."""
+    kind = type(value)
+    package = kind.__module__.split(".")[0]
+    return kind.__qualname__ if package == "builtins" else f"{package}.{kind.__qualname__}"
+
+
+def expect_type(value: object, kinds, what: str, expected: str, help: str = "") -> None:
+    """Refuse an argument of the public API that is not one of ``kinds`` (a type or a
+    tuple; None allowed only when listed) with a PzcError naming what was expected,
+    before pzc works on it (no traceback from inside pzc)."""
+    if not isinstance(value, kinds) or isinstance(value, bool) and bool not in _as_tuple(kinds):
+        shown = repr(value)
+        raise wrong_argument(f"{what}: expected {expected}, got {type_name(value)}", shown[:80] +
+                             ("..." if len(shown) > 80 else ""), expected, help)
+
+
+def _as_tuple(kinds) -> tuple:
+    return kinds if isinstance(kinds, tuple) else (kinds,)
+
+
 class UsageError(Exception):
     """A command line that cannot run (a bad flag value, an output path that cannot be
     written, an unknown back end): printed as ``pzc: error: MESSAGE``, exit 2."""

@@ -25,7 +25,7 @@ import numpy as np
 
 from pzc import certify
 from pzc.codes import Code
-from pzc.diagnostics import Diagnostic, PzcError, Span, span_text, suggest
+from pzc.diagnostics import Diagnostic, PzcError, Span, expect_type, span_text, suggest
 from pzc.ir import Solution, Status
 from pzc.lower import LoweringOptions, NotLinearisable, lower
 from pzc.lower.chain import Lowered
@@ -55,6 +55,21 @@ def pick_task(spec: model.Spec, name: Optional[str]) -> model.Task:
     return spec.tasks[name]
 
 
+def expect_task_name(task, what: str) -> None:
+    """A task argument is a task's name or None (the first task)."""
+    expect_type(task, (str, type(None)), what, "a task name (str) or None for the file's first task")
+
+
+def expect_spec(spec, what: str) -> None:
+    """What pzc.compile takes as its spec: a checked Spec or the path of a .pzs file."""
+    import os
+
+    expect_type(spec, (model.Spec, str, os.PathLike), what,
+                "a checked Spec (pzc.load / pzc.loads) or the path of a .pzs file",
+                "write the actuator, circuit and task in .pzs (docs/language.md) and pass its path "
+                "or pzc.loads(text)")
+
+
 def _whole_file(spec: model.Spec) -> Span:
     """The spec's file without a position (rendered as the file name alone)."""
     return Span(spec.file, 0, 0, 0, 0)
@@ -79,6 +94,9 @@ class Compiled:
 def build(spec: model.Spec, task: Optional[str] = None,
           options: LoweringOptions = LoweringOptions()) -> Compiled:
     """Discretise, build the switched task and lower it to the (scaled) IR."""
+    expect_type(spec, model.Spec, "pzc.build(spec)", "a checked Spec (from pzc.load or pzc.loads)")
+    expect_task_name(task, "pzc.build(task=...)")
+    expect_type(options, LoweringOptions, "pzc.build(options)", "a pzc.lower.LoweringOptions")
     t = pick_task(spec, task)
     t0 = time.perf_counter()
     with one_blas_thread(with_scipy=True):  # small dense work: pzc/util/blas.py
@@ -142,6 +160,9 @@ def solve(compiled: Compiled, backend: str = AUTO,
     from pzc.solvers.quiet import solver_output_captured
     from pzc.util.progress import activity
 
+    expect_type(compiled, Compiled, "pzc.solve(compiled)", "the Compiled of pzc.build(spec, task)")
+    expect_type(backend, str, "pzc.solve(backend)", 'a back end name, e.g. "auto" or "highs"')
+    expect_type(options, SolveOptions, "pzc.solve(options)", "a pzc.solvers.SolveOptions")
     with activity(f"solving {compiled.switched.name} ({backend})"), solver_output_captured() as warned:
         if backend == AUTO:
             sol, sequence = _solve_auto(compiled, options)
@@ -399,6 +420,9 @@ def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[n
            diagnose: bool = True) -> Result:
     """Check the sequence independently and assemble the Result (and a diagnosis). After
     ``backend`` "auto" the Result names the back end that ran (``sol.info["backend"]``)."""
+    expect_type(compiled, Compiled, "pzc.finish(compiled)", "the Compiled of pzc.build(spec, task)")
+    expect_type(backend, str, "pzc.finish(backend)", "the back end name given to pzc.solve")
+    expect_type(sol, Solution, "pzc.finish(solution)", "the Solution of pzc.solve (its first value)")
     task = compiled.switched
     backend = sol.info.get("backend", backend) if backend == AUTO else backend
     checked = None if sequence is None else check(task, sequence, sol.state)

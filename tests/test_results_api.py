@@ -165,3 +165,41 @@ def test_no_module_of_pzc_selects_a_backend():
                  if "matplotlib.use(" in p.read_text(encoding="utf-8")
                  or "import matplotlib.pyplot" in p.read_text(encoding="utf-8")]
     assert offenders == []
+
+
+# ------------------------------------------------------------------ wrong-typed arguments
+class TransferFunction:
+    """Stands in for python-control's (not a dependency): what a user might pass."""
+
+
+TransferFunction.__module__ = "control.xferfcn"
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: pzc.compile(TransferFunction()),
+     "pzc.compile(spec): expected a checked Spec (pzc.load / pzc.loads) or the path of a .pzs file, "
+     "got control.TransferFunction"),
+    (lambda: pzc.loads(object()), "pzc.loads(source): expected the .pzs text as a str, got object"),
+    (lambda: pzc.loads(b"actuator a {}"), "pzc.loads(source): expected the .pzs text as a str, got bytes"),
+    (lambda: pzc.loads("", file=3), "pzc.loads(file=...): expected the name diagnostics give the text, a str, got int"),
+    (lambda: pzc.load(3.5), "pzc.load(path): expected the path of a .pzs file (str or os.PathLike), got float"),
+    (lambda: pzc.compile(EXAMPLES / "brief.pzs", task=1),
+     "pzc.compile(task=...): expected a task name (str) or None for the file's first task, got int"),
+    (lambda: pzc.compile(EXAMPLES / "brief.pzs", backend=None),
+     'pzc.compile(backend=...): expected a back end name, e.g. "auto" or "highs", got NoneType'),
+    (lambda: pzc.compile(EXAMPLES / "brief.pzs", solve_options={"time_limit": 3}),
+     "pzc.compile(solve_options=...): expected a pzc.solvers.SolveOptions or None, got dict"),
+    (lambda: pzc.build("examples/brief.pzs"),
+     "pzc.build(spec): expected a checked Spec (from pzc.load or pzc.loads), got str"),
+    (lambda: pzc.solve(pzc.load(EXAMPLES / "brief.pzs")),
+     "pzc.solve(compiled): expected the Compiled of pzc.build(spec, task), got pzc.Spec"),
+], ids=["compile-tf", "loads-object", "loads-bytes", "loads-file", "load-float", "compile-task",
+        "compile-backend", "compile-options", "build-path", "solve-spec"])
+def test_wrong_typed_arguments_are_pzc_errors(call, message):
+    from pzc.diagnostics import render_all
+
+    with pytest.raises(PzcError) as caught:
+        call()
+    (diag,) = caught.value.diagnostics
+    assert diag.code.value == "E-api-argument" and diag.message == message
+    assert diag.expected and message in render_all(caught.value.diagnostics, {})

@@ -16,13 +16,23 @@ from pzc.semantic.analyser import analyse
 def load(path: str | Path) -> model.Spec:
     """Read and check a .pzs file (``-``: standard input, named ``<stdin>`` in
     diagnostics); raises PzcError with positioned diagnostics."""
+    import os
+
+    from pzc.diagnostics import expect_type
     from pzc.grammar.source import read_spec
 
+    expect_type(path, (str, os.PathLike), "pzc.load(path)", "the path of a .pzs file (str or os.PathLike)",
+                "for .pzs text in a string use pzc.loads(text)")
     return loads(*read_spec(path))
 
 
 def loads(source: str, file: str = "<string>") -> model.Spec:
     """Check .pzs text given as a string."""
+    from pzc.diagnostics import expect_type
+
+    expect_type(source, str, "pzc.loads(source)", "the .pzs text as a str",
+                "to read a file use pzc.load(path); decode bytes first (text.decode('utf-8'))")
+    expect_type(file, str, "pzc.loads(file=...)", "the name diagnostics give the text, a str")
     t0 = time.perf_counter()
     spec = analyse(source, file)
     return replace(spec, parse_s=time.perf_counter() - t0)
