@@ -203,3 +203,95 @@ def test_wrong_typed_arguments_are_pzc_errors(call, message):
     (diag,) = caught.value.diagnostics
     assert diag.code.value == "E-api-argument" and diag.message == message
     assert diag.expected and message in render_all(caught.value.diagnostics, {})
+
+
+# ------------------------------------------------------------------ the other results
+def _checks_views(obj, html_has, repr_has, columns, axes, tmp_path):
+    """The views every result offers: short repr, HTML table, DataFrame, Figure."""
+    text = repr(obj)
+    assert "\n" not in text and len(text) < 240 and repr_has in text
+    html = obj._repr_html_()
+    assert html.startswith("<table>") and all(h in html for h in html_has)
+    if columns is not None and _has_pandas():
+        assert list(obj.to_pandas().columns)[:len(columns)] == columns
+    fig = obj.plot(path=tmp_path / "view.png")
+    assert isinstance(fig, Figure) and len(fig.axes) == axes
+    assert (tmp_path / "view.png").read_bytes()[:4] == b"\x89PNG"
+    mine = Figure().subplots(axes, 1, squeeze=False)[:, 0]
+    assert obj.plot(ax=mine) is mine[0].figure
+    return fig
+
+
+def _has_pandas() -> bool:
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def test_sweep_result_views(svg_backend, tmp_path):
+    from pzc.study import sweep
+
+    study = sweep(EXAMPLES / "table21.pzs", ["task.strict.final.theta.tolerance=0.03rad,0.01rad"], workers=1)
+    _checks_views(study, ["0.03rad", "800.1 nJ", "400 µW", "2/2 points solved"], "2/2 points solved",
+                  ["point", "task.strict.final.theta.tolerance"], 3, tmp_path)
+    assert np.allclose(study.column("energy_J"), [r["energy_J"] for r in study.rows])
+    assert matplotlib.get_backend() == "svg"
+
+
+def test_receding_result_views(svg_backend, tmp_path):
+    from pzc.analysis.receding import Disturbance, run_receding
+
+    r = run_receding(pzc.build(pzc.load(EXAMPLES / "receding.pzs")), Disturbance(offset_V=2.0))
+    assert r.t.shape == (r.steps + 1,) and np.allclose(np.diff(r.t), r.sample_s)
+    _checks_views(r, ["open loop", "closed loop", "offset +2 V"], "closed loop inside",
+                  ["open_y", "open_ydot", "open_mode", "open_input_V", "closed_y"], 3, tmp_path)
+    if _has_pandas():
+        df = r.to_pandas()
+        assert np.array_equal(df["closed_y"].to_numpy(), r.closed.signals[:, 0]) and np.allclose(df.index, r.t)
+
+
+def test_robust_outcome_views(svg_backend, tmp_path):
+    from pzc.analysis.robust_compile import compile_robust
+
+    text = (EXAMPLES / "brief.pzs").read_text()
+    text = text.replace("stiffness   3.2e-6 N*m/rad", "stiffness   3.2e-6 N*m/rad +- 2 %").replace(
+        "    minimize energy             #", "    robust   samples 40\n    minimize energy             #")
+    result, out = compile_robust(pzc.loads(text, "brief_robust.pzs"), "step")
+    assert out.status == "robust" and result.robust["status"] == "robust"
+    _checks_views(out, ["robust after", " nJ", "40/40 inside"], f"robust after {len(out.rounds)} round(s)",
+                  ["systems", "status", "objective", "worst_violation", "added"], 2, tmp_path)
+    if _has_pandas():
+        assert out.to_pandas()["systems"].tolist() == [r.systems for r in out.rounds]
+
+
+def test_schedule_views(svg_backend, tmp_path):
+    """A Schedule of the thesis case 4.4.2.1 from its parts (the Monte Carlo kept small)."""
+    from pzc.analysis.sensing import section_4_4
+    from pzc.analysis.sensing.onoff import onoff_closed_loop, open_loop
+    from pzc.analysis.sensing.reduced import scan
+    from pzc.analysis.sensing.schedule import Schedule
+    from pzc.analysis.sensing_solve import Resolver
+
+    p = section_4_4("check")
+    nominal = Resolver(p.A, p.B, p.u_on, p.W, p.N, p.x_d).solve(p.x0[None, :]).sequences[0]
+    found = scan(p, 1)
+    mc = onoff_closed_loop(p, [16], nominal, 200, rng=2, update_times=[16])
+    schedule = Schedule(p, nominal, found, (16,), (16,), found.value(16), mc,
+                        float(open_loop(p, nominal, 200, rng=2).mean()), 200, 2)
+    _checks_views(schedule, ["measurement times (steps)", "<td>16</td>", "eq 4.12", "200 samples"],
+                  "measure at 16, update at 16", ["T_l1", "objective"], 1, tmp_path)
+    if _has_pandas():
+        assert np.array_equal(schedule.to_pandas()["objective"].to_numpy(), found.objective)
+
+
+def test_power_report_views(svg_backend, tmp_path):
+    import json
+
+    from pzc.analysis.power.from_spec import report
+    from pzc.report.strict_json import dumps
+
+    rep = report(pzc.load(EXAMPLES / "power.pzs").powers["thesis"])
+    assert isinstance(rep, dict) and json.loads(dumps(rep))["storage"]["chargings"] == 27
+    _checks_views(rep, ["chargings", "27"], "27 chargings per window", ["section", "quantity", "value"], 2, tmp_path)

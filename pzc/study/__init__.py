@@ -44,6 +44,37 @@ class SweepResult:
     def solved(self) -> int:
         return sum(row_ok(r) for r in self.rows)
 
+    def column(self, name: str):
+        """One column of the rows as a float array, NaN where a point has no value
+        (e.g. ``column("energy_J")``, ``column("task.strict.horizon")``)."""
+        import numpy as np
+
+        from pzc.study.run import is_missing
+
+        return np.array([np.nan if is_missing(r.get(name)) else float(r[name]) for r in self.rows])
+
+    def to_pandas(self):
+        """The rows as a DataFrame, one row per point (columns as the CSV's). Needs pandas."""
+        from pzc.util.views import pandas
+
+        return pandas().DataFrame(self.rows, columns=output.columns(self.rows))
+
+    def plot(self, ax=None, *, path: Optional[str] = None):
+        """Objective, energy and average power against the first varied value, as a
+        matplotlib Figure (``ax``: the caller's three Axes; ``path``: also saved)."""
+        return output.figure(self.study, self.rows, path, ax=ax)
+
+    def __repr__(self) -> str:
+        return (f"<pzc.study.SweepResult task {self.study.task!r} of {Path(self.study.file).name}: "
+                f"{self.solved}/{len(self.rows)} points solved and verified in {self.elapsed_s:.1f} s>")
+
+    def _repr_html_(self) -> str:
+        from pzc.util.views import html_table
+
+        heads, body = output.table_cells(self.study, self.rows, micro="\u00b5")
+        return html_table(f"sweep of task {self.study.task} ({Path(self.study.file).name}): "
+                          f"{self.solved}/{len(self.rows)} points solved and verified", body, heads)
+
     def write_csv(self, path: str) -> None:
         output.write_csv(self.rows, path)
 

@@ -92,8 +92,9 @@ def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, 
     }
 
 
-def text_table(study, rows: Sequence[dict]) -> str:
-    """A short human-readable table: varied values as given, then the headline numbers."""
+def table_cells(study, rows: Sequence[dict], micro: str = "u") -> tuple[list, list]:
+    """(heads, body rows of strings): the varied values as given, then the headline
+    numbers SI-prefixed (``micro``: the prefix of 1e-6, "u" in the text table)."""
     from pzc.report import format_si
 
     heads = [v.path for v in study.variations] + ["status", "objective", "energy", "power", "charges", "checked"]
@@ -103,12 +104,18 @@ def text_table(study, rows: Sequence[dict]) -> str:
         unit = r.get("objective_unit", "")
         cells = [r[f"{v.path}.given"] for v in study.variations]
         cells += [r.get("status", ""),
-                  "-" if is_missing(obj) else (format_si(obj, "J") if unit == "J" else f"{obj:g} {unit}"),
-                  "-" if is_missing(r.get("energy_J")) else format_si(r["energy_J"], "J"),
-                  "-" if is_missing(r.get("power_W")) else format_si(r["power_W"], "W"),
+                  "-" if is_missing(obj) else (format_si(obj, "J", micro) if unit == "J" else f"{obj:g} {unit}"),
+                  "-" if is_missing(r.get("energy_J")) else format_si(r["energy_J"], "J", micro),
+                  "-" if is_missing(r.get("power_W")) else format_si(r["power_W"], "W", micro),
                   "-" if is_missing(r.get("charges")) else str(r["charges"]),
                   "yes" if r.get("checked") else "no"]
         body.append([str(c) for c in cells])
+    return heads, body
+
+
+def text_table(study, rows: Sequence[dict]) -> str:
+    """A short human-readable table: varied values as given, then the headline numbers."""
+    heads, body = table_cells(study, rows)
     widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(heads)]
     fmt = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
     return "\n".join([fmt(heads)] + [fmt(b) for b in body])

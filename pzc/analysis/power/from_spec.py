@@ -92,7 +92,52 @@ def micro_battery(p: model.PowerSystem) -> bat.MicroBattery:
     return bat.MicroBattery(voltage, capacity, r, name="battery", assumptions=tuple(notes))
 
 
-def report(p: model.PowerSystem) -> dict:
+class PowerReport(dict):
+    """:func:`report`'s document (a dict: the JSON of `pzc power`) with the notebook
+    views: a short ``repr``, ``_repr_html_`` (the storage, solar and battery numbers),
+    ``to_pandas()`` (one row per quantity) and ``plot()`` (Fig 5.3 at the block's light
+    and twice it). ``system`` is the checked power block it was computed from."""
+
+    def __init__(self, document: dict, system: model.PowerSystem):
+        super().__init__(document)
+        self.system = system
+
+    def quantities(self) -> list:
+        """(section, quantity, value) of every number and flag of the report."""
+        return [(section, key, value) for section, part in self.items() if isinstance(part, dict)
+                for key, value in part.items()
+                if isinstance(value, (int, float, bool)) or value is None]
+
+    def to_pandas(self):
+        """The report's numbers as a DataFrame: columns section, quantity, value. Needs pandas."""
+        from pzc.util.views import pandas
+
+        return pandas().DataFrame(self.quantities(), columns=["section", "quantity", "value"])
+
+    def plot(self, ax=None, *, path=None):
+        """Fig 5.3 (the array's I-V and P-V at the block's light and twice it, MPP
+        marked) as a matplotlib Figure; ``ax``: the caller's two Axes; ``path``: also saved."""
+        from . import plots
+
+        array, light = solar_array(self.system), self.system.light or 200.0
+        return plots.plot_iv_pv([solar.curves(array, light), solar.curves(array, 2 * light)], path, ax=ax)
+
+    def __repr__(self) -> str:
+        s = self["storage"]
+        solar_part = self.get("solar")
+        rate = "" if solar_part is None else f", solar {solar_part['frequency_per_s']:.4g} chargings/s"
+        return (f"<pzc PowerReport {self['power']!r}: {s['chargings']} chargings per window "
+                f"{s['window_V'][0]:g}..{s['window_V'][1]:g} V{rate}>")
+
+    def _repr_html_(self) -> str:
+        from pzc.util.views import html_table
+
+        rows = [[section, key, f"{value:.6g}" if isinstance(value, float) else value]
+                for section, key, value in self.quantities()]
+        return html_table(f"power {self['power']}", rows, ["section", "quantity", "value"])
+
+
+def report(p: model.PowerSystem) -> PowerReport:
     """Every computation the block allows, with its inputs and assumptions."""
     v_min, v_max = p.window
     budget = storage.count_chargings(p.storage, p.load, v_max, v_min, p.loss)
@@ -105,7 +150,7 @@ def report(p: model.PowerSystem) -> dict:
         out["solar"] = _solar(p, v_min, v_max)
     if p.battery is not None:
         out["battery"] = _battery(p, budget.chargings_continuous)
-    return out
+    return PowerReport(out, p)
 
 
 def _solar(p: model.PowerSystem, v_min: float, v_max: float) -> dict:

@@ -207,6 +207,56 @@ class RecedingResult:
     def solve_times(self) -> list[float]:
         return [s.solve_s for s in self.solves]
 
+    def to_pandas(self):
+        """A DataFrame indexed by ``t_s`` (N+1 rows), per loop (``open_``, ``closed_``):
+        the signals, the step that starts at t (``mode``, ``input_V``; empty at tN) and
+        on a circuit with a state the node voltages. Needs pandas."""
+        from pzc.util.views import pandas
+
+        pd = pandas()
+        columns = {}
+        for lp in (self.open, self.closed):
+            for i, name in enumerate(self.signal_names):
+                columns[f"{lp.name}_{name}"] = lp.signals[:, i]
+            columns[f"{lp.name}_mode"] = [self.levels[int(m)] for m in lp.levels] + [None]
+            columns[f"{lp.name}_input_V"] = np.append(lp.input_V, np.nan)
+            nodes = self.open_nodes if lp.name == "open" else self.closed_nodes
+            for i, node in enumerate(self.node_names):
+                columns[f"{lp.name}_{node}_V"] = nodes[:, i]
+        return pd.DataFrame(columns, index=pd.Index(self.t, name="t_s"))
+
+    def plot(self, ax=None, *, path: Optional[str] = None):
+        """Both loops against time (thesis Figs 2.10-2.13) as a matplotlib Figure
+        (``ax``: the caller's Axes, one per panel; ``path``: also saved)."""
+        from pzc.analysis.receding.report import plot
+
+        return plot(self, path, ax=ax)
+
+    def __repr__(self) -> str:
+        loops = ", ".join(f"{lp.name} loop {'inside' if lp.ok else 'MISSED'}" for lp in (self.open, self.closed))
+        return (f"<pzc RecedingResult task {self.task!r}: {loops}; offset {self.disturbance.offset_V:+g} V, "
+                f"{self.steps} steps, {len(self.fallbacks)} fallback(s)>")
+
+    def _repr_html_(self) -> str:
+        from pzc.report import format_si
+        from pzc.util.views import html_table, mark
+
+        mu = "\u00b5"
+        d = self.disturbance
+        noise = "" if d.noise_std is None else f", noise std {', '.join(f'{s:.3g}' for s in d.noise_std)}"
+        rows = []
+        for lp in (self.open, self.closed):
+            finals = "; ".join(f"{name} {lp.final[name]:.6g} ({mark(lp.inside[name])})" for name in self.boxes)
+            rows.append([f"{lp.name} loop", format_si(lp.energy_J, "J", mu), lp.charges, lp.switches,
+                         finals, mark(lp.ok)])
+        t = np.array(self.solve_times)
+        caption = (f"receding horizon, task {self.task}: {self.steps} steps of "
+                   f"{format_si(self.sample_s, 's', mu)}, offset {d.offset_V:+g} V{noise}; "
+                   f"{len(t)} re-solves (mean {format_si(float(t.mean()), 's', mu)}), "
+                   f"{len(self.fallbacks)} fallback(s)")
+        return html_table(caption, rows, ["loop", "energy", "chargings", "switches",
+                                          "final (inside the box)", "all inside"])
+
     def loop_notes(self, lp: Loop) -> list[str]:
         """The text report's extra line per loop on a circuit with a state: where the
         circuit ends."""

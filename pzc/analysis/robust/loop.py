@@ -75,6 +75,52 @@ class RobustOutcome:
     note: str = ""
     bracket: Optional[ToleranceBracket] = None  # when infeasible: the diagnosis
 
+    def to_pandas(self):
+        """The rounds of Fig 2.8 as a DataFrame (one row per round: worst-case systems in
+        the problem, status, objective, worst miss / tolerance, systems added). Needs pandas."""
+        from pzc.util.views import pandas
+
+        return pandas().DataFrame(
+            [{"round": i, "systems": r.systems, "status": r.status, "objective": r.objective,
+              "worst_violation": r.worst_violation, "added": len(r.added), "solve_s": r.solve_s}
+             for i, r in enumerate(self.rounds, 1)]).set_index("round")
+
+    def plot(self, ax=None, *, path: Optional[str] = None):
+        """Fig 2.9 (random, worst-case and nominal responses; the sequence) as a
+        matplotlib Figure (``ax``: the caller's two Axes; ``path``: also saved)."""
+        from pzc.analysis.robust.report import plot_robust
+
+        return plot_robust(self, path, ax=ax)
+
+    def __repr__(self) -> str:
+        mc = self.monte_carlo
+        inside = "" if mc is None else f", Monte Carlo {mc.inside}/{mc.samples} inside"
+        return (f"<pzc RobustOutcome: {self.status} after {len(self.rounds)} round(s), "
+                f"{len(self.worst_systems)} worst-case system(s){inside}>")
+
+    def _repr_html_(self) -> str:
+        from pzc.util.views import html_table
+
+        def objective(r: Round) -> str:
+            if r.objective is None:
+                return "-"
+            if self.compiled.task.objective.kind == "energy":
+                from pzc.report import format_si
+
+                return format_si(r.objective, "J", "\u00b5")
+            return f"{r.objective:.6g}"
+
+        rows = [[i, r.systems, r.status, objective(r),
+                 "-" if np.isnan(r.worst_violation) else f"{r.worst_violation:.4f}", len(r.added)]
+                for i, r in enumerate(self.rounds, 1)]
+        mc = self.monte_carlo
+        caption = f"robust design (thesis Fig 2.8): {self.status} after {len(self.rounds)} round(s)"
+        if mc is not None:
+            caption += (f"; Monte Carlo {mc.inside}/{mc.samples} inside ({mc.fraction_inside * 100:.1f} %, "
+                        f"seed {mc.seed}), worst miss {mc.worst_violation:.4f} x tolerance")
+        return html_table(caption, rows, ["round", "systems", "status", "objective",
+                                          "worst miss / tolerance", "added"])
+
 
 @dataclass(frozen=True)
 class ToleranceBracket:

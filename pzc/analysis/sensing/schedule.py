@@ -62,6 +62,52 @@ class Schedule:
         """Table 4.1's brute-force count: one problem per sample and candidate pair."""
         return 1 + self.samples * pairs
 
+    def to_pandas(self):
+        """Step 2's scan as a DataFrame: one row per candidate schedule (the measurement
+        times ``T_l1``.. in steps) with its reduced objective (eq B.4). Needs pandas."""
+        from pzc.util.views import pandas
+
+        times = np.asarray(self.scan.times)
+        columns = {f"T_l{i + 1}": times[:, i] for i in range(times.shape[1])}
+        return pandas().DataFrame({**columns, "objective": np.asarray(self.scan.objective)})
+
+    def plot(self, ax=None, *, path: Optional[str] = None):
+        """The reduced objective against the measurement time (Fig 4.3), or over both
+        times for two measurements (Fig 4.5), as a matplotlib Figure (``pzc schedule
+        --plot``); ``ax``: the caller's Axes; ``path``: also saved."""
+        from .plots import plot_single_measurement, plot_two_measurements
+
+        if len(self.times) > 2:
+            from pzc.diagnostics import wrong_argument
+
+            raise wrong_argument(f"Schedule.plot draws one or two measurement times; this schedule has "
+                                 f"{len(self.times)}", str(self.times), "a schedule of one or two measurements",
+                                 "to_pandas() holds the scan of every schedule")
+        draw = plot_single_measurement if len(self.times) == 1 else plot_two_measurements
+        return draw(self.plant, path, ax=ax)
+
+    def __repr__(self) -> str:
+        mc = self.monte_carlo
+        return (f"<pzc Schedule: measure at {', '.join(map(str, self.times))}, update at "
+                f"{', '.join(map(str, self.update_times)) or 'none'}; expected error {self.expected:.4g}, "
+                f"Monte Carlo {mc.mean:.4g} (open loop {self.open_loop_error:.4g}), assumption "
+                f"{'holds' if self.assumption_holds else 'does NOT hold'}>")
+
+    def _repr_html_(self) -> str:
+        from pzc.util.views import html_table
+
+        mc = self.monte_carlo
+        rows = [["measurement times (steps)", ", ".join(map(str, self.times))],
+                ["update times (steps)", ", ".join(map(str, self.update_times)) or "none"],
+                ["expected error (eq B.4)", f"{self.expected:.4g}"],
+                ["Monte Carlo error", f"{mc.mean:.4g} ± {mc.standard_error:.2g} ({self.samples} samples, "
+                                      f"seed {self.seed})"],
+                ["assumption term (eq 4.12)", f"{mc.assumption_mean:.4g} "
+                                              f"({'holds' if self.assumption_holds else 'does NOT hold'})"],
+                ["open loop, same samples", f"{self.open_loop_error:.4g}"],
+                ["integer problems", self.integer_problems]]
+        return html_table("sensor schedule (thesis 4.3)", rows)
+
 
 def resolver_factory(plant: StochasticPlant, level_task=None, workers: int = 1,
                      scheduler: Optional[str] = None):

@@ -42,6 +42,12 @@ class ScheduleReport:
     def text(self) -> str:
         return "\n".join([text(self.found, self.result)] + ["  " + line for line in self.lines])
 
+    def __repr__(self) -> str:
+        return f"<pzc ScheduleReport task {self.result.task!r}: {self.found!r}>"
+
+    def _repr_html_(self) -> str:
+        return self.found._repr_html_() + "\n" + self.result._repr_html_()
+
 
 def schedule_from_file(path, task: Optional[str] = None, backend: str = AUTO, asked=None) -> ScheduleReport:
     """`pzc schedule`: :func:`schedule` of the spec file's task, then what ``asked``
