@@ -5,6 +5,9 @@ Public API (see docs/api.md):
     compile(spec_or_path, task=None, backend="auto") -> Result (solved and re-verified;
                                "auto": the back end is chosen from the task, pzc.solvers.choose)
     build(spec, task) / solve(compiled, backend) / finish(...) -> the stages of compile
+    Result: numpy arrays with a time vector (t, states, signals, input_V, node_V),
+            plot(ax=None) -> matplotlib Figure, to_pandas(), _repr_html_, to_json()
+A wrong-typed argument raises PzcError (E-api-argument) saying what was expected.
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
 
