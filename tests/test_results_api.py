@@ -295,3 +295,14 @@ def test_power_report_views(svg_backend, tmp_path):
     rep = report(pzc.load(EXAMPLES / "power.pzs").powers["thesis"])
     assert isinstance(rep, dict) and json.loads(dumps(rep))["storage"]["chargings"] == 27
     _checks_views(rep, ["chargings", "27"], "27 chargings per window", ["section", "quantity", "value"], 2, tmp_path)
+
+
+def test_an_infeasible_result_has_empty_arrays_and_still_shows(svg_backend):
+    r = pzc.compile(EXAMPLES / "table21.pzs", "too_short", backend="enumerate", diagnose=False)
+    assert r.status == "infeasible" and r.sequence == []
+    assert r.t.shape == (r.steps + 1,) and r.states.shape == (0, 2) and r.input_V.shape == (0,)
+    assert "infeasible" in repr(r) and "infeasible" in r._repr_html_()
+    assert len(r.plot().axes) == 3
+    if _has_pandas():
+        df = r.to_pandas()
+        assert len(df) == r.steps + 1 and df["theta"].isna().all()

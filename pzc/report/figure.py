@@ -49,7 +49,8 @@ def _check_panels(result: Result, chosen: list) -> None:
 
 def _signal_panel(ax, result: Result, name: str, t_ms: np.ndarray) -> None:
     unit = result.signal_units[result.signal_names.index(name)]
-    ax.plot(t_ms, result.signals[name], "b.-")
+    if result.sequence:  # an infeasible task has no trajectory: the panel shows the box alone
+        ax.plot(t_ms, result.signals[name], "b.-")
     if name in result.targets:
         lo, hi = result.targets[name]
         ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
