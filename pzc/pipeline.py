@@ -70,6 +70,13 @@ def expect_spec(spec, what: str) -> None:
                 "or pzc.loads(text)")
 
 
+def expect_compiled(compiled, what: str) -> None:
+    """A compiled task: a :class:`Compiled`, or anything holding its ``switched`` task
+    and ``lowered`` model (what solve and finish read)."""
+    if not (hasattr(compiled, "switched") and hasattr(compiled, "lowered")):
+        expect_type(compiled, Compiled, what, "the Compiled of pzc.build(spec, task)")
+
+
 def _whole_file(spec: model.Spec) -> Span:
     """The spec's file without a position (rendered as the file name alone)."""
     return Span(spec.file, 0, 0, 0, 0)
@@ -160,7 +167,7 @@ def solve(compiled: Compiled, backend: str = AUTO,
     from pzc.solvers.quiet import solver_output_captured
     from pzc.util.progress import activity
 
-    expect_type(compiled, Compiled, "pzc.solve(compiled)", "the Compiled of pzc.build(spec, task)")
+    expect_compiled(compiled, "pzc.solve(compiled)")
     expect_type(backend, str, "pzc.solve(backend)", 'a back end name, e.g. "auto" or "highs"')
     expect_type(options, SolveOptions, "pzc.solve(options)", "a pzc.solvers.SolveOptions")
     with activity(f"solving {compiled.switched.name} ({backend})"), solver_output_captured() as warned:
@@ -420,7 +427,7 @@ def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[n
            diagnose: bool = True) -> Result:
     """Check the sequence independently and assemble the Result (and a diagnosis). After
     ``backend`` "auto" the Result names the back end that ran (``sol.info["backend"]``)."""
-    expect_type(compiled, Compiled, "pzc.finish(compiled)", "the Compiled of pzc.build(spec, task)")
+    expect_compiled(compiled, "pzc.finish(compiled)")
     expect_type(backend, str, "pzc.finish(backend)", "the back end name given to pzc.solve")
     expect_type(sol, Solution, "pzc.finish(solution)", "the Solution of pzc.solve (its first value)")
     task = compiled.switched
