@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from pzc.outputs import save_figure, write_text
+from pzc.outputs import write_text
 from pzc.study.run import is_missing, row_ok
 
 
@@ -38,12 +38,15 @@ _PANELS = (("objective", "objective"), ("energy_J", "energy [J]"), ("power_W", "
 
 
 def write_plot(study, rows: Sequence[dict], path: str) -> None:
-    """Objective, energy and average power against the first varied value; one line
-    per combination of the other varied values. Infeasible points leave gaps."""
-    import matplotlib
+    """:func:`figure` saved to ``path``."""
+    figure(study, rows, path)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def figure(study, rows: Sequence[dict], path=None, *, ax=None):
+    """Objective, energy and average power against the first varied value; one line
+    per combination of the other varied values. Infeasible points leave gaps. ``ax``:
+    the caller's three Axes. Saved to ``path`` when given; returns the Figure."""
+    from pzc.outputs import finish_figure, panels
 
     first, others = study.variations[0], study.variations[1:]
     numeric = first.target.kind != "name"
@@ -52,25 +55,24 @@ def write_plot(study, rows: Sequence[dict], path: str) -> None:
         key = tuple(row[f"{v.path}.given"] for v in others)
         groups.setdefault(key, []).append(row)
     objective_unit = next((r.get("objective_unit") for r in rows if r.get("objective_unit")), "")
-    fig, axes = plt.subplots(len(_PANELS), 1, figsize=(7, 2.4 * len(_PANELS)), sharex=True)
-    for ax, (key, label) in zip(axes, _PANELS):
+    fig, axes = panels(ax, len(_PANELS), (7, 2.4 * len(_PANELS)), "SweepResult.plot")
+    for panel, (key, label) in zip(axes, _PANELS):
         for group, members in groups.items():
             members = sorted(members, key=lambda r: r[first.path]) if numeric else members
             xs = [r[first.path] if numeric else r[f"{first.path}.given"] for r in members]
             ys = [math.nan if is_missing(r.get(key)) or not row_ok(r) else r[key] for r in members]
             name = ", ".join(f"{v.path.split('.', 2)[-1]}={g}" for v, g in zip(others, group))
-            ax.plot(xs, ys, "o-", label=name or None)
-        ax.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
-        ax.grid(True, alpha=0.3)
+            panel.plot(xs, ys, "o-", label=name or None)
+        panel.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
+        panel.grid(True, alpha=0.3)
         if others:
-            ax.legend(fontsize=7, loc="best")
+            panel.legend(fontsize=7, loc="best")
     unit = f" [{first.unit}]" if first.unit else ""
     axes[-1].set_xlabel(first.path + unit)
     solved = sum(row_ok(r) for r in rows)
-    fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    if ax is None:
+        fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
+    return finish_figure(fig, path, own=ax is None, dpi=110)
 
 
 def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, elapsed=None) -> dict:
@@ -90,8 +92,9 @@ def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, 
     }
 
 
-def text_table(study, rows: Sequence[dict]) -> str:
-    """A short human-readable table: varied values as given, then the headline numbers."""
+def table_cells(study, rows: Sequence[dict], micro: str = "u") -> tuple[list, list]:
+    """(heads, body rows of strings): the varied values as given, then the headline
+    numbers SI-prefixed (``micro``: the prefix of 1e-6, "u" in the text table)."""
     from pzc.report import format_si
 
     heads = [v.path for v in study.variations] + ["status", "objective", "energy", "power", "charges", "checked"]
@@ -101,12 +104,18 @@ def text_table(study, rows: Sequence[dict]) -> str:
         unit = r.get("objective_unit", "")
         cells = [r[f"{v.path}.given"] for v in study.variations]
         cells += [r.get("status", ""),
-                  "-" if is_missing(obj) else (format_si(obj, "J") if unit == "J" else f"{obj:g} {unit}"),
-                  "-" if is_missing(r.get("energy_J")) else format_si(r["energy_J"], "J"),
-                  "-" if is_missing(r.get("power_W")) else format_si(r["power_W"], "W"),
+                  "-" if is_missing(obj) else (format_si(obj, "J", micro) if unit == "J" else f"{obj:g} {unit}"),
+                  "-" if is_missing(r.get("energy_J")) else format_si(r["energy_J"], "J", micro),
+                  "-" if is_missing(r.get("power_W")) else format_si(r["power_W"], "W", micro),
                   "-" if is_missing(r.get("charges")) else str(r["charges"]),
                   "yes" if r.get("checked") else "no"]
         body.append([str(c) for c in cells])
+    return heads, body
+
+
+def text_table(study, rows: Sequence[dict]) -> str:
+    """A short human-readable table: varied values as given, then the headline numbers."""
+    heads, body = table_cells(study, rows)
     widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(heads)]
     fmt = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
     return "\n".join([fmt(heads)] + [fmt(b) for b in body])
