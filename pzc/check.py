@@ -9,10 +9,20 @@ Nothing here reuses the IR, the condensed map, the scaling or a solver's variabl
   floating node (in the maps, see :class:`pzc.task.switched.Mode`) is in it, and it is
   compared with the solver's own state when one is given;
 * every load (the actuators and the loads of robust scenarios) is driven by its node's
-  voltage, held over each sample, and its final state comes from integrating the
-  continuous model (when there is one; else the discrete recursion of the given
-  matrices), so an error in discretisation, lowering, scaling or a back end shows up as
-  a failed check of its final rows.
+  voltage, held over each sample, and its final state is the exact solution of the
+  continuous model dx/dt = Ac x + Bc u in physical units (when there is one; else the
+  discrete recursion of the given matrices), so an error in discretisation, lowering,
+  scaling or a back end shows up as a failed check of its final rows.
+
+The exact solution (``integrator="exact"``, the default) takes each run of a held voltage
+u over its whole duration T = length·Ts at once: x(T) = expm(T·[[Ac, Bc·u], [0, 0]]) [x; 1]
+(the affine system with the input folded into its generator). It uses Ac, Bc, the
+voltages and the durations only: not the sampled A, B, not the per-sample exponential of
+the discretisation (eq 2.3), not the IR. ``integrator="ode"`` integrates the same runs
+numerically with ``scipy.integrate.solve_ivp`` (DOP853, Radau when stiff) instead; the
+slow tests compare both on every example (tests/test_check_integrators.py). The exact
+form is the default because importing scipy.integrate is a fifth of a compile's start-up
+(docs/performance.md, "Start-up").
 """
 from __future__ import annotations
 
@@ -32,7 +42,10 @@ BOX_SLACK = 1e-6
 #: would need more steps than this)
 STIFF_STEPS = 1e5
 
+EXACT = "exact solution of the continuous model, one matrix exponential per held voltage"
 INTEGRATED = "ODE integration of the continuous model"
+#: the check's ways to the final state of a continuous model: ``exact`` (default), ``ode``
+INTEGRATORS = ("exact", "ode")
 RECURSION = "discrete recursion of the given matrices"
 CIRCUIT_RERUN = "circuit re-run from the mode maps"
 
@@ -59,7 +72,7 @@ class Check:
     legal: bool
     ok: bool  # legal and every final line of every load (scenarios too) inside its box
     method: str
-    max_deviation: float  # largest |recursion - integration| final signal over the loads
+    max_deviation: float  # largest |recursion - continuous model| final signal over the loads
     cost: SequenceCost
     state_deviation: Optional[float] = None  # max |solver c - re-run c| in V, when given
     error: Optional[float] = None  # ``minimize error``: sum w (s(N) - target)² of ``final``
@@ -130,24 +143,44 @@ def constant_runs(u: np.ndarray) -> list[tuple[float, int]]:
     return runs
 
 
-def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Final state by integrating dx/dt = Ac x + Bc u (DOP853), one call per run of a
-    held voltage: a switching sequence has few runs, so this stays cheap for long N."""
+def integrate(plant: DiscretePlant, x0: np.ndarray, u: np.ndarray, integrator: str = "exact") -> np.ndarray:
+    """Final state of dx/dt = Ac x + Bc u under the held voltages ``u``, one solution per
+    run of a held voltage (a switching sequence has few runs, so this stays cheap for long
+    N): exactly (``exact``) or by numerical integration (``ode``)."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"unknown integrator {integrator!r}: one of {', '.join(INTEGRATORS)}")
+    held = exact_held_run if integrator == "exact" else ode_held_run
+    x = np.asarray(x0, dtype=float).copy()
+    for uk, length in constant_runs(u):
+        x = held(plant.Ac, plant.Bc, x, uk, length * plant.Ts)
+    return x
+
+
+def exact_held_run(Ac: np.ndarray, Bc: np.ndarray, x: np.ndarray, u: float, span: float) -> np.ndarray:
+    """x(span) of dx/dt = Ac x + Bc u with u constant, from x(0) = x: the state [x; 1] of
+    the homogeneous system with generator [[Ac, Bc·u], [0, 0]] is expm(span·generator)
+    [x; 1]. Scaling and squaring keeps stiff actuators (poles at -2e10 1/s) exact."""
+    import scipy.linalg
+
+    n = Ac.shape[0]
+    generator = np.zeros((n + 1, n + 1))
+    generator[:n, :n], generator[:n, n] = Ac, Bc * u
+    return scipy.linalg.expm(span * generator)[:n] @ np.append(x, 1.0)
+
+
+def ode_held_run(Ac: np.ndarray, Bc: np.ndarray, x: np.ndarray, u: float, span: float) -> np.ndarray:
+    """x(span) of dx/dt = Ac x + Bc u with u constant, by ``solve_ivp`` (DOP853; Radau when
+    the run is stiff)."""
     import scipy.integrate
 
-    Ac, Bc, Ts = plant.Ac, plant.Bc, plant.Ts
-    x = np.asarray(x0, dtype=float).copy()
     fastest = float(np.max(np.abs(np.linalg.eigvals(Ac)))) if Ac.size else 0.0
-    for uk, length in constant_runs(u):
-        span = length * Ts
-        # an explicit method needs ~|lambda|*T steps: a stiff actuator (e.g. a damping pole
-        # at -2e10 1/s) would take billions, so those runs go to the implicit Radau method
-        stiff = fastest * span > STIFF_STEPS
-        method = {"method": "Radau", "jac": Ac} if stiff else {"method": "DOP853"}
-        sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * uk, (0.0, span), x,
-                                        rtol=1e-11, atol=1e-14, **method)
-        x = sol.y[:, -1]
-    return x
+    # an explicit method needs ~|lambda|*T steps: a stiff actuator (e.g. a damping pole
+    # at -2e10 1/s) would take billions, so those runs go to the implicit Radau method
+    stiff = fastest * span > STIFF_STEPS
+    method = {"method": "Radau", "jac": Ac} if stiff else {"method": "DOP853"}
+    sol = scipy.integrate.solve_ivp(lambda t, y: Ac @ y + Bc * u, (0.0, span), x,
+                                    rtol=1e-11, atol=1e-14, **method)
+    return sol.y[:, -1]
 
 
 @dataclass(frozen=True)
@@ -161,11 +194,12 @@ class _LoadRun:
     deviation: float
 
 
-def _run_load(load: Load, u: np.ndarray) -> _LoadRun:
+def _run_load(load: Load, u: np.ndarray, integrator: str) -> _LoadRun:
     xs = recursion(load.plant, load.x0, u)
     S = load.plant.S
     if load.plant.Ac is not None:
-        x_final, method = integrate(load.plant, load.x0, u), INTEGRATED
+        x_final = integrate(load.plant, load.x0, u, integrator)
+        method = EXACT if integrator == "exact" else INTEGRATED
     else:
         x_final, method = xs[-1], RECURSION
     s_final = S @ x_final
@@ -182,14 +216,16 @@ def in_box(row: FinalRow, value: float) -> bool:
     return bool(row.lo - slack <= value <= row.hi + slack)
 
 
-def check(task: SwitchedTask, modes, state: Optional[np.ndarray] = None) -> Check:
+def check(task: SwitchedTask, modes, state: Optional[np.ndarray] = None,
+          integrator: str = "exact") -> Check:
     """Re-verify a mode sequence independently: recount, circuit re-run, every load
     simulated and every final line checked. ``state`` is the solver's own circuit state
-    (N, n_c), when it has one, to report how far it is from the re-run."""
+    (N, n_c), when it has one, to report how far it is from the re-run; ``integrator``
+    one of INTEGRATORS (module docstring)."""
     modes = np.asarray(modes, dtype=int)
     cost = sequence_cost(task, modes)
     circuit = task.run(modes)
-    runs = [_run_load(load, circuit[:, load.node]) for load in task.loads]
+    runs = [_run_load(load, circuit[:, load.node], integrator) for load in task.loads]
     final, inside, scenario_inside, lines = {}, {}, {}, []
     for j, (load, run) in enumerate(zip(task.loads, runs)):
         names = load.plant.signal_names

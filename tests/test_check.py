@@ -1,7 +1,7 @@
 """The independent check (pzc/check.py) on both kinds of switched task: a level circuit
 (Case 1, every A_m = 0, from tests/brute.py) and the seven-mode recovery circuit
 (Case 2, tests/mode_tasks.py). The same properties for both: the recount is the
-graph's, the integrated final state agrees with an independent step-by-step
+graph's, the final state of the continuous model agrees with an independent step-by-step
 simulation, illegal sequences and missed boxes fail, robust scenario loads are checked
 too, and the solver's circuit state is compared with the re-run."""
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 import brute
 import mode_tasks
 import pzc.pipeline as api
-from pzc.check import BOX_SLACK, STIFF_STEPS, check, integrate, objective_value, recursion, sequence_cost
+from pzc.check import BOX_SLACK, EXACT, STIFF_STEPS, check, integrate, objective_value, recursion, sequence_cost
 from pzc.task.plant import FinalRow
 
 KINDS = ["levels", "circuit"]
@@ -75,7 +75,7 @@ def test_recount_and_final_state_agree_with_an_independent_simulation(kind):
         s = stepped_finals(task, seq)[0]
         names = task.loads[0].plant.signal_names
         assert [got.final[n] for n in names] == pytest.approx(list(s), rel=1e-7, abs=1e-9)
-        assert got.method.startswith("ODE integration of the continuous model")
+        assert got.method.startswith(EXACT)
         assert got.method.endswith("circuit re-run from the mode maps") == (kind == "circuit")
         assert got.legal and got.cost.legal and got.max_deviation < 1e-6
         assert got.signals.shape == (task.steps + 1, len(names))
@@ -180,15 +180,18 @@ task t {
 """
 
 
-def test_a_stiff_actuator_is_integrated_implicitly_and_agrees_with_the_recursion(kind):
+def test_a_stiff_actuator_is_solved_exactly_and_agrees_with_the_recursion(kind):
     """Found by fuzzing: a damping of 1e6 in a transfer function puts a pole at -2e10 1/s,
-    and the explicit DOP853 run never finished. The integrated final state must still
-    equal the ZOH recursion's, and the compile's check passes, on both kinds."""
+    and the explicit DOP853 run never finished (the ``ode`` integrator now takes Radau
+    there). Both integrators' final state must equal the ZOH recursion's, and the
+    compile's check passes, on both kinds."""
     spec = api.loads(STIFF.replace("CIRCUIT", kind))
     plant = api.build(spec, "t").switched.loads[0].plant
     assert np.max(np.abs(np.linalg.eigvals(plant.Ac))) * plant.Ts > STIFF_STEPS  # really stiff
     u = np.array([20.0] * 5 + [0.0] * 10 + [20.0] * 5)
     x0 = np.zeros(plant.Ac.shape[0])
-    assert integrate(plant, x0, u) == pytest.approx(recursion(plant, x0, u)[-1], rel=1e-6, abs=1e-15)
+    for integrator in ("exact", "ode"):
+        assert integrate(plant, x0, u, integrator) == pytest.approx(recursion(plant, x0, u)[-1], rel=1e-6,
+                                                                    abs=1e-15), integrator
     result = api.compile(spec, task="t", backend="enumerate")
     assert result.status == "optimal" and result.checked
