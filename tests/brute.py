@@ -135,17 +135,17 @@ def with_scenario(task: SwitchedTask, plant: DiscretePlant, x0, label: str) -> S
 
 def voltages(task: SwitchedTask) -> np.ndarray:
     """(L,) the level voltages, in mode order."""
-    return np.array([task.graph.nodes[n]["voltage"] for n in task.mode_names], float)
+    return np.array([mode.b[0] for mode in task.modes], float)
 
 
 # ---------------------------------------------------------------- independent checks
 
 def simulate(task: SwitchedTask, seq, load: Optional[Load] = None) -> np.ndarray:
     """Final signals S x(N) of ``load`` (default: the actuator) under a level-index
-    sequence, by stepping x <- A x + B u with the graph's level voltages."""
+    sequence, by stepping x <- A x + B u with the modes' level voltages."""
     load = actuator(task) if load is None else load
     p = load.plant
-    volts = [task.graph.nodes[task.mode_names[i]]["voltage"] for i in seq]
+    volts = [task.modes[i].b[0] for i in seq]
     x = np.array(load.x0, dtype=float)
     for u in volts:
         x = p.A @ x + p.B * u
@@ -171,11 +171,11 @@ def sequence_cost(task: SwitchedTask, seq) -> tuple[float, int]:
     prev, cost, charges = task.initial_mode, 0.0, 0
     for i in seq:
         cur = names[i]
-        d = g.edges[prev, cur]
+        d = g[prev][cur]
         if task.objective == "switches":
             cost += d["switch"]
         else:
-            cost += d["energy_J"] + g.nodes[cur]["hold_J"]
+            cost += d["energy_J"] + task.modes[i].hold_J
         charges += d["charges"]
         prev = cur
     return cost, charges
@@ -191,7 +191,7 @@ def is_legal(task: SwitchedTask, seq) -> bool:
     prev = task.initial_mode
     for i in seq:
         cur = task.mode_names[i]
-        if not task.graph.has_edge(prev, cur):
+        if cur not in task.graph[prev]:
             return False
         prev = cur
     return True
@@ -227,7 +227,7 @@ def random_legal_sequence(task: SwitchedTask, rng: np.random.Generator) -> list[
     pos = {n: i for i, n in enumerate(task.mode_names)}
     prev, seq = task.initial_mode, []
     for _ in range(task.steps):
-        succ = sorted(task.graph.successors(prev), key=pos.get)
+        succ = sorted(task.graph[prev], key=pos.get)
         prev = succ[rng.integers(len(succ))]
         seq.append(pos[prev])
     return seq

@@ -55,7 +55,7 @@ def brute_error(task):
     for seq in itertools.product(range(len(task.modes)), repeat=task.steps):
         prev, legal = task.initial_mode, True
         for i in seq:
-            legal = legal and task.graph.has_edge(prev, task.mode_names[i])
+            legal = legal and task.mode_names[i] in task.graph[prev]
             prev = task.mode_names[i]
         if not legal:
             continue

@@ -185,7 +185,7 @@ def test_macro_computed_levels_from_fitted_components():
     i1 = (ca * VS - cs * m * VS) / (ca + cs)
     us1 = i1 + m * VS
     i2 = (ca * i1 + cs * us1 + cs * m * (us1 - i1)) / (ca + cs)
-    volts = {n: d.graph.nodes[n]["voltage"] for n in d.mode_names}
+    volts = {mode.name: float(mode.b[0]) for mode in d.modes}
     assert volts["i1"] == pytest.approx(i1, rel=1e-9) and volts["i1"] == pytest.approx(6.988, abs=5e-4)
     assert volts["i2"] == pytest.approx(i2, rel=1e-9) and volts["i2"] == pytest.approx(15.394, abs=5e-4)
     r = pzc.compile(s, task="computed")

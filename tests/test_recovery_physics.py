@@ -284,7 +284,7 @@ def test_recovery_dynamic_example_equals_the_python_seven_mode_task(name, actuat
         np.testing.assert_allclose(got.A, want.A, rtol=0, atol=1e-15, err_msg=got.name)
         np.testing.assert_allclose(got.b, want.b, rtol=0, atol=1e-15, err_msg=got.name)
         assert got.G.shape[0] == want.G.shape[0] == 0, got.name  # no diode drop: no guard
-    assert set(built.graph.edges) == set(ref.graph.edges)
+    assert {(a, b) for a in built.graph for b in built.graph[a]} == {(a, b) for a in ref.graph for b in ref.graph[a]}
     load, want = built.loads[0], ref.loads[0]
     assert (load.node, load.capacitance, load.leakage) == (want.node, want.capacitance, want.leakage)
     np.testing.assert_allclose(load.plant.A, want.plant.A, rtol=1e-12)

@@ -1,9 +1,10 @@
 """Start-up stays light (issue 13 item 1, issue 16 item 4): which modules a process loads
-for `import pzc`, `pzc check` and `pzc --help`, and the zero-order hold that replaced
-scipy.signal's, on the examples' plants."""
+for `import pzc`, `pzc check`, `pzc --help` and `pzc compile --json`, and the zero-order
+hold that replaced scipy.signal's, on the examples' plants."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -23,6 +24,11 @@ LATER_STAGES = ("pzc.lower", "pzc.certify", "pzc.check", "pzc.report", "pzc.pipe
 REGISTRY = ("pzc.solvers", "pzc.task")
 #: `pzc --help` and `pzc explain` need no unit registry either
 NOT_FOR_HELP = HEAVY + LATER_STAGES + ("pint", "pzc.semantic")
+#: a compile of a level task solves, checks and reports without these: the check solves
+#: the continuous model exactly (no scipy.integrate, pzc/check.py), the mode graph is
+#: plain adjacency (no networkx, pzc/task/switched.py), no study or other back end
+NOT_FOR_COMPILE = ("scipy.signal", "scipy.stats", "scipy.integrate", "scipy.optimize", "networkx",
+                   "dask", "distributed", "pyomo", "cvxpy", "osqp", "matplotlib", "pzc.study")
 
 #: Each probe is one fresh interpreter that runs its cases from the lightest to the
 #: heaviest and lists the modules loaded after each: a list holds what every case so far
@@ -50,6 +56,7 @@ def run(*argv):
 
 out = {"pzc explain": run("explain", "E-unit"), "pzc --help": run("--help")}
 out["pzc check"] = run("check", sys.argv[1])
+out["pzc compile --json"] = run("compile", "--json", sys.argv[1])
 print(json.dumps(out))
 """
 
@@ -84,6 +91,23 @@ def test_dask_is_hidden_only_while_pint_loads(modules):
 
 def test_pzc_check_loads_no_solver_signal_processing_or_study(modules):
     assert loaded(modules["pzc check"], HEAVY + LATER_STAGES) == []
+
+
+def test_pzc_compile_loads_no_integrator_graph_library_or_other_back_end(modules):
+    assert "pzc.check" in modules["pzc compile --json"]  # the probe really checked a sequence
+    assert loaded(modules["pzc compile --json"], NOT_FOR_COMPILE) == []
+
+
+def test_a_spec_is_checked_when_pint_cannot_make_its_definitions_cache(tmp_path):
+    """pint's cache folder lives under XDG_CACHE_HOME; a path that cannot be a folder (a
+    read-only or odd home) makes pint's cached registry fail, and the units are then
+    parsed without the cache: the spec still checks."""
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    env = {**os.environ, "XDG_CACHE_HOME": str(blocker / "cache")}
+    run = subprocess.run([sys.executable, "-m", "pzc", "check", str(EXAMPLES / "brief.pzs")],
+                         capture_output=True, text=True, cwd=ROOT, env=env)
+    assert (run.returncode, run.stderr) == (0, "")
 
 
 def test_help_and_explain_load_no_unit_registry(modules):

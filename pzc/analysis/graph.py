@@ -21,7 +21,11 @@ def spec_dot(spec, circuit: Optional[str] = None, task: Optional[str] = None) ->
         task = next((t.name for t in spec.tasks.values() if t.circuit == circuit), None)
     if (task or not circuit) and spec.tasks:
         compiled = api.build(spec, api.pick_task(spec, task).name)
-        return to_dot(compiled.switched.graph) if is_level_task(compiled.switched) else to_dot_modes(compiled.switched)
+        if not is_level_task(compiled.switched):
+            return to_dot_modes(compiled.switched)
+        t = compiled.task
+        return to_dot(build_automaton(spec.circuits[t.circuit], spec.actuators[t.actuator].electrical,
+                                      t.sample, t.energy))
     name = circuit or next(iter(spec.circuits), None)
     if name not in spec.circuits:
         raise PzcError(Diagnostic(Code.UNKNOWN_NAME, f"no circuit named '{name}'", text=str(name),

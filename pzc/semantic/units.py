@@ -38,8 +38,21 @@ def _import_pint():
     return pint
 
 
+def _registry():
+    """pint's registry from its definitions cache (pint's own ``cache_folder=":auto:"``,
+    the user cache folder ``platformdirs`` names, e.g. ~/.cache/pint, keyed by a hash of
+    the definitions): the definitions are parsed once per machine and pint version,
+    ~0.24 s CPU a process otherwise (docs/performance.md). When the cache cannot be used
+    (a cache folder that cannot be made or written, a read-only home, a cache file
+    another process is still writing) the definitions are parsed as without it."""
+    try:
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except Exception:  # the cache is only a speed-up: any failure of it means parsing
+        return pint.UnitRegistry()
+
+
 pint = _import_pint()
-ureg = pint.UnitRegistry(cache_folder=":auto:")  # definitions parsed once per machine
+ureg = _registry()
 # The capitalised spelling engineers write (pint only knows 'ohm'); prefixes apply:
 # kOhm, MOhm, GOhm.
 ureg.define("Ohm = ohm")

@@ -1,4 +1,6 @@
-"""Circuit -> switch automaton as a networkx DiGraph, with the energy of every edge.
+"""Circuit -> switch automaton, with the energy of every edge: as plain adjacency
+(:func:`level_automaton`, what a compile uses) or as a networkx DiGraph
+(:func:`build_automaton`, for drawing and inspection).
 
 Energy conventions (documented in docs/energy.md):
 
@@ -18,10 +20,13 @@ supply really delivers; pzc counts the externally powered chargings (0 -> on).
 """
 from __future__ import annotations
 
-import networkx as nx
+from typing import TYPE_CHECKING
 
 from pzc.semantic import model
 from pzc.physics.recovery import RecoveryLoop
+
+if TYPE_CHECKING:  # networkx is imported only to build the drawable graph
+    import networkx as nx
 
 
 def charge_energy(capacitance: float, supply: float, v_from: float, v_to: float,
@@ -67,26 +72,41 @@ def hold_energy(voltage: float, leakage: float | None, Ts: float) -> float:
     return 0.0 if not leakage else voltage**2 / leakage * Ts
 
 
-def build_automaton(circuit: model.Circuit, electrical: model.Electrical, Ts: float,
-                    convention: str = "drawn") -> nx.DiGraph:
-    """Levels as nodes, switch actions as edges, holds as self-loops, costs attached.
+def level_automaton(circuit: model.Circuit, electrical: model.Electrical, Ts: float,
+                    convention: str = "drawn") -> tuple[dict, dict]:
+    """(levels, edges): per level its attributes ``voltage``, ``storage_V`` and ``hold_J``;
+    ``edges[a][b]`` the attributes of the switch action a -> b (``kind``, ``energy_J``,
+    ``charges``, ``switch``), holds as self-loops, every level a key of ``edges``.
 
     Transfer and return edges (thesis Fig 3.3) move charge through the recovery loop
     and draw nothing from the supply; the storage voltage each level implies is kept
-    as the node attribute ``storage_V``."""
+    as ``storage_V``."""
     C = electrical.capacitance or 0.0
     volts = level_voltages(circuit, C)
-    g = nx.DiGraph(name=circuit.name, initial=circuit.initial, supply=circuit.supply,
-                   energy_convention=convention)
+    levels, edges = {}, {}
     for lv in circuit.levels:
         v, s = volts[lv.name]
-        g.add_node(lv.name, voltage=v, storage_V=s, hold_J=hold_energy(v, electrical.leakage, Ts))
-        g.add_edge(lv.name, lv.name, kind="hold", energy_J=0.0, charges=0, switch=0)
+        levels[lv.name] = {"voltage": v, "storage_V": s, "hold_J": hold_energy(v, electrical.leakage, Ts)}
+        edges[lv.name] = {lv.name: {"kind": "hold", "energy_J": 0.0, "charges": 0, "switch": 0}}
     for e in circuit.edges:
         v_from, v_to = volts[e.source][0], volts[e.target][0]
         energy = charge_energy(C, circuit.supply, v_from, v_to, convention) if e.kind == "charge" else 0.0
-        g.add_edge(e.source, e.target, kind=e.kind, energy_J=energy,
-                   charges=int(e.kind == "charge"), switch=1)
+        edges[e.source][e.target] = {"kind": e.kind, "energy_J": energy,
+                                     "charges": int(e.kind == "charge"), "switch": 1}
+    return levels, edges
+
+
+def build_automaton(circuit: model.Circuit, electrical: model.Electrical, Ts: float,
+                    convention: str = "drawn") -> nx.DiGraph:
+    """:func:`level_automaton` as a networkx DiGraph: levels as nodes with their
+    attributes, switch actions as edges, holds as self-loops, costs attached."""
+    import networkx as nx
+
+    levels, edges = level_automaton(circuit, electrical, Ts, convention)
+    g = nx.DiGraph(name=circuit.name, initial=circuit.initial, supply=circuit.supply,
+                   energy_convention=convention)
+    g.add_nodes_from(levels.items())
+    g.add_edges_from((a, b, d) for a, succ in edges.items() for b, d in succ.items())
     return g
 
 

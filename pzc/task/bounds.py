@@ -2,7 +2,7 @@
 
 The big-M linearisation of a product w_m(k)·c_i(k-1) (thesis eq 3.19) needs
 m <= c_i(k-1) <= M. The thesis takes M = Vmax and m = Vmin; here both come from
-reachability over the networkx mode graph and the horizon, which is never looser and is
+reachability over the mode graph and the horizon, which is never looser and is
 tighter at early steps, for nodes the graph only fills slowly (the storage voltage is 0
 until a recovery mode has run) and, under a charge limit, for everything charged once.
 

@@ -45,7 +45,7 @@ def to_dot_modes(task: SwitchedTask) -> str:
         lines.append(f'  "{mode.name}" [shape={shape}, label="{mode.name} ({mode.kind})\\n'
                      f'{map_text(task, m)}"];')
     kinds = {mode.name: mode.kind for mode in task.modes}
-    for a, b in task.graph.edges():  # a hold (and staying in a hold mode) is black
+    for a, b in ((a, b) for a in task.graph for b in task.graph[a]):  # a hold (and staying in a hold mode) is black
         colour = EDGE_COLOURS.get(kinds[b], "gray40")
         lines.append(f'  "{a}" -> "{b}" [color="{colour}"];')
     lines.append("}")

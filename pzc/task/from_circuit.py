@@ -11,7 +11,6 @@ connected (:func:`leakage_effects`, docs/energy.md "Case 2").
 """
 from __future__ import annotations
 
-import networkx as nx
 import numpy as np
 
 from pzc.semantic import affine
@@ -149,15 +148,12 @@ def ideal_map(circuit: model.ModeCircuit, mode: model.ModeDef, caps: np.ndarray)
     return A, b, G, h, tuple(supplied)
 
 
-def mode_graph(circuit: model.ModeCircuit) -> nx.DiGraph:
+def mode_graph(circuit: model.ModeCircuit) -> dict:
+    """graph[a][b] = {} for every mode b that may follow mode a (all modes when the
+    circuit lists no successors); the edge attributes are the task's defaults."""
     names = [m.name for m in circuit.modes]
-    g = nx.DiGraph(name=circuit.name, initial=circuit.initial)
-    for m in circuit.modes:
-        g.add_node(m.name, kind=m.kind)
-    for a in names:
-        succ = names if circuit.successors is None else circuit.successors[a]
-        g.add_edges_from((a, b) for b in succ)
-    return g
+    return {a: {b: {} for b in (names if circuit.successors is None else circuit.successors[a])}
+            for a in names}
 
 
 def mode_task(spec: model.Spec, task: model.Task) -> SwitchedTask:

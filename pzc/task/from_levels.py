@@ -9,11 +9,10 @@ edge constants and the modes' ``hold_J``, so the state part W of the energy is z
 """
 from __future__ import annotations
 
-import networkx as nx
 import numpy as np
 
 from pzc.semantic import model
-from pzc.task.automaton import build_automaton
+from pzc.task.automaton import level_automaton
 from pzc.task.discretize import plant_for
 from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.task.switched import Load, Mode, SwitchedTask
@@ -28,31 +27,21 @@ def level_task(spec: model.Spec, task: model.Task) -> SwitchedTask:
     act = spec.actuators[task.actuator]
     circuit = spec.circuits[task.circuit]
     plant = plant_for(act, task.sample)
-    graph = build_automaton(circuit, act.electrical, task.sample, task.energy)
+    levels, edges = level_automaton(circuit, act.electrical, task.sample, task.energy)
     final = tuple(FinalRow(plant.signal_index(f.signal), f.target, f.tolerance, f.span, f.weight)
                   for f in task.final)
     actuator = Load(act.name, plant, 0, initial_state(plant, task.start), final,
                     act.electrical.capacitance, act.electrical.leakage)
-    return _switched(task.name, graph, tuple(lv.name for lv in circuit.levels), circuit.initial,
-                     actuator, (), task.steps, task.objective.kind, task.charge_limit,
-                     circuit.supply, circuit.name, task.energy, dict(task.spans))
-
-
-def _switched(name, graph, levels, initial_level, actuator: Load, scenarios: tuple, steps,
-              objective, charge_limit, supply, circuit, energy_convention, spans) -> SwitchedTask:
-    """The switched task of a level automaton ``graph`` (node attributes ``voltage`` and
-    ``hold_J``) driving ``actuator`` (and the robust ``scenarios``, loads on node 0)."""
-    graph = nx.DiGraph(graph)
-    modes = tuple(level_mode(lv, graph.nodes[lv]["voltage"], graph.nodes[lv]["hold_J"])
-                  for lv in levels)
-    c0 = np.array([graph.nodes[initial_level]["voltage"]], float)
+    modes = tuple(level_mode(lv.name, levels[lv.name]["voltage"], levels[lv.name]["hold_J"])
+                  for lv in circuit.levels)
     return SwitchedTask(
-        name=name, node_names=(ACTUATOR_NODE,),
+        name=task.name, node_names=(ACTUATOR_NODE,),
         capacitances=np.array([actuator.capacitance or 0.0]),  # no capacitance: no charging energy
-        supply=supply, modes=modes, graph=graph, initial_mode=initial_level, c0=c0,
-        loads=(actuator,) + scenarios, steps=steps, Ts=actuator.plant.Ts, objective=objective,
-        energy_convention=energy_convention, charge_limit=charge_limit,
-        circuit=circuit, spans=spans)
+        supply=circuit.supply, modes=modes, graph=edges, initial_mode=circuit.initial,
+        c0=np.array([levels[circuit.initial]["voltage"]], float), loads=(actuator,),
+        steps=task.steps, Ts=plant.Ts, objective=task.objective.kind,
+        energy_convention=task.energy, charge_limit=task.charge_limit, circuit=circuit.name,
+        spans=dict(task.spans))
 
 
 def initial_state(plant: DiscretePlant, start: tuple) -> np.ndarray:

@@ -7,7 +7,9 @@ is active (eq 3.18) and maps the state affinely,
     c(k) = A_m c(k-1) + b_m            (eqs 3.16-3.17, one (A_m, b_m) per w_m),
 
 provided the mode's guard G_m c(k-1) <= h_m holds (a diode only conducts one way).
-Which mode may follow which is a networkx DiGraph over mode names. Actuator ``load``
+Which mode may follow which is the mode graph, an adjacency mapping over mode names
+(``graph[a][b]``: the attributes of the edge a -> b; a networkx DiGraph is one, and the
+task builders give plain dicts, so a compile needs no networkx). Actuator ``load``
 j is driven by node ``loads[j].node``: its plant sees u_j(k) = c_node(k) for the
 whole sample k.
 
@@ -33,15 +35,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cached_property
-from typing import TYPE_CHECKING, Optional
+from typing import Mapping, Optional
 
 import numpy as np
 
 from pzc.task.plant import DiscretePlant, FinalRow
 from pzc.diagnostics import NO_SPAN, Span
 
-if TYPE_CHECKING:  # the mode graph is built by the task builders; here it is only a field
-    import networkx as nx
+#: the mode graph: graph[a][b] is the attribute mapping of the edge a -> b (b may follow
+#: a), every mode a key; ``networkx.DiGraph`` is such a mapping (G[a][b] is the edge data)
+ModeGraph = Mapping[str, Mapping[str, Mapping]]
 
 MODE_KINDS = ("charge", "recover", "hold", "drain", "level")
 ENERGY_CONVENTIONS = ("drawn", "quadratic")
@@ -150,7 +153,7 @@ class SwitchedTask:
     capacitances: np.ndarray  # (n_c,) F
     supply: float  # V
     modes: tuple[Mode, ...]
-    graph: nx.DiGraph  # over mode names; edge a -> b: b may follow a
+    graph: ModeGraph  # over mode names; graph[a][b]: b may follow a, with the edge's attributes
     initial_mode: str
     c0: np.ndarray  # (n_c,) circuit state before step 0
     loads: tuple[Load, ...]
@@ -208,7 +211,7 @@ class SwitchedTask:
     def successors(self) -> list[list[int]]:
         """succ[a] = indices of the modes that may follow mode a."""
         pos = {n: i for i, n in enumerate(self.mode_names)}
-        return [sorted(pos[b] for b in self.graph.successors(m.name)) for m in self.modes]
+        return [sorted(pos[b] for b in self.graph[m.name]) for m in self.modes]
 
     def is_charge(self, m: int) -> bool:
         return self.modes[m].kind == "charge"
@@ -229,7 +232,7 @@ class SwitchedTask:
         charge mode from another kind, switches when a != b."""
         pos = {n: i for i, n in enumerate(self.mode_names)}
         table = {}
-        for u, v, d in self.graph.edges(data=True):
+        for u, v, d in ((u, v, d) for u in self.graph for v, d in self.graph[u].items()):
             a, b = pos[u], pos[v]
             table[(a, b)] = {**d, "energy_J": float(d.get("energy_J", 0.0)),
                              "charges": int(d.get("charges", self.is_charge(b) and not self.is_charge(a))),
