@@ -1,9 +1,9 @@
 """Pyomo back end: the IR becomes a ConcreteModel, solved by HiGHS or any Pyomo solver.
 
 One indexed variable ``x[0..n-1]`` with per-column domain and bounds; one indexed
-constraint whose rows are ``LinearExpression`` objects built straight from the CSR slices
-(equality when lo == hi, one-sided when a side is infinite); a linear (or quadratic)
-objective. The default solver is HiGHS through Pyomo's solver interface
+constraint ``rows[i]`` over the IR rows i that constrain something, each a
+``LinearExpression`` built straight from row i's CSR slice (equality when lo == hi,
+one-sided when a side is infinite); a linear (or quadratic) objective. The default solver is HiGHS through Pyomo's solver interface
 ``pyomo.contrib.solver`` (factory name ``highs``). ``options.solver`` picks any other
 installed Pyomo solver: names of the new interface (``scip_direct``, ``gurobi_direct``, ...)
 or of the classic ``SolverFactory`` (``glpk``, ``cbc``, ``scip``, ``gurobi``, ``cplex``, ...).
@@ -113,24 +113,37 @@ MIQP_SOLVERS = {"scip", "scip_direct", "scip_persistent", "gurobi", "gurobi_dire
 
 # --------------------------------------------------------------- model building
 def build_model(ir: IRModel):
-    """The IR as a Pyomo ConcreteModel with ``x`` (variables), ``rows``, ``obj``."""
+    """The IR as a Pyomo ConcreteModel with ``x`` (variables), ``rows``, ``obj``.
+
+    Built with Python's garbage collector paused (Pyomo's ``PauseGC``, as Pyomo's own
+    writers do): the model is tens of thousands of new objects, and in a process that
+    already holds many (a compile's), each collection they trigger walks all of them."""
+    from pyomo.common.gc_manager import PauseGC
+
+    with PauseGC():
+        return _build_model(ir)
+
+
+def _build_model(ir: IRModel):
     import pyomo.environ as pyo
     from pyomo.core.expr.numeric_expr import LinearExpression
 
-    n, m_rows = ir.n_vars, ir.n_rows
+    n = ir.n_vars
     lb, ub, _ = integer_bounds(ir)
     kinds = np.asarray(ir.kinds)
     model = pyo.ConcreteModel(name=ir.name)
     model.x = pyo.Var(range(n), dense=True)
     xs = list(model.x.values())
-    domain = {int(VarKind.CONTINUOUS): pyo.Reals, int(VarKind.BINARY): pyo.Binary,
-              int(VarKind.INTEGER): pyo.Integers}
-    lbl = [None if not math.isfinite(v) else v for v in lb.tolist()]
-    ubl = [None if not math.isfinite(v) else v for v in ub.tolist()]
-    for v, k, lo, hi in zip(xs, kinds.tolist(), lbl, ubl):
-        v.domain = domain[k]
-        v.setlb(lo)
-        v.setub(hi)
+    # a new variable is real and unbounded: set only what differs (each setter is ~5 us),
+    # and a binary's domain already bounds it to [0, 1]
+    domain = {int(VarKind.BINARY): pyo.Binary, int(VarKind.INTEGER): pyo.Integers}
+    for j in np.flatnonzero(kinds != int(VarKind.CONTINUOUS)).tolist():
+        xs[j].domain = domain[int(kinds[j])]
+    binary = kinds == int(VarKind.BINARY)
+    for j in np.flatnonzero(np.isfinite(lb) & ~(binary & (lb <= 0))).tolist():
+        xs[j].setlb(float(lb[j]))
+    for j in np.flatnonzero(np.isfinite(ub) & ~(binary & (ub >= 1))).tolist():
+        xs[j].setub(float(ub[j]))
     xarr = np.empty(n, dtype=object)
     xarr[:] = xs
 
@@ -138,24 +151,20 @@ def build_model(ir: IRModel):
     indptr, indices, data = A.indptr.tolist(), A.indices, A.data.tolist()
     row_lo, row_hi = ir.row_lo.tolist(), ir.row_hi.tolist()
 
-    def rows():
-        for i in range(m_rows):
-            s, e = indptr[i], indptr[i + 1]
-            lo, hi = row_lo[i], row_hi[i]
-            if lo == -math.inf and hi == math.inf:
-                continue  # a free row constrains nothing
-            body = LinearExpression(
-                constant=0.0, linear_coefs=data[s:e], linear_vars=xarr[indices[s:e]].tolist()
-            )
-            if lo == hi:
-                yield body == lo
-            else:
-                yield (lo if lo > -math.inf else None, body, hi if hi < math.inf else None)
+    def row(i: int):
+        s, e = indptr[i], indptr[i + 1]
+        lo, hi = row_lo[i], row_hi[i]
+        body = LinearExpression(
+            constant=0.0, linear_coefs=data[s:e], linear_vars=xarr[indices[s:e]].tolist()
+        )
+        if lo == hi:
+            return body == lo
+        return (lo if lo > -math.inf else None, body, hi if hi < math.inf else None)
 
-    model.rows = pyo.ConstraintList()
-    add = model.rows.add
-    for expr in rows():
-        add(expr)
+    # one indexed constraint over the IR rows that constrain something (a free row does
+    # not), its index the IR row: built in one pass, half the cost of a ConstraintList
+    kept = np.flatnonzero(np.isfinite(ir.row_lo) | np.isfinite(ir.row_hi)).tolist()
+    model.rows = pyo.Constraint(kept, rule=lambda _, i: row(i))
 
     nz = np.flatnonzero(ir.c) if ir.c.size else np.zeros(0, dtype=int)
     obj = LinearExpression(
@@ -320,8 +329,9 @@ class PyomoBackend:
         rhs = np.asarray(sf.rhs, dtype=float)
         row_lo = np.where(ops <= 0, rhs, -np.inf)  # 0: ==, -1: >=
         row_hi = np.where(ops >= 0, rhs, np.inf)  # 1: <=
-        col_lb = np.array([-np.inf if v.lb is None else v.lb for v in cols], dtype=float)
-        col_ub = np.array([np.inf if v.ub is None else v.ub for v in cols], dtype=float)
+        bounds = np.array([v.bounds for v in cols], dtype=float).reshape(len(cols), 2)  # None -> nan
+        col_lb = np.where(np.isnan(bounds[:, 0]), -np.inf, bounds[:, 0])
+        col_ub = np.where(np.isnan(bounds[:, 1]), np.inf, bounds[:, 1])
         col_int = np.fromiter((v.is_integer() for v in cols), dtype=bool, count=len(cols))
         obj = sf.objectives[0]
         c = np.asarray(sf.c.toarray()[0], dtype=float) if sf.c.shape[0] else np.zeros(len(cols))
