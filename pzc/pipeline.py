@@ -402,7 +402,13 @@ def finish(compiled: Compiled, backend: str, sol: Solution, sequence: Optional[n
     task = compiled.switched
     backend = sol.info.get("backend", backend) if backend == AUTO else backend
     checked = None if sequence is None else check(task, sequence, sol.state)
-    diagnosis = diagnose_infeasible(task) if diagnose and sol.status == Status.INFEASIBLE else None
+    diagnosis = None
+    if diagnose and sol.status == Status.INFEASIBLE:  # the diagnosis runs solvers too (quiet, as solve)
+        from pzc.solvers.quiet import solver_output_captured
+
+        with solver_output_captured() as warned:
+            diagnosis = diagnose_infeasible(task)
+        sol.info["warnings"] = sol.info.get("warnings", []) + warned
     return build_result(task, backend, sol, sequence, checked, lowering_summary(compiled), diagnosis,
                         solve_timings(compiled, sol))
 

@@ -79,3 +79,74 @@ def test_solver_log_flag_lets_everything_through_on_stderr(noisy_highs, capfd, f
     assert json.loads(out)["warnings"] == []  # nothing captured: it was all shown
     for text in ("BANNER-ON-FD1", "BANNER-ON-FD2", "PYTHON-STDERR", "MIP has"):  # and the HiGHS log
         assert text in err
+
+
+def _without_steps(found):
+    return [{k: v for k, v in w.items() if k != "steps"} for w in found]
+
+
+def test_receding_re_solves_are_quiet_and_their_warnings_structured_per_step(noisy_highs, capfd):
+    """`pzc simulate`: the loop calls the back end itself at every step (row shifts of one
+    MILP, not pipeline.solve); each re-solve is captured, and each warning is listed once
+    with the steps that raised it, in the JSON and as one text line."""
+    code, out, err = run_main(capfd, "simulate", "examples/receding.pzs", "--task", "plus2",
+                              "--backend", "highs", "--json")
+    assert code == 0 and err == ""
+    doc = json.loads(out)
+    steps = list(range(doc["steps"]))
+    assert doc["warnings"] == [
+        {"source": "pyomo", "message": "Loading a SolverResults object with an aborted status", "steps": steps},
+        {"source": "cvxpy", "message": INACCURATE, "steps": steps}]
+    from pzc.report.schemas import schema
+    import jsonschema
+
+    jsonschema.validate(doc, schema("simulate"), cls=jsonschema.Draft202012Validator)
+    code, out, err = run_main(capfd, "simulate", "examples/receding.pzs", "--task", "plus2", "--backend", "highs")
+    assert code == 0 and err == ""
+    at = ", ".join(map(str, steps))
+    assert f"  warning (cvxpy) at step(s) {at}: {INACCURATE}" in out.splitlines()
+    assert not any(text in out for text in NOISE[:3])
+
+
+def test_schedule_milp_re_solves_are_quiet_and_their_warnings_structured(noisy_highs, capfd, monkeypatch,
+                                                                        tmp_path):
+    """`pzc schedule`: a remainder beyond the meet-in-the-middle search's reach is one
+    `minimize error` task per sample on HiGHS (pzc.analysis.sensing.milp_resolve), solved
+    outside pipeline.solve; made to happen here on a short task by lowering that reach."""
+    import re
+
+    from pzc.analysis.sensing_solve import meet_middle
+
+    monkeypatch.setattr(meet_middle, "MAX_MITM_M", 2)
+    text = (ROOT / "examples" / "sensing.pzs").read_text(encoding="utf-8")
+    text = re.sub(r"montecarlo\s+\d+", "montecarlo 3", re.sub(r"steps\s+25", "steps 12", text))
+    (tmp_path / "sensing.pzs").write_text(text, encoding="utf-8")
+    code, out, err = run_main(capfd, "schedule", str(tmp_path / "sensing.pzs"), "--task", "single", "--json")
+    assert code in (0, 1) and err == ""
+    doc = json.loads(out)
+    assert doc["step3"]["method"].startswith("milp (highs")
+    update = doc["step3"]["update_times"]
+    resolved = [w for w in doc["warnings"] if "steps" in w]
+    assert resolved == [
+        {"source": "pyomo", "message": "Loading a SolverResults object with an aborted status", "steps": update},
+        {"source": "cvxpy", "message": INACCURATE, "steps": update}]
+    from pzc.report.schemas import schema
+    import jsonschema
+
+    jsonschema.validate(doc, schema("schedule"), cls=jsonschema.Draft202012Validator)
+    code, out, err = run_main(capfd, "schedule", str(tmp_path / "sensing.pzs"), "--task", "single")
+    assert err == ""
+    assert f"  warning (cvxpy) at update step(s) {update[0]}: {INACCURATE}" in out.splitlines()
+    assert not any(text in out for text in NOISE[:3])
+
+
+def test_the_diagnosis_of_an_infeasible_task_is_quiet_too(noisy_highs, capfd):
+    """The diagnosis of an infeasible level task solves its tolerance factor on HiGHS after
+    pipeline.solve (the enumeration answers the task itself, so HiGHS runs only there);
+    captured the same way, its warnings join the Result's."""
+    code, out, err = run_main(capfd, "compile", "examples/table21.pzs", "--task", "too_short",
+                              "--backend", "enumerate", "--json")
+    assert code == 1 and err == ""
+    doc = json.loads(out)
+    assert doc["status"] == "infeasible" and doc["diagnosis"]["tolerance_factor"] > 1
+    assert {"source": "cvxpy", "message": INACCURATE} in doc["warnings"]

@@ -7,7 +7,7 @@ independent check (it runs neither), ``text.py`` renders it, ``figure.py`` draws
 from pzc.report.result import (Checked, Lowering, Result, build_result, check_failure_message,
                                plain_info, unverified_status)
 from pzc.report.figure import plot
-from pzc.report.text import format_si, render_text
+from pzc.report.text import format_si, render_text, warning_lines
 
 __all__ = ["Checked", "Lowering", "Result", "build_result", "check_failure_message", "format_si",
-           "plain_info", "plot", "render_text", "unverified_status"]
+           "plain_info", "plot", "render_text", "unverified_status", "warning_lines"]

@@ -22,6 +22,14 @@ def format_si(value: float, unit: str) -> str:
     return f"{value / scale:.4g} {prefix}{unit}"
 
 
+def warning_lines(warnings, steps: str = "step") -> list[str]:
+    """One report line per structured warning (pzc.solvers.quiet): ``warning (source):
+    message``, with ``at STEPS(s) 3, 4`` where it names the steps of the solves that raised it."""
+    def where(w) -> str:
+        return f" at {steps}(s) {', '.join(map(str, w['steps']))}" if w.get("steps") else ""
+    return [f"  warning ({w['source']}){where(w)}: {w['message']}" for w in warnings]
+
+
 def render_text(result: Result) -> str:
     """A readable report: status, sequence, energy, final states against their boxes."""
     lines = [f"task {result.task}: {result.status}  (backend {result.backend}, "
@@ -75,7 +83,7 @@ def render_text(result: Result) -> str:
         lines.append(f"  {what} proved by: {result.certificate['proved_by']}")
     if result.diagnosis:
         lines.append(render_diagnosis(result.diagnosis))
-    lines += [f"  warning ({w['source']}): {w['message']}" for w in result.warnings]
+    lines += warning_lines(result.warnings)
     t = result.timings
     lines.append(f"  time: parse {t.get('parse_s', 0):.3f} s, compile {t.get('compile_s', 0):.3f} s,"
                  f" solve {t.get('solve_s', 0):.3f} s"

@@ -27,7 +27,7 @@ import sys
 import warnings
 from contextlib import contextmanager
 from pathlib import PurePath
-from typing import Iterator
+from typing import Iterable, Iterator, Sequence
 
 #: the loggers of the solver libraries whose records are captured
 SOLVER_LOGGERS = ("pyomo", "cvxpy", "__cvxpy__", "highspy", "osqp", "pyscipopt")
@@ -213,6 +213,19 @@ def _once(found: list) -> list:
             seen.add(key)
             out.append(item)
     return out
+
+
+def by_step(found: Iterable[tuple[int, Sequence[dict]]]) -> list[dict]:
+    """The structured warnings of several solves, ``(step, warnings)`` each, as one list:
+    each ``{"source", "message"}`` once, with ``"steps"``, the steps that raised it, in
+    the order first seen (a receding loop's re-solves, a schedule's update times)."""
+    merged: dict = {}
+    for step, warned in found:
+        for item in warned:
+            entry = merged.setdefault((item["source"], item["message"]), {**item, "steps": []})
+            if step not in entry["steps"]:
+                entry["steps"].append(step)
+    return list(merged.values())
 
 
 class _CurrentStderrHandler(logging.StreamHandler):

@@ -193,6 +193,8 @@ class RecedingResult:
     open_nodes: Optional[np.ndarray] = None  # (N+1, n_c)
     closed_nodes: Optional[np.ndarray] = None
     objective: str = ""
+    #: what the solver libraries warned about the re-solves: [{source, message, steps}]
+    warnings: tuple = ()
 
     @property
     def fallbacks(self) -> list[int]:
@@ -230,7 +232,8 @@ class RecedingResult:
                          "solve_s": s.solve_s, "objective": s.objective,
                          "level": self.levels[s.level], "reason": s.reason}
                         for s in self.solves],
-             "fallbacks": self.fallbacks, "total_s": self.total_s, "notes": list(self.notes)}
+             "fallbacks": self.fallbacks, "total_s": self.total_s, "notes": list(self.notes),
+             "warnings": [dict(w) for w in self.warnings]}
         if self.node_names:
             d["circuit"] = {"nodes": list(self.node_names), "objective": self.objective,
                             "open": self.open_nodes.tolist(), "closed": self.closed_nodes.tolist(),
@@ -290,7 +293,11 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: Op
     """Open loop vs shrinking-horizon closed loop on the disturbed plant.
 
     ``solver`` may be given to reuse one step solver across runs (:func:`step_solver`
-    by default); ``on_step(k, N)`` is called after each re-solve (progress)."""
+    by default); ``on_step(k, N)`` is called after each re-solve (progress). Each re-solve
+    runs with the solver libraries' output captured (:mod:`pzc.solvers.quiet`), the
+    progress drawn between them; their warnings are the result's ``warnings``."""
+    from pzc.solvers.quiet import by_step, solver_output_captured
+
     t_start = time.perf_counter()
     solver = solver or step_solver(compiled, backend, options)
     task = compiled.switched
@@ -299,9 +306,12 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: Op
     noise = disturbance.noise(N, mech.order)
     past: list[int] = []
     solves: list[StepSolve] = []
+    warned: list[tuple[int, list]] = []
     c_prev, x_meas, plan, open_modes = task.c0.astype(float), mech.x0.copy(), None, None
     for k in range(N):
-        modes, status, fb, obj, reason, dt = solver.solve(past, c_prev, x_meas, plan)
+        with solver_output_captured() as found:
+            modes, status, fb, obj, reason, dt = solver.solve(past, c_prev, x_meas, plan)
+        warned.append((k, found))
         if k == 0:
             open_modes = modes.copy()
         plan, mk = modes, int(modes[k])
@@ -330,7 +340,8 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: Op
         open=open_loop, closed=closed,
         nominal_final={names[i]: float(nominal[-1, i]) for i in range(len(names))},
         solves=tuple(solves), total_s=time.perf_counter() - t_start, notes=task_notes(compiled),
-        resolved_on=solver.resolved_on, resolver=solver.resolver, **circuit)
+        resolved_on=solver.resolved_on, resolver=solver.resolver, warnings=tuple(by_step(warned)),
+        **circuit)
 
 
 def task_notes(compiled) -> tuple[str, ...]:

@@ -11,7 +11,7 @@ from pzc.semantic import units
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
 from pzc.outputs import save_figure
-from pzc.report import format_si
+from pzc.report import format_si, warning_lines
 from pzc.semantic.values import arg_span, parse_values
 from pzc.codes import Code
 
@@ -94,6 +94,7 @@ def render_text(r: RecedingResult) -> str:
     out.append(f"  {len(t)} re-solves on {r.resolved_on}: mean {format_si(float(t.mean()), 's')}, "
                f"max {format_si(float(t.max()), 's')}")
     out += [f"  note: {note}" for note in r.notes]
+    out += warning_lines(r.warnings)
     return "\n".join(out)
 
 

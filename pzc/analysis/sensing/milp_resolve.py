@@ -10,7 +10,9 @@ approximation on HiGHS, :data:`pzc.analysis.sensing.step_one.FALLBACK`; ``backen
 may name another, e.g. ``osqp`` for its branch and bound). Seconds per sample instead
 of microseconds, so the samples can run in parallel (``workers``/``scheduler``). An
 update the back end did not prove optimal is kept (it is feasible and checked) and
-counted in ``method``; one without a sequence raises :class:`ResolveFailed`.
+counted in ``method``; one without a sequence raises :class:`ResolveFailed`. Each
+sample's solve runs with the solver libraries' output captured (:mod:`pzc.solvers.quiet`);
+their warnings, each once, are the Resolution's ``warnings``.
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ class MilpResolver:
         return f"milp ({self.backend}, one task per sample)"
 
     def solve(self, xhat_batch, prev=0) -> Resolution:
+        from pzc.solvers.quiet import by_step
         from pzc.util.parallel import parallel_map
 
         xhat = np.atleast_2d(np.asarray(xhat_batch, dtype=float))
@@ -53,7 +56,9 @@ class MilpResolver:
         unproved = sum(not f[2] for f in found)
         method = self.method if not unproved else \
             f"{self.method}; {unproved} of {len(found)} update(s) not proved optimal"
-        return Resolution(seqs, np.array([f[1] for f in found]), method)
+        warned = [{"source": w["source"], "message": w["message"]}
+                  for w in by_step((0, f[3]) for f in found)]
+        return Resolution(seqs, np.array([f[1] for f in found]), method, tuple(warned))
 
 
 def remaining_task(task: SwitchedTask, T_u: int, xhat: np.ndarray, prev_on: int) -> SwitchedTask:
@@ -72,8 +77,10 @@ def remaining_task(task: SwitchedTask, T_u: int, xhat: np.ndarray, prev_on: int)
 
 
 def _one(item, task: SwitchedTask, T_u: int, backend: str):
-    """(0/1 sequence, estimated weighted final error, proved optimal) of one sample's update."""
+    """(0/1 sequence, estimated weighted final error, proved optimal, the solver libraries'
+    warnings) of one sample's update."""
     from pzc.solvers import BackendRefused, SolveOptions, get_backend
+    from pzc.solvers.quiet import solver_output_captured
     from pzc.lower import lower
     from pzc.ir import Status
 
@@ -81,7 +88,8 @@ def _one(item, task: SwitchedTask, T_u: int, backend: str):
     task = remaining_task(task, T_u, xhat, int(prev))
     lowered = lower(task)
     try:
-        sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
+        with solver_output_captured() as warned:
+            sol = get_backend(backend).solve(lowered.ir, task, SolveOptions())
     except BackendRefused as exc:
         raise ResolveFailed(f"the update at step {T_u} ({task.steps} steps left): {backend} "
                             f"refused it: {exc}") from None
@@ -91,4 +99,4 @@ def _one(item, task: SwitchedTask, T_u: int, backend: str):
     levels = np.asarray(lowered.invert(sol).levels, int)
     bits = (task.run(levels)[:, task.actuators[0].node] > 0).astype(np.uint8)
     err = task.final_error(task.final_signals(levels, task.actuators))
-    return bits, float(err), sol.status == Status.OPTIMAL
+    return bits, float(err), sol.status == Status.OPTIMAL, warned

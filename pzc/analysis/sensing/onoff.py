@@ -35,6 +35,7 @@ class OnOffMonteCarlo(WeightedErrors):
     method: str  # which exact re-solver ran
     states: Optional[np.ndarray] = None  # (S, N+1, n) with record=True
     sequences: Optional[np.ndarray] = None  # (S, N) 0/1: what each sample applied
+    warnings: tuple = ()  # what a solver library warned about the updates: [{source, message, steps}]
 
     def switching(self) -> tuple[float, float]:
         """Mean chargings (off -> on) and switches per sample of the applied sequences,
@@ -80,6 +81,8 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     ``resolver_for(T_u, samples)`` may supply the re-solver of an update (default: the
     exact tables of :mod:`pzc.analysis.sensing_solve`).
     """
+    from pzc.solvers.quiet import by_step
+
     d = rng if isinstance(rng, Draws) else draws(plant, samples, rng)
     samples = len(d.x0)
     times = [int(t) for t in times]
@@ -95,7 +98,7 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     xhat = np.broadcast_to(plant.x0, x.shape).copy()
     assumption = np.zeros(samples)
     at_update = xhat.copy()
-    method = ""
+    method, warned = "", []
     path = [x] if record else None
     for k in range(plant.N):
         if k in times:
@@ -106,6 +109,7 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
             res = resolvers[k].solve(xhat, prev=prev)  # eq 4.7, exact over {0, 1}
             bits[:, k:] = res.sequences
             assumption, method, at_update = res.errors, res.method, xhat.copy()
+            warned.append((k, res.warnings))
         u = bits[:, k:k + 1] * plant.u_on
         x = x @ plant.A.T + u * plant.B + d.w[k] @ plant.Bw.T  # eq 4.1
         xhat = xhat @ plant.A.T + u * plant.B  # eq 4.3 / 4.5
@@ -115,7 +119,7 @@ def onoff_closed_loop(plant: StochasticPlant, times: Sequence[int], u_nominal, s
     last = updates[-1] if updates else plant.N
     return OnOffMonteCarlo(tuple(times), tuple(updates), np.einsum("si,ij,sj->s", err, plant.W, err),
                            assumption, bits[:, last:], at_update, samples * len(updates), method,
-                           np.stack(path, axis=1) if record else None, bits.copy())
+                           np.stack(path, axis=1) if record else None, bits.copy(), tuple(by_step(warned)))
 
 
 def open_loop(plant: StochasticPlant, u_nominal, samples: int, rng=None, record: bool = False):

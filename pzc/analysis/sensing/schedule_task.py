@@ -17,7 +17,7 @@ from pzc.analysis.sensing.step_one import AUTO, StepOneFailed, solve_step_one, s
 from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
 from pzc.semantic import model
 from pzc.diagnostics import Diagnostic, PzcError
-from pzc.report import Result
+from pzc.report import Result, warning_lines
 from pzc.codes import Code
 
 
@@ -150,6 +150,8 @@ def summary(found: Schedule, result: Result) -> dict:
         "open_loop_error": found.open_loop_error,
         "integer_problems": {"reduced_strategy": found.integer_problems,
                              "brute_force_single_measurement": found.brute_force_problems(n_times)},
+        # what the solver libraries warned about step 1 and (with the update times) the re-solves
+        "warnings": [dict(w) for w in (*result.warnings, *mc.warnings)],
     }
 
 
@@ -175,4 +177,5 @@ def text(found: Schedule, result: Result) -> str:
         f"  open loop on the same samples: {d['open_loop_error']:.4g}",
         f"  integer problems: {d['integer_problems']['reduced_strategy']} (brute force over the "
         f"measurement times: {d['integer_problems']['brute_force_single_measurement']})",
+        *warning_lines(d["warnings"], "update step"),
     ])

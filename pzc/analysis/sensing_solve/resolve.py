@@ -23,6 +23,7 @@ class Resolution:
     sequences: np.ndarray    # (S, m) uint8: u(T_u .. N-1), 1 = on (u_on volts)
     errors: np.ndarray       # (S,): (x̂_N - x_d)ᵀ W (x̂_N - x_d) of each optimum
     method: str              # "enumerate-kd" or "meet-in-the-middle"
+    warnings: tuple = ()     # what a solver library warned about these solves: [{source, message}]
 
 
 class Resolver:
