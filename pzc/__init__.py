@@ -7,8 +7,9 @@ Public API (see docs/api.md):
     build(spec, task) / solve(compiled, backend) / finish(...) -> the stages of compile
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.util.version import VERSION
 
-__version__ = "0.1.0"
+__version__ = VERSION
 
 
 def compile(spec, task=None, backend="auto", solve_options=None, lowering=None, diagnose=True):

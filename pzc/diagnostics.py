@@ -57,11 +57,16 @@ class Diagnostic:
         }
 
 
+#: the exit codes of `pzc` (README, "Exit codes"): solved and verified, infeasible or no
+#: answer, bad input or usage, internal error, and Ctrl-C (128 + SIGINT, as a shell reports it)
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
 class PzcError(Exception):
     """Bad input: carries diagnostics; the CLI renders them and exits with ``exit_code``
     (2; a method's refusal of good input, e.g. a search budget, sets 1)."""
 
-    exit_code = 2
+    exit_code = EXIT_BAD_INPUT
 
     def __init__(self, diagnostics: Diagnostic | Sequence[Diagnostic]):
         if isinstance(diagnostics, Diagnostic):
@@ -87,11 +92,20 @@ class Unanswered(Exception):
     printed as ``pzc: MESSAGE``, exit 1."""
 
 
-def internal_error(exc: BaseException, where: dict, traceback: bool = False) -> str:
-    """The one line of a bug of pzc's own (exit 3), naming what it ran on (``where``:
-    label -> value, e.g. the spec and the task; empty values are left out); with
-    ``traceback`` (`pzc --debug`), the Python traceback of ``exc`` above it."""
-    place = ", ".join(f"{label} {value}" for label, value in where.items() if value)
+#: the command-line arguments an internal error names, and how: argument -> label
+CRASH_NAMES = {"spec": "spec", "task": "task", "name": "block"}
+
+
+def internal_error(exc: BaseException, arguments: dict, traceback: bool = False) -> str:
+    """The one line of a bug of pzc's own (exit 3), naming what it ran on (the
+    :data:`CRASH_NAMES` of the command's ``arguments``, e.g. the spec and the task; empty
+    values are left out); with ``traceback`` (`pzc --debug`) or PZC_TRACEBACK=1 in the
+    environment, the Python traceback of ``exc`` above it. The fuzz harness (fuzz/)
+    fails on any input that gets here."""
+    import os
+
+    place = ", ".join(f"{label} {arguments[name]}" for name, label in CRASH_NAMES.items() if arguments.get(name))
+    traceback = traceback or os.getenv("PZC_TRACEBACK") == "1"
     message = " ".join(str(exc).split())[:300]
     line = (f"pzc: internal error: {type(exc).__name__}: {message}" + (f" ({place})" if place else "")
             + "; please report it at the pzc issue tracker with the command and the spec; "

@@ -37,6 +37,14 @@ DESCRIPTIONS = {"plot": "a plot", "model": "a model", "csv": "a CSV table", "jso
 _NEEDS_TEX = {".pgf"}
 
 
+def stdout_abandoned() -> None:
+    """The reader of stdout left (`pzc ... | head`): what is still to be written goes to the
+    null device, so Python's final flush raises no second BrokenPipeError."""
+    import sys
+
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
 class OutputPathError(ValueError):
     """An output path that cannot be written; the message names the option and the path."""
 

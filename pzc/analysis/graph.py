@@ -8,6 +8,13 @@ from pzc.diagnostics import Diagnostic, PzcError, suggest
 from pzc.task.from_levels import is_level_task
 
 
+def dot_from_file(path, circuit: Optional[str] = None, task: Optional[str] = None) -> str:
+    """`pzc graph`: :func:`spec_dot` of the spec file at ``path`` (``-``: standard input)."""
+    import pzc.pipeline as api
+
+    return spec_dot(api.load(path), circuit, task)
+
+
 def spec_dot(spec, circuit: Optional[str] = None, task: Optional[str] = None) -> str:
     """A task's automaton, built through api.build so that per-task errors are positioned
     diagnostics (the task named, else the first that uses ``circuit``, else the first);

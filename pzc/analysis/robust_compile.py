@@ -7,7 +7,7 @@ parameter box.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 from pzc.analysis.robust import RobustOutcome, run_robust
@@ -83,9 +83,12 @@ def compile_spec(path, task: Optional[str] = None, backend: str = "highs",
                  lowering: LoweringOptions = LoweringOptions(), emit: Optional[str] = None) -> Compilation:
     """`pzc compile`: the spec file's task solved, checked and reported; ``emit`` also
     writes the compiled model (of the nominal task: a robust task is then solved as its
-    nominal task, whose model that is)."""
+    nominal task, whose model that is). Under `pzc -v` / ``--solver-log`` / ``--verbose``
+    (:mod:`pzc.solvers.quiet`) the back ends also print their own logs."""
     import pzc.pipeline as api
+    from pzc.solvers.quiet import solver_output_shown
 
+    solve_options = replace(solve_options, verbose=solve_options.verbose or solver_output_shown())
     spec = api.load(path)
     if api.pick_task(spec, task).robust is not None and not emit:
         return Compilation(*compile_robust(spec, task, backend, solve_options, lowering))

@@ -5,14 +5,16 @@ Ctrl-C). ``parser`` defines the arguments, ``commands`` runs one command each;
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
+from importlib import import_module
 
 from pzc.cli import commands
-from pzc.cli.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, say
+from pzc.cli.commands import say
 from pzc.cli.parser import make_parser
-from pzc.diagnostics import PzcError, Unanswered, UsageError, internal_error
+from pzc.diagnostics import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, PzcError,
+                             Unanswered, UsageError, internal_error)
 from pzc.grammar.source import render_error
+from pzc.outputs import stdout_abandoned
 
 __all__ = ["main", "UsageError"]
 
@@ -25,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         args = make_parser([command]).parse_args(words)  # only this command's options
         # -v, --solver-log or compile --verbose: the solver libraries' output on stderr meanwhile
         shown = bool({"-v", "--solver-log"} & set(argv)) or getattr(args, "verbose", False)
-        with commands.quiet().solver_output_shown_meanwhile() if shown else contextlib.nullcontext():
+        with import_module("pzc.solvers.quiet").solver_output_shown_meanwhile() if shown else contextlib.nullcontext():
             return getattr(commands, "cmd_" + args.command)(args)
     except SystemExit as done:  # --help, --version
         return done.code or EXIT_OK
@@ -38,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: one line, no traceback (a sweep keeps its finished rows)
         return say("pzc: interrupted", EXIT_INTERRUPTED, sys.stderr)
     except BrokenPipeError:  # `pzc ... | head`: the reader left; not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        stdout_abandoned()
         return EXIT_OK
     except Exception as exc:  # a back end's refusal, else a bug of ours: never read as "infeasible"
         from pzc.solvers import refusal  # imported on failure only: `pzc --help` imports no solver
@@ -46,13 +48,5 @@ def main(argv: list[str] | None = None) -> int:
         refused = refusal(exc, getattr(args, "backend", None), getattr(args, "spec", ""))
         if refused is not None:  # not bad input: the task stands
             return say(render_error(refused), EXIT_FAILED, sys.stderr)
-        return _internal_error(exc, args, argv)
-
-
-def _internal_error(exc: Exception, args, argv: list[str]) -> int:
-    """One line on stderr (exit 3); the traceback above it only with --debug, --verbose or
-    PZC_TRACEBACK=1. The fuzz harness (fuzz/) fails on any input that gets here."""
-    traceback = "--debug" in argv or os.getenv("PZC_TRACEBACK") == "1" or getattr(args, "verbose", False)
-    where = {label: getattr(args, name, None) for label, name in (("spec", "spec"), ("task", "task"),
-                                                                  ("block", "name"))}
-    return say(internal_error(exc, where, traceback), EXIT_INTERNAL, sys.stderr)
+        traceback = "--debug" in argv or getattr(args, "verbose", False)  # else the line alone
+        return say(internal_error(exc, vars(args) if args else {}, traceback), EXIT_INTERNAL, sys.stderr)

@@ -3,29 +3,11 @@ rendering -> exit code (pzc.cli.main renders the errors). The decisions and comp
 are in the modules called."""
 from __future__ import annotations
 
-import contextlib
 import sys
 
 from pzc.cli.parser import make_parser
+from pzc.diagnostics import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from pzc.outputs import writes
-
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
-
-
-def quiet():
-    """pzc.solvers.quiet (the solver libraries' output), imported only when a command asks
-    for it: `pzc --help` imports no solver."""
-    from pzc.solvers import quiet
-
-    return quiet
-
-
-def guarded(call, *arguments, guard: bool = True):
-    """``call(*arguments)`` with C-level solver banners (HiGHS prints one on fd 1) kept off
-    stdout (to stderr) when ``guard``."""
-    with quiet().fd_stdout_to_stderr() if guard else contextlib.nullcontext():
-        return call(*arguments)
 
 
 def answer(args, document, text, ok: bool = True) -> int:
@@ -43,11 +25,9 @@ def say(text: str, code: int = EXIT_OK, file=None, end: str = "\n") -> int:
 
 
 def cmd_check(args) -> int:
-    from pzc.semantic.load import load  # the parse and analyse stages only: a fast check
+    from pzc.semantic.load import check_line  # the parse and analyse stages only: a fast check
 
-    spec = load(args.spec)
-    return say(f"{spec.file if args.spec == '-' else args.spec}: ok — {len(spec.actuators)} actuator(s), "
-               f"{len(spec.circuits)} circuit(s), {len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
+    return say(check_line(args.spec))
 
 
 def cmd_explain(args) -> int:
@@ -57,10 +37,9 @@ def cmd_explain(args) -> int:
 
 
 def cmd_graph(args) -> int:
-    import pzc.pipeline as api
-    from pzc.analysis.graph import spec_dot
+    from pzc.analysis.graph import dot_from_file
 
-    return say(spec_dot(api.load(args.spec), args.circuit, args.task))
+    return say(dot_from_file(args.spec, args.circuit, args.task))
 
 
 @writes(plot="plot", emit="model")
@@ -70,29 +49,26 @@ def cmd_compile(args) -> int:
     from pzc.solvers import SolveOptions
 
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
-    options = SolveOptions(solver=args.solver, time_limit=args.time_limit,
-                           verbose=quiet().solver_output_shown(),  # -v, --solver-log or --verbose
-                           certify=not args.no_certify, reference=not args.no_reference,
-                           warm_start=not args.no_warm_start)
-    done = guarded(compile_spec, args.spec, args.task, args.backend, options, lowering, args.emit,
-                   guard=not args.verbose)  # solver banners go to stderr, not the report
+    options = SolveOptions(solver=args.solver, time_limit=args.time_limit, certify=not args.no_certify,
+                           reference=not args.no_reference, warm_start=not args.no_warm_start)
+    done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit)
     if args.plot:
         done.plot(args.plot)
-    return say(done.result.to_json() if args.json else done.text(), EXIT_OK if done.result.ok else EXIT_FAILED)
+    return answer(args, done.result.to_dict, done.text, done.result.ok)
 
 
 @writes(plot="directory")
 def cmd_power(args) -> int:
     from pzc.analysis.power.from_spec import power_from_file, power_ok, text
 
-    rep = guarded(power_from_file, args.spec, args.name, args.plot)
+    rep = power_from_file(args.spec, args.name, args.plot)
     return answer(args, lambda: rep, lambda: text(rep), power_ok(rep))
 
 
 def cmd_gait(args) -> int:
     from pzc.analysis.power.gait import gait_from_file, gait_ok, text
 
-    rep = guarded(gait_from_file, args.spec, args.name, args.backend)
+    rep = gait_from_file(args.spec, args.name, args.backend)
     return answer(args, lambda: rep, lambda: text(rep), gait_ok(rep))
 
 
@@ -103,14 +79,14 @@ def cmd_schedule(args) -> int:
     from pzc.analysis.sensing.schedule_task import schedule_from_file
 
     asked = Requests.of(args, progress=not args.json)
-    done = guarded(schedule_from_file, args.spec, args.task, args.backend, asked)
+    done = schedule_from_file(args.spec, args.task, args.backend, asked)
     return answer(args, done.document, done.text, done.ok)
 
 
 def cmd_lqr(args) -> int:
     from pzc.analysis.lqr import lqr_from_file
 
-    study = guarded(lqr_from_file, args.spec, args.task, args.r, guard=args.json)
+    study = lqr_from_file(args.spec, args.task, args.r)
     return answer(args, study.table, study.text)
 
 
@@ -120,19 +96,18 @@ def cmd_sweep(args) -> int:
     hold every row), 130 on Ctrl-C (the files then hold the finished points)."""
     from pzc.lower import LoweringOptions
     from pzc.solvers import SolveOptions
-    from pzc.study import SweepInterrupted, progress_bar, sweep_to_files
+    from pzc.study import SweepInterrupted, sweep_to_files
 
     try:
         result, out = sweep_to_files(
             args.spec, args.variations + args.vary, args.task, out=args.out, plot=args.plot,
-            workers=args.workers, progress=lambda: progress_bar(enabled=not args.quiet),
+            workers=args.workers, progress=not args.quiet,
             zipped=args.zip or args.zip_group, backend=args.backend, scheduler=args.scheduler,
             solve_options=SolveOptions(solver=args.solver, time_limit=args.time_limit),
             lowering=LoweringOptions(args.transitions, args.dynamics, not args.no_scaling))
-    except SweepInterrupted as stop:  # one line on stderr
-        if stop.result.rows:
-            print(stop.result.report(stop.csv_path, args.plot, args.json, interrupted=True))
-        return say(stop.note(stop.csv_path, args.plot), EXIT_INTERRUPTED, sys.stderr)
+    except SweepInterrupted as stop:  # the finished points' report, then one line on stderr
+        say(stop.report(args.json), end="")
+        return say(stop.note(), EXIT_INTERRUPTED, sys.stderr)
     return say(result.report(out, args.plot, args.json), EXIT_OK if result.ok else EXIT_FAILED)
 
 
@@ -140,7 +115,7 @@ def cmd_sweep(args) -> int:
 def cmd_simulate(args) -> int:
     from pzc.codegen.closed_loop import simulate  # --law DIR: the compiled C law decides (docs/onboard.md)
 
-    run = guarded(simulate, args.spec, args.task, args.offset, args.noise, args.seed, args.backend, args.law)
+    run = simulate(args.spec, args.task, args.offset, args.noise, args.seed, args.backend, args.law)
     if args.plot:
         run.plot(args.plot)
     return answer(args, run.document, run.text, run.ok)

@@ -8,6 +8,7 @@ import argparse
 import textwrap
 
 from pzc.diagnostics import UsageError
+from pzc.util.version import VERSION
 
 IMAGE = "an image (.png, .svg, .pdf, ...)"
 
@@ -22,13 +23,11 @@ def flag(name: str, help: str) -> tuple:
 
 
 def backend(*capabilities: str, without: tuple = (), help: str = "the back end that solves the task"):
-    """``--backend``: the back ends declaring ``capabilities``, when the parser is built."""
+    """``--backend``: :func:`pzc.solvers.choose.choices` of ``capabilities``, when the parser is built."""
     def option() -> tuple:
-        from pzc.solvers import names_with
-        from pzc.solvers.choose import AUTO
+        from pzc.solvers.choose import AUTO, choices
 
-        return a("--backend", default=AUTO, choices=[AUTO, *names_with(*capabilities, without=without)],
-                 help=help)
+        return a("--backend", default=AUTO, choices=choices(*capabilities, without=without), help=help)
     return option
 
 
@@ -166,7 +165,7 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
     by name only). ``files``: shtab's completion marker for the spec arguments."""
     p = Parser(prog="pzc", description="Energy-optimal switching control of piezoelectric actuators",
                formatter_class=Formatter)
-    p.add_argument("--version", action=Version, nargs=0, default=argparse.SUPPRESS, help="print the version")
+    p.add_argument("--version", action="version", version=f"pzc {VERSION}", help="print the version")
     p.add_argument("-v", "--solver-log", action="store_true", help="show the solver libraries' banners, logs "
                    "and warnings on stderr (default: captured; accuracy warnings in the report); accepted "
                    "anywhere on the line")
@@ -182,14 +181,3 @@ def make_parser(commands=None, files=None) -> argparse.ArgumentParser:
             if files is not None and names == ("spec",):
                 action.complete = files
     return p
-
-
-class Version(argparse.Action):
-    """``--version``: the installed version, looked up only when asked for (it is slow)."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        from importlib.metadata import version
-
-        print(f"pzc {version('pzc')}")
-        parser.exit()
-

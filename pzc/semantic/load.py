@@ -21,6 +21,15 @@ def load(path: str | Path) -> model.Spec:
     return loads(*read_spec(path))
 
 
+def check_line(path: str | Path) -> str:
+    """`pzc check`'s answer for a file that passes: what it declares (``path`` as given;
+    ``-`` named as read, ``<stdin>``)."""
+    spec = load(path)
+    name = spec.file if str(path) == "-" else path
+    return (f"{name}: ok — {len(spec.actuators)} actuator(s), {len(spec.circuits)} circuit(s), "
+            f"{len(spec.tasks)} task(s): {', '.join(spec.tasks) or '-'}")
+
+
 def loads(source: str, file: str = "<string>") -> model.Spec:
     """Check .pzs text given as a string."""
     t0 = time.perf_counter()

@@ -40,6 +40,14 @@ if TYPE_CHECKING:  # the CLI's parser imports AUTO: no task types (numpy, networ
 #: the name the user writes (`--backend auto`, ``pzc.compile(backend="auto")``)
 AUTO = "auto"
 
+
+def choices(*capabilities: str, without: tuple = ()) -> list[str]:
+    """What a ``--backend`` accepts: ``auto`` (:func:`choose` picks from the task) and the
+    back ends declaring ``capabilities`` and none of ``without`` (:func:`pzc.solvers.names_with`)."""
+    from pzc.solvers import names_with
+
+    return [AUTO, *names_with(*capabilities, without=without)]
+
 # --- calibrated by benchmarks/auto_choice.py (docs/performance.md, "Automatic choice")
 #: meet in the middle answers a per-step objective when its larger half holds at most
 #: this many legal paths: the crossover of the fitted solve times on the on-off grid

@@ -13,11 +13,10 @@ value in the AST), :mod:`plan` (points, each re-checked by the semantic stage),
 """
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ContextManager, Optional, Sequence, Union
+from typing import Optional, Sequence, Union
 
 from pzc.solvers import SolveOptions
 from pzc.lower import LoweringOptions
@@ -92,10 +91,17 @@ class SweepInterrupted(KeyboardInterrupt):
         self.csv_path: Optional[str] = None
         self.plot_path: Optional[str] = None
 
-    def note(self, csv_path: str, plot_path: Optional[str]) -> str:
-        """The line `pzc sweep` prints on Ctrl-C: what finished and where it was kept."""
+    def report(self, as_json: bool) -> str:
+        """What `pzc sweep` prints on stdout on Ctrl-C: the finished points' report (a line
+        each), or nothing when none finished."""
+        if not self.result.rows:
+            return ""
+        return self.result.report(self.csv_path, self.plot_path, as_json, interrupted=True) + "\n"
+
+    def note(self) -> str:
+        """The line `pzc sweep` prints on stderr on Ctrl-C: what finished and where it was kept."""
         finished = len(self.result.rows)
-        kept = (f"their rows are in {csv_path}" + (f", the plot in {plot_path}" if plot_path else "")
+        kept = (f"their rows are in {self.csv_path}" + (f", the plot in {self.plot_path}" if self.plot_path else "")
                 if finished else "nothing written")
         return f"pzc: interrupted: {finished} of {self.total} points had finished; {kept}"
 
@@ -136,10 +142,9 @@ def sweep(spec: Union[str, Path], variations: Sequence[str], task: Optional[str]
 
 def sweep_to_files(spec: Union[str, Path], arguments: Sequence[str], task: Optional[str] = None, *,
                    out: Optional[str] = None, plot: Optional[str] = None, workers: Optional[int] = None,
-                   progress: Optional[Callable[[], ContextManager[Optional[Progress]]]] = None,
-                   **options) -> tuple[SweepResult, str]:
-    """`pzc sweep`: :func:`sweep` (``options``: its keyword arguments) under ``progress()``,
-    a context manager yielding the ``on_done`` callback, then the CSV at ``out`` (default
+                   progress: bool = True, **options) -> tuple[SweepResult, str]:
+    """`pzc sweep`: :func:`sweep` (``options``: its keyword arguments) with its
+    :func:`progress_bar` (on a terminal, unless ``progress`` is off), then the CSV at ``out`` (default
     ``<spec stem>_sweep.csv``, checked first) and the plot. On Ctrl-C the finished points'
     rows are written and :class:`SweepInterrupted` is raised with the paths; a PzcError
     carries the PATH=VALUES ``arguments`` as sources (its positions point into them)."""
@@ -152,7 +157,7 @@ def sweep_to_files(spec: Union[str, Path], arguments: Sequence[str], task: Optio
     if workers is not None and workers < 1:
         raise UsageError("--workers must be at least 1")
     try:
-        with (progress or contextlib.nullcontext)() as on_done:
+        with progress_bar(enabled=progress) as on_done:
             result = sweep(spec, arguments, task, workers=workers, on_done=on_done, **options)
     except PzcError as exc:
         exc.sources.update(argument_sources(arguments))
