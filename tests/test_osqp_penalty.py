@@ -14,6 +14,7 @@ computed above the back end, :func:`pzc.certify.reference_gap`).
 """
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -21,6 +22,8 @@ from typing import Callable, Optional
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("osqp")
 
@@ -373,3 +376,24 @@ def test_longer_random_circuit_tasks_against_the_exact_dp():
                 counts[method][0] += dp_same(sol.objective, ref.objective)
     assert tuple(counts["improved"]) == LONG_IMPROVED
     assert tuple(counts["faithful"]) == LONG_FAITHFUL
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 3), st.integers(1, 4), st.integers(0, 2 ** 32 - 1))
+def test_best_path_is_the_brute_force_maximum(modes, steps, seed):
+    """The rounding of both OSQP methods (pzc.solvers.penalty.best_path): the legal path
+    from the initial mode with the largest summed score, against every sequence (when no
+    path is legal, any answer scores -inf)."""
+    from pzc.solvers.penalty import best_path
+
+    rng = np.random.default_rng(seed)
+    step = np.where(rng.random((modes, modes)) < 0.7, rng.normal(size=(modes, modes)), -np.inf)
+    z, init = rng.normal(size=(steps, modes)), int(rng.integers(modes))
+
+    def score(seq):
+        prev = (init, *seq[:-1])
+        return sum(step[a, b] + z[k, b] for k, (a, b) in enumerate(zip(prev, seq)))
+
+    best = max(score(seq) for seq in itertools.product(range(modes), repeat=steps))
+    found = best_path(step, init, z)
+    assert len(found) == steps and score(tuple(found)) == pytest.approx(best)

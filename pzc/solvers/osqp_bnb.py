@@ -273,19 +273,9 @@ class _Incumbents:
 
     def viterbi(self, Z: np.ndarray) -> np.ndarray:
         """The legal sequence maximising sum_k Z[k, l_k] (charge limit not enforced)."""
-        et, (N, L) = self.et, Z.shape
-        legal = np.isfinite(et.legal_cost)
-        score = np.where(legal[et.init], Z[0], -np.inf)
-        back = np.zeros((N, L), int)
-        for k in range(1, N):
-            cand = np.where(legal, score[:, None], -np.inf)
-            back[k] = np.argmax(cand, axis=0)
-            score = cand[back[k], np.arange(L)] + Z[k]
-        seq = np.zeros(N, int)
-        seq[-1] = int(np.argmax(score))
-        for k in range(N - 1, 0, -1):
-            seq[k - 1] = back[k, seq[k]]
-        return seq
+        from pzc.solvers.penalty import best_path
+
+        return best_path(np.where(np.isfinite(self.et.legal_cost), 0.0, -np.inf), self.et.init, Z)
 
     def descend(self, seq: np.ndarray, rounds: int = 50) -> np.ndarray:
         """Best-improvement local search over sequences differing in one step."""

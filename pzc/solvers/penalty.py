@@ -246,6 +246,25 @@ class PenaltyRun:
 
 # ------------------------------------------------------------------ the problem class
 
+def best_path(step: np.ndarray, init: int, z: np.ndarray) -> np.ndarray:
+    """The path m_0..m_{N-1} of a mode graph from mode ``init`` maximising
+    sum_k (step[m_{k-1}, m_k] + z[k, m_k]), m_{-1} = init (Viterbi): ``step`` (M, M) is
+    each transition's score, -inf where the graph has no edge. The rounding of both OSQP
+    methods (this penalty method and the branch and bound's incumbents)."""
+    N, M = z.shape
+    val = step[init] + z[0]
+    back = np.zeros((N, M), int)
+    for k in range(1, N):
+        cand = val[:, None] + step
+        back[k] = np.argmax(cand, axis=0)
+        val = cand[back[k], np.arange(M)] + z[k]
+    seq = np.zeros(N, int)
+    seq[-1] = int(np.argmax(val))
+    for k in range(N - 1, 0, -1):
+        seq[k - 1] = back[k, seq[k]]
+    return seq
+
+
 class PenaltyProblem:
     """A switched task as arrays for batched exact evaluation of many mode sequences
     (rows of U): the mode graph with its closings, the final rows (eq 2.7 per load) with
@@ -423,17 +442,7 @@ class PenaltyProblem:
             score = np.where(self.step_ok, -tie * np.where(self.step_ok, self.C, 0.0), -np.inf)
         else:
             score = np.where(self.step_ok, 0.0, -np.inf)
-        val = score[self.init] + z[0]
-        back = np.zeros((N, M), int)
-        for k in range(1, N):
-            cand = val[:, None] + score
-            back[k] = np.argmax(cand, axis=0)
-            val = cand[back[k], np.arange(M)] + z[k]
-        seq = np.zeros(N, int)
-        seq[-1] = int(np.argmax(val))
-        for k in range(N - 1, 0, -1):
-            seq[k - 1] = back[k, seq[k]]
-        return seq
+        return best_path(score, self.init, z)
 
     def greedy(self, z: np.ndarray):
         """Step by step the likeliest successor whose guard holds (None at a dead end)."""
