@@ -108,6 +108,24 @@ def test_receding_re_solves_are_quiet_and_their_warnings_structured_per_step(noi
     assert not any(text in out for text in NOISE[:3])
 
 
+def test_receding_progress_stays_on_the_terminal_while_each_re_solve_is_captured(noisy_highs, capsys):
+    """The capture is around each re-solve, not the command: the loop's progress (rich, on a
+    copy of the terminal's fd 2) is drawn between the solves, and no banner reaches it."""
+    from test_progress import terminal
+
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        with terminal() as shown:
+            assert main(["simulate", "examples/receding.pzs", "--task", "plus2", "--backend", "highs"]) == 0
+            text = shown()
+    finally:
+        os.chdir(cwd)
+    assert "receding horizon plus2: step 22/22" in text
+    assert not any(noise in text for noise in NOISE[:3])
+    assert capsys.readouterr().out.startswith("task plus2: receding horizon")  # stdout: the report alone
+
+
 def test_schedule_milp_re_solves_are_quiet_and_their_warnings_structured(noisy_highs, capfd, monkeypatch,
                                                                         tmp_path):
     """`pzc schedule`: a remainder beyond the meet-in-the-middle search's reach is one
