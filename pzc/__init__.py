@@ -10,8 +10,9 @@ Public API (see docs/api.md):
 A wrong-typed argument raises PzcError (E-api-argument) saying what was expected.
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
+from pzc.util.version import VERSION
 
-__version__ = "0.1.0"
+__version__ = VERSION
 
 
 def compile(spec, task=None, backend="auto", solve_options=None, lowering=None, diagnose=True):
