@@ -5,6 +5,7 @@ Ctrl-C). ``parser`` defines the arguments, ``commands`` runs one command each;
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from importlib import import_module
 
