@@ -75,6 +75,55 @@ class Exactness:
                 "cross_checked_with_enumerate": {"points": self.cross_checked, "agreed": self.cross_agreed}}
 
 
+class Tally:
+    """The counts of the module docstring, one point at a time, for both law kinds: the
+    C law's decision ``a``/``plan`` against the optimum ``opt`` (inf: no feasible
+    sequence from the point), the plan re-simulated from the point in double precision
+    on the remaining-horizon task ``sub`` (its final box by the exact solvers'
+    acceptance rule, its legality and its cost)."""
+
+    #: a plan is exact when it costs at most the optimum plus this share of it (ties)
+    TIE = 1e-9
+
+    def __init__(self, task: SwitchedTask):
+        final = task.actuators[0].final
+        self.rows = [i for i, r in enumerate(final) if r.is_box]
+        self.lo = np.array([final[i].lo for i in self.rows])
+        self.hi = np.array([final[i].hi for i in self.rows])
+        self.exact = self.exact_feasible = self.feasible = self.infeasible = self.met = 0
+        self.worst = 0.0
+
+    def add(self, a: int, plan: np.ndarray, opt: float, sub) -> None:
+        """One point; ``sub()`` builds its remaining-horizon task (only when needed)."""
+        if not math.isfinite(opt):
+            self.infeasible += 1
+            self.exact += int(a < 0)
+            return
+        self.feasible += 1
+        if a < 0:
+            self.worst = math.inf
+            return
+        task = sub()
+        s = np.asarray(task.final_signals(plan, task.actuators))[self.rows]
+        tol = final_tolerance(self.lo, self.hi, np.abs(s) + 1.0)
+        ok = bool(np.all((s >= self.lo - tol) & (s <= self.hi + tol))) and task.legal(plan)
+        self.met += int(ok)
+        cost = task.objective_value(plan)
+        if not ok:
+            self.worst = math.inf
+        elif cost <= opt + self.TIE * max(abs(opt), 1e-300):
+            self.exact += 1
+            self.exact_feasible += 1
+        else:
+            self.worst = max(self.worst, (cost - opt) / opt) if opt > 0 else math.inf
+
+    def result(self, pts, corner, checked: int, agreed: int) -> Exactness:
+        n, f = len(pts), self.feasible
+        return Exactness(n, self.exact / n, self.exact_feasible / f if f else 1.0, self.worst,
+                         self.met / f if f else 1.0, self.infeasible, checked, agreed,
+                         *_verification(pts, corner))
+
+
 class ToolchainMissing(PzcError):
     """The host C compiler the exactness check needs is not installed."""
 
@@ -159,46 +208,18 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     pts = sample_points(box, law, points, rng)
     ks = sorted({k for k, _ in pts})
     ref, maps = reference_tables(task, box, ks)
-    lo = np.array([r.lo for r in task.actuators[0].final if r.is_box])
-    hi = np.array([r.hi for r in task.actuators[0].final if r.is_box])
-    sig = [r.signal for r in task.actuators[0].final if r.is_box]
-    exact = met = feasible = infeasible = exact_feasible = 0
-    worst = 0.0
+    tally = Tally(task)
     for n, (k, x) in enumerate(pts):
         p = law.prev_mode(x)
         table = ref[(k, p)]
         best = first_feasible(table, (maps[k] @ x)[None, :])[0]
         a, plan = claw.decide(k, x)
-        if best < 0:
-            infeasible += 1
-            exact += int(a < 0)
-            continue
-        feasible += 1
-        if a < 0:
-            worst = math.inf
-            continue
-        sub = at_state(task, box, x, k, p)
-        s = sub.final_signals(plan, sub.actuators)
-        s = np.array([s[i] for i, r in enumerate(task.actuators[0].final) if r.is_box])
-        tol = final_tolerance(lo, hi, np.abs(s) + 1.0)
-        ok = bool(np.all((s >= lo - tol) & (s <= hi + tol))) and sub.legal(plan)
-        met += int(ok)
-        cost, opt = sub.objective_value(plan), float(table.cost[best])
-        if not ok:
-            worst = math.inf
-            continue
-        if cost <= opt + 1e-12 * max(1.0, abs(opt)):
-            exact += 1
-            exact_feasible += 1
-        elif opt > 0:
-            worst = max(worst, (cost - opt) / opt)
-        else:
-            worst = math.inf
+        tally.add(a, plan, float(table.cost[best]) if best >= 0 else math.inf,
+                  lambda: at_state(task, box, x, k, p))
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
-    return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst, met / feasible if feasible else 1.0,
-                     infeasible, checked, agreed, *_verification(pts, np.arange(len(pts)) < corners_at(box, law)))
+    return tally.result(pts, np.arange(len(pts)) < corners_at(box, law), checked, agreed)
 
 
 def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -254,43 +275,17 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
         xs = np.array([x for kk, x in pts if kk == k])
         best[k] = iter(zip(*law_affine.best_at(ref[k], maps[k], box, xs)))
     prev = task.mode_index(task.initial_mode)
-    rows = [i for i, r in enumerate(task.actuators[0].final) if r.is_box]
-    lo = np.array([task.actuators[0].final[i].lo for i in rows])
-    hi = np.array([task.actuators[0].final[i].hi for i in rows])
-    exact = met = feasible = infeasible = exact_feasible = 0
-    worst = 0.0
+    tally = Tally(task)
     optimum = []
     for n, (k, x) in enumerate(pts):
         i, opt = next(best[k])
-        optimum.append(opt)
+        optimum.append(opt if i >= 0 else math.inf)
         a, plan = claw.decide(k, x)
-        if i < 0:
-            infeasible += 1
-            exact += int(a < 0)
-            continue
-        feasible += 1
-        if a < 0:
-            worst = math.inf
-            continue
-        sub = at_state(task, box, x, k, prev)
-        s = sub.final_signals(plan, sub.actuators)[rows]
-        tol = final_tolerance(lo, hi, np.abs(s) + 1.0)
-        ok = bool(np.all((s >= lo - tol) & (s <= hi + tol))) and sub.legal(plan)
-        met += int(ok)
-        cost = sub.objective_value(plan)
-        if not ok:
-            worst = math.inf
-        elif cost <= opt + 1e-9 * max(abs(opt), 1e-300):
-            exact += 1
-            exact_feasible += 1
-        else:
-            worst = max(worst, (cost - opt) / opt) if opt > 0 else math.inf
+        tally.add(a, plan, optimum[-1], lambda: at_state(task, box, x, k, prev))
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)
-    return Exactness(len(pts), exact / len(pts), exact_feasible / feasible if feasible else 1.0, worst,
-                     met / feasible if feasible else 1.0, infeasible, checked, agreed,
-                     *_verification(pts, corner))
+    return tally.result(pts, corner, checked, agreed)
 
 
 def _cross_check_affine(task, box, pts, optimum, prev, rng, count) -> tuple[int, int]:
