@@ -347,7 +347,80 @@ def test_case2_generate_builds_and_checks_the_c_law(case2_file, tmp_path, fmt):
     assert ex["cross_checked_with_enumerate"]["agreed"] == ex["cross_checked_with_enumerate"]["points"] > 0
     c = (out / "pzc_law.c").read_text()
     assert "malloc(" not in c and "#include <math.h>" not in c
-    assert ("pzc_Q[" in c) == ("quadratic" in case2_file.name)
+    assert ("Q (nodes x nodes)" in c or "Q (nodes x nodes)" in (out / "pzc_law.h").read_text()) \
+        == ("quadratic" in case2_file.name)
+    assert "pzc_cell_child" in c and gen.certificate["pruning"]["proved_exact"]
+
+
+def test_case2_cells_keep_the_optimum(case2_file):
+    """Step 5 of pzc.codegen.law_affine (the KD cells, their per-cell pruning and the
+    candidates no cell keeps dropped) changes no decision's cost: the law's decide, which
+    scans only the cell's candidates and stops at the cell's bound as the C law does,
+    costs what the exact reference's optimum costs at random states of the box, and
+    says "no feasible sequence" exactly where the reference does."""
+    from pzc.codegen import law_affine
+
+    spec = pipeline.load(case2_file)
+    t = spec.tasks["small"]
+    task = pipeline.switched_task(spec, t)
+    box = state_box(t, task)
+    law = law_affine.build_affine_law(task, box)
+    assert law.exact and any(c.leaves > 1 for c in law.cells.values())
+    assert law.sequences < law.stats["relevant"]
+    ref, maps = law_affine.reference_tables(task, box, sorted(law.tables))
+    rng = np.random.default_rng(5)
+    feasible = 0
+    for k in sorted(law.tables):
+        xs = np.vstack([box.corners(), box.sample(150, rng)])
+        _, opt = law_affine.best_at(ref[k], maps[k], box, xs)
+        for x, best in zip(xs, opt):
+            a, plan = law.decide(k, x)
+            if not np.isfinite(best):
+                assert a < 0
+                continue
+            feasible += 1
+            assert a >= 0
+            i = int(np.flatnonzero((law.tables[k].plans == plan).all(axis=1))[0])
+            cost = law.tables[k].cost(x[None, box.plant:])[0, i]
+            assert cost == pytest.approx(best, rel=1e-12)
+    assert feasible > 100
+
+
+def test_zonotope_test_is_exact():
+    """The separating-axis test of the cells (two final rows): it says "misses" only when
+    no point of the zonotope is in the window, and it finds every miss that a separating
+    line exists for (checked against dense samples of random zonotopes)."""
+    from pzc.codegen.law_affine import _zonotope_misses
+
+    rng = np.random.default_rng(3)
+    Z = rng.normal(size=(400, 2, 3))
+    centre = rng.normal(size=(400, 2)) * 2
+    lower = rng.normal(size=(400, 2)) * 2
+    upper = lower + rng.uniform(0.05, 1.5, size=(400, 2))
+    miss = _zonotope_misses(Z, centre, lower, upper)
+    t = rng.uniform(-1, 1, size=(4000, 3))
+    t[:8] = np.array(list(itertools.product((-1, 1), repeat=3)))
+    pts = centre[:, None, :] + np.einsum("crd,pd->cpr", Z, t)
+    hit = np.all((pts >= lower[:, None]) & (pts <= upper[:, None]), axis=2).any(axis=1)
+    assert not np.any(miss & hit)
+    assert miss.sum() > 100 and (~miss & ~hit).sum() < 0.05 * len(miss)
+
+
+def test_case2_law_fits_max_bytes_with_fewer_cells(case2_file):
+    """A law over --max-bytes with its cells is stored with fewer cells per step before
+    the measured reduction is tried (pzc.codegen.law_affine.fitted)."""
+    from pzc.codegen import emit_c, law_affine
+
+    spec = pipeline.load(case2_file)
+    t = spec.tasks["small"]
+    task = pipeline.switched_task(spec, t)
+    law = law_affine.build_affine_law(task, state_box(t, task))
+    size = (lambda b: emit_c.emit_affine(b, "double", "x").table_bytes)
+    one_cell = law_affine.with_cells(law, 1)
+    assert size(one_cell) < size(law)
+    fit = law_affine.fitted(law, size, size(one_cell))
+    assert fit.exact and size(fit) <= size(one_cell)
+    assert max(c.leaves for c in fit.cells.values()) < max(c.leaves for c in law.cells.values())
 
 
 def test_case2_q15_is_refused(case2_file, tmp_path):

@@ -1,8 +1,8 @@
 """`pzc codegen`: a task family compiled to an allocation-free C law (issue 14).
 
 :func:`generate` builds the law (:mod:`pzc.codegen.law` for circuits with fixed levels,
-:mod:`pzc.codegen.law_affine` for circuits with a continuous node state; when the
-latter's proved-exact tables exceed --max-bytes, its measured reduction) over the task's ``family`` box
+:mod:`pzc.codegen.law_affine` for circuits with a continuous node state, with fewer
+cells, then its measured reduction, when the proved-exact tables exceed --max-bytes) over the task's ``family`` box
 (:mod:`pzc.codegen.family`), writes it as C (:mod:`pzc.codegen.emit_c`), builds it with
 the host gcc and checks it against the exact solver (:mod:`pzc.codegen.exactness`),
 measures it on the check's verification points (:mod:`pzc.codegen.certificate`: the
@@ -80,7 +80,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     from pzc.codegen import certificate, emit_c, exactness
     from pzc.codegen.family import state_box
     from pzc.codegen.law import build_law
-    from pzc.codegen.law_affine import build_affine_law, reduced
+    from pzc.codegen.law_affine import build_affine_law, fitted
 
     if law not in LAWS or fmt not in emit_c.FORMATS:
         raise PzcError(Diagnostic(Code.ARGUMENT, f"unknown law {law!r} or format {fmt!r}",
@@ -97,10 +97,8 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         files = emit_c.emit(built, fmt, Path(spec.file).name)
     else:  # Case 2: a continuous node state
         built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
+        built = fitted(built, lambda b: emit_c.emit_affine(b, fmt, Path(spec.file).name).table_bytes, max_bytes)
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
-        if files.table_bytes > max_bytes and built.exact:  # the measured reduction instead
-            built = reduced(built)
-            files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)

@@ -357,11 +357,14 @@ int main(void)
 def emit_affine(law, fmt: str, spec_name: str) -> CFiles:
     """The three files of a :class:`~pzc.codegen.law_affine.AffineLaw` (a circuit with a
     continuous node state, thesis Case 2) in ``double`` or ``float32``. Per candidate of
-    step k: its node coefficients G (R x nc), its window, its cost q0 + q·c (+ c'Qc in
-    the quadratic convention) and a lower bound of that cost over the box; the decision
-    forms z0 = M_k x_p once, scans the candidates in the order of the bound, keeps the
-    cheapest feasible one and stops when the bound reaches it. Without a feasible one the
-    fallback is that of the level laws (the least largest violation); a step without any
+    step k: its node coefficients G (R x nc), its window and its cost q0 + q·c (+ c'Qc in
+    the quadratic convention); per step the KD cells of the law (step 5 of
+    :mod:`pzc.codegen.law_affine`): split entries and values, and per leaf its candidates
+    with their least cost over the cell. The decision forms z0 = M_k x_p once, finds the
+    cell of x, scans the cell's candidates in the order of that bound, keeps the cheapest
+    feasible one and stops when the bound reaches it. Without a feasible one the fallback
+    plan is the cell's stored one (the level laws' rule, the least largest violation,
+    taken at the cell's centre, so that path scans nothing); a step without any
     candidate leaves ``plan`` as it was."""
     assert fmt in ("double", "float32"), fmt
     box, N, P = law.box, law.steps, law.box.plant
@@ -381,23 +384,64 @@ def emit_affine(law, fmt: str, spec_name: str) -> CFiles:
     start = np.concatenate([[0], np.cumsum([len(t) for t in tabs])]).astype(int)
     r = (lambda v: _real(v, fmt))
     add(real, "pzc_map", [v for k in ks for v in law.M[k][:, :P].ravel()], r, isz)
-    add(real, "pzc_G", list(cat("G")), r, isz)
-    add(real, "pzc_lower", list(cat("lower")), lambda v: _real(max(v, -1e30), fmt), isz)
-    add(real, "pzc_upper", list(cat("upper")), lambda v: _real(min(v, 1e30), fmt), isz)
-    add(real, "pzc_q0", list(cat("q0")), r, isz)
-    add(real, "pzc_ql", list(cat("ql")), r, isz)
-    if law.quadratic:
-        add(real, "pzc_Q", list(cat("Q")), r, isz)
-    add(real, "pzc_bound", list(cat("bound")), r, isz)
-    add(real, "pzc_inv_tol", list(1.0 / _row_tolerances(law)), r, isz)
-    add("uint16_t", "pzc_start", list(start), str, 2)
+    add(real, "pzc_cand", _affine_records(tabs, law.quadratic), r, isz)
+    cells = _affine_cells(law, ks, start)
+    add("uint16_t", "pzc_cell_root", cells["root"], str, 2)
+    add("int8_t", "pzc_cell_dim", cells["dim"], str, 1)
+    add(real, "pzc_cell_value", cells["value"], r, isz)
+    add("uint16_t", "pzc_cell_child", cells["child"], str, 2)
+    add("uint16_t", "pzc_leaf_start", cells["leaf_start"], str, 2)
+    add("int16_t", "pzc_leaf_fallback", cells["fallback"], str, 2)
+    add("uint16_t", "pzc_member", cells["member"], str, 2)
+    add(real, "pzc_member_bound", cells["bound"], r, isz)
     plans, words = _plans(law, bits)
     add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
     header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name).replace(
         "the last entry is the actuator voltage, which\n   names the level applied before",
         "the last entries are the circuit's node voltages,\n   which the candidates' costs and windows depend on").replace(
-        f"#define PZC_PLAN_WORDS {words}", f"#define PZC_PLAN_WORDS {words}\n#define PZC_NODES     {NC}")
+        f"#define PZC_PLAN_WORDS {words}", f"#define PZC_PLAN_WORDS {words}\n#define PZC_NODES     {NC}\n"
+        f"/* a candidate's record in pzc_cand: G (rows x nodes), per row its window's lower and\n"
+        f"   upper end, the cost q0, ql (nodes){', Q (nodes x nodes)' if law.quadratic else ''} */\n"
+        f"#define PZC_CAND_WINDOW {R * NC}\n#define PZC_CAND_COST {R * NC + 2 * R}\n"
+        f"#define PZC_CAND_WORDS {R * NC + 2 * R + 1 + NC + (NC * NC if law.quadratic else 0)}")
     return CFiles(header, _affine_source(law, real, parts), _main_affine(law, fmt), int(sum(sizes.values())))
+
+
+def _affine_records(tables, quadratic: bool) -> list:
+    """Every candidate of ``tables`` as one record (the layout of PZC_CAND_* in the
+    header): the law reads a candidate through one pointer."""
+    out = []
+    for t in tables:
+        for i in range(len(t)):
+            window = np.column_stack([np.maximum(t.lower[i], -1e30), np.minimum(t.upper[i], 1e30)])
+            out += [*t.G[i].ravel(), *window.ravel(), t.q0[i], *t.ql[i]]
+            if quadratic:
+                out += list(t.Q[i].ravel())
+    return out
+
+
+def _affine_cells(law, ks, start) -> dict:
+    """The cells of every step (pzc.codegen.law_affine.Cells) as flat C tables: node,
+    leaf and candidate numbers made global over the steps in the order ``ks``."""
+    out = {name: [] for name in ("root", "dim", "value", "child", "leaf_start", "fallback", "member", "bound")}
+    nodes = leaves = 0
+    for s, k in enumerate(ks):
+        c, base = law.cells[k], int(start[s])
+        out["root"].append(nodes)
+        for n in range(c.dim.size):
+            leaf = c.dim[n] < 0
+            out["dim"].append(int(c.dim[n]))
+            out["value"].append(float(c.value[n]))
+            out["child"] += ([int(c.child[n, 0]) + leaves, 0] if leaf
+                             else [int(c.child[n, 0]) + nodes, int(c.child[n, 1]) + nodes])
+        members = len(out["member"])
+        out["leaf_start"] += [int(v) + members for v in c.start[:-1]]
+        out["fallback"] += [int(f) + base if f >= 0 else -1 for f in c.fallback]
+        out["member"] += [int(m) + base for m in c.members]
+        out["bound"] += [float(b) for b in c.bound]
+        nodes, leaves = nodes + c.dim.size, leaves + c.leaves
+    out["leaf_start"].append(len(out["member"]))
+    return out
 
 
 def _affine_source(law, real: str, parts) -> str:
@@ -406,7 +450,7 @@ def _affine_source(law, real: str, parts) -> str:
     quad = """
         for (n = 0; n < PZC_NODES; ++n)
             for (m = 0; m < PZC_NODES; ++m)
-                cost += pzc_Q[(c * PZC_NODES + n) * PZC_NODES + m] * x[PZC_PLANT + n] * x[PZC_PLANT + m];""" \
+                cost += d[PZC_CAND_COST + 1 + PZC_NODES + n * PZC_NODES + m] * x[PZC_PLANT + n] * x[PZC_PLANT + m];""" \
         if law.quadratic else ""
     step = "0" if law.kind == "open-loop" else "k"
     body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */
@@ -418,49 +462,48 @@ const pzc_real pzc_state_scale[PZC_NX] = {{{ones}}};
 {''.join(parts)}
 {PLAN_DECODE}
 /* the cheapest candidate of step table s feasible at x (-1: none; then *fallback is
-   the one with the least largest violation of a final line in units of its tolerance) */
+   the cell's fallback: the candidate with the least largest violation of a final line,
+   in units of its tolerance, at the cell's centre). Only the candidates of the cell of
+   x can be the optimum there; they are scanned in the order of their least cost over
+   the cell. */
 static int pzc_scan(int s, const pzc_real x[PZC_NX], int *fallback)
 {{
-    pzc_real z0[PZC_ROWS], best_cost = 0, least = 0;
-    int r, i, n, c, best = -1;
+    pzc_real z0[PZC_ROWS], best_cost = 0;
+    int r, i, n, c, e, leaf, node = pzc_cell_root[s], best = -1;
     for (r = 0; r < PZC_ROWS; ++r) {{
         pzc_real acc = 0;
         for (i = 0; i < PZC_PLANT; ++i) acc += pzc_map[(s * PZC_ROWS + r) * PZC_PLANT + i] * x[i];
         z0[r] = acc;
     }}
-    for (c = pzc_start[s]; c < pzc_start[s + 1]; ++c) {{
+    while (pzc_cell_dim[node] >= 0) {{  /* the cell of y = (z0, node voltages) */
+        int d = pzc_cell_dim[node];
+        pzc_real y = d < PZC_ROWS ? z0[d] : x[PZC_PLANT + d - PZC_ROWS];
+        node = pzc_cell_child[2 * node + (y > pzc_cell_value[node])];
+    }}
+    leaf = pzc_cell_child[2 * node];
+    for (e = pzc_leaf_start[leaf]; e < pzc_leaf_start[leaf + 1]; ++e) {{
+        const pzc_real *d;
         pzc_real cost;
         int ok = 1;
-        if (best >= 0 && pzc_bound[c] >= best_cost) break;  /* no later one is cheaper */
+        if (best >= 0 && pzc_member_bound[e] >= best_cost) break;  /* no later one is cheaper */
+        c = pzc_member[e];
+        d = pzc_cand + c * PZC_CAND_WORDS;
         for (r = 0; r < PZC_ROWS && ok; ++r) {{
             pzc_real z = z0[r];
-            for (n = 0; n < PZC_NODES; ++n) z += pzc_G[(c * PZC_ROWS + r) * PZC_NODES + n] * x[PZC_PLANT + n];
-            ok = z >= pzc_lower[c * PZC_ROWS + r] && z <= pzc_upper[c * PZC_ROWS + r];
+            for (n = 0; n < PZC_NODES; ++n) z += d[r * PZC_NODES + n] * x[PZC_PLANT + n];
+            ok = z >= d[PZC_CAND_WINDOW + 2 * r] && z <= d[PZC_CAND_WINDOW + 2 * r + 1];
         }}
         if (!ok) continue;
-        cost = pzc_q0[c];
-        for (n = 0; n < PZC_NODES; ++n) cost += pzc_ql[c * PZC_NODES + n] * x[PZC_PLANT + n];{quad}
+        cost = d[PZC_CAND_COST];
+        for (n = 0; n < PZC_NODES; ++n) cost += d[PZC_CAND_COST + 1 + n] * x[PZC_PLANT + n];{quad}
         if (best < 0 || cost < best_cost) {{ best = c; best_cost = cost; }}
     }}
-    *fallback = -1;
-    if (best >= 0) return best;
-    for (c = pzc_start[s]; c < pzc_start[s + 1]; ++c) {{
-        pzc_real worst = 0;
-        for (r = 0; r < PZC_ROWS; ++r) {{
-            pzc_real z = z0[r], v = 0;
-            for (n = 0; n < PZC_NODES; ++n) z += pzc_G[(c * PZC_ROWS + r) * PZC_NODES + n] * x[PZC_PLANT + n];
-            if (z < pzc_lower[c * PZC_ROWS + r]) v = pzc_lower[c * PZC_ROWS + r] - z;
-            else if (z > pzc_upper[c * PZC_ROWS + r]) v = z - pzc_upper[c * PZC_ROWS + r];
-            v = v * pzc_inv_tol[r];
-            if (v > worst) worst = v;
-        }}
-        if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
-    }}
-    return -1;
+    *fallback = best >= 0 ? -1 : pzc_leaf_fallback[leaf];
+    return best;
 }}
 """
     if law.quadratic:
-        body = body.replace("int r, i, n, c, best = -1;", "int r, i, n, m, c, best = -1;")
+        body = body.replace("int r, i, n, c, e,", "int r, i, n, m, c, e,")
     if law.kind == "open-loop":
         body += """
 static int pzc_chosen = -1;

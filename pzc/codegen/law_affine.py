@@ -35,6 +35,21 @@ Which sequences are stored (each keeps exactness):
    window inside that one's and a cost no lower anywhere in the box (its cost minus the
    other's, bounded below over the box by interval arithmetic, is >= 0) is never needed.
 
+5. Cells, exact (:func:`partition`). The box is split, per decision step, into cells by
+   a KD tree (a split of one state entry at its midpoint, the entry whose halves keep
+   the fewest candidates). A cell Q keeps only the candidates that can be the optimum
+   somewhere in it: the exact per-row range of z over Q (a linear form over a box) must
+   meet the window, and the candidate's least cost over Q must be below UB_Q, the least
+   largest cost over Q of a candidate whose window holds the whole of Q (that one is
+   feasible at every point of Q, so the optimum there costs at most UB_Q; a candidate
+   that cannot cost less than it is never needed, ties going to the covering one). A
+   candidate kept by no cell is never chosen and is not stored. The C law finds the
+   cell with a few compares, then scans the cell's candidates in the order of their
+   least cost over the cell and stops when that bound reaches the best cost found, so
+   the scan is short where the box-wide bound of the candidates was too loose. The
+   cells are tested slightly enlarged (:data:`CELL_SLACK`), so a state that the C
+   rounding routes to the neighbouring cell is still inside the cell its list is for.
+
 The mode graph must let every mode follow every mode with equal edge constants, so
 neither legality nor cost depends on the mode applied before (the C interface passes
 x only); other tasks are refused with a message.
@@ -55,6 +70,14 @@ from pzc.task.switched import Objective, SwitchedTask
 
 #: tails kept at once during the backward generation (refused beyond)
 MAX_TAILS = 2 ** 20
+#: a cell is split further while it keeps more candidates than this (step 5)
+CELL_MEMBERS = 8
+#: and while it is at most this deep in its step's tree, with at most CELL_LEAVES leaves
+CELL_DEPTH = 12
+CELL_LEAVES = 16
+#: the cells' tests run on the cell widened by this share of the box's width per entry
+#: (plus the float32 rounding of the entry), so rounding in the C cell search is covered
+CELL_SLACK = 1e-6
 
 
 @dataclass
@@ -131,6 +154,7 @@ class AffineLaw:
     exact: bool = True
     stats: dict = field(default_factory=dict)
     affine: bool = True
+    cells: dict = field(default_factory=dict)  # k -> Cells (step 5)
 
     @property
     def sequences(self) -> int:
@@ -142,16 +166,61 @@ class AffineLaw:
         return np.all((t.lower <= z) & (z <= t.upper), axis=1)
 
     def decide(self, k: int, x: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
-        """(action, plan) as the C law decides in double; (-1, None) without a feasible one."""
+        """(action, plan) as the C law decides in double: the cell of x, its candidates in
+        the order of their bound, the cheapest feasible one; (-1, None) without one."""
         t = self.tables.get(k)
         if t is None or not len(t):
             return -1, None
+        cells = self.cells[k]
+        members, bounds = cells.members_at(np.concatenate([self.M[k] @ x, x[self.box.plant:]]))
         ok = self.feasible(k, x)
-        if not ok.any():
+        cost = t.cost(x[None, self.box.plant:])[0]
+        best, best_cost = -1, 1e30
+        for i, b in zip(members, bounds):
+            if b >= best_cost:
+                break
+            if ok[i] and cost[i] < best_cost:
+                best, best_cost = int(i), cost[i]
+        if best < 0:
             return -1, None
-        cost = np.where(ok, t.cost(x[None, self.box.plant:])[0], np.inf)
-        i = int(np.argmin(cost))
-        return int(t.plans[i, 0]), t.plans[i]
+        return int(t.plans[best, 0]), t.plans[best]
+
+
+@dataclass(frozen=True)
+class Cells:
+    """Step 5 for one decision step: a KD tree over y = (z0, c) (:func:`cell_space`).
+    Node n splits at y[dim[n]] <= value[n] (child[n, 0]) or > (child[n, 1]); at a leaf dim[n] = -1 and
+    child[n, 0] is the leaf's number. Leaf l keeps members[start[l]:start[l+1]]
+    (candidate indices of the step's table) in the order of ``bound`` (each one's least
+    cost over the cell), and ``fallback[l]``, the candidate of least largest violation at
+    the cell's centre (the law's answer without a feasible one when the leaf keeps none)."""
+
+    dim: np.ndarray
+    value: np.ndarray
+    child: np.ndarray  # (nodes, 2)
+    start: np.ndarray  # (leaves + 1,)
+    members: np.ndarray
+    bound: np.ndarray
+    fallback: np.ndarray  # (leaves,)
+
+    @property
+    def leaves(self) -> int:
+        return int(self.fallback.size)
+
+    def leaf_of(self, y: np.ndarray) -> int:
+        n = 0
+        while self.dim[n] >= 0:
+            n = int(self.child[n, int(y[self.dim[n]] > self.value[n])])
+        return int(self.child[n, 0])
+
+    def members_at(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        leaf = self.leaf_of(y)
+        sl = slice(int(self.start[leaf]), int(self.start[leaf + 1]))
+        return self.members[sl], self.bound[sl]
+
+    def renumbered(self, new_index: np.ndarray) -> "Cells":
+        """The same cells over a table whose candidate i is now ``new_index[i]``."""
+        return replace(self, members=new_index[self.members], fallback=new_index[self.fallback])
 
 
 def _refuse(message: str, help: str = "") -> PzcError:
@@ -290,17 +359,22 @@ def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = 
 
 
 # -------------------------------------------------------------------------- tables
+def cost_range(t: AffineTable | AffineTails, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) lower and upper bounds of each candidate's cost over the node ranges
+    lo <= c <= hi (interval arithmetic: exact for the affine part, the quadratic part
+    bounded term by term)."""
+    lin_lo, lin_hi = _interval(t.ql, lo, hi)
+    products = [lo[:, None] * lo[None, :], lo[:, None] * hi[None, :],
+                hi[:, None] * lo[None, :], hi[:, None] * hi[None, :]]
+    prod_lo, prod_hi = np.minimum.reduce(products), np.maximum.reduce(products)
+    sq_lo = np.minimum(t.Q * prod_lo[None], t.Q * prod_hi[None]).sum(axis=(1, 2))
+    sq_hi = np.maximum(t.Q * prod_lo[None], t.Q * prod_hi[None]).sum(axis=(1, 2))
+    return t.q0 + lin_lo + sq_lo, t.q0 + lin_hi + sq_hi
+
+
 def cost_lower_bound(t: AffineTable | AffineTails, box: StateBox) -> np.ndarray:
-    """(C,) a lower bound of each candidate's cost over the box's node ranges (interval
-    arithmetic, exact for the affine part; the quadratic part bounded term by term)."""
-    lo, hi = box.lo[box.plant:], box.hi[box.plant:]
-    lin = _interval(t.ql, lo, hi)[0]
-    prod_lo = np.minimum.reduce([lo[:, None] * lo[None, :], lo[:, None] * hi[None, :],
-                                 hi[:, None] * lo[None, :], hi[:, None] * hi[None, :]])
-    prod_hi = np.maximum.reduce([lo[:, None] * lo[None, :], lo[:, None] * hi[None, :],
-                                 hi[:, None] * lo[None, :], hi[:, None] * hi[None, :]])
-    sq = np.minimum(t.Q * prod_lo[None], t.Q * prod_hi[None]).sum(axis=(1, 2))
-    return t.q0 + lin + sq
+    """(C,) a lower bound of each candidate's cost over the box's node ranges."""
+    return cost_range(t, box.lo[box.plant:], box.hi[box.plant:])[0]
 
 
 def table_of(k: int, tails: AffineTails, maps, lo_w, hi_w, box: StateBox) -> AffineTable:
@@ -395,6 +469,183 @@ def reduce_sampled(t: AffineTable, Mk, box: StateBox, rng, samples: int, rounds:
     return np.array(sorted(chosen), int)
 
 
+def _zonotope_misses(Z, centre, lower, upper) -> np.ndarray:
+    """(C,) for two final rows: does the image of the cell, the zonotope centre + Z t
+    (Z: (C, 2, nx) generators, t in [-1, 1]^nx), miss the window [lower, upper] (a
+    rectangle)? Two convex polygons are disjoint exactly when the normal of one of their
+    edges separates them (the separating axis theorem); the rectangle's own normals are
+    the per-row interval test, so this checks the zonotope's: one per generator."""
+    miss = np.zeros(Z.shape[0], bool)
+    corners = np.stack([np.stack([lower[:, 0], lower[:, 1]], -1), np.stack([lower[:, 0], upper[:, 1]], -1),
+                        np.stack([upper[:, 0], lower[:, 1]], -1), np.stack([upper[:, 0], upper[:, 1]], -1)], 1)
+    for d in range(Z.shape[2]):
+        n = np.stack([-Z[:, 1, d], Z[:, 0, d]], -1)  # (C, 2) normal of generator d
+        if not np.any(n):
+            continue
+        c = np.einsum("cr,cr->c", n, centre)
+        r = np.abs(np.einsum("cr,crd->cd", n, Z)).sum(axis=1)
+        w = np.einsum("cr,ckr->ck", n, corners)
+        miss |= (c + r < w.min(axis=1)) | (c - r > w.max(axis=1))
+    return miss
+
+
+def _cell_candidates(t: AffineTable, Mk, P: int, lo: np.ndarray, hi: np.ndarray,
+                     idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 5 on one cell [lo, hi] (already widened): of the candidates ``idx``, those
+    that can be the optimum somewhere in it, in the order of their least cost over it
+    (then index), and those least costs. A candidate goes when z's image of the cell
+    misses its window (per row, and for two rows also by the zonotope's own edges,
+    :func:`_zonotope_misses`: both exact), or when a candidate j whose window holds the
+    whole image costs no more than it at every node voltage of the cell (the cost
+    difference's least value over the cell, exact for the affine energy, >= 0; j is
+    feasible wherever it is, so j is never worse; of two equal ones the first stays)."""
+    if not idx.size:
+        return idx, np.zeros(0)
+    zp_lo, zp_hi = _interval(Mk[:, :P], lo[:P], hi[:P])
+    g_lo, g_hi = _interval(t.G[idx], lo[P:], hi[P:])
+    z_lo, z_hi = zp_lo[None, :] + g_lo, zp_hi[None, :] + g_hi
+    low, up = t.lower[idx], t.upper[idx]
+    meets = np.all((z_hi >= low) & (z_lo <= up), axis=1)
+    if Mk.shape[0] == 2 and meets.any():
+        half, mid = (hi - lo) / 2, (hi + lo) / 2
+        A = np.concatenate([np.broadcast_to(Mk[None, :, :P], (idx.size, 2, P)), t.G[idx]], axis=2)
+        meets &= ~_zonotope_misses(A * half[None, None, :], A @ mid, low, up)
+    covers = np.flatnonzero(meets & np.all((z_lo >= low) & (z_hi <= up), axis=1))
+    sub = t.take(idx)
+    c_lo, _ = cost_range(sub, lo[P:], hi[P:])
+    keep = meets.copy()
+    for j in covers:
+        if not keep[j]:
+            continue
+        diff = replace(sub, q0=sub.q0 - sub.q0[j], ql=sub.ql - sub.ql[j], Q=sub.Q - sub.Q[j])
+        gap = cost_range(diff, lo[P:], hi[P:])[0]
+        worse = (gap > 0) | ((gap >= 0) & (np.arange(idx.size) > j))
+        worse[j] = False
+        keep &= ~worse
+    order = np.flatnonzero(keep)
+    order = order[np.lexsort((idx[order], c_lo[order]))]
+    return idx[order], c_lo[order]
+
+
+def _least_violation(t: AffineTable, Mk, P: int, x: np.ndarray) -> int:
+    """The candidate with the least largest violation of a final line (in units of its
+    half width) at x: the C law's fallback there."""
+    z = Mk[:, :P] @ x[:P] + t.G @ x[P:]
+    half = np.maximum((t.upper - t.lower) / 2, 1e-300)
+    v = np.maximum(np.maximum(t.lower - z, z - t.upper), 0) / half
+    return int(np.argmin(v.max(axis=1)))
+
+
+def cell_space(Mk, box: StateBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The coordinates the cells of step k split: y = (z0, c), z0 = M_k x_p the plant
+    part of the final rows (which every candidate's window is a rectangle in, for fixed
+    node voltages) and c the node voltages. (lo, hi) of y over the box (z0's exact
+    range) and the slack the cells' tests widen a cell by: CELL_SLACK of the width plus
+    the float32 rounding of y as the C law computes it (z0: P products and sums)."""
+    P = box.plant
+    z_lo, z_hi = z_range(Mk, box)
+    lo = np.concatenate([z_lo, box.lo[P:]])
+    hi = np.concatenate([z_hi, box.hi[P:]])
+    amax = np.maximum(np.abs(box.lo), np.abs(box.hi))
+    rounding = np.concatenate([4 * (P + 3) * 2.0 ** -24 * (np.abs(Mk[:, :P]) @ amax[:P]),
+                               4 * 2.0 ** -24 * amax[P:]])
+    return lo, hi, CELL_SLACK * (hi - lo) + rounding
+
+
+def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
+              depth: Optional[int] = None, leaves: Optional[int] = None) -> Cells:
+    """Step 5: the KD cells of one step's table over y = (z0, c) (:func:`cell_space`;
+    see the module docstring). A cell is split while it keeps more than ``members``
+    candidates, is less than ``depth`` deep and the tree has fewer than ``leaves``
+    leaves (the most crowded cell first), at the midpoint of the entry whose halves keep
+    the fewest candidates. A cell whose z0 range no plant state of the box reaches keeps
+    none (for two final rows, by the separating axis test of the box's image)."""
+    import heapq
+
+    members = CELL_MEMBERS if members is None else members
+    depth = CELL_DEPTH if depth is None else depth
+    leaves = CELL_LEAVES if leaves is None else leaves
+    P, R = box.plant, Mk.shape[0]
+    y_lo, y_hi, slack = cell_space(Mk, box)
+    eye = np.eye(R)
+    gen = Mk[None, :, :P] * ((box.hi[:P] - box.lo[:P]) / 2)[None, None, :]
+    centre = Mk[:, :P] @ ((box.hi[:P] + box.lo[:P]) / 2)
+
+    def kept(lo, hi, idx):
+        lo, hi = lo - slack, hi + slack
+        if R == 2 and _zonotope_misses(gen, centre[None], lo[None, :R], hi[None, :R])[0]:
+            return idx[:0], np.zeros(0)
+        return _cell_candidates(t, eye, R, lo, hi, idx)
+
+    root = kept(y_lo, y_hi, np.arange(len(t)))
+    nodes = [[-1, 0.0, -1, -1]]  # dim, value, child0, child1
+    open_cells = {0: (y_lo.copy(), y_hi.copy(), root, 0)}
+    heap = [(-len(root[0]), 0)]
+    n_leaves = 1
+    while heap and n_leaves < leaves:
+        neg, n = heapq.heappop(heap)
+        lo, hi, (idx, _), d = open_cells[n]
+        if -neg <= members or d >= depth:
+            continue
+        best = None
+        for dim in range(lo.size):
+            if hi[dim] <= lo[dim]:
+                continue
+            mid = (lo[dim] + hi[dim]) / 2
+            hi_a, lo_b = hi.copy(), lo.copy()
+            hi_a[dim], lo_b[dim] = mid, mid
+            a, b = kept(lo, hi_a, idx), kept(lo_b, hi, idx)
+            score = (len(a[0]) + len(b[0]), max(len(a[0]), len(b[0])))
+            if best is None or score < best[0]:
+                best = (score, dim, mid, (lo, hi_a, a), (lo_b, hi, b))
+        if best is None:
+            continue
+        _, dim, mid, left, right = best
+        nodes[n][0:2] = [dim, mid]
+        for side, (clo, chi, cand) in enumerate((left, right)):
+            m = len(nodes)
+            nodes.append([-1, 0.0, -1, -1])
+            nodes[n][2 + side] = m
+            open_cells[m] = (clo, chi, cand, d + 1)
+            heapq.heappush(heap, (-len(cand[0]), m))
+        del open_cells[n]
+        n_leaves += 1
+    start, mem, bnd, fallback = [0], [], [], []
+    for leaf, n in enumerate(sorted(open_cells)):
+        lo, hi, (idx, lb), _ = open_cells[n]
+        nodes[n][2] = leaf
+        mem.append(idx)
+        bnd.append(lb)
+        start.append(start[-1] + len(idx))
+        fallback.append(_least_violation(t, eye, R, (lo + hi) / 2))
+    arr = np.array(nodes, dtype=object)
+    return Cells(np.array(arr[:, 0], int), np.array(arr[:, 1], float),
+                 np.array(arr[:, 2:], int), np.array(start, int),
+                 np.concatenate(mem).astype(int), np.concatenate(bnd), np.array(fallback, int))
+
+
+def with_cells(law: "AffineLaw", leaves: Optional[int] = None) -> "AffineLaw":
+    """Step 5 on every table of ``law`` (at most ``leaves`` cells per step); the
+    candidates no cell keeps (as a member or a fallback) are dropped from the tables. A
+    candidate no cell needs is the optimum nowhere, so the step can run again with
+    fewer leaves on the tables it leaves."""
+    tables, cells = {}, {}
+    for k, t in law.tables.items():
+        if not len(t):
+            tables[k] = t
+            cells[k] = Cells(np.array([-1]), np.zeros(1), np.zeros((1, 2), int), np.zeros(2, int),
+                             np.zeros(0, int), np.zeros(0), np.array([-1]))
+            continue
+        c = partition(t, law.M[k], law.box, leaves=leaves)
+        used = np.union1d(c.members, c.fallback) if len(t) else np.zeros(0, int)
+        new_index = np.full(len(t), -1)
+        new_index[used] = np.arange(used.size)
+        tables[k], cells[k] = t.take(used), c.renumbered(new_index)
+    stats = {**law.stats, "stored": sum(len(t) for t in tables.values()),
+             "cells": {int(k): c.leaves for k, c in cells.items()}}
+    return replace(law, tables=tables, cells=cells, stats=stats)
+
+
 def rounding_margin(t: AffineTable, Mk, box: StateBox, fmt: str) -> np.ndarray:
     """(C, R) a bound on the rounding of z = M_k x_p + G c in format ``fmt`` over the box
     (as :func:`pzc.codegen.law.rounding_margin`, with each candidate's own G)."""
@@ -433,8 +684,8 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
     stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()),
              "generated": {k: len(v) for k, v in tails.items()}}
     quadratic = bool(any(np.any(t.Q) for t in tables.values()))
-    return AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
-                     tuple(maps), tables, N, quadratic, exact, stats)
+    return with_cells(AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
+                                tuple(maps), tables, N, quadratic, exact, stats))
 
 
 def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8) -> AffineLaw:
@@ -444,7 +695,26 @@ def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8
     tables = {k: t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds))
               for k, t in law.tables.items()}
     stats = {**law.stats, "stored": sum(len(t) for t in tables.values()), "proved_exact_stored": law.sequences}
-    return replace(law, tables=tables, exact=False, stats=stats)
+    return with_cells(replace(law, tables=tables, exact=False, stats=stats))
+
+
+def fitted(law: AffineLaw, table_bytes, max_bytes: int) -> AffineLaw:
+    """The law as `pzc codegen` stores it within ``max_bytes`` (``table_bytes(law)`` counts
+    a law's C tables): the proved-exact law with CELL_LEAVES cells per step, halved
+    while it does not fit (one cell is the scan of every candidate), then the measured
+    reduction (:func:`reduced`) the same way; the last one tried if none fits."""
+    leaves = [CELL_LEAVES // 2 ** i for i in range(CELL_LEAVES.bit_length()) if CELL_LEAVES // 2 ** i >= 1]
+    tried = law
+    for base in (law, None):
+        if base is None:
+            if not law.exact:
+                break
+            base = reduced(law)
+        for n in leaves:
+            tried = base if n == CELL_LEAVES else with_cells(base, n)
+            if table_bytes(tried) <= max_bytes:
+                return tried
+    return tried
 
 
 def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple]:
