@@ -521,3 +521,29 @@ def test_recovery_levels_law_is_proved_exact(tmp_path):
     cert, ex = gen.certificate, gen.certificate["exactness"]
     assert cert["pruning"]["proved_exact"] and cert["table_bytes"] <= 16 * 1024
     assert ex["exact_share"] == 1.0 and ex["final_box_met_share"] == 1.0
+
+
+def test_case2_box_test_equals_the_lp(case2_file):
+    """Step 3 of pzc.codegen.law_affine with two final rows (the separating axis test of
+    the box's zonotope image against each window) decides as one LP per candidate does."""
+    from scipy.optimize import linprog
+
+    from pzc.codegen import law_affine
+
+    spec = pipeline.load(case2_file)
+    t = spec.tasks["small"]
+    task = pipeline.switched_task(spec, t)
+    box = state_box(t, task)
+    ref, maps = law_affine.reference_tables(task, box, [0, 3])
+    for k in (0, 3):
+        tab = ref[k]
+        fast = law_affine.meets_box(tab, maps[k], box)
+        lp = np.zeros(len(tab), bool)
+        for i in range(len(tab)):
+            A = np.hstack([maps[k][:, :box.plant], tab.G[i]])
+            res = linprog(np.zeros(box.size), A_ub=np.vstack([A, -A]),
+                          b_ub=np.concatenate([tab.upper[i], -tab.lower[i]]),
+                          bounds=list(zip(box.lo, box.hi)), method="highs")
+            lp[i] = res.status == 0
+        np.testing.assert_array_equal(fast, lp)
+        assert 0 < lp.sum() < len(tab) or k == 3

@@ -182,3 +182,20 @@ def test_without_the_emulator_the_sizes_stay_and_the_counts_are_null(tmp_path, m
         assert fig["ram"] is None and fig["reason"] == reason
     assert measured["measured_with"]["unicorn"] is None
     assert measured["measured_with"]["reason"] == {"unicorn": reason}
+
+
+@needs_emulator
+def test_stack_window_gives_the_depth_of_the_whole_painted_stack(law_dir, tmp_path, monkeypatch):
+    """Repainting and reading only the top of the stack (emulate.STACK_WINDOW) measures
+    the depth the whole painted stack gives; a window smaller than the depth falls back
+    to the whole stack and repaints it before the next call."""
+    build = toolchain.cross_compile(law_dir, "cortex-m0plus", tmp_path)
+    host = toolchain.HostLaw(law_dir)
+    steps, states = points(20, seed=5)
+    depths = {}
+    for window in (emulate.STACK_WINDOW, emulate.STACK_GUARD + 8, 0x10000):
+        monkeypatch.setattr(emulate, "STACK_WINDOW", window)
+        emu = emulate.EmulatedLaw(build, host.header, host.scale)
+        depths[window] = [emu.decide(int(k), x).stack_bytes for k, x in zip(steps, states)]
+    host.close()
+    assert len(set(map(tuple, depths.values()))) == 1 and max(depths[0x10000]) > emulate.STACK_GUARD + 8

@@ -16,7 +16,10 @@ inside an IT block whose condition fails is counted, as the core issues it (it t
 cycle on a Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The stack depth is measured by
 painting: the RAM above the image's .data/.bss is filled with STACK_PAINT before each
 call, and the depth is the distance from the initial sp to the lowest byte that differs
-after it (a push of the paint byte itself at the very bottom would go unseen).
+after it (a push of the paint byte itself at the very bottom would go unseen). Only the
+top STACK_WINDOW bytes are repainted and read per call; when a call writes into the
+window's lowest STACK_GUARD bytes the whole stack region is read (the depth as above)
+and repainted before the next call.
 """
 from __future__ import annotations
 
@@ -40,6 +43,9 @@ MAX_INSTRUCTIONS = 5_000_000
 _PACK = {"double": "d", "float": "f", "int16_t": "h"}
 _CPACR_FULL_ACCESS = 0xF << 20  # CP10 and CP11
 STACK_PAINT = 0xA5
+#: the top of the stack repainted and read per call (the laws use a few hundred bytes)
+STACK_WINDOW = 0x1000
+STACK_GUARD = 64
 
 
 def missing_reason() -> Optional[str]:
@@ -106,8 +112,11 @@ class EmulatedLaw:
         self._count = 0
         uc.hook_add(UC_HOOK_BLOCK, self._on_block, begin=FLASH_BASE, end=FLASH_BASE + FLASH_SIZE - 1)
         self.uc, self._stack_base = uc, ram_end
-        self._pristine_ram = (bytes(uc.mem_read(RAM_BASE, ram_end - RAM_BASE))
-                              + bytes([STACK_PAINT]) * (STACK_TOP - ram_end))
+        self._image_ram = bytes(uc.mem_read(RAM_BASE, ram_end - RAM_BASE))
+        self._pristine_ram = self._image_ram + bytes([STACK_PAINT]) * (STACK_TOP - ram_end)
+        self._window_base = max(ram_end, STACK_TOP - STACK_WINDOW)
+        self._window_paint = bytes([STACK_PAINT]) * (STACK_TOP - self._window_base)
+        self._repaint_all = True
 
     def _on_block(self, uc, address: int, size: int, _user) -> None:
         n = self._blocks.get((address, size))
@@ -116,15 +125,30 @@ class EmulatedLaw:
         self._count += n
 
     def _stack_depth(self) -> int:
-        stack = np.frombuffer(bytes(self.uc.mem_read(self._stack_base, STACK_TOP - self._stack_base)),
-                              np.uint8)
+        base = self._window_base
+        stack = np.frombuffer(bytes(self.uc.mem_read(base, STACK_TOP - base)), np.uint8)
         touched = np.flatnonzero(stack != STACK_PAINT)
+        if len(touched) and touched[0] < STACK_GUARD and base > self._stack_base:
+            self._repaint_all, base = True, self._stack_base  # deeper than the window: all of it
+            stack = np.frombuffer(bytes(self.uc.mem_read(base, STACK_TOP - base)), np.uint8)
+            touched = np.flatnonzero(stack != STACK_PAINT)
         return int(len(stack) - touched[0]) if len(touched) else 0
+
+    def _restore_ram(self) -> None:
+        """The image's .data/.bss as loaded and the painted stack (its window, or all of
+        it after a call that went below the window)."""
+        if self._repaint_all:
+            self.uc.mem_write(RAM_BASE, self._pristine_ram)
+            self._repaint_all = False
+        else:
+            if self._image_ram:
+                self.uc.mem_write(RAM_BASE, self._image_ram)
+            self.uc.mem_write(self._window_base, self._window_paint)
 
     def decide(self, k: int, x_phys: Iterable[float]) -> Decision:
         """pzc_law_decide(k, x, plan) from a fresh RAM (the image's .data, zeroed .bss)."""
         arm, uc, header = self._arm, self.uc, self.header
-        uc.mem_write(RAM_BASE, self._pristine_ram)
+        self._restore_ram()
         x = encode_state(header, list(x_phys), self.scale)
         uc.mem_write(STATE_ADDRESS, struct.pack(f"<{header.nx}{_PACK[header.real]}", *x))
         for reg, value in ((arm.UC_ARM_REG_R0, k & 0xFFFFFFFF), (arm.UC_ARM_REG_R1, STATE_ADDRESS),

@@ -269,7 +269,7 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
     corners = box.corners()
     pts = [(k, x) for k in ks for x in np.vstack([corners, box.sample(per, rng)])]
     corner = np.tile(np.arange(len(corners) + per) < len(corners), len(ks))
-    ref, maps = law_affine.reference_tables(task, box, ks)
+    ref, maps = law_affine.law_reference(task, law, ks)
     best = {}
     for k in ks:
         xs = np.array([x for kk, x in pts if kk == k])

@@ -30,24 +30,27 @@ Which sequences are stored (each keeps exactness):
    far below the acceptance tolerance are the same function of (x, c): any prefix makes
    them feasible at the same states at the same cost, so one is kept (many mode
    sequences coincide: a drain after a drain, a hold of a node at 0 V, ...).
-3. LP test, exact: a candidate whose polytope misses the box is never chosen.
+3. Box test, exact: a candidate whose polytope misses the box is never chosen (with two
+   final rows the separating axis test of the box's image, else one LP each).
 4. Dominance, exact: a candidate with the same node coefficients G as an earlier one, a
    window inside that one's and a cost no lower anywhere in the box (its cost minus the
    other's, bounded below over the box by interval arithmetic, is >= 0) is never needed.
 
-5. Cells, exact (:func:`partition`). The box is split, per decision step, into cells by
-   a KD tree (a split of one state entry at its midpoint, the entry whose halves keep
-   the fewest candidates). A cell Q keeps only the candidates that can be the optimum
-   somewhere in it: the exact per-row range of z over Q (a linear form over a box) must
-   meet the window, and the candidate's least cost over Q must be below UB_Q, the least
-   largest cost over Q of a candidate whose window holds the whole of Q (that one is
-   feasible at every point of Q, so the optimum there costs at most UB_Q; a candidate
-   that cannot cost less than it is never needed, ties going to the covering one). A
-   candidate kept by no cell is never chosen and is not stored. The C law finds the
-   cell with a few compares, then scans the cell's candidates in the order of their
-   least cost over the cell and stops when that bound reaches the best cost found, so
-   the scan is short where the box-wide bound of the candidates was too loose. The
-   cells are tested slightly enlarged (:data:`CELL_SLACK`), so a state that the C
+5. Cells, exact (:func:`partition`). Per decision step, the space of y = (z0, c), z0 =
+   M_k x_p the plant part of the final rows (each window is a rectangle in z0 for fixed
+   node voltages c), is split into cells by a KD tree (a cut of one entry of y, where
+   the fuller half keeps the fewest candidates). A cell Q keeps only the candidates
+   that can be the optimum somewhere in it: z's image of Q (a zonotope) must meet the
+   candidate's window (per row, and with two final rows also by the separating axis
+   test, both exact), and no candidate j whose window holds the whole image (so j is
+   feasible at every point of Q) may cost no more than it at every node voltage of Q
+   (the cost difference's least value over Q, exact for the affine energy, >= 0; of two
+   equal ones the first stays). A cell whose z0 range no plant state of the box reaches
+   keeps none. A candidate kept by no cell is the optimum nowhere and is not stored. The
+   C law finds the cell of y with a few compares, then scans the cell's candidates in
+   the order of their least cost over the cell and stops when that bound reaches the
+   best cost found, so the scan is short where the box-wide bound was too loose. The
+   cells are tested slightly enlarged (:func:`cell_space`), so a state that the C
    rounding routes to the neighbouring cell is still inside the cell its list is for.
 
 The mode graph must let every mode follow every mode with equal edge constants, so
@@ -78,6 +81,9 @@ CELL_LEAVES = 16
 #: the cells' tests run on the cell widened by this share of the box's width per entry
 #: (plus the float32 rounding of the entry), so rounding in the C cell search is covered
 CELL_SLACK = 1e-6
+#: where a cell may be split along an entry (shares of its width); the split that
+#: leaves the fewest candidates in the fuller half is taken
+SPLIT_AT = (0.25, 0.5, 0.75)
 
 
 @dataclass
@@ -155,6 +161,9 @@ class AffineLaw:
     stats: dict = field(default_factory=dict)
     affine: bool = True
     cells: dict = field(default_factory=dict)  # k -> Cells (step 5)
+    #: per step, every candidate of steps 1-2 (the exact reference of the check,
+    #: :func:`reference_tables`), kept from the generation so the check need not redo it
+    reference: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def sequences(self) -> int:
@@ -393,15 +402,24 @@ def table_of(k: int, tails: AffineTails, maps, lo_w, hi_w, box: StateBox) -> Aff
 
 
 def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
-    """Step 3: (C,) does candidate i's polytope meet the box? One LP each (HiGHS)."""
+    """Step 3: (C,) does candidate i's polytope meet the box? With two final rows the
+    image of the box under x -> M_k x_p + G_i c is a zonotope in the plane and the
+    window a rectangle, so the separating axis test (:func:`_zonotope_misses`, after the
+    per-row interval test) decides it exactly, vectorised; otherwise one LP each (HiGHS)."""
     from scipy.optimize import linprog
 
     P = box.plant
+    if not len(t):
+        return np.zeros(0, bool)
+    A = np.concatenate([np.broadcast_to(Mk[None, :, :P], (len(t), Mk.shape[0], P)), t.G], axis=2)
+    half, mid = (box.hi - box.lo) / 2, (box.hi + box.lo) / 2
+    z_lo, z_hi = _interval(A, box.lo[None, None, :], box.hi[None, None, :])
+    ok = np.all((z_hi >= t.lower) & (z_lo <= t.upper), axis=1)
+    if Mk.shape[0] == 2:
+        return ok & ~_zonotope_misses(A * half[None, None, :], A @ mid, t.lower, t.upper)
     bounds = list(zip(box.lo, box.hi))
-    ok = np.zeros(len(t), bool)
-    for i in range(len(t)):
-        A = np.hstack([Mk[:, :P], t.G[i]])
-        res = linprog(np.zeros(box.size), A_ub=np.vstack([A, -A]),
+    for i in np.flatnonzero(ok):
+        res = linprog(np.zeros(box.size), A_ub=np.vstack([A[i], -A[i]]),
                       b_ub=np.concatenate([t.upper[i], -t.lower[i]]), bounds=bounds, method="highs")
         ok[i] = res.status == 0
     return ok
@@ -557,10 +575,11 @@ def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
     """Step 5: the KD cells of one step's table over y = (z0, c) (:func:`cell_space`;
     see the module docstring). A cell is split while it keeps more than ``members``
     candidates, is less than ``depth`` deep and the tree has fewer than ``leaves``
-    leaves (the most crowded cell first), at the midpoint of the entry whose halves keep
-    the fewest candidates. A cell whose z0 range no plant state of the box reaches keeps
+    leaves (the most crowded cell first), along the entry and at the share of its width
+    (:data:`SPLIT_AT`) whose fuller half keeps the fewest candidates. A cell whose z0 range no plant state of the box reaches keeps
     none (for two final rows, by the separating axis test of the box's image)."""
     import heapq
+    import itertools
 
     members = CELL_MEMBERS if members is None else members
     depth = CELL_DEPTH if depth is None else depth
@@ -588,14 +607,14 @@ def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
         if -neg <= members or d >= depth:
             continue
         best = None
-        for dim in range(lo.size):
+        for dim, share in itertools.product(range(lo.size), SPLIT_AT):
             if hi[dim] <= lo[dim]:
                 continue
-            mid = (lo[dim] + hi[dim]) / 2
+            mid = lo[dim] + share * (hi[dim] - lo[dim])
             hi_a, lo_b = hi.copy(), lo.copy()
             hi_a[dim], lo_b[dim] = mid, mid
             a, b = kept(lo, hi_a, idx), kept(lo_b, hi, idx)
-            score = (len(a[0]) + len(b[0]), max(len(a[0]), len(b[0])))
+            score = (max(len(a[0]), len(b[0])), len(a[0]) + len(b[0]))
             if best is None or score < best[0]:
                 best = (score, dim, mid, (lo, hi_a, a), (lo_b, hi, b))
         if best is None:
@@ -685,7 +704,7 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
              "generated": {k: len(v) for k, v in tails.items()}}
     quadratic = bool(any(np.any(t.Q) for t in tables.values()))
     return with_cells(AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
-                                tuple(maps), tables, N, quadratic, exact, stats))
+                                tuple(maps), tables, N, quadratic, exact, stats, reference=screened))
 
 
 def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8) -> AffineLaw:
@@ -724,3 +743,11 @@ def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple
     check_supported(task, box)
     tails, rows, maps, lo_w, hi_w = generate(task, box)
     return {k: table_of(k, tails[k], maps, lo_w, hi_w, box) for k in ks}, tuple(maps)
+
+
+def law_reference(task: SwitchedTask, law: AffineLaw, ks) -> tuple[dict, tuple]:
+    """:func:`reference_tables` of the steps ``ks``, taken from ``law`` when its
+    generation kept them (the same deterministic steps 1-2), else generated."""
+    if law.reference and all(k in law.reference for k in ks):
+        return {k: law.reference[k] for k in ks}, law.M
+    return reference_tables(task, law.box, ks)
