@@ -112,8 +112,16 @@ class AffineTails:
 
     def cost(self, c: np.ndarray) -> np.ndarray:
         """(points, P) cost at node voltages c (points, nc)."""
-        return (self.q0[None, :] + c @ self.ql.T
-                + np.einsum("pi,cij,pj->pc", c, self.Q, c))
+        return _cost(self, c)
+
+
+def _cost(t, c: np.ndarray) -> np.ndarray:
+    """(points, candidates) q0 + ql·c + c'Qc at node voltages c (points, nc); the
+    quadratic term only where some Q is nonzero (the drawn energy has none)."""
+    out = t.q0[None, :] + c @ t.ql.T
+    if np.any(t.Q):
+        out = out + np.einsum("pi,cij,pj->pc", c, t.Q, c)
+    return out
 
 
 @dataclass(frozen=True)
@@ -141,7 +149,7 @@ class AffineTable:
                        plans=self.plans[idx])
 
     def cost(self, c: np.ndarray) -> np.ndarray:
-        return (self.q0[None, :] + c @ self.ql.T + np.einsum("pi,cij,pj->pc", c, self.Q, c))
+        return _cost(self, c)
 
 
 @dataclass(frozen=True)
@@ -406,8 +414,6 @@ def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
     image of the box under x -> M_k x_p + G_i c is a zonotope in the plane and the
     window a rectangle, so the separating axis test (:func:`_zonotope_misses`, after the
     per-row interval test) decides it exactly, vectorised; otherwise one LP each (HiGHS)."""
-    from scipy.optimize import linprog
-
     P = box.plant
     if not len(t):
         return np.zeros(0, bool)
@@ -417,6 +423,8 @@ def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
     ok = np.all((z_hi >= t.lower) & (z_lo <= t.upper), axis=1)
     if Mk.shape[0] == 2:
         return ok & ~_zonotope_misses(A * half[None, None, :], A @ mid, t.lower, t.upper)
+    from scipy.optimize import linprog
+
     bounds = list(zip(box.lo, box.hi))
     for i in np.flatnonzero(ok):
         res = linprog(np.zeros(box.size), A_ub=np.vstack([A[i], -A[i]]),
@@ -460,7 +468,8 @@ def best_at(t: AffineTable, Mk, box: StateBox, x: np.ndarray, block: int = 256) 
         return idx, cost
     for s in range(0, x.shape[0], block):
         xx = x[s:s + block]
-        z = (xx @ Mk.T)[:, None, :] + np.einsum("crn,pn->pcr", t.G, xx[:, box.plant:])
+        C, R, nc = t.G.shape
+        z = (xx @ Mk.T)[:, None, :] + (xx[:, box.plant:] @ t.G.reshape(C * R, nc).T).reshape(-1, C, R)
         ok = np.all((t.lower[None] <= z) & (z <= t.upper[None]), axis=2)
         c = np.where(ok, t.cost(xx[:, box.plant:]), np.inf)
         i = np.argmin(c, axis=1)
@@ -722,17 +731,24 @@ def fitted(law: AffineLaw, table_bytes, max_bytes: int) -> AffineLaw:
     a law's C tables): the proved-exact law with CELL_LEAVES cells per step, halved
     while it does not fit (one cell is the scan of every candidate), then the measured
     reduction (:func:`reduced`) the same way; the last one tried if none fits."""
-    leaves = [CELL_LEAVES // 2 ** i for i in range(CELL_LEAVES.bit_length()) if CELL_LEAVES // 2 ** i >= 1]
+    leaves = [CELL_LEAVES // 2 ** i for i in range(1, CELL_LEAVES.bit_length()) if CELL_LEAVES // 2 ** i > 1]
     tried = law
     for base in (law, None):
         if base is None:
             if not law.exact:
                 break
             base = reduced(law)
+        if table_bytes(base) <= max_bytes:
+            return base
+        one = with_cells(base, 1)  # the fewest bytes this base can have
+        if table_bytes(one) > max_bytes:
+            tried = one
+            continue
         for n in leaves:
-            tried = base if n == CELL_LEAVES else with_cells(base, n)
+            tried = with_cells(base, n)
             if table_bytes(tried) <= max_bytes:
                 return tried
+        return one
     return tried
 
 
