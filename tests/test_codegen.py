@@ -336,7 +336,11 @@ def test_case2_reference_is_the_brute_force_optimum(case2_file):
 @pytest.mark.parametrize("fmt", ["double", "float32"])
 def test_case2_generate_builds_and_checks_the_c_law(case2_file, tmp_path, fmt):
     out = tmp_path / "law"
-    gen = generate(case2_file, "small", out, fmt=fmt, points=2000)
+    seen = {}
+    gen = generate(case2_file, "small", out, fmt=fmt, points=2000,
+                   progress=lambda stage, done, total: seen.setdefault(stage, []).append((done, total)))
+    assert {"law", "cells", "check"} <= set(seen)  # the progress bar's stages
+    assert seen["cells"][-1][0] == seen["cells"][-1][1]
     cert = json.loads((out / "certificate.json").read_text())
     ex = cert["exactness"]
     assert cert["state"] == ["leg.theta", "leg.omega", "recovery.u", "recovery.us"]

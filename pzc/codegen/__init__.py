@@ -96,8 +96,11 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
         files = emit_c.emit(built, fmt, Path(spec.file).name)
     else:  # Case 2: a continuous node state
-        built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
-        built = fitted(built, lambda b: emit_c.emit_affine(b, fmt, Path(spec.file).name).table_bytes, max_bytes)
+        on_cells = (lambda i, n: progress("cells", i, n)) if progress else None
+        built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step,
+                                 cells_progress=on_cells)
+        built = fitted(built, lambda b: emit_c.emit_affine(b, fmt, Path(spec.file).name).table_bytes,
+                       max_bytes, on_cells)
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:

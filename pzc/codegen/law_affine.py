@@ -652,13 +652,15 @@ def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
                  np.concatenate(mem).astype(int), np.concatenate(bnd), np.array(fallback, int))
 
 
-def with_cells(law: "AffineLaw", leaves: Optional[int] = None) -> "AffineLaw":
+def with_cells(law: "AffineLaw", leaves: Optional[int] = None, progress=None) -> "AffineLaw":
     """Step 5 on every table of ``law`` (at most ``leaves`` cells per step); the
     candidates no cell keeps (as a member or a fallback) are dropped from the tables. A
     candidate no cell needs is the optimum nowhere, so the step can run again with
     fewer leaves on the tables it leaves."""
     tables, cells = {}, {}
-    for k, t in law.tables.items():
+    for n, (k, t) in enumerate(law.tables.items()):
+        if progress:
+            progress(n, len(law.tables))
         if not len(t):
             tables[k] = t
             cells[k] = Cells(np.array([-1]), np.zeros(1), np.zeros((1, 2), int), np.zeros(2, int),
@@ -669,6 +671,8 @@ def with_cells(law: "AffineLaw", leaves: Optional[int] = None) -> "AffineLaw":
         new_index = np.full(len(t), -1)
         new_index[used] = np.arange(used.size)
         tables[k], cells[k] = t.take(used), c.renumbered(new_index)
+    if progress:
+        progress(len(law.tables), len(law.tables))
     stats = {**law.stats, "stored": sum(len(t) for t in tables.values()),
              "cells": {int(k): c.leaves for k, c in cells.items()}}
     return replace(law, tables=tables, cells=cells, stats=stats)
@@ -685,9 +689,10 @@ def rounding_margin(t: AffineTable, Mk, box: StateBox, fmt: str) -> np.ndarray:
 
 def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
                      max_candidates: Optional[int] = None, seed: int = 0, progress=None,
-                     samples: int = 3000, rounds: int = 4) -> AffineLaw:
+                     samples: int = 3000, rounds: int = 4, cells_progress=None) -> AffineLaw:
     """The Case-2 law of ``task`` over ``box`` (steps 1-4 of the module docstring; above
-    ``max_candidates`` screened candidates, the measured reduction instead of 3-4)."""
+    ``max_candidates`` screened candidates, the measured reduction instead of 3-4);
+    ``progress`` per generated step, ``cells_progress`` per step's cells (step 5)."""
     check_supported(task, box)
     if fmt == "q15":
         raise _refuse("--format q15 is generated for circuits with fixed levels only: the node "
@@ -713,7 +718,8 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
              "generated": {k: len(v) for k, v in tails.items()}}
     quadratic = bool(any(np.any(t.Q) for t in tables.values()))
     return with_cells(AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
-                                tuple(maps), tables, N, quadratic, exact, stats, reference=screened))
+                                tuple(maps), tables, N, quadratic, exact, stats, reference=screened),
+                      progress=cells_progress)
 
 
 def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8) -> AffineLaw:
@@ -726,11 +732,12 @@ def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8
     return with_cells(replace(law, tables=tables, exact=False, stats=stats))
 
 
-def fitted(law: AffineLaw, table_bytes, max_bytes: int) -> AffineLaw:
+def fitted(law: AffineLaw, table_bytes, max_bytes: int, progress=None) -> AffineLaw:
     """The law as `pzc codegen` stores it within ``max_bytes`` (``table_bytes(law)`` counts
     a law's C tables): the proved-exact law with CELL_LEAVES cells per step, halved
     while it does not fit (one cell is the scan of every candidate), then the measured
-    reduction (:func:`reduced`) the same way; the last one tried if none fits."""
+    reduction (:func:`reduced`) the same way; the last one tried if none fits.
+    ``progress(done, total)`` after each step's cells of each law tried."""
     leaves = [CELL_LEAVES // 2 ** i for i in range(1, CELL_LEAVES.bit_length()) if CELL_LEAVES // 2 ** i > 1]
     tried = law
     for base in (law, None):
@@ -740,12 +747,12 @@ def fitted(law: AffineLaw, table_bytes, max_bytes: int) -> AffineLaw:
             base = reduced(law)
         if table_bytes(base) <= max_bytes:
             return base
-        one = with_cells(base, 1)  # the fewest bytes this base can have
+        one = with_cells(base, 1, progress)  # the fewest bytes this base can have
         if table_bytes(one) > max_bytes:
             tried = one
             continue
         for n in leaves:
-            tried = with_cells(base, n)
+            tried = with_cells(base, n, progress)
             if table_bytes(tried) <= max_bytes:
                 return tried
         return one
