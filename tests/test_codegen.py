@@ -510,11 +510,12 @@ def test_onboard_recovery_meets_the_issue_targets(tmp_path, fmt):
     cert, ex = gen.certificate, gen.certificate["exactness"]
     assert cert["table_bytes"] <= 16 * 1024
     assert ex["points"] >= 10_000 and ex["exact_share_feasible"] >= 0.99
-    if fmt == "double":
-        assert ex["worst_energy_gap"] is not None and ex["worst_energy_gap"] <= 0.01
-        assert ex["final_box_met_share"] == 1.0
-    else:  # the measured miss of docs/performance.md: one point inside the float32 margin
-        assert ex["final_box_met_share"] >= 0.999
+    assert ex["worst_energy_gap"] is not None and ex["worst_energy_gap"] <= 0.01
+    assert ex["final_box_met_share"] == 1.0
+    if fmt == "float32":  # the issue's Cortex-M4 targets (docs/onboard.md)
+        m4 = cert["targets"]["cortex-m4"]
+        if m4.get("instructions_worst") is not None:
+            assert m4["instructions_worst"] <= 1000 and m4["flash"] <= 16 * 1024 and m4["ram"] <= 1024
 
 
 @pytest.mark.slow

@@ -680,11 +680,16 @@ def with_cells(law: "AffineLaw", leaves: Optional[int] = None, progress=None) ->
 
 def rounding_margin(t: AffineTable, Mk, box: StateBox, fmt: str) -> np.ndarray:
     """(C, R) a bound on the rounding of z = M_k x_p + G c in format ``fmt`` over the box
-    (as :func:`pzc.codegen.law.rounding_margin`, with each candidate's own G)."""
+    (as :func:`pzc.codegen.law.rounding_margin`, with each candidate's own G). With unit
+    roundoff u, z is nx products of a stored coefficient and an entry of x (each rounded
+    once: 3u relative per product) summed in nx - 1 additions, and compared with a stored
+    window end (u of its size): at most (3 + nx) u times mag, below the 2 (nx + 3) u mag
+    used for float32 (the factor of the level laws); double keeps 4 (nx + 3) u."""
     amax = np.maximum(np.abs(box.lo), np.abs(box.hi))
     mag = (np.abs(Mk) @ amax)[None, :] + np.abs(t.G) @ amax[box.plant:] + np.abs(t.lower)
-    eps = 2.0 ** -53 if fmt == "double" else 2.0 ** -24
-    return 4 * (box.size + 3) * eps * mag
+    if fmt == "double":
+        return 4 * (box.size + 3) * 2.0 ** -53 * mag
+    return 2 * (box.size + 3) * 2.0 ** -24 * mag
 
 
 def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
