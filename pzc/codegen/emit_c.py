@@ -38,21 +38,18 @@ class CFiles:
 
 
 #: C of both law kinds: a candidate's stored plan, PZC_PLAN_BITS per action
-PLAN_DECODE = """static void pzc_write_plan(int c, int from, int k, int8_t *plan)
-{
-    int j;
-    for (j = 0; j < PZC_STEPS - k; ++j) {
-        int bit = (from + j) * PZC_PLAN_BITS;
-        uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-        plan[j] = (int8_t)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
-    }
-}
+PLAN_DECODE = """#define PZC_PLAN_PER_WORD (32 / PZC_PLAN_BITS) /* actions per word: none crosses a word */
 
 static int pzc_plan_action(int c, int j)
 {
-    int bit = j * PZC_PLAN_BITS;
-    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + bit / 32];
-    return (int)((w >> (bit % 32)) & ((1u << PZC_PLAN_BITS) - 1u));
+    uint32_t w = pzc_plan[c * PZC_PLAN_WORDS + j / PZC_PLAN_PER_WORD];
+    return (int)((w >> ((j % PZC_PLAN_PER_WORD) * PZC_PLAN_BITS)) & ((1u << PZC_PLAN_BITS) - 1u));
+}
+
+static void pzc_write_plan(int c, int from, int k, int8_t *plan)
+{
+    int j;
+    for (j = 0; j < PZC_STEPS - k; ++j) plan[j] = (int8_t)pzc_plan_action(c, from + j);
 }
 """
 
@@ -80,16 +77,22 @@ def _array(ctype: str, name: str, values, fmt_item) -> str:
     return f"static const {ctype} {name}[{max(len(values), 1)}] = {{{items or '0'}}};\n"
 
 
-def _plans(law: Law, bits: int) -> tuple[list[int], int]:
-    words = max(1, math.ceil(law.steps * bits / 32))
+def pack_plans(plans, steps: int, bits: int) -> tuple[list[int], int]:
+    """Each plan as PZC_PLAN_WORDS 32-bit words, ``bits`` per action and 32 // bits actions
+    per word, so that no action crosses a word (PLAN_DECODE reads them so)."""
+    per_word = 32 // bits
+    words = max(1, math.ceil(steps / per_word))
     out = []
-    for key in sorted(law.tables):
-        for plan in law.tables[key].plans:
-            v = 0
-            for j, m in enumerate(plan):
-                v |= int(m) << (j * bits)
-            out += [(v >> (32 * w)) & 0xFFFFFFFF for w in range(words)]
+    for plan in plans:
+        packed = [0] * words
+        for j, m in enumerate(plan):
+            packed[j // per_word] |= int(m) << ((j % per_word) * bits)
+        out += packed
     return out, words
+
+
+def _plans(law: Law, bits: int) -> tuple[list[int], int]:
+    return pack_plans([p for key in sorted(law.tables) for p in law.tables[key].plans], law.steps, bits)
 
 
 def emit(law: Law, fmt: str, spec_name: str) -> CFiles:

@@ -15,22 +15,14 @@ import math
 
 import numpy as np
 
-from pzc.codegen.emit_c import C_TYPE, PLAN_DECODE, CFiles, _array, _real
+from pzc.codegen.emit_c import C_TYPE, PLAN_DECODE, CFiles, _array, _real, pack_plans
 
 FORMATS = ("double", "float32")
 
 
 def _plan_words(law, bits: int) -> tuple[list[int], int]:
     """Each stored sequence (in table order), then the nominal one, PZC_PLAN_BITS per action."""
-    words = max(1, math.ceil(law.steps * bits / 32))
-    out = []
-    rows = [p for t in law.tables for p in t.plans] + [law.nominal]
-    for plan in rows:
-        v = 0
-        for j, m in enumerate(plan):
-            v |= int(m) << (j * bits)
-        out += [(v >> (32 * w)) & 0xFFFFFFFF for w in range(words)]
-    return out, words
+    return pack_plans([p for t in law.tables for p in t.plans] + [law.nominal], law.steps, bits)
 
 
 def emit_update(law, fmt: str, spec_name: str) -> CFiles:
