@@ -472,8 +472,7 @@ class _Search:
         else:
             H_lo, H_hi = self._boxes(c, prev, allow, steps)
         out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
-        if len(p.pairs) and steps > 1:
-            out["zgap"], out["zreach"] = self._zonotope(k, H_lo, H_hi)
+        out["boxes"] = (H_lo, H_hi)  # for the joint test, run last on the survivors
         if need_final:
             node = task.objective_node
             out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
@@ -501,22 +500,32 @@ class _Search:
     def _directions(self, k):
         """Per row pair and remaining step j: the normal n_j of the pair's generator
         g_j = Phi[pair, k + j] (the direction a step's input moves the two signals), and
-        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products); cached per k."""
-        cache = self.__dict__.setdefault("_dir_cache", {})
-        if k not in cache:
+        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products). Computed
+        once per search for the whole horizon (:meth:`_all_directions`); step k's are
+        the slices from k on."""
+        normal, a, a_abs, mid, rad = self._all_directions()
+        return normal[:, k:], a[:, k:, k:], a_abs[:, k:, k:], mid[:, k:], rad[:, k:, k]
+
+    def _all_directions(self):
+        """The arrays of :meth:`_directions` over the whole horizon: normals (P, N, 2),
+        a and |a| as [t, j] (P, N, N), the slack-widened box's centre along each normal
+        (P, N) and its radius as [j, k] (P, N, N), widened by 1e-9 of the span the pair's
+        signals can take along n_j from step k on (sum over t >= k of |a[j, t]| times the
+        voltage scale, plus |n_j| . row_scale)."""
+        if getattr(self, "_dir_all", None) is None:
             p = self.p
-            g = p.Phi[p.pairs][:, :, k:]  # (P, 2, steps)
-            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, steps, 2)
-            a = np.einsum("pji,pit->pjt", normal, g)  # (P, D, steps)
-            rs = p.row_scale[p.pairs]  # (P, 2)
-            span = np.abs(a).sum(axis=2) * voltage_scale(self.task) + np.einsum("pji,pi->pj", np.abs(normal), rs)
-            # the slack-widened box of the pair, as centre and radius along each normal
+            g = p.Phi[p.pairs]  # (P, 2, N)
+            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, N, 2)
+            a = np.einsum("pji,pit->pjt", normal, g)  # (P, N, N) as [j, t]
+            tail = np.cumsum(np.abs(a)[:, :, ::-1], axis=2)[:, :, ::-1]  # [j, k]: t >= k
             mid, rad = (p.lo + p.hi)[p.pairs] / 2, ((p.hi - p.lo) / 2 + p.slack)[p.pairs]
             box_mid = np.einsum("pji,pi->pj", normal, mid)
-            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad) + 1e-9 * span
-            cache[k] = (normal, a.transpose(0, 2, 1).copy(), np.abs(a).transpose(0, 2, 1).copy(),
-                        box_mid, box_rad)
-        return cache[k]
+            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad)
+            rs_span = np.einsum("pji,pi->pj", np.abs(normal), p.row_scale[p.pairs])
+            span = tail * voltage_scale(self.task) + rs_span[:, :, None]
+            at = a.transpose(0, 2, 1).copy()
+            self._dir_all = (normal, at, np.abs(at), box_mid, box_rad[:, :, None] + 1e-9 * span)
+        return self._dir_all
 
     def _zonotope(self, k, H_lo, H_hi):
         """Range of n_j . (the pair's remaining contribution) per group, pair and
@@ -546,7 +555,7 @@ class _Search:
         are tested. Only states no completion can bring into the box are dropped: a
         relaxation of the reachable set can only keep too many."""
         p = self.p
-        normal = self._directions(k)[0]
+        normal = self._all_directions()[0][:, k:]
         # along n: the box minus s_now has centre box_mid - n.s_now, the contribution
         # zonotope its own centre; they overlap when the centres are within both radii
         s_pair = s_now[:, p.pairs]  # (S, P, 2)
@@ -566,40 +575,53 @@ class _Search:
         return np.minimum(a, z).sum(axis=0), np.maximum(a, z).sum(axis=0)
 
     def _assess(self, k, c, prev, closings, contrib, g, best, feasible_only=False):
-        """Keep mask and priority (smaller = better) of the states at step k."""
+        """Keep mask and priority (smaller = better) of the states at step k.
+
+        The states are bounded group by group (distinct c, previous mode, closing
+        allowed), ``_BOUND_CHUNK`` groups at a time. Per chunk the cheap tests come first
+        (each final signal's reachable range, the objective bound) and the joint test of
+        :meth:`_joint` last, on the states both kept only: the keep mask is the
+        conjunction of the tests, so their order changes nothing but the work (on
+        recovery_dynamic `least_energy` the bound removes every state the joint test
+        would, and the joint test now sees only the few it keeps)."""
         task, p = self.task, self.p
         S = c.shape[0]
         allow = (np.ones(S, bool) if p.limit is None else closings < p.limit)
-        need_final = task.objective == "final" and not feasible_only
-        need_energy = task.objective == "energy" and not feasible_only
         gkey = np.column_stack([np.round(c / p.q_c).astype(np.int64), prev.astype(np.int64),
                                 allow.astype(np.int64)])
         first, inv = _group_index(gkey)
-        parts = []
-        for s0 in range(0, first.size, _BOUND_CHUNK):
+        order = np.argsort(inv, kind="stable")  # the states of each chunk are contiguous
+        ends = np.searchsorted(np.take(inv, order), np.arange(_BOUND_CHUNK, first.size + _BOUND_CHUNK,
+                                                              _BOUND_CHUNK))
+        ok, bound, margin = np.empty(S, bool), np.empty(S), np.empty(S)
+        start = 0
+        for chunk, s0 in enumerate(range(0, first.size, _BOUND_CHUNK)):
             sel = first[s0:s0 + _BOUND_CHUNK]
-            parts.append(self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel], need_energy,
-                                            need_final))
-        per_group = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
-        gb = {key: _rows(v, inv) for key, v in per_group.items() if key not in ("zgap", "zreach")}
-        s_now = p.free + contrib
-        rlo, rhi = gb["rem_lo"], gb["rem_hi"]
+            rows = order[start:ends[chunk]]
+            start = ends[chunk]
+            gb = self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel],
+                                    task.objective == "energy" and not feasible_only,
+                                    task.objective == "final" and not feasible_only)
+            ok[rows], bound[rows], margin[rows] = self._assess_chunk(
+                k, np.take(inv, rows) - s0, gb, p.free + _rows(contrib, rows), np.take(g, rows),
+                best, feasible_only)
+        return ok, bound, margin
+
+    def _assess_chunk(self, k, grp, gb, s_now, g, best, feasible_only):
+        """_assess for the states of one chunk of groups (``grp``: each state's group in
+        the chunk, ``gb``: the groups' bounds)."""
+        task, p = self.task, self.p
+        S = grp.size
+        rlo, rhi = _rows(gb["rem_lo"], grp), _rows(gb["rem_hi"], grp)
         ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
         self.stats["pruned_unreachable"] += int(S - ok.sum())
-        if "zgap" in per_group:  # the joint test, on the states the per-signal test kept
-            idx = np.flatnonzero(ok)
-            g_idx = np.take(inv, idx)
-            joint = self._joint(k, _rows(s_now, idx), _rows(per_group["zgap"], g_idx),
-                                _rows(per_group["zreach"], g_idx))
-            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
-            ok[idx[~joint]] = False
         # optimistic objective (in minimisation form) and a margin for the beam
-        if need_final:
-            bound = p.sign * gb["final"]
-        elif need_energy:
-            nlo, nhi = gb["nc_lo"], gb["nc_hi"]
+        if task.objective == "final" and not feasible_only:
+            bound = p.sign * np.take(gb["final"], grp)
+        elif task.objective == "energy" and not feasible_only:
+            nlo, nhi = _rows(gb["nc_lo"], grp), _rows(gb["nc_hi"], grp)
             nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
-            bound = g + gb["base"] + np.where(nc_ok, 0.0, gb["extra"])
+            bound = g + np.take(gb["base"], grp) + np.where(nc_ok, 0.0, np.take(gb["extra"], grp))
         elif feasible_only:
             bound = np.zeros(S)  # beams rank by the feasibility margin alone
         else:
@@ -608,6 +630,15 @@ class _Search:
             good = bound < best - 1e-12 * max(abs(best), p.obj_scale)
             self.stats["pruned_bound"] += int((ok & ~good).sum())
             ok &= good
+        steps = int(task.steps) - k
+        if len(p.pairs) and steps > 1 and ok.any():  # the joint test, on what is left
+            idx = np.flatnonzero(ok)
+            groups, local = np.unique(np.take(grp, idx), return_inverse=True)
+            H_lo, H_hi = gb["boxes"]
+            gap, reach = self._zonotope(k, np.take(H_lo, groups, axis=1), np.take(H_hi, groups, axis=1))
+            joint = self._joint(k, _rows(s_now, idx), _rows(gap, local), _rows(reach, local))
+            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
+            ok[idx[~joint]] = False
         width = np.maximum(p.hi - p.lo, p.tol)
         margin = np.min(np.minimum(s_now + rhi - p.lo, p.hi - s_now - rlo) / width, axis=1) \
             if len(p.nodes) else np.zeros(S)
