@@ -771,6 +771,89 @@ def test_section_3_3_4_with_two_closings_is_certified():
     assert_meets_box(task, seq)
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), steps=st.integers(2, 4), shrink=st.sampled_from([1.0, 0.2, 0.02]),
+       limit=st.sampled_from(["task", None, 1]))
+def test_probes_and_wider_beams_keep_the_optimum(seed, steps, shrink, limit):
+    """The incumbent schedule (beams of growing width, an exact pass capped between two)
+    with widths and a cap so small that probes hit the cap and wider beams run: the same
+    optimum as brute force and as the default schedule, on random two-load Case-2 tasks."""
+    import pzc.solvers.dp_circuit as dp
+
+    task = two_load_variant(seed, steps, shrink)
+    if limit != "task":
+        task = replace(task, charge_limit=limit)
+    best, _ = mode_tasks.brute_force(task)
+    default = solve_circuit(task, OPTS)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dp, "BEAM_WIDTHS", (1, 2, 4))
+        mp.setattr(dp, "PROBE_STATES", 2)
+        small = solve_circuit(task, OPTS)
+    for sol in (default, small):
+        if best is None:
+            assert sol.status is Status.INFEASIBLE and sol.info["certified"]
+        else:
+            check_switched_solution(task, sol, best)
+
+
+def test_a_probe_that_hits_its_cap_hands_over_to_a_wider_beam(monkeypatch):
+    """A probe capped below what the exact pass keeps is abandoned (counted in
+    ``probes``) and the search still certifies the brute-force optimum."""
+    import pzc.solvers.dp_circuit as dp
+
+    monkeypatch.setattr(dp, "BEAM_WIDTHS", (1, 2, 4))
+    monkeypatch.setattr(dp, "PROBE_STATES", 1)
+    probes = 0
+    for seed in range(4):
+        task = two_load_variant(seed, 4, 1.0)
+        best, _ = mode_tasks.brute_force(task)
+        sol = solve_circuit(task, OPTS)
+        if best is None:
+            assert sol.status is Status.INFEASIBLE and sol.info["certified"]
+        else:
+            check_switched_solution(task, sol, best)
+        probes += sol.info["probes"]
+    assert probes > 0
+
+
+def two_actuators_minimum_energy(ms: str):
+    """examples/two_actuators.pzs `too_short` (thesis 3.3.6's boxes, minimum supply energy
+    drawn, no charge limit) at another horizon."""
+    from pzc import pipeline
+
+    text = (EXAMPLES / "two_actuators.pzs").read_text()
+    start, end = text.index("task too_short"), text.index("task hot_start")
+    block = text[start:end].replace("horizon  1 ms", f"horizon  {ms} ms")
+    spec = pipeline.loads(text[:start] + block + text[end:], file="two_actuators.pzs")
+    return pipeline.switched_task(spec, pipeline.pick_task(spec, "too_short"))
+
+
+def test_two_actuators_minimum_energy_at_2_5_ms_is_certified():
+    """3.3.6's boxes at 25 steps: the 128 beam's incumbent leaves the probe above its cap,
+    the 1024 beam's is the optimum and the next probe proves it (refused before issue 13
+    item 4's probes: over 1 M states at step 14)."""
+    task = two_actuators_minimum_energy("2.5")
+    sol = solve_circuit(task, OPTS)
+    assert sol.status is Status.OPTIMAL and sol.info["certified"]
+    assert sol.objective == pytest.approx(4.5397692e-07, rel=1e-6)
+    assert sol.info["probes"] >= 1
+    assert_meets_box(task, [int(m) for m in sol.levels])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ms,energy", [("2", 5.0067008e-07), ("3", 4.0e-07)])
+def test_section_3_3_6_minimum_energy_is_certified(ms, energy):
+    """Thesis 3.3.6 at 3 ms (30 steps; the issue 13 target): certified at 0.4 uJ = C Vs^2,
+    the closing of the supply every sequence starts with (from 0 V, u(k-1) = 0), found
+    by the 8192 beam; at 2 ms, 0.5007 uJ. Both were refused at the 1 M state budget."""
+    task = two_actuators_minimum_energy(ms)
+    sol = solve_circuit(task, OPTS)
+    assert sol.status is Status.OPTIMAL and sol.info["certified"]
+    assert sol.objective == pytest.approx(energy, rel=1e-6)
+    assert sol.nodes <= 2_000_000
+    assert_meets_box(task, [int(m) for m in sol.levels])
+
+
 def test_predicted_work_is_the_count_the_budgets_count():
     """auto's prediction (pzc.solvers.choose): the meet in the middle's larger half exactly
     (80 on-off steps: 2^40, the number its refusal names; 20 steps: 1,024), and for the

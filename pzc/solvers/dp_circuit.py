@@ -44,10 +44,13 @@ the separating axes of both, :meth:`_Search._joint`), and (b) an optimistic
 bound on the objective: the last value of the objective node, or the energy so far plus
 a lower bound of the energy still to draw (the cheapest step costs over the boxes, plus
 one charging if the box cannot be hit without closing the supply again). States that
-cannot beat the incumbent are dropped (branch and bound). The incumbent comes from a
-narrow beam run of the same search first; the exact run then proves it or improves it.
-A beam run that never had to cut (no step had more states than the width) is itself the
-exact run from its starting incumbent, and certifies without a further pass.
+cannot beat the incumbent are dropped (branch and bound). The incumbent comes from
+beam runs of the same search (widths BEAM_WIDTHS, each pruned by the incumbent so far);
+after each but the widest an exact run capped at PROBE_STATES states per step is tried,
+and the exact run with the full budget comes last: whichever exact run ends proves the
+incumbent or improves it (:func:`_incumbent_and_proof`). A beam run that never had to
+cut (no step had more states than the width) is itself the exact run from its starting
+incumbent, and certifies without a further pass.
 
 The cost of a step is :meth:`SwitchedTask.step_energy`: the edge's constant, the state
 part W·terms(c(k-1)) and the hold (eq 3.13); the bounds add each mode's cheapest
@@ -75,7 +78,10 @@ from pzc.util.blas import in_one_blas_thread
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
-BEAM_WIDTHS = (128,)  # one incumbent pass (measured on 3.3.4: (64, 256) cost a pass more)
+# incumbent beams, widest last; between two, an exact pass capped at PROBE_STATES states
+# per step (docs/performance.md, "Exact mode DP": 3.3.6 at 3 ms needs the 8192 beam)
+BEAM_WIDTHS = (128, 1024, 8192)
+PROBE_STATES = 16_384
 FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
 _BOUND_CHUNK = 20_000
 
@@ -158,6 +164,11 @@ class _Refused(Exception):
     def __init__(self, message: str, by_clock: bool = False):
         super().__init__(message)
         self.by_clock = by_clock
+
+
+class _ProbeFull(Exception):
+    """Internal: a probe (an exact pass capped below the budget) had more states in a step
+    than its cap; the caller widens the incumbent beam and tries again."""
 
 
 def accepts(task: SwitchedTask) -> bool:
@@ -740,9 +751,11 @@ class _Search:
             key[:, key.shape[1] - R:] = np.round(contrib / p.q_s)
         return key
 
-    def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
+    def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool,
+            cap: Optional[int] = None):
         """One pass of the DP. Returns (objective in minimisation form, mode sequence)
-        of the best feasible final state, or (None, None)."""
+        of the best feasible final state, or (None, None). ``cap`` (exact passes only):
+        raise _ProbeFull when a step keeps more states than that, below ``max_states``."""
         task, p = self.task, self.p
         N, n = int(task.steps), task.n_nodes
         R = len(p.nodes)
@@ -788,6 +801,8 @@ class _Search:
             back.append((par, prev))
             if beam is None:
                 self.stats["states"] += int(sel.size)
+                if cap is not None and cap < self.max_states and sel.size > cap:
+                    raise _ProbeFull()
                 if sel.size > self.max_states:
                     raise _Refused(f"{sel.size:,} distinct reachable states after step {k + 1} of {N} "
                                    f"(budget {self.max_states:,} per step)")
@@ -852,6 +867,64 @@ def _validate(task: SwitchedTask) -> Optional[Solution]:
     return empty_box(task, lambda bad: f"empty final box for load {bad[0][0].name!r}")
 
 
+def _incumbent_and_proof(search: "_Search", feasible_only: bool, info: dict):
+    """Incumbents from beams, and the proof when one of the passes gives it: (objective in
+    minimisation form, sequence, where it came from, proof or None). With no proof the
+    caller runs the exact pass with the full budget from the incumbent returned.
+
+    Beams rank by the objective bound and each is pruned by the incumbent so far (any
+    feasible sequence is a valid incumbent); when the first finds nothing, beams ranked
+    by the feasibility margin alone. A beam pass that never had to cut (every step kept
+    at most w states) *is* the exact pass with the incumbent it started from: its answer
+    is certified. After each beam but the widest, a probe: the exact pass capped at
+    PROBE_STATES states per step. A probe that ends proves the optimum (it is the exact
+    pass: the cap only ever stops it, never cuts); one that hits the cap is abandoned
+    and the next, wider beam looks for a better incumbent, which is what decides how
+    many states an exact pass keeps (3.3.6 at 3 ms: the 128 beam finds 0.808 uJ and
+    the exact pass from it runs out of its budget; the 8192 beam finds 0.4 uJ, the
+    closing every sequence pays, and the exact pass from it ends at once). Probes and
+    beams count against the same budgets, so the answer is the same on every machine."""
+    best, seq, source, tried = None, None, None, False
+    widths = () if feasible_only else BEAM_WIDTHS
+    for i, w in enumerate(widths):
+        v, s = search.run(best, beam=w, feasible_only=False)
+        if v is not None and (best is None or v < best):
+            best, seq, source = v, s, f"beam {w}"
+        if not search.truncated:
+            search.stats["states"] = search.pass_states
+            return best, seq, source, f"beam {w} (never cut: exact)"
+        if seq is None and i == 0:
+            best, seq, source = _feasibility_beams(search)
+            tried = True
+        if i + 1 == len(widths):
+            break
+        before, states = search.expanded, search.stats["states"]
+        try:
+            v, s = search.run(best, beam=None, feasible_only=False, cap=PROBE_STATES)
+        except _ProbeFull:
+            info["probes"] += 1
+            info["probe_expanded"] += search.expanded - before
+            search.stats["states"] = states
+            continue
+        info["probe_expanded"] += search.expanded - before
+        if v is not None and (best is None or v < best):
+            best, seq, source = v, s, "exact DP"
+        return best, seq, source, f"exact DP (probe {info['probes'] + 1})"
+    if seq is None and not tried:
+        best, seq, source = _feasibility_beams(search)
+    return best, seq, source, None
+
+
+def _feasibility_beams(search: "_Search"):
+    """(objective, sequence, source) of the first feasibility beam that finds a sequence
+    inside every final box, or (None, None, None)."""
+    for w in FEASIBILITY_BEAM_WIDTHS:
+        v, s = search.run(None, beam=w, feasible_only=True)
+        if v is not None:
+            return v, s, f"feasibility beam {w}"
+    return None, None, None
+
+
 @in_one_blas_thread
 def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
                   max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
@@ -869,32 +942,10 @@ def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
         return early
     search = _Search(task, options, max_states, max_expanded, t0)
     p = search.p
-    info = {"certified": False}
-    best, seq, source = None, None, None
+    info = {"certified": False, "probes": 0, "probe_expanded": 0}
     try:
-        # incumbents from narrow beams (any feasible sequence is a valid incumbent):
-        # ranked by the objective bound, each beam pruned by the incumbent so far; when
-        # those find nothing, beams ranked by the feasibility margin alone
-        # A beam pass that never had to cut (every step kept at most w states) *is* the
-        # exact pass with the incumbent it started from: its answer is certified and the
-        # later passes are skipped.
-        proof = None
-        if not feasible_only:
-            for w in BEAM_WIDTHS:
-                v, s = search.run(best, beam=w, feasible_only=False)
-                if v is not None and (best is None or v < best):
-                    best, seq, source = v, s, f"beam {w}"
-                if not search.truncated:
-                    proof = f"beam {w} (never cut: exact)"
-                    search.stats["states"] = search.pass_states
-                    break
-        if seq is None and proof is None:
-            for w in FEASIBILITY_BEAM_WIDTHS:
-                v, s = search.run(None, beam=w, feasible_only=True)
-                if v is not None:
-                    best, seq, source = v, s, f"feasibility beam {w}"
-                    break
-        beam_expanded = search.expanded
+        best, seq, source, proof = _incumbent_and_proof(search, feasible_only, info)
+        beam_expanded = search.expanded - info["probe_expanded"]
         if proof is not None:
             info["certified"] = True
         elif not (feasible_only and seq is not None):
