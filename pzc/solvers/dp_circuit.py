@@ -99,9 +99,10 @@ def _row_hash(key: np.ndarray) -> np.ndarray:
 
 
 def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``a[idx]`` along the first axis. np.take: for a 2-D ``a`` numpy's fancy indexing
-    is an order of magnitude slower (measured, docs/performance.md)."""
-    return np.take(a, idx, axis=0)
+    """``a[idx]`` along the first axis. ndarray.take: for a 2-D ``a`` numpy's fancy
+    indexing is an order of magnitude slower (measured, docs/performance.md), and the
+    method skips np.take's Python wrapper (the DP calls this thousands of times)."""
+    return a.take(idx, axis=0)
 
 
 def _runs(key: np.ndarray, perm: np.ndarray) -> np.ndarray:
@@ -130,7 +131,7 @@ def _first_of_runs(key: np.ndarray, rank: Optional[np.ndarray]) -> np.ndarray:
     perm, starts, gid = _groups(key)
     pick = np.ones(len(perm), bool)
     if rank is not None:
-        r = np.take(rank, perm)
+        r = rank.take(perm)
         pick = r == np.take(np.minimum.reduceat(r, starts), gid)
     return np.minimum.reduceat(np.where(pick, perm, np.iinfo(np.int64).max), starts)
 
@@ -551,7 +552,7 @@ class _Search:
             # the zonotope's centre and radius along each normal, against the box's
             gap[:, q] = box_mid[q] - ((lo + hi) / 2) @ a[q]
             reach[:, q] = box_rad[q] + ((hi - lo) / 2) @ a_abs[q]
-        bad = ~np.isfinite(gap) | ~np.isfinite(reach)
+        bad = ~(np.isfinite(gap) & np.isfinite(reach))
         if bad.any():  # a box that is not finite: no test for that group and pair
             gap[bad], reach[bad] = 0.0, np.inf
         return gap, reach
@@ -569,9 +570,10 @@ class _Search:
         normal = self._all_directions()[0][:, k:]
         # along n: the box minus s_now has centre box_mid - n.s_now, the contribution
         # zonotope its own centre; they overlap when the centres are within both radii
-        s_pair = s_now[:, p.pairs]  # (S, P, 2)
-        along = s_pair[:, :, None, 0] * normal[None, :, :, 0] + s_pair[:, :, None, 1] * normal[None, :, :, 1]
-        return np.all(np.abs(gap - along) <= reach, axis=(1, 2))
+        along = np.einsum("spi,pji->spj", s_now[:, p.pairs], normal)  # (S, P, D)
+        np.subtract(gap, along, out=along)
+        np.abs(along, out=along)
+        return (along <= reach).reshape(along.shape[0], -1).all(axis=1)
 
     def _rem(self, k, H_lo, H_hi):
         """Range of the contribution of steps k..N-1 to every final row, each node input
@@ -601,8 +603,14 @@ class _Search:
         gkey = np.column_stack([np.round(c / p.q_c).astype(np.int64), prev.astype(np.int64),
                                 allow.astype(np.int64)])
         first, inv = _group_index(gkey)
+        need_energy = task.objective == "energy" and not feasible_only
+        need_final = task.objective == "final" and not feasible_only
+        if first.size <= _BOUND_CHUNK:  # one chunk: every state, in its own order
+            gb = self._group_bounds(k, _rows(c, first), prev.take(first), allow.take(first),
+                                    need_energy, need_final)
+            return self._assess_chunk(k, inv, gb, p.free + contrib, g, best, feasible_only)
         order = np.argsort(inv, kind="stable")  # the states of each chunk are contiguous
-        ends = np.searchsorted(np.take(inv, order), np.arange(_BOUND_CHUNK, first.size + _BOUND_CHUNK,
+        ends = np.searchsorted(inv.take(order), np.arange(_BOUND_CHUNK, first.size + _BOUND_CHUNK,
                                                               _BOUND_CHUNK))
         ok, bound, margin = np.empty(S, bool), np.empty(S), np.empty(S)
         start = 0
@@ -610,11 +618,10 @@ class _Search:
             sel = first[s0:s0 + _BOUND_CHUNK]
             rows = order[start:ends[chunk]]
             start = ends[chunk]
-            gb = self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel],
-                                    task.objective == "energy" and not feasible_only,
-                                    task.objective == "final" and not feasible_only)
+            gb = self._group_bounds(k, _rows(c, sel), prev.take(sel), allow.take(sel), need_energy,
+                                    need_final)
             ok[rows], bound[rows], margin[rows] = self._assess_chunk(
-                k, np.take(inv, rows) - s0, gb, p.free + _rows(contrib, rows), np.take(g, rows),
+                k, inv.take(rows) - s0, gb, p.free + _rows(contrib, rows), g.take(rows),
                 best, feasible_only)
         return ok, bound, margin
 
@@ -628,11 +635,11 @@ class _Search:
         self.stats["pruned_unreachable"] += int(S - ok.sum())
         # optimistic objective (in minimisation form) and a margin for the beam
         if task.objective == "final" and not feasible_only:
-            bound = p.sign * np.take(gb["final"], grp)
+            bound = p.sign * gb["final"].take(grp)
         elif task.objective == "energy" and not feasible_only:
             nlo, nhi = _rows(gb["nc_lo"], grp), _rows(gb["nc_hi"], grp)
             nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
-            bound = g + np.take(gb["base"], grp) + np.where(nc_ok, 0.0, np.take(gb["extra"], grp))
+            bound = g + gb["base"].take(grp) + np.where(nc_ok, 0.0, gb["extra"].take(grp))
         elif feasible_only:
             bound = np.zeros(S)  # beams rank by the feasibility margin alone
         else:
@@ -644,9 +651,12 @@ class _Search:
         steps = int(task.steps) - k
         if len(p.pairs) and steps > 1 and ok.any():  # the joint test, on what is left
             idx = np.flatnonzero(ok)
-            groups, local = np.unique(np.take(grp, idx), return_inverse=True)
             H_lo, H_hi = gb["boxes"]
-            gap, reach = self._zonotope(k, np.take(H_lo, groups, axis=1), np.take(H_hi, groups, axis=1))
+            local = grp.take(idx)
+            if 4 * idx.size < H_lo.shape[1]:  # few survivors: only their groups' zonotopes
+                groups, local = np.unique(local, return_inverse=True)
+                H_lo, H_hi = H_lo.take(groups, axis=1), H_hi.take(groups, axis=1)
+            gap, reach = self._zonotope(k, H_lo, H_hi)
             joint = self._joint(k, _rows(s_now, idx), _rows(gap, local), _rows(reach, local))
             self.stats["pruned_jointly"] += int(idx.size - joint.sum())
             ok[idx[~joint]] = False
@@ -680,7 +690,7 @@ class _Search:
         mm, par = np.nonzero(allowed.T)
         if not par.size:
             return None
-        edge = np.take(prev, par) * p.n_modes + mm  # flat index of the edge prev -> m
+        edge = prev.take(par) * p.n_modes + mm  # flat index of the edge prev -> m
         cp = _rows(c, par)
         c = np.empty_like(cp)
         spent = np.zeros(par.size) if task.objective == "energy" else None
@@ -693,15 +703,15 @@ class _Search:
             c[lo:hi] += p.b[m]
             if spent is not None and p.supplies[m]:  # W[m] . terms(c(k-1)), eq 3.12
                 spent[lo:hi] = task.energy_terms(cp[lo:hi]) @ p.cost_w[m]
-        closings = np.take(closings, par)
+        closings = closings.take(par)
         if p.limit is not None:
-            closings += np.take(p.closes_flat, edge)
+            closings += p.closes_flat.take(edge)
         if spent is not None:  # task.step_energy, vectorised
-            g = np.take(g, par) + spent + np.take(p.step_J_flat, edge)
+            g = g.take(par) + spent + p.step_J_flat.take(edge)
         elif task.objective == "switches":
-            g = np.take(g, par) + np.take(p.switch_flat, edge)
+            g = g.take(par) + p.switch_flat.take(edge)
         else:
-            g = np.take(g, par)
+            g = g.take(par)
         contrib = _rows(contrib, par)
         if len(p.nodes):
             contrib += p.Phi[:, k] * c[:, p.nodes]
@@ -744,7 +754,7 @@ class _Search:
         n, R = c.shape[1], contrib.shape[1]
         key = np.empty((c.shape[0], n + 1 + (p.limit is not None) + R), np.int64)
         key[:, :n] = np.round(c / p.q_c)
-        key[:, n] = np.take(p.cls, prev)
+        key[:, n] = p.cls.take(prev)
         if p.limit is not None:
             key[:, n + 1] = closings
         if R:
