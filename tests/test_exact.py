@@ -760,8 +760,9 @@ def test_the_joint_test_prunes_on_the_two_actuator_example():
 @pytest.mark.slow
 def test_section_3_3_4_with_two_closings_is_certified():
     """3.3.4 with `limit charges 2` (thesis eq 3.21 with two closings): the storage ends
-    at 19.8941 V, proved by the exact DP within its default budgets (25.4 M expanded
-    states; refused before the joint test, at 30 M)."""
+    at 19.8941 V, proved by the exact DP within its default budgets (11.0 M expanded
+    states with the incumbent of the 8192 beam, 25.4 M from the 128 beam's; refused
+    before the joint test, at 30 M)."""
     task = seven_mode_task(charge_limit=2)
     sol = solve_circuit(task, OPTS)
     assert sol.status is Status.OPTIMAL and sol.info["certified"]
