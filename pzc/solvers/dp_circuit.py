@@ -79,7 +79,8 @@ DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
 # incumbent beams, widest last; between two, an exact pass capped at PROBE_STATES states
-# per step (docs/performance.md, "Exact mode DP": 3.3.6 at 3 ms needs the 8192 beam)
+# per step (docs/performance.md, "Issue 13 item 4, second round": 3.3.6 at 3 ms needs
+# the 8192 beam's incumbent)
 BEAM_WIDTHS = (128, 1024, 8192)
 PROBE_STATES = 16_384
 FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
@@ -892,8 +893,9 @@ def _incumbent_and_proof(search: "_Search", feasible_only: bool, info: dict):
     and the next, wider beam looks for a better incumbent, which is what decides how
     many states an exact pass keeps (3.3.6 at 3 ms: the 128 beam finds 0.808 uJ and
     the exact pass from it runs out of its budget; the 8192 beam finds 0.4 uJ, the
-    closing every sequence pays, and the exact pass from it ends at once). Probes and
-    beams count against the same budgets, so the answer is the same on every machine."""
+    closing every sequence pays, and the exact pass from it needs 60 k children).
+    Probes and beams count against the same budgets, so the answer is the same on
+    every machine."""
     best, seq, source, tried = None, None, None, False
     widths = () if feasible_only else BEAM_WIDTHS
     for i, w in enumerate(widths):
