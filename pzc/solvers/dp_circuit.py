@@ -44,10 +44,13 @@ the separating axes of both, :meth:`_Search._joint`), and (b) an optimistic
 bound on the objective: the last value of the objective node, or the energy so far plus
 a lower bound of the energy still to draw (the cheapest step costs over the boxes, plus
 one charging if the box cannot be hit without closing the supply again). States that
-cannot beat the incumbent are dropped (branch and bound). The incumbent comes from a
-narrow beam run of the same search first; the exact run then proves it or improves it.
-A beam run that never had to cut (no step had more states than the width) is itself the
-exact run from its starting incumbent, and certifies without a further pass.
+cannot beat the incumbent are dropped (branch and bound). The incumbent comes from
+beam runs of the same search (widths BEAM_WIDTHS, each pruned by the incumbent so far);
+after each but the widest an exact run capped at PROBE_STATES states per step is tried,
+and the exact run with the full budget comes last: whichever exact run ends proves the
+incumbent or improves it (:func:`_incumbent_and_proof`). A beam run that never had to
+cut (no step had more states than the width) is itself the exact run from its starting
+incumbent, and certifies without a further pass.
 
 The cost of a step is :meth:`SwitchedTask.step_energy`: the edge's constant, the state
 part W·terms(c(k-1)) and the hold (eq 3.13); the bounds add each mode's cheapest
@@ -75,7 +78,11 @@ from pzc.util.blas import in_one_blas_thread
 DEFAULT_MAX_STATES = 1_000_000  # live states in one step of the dynamic program
 DEFAULT_MAX_EXPANDED = 30_000_000  # children generated over the whole search
 SOLVER_NAME = "enumerate (exact DP)"
-BEAM_WIDTHS = (128,)  # one incumbent pass (measured on 3.3.4: (64, 256) cost a pass more)
+# incumbent beams, widest last; between two, an exact pass capped at PROBE_STATES states
+# per step (docs/performance.md, "Issue 13 item 4, second round": 3.3.6 at 3 ms needs
+# the 8192 beam's incumbent)
+BEAM_WIDTHS = (128, 1024, 8192)
+PROBE_STATES = 16_384
 FEASIBILITY_BEAM_WIDTHS = (256, 4096, 32768)
 _BOUND_CHUNK = 20_000
 
@@ -93,9 +100,10 @@ def _row_hash(key: np.ndarray) -> np.ndarray:
 
 
 def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``a[idx]`` along the first axis. np.take: for a 2-D ``a`` numpy's fancy indexing
-    is an order of magnitude slower (measured, docs/performance.md)."""
-    return np.take(a, idx, axis=0)
+    """``a[idx]`` along the first axis. ndarray.take: for a 2-D ``a`` numpy's fancy
+    indexing is an order of magnitude slower (measured, docs/performance.md), and the
+    method skips np.take's Python wrapper (the DP calls this thousands of times)."""
+    return a.take(idx, axis=0)
 
 
 def _runs(key: np.ndarray, perm: np.ndarray) -> np.ndarray:
@@ -124,7 +132,7 @@ def _first_of_runs(key: np.ndarray, rank: Optional[np.ndarray]) -> np.ndarray:
     perm, starts, gid = _groups(key)
     pick = np.ones(len(perm), bool)
     if rank is not None:
-        r = np.take(rank, perm)
+        r = rank.take(perm)
         pick = r == np.take(np.minimum.reduceat(r, starts), gid)
     return np.minimum.reduceat(np.where(pick, perm, np.iinfo(np.int64).max), starts)
 
@@ -158,6 +166,11 @@ class _Refused(Exception):
     def __init__(self, message: str, by_clock: bool = False):
         super().__init__(message)
         self.by_clock = by_clock
+
+
+class _ProbeFull(Exception):
+    """Internal: a probe (an exact pass capped below the budget) had more states in a step
+    than its cap; the caller widens the incumbent beam and tries again."""
 
 
 def accepts(task: SwitchedTask) -> bool:
@@ -472,8 +485,7 @@ class _Search:
         else:
             H_lo, H_hi = self._boxes(c, prev, allow, steps)
         out["rem_lo"], out["rem_hi"] = self._rem(k, H_lo, H_hi)
-        if len(p.pairs) and steps > 1:
-            out["zgap"], out["zreach"] = self._zonotope(k, H_lo, H_hi)
+        out["boxes"] = (H_lo, H_hi)  # for the joint test, run last on the survivors
         if need_final:
             node = task.objective_node
             out["final"] = H_hi[steps][:, node] if p.sign < 0 else H_lo[steps][:, node]
@@ -501,22 +513,32 @@ class _Search:
     def _directions(self, k):
         """Per row pair and remaining step j: the normal n_j of the pair's generator
         g_j = Phi[pair, k + j] (the direction a step's input moves the two signals), and
-        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products); cached per k."""
-        cache = self.__dict__.setdefault("_dir_cache", {})
-        if k not in cache:
+        a[j, t] = n_j . g_t (as a[t, j] and |a|[t, j], for matrix products). Computed
+        once per search for the whole horizon (:meth:`_all_directions`); step k's are
+        the slices from k on."""
+        normal, a, a_abs, mid, rad = self._all_directions()
+        return normal[:, k:], a[:, k:, k:], a_abs[:, k:, k:], mid[:, k:], rad[:, k:, k]
+
+    def _all_directions(self):
+        """The arrays of :meth:`_directions` over the whole horizon: normals (P, N, 2),
+        a and |a| as [t, j] (P, N, N), the slack-widened box's centre along each normal
+        (P, N) and its radius as [j, k] (P, N, N), widened by 1e-9 of the span the pair's
+        signals can take along n_j from step k on (sum over t >= k of |a[j, t]| times the
+        voltage scale, plus |n_j| . row_scale)."""
+        if getattr(self, "_dir_all", None) is None:
             p = self.p
-            g = p.Phi[p.pairs][:, :, k:]  # (P, 2, steps)
-            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, steps, 2)
-            a = np.einsum("pji,pit->pjt", normal, g)  # (P, D, steps)
-            rs = p.row_scale[p.pairs]  # (P, 2)
-            span = np.abs(a).sum(axis=2) * voltage_scale(self.task) + np.einsum("pji,pi->pj", np.abs(normal), rs)
-            # the slack-widened box of the pair, as centre and radius along each normal
+            g = p.Phi[p.pairs]  # (P, 2, N)
+            normal = np.stack([-g[:, 1], g[:, 0]], axis=2)  # (P, N, 2)
+            a = np.einsum("pji,pit->pjt", normal, g)  # (P, N, N) as [j, t]
+            tail = np.cumsum(np.abs(a)[:, :, ::-1], axis=2)[:, :, ::-1]  # [j, k]: t >= k
             mid, rad = (p.lo + p.hi)[p.pairs] / 2, ((p.hi - p.lo) / 2 + p.slack)[p.pairs]
             box_mid = np.einsum("pji,pi->pj", normal, mid)
-            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad) + 1e-9 * span
-            cache[k] = (normal, a.transpose(0, 2, 1).copy(), np.abs(a).transpose(0, 2, 1).copy(),
-                        box_mid, box_rad)
-        return cache[k]
+            box_rad = np.einsum("pji,pi->pj", np.abs(normal), rad)
+            rs_span = np.einsum("pji,pi->pj", np.abs(normal), p.row_scale[p.pairs])
+            span = tail * voltage_scale(self.task) + rs_span[:, :, None]
+            at = a.transpose(0, 2, 1).copy()
+            self._dir_all = (normal, at, np.abs(at), box_mid, box_rad[:, :, None] + 1e-9 * span)
+        return self._dir_all
 
     def _zonotope(self, k, H_lo, H_hi):
         """Range of n_j . (the pair's remaining contribution) per group, pair and
@@ -531,7 +553,7 @@ class _Search:
             # the zonotope's centre and radius along each normal, against the box's
             gap[:, q] = box_mid[q] - ((lo + hi) / 2) @ a[q]
             reach[:, q] = box_rad[q] + ((hi - lo) / 2) @ a_abs[q]
-        bad = ~np.isfinite(gap) | ~np.isfinite(reach)
+        bad = ~(np.isfinite(gap) & np.isfinite(reach))
         if bad.any():  # a box that is not finite: no test for that group and pair
             gap[bad], reach[bad] = 0.0, np.inf
         return gap, reach
@@ -546,12 +568,13 @@ class _Search:
         are tested. Only states no completion can bring into the box are dropped: a
         relaxation of the reachable set can only keep too many."""
         p = self.p
-        normal = self._directions(k)[0]
+        normal = self._all_directions()[0][:, k:]
         # along n: the box minus s_now has centre box_mid - n.s_now, the contribution
         # zonotope its own centre; they overlap when the centres are within both radii
-        s_pair = s_now[:, p.pairs]  # (S, P, 2)
-        along = s_pair[:, :, None, 0] * normal[None, :, :, 0] + s_pair[:, :, None, 1] * normal[None, :, :, 1]
-        return np.all(np.abs(gap - along) <= reach, axis=(1, 2))
+        along = np.einsum("spi,pji->spj", s_now[:, p.pairs], normal)  # (S, P, D)
+        np.subtract(gap, along, out=along)
+        np.abs(along, out=along)
+        return (along <= reach).reshape(along.shape[0], -1).all(axis=1)
 
     def _rem(self, k, H_lo, H_hi):
         """Range of the contribution of steps k..N-1 to every final row, each node input
@@ -566,40 +589,58 @@ class _Search:
         return np.minimum(a, z).sum(axis=0), np.maximum(a, z).sum(axis=0)
 
     def _assess(self, k, c, prev, closings, contrib, g, best, feasible_only=False):
-        """Keep mask and priority (smaller = better) of the states at step k."""
+        """Keep mask and priority (smaller = better) of the states at step k.
+
+        The states are bounded group by group (distinct c, previous mode, closing
+        allowed), ``_BOUND_CHUNK`` groups at a time. Per chunk the cheap tests come first
+        (each final signal's reachable range, the objective bound) and the joint test of
+        :meth:`_joint` last, on the states both kept only: the keep mask is the
+        conjunction of the tests, so their order changes nothing but the work (on
+        recovery_dynamic `least_energy` the bound removes every state the joint test
+        would, and the joint test now sees only the few it keeps)."""
         task, p = self.task, self.p
         S = c.shape[0]
         allow = (np.ones(S, bool) if p.limit is None else closings < p.limit)
-        need_final = task.objective == "final" and not feasible_only
-        need_energy = task.objective == "energy" and not feasible_only
         gkey = np.column_stack([np.round(c / p.q_c).astype(np.int64), prev.astype(np.int64),
                                 allow.astype(np.int64)])
         first, inv = _group_index(gkey)
-        parts = []
-        for s0 in range(0, first.size, _BOUND_CHUNK):
+        need_energy = task.objective == "energy" and not feasible_only
+        need_final = task.objective == "final" and not feasible_only
+        if first.size <= _BOUND_CHUNK:  # one chunk: every state, in its own order
+            gb = self._group_bounds(k, _rows(c, first), prev.take(first), allow.take(first),
+                                    need_energy, need_final)
+            return self._assess_chunk(k, inv, gb, p.free + contrib, g, best, feasible_only)
+        order = np.argsort(inv, kind="stable")  # the states of each chunk are contiguous
+        ends = np.searchsorted(inv.take(order), np.arange(_BOUND_CHUNK, first.size + _BOUND_CHUNK,
+                                                              _BOUND_CHUNK))
+        ok, bound, margin = np.empty(S, bool), np.empty(S), np.empty(S)
+        start = 0
+        for chunk, s0 in enumerate(range(0, first.size, _BOUND_CHUNK)):
             sel = first[s0:s0 + _BOUND_CHUNK]
-            parts.append(self._group_bounds(k, _rows(c, sel), prev[sel], allow[sel], need_energy,
-                                            need_final))
-        per_group = {key: np.concatenate([d[key] for d in parts]) for key in parts[0]}
-        gb = {key: _rows(v, inv) for key, v in per_group.items() if key not in ("zgap", "zreach")}
-        s_now = p.free + contrib
-        rlo, rhi = gb["rem_lo"], gb["rem_hi"]
+            rows = order[start:ends[chunk]]
+            start = ends[chunk]
+            gb = self._group_bounds(k, _rows(c, sel), prev.take(sel), allow.take(sel), need_energy,
+                                    need_final)
+            ok[rows], bound[rows], margin[rows] = self._assess_chunk(
+                k, inv.take(rows) - s0, gb, p.free + _rows(contrib, rows), g.take(rows),
+                best, feasible_only)
+        return ok, bound, margin
+
+    def _assess_chunk(self, k, grp, gb, s_now, g, best, feasible_only):
+        """_assess for the states of one chunk of groups (``grp``: each state's group in
+        the chunk, ``gb``: the groups' bounds)."""
+        task, p = self.task, self.p
+        S = grp.size
+        rlo, rhi = _rows(gb["rem_lo"], grp), _rows(gb["rem_hi"], grp)
         ok = np.all((s_now + rhi >= p.lo - p.slack) & (s_now + rlo <= p.hi + p.slack), axis=1)
         self.stats["pruned_unreachable"] += int(S - ok.sum())
-        if "zgap" in per_group:  # the joint test, on the states the per-signal test kept
-            idx = np.flatnonzero(ok)
-            g_idx = np.take(inv, idx)
-            joint = self._joint(k, _rows(s_now, idx), _rows(per_group["zgap"], g_idx),
-                                _rows(per_group["zreach"], g_idx))
-            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
-            ok[idx[~joint]] = False
         # optimistic objective (in minimisation form) and a margin for the beam
-        if need_final:
-            bound = p.sign * gb["final"]
-        elif need_energy:
-            nlo, nhi = gb["nc_lo"], gb["nc_hi"]
+        if task.objective == "final" and not feasible_only:
+            bound = p.sign * gb["final"].take(grp)
+        elif task.objective == "energy" and not feasible_only:
+            nlo, nhi = _rows(gb["nc_lo"], grp), _rows(gb["nc_hi"], grp)
             nc_ok = np.all((s_now + nhi >= p.lo - p.slack) & (s_now + nlo <= p.hi + p.slack), axis=1)
-            bound = g + gb["base"] + np.where(nc_ok, 0.0, gb["extra"])
+            bound = g + gb["base"].take(grp) + np.where(nc_ok, 0.0, gb["extra"].take(grp))
         elif feasible_only:
             bound = np.zeros(S)  # beams rank by the feasibility margin alone
         else:
@@ -608,6 +649,18 @@ class _Search:
             good = bound < best - 1e-12 * max(abs(best), p.obj_scale)
             self.stats["pruned_bound"] += int((ok & ~good).sum())
             ok &= good
+        steps = int(task.steps) - k
+        if len(p.pairs) and steps > 1 and ok.any():  # the joint test, on what is left
+            idx = np.flatnonzero(ok)
+            H_lo, H_hi = gb["boxes"]
+            local = grp.take(idx)
+            if 4 * idx.size < H_lo.shape[1]:  # few survivors: only their groups' zonotopes
+                groups, local = np.unique(local, return_inverse=True)
+                H_lo, H_hi = H_lo.take(groups, axis=1), H_hi.take(groups, axis=1)
+            gap, reach = self._zonotope(k, H_lo, H_hi)
+            joint = self._joint(k, _rows(s_now, idx), _rows(gap, local), _rows(reach, local))
+            self.stats["pruned_jointly"] += int(idx.size - joint.sum())
+            ok[idx[~joint]] = False
         width = np.maximum(p.hi - p.lo, p.tol)
         margin = np.min(np.minimum(s_now + rhi - p.lo, p.hi - s_now - rlo) / width, axis=1) \
             if len(p.nodes) else np.zeros(S)
@@ -638,7 +691,7 @@ class _Search:
         mm, par = np.nonzero(allowed.T)
         if not par.size:
             return None
-        edge = np.take(prev, par) * p.n_modes + mm  # flat index of the edge prev -> m
+        edge = prev.take(par) * p.n_modes + mm  # flat index of the edge prev -> m
         cp = _rows(c, par)
         c = np.empty_like(cp)
         spent = np.zeros(par.size) if task.objective == "energy" else None
@@ -651,15 +704,15 @@ class _Search:
             c[lo:hi] += p.b[m]
             if spent is not None and p.supplies[m]:  # W[m] . terms(c(k-1)), eq 3.12
                 spent[lo:hi] = task.energy_terms(cp[lo:hi]) @ p.cost_w[m]
-        closings = np.take(closings, par)
+        closings = closings.take(par)
         if p.limit is not None:
-            closings += np.take(p.closes_flat, edge)
+            closings += p.closes_flat.take(edge)
         if spent is not None:  # task.step_energy, vectorised
-            g = np.take(g, par) + spent + np.take(p.step_J_flat, edge)
+            g = g.take(par) + spent + p.step_J_flat.take(edge)
         elif task.objective == "switches":
-            g = np.take(g, par) + np.take(p.switch_flat, edge)
+            g = g.take(par) + p.switch_flat.take(edge)
         else:
-            g = np.take(g, par)
+            g = g.take(par)
         contrib = _rows(contrib, par)
         if len(p.nodes):
             contrib += p.Phi[:, k] * c[:, p.nodes]
@@ -702,16 +755,18 @@ class _Search:
         n, R = c.shape[1], contrib.shape[1]
         key = np.empty((c.shape[0], n + 1 + (p.limit is not None) + R), np.int64)
         key[:, :n] = np.round(c / p.q_c)
-        key[:, n] = np.take(p.cls, prev)
+        key[:, n] = p.cls.take(prev)
         if p.limit is not None:
             key[:, n + 1] = closings
         if R:
             key[:, key.shape[1] - R:] = np.round(contrib / p.q_s)
         return key
 
-    def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool):
+    def run(self, best: Optional[float], beam: Optional[int], feasible_only: bool,
+            cap: Optional[int] = None):
         """One pass of the DP. Returns (objective in minimisation form, mode sequence)
-        of the best feasible final state, or (None, None)."""
+        of the best feasible final state, or (None, None). ``cap`` (exact passes only):
+        raise _ProbeFull when a step keeps more states than that, below ``max_states``."""
         task, p = self.task, self.p
         N, n = int(task.steps), task.n_nodes
         R = len(p.nodes)
@@ -757,6 +812,8 @@ class _Search:
             back.append((par, prev))
             if beam is None:
                 self.stats["states"] += int(sel.size)
+                if cap is not None and cap < self.max_states and sel.size > cap:
+                    raise _ProbeFull()
                 if sel.size > self.max_states:
                     raise _Refused(f"{sel.size:,} distinct reachable states after step {k + 1} of {N} "
                                    f"(budget {self.max_states:,} per step)")
@@ -821,6 +878,65 @@ def _validate(task: SwitchedTask) -> Optional[Solution]:
     return empty_box(task, lambda bad: f"empty final box for load {bad[0][0].name!r}")
 
 
+def _incumbent_and_proof(search: "_Search", feasible_only: bool, info: dict):
+    """Incumbents from beams, and the proof when one of the passes gives it: (objective in
+    minimisation form, sequence, where it came from, proof or None). With no proof the
+    caller runs the exact pass with the full budget from the incumbent returned.
+
+    Beams rank by the objective bound and each is pruned by the incumbent so far (any
+    feasible sequence is a valid incumbent); when the first finds nothing, beams ranked
+    by the feasibility margin alone. A beam pass that never had to cut (every step kept
+    at most w states) *is* the exact pass with the incumbent it started from: its answer
+    is certified. After each beam but the widest, a probe: the exact pass capped at
+    PROBE_STATES states per step. A probe that ends proves the optimum (it is the exact
+    pass: the cap only ever stops it, never cuts); one that hits the cap is abandoned
+    and the next, wider beam looks for a better incumbent, which is what decides how
+    many states an exact pass keeps (3.3.6 at 3 ms: the 128 beam finds 0.808 uJ and
+    the exact pass from it runs out of its budget; the 8192 beam finds 0.4 uJ, the
+    closing every sequence pays, and the exact pass from it needs 60 k children).
+    Probes and beams count against the same budgets, so the answer is the same on
+    every machine."""
+    best, seq, source, tried = None, None, None, False
+    widths = () if feasible_only else BEAM_WIDTHS
+    for i, w in enumerate(widths):
+        v, s = search.run(best, beam=w, feasible_only=False)
+        if v is not None and (best is None or v < best):
+            best, seq, source = v, s, f"beam {w}"
+        if not search.truncated:
+            search.stats["states"] = search.pass_states
+            return best, seq, source, f"beam {w} (never cut: exact)"
+        if seq is None and i == 0:
+            best, seq, source = _feasibility_beams(search)
+            tried = True
+        if i + 1 == len(widths):
+            break
+        before, states = search.expanded, search.stats["states"]
+        try:
+            v, s = search.run(best, beam=None, feasible_only=False, cap=PROBE_STATES)
+        except _ProbeFull:
+            info["probes"] += 1
+            info["probe_expanded"] += search.expanded - before
+            search.stats["states"] = states
+            continue
+        info["probe_expanded"] += search.expanded - before
+        if v is not None and (best is None or v < best):
+            best, seq, source = v, s, "exact DP"
+        return best, seq, source, f"exact DP (probe {info['probes'] + 1})"
+    if seq is None and not tried:
+        best, seq, source = _feasibility_beams(search)
+    return best, seq, source, None
+
+
+def _feasibility_beams(search: "_Search"):
+    """(objective, sequence, source) of the first feasibility beam that finds a sequence
+    inside every final box, or (None, None, None)."""
+    for w in FEASIBILITY_BEAM_WIDTHS:
+        v, s = search.run(None, beam=w, feasible_only=True)
+        if v is not None:
+            return v, s, f"feasibility beam {w}"
+    return None, None, None
+
+
 @in_one_blas_thread
 def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
                   max_states: int = DEFAULT_MAX_STATES, max_expanded: int = DEFAULT_MAX_EXPANDED,
@@ -838,32 +954,10 @@ def solve_circuit(task: SwitchedTask, options: SolveOptions = SolveOptions(), *,
         return early
     search = _Search(task, options, max_states, max_expanded, t0)
     p = search.p
-    info = {"certified": False}
-    best, seq, source = None, None, None
+    info = {"certified": False, "probes": 0, "probe_expanded": 0}
     try:
-        # incumbents from narrow beams (any feasible sequence is a valid incumbent):
-        # ranked by the objective bound, each beam pruned by the incumbent so far; when
-        # those find nothing, beams ranked by the feasibility margin alone
-        # A beam pass that never had to cut (every step kept at most w states) *is* the
-        # exact pass with the incumbent it started from: its answer is certified and the
-        # later passes are skipped.
-        proof = None
-        if not feasible_only:
-            for w in BEAM_WIDTHS:
-                v, s = search.run(best, beam=w, feasible_only=False)
-                if v is not None and (best is None or v < best):
-                    best, seq, source = v, s, f"beam {w}"
-                if not search.truncated:
-                    proof = f"beam {w} (never cut: exact)"
-                    search.stats["states"] = search.pass_states
-                    break
-        if seq is None and proof is None:
-            for w in FEASIBILITY_BEAM_WIDTHS:
-                v, s = search.run(None, beam=w, feasible_only=True)
-                if v is not None:
-                    best, seq, source = v, s, f"feasibility beam {w}"
-                    break
-        beam_expanded = search.expanded
+        best, seq, source, proof = _incumbent_and_proof(search, feasible_only, info)
+        beam_expanded = search.expanded - info["probe_expanded"]
         if proof is not None:
             info["certified"] = True
         elif not (feasible_only and seq is not None):
