@@ -23,7 +23,7 @@ from typing import Optional
 import numpy as np
 
 from .model import StochasticPlant
-from .onoff import OnOffMonteCarlo, onoff_closed_loop, open_loop
+from .onoff import OnOffMonteCarlo, draws, onoff_closed_loop, open_loop
 from .reduced import ScheduleScan, scan
 
 #: the assumption of eq 4.12 "holds" when the update's estimated final error is at most
@@ -104,33 +104,45 @@ def plan(plant: StochasticPlant, nominal: np.ndarray, measurements: int, updates
                     base, samples, seed)
 
 
-def _pair_row(T_l: int, plant: StochasticPlant, nominal, samples: int, seed: int,
-              max_rises: Optional[int], level_task=None) -> np.ndarray:
-    """Fig 4.4's row for one measurement time: the Monte-Carlo error for every T_u >= T_l
-    (remainders over 40 steps re-solved through the compiler when ``level_task`` is given;
-    the factory is built here because a closure does not travel to a worker process)."""
-    resolver_for = resolver_factory(plant, level_task) if level_task is not None and max_rises is None else None
-    row = np.full(plant.N, np.nan)
-    for T_u in range(T_l, plant.N):
-        row[T_u] = onoff_closed_loop(plant, [T_l], nominal, samples, rng=seed, update_times=[T_u],
-                                     max_rises=max_rises, resolver_for=resolver_for).mean
-    return row
+def _pair_column(T_u: int, plant: StochasticPlant, nominal, samples: int, seed: int,
+                 max_rises: Optional[int], level_task=None) -> np.ndarray:
+    """Fig 4.4's column for one update time: the Monte-Carlo error for every T_l <= T_u.
+
+    An update's re-solver depends only on the steps it leaves (N - T_u), so the pairs of a
+    column share one (building its 2^m-point table is most of a pair's work), and one set
+    of draws (the seed's, as for every pair). Remainders over 40 steps are re-solved
+    through the compiler when ``level_task`` is given; the re-solver is built here because
+    a closure does not travel to a worker process."""
+    if level_task is not None and max_rises is None:
+        resolver = resolver_factory(plant, level_task)(T_u, samples)
+    else:
+        from pzc.analysis.sensing_solve import Resolver
+
+        resolver = Resolver(plant.A, plant.B, plant.u_on, plant.W, plant.N - T_u, plant.x_d,
+                            max_rises=max_rises, samples_hint=samples)
+    shared = draws(plant, samples, seed)
+    column = np.full(plant.N, np.nan)
+    for T_l in range(T_u + 1):
+        column[T_l] = onoff_closed_loop(plant, [T_l], nominal, samples, rng=shared, update_times=[T_u],
+                                        max_rises=max_rises, resolver_for=lambda T, s: resolver).mean
+    return column
 
 
 def brute_force_pairs(plant: StochasticPlant, nominal: np.ndarray, samples: int, seed: int,
                       max_rises: Optional[int] = None, workers: int = 1,
                       scheduler: Optional[str] = None, on_result=None, level_task=None) -> np.ndarray:
     """Fig 4.4: Monte-Carlo error for one measurement at T_l and one update at T_u >= T_l
-    ((N, N) array, NaN below the diagonal), every pair on the same random numbers; one
-    row per task, inline, on local processes or on a Dask scheduler. ``level_task`` (step
-    1's task) lets updates with more than 40 remaining steps run as MILP re-solves
-    (:func:`resolver_factory`); without it they are refused (HorizonTooLong)."""
+    ((N, N) array indexed [T_l, T_u], NaN below the diagonal), every pair on the same
+    random numbers; one column (update time) per task, inline, on local processes or on a
+    Dask scheduler. ``level_task`` (step 1's task) lets updates with more than 40
+    remaining steps run as MILP re-solves (:func:`resolver_factory`); without it they are
+    refused (HorizonTooLong)."""
     from pzc.util.parallel import parallel_map
 
-    rows = parallel_map(_pair_row, list(range(plant.N)),
-                        args=(plant, nominal, samples, seed, max_rises, level_task),
-                        workers=workers, scheduler=scheduler, on_result=on_result)
-    return np.array(rows)
+    columns = parallel_map(_pair_column, list(range(plant.N)),
+                           args=(plant, nominal, samples, seed, max_rises, level_task),
+                           workers=workers, scheduler=scheduler, on_result=on_result)
+    return np.array(columns).T
 
 
 def brute_force_problems(plant: StochasticPlant, samples: int) -> int:
