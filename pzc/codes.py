@@ -138,6 +138,9 @@ class Code(str, Enum):
     UNBOUNDED_BOX = ("E-unbounded-box", Stage.SEMANTIC,
                      "a `family` box that leaves a state of the task without a range (every actuator "
                      "state and every circuit node needs one, so the on-board law's domain is bounded)")
+    MARGIN = ("E-margin", Stage.SEMANTIC,
+              "a `family` margin that cannot hold: negative, given twice, or on a circuit node (the "
+              "circuit's node voltages are exact: only the plant is disturbed)")
     RANGE = ("E-range", Stage.TASK,
              "a model with numbers no solver takes (NaN, coefficients above 1e15, bounds above 1e20 "
              "after scaling), e.g. from an inertia of 1e19 kg·m²")

@@ -15,7 +15,7 @@ import pytest
 from pzc import pipeline
 from pzc.codegen import certificate, emulate, generate, toolchain
 from pzc.codegen.family import at_state, state_box
-from pzc.codegen.law import build_law, first_feasible, reference_tables
+from pzc.codegen.law import build_law, first_feasible, fixed_tube, reference_tables
 from tests.conftest import EXAMPLES, run_cli
 
 MEASURE_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
@@ -83,7 +83,7 @@ def test_reference_is_the_brute_force_optimum(small):
     task, box = small
     rng = np.random.default_rng(3)
     ks = [0, 3, 7]
-    ref, maps = reference_tables(task, box, ks)
+    ref, maps = reference_tables(task, fixed_tube(task, box), ks)
     for k in ks:
         n = task.steps - k
         seqs = np.array(list(itertools.product(range(2), repeat=n)))
@@ -103,21 +103,26 @@ def test_reference_is_the_brute_force_optimum(small):
 
 
 def test_small_law_is_proved_exact_and_matches_the_reference(small):
+    """Over the boxes of its tube at every step (corners and random points) the law
+    decides as the exact reference."""
     task, box = small
     law = build_law(task, box, max_candidates=10_000)
     assert law.exact and law.sequences <= law.stats["relevant"]
-    ref, maps = reference_tables(task, box, range(task.steps))
-    rng = np.random.default_rng(5)
-    for k in range(task.steps):
-        for x in box.sample(50, rng):
-            x[box.plant] = 20.0 * rng.integers(2)
-            p = law.prev_mode(x)
-            best = first_feasible(ref[(k, p)], (maps[k] @ x)[None, :])[0]
-            a, plan = law.decide(k, x)
-            assert (a < 0) == (best < 0)
-            if a >= 0:
-                sub = at_state(task, box, x, k, p)
-                assert sub.objective_value(plan) == pytest.approx(ref[(k, p)].cost[best], rel=1e-12)
+    assert len(law.tube) == task.steps
+    ref, maps = reference_tables(task, law.tube, range(task.steps))
+    points, corners = law.verification_points(600, np.random.default_rng(5))
+    assert corners == sum(len(step) * 4 for step in law.tube)
+    feasible = 0
+    for k, x in points:
+        p = law.prev_mode(x)
+        best = first_feasible(ref[(k, p)], (maps[k] @ x)[None, :])[0]
+        a, plan = law.decide(k, x)
+        assert (a < 0) == (best < 0)
+        if a >= 0:
+            feasible += 1
+            sub = at_state(task, box, x, k, p)
+            assert sub.objective_value(plan) == pytest.approx(ref[(k, p)].cost[best], rel=1e-12)
+    assert feasible > 300
 
 
 @pytest.mark.parametrize("fmt", ["double", "float32"])
@@ -160,8 +165,16 @@ def test_cli_codegen_prints_the_summary(spec_file, tmp_path, monkeypatch):
         assert n < cert["emulated_points"]["of"] and n * mean >= 100_000 > n * mean - worst
 
 
-def box_scale(cert: dict) -> list[float]:
-    return [max(abs(lo), abs(hi)) * 32768 / 32767 for lo, hi in cert["box"].values()]
+def tube_scale(cert: dict) -> list:
+    """The q15 scales: each entry's magnitude over every box of the tube (the node: over
+    the family box, every level), times 32768/32767."""
+    names = list(cert["box"])
+    mag = {n: max(abs(v) for v in cert["box"][n]) for n in names[len(names) - 1:]}
+    for step in cert["tube"]:
+        for b in step:
+            for n, (lo, hi) in b["state"].items():
+                mag[n] = max(mag.get(n, 0.0), abs(lo), abs(hi))
+    return [mag[n] * 32768 / 32767 for n in names]
 
 
 @needs_measurement
@@ -188,7 +201,7 @@ def test_generated_certificate_carries_the_measured_targets(spec_file, tmp_path,
     assert "reason" not in tools and tools["arm-none-eabi-gcc"].startswith("arm-none-eabi-gcc")
     assert tools["unicorn"] and tools["gcc"]
     if fmt == "q15":  # the SI scales the state is encoded with (pzc_state_scale holds 1s)
-        assert cert["state_scale"] == pytest.approx(box_scale(cert), rel=1e-12)
+        assert cert["state_scale"] == pytest.approx(tube_scale(cert), rel=1e-12)
     else:
         assert "state_scale" not in cert
 
@@ -391,8 +404,9 @@ def test_cost_pruning_keeps_the_optimum(small):
 
     task, box = small
     rows, Phi, maps, lo, hi = lawmod.final_maps(task, box)
-    _, _, lo_w, hi_w, V, E, pruned = lawmod.candidate_tails(task, box)
-    full = lawmod.generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E)
+    boxes = dict.fromkeys(range(task.steps), box)
+    _, _, lo_w, hi_w, V, E, pruned = lawmod.candidate_tails(task, boxes)
+    full = lawmod.generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E)
     assert sum(len(t.cost) for t in pruned.values()) < sum(len(t.cost) for t in full.values())
     rng = np.random.default_rng(11)
     feasible = 0

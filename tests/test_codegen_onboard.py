@@ -1,6 +1,6 @@
 """A generated law measured and run in the loop (docs/onboard.md): `pzc codegen`'s C for a
-small family (the Table 3.2 leg on on-off control, 8 steps, a box that holds the whole
-trajectory, since the law's box is the same at every step) built for the host,
+small family (the Table 3.2 leg on on-off control, 8 steps, a box at the first decision
+and a margin of 0.5 V of input offset that widens the tube of the later ones) built for the host,
 cross-compiled and emulated on both targets with every emulated decision equal to the
 host build's, its certificate completed with the measured figures, and `pzc simulate
 --law` deciding the receding loop as the exact re-solver does."""
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from test_codegen import PLANT
+from test_codegen import PLANT, tube_scale
 from pzc.codegen import certificate, emulate, generate, toolchain
 
 CROSS_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
@@ -27,7 +27,7 @@ SPEC = PLANT + """task small {
     final    omega 0 rad/s +- 20 rad/s
     minimize energy
     energy   quadratic
-    family   { theta -0.002 .. 0.025 rad; omega -70 .. 70 rad/s }
+    family   { theta -0.002 .. 0.002 rad; omega -2 .. 2 rad/s; margin offset 0.5 V }
 }
 """
 
@@ -103,12 +103,18 @@ def test_generated_law_in_the_loop(generated, spec_file):
     assert f"the law decided as the exact re-solver at {STEPS} of {STEPS} steps" in out
 
 
-@pytest.mark.parametrize("offset", ("0.5V", "-0.5V"))
+@pytest.mark.parametrize("offset", ("0.2V", "-0.2V", "0.5V", "-0.5V"))
 def test_generated_law_loop_json_under_an_offset(generated, spec_file, offset):
+    """Within the family's margin (0.5 V) the disturbed loop stays in the law's tube while a
+    feasible sequence exists, and the law decides as the exact re-solver there."""
     code, out, _ = run_cli("simulate", str(spec_file), "--task", "small", "--json",
                            f"--offset={offset}", "--law", str(generated.out_dir))
     d = json.loads(out)
-    assert d["disagreements"] == [] and d["outside_box"] == [] and len(d["steps"]) == STEPS
+    assert d["disagreements"] == [] and len(d["steps"]) == STEPS
+    first_fallback = min(d["no_feasible"], default=STEPS)
+    assert all(k > first_fallback for k in d["outside_box"])
+    if offset in ("0.2V", "-0.2V"):  # the final box stays in reach: every step agrees
+        assert d["outside_box"] == [] and d["no_feasible"] == [] and d["same_sequence"]
     # where they differ, both loops fell back (the box out of reach): the law's fallback
     # (its least violating candidate) and the Python loop's (lexicographic minimum
     # final error) may then choose otherwise; the steps before agree
@@ -125,8 +131,7 @@ def test_a_q15_law_runs_in_the_loop(laws, spec_file):
     `pzc simulate --law` encodes the measured state and the q15 law decides the loop."""
     gen = laws("q15")
     scale = gen.certificate["state_scale"]
-    assert scale == pytest.approx([max(abs(lo), abs(hi)) * 32768 / 32767
-                                   for lo, hi in gen.certificate["box"].values()], rel=1e-12)
+    assert scale == pytest.approx(tube_scale(gen.certificate), rel=1e-12)
     code, out, err = run_cli("simulate", str(spec_file), "--task", "small", "--json",
                              "--law", str(gen.out_dir))
     assert "Traceback" not in err and code == 0, out + err

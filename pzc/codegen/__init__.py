@@ -96,6 +96,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
         files = emit_c.emit(built, fmt, Path(spec.file).name)
     else:  # Case 2: a continuous node state
+        refuse_margin(t, switched)
         built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
         if files.table_bytes > max_bytes and built.exact:  # the measured reduction instead
@@ -119,8 +120,11 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
             result = run(switched, built, lib, fmt, points or exactness.MIN_POINTS,
                          progress=(lambda i, n: progress("check", i, n)) if progress else None)
         t2 = time.perf_counter()
-        cert = measured_certificate(tmp, law_certificate(spec.file, built, fmt, files.table_bytes, result),
-                                    result, progress)
+        part = law_certificate(spec.file, built, fmt, files.table_bytes, result)
+        if box.levels:  # the family box (the tube's first step) and the tube of every step
+            part["box"] = {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}
+            part["tube"] = built.tube_json()
+        cert = measured_certificate(tmp, part, result, progress)
         certificate.write(tmp, cert)
         _replace_dir(tmp, out_dir)
     except BaseException:
@@ -128,6 +132,18 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         raise
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedLaw(out_dir, cert, seconds)
+
+
+def refuse_margin(t, switched) -> None:
+    """The Case-2 law serves its family box at every step (no tube): a `margin` there is
+    refused at its position rather than ignored."""
+    margins = t.family.margins if t.family is not None else ()
+    if margins:
+        raise PzcError(Diagnostic(
+            Code.UNSUPPORTED, f"task '{t.name}' has a circuit with a continuous state: its on-board law "
+            "serves the family box at every step, without a tube to widen", margins[0].span,
+            expected="a `family` without `margin` on a circuit with modes",
+            help="remove the `margin` item, or bound the states of every step in the family box"))
 
 
 def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) -> dict:

@@ -14,9 +14,11 @@ legal, meets every final box from the measured state and costs the same as the e
 optimum (relative 1e-9, the rule of pzc.analysis.receding.resolve_dp for keeping a plan);
 the report names every tie, and any other disagreement is a failure of the law.
 
-The law is exact over its family box (certificate.json ``box``, the same at every step);
-a step whose state lies outside it is named with the entry that leaves the box, and a
-disagreement there is reported as such, not as a failure of the law. When the law has no
+The law is exact over its tube (certificate.json ``tube``: per step, boxes of the free
+final response z = S A^(N-k) x after a level, :mod:`pzc.codegen.law`; a law without one,
+Case 2, over its family box ``box`` at every step); a step whose state lies outside it
+is named with the line that leaves the nearest box, and a disagreement there is reported
+as such, not as a failure of the law. When the law has no
 feasible sequence (PZC_NO_FEASIBLE) the loop applies the fallback plan the law writes
 (docs/onboard.md; the previous plan when a law writes none) and counts the step as a
 fallback; where the Python loop falls back
@@ -89,6 +91,37 @@ def outside_box(names: Sequence[str], box: Optional[dict], x: np.ndarray) -> str
     return ""
 
 
+def outside_tube(task: SwitchedTask, tube: Optional[list], k: int, x: np.ndarray) -> str:
+    """Why the state x of step k is outside every box of the law's tube at k
+    (certificate.json ``tube``: per box the level before and the range of each final
+    line's free response z = S A^(N-k) x, eq 2.7), "" inside one (or without a tube). The
+    text names the line of the nearest box (after the same level) that z misses."""
+    if not tube or k >= len(tube):
+        return ""
+    ld = task.actuators[0]
+    n = ld.plant.order
+    names = [f"{ld.name}.{s}" for s in ld.plant.signal_names]
+    z = ld.plant.S @ np.linalg.matrix_power(ld.plant.A, task.steps - k) @ np.asarray(x[:n], float)
+    level = task.mode_names[int(np.argmin([abs(float(m.b[0]) - x[n]) for m in task.modes]))]
+    worst = []
+    for b in tube[k]:
+        if b["after"] != level:
+            continue
+        misses = []
+        for name, (lo, hi) in b["free_final"].items():
+            v = float(z[names.index(name)])
+            slack = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+            if not lo - slack <= v <= hi + slack:
+                misses.append((max(lo - v, v - hi) / max(hi - lo, 1e-300), name, v, lo, hi))
+        if not misses:
+            return ""
+        worst.append(max(misses))
+    if not worst:
+        return f"no box of step {k} after level {level}"
+    _, name, v, lo, hi = min(worst)
+    return f"free final {name} = {v:.6g} outside [{lo:.6g}, {hi:.6g}] (the nearest box of step {k})"
+
+
 def is_exact_tie(sub: SwitchedTask, tail: Sequence[int], exact_tail: Sequence[int]) -> bool:
     """Is ``tail`` as good a remainder of ``sub`` as the exact ``exact_tail``: legal,
     within the charge limit, inside every final box (the exact solvers' acceptance,
@@ -115,8 +148,8 @@ class LawStepSolver:
     resolved_on = "the compiled C law (host gcc, ctypes)"
     resolver = "compiled C law"
 
-    def __init__(self, compiled, law, exact, box: Optional[dict] = None):
-        self.task, self.law, self.exact, self.box = compiled.switched, law, exact, box
+    def __init__(self, compiled, law, exact, box: Optional[dict] = None, tube: Optional[list] = None):
+        self.task, self.law, self.exact, self.box, self.tube = compiled.switched, law, exact, box, tube
         check_law_fits(self.task, law)
         self.comparisons: list[StepComparison] = []
 
@@ -129,7 +162,8 @@ class LawStepSolver:
         action, law_plan = self.law.decide(k, x)
         dt = time.perf_counter() - t0
         exact_modes, exact_status = self._exact(past, c_prev, x_meas, plan)
-        outside = outside_box(self.law.state_names, self.box, x)
+        outside = (outside_tube(self.task, self.tube, k, x) if self.tube
+                   else outside_box(self.law.state_names, self.box, x))
         full = np.concatenate([prefix, np.asarray(law_plan, int)])
         if action == PZC_NO_FEASIBLE:
             if plan is None:
@@ -210,13 +244,15 @@ class LawLoop:
 
 
 def run_with_law(compiled, disturbance, law, backend: Optional[str] = None,
-                 law_dir: str = "", box: Optional[dict] = None) -> LawLoop:
+                 law_dir: str = "", box: Optional[dict] = None, tube: Optional[list] = None) -> LawLoop:
     """The law's closed loop and the Python exact loop (``backend`` as `pzc simulate`)
     under ``disturbance``; ``law`` is a :class:`pzc.codegen.toolchain.HostLaw` or any
     object with ``state_names``, ``steps`` and ``decide(k, x) -> (action, plan)``;
-    ``box`` the law's family box (state name -> (lo, hi)), if known."""
+    ``box`` the law's family box (state name -> (lo, hi)) and ``tube`` its boxes per
+    step (certificate.json ``tube``), if known: a state outside the tube (or, without one,
+    the box) is named."""
     exact = run_receding(compiled, disturbance, backend)
-    solver = LawStepSolver(compiled, law, step_solver(compiled, backend), box)
+    solver = LawStepSolver(compiled, law, step_solver(compiled, backend), box, tube)
     law_run = run_receding(compiled, disturbance, solver=solver)
     return LawLoop(law_run, exact, tuple(solver.comparisons), law_dir)
 
@@ -238,7 +274,7 @@ def render_text(loop: LawLoop) -> str:
     agree = sum(s.agrees for s in loop.steps)
     out.append(f"  the law decided as the exact re-solver at {agree} of {n} steps of its loop")
     if loop.outside_box:
-        out.append(f"  the state left the law's family box at step(s) "
+        out.append(f"  the state left the law's tube (its box of the step) at step(s) "
                    f"{', '.join(map(str, loop.outside_box))} (the law is exact inside it)")
     for s in loop.steps:
         if s.agrees:
@@ -246,7 +282,7 @@ def render_text(loop: LawLoop) -> str:
         law = ("no feasible sequence, its fallback " + names[applied_at(loop, s)]
                if s.law_action == PZC_NO_FEASIBLE else names[s.law_action])
         kind = ("an exact tie (same objective, boxes met)" if s.tie
-                else f"the state is outside the law's family box ({s.outside})" if s.outside
+                else f"the state is outside the law's box of the step ({s.outside})" if s.outside
                 else "the exact loop fell back too" if s.exact_status == "fallback"
                 else "NOT a tie: the law is not exact here")
         out.append(f"    step {s.step}: law {law}, exact {names[s.exact_action]} ({s.exact_status}): {kind}")
@@ -314,7 +350,7 @@ def simulate_from_file(path, task: Optional[str], offset: Optional[str], noise: 
     cert = read_certificate(law_dir)
     law = HostLaw(law_dir, q15_scale(law_dir, cert))
     try:
-        return run_with_law(compiled, dist, law, chosen, str(law_dir), read_box(cert))
+        return run_with_law(compiled, dist, law, chosen, str(law_dir), read_box(cert), cert.get("tube"))
     except RecedingInfeasible as exc:
         raise Unanswered(f"task '{compiled.task.name}': {exc}; nothing to compare") from None
     finally:

@@ -1,10 +1,11 @@
 """The exactness check: the compiled C law against the exact solver over the box.
 
 The generated pzc_law.c is built with the host gcc as a shared library and loaded with
-ctypes. At >= 10,000 random points of the family box (spread over the decision steps and
-the previous levels) plus every corner of the plant box at every step, its decision is
+ctypes. At >= 10,000 random points of the law's tube (spread over the decision steps and
+each step's boxes) plus every corner of every box at every step, its decision is
 compared with the exact optimum of the remaining-horizon task there: the cheapest of
-every sequence that can meet the final box from some state of the box (steps 1-2 of
+every sequence that can meet the final box from some state of the step's boxes of the
+law's tube (steps 1-2 of
 :mod:`pzc.codegen.law`, in double, without dominance, reduction or rounding margin),
 which a few points also cross-check against the ``enumerate`` back end of the pipeline
 (the meet-in-the-middle search, solved from scratch). The C law's plan is re-simulated
@@ -128,26 +129,14 @@ class CLaw:
 
 def corners_at(box: StateBox, law: Law) -> int:
     """How many corner points :func:`sample_points` puts first."""
-    return len({k for k, _ in law.tables}) * len(law.voltages) * len(box.corners())
+    return law.verification_points(0, np.random.default_rng(0))[1]
 
 
 def sample_points(box: StateBox, law: Law, total: int, rng) -> list[tuple[int, np.ndarray]]:
-    """(k, x) pairs: every corner of the plant box with every previous level at every step
-    (the first ``corners_at(box, law)`` of them), then random points, ``total`` at least in all."""
-    ks = sorted({k for k, _ in law.tables})
-    out = []
-    for k in ks:
-        for v in law.voltages:
-            for x in box.corners():
-                x = x.copy()
-                x[box.plant] = v
-                out.append((k, x))
-    per = math.ceil(max(total - len(out), 0) / len(ks))
-    for k in ks:
-        xs = box.sample(per, rng)
-        xs[:, box.plant] = rng.choice(law.voltages, per)
-        out += [(k, x) for x in xs]
-    return out
+    """(k, x) pairs: every corner of every box of the law's tube at every step (the first
+    ``corners_at(box, law)`` of them), then random points, ``total`` at least in all
+    (:meth:`pzc.codegen.law.Law.verification_points`)."""
+    return law.verification_points(total, rng)[0]
 
 
 def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_POINTS,
@@ -158,7 +147,7 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     claw = CLaw(lib, law, fmt)
     pts = sample_points(box, law, points, rng)
     ks = sorted({k for k, _ in pts})
-    ref, maps = reference_tables(task, box, ks)
+    ref, maps = reference_tables(task, law.tube, ks)
     lo = np.array([r.lo for r in task.actuators[0].final if r.is_box])
     hi = np.array([r.hi for r in task.actuators[0].final if r.is_box])
     sig = [r.signal for r in task.actuators[0].final if r.is_box]

@@ -2,8 +2,11 @@
 
 The state x the on-board law reads (``pzc_state_names`` in pzc_law.h) is every actuator's
 plant state followed by the circuit's node voltages, in SI units. A ``family`` block of
-the task bounds each of them (``family { theta -0.02 .. 0.02 rad; omega -20 .. 20 rad/s }``);
-the same box holds at every decision step k. On a circuit with fixed levels (thesis
+the task bounds each of them at the first decision (``family { theta -0.02 .. 0.02 rad;
+omega -20 .. 20 rad/s }``); the receding law of a level circuit serves the later decisions
+over the tube of its own closed loop from there (pzc.codegen.law), widened per step by the
+family's ``margin`` items (``margin offset 0.1 V`` or ``margin theta 1e-5 rad, omega 0.01
+rad/s``: how far a disturbance may move the state in one step). On a circuit with fixed levels (thesis
 Case 1) the one node is the actuator voltage u, which says which level was applied last
 (mode l leaves c = b_l, eq 3.16 with A = 0): the law reads the previous level from it, so
 the family gives it no range and the box covers every level.
@@ -11,6 +14,7 @@ the family gives it no range and the box covers every level.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 
@@ -32,6 +36,19 @@ class StateBox:
     hi: np.ndarray
     plant: int
     levels: bool
+    #: per entry, how far a disturbance may move it in one step (SI; the family's
+    #: ``margin``): each later decision step's box is widened by it (pzc.codegen.law.next_box)
+    margin: Optional[np.ndarray] = None
+
+    @property
+    def step_margin(self) -> np.ndarray:
+        return np.zeros(self.size) if self.margin is None else self.margin
+
+    def with_plant_range(self, lo: np.ndarray, hi: np.ndarray) -> "StateBox":
+        """The same box with the plant states in [lo, hi] (the other entries unchanged)."""
+        new_lo, new_hi = self.lo.copy(), self.hi.copy()
+        new_lo[:self.plant], new_hi[:self.plant] = lo, hi
+        return replace(self, lo=new_lo, hi=new_hi)
 
     @property
     def size(self) -> int:
@@ -95,7 +112,24 @@ def state_box(t: model.Task, task: SwitchedTask) -> StateBox:
             a, b = bound[("circuit", node)]
             lo.append(a)
             hi.append(b)
-    return StateBox(tuple(names), np.array(lo, float), np.array(hi, float), plant, levels)
+    return StateBox(tuple(names), np.array(lo, float), np.array(hi, float), plant, levels,
+                    step_margins(t, task, len(names)))
+
+
+def step_margins(t: model.Task, task: SwitchedTask, size: int) -> np.ndarray:
+    """Per entry of the law's state, how far a disturbance may move it in one step: the
+    family's ``margin SIG QTY`` items, plus |B| d for ``margin offset d`` (an input offset
+    d enters the plant as B d, eq 3.1), 0 for the circuit nodes."""
+    out = np.zeros(size)
+    margins = t.family.margins if t.family is not None else ()
+    at = 0
+    for ld in task.actuators:
+        for i, name in enumerate(ld.plant.signal_names):
+            out[at + i] = sum(m.value for m in margins if m.signal == name and m.owner == ld.name)
+        offset = sum(m.value for m in margins if m.signal == "offset")
+        out[at:at + ld.plant.order] += np.abs(np.asarray(ld.plant.B, float).reshape(-1)) * offset
+        at += ld.plant.order
+    return out
 
 
 def at_state(task: SwitchedTask, box: StateBox, x: np.ndarray, k: int, prev: int) -> SwitchedTask:

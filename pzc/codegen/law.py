@@ -47,6 +47,20 @@ Which sequences are stored (each step keeps exactness, or says that it only meas
    Points between the samples may then get a dearer sequence or none: exactness is then
    measured by :mod:`pzc.codegen.exactness`, not proved, and the law says so.
 
+The tube (which states each step's table must serve). The family box holds at the first
+decision only; the later ones are served over the tube of the law's own closed loop. In
+the coordinates of the free final response z = M_k x (the final signals without further
+input) a step is a translation, z(k+1) = z(k) + Phi[:, k] V[a] (eq 2.7 with eq 3.1), so
+the tube is kept as boxes of z per step, each after one level (:class:`ZBox`): step 0
+has the family box's z-range after each level; each box of step k is cut into cells by
+the windows of the candidates the law can pick there, and for each action a the hull of
+the cells where the (rounded) C law can apply a, moved by Phi[:, k] V[a] and widened by
+the family's per-step ``margin`` (|M_(k+1)| w), is a box of step k+1
+(:func:`successor_boxes`); boxes after the same level are merged when their hull is no
+larger than the two (:func:`merge_boxes`). Each step's tables are exact over the union
+of its boxes (steps 2-3 per box), so a closed loop disturbed by at most the margin per
+step stays in the tube and gets the exact decision while a feasible sequence exists.
+
 Number formats: the C law evaluates z = M_k x in the chosen format. Its windows are
 shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets the final
 box in double precision; near a window's edge it may pick a dearer sequence (measured).
@@ -57,6 +71,7 @@ refused with a message (the charges left are a state the C interface does not pa
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Optional
 
@@ -113,6 +128,38 @@ class Law:
     steps: int
     exact: bool  # True when steps 1-3 alone built it (no measured reduction)
     stats: dict = field(default_factory=dict)
+    #: per decision step, the boxes of states the law is exact over (the tube of its closed
+    #: loop, each box after one level; ``box`` is the hull of all, the range the number
+    #: format holds); tube[0] is the family box after each level
+    tube: tuple[tuple[StateBox, ...], ...] = ()
+
+    def tube_json(self) -> list:
+        """Per decision step, its boxes (certificate.json ``tube``): the level before, the
+        range of each final line's free response and the plant states' ranges."""
+        return [[{"after": self.actions[b.prev],
+                  "free_final": {self.box.names[int(r)]: [float(a), float(c)] for r, a, c in zip(self.rows, b.lo, b.hi)},
+                  "state": {n: [float(a), float(c)] for n, a, c in
+                            zip(b.x.names[:b.x.plant], b.x.lo, b.x.hi)}} for b in step]
+                for step in self.tube]
+
+    def verification_points(self, total: int, rng) -> tuple[list, int]:
+        """((k, x) pairs, how many are corners): the corners of every tube box at every
+        step, then ``total`` random points at least, spread evenly over the steps and, in
+        a step, over its boxes by their volume (in units of the final tolerances)."""
+        out = [(k, x) for k in range(len(self.tube)) for b in self.tube[k]
+               for x in states_of(self.M[k], b, b.corners())]
+        corners = len(out)
+        per = math.ceil(max(total - corners, 0) / len(self.tube))
+        for k, step in enumerate(self.tube):
+            unit = np.maximum(np.max([t.upper[0] - t.lower[0] for t in self.tables.values() if len(t)]
+                                     or [np.ones(len(self.rows))], axis=0), 1e-300)
+            vol = np.array([np.prod((b.hi - b.lo) / unit + 1e-9) for b in step])
+            which = rng.choice(len(step), per, p=vol / vol.sum())
+            for i, b in enumerate(step):
+                m = int((which == i).sum())
+                if m:
+                    out += [(k, x) for x in states_of(self.M[k], b, b.sample(m, rng))]
+        return out, corners
 
     @property
     def sequences(self) -> int:
@@ -184,9 +231,11 @@ def final_maps(task: SwitchedTask, box: StateBox):
     return rows, Phi, maps, lo, hi
 
 
-def z_range(Mk: np.ndarray, box: StateBox) -> tuple[np.ndarray, np.ndarray]:
+def z_range(Mk: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
     """Exact per-row min and max of M_k x over the box (interval arithmetic is exact for
-    one linear form over a box)."""
+    one linear form over a box); a :class:`ZBox` of the tube gives its own range."""
+    if isinstance(box, ZBox):
+        return box.lo.copy(), box.hi.copy()
     a, b = Mk * box.lo, Mk * box.hi
     return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
 
@@ -235,7 +284,7 @@ def _rect_cells(lo: np.ndarray, hi: np.ndarray, zmin, h, G: int, inside: bool):
 
 class CostBound:
     """An upper bound on the optimum at step k after mode p, per cell of a grid over the
-    exact z-range [zmin_k, zmax_k] of z = M_k x over the box (G cells per final row): the
+    exact z-range [zmin_k, zmax_k] of z = M_k x over the box of step k (G cells per final row): the
     least cost of a known sequence whose window holds the whole cell, inf where none is
     known. It is a true bound wherever it is finite: every state x with M_k x in the cell
     has that sequence feasible, so its optimum costs no more.
@@ -248,10 +297,10 @@ class CostBound:
     feasible sequence: T is never the optimum there (ties excepted, which the law may break
     either way) and is dropped."""
 
-    def __init__(self, maps, box, E, grid: int):
-        self.maps, self.box, self.E, self.G = maps, box, E, grid
-        self.ranges = [z_range(Mk, box) for Mk in maps]
-        self.h = [np.maximum((zx - zn) / grid, 1e-300) for zn, zx in self.ranges]
+    def __init__(self, maps, boxes: dict, E, grid: int):
+        self.maps, self.E, self.G = maps, E, grid
+        self.ranges = {k: z_range(maps[k], b) for k, b in boxes.items()}
+        self.h = {k: np.maximum((zx - zn) / grid, 1e-300) for k, (zn, zx) in self.ranges.items()}
         self.ub = {}  # (k, p) -> grid of bounds (G,)*R
 
     def add(self, k: int, tails: "_Tails", lo_w, hi_w) -> None:
@@ -323,28 +372,30 @@ def merge_duplicates(tails: "_Tails", quantum: np.ndarray) -> "_Tails":
     return tails.take(np.sort(order[first_of_group]))
 
 
-def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, progress=None,
-                   cost_cap: float = np.inf, bound: Optional[CostBound] = None):
-    """Step 1: {k: _Tails} of the legal sequences from step k that can end in the box from
-    some state of the box (see the module docstring), built backwards from step N-1.
-    ``cost_cap`` keeps only tails whose own objective is at most it (exact for "every
-    sequence of cost <= cap": edge objectives are >= 0); ``bound`` drops the tails it
-    proves useless (:class:`CostBound`). Tails of equal offset are merged
-    (:func:`merge_duplicates`)."""
+def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX_PATHS, progress=None,
+                   cost_cap: float = np.inf, bound: Optional[CostBound] = None, starts=None):
+    """Step 1: {j: _Tails} of the legal sequences from step j that can end in the box from
+    some state of the box of a start step k <= j (see the module docstring), built
+    backwards from step N-1 down to the first of ``starts`` (default every step); ``boxes``
+    maps each start step k to the box of states at k. ``cost_cap`` keeps only tails whose
+    own objective is at most it (exact for "every sequence of cost <= cap": edge
+    objectives are >= 0); ``bound`` drops the tails it proves useless
+    (:class:`CostBound`). Tails of equal offset are merged (:func:`merge_duplicates`)."""
     N, R = task.steps, Phi.shape[0]
     M = len(V)
-    need_lo, need_hi = [], []  # interval hull of the offsets step k needs
-    for k in range(N):
-        zmin, zmax = z_range(maps[k], box)
-        need_lo.append(lo_w - zmax)
-        need_hi.append(hi_w - zmin)
+    starts = sorted(range(N) if starts is None else starts)
+    need_lo, need_hi = {}, {}  # interval hull of the offsets start step k needs
+    for k in starts:
+        zmin, zmax = z_range(maps[k], boxes[k])
+        need_lo[k] = lo_w - zmax
+        need_hi[k] = hi_w - zmin
     step_min = np.minimum.reduce([Phi * v for v in V])  # (R, N) least contribution per step
     step_max = np.maximum.reduce([Phi * v for v in V])
     quantum = 1e-6 * (hi_w - lo_w)
     D = min_plus_paths(E, N + 1) if bound is not None else None
     out = {}
     tails = _Tails(np.zeros((1, R)), np.zeros(1), np.zeros((1, 0), np.int16))
-    for j in range(N - 1, -1, -1):
+    for j in range(N - 1, starts[0] - 1, -1):
         parts = []
         for a in range(M):
             if j == N - 1:
@@ -359,7 +410,7 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, 
         tails = _Tails(np.concatenate([p.offset for p in parts]), np.concatenate([p.cost for p in parts]),
                        np.concatenate([p.plans for p in parts]))
         keep = np.zeros(len(tails.cost), bool)
-        for k in range(j + 1):  # some start step k <= j must be able to use the tail
+        for k in (k for k in starts if k <= j):  # some start step k <= j must be able to use the tail
             pre_lo = step_min[:, k:j].sum(axis=1)
             pre_hi = step_max[:, k:j].sum(axis=1)
             hits = np.all((tails.offset + pre_hi >= need_lo[k]) & (tails.offset + pre_lo <= need_hi[k]),
@@ -390,10 +441,10 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS, 
     return out
 
 
-def cost_bound(task, Phi, maps, lo_w, hi_w, box, V, E, grid: int = 32, rounds: int = 3):
+def cost_bound(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, grid: int = 32, rounds: int = 3):
     """The :class:`CostBound` of the cheap sequences: every legal sequence of cost at most
     a cap (the dearest single step, doubled while the bound still has unknown cells at
-    step 0 and the cheap sequences stay few), generated exactly by
+    the first start step of ``boxes`` and the cheap sequences stay few), generated exactly by
     :func:`generate_tails` with ``cost_cap``. None when an edge objective is negative
     (the lower bounds of the pruning need them >= 0) or no step costs anything."""
     finite = E[np.isfinite(E)]
@@ -404,14 +455,15 @@ def cost_bound(task, Phi, maps, lo_w, hi_w, box, V, E, grid: int = 32, rounds: i
     cap, bound = float(finite.max()), None
     for _ in range(rounds):
         try:
-            cheap = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, max_paths=MAX_PATHS // 8,
-                                   cost_cap=cap * (1 + 1e-9))
+            cheap = generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E, max_paths=MAX_PATHS // 8,
+                                   cost_cap=cap * (1 + 1e-9), starts=list(boxes))
         except LawRefused:
             break
-        bound = CostBound(maps, box, E, grid)
-        for k, tails in cheap.items():
-            bound.add(k, tails, lo_w, hi_w)
-        if all(np.isfinite(bound.ub[(0, p)]).all() for p in range(len(V))
+        bound = CostBound(maps, boxes, E, grid)
+        for k in boxes:
+            bound.add(k, cheap[k], lo_w, hi_w)
+        first = min(boxes)
+        if all(np.isfinite(bound.ub[(first, p)]).all() for p in range(len(V))
                if np.isfinite(E[p]).any()):
             break
         cap *= 2
@@ -425,8 +477,8 @@ def meets_box(Mk, lower, upper, box: StateBox) -> np.ndarray:
 
     zmin, zmax = z_range(Mk, box)
     ok = np.all((upper >= zmin) & (lower <= zmax), axis=1)
-    if Mk.shape[0] <= 1:
-        return ok  # one row: the interval screen is exact
+    if Mk.shape[0] <= 1 or isinstance(box, ZBox):
+        return ok  # one row, or a box of z itself: the interval screen is exact
     A = np.vstack([Mk[:, :box.plant], -Mk[:, :box.plant]])
     bounds = list(zip(box.lo[:box.plant], box.hi[:box.plant]))
     for i in np.flatnonzero(ok):
@@ -540,73 +592,318 @@ def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np
     return 2 * (lsb_x + lsb_c) + 4 * EPS32 * mag
 
 
-def candidate_tails(task: SwitchedTask, box: StateBox, progress=None):
+def candidate_tails(task: SwitchedTask, boxes: dict, progress=None):
     """(rows, maps, lo_w, hi_w, V, E, tails): the final maps, the final windows widened by
     the exact solvers' acceptance tolerance, the level voltages, the edge objectives and
-    the tails of step 1, pruned by the cost bound of the cheap sequences."""
-    rows, Phi, maps, lo, hi = final_maps(task, box)
+    the tails of step 1 for the start steps of ``boxes`` (step -> its box of states),
+    pruned by the cost bound of the cheap sequences."""
+    first = next(iter(boxes.values()))
+    rows, Phi, maps, lo, hi = final_maps(task, first.x if isinstance(first, ZBox) else first)
     scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
     tol = final_tolerance(lo, hi, scale)
     lo_w, hi_w = lo - tol, hi + tol
     V = np.array([float(m.b[0]) for m in task.modes])
     E = edge_costs(task)
-    bound = cost_bound(task, Phi, maps, lo_w, hi_w, box, V, E)
-    tails = generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E, progress=progress, bound=bound)
+    bound = cost_bound(task, Phi, maps, lo_w, hi_w, boxes, V, E)
+    tails = generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E, progress=progress, bound=bound,
+                           starts=list(boxes))
     return rows, maps, lo_w, hi_w, V, E, tails
+
+
+def screened_tables(k: int, tails: _Tails, Mk, box: StateBox, lo_w, hi_w, E, modes: int) -> dict:
+    """{(k, p): Table} of the tails from step k whose windows meet the exact z-range of
+    the box (the interval screen), per previous mode p, in cost order (then sequence)."""
+    lower, upper = lo_w - tails.offset, hi_w - tails.offset
+    zmin, zmax = z_range(Mk, box)
+    live = np.all((upper >= zmin) & (lower <= zmax), axis=1)
+    out = {}
+    for p in range(modes):
+        cost = E[p, tails.first] + tails.cost
+        idx = np.flatnonzero(live & np.isfinite(cost))
+        order = idx[np.lexsort(tuple(tails.plans[idx].T[::-1]) + (cost[idx],))]
+        out[(k, p)] = Table(k, p, lower[order], upper[order], cost[order], tails.plans[order])
+    return out
+
+
+#: boxes of one decision step's tube kept apart at most (more are merged, least growth first)
+MAX_TUBE_BOXES = 48
+#: z-cells of one box beyond which :func:`successor_boxes` bounds by whole windows instead
+MAX_CELLS = 250_000
+
+
+@dataclass(frozen=True)
+class ZBox:
+    """One box of the tube at a decision step k: the states x, after level ``prev``, whose
+    free final response z = M_k x (the final signals with no further input, eq 2.7) lies
+    in [lo, hi] row by row; ``x`` bounds their plant states (the law's number format must
+    hold them). The law's decision depends on x only through z and the level, so it is
+    exact for every such state."""
+
+    prev: int
+    lo: np.ndarray  # (R,)
+    hi: np.ndarray
+    x: StateBox
+
+    def corners(self) -> np.ndarray:
+        """(2^R, R) the corners of the z-box."""
+        R = self.lo.size
+        bits = (np.arange(2 ** R)[:, None] >> np.arange(R)[None, :]) & 1
+        return np.where(bits, self.hi, self.lo)
+
+    def sample(self, count: int, rng) -> np.ndarray:
+        """(count, R) points drawn uniformly over the z-box."""
+        return rng.uniform(self.lo, self.hi, (count, self.lo.size))
+
+
+def states_of(Mk: np.ndarray, zb: ZBox, z: np.ndarray) -> np.ndarray:
+    """(P, nx) a state of ``zb`` for each free final response z (P, R): the plant states
+    x = M_k^+ z (the one state when z determines it), the node at the level's voltage."""
+    n = zb.x.plant
+    out = np.tile((zb.x.lo + zb.x.hi) / 2, (z.shape[0], 1))
+    out[:, :n] = z @ np.linalg.pinv(Mk[:, :n]).T
+    return out
+
+
+def first_boxes(box: StateBox, M0: np.ndarray, V) -> list[ZBox]:
+    """The tube at step 0: the free final responses of the family box, after each level."""
+    lo, hi = z_range(M0, box)
+    return [ZBox(p, lo, hi, _at_level(box, box.lo[:box.plant], box.hi[:box.plant], v)) for p, v in enumerate(V)]
+
+
+def _at_level(box: StateBox, lo, hi, v: float) -> StateBox:
+    return replace(box, lo=np.concatenate([lo, [v]]), hi=np.concatenate([hi, [v]]))
+
+
+def successor_boxes(task: SwitchedTask, zb: ZBox, t: "Table", chosen, maps, k: int, Phi, V,
+                    rounding: np.ndarray) -> list[ZBox]:
+    """The boxes of step k+1 that box ``zb`` of step k leads to. From z = M_k x, the
+    action a gives z' = M_{k+1} (A x + B V[a]) = z + Phi[:, k] V[a] (eq 2.7: the free final
+    response only gains the input's contribution), so the image of a z-box is the z-box
+    moved by Phi[:, k] V[a]. For each action a the law can apply somewhere in zb, the
+    hull of the cells of zb where it can apply it (:func:`_cells_of`), moved so, widened
+    by the family's per-step margin w (|M_{k+1}| w: the most a disturbance of w per entry
+    moves z'), after level a. The plant states are bounded by the image A x + B V[a] ± w
+    of the box's (eq 3.1, interval arithmetic) and, where z determines x, by
+    M_{k+1}^-1 z'."""
+    plant = task.actuators[0].plant
+    n = zb.x.plant
+    A, B = plant.A, np.asarray(plant.B, float).reshape(-1)
+    w = zb.x.step_margin[:n]
+    M1 = maps[k + 1][:, :n]
+    wz = np.abs(M1) @ w
+    ax_lo, ax_hi = interval_image(A, zb.x.lo[:n], zb.x.hi[:n])
+    square = M1.shape[0] == n and np.linalg.cond(M1) < 1e12
+    out = []
+    for a, (lo, hi) in sorted(_cells_of(zb, t.take(np.asarray(chosen, int)), rounding).items()):
+        lo, hi = lo + Phi[:, k] * V[a] - wz, hi + Phi[:, k] * V[a] + wz
+        xlo, xhi = ax_lo + B * V[a] - w, ax_hi + B * V[a] + w
+        if square:
+            ilo, ihi = interval_image(np.linalg.inv(M1), lo, hi)
+            xlo, xhi = np.maximum(xlo, ilo), np.minimum(xhi, ihi)
+        out.append(ZBox(a, lo, hi, _at_level(zb.x, xlo, xhi, V[a])))
+    return out
+
+
+def _cells_of(zb: ZBox, t: "Table", rounding: np.ndarray) -> dict:
+    """{action: (lo, hi)}: the hull of the z-cells of ``zb`` where the law can apply the
+    action. The windows of the candidates ``t`` (those the law can pick in zb) cut zb
+    into cells, each wholly inside or outside every window (and every window shrunk by
+    twice the format's ``rounding``, :func:`rounding_margin`). In a cell the C law can
+    pick a candidate whose window holds the cell, up to the first one whose shrunk window
+    holds it (that one it finds feasible whatever the rounding). Beyond MAX_CELLS cells,
+    each action's hull is that of its candidates' windows clipped to zb."""
+    first = t.plans[:, 0]
+    if not len(t):
+        return {}
+    cuts = []
+    for r in range(zb.lo.size):
+        c = np.concatenate([[zb.lo[r], zb.hi[r]], t.lower[:, r], t.upper[:, r],
+                            t.lower[:, r] + 2 * rounding[r], t.upper[:, r] - 2 * rounding[r]])
+        cuts.append(np.unique(c[(c >= zb.lo[r]) & (c <= zb.hi[r])]))
+    cells = int(np.prod([max(len(c) - 1, 1) for c in cuts]))
+    if cells > MAX_CELLS or cells * len(t) > 8 * MAX_CELLS:
+        lo, hi = np.maximum(t.lower, zb.lo), np.minimum(t.upper, zb.hi)
+        return {int(a): (lo[first == a].min(axis=0), hi[first == a].max(axis=0)) for a in np.unique(first)}
+    edges = [(c[:-1], c[1:]) if len(c) > 1 else (c, c) for c in cuts]
+    lo_z = np.stack(np.meshgrid(*[e[0] for e in edges], indexing="ij"), -1).reshape(-1, len(cuts))
+    hi_z = np.stack(np.meshgrid(*[e[1] for e in edges], indexing="ij"), -1).reshape(-1, len(cuts))
+    mid = (lo_z + hi_z) / 2
+    inside = np.all((t.lower[None] <= mid[:, None]) & (mid[:, None] <= t.upper[None]), axis=2)
+    sure = np.all((t.lower[None] + 2 * rounding <= mid[:, None]) & (mid[:, None] <= t.upper[None] - 2 * rounding),
+                  axis=2)
+    possible = inside & ~(np.cumsum(sure, axis=1) - sure > 0)  # none after the first sure one
+    out = {}
+    for a in np.unique(first):
+        sel = np.any(possible[:, first == a], axis=1)
+        if sel.any():
+            out[int(a)] = (lo_z[sel].min(axis=0), hi_z[sel].max(axis=0))
+    return out
+
+
+def interval_image(A: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Per entry, the exact range of A x over the box [lo, hi]."""
+    Ap, An = np.maximum(A, 0), np.minimum(A, 0)
+    return Ap @ lo + An @ hi, Ap @ hi + An @ lo
+
+
+def merge_boxes(boxes: list[ZBox], unit: np.ndarray, limit: int = MAX_TUBE_BOXES) -> list[ZBox]:
+    """Fewer boxes holding the same states: two boxes after the same level are replaced by
+    their hull when it is no larger than the two together (volumes in units of ``unit``
+    per final line), and beyond ``limit`` boxes the pair whose hull adds the least volume
+    is merged, until ``limit`` remain. Merging only enlarges the set the law is exact over."""
+    boxes = list(boxes)
+
+    def vol(lo, hi):
+        return float(np.prod(np.maximum(hi - lo, 0) / unit + 1e-9))
+
+    while len(boxes) > 1:
+        best, pair = np.inf, None
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a.prev != b.prev:
+                    continue
+                g = vol(np.minimum(a.lo, b.lo), np.maximum(a.hi, b.hi)) - vol(a.lo, a.hi) - vol(b.lo, b.hi)
+                if g < best:
+                    best, pair = g, (i, j)
+        if pair is None or (best > 0 and len(boxes) <= limit):
+            break
+        a, b = boxes[pair[0]], boxes[pair[1]]
+        merged = ZBox(a.prev, np.minimum(a.lo, b.lo), np.maximum(a.hi, b.hi),
+                      replace(a.x, lo=np.minimum(a.x.lo, b.x.lo), hi=np.maximum(a.x.hi, b.x.hi)))
+        boxes = [c for t, c in enumerate(boxes) if t not in pair] + [merged]
+    return boxes
+
+
+def in_boxes(t: Table, boxes: list[ZBox], exact: bool, rng) -> tuple[np.ndarray, list]:
+    """Steps 2-4 over a union of z-boxes: (mask of the candidates of ``t`` the law keeps,
+    per box the indices of those it can pick there). Per box, the exact interval screen
+    (a window meets the box), then either (``exact``) the union dominance of step 3, which
+    drops a candidate where the earlier windows cover it (:func:`undominated`): dropped in
+    every box, it is never chosen in the union, and the candidates covering it in a box are
+    kept (they are not dropped there); or step 4, the measured reduction."""
+    keep = np.zeros(len(t), bool)
+    chosen_in = []
+    eye = np.eye(t.lower.shape[1])
+    for b in boxes:
+        live = np.flatnonzero(np.all((t.upper >= b.lo) & (t.lower <= b.hi), axis=1))
+        sub = t.take(live)
+        chosen = live[undominated(sub, eye, b) if exact else reduce_sampled(sub, eye, b, rng)]
+        keep[chosen] = True
+        chosen_in.append(chosen)
+    return keep, chosen_in
 
 
 def build_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: str = "double",
               max_candidates: Optional[int] = None, seed: int = 0, progress=None) -> Law:
-    """The law of ``task`` over ``box`` (steps 1-4 of the module docstring). At most
-    ``max_candidates`` sequences are stored in all (None: no limit); beyond it step 4 cuts
-    each table."""
+    """The law of ``task`` from the family box ``box`` at step 0 (:func:`build_law_with`).
+    A q15 law's rounding depends on the scales of its state, the magnitudes of the whole
+    tube, which the tube itself depends on (weakly, through the rounding of the choice
+    near window edges): it is built from the scales of the float32 law's tube, and again
+    from its own until its tube fits the scales it was built with."""
+    if fmt != "q15":
+        return build_law_with(task, box, kind, fmt, max_candidates, seed, progress)
+    law = build_law_with(task, box, kind, "float32", max_candidates, seed, progress)
+    for _ in range(3):
+        scales = state_scales(law.box)
+        law = build_law_with(task, box, kind, fmt, max_candidates, seed, progress, scales)
+        if np.all(state_scales(law.box) <= scales):
+            return law
+    raise LawRefused(Diagnostic(Code.REFUSED, f"the q15 tube of task '{task.name}' does not settle "
+                                "on the scales of its state", expected="--format float32 or double"))
+
+
+def state_scales(box: StateBox) -> np.ndarray:
+    """The magnitude of each entry over the box (1 where it is 0): the q15 scales."""
+    scales = np.maximum(np.abs(box.lo), np.abs(box.hi))
+    return np.where(scales > 0, scales, 1.0)
+
+
+def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
+                   max_candidates: Optional[int], seed: int, progress,
+                   scales: Optional[np.ndarray] = None) -> Law:
+    """The law over the tube of its closed loop (steps 1-4 of the module docstring), built
+    forward: the boxes of step k give the candidates of step k, the candidates the law can
+    pick in each box give the boxes of step k+1 (:func:`successor_boxes`,
+    :func:`merge_boxes`). At most ``max_candidates`` sequences are screened per step for
+    the exact steps 2-3 (None: no limit); beyond it step 4 cuts that step's tables.
+    ``scales``: the q15 scales the rounding is bounded with (None: the tube's own)."""
     check_supported(task, box)
     rng = np.random.default_rng(seed)
     N = task.steps
-    rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, box, progress)
-    scales = np.maximum(np.abs(box.lo), np.abs(box.hi))
-    scales = np.where(scales > 0, scales, 1.0)
     steps = [0] if kind == "open-loop" else list(range(N))
-    screened = {}
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    V = np.array([float(m.b[0]) for m in task.modes])
+    unit = np.maximum(hi - lo, 1e-300)
+    tube, tables, relevant, generated, exact = [first_boxes(box, maps[0], V)], {}, 0, {}, True
     for k in steps:
-        tk = tails[k]
-        lower, upper = lo_w - tk.offset, hi_w - tk.offset
-        zmin, zmax = z_range(maps[k], box)
-        live = np.all((upper >= zmin) & (lower <= zmax), axis=1)  # exact interval screen
-        for p in range(len(V)):
-            cost = E[p, tk.first] + tk.cost
-            idx = np.flatnonzero(live & np.isfinite(cost))
-            order = idx[np.lexsort(tuple(tk.plans[idx].T[::-1]) + (cost[idx],))]
-            screened[(k, p)] = Table(k, p, lower[order], upper[order], cost[order], tk.plans[order])
-    relevant = sum(len(t) for t in screened.values())
-    exact = max_candidates is None or relevant <= max_candidates
-    tables = {}
-    for key, t in screened.items():
-        Mk = maps[key[0]]
-        if exact:  # steps 2 and 3: provably useless candidates only
-            t = t.take(np.flatnonzero(meets_box(Mk, t.lower, t.upper, box)))
-            t = t.take(np.flatnonzero(undominated(t, Mk, box)))
-        else:  # step 4: measured
-            t = t.take(reduce_sampled(t, Mk, box, rng))
-        margin = rounding_margin(Mk, box, fmt, scales)
-        tables[key] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
+        hull = hull_zbox(tube[k])
+        _, _, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull})
+        generated[k] = int(len(tails[k].cost))
+        screened = screened_tables(k, tails[k], maps[k], hull, lo_w, hi_w, E, len(V))
+        mine = {p: [b for b in tube[k] if b.prev == p] for (_, p) in screened}
+        count = sum(int(np.all((t.upper >= b.lo) & (t.lower <= b.hi), axis=1).sum())
+                    for (_, p), t in screened.items() for b in mine[p])
+        relevant += count
+        step_exact = max_candidates is None or count <= max_candidates
+        exact &= step_exact
+        nexts = []
+        for (_, p), t in screened.items():
+            keep, chosen = in_boxes(t, mine[p], step_exact, rng)
+            if k + 1 in steps:
+                for b, c in zip(mine[p], chosen):
+                    rounding = rounding_margin(maps[k], b.x, fmt, scales)
+                    nexts += successor_boxes(task, b, t, c, maps, k, Phi, V, rounding)
+            tables[(k, p)] = t.take(np.flatnonzero(keep))
+        if k + 1 in steps:
+            tube.append(merge_boxes(nexts, unit) if nexts else
+                        [replace(b, lo=b.lo + Phi[:, k] * V[b.prev], hi=b.hi + Phi[:, k] * V[b.prev]) for b in tube[k]])
         if progress:
-            progress(key[0] + 1, N)
-    stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()),
-             "generated": {k: int(len(v.cost)) for k, v in tails.items()}}
-    return Law(task.name, kind, box, task.mode_names, V, tuple(str(r.signal) for r in rows),
-               tuple(maps), tables, N, exact, stats)
+            progress(k + 1, len(steps))
+    whole = hull_box([b.x for step in tube for b in step])
+    scales = state_scales(whole) if scales is None else np.maximum(scales, state_scales(whole))
+    for (k, p), t in tables.items():  # the number format's rounding, over the states of step k
+        margin = rounding_margin(maps[k], hull_box([b.x for b in tube[k]]), fmt, scales)
+        tables[(k, p)] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
+    stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()), "generated": generated,
+             "tube_boxes": [len(s) for s in tube]}
+    return Law(task.name, kind, whole, task.mode_names, V, tuple(str(r.signal) for r in rows),
+               tuple(maps), tables, N, exact, stats, tuple(tuple(step) for step in tube))
 
 
-def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple]:
-    """The exact reference of the exactness check: for each step in ``ks`` and previous
-    mode, every candidate of steps 1-2 (no dominance, no reduction, no rounding margin), in
-    cost order. The cheapest one feasible at x is the optimum of the remaining-horizon task
-    (every sequence feasible somewhere in the box is among them)."""
-    check_supported(task, box)
-    rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, box)
-    out = {}
+def fixed_tube(task: SwitchedTask, box: StateBox) -> tuple:
+    """A tube holding the same box of states at every step (the free final responses of
+    ``box`` at each step, after each level): the reference over a box of the caller's."""
+    rows, Phi, maps, lo, hi = final_maps(task, box)
+    V = np.array([float(m.b[0]) for m in task.modes])
+    return tuple(tuple(first_boxes(box, maps[k], V)) for k in range(task.steps))
+
+
+def hull_zbox(boxes) -> ZBox:
+    """The smallest z-box holding every box of ``boxes`` (its states: the hull of theirs)."""
+    boxes = list(boxes)
+    return ZBox(boxes[0].prev, np.min([b.lo for b in boxes], axis=0), np.max([b.hi for b in boxes], axis=0),
+                hull_box([b.x for b in boxes]))
+
+
+def hull_box(boxes) -> StateBox:
+    """The smallest box holding every box of ``boxes`` (the range a number format must hold)."""
+    boxes = list(boxes)
+    lo = np.min([b.lo for b in boxes], axis=0)
+    hi = np.max([b.hi for b in boxes], axis=0)
+    return replace(boxes[0], lo=lo, hi=hi)
+
+
+def reference_tables(task: SwitchedTask, tube, ks) -> tuple[dict, tuple]:
+    """The exact reference of the exactness check: for each step k in ``ks`` (over the
+    hull of the boxes ``tube[k]`` of the law's tube) and previous mode, every candidate of steps 1-2 (no
+    dominance, no reduction, no rounding margin), in cost order. The cheapest one feasible
+    at x is the optimum of the remaining-horizon task (every sequence feasible somewhere in
+    the box is among them)."""
+    check_supported(task, tube[0][0].x)
+    out, maps = {}, ()
     for k in ks:
+        rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull_zbox(tube[k])})
         tk = tails[k]
         for p in range(len(V)):
             cost = E[p, tk.first] + tk.cost

@@ -322,11 +322,25 @@ class FamilyItem:
 
 
 @dataclass(frozen=True)
+class MarginItem:
+    """``SIG QTY`` (or ``offset QTY``) of a ``margin`` line in a ``family`` block: how far a
+    disturbance may move that state (or offset the plant's input) in one step."""
+
+    signal: Name
+    value: Quantity
+    span: Span = _span()
+    owner: Optional[Name] = None  # the actuator, in tasks with several
+
+
+@dataclass(frozen=True)
 class FamilyDecl:
-    """``family { SIG LO .. HI; ... }``: the box of states an on-board law must handle."""
+    """``family { SIG LO .. HI; ...; margin SIG QTY, ... }``: the box of states an on-board
+    law must handle at its first decision, and the per-step disturbance margin of the tube
+    of the later decisions."""
 
     items: tuple[FamilyItem, ...]
     span: Span = _span()
+    margins: tuple[MarginItem, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -334,8 +334,20 @@ class ToAst(Transformer):
                              spread=spread[0] if spread else None)
 
     def family_field(self, meta, children):
-        items = tuple(c for c in children if c is not None)
-        return self._field(meta, "family", ast.FamilyDecl(items, self._span(meta)))
+        items = tuple(c for c in children if isinstance(c, ast.FamilyItem))
+        margins = tuple(m for c in children if isinstance(c, tuple) for m in c)
+        return self._field(meta, "family", ast.FamilyDecl(items, self._span(meta), margins))
+
+    def family_margin(self, meta, children):
+        return tuple(children)
+
+    def margin_item(self, meta, children):
+        name, quantity = children
+        return ast.MarginItem(self._name(name), quantity, self._span(meta))
+
+    def qualified_margin_item(self, meta, children):
+        owner, name, quantity = children
+        return ast.MarginItem(self._name(name), quantity, self._span(meta), self._name(owner))
 
     def _bounds_span(self, bounds: ast.ParamRange) -> ast.ParamRange:
         lo, hi = bounds.lo.span, bounds.hi.span

@@ -75,8 +75,11 @@ def field_text(f: ast.Field) -> str:
             for i in v)
     if f.key == "family":
         return "family { " + "; ".join(
-            (f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {range_text(i.bounds)}"
-            for i in v.items) + " }"
+            [(f"{i.owner.text} " if i.owner is not None else "") + f"{i.signal.text} {range_text(i.bounds)}"
+             for i in v.items]
+            + (["margin " + ", ".join((f"{m.owner.text} " if m.owner is not None else "")
+                                      + f"{m.signal.text} {quantity_text(m.value)}" for m in v.margins)]
+               if v.margins else [])) + " }"
     if f.key == "sensor":
         owner = f"{v.owner.text} " if v.owner is not None else ""
         return f"sensor {owner}{v.signal.text} {quantity_text(v.noise)}"

@@ -929,7 +929,49 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                        help="the on-board law is built for a bounded box of states; add "
                             + "; ".join(f"`{m.split('.')[-1]} LO .. HI`" for m in missing))
             ok = False
-        return model.Family(tuple(out), field.span) if ok else False
+        margins = self.family_margins(decl, signals)
+        return model.Family(tuple(out), field.span, margins) if ok and margins is not None else False
+
+    def family_margins(self, decl: ast.FamilyDecl, signals) -> Optional[tuple]:
+        """The ``margin`` items of a family (None after an error): ``offset V`` bounds an input
+        offset, ``SIG QTY`` a per-step move of an actuator state; each once, none negative."""
+        out, seen, ok = [], {}, True
+        for item in decl.margins:
+            if item.signal.text == "offset" and item.owner is None:
+                owner, name, unit = "", "offset", "V"
+            else:
+                found = self.signal(item.signal, signals, item.owner, nodes=True)
+                if found is None:
+                    ok = False
+                    continue
+                owner, info = found
+                if owner == "circuit":
+                    self.error(Code.MARGIN, f"a margin on circuit node '{info.name}'", item.signal.span,
+                               expected="a margin on an actuator state or `offset`",
+                               help="the node voltages follow the modes exactly; bound the plant's "
+                                    "disturbance instead")
+                    ok = False
+                    continue
+                owner = owner or next(iter(k for k in signals if k not in ("", "circuit")))
+                name, unit = info.name, info.unit
+            label = f"{owner}.{name}"
+            if label in seen:
+                self.error(Code.MARGIN, f"the margin of '{name}' is given twice", item.span,
+                           expected="each margin once", help=f"the first is at line {seen[label]}")
+                ok = False
+                continue
+            seen[label] = item.span.line
+            value = self.si(item.value, unit, f"the margin of {name}")
+            if value is None:
+                ok = False
+            elif not value >= 0:
+                self.error(Code.MARGIN, f"the margin of '{name}' is negative: {value:g} {unit}",
+                           item.value.span, expected=f"a margin >= 0 in {unit}",
+                           help="a margin is how far a disturbance may move it in one step")
+                ok = False
+            else:
+                out.append(model.FamilyMargin(name, value, item.span, owner))
+        return tuple(out) if ok else None
 
     def start(self, block, signals, spans) -> Optional[tuple]:
         out, seen = [], {}

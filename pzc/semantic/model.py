@@ -226,12 +226,25 @@ class FamilyBound:
 
 
 @dataclass(frozen=True)
+class FamilyMargin:
+    """How far a disturbance may move ``signal`` of actuator ``owner`` in one step (SI), or,
+    for ``signal`` "offset", how far it may offset the plant's input (V) (``margin``)."""
+
+    signal: str
+    value: float
+    span: Span = NO_SPAN
+    owner: str = ""
+
+
+@dataclass(frozen=True)
 class Family:
     """The ``family`` block: the box of states the on-board law of ``pzc codegen`` must
-    handle at each decision step, one bound per actuator state and circuit node."""
+    handle at its first decision, one bound per actuator state and circuit node, and the
+    per-step margins that widen the tube of the later decisions."""
 
     bounds: tuple[FamilyBound, ...]
     span: Span = NO_SPAN
+    margins: tuple[FamilyMargin, ...] = ()
 
 
 @dataclass(frozen=True)
