@@ -138,3 +138,30 @@ def test_a_q15_law_runs_in_the_loop(laws, spec_file):
     d = json.loads(out)
     assert d["same_sequence"] and d["disagreements"] == [] and d["outside_box"] == []
     assert len(d["steps"]) == STEPS and d["ok"]
+
+
+@pytest.fixture(scope="module")
+def micro_law(tmp_path_factory):
+    from conftest import EXAMPLES
+
+    out = tmp_path_factory.mktemp("micro") / "law"
+    generate(EXAMPLES / "onboard_micro.pzs", "reach", out, fmt="float32", points=2000)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("disturbance", (["--offset=0.02V"], ["--offset=-0.05V"],
+                                         ["--noise", "1e-6rad,0.005rad/s", "--seed", "3"]))
+def test_onboard_micro_law_holds_the_disturbed_loop(micro_law, disturbance):
+    """examples/onboard_micro.pzs (margin offset 0.05 V): under disturbances within the
+    margin the float32 law's closed loop stays in its tube at all 20 steps and decides as
+    the exact re-solver at every one (docs/onboard.md)."""
+    from conftest import EXAMPLES
+
+    out = micro_law
+    code, text, _ = run_cli("simulate", str(EXAMPLES / "onboard_micro.pzs"), "--task", "reach", "--json",
+                            *disturbance, "--law", str(out))
+    d = json.loads(text)
+    assert code == 0 and d["ok"] and d["same_sequence"]
+    assert d["outside_box"] == [] and d["no_feasible"] == [] and d["disagreements"] == []
+    assert all(s["law"] == s["exact"] for s in d["steps"]) and len(d["steps"]) == 20
