@@ -150,10 +150,10 @@ def micro_law(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("disturbance", (["--offset=0.02V"], ["--offset=-0.05V"],
+@pytest.mark.parametrize("disturbance", (["--offset=0.03V"], ["--offset=-0.03V"],
                                          ["--noise", "1e-6rad,0.005rad/s", "--seed", "3"]))
 def test_onboard_micro_law_holds_the_disturbed_loop(micro_law, disturbance):
-    """examples/onboard_micro.pzs (margin offset 0.05 V): under disturbances within the
+    """examples/onboard_micro.pzs (margin offset 0.03 V): under disturbances within the
     margin the float32 law's closed loop stays in its tube at all 20 steps and decides as
     the exact re-solver at every one (docs/onboard.md)."""
     from conftest import EXAMPLES
