@@ -462,3 +462,16 @@ def test_recovery_levels_law_is_proved_exact(tmp_path):
     cert, ex = gen.certificate, gen.certificate["exactness"]
     assert cert["pruning"]["proved_exact"] and cert["table_bytes"] <= 16 * 1024
     assert ex["exact_share"] == 1.0 and ex["final_box_met_share"] == 1.0
+
+
+def test_a_case2_family_refuses_a_margin(tmp_path):
+    """The Case-2 law serves its family box at every step (no tube): a `margin` there is
+    E-unsupported at the item, exit 2, and no output directory."""
+    text = (EXAMPLES / "onboard_recovery.pzs").read_text()
+    assert "us 0 .. 2 V }" in text
+    spec = tmp_path / "margin.pzs"
+    spec.write_text(text.replace("us 0 .. 2 V }", "us 0 .. 2 V; margin offset 0.1 V }"))
+    code, out, err = run_cli("codegen", spec, "--task", "reach", "--out", tmp_path / "o")
+    assert code == 2 and out == ""
+    assert "error[E-unsupported]" in err and "without a tube to widen" in err
+    assert f"{spec}:" in err and not (tmp_path / "o").exists()
