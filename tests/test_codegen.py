@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -102,10 +103,13 @@ def test_reference_is_the_brute_force_optimum(small):
                     assert ref[(k, p)].cost[best] == pytest.approx(min(costs), rel=1e-12)
 
 
-def test_small_law_is_proved_exact_and_matches_the_reference(small):
+@pytest.mark.parametrize("follows_loop,least_feasible", [(True, 300), (False, 50)])
+def test_small_law_is_proved_exact_and_matches_the_reference(small, follows_loop, least_feasible):
     """Over the boxes of its tube at every step (corners and random points) the law
-    decides as the exact reference."""
+    decides as the exact reference: the closed loop's tube when the family declares a
+    margin (here 0), the family box at every step when it declares none."""
     task, box = small
+    box = replace(box, margin=np.zeros(box.size) if follows_loop else None)
     law = build_law(task, box, max_candidates=10_000)
     assert law.exact and law.sequences <= law.stats["relevant"]
     assert len(law.tube) == task.steps
@@ -122,7 +126,7 @@ def test_small_law_is_proved_exact_and_matches_the_reference(small):
             feasible += 1
             sub = at_state(task, box, x, k, p)
             assert sub.objective_value(plan) == pytest.approx(ref[(k, p)].cost[best], rel=1e-12)
-    assert feasible > 300
+    assert feasible > least_feasible
 
 
 @pytest.mark.parametrize("fmt", ["double", "float32"])

@@ -6,7 +6,8 @@ the task bounds each of them at the first decision (``family { theta -0.02 .. 0.
 omega -20 .. 20 rad/s }``); the receding law of a level circuit serves the later decisions
 over the tube of its own closed loop from there (pzc.codegen.law), widened per step by the
 family's ``margin`` items (``margin offset 0.1 V`` or ``margin theta 1e-5 rad, omega 0.01
-rad/s``: how far a disturbance may move the state in one step). On a circuit with fixed levels (thesis
+rad/s``: how far a disturbance may move the state in one step); a family without a
+``margin`` line is served over its own box at every step (``StateBox.margin`` None). On a circuit with fixed levels (thesis
 Case 1) the one node is the actuator voltage u, which says which level was applied last
 (mode l leaves c = b_l, eq 3.16 with A = 0): the law reads the previous level from it, so
 the family gives it no range and the box covers every level.
@@ -112,8 +113,9 @@ def state_box(t: model.Task, task: SwitchedTask) -> StateBox:
             a, b = bound[("circuit", node)]
             lo.append(a)
             hi.append(b)
+    declared = t.family is not None and bool(t.family.margins)  # no margin: the box at every step
     return StateBox(tuple(names), np.array(lo, float), np.array(hi, float), plant, levels,
-                    step_margins(t, task, len(names)))
+                    step_margins(t, task, len(names)) if declared else None)
 
 
 def step_margins(t: model.Task, task: SwitchedTask, size: int) -> np.ndarray:

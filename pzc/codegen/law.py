@@ -835,7 +835,9 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
     rows, Phi, maps, lo, hi = final_maps(task, box)
     V = np.array([float(m.b[0]) for m in task.modes])
     unit = np.maximum(hi - lo, 1e-300)
-    tube, tables, relevant, generated, exact = [first_boxes(box, maps[0], V)], {}, 0, {}, True
+    follows_loop = box.margin is not None  # a family with a margin: the closed loop's tube
+    tube = [first_boxes(box, maps[0], V)] if follows_loop else [fixed_tube(task, box)[k] for k in steps]
+    tables, relevant, generated, exact = {}, 0, {}, True
     for k in steps:
         hull = hull_zbox(tube[k])
         _, _, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull})
@@ -850,12 +852,12 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
         nexts = []
         for (_, p), t in screened.items():
             keep, chosen = in_boxes(t, mine[p], step_exact, rng)
-            if k + 1 in steps:
+            if follows_loop and k + 1 in steps:
                 for b, c in zip(mine[p], chosen):
                     rounding = rounding_margin(maps[k], b.x, fmt, scales)
                     nexts += successor_boxes(task, b, t, c, maps, k, Phi, V, rounding)
             tables[(k, p)] = t.take(np.flatnonzero(keep))
-        if k + 1 in steps:
+        if follows_loop and k + 1 in steps:
             tube.append(merge_boxes(nexts, unit) if nexts else
                         [replace(b, lo=b.lo + Phi[:, k] * V[b.prev], hi=b.hi + Phi[:, k] * V[b.prev]) for b in tube[k]])
         if progress:
