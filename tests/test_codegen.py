@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ import pytest
 from pzc import pipeline
 from pzc.codegen import certificate, emulate, generate, toolchain
 from pzc.codegen.family import at_state, state_box
-from pzc.codegen.law import build_law, first_feasible, reference_tables
+from pzc.codegen.law import build_law, first_feasible, fixed_tube, reference_tables
 from tests.conftest import EXAMPLES, run_cli
 
 MEASURE_MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
@@ -83,7 +84,7 @@ def test_reference_is_the_brute_force_optimum(small):
     task, box = small
     rng = np.random.default_rng(3)
     ks = [0, 3, 7]
-    ref, maps = reference_tables(task, box, ks)
+    ref, maps = reference_tables(task, fixed_tube(task, box), ks)
     for k in ks:
         n = task.steps - k
         seqs = np.array(list(itertools.product(range(2), repeat=n)))
@@ -102,22 +103,30 @@ def test_reference_is_the_brute_force_optimum(small):
                     assert ref[(k, p)].cost[best] == pytest.approx(min(costs), rel=1e-12)
 
 
-def test_small_law_is_proved_exact_and_matches_the_reference(small):
+@pytest.mark.parametrize("follows_loop,least_feasible", [(True, 300), (False, 50)])
+def test_small_law_is_proved_exact_and_matches_the_reference(small, follows_loop, least_feasible):
+    """Over the boxes of its tube at every step (corners and random points) the law
+    decides as the exact reference: the closed loop's tube when the family declares a
+    margin (here 0), the family box at every step when it declares none."""
     task, box = small
+    box = replace(box, margin=np.zeros(box.size) if follows_loop else None)
     law = build_law(task, box, max_candidates=10_000)
     assert law.exact and law.sequences <= law.stats["relevant"]
-    ref, maps = reference_tables(task, box, range(task.steps))
-    rng = np.random.default_rng(5)
-    for k in range(task.steps):
-        for x in box.sample(50, rng):
-            x[box.plant] = 20.0 * rng.integers(2)
-            p = law.prev_mode(x)
-            best = first_feasible(ref[(k, p)], (maps[k] @ x)[None, :])[0]
-            a, plan = law.decide(k, x)
-            assert (a < 0) == (best < 0)
-            if a >= 0:
-                sub = at_state(task, box, x, k, p)
-                assert sub.objective_value(plan) == pytest.approx(ref[(k, p)].cost[best], rel=1e-12)
+    assert len(law.tube) == task.steps
+    ref, maps = reference_tables(task, law.tube, range(task.steps))
+    points, corners = law.verification_points(600, np.random.default_rng(5))
+    assert corners == sum(len(step) * 4 for step in law.tube)
+    feasible = 0
+    for k, x in points:
+        p = law.prev_mode(x)
+        best = first_feasible(ref[(k, p)], (maps[k] @ x)[None, :])[0]
+        a, plan = law.decide(k, x)
+        assert (a < 0) == (best < 0)
+        if a >= 0:
+            feasible += 1
+            sub = at_state(task, box, x, k, p)
+            assert sub.objective_value(plan) == pytest.approx(ref[(k, p)].cost[best], rel=1e-12)
+    assert feasible > least_feasible
 
 
 @pytest.mark.parametrize("fmt", ["double", "float32"])
@@ -160,8 +169,16 @@ def test_cli_codegen_prints_the_summary(spec_file, tmp_path, monkeypatch):
         assert n < cert["emulated_points"]["of"] and n * mean >= 100_000 > n * mean - worst
 
 
-def box_scale(cert: dict) -> list[float]:
-    return [max(abs(lo), abs(hi)) * 32768 / 32767 for lo, hi in cert["box"].values()]
+def tube_scale(cert: dict) -> list:
+    """The q15 scales: each entry's magnitude over every box of the tube (the node: over
+    the family box, every level), times 32768/32767."""
+    names = list(cert["box"])
+    mag = {n: max(abs(v) for v in cert["box"][n]) for n in names[len(names) - 1:]}
+    for step in cert["tube"]:
+        for b in step:
+            for n, (lo, hi) in b["state"].items():
+                mag[n] = max(mag.get(n, 0.0), abs(lo), abs(hi))
+    return [mag[n] * 32768 / 32767 for n in names]
 
 
 @needs_measurement
@@ -188,7 +205,7 @@ def test_generated_certificate_carries_the_measured_targets(spec_file, tmp_path,
     assert "reason" not in tools and tools["arm-none-eabi-gcc"].startswith("arm-none-eabi-gcc")
     assert tools["unicorn"] and tools["gcc"]
     if fmt == "q15":  # the SI scales the state is encoded with (pzc_state_scale holds 1s)
-        assert cert["state_scale"] == pytest.approx(box_scale(cert), rel=1e-12)
+        assert cert["state_scale"] == pytest.approx(tube_scale(cert), rel=1e-12)
     else:
         assert "state_scale" not in cert
 
@@ -468,8 +485,9 @@ def test_cost_pruning_keeps_the_optimum(small):
 
     task, box = small
     rows, Phi, maps, lo, hi = lawmod.final_maps(task, box)
-    _, _, lo_w, hi_w, V, E, pruned = lawmod.candidate_tails(task, box)
-    full = lawmod.generate_tails(task, Phi, maps, lo_w, hi_w, box, V, E)
+    boxes = dict.fromkeys(range(task.steps), box)
+    _, _, lo_w, hi_w, V, E, pruned = lawmod.candidate_tails(task, boxes)
+    full = lawmod.generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E)
     assert sum(len(t.cost) for t in pruned.values()) < sum(len(t.cost) for t in full.values())
     rng = np.random.default_rng(11)
     feasible = 0
@@ -552,3 +570,16 @@ def test_case2_box_test_equals_the_lp(case2_file):
             lp[i] = res.status == 0
         np.testing.assert_array_equal(fast, lp)
         assert 0 < lp.sum() < len(tab) or k == 3
+
+
+def test_a_case2_family_refuses_a_margin(tmp_path):
+    """The Case-2 law serves its family box at every step (no tube): a `margin` there is
+    E-unsupported at the item, exit 2, and no output directory."""
+    text = (EXAMPLES / "onboard_recovery.pzs").read_text()
+    assert "us 0 .. 2 V }" in text
+    spec = tmp_path / "margin.pzs"
+    spec.write_text(text.replace("us 0 .. 2 V }", "us 0 .. 2 V; margin offset 0.1 V }"))
+    code, out, err = run_cli("codegen", spec, "--task", "reach", "--out", tmp_path / "o")
+    assert code == 2 and out == ""
+    assert "error[E-unsupported]" in err and "without a tube to widen" in err
+    assert f"{spec}:" in err and not (tmp_path / "o").exists()
