@@ -110,15 +110,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    if not parent.is_dir():
-        raise PzcError(Diagnostic(Code.IO, f"cannot write {out_dir}: {parent} is not a directory",
-                                  expected="--out in an existing directory"))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
-    try:
-        for name, text in (("pzc_law.h", files.header), ("pzc_law.c", files.source), ("main.c", files.main)):
-            (tmp / name).write_text(text)
+    with staged_dir(out_dir, files) as tmp:
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
             run = exactness.check if box.levels else exactness.check_affine
@@ -131,10 +123,6 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
             part["tube"] = built.tube_json()
         cert = measured_certificate(tmp, part, result, progress)
         certificate.write(tmp, cert)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedLaw(out_dir, cert, seconds)
 
@@ -188,6 +176,27 @@ def generate_for_command(spec, task: Optional[str], out_dir, law: str, fmt: str,
             return generate(spec, task, out_dir, law, fmt, max_bytes, progress=progress)
     except ToolchainMissing as exc:
         raise Unanswered(str(exc)) from None
+
+
+@contextlib.contextmanager
+def staged_dir(out_dir, files):
+    """A temporary directory beside ``out_dir`` holding the law's three C files; when the
+    body finishes it replaces ``out_dir`` (:func:`_replace_dir`), on any failure it is
+    removed, so `pzc codegen` never leaves a partial output directory."""
+    out_dir = Path(out_dir)
+    parent = out_dir.resolve().parent
+    if not parent.is_dir():
+        raise PzcError(Diagnostic(Code.IO, f"cannot write {out_dir}: {parent} is not a directory",
+                                  expected="--out in an existing directory"))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
+    try:
+        for name, text in (("pzc_law.h", files.header), ("pzc_law.c", files.source), ("main.c", files.main)):
+            (tmp / name).write_text(text)
+        yield tmp
+        _replace_dir(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def _replace_dir(new: Path, target: Path) -> None:

@@ -329,23 +329,17 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
     return body
 
 
-def _main(law: Law, fmt: str) -> str:
-    mid = (law.box.lo + law.box.hi) / 2
-    mid[law.box.plant] = law.voltages[0] if len(law.voltages) else 0.0
-    if fmt == "q15":
-        scales = q15_state_scale(law.box.lo, law.box.hi)
-        items = ", ".join(str(int(round(v / s * 32767 / 32768 * 32768))) for v, s in zip(mid, scales))
-    else:
-        items = ", ".join(_real(v, fmt) for v in mid)
-    return f"""/* main.c: calls the law once from the middle of the family box, level '{law.actions[0]}'
-   applied before, and prints the action and the plan. */
+def example_main(items: str, where: str) -> str:
+    """main.c of every law: one decision at the state ``items`` (C initialisers), described
+    by ``where``, printing the action and the plan."""
+    return f"""/* main.c: calls the law once {where} and prints the action and the plan. */
 #include <stdio.h>
 #include "pzc_law.h"
 
 int main(void)
 {{
     const pzc_real x[PZC_NX] = {{{items}}};
-    int8_t plan[PZC_STEPS];
+    int8_t plan[PZC_STEPS] = {{0}};
     int j, a = pzc_law_decide(0, x, plan);
     if (a == PZC_NO_FEASIBLE) printf("no feasible sequence; fallback plan:");
     else printf("action %d; plan:", a);
@@ -354,6 +348,17 @@ int main(void)
     return 0;
 }}
 """
+
+
+def _main(law: Law, fmt: str) -> str:
+    mid = (law.box.lo + law.box.hi) / 2
+    mid[law.box.plant] = law.voltages[0] if len(law.voltages) else 0.0
+    if fmt == "q15":
+        scales = q15_state_scale(law.box.lo, law.box.hi)
+        items = ", ".join(str(int(round(v / s * 32767 / 32768 * 32768))) for v, s in zip(mid, scales))
+    else:
+        items = ", ".join(_real(v, fmt) for v in mid)
+    return example_main(items, f"from the middle of the family box, level '{law.actions[0]}'\n   applied before,")
 
 
 # ----------------------------------------------------------- Case 2 (affine) laws
@@ -546,20 +551,4 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
 def _main_affine(law, fmt: str) -> str:
     mid = (law.box.lo + law.box.hi) / 2
     items = ", ".join(_real(v, fmt) for v in mid)
-    return f"""/* main.c: calls the law once from the middle of the family box and prints the
-   action and the plan. */
-#include <stdio.h>
-#include "pzc_law.h"
-
-int main(void)
-{{
-    const pzc_real x[PZC_NX] = {{{items}}};
-    int8_t plan[PZC_STEPS] = {{0}};
-    int j, a = pzc_law_decide(0, x, plan);
-    if (a == PZC_NO_FEASIBLE) printf("no feasible sequence; fallback plan:");
-    else printf("action %d; plan:", a);
-    for (j = 0; j < PZC_STEPS; ++j) printf(" %d", plan[j]);
-    printf("\\n");
-    return 0;
-}}
-"""
+    return example_main(items, "from the middle of the family box")

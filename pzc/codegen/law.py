@@ -372,6 +372,15 @@ def merge_duplicates(tails: "_Tails", quantum: np.ndarray) -> "_Tails":
     return tails.take(np.sort(order[first_of_group]))
 
 
+def too_many_candidates(task: SwitchedTask, count: int, step: int, limit: int, can: str) -> "LawRefused":
+    """The generators' deterministic budget: more than ``limit`` candidate tails from ``step``."""
+    return LawRefused(Diagnostic(
+        Code.REFUSED, f"the family box of task '{task.name}' keeps {count:,} candidate sequences "
+        f"from step {step} (limit {limit:,})", expected="a narrower `family` box or a shorter horizon",
+        help=f"every sequence that can {can} from some state of the box is a candidate; narrow the "
+             "box where the controller really operates"))
+
+
 def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX_PATHS, progress=None,
                    cost_cap: float = np.inf, bound: Optional[CostBound] = None, starts=None):
     """Step 1: {j: _Tails} of the legal sequences from step j that can end in the box from
@@ -429,12 +438,7 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX
                 keep[todo[usable]] = True
         tails = merge_duplicates(tails.take(keep), quantum)
         if len(tails.cost) > max_paths:
-            raise LawRefused(Diagnostic(
-                Code.REFUSED, f"the family box of task '{task.name}' keeps {len(tails.cost):,} "
-                f"candidate sequences from step {j} (limit {max_paths:,})",
-                expected="a narrower `family` box or a shorter horizon",
-                help="every sequence that can be the optimum from some state of the box is a "
-                     "candidate; narrow the box where the controller really operates"))
+            raise too_many_candidates(task, len(tails.cost), j, max_paths, "be the optimum")
         out[j] = tails
         if progress:
             progress(N - j, N)

@@ -65,7 +65,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.codegen.family import StateBox
-from pzc.codegen.law import LawRefused, final_maps, z_range
+from pzc.codegen.law import final_maps, too_many_candidates, z_range
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError
 from pzc.solvers.exact import final_tolerance
@@ -363,12 +363,7 @@ def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = 
                            axis=1)
         tails = merge_equal(tails.take(np.flatnonzero(keep)), quanta)
         if len(tails) > max_tails:
-            raise LawRefused(Diagnostic(
-                Code.REFUSED, f"the family box of task '{task.name}' keeps {len(tails):,} candidate "
-                f"sequences from step {j} (limit {max_tails:,})",
-                expected="a narrower `family` box or a shorter horizon",
-                help="every sequence that can meet the final box from some state of the box is a "
-                     "candidate; narrow the box where the controller really operates"))
+            raise too_many_candidates(task, len(tails), j, max_tails, "meet the final box")
         out[j] = tails
         if progress:
             progress(N - j, N)

@@ -18,12 +18,11 @@ every law is measured (:func:`pzc.codegen.measured_certificate`):
   the exact one, with the standard error of each and of the paired difference.
 
 Everything goes to a temporary directory beside the output and is renamed into place at
-the end (pzc.codegen._replace_dir), so a failure leaves no partial directory.
+the end (pzc.codegen.staged_dir), so a failure leaves no partial directory.
 """
 from __future__ import annotations
 
 import math
-import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -235,7 +234,7 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
     from pzc.analysis.sensing.schedule_task import schedule
     from pzc.analysis.sensing.step_one import StepOneFailed
     from pzc.analysis.sensing_solve import HorizonTooLong, TableTooLarge
-    from pzc.codegen import (DEFAULT_MAX_BYTES, _replace_dir, _size_error, certificate, exactness,
+    from pzc.codegen import (DEFAULT_MAX_BYTES, _size_error, staged_dir, certificate, exactness,
                              measured_certificate, toolchain)
     from pzc.codegen.update_c import FORMATS, emit_update
     from pzc.codegen.update_law import build_update_law, require_update
@@ -262,15 +261,7 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
     max_bytes = DEFAULT_MAX_BYTES if max_bytes is None else max_bytes
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    if not parent.is_dir():
-        raise PzcError(Diagnostic(Code.IO, f"cannot write {out_dir}: {parent} is not a directory",
-                                  expected="--out in an existing directory"))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
-    try:
-        for name, text in (("pzc_law.h", files.header), ("pzc_law.c", files.source), ("main.c", files.main)):
-            (tmp / name).write_text(text)
+    with staged_dir(out_dir, files) as tmp:
         with tempfile.TemporaryDirectory() as build:
             exactness.build_shared(tmp, Path(build) / "libpzc_law.so")  # -Werror, and main.c builds
         host = toolchain.HostLaw(tmp)
@@ -284,10 +275,6 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
         cert = measured_certificate(tmp, law_part(spec.file, built, fmt, files.table_bytes, result, mc),
                                     result, progress)
         certificate.write(tmp, cert)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedUpdateLaw(out_dir, cert, seconds)
 
