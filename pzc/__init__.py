@@ -7,6 +7,9 @@ Public API (see docs/api.md):
     build(spec, task) / solve(compiled, backend) / finish(...) -> the stages of compile
     Result: numpy arrays with a time vector (t, states, signals, input_V, node_V),
             plot(ax=None) -> matplotlib Figure, to_pandas(), _repr_html_, to_json()
+Actuator/Circuit/Task/Power/Gait(name, **fields), spec(*blocks_or_paths) -> the same
+            checked Spec from Python (docs/python.md); Actuator.from_control(sys, ...) and
+            to_control(compiled) for python-control
 A wrong-typed argument raises PzcError (E-api-argument) saying what was expected.
 """
 from pzc.diagnostics import Diagnostic, PzcError, Span
@@ -47,6 +50,14 @@ def __getattr__(name):  # import each stage on first use: `import pzc` stays lig
         import pzc.pipeline as pipeline
 
         return getattr(pipeline, name)
+    if name in ("Actuator", "Circuit", "Task", "Power", "Gait", "spec"):  # the Python builder
+        import pzc.builder as builder
+
+        return getattr(builder, name)
+    if name == "to_control":
+        from pzc.builder.control import to_control
+
+        return to_control
     if name == "Result":
         from pzc.report import Result
 
@@ -55,4 +66,4 @@ def __getattr__(name):  # import each stage on first use: `import pzc` stays lig
 
 
 __all__ = ["load", "loads", "compile", "build", "solve", "finish", "Compiled", "Result", "PzcError",
-           "Diagnostic", "Span"]
+           "Diagnostic", "Span", "Actuator", "Circuit", "Task", "Power", "Gait", "spec", "to_control"]

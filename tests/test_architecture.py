@@ -19,7 +19,7 @@ LAYERS = {
     "diagnostics": 1, "ir": 1,
     "grammar": 2, "physics": 2, "util": 2, "outputs": 2,
     "semantic": 3, "editors": 3,
-    "task": 4,
+    "task": 4, "builder": 4,  # the Python front end: builds the syntax tree, runs the analyser
     "lower": 5, "solvers": 5,
     "check": 6,
     "certify": 7, "diagnose": 7, "report": 7,
