@@ -99,7 +99,7 @@ class Actuator(Block):
 
     @classmethod
     def from_control(cls, system, /, name: str = "plant", *, capacitance=None, leakage=None,
-                     output="1", states=None, **fields) -> "Actuator":
+                     output="rad", states=None, **fields) -> "Actuator":
         """An actuator from a python-control ``StateSpace`` or ``TransferFunction`` (SISO,
         input in volts): see :func:`pzc.builder.control.actuator_fields`."""
         from pzc.builder.control import actuator_fields
