@@ -8,7 +8,8 @@ inside the functions that use it.
 A continuous system becomes a ``transfer`` actuator (its transfer function, thesis eqs
 2.15-2.16; pzc chooses the state realisation and discretises it by zero-order hold at the
 task's sample time, eq 2.3). A discrete system becomes a discrete actuator (``A``, ``B``,
-``sample`` = its ``dt``, named ``states``): its states are its signals, and a task at
+``sample`` = its ``dt``, named ``states``): its states are its signals (a state space's
+outputs C, D are not used; a discrete transfer function is realised by ``control.ss``), and a task at
 another sample time resamples it through its continuous equivalent exactly as for a
 discrete actuator written in a ``.pzs`` file (E-resampling when there is none).
 """
@@ -41,7 +42,9 @@ def actuator_fields(system, output: str = "rad", states=None) -> dict:
         raise wrong_argument(f"pzc.Actuator.from_control(system): expected a control.StateSpace or "
                              f"control.TransferFunction, got {type_name(system)}", repr(system)[:80],
                              "a SISO python-control system")
-    if system.ninputs != 1 or system.noutputs != 1:
+    # a discrete state space's signals are its states, so its outputs (C, D) do not matter
+    state_signals = isinstance(system, control.StateSpace) and system.isdtime(strict=True)
+    if system.ninputs != 1 or (system.noutputs != 1 and not state_signals):
         raise wrong_argument(f"pzc.Actuator.from_control: the system has {system.ninputs} inputs and "
                              f"{system.noutputs} outputs", repr(system)[:80],
                              "one input (the actuator voltage) and one output",
