@@ -137,3 +137,17 @@ def test_a_value_the_builder_cannot_write_is_an_api_argument_error():
     with pytest.raises(pzc.PzcError) as err:
         pzc.Circuit("c", supply=object()).syntax()
     assert err.value.first.code.value == "E-api-argument" and "supply" in err.value.first.message
+
+
+def test_every_code_block_of_docs_python_md_runs(monkeypatch):
+    """docs/python.md's examples run as written, from the repository root."""
+    import re
+
+    from tests.conftest import ROOT
+
+    pytest.importorskip("control", reason="the python-control example needs the optional extra")
+    monkeypatch.chdir(ROOT)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "python.md").read_text(), re.S)
+    assert len(blocks) == 3
+    for i, block in enumerate(blocks):
+        exec(compile(block, f"docs/python.md, block {i + 1}", "exec"), {})
