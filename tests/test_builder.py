@@ -151,3 +151,30 @@ def test_every_code_block_of_docs_python_md_runs(monkeypatch):
     assert len(blocks) == 3
     for i, block in enumerate(blocks):
         exec(compile(block, f"docs/python.md, block {i + 1}", "exec"), {})
+
+
+def test_a_bad_spec_gets_the_same_diagnostics_built_as_parsed():
+    """Code, message, expected and help agree; only the positions differ (file vs script)."""
+    text = ("actuator a {\n transfer 1 / (s + 1)\n output V\n capacitance -1 nF\n leakage 3 V\n}\n"
+            "circuit c {\n supply 20 V\n level off 0 V\n off -> on charge\n}\n")
+    built = (pzc.Actuator("a", transfer="1 / (s + 1)", output="V", capacitance="-1 nF", leakage="3 V"),
+             pzc.Circuit("c", supply="20 V", levels={"off": "0 V"}, edges=[("off", "on", "charge")]))
+
+    def diagnostics(make):
+        with pytest.raises(pzc.PzcError) as err:
+            make()
+        return sorted((d.code.value, d.message, d.expected, d.help) for d in err.value.diagnostics)
+
+    parsed = diagnostics(lambda: pzc.loads(text, "bad.pzs"))
+    assert len(parsed) >= 3
+    assert diagnostics(lambda: pzc.spec(*built)) == parsed
+
+
+def test_quantities_of_any_pint_registry_are_written_in_the_language_units():
+    import pint
+
+    from pzc.builder.render import text
+
+    ureg = pint.UnitRegistry()
+    assert [text(q) for q in (1 * ureg.nF, 3 * ureg.gigaohm, 2 * ureg.microsecond, 2 * ureg.rad / ureg.s)] == \
+        ["1 nF", "3 GOhm", "2 us", "2 rad/s"]
