@@ -178,3 +178,33 @@ def test_quantities_of_any_pint_registry_are_written_in_the_language_units():
     ureg = pint.UnitRegistry()
     assert [text(q) for q in (1 * ureg.nF, 3 * ureg.gigaohm, 2 * ureg.microsecond, 2 * ureg.rad / ureg.s)] == \
         ["1 nF", "3 GOhm", "2 us", "2 rad/s"]
+
+
+def without_spans(value):
+    """A semantic model value as plain data, every Span left out (positions differ)."""
+    from dataclasses import fields, is_dataclass
+
+    from pzc.diagnostics import Span
+
+    if is_dataclass(value):
+        return {f.name: without_spans(getattr(value, f.name)) for f in fields(value)
+                if not isinstance(getattr(value, f.name), Span)}
+    if isinstance(value, (tuple, list)):
+        return [without_spans(v) for v in value]
+    if isinstance(value, dict):
+        return {k: without_spans(v) for k, v in value.items()}
+    return value
+
+
+def test_power_blocks_built_in_python_are_the_parsed_ones():
+    thesis = pzc.Power("thesis", storage="1 uF", window=("18.2 V", "19.6 V"), loss="600 nJ", load="1 nF",
+                       light="200 lux", solar={"cells": 32, "area": "289 mm^2"},
+                       battery={"voltage": "3.8 V", "resistance": "1 kOhm", "mass": "10 mg",
+                                "density": "200 W*h/kg"},
+                       converter="20 %", gait={"chargings": 3, "step": "1 mm"})
+    sharing = pzc.Power("sharing", storage="1 uF", window="18 V .. 19 V", loss="600 nJ", load="1 nF")
+    implied = pzc.Power("implied", storage="1 uF", window="18 V .. 19 V", loss="600 nJ",
+                        battery="capacity 50 uA*h, voltage 3.8 V, resistance 1 kOhm, power 385 mW",
+                        converter="20 %")
+    built, parsed = pzc.spec(thesis, sharing, implied), pzc.load(EXAMPLES / "power.pzs")
+    assert without_spans(built.powers) == without_spans(parsed.powers)

@@ -132,7 +132,9 @@ def field_lines(key: str, value) -> list[tuple[str, object]]:
         return _named_lines(key, value, _mode)
     if key == "next":
         return _named_lines(key, value, lambda v: "-> " + (v if isinstance(v, str) else ", ".join(v)))
-    if key in ("start", "states", "robust"):
+    if key == "window" and isinstance(value, tuple) and len(value) == 2:
+        return [(f"window {text(value[0])} .. {text(value[1])}", None)]
+    if key in ("start", "states", "robust", "solar", "battery", "gait"):  # one line, items by ", "
         if value is True:
             return [(key, None)]
         return [(_one_line(key, value, _pair), None)]
