@@ -123,8 +123,18 @@ def test_syntax_error_in_a_field_names_the_argument_and_the_block():
     with pytest.raises(pzc.PzcError) as err:
         circuit.syntax()
     d = err.value.first
-    assert d.code.value == "E-syntax" and "circuit 'c'" in d.message
-    assert (d.span.line, d.text) != (0, "") and d.span.line == line
+    assert d.code.value == "E-syntax" and "`level on 20 V V V` of circuit 'c'" in d.message
+    assert (d.span.file, d.span.line, d.text) == (__file__, line, '"20 V V V"')  # the dict item
+
+
+def test_syntax_error_in_a_name_is_at_the_name_argument():
+    line = this_line() + 1
+    circuit = pzc.Circuit("two words", supply="20 V")
+    with pytest.raises(pzc.PzcError) as err:
+        pzc.spec(circuit)
+    d = err.value.first
+    assert d.code.value == "E-syntax" and "the name of circuit 'two words'" in d.message
+    assert (d.span.line, d.text) == (line, '"two words"')
 
 
 def test_duplicate_across_python_and_file_is_reported(tmp_path):

@@ -81,14 +81,26 @@ class Block:
         return self.site.argument_span(key, item)
 
     def _moved(self, err: PzcError, lines) -> PzcError:
-        """A syntax error of the rendered text, moved to the argument that wrote it."""
-        moved = []
-        for d in err.diagnostics:
-            span = self.site.name_span() if d.span.line == 1 else self._line_span(d.span.line, lines)
-            where = "the name" if d.span.line == 1 else f"`{lines[d.span.line - 2][0]}`" \
-                if 2 <= d.span.line < len(lines) + 2 else "the block"
-            moved.append(replace(d, span=span, message=f"{d.message} (in {where} of {self.kind} '{self.name}')"))
-        return PzcError(moved)
+        """A syntax error of the rendered text, moved to the argument that wrote it: the
+        name when the block does not parse without fields, else the first field line that
+        does not parse alone (a bad value may show only at the next line's first token)."""
+        try:
+            parse(self._text([]), "<built>")
+        except PzcError:
+            span = self.site.name_span()
+            return PzcError([replace(d, span=span, text=self.site.text(span) or d.text,
+                                     message=f"{d.message} (in the name of {self.kind} '{self.name}')")
+                             for d in err.diagnostics])
+        for line, key, item in lines:
+            try:
+                parse(self._text([line]), "<built>")
+            except PzcError as alone:
+                span = self.site.argument_span(key, item)
+                return PzcError([replace(d, span=span, text=self.site.text(span) or d.text,
+                                         message=f"{d.message} (in `{line}` of {self.kind} '{self.name}')")
+                                 for d in alone.diagnostics])
+        return PzcError([replace(d, span=self.site.span, message=f"{d.message} (in {self.kind} "
+                                 f"'{self.name}')") for d in err.diagnostics])
 
 
 class Actuator(Block):

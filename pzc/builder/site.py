@@ -63,23 +63,28 @@ def call_site(kind: str, name: str) -> CallSite:
                     _span(file, call.args[0]) if call.args else None)
 
 
-def _instruction_position(frame) -> tuple[int, int]:
-    """(line, 0-based column) where the frame's current call expression starts."""
+def _instruction_position(frame) -> tuple:
+    """(line, 0-based column, end line, end column) of the frame's current call
+    expression; the column parts None when Python does not know them."""
     import inspect
 
     positions = inspect.getframeinfo(frame, context=0).positions
-    if positions is None or positions.lineno is None:
-        return frame.f_lineno, -1
-    return positions.lineno, positions.col_offset
+    if positions is None or positions.lineno is None or positions.col_offset is None:
+        return frame.f_lineno, None, None, None
+    return positions.lineno, positions.col_offset, positions.end_lineno, positions.end_col_offset
 
 
-def _call_node(file: str, where: tuple[int, int]):
-    """The ast.Call at ``where`` (the outermost call starting on that line when the
-    column is unknown), or None."""
-    line, column = where
+def _call_node(file: str, where: tuple):
+    """The ast.Call spanning exactly ``where`` (``pzc.Circuit(...)`` in
+    ``pzc.Circuit(...).syntax()`` starts where the outer call does, and ends earlier);
+    without columns, the outermost call starting on that line; or None."""
+    line, column, end_line, end_column = where
     calls = [n for n in pyast.walk(_module(file, "".join(source_lines(file))))
-             if isinstance(n, pyast.Call) and n.lineno == line and column in (-1, n.col_offset)]
-    return min(calls, key=lambda n: n.col_offset, default=None)
+             if isinstance(n, pyast.Call) and n.lineno == line]
+    if column is None:
+        return min(calls, key=lambda n: n.col_offset, default=None)
+    return next((n for n in calls if (n.col_offset, n.end_lineno, n.end_col_offset) ==
+                 (column, end_line, end_column)), None)
 
 
 @lru_cache(maxsize=32)
