@@ -9,10 +9,11 @@ the analyser on it, so a built spec is checked exactly as a loaded one.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import fields as dataclass_fields, is_dataclass, replace
 
 from pzc.builder.render import field_lines
-from pzc.builder.site import CallSite, call_site, source_lines
+from pzc.builder.site import CallSite, call_site, source_lines, span_text
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError, Span, expect_type
 from pzc.grammar import ast
@@ -170,12 +171,7 @@ class _Analyser(Analyser):
     def text(self, span: Span) -> str:
         if span.file == self.file:
             return super().text(span)
-        lines = self.texts.get(span.file) or source_lines(span.file)
-        if not 0 < span.line <= len(lines):
-            return ""
-        line = lines[span.line - 1].rstrip("\n")
-        end = span.end_column - 1 if span.end_line == span.line else len(line)
-        return line[span.column - 1:end]
+        return span_text(self.texts.get(span.file) or source_lines(span.file), span)
 
 
 def spec(*parts) -> model.Spec:
@@ -183,8 +179,9 @@ def spec(*parts) -> model.Spec:
     :class:`Task`, ...) and of the declarations of ``.pzs`` files given by path, in one
     namespace: a task built in Python may use an actuator of a file and the other way
     round. Raises PzcError with every problem found, as :func:`pzc.load` does."""
-    from pzc.grammar.source import read_spec
+    from pzc.grammar.source import check_size, read_spec
 
+    t0 = time.perf_counter()
     blocks, texts, files = [], {}, []
     for i, part in enumerate(parts):
         if isinstance(part, Block):
@@ -193,12 +190,13 @@ def spec(*parts) -> model.Spec:
         expect_type(part, (str, os.PathLike), f"pzc.spec(argument {i + 1})",
                     "a pzc.Actuator/Circuit/Task/Power/Gait or the path of a .pzs file")
         text, name = read_spec(part)
+        check_size(text, name)
         blocks.extend(parse(text, name).blocks)
         texts[name] = text.split("\n")
         files.append((name, text))
     file, source = files[0] if len(files) == 1 else ("<python>", "")
     analysed = _Analyser(source, file, texts).spec(ast.Spec(tuple(blocks), file))
-    return analysed
+    return replace(analysed, parse_s=time.perf_counter() - t0)  # as pzc.loads reports it
 
 
 __all__ = ["Actuator", "Block", "Circuit", "Gait", "Power", "Task", "spec"]

@@ -39,11 +39,15 @@ class CallSite:
         return self.name or self.span
 
     def text(self, span: Span) -> str:
-        lines = source_lines(span.file)
-        if not 0 < span.line <= len(lines):
-            return ""
-        line = lines[span.line - 1].rstrip("\n")
-        return line[span.column - 1:span.end_column - 1 if span.end_line == span.line else len(line)]
+        return span_text(source_lines(span.file), span)
+
+
+def span_text(lines: list[str], span: Span) -> str:
+    """The text of ``span`` in ``lines`` (its first line only), "" outside them."""
+    if not 0 < span.line <= len(lines):
+        return ""
+    line = lines[span.line - 1].rstrip("\n")
+    return line[span.column - 1:span.end_column - 1 if span.end_line == span.line else len(line)]
 
 
 def call_site(kind: str, name: str) -> CallSite:
