@@ -38,8 +38,11 @@ def test_brief_built_in_python_has_the_ir_of_the_file():
                     start={"theta": "0 rad", "omega": "0 rad/s"},
                     final={"theta": ("0.3 rad", "0.03 rad"), "omega": "0 rad/s +- 50 rad/s"},
                     minimize="energy")
-    built = pzc.spec(actuator, pzc.Circuit("onoff", **ONOFF), task)
-    assert ir_text(built, "step") == ir_text(pzc.load(EXAMPLES / "brief.pzs"), "step")
+    built, parsed = pzc.spec(actuator, pzc.Circuit("onoff", **ONOFF), task), pzc.load(EXAMPLES / "brief.pzs")
+    assert ir_text(built, "step") == ir_text(parsed, "step")
+    for part in ("actuators", "circuits", "tasks"):  # the same semantic model, positions aside
+        assert without_spans(getattr(built, part)) == {k: v for k, v in without_spans(getattr(parsed, part)).items()
+                                                       if k in getattr(built, part)}
 
 
 def test_circuit_with_continuous_state_built_in_python_has_the_ir_of_the_file():
@@ -191,14 +194,15 @@ def test_quantities_of_any_pint_registry_are_written_in_the_language_units():
 
 
 def without_spans(value):
-    """A semantic model value as plain data, every Span left out (positions differ)."""
+    """A semantic model value as plain data, every Span blanked (positions differ)."""
     from dataclasses import fields, is_dataclass
 
     from pzc.diagnostics import Span
 
+    if isinstance(value, Span):
+        return "<span>"
     if is_dataclass(value):
-        return {f.name: without_spans(getattr(value, f.name)) for f in fields(value)
-                if not isinstance(getattr(value, f.name), Span)}
+        return {f.name: without_spans(getattr(value, f.name)) for f in fields(value)}
     if isinstance(value, (tuple, list)):
         return [without_spans(v) for v in value]
     if isinstance(value, dict):
