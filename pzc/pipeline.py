@@ -97,6 +97,46 @@ class Compiled:
     compile_s: float
     lowering_note: str = ""
 
+    def to_pyomo(self):
+        """The task's model as a Pyomo ``ConcreteModel`` in physical units: one indexed
+        ``Var`` per IR block (``z[k, l]`` levels per step, ``c[k, i]`` node voltages, the
+        auxiliary variables named after the pass that made them, see each one's ``doc``),
+        one ``Constraint`` per row block, ``objective`` unscaled (J for energy). Add
+        constraints, solve it with any Pyomo solver and read it back with
+        :meth:`finish_from` (docs/api.md, "The raw models")."""
+        from pzc.solvers.raw_models import to_pyomo
+
+        return to_pyomo(self._milp("to_pyomo"))
+
+    def to_cvxpy(self):
+        """The task's model as a cvxpy ``Problem`` in physical units, one named
+        ``Variable`` per IR block (``problem.var_dict["z"]``); see :meth:`to_pyomo`."""
+        from pzc.solvers.raw_models import to_cvxpy
+
+        return to_cvxpy(self._milp("to_cvxpy"))
+
+    def finish_from(self, model, results=None, diagnose: bool = False) -> Result:
+        """The Result of a raw model (:meth:`to_pyomo`, :meth:`to_cvxpy`) a user solved,
+        also after adding constraints: its values decoded by the lowering's inverse into
+        a sequence, which the independent check verifies on the task as for any back end.
+        ``results``: what a Pyomo solver returned (a Pyomo model does not hold its
+        status; without them the values are a candidate, ``feasible`` once verified)."""
+        from pzc.solvers.raw_models import is_pyomo, solution_of
+
+        lowered = self._milp("finish_from")
+        backend = "pyomo (raw model)" if is_pyomo(model) else "cvxpy (raw model)"
+        sol = lowered.invert(solution_of(lowered, model, results, backend))
+        sequence = sol.levels if sol.status.has_solution else None
+        return finish(self, backend, sol, sequence, diagnose)
+
+    def _milp(self, what: str) -> Lowered:
+        if self.lowered is None:
+            raise PzcError(Diagnostic(Code.EMIT, f"task '{self.task.name}' has no MILP model for "
+                                      f"{what}: {self.lowering_note}", self.task.span,
+                                      expected="a task with `energy drawn`, a final-node or a "
+                                      "switches objective"))
+        return self.lowered
+
 
 def build(spec: model.Spec, task: Optional[str] = None,
           options: LoweringOptions = LoweringOptions()) -> Compiled:
