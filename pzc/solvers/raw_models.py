@@ -238,13 +238,13 @@ def to_cvxpy(lowered: Lowered):
     variables = [_cvxpy_variable(b, ir, names[b.name]) for b in ir.var_blocks]
     x = cp.hstack([cp.vec(v, order="C") for v in variables])
     constraints = []
-    for b in ir.var_blocks:  # bounds, where finite (a binary's domain bounds it already)
-        sl = b.slice
-        free = ir.kinds[sl] == int(VarKind.BINARY)
-        for bound, op in ((lb[sl], "lo"), (ub[sl], "hi")):
-            j = b.start + np.flatnonzero(np.isfinite(bound) & ~free)
+    binary = ir.kinds == int(VarKind.BINARY)  # bounds a binary's domain does not imply:
+    bounded = (np.isfinite(lb) & ~(binary & (lb <= 0)), np.isfinite(ub) & ~(binary & (ub >= 1)))
+    for b in ir.var_blocks:  # a level fixed off at step 0 has ub 0
+        for side, mask in zip(("lo", "hi"), bounded):
+            j = b.start + np.flatnonzero(mask[b.slice])
             if j.size:
-                constraints.append(x[j] >= lb[j] if op == "lo" else x[j] <= ub[j])
+                constraints.append(x[j] >= lb[j] if side == "lo" else x[j] <= ub[j])
     A = sp.csr_matrix(ir.A)
     for b in ir.row_blocks:
         rows, lo, hi = A[b.slice], ir.row_lo[b.slice], ir.row_hi[b.slice]
