@@ -542,22 +542,29 @@ def solve_timings(compiled: Compiled, sol: Solution) -> dict:
     return timings
 
 
-def write_model(compiled, path: str) -> None:
-    """`pzc compile --emit`: the compiled IR as text (.ir) or as an LP / MPS file."""
+def write_model(compiled, path: str, unscaled: bool = False) -> None:
+    """`pzc compile --emit`: the compiled IR as text (.ir) or as an LP / MPS file, headed by
+    comments naming the variable blocks and the objective's scaling
+    (:func:`pzc.solvers.raw_models.model_header`); ``unscaled`` (``--emit-unscaled``)
+    writes the model before the scaling pass, its objective in physical units."""
+    from pzc.solvers.raw_models import model_header, physical_ir
+
     if compiled.lowered is None:
         raise PzcError(Diagnostic(Code.EMIT, f"task '{compiled.task.name}' has no MILP model to "
                                   f"write: {compiled.lowering_note}", text=path,
                                   expected="a task with `energy drawn`, a final-node or a "
                                   "switches objective"))
+    ir = physical_ir(compiled.lowered) if unscaled else compiled.lowered.ir
     if path.endswith(".ir"):
         from pzc.outputs import write_text
 
-        write_text(path, compiled.lowered.ir.dump() + "\n")
+        header = "".join(f"# {line}".rstrip() + "\n" for line in model_header(compiled.lowered, unscaled))
+        write_text(path, header + ir.dump() + "\n")
         return
     from pzc.solvers.emit import UnknownModelFormat, emit_model
 
     try:
-        emit_model(compiled.lowered.ir, path)
+        emit_model(ir, path, tuple(model_header(compiled.lowered, unscaled)))
     except UnknownModelFormat as exc:  # the writer names the extensions it takes
         raise PzcError(Diagnostic(Code.EMIT, str(exc), text=path,
                                   expected="a file name ending in .lp, .mps or .ir")) from None

@@ -80,9 +80,10 @@ class Compilation:
 
 def compile_spec(path, task: Optional[str] = None, backend: str = "highs",
                  solve_options: SolveOptions = SolveOptions(),
-                 lowering: LoweringOptions = LoweringOptions(), emit: Optional[str] = None) -> Compilation:
+                 lowering: LoweringOptions = LoweringOptions(), emit: Optional[str] = None,
+                 emit_unscaled: Optional[str] = None) -> Compilation:
     """`pzc compile`: the spec file's task solved, checked and reported; ``emit`` also
-    writes the compiled model (of the nominal task: a robust task is then solved as its
+    writes the compiled model (``emit_unscaled``: before the scaling pass) (of the nominal task: a robust task is then solved as its
     nominal task, whose model that is). Under `pzc -v` / ``--solver-log`` / ``--verbose``
     (:mod:`pzc.solvers.quiet`) the back ends also print their own logs."""
     import pzc.pipeline as api
@@ -90,9 +91,10 @@ def compile_spec(path, task: Optional[str] = None, backend: str = "highs",
 
     solve_options = replace(solve_options, verbose=solve_options.verbose or solver_output_shown())
     spec = api.load(path)
-    if api.pick_task(spec, task).robust is not None and not emit:
+    if api.pick_task(spec, task).robust is not None and not (emit or emit_unscaled):
         return Compilation(*compile_robust(spec, task, backend, solve_options, lowering))
     compiled = api.build(spec, task, lowering)
-    if emit:
-        api.write_model(compiled, emit)
+    for path, unscaled in ((emit, False), (emit_unscaled, True)):
+        if path:
+            api.write_model(compiled, path, unscaled)
     return Compilation(api.finish(compiled, backend, *api.solve(compiled, backend, solve_options)))

@@ -42,7 +42,7 @@ def cmd_graph(args) -> int:
     return say(dot_from_file(args.spec, args.circuit, args.task))
 
 
-@writes(plot="plot", emit="model")
+@writes(plot="plot", emit="model", emit_unscaled="model")
 def cmd_compile(args) -> int:
     from pzc.analysis.robust_compile import compile_spec
     from pzc.lower import LoweringOptions
@@ -51,7 +51,8 @@ def cmd_compile(args) -> int:
     lowering = LoweringOptions(args.transitions, args.dynamics, not args.no_scaling, args.products)
     options = SolveOptions(solver=args.solver, time_limit=args.time_limit, certify=not args.no_certify,
                            reference=not args.no_reference, warm_start=not args.no_warm_start)
-    done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit)
+    done = compile_spec(args.spec, args.task, args.backend, options, lowering, args.emit,
+                        args.emit_unscaled)
     if args.plot:
         done.plot(args.plot)
     return answer(args, done.result.to_dict, done.text, done.result.ok)

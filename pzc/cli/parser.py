@@ -53,6 +53,7 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         SPEC, TASK, backend(), SOLVER, flag("--json", "print the result as JSON only"),
         a("--plot", metavar="FILE.png", help="draw signals and input"),
         a("--emit", metavar="FILE", help="write the compiled model (.lp, .mps, .ir)"),
+        a("--emit-unscaled", metavar="FILE", help="write the model before scaling: objective in physical units"),
         a("--time-limit", type=float, metavar="SECONDS", help="solver time limit in seconds"),
         a("--transitions", choices=TRANSITIONS, help="transition rows (default chosen by measurement: pairwise)"),
         a("--products", choices=["hull", "bigm", "naive"], default="hull", help="mode circuits: products "

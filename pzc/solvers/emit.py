@@ -53,8 +53,13 @@ def row_names(ir: IRModel) -> list[str]:
     return _names(ir.n_rows, ir.row_blocks, "r")
 
 
-def emit_model(ir: IRModel, path: str) -> None:
-    """Write ``ir`` to ``path``; the extension (.lp or .mps) picks the format."""
+#: the comment mark of each format (CPLEX LP: backslash; MPS: an asterisk in column 1)
+COMMENT = {".lp": "\\ ", ".mps": "* "}
+
+
+def emit_model(ir: IRModel, path: str, header: tuple[str, ...] = ()) -> None:
+    """Write ``ir`` to ``path``; the extension (.lp or .mps) picks the format. ``header``
+    lines are written first, as comments of that format."""
     ext = os.path.splitext(str(path))[1].lower()
     if ext not in SUPPORTED:
         raise UnknownModelFormat(
@@ -75,3 +80,7 @@ def emit_model(ir: IRModel, path: str) -> None:
         status = h.writeModel(str(tmp))
         if status == highspy.HighsStatus.kError or not tmp.stat().st_size:
             raise OSError(f"HiGHS could not write the model to {os.fspath(path)!r}")
+        if header:
+            mark = COMMENT[ext]
+            text = "".join(f"{mark}{line}".rstrip() + "\n" for line in header)
+            tmp.write_text(text + tmp.read_text(encoding="utf-8"), encoding="utf-8")

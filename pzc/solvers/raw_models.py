@@ -348,3 +348,32 @@ def solution_of(lowered: Lowered, model, results: Any = None, solver: str = "") 
                     message=message,
                     info={"raw_model": {"objective": objective,
                                         "max_violation": ir.max_violation(x)}})
+
+
+# ------------------------------------------------------------------------- file header
+def model_header(lowered: Lowered, unscaled: bool = False) -> list[str]:
+    """The lines (without comment marks) that head an emitted model (``--emit``): what
+    each variable block is, and whether the objective is scaled and by what factor."""
+    ir = physical_ir(lowered) if unscaled else lowered.ir
+    unit = lowered.layout.objective_unit or "physical units"
+    lines = [f"pzc model of task {lowered.task.name!r}: {ir.n_vars} variables, {ir.n_rows} rows, "
+             f"{'maximise' if ir.sense == 'max' else 'minimise'} the objective"]
+    if ir.scaling is None:
+        lines.append(f"objective: unscaled, in {unit}")
+        if unit == "J":
+            lines.append("  (solvers' absolute tolerances, HiGHS's 1e-7, exceed nJ: solve the scaled model)")
+    else:
+        lines.append(f"objective: scaled, {unit} = {ir.scaling.obj_scale:.12g} * objective "
+                     "(pzc compile --emit-unscaled FILE writes it unscaled)")
+        if np.any(ir.scaling.col_scale != 1):
+            lines.append("columns: plant states scaled, physical = col_scale * value; "
+                         "rows divided by powers of two")
+        else:
+            lines.append("rows: divided by powers of two; columns unscaled")
+    lines.append("variables: block[shape] kind, what an element is (the pass that made it);")
+    lines.append("  element (i, j) of block B is named B_i_j in .lp/.mps files, B[i,j] in .ir")
+    for b in ir.var_blocks:
+        kinds = sorted({VarKind(int(k)).name.lower() for k in ir.kinds[b.slice]})
+        shape = ",".join(str(n) for n in (b.shape or (b.size,)))
+        lines.append(f"  {b.name}[{shape}] {'/'.join(kinds)}, {b.note or 'no note'} ({b.origin})")
+    return lines

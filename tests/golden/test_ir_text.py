@@ -57,4 +57,6 @@ def test_emit_ir_writes_the_golden_text(tmp_path):
     path = tmp_path / "step.ir"
     code, out, err = run_cli("compile", EXAMPLES / "brief.pzs", "--emit", path)
     assert code == 0, err
-    assert path.read_text(encoding="utf-8") == (GOLDEN / "brief.step.ir").read_text(encoding="utf-8")
+    header, _, text = path.read_text(encoding="utf-8").partition("\nmodel ")
+    assert "model " + text == (GOLDEN / "brief.step.ir").read_text(encoding="utf-8")
+    assert header.startswith("# pzc model of task 'step'")  # tests/test_raw_models.py pins it
