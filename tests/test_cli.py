@@ -73,7 +73,7 @@ def test_check_graph_emit_and_plot(tmp_path, capsys):
     assert main(["compile", str(BRIEF), "--emit", str(lp), "--plot", str(png)]) == 0
     assert lp.stat().st_size > 0 and png.read_bytes()[:4] == b"\x89PNG"
     assert main(["compile", str(BRIEF), "--emit", str(ir)]) == 0
-    assert ir.read_text().startswith("model step:")
+    assert ir.read_text().startswith("# pzc model of task 'step'") and "\nmodel step:" in ir.read_text()
 
 
 @pytest.mark.parametrize("option", [["--transitions", "edgeflow"], ["--dynamics", "sparse"],
