@@ -108,7 +108,7 @@ HEADER = """\
 SCALED = ("scaled, J = 4e-07 * objective (pzc compile --emit-unscaled FILE writes it unscaled)\n"
           "{m} rows: divided by powers of two; columns unscaled")
 UNSCALED = ("unscaled, in J\n"
-            "{m}   (solvers' absolute tolerances, HiGHS's 1e-7, exceed nJ: solve the scaled model)")
+            "{m}   (in J, HiGHS stops short of the optimum of nJ energies: solve the scaled model)")
 
 
 @pytest.mark.parametrize("name,option,mark,objective", [
@@ -127,3 +127,4 @@ def test_emit_heads_the_file_with_the_blocks_and_the_scaling(tmp_path, name, opt
         h = highspy.Highs()
         h.setOptionValue("output_flag", False)
         assert h.readModel(str(path)) == highspy.HighsStatus.kOk
+

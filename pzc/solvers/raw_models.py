@@ -54,10 +54,11 @@ def objective_unit(lowered: Lowered) -> tuple[float, str]:
     """(factor, unit): the raw models' objective is the physical objective divided by
     ``factor``, in ``unit``. Energies and voltages take the SI prefix of their dearest
     coefficient (an on-off charging of 400 nJ: nJ), so the objective stays physical and
-    readable and the solver's absolute tolerances still mean something: in J, HiGHS's
-    dual feasibility tolerance (1e-7) exceeds the cost difference between charging once
-    and twice, and it stops at 800 nJ where 400 nJ is optimal (tests/test_raw_models.py).
-    Counts and the squared error keep their own unit."""
+    readable and solvers' absolute tolerances keep their meaning. Measured on
+    examples/brief.pzs: with the objective in J, HiGHS (default options, and also with
+    mip_abs_gap 0, presolve off or tighter feasibility tolerances) returns two chargings,
+    800 nJ, as optimal where one, 400 nJ, is (highspy 1.16.1); in nJ it finds 400 nJ
+    (tests/test_raw_models.py). Counts and the squared error keep their own unit."""
     unit = lowered.layout.objective_unit or ""
     if unit not in ("J", "V"):
         return 1.0, unit
@@ -361,7 +362,7 @@ def model_header(lowered: Lowered, unscaled: bool = False) -> list[str]:
     if ir.scaling is None:
         lines.append(f"objective: unscaled, in {unit}")
         if unit == "J":
-            lines.append("  (solvers' absolute tolerances, HiGHS's 1e-7, exceed nJ: solve the scaled model)")
+            lines.append("  (in J, HiGHS stops short of the optimum of nJ energies: solve the scaled model)")
     else:
         lines.append(f"objective: scaled, {unit} = {ir.scaling.obj_scale:.12g} * objective "
                      "(pzc compile --emit-unscaled FILE writes it unscaled)")
