@@ -10,17 +10,34 @@ CONVENTION_TEXT = {"drawn": "drawn from the supply, C·Vs·Δu",
                    "quadratic": "thesis eq 3.12, C·Δ(u²)"}
 
 
+def si_prefix(magnitude: float, micro: str = "\u00b5") -> tuple[float, str]:
+    """(scale, prefix) of engineering notation for ``magnitude``: 4e-07 -> (1e-9, "n");
+    0 and non-finite values -> (1, "")."""
+    scale, prefix = 1.0, ""
+    if magnitude == 0 or not np.isfinite(magnitude):
+        return scale, prefix
+    for s, p in [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, micro), (1e-3, "m"), (1.0, "")]:
+        if abs(magnitude) >= s:
+            scale, prefix = s, p
+    return scale, prefix
+
+
 def format_si(value: float, unit: str, micro: str = "u") -> str:
     """Engineering notation: 4e-07 J -> '400 nJ' (``micro``: the prefix of 1e-6; the
-    text report writes "u", the notebook tables "µ")."""
+    text report writes "u", the notebook tables and figures "µ")."""
     if value == 0 or not np.isfinite(value):
         return f"{value:g} {unit}"
-    prefixes = [(1e-15, "f"), (1e-12, "p"), (1e-9, "n"), (1e-6, micro), (1e-3, "m"), (1.0, "")]
-    scale, prefix = 1.0, ""
-    for s, p in prefixes:
-        if abs(value) >= s:
-            scale, prefix = s, p
+    scale, prefix = si_prefix(value, micro)
     return f"{value / scale:.4g} {prefix}{unit}"
+
+
+def si_axis(values, unit: str) -> tuple[float, str]:
+    """(scale, "nJ"): the prefix of the largest finite magnitude among ``values``, for
+    an axis drawn as ``values / scale`` and labelled in the prefixed unit (with µ)."""
+    finite = np.abs(np.asarray(values, dtype=float))
+    finite = finite[np.isfinite(finite)]
+    scale, prefix = si_prefix(float(finite.max()) if finite.size else 0.0)
+    return scale, prefix + unit
 
 
 def warning_lines(warnings, steps: str = "step") -> list[str]:

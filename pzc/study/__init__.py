@@ -60,7 +60,8 @@ class SweepResult:
 
     def plot(self, ax=None, *, path: Optional[str] = None):
         """Objective, energy and average power against the first varied value, as a
-        matplotlib Figure (``ax``: the caller's three Axes; ``path``: also saved)."""
+        matplotlib Figure (``ax``: the caller's Axes, one per panel: two when the objective is
+        the energy, else three; ``path``: also saved)."""
         return output.figure(self.study, self.rows, path, ax=ax)
 
     def __repr__(self) -> str:

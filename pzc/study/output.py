@@ -34,7 +34,8 @@ def write_csv(rows: Sequence[dict], path: str) -> None:
     write_text(path, csv_text(rows))
 
 
-_PANELS = (("objective", "objective"), ("energy_J", "energy [J]"), ("power_W", "average power [W]"))
+#: (row key, quantity, SI unit) of the sweep figure's panels
+_PANELS = (("objective", "objective", None), ("energy_J", "energy", "J"), ("power_W", "average power", "W"))
 
 
 def write_plot(study, rows: Sequence[dict], path: str) -> None:
@@ -43,36 +44,65 @@ def write_plot(study, rows: Sequence[dict], path: str) -> None:
 
 
 def figure(study, rows: Sequence[dict], path=None, *, ax=None):
-    """Objective, energy and average power against the first varied value; one line
-    per combination of the other varied values. Infeasible points leave gaps. ``ax``:
-    the caller's three Axes. Saved to ``path`` when given; returns the Figure."""
+    """Objective, energy and average power against the first varied value, SI-prefixed
+    like the printed table (``nJ``, ``µW``, ``ms``); the objective panel is left out when
+    the objective is the energy. One line per combination of the other varied values
+    that are not zipped with the first (a zip group is one line). Infeasible points
+    leave gaps. ``ax``: the caller's Axes, one per panel (:func:`panel_keys`). Saved to
+    ``path`` when given; returns the Figure."""
     from pzc.outputs import finish_figure, panels
+    from pzc.report.text import si_axis
 
-    first, others = study.variations[0], study.variations[1:]
+    first = study.variations[0]
+    along, others = _split_first_group(study)
+    groups = _line_groups(rows, others)
+    chosen = [p for p in _PANELS if p[0] in panel_keys(rows)]
+    fig, axes = panels(ax, len(chosen), (7, 2.4 * len(chosen)), "SweepResult.plot")
     numeric = first.target.kind != "name"
-    groups: dict[tuple, list[dict]] = {}
-    for row in rows:
-        key = tuple(row[f"{v.path}.given"] for v in others)
-        groups.setdefault(key, []).append(row)
-    objective_unit = next((r.get("objective_unit") for r in rows if r.get("objective_unit")), "")
-    fig, axes = panels(ax, len(_PANELS), (7, 2.4 * len(_PANELS)), "SweepResult.plot")
-    for panel, (key, label) in zip(axes, _PANELS):
+    x_scale, x_unit = si_axis([r[first.path] for r in rows], first.unit) if numeric and first.unit else (1.0, first.unit)
+    for panel, (key, quantity, unit) in zip(axes, chosen):
+        unit = unit or next((r.get("objective_unit") for r in rows if r.get("objective_unit")), "")
+        y_scale, y_unit = si_axis([r.get(key) for r in rows if not is_missing(r.get(key))], unit) \
+            if unit in ("J", "W", "V") else (1.0, unit)
         for group, members in groups.items():
             members = sorted(members, key=lambda r: r[first.path]) if numeric else members
-            xs = [r[first.path] if numeric else r[f"{first.path}.given"] for r in members]
-            ys = [math.nan if is_missing(r.get(key)) or not row_ok(r) else r[key] for r in members]
+            xs = [r[first.path] / x_scale if numeric else r[f"{first.path}.given"] for r in members]
+            ys = [math.nan if is_missing(r.get(key)) or not row_ok(r) else r[key] / y_scale for r in members]
             name = ", ".join(f"{v.path.split('.', 2)[-1]}={g}" for v, g in zip(others, group))
             panel.plot(xs, ys, "o-", label=name or None)
-        panel.set_ylabel(f"objective [{objective_unit}]" if key == "objective" and objective_unit else label)
+        panel.set_ylabel(f"{quantity} [{y_unit}]" if y_unit else quantity)
+        if unit == "switches":
+            panel.yaxis.get_major_locator().set_params(integer=True)
         panel.grid(True, alpha=0.3)
         if others:
             panel.legend(fontsize=7, loc="best")
-    unit = f" [{first.unit}]" if first.unit else ""
-    axes[-1].set_xlabel(first.path + unit)
+    axes[-1].set_xlabel(" = ".join(v.path for v in along) + (f" [{x_unit}]" if x_unit else ""))
     solved = sum(row_ok(r) for r in rows)
     if ax is None:
         fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
     return finish_figure(fig, path, own=ax is None, dpi=110)
+
+
+def panel_keys(rows: Sequence[dict]) -> list[str]:
+    """The row keys the sweep figure draws, one panel each: objective (unless it is the
+    energy, which has its own panel), energy_J, power_W."""
+    energy_objective = all(r.get("objective_unit") in (None, "J") for r in rows)
+    return [key for key, _, _ in _PANELS if not (key == "objective" and energy_objective)]
+
+
+def _split_first_group(study) -> tuple[list, list]:
+    """(the variations zipped with the first, including it: the x axis; the others:
+    one line per combination of their values)."""
+    group = next((g for g in study.groups if 0 in g), (0,))
+    along = [study.variations[i] for i in group]
+    return along, [v for i, v in enumerate(study.variations) if i not in group]
+
+
+def _line_groups(rows: Sequence[dict], others: Sequence) -> dict[tuple, list[dict]]:
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row[f"{v.path}.given"] for v in others), []).append(row)
+    return groups
 
 
 def summary(study, rows: Sequence[dict], config, csv_path=None, plot_path=None, elapsed=None) -> dict:
