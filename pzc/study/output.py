@@ -76,7 +76,8 @@ def figure(study, rows: Sequence[dict], path=None, *, ax=None):
         panel.grid(True, alpha=0.3)
         if others:
             panel.legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel(" = ".join(v.path for v in along) + (f" [{x_unit}]" if x_unit else ""))
+    zipped = f" (zipped with {', '.join(v.path for v in along[1:])})" if len(along) > 1 else ""
+    axes[-1].set_xlabel(first.path + (f" [{x_unit}]" if x_unit else "") + zipped)
     solved = sum(row_ok(r) for r in rows)
     if ax is None:
         fig.suptitle(f"{Path(study.file).name}, task {study.task}: {solved}/{len(rows)} points solved")
