@@ -32,11 +32,12 @@ EXTENSIONS: dict[str, tuple[str, ...]] = {
     "csv": (".csv",),
     "json": (".json",),
     "header": (".h",),
+    "graph": (".svg", ".png", ".pdf", ".dot"),
 }
 
 #: what each kind holds, for the messages
 DESCRIPTIONS = {"plot": "a plot", "model": "a model", "csv": "a CSV table", "json": "a JSON",
-                "header": "a C header", "directory": "a directory of plots"}
+                "header": "a C header", "graph": "a drawn graph", "directory": "a directory of plots"}
 
 #: matplotlib lists .pgf, but writing it needs a TeX installation: it would fail only
 #: after the work is done, so it is not offered

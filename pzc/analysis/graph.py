@@ -15,6 +15,30 @@ def dot_from_file(path, circuit: Optional[str] = None, task: Optional[str] = Non
     return spec_dot(api.load(path), circuit, task)
 
 
+def render_dot(text: str, path) -> None:
+    """The DOT ``text`` drawn by Graphviz's ``dot`` into ``path`` (the extension picks the
+    format; ``.dot`` is the text itself), written atomically. Without ``dot`` on PATH a
+    usage error says so (the DOT text itself needs no Graphviz)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from pzc.diagnostics import UsageError
+    from pzc.outputs import write_bytes
+
+    fmt = Path(path).suffix.lstrip(".").lower()
+    if fmt == "dot":
+        return write_bytes(path, text.encode("utf-8"))
+    program = shutil.which("dot")
+    if program is None:
+        raise UsageError(f"--output {path}: drawing the graph needs Graphviz's `dot` program, "
+                         "which is not on PATH (install graphviz, or leave out --output for the DOT text)")
+    drawn = subprocess.run([program, f"-T{fmt}"], input=text.encode("utf-8"), capture_output=True, check=False)
+    if drawn.returncode != 0:
+        raise UsageError(f"--output {path}: dot failed: {drawn.stderr.decode(errors='replace').strip()}")
+    write_bytes(path, drawn.stdout)
+
+
 def spec_dot(spec, circuit: Optional[str] = None, task: Optional[str] = None) -> str:
     """A task's automaton, built through api.build so that per-task errors are positioned
     diagnostics (the task named, else the first that uses ``circuit``, else the first);

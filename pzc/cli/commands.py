@@ -36,10 +36,14 @@ def cmd_explain(args) -> int:
     return say(explain_code(args.code))
 
 
+@writes(output="graph")
 def cmd_graph(args) -> int:
-    from pzc.analysis.graph import dot_from_file
+    from pzc.analysis.graph import dot_from_file, render_dot
 
-    return say(dot_from_file(args.spec, args.circuit, args.task))
+    text = dot_from_file(args.spec, args.circuit, args.task)
+    if args.output:
+        render_dot(text, args.output)
+    return say(text)
 
 
 @writes(plot="plot", emit="model")

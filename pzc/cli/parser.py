@@ -66,7 +66,8 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
                 [a("code", help="a code as printed, e.g. E-overdamped")]),
     "graph": ("print the circuit automaton as Graphviz DOT", "pzc graph examples/recovery_dynamic.pzs", [
         SPEC, a("--circuit", help="circuit name (default: the first circuit)"),
-        a("--task", help="use this task's circuit, actuator and sample for edge costs")]),
+        a("--task", help="use this task's circuit, actuator and sample for edge costs"),
+        a("--output", metavar="FILE.svg", help="also draw it into FILE (.svg, .png, .pdf) with Graphviz's dot")]),
     "lqr": ("compare the on-off optimum with a discrete LQR over a sweep of r",
             "pzc lqr examples/brief.pzs --r 1,100,10000", [
         SPEC, TASK, a("--r", help="comma-separated weights r (default: a log sweep)"),

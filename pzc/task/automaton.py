@@ -116,6 +116,19 @@ EDGE_COLOURS = {"charge": "red", "transfer": "darkgreen", "return": "darkgreen",
                 "recover": "darkgreen", "hold": "black", "drain": "blue"}
 
 
+#: what each colour means, for the legend of `pzc graph`
+COLOUR_MEANINGS = (("red", "charge: draws on the supply"), ("darkgreen", "transfer / recover charge"),
+                   ("black", "hold"), ("blue", "drain: discharge"))
+
+
+def dot_legend() -> list[str]:
+    """DOT lines of a legend node: one coloured line per edge colour (Figs 3.3-3.5)."""
+    rows = "".join(f'<TR><TD><FONT COLOR="{c}">&#8594;</FONT></TD><TD ALIGN="LEFT">'
+                   f'<FONT COLOR="{c}">{text}</FONT></TD></TR>' for c, text in COLOUR_MEANINGS)
+    return ['  "legend" [shape=plaintext, label=<<TABLE BORDER="1" CELLBORDER="0" CELLSPACING="2">'
+            f'<TR><TD COLSPAN="2"><B>edge colours</B></TD></TR>{rows}</TABLE>>];']
+
+
 def to_dot(g: nx.DiGraph) -> str:
     """The automaton in Graphviz DOT, edges coloured by kind (for `pzc graph`)."""
     lines = [f'digraph "{g.graph.get("name", "circuit")}" {{', "  rankdir=LR;"]
@@ -129,5 +142,5 @@ def to_dot(g: nx.DiGraph) -> str:
             label += f'\\n{d["energy_J"] * 1e9:.4g} nJ'
         colour = EDGE_COLOURS.get(d["kind"], "blue")
         lines.append(f'  "{a}" -> "{b}" [label="{label}", color="{colour}", fontcolor="{colour}"];')
-    lines.append("}")
+    lines += dot_legend() + ["}"]
     return "\n".join(lines)
