@@ -47,13 +47,49 @@ def _check_panels(result: Result, chosen: list) -> None:
                              repr(chosen), "some of " + ", ".join(map(repr, known)))
 
 
+#: points per sample period of the motion drawn between the samples
+POINTS_PER_STEP = 12
+
+
+def between_samples(result: Result, per_step: int = POINTS_PER_STEP) -> Optional[tuple]:
+    """(t in s, {signal: values}) of the motion between the samples: the continuous model
+    (Ac, Bc) integrated exactly over sub-intervals of Ts with each step's input held
+    (the zero-order hold the sampled plant assumes, thesis eq 2.2). None without a
+    continuous model (an actuator given by discrete matrices) or a sequence."""
+    from scipy.linalg import expm
+
+    loads = getattr(result, "continuous", None)
+    if not loads or not result.sequence:
+        return None
+    h = result.sample_s / per_step
+    values = []
+    for Ac, Bc, S, x0, inputs in loads:
+        n = len(x0)
+        aug = np.zeros((n + 1, n + 1))
+        aug[:n, :n], aug[:n, n] = Ac, Bc
+        step = expm(aug * h)  # [[Phi, Gamma], [0, 1]] of one sub-interval
+        x, xs = np.array(x0, dtype=float), [np.array(x0, dtype=float)]
+        for u in inputs:
+            for _ in range(per_step):
+                x = step[:n, :n] @ x + step[:n, n] * u
+                xs.append(x)
+        values.append(np.asarray(xs) @ np.asarray(S).T)
+    t = np.arange(result.steps * per_step + 1) * h
+    signals = np.hstack(values)
+    return t, {name: signals[:, i] for i, name in enumerate(result.signal_names)}
+
+
 def _signal_panel(ax, result: Result, name: str, t_ms: np.ndarray) -> None:
     unit = result.signal_units[result.signal_names.index(name)]
+    fine = between_samples(result)
+    if fine is not None:
+        ax.plot(fine[0] * 1e3, fine[1][name], "b-", lw=1.2, label="continuous model")
     if result.sequence:  # an infeasible task has no trajectory: the panel shows the box alone
-        ax.plot(t_ms, result.signals[name], "b.-")
+        ax.plot(t_ms, result.signals[name], "b." if fine is not None else "b.-", label="samples")
     if name in result.targets:
         lo, hi = result.targets[name]
         ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=8)
     ax.set_ylabel(f"{name} [{unit}]")
     ax.grid(True, alpha=0.3)
@@ -68,5 +104,17 @@ def _input_panel(ax, result: Result, t_ms: np.ndarray) -> None:
         ax.step(t_ms, held(v), where="post", label=node)
     if len(result.circuit_nodes) > 1:
         ax.legend(loc="best", fontsize=8)
+    _mode_names(ax, result, t_ms)
     ax.set_ylabel("voltage [V]")
     ax.grid(True, alpha=0.3)
+
+
+def _mode_names(ax, result: Result, t_ms: np.ndarray) -> None:
+    """The mode (or level) name above the input panel at each step where it changes."""
+    from matplotlib.transforms import blended_transform_factory
+
+    above = blended_transform_factory(ax.transData, ax.transAxes)
+    for k, name in enumerate(result.sequence):
+        if k == 0 or name != result.sequence[k - 1]:
+            ax.text(t_ms[k], 1.02, name, transform=above, fontsize=7, rotation=45,
+                    ha="left", va="bottom", color="0.25")

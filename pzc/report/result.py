@@ -290,7 +290,7 @@ def build_result(task: SwitchedTask, backend: str, sol: Solution, sequence, chec
     names, units, targets = _signals(task)
     circuit = checked.circuit if has else None
     node0 = task.actuators[0].node
-    return Result(
+    result = Result(
         task=task.name, backend=backend, solver=sol.solver, status=_status(sol, checked),
         objective=_objective(task, checked) if has else None,
         objective_unit=OBJECTIVE_UNITS[task.objective],
@@ -319,6 +319,20 @@ def build_result(task: SwitchedTask, backend: str, sol: Solution, sequence, chec
         error_terms=error_terms(task, checked.final if has else None),
         warnings=list(sol.info.get("warnings", [])),
     )
+    if has:  # for Result.plot: the trajectory between the samples (not part of the JSON)
+        result.continuous = continuous_loads(task, circuit)
+    return result
+
+
+def continuous_loads(task: SwitchedTask, circuit: np.ndarray) -> Optional[list]:
+    """[(Ac, Bc, S, x0, inputs over the N steps)] per actuator, from which
+    :func:`pzc.report.figure.between_samples` integrates the motion between the samples;
+    None when an actuator has no continuous model (given by discrete matrices)."""
+    loads = task.actuators
+    if any(load.plant.Ac is None for load in loads):
+        return None
+    return [(load.plant.Ac, load.plant.Bc, load.plant.S, np.asarray(load.x0, dtype=float),
+             np.asarray(circuit[:, load.node], dtype=float)) for load in loads]
 
 
 def _solver_info(sol: Solution) -> dict:
