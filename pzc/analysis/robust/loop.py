@@ -86,8 +86,9 @@ class RobustOutcome:
              for i, r in enumerate(self.rounds, 1)]).set_index("round")
 
     def plot(self, ax=None, *, path: Optional[str] = None):
-        """Fig 2.9 (random, worst-case and nominal responses; the sequence) as a
-        matplotlib Figure (``ax``: the caller's two Axes; ``path``: also saved)."""
+        """Fig 2.9 (random, worst-case and nominal responses of every boxed signal; the
+        sequence) as a matplotlib Figure (``ax``: the caller's Axes, one per boxed signal,
+        then the input; ``path``: also saved)."""
         from pzc.analysis.robust.report import plot_robust
 
         return plot_robust(self, path, ax=ax)

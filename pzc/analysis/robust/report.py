@@ -99,31 +99,44 @@ def robust_text(out: RobustOutcome) -> str:
 
 
 def plot_robust(out: RobustOutcome, path: Optional[str] = None, *, ax=None):
-    """Fig 2.9: (a) responses of random systems (grey), the worst cases (red) and the
-    nominal system (black) with the final box; (b) the robust sequence. ``ax``: the
-    caller's two Axes. Saved to ``path`` when given; returns the Figure."""
+    """Fig 2.9: (a) for every signal with a final box, the responses of random systems
+    (grey), the worst cases (red) and the nominal system (black) with the box; (b) the
+    robust sequence. ``ax``: the caller's Axes, one per boxed signal, then the input
+    (:func:`panel_count`). Saved to ``path`` when given; returns the Figure."""
     fam, inputs = out.family, out.inputs
     if inputs is None:
         raise ValueError("no sequence to plot: the robust design found none")
     load = fam.loads[0]
-    row = load.rows[0] if load.rows else None
-    sig = row.signal if row is not None else 0
+    rows = [r for r in load.rows] or [None]
     t = np.arange(fam.N + 1) * fam.Ts * 1e3
     own = ax is None
-    fig, (ax, bx) = panels(ax, 2, (7, 6), "plot_robust", gridspec_kw={"height_ratios": [3, 1]})
+    count = len(rows) + 1
+    fig, axes = panels(ax, count, (7, 2.6 * len(rows) + 1.8), "plot_robust",
+                       gridspec_kw={"height_ratios": [3] * len(rows) + [1]} if own else None)
     rng = np.random.default_rng(out.monte_carlo.seed if out.monte_carlo else 0)
-    for theta in fam.box.sample(rng, PLOT_SYSTEMS):
-        ax.plot(t, fam.trajectories(theta, inputs)[0][:, sig], color="0.75", lw=0.8)
-    for theta in out.worst_systems:
-        ax.plot(t, fam.trajectories(theta, inputs)[0][:, sig], color="tab:red", lw=1.2)
-    ax.plot(t, fam.trajectories(fam.box.nominal, inputs)[0][:, sig], color="k", lw=1.8, label="nominal")
-    if row is not None:
-        ax.axhspan(row.lo, row.hi, xmin=0.95, color="tab:green", alpha=0.3, label="final box")
+    runs = [("0.75", 0.8, theta) for theta in fam.box.sample(rng, PLOT_SYSTEMS)]
+    runs += [("tab:red", 1.2, theta) for theta in out.worst_systems]
+    paths = [(colour, lw, fam.trajectories(theta, inputs)[0]) for colour, lw, theta in runs]
+    nominal = fam.trajectories(fam.box.nominal, inputs)[0]
     plant = fam.plants(fam.box.nominal)[0][0]
-    ax.set_ylabel(f"{load.actuator.name}.{plant.signal_names[sig]} ({plant.signal_units[sig]})")
-    ax.set_title(f"robust sequence: {out.status}; red = worst-case systems")
-    ax.legend(loc="best")
+    for panel, row in zip(axes, rows):
+        sig = row.signal if row is not None else 0
+        for colour, lw, xs in paths:
+            panel.plot(t, xs[:, sig], color=colour, lw=lw)
+        panel.plot(t, nominal[:, sig], color="k", lw=1.8, label="nominal")
+        if row is not None:
+            panel.axhspan(row.lo, row.hi, xmin=0.95, color="tab:green", alpha=0.3, label="final box")
+        panel.set_ylabel(f"{load.actuator.name}.{plant.signal_names[sig]} [{plant.signal_units[sig]}]")
+        panel.grid(True, alpha=0.3)
+    axes[0].set_title(f"robust sequence: {out.status}; red = worst-case systems")
+    axes[0].legend(loc="best")
+    bx = axes[-1]
     bx.step(t, np.append(inputs[0], inputs[0][-1]), where="post", color="tab:blue")
-    bx.set_ylabel("input (V)")
-    bx.set_xlabel("time (ms)")
+    bx.set_ylabel("input [V]")
+    bx.set_xlabel("time [ms]")
     return finish_figure(fig, path, own=own, dpi=120)
+
+
+def panel_count(out: RobustOutcome) -> int:
+    """The Axes :func:`plot_robust` draws: one per final box of the actuator, then the input."""
+    return max(len(out.family.loads[0].rows), 1) + 1
