@@ -79,35 +79,75 @@ def fig55(quick: bool, workers: int) -> list[dict]:
     return rows
 
 
-def plot(rows54: list[dict], rows55: list[dict], out: Path) -> None:
-    import matplotlib
+def figures(rows54: list[dict], rows55: list[dict]):
+    """(Fig 5.4, Fig 5.5) as matplotlib Figures (pzc.outputs.new_figure: the process's
+    backend is left alone). Log axes are labelled in plain numbers (0.001, 0.01; N = 20,
+    40, ...), switch counts on integer ticks, and unreachable points marked with x."""
+    from pzc.outputs import new_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return fig54_figure(least_eps(rows54), new_figure(figsize=(6, 4))), \
+        fig55_figure(rows55, new_figure(figsize=(6, 6)))
 
-    best = least_eps(rows54)
-    fig, ax = plt.subplots(figsize=(6, 4))
+
+def fig54_figure(best: dict, fig):
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
+    ax = fig.subplots()
+    top = max(EPS) * 1.6  # unreachable angles are marked above the largest tolerance tried
     for n, marker in zip(sorted({k[0] for k in best}, reverse=True), "os"):
         pts = sorted((a, e) for (m, a), e in best.items() if m == n and e is not None)
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker, label=f"N = {n}")
-    ax.set(xlabel="final angle (rad)", ylabel="least normalised tolerance", yscale="log",
+        line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], marker + "-", label=f"N = {n}" if pts else None)
+        missed = sorted(a for (m, a), e in best.items() if m == n and e is None)
+        if missed:
+            ax.plot(missed, [top] * len(missed), "x", color=line.get_color(), ms=8,
+                    label=f"N = {n}: not reachable (eps <= {max(EPS):g})")
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.get_major_formatter().set_scientific(False)
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set(xlabel="final angle [rad]", ylabel="least normalised tolerance eps [rad]",
            title="Fig 5.4: one charging at 4 ms")
-    ax.legend()
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "fig5_4.png", dpi=120)
-    plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    return fig
+
+
+def fig55_figure(rows55: list[dict], fig):
+    from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator, ScalarFormatter
+
+    axes = fig.subplots(2, 1, sharex=True)
+    samples = sorted({r["samples"] for r in rows55})
     for ax, task in zip(axes, ("loose", "tight")):
         for angle in sorted({r["angle_rad"] for r in rows55}):
-            pts = sorted((r["samples"], r["switches"]) for r in rows55
-                         if r["task"] == task and r["angle_rad"] == angle and r["switches"] is not None)
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{angle:g} rad")
-        ax.set(xscale="log", ylabel="fewest switches", title=f"Fig 5.5: {task} tolerance, 8 ms")
+            mine = [r for r in rows55 if r["task"] == task and r["angle_rad"] == angle]
+            pts = sorted((r["samples"], r["switches"]) for r in mine if r["switches"] is not None)
+            line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{angle:g} rad")
+            missed = sorted(r["samples"] for r in mine if r["switches"] is None)
+            if missed:
+                ax.plot(missed, [0] * len(missed), "x", color=line.get_color(), ms=8, clip_on=False)
+        ax.set_xscale("log")
+        ax.xaxis.set_major_locator(FixedLocator(samples))
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        counts = [r["switches"] for r in rows55 if r["task"] == task and r["switches"] is not None]
+        ax.set_ylim(-0.5, max(counts, default=0) + 1.5)  # room for the legend above the points
+        ax.set(ylabel="fewest switches", title=f"Fig 5.5: {task} tolerance, 8 ms (x: infeasible)")
+        ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     axes[-1].set_xlabel("samples N")
     fig.tight_layout()
-    fig.savefig(out / "fig5_5.png", dpi=120)
-    plt.close(fig)
+    return fig
+
+
+def plot(rows54: list[dict], rows55: list[dict], out: Path) -> None:
+    """fig5_4.png and fig5_5.png into ``out`` (pzc.outputs.save_figure: written atomically)."""
+    from pzc.outputs import save_figure
+
+    for fig, name in zip(figures(rows54, rows55), ("fig5_4.png", "fig5_5.png")):
+        save_figure(fig, out / name, dpi=120)
 
 
 def main(argv=None) -> int:

@@ -11,7 +11,7 @@ import numpy as np
 
 from pzc.outputs import finish_figure, panels
 from pzc.report.result import INPUT_PANEL, Result
-from pzc.report.text import format_si
+from pzc.report.text import display_unit, format_si
 
 
 def plot(result: Result, path: Optional[str] = None, *, ax=None,
@@ -31,7 +31,7 @@ def plot(result: Result, path: Optional[str] = None, *, ax=None,
             _signal_panel(axis, result, name, t_ms)
     axes[-1].set_xlabel("time [ms]")
     if ax is None:
-        energy = format_si(result.energy_J or 0.0, "J")
+        energy = format_si(result.energy_J or 0.0, "J", "\u00b5")
         fig.suptitle(f"{result.task}: {result.status}, energy {energy}, {result.charges} charging(s)")
     return finish_figure(fig, path, own=ax is None, dpi=110)
 
@@ -91,7 +91,7 @@ def _signal_panel(ax, result: Result, name: str, t_ms: np.ndarray) -> None:
         ax.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=8)
-    ax.set_ylabel(f"{name} [{unit}]")
+    ax.set_ylabel(f"{name} [{display_unit(unit)}]")
     ax.grid(True, alpha=0.3)
 
 

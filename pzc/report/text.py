@@ -31,6 +31,17 @@ def format_si(value: float, unit: str, micro: str = "u") -> str:
     return f"{value / scale:.4g} {prefix}{unit}"
 
 
+#: units written with "u" for micro in specs (``um``, ``uJ``) and shown with µ in figures
+_MICRO_UNITS = ("m", "s", "J", "W", "V", "A", "F", "C", "N", "rad", "Ah", "Nm", "N·m")
+
+
+def display_unit(unit: str) -> str:
+    """A unit as a figure shows it: the ASCII micro prefix "u" written as µ (``um/s`` ->
+    ``µm/s``); other units unchanged."""
+    return "/".join("\u00b5" + part[1:] if part.startswith("u") and part[1:] in _MICRO_UNITS else part
+                    for part in unit.split("/"))
+
+
 def si_axis(values, unit: str) -> tuple[float, str]:
     """(scale, "nJ"): the prefix of the largest finite magnitude among ``values``, for
     an axis drawn as ``values / scale`` and labelled in the prefixed unit (with µ)."""

@@ -12,6 +12,7 @@ from pzc.diagnostics import Diagnostic, PzcError
 from pzc.grammar import ast
 from pzc.outputs import finish_figure, panels
 from pzc.report import format_si, warning_lines
+from pzc.report.text import display_unit
 from pzc.semantic.values import arg_span, parse_values
 from pzc.codes import Code
 
@@ -114,7 +115,7 @@ def plot(r: RecedingResult, path: Optional[str] = None, *, ax=None):
         if name in r.boxes:
             lo, hi = r.boxes[name]
             ax_i.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
-        ax_i.set_ylabel(f"{name} [{unit}]")
+        ax_i.set_ylabel(f"{name} [{display_unit(unit)}]")
         ax_i.grid(True, alpha=0.3)
         ax_i.legend(loc="best", fontsize=8)
     off = r.disturbance.offset_V

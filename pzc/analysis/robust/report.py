@@ -7,6 +7,7 @@ import numpy as np
 
 from pzc.analysis.robust.loop import RobustOutcome
 from pzc.outputs import finish_figure, panels
+from pzc.report.text import display_unit
 
 #: random systems drawn in the plot (the Monte Carlo itself uses all its samples)
 PLOT_SYSTEMS = 40
@@ -126,7 +127,7 @@ def plot_robust(out: RobustOutcome, path: Optional[str] = None, *, ax=None):
         panel.plot(t, nominal[:, sig], color="k", lw=1.8, label="nominal")
         if row is not None:
             panel.axhspan(row.lo, row.hi, xmin=0.95, color="tab:green", alpha=0.3, label="final box")
-        panel.set_ylabel(f"{load.actuator.name}.{plant.signal_names[sig]} [{plant.signal_units[sig]}]")
+        panel.set_ylabel(f"{load.actuator.name}.{plant.signal_names[sig]} [{display_unit(plant.signal_units[sig])}]")
         panel.grid(True, alpha=0.3)
     axes[0].set_title(f"robust sequence: {out.status}; red = worst-case systems")
     axes[0].legend(loc="best")
