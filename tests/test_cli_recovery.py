@@ -137,9 +137,11 @@ def test_graph_of_the_seven_mode_automaton(capfd):
                      "w5": "hold", "w6": "charge", "w7": "drain"}
     assert dict((n, s) for n, s, _ in modes)["w2"] == "doublecircle"  # initial w2
     e = edges(dot)
-    assert len(e) == 49  # any mode may follow any mode (3.1.2)
+    # any mode may follow any mode (3.1.2): the 49 edges are grouped through one hub
+    assert len(e) == 7 and {a for a, _ in e} == {"hub1"} and '"hub1" [shape=ellipse' in dot
+    assert 'label="from any mode"' in dot and '"legend" [shape=plaintext' in dot
     expected = {"charge": "red", "recover": "darkgreen", "drain": "blue", "hold": "black"}
-    for (a, b), attrs in e.items():  # a self-loop repeats its mode: w3 -> w3 recovers again
+    for (a, b), attrs in e.items():  # an edge has the colour of what taking its target does
         assert attrs["color"] == expected[kinds[b]], (a, b)
     # w3's map is the exchange of eqs 3.6-3.11: (1 - mu)/2 and (1 + mu)/2
     mu = mu_200nh()

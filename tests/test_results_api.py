@@ -105,7 +105,8 @@ def test_plot_returns_a_figure_and_takes_ax(brief, svg_backend, tmp_path):
     mine = Figure()
     ax = mine.subplots()
     assert brief.plot(ax=ax, signals=["theta"]) is mine
-    assert np.array_equal(ax.lines[0].get_ydata(), brief.signals["theta"])
+    samples = next(line for line in ax.lines if line.get_label() == "samples")
+    assert np.array_equal(samples.get_ydata(), brief.signals["theta"])
     brief.plot(path=tmp_path / "r.svg")
     assert (tmp_path / "r.svg").read_text().lstrip().startswith("<?xml")
     assert matplotlib.get_backend() == "svg"
