@@ -22,6 +22,56 @@ from conftest import EXAMPLES, ROOT
 
 TABLE21 = EXAMPLES / "table21.pzs"
 
+ONOFF = """
+circuit onoff {
+    supply 20 V
+    level off 0 V
+    level on  20 V
+    off -> on   charge
+    on  -> off  drain
+}
+"""
+
+#: the robust.pzs leg with +-3 % stiffness and boxes on both signals (a small robust design)
+ROBUST_TWO_BOXES = ONOFF + """
+actuator leg {
+    inertia     1.4e-12 kg*m^2
+    damping     3.4e-11 N*m*s/rad
+    stiffness   3.2e-6 N*m/rad +- 3 %
+    gain        8e-8 N*m/V
+    capacitance 1 nF
+}
+task both {
+    actuator leg
+    circuit  onoff
+    sample   0.1 ms
+    horizon  2 ms
+    final    theta 0.3 rad +- 0.05 rad
+    final    omega 0 rad/s +- 200 rad/s
+    minimize energy
+    robust   samples 20
+}
+"""
+
+#: the gait_study.pzs leg, given by discrete matrices only (no continuous model)
+DISCRETE_ONLY = ONOFF + """
+actuator leg {
+    A      [[0.984, 9.795e-5], [-270.343, 0.955]]
+    B      [1.273e-4, 2.527]
+    sample 0.1 ms
+    states theta rad, omega rad/s
+    capacitance 1 nF
+}
+task reach {
+    actuator leg
+    circuit  onoff
+    sample   0.1 ms
+    horizon  1 ms
+    final    theta 0.05 rad +- 0.05 rad
+    minimize energy
+}
+"""
+
 
 @pytest.fixture(scope="module")
 def brief():
@@ -112,7 +162,7 @@ def test_input_panel_names_the_levels_and_modes(brief, recovery):
 
 
 def test_a_discrete_only_actuator_is_drawn_through_its_samples():
-    result = pzc.compile(str(EXAMPLES / "gait_study.pzs"), task="loose")
+    result = pzc.compile(pzc.loads(DISCRETE_ONLY))
     assert between_samples(result) is None
     axis = result.plot().axes[0]
     assert [line.get_label() for line in axis.lines] == ["samples"]
@@ -129,13 +179,13 @@ def test_robust_plot_draws_every_boxed_signal():
     from pzc.analysis.robust import run_robust
     from pzc.analysis.robust.report import panel_count, plot_robust
 
-    spec = pzc.load(str(EXAMPLES / "robust.pzs"))
-    out = run_robust(spec, spec.tasks["recovery"])
+    spec = pzc.loads(ROBUST_TWO_BOXES)
+    out = run_robust(spec, spec.tasks["both"])
 
     fig = plot_robust(out)
     boxed = [r.signal for r in out.family.loads[0].rows]
     assert len(boxed) == 2 and len(fig.axes) == panel_count(out) == 3
-    assert [a.get_ylabel() for a in fig.axes] == ["leg3.theta [rad]", "leg3.omega [rad/s]", "input [V]"]
+    assert [a.get_ylabel() for a in fig.axes] == ["leg.theta [rad]", "leg.omega [rad/s]", "input [V]"]
     for axis in fig.axes[:-1]:
         assert axis.get_legend_handles_labels()[1] == ["nominal", "final box"]
 
