@@ -236,7 +236,7 @@ def test_sweep_result_views(svg_backend, tmp_path):
 
     study = sweep(EXAMPLES / "table21.pzs", ["task.strict.final.theta.tolerance=0.03rad,0.01rad"], workers=1)
     _checks_views(study, ["0.03rad", "800.1 nJ", "400 µW", "2/2 points solved"], "2/2 points solved",
-                  ["point", "task.strict.final.theta.tolerance"], 3, tmp_path)
+                  ["point", "task.strict.final.theta.tolerance"], 2, tmp_path)  # energy, power
     assert np.allclose(study.column("energy_J"), [r["energy_J"] for r in study.rows])
     assert matplotlib.get_backend() == "svg"
 
@@ -262,7 +262,7 @@ def test_robust_outcome_views(svg_backend, tmp_path):
     result, out = compile_robust(pzc.loads(text, "brief_robust.pzs"), "step")
     assert out.status == "robust" and result.robust["status"] == "robust"
     _checks_views(out, ["robust after", " nJ", "40/40 inside"], f"robust after {len(out.rounds)} round(s)",
-                  ["systems", "status", "objective", "worst_violation", "added"], 2, tmp_path)
+                  ["systems", "status", "objective", "worst_violation", "added"], 3, tmp_path)  # theta, omega, input
     if _has_pandas():
         assert out.to_pandas()["systems"].tolist() == [r.systems for r in out.rounds]
 
