@@ -131,7 +131,7 @@ def fig55_figure(rows55: list[dict], fig):
         ax.xaxis.set_major_locator(FixedLocator(samples))
         ax.xaxis.set_major_formatter(ScalarFormatter())
         ax.xaxis.set_minor_locator(NullLocator())
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
         counts = [r["switches"] for r in rows55 if r["task"] == task and r["switches"] is not None]
         ax.set_ylim(-0.5, max(counts, default=0) + 1.5)  # room for the legend above the points
         ax.set(ylabel="fewest switches", title=f"Fig 5.5: {task} tolerance, 8 ms (x: infeasible)")

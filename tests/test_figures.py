@@ -107,13 +107,15 @@ def test_sweep_figure_is_si_prefixed_without_a_duplicate_energy_panel():
     assert list(fig.axes[0].lines[0].get_ydata()) == pytest.approx([800, 800, 400])
 
 
-def test_sweep_figure_keeps_the_objective_panel_of_switches_with_integer_ticks():
+@pytest.mark.parametrize("switches", [[2, 3], [3, 3]])
+def test_sweep_figure_keeps_the_objective_panel_of_switches_with_integer_ticks(switches):
     study = plan(TABLE21, ["task.strict_switches.horizon=1.5ms,2ms"], task="strict_switches")
-    fig = sweep_figure(study, _rows(study, [800e-9, 1.2e-6], "switches", [2, 3]))
+    fig = sweep_figure(study, _rows(study, [800e-9, 1.2e-6], "switches", switches))
     assert [a.get_ylabel() for a in fig.axes] == ["objective [switches]", "energy [µJ]", "average power [µW]"]
     fig.canvas.draw()
-    ticks = [float(t.get_text().replace("\u2212", "-")) for t in fig.axes[0].get_yticklabels() if t.get_text()]
-    assert ticks and all(t == int(t) for t in ticks)
+    lo, hi = fig.axes[0].get_ylim()
+    ticks = [t for t in fig.axes[0].get_yticks() if lo <= t <= hi]
+    assert ticks and all(t == int(t) for t in ticks), ticks
 
 
 def test_zipped_sweep_is_one_line_and_a_product_one_line_per_value():

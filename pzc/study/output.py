@@ -71,8 +71,10 @@ def figure(study, rows: Sequence[dict], path=None, *, ax=None):
             name = ", ".join(f"{v.path.split('.', 2)[-1]}={g}" for v, g in zip(others, group))
             panel.plot(xs, ys, "o-", label=name or None)
         panel.set_ylabel(f"{quantity} [{y_unit}]" if y_unit else quantity)
-        if unit == "switches":
-            panel.yaxis.get_major_locator().set_params(integer=True)
+        if unit == "switches":  # a count: integer ticks, also when every point has the same
+            from matplotlib.ticker import MaxNLocator
+
+            panel.yaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
         panel.grid(True, alpha=0.3)
         if others:
             panel.legend(fontsize=7, loc="best")
