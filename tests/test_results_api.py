@@ -105,7 +105,8 @@ def test_plot_returns_a_figure_and_takes_ax(brief, svg_backend, tmp_path):
     mine = Figure()
     ax = mine.subplots()
     assert brief.plot(ax=ax, signals=["theta"]) is mine
-    assert np.array_equal(ax.lines[0].get_ydata(), brief.signals["theta"])
+    samples = next(line for line in ax.lines if line.get_label() == "samples")
+    assert np.array_equal(samples.get_ydata(), brief.signals["theta"])
     brief.plot(path=tmp_path / "r.svg")
     assert (tmp_path / "r.svg").read_text().lstrip().startswith("<?xml")
     assert matplotlib.get_backend() == "svg"
@@ -235,7 +236,7 @@ def test_sweep_result_views(svg_backend, tmp_path):
 
     study = sweep(EXAMPLES / "table21.pzs", ["task.strict.final.theta.tolerance=0.03rad,0.01rad"], workers=1)
     _checks_views(study, ["0.03rad", "800.1 nJ", "400 µW", "2/2 points solved"], "2/2 points solved",
-                  ["point", "task.strict.final.theta.tolerance"], 3, tmp_path)
+                  ["point", "task.strict.final.theta.tolerance"], 2, tmp_path)  # energy, power
     assert np.allclose(study.column("energy_J"), [r["energy_J"] for r in study.rows])
     assert matplotlib.get_backend() == "svg"
 
@@ -261,7 +262,7 @@ def test_robust_outcome_views(svg_backend, tmp_path):
     result, out = compile_robust(pzc.loads(text, "brief_robust.pzs"), "step")
     assert out.status == "robust" and result.robust["status"] == "robust"
     _checks_views(out, ["robust after", " nJ", "40/40 inside"], f"robust after {len(out.rounds)} round(s)",
-                  ["systems", "status", "objective", "worst_violation", "added"], 2, tmp_path)
+                  ["systems", "status", "objective", "worst_violation", "added"], 3, tmp_path)  # theta, omega, input
     if _has_pandas():
         assert out.to_pandas()["systems"].tolist() == [r.systems for r in out.rounds]
 
