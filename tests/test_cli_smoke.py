@@ -142,3 +142,10 @@ def test_help_imports_no_solver_and_no_unit_library():
     proc = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[-1] == "[]"
+
+
+def test_examples_copy_as_a_process(tmp_path):
+    proc = pzc("examples", "--copy", tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "" and (tmp_path / "brief.pzs").exists()
+    again = pzc("examples", "--copy", tmp_path)
+    assert again.returncode == 2 and "add --force" in again.stderr

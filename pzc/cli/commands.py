@@ -131,6 +131,12 @@ def cmd_codegen(args) -> int:
     return answer(args, None, gen.text, gen.ok)  # no --json: the text
 
 
+def cmd_examples(args) -> int:
+    from pzc.util.examples import examples_text
+
+    return say(examples_text(args.copy, args.force))
+
+
 def cmd_schema(args) -> int:
     from pzc.report.schemas import schema_text
 

@@ -137,6 +137,8 @@ COMMANDS: dict[str, tuple[str, str, list]] = {
         a("--law", default="receding", choices=("receding", "open-loop"), help="decide at every step, or once"),
         a("--format", default="double", choices=("double", "float32", "q15"), help="the C number format"),
         a("--max-bytes", type=int, default=16384, help="largest table size accepted")]),
+    "examples": ("list the examples shipped with pzc, or copy them (docs/tutorial.md)", "pzc examples --copy ex", [
+        a("--copy", metavar="DIR", help="copy them into DIR"), flag("--force", "--copy: overwrite files")]),
     "schema": ("print the JSON Schema of a command's --json output", "pzc schema compile", [schema_of]),
     "lsp": ("serve the .pzs language server to an editor over stdin/stdout (docs/editors.md)",
             "pzc lsp --stdio", [flag("--stdio", "talk LSP over stdin/stdout (the default and only transport)")]),
