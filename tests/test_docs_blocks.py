@@ -4,12 +4,14 @@ Per page, the ``python`` blocks run in order as one script in a fresh process (s
 ``if __name__ == "__main__":`` and Dask's worker processes behave as for a user who pastes
 them into a file), in a temporary directory holding the shipped examples as ``examples/``.
 Each ``sh`` block's `pzc ...` commands run in process (pzc.cli.main) in such a directory,
-in order, and must exit 0 (a block that runs `pzc examples --copy` starts in an empty
-directory). Skipped, each with its reason (``pytest -rs`` lists them):
+in order, and must exit 0 (or the code of an ``<!-- exit N: REASON -->`` line before the
+block: a documented failure; a block that runs `pzc examples --copy` starts in an empty
+directory). A python block after ``<!-- script: NAME.py -->`` is a whole script and runs
+alone as NAME.py (slow: a parallel sweep starts Dask). Skipped, each with its reason (``pytest -rs`` lists them):
 blocks of other languages and untagged fences (spec text, output samples, C, JSON, config),
 shell lines that are not `pzc` commands (installs, test runs, benchmarks), and blocks after
 an explicit ``<!-- norun: REASON -->`` line. Long pages are ``slow``: the default run
-executes README.md and the tutorial, ``-m slow`` every other page."""
+executes the tutorial and README's python, ``-m slow`` every other block."""
 from __future__ import annotations
 
 import contextlib
@@ -27,10 +29,14 @@ import pytest
 from conftest import ROOT
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-#: the pages the default (fast) run executes; -m slow runs the others
-FAST = {"README.md", "tutorial.md"}
+#: what the default (fast) run executes: the tutorial's blocks and README's python; -m slow the rest
+FAST = {"tutorial.md", "README.md:python"}
 FENCE = re.compile(r"^(?P<indent> *)```(?P<lang>[\w+-]*)[^\n]*\n(?P<code>.*?)^(?P=indent)```", re.M | re.S)
 NORUN = re.compile(r"<!--\s*norun:\s*(?P<reason>.*?)\s*-->\s*$")
+#: `<!-- exit 1: REASON -->`: the block's pzc commands exit 0 or this code (a documented failure)
+EXIT = re.compile(r"<!--\s*exit (?P<code>\d):\s*(?P<reason>.*?)\s*-->\s*$")
+#: `<!-- script: NAME.py -->`: a python block that is a whole script: it runs alone (slow: Dask)
+SCRIPT = re.compile(r"<!--\s*script:\s*(?P<name>[\w.-]+\.py)\s*-->\s*$")
 RUNS = ("python", "sh")
 
 
@@ -41,6 +47,8 @@ class Block:
     lang: str
     code: str
     skip: str  # why it does not run; "" when it runs
+    exits: tuple = (0,)  # the exit codes its pzc commands may end with
+    script: str = ""  # a whole script of its own, run alone under this file name
 
     @property
     def name(self) -> str:
@@ -56,7 +64,9 @@ def blocks(page: Path) -> list[Block]:
         skip = (f"marked: {marker.group('reason')}" if marker
                 else "" if lang in RUNS else f"a {lang or 'plain'} sample (spec text, output, C, JSON or config), not code to run")
         code = "\n".join(line[len(m.group("indent")):] for line in m.group("code").splitlines())
-        found.append(Block(page, text[:m.start()].count("\n") + 1, lang, code, skip))
+        exit_, script = EXIT.search(before), SCRIPT.search(before)
+        found.append(Block(page, text[:m.start()].count("\n") + 1, lang, code, skip,
+                           (0, int(exit_.group("code"))) if exit_ else (0,), script.group("name") if script else ""))
     return found
 
 
@@ -76,8 +86,8 @@ def commands(code: str) -> tuple[list[list[str]], list[str]]:
     return run, other
 
 
-def slow_unless_fast(page: Path):
-    return () if page.name in FAST else (pytest.mark.slow,)
+def slow_unless_fast(page: Path, lang: str):
+    return () if {page.name, f"{page.name}:{lang}"} & FAST else (pytest.mark.slow,)
 
 
 @contextlib.contextmanager
@@ -97,28 +107,42 @@ def examples_dir(tmp_path: Path, copy: bool = True):
 
 
 def python_script(page: Path) -> str:
-    return "\n\n".join(f"# {b.name}\n{b.code}" for b in blocks(page) if b.lang == "python" and not b.skip)
+    """The page's python blocks in order, as one script (blocks marked ``script:`` apart)."""
+    return "\n\n".join(f"# {b.name}\n{b.code}" for b in blocks(page)
+                       if b.lang == "python" and not b.skip and not b.script)
 
 
-PY_PAGES = [pytest.param(p, id=p.name, marks=slow_unless_fast(p)) for p in PAGES
-            if any(b.lang == "python" for b in blocks(p))]
+def run_script(name: str, script: str, tmp_path: Path) -> None:
+    """``script`` as the file ``name`` in a fresh Python process, in an examples directory:
+    exit 0 and no traceback (Dask's workers print theirs on stderr)."""
+    with examples_dir(tmp_path):
+        (tmp_path / name).write_text(script, encoding="utf-8")
+        env = {**os.environ, "MPLBACKEND": "agg"}
+        proc = subprocess.run([sys.executable, name], cwd=tmp_path, env=env, capture_output=True,
+                              text=True, timeout=1200)
+    assert proc.returncode == 0, f"{name}:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
+    assert "Traceback" not in proc.stderr and "RuntimeError" not in proc.stderr, proc.stderr[-5000:]
+
+
+PY_PAGES = [pytest.param(p, id=p.name, marks=slow_unless_fast(p, "python")) for p in PAGES if python_script(p)]
 
 
 @pytest.mark.parametrize("page", PY_PAGES)
 def test_python_blocks_run_as_a_script(page, tmp_path):
-    script = python_script(page)
-    if not script:
-        pytest.skip(f"{page.name}: every python block is marked norun")
-    with examples_dir(tmp_path):
-        (tmp_path / "page.py").write_text(script, encoding="utf-8")
-        env = {**os.environ, "MPLBACKEND": "agg"}
-        proc = subprocess.run([sys.executable, "page.py"], cwd=tmp_path, env=env, capture_output=True,
-                              text=True, timeout=1200)
-    assert proc.returncode == 0, f"{page.name}:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
-    assert "Traceback" not in proc.stderr and "RuntimeError" not in proc.stderr, proc.stderr[-5000:]
+    run_script("page.py", python_script(page), tmp_path)
 
 
-SH = [pytest.param(b, id=b.name, marks=slow_unless_fast(b.page)) for b in ALL if b.lang == "sh"]
+SCRIPTS = [pytest.param(b, id=f"{b.name}:{b.script}", marks=pytest.mark.slow) for b in ALL if b.script]
+
+
+@pytest.mark.parametrize("block", SCRIPTS)
+def test_whole_script_blocks_run_alone(block, tmp_path):
+    """The parallel sweeps: a script with the `if __name__ == "__main__":` guard, in its own
+    process as a user runs it (Dask's worker processes import it again)."""
+    run_script(block.script, block.code, tmp_path)
+
+
+SH = [pytest.param(b, id=b.name, marks=slow_unless_fast(b.page, "sh")) for b in ALL if b.lang == "sh"]
 
 
 @pytest.mark.parametrize("block", SH)
@@ -135,7 +159,7 @@ def test_shell_blocks_pzc_commands_exit_0(block, tmp_path):
             out, err = io.StringIO(), io.StringIO()
             with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
                 code = main(words[1:])
-            assert code == 0, f"{block.name}: `{shlex.join(words)}` exited {code}\n{err.getvalue()[-3000:]}"
+            assert code in block.exits, f"{block.name}: `{shlex.join(words)}` exited {code}\n{err.getvalue()[-3000:]}"
 
 
 OTHERS = [pytest.param(b, id=b.name) for b in ALL if b.skip and b.lang != "sh"]
