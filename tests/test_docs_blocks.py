@@ -178,3 +178,25 @@ def test_the_runner_sees_every_runnable_block():
         fences = len(re.findall(r"^ *```", text, re.M))
         assert fences == 2 * len(blocks(page)), page.name
     assert {b.lang for b in ALL} >= {"python", "sh"}
+
+
+UNGUARDED_SWEEP = '''from pzc.study import sweep
+
+print(sweep("examples/brief.pzs", ["task.step.final.theta.target=0.1rad,0.2rad"], workers=2))
+'''
+
+
+@pytest.mark.slow
+def test_a_script_without_the_guard_says_so(tmp_path):
+    """The api.md sweep pasted without `if __name__ == "__main__":`: one line per worker and
+    one RuntimeError naming the guard, not a dozen bootstrapping tracebacks."""
+    with examples_dir(tmp_path):
+        (tmp_path / "unguarded.py").write_text(UNGUARDED_SWEEP, encoding="utf-8")
+        proc = subprocess.run([sys.executable, "unguarded.py"], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=600, env={**os.environ, "MPLBACKEND": "agg"})
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert len(re.findall(r"^RuntimeError: Nanny failed to start", proc.stderr, re.M)) == 1
+    assert "bootstrapping phase" not in proc.stderr
+    assert proc.stderr.count("pzc: a parallel map (sweep, Monte Carlo) started at the top level") in (1, 2)  # a worker
+    assert proc.stderr.rstrip().endswith('call it under `if __name__ == "__main__":` (docs/api.md, '
+                                         '"Parameter studies")')

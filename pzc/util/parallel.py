@@ -41,7 +41,24 @@ def parallel_map(fn: Callable, items: Sequence, *, args: tuple = (), workers: in
     it is raised)."""
     if scheduler is None and (workers <= 1 or len(items) <= 1):
         return _inline_map(fn, items, args, on_result, on_error)
+    if scheduler is None and _importing_main_again():
+        raise SystemExit(f"pzc: {UNGUARDED}")  # one line from this worker, not a dozen tracebacks
     return _dask_map(fn, items, args, min(workers, len(items)) or 1, scheduler, on_result, on_error)
+
+
+#: why local worker processes cannot start from a script that maps at its top level
+UNGUARDED = ('a parallel map (sweep, Monte Carlo) started at the top level of a script: Dask\'s '
+             'worker processes import the script again, so call it under `if __name__ == "__main__":` '
+             '(docs/api.md, "Parameter studies")')
+
+
+def _importing_main_again() -> bool:
+    """True in a process that multiprocessing is starting (a local Dask worker) while it
+    imports the user's script again (multiprocessing's own test before it refuses to start
+    a process: the bootstrapping phase): the script has no ``__main__`` guard."""
+    import multiprocessing
+
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
 
 
 def _inline_map(fn, items, args, on_result, on_error) -> list:
@@ -72,8 +89,11 @@ def _client(workers: int, scheduler: Optional[str]):
         # Workers' log records stay off the terminal: a task's failure comes back through
         # its future (run_point records it, on_error a dead worker), and a shutdown after
         # Ctrl-C makes workers log lost heartbeats that are expected then.
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+        except RuntimeError as exc:  # "Nanny failed to start": say the likely cause
+            raise RuntimeError(f"{exc} If this runs from a script: {UNGUARDED}") from None
         return Client(cluster), cluster
     try:
         return Client(scheduler, timeout="10s"), None
