@@ -95,7 +95,8 @@ def seven_mode_task(steps: int = 20, Ts: float = 1e-4, target: float = 0.14,
 
 def random_mode_task(seed: int, steps: int = 5) -> SwitchedTask:
     """A small random instance: random mu, a random sparse mode graph over w1..w7,
-    a final box centred on a random legal sequence (so it is feasible)."""
+    a final box centred on a random legal sequence (feasible unless a drawn charge limit
+    rules that sequence out: callers compare with brute_force, which says so)."""
     rng = np.random.default_rng(seed)
     L = float(rng.uniform(50e-9, 2e-6))
     task = seven_mode_task(steps=steps, L=L, objective=str(rng.choice(["energy", "final"])),

@@ -93,7 +93,10 @@ def test_auto_matches_brute_force_and_highs_on_random_mode_tasks(seed):
     task = mode_tasks.random_mode_task(seed, steps=4)
     sol = assert_auto_agrees(compiled_of(task), ["highs"])
     value, _ = mode_tasks.brute_force(task)
-    assert sol.status == Status.OPTIMAL and certify.agrees(sol.objective, value, objective_scale(task))
+    if value is None:  # a charge limit can rule out the sequence the final box was centred on
+        assert sol.status == Status.INFEASIBLE
+    else:
+        assert sol.status == Status.OPTIMAL and certify.agrees(sol.objective, value, objective_scale(task))
     assert sol.info["backend"] == "enumerate"  # the circuit DP decided it within its budget
 
 
