@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import brute
@@ -89,6 +89,7 @@ def test_auto_matches_brute_force_and_highs_on_random_level_tasks(seed, steps, t
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000))
+@example(seed=5402)  # infeasible: its charge limit rules out the centred sequence
 def test_auto_matches_brute_force_and_highs_on_random_mode_tasks(seed):
     task = mode_tasks.random_mode_task(seed, steps=4)
     sol = assert_auto_agrees(compiled_of(task), ["highs"])
