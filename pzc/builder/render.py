@@ -38,8 +38,9 @@ def _is_quantity(value) -> bool:
 
 
 def _quantity_text(q) -> str:
-    """``MAGNITUDE UNIT`` with the unit in the language's spelling (``^``, ``Ohm``, ``u``)."""
-    unit = format(q.units, "~C").replace("**", "^").replace("Ω", "Ohm").replace("µ", "u")
+    """``MAGNITUDE UNIT`` with the unit in the language's spelling (``^``, ``Ohm``, ``u`` for
+    micro, which pint 0.25 writes as the micro sign µ and pint 0.26 as the Greek letter μ)."""
+    unit = format(q.units, "~C").replace("**", "^").replace("Ω", "Ohm").replace("µ", "u").replace("μ", "u")
     return f"{text(float(q.magnitude))} {unit}".strip()
 
 
