@@ -272,3 +272,22 @@ def test_gait_study_figures_have_plain_log_ticks_integer_counts_and_marked_misse
     assert all(c == int(c) for c in counts)
     assert [list(line.get_xdata()) for line in tight.lines if line.get_marker() == "x"] == [[20]]
     assert matplotlib.get_backend() == before
+
+
+def test_receding_plot_draws_each_loop_between_its_samples_from_the_continuous_model():
+    """The receding plot's lines are the continuous model from each sample's state with
+    that step's input held (eq 2.2): they pass through every sample and bend between them."""
+    import pzc
+    from pzc.analysis.receding import Disturbance, run_receding
+    from pzc.analysis.receding.report import motion_between_samples, plot
+
+    compiled = pzc.build(pzc.load(EXAMPLES / "receding.pzs"), "plus2")
+    r = run_receding(compiled, Disturbance(offset_V=2.0))
+    t, values = motion_between_samples(r, r.closed, per_step=12)
+    assert len(t) == 12 * r.steps + 1 and t[-1] == pytest.approx(r.steps * r.sample_s)
+    np.testing.assert_allclose(values[::12], r.closed.signals, rtol=1e-9, atol=1e-12)
+    chords = (values[:-1:12] + values[12::12]) / 2  # straight lines between the samples
+    assert np.max(np.abs(values[6::12] - chords)) > 1e-3 * np.max(np.abs(values))
+    fig = plot(r)
+    lines = [ln for ln in fig.axes[0].get_lines() if ln.get_label() == "closed loop"]
+    assert len(lines) == 1 and len(lines[0].get_xdata()) == 12 * r.steps + 1

@@ -27,7 +27,7 @@ solver :func:`step_solver` picks from the back end's declared capabilities:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
@@ -195,6 +195,9 @@ class RecedingResult:
     objective: str = ""
     #: what the solver libraries warned about the re-solves: [{source, message, steps}]
     warnings: tuple = ()
+    #: (Ac, Bc, S, {loop name: (N, actuators) plant inputs}) of the continuous model, from
+    #: which the plot draws the motion between the samples; None without one (not in JSON)
+    continuous: Optional[tuple] = field(default=None, repr=False, compare=False)
 
     @property
     def t(self) -> np.ndarray:
@@ -396,7 +399,23 @@ def run_receding(compiled, disturbance: Disturbance = Disturbance(), backend: Op
         nominal_final={names[i]: float(nominal[-1, i]) for i in range(len(names))},
         solves=tuple(solves), total_s=time.perf_counter() - t_start, notes=task_notes(compiled),
         resolved_on=solver.resolved_on, resolver=solver.resolver, warnings=tuple(by_step(warned)),
+        continuous=continuous_model(task, mech, {"open": c_open, "closed": c_closed}, disturbance),
         **circuit)
+
+
+def continuous_model(task: SwitchedTask, mech: Mechanics, runs: dict, disturbance: Disturbance):
+    """(Ac, Bc, S, {loop: plant inputs per step}) of the actuators as one continuous plant
+    (eq 2.1; each input c(k+1) at the actuator's node plus the offset, held over step k as
+    the sampled plant assumes, eq 2.2); None when an actuator has no continuous model."""
+    loads = task.actuators
+    if any(ld.plant.Ac is None for ld in loads):
+        return None
+    Ac = scipy.linalg.block_diag(*[np.asarray(ld.plant.Ac, float) for ld in loads])
+    Bc = np.zeros((Ac.shape[0], len(loads)))
+    for j, (ld, rows) in enumerate(zip(loads, mech.states)):
+        Bc[rows, j] = np.asarray(ld.plant.Bc, float).reshape(-1)
+    inputs = {name: c[1:, mech.nodes] + disturbance.offset_V for name, c in runs.items()}
+    return Ac, Bc, mech.S, inputs
 
 
 def task_notes(compiled) -> tuple[str, ...]:

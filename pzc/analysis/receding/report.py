@@ -108,10 +108,16 @@ def plot(r: RecedingResult, path: Optional[str] = None, *, ax=None):
     t = r.t * 1e3
     rows = n + 1 + bool(nodes)
     fig, axes = panels(ax, rows, (7, 2.2 * rows), "RecedingResult.plot")
+    fine = {lp.name: motion_between_samples(r, lp) for lp in (r.open, r.closed)}
     for i, (name, unit) in enumerate(zip(r.signal_names, r.signal_units)):
         ax_i = axes[i]
-        ax_i.plot(t, r.open.signals[:, i], "r.-", label="open loop")
-        ax_i.plot(t, r.closed.signals[:, i], "b.-", label="closed loop")
+        for lp, style in ((r.open, "r"), (r.closed, "b")):
+            if fine[lp.name] is None:  # no continuous model: the samples joined
+                ax_i.plot(t, lp.signals[:, i], style + ".-", label=f"{lp.name} loop")
+            else:
+                tf, values = fine[lp.name]
+                ax_i.plot(tf * 1e3, values[:, i], style + "-", lw=1.2, label=f"{lp.name} loop")
+                ax_i.plot(t, lp.signals[:, i], style + ".", ms=4)
         if name in r.boxes:
             lo, hi = r.boxes[name]
             ax_i.axhspan(lo, hi, xmin=0.95, color="green", alpha=0.3, label="final box")
@@ -131,6 +137,30 @@ def plot(r: RecedingResult, path: Optional[str] = None, *, ax=None):
     if ax is None:
         fig.suptitle(f"{r.task}: open vs closed loop, offset {off:+g} V")
     return finish_figure(fig, path, own=ax is None, dpi=110)
+
+
+def motion_between_samples(r: RecedingResult, lp, per_step: int = 12):
+    """(t in s, signals) of loop ``lp`` between its samples: from each sample's state the
+    continuous model with that step's input held (eq 2.2), so a disturbance's jump at a
+    sample stays visible; None without a continuous model."""
+    from scipy.linalg import expm
+
+    if r.continuous is None:
+        return None
+    Ac, Bc, S, inputs = r.continuous
+    n, h = Ac.shape[0], r.sample_s / per_step
+    aug = np.zeros((n + Bc.shape[1], n + Bc.shape[1]))
+    aug[:n, :n], aug[:n, n:] = Ac, Bc
+    step = expm(aug * h)  # [[Phi, Gamma], [0, I]] of one sub-interval
+    xs = []
+    for k, v in enumerate(inputs[lp.name]):
+        x = np.asarray(lp.states[k], float)
+        for _ in range(per_step):
+            xs.append(x)
+            x = step[:n, :n] @ x + step[:n, n:] @ v
+    xs.append(x)
+    t = np.arange(len(xs)) * h
+    return t, np.asarray(xs) @ np.asarray(S).T
 
 
 def _plot_nodes(ax, r, t) -> None:
