@@ -15,11 +15,30 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
     last bit, without importing scipy.signal (a large share of pzc's start-up)."""
     import scipy.linalg
 
-    n = Ac.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = Ac, Bc
+    n, Bc = Ac.shape[0], np.asarray(Bc)
+    m = 1 if Bc.ndim == 1 else Bc.shape[1]  # one input (a vector Bc) or m columns
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = Ac, Bc.reshape(n, m)
     E = scipy.linalg.expm(Ts * M)
-    return E[:n, :n], E[:n, n]
+    return E[:n, :n], (E[:n, n] if Bc.ndim == 1 else E[:n, n:])
+
+
+def held_input_path(Ac, Bc, inputs, Ts: float, per_step: int, x0=None, starts=None) -> np.ndarray:
+    """The states at ``per_step`` points per sample and at the end ((N per_step + 1, n)):
+    the continuous model with each step's input held (eq 2.2, through :func:`zoh` of one
+    sub-interval), from ``x0``, or restarted at each sample from ``starts[k]`` (a
+    recorded state, so that a jump at a sample, e.g. process noise, stays visible)."""
+    Ad, Bd = zoh(np.asarray(Ac, float), np.asarray(Bc, float), Ts / per_step)
+    x = np.asarray(x0 if starts is None else starts[0], dtype=float)
+    path = []
+    for k, u in enumerate(inputs):
+        if starts is not None:
+            x = np.asarray(starts[k], dtype=float)
+        for _ in range(per_step):
+            path.append(x)
+            x = Ad @ x + Bd @ np.atleast_1d(u) if Bd.ndim == 2 else Ad @ x + Bd * u
+    path.append(x)
+    return np.asarray(path)
 
 
 def matrix_log(M: np.ndarray) -> np.ndarray:

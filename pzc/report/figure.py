@@ -56,24 +56,14 @@ def between_samples(result: Result, per_step: int = POINTS_PER_STEP) -> Optional
     (Ac, Bc) integrated exactly over sub-intervals of Ts with each step's input held
     (the zero-order hold the sampled plant assumes, thesis eq 2.2). None without a
     continuous model (an actuator given by discrete matrices) or a sequence."""
-    from scipy.linalg import expm
+    from pzc.physics.sampling import held_input_path
 
     loads = getattr(result, "continuous", None)
     if not loads or not result.sequence:
         return None
     h = result.sample_s / per_step
-    values = []
-    for Ac, Bc, S, x0, inputs in loads:
-        n = len(x0)
-        aug = np.zeros((n + 1, n + 1))
-        aug[:n, :n], aug[:n, n] = Ac, Bc
-        step = expm(aug * h)  # [[Phi, Gamma], [0, 1]] of one sub-interval
-        x, xs = np.array(x0, dtype=float), [np.array(x0, dtype=float)]
-        for u in inputs:
-            for _ in range(per_step):
-                x = step[:n, :n] @ x + step[:n, n] * u
-                xs.append(x)
-        values.append(np.asarray(xs) @ np.asarray(S).T)
+    values = [held_input_path(Ac, Bc, inputs, result.sample_s, per_step, x0=x0) @ np.asarray(S).T
+              for Ac, Bc, S, x0, inputs in loads]
     t = np.arange(result.steps * per_step + 1) * h
     signals = np.hstack(values)
     return t, {name: signals[:, i] for i, name in enumerate(result.signal_names)}

@@ -143,24 +143,13 @@ def motion_between_samples(r: RecedingResult, lp, per_step: int = 12):
     """(t in s, signals) of loop ``lp`` between its samples: from each sample's state the
     continuous model with that step's input held (eq 2.2), so a disturbance's jump at a
     sample stays visible; None without a continuous model."""
-    from scipy.linalg import expm
+    from pzc.physics.sampling import held_input_path
 
     if r.continuous is None:
         return None
     Ac, Bc, S, inputs = r.continuous
-    n, h = Ac.shape[0], r.sample_s / per_step
-    aug = np.zeros((n + Bc.shape[1], n + Bc.shape[1]))
-    aug[:n, :n], aug[:n, n:] = Ac, Bc
-    step = expm(aug * h)  # [[Phi, Gamma], [0, I]] of one sub-interval
-    xs = []
-    for k, v in enumerate(inputs[lp.name]):
-        x = np.asarray(lp.states[k], float)
-        for _ in range(per_step):
-            xs.append(x)
-            x = step[:n, :n] @ x + step[:n, n:] @ v
-    xs.append(x)
-    t = np.arange(len(xs)) * h
-    return t, np.asarray(xs) @ np.asarray(S).T
+    states = held_input_path(Ac, Bc, inputs[lp.name], r.sample_s, per_step, starts=lp.states)
+    return np.arange(len(states)) * (r.sample_s / per_step), states @ np.asarray(S).T
 
 
 def _plot_nodes(ax, r, t) -> None:
