@@ -76,6 +76,14 @@ def test_check_graph_emit_and_plot(tmp_path, capsys):
     assert ir.read_text().startswith("# pzc model of task 'step'") and "\nmodel step:" in ir.read_text()
 
 
+def test_graph_labels_an_edge_energy_in_its_own_prefix(tmp_path, capsys):
+    """400 nJ at 1 nF; the same edge at 2.5 uF draws 1 mJ and is labelled so, not in nJ."""
+    spec = tmp_path / "big.pzs"
+    spec.write_text((ROOT / "examples" / "table21.pzs").read_text().replace("capacitance 1 nF", "capacitance 2.5 uF"))
+    assert main(["graph", str(spec)]) == 0
+    assert '"off" -> "on" [label="charge\\n1 mJ"' in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("option", [["--transitions", "edgeflow"], ["--dynamics", "sparse"],
                                     ["--backend", "cvxpy"]])
 def test_formulation_options_give_the_same_optimum(option, capsys):

@@ -11,7 +11,8 @@ import numpy as np
 
 from pzc.outputs import finish_figure, panels
 from pzc.report.result import INPUT_PANEL, Result
-from pzc.report.text import display_unit, format_si
+from pzc.report.text import display_unit
+from pzc.util.engineering import format_si
 
 
 def plot(result: Result, path: Optional[str] = None, *, ax=None,

@@ -138,7 +138,7 @@ class Result:
 
     def objective_text(self, micro: str = "u") -> str:
         """The objective with its unit, SI-prefixed where it is joules or volts."""
-        from pzc.report.text import format_si
+        from pzc.util.engineering import format_si
 
         if self.objective is None:
             return "-"
@@ -149,7 +149,7 @@ class Result:
         return f"{self.objective:.6g} {self.objective_unit}"
 
     def __repr__(self) -> str:
-        from pzc.report.text import format_si
+        from pzc.util.engineering import format_si
 
         answer = "" if not self.sequence else (
             f", {self.objective_name} = {self.objective_text()}, {self.charges} charging(s), "
@@ -160,7 +160,7 @@ class Result:
     def _repr_html_(self) -> str:
         """The notebook's table: status, objective, chargings, final states against their
         boxes, timings."""
-        from pzc.report.text import format_si
+        from pzc.util.engineering import format_si
         from pzc.util.views import html_table, mark
 
         mu = "\u00b5"

@@ -23,6 +23,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from pzc.semantic import model
+from pzc.util.engineering import format_si
 from pzc.physics.recovery import RecoveryLoop
 
 if TYPE_CHECKING:  # networkx is imported only to build the drawable graph
@@ -139,7 +140,7 @@ def to_dot(g: nx.DiGraph) -> str:
     for a, b, d in g.edges(data=True):
         label = d["kind"]
         if d["energy_J"] > 0:
-            label += f'\\n{d["energy_J"] * 1e9:.4g} nJ'
+            label += "\\n" + format_si(d["energy_J"], "J")
         colour = EDGE_COLOURS.get(d["kind"], "blue")
         lines.append(f'  "{a}" -> "{b}" [label="{label}", color="{colour}", fontcolor="{colour}"];')
     lines += dot_legend() + ["}"]
