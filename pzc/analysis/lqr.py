@@ -273,6 +273,7 @@ class LqrResult:
     x_ref: np.ndarray
     u_ref: float
     clipped: bool = False
+    warnings: tuple = ()  # what a library warned while designing it (pzc.solvers.quiet)
 
 
 @dataclass
@@ -289,15 +290,19 @@ class LqrStudy:
     onoff_final_error: Optional[dict] = None
     onoff_automaton_J: Optional[float] = None  # objective along the automaton, if a walk
     signal_names: tuple = field(default_factory=tuple)
+    onoff_warnings: tuple = ()  # what a solver library warned about the on-off solve
 
     def table(self) -> list[dict]:
-        """One plain dict per r (JSON-ready), then the on-off row if one was given."""
+        """One plain dict per r (JSON-ready), then the on-off row if one was given. Each
+        row's ``warnings`` are the structured warnings (``{"source", "message"}``) of the
+        computation that made it: the Riccati design for an r, the solve for the on-off row."""
         out = []
         for res in self.rows:
             row = {"controller": "lqr", "r": float(res.r), "r_rel": float(res.r / self.r0),
                    "peak_u_V": float(res.peak_u), "spectral_radius": float(res.spectral_radius)}
             row.update({f"final_error_{k}": float(v) for k, v in res.final_error.items()})
             row.update({k: float(v) for k, v in res.energies.items()})
+            row["warnings"] = [dict(w) for w in res.warnings]
             out.append(row)
         if self.onoff_energies is not None:
             row = {"controller": "on-off", "r": None, "r_rel": None,
@@ -306,19 +311,37 @@ class LqrStudy:
             row.update({f"final_error_{k}": float(v) for k, v in self.onoff_final_error.items()})
             row.update({k: float(v) for k, v in self.onoff_energies.items()})
             row["automaton_J"] = self.onoff_automaton_J
+            row["warnings"] = [dict(w) for w in self.onoff_warnings]
             out.append(row)
         return out
 
     def text(self) -> str:
-        """The table of :meth:`table` as aligned columns (``pzc lqr``)."""
+        """The table of :meth:`table` as aligned columns (``pzc lqr``), then one line per
+        warning (:meth:`warning_lines`)."""
         rows = self.table()
-        keys = [k for k in rows[0] if k != "controller"]
+        keys = [k for k in rows[0] if k not in ("controller", "warnings")]
         lines = ["controller  " + "  ".join(f"{k:>14}" for k in keys)]
         for row in rows:
             cells = [f"{v:>14.4g}" if isinstance(v, (int, float)) else f"{str(v):>14}"
                      for v in (row.get(k) for k in keys)]
             lines.append(f"{row.get('controller', ''):<10}  " + "  ".join(cells))
-        return "\n".join(lines)
+        return "\n".join(lines + self.warning_lines())
+
+    def warning_lines(self) -> list[str]:
+        """``  warning (source) in WHERE: message``, each (source, message) once, WHERE
+        naming the rows that raised it (the LQR designs by r, the on-off solve)."""
+        from pzc.solvers.quiet import by_step
+
+        merged = by_step([(res.r, res.warnings) for res in self.rows] + [(None, self.onoff_warnings)])
+        return [f"  warning ({w['source']}) in {_where(w['steps'])}: {w['message']}" for w in merged]
+
+
+def _where(rows: Sequence[Optional[float]]) -> str:
+    """The rows of a warning as text: the weights r of the LQR designs (None: the on-off solve)."""
+    weights = ", ".join(f"{r:.4g}" for r in rows if r is not None)
+    parts = ([f"the LQR design at r = {weights}"] if weights else []) + \
+        (["the on-off solve"] if None in rows else [])
+    return " and ".join(parts)
 
 
 def lqr_from_file(path, task: Optional[str] = None, r_text: Optional[str] = None) -> LqrStudy:
@@ -333,9 +356,9 @@ def lqr_from_file(path, task: Optional[str] = None, r_text: Optional[str] = None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     compiled = levels_only(api.build(api.load(path), task))
-    _, levels = api.solve(compiled, "highs")
+    sol, levels = api.solve(compiled, "highs")
     return lqr_sweep(compiled.switched, r_values or default_r_values(compiled.switched),
-                     onoff_levels=levels)
+                     onoff_levels=levels, onoff_warnings=sol.info.get("warnings", ()))
 
 
 def levels_only(compiled):
@@ -449,16 +472,31 @@ def automaton_energy(task: SwitchedTask, levels) -> Optional[float]:
     return float(task.sequence_cost(levels)["energy_J"]) if task.legal(levels) else None
 
 
+def quiet_response(task: SwitchedTask, r: float, **options) -> LqrResult:
+    """:func:`lqr_response` with what scipy or numpy warn meanwhile (an ill-conditioned
+    Riccati solve, an overflow) off the terminal and in the result's ``warnings``
+    (:func:`pzc.solvers.quiet.solver_output_captured`; ``-v`` shows them instead)."""
+    from pzc.solvers.quiet import solver_output_captured
+
+    with solver_output_captured() as warned:
+        res = lqr_response(task, r, **options)
+    res.warnings = tuple(warned)
+    return res
+
+
 def lqr_sweep(task: SwitchedTask, r_values: Optional[Sequence[float]] = None,
               onoff_levels: Optional[np.ndarray] = None, *, clip: bool = False,
-              steps: Optional[int] = None) -> LqrStudy:
+              steps: Optional[int] = None, onoff_warnings: Sequence[dict] = ()) -> LqrStudy:
     """LQR responses for each r (default :func:`default_r_values`) and, when an on-off
-    level-index sequence is given, its voltages priced by the same energy measures."""
+    level-index sequence is given, its voltages priced by the same energy measures;
+    ``onoff_warnings`` are the structured warnings of the solve that found it
+    (``Solution.info["warnings"]``), reported on the on-off row."""
     task, act = _level(task)
     r_values = default_r_values(task) if r_values is None else np.asarray(r_values, dtype=float)
-    rows = [lqr_response(task, float(r), steps=steps, clip=clip) for r in r_values]
+    rows = [quiet_response(task, float(r), steps=steps, clip=clip) for r in r_values]
     study = LqrStudy(task=task.name, rows=rows, r0=natural_r(task),
-                     signal_names=tuple(act.plant.signal_names))
+                     signal_names=tuple(act.plant.signal_names),
+                     onoff_warnings=tuple(dict(w) for w in onoff_warnings))
     if onoff_levels is not None:
         lv = np.asarray(onoff_levels, dtype=int).ravel()
         if lv.size and (lv.min() < 0 or lv.max() >= len(task.modes)):

@@ -233,7 +233,8 @@ class LawLoop:
         return {"law_dir": self.law_dir, "law_loop": self.law.to_dict(),
                 "exact_closed": {"sequence": [names[int(m)] for m in self.exact.closed.levels],
                                  "final": self.exact.closed.final, "ok": self.exact.closed.ok,
-                                 "energy_J": self.exact.closed.energy_J},
+                                 "energy_J": self.exact.closed.energy_J,
+                                 "warnings": [dict(w) for w in self.exact.warnings]},
                 "same_sequence": self.same_sequence, "ties": self.ties,
                 "disagreements": self.disagreements, "no_feasible": self.no_feasible,
                 "outside_box": self.outside_box,
@@ -258,8 +259,10 @@ def run_with_law(compiled, disturbance, law, backend: Optional[str] = None,
 
 
 def render_text(loop: LawLoop) -> str:
-    """The law loop's report (as `pzc simulate`) and its comparison with the exact loop."""
+    """The law loop's report (as `pzc simulate`) and its comparison with the exact loop,
+    the exact loop's solver warnings under its line (as `pzc simulate` prints them)."""
     from pzc.analysis.receding import report as rr
+    from pzc.report import warning_lines
 
     names = loop.law.levels
     text = rr.render_text(loop.law).replace("(backend C law (host build))",
@@ -270,6 +273,7 @@ def render_text(loop: LawLoop) -> str:
     exact_seq = " ".join(names[int(m)] for m in loop.exact.closed.levels)
     out.append(f"  Python exact closed loop: {exact_seq}"
                + ("  (the same sequence)" if loop.same_sequence else ""))
+    out += ["  " + line for line in warning_lines(loop.exact.warnings)]
     n = len(loop.steps)
     agree = sum(s.agrees for s in loop.steps)
     out.append(f"  the law decided as the exact re-solver at {agree} of {n} steps of its loop")
