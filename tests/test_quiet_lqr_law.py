@@ -2,7 +2,9 @@
 (its on-off solve and its Riccati designs) and `pzc simulate --law DIR` (the Python exact
 loop it compares against). Nothing reaches the terminal; what a library warned is in
 the JSON (validated against the shipped schema) and one text line per warning, with
-where it happened. The solver noise is the `noisy_highs` fixture of tests/test_quiet.py."""
+where it happened. The solver noise is the `noisy_highs` fixture of tests/test_quiet.py.
+The last test validates a generated law's real `--law` document (`$defs/law` of the
+simulate schema)."""
 from __future__ import annotations
 
 import json
@@ -134,8 +136,11 @@ def test_simulate_law_reports_the_exact_loops_warnings(replay_law, noisy_highs, 
     doc = json.loads(out)
     steps = list(range(doc["law_loop"]["steps"]))
     assert doc["exact_closed"]["warnings"] == [{**ABORTED, "steps": steps}, {**ACCURACY, "steps": steps}]
-    valid(doc["law_loop"], "simulate")
-    valid({**doc["law_loop"], "warnings": doc["exact_closed"]["warnings"]}, "simulate")  # the same shape
+    valid(doc, "simulate")  # $defs/law, its law_loop against $defs/loop
+    without = {**doc, "exact_closed": {k: v for k, v in doc["exact_closed"].items() if k != "warnings"}}
+    for broken in (without, doc["law_loop"] | {"warnings": None}, {k: v for k, v in doc.items() if k != "steps"}):
+        with pytest.raises(jsonschema.ValidationError):
+            valid(broken, "simulate")
     code, out, err = run_main(capfd, *args)
     assert code == 0 and err == ""
     lines = out.splitlines()
@@ -144,3 +149,20 @@ def test_simulate_law_reports_the_exact_loops_warnings(replay_law, noisy_highs, 
     assert lines[exact + 1:exact + 3] == [f"    warning (pyomo) at step(s) {at}: {ABORTED['message']}",
                                           f"    warning (cvxpy) at step(s) {at}: {INACCURATE}"]
     assert not any(text in out for text in NOISE[:3])
+
+
+def test_a_generated_laws_loop_json_validates(tmp_path):
+    """The real `pzc simulate --law` document (the small family of
+    tests/test_codegen_onboard.py, built with the host gcc) against `pzc schema simulate`,
+    nominal and at an offset where both loops fall back (exit 1)."""
+    from conftest import run_cli
+    from pzc.codegen import generate
+    from test_codegen_onboard import SPEC
+
+    (tmp_path / "small.pzs").write_text(SPEC)
+    generate(tmp_path / "small.pzs", "small", tmp_path / "law", fmt="double", points=200)
+    for offset, want in (("0V", 0), ("0.5V", 1)):
+        code, out, err = run_cli("simulate", tmp_path / "small.pzs", "--task", "small", "--json",
+                                 f"--offset={offset}", "--law", tmp_path / "law")
+        doc = valid(json.loads(out), "simulate")
+        assert code == want and doc["exact_closed"]["warnings"] == [], err
