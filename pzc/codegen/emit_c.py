@@ -5,8 +5,9 @@ decision at step k reads the previous level from the actuator voltage (the neare
 level), forms z = M_k x over the plant states, and scans the candidates of table (k, p)
 in cost order for the first whose window holds z: R multiply-adds per row and at most
 2R compares per candidate. Formats: ``double`` and ``float32`` compute in that type;
-``q15`` takes x as int16 (x_phys = x * scale / 32768), multiplies by int16 coefficients
-(one scale per row) into an int64 sum and compares against integer windows.
+``q15`` takes x as int16 (x_phys = x * scale / 32768) and computes each row exactly in
+integers, in the row's own Q format (int32 coefficients as int16 halves, so every product
+is 16 x 16 bits), against int32 windows: :mod:`pzc.codegen.q15` proves the bound.
 
 No feasible sequence: the function returns PZC_NO_FEASIBLE and, if ``plan`` is given,
 writes the fallback plan: the candidate of the table with the least largest violation
@@ -59,11 +60,35 @@ def q15_state_scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(s > 0, s, 1.0)
 
 
-def q15_row_scale(Mk: np.ndarray, scales: np.ndarray) -> np.ndarray:
-    """Per final row r: the scale zs_r of its int16 coefficients, Mq = M·scale/zs·32768."""
-    a = np.abs(Mk * scales[None, :])
-    zs = a.max(axis=1) * (32768.0 / 32767.0) if a.size else np.ones(Mk.shape[0])
-    return np.where(zs > 0, zs, 1.0)
+def _q15_tables(law: Law, ks, keys, scales, P: int, tol, add) -> None:
+    """The integer tables of a q15 law (:mod:`pzc.codegen.q15`, which proves them): per
+    step and final row its coefficients in the row's own Q format as int16 high and
+    uint16 low halves, the windows (L, U) on z_C as int32, the fallback's weight per row
+    (its unit over the tolerance, int32 up to 32767) and the levels' int16 voltages."""
+    from pzc.codegen import q15 as fixed
+
+    formats = {k: fixed.step_formats(law.M[k][:, :P], scales[:P]) for k in ks}
+    high = [h for k in ks for f in formats[k] for h in f.high]
+    low = [v for k in ks for f in formats[k] for v in f.low]
+    lo_q, hi_q, weights = [], [], []
+    for key in keys:
+        t = law.tables.get(key)
+        if t is None:
+            continue
+        for i in range(len(t)):
+            for r, f in enumerate(formats[key[0]]):
+                L, U = fixed.window(t.lower[i, r], t.upper[i, r], f, P)
+                lo_q.append(L)
+                hi_q.append(U)
+    for k in ks:
+        w = np.array([f.unit for f in formats[k]]) / tol
+        weights += [int(max(1, round(v))) for v in (w / w.max() * 32767)]
+    add("int16_t", "pzc_map_high", high, str, 2)
+    add("uint16_t", "pzc_map_low", low, str, 2)
+    add("int32_t", "pzc_lower", lo_q, str, 4)
+    add("int32_t", "pzc_upper", hi_q, str, 4)
+    add("int32_t", "pzc_weight", weights, str, 4)
+    add("int32_t", "pzc_level", [int(round(v / scales[P] * 32768)) for v in law.voltages], str, 4)
 
 
 def _real(v: float, fmt: str) -> str:
@@ -127,29 +152,7 @@ def emit(law: Law, fmt: str, spec_name: str) -> CFiles:
 
     step_of = {k: i for i, k in enumerate(ks)}
     if q15:
-        maps, lo_q, hi_q, weights = [], [], [], []
-        row_scales = {}
-        for k in ks:
-            zs = q15_row_scale(law.M[k][:, :P], scales[:P])
-            row_scales[k] = zs
-            maps += [int(round(v)) for v in (law.M[k][:, :P] * scales[None, :P] / zs[:, None] * 32768).ravel()]
-        for key in keys:
-            t = law.tables.get(key)
-            if t is None:
-                continue
-            zs = row_scales[key[0]]
-            f = 2.0 ** 30 / zs
-            lo_q += [int(np.clip(math.ceil(v), -2**31 + 1, 2**31 - 1)) for v in (t.lower * f).ravel()]
-            hi_q += [int(np.clip(math.floor(v), -2**31 + 1, 2**31 - 1)) for v in (t.upper * f).ravel()]
-        for k in ks:
-            w = row_scales[k] / tol
-            weights += [int(max(1, round(v))) for v in (w / w.max() * 32767)]
-        add("int16_t", "pzc_map", maps, str, 2)
-        add("int32_t", "pzc_lower", lo_q, str, 4)
-        add("int32_t", "pzc_upper", hi_q, str, 4)
-        add("int32_t", "pzc_weight", weights, str, 4)
-        volts = [int(round(v / scales[P] * 32768)) for v in law.voltages]
-        add("int32_t", "pzc_level", volts, str, 4)
+        _q15_tables(law, ks, keys, scales, P, tol, add)
     else:
         maps = [v for k in ks for v in law.M[k][:, :P].ravel()]
         add(real, "pzc_map", maps, lambda v: _real(v, fmt), np.dtype(np.float32 if fmt == "float32" else float).itemsize)
@@ -222,10 +225,30 @@ def _source(law, fmt, real, scales, parts, step_of, ks, q15) -> str:
         scale_comment = ""
     open_loop = law.kind == "open-loop"
     step_index = "0" if open_loop else "k"
-    acc_t = "int64_t" if q15 else "pzc_real"
-    dot = ("(int64_t)pzc_map[m + i] * x[i]" if q15 else "pzc_map[m + i] * x[i]")
-    viol_t = "int64_t" if q15 else "pzc_real"
+    z_t = "int32_t" if q15 else "pzc_real"
+    if q15:  # exact integers in the row's Q format (pzc.codegen.q15)
+        from pzc.codegen.q15 import C_ROW as row
+        parts = ["#define PZC_LOW_BIAS ((int64_t)PZC_PLANT * 2147483648LL)\n", *parts]
+    else:
+        row = """        pzc_real acc = 0;
+        for (i = 0; i < PZC_PLANT; ++i) acc += pzc_map[m + i] * x[i];
+        z[r] = acc;"""
+    viol_t = "uint64_t" if q15 else "pzc_real"
     weight = "pzc_weight[s * PZC_ROWS + r]" if q15 else "pzc_inv_tol[r]"
+    if q15:  # a violation is below 2^32 (z_C and the ends within +-2^31): a uint32
+        # difference, weighted by a 32 x 32 -> 64-bit product
+        violation = f"""            uint32_t v = 0;
+            uint64_t weighted;
+            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = (uint32_t)pzc_lower[c * PZC_ROWS + r] - (uint32_t)z[r];
+            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = (uint32_t)z[r] - (uint32_t)pzc_upper[c * PZC_ROWS + r];
+            weighted = (uint64_t)v * (uint32_t){weight};
+            if (weighted > worst) worst = weighted;"""
+    else:
+        violation = f"""            {viol_t} v = 0;
+            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = ({viol_t})pzc_lower[c * PZC_ROWS + r] - z[r];
+            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = z[r] - ({viol_t})pzc_upper[c * PZC_ROWS + r];
+            v = v * {weight};
+            if (v > worst) worst = v;"""
     dist_t = "int32_t" if q15 else "pzc_real"
     body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */
 #include "pzc_law.h"
@@ -251,14 +274,12 @@ static int pzc_prev_level(const pzc_real x[PZC_NX])
    *fallback is the candidate with the least largest weighted violation (-1: none) */
 static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
 {{
-    {acc_t} z[PZC_ROWS];
+    {z_t} z[PZC_ROWS];
     {viol_t} least = 0;
     int r, i, c, t = s * PZC_ACTIONS + p;
     for (r = 0; r < PZC_ROWS; ++r) {{
         int m = (s * PZC_ROWS + r) * PZC_PLANT;
-        {acc_t} acc = 0;
-        for (i = 0; i < PZC_PLANT; ++i) acc += {dot};
-        z[r] = acc;
+{row}
     }}
     *fallback = -1;
     for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* the first whose window holds z */
@@ -269,11 +290,7 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
     for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* none: the least largest violation */
         {viol_t} worst = 0;
         for (r = 0; r < PZC_ROWS; ++r) {{
-            {viol_t} v = 0;
-            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = ({viol_t})pzc_lower[c * PZC_ROWS + r] - z[r];
-            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = z[r] - ({viol_t})pzc_upper[c * PZC_ROWS + r];
-            v = v * {weight};
-            if (v > worst) worst = v;
+{violation}
         }}
         if (*fallback < 0 || worst < least) {{ least = worst; *fallback = c; }}
     }}

@@ -18,6 +18,11 @@ node voltages too, the reference is every candidate of the exact Case-2 generati
 (:mod:`pzc.codegen.law_affine`), and the cross-check solves with the exact circuit
 dynamic program (pzc.solvers.dp_circuit, through the same ``enumerate`` back end).
 
+A q15 law is checked at the int16 states it can be given (each point moved to the
+nearest grid state inside its tube box, :func:`pzc.codegen.q15.on_grid`): its exactness
+is at the state it reads; the rounding of a physical state to int16 is the caller's
+measurement, whose effect on the final rows the certificate bounds (``q15``).
+
 Counted: ``exact_share`` (points where the law's plan costs what the optimum costs,
 ties allowed; points without a feasible sequence count when the law says so),
 ``worst_energy_gap`` (relative, over the points where both exist and the optimum is
@@ -195,6 +200,12 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     box = law.box
     claw = CLaw(lib, law, fmt)
     pts = sample_points(box, law, points, rng)
+    corner = np.arange(len(pts)) < corners_at(box, law)
+    if fmt == "q15":  # the int16 states the law can be given (pzc.codegen.q15)
+        from pzc.codegen.q15 import on_grid
+
+        pts, kept = on_grid(law, pts, claw.scale)
+        corner = corner[kept]
     ks = sorted({k for k, _ in pts})
     ref, maps = reference_tables(task, law.tube, ks)
     tally = Tally(task)
@@ -208,7 +219,7 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
-    return tally.result(pts, np.arange(len(pts)) < corners_at(box, law), checked, agreed)
+    return tally.result(pts, corner, checked, agreed)
 
 
 def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

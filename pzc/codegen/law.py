@@ -581,19 +581,18 @@ def reduce_sampled(table: Table, Mk, box: StateBox, rng, samples=REDUCTION_SAMPL
 def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np.ndarray]) -> np.ndarray:
     """(R,) a bound on |z_C - M_k x| for the C evaluation in format ``fmt`` over the box:
     float32 adds nx + 2 roundings of magnitude up to sum |M x| (and the stored window);
-    Q15 rounds x to scale/2^15 and the coefficients to the Q15 grid of the emitter."""
+    q15 is exact integers at the int16 state it is given, each row in its own Q format,
+    whose proved margin is :func:`pzc.codegen.q15.rounding` (``scales``: the entries'
+    magnitudes; a larger scale only enlarges it)."""
     mag = np.abs(Mk) @ np.maximum(np.abs(box.lo), np.abs(box.hi))
     if fmt == "double":
         return 4 * (box.size + 2) * 2.0 ** -53 * (mag + 1e-300)
     if fmt == "float32":
         return 2 * (box.size + 3) * EPS32 * mag
-    # q15: x quantised to scale/32768 (half an LSB), coefficients as the emitter rounds them
-    from pzc.codegen.emit_c import q15_row_scale
+    from pzc.codegen import q15
+    from pzc.codegen.emit_c import q15_state_scale
 
-    lsb_x = np.abs(Mk) @ (scales / 32768.0) * 0.5
-    zs = q15_row_scale(Mk, scales)
-    lsb_c = zs / 32768.0 * 0.5 * box.size  # each coefficient half an LSB of its row scale
-    return 2 * (lsb_x + lsb_c) + 4 * EPS32 * mag
+    return q15.rounding(Mk, q15_state_scale(-scales, scales), box.plant)
 
 
 def candidate_tails(task: SwitchedTask, boxes: dict, progress=None):

@@ -1,0 +1,166 @@
+"""The q15 law's integer arithmetic (pzc.codegen.q15) against exact rationals, the
+compiled C against that arithmetic, and the q15 laws' exactness (issue 14: the final box
+met on every feasible point)."""
+from __future__ import annotations
+
+import ctypes
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pzc import pipeline
+from pzc.codegen import emit_c, exactness, generate
+from pzc.codegen import q15 as fixed
+from pzc.codegen.family import state_box
+from pzc.codegen.law import build_law
+from tests.conftest import EXAMPLES
+from tests.test_codegen import SPEC
+
+coefficient = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False).filter(lambda v: v == 0 or abs(v) > 1e-9)
+scale = st.floats(min_value=1e-6, max_value=1e3)
+int16 = st.integers(min_value=-32768, max_value=32767)
+
+
+@st.composite
+def rows(draw):
+    """(M row, scales, x, window offsets in units of the row's step u)."""
+    plant = draw(st.integers(min_value=1, max_value=3))
+    m = draw(st.lists(coefficient, min_size=plant, max_size=plant))
+    s = draw(st.lists(scale, min_size=plant, max_size=plant))
+    x = draw(st.lists(int16, min_size=plant, max_size=plant))
+    below = draw(st.floats(min_value=-8, max_value=8))
+    above = draw(st.floats(min_value=-8, max_value=8))
+    return m, s, x, below, above
+
+
+def exact_z(m, s, x) -> Fraction:
+    return sum(Fraction(float(a)) * Fraction(float(b)) * int(v) for a, b, v in zip(m, s, x)) / fixed.ONE
+
+
+@settings(max_examples=400, deadline=None)
+@given(rows())
+def test_the_integer_window_is_inside_the_window_and_misses_only_its_edge(row):
+    """L <= z_C <= U implies lo <= z <= hi exactly (z = M x_phys at the int16 state, in
+    rationals), and every z at least (P/2 + 1) u inside both ends passes; the windows are
+    drawn a few units u from z, where the rounding decides."""
+    m, s, x, below, above = row
+    fmt = fixed.row_format(m, s)
+    plant = len(m)
+    z = exact_z(m, s, x)
+    u = Fraction(fmt.unit)
+    lo, hi = float(z - Fraction(below) * u), float(z + Fraction(above) * u)
+    L, U = fixed.window(lo, hi, fmt, plant)
+    zc = fixed.z_c(fmt, x)
+    assert abs(zc) <= 2 ** 30 + 1
+    if L <= zc <= U:
+        assert Fraction(lo) <= z <= Fraction(hi)
+    sure = Fraction(fixed.sure_margin(fmt, plant))
+    if Fraction(lo) + sure <= z <= Fraction(hi) - sure:
+        assert L <= zc <= U
+
+
+@settings(max_examples=300, deadline=None)
+@given(rows())
+def test_the_row_format_is_the_finest_that_fits_int32(row):
+    """sum |c_i| <= 2^31 - 1 at E and not at E + 1; the halves rebuild c_i (int16 high,
+    uint16 low); z_C is floor(sum c_i x_i / 2^16) and |z_C - 2^(E-16) z| <= P/4 + 1."""
+    m, s, x, _, _ = row
+    fmt = fixed.row_format(m, s)
+    c = fmt.coefficients
+    assert sum(abs(v) for v in c) <= fixed.INT32_MAX
+    a = [Fraction(float(p)) * Fraction(float(q)) / fixed.ONE for p, q in zip(m, s)]
+    if any(a):
+        finer = [round(v * Fraction(2) ** (fmt.exponent + 1)) for v in a]
+        assert sum(abs(v) for v in finer) > fixed.INT32_MAX
+        assert all(abs(ci - ai * Fraction(2) ** fmt.exponent) <= Fraction(1, 2) for ci, ai in zip(c, a))
+    assert all(-32768 <= h <= 32767 for h in fmt.high) and all(0 <= v <= 65535 for v in fmt.low)
+    assert [h * 65536 + v for h, v in zip(fmt.high, fmt.low)] == list(c)
+    total = sum(ci * int(v) for ci, v in zip(c, x))
+    assert fixed.z_c(fmt, x) == total // 65536
+    z = exact_z(m, s, x)
+    assert abs(fixed.z_c(fmt, x) - z * Fraction(2) ** (fmt.exponent - 16)) <= Fraction(len(m), 4) + 1
+
+
+@pytest.fixture(scope="module")
+def small_law(tmp_path_factory):
+    path = tmp_path_factory.mktemp("q15") / "small.pzs"
+    path.write_text(SPEC)
+    spec = pipeline.load(path)
+    t = spec.tasks["small"]
+    task = pipeline.switched_task(spec, t)
+    return build_law(task, state_box(t, task), "receding", "q15"), path
+
+
+def python_decision(law, k: int, q: np.ndarray) -> int:
+    """The first candidate of table (k, previous level) whose integer windows hold z_C,
+    in pzc.codegen.q15's integers: the law's first action, -1 for none."""
+    P = law.box.plant
+    scales = emit_c.q15_state_scale(law.box.lo, law.box.hi)
+    formats = fixed.step_formats(law.M[k][:, :P], scales[:P])
+    t = law.tables.get((k, law.prev_mode(fixed.decode(q, scales))))
+    if t is None:
+        return -1
+    zc = [fixed.z_c(f, q[:P]) for f in formats]
+    for i in range(len(t)):
+        if all(L <= z <= U for z, (L, U) in
+               zip(zc, (fixed.window(t.lower[i, r], t.upper[i, r], f, P) for r, f in enumerate(formats)))):
+            return int(t.plans[i, 0])
+    return -1
+
+
+def test_the_compiled_c_computes_the_proved_integers(small_law, tmp_path):
+    """At int16 states a few LSBs around the windows' corners (where the rounding
+    decides) and at random ones, the compiled law's action is the first candidate whose
+    integer windows hold z_C as pzc.codegen.q15 computes it."""
+    law, _ = small_law
+    files = emit_c.emit(law, "q15", "small.pzs")
+    for name, text in (("pzc_law.h", files.header), ("pzc_law.c", files.source), ("main.c", files.main)):
+        (tmp_path / name).write_text(text)
+    lib = ctypes.CDLL(str(exactness.build_shared(tmp_path, tmp_path / "libq.so")))
+    scales = emit_c.q15_state_scale(law.box.lo, law.box.hi)
+    P = law.box.plant
+    rng = np.random.default_rng(3)
+    checked = disagree = 0
+    for (k, p), t in sorted(law.tables.items()):
+        Mp = law.M[k][:, :P]
+        for i in range(len(t)):
+            corner = np.array([t.lower[i, 0], t.upper[i, 1]])
+            x = np.linalg.solve(Mp, corner) if abs(np.linalg.det(Mp)) > 0 else np.zeros(P)
+            q0 = fixed.encode(np.concatenate([x, [law.voltages[p]]]), scales)
+            for d in rng.integers(-6, 7, (40, P)):
+                q = q0.copy()
+                q[:P] = np.clip(q[:P] + d, -32768, 32767)
+                plan = (ctypes.c_int8 * law.steps)()
+                got = lib.pzc_law_decide(k, (ctypes.c_int16 * len(q))(*q.tolist()), plan)
+                disagree += int(got != python_decision(law, k, q))
+                checked += 1
+    assert checked >= 100 and disagree == 0
+
+
+def test_a_small_q15_law_meets_the_final_box_on_every_feasible_point(small_law, tmp_path):
+    """The receding q15 law of the small family: exact at every checked int16 state,
+    the final box met on all the feasible ones."""
+    _, path = small_law
+    gen = generate(path, "small", tmp_path / "law", fmt="q15", points=2000)
+    ex = gen.certificate["exactness"]
+    assert ex["points"] >= 2000 and ex["infeasible_points"] < ex["points"]
+    assert ex["final_box_met_share"] == 1.0 and ex["exact_share"] == 1.0
+    assert ex["worst_energy_gap"] == 0.0 and gen.ok
+
+
+@pytest.mark.slow
+def test_onboard_micro_q15_meets_the_final_box_on_every_feasible_point(tmp_path):
+    """examples/onboard_micro.pzs at --format q15 over its tube, 10,000 points: the
+    final box met on 100 % of the feasible points (was 97.99 % with int16 coefficients
+    and the input's rounding in the windows), exact on >= 99 %, no energy gap."""
+    gen = generate(EXAMPLES / "onboard_micro.pzs", "reach", tmp_path / "law", fmt="q15")
+    ex = gen.certificate["exactness"]
+    assert ex["points"] >= 10_000
+    assert ex["final_box_met_share"] == 1.0
+    assert ex["exact_share_feasible"] >= 0.99 and ex["worst_energy_gap"] is not None
+    assert ex["worst_energy_gap"] <= 0.01
+    assert math.isfinite(ex["worst_energy_gap"])
