@@ -27,14 +27,18 @@ int16 = st.integers(min_value=-32768, max_value=32767)
 
 @st.composite
 def rows(draw):
-    """(M row, scales, x, window offsets in units of the row's step u)."""
+    """(format, M row, scales, x, window offsets in units of the row's step u): the row at
+    a factor up to its largest (a smaller one when another row of the step limits K)."""
     plant = draw(st.integers(min_value=1, max_value=3))
     m = draw(st.lists(coefficient, min_size=plant, max_size=plant))
     s = draw(st.lists(scale, min_size=plant, max_size=plant))
     x = draw(st.lists(int16, min_size=plant, max_size=plant))
+    share = Fraction(draw(st.floats(min_value=1e-6, max_value=1.0)))
+    largest = fixed.largest_factor(m, s) or Fraction(1 << 20)
+    fmt = fixed.row_format(m, s, largest * share)
     below = draw(st.floats(min_value=-8, max_value=8))
     above = draw(st.floats(min_value=-8, max_value=8))
-    return m, s, x, below, above
+    return fmt, m, s, x, below, above
 
 
 def exact_z(m, s, x) -> Fraction:
@@ -47,8 +51,7 @@ def test_the_integer_window_is_inside_the_window_and_misses_only_its_edge(row):
     """L <= z_C <= U implies lo <= z <= hi exactly (z = M x_phys at the int16 state, in
     rationals), and every z at least (P/2 + 1) u inside both ends passes; the windows are
     drawn a few units u from z, where the rounding decides."""
-    m, s, x, below, above = row
-    fmt = fixed.row_format(m, s)
+    fmt, m, s, x, below, above = row
     plant = len(m)
     z = exact_z(m, s, x)
     u = Fraction(fmt.unit)
@@ -65,24 +68,38 @@ def test_the_integer_window_is_inside_the_window_and_misses_only_its_edge(row):
 
 @settings(max_examples=300, deadline=None)
 @given(rows())
-def test_the_row_format_is_the_finest_that_fits_int32(row):
-    """sum |c_i| <= 2^31 - 1 at E and not at E + 1; the halves rebuild c_i (int16 high,
-    uint16 low); z_C is floor(sum c_i x_i / 2^16) and |z_C - 2^(E-16) z| <= P/4 + 1."""
-    m, s, x, _, _ = row
-    fmt = fixed.row_format(m, s)
+def test_the_row_format_fits_int32_and_z_c_is_the_floor(row):
+    """sum |c_i| <= 2^31 - 1 (c_i within 1/2 of a_i F); the halves rebuild c_i (int16
+    high, uint16 low); z_C is floor(sum c_i x_i / 2^16), within P/4 + 1 of F z / 2^16."""
+    fmt, m, s, x, _, _ = row
     c = fmt.coefficients
     assert sum(abs(v) for v in c) <= fixed.INT32_MAX
     a = [Fraction(float(p)) * Fraction(float(q)) / fixed.ONE for p, q in zip(m, s)]
-    if any(a):
-        finer = [round(v * Fraction(2) ** (fmt.exponent + 1)) for v in a]
-        assert sum(abs(v) for v in finer) > fixed.INT32_MAX
-        assert all(abs(ci - ai * Fraction(2) ** fmt.exponent) <= Fraction(1, 2) for ci, ai in zip(c, a))
+    assert all(abs(ci - ai * fmt.factor) <= Fraction(1, 2) for ci, ai in zip(c, a))
     assert all(-32768 <= h <= 32767 for h in fmt.high) and all(0 <= v <= 65535 for v in fmt.low)
     assert [h * 65536 + v for h, v in zip(fmt.high, fmt.low)] == list(c)
     total = sum(ci * int(v) for ci, v in zip(c, x))
     assert fixed.z_c(fmt, x) == total // 65536
     z = exact_z(m, s, x)
-    assert abs(fixed.z_c(fmt, x) - z * Fraction(2) ** (fmt.exponent - 16)) <= Fraction(len(m), 4) + 1
+    assert abs(fixed.z_c(fmt, x) - z * fmt.factor / 65536) <= Fraction(len(m), 4) + 1
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(coefficient, coefficient), min_size=1, max_size=3),
+       st.lists(scale, min_size=2, max_size=2), st.lists(scale, min_size=3, max_size=3))
+def test_a_step_of_z_c_is_one_share_of_every_rows_tolerance(matrix, s, tolerance):
+    """step_formats: every row fits int32, u_r / tol_r is one K for the step, and the row
+    that limits K is at its largest factor."""
+    M = np.array(matrix)
+    tol = tolerance[:len(matrix)]
+    fmts = fixed.step_formats(M, s, tol)
+    assert all(sum(abs(c) for c in f.coefficients) <= fixed.INT32_MAX for f in fmts)
+    K = {Fraction(float(t)) * f.factor / 65536 for f, t in zip(fmts, tol)}
+    assert len(K) == 1
+    largest = [fixed.largest_factor(row, s) for row in M]
+    assert all(g is None or f.factor <= g for f, g in zip(fmts, largest))
+    if any(g is not None for g in largest):
+        assert any(g is not None and f.factor == g for f, g in zip(fmts, largest))
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +117,7 @@ def python_decision(law, k: int, q: np.ndarray) -> int:
     in pzc.codegen.q15's integers: the law's first action, -1 for none."""
     P = law.box.plant
     scales = emit_c.q15_state_scale(law.box.lo, law.box.hi)
-    formats = fixed.step_formats(law.M[k][:, :P], scales[:P])
+    formats = fixed.step_formats(law.M[k][:, :P], scales[:P], law.tolerance)
     t = law.tables.get((k, law.prev_mode(fixed.decode(q, scales))))
     if t is None:
         return -1

@@ -223,7 +223,10 @@ def law_certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> d
             "state": list(box.names),
             "box": {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}}
     if fmt == "q15":
+        from pzc.codegen.q15 import certificate_part
+
         cert["state_scale"] = [float(v) for v in q15_state_scale(box.lo, box.hi)]
+        cert["q15"] = certificate_part(law, q15_state_scale(box.lo, box.hi))
     return {**cert, "actions": list(law.actions), "sequences": law.sequences,
             "table_bytes": table_bytes,
             "pruning": {"screened": law.stats["relevant"], "stored": law.stats["stored"],

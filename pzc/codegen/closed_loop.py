@@ -8,7 +8,7 @@ k it reads the state the loop measures, the actuators' plant states x(k) followe
 circuit's node voltages c(k-1) (the order of ``pzc_state_names``; on a level circuit the
 node is the previous level's voltage), and returns the action and the planned remainder.
 At every step the exact re-solver of the Python loop is asked the same question from the
-same state, so a disagreement is seen where it happens, not only through the diverging
+same state (for a q15 law the int16 state it reads, decoded), so a disagreement is seen where it happens, not only through the diverging
 trajectories that follow it. A disagreement is an *exact tie* when the law's remainder is
 legal, meets every final box from the measured state and costs the same as the exact
 optimum (relative 1e-9, the rule of pzc.analysis.receding.resolve_dp for keeping a plan);
@@ -158,6 +158,7 @@ class LawStepSolver:
         """(modes, status, fallback, objective, reason, solve_s) at step k = len(past)."""
         k, prefix = len(past), np.asarray(past, int)
         x = np.concatenate([np.asarray(x_meas, float), np.asarray(c_prev, float)])
+        x_meas, x = self._as_given(x_meas, x)
         t0 = time.perf_counter()
         action, law_plan = self.law.decide(k, x)
         dt = time.perf_counter() - t0
@@ -180,6 +181,17 @@ class LawStepSolver:
         self.comparisons.append(StepComparison(k, action, int(exact_modes[k]), exact_status, tie,
                                                outside))
         return full, "law", False, self.task.objective_value(full), "", dt
+
+    def _as_given(self, x_meas, x):
+        """(plant states, state) as the law reads them: a q15 law is exact at its int16
+        state (pzc.codegen.q15), so the exact re-solver and the tube are asked there; the
+        node voltages (the previous level) stay as measured."""
+        given = getattr(self.law, "given_state", None)
+        if given is None:
+            return x_meas, x
+        n = len(x_meas)
+        plant = np.asarray(given(x), float)[:n]
+        return plant, np.concatenate([plant, x[n:]])
 
     def _exact(self, past, c_prev, x_meas, plan) -> tuple[np.ndarray, str]:
         modes, status, *_ = self.exact.solve(past, c_prev, x_meas, plan)

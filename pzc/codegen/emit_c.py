@@ -60,17 +60,18 @@ def q15_state_scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(s > 0, s, 1.0)
 
 
-def _q15_tables(law: Law, ks, keys, scales, P: int, tol, add) -> None:
+def _q15_tables(law: Law, ks, keys, scales, P: int, add) -> None:
     """The integer tables of a q15 law (:mod:`pzc.codegen.q15`, which proves them): per
     step and final row its coefficients in the row's own Q format as int16 high and
-    uint16 low halves, the windows (L, U) on z_C as int32, the fallback's weight per row
-    (its unit over the tolerance, int32 up to 32767) and the levels' int16 voltages."""
+    uint16 low halves, the windows (L, U) on z_C as int32 (a step of z_C is the same
+    share of every row's tolerance, so the fallback needs no weights) and the levels'
+    int16 voltages."""
     from pzc.codegen import q15 as fixed
 
-    formats = {k: fixed.step_formats(law.M[k][:, :P], scales[:P]) for k in ks}
+    formats = {k: fixed.step_formats(law.M[k][:, :P], scales[:P], law.tolerance) for k in ks}
     high = [h for k in ks for f in formats[k] for h in f.high]
     low = [v for k in ks for f in formats[k] for v in f.low]
-    lo_q, hi_q, weights = [], [], []
+    lo_q, hi_q = [], []
     for key in keys:
         t = law.tables.get(key)
         if t is None:
@@ -80,14 +81,10 @@ def _q15_tables(law: Law, ks, keys, scales, P: int, tol, add) -> None:
                 L, U = fixed.window(t.lower[i, r], t.upper[i, r], f, P)
                 lo_q.append(L)
                 hi_q.append(U)
-    for k in ks:
-        w = np.array([f.unit for f in formats[k]]) / tol
-        weights += [int(max(1, round(v))) for v in (w / w.max() * 32767)]
     add("int16_t", "pzc_map_high", high, str, 2)
     add("uint16_t", "pzc_map_low", low, str, 2)
     add("int32_t", "pzc_lower", lo_q, str, 4)
     add("int32_t", "pzc_upper", hi_q, str, 4)
-    add("int32_t", "pzc_weight", weights, str, 4)
     add("int32_t", "pzc_level", [int(round(v / scales[P] * 32768)) for v in law.voltages], str, 4)
 
 
@@ -152,7 +149,7 @@ def emit(law: Law, fmt: str, spec_name: str) -> CFiles:
 
     step_of = {k: i for i, k in enumerate(ks)}
     if q15:
-        _q15_tables(law, ks, keys, scales, P, tol, add)
+        _q15_tables(law, ks, keys, scales, P, add)
     else:
         maps = [v for k in ks for v in law.M[k][:, :P].ravel()]
         add(real, "pzc_map", maps, lambda v: _real(v, fmt), np.dtype(np.float32 if fmt == "float32" else float).itemsize)
@@ -225,29 +222,24 @@ def _source(law, fmt, real, scales, parts, step_of, ks, q15) -> str:
         scale_comment = ""
     open_loop = law.kind == "open-loop"
     step_index = "0" if open_loop else "k"
-    z_t = "int32_t" if q15 else "pzc_real"
-    if q15:  # exact integers in the row's Q format (pzc.codegen.q15)
+    z_t, viol_t = ("int32_t", "uint32_t") if q15 else ("pzc_real", "pzc_real")
+    if q15:  # exact integers in the row's Q format (pzc.codegen.q15); a violation is below
+        # 2^32 (z_C and the ends within +-2^31): a uint32 difference, in the same share of
+        # the tolerance on every row
         from pzc.codegen.q15 import C_ROW as row
         parts = ["#define PZC_LOW_BIAS ((int64_t)PZC_PLANT * 2147483648LL)\n", *parts]
+        violation = """            uint32_t v = 0;
+            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = (uint32_t)pzc_lower[c * PZC_ROWS + r] - (uint32_t)z[r];
+            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = (uint32_t)z[r] - (uint32_t)pzc_upper[c * PZC_ROWS + r];
+            if (v > worst) worst = v;"""
     else:
         row = """        pzc_real acc = 0;
         for (i = 0; i < PZC_PLANT; ++i) acc += pzc_map[m + i] * x[i];
         z[r] = acc;"""
-    viol_t = "uint64_t" if q15 else "pzc_real"
-    weight = "pzc_weight[s * PZC_ROWS + r]" if q15 else "pzc_inv_tol[r]"
-    if q15:  # a violation is below 2^32 (z_C and the ends within +-2^31): a uint32
-        # difference, weighted by a 32 x 32 -> 64-bit product
-        violation = f"""            uint32_t v = 0;
-            uint64_t weighted;
-            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = (uint32_t)pzc_lower[c * PZC_ROWS + r] - (uint32_t)z[r];
-            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = (uint32_t)z[r] - (uint32_t)pzc_upper[c * PZC_ROWS + r];
-            weighted = (uint64_t)v * (uint32_t){weight};
-            if (weighted > worst) worst = weighted;"""
-    else:
-        violation = f"""            {viol_t} v = 0;
-            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = ({viol_t})pzc_lower[c * PZC_ROWS + r] - z[r];
-            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = z[r] - ({viol_t})pzc_upper[c * PZC_ROWS + r];
-            v = v * {weight};
+        violation = """            pzc_real v = 0;
+            if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = (pzc_real)pzc_lower[c * PZC_ROWS + r] - z[r];
+            else if (z[r] > pzc_upper[c * PZC_ROWS + r]) v = z[r] - (pzc_real)pzc_upper[c * PZC_ROWS + r];
+            v = v * pzc_inv_tol[r];
             if (v > worst) worst = v;"""
     dist_t = "int32_t" if q15 else "pzc_real"
     body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */

@@ -132,6 +132,9 @@ class Law:
     #: loop, each box after one level; ``box`` is the hull of all, the range the number
     #: format holds); tube[0] is the family box after each level
     tube: tuple[tuple[StateBox, ...], ...] = ()
+    #: per final row, the half width of its window with the exact solvers' acceptance
+    #: tolerance (the unit a q15 law's rows are scaled to, pzc.codegen.q15)
+    tolerance: Optional[np.ndarray] = None
 
     def tube_json(self) -> list:
         """Per decision step, its boxes (certificate.json ``tube``): the level before, the
@@ -578,12 +581,13 @@ def reduce_sampled(table: Table, Mk, box: StateBox, rng, samples=REDUCTION_SAMPL
     return np.array(sorted(chosen), int)
 
 
-def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np.ndarray]) -> np.ndarray:
+def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np.ndarray],
+                    tolerance: Optional[np.ndarray] = None) -> np.ndarray:
     """(R,) a bound on |z_C - M_k x| for the C evaluation in format ``fmt`` over the box:
     float32 adds nx + 2 roundings of magnitude up to sum |M x| (and the stored window);
     q15 is exact integers at the int16 state it is given, each row in its own Q format,
     whose proved margin is :func:`pzc.codegen.q15.rounding` (``scales``: the entries'
-    magnitudes; a larger scale only enlarges it)."""
+    magnitudes, a larger scale only enlarges it; ``tolerance`` the rows' half widths)."""
     mag = np.abs(Mk) @ np.maximum(np.abs(box.lo), np.abs(box.hi))
     if fmt == "double":
         return 4 * (box.size + 2) * 2.0 ** -53 * (mag + 1e-300)
@@ -592,7 +596,7 @@ def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np
     from pzc.codegen import q15
     from pzc.codegen.emit_c import q15_state_scale
 
-    return q15.rounding(Mk, q15_state_scale(-scales, scales), box.plant)
+    return q15.rounding(Mk, q15_state_scale(-scales, scales), box.plant, tolerance)
 
 
 def candidate_tails(task: SwitchedTask, boxes: dict, progress=None):
@@ -802,14 +806,19 @@ def build_law(task: SwitchedTask, box: StateBox, kind: str = "receding", fmt: st
     """The law of ``task`` from the family box ``box`` at step 0 (:func:`build_law_with`).
     A q15 law's rounding depends on the scales of its state, the magnitudes of the whole
     tube, which the tube itself depends on (weakly, through the rounding of the choice
-    near window edges): it is built from the scales of the float32 law's tube, and again
-    from its own until its tube fits the scales it was built with."""
+    near window edges, and through the int16 reading it covers,
+    :func:`pzc.codegen.q15.read_as_given`): it is built from the scales of the float32
+    law's tube (with 2^-12 of headroom), and again from its own until its tube fits the
+    scales it was built with."""
     if fmt != "q15":
         return build_law_with(task, box, kind, fmt, max_candidates, seed, progress)
+    from pzc.codegen.q15 import read_as_given
+
     law = build_law_with(task, box, kind, "float32", max_candidates, seed, progress)
     for _ in range(3):
-        scales = state_scales(law.box)
-        law = build_law_with(task, box, kind, fmt, max_candidates, seed, progress, scales)
+        scales = state_scales(law.box) * (1 + 2.0 ** -12)
+        given = read_as_given(box, scales, task.actuators[0].plant.A)
+        law = build_law_with(task, given, kind, fmt, max_candidates, seed, progress, scales)
         if np.all(state_scales(law.box) <= scales):
             return law
     raise LawRefused(Diagnostic(Code.REFUSED, f"the q15 tube of task '{task.name}' does not settle "
@@ -857,7 +866,7 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
             keep, chosen = in_boxes(t, mine[p], step_exact, rng)
             if follows_loop and k + 1 in steps:
                 for b, c in zip(mine[p], chosen):
-                    rounding = rounding_margin(maps[k], b.x, fmt, scales)
+                    rounding = rounding_margin(maps[k], b.x, fmt, scales, (hi_w - lo_w) / 2)
                     nexts += successor_boxes(task, b, t, c, maps, k, Phi, V, rounding)
             tables[(k, p)] = t.take(np.flatnonzero(keep))
         if follows_loop and k + 1 in steps:
@@ -868,12 +877,12 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
     whole = hull_box([b.x for step in tube for b in step])
     scales = state_scales(whole) if scales is None else np.maximum(scales, state_scales(whole))
     for (k, p), t in tables.items():  # the number format's rounding, over the states of step k
-        margin = rounding_margin(maps[k], hull_box([b.x for b in tube[k]]), fmt, scales)
+        margin = rounding_margin(maps[k], hull_box([b.x for b in tube[k]]), fmt, scales, (hi_w - lo_w) / 2)
         tables[(k, p)] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
     stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()), "generated": generated,
              "tube_boxes": [len(s) for s in tube]}
     return Law(task.name, kind, whole, task.mode_names, V, tuple(str(r.signal) for r in rows),
-               tuple(maps), tables, N, exact, stats, tuple(tuple(step) for step in tube))
+               tuple(maps), tables, N, exact, stats, tuple(tuple(step) for step in tube), (hi_w - lo_w) / 2)
 
 
 def fixed_tube(task: SwitchedTask, box: StateBox) -> tuple:

@@ -278,6 +278,13 @@ class HostLaw:
     def encode(self, x_phys) -> list:
         return encode_state(self.header, x_phys, self.scale)
 
+    def given_state(self, x_phys) -> list[float]:
+        """The physical state the law reads for ``x_phys``: a q15 law's int16 state
+        decoded (x * scale / 32768), any other law's ``x_phys`` itself."""
+        if self.header.real != "int16_t":
+            return [float(v) for v in x_phys]
+        return [q * s / Q15_ONE for q, s in zip(self.encode(x_phys), self.scale)]
+
     def decide(self, k: int, x_phys) -> tuple[int, list[int]]:
         """(action or PZC_NO_FEASIBLE, planned remainder plan[0..N-k-1]) at step k."""
         if not 0 <= k < self.steps:
