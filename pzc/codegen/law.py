@@ -62,8 +62,9 @@ of its boxes (steps 2-3 per box), so a closed loop disturbed by at most the marg
 step stays in the tube and gets the exact decision while a feasible sequence exists.
 
 Number formats: the C law evaluates z = M_k x in the chosen format. Its windows are
-shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets the final
-box in double precision; near a window's edge it may pick a dearer sequence (measured).
+shrunk by a bound on that rounding (float32; q15 computes exact integers at the int16
+state it reads, :mod:`pzc.codegen.q15`), so whatever it picks meets the final box in
+double precision; near a window's edge it may pick a dearer sequence (measured).
 
 Case 2 (a continuous circuit state: the coefficient of the node voltages depends on the
 sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` and `limit charges` are
