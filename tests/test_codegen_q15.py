@@ -173,7 +173,8 @@ def test_a_small_q15_law_meets_the_final_box_on_every_feasible_point(small_law, 
 def test_onboard_micro_q15_meets_the_final_box_on_every_feasible_point(tmp_path):
     """examples/onboard_micro.pzs at --format q15 over its tube, 10,000 points: the
     final box met on 100 % of the feasible points (was 97.99 % with int16 coefficients
-    and the input's rounding in the windows), exact on >= 99 %, no energy gap."""
+    and the input's rounding in the windows), exact on >= 99 %, no energy gap; where the
+    cross toolchain is installed, the Cortex-M4 targets of the issue."""
     gen = generate(EXAMPLES / "onboard_micro.pzs", "reach", tmp_path / "law", fmt="q15")
     ex = gen.certificate["exactness"]
     assert ex["points"] >= 10_000
@@ -181,3 +182,7 @@ def test_onboard_micro_q15_meets_the_final_box_on_every_feasible_point(tmp_path)
     assert ex["exact_share_feasible"] >= 0.99 and ex["worst_energy_gap"] is not None
     assert ex["worst_energy_gap"] <= 0.01
     assert math.isfinite(ex["worst_energy_gap"])
+    m4 = gen.certificate["targets"]["cortex-m4"]
+    if m4.get("instructions_worst") is not None:  # the issue's Cortex-M4 targets
+        assert m4["instructions_worst"] <= 1000 and m4["flash"] <= 16 * 1024 and m4["ram"] <= 1024
+        assert m4["host_mismatches"] == 0
