@@ -186,3 +186,55 @@ def test_onboard_micro_q15_meets_the_final_box_on_every_feasible_point(tmp_path)
     if m4.get("instructions_worst") is not None:  # the issue's Cortex-M4 targets
         assert m4["instructions_worst"] <= 1000 and m4["flash"] <= 16 * 1024 and m4["ram"] <= 1024
         assert m4["host_mismatches"] == 0
+
+
+def test_the_tube_holds_the_int16_readings_of_the_family_box(small_law):
+    """read_as_given: the reading of every corner of the family box (and of random states
+    in it) lies in a box of step 0's tube after its level, so the law is exact there."""
+    law, path = small_law
+    spec = pipeline.load(path)
+    t = spec.tasks["small"]
+    box = state_box(t, pipeline.switched_task(spec, t))
+    scales = emit_c.q15_state_scale(law.box.lo, law.box.hi)
+    P = box.plant
+    rng = np.random.default_rng(5)
+    xs = np.vstack([box.corners(), box.sample(200, rng)])
+    for p, v in enumerate(law.voltages):
+        xs[:, P] = v
+        read = fixed.decode(fixed.encode(xs, scales), scales)
+        z = read @ law.M[0].T
+        inside = np.zeros(len(z), bool)
+        for b in (b for b in law.tube[0] if b.prev == p):
+            inside |= np.all((z >= b.lo) & (z <= b.hi), axis=1)
+        assert inside.all()
+
+
+def test_the_check_points_are_int16_states_inside_the_tube(small_law):
+    """on_grid: each point is an int16 state (encoding it again changes nothing) whose
+    free final response lies in a box of its step after its level."""
+    law, _ = small_law
+    scales = emit_c.q15_state_scale(law.box.lo, law.box.hi)
+    pts = law.verification_points(300, np.random.default_rng(2))[0]
+    grid, kept = fixed.on_grid(law, pts, scales)
+    assert len(grid) == len(kept) == len(pts)
+    for (k, x), i in zip(grid, kept):
+        assert pts[i][0] == k
+        assert np.array_equal(fixed.decode(fixed.encode(x, scales), scales), x)
+        z = law.M[k] @ x
+        assert any(np.all((z >= b.lo) & (z <= b.hi)) for b in law.tube[k] if b.prev == law.prev_mode(x))
+
+
+def test_simulate_asks_the_exact_resolver_at_the_state_a_q15_law_reads(tmp_path):
+    """HostLaw.given_state: a q15 law's decoded int16 state; any other law's state itself."""
+    from pzc.codegen import toolchain
+    from tests import codegen_fixture as fx
+
+    q = toolchain.HostLaw(fx.write_law(tmp_path / "q", "q15"))
+    d = toolchain.HostLaw(fx.write_law(tmp_path / "d", "double"))
+    try:
+        x = [0.123456789, -0.987654321]
+        assert q.given_state(x) == [round(0.123456789 * 32768) / 32768, round(-0.987654321 * 16384) * 2 / 32768]
+        assert d.given_state(x) == x
+    finally:
+        q.close()
+        d.close()
