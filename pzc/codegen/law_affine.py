@@ -695,8 +695,8 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
     ``progress`` per generated step, ``cells_progress`` per step's cells (step 5)."""
     check_supported(task, box)
     if fmt == "q15":
-        raise _refuse("--format q15 is generated for circuits with fixed levels only: the node "
-                      "coefficients of a continuous circuit state need a per-sequence scale",
+        raise _refuse("--format q15 is generated for circuits with fixed levels only: a continuous "
+                      "circuit state orders the candidates by costs its integer arithmetic does not bound",
                       "use --format double or float32")
     rng = np.random.default_rng(seed)
     tails, rows, maps, lo_w, hi_w = generate(task, box, progress)
