@@ -1,6 +1,7 @@
 """`pzc codegen`: a task family compiled to an allocation-free C law (issue 14).
 
 :func:`generate` builds the law (:mod:`pzc.codegen.law` for circuits with fixed levels,
+:mod:`pzc.codegen.law_error` for those minimising the final error,
 :mod:`pzc.codegen.law_affine` for circuits with a continuous node state, with fewer
 cells, then its measured reduction, when the proved-exact tables exceed --max-bytes) over the task's ``family`` box
 (:mod:`pzc.codegen.family`), writes it as C (:mod:`pzc.codegen.emit_c`), builds it with
@@ -96,7 +97,14 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     exactness.find_gcc()  # before the work: a missing compiler is said at once
     t0 = time.perf_counter()
     on_step = (lambda i, n: progress("law", i, n)) if progress else None
-    if box.levels:  # thesis Case 1: fixed levels
+    run = exactness.check if box.levels else exactness.check_affine
+    if box.levels and switched.objective == "error":  # the least-error law (pzc.codegen.law_error)
+        from pzc.codegen import emit_error, error_check, law_error
+
+        built = law_error.build_error_law(switched, box, law, fmt, progress=on_step)
+        files = emit_error.emit_error(built, fmt, Path(spec.file).name)
+        run = error_check.check
+    elif box.levels:  # thesis Case 1: fixed levels
         built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
         files = emit_c.emit(built, fmt, Path(spec.file).name)
     else:  # Case 2: a continuous node state
@@ -113,7 +121,6 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     with staged_dir(out_dir, files) as tmp:
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
-            run = exactness.check if box.levels else exactness.check_affine
             result = run(switched, built, lib, fmt, points or exactness.MIN_POINTS,
                          progress=(lambda i, n: progress("check", i, n)) if progress else None)
         t2 = time.perf_counter()
