@@ -3,15 +3,15 @@
 The same files, header and plan tables as :mod:`pzc.codegen.emit_c` (C99, no malloc, no
 recursion, no libm, ``const`` tables). Per candidate the table holds d = c - target (one
 real per final line; error sum_r w_r (z_r + d_r)^2) and, for the lines with a box, its
-window on z. The candidates of table (k, p) are sorted by -d on the sort row
-(``PZC_SORT_ROW``): the decision forms z = M_k x, finds the position of z on that row by
-bisection and scans outwards both ways, a side stopping as soon as the sort row's term
-alone reaches beyond the best error found (no later candidate on that side can be
-nearer), the candidates outside their final box skipped. Ties (equal error) go to the
-first in the table's order, as :meth:`ErrorLaw.decide`. No recursion, no stack beyond a
-few scalars. Without a candidate meeting the final box the function returns
-PZC_NO_FEASIBLE and the fallback plan is the candidate of least error ignoring the box
-(the minimum final error), or holding the previous level when the table is empty.
+window on z. Per table (k, p) a grid over its z-box (:class:`~pzc.codegen.law_error.Buckets`):
+the decision forms z = M_k x, computes z's grid cell (a multiply and a clamp per row)
+and scans that cell's list for the least error among the candidates meeting the final
+box, ties to the first (the lists ascend in the table's order, as
+:meth:`ErrorLaw.decide`). No recursion, no stack beyond a few scalars. Without a
+candidate meeting the final box the function returns PZC_NO_FEASIBLE and the fallback
+plan is the candidate of the table of least error ignoring the box (the minimum final
+error, a scan of the whole table on that path only), or holding the previous level when
+the table is empty.
 """
 from __future__ import annotations
 
@@ -35,14 +35,20 @@ def emit_error(law, fmt: str, spec_name: str) -> CFiles:
     bits = max(1, math.ceil(math.log2(max(M, 2))))
     boxed = np.flatnonzero(law.boxed)
     keys = [(k, p) for k in ks for p in range(M)]
-    start, tabs, n = [], [], 0
+    slot, tabs, grids = {}, [], []  # tables alike (same candidates and grid) are stored once
+    table_of = []
     for key in keys:
-        start.append(n)
-        t = law.tables.get(key)
-        if t is not None and len(t):
+        t, g = law.tables.get(key), law.buckets.get(key)
+        if t is None or not len(t):
+            t, g = None, None
+        content = None if t is None else (t.d.tobytes(), t.lower.tobytes(), t.upper.tobytes(), t.plans.tobytes(),
+                                          g.lo.tobytes(), g.hi.tobytes(), g.n, g.members.tobytes(), g.start.tobytes())
+        if content not in slot:
+            slot[content] = len(tabs)
             tabs.append(t)
-            n += len(t)
-    start.append(n)
+            grids.append(g)
+        table_of.append(slot[content])
+    start = np.concatenate([[0], np.cumsum([0 if t is None else len(t) for t in tabs])]).astype(int).tolist()
     sizes, parts = {}, []
 
     def add(ctype, name, values, item, size):
@@ -52,18 +58,41 @@ def emit_error(law, fmt: str, spec_name: str) -> CFiles:
     r = (lambda v: _real(float(np.clip(v, -HUGE, HUGE)), fmt))
     add(real, "pzc_map", [v for k in ks for v in law.M[k][:, :P].ravel()], r, isz)
     add(real, "pzc_weight", list(law.weights), r, isz)
-    add(real, "pzc_d", [v for t in tabs for v in t.d.ravel()], r, isz)
+    full = [t for t in tabs if t is not None]
+    add(real, "pzc_d", [v for t in full for v in t.d.ravel()], r, isz)
     if boxed.size:
-        add(real, "pzc_lower", [v for t in tabs for v in t.lower[:, boxed].ravel()], r, isz)
-        add(real, "pzc_upper", [v for t in tabs for v in t.upper[:, boxed].ravel()], r, isz)
+        add(real, "pzc_lower", [v for t in full for v in t.lower[:, boxed].ravel()], r, isz)
+        add(real, "pzc_upper", [v for t in full for v in t.upper[:, boxed].ravel()], r, isz)
         add("uint8_t", "pzc_boxed_row", [int(b) for b in boxed], str, 1)
     add(real, "pzc_level", list(law.voltages), r, isz)
     add("uint16_t", "pzc_start", start, str, 2)
-    plans, words = pack_plans([p for t in tabs for p in t.plans], law.steps, bits)
+    grid_lo, grid_inv, grid_n, grid_at, cells, members = [], [], [], [], [0], []
+    for base, g in zip(start, grids):  # every stored table's grid, members as global candidate numbers
+        if g is None:
+            grid_lo += [0.0] * R
+            grid_inv += [0.0] * R
+            grid_n.append(1)
+            grid_at.append(len(cells) - 1)
+            cells.append(cells[-1])
+            continue
+        grid_lo += list(g.lo)
+        grid_inv += list(g.n / np.maximum(g.hi - g.lo, 1e-300))
+        grid_n.append(g.n)
+        grid_at.append(len(cells) - 1)
+        cells += [len(members) + int(v) for v in g.start[1:]]
+        members += [base + int(m) for m in g.members]
+    add("uint16_t", "pzc_table", table_of, str, 2)
+    add(real, "pzc_grid_lo", grid_lo, r, isz)
+    add(real, "pzc_grid_inv", grid_inv, r, isz)
+    add("uint8_t", "pzc_grid_n", grid_n, str, 1)
+    add("uint16_t", "pzc_grid_at", grid_at, str, 2)
+    add("uint16_t", "pzc_cell", cells, str, 2)
+    add("uint16_t", "pzc_member", members, str, 2)
+    plans, words = pack_plans([p for t in full for p in t.plans], law.steps, bits)
     add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
     header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name).replace(
         f"#define PZC_TABLE_STEPS {len(ks)}",
-        f"#define PZC_TABLE_STEPS {len(ks)}\n#define PZC_SORT_ROW  {law.sort_row}\n"
+        f"#define PZC_TABLE_STEPS {len(ks)}\n"
         f"#define PZC_BOXED     {boxed.size}  /* final lines with a box (the others are targets only) */")
     return CFiles(header, _source(law, fmt, parts, boxed.size), _main(law, fmt), int(sum(sizes.values())))
 
@@ -121,36 +150,38 @@ static pzc_real pzc_error(int c, const pzc_real z[PZC_ROWS])
     return e;
 }}
 
-/* the candidate of least error among [lo, hi) (meeting the final box when boxes is 1),
-   ties to the first; -1 for none. The candidates are sorted by -d on PZC_SORT_ROW: from
-   the position of z there outwards, a side stops when that row's term exceeds the best. */
-static int pzc_nearest(int lo, int hi, const pzc_real z[PZC_ROWS], int boxes)
+/* the candidate of least error in the grid cell of z among those meeting the final box,
+   ties to the first; -1 for none (then no candidate of the table meets it) */
+static int pzc_nearest(int t, const pzc_real z[PZC_ROWS])
 {{
-    const pzc_real q = z[PZC_SORT_ROW], w = pzc_weight[PZC_SORT_ROW];
     pzc_real best = 0;
-    int a = lo, b = hi, left, right, found = -1;
-    while (a < b) {{  /* the first candidate whose -d is >= q */
-        int m = a + (b - a) / 2;
-        if (-pzc_d[m * PZC_ROWS + PZC_SORT_ROW] < q) a = m + 1; else b = m;
+    int r, e, cell = 0, n = pzc_grid_n[t], found = -1;
+    for (r = 0; r < PZC_ROWS; ++r) {{
+        pzc_real u = (z[r] - pzc_grid_lo[t * PZC_ROWS + r]) * pzc_grid_inv[t * PZC_ROWS + r];
+        int i = 0;
+        if (u >= (pzc_real)n) i = n - 1;
+        else if (u > 0) i = (int)u;
+        cell = cell * n + i;
     }}
-    left = a - 1;
-    right = a;
-    while (left >= lo || right < hi) {{
-        int c;
-        pzc_real gap;
-        if (right >= hi || (left >= lo && q + pzc_d[left * PZC_ROWS + PZC_SORT_ROW]
-                                          <= -pzc_d[right * PZC_ROWS + PZC_SORT_ROW] - q)) c = left--;
-        else c = right++;
-        gap = q + pzc_d[c * PZC_ROWS + PZC_SORT_ROW];
-        if (found >= 0 && w * gap * gap > best) {{  /* this side is done */
-            if (c < a) left = lo - 1; else right = hi;
-            continue;
-        }}
-        if (boxes && !pzc_in_box(c, z)) continue;
-        {{
-            pzc_real e = pzc_error(c, z);
-            if (found < 0 || e < best || (e == best && c < found)) {{ best = e; found = c; }}
-        }}
+    cell += pzc_grid_at[t];
+    for (e = pzc_cell[cell]; e < pzc_cell[cell + 1]; ++e) {{
+        int c = pzc_member[e];
+        pzc_real err;
+        if (!pzc_in_box(c, z)) continue;
+        err = pzc_error(c, z);
+        if (found < 0 || err < best) {{ best = err; found = c; }}
+    }}
+    return found;
+}}
+
+/* the candidate of least error among [lo, hi), the final box ignored (the fallback) */
+static int pzc_least_error(int lo, int hi, const pzc_real z[PZC_ROWS])
+{{
+    pzc_real best = 0;
+    int c, found = -1;
+    for (c = lo; c < hi; ++c) {{
+        pzc_real err = pzc_error(c, z);
+        if (found < 0 || err < best) {{ best = err; found = c; }}
     }}
     return found;
 }}
@@ -158,14 +189,14 @@ static int pzc_nearest(int lo, int hi, const pzc_real z[PZC_ROWS], int boxes)
 static int pzc_decide_table(int s, int p, const pzc_real x[PZC_NX], int *fallback)
 {{
     pzc_real z[PZC_ROWS];
-    int r, i, t = s * PZC_ACTIONS + p, c;
+    int r, i, t = pzc_table[s * PZC_ACTIONS + p], c;
     for (r = 0; r < PZC_ROWS; ++r) {{
         pzc_real acc = 0;
         for (i = 0; i < PZC_PLANT; ++i) acc += pzc_map[(s * PZC_ROWS + r) * PZC_PLANT + i] * x[i];
         z[r] = acc;
     }}
-    c = pzc_nearest(pzc_start[t], pzc_start[t + 1], z, 1);
-    *fallback = c >= 0 ? -1 : pzc_nearest(pzc_start[t], pzc_start[t + 1], z, 0);
+    c = pzc_nearest(t, z);
+    *fallback = c >= 0 ? -1 : pzc_least_error(pzc_start[t], pzc_start[t + 1], z);
     return c;
 }}
 """

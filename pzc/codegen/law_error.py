@@ -33,10 +33,12 @@ nearest point somewhere in the boxes of z the step serves, found exactly:
    is never the optimum (the LP's right-hand sides get a small slack for the same
    reason).
 
-Ties (equal error) go to the first in the table's order: sorted by -d on the sort row
-(:attr:`ErrorLaw.sort_row`), then plan. The C does a bounded scan on that order: from the
-position of z on the sort row outwards both ways, a side stopping when that row's term
-alone exceeds the best error found (``pzc.codegen.emit_error``).
+Ties (equal error) go to the first in the table's order (the plans in lexicographic
+order). The C finds the optimum in a few steps (:class:`Buckets`): each table's z-box is
+cut into a grid, and each grid cell lists the candidates that can be the optimum in it
+(least error over the cell at most the cell's own bound U, from step 1's rule, and the
+final box met somewhere in it); the decision computes z's cell and scans its list
+(``pzc.codegen.emit_error``).
 
 The tube (a family with a ``margin``) is :mod:`pzc.codegen.law`'s: the next step's boxes
 are the boxes of z where each action can be chosen, moved by Phi[:, k] V[a] and widened by
@@ -114,7 +116,8 @@ class ErrorLaw(level_law.Law):
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (R,) w_r of eq 2.9
     targets: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (R,)
     boxed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (R,) rows with a box
-    sort_row: int = 0
+    #: per table (k, p), the grid cells of the C's search (:class:`Buckets`)
+    buckets: dict = field(default_factory=dict)
 
     def verification_points(self, total: int, rng) -> tuple[list, int]:
         """As :meth:`pzc.codegen.law.Law.verification_points`, volumes in units of each
@@ -407,17 +410,22 @@ def build_error_law(task: SwitchedTask, box: StateBox, kind: str = "receding", f
         if progress:
             progress(k + 1, len(steps))
     whole = level_law.hull_box([b.x for step in tube for b in step])
-    spread = np.max([np.ptp(tb.d, axis=0) if len(tb) else np.zeros(len(w)) for tb in tables.values()], axis=0)
-    sort_row = int(np.argmax(spread * np.sqrt(w)))
     for (k, p), tb in tables.items():  # the number format's rounding, on the boxed rows only
         margin = np.where(boxed, level_law.rounding_margin(
             maps[k], level_law.hull_box([b.x for b in tube[k]]), fmt, None), 0.0)
-        tables[(k, p)] = _ordered(replace(tb, lower=tb.lower + margin, upper=tb.upper - margin), sort_row)
+        tables[(k, p)] = _ordered(replace(tb, lower=tb.lower + margin, upper=tb.upper - margin))
+    buckets, alike = {}, {}
+    for (k, p), tb in tables.items():  # tables alike (after levels of the same legal sequences) share
+        b = level_law.hull_zbox([b for b in tube[k] if b.prev == p] or tube[k])
+        key = (tb.d.tobytes(), tb.lower.tobytes(), tb.upper.tobytes(), b.lo.tobytes(), b.hi.tobytes())
+        if key not in alike:
+            alike[key] = Buckets.of(tb, b, w)
+        buckets[(k, p)] = alike[key]
     stats = {"relevant": screened, "stored": sum(len(tb) for tb in tables.values()),
              "tube_boxes": [len(st) for st in tube]}
     return ErrorLaw(task.name, kind, whole, task.mode_names, V, tuple(str(r.signal) for r in rows),
                     tuple(maps), tables, N, True, stats, tuple(tuple(st) for st in tube),
-                    weights=w, targets=t, boxed=boxed, sort_row=sort_row)
+                    weights=w, targets=t, boxed=boxed, buckets=buckets)
 
 
 def legality(task: SwitchedTask) -> np.ndarray:
@@ -436,12 +444,113 @@ def _table(k: int, p: int, tails, keep: np.ndarray, s: _Step) -> ErrorTable:
     return ErrorTable(k, p, off - s.t, s.lo_w - off, s.hi_w - off, tails.plans[keep])
 
 
-def _ordered(t: ErrorTable, row: int) -> ErrorTable:
-    """The table in the law's order: -d on the sort row ascending, then plan."""
+def _ordered(t: ErrorTable) -> ErrorTable:
+    """The table in the law's order: the plans in lexicographic order."""
     if not len(t):
         return t
-    order = np.lexsort(tuple(t.plans.T[::-1]) + (-t.d[:, row],))
-    return t.take(order)
+    return t.take(np.lexsort(tuple(t.plans.T[::-1])))
+
+
+#: grid cells of a table at most, and the list length the grid is refined towards
+MAX_BUCKET_CELLS = 64
+BUCKET_LIST = 4
+#: each grid cell's list is computed over the cell widened by this share of its width on
+#: each side, so that the rounding of the C's cell index cannot pick a cell missing the optimum
+BUCKET_WIDEN = 1e-3
+
+
+@dataclass(frozen=True)
+class Buckets:
+    """The C's search grid of one table: ``n`` cells per row over the z-box [lo, hi]; cell
+    (i_0, .., i_R-1) (row-major) lists ``members[start[c]:start[c + 1]]`` (candidate
+    indices, ascending). Exact: a candidate optimal at some z of the cell has error there
+    at most the cell's bound U_c (the least over the candidates meeting the final box on
+    all of the cell of their largest error over it, at a corner), so its least error over
+    the cell is at most U_c, and it meets the final box at z: it is listed. A z outside
+    the box goes to the nearest cell (the law is exact over its boxes only)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    n: int
+    start: np.ndarray
+    members: np.ndarray
+
+    @staticmethod
+    def of(t: ErrorTable, b, w: np.ndarray) -> "Buckets":
+        R = b.lo.size
+        n = 1
+        while True:
+            start, members = _bucket_lists(t, b, w, n)
+            longest = int(np.max(np.diff(start))) if len(start) > 1 else 0
+            if longest <= BUCKET_LIST or (2 * n) ** R > MAX_BUCKET_CELLS:
+                return Buckets(b.lo.copy(), b.hi.copy(), n, start, members)
+            n *= 2
+
+    def cell(self, z: np.ndarray) -> int:
+        """The cell of z as the C computes it (clamped to the grid)."""
+        h = np.maximum(self.hi - self.lo, 1e-300) / self.n
+        i = np.clip(np.floor((z - self.lo) / h), 0, self.n - 1).astype(int)
+        return int(np.ravel_multi_index(tuple(i), (self.n,) * z.size))
+
+
+def _bucket_lists(t: ErrorTable, b, w: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(start, members) of the grid of n cells per row over the z-box b: per cell, the
+    candidates meeting the final box somewhere in it whose least error over it is at
+    most its bound U (:func:`_cell_bound`)."""
+    R = b.lo.size
+    h = np.maximum(b.hi - b.lo, 1e-300) / n
+    start, members = [0], []
+    for idx in np.ndindex(*(n,) * R):
+        i = np.array(idx)
+        lo = b.lo + i * h - BUCKET_WIDEN * h
+        hi = b.lo + (i + 1) * h + BUCKET_WIDEN * h
+        meets = np.all((t.upper >= lo) & (t.lower <= hi), axis=1)
+        U = _cell_bound(t, lo, hi, w)
+        least = ((np.clip(-t.d, lo, hi) + t.d) ** 2) @ w
+        near = np.flatnonzero(meets & (least <= U * (1 + 1e-9)))
+        members += _in_cell(t, near, level_law.ZBox(0, lo, hi, None), w).tolist()
+        start.append(len(members))
+    return np.array(start, int), np.array(members, int)
+
+
+#: sub-cells per row of a grid cell for its bound
+SUB_CELLS = 4
+
+
+def _in_cell(t: ErrorTable, near: np.ndarray, q, w: np.ndarray) -> np.ndarray:
+    """Of the candidates ``near`` (a superset of those optimal somewhere in the z-box q),
+    those whose cell meets q: the optimum at a sample point of q is kept, any other one
+    after the LP of step 4 against the others meeting the final box on all of q."""
+    if near.size <= 1:
+        return near
+    axes = [np.linspace(q.lo[r], q.hi[r], 5) for r in range(q.lo.size)]
+    z = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, q.lo.size)
+    sub = t.take(near)
+    err = np.where(sub.feasible(z), sub.errors(z, w), np.inf)
+    ok = np.isfinite(err).any(axis=1)
+    sure = set(np.argmin(err[ok], axis=1).tolist())
+    whole = np.flatnonzero(np.all((sub.lower <= q.lo) & (q.hi <= sub.upper), axis=1))
+    keep = [j for j in range(near.size) if j in sure or
+            _cell_meets(j, sub.d, sub.lower[j], sub.upper[j], w, q, whole[whole != j])]
+    return near[np.array(keep, int)]
+
+
+def _cell_bound(t: ErrorTable, lo: np.ndarray, hi: np.ndarray, w: np.ndarray) -> float:
+    """An upper bound on the optimum over the z-box [lo, hi]: over SUB_CELLS sub-boxes per
+    row, the largest of each sub-box's least (over the candidates meeting the final box on
+    all of it) largest error (at a corner); inf where no candidate meets it on a sub-box."""
+    R = lo.size
+    g = (hi - lo) / SUB_CELLS
+    worst = -np.inf
+    for idx in np.ndindex(*(SUB_CELLS,) * R):
+        a = lo + np.array(idx) * g
+        c = a + g
+        whole = np.all((t.lower <= a) & (c <= t.upper), axis=1)
+        if not whole.any():
+            return np.inf
+        err = np.maximum((a + t.d[whole]) ** 2, (c + t.d[whole]) ** 2) @ w
+        worst = max(worst, float(err.min()))
+    return worst
 
 
 def _successors(s: _Step, k: int, b, tails, idx: np.ndarray, U: float) -> list:
