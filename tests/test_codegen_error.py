@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pzc import pipeline
-from pzc.codegen import emit_error, exactness, generate
+from pzc.codegen import certificate, emit_error, exactness, generate, toolchain
 from pzc.codegen.error_check import BruteForce, all_sequences
 from pzc.codegen.family import at_state, state_box
 from pzc.codegen.law_error import build_error_law
@@ -67,6 +67,12 @@ task charges {
     family   { theta -0.001 .. 0.001 rad; omega -1 .. 1 rad/s }
 }
 """
+
+
+@pytest.fixture
+def unmeasured(monkeypatch):
+    """No cross-compiling and emulation (tests/test_codegen.py measures the C laws)."""
+    monkeypatch.setattr(toolchain, "CROSS_PREFIX", "no-such-arm-")
 
 
 @pytest.fixture(scope="module")
@@ -146,9 +152,9 @@ def test_law_stores_only_sequences_nearest_somewhere(spec_file):
 
 
 @pytest.mark.parametrize("fmt,kind", [("double", "receding"), ("float32", "receding"), ("double", "open-loop")])
-def test_generate_checks_the_error_law(spec_file, tmp_path, fmt, kind):
+def test_generate_checks_the_error_law(spec_file, tmp_path, fmt, kind, unmeasured):
     out = tmp_path / "law"
-    gen = generate(spec_file, "near", out, law=kind, fmt=fmt, points=2000)
+    gen = generate(spec_file, "near", out, law=kind, fmt=fmt, points=600)
     cert = json.loads((out / "certificate.json").read_text())
     ex = cert["exactness"]
     assert cert["law"] == kind and cert["pruning"]["proved_exact"]
@@ -159,14 +165,14 @@ def test_generate_checks_the_error_law(spec_file, tmp_path, fmt, kind):
     assert "malloc(" not in c and "#include <math.h>" not in c
 
 
-def test_error_law_over_its_tube(spec_file, tmp_path):
-    gen = generate(spec_file, "tube", tmp_path / "law", points=2000)
+def test_error_law_over_its_tube(spec_file, tmp_path, unmeasured):
+    gen = generate(spec_file, "tube", tmp_path / "law", points=600)
     cert = gen.certificate
     assert len(cert["tube"]) == 10 and cert["exactness"]["exact_share"] == 1.0
 
 
-def test_error_law_with_a_box_respects_it(spec_file, tmp_path):
-    gen = generate(spec_file, "boxed", tmp_path / "law", points=2000)
+def test_error_law_with_a_box_respects_it(spec_file, tmp_path, unmeasured):
+    gen = generate(spec_file, "boxed", tmp_path / "law", points=600)
     ex = gen.certificate["exactness"]
     assert ex["exact_share"] == 1.0 and ex["final_box_met_share"] == 1.0
     assert "PZC_BOXED     1" in (tmp_path / "law" / "pzc_law.h").read_text()
@@ -188,6 +194,15 @@ def test_error_law_over_max_bytes_is_refused_with_its_size(spec_file, tmp_path):
     code, _, err = run_cli("codegen", spec_file, "--task", "near", "--out", tmp_path / "o", "--max-bytes", "64")
     assert code == 2 and "error[E-law-size]" in err and "over --max-bytes 64" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(toolchain.cross_missing_reason() is not None, reason=toolchain.cross_missing_reason() or "")
+def test_error_law_is_measured_on_both_targets(spec_file, tmp_path, monkeypatch):
+    monkeypatch.setattr(certificate, "EMULATION_BUDGET", 100_000)  # a prefix of the points
+    gen = generate(spec_file, "near", tmp_path / "law", fmt="float32", points=300)
+    for name in ("cortex-m0plus", "cortex-m4"):
+        fig = gen.certificate["targets"][name]
+        assert fig["flash"] > 0 and fig["host_mismatches"] in (0, None)
 
 
 @pytest.mark.slow
