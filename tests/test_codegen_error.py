@@ -18,7 +18,7 @@ from pzc import pipeline
 from pzc.codegen import certificate, emit_error, exactness, generate, toolchain
 from pzc.codegen.error_check import BruteForce, all_sequences
 from pzc.codegen.family import at_state, state_box
-from pzc.codegen.law_error import build_error_law
+from pzc.codegen.law_error import build_error_law, with_buckets
 from tests.conftest import EXAMPLES, run_cli
 from tests.test_codegen import PLANT
 
@@ -109,10 +109,11 @@ def _brute(task, box, k, x, prev):
     return best
 
 
-@pytest.mark.parametrize("name", ["near", "boxed"])
-def test_c_law_is_the_brute_force_argmin(spec_file, name):
+@pytest.mark.parametrize("name,cells", [("near", 64), ("boxed", 64), ("near", 1)])
+def test_c_law_is_the_brute_force_argmin(spec_file, name, cells):
+    """With search grids, and scanning whole tables (one cell)."""
     task, box = _task(spec_file, name)
-    law = build_error_law(task, box, "receding", "double")
+    law = with_buckets(build_error_law(task, box, "receding", "double"), cells)
     claw = _built(law, "double")
     rng = np.random.default_rng(4)
     pts, _ = law.verification_points(60, rng)

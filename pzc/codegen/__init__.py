@@ -102,7 +102,15 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         from pzc.codegen import emit_error, error_check, law_error
 
         built = law_error.build_error_law(switched, box, law, fmt, progress=on_step)
-        files = emit_error.emit_error(built, fmt, Path(spec.file).name)
+        files = emit_error.emit_error(built, fmt, Path(spec.file).name)  # whole tables scanned
+        for cells in law_error.GRID_CELLS:  # the finest search grids that fit
+            if files.table_bytes > max_bytes:
+                break
+            gridded = law_error.with_buckets(built, cells)
+            more = emit_error.emit_error(gridded, fmt, Path(spec.file).name)
+            if more.table_bytes <= max_bytes:
+                built, files = gridded, more
+                break
         run = error_check.check
     elif box.levels:  # thesis Case 1: fixed levels
         built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)

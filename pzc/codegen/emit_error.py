@@ -41,8 +41,8 @@ def emit_error(law, fmt: str, spec_name: str) -> CFiles:
         t, g = law.tables.get(key), law.buckets.get(key)
         if t is None or not len(t):
             t, g = None, None
-        content = None if t is None else (t.d.tobytes(), t.lower.tobytes(), t.upper.tobytes(), t.plans.tobytes(),
-                                          g.lo.tobytes(), g.hi.tobytes(), g.n, g.members.tobytes(), g.start.tobytes())
+        grid = None if g is None else (g.lo.tobytes(), g.hi.tobytes(), g.n, g.members.tobytes(), g.start.tobytes())
+        content = None if t is None else (t.d.tobytes(), t.lower.tobytes(), t.upper.tobytes(), t.plans.tobytes(), grid)
         if content not in slot:
             slot[content] = len(tabs)
             tabs.append(t)
@@ -67,13 +67,15 @@ def emit_error(law, fmt: str, spec_name: str) -> CFiles:
     add(real, "pzc_level", list(law.voltages), r, isz)
     add("uint16_t", "pzc_start", start, str, 2)
     grid_lo, grid_inv, grid_n, grid_at, cells, members = [], [], [], [], [0], []
-    for base, g in zip(start, grids):  # every stored table's grid, members as global candidate numbers
-        if g is None:
+    for base, t, g in zip(start, tabs, grids):  # every stored table's grid, members as global numbers
+        if g is None:  # one cell: the whole table (none for an empty one)
+            size = 0 if t is None else len(t)
             grid_lo += [0.0] * R
             grid_inv += [0.0] * R
             grid_n.append(1)
             grid_at.append(len(cells) - 1)
-            cells.append(cells[-1])
+            cells.append(len(members) + size)
+            members += list(range(base, base + size))
             continue
         grid_lo += list(g.lo)
         grid_inv += list(g.n / np.maximum(g.hi - g.lo, 1e-300))

@@ -66,8 +66,9 @@ shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets th
 box in double precision; near a window's edge it may pick a dearer sequence (measured).
 
 Case 2 (a continuous circuit state: the coefficient of the node voltages depends on the
-sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` and `limit charges` are
-refused with a message (the charges left are a state the C interface does not pass).
+sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` (the nearest stored
+sequence, not a constant cost) is :mod:`pzc.codegen.law_error`; `limit charges` is refused
+with a message (the charges left are a state the C interface does not pass).
 """
 from __future__ import annotations
 

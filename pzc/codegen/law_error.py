@@ -259,31 +259,29 @@ def _cell_meets(i: int, d: np.ndarray, lower, upper, w: np.ndarray, b, rivals: n
 
 
 def relevant(d, lower, upper, w, b, U: float) -> np.ndarray:
-    """Steps 3-4 over the z-box b: indices of the sequences that can be the optimum in b."""
-    from scipy.spatial import cKDTree
-
+    """Steps 3-4 over the z-box b: indices of the sequences that can be the optimum in b
+    (U inf: every sequence meeting the final box somewhere in b is screened)."""
     live = np.all((upper >= b.lo) & (lower <= b.hi), axis=1) & (_least_error(d, w, b) <= U * (1 + 1e-9))
     idx = np.flatnonzero(live)
     if idx.size <= 1:
         return idx
-    everywhere = idx[np.all((lower[idx] <= b.lo) & (b.hi <= upper[idx]), axis=1)]
     sure = _nearest_on_grid(d, lower, upper, w, b, idx)
-    keep = []
-    sw = np.sqrt(w)
-    tree = cKDTree(-d[everywhere] * sw) if everywhere.size else None
-    for i in idx:
-        if i in sure:
-            keep.append(i)
-            continue
-        if tree is None:
-            keep.append(i)
-            continue
-        _, near = tree.query(-d[i] * sw, k=min(COMPETITORS + 1, everywhere.size))
-        rivals = everywhere[np.atleast_1d(near)]
-        rivals = rivals[rivals != i]
-        if _cell_meets(i, d, lower[i], upper[i], w, b, rivals):
-            keep.append(i)
+    keep = [i for i in idx if i in sure or
+            _cell_meets(i, d, lower[i], upper[i], w, b, _rivals(i, d, lower, upper, w, b, idx))]
     return np.array(sorted(keep), int)
+
+
+def _rivals(i: int, d, lower, upper, w, b, idx: np.ndarray) -> np.ndarray:
+    """The COMPETITORS sequences of ``idx`` nearest to i (weighted, in d) among those meeting
+    the final box on all of the part of b where i meets it: wherever i is the optimum,
+    they are feasible, so i must be no worse than each of them there."""
+    lo, hi = np.maximum(b.lo, lower[i]), np.minimum(b.hi, upper[i])
+    whole = idx[np.all((lower[idx] <= lo) & (hi <= upper[idx]), axis=1)]
+    whole = whole[whole != i]
+    if whole.size > COMPETITORS:
+        dist = ((d[whole] - d[i]) ** 2) @ w
+        whole = whole[np.argpartition(dist, COMPETITORS)[:COMPETITORS]]
+    return whole
 
 
 def _nearest_on_grid(d, lower, upper, w, b, idx, grid: int = BOUND_GRID) -> set:
@@ -319,10 +317,8 @@ def step_candidates(s: _Step, k: int, boxes: list):
         tails = _generate(s, k, hull, U)
         bounds = {i: _box_bound(s, tails, b, U >= cover) for i, b in enumerate(boxes)}
         worst = max(bounds.values())
-        if worst <= U or (U >= cover and math.isfinite(worst)):  # the latter: every sequence generated
+        if worst <= U or U >= cover:  # the latter: every sequence meeting the final box generated
             break
-        if U >= cover:  # every sequence was generated: some box has no bound
-            raise _refuse_unbounded(s.task, k)
         U = min(worst * (1 + 1e-9) if math.isfinite(worst) else GROWTH * U, cover)
     else:
         raise _refuse_unbounded(s.task, k)
@@ -333,7 +329,7 @@ def step_candidates(s: _Step, k: int, boxes: list):
         if key not in seen:  # boxes of z alike after levels with the same legal sequences
             d = tails.offset[legal] - s.t
             lower, upper = s.lo_w - tails.offset[legal], s.hi_w - tails.offset[legal]
-            kept = legal[relevant(d, lower, upper, s.w, b, bounds[i])] if math.isfinite(bounds[i]) \
+            kept = legal[relevant(d, lower, upper, s.w, b, bounds[i])] if bounds[i] > -math.inf \
                 else legal[:0]
             seen[key] = kept
         out.setdefault(b.prev, []).append((b, seen[key], bounds[i]))
@@ -414,18 +410,11 @@ def build_error_law(task: SwitchedTask, box: StateBox, kind: str = "receding", f
         margin = np.where(boxed, level_law.rounding_margin(
             maps[k], level_law.hull_box([b.x for b in tube[k]]), fmt, None), 0.0)
         tables[(k, p)] = _ordered(replace(tb, lower=tb.lower + margin, upper=tb.upper - margin))
-    buckets, alike = {}, {}
-    for (k, p), tb in tables.items():  # tables alike (after levels of the same legal sequences) share
-        b = level_law.hull_zbox([b for b in tube[k] if b.prev == p] or tube[k])
-        key = (tb.d.tobytes(), tb.lower.tobytes(), tb.upper.tobytes(), b.lo.tobytes(), b.hi.tobytes())
-        if key not in alike:
-            alike[key] = Buckets.of(tb, b, w)
-        buckets[(k, p)] = alike[key]
     stats = {"relevant": screened, "stored": sum(len(tb) for tb in tables.values()),
              "tube_boxes": [len(st) for st in tube]}
     return ErrorLaw(task.name, kind, whole, task.mode_names, V, tuple(str(r.signal) for r in rows),
                     tuple(maps), tables, N, True, stats, tuple(tuple(st) for st in tube),
-                    weights=w, targets=t, boxed=boxed, buckets=buckets)
+                    weights=w, targets=t, boxed=boxed)
 
 
 def legality(task: SwitchedTask) -> np.ndarray:
@@ -444,6 +433,22 @@ def _table(k: int, p: int, tails, keep: np.ndarray, s: _Step) -> ErrorTable:
     return ErrorTable(k, p, off - s.t, s.lo_w - off, s.hi_w - off, tails.plans[keep])
 
 
+def with_buckets(law: ErrorLaw, max_cells: int = 64) -> ErrorLaw:
+    """The law with each table's search grid (:class:`Buckets`, at most ``max_cells``
+    cells; without grids the C scans a whole table). Tables alike (after levels with the
+    same legal sequences) share one grid."""
+    buckets, alike = {}, {}
+    for (k, p), tb in law.tables.items():
+        if not len(tb):
+            continue
+        b = level_law.hull_zbox([b for b in law.tube[k] if b.prev == p] or law.tube[k])
+        key = (tb.d.tobytes(), tb.lower.tobytes(), tb.upper.tobytes(), b.lo.tobytes(), b.hi.tobytes())
+        if key not in alike:
+            alike[key] = Buckets.of(tb, b, law.weights, max_cells)
+        buckets[(k, p)] = alike[key]
+    return replace(law, buckets=buckets)
+
+
 def _ordered(t: ErrorTable) -> ErrorTable:
     """The table in the law's order: the plans in lexicographic order."""
     if not len(t):
@@ -451,8 +456,11 @@ def _ordered(t: ErrorTable) -> ErrorTable:
     return t.take(np.lexsort(tuple(t.plans.T[::-1])))
 
 
-#: grid cells of a table at most, and the list length the grid is refined towards
+#: grid cells of a table at most, and the list length the grid is refined towards;
+#: `pzc codegen` tries GRID_CELLS in turn (the finest that fits --max-bytes; none: the C
+#: scans each whole table)
 MAX_BUCKET_CELLS = 64
+GRID_CELLS = (64, 16, 4)
 BUCKET_LIST = 4
 #: each grid cell's list is computed over the cell widened by this share of its width on
 #: each side, so that the rounding of the C's cell index cannot pick a cell missing the optimum
@@ -476,15 +484,18 @@ class Buckets:
     members: np.ndarray
 
     @staticmethod
-    def of(t: ErrorTable, b, w: np.ndarray) -> "Buckets":
+    def of(t: ErrorTable, b, w: np.ndarray, max_cells: int = MAX_BUCKET_CELLS) -> "Buckets":
+        """The coarsest grid (n a power of 2) whose lists hold at most BUCKET_LIST
+        candidates, or the finest of at most ``max_cells`` cells."""
         R = b.lo.size
         n = 1
-        while True:
-            start, members = _bucket_lists(t, b, w, n)
-            longest = int(np.max(np.diff(start))) if len(start) > 1 else 0
-            if longest <= BUCKET_LIST or (2 * n) ** R > MAX_BUCKET_CELLS:
-                return Buckets(b.lo.copy(), b.hi.copy(), n, start, members)
+        start, members = np.array([0, len(t)]), np.arange(len(t))
+        while len(t) > BUCKET_LIST and (2 * n) ** R <= max_cells:
             n *= 2
+            start, members = _bucket_lists(t, b, w, n)
+            if int(np.max(np.diff(start))) <= BUCKET_LIST:
+                break
+        return Buckets(b.lo.copy(), b.hi.copy(), n, start, members)
 
     def cell(self, z: np.ndarray) -> int:
         """The cell of z as the C computes it (clamped to the grid)."""
@@ -523,15 +534,15 @@ def _in_cell(t: ErrorTable, near: np.ndarray, q, w: np.ndarray) -> np.ndarray:
     after the LP of step 4 against the others meeting the final box on all of q."""
     if near.size <= 1:
         return near
-    axes = [np.linspace(q.lo[r], q.hi[r], 5) for r in range(q.lo.size)]
+    axes = [np.linspace(q.lo[r], q.hi[r], 9) for r in range(q.lo.size)]
     z = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, q.lo.size)
     sub = t.take(near)
     err = np.where(sub.feasible(z), sub.errors(z, w), np.inf)
     ok = np.isfinite(err).any(axis=1)
     sure = set(np.argmin(err[ok], axis=1).tolist())
-    whole = np.flatnonzero(np.all((sub.lower <= q.lo) & (q.hi <= sub.upper), axis=1))
-    keep = [j for j in range(near.size) if j in sure or
-            _cell_meets(j, sub.d, sub.lower[j], sub.upper[j], w, q, whole[whole != j])]
+    every = np.arange(near.size)
+    keep = [j for j in every if j in sure or
+            _cell_meets(j, sub.d, sub.lower[j], sub.upper[j], w, q, _rivals(j, sub.d, sub.lower, sub.upper, w, q, every))]
     return near[np.array(keep, int)]
 
 
@@ -547,7 +558,9 @@ def _cell_bound(t: ErrorTable, lo: np.ndarray, hi: np.ndarray, w: np.ndarray) ->
         c = a + g
         whole = np.all((t.lower <= a) & (c <= t.upper), axis=1)
         if not whole.any():
-            return np.inf
+            if np.all((t.upper >= a) & (t.lower <= c), axis=1).any():
+                return np.inf  # the final box met in part of the sub-cell only: no bound
+            continue  # no candidate meets the final box there: nothing to bound
         err = np.maximum((a + t.d[whole]) ** 2, (c + t.d[whole]) ** 2) @ w
         worst = max(worst, float(err.min()))
     return worst
@@ -556,8 +569,8 @@ def _cell_bound(t: ErrorTable, lo: np.ndarray, hi: np.ndarray, w: np.ndarray) ->
 def _successors(s: _Step, k: int, b, tails, idx: np.ndarray, U: float) -> list:
     """The boxes of step k+1 that box b leads to (:func:`pzc.codegen.law.successor_boxes`):
     each kept sequence's region in b lies in its window of step 2 (e_i(z) <= U) and its
-    final box; with an unbounded rounding every window holding a cell may be chosen
-    there, which is the nearest-point rule's superset."""
+    final box; with a rounding margin beyond any window (1e300) every window holding a
+    cell may be chosen there, which is the nearest-point rule's superset."""
     if not idx.size:
         return []
     off = tails.offset[idx]
@@ -566,4 +579,4 @@ def _successors(s: _Step, k: int, b, tails, idx: np.ndarray, U: float) -> list:
     upper = np.minimum(s.hi_w - off, -(off - s.t) + half)
     windows = level_law.Table(k, b.prev, lower, upper, np.zeros(idx.size), tails.plans[idx])
     return level_law.successor_boxes(s.task, b, windows, np.arange(idx.size), s.maps, k, s.Phi, s.V,
-                                     np.full(s.w.size, np.inf))
+                                     np.full(s.w.size, 1e300))
