@@ -15,39 +15,47 @@ stores, per decision step k and previous level p, only the sequences that can be
 nearest point somewhere in the boxes of z the step serves, found exactly:
 
 1. Bound. U, an upper bound on the optimum over a z-box b: on a grid of cells of b, the
-   least over a few near sequences feasible on all of b of their largest error over the
-   cell (a convex quadratic: largest at a corner). Every optimum in b costs at most U.
-2. Generation, exact. A sequence optimal somewhere in b has e(z) <= U there, so each
-   weighted row has |z_r + d_r| <= sqrt(U / w_r): a box of half-width sqrt(U / w_r)
-   around the target, intersected with the line's own box. The backward generation of
-   :func:`pzc.codegen.law.generate_tails` (its interval prune, its merging of equal
-   offsets) keeps every sequence that can end in that box from some state of b. It
-   starts from a small U, and when the bound of its own survivors exceeds the U it was
-   generated with, it runs again with that bound (which the larger set can only lower).
+   least over a few near sequences meeting the final box on all of b of their largest
+   error over the cell (a convex quadratic: largest at a corner). Every optimum in b
+   costs at most U. Where the final box is met on part of b only, there is no such
+   bound (U = inf) and step 2 generates every sequence meeting the final box.
+2. Generation. A sequence optimal somewhere in b has e(z) <= U there, so each weighted
+   row has |z_r + d_r| <= sqrt(U / w_r): a box of half-width sqrt(U / w_r) around the
+   target, intersected with the line's own box. The backward generation of
+   :func:`pzc.codegen.law.generate_tails` (its interval prune) keeps every sequence that
+   can end in that box from some state of b. It starts from a small U, and when the bound
+   of its own survivors exceeds the U it was generated with, it runs again with that
+   bound (which the larger set can only lower), up to the U that prunes nothing. Its
+   merging keeps one of the tails whose offsets agree to a millionth of the window's
+   width (the energy laws' rule): exact for equal offsets; for merely close ones the
+   error of the kept one exceeds the other's by at most about 4e-6 U per final line
+   (the brute-force check finds the gap 0 on the examples).
 3. Screen, exact. Of those, the sequences legal after p, meeting the final box somewhere
    in b, with least error over b (per row, z clipped to b) at most U.
 4. Cell test, exact. A sequence nearest at a grid point is kept; any other one is kept
    when its weighted Voronoi cell meets b: one LP (HiGHS) over z in b and its final box,
-   e_i(z) <= e_j(z) (linear in z) against its ``COMPETITORS`` nearest screened sequences
-   feasible on all of b. Fewer competitors only enlarge the cell, so a dropped sequence
-   is never the optimum (the LP's right-hand sides get a small slack for the same
-   reason).
+   e_i(z) <= e_j(z) (linear in z) against its ``COMPETITORS`` nearest screened rivals
+   that meet the final box wherever it does (where it is the optimum they are feasible,
+   so it is no worse than each). Fewer rivals only enlarge the cell, so a dropped
+   sequence is never the optimum (the LP's right-hand sides get a small slack for the
+   same reason).
 
 Ties (equal error) go to the first in the table's order (the plans in lexicographic
-order). The C finds the optimum in a few steps (:class:`Buckets`): each table's z-box is
-cut into a grid, and each grid cell lists the candidates that can be the optimum in it
-(least error over the cell at most the cell's own bound U, from step 1's rule, and the
-final box met somewhere in it); the decision computes z's cell and scans its list
-(``pzc.codegen.emit_error``).
+order). The C finds the optimum in a few steps (:func:`with_buckets`, :class:`Buckets`):
+each table's z-box is cut into a grid, and each grid cell lists the candidates that can
+be the optimum in it (least error over the cell at most the cell's own bound, and the
+same LP test over the cell); the decision computes z's cell and scans its list
+(:mod:`pzc.codegen.emit_error`). Without grids the C scans each whole table.
 
 The tube (a family with a ``margin``) is :mod:`pzc.codegen.law`'s: the next step's boxes
 are the boxes of z where each action can be chosen, moved by Phi[:, k] V[a] and widened by
 the margin (:func:`pzc.codegen.law.successor_boxes`), with each kept sequence's region in
-b bounded by its window of step 2 (where e_i <= U), which holds its Voronoi cell.
+b bounded by its window of step 2 (where e_i <= U, and its final box), which holds its
+Voronoi cell. That bound is loose: the tube grows quickly (docs/onboard.md).
 
-Refused, with a message: a final box that no sequence meets from every state of some box
-of z (step 1 then has no bound), ``--format q15`` (E-argument), and more candidate tails
-than the generation's budget (:class:`pzc.codegen.law.LawRefused`).
+Refused, with a message: ``limit charges`` (E-unsupported), ``--format q15``
+(E-argument), and more candidate tails than the generation's budget
+(:class:`pzc.codegen.law.LawRefused`, E-refused).
 """
 from __future__ import annotations
 
@@ -302,9 +310,8 @@ def _nearest_on_grid(d, lower, upper, w, b, idx, grid: int = BOUND_GRID) -> set:
 
 def _refuse_unbounded(task: SwitchedTask, k: int) -> PzcError:
     return level_law.LawRefused(Diagnostic(
-        Code.REFUSED, f"task '{task.name}': at step {k} no sequence meets the final box from every "
-        "state of the family box, so the least-error law has no bound on its error",
-        expected="a `family` box from whose every state some sequence meets the final box",
+        Code.REFUSED, f"task '{task.name}': at step {k} the bound on the least error did not settle "
+        f"in {GENERATION_ROUNDS} generations", expected="a narrower `family` box",
         help="narrow the `family` box or widen the final box (`+- TOL`)"))
 
 
