@@ -27,7 +27,7 @@ HUGE = 1e30
 def emit_error(law, fmt: str, spec_name: str) -> CFiles:
     """The three files of the least-error law in ``double`` or ``float32``."""
     assert fmt in ("double", "float32"), fmt
-    box, P = law.box, law.box.plant
+    P = law.box.plant
     R, M = len(law.rows), len(law.actions)
     ks = sorted({k for k, _ in law.tables})
     real = C_TYPE[fmt]
