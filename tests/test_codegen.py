@@ -451,21 +451,6 @@ def test_case2_q15_is_refused(case2_file, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_case2_charge_limit_is_refused_with_a_message(tmp_path):
-    """`limit charges` (the charges left are a state x does not carry) is refused, said."""
-    text = (EXAMPLES / "recovery_dynamic.pzs").read_text().replace(
-        "    limit    charges 1\n    energy   quadratic\n}\n\n# The same motion",
-        "    limit    charges 1\n    energy   quadratic\n"
-        "    family { theta -0.001 .. 0.001 rad; omega -1 .. 1 rad/s; u 0 .. 1 V; us 0 .. 1 V }\n}\n\n"
-        "# The same motion", 1)
-    spec = tmp_path / "case2.pzs"
-    spec.write_text(text)
-    assert "family" in text
-    code, _, err = run_cli("codegen", spec, "--task", "dynamic", "--out", tmp_path / "o")
-    assert code == 2 and "error[E-unsupported]" in err and "limits the chargings" in err
-    assert [p.name for p in tmp_path.iterdir()] == ["case2.pzs"]
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["double", "float32"])
 def test_onboard_micro_meets_the_issue_targets(tmp_path, fmt):

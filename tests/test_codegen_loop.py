@@ -19,7 +19,7 @@ MODES = EXAMPLES / "receding_recovery.pzs"
 
 class DPLaw:
     """An exact law in Python: the exact mode DP on the remaining task from the state the
-    loop passes (x(k), then c(k-1)), re-planning at every step (no plan kept), so where
+    loop passes (x(k), then c(k-1), then the charge limit's entries), re-planning at every step (no plan kept), so where
     several remainders are optimal it may pick another one than the Python loop."""
 
     def __init__(self, compiled, wrong_at: int = -1):
@@ -27,18 +27,19 @@ class DPLaw:
         self.solver = RetargetSolver(compiled)
         self.state_names, self.steps = cl.law_state_names(self.task), self.task.steps
         self.order = sum(ld.plant.order for ld in self.task.actuators)
+        self.nodes = slice(self.order, self.order + self.task.n_nodes)
         self.past: list[int] = []
         self.wrong_at = wrong_at
 
     def decide(self, k: int, x):
         past = self.past[:k]
         try:
-            modes, *_ = self.solver.solve(past, x[self.order:], x[:self.order], None)
+            modes, *_ = self.solver.solve(past, x[self.nodes], x[:self.order], None)
         except RecedingInfeasible:
             return cl.PZC_NO_FEASIBLE, []
         tail = [int(m) for m in modes[k:]]
         if k == self.wrong_at:  # a law that errs: another legal first mode
-            sub = self.solver.remaining(past, x[self.order:], x[:self.order])
+            sub = self.solver.remaining(past, x[self.nodes], x[:self.order])
             tail = next(t for t in ([m] + tail[1:] for m in range(len(self.task.modes)))
                         if t[0] != tail[0] and sub.legal(t))
         self.past = past + [tail[0]]
@@ -57,8 +58,9 @@ def plus2(compiled):
 
 
 def test_the_law_state_is_plant_then_nodes(compiled):
+    """Then the charge limit's entries (the task has `limit charges 1`, pzc.codegen.charges)."""
     assert cl.law_state_names(compiled.switched) == ("leg.theta", "leg.omega", "recovery.u",
-                                                     "recovery.us")
+                                                     "recovery.us", "charges.left", "charges.closed")
 
 
 def test_an_exact_law_never_disagrees_beyond_ties(plus2):
@@ -89,7 +91,8 @@ def test_a_law_for_another_task_is_a_usage_error(compiled):
         state_names, steps = ("m.theta", "m.omega"), 3
 
     with pytest.raises(cl.UsageError, match=r"the law reads the state \(m.theta, m.omega\) over 3 "
-                       r"steps, task 'plus2' has \(leg.theta, leg.omega, recovery.u, recovery.us\)"):
+                       r"steps, task 'plus2' has \(leg.theta, leg.omega, recovery.u, recovery.us, charges.left, "
+                       r"charges.closed\)"):
         cl.LawStepSolver(compiled, Other(), None)
 
 
@@ -126,7 +129,7 @@ def test_simulate_law_for_another_task(tmp_path):
     code, out, err = run_cli("simulate", str(MODES), "--task", "plus2", "--law", str(law))
     assert code == 2 and out == ""
     assert ("the law reads the state (m.theta, m.omega) over 3 steps, task 'plus2' has "
-            "(leg.theta, leg.omega, recovery.u, recovery.us) over 20 steps") in err
+            "(leg.theta, leg.omega, recovery.u, recovery.us, charges.left, charges.closed) over 20 steps") in err
 
 
 def test_simulate_q15_law_needs_its_scales(tmp_path):

@@ -119,7 +119,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         t2 = time.perf_counter()
         part = law_certificate(spec.file, built, fmt, files.table_bytes, result)
         if box.levels:  # the family box (the tube's first step) and the tube of every step
-            part["box"] = {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}
+            part["box"] = box_json(built, box)
             part["tube"] = built.tube_json()
         cert = measured_certificate(tmp, part, result, progress)
         certificate.write(tmp, cert)
@@ -216,19 +216,25 @@ def law_certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> d
     targets and tool versions are added by :func:`measured_certificate`. A q15 law
     carries ``state_scale``, the box's per-entry scales its state is encoded with
     (x_phys = x * scale / 32768): its pzc_state_scale is int16 and holds 1s."""
-    from pzc.codegen.emit_c import q15_state_scale
+    from pzc.codegen.emit_c import q15_state_scale, with_entry_scales
 
     box = law.box
     cert = {"spec": str(spec_file), "task": law.task, "law": law.kind, "format": fmt,
-            "state": list(box.names),
-            "box": {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}}
+            "state": list(law.state_names), "box": box_json(law, box)}
     if fmt == "q15":
-        cert["state_scale"] = [float(v) for v in q15_state_scale(box.lo, box.hi)]
+        cert["state_scale"] = [float(v) for v in with_entry_scales(law, q15_state_scale(box.lo, box.hi))]
     return {**cert, "actions": list(law.actions), "sequences": law.sequences,
             "table_bytes": table_bytes,
             "pruning": {"screened": law.stats["relevant"], "stored": law.stats["stored"],
                         "proved_exact": law.exact},
             "exactness": exact.to_json()}
+
+
+def box_json(law, box) -> dict:
+    """certificate.json ``box``: each entry of ``box``'s range, then the charge limit's
+    entries' (pzc.codegen.charges: charges.left over the values the law serves)."""
+    out = {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}
+    return {**out, **(law.charges.box_json() if law.charges else {})}
 
 
 @contextlib.contextmanager

@@ -6,7 +6,10 @@ disturbance as the Python exact loop, and where the two differ.
 The law is one more step solver of :func:`pzc.analysis.receding.run_receding`: at step
 k it reads the state the loop measures, the actuators' plant states x(k) followed by the
 circuit's node voltages c(k-1) (the order of ``pzc_state_names``; on a level circuit the
-node is the previous level's voltage), and returns the action and the planned remainder.
+node is the previous level's voltage) and, under `limit charges K`, the closings still
+allowed (K minus those of the steps applied) and on a circuit with modes whether the
+previous step was in a charge mode (pzc.codegen.charges), and returns the action and the
+planned remainder.
 At every step the exact re-solver of the Python loop is asked the same question from the
 same state, so a disagreement is seen where it happens, not only through the diverging
 trajectories that follow it. A disagreement is an *exact tie* when the law's remainder is
@@ -48,9 +51,25 @@ TIE_REL = 1e-9  # as pzc.analysis.receding.resolve_dp keeps a plan
 
 def law_state_names(task: SwitchedTask) -> tuple[str, ...]:
     """The names the law's state vector must have for this task (pzc.codegen.family):
-    ``actuator.signal`` per plant state, then ``circuit.node``."""
+    ``actuator.signal`` per plant state, then ``circuit.node``, then the charge limit's
+    entries (pzc.codegen.charges)."""
+    from pzc.codegen.charges import state_names
+
     plant = tuple(f"{ld.name}.{s}" for ld in task.actuators for s in ld.plant.signal_names)
-    return plant + tuple(f"{task.circuit}.{n}" for n in task.node_names)
+    return plant + tuple(f"{task.circuit}.{n}" for n in task.node_names) + state_names(task)
+
+
+def charge_entries(task: SwitchedTask, past: Sequence[int]) -> np.ndarray:
+    """The charge limit's entries of x at step len(past): the closings still allowed
+    and, on a circuit with modes, 1 if the previous step was in a charge mode."""
+    from pzc.codegen.charges import CLOSED, state_names
+
+    names = state_names(task)
+    if not names:
+        return np.zeros(0)
+    left = task.charge_limit - (task.sequence_cost(past)["charges"] if len(past) else 0)
+    prev = int(past[-1]) if len(past) else task.mode_index(task.initial_mode)
+    return np.array([left, float(task.is_charge(prev))][:len(names)] if CLOSED in names else [left], float)
 
 
 def check_law_fits(task: SwitchedTask, law) -> None:
@@ -157,7 +176,7 @@ class LawStepSolver:
               plan: Optional[np.ndarray]):
         """(modes, status, fallback, objective, reason, solve_s) at step k = len(past)."""
         k, prefix = len(past), np.asarray(past, int)
-        x = np.concatenate([np.asarray(x_meas, float), np.asarray(c_prev, float)])
+        x = np.concatenate([np.asarray(x_meas, float), np.asarray(c_prev, float), charge_entries(self.task, past)])
         t0 = time.perf_counter()
         action, law_plan = self.law.decide(k, x)
         dt = time.perf_counter() - t0

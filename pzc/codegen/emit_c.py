@@ -59,6 +59,38 @@ def q15_state_scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(s > 0, s, 1.0)
 
 
+def with_entry_scales(law, scales: np.ndarray) -> np.ndarray:
+    """The scales of every entry of x: the box's, then 32768 for each charge-limit entry
+    (an int16 holding the count itself, x_phys = x * 32768 / 32768)."""
+    return np.concatenate([scales, np.full(len(law.state_names) - law.box.size, 32768.0)])
+
+
+def entry_start(law) -> np.ndarray:
+    """The charge-limit entries at the start of the horizon (the full limit, the supply
+    open): what the example main passes."""
+    count = law.charges
+    return np.array([count.limit, 0.0][:len(count.names)]) if count and count.names else np.zeros(0)
+
+
+def charges_doc(law) -> str:
+    """The header's sentence on the charge-limit entries (empty without a limit)."""
+    if law.state_names == law.box.names:
+        return ""
+    text = ("\n   charges.left (entry PZC_CHARGES_LEFT) is the closings of the supply switch still allowed\n"
+            "   (the limit minus those of the steps applied); a sequence needing more is skipped.")
+    if len(law.state_names) > law.box.size + 1:
+        text += ("\n   charges.closed is 1 when the previous step was in a charge mode (the switch is closed:\n"
+                 "   staying in a charge mode is no new closing), else 0.")
+    return text
+
+
+def charge_skip(law, need: str) -> str:
+    """The C line that skips a candidate needing more closings than x says are left."""
+    if law.state_names == law.box.names:
+        return ""
+    return f"\n        if ({need} > x[PZC_CHARGES_LEFT]) continue;  /* more closings than are left */"
+
+
 def q15_row_scale(Mk: np.ndarray, scales: np.ndarray) -> np.ndarray:
     """Per final row r: the scale zs_r of its int16 coefficients, Mq = M·scale/zs·32768."""
     a = np.abs(Mk * scales[None, :])
@@ -115,6 +147,7 @@ def emit(law: Law, fmt: str, spec_name: str) -> CFiles:
             upper.append(t.upper)
             n += len(t)
     start.append(n)
+    charges = [int(c) for key in keys if key in law.tables for c in law.tables[key].charges]
     lower = np.vstack(lower) if lower else np.zeros((0, R))
     upper = np.vstack(upper) if upper else np.zeros((0, R))
     tol = _row_tolerances(law)
@@ -159,6 +192,8 @@ def emit(law: Law, fmt: str, spec_name: str) -> CFiles:
         add(real, "pzc_inv_tol", list(1.0 / tol), lambda v: _real(v, fmt), isz)
         add(real, "pzc_level", list(law.voltages), lambda v: _real(v, fmt), isz)
     add("uint16_t", "pzc_start", start, str, 2)
+    if law.state_names != law.box.names:  # a charge limit: each candidate's closings
+        add("uint8_t", "pzc_charges", charges, str, 1)
     plans, words = _plans(law, bits)
     add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
     header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name)
@@ -185,7 +220,7 @@ def _header(law, fmt, real, R, P, M, bits, words, nsteps, spec_name) -> str:
 #define PZC_LAW_H
 #include <stdint.h>
 
-#define PZC_NX        {law.box.size}
+#define PZC_NX        {len(law.state_names)}
 #define PZC_STEPS     {law.steps}
 #define PZC_NO_FEASIBLE (-1)
 #define PZC_ROWS      {R}
@@ -194,7 +229,7 @@ def _header(law, fmt, real, R, P, M, bits, words, nsteps, spec_name) -> str:
 #define PZC_PLAN_BITS {bits}
 #define PZC_PLAN_WORDS {words}
 #define PZC_TABLE_STEPS {nsteps}
-
+{f"#define PZC_CHARGES_LEFT {law.box.size}" + chr(10) if law.state_names != law.box.names else ""}
 typedef {real} pzc_real;
 
 extern const char *const pzc_state_names[PZC_NX];
@@ -202,8 +237,8 @@ extern const char *const pzc_state_names[PZC_NX];
 extern const pzc_real pzc_state_scale[PZC_NX];
 
 /* Decide at step k (0 <= k < PZC_STEPS) from the state x (SI units for double and
-   float32, in the order of pzc_state_names; the last entry is the actuator voltage, which
-   names the level applied before). Returns the action to apply now (an index into the
+   float32, in the order of pzc_state_names; the entry after the plant states is the actuator
+   voltage, which names the level applied before).{charges_doc(law)} Returns the action to apply now (an index into the
    actions of certificate.json) or PZC_NO_FEASIBLE; if plan is not NULL, writes
    plan[0..PZC_STEPS-k-1] (on PZC_NO_FEASIBLE: the fallback of docs/onboard.md). */
 int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan);
@@ -213,7 +248,8 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan);
 
 
 def _source(law, fmt, real, scales, parts, step_of, ks, q15) -> str:
-    names = ", ".join(f'"{n}"' for n in law.box.names)
+    names = ", ".join(f'"{n}"' for n in law.state_names)
+    scales = with_entry_scales(law, scales)
     if q15:
         scale_items = ", ".join("1" for _ in scales)  # int16 cannot hold the SI scale
         scale_comment = "/* the SI scales: " + ", ".join(f"{s:.9g}" for s in scales) + " */\n"
@@ -227,6 +263,7 @@ def _source(law, fmt, real, scales, parts, step_of, ks, q15) -> str:
     viol_t = "int64_t" if q15 else "pzc_real"
     weight = "pzc_weight[s * PZC_ROWS + r]" if q15 else "pzc_inv_tol[r]"
     dist_t = "int32_t" if q15 else "pzc_real"
+    skip = charge_skip(law, "pzc_charges[c]")
     body = f"""/* pzc_law.c: generated by pzc codegen; tables are const, no malloc, no recursion. */
 #include "pzc_law.h"
 
@@ -239,7 +276,7 @@ static int pzc_prev_level(const pzc_real x[PZC_NX])
     int p = 0, m;
     {dist_t} best = 0;
     for (m = 0; m < PZC_ACTIONS; ++m) {{
-        {dist_t} d = ({dist_t})x[PZC_NX - 1] - ({dist_t})pzc_level[m];
+        {dist_t} d = ({dist_t})x[PZC_PLANT] - ({dist_t})pzc_level[m];
         if (d < 0) d = -d;
         if (m == 0 || d < best) {{ best = d; p = m; }}
     }}
@@ -261,13 +298,13 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
         z[r] = acc;
     }}
     *fallback = -1;
-    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* the first whose window holds z */
+    for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* the first whose window holds z */{skip}
         for (r = 0; r < PZC_ROWS; ++r)
             if (z[r] < pzc_lower[c * PZC_ROWS + r] || z[r] > pzc_upper[c * PZC_ROWS + r]) break;
         if (r == PZC_ROWS) return c;
     }}
     for (c = pzc_start[t]; c < pzc_start[t + 1]; ++c) {{  /* none: the least largest violation */
-        {viol_t} worst = 0;
+        {viol_t} worst = 0;{skip}
         for (r = 0; r < PZC_ROWS; ++r) {{
             {viol_t} v = 0;
             if (z[r] < pzc_lower[c * PZC_ROWS + r]) v = ({viol_t})pzc_lower[c * PZC_ROWS + r] - z[r];
@@ -351,10 +388,10 @@ int main(void)
 
 
 def _main(law: Law, fmt: str) -> str:
-    mid = (law.box.lo + law.box.hi) / 2
+    mid = np.concatenate([(law.box.lo + law.box.hi) / 2, entry_start(law)])
     mid[law.box.plant] = law.voltages[0] if len(law.voltages) else 0.0
     if fmt == "q15":
-        scales = q15_state_scale(law.box.lo, law.box.hi)
+        scales = with_entry_scales(law, q15_state_scale(law.box.lo, law.box.hi))
         items = ", ".join(str(int(round(v / s * 32767 / 32768 * 32768))) for v, s in zip(mid, scales))
     else:
         items = ", ".join(_real(v, fmt) for v in mid)
@@ -402,10 +439,14 @@ def emit_affine(law, fmt: str, spec_name: str) -> CFiles:
     add("int16_t", "pzc_leaf_fallback", cells["fallback"], str, 2)
     add("uint16_t", "pzc_member", cells["member"], str, 2)
     add(real, "pzc_member_bound", cells["bound"], r, isz)
+    if law.state_names != law.box.names:  # a charge limit: each candidate's closings
+        both = np.concatenate([t.charges for t in tabs]) if tabs else np.zeros((0, 2), int)
+        add("uint8_t", "pzc_charges_open", [int(v) for v in both[:, 0]], str, 1)
+        add("uint8_t", "pzc_charges_closed", [int(v) for v in both[:, 1]], str, 1)
     plans, words = _plans(law, bits)
     add("uint32_t", "pzc_plan", plans, lambda v: f"0x{v:08x}u", 4)
     header = _header(law, fmt, real, R, P, M, bits, words, len(ks), spec_name).replace(
-        "the last entry is the actuator voltage, which\n   names the level applied before",
+        "the entry after the plant states is the actuator\n   voltage, which names the level applied before",
         "the last entries are the circuit's node voltages,\n   which the candidates' costs and windows depend on").replace(
         f"#define PZC_PLAN_WORDS {words}", f"#define PZC_PLAN_WORDS {words}\n#define PZC_NODES     {NC}\n"
         f"/* a candidate's record in pzc_cand: G (rows x nodes), per row its window's lower and\n"
@@ -453,8 +494,8 @@ def _affine_cells(law, ks, start) -> dict:
 
 
 def _affine_source(law, real: str, parts) -> str:
-    names = ", ".join(f'"{n}"' for n in law.box.names)
-    ones = ", ".join("1" for _ in law.box.names)
+    names = ", ".join(f'"{n}"' for n in law.state_names)
+    ones = ", ".join("1" for _ in law.state_names)
     quad = """
         for (n = 0; n < PZC_NODES; ++n)
             for (m = 0; m < PZC_NODES; ++m)
@@ -492,7 +533,7 @@ static int pzc_scan(int s, const pzc_real x[PZC_NX], int *fallback)
         pzc_real cost;
         int ok = 1;
         if (best >= 0 && pzc_member_bound[e] >= best_cost) break;  /* no later one is cheaper */
-        c = pzc_member[e];
+        c = pzc_member[e];{charge_skip(law, "(x[PZC_CHARGES_LEFT + 1] > 0.5 ? pzc_charges_closed[c] : pzc_charges_open[c])")}
         d = pzc_cand + c * PZC_CAND_WORDS;
         for (r = 0; r < PZC_ROWS && ok; ++r) {{
             pzc_real z = y[r];
@@ -549,6 +590,6 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
 
 
 def _main_affine(law, fmt: str) -> str:
-    mid = (law.box.lo + law.box.hi) / 2
+    mid = np.concatenate([(law.box.lo + law.box.hi) / 2, entry_start(law)])
     items = ", ".join(_real(v, fmt) for v in mid)
     return example_main(items, "from the middle of the family box")

@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pzc.codegen.emit_c import q15_state_scale
+from pzc.codegen.charges import ChargeCount
+from pzc.codegen.emit_c import q15_state_scale, with_entry_scales
 from pzc.codegen.family import StateBox, at_state
 from pzc.codegen.law import Law, first_feasible, reference_tables
 from pzc.codes import Code
@@ -107,7 +108,8 @@ class Tally:
         task = sub()
         s = np.asarray(task.final_signals(plan, task.actuators))[self.rows]
         tol = final_tolerance(self.lo, self.hi, np.abs(s) + 1.0)
-        ok = bool(np.all((s >= self.lo - tol) & (s <= self.hi + tol))) and task.legal(plan)
+        ok = bool(np.all((s >= self.lo - tol) & (s <= self.hi + tol))) and task.legal(plan) and (
+            task.charge_limit is None or task.sequence_cost(plan)["charges"] <= task.charge_limit)
         self.met += int(ok)
         cost = task.objective_value(plan)
         if not ok:
@@ -162,7 +164,7 @@ class CLaw:
         self.fn.restype = ctypes.c_int
         self.real = CTYPE[fmt]
         self.fmt, self.law = fmt, law
-        self.scale = q15_state_scale(law.box.lo, law.box.hi)
+        self.scale = with_entry_scales(law, q15_state_scale(law.box.lo, law.box.hi))
 
     def encode(self, x: np.ndarray):
         if self.fmt == "q15":
@@ -196,19 +198,24 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     claw = CLaw(lib, law, fmt)
     pts = sample_points(box, law, points, rng)
     ks = sorted({k for k, _ in pts})
-    ref, maps = reference_tables(task, law.tube, ks)
+    ref, maps = reference_tables(task, law.tube, ks, law.kind)
     tally = Tally(task)
     for n, (k, x) in enumerate(pts):
         p = law.prev_mode(x)
-        table = ref[(k, p)]
-        best = first_feasible(table, (maps[k] @ x)[None, :])[0]
+        table = allowed_at(ref[(k, p)], law, x)
+        best = first_feasible(table, (maps[k] @ x[:box.size])[None, :])[0]
         a, plan = claw.decide(k, x)
         tally.add(a, plan, float(table.cost[best]) if best >= 0 else math.inf,
                   lambda: at_state(task, box, x, k, p))
         if progress and n % 500 == 0:
             progress(n, len(pts))
-    agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
+    agreed, checked = _cross_check(task, law, ref, maps, pts, rng)
     return tally.result(pts, np.arange(len(pts)) < corners_at(box, law), checked, agreed)
+
+
+def allowed_at(table, law: Law, x: np.ndarray):
+    """The reference candidates the charges left of x allow (all without a limit)."""
+    return table.within(law.charges.read(x, law.box.size)[0]) if law.charges else table
 
 
 def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -217,7 +224,7 @@ def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(corner, bool))
 
 
-def _cross_check(task, box, ref, maps, pts, rng) -> tuple[int, int]:
+def _cross_check(task, law, ref, maps, pts, rng) -> tuple[int, int]:
     """Solve a few points from scratch with the enumerate back end (meet in the middle) and
     compare its optimum (or its proof of infeasibility) with the reference's."""
     from pzc.ir import Status
@@ -225,13 +232,14 @@ def _cross_check(task, box, ref, maps, pts, rng) -> tuple[int, int]:
     from pzc.solvers.enumerate import EnumerateBackend
 
     backend = EnumerateBackend()
+    box = law.box
     picks = rng.choice(len(pts), min(CROSS_CHECKS, len(pts)), replace=False)
     agreed = 0
     for i in picks:
         k, x = pts[int(i)]
         p = int(np.argmin(np.abs(np.array([m.b[0] for m in task.modes]) - x[box.plant])))
-        table = ref[(k, p)]
-        best = first_feasible(table, (maps[k] @ x)[None, :])[0]
+        table = allowed_at(ref[(k, p)], law, x)
+        best = first_feasible(table, (maps[k] @ x[:box.size])[None, :])[0]
         sol = backend.solve(None, at_state(task, box, x, k, p), SolveOptions())
         if best < 0:
             agreed += int(sol.status is Status.INFEASIBLE)
@@ -247,7 +255,9 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
     """The comparison of the module docstring for a Case-2 law
     (:mod:`pzc.codegen.law_affine`): points drawn over the whole box (plant states and node
     voltages) at every step, plus every corner of the box at every step; the reference is
-    every candidate of the exact generation, its optimum the cheapest feasible one."""
+    every candidate of the exact generation, its optimum the cheapest feasible one. Under
+    a charge limit each point carries charges left and closed (corners at both ends of
+    each) and is compared with the task from the previous step that closed says."""
     from pzc.codegen import law_affine
 
     rng = np.random.default_rng(seed)
@@ -256,28 +266,35 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
     ks = sorted(law.tables)
     per = math.ceil(max(points - len(ks) * 2 ** box.size, 0) / len(ks))
     corners = box.corners()
-    pts = [(k, x) for k in ks for x in np.vstack([corners, box.sample(per, rng)])]
-    corner = np.tile(np.arange(len(corners) + per) < len(corners), len(ks))
+    count = law.charges or ChargeCount.none()
+    pts, corner = [], []
+    for k in ks:
+        xs, n_corners = count.extend(np.vstack([corners, box.sample(per, rng)]), len(corners), rng)
+        pts += [(k, x) for x in xs]
+        corner.append(np.arange(len(xs)) < n_corners)
+    corner = np.concatenate(corner)
     ref, maps = law_affine.law_reference(task, law, ks)
     best = {}
     for k in ks:
         xs = np.array([x for kk, x in pts if kk == k])
-        best[k] = iter(zip(*law_affine.best_at(ref[k], maps[k], box, xs)))
-    prev = task.mode_index(task.initial_mode)
+        best[k] = iter(zip(*law_affine.best_at(ref[k], maps[k], box, xs, count=count)))
+    initial = task.mode_index(task.initial_mode)
+    prevs = [initial if not count.names else count.prev_closed if count.read(x, box.size)[1] else count.prev_open
+             for _, x in pts]
     tally = Tally(task)
     optimum = []
     for n, (k, x) in enumerate(pts):
         i, opt = next(best[k])
         optimum.append(opt if i >= 0 else math.inf)
         a, plan = claw.decide(k, x)
-        tally.add(a, plan, optimum[-1], lambda: at_state(task, box, x, k, prev))
+        tally.add(a, plan, optimum[-1], lambda: at_state(task, box, x, k, prevs[n]))
         if progress and n % 500 == 0:
             progress(n, len(pts))
-    agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)
+    agreed, checked = _cross_check_affine(task, box, pts, optimum, prevs, rng, cross_checks)
     return tally.result(pts, corner, checked, agreed)
 
 
-def _cross_check_affine(task, box, pts, optimum, prev, rng, count) -> tuple[int, int]:
+def _cross_check_affine(task, box, pts, optimum, prevs, rng, count) -> tuple[int, int]:
     """Solve ``count`` points from scratch with the enumerate back end (the exact circuit
     dynamic program of pzc.solvers.dp_circuit) and compare its optimum or its proof of
     infeasibility with the reference's."""
@@ -295,7 +312,7 @@ def _cross_check_affine(task, box, pts, optimum, prev, rng, count) -> tuple[int,
     agreed = 0
     for i in picks:
         k, x = pts[int(i)]
-        sol = backend.solve(None, at_state(task, box, x, k, prev), SolveOptions())
+        sol = backend.solve(None, at_state(task, box, x, k, prevs[int(i)]), SolveOptions())
         opt = optimum[int(i)]
         if not math.isfinite(opt):
             agreed += int(sol.status is Status.INFEASIBLE)

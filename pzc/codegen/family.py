@@ -137,14 +137,19 @@ def step_margins(t: model.Task, task: SwitchedTask, size: int) -> np.ndarray:
 def at_state(task: SwitchedTask, box: StateBox, x: np.ndarray, k: int, prev: int) -> SwitchedTask:
     """The remaining-horizon task at decision step k from state x after mode ``prev``: the
     same circuit, boxes and objective over N - k steps (as pzc.analysis.receding
-    re-targets it), each actuator started from its part of x, the nodes from the rest."""
+    re-targets it), each actuator started from its part of x, the nodes from the rest of
+    the box's entries, and the charge limit, if any, the charges left that x carries
+    after them (pzc.codegen.charges)."""
     loads, at = [], 0
     for ld in task.loads:
         n = ld.plant.order
         loads.append(replace(ld, x0=np.asarray(x[at:at + n], float).copy()))
         at += n
-    c0 = np.asarray(x[box.plant:], float).copy()
+    c0 = np.asarray(x[box.plant:box.size], float).copy()
     if box.levels:
         c0 = np.array(task.modes[prev].b, float)
+    limit = task.charge_limit
+    if limit is not None and len(x) > box.size:
+        limit = int(round(float(x[box.size])))
     return replace(task, loads=tuple(loads), c0=c0, initial_mode=task.mode_names[prev],
-                   steps=task.steps - k)
+                   steps=task.steps - k, charge_limit=limit)

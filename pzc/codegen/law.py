@@ -66,8 +66,17 @@ shrunk by a bound on that rounding (float32, Q15), so whatever it picks meets th
 box in double precision; near a window's edge it may pick a dearer sequence (measured).
 
 Case 2 (a continuous circuit state: the coefficient of the node voltages depends on the
-sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` and `limit charges` are
-refused with a message (the charges left are a state the C interface does not pass).
+sequence) is :mod:`pzc.codegen.law_affine`; `minimize error` is refused with a message.
+
+A charge limit (`limit charges K`, eq 3.21; :mod:`pzc.codegen.charges`): the closings
+still allowed are one more entry of x, ``charges.left``. Every tail carries its closings
+and every candidate of table (k, p) its total after mode p; the law skips a candidate
+that needs more than are left. The prunings keep exactness by dropping a candidate only
+for one that needs at most as many closings (the merging keeps the tails no cheaper
+tail with at most as many closings replaces; the cost bound of step 1 is kept per
+charges-left value and a tail is judged by the bound of the closings it needs at least;
+the dominance of step 3 covers a window only with candidates needing at most as many),
+and the tube and the measured reduction take the union over the charges-left values.
 """
 from __future__ import annotations
 
@@ -77,6 +86,7 @@ from typing import Optional
 
 import numpy as np
 
+from pzc.codegen.charges import ChargeCount, pareto
 from pzc.codegen.family import StateBox
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError
@@ -103,6 +113,7 @@ class Table:
     upper: np.ndarray  # (C, R)
     cost: np.ndarray  # (C,)
     plans: np.ndarray  # (C, N - k) mode indices
+    charges: np.ndarray  # (C,) closings of the supply switch after mode prev (0 without a limit)
 
     def __len__(self) -> int:
         return int(self.cost.shape[0])
@@ -110,7 +121,11 @@ class Table:
     def take(self, idx) -> "Table":
         idx = np.asarray(idx, int)
         return replace(self, lower=self.lower[idx], upper=self.upper[idx], cost=self.cost[idx],
-                       plans=self.plans[idx])
+                       plans=self.plans[idx], charges=self.charges[idx])
+
+    def within(self, left: float) -> "Table":
+        """The candidates that need at most ``left`` closings (in the same order)."""
+        return self.take(np.flatnonzero(self.charges <= left + 1e-9))
 
 
 @dataclass(frozen=True)
@@ -132,6 +147,13 @@ class Law:
     #: loop, each box after one level; ``box`` is the hull of all, the range the number
     #: format holds); tube[0] is the family box after each level
     tube: tuple[tuple[StateBox, ...], ...] = ()
+    #: the charge limit's count (pzc.codegen.charges): x's entries after the box's
+    charges: Optional[ChargeCount] = None
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """``pzc_state_names``: the box's entries, then the charge limit's."""
+        return self.box.names + (self.charges.names if self.charges else ())
 
     def tube_json(self) -> list:
         """Per decision step, its boxes (certificate.json ``tube``): the level before, the
@@ -147,7 +169,7 @@ class Law:
         step, then ``total`` random points at least, spread evenly over the steps and, in
         a step, over its boxes by their volume (in units of the final tolerances)."""
         out = [(k, x) for k in range(len(self.tube)) for b in self.tube[k]
-               for x in states_of(self.M[k], b, b.corners())]
+               for x in self._entries(states_of(self.M[k], b, b.corners()), True, rng)]
         corners = len(out)
         per = math.ceil(max(total - corners, 0) / len(self.tube))
         for k, step in enumerate(self.tube):
@@ -158,8 +180,14 @@ class Law:
             for i, b in enumerate(step):
                 m = int((which == i).sum())
                 if m:
-                    out += [(k, x) for x in states_of(self.M[k], b, b.sample(m, rng))]
+                    out += [(k, x) for x in self._entries(states_of(self.M[k], b, b.sample(m, rng)), False, rng)]
         return out, corners
+
+    def _entries(self, xs: np.ndarray, corners: bool, rng) -> np.ndarray:
+        """States with the charge limit's entries (each corner at each end of charges.left)."""
+        if not self.charges or not self.charges.names:
+            return xs
+        return self.charges.extend(xs, len(xs) if corners else 0, rng)[0]
 
     @property
     def sequences(self) -> int:
@@ -174,8 +202,10 @@ class Law:
         table = self.tables.get((k, self.prev_mode(x)))
         if table is None or not len(table):
             return -1, None
-        z = self.M[k] @ x
+        z = self.M[k] @ x[:self.box.size]
         ok = np.all((table.lower <= z) & (z <= table.upper), axis=1)
+        if self.charges:
+            ok &= self.charges.allowed(table.charges, x, self.box.size)[0]
         if not ok.any():
             return -1, None
         i = int(np.argmax(ok))
@@ -184,7 +214,7 @@ class Law:
 
 def _refuse(message: str, help: str = "") -> PzcError:
     return PzcError(Diagnostic(Code.UNSUPPORTED, message, expected="a task on a circuit with "
-                               "fixed levels minimising energy or switches, without a charge limit",
+                               "fixed levels minimising energy or switches",
                                help=help))
 
 
@@ -196,9 +226,6 @@ def check_supported(task: SwitchedTask, box: StateBox) -> None:
     if task.objective not in (Objective.ENERGY, Objective.SWITCHES):
         raise _refuse(f"task '{task.name}' minimises {task.objective.value}: the law stores "
                       "sequences with a constant cost", "use `minimize energy` or `minimize switches`")
-    if task.charge_limit is not None:
-        raise _refuse(f"task '{task.name}' limits the chargings: the charges left are a state "
-                      "the law's input x does not carry", "remove the `limit charges` line")
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -252,13 +279,14 @@ class _Tails:
     offset: np.ndarray  # (P, R)
     cost: np.ndarray  # (P,) objective of the steps after the first (edges inside the tail)
     plans: np.ndarray  # (P, len) modes
+    charges: np.ndarray  # (P,) closings of the edges inside the tail (0 without a limit)
 
     @property
     def first(self) -> np.ndarray:
         return self.plans[:, 0]
 
     def take(self, mask) -> "_Tails":
-        return _Tails(self.offset[mask], self.cost[mask], self.plans[mask])
+        return _Tails(self.offset[mask], self.cost[mask], self.plans[mask], self.charges[mask])
 
 
 def min_plus_paths(E: np.ndarray, n: int) -> list[np.ndarray]:
@@ -295,13 +323,18 @@ class CostBound:
     (:func:`min_plus_paths`, with the edge objectives >= 0). If LB exceeds the largest
     bound over the cells meeting that z-box, every state T could serve has a cheaper
     feasible sequence: T is never the optimum there (ties excepted, which the law may break
-    either way) and is dropped."""
+    either way) and is dropped.
 
-    def __init__(self, maps, boxes: dict, E, grid: int):
-        self.maps, self.E, self.G = maps, E, grid
+    Under a charge limit the bound is kept per charges-left value b the law serves (from
+    the sequences needing at most b closings), and T is judged by the bound of the least
+    value that allows the closings inside it: every sequence through T needs at least
+    those, and a bound only falls as more closings are left."""
+
+    def __init__(self, maps, boxes: dict, E, grid: int, count: ChargeCount):
+        self.maps, self.E, self.G, self.count = maps, E, grid, count
         self.ranges = {k: z_range(maps[k], b) for k, b in boxes.items()}
         self.h = {k: np.maximum((zx - zn) / grid, 1e-300) for k, (zn, zx) in self.ranges.items()}
-        self.ub = {}  # (k, p) -> grid of bounds (G,)*R
+        self.ub = {}  # (k, p, charges-left value) -> grid of bounds (G,)*R
 
     def add(self, k: int, tails: "_Tails", lo_w, hi_w) -> None:
         """Bounds from the full sequences ``tails`` starting at step k."""
@@ -310,10 +343,10 @@ class CostBound:
         i0, i1, some = _rect_cells(lo_w - tails.offset, hi_w - tails.offset, zmin, self.h[k], G, True)
         whole = np.all(some, axis=1)
         corners = list(np.ndindex(*(2,) * R))
-        for p in range(self.E.shape[0]):
+        for p, b in ((p, b) for p in range(self.E.shape[0]) for b in self.count.budgets):
             cost = self.E[p, tails.first] + tails.cost
             ub = np.full((G,) * R, np.inf)
-            ok = whole & np.isfinite(cost)
+            ok = whole & np.isfinite(cost) & (self.count.CH[p, tails.first] + tails.charges <= b)
             for level in np.unique(cost[ok]):
                 sel = ok & (cost == level)
                 diff = np.zeros((G + 1,) * R)
@@ -324,12 +357,21 @@ class CostBound:
                     diff = np.cumsum(diff, axis=r)
                 covered = diff[(slice(0, G),) * R] > 0
                 ub = np.where(np.isinf(ub) & covered, level, ub)
-            self.ub[(k, p)] = ub
+            self.ub[(k, p, b)] = ub
 
-    def useless(self, k: int, p: int, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray) -> np.ndarray:
+    def useless(self, k: int, p: int, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray,
+                charges: np.ndarray) -> np.ndarray:
         """(P,) mask of the tails whose least cost ``lb`` exceeds every bound over the
-        cells meeting their z-boxes [lo, hi] (the part inside the z-range)."""
-        ub = self.ub.get((k, p))
+        cells meeting their z-boxes [lo, hi] (the part inside the z-range), the bound of
+        the charges-left value that allows the tails' own closings ``charges``."""
+        level = self.count.level_of(charges)
+        out = np.zeros(lb.shape, bool)
+        for b in np.unique(level):
+            sel = level == b
+            out[sel] = self._useless(self.ub.get((k, p, int(b))), k, lo[sel], hi[sel], lb[sel])
+        return out
+
+    def _useless(self, ub, k: int, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray) -> np.ndarray:
         if ub is None or not np.isfinite(ub).any():
             return np.zeros(lb.shape, bool)
         G, R = self.G, ub.ndim
@@ -357,19 +399,21 @@ class CostBound:
 def merge_duplicates(tails: "_Tails", quantum: np.ndarray) -> "_Tails":
     """Of tails with the same first mode whose offsets agree to ``quantum`` (a millionth
     of the final lines' acceptance tolerance), keep the cheapest (then the first in plan
-    order). Exact: any prefix that brings the dropped one into the final box brings the
-    kept one there too (up to the quantum, far inside the acceptance tolerance of the exact
-    solvers), enters it by the same edge and costs no more: the dropped one is never
+    order), and of the dearer ones those that need fewer closings than every cheaper one
+    (:func:`pzc.codegen.charges.pareto`; without a limit: the cheapest only). Exact: any
+    prefix that brings a dropped one into the final box brings a kept one there too (up
+    to the quantum, far inside the acceptance tolerance of the exact solvers), enters it
+    by the same edge, costs no more and needs no more closings: the dropped one is never
     needed. (Dominance by cost and offset: with windows all of one width, a tail's window
     holds another's only when their offsets agree, so this is that dominance test.)"""
     if len(tails.cost) < 2:
         return tails
     key = np.column_stack([tails.first.astype(float), np.round(tails.offset / quantum)])
-    order = np.lexsort(tuple(tails.plans.T[::-1]) + (tails.cost,) + tuple(key.T[::-1]))
+    order = np.lexsort(tuple(tails.plans.T[::-1]) + (tails.charges, tails.cost) + tuple(key.T[::-1]))
     k = key[order]
     first_of_group = np.ones(len(order), bool)
     first_of_group[1:] = np.any(k[1:] != k[:-1], axis=1)
-    return tails.take(np.sort(order[first_of_group]))
+    return tails.take(np.sort(order[pareto(first_of_group, tails.charges[order])]))
 
 
 def too_many_candidates(task: SwitchedTask, count: int, step: int, limit: int, can: str) -> "LawRefused":
@@ -382,14 +426,19 @@ def too_many_candidates(task: SwitchedTask, count: int, step: int, limit: int, c
 
 
 def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX_PATHS, progress=None,
-                   cost_cap: float = np.inf, bound: Optional[CostBound] = None, starts=None):
+                   cost_cap: float = np.inf, bound: Optional[CostBound] = None, starts=None,
+                   count: Optional[ChargeCount] = None):
     """Step 1: {j: _Tails} of the legal sequences from step j that can end in the box from
     some state of the box of a start step k <= j (see the module docstring), built
     backwards from step N-1 down to the first of ``starts`` (default every step); ``boxes``
     maps each start step k to the box of states at k. ``cost_cap`` keeps only tails whose
     own objective is at most it (exact for "every sequence of cost <= cap": edge
     objectives are >= 0); ``bound`` drops the tails it proves useless
-    (:class:`CostBound`). Tails of equal offset are merged (:func:`merge_duplicates`)."""
+    (:class:`CostBound`). Tails of equal offset are merged (:func:`merge_duplicates`).
+    Each tail counts the closings inside it (``count``, default the receding law's);
+    one needing more than the largest charges-left value served is dropped (it is never
+    legal)."""
+    count = ChargeCount.of(task, "receding") if count is None else count
     N, R = task.steps, Phi.shape[0]
     M = len(V)
     starts = sorted(range(N) if starts is None else starts)
@@ -403,21 +452,21 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX
     quantum = 1e-6 * (hi_w - lo_w)
     D = min_plus_paths(E, N + 1) if bound is not None else None
     out = {}
-    tails = _Tails(np.zeros((1, R)), np.zeros(1), np.zeros((1, 0), np.int16))
+    tails = _Tails(np.zeros((1, R)), np.zeros(1), np.zeros((1, 0), np.int16), np.zeros(1, np.int64))
     for j in range(N - 1, starts[0] - 1, -1):
         parts = []
         for a in range(M):
             if j == N - 1:
                 sel = np.zeros(1, int)
-                inner = np.zeros(1)
+                inner, closings = np.zeros(1), np.zeros(1, np.int64)
             else:
                 inner_cost = E[a, tails.first] + tails.cost
-                sel = np.flatnonzero(inner_cost <= cost_cap)
-                inner = inner_cost[sel]
+                inner_charges = count.CH[a, tails.first] + tails.charges
+                sel = np.flatnonzero((inner_cost <= cost_cap) & (inner_charges <= count.budgets[-1]))
+                inner, closings = inner_cost[sel], inner_charges[sel]
             plans = np.concatenate([np.full((sel.size, 1), a, np.int16), tails.plans[sel]], axis=1)
-            parts.append(_Tails(tails.offset[sel] + Phi[:, j] * V[a], inner, plans))
-        tails = _Tails(np.concatenate([p.offset for p in parts]), np.concatenate([p.cost for p in parts]),
-                       np.concatenate([p.plans for p in parts]))
+            parts.append(_Tails(tails.offset[sel] + Phi[:, j] * V[a], inner, plans, closings))
+        tails = _Tails(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("offset", "cost", "plans", "charges")))
         keep = np.zeros(len(tails.cost), bool)
         for k in (k for k in starts if k <= j):  # some start step k <= j must be able to use the tail
             pre_lo = step_min[:, k:j].sum(axis=1)
@@ -434,7 +483,7 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX
             hi_z = hi_w - tails.offset[todo] - pre_lo
             for p in range(M):
                 lb = D[j - k + 1][p, tails.first[todo]] + tails.cost[todo]
-                usable = np.isfinite(lb) & ~bound.useless(k, p, lo_z, hi_z, lb)
+                usable = np.isfinite(lb) & ~bound.useless(k, p, lo_z, hi_z, lb, tails.charges[todo])
                 keep[todo[usable]] = True
         tails = merge_duplicates(tails.take(keep), quantum)
         if len(tails.cost) > max_paths:
@@ -445,7 +494,8 @@ def generate_tails(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, max_paths=MAX
     return out
 
 
-def cost_bound(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, grid: int = 32, rounds: int = 3):
+def cost_bound(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, count: ChargeCount, grid: int = 32,
+               rounds: int = 3):
     """The :class:`CostBound` of the cheap sequences: every legal sequence of cost at most
     a cap (the dearest single step, doubled while the bound still has unknown cells at
     the first start step of ``boxes`` and the cheap sequences stay few), generated exactly by
@@ -460,14 +510,14 @@ def cost_bound(task, Phi, maps, lo_w, hi_w, boxes: dict, V, E, grid: int = 32, r
     for _ in range(rounds):
         try:
             cheap = generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E, max_paths=MAX_PATHS // 8,
-                                   cost_cap=cap * (1 + 1e-9), starts=list(boxes))
+                                   cost_cap=cap * (1 + 1e-9), starts=list(boxes), count=count)
         except LawRefused:
             break
-        bound = CostBound(maps, boxes, E, grid)
+        bound = CostBound(maps, boxes, E, grid, count)
         for k in boxes:
             bound.add(k, cheap[k], lo_w, hi_w)
         first = min(boxes)
-        if all(np.isfinite(bound.ub[(first, p)]).all() for p in range(len(V))
+        if all(np.isfinite(bound.ub[(first, p, count.budgets[-1])]).all() for p in range(len(V))
                if np.isfinite(E[p]).any()):
             break
         cap *= 2
@@ -492,22 +542,26 @@ def meets_box(Mk, lower, upper, box: StateBox) -> np.ndarray:
     return ok
 
 
-def undominated(table: Table, Mk, box: StateBox) -> np.ndarray:
+def undominated(table: Table, Mk, box: StateBox, level: Optional[np.ndarray] = None) -> np.ndarray:
     """Step 3: (C,) mask of the candidates that the earlier ones (cheaper or equal) do not
     cover. Candidate i can only hold where z = M_k x lies in its window clipped to the
     exact z-range of the box, Q_i; when the union of the earlier windows covers Q_i, i is
     never the first feasible one. The test is exact for axis-aligned windows: the edges
     of the earlier windows cut Q_i into cells that each window holds wholly or not at all
     (on its inside), so checking each cell's centre decides coverage; the cells' shared
-    faces are covered too, the windows being closed."""
+    faces are covered too, the windows being closed. Under a charge limit only the
+    earlier ones allowed wherever i is cover it (``level``: per candidate the least
+    charges-left value that allows it, :meth:`ChargeCount.level_of`)."""
     zmin, zmax = z_range(Mk, box)
     lo_i = np.maximum(table.lower, zmin)
     hi_i = np.minimum(table.upper, zmax)
+    level = np.zeros(len(table)) if level is None else level
     keep = np.ones(len(table), bool)
     kept: list[int] = []
     for i in range(len(table)):
         if kept:
             K = np.array(kept)
+            K = K[level[K] <= level[i]]
             meets = np.all((table.lower[K] <= hi_i[i]) & (lo_i[i] <= table.upper[K]), axis=1)
             if meets.any() and _covered(lo_i[i], hi_i[i], table.lower[K[meets]], table.upper[K[meets]]):
                 keep[i] = False
@@ -596,11 +650,13 @@ def rounding_margin(Mk: np.ndarray, box: StateBox, fmt: str, scales: Optional[np
     return 2 * (lsb_x + lsb_c) + 4 * EPS32 * mag
 
 
-def candidate_tails(task: SwitchedTask, boxes: dict, progress=None):
+def candidate_tails(task: SwitchedTask, boxes: dict, progress=None, count: Optional[ChargeCount] = None):
     """(rows, maps, lo_w, hi_w, V, E, tails): the final maps, the final windows widened by
     the exact solvers' acceptance tolerance, the level voltages, the edge objectives and
     the tails of step 1 for the start steps of ``boxes`` (step -> its box of states),
-    pruned by the cost bound of the cheap sequences."""
+    pruned by the cost bound of the cheap sequences (closings counted by ``count``,
+    default the receding law's)."""
+    count = ChargeCount.of(task, "receding") if count is None else count
     first = next(iter(boxes.values()))
     rows, Phi, maps, lo, hi = final_maps(task, first.x if isinstance(first, ZBox) else first)
     scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
@@ -608,24 +664,26 @@ def candidate_tails(task: SwitchedTask, boxes: dict, progress=None):
     lo_w, hi_w = lo - tol, hi + tol
     V = np.array([float(m.b[0]) for m in task.modes])
     E = edge_costs(task)
-    bound = cost_bound(task, Phi, maps, lo_w, hi_w, boxes, V, E)
-    tails = generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E, progress=progress, bound=bound,
+    bound = cost_bound(task, Phi, maps, lo_w, hi_w, boxes, V, E, count)
+    tails = generate_tails(task, Phi, maps, lo_w, hi_w, boxes, V, E, progress=progress, bound=bound, count=count,
                            starts=list(boxes))
     return rows, maps, lo_w, hi_w, V, E, tails
 
 
-def screened_tables(k: int, tails: _Tails, Mk, box: StateBox, lo_w, hi_w, E, modes: int) -> dict:
+def screened_tables(k: int, tails: _Tails, Mk, box: StateBox, lo_w, hi_w, E, count: ChargeCount) -> dict:
     """{(k, p): Table} of the tails from step k whose windows meet the exact z-range of
-    the box (the interval screen), per previous mode p, in cost order (then sequence)."""
+    the box (the interval screen), per previous mode p, in cost order (then sequence);
+    those needing more closings after p than the law ever has left are not legal."""
     lower, upper = lo_w - tails.offset, hi_w - tails.offset
     zmin, zmax = z_range(Mk, box)
     live = np.all((upper >= zmin) & (lower <= zmax), axis=1)
     out = {}
-    for p in range(modes):
+    for p in range(E.shape[0]):
         cost = E[p, tails.first] + tails.cost
-        idx = np.flatnonzero(live & np.isfinite(cost))
+        charges = count.CH[p, tails.first] + tails.charges
+        idx = np.flatnonzero(live & np.isfinite(cost) & (charges <= count.budgets[-1]))
         order = idx[np.lexsort(tuple(tails.plans[idx].T[::-1]) + (cost[idx],))]
-        out[(k, p)] = Table(k, p, lower[order], upper[order], cost[order], tails.plans[order])
+        out[(k, p)] = Table(k, p, lower[order], upper[order], cost[order], tails.plans[order], charges[order])
     return out
 
 
@@ -679,7 +737,7 @@ def _at_level(box: StateBox, lo, hi, v: float) -> StateBox:
 
 
 def successor_boxes(task: SwitchedTask, zb: ZBox, t: "Table", chosen, maps, k: int, Phi, V,
-                    rounding: np.ndarray) -> list[ZBox]:
+                    rounding: np.ndarray, count: ChargeCount) -> list[ZBox]:
     """The boxes of step k+1 that box ``zb`` of step k leads to. From z = M_k x, the
     action a gives z' = M_{k+1} (A x + B V[a]) = z + Phi[:, k] V[a] (eq 2.7: the free final
     response only gains the input's contribution), so the image of a z-box is the z-box
@@ -688,7 +746,8 @@ def successor_boxes(task: SwitchedTask, zb: ZBox, t: "Table", chosen, maps, k: i
     by the family's per-step margin w (|M_{k+1}| w: the most a disturbance of w per entry
     moves z'), after level a. The plant states are bounded by the image A x + B V[a] ± w
     of the box's (eq 3.1, interval arithmetic) and, where z determines x, by
-    M_{k+1}^-1 z'."""
+    M_{k+1}^-1 z'. Under a charge limit the cells are those of every charges-left value
+    (the candidates allowed there), joined per action."""
     plant = task.actuators[0].plant
     n = zb.x.plant
     A, B = plant.A, np.asarray(plant.B, float).reshape(-1)
@@ -698,13 +757,23 @@ def successor_boxes(task: SwitchedTask, zb: ZBox, t: "Table", chosen, maps, k: i
     ax_lo, ax_hi = interval_image(A, zb.x.lo[:n], zb.x.hi[:n])
     square = M1.shape[0] == n and np.linalg.cond(M1) < 1e12
     out = []
-    for a, (lo, hi) in sorted(_cells_of(zb, t.take(np.asarray(chosen, int)), rounding).items()):
+    for a, (lo, hi) in sorted(_cells_per_budget(zb, t.take(np.asarray(chosen, int)), rounding, count).items()):
         lo, hi = lo + Phi[:, k] * V[a] - wz, hi + Phi[:, k] * V[a] + wz
         xlo, xhi = ax_lo + B * V[a] - w, ax_hi + B * V[a] + w
         if square:
             ilo, ihi = interval_image(np.linalg.inv(M1), lo, hi)
             xlo, xhi = np.maximum(xlo, ilo), np.minimum(xhi, ihi)
         out.append(ZBox(a, lo, hi, _at_level(zb.x, xlo, xhi, V[a])))
+    return out
+
+
+def _cells_per_budget(zb: ZBox, t: "Table", rounding: np.ndarray, count: ChargeCount) -> dict:
+    """:func:`_cells_of` for each set of candidates a charges-left value allows, the
+    hulls joined per action."""
+    out: dict = {}
+    for idx in count.subsets(t.charges):
+        for a, (lo, hi) in _cells_of(zb, t.take(idx), rounding).items():
+            out[a] = (np.minimum(out[a][0], lo), np.maximum(out[a][1], hi)) if a in out else (lo, hi)
     return out
 
 
@@ -779,20 +848,25 @@ def merge_boxes(boxes: list[ZBox], unit: np.ndarray, limit: int = MAX_TUBE_BOXES
     return boxes
 
 
-def in_boxes(t: Table, boxes: list[ZBox], exact: bool, rng) -> tuple[np.ndarray, list]:
+def in_boxes(t: Table, boxes: list[ZBox], exact: bool, rng, count: ChargeCount) -> tuple[np.ndarray, list]:
     """Steps 2-4 over a union of z-boxes: (mask of the candidates of ``t`` the law keeps,
     per box the indices of those it can pick there). Per box, the exact interval screen
     (a window meets the box), then either (``exact``) the union dominance of step 3, which
     drops a candidate where the earlier windows cover it (:func:`undominated`): dropped in
     every box, it is never chosen in the union, and the candidates covering it in a box are
-    kept (they are not dropped there); or step 4, the measured reduction."""
+    kept (they are not dropped there); or step 4, the measured reduction, of the
+    candidates each charges-left value allows."""
     keep = np.zeros(len(t), bool)
     chosen_in = []
     eye = np.eye(t.lower.shape[1])
     for b in boxes:
         live = np.flatnonzero(np.all((t.upper >= b.lo) & (t.lower <= b.hi), axis=1))
         sub = t.take(live)
-        chosen = live[undominated(sub, eye, b) if exact else reduce_sampled(sub, eye, b, rng)]
+        if exact:
+            chosen = live[undominated(sub, eye, b, count.level_of(sub.charges))]
+        else:
+            chosen = live[np.unique(np.concatenate([np.zeros(0, int)] + [
+                idx[reduce_sampled(sub.take(idx), eye, b, rng)] for idx in count.subsets(sub.charges)]))]
         keep[chosen] = True
         chosen_in.append(chosen)
     return keep, chosen_in
@@ -835,6 +909,7 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
     check_supported(task, box)
     rng = np.random.default_rng(seed)
     N = task.steps
+    closings = ChargeCount.of(task, kind)
     steps = [0] if kind == "open-loop" else list(range(N))
     rows, Phi, maps, lo, hi = final_maps(task, box)
     V = np.array([float(m.b[0]) for m in task.modes])
@@ -844,9 +919,9 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
     tables, relevant, generated, exact = {}, 0, {}, True
     for k in steps:
         hull = hull_zbox(tube[k])
-        _, _, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull})
+        _, _, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull}, count=closings)
         generated[k] = int(len(tails[k].cost))
-        screened = screened_tables(k, tails[k], maps[k], hull, lo_w, hi_w, E, len(V))
+        screened = screened_tables(k, tails[k], maps[k], hull, lo_w, hi_w, E, closings)
         mine = {p: [b for b in tube[k] if b.prev == p] for (_, p) in screened}
         count = sum(int(np.all((t.upper >= b.lo) & (t.lower <= b.hi), axis=1).sum())
                     for (_, p), t in screened.items() for b in mine[p])
@@ -855,11 +930,11 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
         exact &= step_exact
         nexts = []
         for (_, p), t in screened.items():
-            keep, chosen = in_boxes(t, mine[p], step_exact, rng)
+            keep, chosen = in_boxes(t, mine[p], step_exact, rng, closings)
             if follows_loop and k + 1 in steps:
                 for b, c in zip(mine[p], chosen):
                     rounding = rounding_margin(maps[k], b.x, fmt, scales)
-                    nexts += successor_boxes(task, b, t, c, maps, k, Phi, V, rounding)
+                    nexts += successor_boxes(task, b, t, c, maps, k, Phi, V, rounding, closings)
             tables[(k, p)] = t.take(np.flatnonzero(keep))
         if follows_loop and k + 1 in steps:
             tube.append(merge_boxes(nexts, unit) if nexts else
@@ -874,7 +949,7 @@ def build_law_with(task: SwitchedTask, box: StateBox, kind: str, fmt: str,
     stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()), "generated": generated,
              "tube_boxes": [len(s) for s in tube]}
     return Law(task.name, kind, whole, task.mode_names, V, tuple(str(r.signal) for r in rows),
-               tuple(maps), tables, N, exact, stats, tuple(tuple(step) for step in tube))
+               tuple(maps), tables, N, exact, stats, tuple(tuple(step) for step in tube), closings)
 
 
 def fixed_tube(task: SwitchedTask, box: StateBox) -> tuple:
@@ -900,21 +975,24 @@ def hull_box(boxes) -> StateBox:
     return replace(boxes[0], lo=lo, hi=hi)
 
 
-def reference_tables(task: SwitchedTask, tube, ks) -> tuple[dict, tuple]:
+def reference_tables(task: SwitchedTask, tube, ks, kind: str = "receding") -> tuple[dict, tuple]:
     """The exact reference of the exactness check: for each step k in ``ks`` (over the
     hull of the boxes ``tube[k]`` of the law's tube) and previous mode, every candidate of steps 1-2 (no
-    dominance, no reduction, no rounding margin), in cost order. The cheapest one feasible
-    at x is the optimum of the remaining-horizon task (every sequence feasible somewhere in
-    the box is among them)."""
+    dominance, no reduction, no rounding margin), in cost order, with its closings. The
+    cheapest one feasible at x among those the charges left allow
+    (:meth:`Table.within`) is the optimum of the remaining-horizon task (every sequence
+    feasible somewhere in the box is among them)."""
     check_supported(task, tube[0][0].x)
+    count = ChargeCount.of(task, kind)
     out, maps = {}, ()
     for k in ks:
-        rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull_zbox(tube[k])})
+        rows, maps, lo_w, hi_w, V, E, tails = candidate_tails(task, {k: hull_zbox(tube[k])}, count=count)
         tk = tails[k]
         for p in range(len(V)):
             cost = E[p, tk.first] + tk.cost
+            charges = count.CH[p, tk.first] + tk.charges
             idx = np.flatnonzero(np.isfinite(cost))
             order = idx[np.lexsort(tuple(tk.plans[idx].T[::-1]) + (cost[idx],))]
             out[(k, p)] = Table(k, p, lo_w - tk.offset[order], hi_w - tk.offset[order], cost[order],
-                                tk.plans[order])
+                                tk.plans[order], charges[order])
     return out, tuple(maps)

@@ -56,6 +56,17 @@ Which sequences are stored (each keeps exactness):
 The mode graph must let every mode follow every mode with equal edge constants, so
 neither legality nor cost depends on the mode applied before (the C interface passes
 x only); other tasks are refused with a message.
+
+A charge limit (`limit charges K`, eq 3.21; :mod:`pzc.codegen.charges`): x carries the
+closings still allowed (``charges.left``) and whether the previous step was in a charge
+mode (``charges.closed``: whether a first step in a charge mode closes the switch anew
+depends on it, and nothing else in x says it). Each tail counts the closings inside it,
+each candidate its total after a step out of and in a charge mode; the law skips a
+candidate needing more than are left. The merging keeps, per affine function and kind
+of first mode, the tail with the fewest closings (then the first in plan order); the
+dominance of step 4 and the cells of step 5 drop a candidate only for one allowed
+wherever it is (:meth:`pzc.codegen.charges.ChargeCount.level_of`, after either kind of
+previous step). A cell's stored fallback (no feasible sequence) ignores the limit.
 """
 from __future__ import annotations
 
@@ -64,6 +75,7 @@ from typing import Optional
 
 import numpy as np
 
+from pzc.codegen.charges import ChargeCount
 from pzc.codegen.family import StateBox
 from pzc.codegen.law import final_maps, too_many_candidates, z_range
 from pzc.codes import Code
@@ -97,18 +109,19 @@ class AffineTails:
     ql: np.ndarray  # (P, nc)
     Q: np.ndarray  # (P, nc, nc)
     plans: np.ndarray  # (P, len)
+    charges: np.ndarray  # (P,) closings of the edges inside the tail (0 without a limit)
 
     def __len__(self) -> int:
         return int(self.q0.shape[0])
 
     def take(self, idx) -> "AffineTails":
         return AffineTails(self.G[idx], self.off[idx], self.q0[idx], self.ql[idx], self.Q[idx],
-                           self.plans[idx])
+                           self.plans[idx], self.charges[idx])
 
     @staticmethod
     def concat(parts) -> "AffineTails":
         return AffineTails(*(np.concatenate([getattr(p, f) for p in parts])
-                             for f in ("G", "off", "q0", "ql", "Q", "plans")))
+                             for f in ("G", "off", "q0", "ql", "Q", "plans", "charges")))
 
     def cost(self, c: np.ndarray) -> np.ndarray:
         """(points, P) cost at node voltages c (points, nc)."""
@@ -138,6 +151,8 @@ class AffineTable:
     Q: np.ndarray
     bound: np.ndarray  # (C,)
     plans: np.ndarray  # (C, N - k)
+    #: (C, 2) closings after a previous step out of / in a charge mode (0 without a limit)
+    charges: np.ndarray
 
     def __len__(self) -> int:
         return int(self.q0.shape[0])
@@ -146,7 +161,7 @@ class AffineTable:
         idx = np.asarray(idx, int)
         return replace(self, G=self.G[idx], lower=self.lower[idx], upper=self.upper[idx],
                        q0=self.q0[idx], ql=self.ql[idx], Q=self.Q[idx], bound=self.bound[idx],
-                       plans=self.plans[idx])
+                       plans=self.plans[idx], charges=self.charges[idx])
 
     def cost(self, c: np.ndarray) -> np.ndarray:
         return _cost(self, c)
@@ -172,15 +187,24 @@ class AffineLaw:
     #: per step, every candidate of steps 1-2 (the exact reference of the check,
     #: :func:`reference_tables`), kept from the generation so the check need not redo it
     reference: dict = field(default_factory=dict, repr=False, compare=False)
+    #: the charge limit's count (pzc.codegen.charges): x's entries after the box's
+    charges: Optional[ChargeCount] = None
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """``pzc_state_names``: the box's entries, then the charge limit's."""
+        return self.box.names + (self.charges.names if self.charges else ())
 
     @property
     def sequences(self) -> int:
         return int(sum(len(t) for t in self.tables.values()))
 
     def feasible(self, k: int, x: np.ndarray) -> np.ndarray:
-        t = self.tables[k]
-        z = self.M[k] @ x + t.G @ x[self.box.plant:]
-        return np.all((t.lower <= z) & (z <= t.upper), axis=1)
+        """Which candidates of step k hold at x and are allowed by its charges left."""
+        t, n = self.tables[k], self.box.size
+        z = self.M[k] @ x[:n] + t.G @ x[self.box.plant:n]
+        ok = np.all((t.lower <= z) & (z <= t.upper), axis=1)
+        return ok & self.charges.allowed(t.charges, x, n)[0] if self.charges else ok
 
     def decide(self, k: int, x: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
         """(action, plan) as the C law decides in double: the cell of x, its candidates in
@@ -189,9 +213,10 @@ class AffineLaw:
         if t is None or not len(t):
             return -1, None
         cells = self.cells[k]
-        members, bounds = cells.members_at(np.concatenate([self.M[k] @ x, x[self.box.plant:]]))
+        n = self.box.size
+        members, bounds = cells.members_at(np.concatenate([self.M[k] @ x[:n], x[self.box.plant:n]]))
         ok = self.feasible(k, x)
-        cost = t.cost(x[None, self.box.plant:])[0]
+        cost = t.cost(x[None, self.box.plant:n])[0]
         best, best_cost = -1, 1e30
         for i, b in zip(members, bounds):
             if b >= best_cost:
@@ -242,14 +267,19 @@ class Cells:
 
 def _refuse(message: str, help: str = "") -> PzcError:
     return PzcError(Diagnostic(Code.UNSUPPORTED, message, expected="a task on an unguarded mode circuit "
-                               "minimising energy, without a charge limit", help=help))
+                               "minimising energy", help=help))
 
 
 def check_supported(task: SwitchedTask, box: StateBox) -> None:
     """Refuse (E-unsupported) what the Case-2 law does not take, with the reason."""
     if task.charge_limit is not None:
-        raise _refuse(f"task '{task.name}' limits the chargings: the charges left are a state "
-                      "the law's input x does not carry", "remove the `limit charges` line")
+        count = ChargeCount.of(task, "receding", closed_entry=True)
+        for a, b, d in task.edges():
+            if int(d["charges"]) != int(count.first_step(task.is_charge(a))[b]):
+                raise _refuse(f"task '{task.name}' limits the chargings, and whether entering mode "
+                              f"'{task.mode_names[b]}' closes the supply depends on more than whether the "
+                              "mode before is a charge mode: the law's input x does not carry it",
+                              "edges that count a closing when they enter a charge mode from another kind")
     if task.objective is not Objective.ENERGY:
         raise _refuse(f"task '{task.name}' {task.sense}s {task.objective.value}: the law for a circuit "
                       "with a continuous state stores sequences with an energy cost",
@@ -300,38 +330,47 @@ def step_cost_terms(task: SwitchedTask, a: int) -> tuple[float, np.ndarray, np.n
     return const + vs * W.sum(), -W, np.zeros((W.size, W.size))
 
 
-def prepend(tails: AffineTails, task: SwitchedTask, a: int, phi_j: np.ndarray, node: int) -> AffineTails:
+def prepend(tails: AffineTails, task: SwitchedTask, a: int, phi_j: np.ndarray, node: int,
+            CH: np.ndarray) -> AffineTails:
     """Tails with mode a put in front (at step j, whose final-signal weight is phi_j):
-    c(j) = A_a c + b_a substituted into the tails' functions of c(j)."""
+    c(j) = A_a c + b_a substituted into the tails' functions of c(j); their closings
+    grow by the edge from a into their first mode (``CH``, :class:`ChargeCount`)."""
     m = task.modes[a]
     A, b = m.A, m.b
     G = phi_j[None, :, None] * A[node][None, None, :] + tails.G @ A
     off = phi_j[None, :] * b[node] + tails.G @ b + tails.off
     s0, sl, sQ = step_cost_terms(task, a)
+    inner = CH[a, tails.plans[:, 0]] + tails.charges if tails.plans.shape[1] else tails.charges
     q0 = s0 + tails.q0 + tails.ql @ b + np.einsum("i,pij,j->p", b, tails.Q, b)
     ql = sl[None, :] + tails.ql @ A + 2 * np.einsum("i,pij,jk->pk", b, tails.Q, A)
     Q = sQ[None] + np.einsum("ji,pjk,kl->pil", A, tails.Q, A)
     plans = np.concatenate([np.full((len(tails), 1), a, np.int16), tails.plans], axis=1)
-    return AffineTails(G, off, q0, ql, Q, plans)
+    return AffineTails(G, off, q0, ql, Q, plans, inner)
 
 
-def merge_equal(tails: AffineTails, quanta: tuple) -> AffineTails:
-    """Step 2: one tail per affine function (rounded to ``quanta``), the first in plan order."""
+def merge_equal(tails: AffineTails, quanta: tuple, charge_first=None) -> AffineTails:
+    """Step 2: one tail per affine function (rounded to ``quanta``), the first in plan
+    order; under a charge limit one per function and kind of first mode
+    (``charge_first``: (M,) whether a mode is a charge mode), the one with the fewest
+    closings inside (a prefix then needs no more closings with it)."""
     if len(tails) < 2:
         return tails
     qG, qo, qc = quanta
     key = np.column_stack([np.round(tails.G.reshape(len(tails), -1) / qG), np.round(tails.off / qo),
                            np.round(tails.q0 / qc)[:, None], np.round(tails.ql / qc),
                            np.round(tails.Q.reshape(len(tails), -1) / qc)])
-    order = np.lexsort(tuple(tails.plans.T[::-1]) + tuple(key.T[::-1]))
+    if charge_first is not None:
+        key = np.column_stack([key, charge_first[tails.plans[:, 0]].astype(float)])
+    order = np.lexsort(tuple(tails.plans.T[::-1]) + (tails.charges,) + tuple(key.T[::-1]))
     k = key[order]
     first = np.ones(len(order), bool)
     first[1:] = np.any(k[1:] != k[:-1], axis=1)
     return tails.take(np.sort(order[first]))
 
 
-def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = MAX_TAILS):
-    """Steps 1-2: {k: AffineTails} for every start step, plus (rows, maps, lo_w, hi_w)."""
+def generate(task: SwitchedTask, box: StateBox, count: ChargeCount, progress=None, max_tails: int = MAX_TAILS):
+    """Steps 1-2: {k: AffineTails} for every start step, plus (rows, maps, lo_w, hi_w);
+    a tail needing more closings than the law ever has left is dropped."""
     rows, Phi, maps, lo, hi = final_maps(task, box)
     node = task.actuators[0].node
     nc, R, N = task.n_nodes, Phi.shape[0], task.steps
@@ -347,9 +386,12 @@ def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = 
     need = [(lo_w - z_range(maps[k], box)[1], hi_w - z_range(maps[k], box)[0]) for k in range(N)]
     out = {}
     tails = AffineTails(np.zeros((1, R, nc)), np.zeros((1, R)), np.zeros(1), np.zeros((1, nc)),
-                        np.zeros((1, nc, nc)), np.zeros((1, 0), np.int16))
+                        np.zeros((1, nc, nc)), np.zeros((1, 0), np.int16), np.zeros(1, np.int64))
+    charge_first = np.array([task.is_charge(m) for m in range(len(task.modes))]) if count.names else None
     for j in range(N - 1, -1, -1):
-        tails = AffineTails.concat([prepend(tails, task, a, Phi[:, j], node) for a in range(len(task.modes))])
+        tails = AffineTails.concat([prepend(tails, task, a, Phi[:, j], node, count.CH)
+                                    for a in range(len(task.modes))])
+        legal = tails.charges <= count.budgets[-1]
         keep = np.zeros(len(tails), bool)
         for k in range(j + 1):  # start k: c(j-1) in the hull j-k steps after the box
             pre_lo = np.zeros(R)
@@ -361,7 +403,7 @@ def generate(task: SwitchedTask, box: StateBox, progress=None, max_tails: int = 
             glo, ghi = _interval(tails.G, hl[j - k], hh[j - k])
             keep |= np.all((tails.off + ghi + pre_hi >= need[k][0]) & (tails.off + glo + pre_lo <= need[k][1]),
                            axis=1)
-        tails = merge_equal(tails.take(np.flatnonzero(keep)), quanta)
+        tails = merge_equal(tails.take(np.flatnonzero(keep & legal)), quanta, charge_first)
         if len(tails) > max_tails:
             raise too_many_candidates(task, len(tails), j, max_tails, "meet the final box")
         out[j] = tails
@@ -389,19 +431,23 @@ def cost_lower_bound(t: AffineTable | AffineTails, box: StateBox) -> np.ndarray:
     return cost_range(t, box.lo[box.plant:], box.hi[box.plant:])[0]
 
 
-def table_of(k: int, tails: AffineTails, maps, lo_w, hi_w, box: StateBox) -> AffineTable:
+def table_of(k: int, tails: AffineTails, maps, lo_w, hi_w, box: StateBox, count: ChargeCount) -> AffineTable:
     """The candidates of step k in the order of their cost bound (then plan), after the
-    exact interval screen over the box."""
+    exact interval screen over the box, with their closings after a step out of and in
+    a charge mode (those needing more than the law ever has left after both go)."""
     zmin, zmax = z_range(maps[k], box)
     glo, ghi = _interval(tails.G, box.lo[box.plant:], box.hi[box.plant:])
     lower, upper = lo_w - tails.off, hi_w - tails.off
-    live = np.flatnonzero(np.all((upper >= zmin + glo) & (lower <= zmax + ghi), axis=1))
+    first = tails.plans[:, 0]
+    charges = np.column_stack([count.first_step(False)[first], count.first_step(True)[first]]) + tails.charges[:, None]
+    live = np.flatnonzero(np.all((upper >= zmin + glo) & (lower <= zmax + ghi), axis=1)
+                          & (charges.min(axis=1) <= count.budgets[-1]))
     t = tails.take(live)
     bound = cost_lower_bound(t, box)
     order = np.lexsort(tuple(t.plans.T[::-1]) + (bound,))
     t = t.take(order)
     return AffineTable(k, t.G, lower[live][order], upper[live][order], t.q0, t.ql, t.Q, bound[order],
-                       t.plans)
+                       t.plans, charges[live][order])
 
 
 def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
@@ -428,13 +474,16 @@ def meets_box(t: AffineTable, Mk, box: StateBox) -> np.ndarray:
     return ok
 
 
-def undominated(t: AffineTable, box: StateBox) -> np.ndarray:
+def undominated(t: AffineTable, box: StateBox, level: Optional[np.ndarray] = None) -> np.ndarray:
     """Step 4: (C,) mask of the candidates no other one dominates: same node coefficients
-    G, a window holding this one's, and a cost no higher anywhere in the box (the cost
-    difference's lower bound over the box >= 0); of two equal ones the first stays."""
+    G, a window holding this one's, a cost no higher anywhere in the box (the cost
+    difference's lower bound over the box >= 0) and, under a charge limit, allowed
+    wherever this one is (``level`` (C, 2), :func:`charge_levels`); of two equal ones
+    the first stays."""
     keep = np.ones(len(t), bool)
     if not len(t):
         return keep
+    level = np.zeros((len(t), 2)) if level is None else level
     key = np.round(t.G.reshape(len(t), -1), 12)
     groups: dict = {}
     for i in range(len(t)):
@@ -444,10 +493,12 @@ def undominated(t: AffineTable, box: StateBox) -> np.ndarray:
             for j in members:
                 if j == i or not keep[j]:
                     continue
-                if not (np.all(t.lower[j] <= t.lower[i]) and np.all(t.upper[i] <= t.upper[j])):
+                if not (np.all(t.lower[j] <= t.lower[i]) and np.all(t.upper[i] <= t.upper[j])
+                        and np.all(level[j] <= level[i])):
                     continue
                 diff = AffineTable(t.k, t.G[[i]], t.lower[[i]], t.upper[[i]], t.q0[[i]] - t.q0[[j]],
-                                   t.ql[[i]] - t.ql[[j]], t.Q[[i]] - t.Q[[j]], t.bound[[i]], t.plans[[i]])
+                                   t.ql[[i]] - t.ql[[j]], t.Q[[i]] - t.Q[[j]], t.bound[[i]], t.plans[[i]],
+                                   t.charges[[i]])
                 gap = cost_lower_bound(diff, box)[0]
                 if gap > 0 or (gap >= 0 and j < i):
                     keep[i] = False
@@ -455,18 +506,22 @@ def undominated(t: AffineTable, box: StateBox) -> np.ndarray:
     return keep
 
 
-def best_at(t: AffineTable, Mk, box: StateBox, x: np.ndarray, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    """(index, cost) per point x (P, nx) of the cheapest feasible candidate; -1, inf for none."""
+def best_at(t: AffineTable, Mk, box: StateBox, x: np.ndarray, block: int = 256,
+            count: Optional[ChargeCount] = None) -> tuple[np.ndarray, np.ndarray]:
+    """(index, cost) per point x (P, nx) of the cheapest feasible candidate (among those
+    its charges left allow, when x carries ``count``'s entries); -1, inf for none."""
     idx = np.full(x.shape[0], -1)
     cost = np.full(x.shape[0], np.inf)
     if not len(t):
         return idx, cost
     for s in range(0, x.shape[0], block):
-        xx = x[s:s + block]
+        xx, n = x[s:s + block], box.size
         C, R, nc = t.G.shape
-        z = (xx @ Mk.T)[:, None, :] + (xx[:, box.plant:] @ t.G.reshape(C * R, nc).T).reshape(-1, C, R)
+        z = (xx[:, :n] @ Mk.T)[:, None, :] + (xx[:, box.plant:n] @ t.G.reshape(C * R, nc).T).reshape(-1, C, R)
         ok = np.all((t.lower[None] <= z) & (z <= t.upper[None]), axis=2)
-        c = np.where(ok, t.cost(xx[:, box.plant:]), np.inf)
+        if count is not None:
+            ok &= count.allowed(t.charges, xx, n)
+        c = np.where(ok, t.cost(xx[:, box.plant:n]), np.inf)
         i = np.argmin(c, axis=1)
         best = c[np.arange(len(i)), i]
         idx[s:s + block] = np.where(np.isfinite(best), i, -1)
@@ -474,16 +529,20 @@ def best_at(t: AffineTable, Mk, box: StateBox, x: np.ndarray, block: int = 256) 
     return idx, cost
 
 
-def reduce_sampled(t: AffineTable, Mk, box: StateBox, rng, samples: int, rounds: int) -> np.ndarray:
+def reduce_sampled(t: AffineTable, Mk, box: StateBox, rng, samples: int, rounds: int,
+                   count: Optional[ChargeCount] = None) -> np.ndarray:
     """The measured reduction (as step 4 of :mod:`pzc.codegen.law`): the candidates that
     are the cheapest feasible at a sample point of the box (corners, random points, then
-    the misses of fresh points). Exactness is then measured, not proved."""
-    pts = np.vstack([box.corners(), box.sample(samples, rng)])
-    chosen = set(best_at(t, Mk, box, pts)[0].tolist()) - {-1}
+    the misses of fresh points; with the charge limit's entries of ``count``). Exactness
+    is then measured, not proved."""
+    count = count or ChargeCount.none()
+    corners = box.corners()
+    pts = count.extend(np.vstack([corners, box.sample(samples, rng)]), len(corners), rng)[0]
+    chosen = set(best_at(t, Mk, box, pts, count=count)[0].tolist()) - {-1}
     for _ in range(rounds):
-        pts = box.sample(samples, rng)
-        want, want_cost = best_at(t, Mk, box, pts)
-        got_cost = best_at(t.take(sorted(chosen)), Mk, box, pts)[1]
+        pts = count.extend(box.sample(samples, rng), 0, rng)[0]
+        want, want_cost = best_at(t, Mk, box, pts, count=count)
+        got_cost = best_at(t.take(sorted(chosen)), Mk, box, pts, count=count)[1]
         miss = set(want[got_cost > want_cost * (1 + 1e-12) + 1e-300].tolist()) - {-1}
         if not miss:
             break
@@ -512,7 +571,7 @@ def _zonotope_misses(Z, centre, lower, upper) -> np.ndarray:
 
 
 def _cell_candidates(t: AffineTable, Mk, P: int, lo: np.ndarray, hi: np.ndarray,
-                     idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     idx: np.ndarray, level: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
     """Step 5 on one cell [lo, hi] (already widened): of the candidates ``idx``, those
     that can be the optimum somewhere in it, in the order of their least cost over it
     (then index), and those least costs. A candidate goes when z's image of the cell
@@ -520,9 +579,12 @@ def _cell_candidates(t: AffineTable, Mk, P: int, lo: np.ndarray, hi: np.ndarray,
     :func:`_zonotope_misses`: both exact), or when a candidate j whose window holds the
     whole image costs no more than it at every node voltage of the cell (the cost
     difference's least value over the cell, exact for the affine energy, >= 0; j is
-    feasible wherever it is, so j is never worse; of two equal ones the first stays)."""
+    feasible wherever it is, so j is never worse; of two equal ones the first stays),
+    and, under a charge limit, j is allowed wherever it is (``level`` (C, 2) of the
+    whole table, :func:`charge_levels`)."""
     if not idx.size:
         return idx, np.zeros(0)
+    lv = np.zeros((idx.size, 2)) if level is None else level[idx]
     zp_lo, zp_hi = _interval(Mk[:, :P], lo[:P], hi[:P])
     g_lo, g_hi = _interval(t.G[idx], lo[P:], hi[P:])
     z_lo, z_hi = zp_lo[None, :] + g_lo, zp_hi[None, :] + g_hi
@@ -541,7 +603,7 @@ def _cell_candidates(t: AffineTable, Mk, P: int, lo: np.ndarray, hi: np.ndarray,
             continue
         diff = replace(sub, q0=sub.q0 - sub.q0[j], ql=sub.ql - sub.ql[j], Q=sub.Q - sub.Q[j])
         gap = cost_range(diff, lo[P:], hi[P:])[0]
-        worse = (gap > 0) | ((gap >= 0) & (np.arange(idx.size) > j))
+        worse = ((gap > 0) | ((gap >= 0) & (np.arange(idx.size) > j))) & np.all(lv[j] <= lv, axis=1)
         worse[j] = False
         keep &= ~worse
     order = np.flatnonzero(keep)
@@ -575,13 +637,15 @@ def cell_space(Mk, box: StateBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
-              depth: Optional[int] = None, leaves: Optional[int] = None) -> Cells:
+              depth: Optional[int] = None, leaves: Optional[int] = None,
+              level: Optional[np.ndarray] = None) -> Cells:
     """Step 5: the KD cells of one step's table over y = (z0, c) (:func:`cell_space`;
     see the module docstring). A cell is split while it keeps more than ``members``
     candidates, is less than ``depth`` deep and the tree has fewer than ``leaves``
     leaves (the most crowded cell first), along the entry and at the share of its width
     (:data:`SPLIT_AT`) whose fuller half keeps the fewest candidates. A cell whose z0 range no plant state of the box reaches keeps
-    none (for two final rows, by the separating axis test of the box's image)."""
+    none (for two final rows, by the separating axis test of the box's image).
+    ``level``: the candidates' charge levels (:func:`charge_levels`), None without a limit."""
     import heapq
     import itertools
 
@@ -598,7 +662,7 @@ def partition(t: AffineTable, Mk, box: StateBox, members: Optional[int] = None,
         lo, hi = lo - slack, hi + slack
         if R == 2 and _zonotope_misses(gen, centre[None], lo[None, :R], hi[None, :R])[0]:
             return idx[:0], np.zeros(0)
-        return _cell_candidates(t, eye, R, lo, hi, idx)
+        return _cell_candidates(t, eye, R, lo, hi, idx, level)
 
     root = kept(y_lo, y_hi, np.arange(len(t)))
     nodes = [[-1, 0.0, -1, -1]]  # dim, value, child0, child1
@@ -661,7 +725,7 @@ def with_cells(law: "AffineLaw", leaves: Optional[int] = None, progress=None) ->
             cells[k] = Cells(np.array([-1]), np.zeros(1), np.zeros((1, 2), int), np.zeros(2, int),
                              np.zeros(0, int), np.zeros(0), np.array([-1]))
             continue
-        c = partition(t, law.M[k], law.box, leaves=leaves)
+        c = partition(t, law.M[k], law.box, leaves=leaves, level=charge_levels(law, t))
         used = np.union1d(c.members, c.fallback) if len(t) else np.zeros(0, int)
         new_index = np.full(len(t), -1)
         new_index[used] = np.arange(used.size)
@@ -671,6 +735,13 @@ def with_cells(law: "AffineLaw", leaves: Optional[int] = None, progress=None) ->
     stats = {**law.stats, "stored": sum(len(t) for t in tables.values()),
              "cells": {int(k): c.leaves for k, c in cells.items()}}
     return replace(law, tables=tables, cells=cells, stats=stats)
+
+
+def charge_levels(law: "AffineLaw", t: AffineTable) -> Optional[np.ndarray]:
+    """(C, 2) per candidate of ``t`` the least charges-left value the law serves that
+    allows it after a step out of / in a charge mode (None without a limit): a pruning
+    may drop a candidate only for one whose levels are no higher."""
+    return law.charges.level_of(t.charges) if law.charges and law.charges.names else None
 
 
 def rounding_margin(t: AffineTable, Mk, box: StateBox, fmt: str) -> np.ndarray:
@@ -699,26 +770,28 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
                       "coefficients of a continuous circuit state need a per-sequence scale",
                       "use --format double or float32")
     rng = np.random.default_rng(seed)
-    tails, rows, maps, lo_w, hi_w = generate(task, box, progress)
+    count = ChargeCount.of(task, kind, closed_entry=True)
+    tails, rows, maps, lo_w, hi_w = generate(task, box, count, progress)
     N = task.steps
     steps = [0] if kind == "open-loop" else list(range(N))
-    screened = {k: table_of(k, tails[k], maps, lo_w, hi_w, box) for k in steps}
+    screened = {k: table_of(k, tails[k], maps, lo_w, hi_w, box, count) for k in steps}
     relevant = sum(len(t) for t in screened.values())
     exact = max_candidates is None or relevant <= max_candidates
     tables = {}
     for k, t in screened.items():
         if exact:
             t = t.take(np.flatnonzero(meets_box(t, maps[k], box)))
-            t = t.take(np.flatnonzero(undominated(t, box)))
+            t = t.take(np.flatnonzero(undominated(t, box, count.level_of(t.charges))))
         else:
-            t = t.take(reduce_sampled(t, maps[k], box, rng, samples, rounds))
+            t = t.take(reduce_sampled(t, maps[k], box, rng, samples, rounds, count))
         margin = rounding_margin(t, maps[k], box, fmt)
         tables[k] = replace(t, lower=t.lower + margin, upper=t.upper - margin)
     stats = {"relevant": relevant, "stored": sum(len(t) for t in tables.values()),
              "generated": {k: len(v) for k, v in tails.items()}}
     quadratic = bool(any(np.any(t.Q) for t in tables.values()))
     return with_cells(AffineLaw(task.name, kind, box, task.mode_names, tuple(str(r.signal) for r in rows),
-                                tuple(maps), tables, N, quadratic, exact, stats, reference=screened),
+                                tuple(maps), tables, N, quadratic, exact, stats, reference=screened,
+                                charges=count),
                       progress=cells_progress)
 
 
@@ -726,7 +799,7 @@ def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8
     """The law cut by the measured reduction (exactness then measured, not proved): what
     `pzc codegen` stores when the proved-exact tables exceed --max-bytes."""
     rng = np.random.default_rng(seed)
-    tables = {k: t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds))
+    tables = {k: t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds, law.charges))
               for k, t in law.tables.items()}
     stats = {**law.stats, "stored": sum(len(t) for t in tables.values()), "proved_exact_stored": law.sequences}
     return with_cells(replace(law, tables=tables, exact=False, stats=stats))
@@ -759,13 +832,14 @@ def fitted(law: AffineLaw, table_bytes, max_bytes: int, progress=None) -> Affine
     return tried
 
 
-def reference_tables(task: SwitchedTask, box: StateBox, ks) -> tuple[dict, tuple]:
+def reference_tables(task: SwitchedTask, box: StateBox, ks, kind: str = "receding") -> tuple[dict, tuple]:
     """The exact reference of the exactness check: per step, every candidate of steps 1-2
     (no LP test, dominance, reduction or rounding margin). The cheapest feasible one at x
-    is the optimum of the remaining-horizon task."""
+    (among those its charges left allow) is the optimum of the remaining-horizon task."""
     check_supported(task, box)
-    tails, rows, maps, lo_w, hi_w = generate(task, box)
-    return {k: table_of(k, tails[k], maps, lo_w, hi_w, box) for k in ks}, tuple(maps)
+    count = ChargeCount.of(task, kind, closed_entry=True)
+    tails, rows, maps, lo_w, hi_w = generate(task, box, count)
+    return {k: table_of(k, tails[k], maps, lo_w, hi_w, box, count) for k in ks}, tuple(maps)
 
 
 def law_reference(task: SwitchedTask, law: AffineLaw, ks) -> tuple[dict, tuple]:
@@ -773,4 +847,4 @@ def law_reference(task: SwitchedTask, law: AffineLaw, ks) -> tuple[dict, tuple]:
     generation kept them (the same deterministic steps 1-2), else generated."""
     if law.reference and all(k in law.reference for k in ks):
         return {k: law.reference[k] for k in ks}, law.M
-    return reference_tables(task, law.box, ks)
+    return reference_tables(task, law.box, ks, law.kind)
