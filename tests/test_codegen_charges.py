@@ -231,3 +231,33 @@ def test_case2_law_decides_as_brute_force_within_the_charges_left(case2):
         assert feasible >= 10 and closed_matters >= 3
     finally:
         c_law.close()
+
+
+@pytest.fixture(scope="module")
+def wide_case2(tmp_path_factory):
+    """The Case-2 task over a family box that holds its receding trajectory, and its law
+    (about 440 kB of tables: --max-bytes raised; 25-40 s on the loaded machine)."""
+    d = tmp_path_factory.mktemp("charges-loop")
+    spec = d / "wide.pzs"
+    spec.write_text(CASE2.replace(
+        "family   { theta -0.002 .. 0.002 rad; omega -2 .. 2 rad/s; u 0 .. 2 V; us 0 .. 5 V }",
+        "family   { theta -0.002 .. 0.1 rad; omega -10 .. 150 rad/s; u 0 .. 20 V; us 0 .. 20 V }"))
+    generate(spec, "small", d / "law", points=1000, max_bytes=10 ** 6)
+    return spec, d / "law"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("offset", ("0V", "0.5V", "-0.5V"))
+def test_case2_law_in_the_loop_passes_charges_left_and_closed(wide_case2, offset):
+    """Case 2 in the loop: the law serves the box at every step; the loop passes
+    charges.left and charges.closed (1 after the charging step 0), and the law decides as
+    the exact re-solver up to named exact ties (at step 1 the law stays in the charge
+    mode, no new closing and no energy, where the exact remainder differs at the same
+    energy)."""
+    spec, law_dir = wide_case2
+    code, out, err = run_cli("simulate", spec, "--task", "small", "--law", law_dir, "--json", f"--offset={offset}")
+    doc = json.loads(out)
+    assert code == 0, err
+    assert doc["ok"] and doc["disagreements"] == [] and doc["no_feasible"] == [] and doc["outside_box"] == []
+    assert doc["law_loop"]["closed"]["charges"] <= 1
+    assert all(s["tie"] for s in doc["steps"] if s["law"] != s["exact"])
