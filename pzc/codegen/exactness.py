@@ -215,7 +215,7 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
 
 def allowed_at(table, law: Law, x: np.ndarray):
     """The reference candidates the charges left of x allow (all without a limit)."""
-    return table.within(law.charges.read(x, law.box.size)[0]) if law.charges else table
+    return table.within(law.charges.read(x, law.box.size)[0]) if law.charges and law.charges.names else table
 
 
 def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

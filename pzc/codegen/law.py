@@ -204,7 +204,7 @@ class Law:
             return -1, None
         z = self.M[k] @ x[:self.box.size]
         ok = np.all((table.lower <= z) & (z <= table.upper), axis=1)
-        if self.charges:
+        if self.charges and self.charges.names:
             ok &= self.charges.allowed(table.charges, x, self.box.size)[0]
         if not ok.any():
             return -1, None

@@ -62,8 +62,9 @@ closings still allowed (``charges.left``) and whether the previous step was in a
 mode (``charges.closed``: whether a first step in a charge mode closes the switch anew
 depends on it, and nothing else in x says it). Each tail counts the closings inside it,
 each candidate its total after a step out of and in a charge mode; the law skips a
-candidate needing more than are left. The merging keeps, per affine function and kind
-of first mode, the tail with the fewest closings (then the first in plan order); the
+candidate needing more than are left. The merging keeps, per affine function and
+closings of entering the first mode, the tail with the fewest closings inside (then the
+first in plan order); the
 dominance of step 4 and the cells of step 5 drop a candidate only for one allowed
 wherever it is (:meth:`pzc.codegen.charges.ChargeCount.level_of`, after either kind of
 previous step). A cell's stored fallback (no feasible sequence) ignores the limit.
@@ -204,7 +205,7 @@ class AffineLaw:
         t, n = self.tables[k], self.box.size
         z = self.M[k] @ x[:n] + t.G @ x[self.box.plant:n]
         ok = np.all((t.lower <= z) & (z <= t.upper), axis=1)
-        return ok & self.charges.allowed(t.charges, x, n)[0] if self.charges else ok
+        return ok & self.charges.allowed(t.charges, x, n)[0] if self.charges and self.charges.names else ok
 
     def decide(self, k: int, x: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
         """(action, plan) as the C law decides in double: the cell of x, its candidates in
@@ -348,19 +349,19 @@ def prepend(tails: AffineTails, task: SwitchedTask, a: int, phi_j: np.ndarray, n
     return AffineTails(G, off, q0, ql, Q, plans, inner)
 
 
-def merge_equal(tails: AffineTails, quanta: tuple, charge_first=None) -> AffineTails:
+def merge_equal(tails: AffineTails, quanta: tuple, entering=None) -> AffineTails:
     """Step 2: one tail per affine function (rounded to ``quanta``), the first in plan
-    order; under a charge limit one per function and kind of first mode
-    (``charge_first``: (M,) whether a mode is a charge mode), the one with the fewest
-    closings inside (a prefix then needs no more closings with it)."""
+    order; under a charge limit one per function and closings of entering the first
+    mode (``entering``: (M, 2) per mode, from a mode out of / in a charge mode), the one
+    with the fewest closings inside (a prefix then needs no more closings with it)."""
     if len(tails) < 2:
         return tails
     qG, qo, qc = quanta
     key = np.column_stack([np.round(tails.G.reshape(len(tails), -1) / qG), np.round(tails.off / qo),
                            np.round(tails.q0 / qc)[:, None], np.round(tails.ql / qc),
                            np.round(tails.Q.reshape(len(tails), -1) / qc)])
-    if charge_first is not None:
-        key = np.column_stack([key, charge_first[tails.plans[:, 0]].astype(float)])
+    if entering is not None:
+        key = np.column_stack([key, entering[tails.plans[:, 0]].astype(float)])
     order = np.lexsort(tuple(tails.plans.T[::-1]) + (tails.charges,) + tuple(key.T[::-1]))
     k = key[order]
     first = np.ones(len(order), bool)
@@ -387,7 +388,7 @@ def generate(task: SwitchedTask, box: StateBox, count: ChargeCount, progress=Non
     out = {}
     tails = AffineTails(np.zeros((1, R, nc)), np.zeros((1, R)), np.zeros(1), np.zeros((1, nc)),
                         np.zeros((1, nc, nc)), np.zeros((1, 0), np.int16), np.zeros(1, np.int64))
-    charge_first = np.array([task.is_charge(m) for m in range(len(task.modes))]) if count.names else None
+    entering = np.column_stack([count.first_step(False), count.first_step(True)]) if count.names else None
     for j in range(N - 1, -1, -1):
         tails = AffineTails.concat([prepend(tails, task, a, Phi[:, j], node, count.CH)
                                     for a in range(len(task.modes))])
@@ -403,7 +404,7 @@ def generate(task: SwitchedTask, box: StateBox, count: ChargeCount, progress=Non
             glo, ghi = _interval(tails.G, hl[j - k], hh[j - k])
             keep |= np.all((tails.off + ghi + pre_hi >= need[k][0]) & (tails.off + glo + pre_lo <= need[k][1]),
                            axis=1)
-        tails = merge_equal(tails.take(np.flatnonzero(keep & legal)), quanta, charge_first)
+        tails = merge_equal(tails.take(np.flatnonzero(keep & legal)), quanta, entering)
         if len(tails) > max_tails:
             raise too_many_candidates(task, len(tails), j, max_tails, "meet the final box")
         out[j] = tails
