@@ -168,6 +168,17 @@ def test_a_law_with_the_entry_against_the_task_without_the_limit_is_a_usage_erro
     assert "task 'small' has (leg.theta, leg.omega, onoff.u)" in err
 
 
+def test_a_law_for_a_smaller_limit_is_a_usage_error(level, tmp_path):
+    """`pzc simulate --law` with the law of `limit charges 2` on the task with limit 3:
+    the loop would pass charges.left 3, outside the 0 .. 2 the law serves; said (exit 2)."""
+    _, law_dir, _ = level
+    other = tmp_path / "three.pzs"
+    other.write_text(LEVEL.replace("limit    charges 2", "limit    charges 3"))
+    code, out, err = run_cli("simulate", other, "--task", "small", "--law", law_dir)
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert "the law serves charges.left 0 .. 2, task 'small' starts with `limit charges 3`" in err
+
+
 def test_simulate_law_agrees_with_the_exact_loop(level):
     """The receding loop with the C law deciding (the charges left passed at each step)
     makes the exact loop's decisions and meets the box."""

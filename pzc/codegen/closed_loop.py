@@ -59,6 +59,20 @@ def law_state_names(task: SwitchedTask) -> tuple[str, ...]:
     return plant + tuple(f"{task.circuit}.{n}" for n in task.node_names) + state_names(task)
 
 
+def check_limit_fits(task: SwitchedTask, box: Optional[dict]) -> None:
+    """A usage error when the task's charge limit is outside the charges.left values the
+    law serves (certificate.json ``box``): the law was generated for another limit."""
+    from pzc.codegen.charges import LEFT
+
+    if not box or LEFT not in box or task.charge_limit is None:
+        return
+    lo, hi = box[LEFT]
+    if not lo <= task.charge_limit <= hi:
+        raise UsageError(f"the law serves {LEFT} {lo:g} .. {hi:g}, task '{task.name}' starts with "
+                         f"`limit charges {task.charge_limit}`; generate the law for this task with "
+                         f"`pzc codegen SPEC --task {task.name} --out DIR`")
+
+
 def charge_entries(task: SwitchedTask, past: Sequence[int]) -> np.ndarray:
     """The charge limit's entries of x at step len(past): the closings still allowed
     and, on a circuit with modes, 1 if the previous step was in a charge mode."""
@@ -170,6 +184,7 @@ class LawStepSolver:
     def __init__(self, compiled, law, exact, box: Optional[dict] = None, tube: Optional[list] = None):
         self.task, self.law, self.exact, self.box, self.tube = compiled.switched, law, exact, box, tube
         check_law_fits(self.task, law)
+        check_limit_fits(self.task, box)
         self.comparisons: list[StepComparison] = []
 
     def solve(self, past: Sequence[int], c_prev: np.ndarray, x_meas: np.ndarray,
