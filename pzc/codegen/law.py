@@ -72,8 +72,8 @@ A charge limit (`limit charges K`, eq 3.21; :mod:`pzc.codegen.charges`): the clo
 still allowed are one more entry of x, ``charges.left``. Every tail carries its closings
 and every candidate of table (k, p) its total after mode p; the law skips a candidate
 that needs more than are left. The prunings keep exactness by dropping a candidate only
-for one that needs at most as many closings (the merging keeps the tails no cheaper
-tail with at most as many closings replaces; the cost bound of step 1 is kept per
+for one that needs at most as many closings (the merging of equal offsets keeps every
+tail that no cheaper one with at most as many closings replaces; the cost bound of step 1 is kept per
 charges-left value and a tail is judged by the bound of the closings it needs at least;
 the dominance of step 3 covers a window only with candidates needing at most as many),
 and the tube and the measured reduction take the union over the charges-left values.
