@@ -66,6 +66,7 @@ from typing import Optional
 import numpy as np
 
 from pzc.codegen import law as level_law
+from pzc.codegen.charges import ChargeCount
 from pzc.codegen.family import StateBox
 from pzc.codes import Code
 from pzc.diagnostics import Diagnostic, PzcError
@@ -584,6 +585,7 @@ def _successors(s: _Step, k: int, b, tails, idx: np.ndarray, U: float) -> list:
     half = np.sqrt(U / s.w)
     lower = np.maximum(s.lo_w - off, -(off - s.t) - half)
     upper = np.minimum(s.hi_w - off, -(off - s.t) + half)
-    windows = level_law.Table(k, b.prev, lower, upper, np.zeros(idx.size), tails.plans[idx])
+    windows = level_law.Table(k, b.prev, lower, upper, np.zeros(idx.size), tails.plans[idx],
+                              np.zeros(idx.size, np.int64))  # no charge limit (refused above)
     return level_law.successor_boxes(s.task, b, windows, np.arange(idx.size), s.maps, k, s.Phi, s.V,
-                                     np.full(s.w.size, 1e300))
+                                     np.full(s.w.size, 1e300), ChargeCount.of(s.task, "receding"))

@@ -221,7 +221,7 @@ def on_grid(law, pts: list, scales, reach: int = 3) -> tuple[list, list]:
         cand[:, :P] += offsets
         cand[:, :P] = np.clip(cand[:, :P], -ONE, ONE - 1)
         xs = decode(cand, scales)
-        z = xs @ law.M[k].T
+        z = xs[:, :law.M[k].shape[1]] @ law.M[k].T  # the charge-limit entries after the box have no row
         inside = np.zeros(len(cand), bool)
         for b in boxes:
             inside |= np.all((z >= b.lo) & (z <= b.hi), axis=1)
