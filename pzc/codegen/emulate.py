@@ -11,9 +11,14 @@ startup code of a Cortex-M4F does), so hard-float code runs.
 
 What is counted: every instruction the core issues inside the image, from the entry
 to the return. A basic-block hook adds the number of Thumb instructions of each block
-(16- or 32-bit by the first halfword, ARMv7-M A5.1), cached per block; an instruction
-inside an IT block whose condition fails is counted, as the core issues it (it takes a
-cycle on a Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The stack depth is measured by
+(16- or 32-bit by the first halfword, ARMv7-M A5.1); an instruction inside an IT block
+whose condition fails is counted, as the core issues it (it takes a cycle on a
+Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The hook is C (:data:`BLOCK_COUNTER_C`, built
+once per process with the host compiler and handed to libunicorn's uc_hook_add): a
+Python hook costs a Python call per block, millions per measurement, which was half the
+time of a `pzc codegen` run. It decodes the block from a copy of the flash image taken
+after loading (the code never changes) and stops the emulation (uc_emu_stop) once a
+call's count reaches MAX_INSTRUCTIONS. The stack depth is measured by
 painting: the RAM above the image's .data/.bss is filled with STACK_PAINT before each
 call, and the depth is the distance from the initial sp to the lowest byte that differs
 after it (a push of the paint byte itself at the very bottom would go unseen). Only the
@@ -23,8 +28,13 @@ and repainted before the next call.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import struct
+import subprocess
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
@@ -46,6 +56,71 @@ STACK_PAINT = 0xA5
 #: the top of the stack repainted and read per call (the laws use a few hundred bytes)
 STACK_WINDOW = 0x1000
 STACK_GUARD = 64
+
+#: the block hook (uc_cb_hookcode_t), counting as :func:`thumb_instructions` does
+BLOCK_COUNTER_C = r"""
+#include <stdint.h>
+
+struct pzc_block_counter {      /* emulate._BlockCounter */
+    const uint8_t *code;        /* a copy of the mapped flash, from base */
+    uint64_t base, size;
+    uint64_t count, limit;      /* instructions so far; uc_emu_stop at limit */
+    int (*stop)(void *uc);
+};
+
+void pzc_count_block(void *uc, uint64_t address, uint32_t size, void *user)
+{
+    struct pzc_block_counter *c = user;
+    uint64_t at = address - c->base, end = at + size;
+    if (address < c->base || end > c->size)
+        end = at;  /* outside the copy: not in the hooked range */
+    while (at + 1 < end) {
+        unsigned top = (unsigned)(c->code[at] | c->code[at + 1] << 8) >> 11;
+        at += (top == 0x1d || top == 0x1e || top == 0x1f) ? 4 : 2;
+        c->count++;
+    }
+    if (c->count >= c->limit)
+        c->stop(uc);
+}
+"""
+
+
+class _BlockCounter(ctypes.Structure):
+    _fields_ = [("code", ctypes.c_void_p), ("base", ctypes.c_uint64), ("size", ctypes.c_uint64),
+                ("count", ctypes.c_uint64), ("limit", ctypes.c_uint64), ("stop", ctypes.c_void_p)]
+
+
+@functools.lru_cache(maxsize=None)
+def _counter_library() -> ctypes.CDLL:
+    """BLOCK_COUNTER_C built with the host compiler (once per process) and loaded; the
+    file is removed once loaded."""
+    from pzc.codegen.toolchain import BuildFailed, host_compiler
+
+    with tempfile.TemporaryDirectory(prefix="pzc-emu-") as tmp:
+        src, lib = Path(tmp) / "pzc_block_counter.c", Path(tmp) / "libpzc_block_counter.so"
+        src.write_text(BLOCK_COUNTER_C)
+        out = subprocess.run([host_compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-o", str(lib),
+                              str(src)], capture_output=True, text=True, check=False)
+        if out.returncode != 0:
+            raise BuildFailed(f"building the emulator's block counter failed:\n{out.stderr.strip()}")
+        return ctypes.CDLL(str(lib))
+
+
+def _add_block_counter(uc, counter: _BlockCounter, begin: int, end: int) -> None:
+    """Register pzc_count_block as a UC_HOOK_BLOCK hook of ``uc`` on [begin, end] with
+    ``counter`` as its user data, through the binding's libunicorn and engine handle
+    (the Python binding's hook_add only takes Python callables)."""
+    from unicorn import UC_HOOK_BLOCK, UcError
+    from unicorn.unicorn_py3.unicorn import uclib
+
+    counter.stop = ctypes.cast(uclib.uc_emu_stop, ctypes.c_void_p)
+    handle = ctypes.c_size_t()
+    status = uclib.uc_hook_add(uc._uch, ctypes.byref(handle), UC_HOOK_BLOCK,
+                               ctypes.cast(_counter_library().pzc_count_block, ctypes.c_void_p),
+                               ctypes.cast(ctypes.pointer(counter), ctypes.c_void_p),
+                               ctypes.c_uint64(begin), ctypes.c_uint64(end))
+    if status:
+        raise UcError(status)
 
 
 def missing_reason() -> Optional[str]:
@@ -85,7 +160,7 @@ class EmulatedLaw:
 
     def __init__(self, build: CrossBuild, header: LawHeader, scale: Sequence[float]):
         from elftools.elf.elffile import ELFFile
-        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc
+        from unicorn import UC_ARCH_ARM, UC_MODE_MCLASS, UC_MODE_THUMB, Uc
         from unicorn import arm_const as arm
 
         self.build, self.header, self.scale = build, header, tuple(scale)
@@ -108,21 +183,17 @@ class EmulatedLaw:
         if cortex_m4:
             uc.reg_write(arm.UC_ARM_REG_C1_C0_2, _CPACR_FULL_ACCESS)
         ram_end = RAM_BASE + build.image_sections.data + build.image_sections.bss
-        self._blocks: dict[tuple[int, int], int] = {}
-        self._count = 0
-        uc.hook_add(UC_HOOK_BLOCK, self._on_block, begin=FLASH_BASE, end=FLASH_BASE + FLASH_SIZE - 1)
+        flash = bytes(uc.mem_read(FLASH_BASE, FLASH_SIZE))
+        self._code = ctypes.create_string_buffer(flash, len(flash))
+        self._counter = _BlockCounter(ctypes.addressof(self._code), FLASH_BASE, len(flash), 0,
+                                      MAX_INSTRUCTIONS)
+        _add_block_counter(uc, self._counter, FLASH_BASE, FLASH_BASE + FLASH_SIZE - 1)
         self.uc, self._stack_base = uc, ram_end
         self._image_ram = bytes(uc.mem_read(RAM_BASE, ram_end - RAM_BASE))
         self._pristine_ram = self._image_ram + bytes([STACK_PAINT]) * (STACK_TOP - ram_end)
         self._window_base = max(ram_end, STACK_TOP - STACK_WINDOW)
         self._window_paint = bytes([STACK_PAINT]) * (STACK_TOP - self._window_base)
         self._repaint_all = True
-
-    def _on_block(self, uc, address: int, size: int, _user) -> None:
-        n = self._blocks.get((address, size))
-        if n is None:
-            n = self._blocks[(address, size)] = thumb_instructions(bytes(uc.mem_read(address, size)))
-        self._count += n
 
     def _stack_depth(self) -> int:
         base = self._window_base
@@ -155,15 +226,15 @@ class EmulatedLaw:
                            (arm.UC_ARM_REG_R2, PLAN_ADDRESS), (arm.UC_ARM_REG_SP, STACK_TOP),
                            (arm.UC_ARM_REG_LR, RETURN_ADDRESS | 1)):
             uc.reg_write(reg, value)
-        self._count = 0
-        uc.emu_start(self.entry, RETURN_ADDRESS, count=MAX_INSTRUCTIONS)
+        self._counter.count = 0
+        uc.emu_start(self.entry, RETURN_ADDRESS)
         if uc.reg_read(arm.UC_ARM_REG_PC) & ~1 != RETURN_ADDRESS:
             raise RuntimeError(f"{self.build.target.name}: pzc_law_decide did not return within "
                                f"{MAX_INSTRUCTIONS} instructions (k = {k})")
         action = struct.unpack("<i", struct.pack("<I", uc.reg_read(arm.UC_ARM_REG_R0)))[0]
         n_plan = max(0, header.steps - k)
         plan = struct.unpack(f"<{n_plan}b", bytes(uc.mem_read(PLAN_ADDRESS, n_plan)))
-        return Decision(action, tuple(plan), self._count, self._stack_depth())
+        return Decision(action, tuple(plan), int(self._counter.count), self._stack_depth())
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,9 @@ import ctypes
 import math
 import shutil
 import subprocess
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -76,26 +77,75 @@ class Exactness:
                 "cross_checked_with_enumerate": {"points": self.cross_checked, "agreed": self.cross_agreed}}
 
 
+@dataclass(frozen=True)
+class Replay:
+    """What re-simulating a plan from a point shares with every point of the same step,
+    previous mode, circuit state and plan (:class:`Tally`): the remaining-horizon task
+    built at the first of them, the plan's legality, its objective unless it is
+    ``minimize error`` (which reads the plant state), and per actuator the inputs'
+    part of the final signals (Phi c, eq 2.7)."""
+
+    sub: SwitchedTask
+    legal: bool
+    cost: Optional[float]
+    forced: tuple
+
+    @classmethod
+    def of(cls, sub: SwitchedTask, plan: np.ndarray) -> "Replay":
+        c = sub.run(plan) if len(plan) else None
+        forced = tuple(sub.input_map(ld) @ c[:, ld.node] if c is not None else 0.0
+                       for ld in sub.actuators)
+        cost = None if sub.objective == "error" else sub.objective_value(plan)
+        return cls(sub, sub.legal(plan), cost, forced)
+
+    def final_signals(self, x0s) -> np.ndarray:
+        """The actuators' final-line signals from plant states ``x0s`` (one per actuator),
+        as :meth:`SwitchedTask.final_signals` computes them: the free response plus the
+        inputs' part."""
+        out = []
+        for ld, x0, forced in zip(self.sub.actuators, x0s, self.forced):
+            s = self.sub.free_response(replace(ld, x0=x0)) + forced
+            out += [s[row.signal] for row in ld.final]
+        return np.array(out, float)
+
+
+def actuator_states(task: SwitchedTask, x: np.ndarray) -> list[np.ndarray]:
+    """Each actuator's part of the law's state x (the loads' states in load order, as
+    :func:`pzc.codegen.family.at_state` splits it)."""
+    out, at = [], 0
+    for ld in task.loads:
+        if not ld.scenario:
+            out.append(np.asarray(x[at:at + ld.plant.order], float).copy())
+        at += ld.plant.order
+    return out
+
+
 class Tally:
     """The counts of the module docstring, one point at a time, for both law kinds: the
     C law's decision ``a``/``plan`` against the optimum ``opt`` (inf: no feasible
     sequence from the point), the plan re-simulated from the point in double precision
-    on the remaining-horizon task ``sub`` (its final box by the exact solvers'
-    acceptance rule, its legality and its cost)."""
+    on the remaining-horizon task (its final box by the exact solvers' acceptance rule,
+    its legality and its cost). What does not depend on the plant state is computed
+    once per (step, previous mode, circuit state, plan) (:class:`Replay`): the same
+    operations on the same numbers, so the same counts, at a fraction of the time."""
 
     #: a plan is exact when it costs at most the optimum plus this share of it (ties)
     TIE = 1e-9
 
     def __init__(self, task: SwitchedTask):
         final = task.actuators[0].final
+        self.task = task
         self.rows = [i for i, r in enumerate(final) if r.is_box]
         self.lo = np.array([final[i].lo for i in self.rows])
         self.hi = np.array([final[i].hi for i in self.rows])
         self.exact = self.exact_feasible = self.feasible = self.infeasible = self.met = 0
         self.worst = 0.0
+        self._replays: dict[tuple, Replay] = {}
 
-    def add(self, a: int, plan: np.ndarray, opt: float, sub) -> None:
-        """One point; ``sub()`` builds its remaining-horizon task (only when needed)."""
+    def add(self, a: int, plan: np.ndarray, opt: float, x: np.ndarray, where: tuple, sub) -> None:
+        """One point x; ``where`` (hashable) tells its remaining-horizon task apart from
+        the plant state (the step, the previous mode and, on a circuit with a continuous
+        state, the node voltages), ``sub()`` builds that task (only when needed)."""
         if not math.isfinite(opt):
             self.infeasible += 1
             self.exact += int(a < 0)
@@ -104,12 +154,16 @@ class Tally:
         if a < 0:
             self.worst = math.inf
             return
-        task = sub()
-        s = np.asarray(task.final_signals(plan, task.actuators))[self.rows]
+        key = (where, np.asarray(plan).tobytes())
+        replay = self._replays.get(key)
+        if replay is None:
+            replay = self._replays[key] = Replay.of(sub(), plan)
+        signals = replay.final_signals(actuator_states(self.task, x))
+        s = signals[self.rows]
         tol = final_tolerance(self.lo, self.hi, np.abs(s) + 1.0)
-        ok = bool(np.all((s >= self.lo - tol) & (s <= self.hi + tol))) and task.legal(plan)
+        ok = bool(np.all((s >= self.lo - tol) & (s <= self.hi + tol))) and replay.legal
         self.met += int(ok)
-        cost = task.objective_value(plan)
+        cost = float(replay.sub.final_error(signals)) if replay.cost is None else replay.cost
         if not ok:
             self.worst = math.inf
         elif cost <= opt + self.TIE * max(abs(opt), 1e-300):
@@ -203,7 +257,7 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
         table = ref[(k, p)]
         best = first_feasible(table, (maps[k] @ x)[None, :])[0]
         a, plan = claw.decide(k, x)
-        tally.add(a, plan, float(table.cost[best]) if best >= 0 else math.inf,
+        tally.add(a, plan, float(table.cost[best]) if best >= 0 else math.inf, x, (k, p),
                   lambda: at_state(task, box, x, k, p))
         if progress and n % 500 == 0:
             progress(n, len(pts))
@@ -270,7 +324,8 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
         i, opt = next(best[k])
         optimum.append(opt if i >= 0 else math.inf)
         a, plan = claw.decide(k, x)
-        tally.add(a, plan, optimum[-1], lambda: at_state(task, box, x, k, prev))
+        tally.add(a, plan, optimum[-1], x, (k, np.asarray(x[box.plant:], float).tobytes()),
+                  lambda: at_state(task, box, x, k, prev))
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)

@@ -1,0 +1,83 @@
+"""The faster measurement of `pzc codegen` (issue 14, generation time) gives the figures
+the straightforward one gives: the emulator's block counter in C counts each decision
+as the Python block hook with :func:`pzc.codegen.emulate.thumb_instructions` does, and
+the exactness check's shared re-simulation (:class:`pzc.codegen.exactness.Replay`)
+gives, bit for bit, the final signals, legality and cost of re-simulating the plan on
+each point's own remaining-horizon task."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import codegen_fixture as fx
+from pzc import pipeline
+from pzc.codegen import emulate, toolchain
+from pzc.codegen.exactness import Replay, actuator_states
+from pzc.codegen.family import at_state, state_box
+from test_codegen import SPEC, SPEC2
+
+MISSING = toolchain.cross_missing_reason() or emulate.missing_reason()
+needs_emulator = pytest.mark.skipif(MISSING is not None, reason=MISSING or "")
+
+
+@needs_emulator
+@pytest.mark.parametrize("fmt", ("double", "float32", "q15"))
+@pytest.mark.parametrize("target", tuple(toolchain.TARGETS))
+def test_native_block_counter_counts_as_the_python_hook(tmp_path, fmt, target):
+    from unicorn import UC_HOOK_BLOCK
+
+    law = fx.write_law(tmp_path / "law", fmt)
+    host = toolchain.HostLaw(law)
+    emu = emulate.EmulatedLaw(toolchain.cross_compile(law, target, tmp_path), host.header, host.scale)
+    seen = [0]
+
+    def on_block(uc, address, size, _user):
+        seen[0] += emulate.thumb_instructions(bytes(uc.mem_read(address, size)))
+
+    emu.uc.hook_add(UC_HOOK_BLOCK, on_block, begin=toolchain.FLASH_BASE,
+                    end=toolchain.FLASH_BASE + toolchain.FLASH_SIZE - 1)
+    rng = np.random.default_rng(11)
+    counts = []
+    for k, x in zip(rng.integers(0, fx.STEPS, 40), rng.uniform(-0.99, 0.99, (40, fx.NX)) * fx.SCALE):
+        seen[0] = 0
+        counts.append((emu.decide(int(k), x).instructions, seen[0]))
+    host.close()
+    assert all(c == p for c, p in counts) and min(c for c, _ in counts) > 50
+
+
+@needs_emulator
+def test_budget_stops_a_long_decision(tmp_path, monkeypatch):
+    """A decision past MAX_INSTRUCTIONS is stopped by the counter and reported."""
+    law = fx.write_law(tmp_path / "law", "double")
+    host = toolchain.HostLaw(law)
+    monkeypatch.setattr(emulate, "MAX_INSTRUCTIONS", 100)
+    emu = emulate.EmulatedLaw(toolchain.cross_compile(law, "cortex-m0plus", tmp_path), host.header,
+                              host.scale)
+    with pytest.raises(RuntimeError, match="did not return within 100 instructions"):
+        emu.decide(0, [0.1, 0.2])
+    host.close()
+
+
+@pytest.mark.parametrize("spec_text, task_name", [(SPEC, "small"), (SPEC2.replace("ENERGY", "drawn"), "small")],
+                         ids=["levels", "case2"])
+def test_replay_equals_re_simulating_each_point(tmp_path, spec_text, task_name):
+    path = tmp_path / "t.pzs"
+    path.write_text(spec_text)
+    spec = pipeline.load(path)
+    t = spec.tasks[task_name]
+    task = pipeline.switched_task(spec, t)
+    box = state_box(t, task)
+    rng = np.random.default_rng(3)
+    prev = task.mode_index(task.initial_mode)
+    for k in (0, 2, task.steps - 1):
+        plan = rng.integers(0, len(task.modes), task.steps - k)
+        xs = box.sample(6, rng)
+        c = xs[0].copy()
+        replay = Replay.of(at_state(task, box, xs[0], k, prev), plan)
+        for x in xs:
+            if not box.levels:  # the shared part is per circuit state: same nodes, other plant
+                x = np.concatenate([x[:box.plant], c[box.plant:]])
+            sub = at_state(task, box, x, k, prev)
+            expected = sub.final_signals(plan, sub.actuators)
+            assert np.array_equal(replay.final_signals(actuator_states(task, x)), expected)
+            assert replay.legal == sub.legal(plan) and replay.cost == sub.objective_value(plan)
