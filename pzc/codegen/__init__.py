@@ -110,7 +110,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
-    with staged_dir(out_dir, files) as tmp:
+    with staged_dir(out_dir, files) as tmp, certificate.started_builds(tmp) as builds:
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
             run = exactness.check if box.levels else exactness.check_affine
@@ -121,7 +121,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         if box.levels:  # the family box (the tube's first step) and the tube of every step
             part["box"] = {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}
             part["tube"] = built.tube_json()
-        cert = measured_certificate(tmp, part, result, progress)
+        cert = measured_certificate(tmp, part, result, progress, builds)
         certificate.write(tmp, cert)
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedLaw(out_dir, cert, seconds)
@@ -139,9 +139,11 @@ def refuse_margin(t, switched) -> None:
             help="remove the `margin` item, or bound the states of every step in the family box"))
 
 
-def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) -> dict:
+def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None, builds=None) -> dict:
     """The certificate with the targets measured on the exactness check's points, in
-    :func:`pzc.codegen.certificate.emulation_order` within its EMULATION_BUDGET."""
+    :func:`pzc.codegen.certificate.emulation_order` within its EMULATION_BUDGET;
+    ``builds``: the compilers started on the law while it was checked
+    (:func:`pzc.codegen.certificate.started_builds`)."""
     from pzc.codegen import certificate, toolchain
 
     order = certificate.emulation_order(exact.corner)
@@ -158,7 +160,7 @@ def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) ->
     cert = certificate.complete(law_dir, part, exact.steps[order], exact.states[order],
                                 scale=law_part.get("state_scale"),
                                 progress=on_point if progress else None,
-                                max_instructions=certificate.EMULATION_BUDGET)
+                                max_instructions=certificate.EMULATION_BUDGET, builds=builds)
     if progress and done[0]:
         progress("measure", total, total)
     return cert

@@ -9,11 +9,14 @@ Every figure is measured; one that cannot be (a toolchain or the emulator missin
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
 import tempfile
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Optional, Sequence
+from typing import Callable, Iterator, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -57,18 +60,44 @@ def emulated_points(total: int, corners: int, budget: Optional[int]) -> dict:
                     "when it equals `of`)"}
 
 
+@dataclass(frozen=True)
+class Builds:
+    """The builds :func:`measure` needs, compiling in threads (:func:`started_builds`):
+    the host library and, where the cross toolchain is installed, each target's image."""
+
+    host: Future
+    cross: Mapping[str, Future]
+
+
+@contextlib.contextmanager
+def started_builds(law_dir: Path, targets: Sequence[str] = tuple(toolchain.TARGETS)) -> Iterator[Builds]:
+    """Start the compilers on the law of ``law_dir`` at once, so they run while the
+    caller checks the law; on leaving, the builds are waited for and removed. A build
+    that fails raises where its result is taken (in :func:`measure`)."""
+    with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
+        with ThreadPoolExecutor(max_workers=1 + len(targets)) as pool:
+            host_dir = Path(build_dir) / "host"
+            host_dir.mkdir()
+            cross = {} if toolchain.cross_missing_reason() else {
+                t: pool.submit(toolchain.cross_compile, law_dir, t, Path(build_dir)) for t in targets}
+            yield Builds(pool.submit(toolchain.build_host, law_dir, host_dir), cross)
+
+
 def target_figures(law_dir: Path, target: str, build_dir: Path, host: toolchain.HostLaw,
                    steps: Sequence[int], states: np.ndarray, host_actions: Sequence[int],
                    progress: Optional[Callable[[int], None]] = None,
-                   max_instructions: Optional[int] = None) -> dict:
+                   max_instructions: Optional[int] = None,
+                   build: Optional[Future] = None) -> dict:
     """Sizes and instruction counts of the law on one target (null + reason where the
     cross toolchain or the emulator is missing), and ``host_mismatches``: the points
     where the emulated decision differs from the host build's (0 when the figures
-    describe the law that was checked for exactness; the first such point is named)."""
+    describe the law that was checked for exactness; the first such point is named).
+    ``build``: the target's image being compiled (:func:`started_builds`), else it is
+    compiled here."""
     reason = toolchain.cross_missing_reason()
     if reason:
         return unmeasured(reason)
-    build = toolchain.cross_compile(law_dir, target, build_dir)
+    build = build.result() if build is not None else toolchain.cross_compile(law_dir, target, build_dir)
     image, obj = build.image_sections, build.object_sections
     out = {**image.to_dict(), "flash": image.flash, "object": obj.to_dict(),
            "float_abi": build.target.float_abi, "flags": " ".join(("-O2",) + build.target.flags)}
@@ -105,19 +134,22 @@ def tool_versions() -> dict:
 def measure(law_dir: Path, steps: Sequence[int], states: np.ndarray,
             targets: Sequence[str] = tuple(toolchain.TARGETS),
             progress: Optional[Callable[[int], None]] = None,
-            scale: Optional[Sequence[float]] = None, max_instructions: Optional[int] = None) -> dict:
+            scale: Optional[Sequence[float]] = None, max_instructions: Optional[int] = None,
+            builds: Optional[Builds] = None) -> dict:
     """``targets`` and ``measured_with`` of the certificate: the law of ``law_dir``
     built for the host (its decisions on the points (steps[i], states[i]) are the
     reference) and for each target; ``progress(1)`` after each emulated point (a
     progress bar over len(steps) * len(targets)); ``scale`` the q15 state scales
     (default: the law's pzc_state_scale); ``max_instructions`` the emulation budget
-    per target (:func:`pzc.codegen.emulate.measure`; None: every point)."""
-    host = toolchain.HostLaw(law_dir, scale)
+    per target (:func:`pzc.codegen.emulate.measure`; None: every point); ``builds``
+    the builds started by :func:`started_builds` (None: compiled here, one by one)."""
+    host = toolchain.HostLaw(law_dir, scale, lib=builds.host.result() if builds else None)
     try:
         actions = [host.decide(int(k), x)[0] for k, x in zip(steps, states)]
         with tempfile.TemporaryDirectory(prefix="pzc-cross-") as build_dir:
             figures = {t: target_figures(law_dir, t, Path(build_dir), host, steps, states, actions,
-                                         progress, max_instructions) for t in targets}
+                                         progress, max_instructions,
+                                         builds.cross.get(t) if builds else None) for t in targets}
     finally:
         host.close()
     return {"targets": figures, "measured_with": tool_versions()}
@@ -158,12 +190,12 @@ def _jsonable(value):
 def complete(law_dir: Path, law_certificate: Mapping, steps: Sequence[int], states: np.ndarray,
              scale: Optional[Sequence[float]] = None,
              progress: Optional[Callable[[int], None]] = None,
-             max_instructions: Optional[int] = None) -> dict:
+             max_instructions: Optional[int] = None, builds: Optional[Builds] = None) -> dict:
     """A certificate with the law's part and exactness (as `pzc codegen` writes them)
     and the measured ``targets`` and ``measured_with`` of :func:`measure` on the
     verification points, in place of whatever it had there."""
     measured = measure(law_dir, steps, states, progress=progress, scale=scale,
-                       max_instructions=max_instructions)
+                       max_instructions=max_instructions, builds=builds)
     kept = {k: v for k, v in law_certificate.items() if k not in ("targets", "measured_with")}
     return {**kept, **measured}
 

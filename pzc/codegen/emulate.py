@@ -5,8 +5,10 @@ The bare-metal image of :func:`pzc.codegen.toolchain.cross_compile` is loaded se
 by segment (.data at its RAM address, as a reset handler would copy it; RAM starts
 zeroed, so .bss is cleared), the state is written to RAM, and pzc_law_decide(k, x, plan)
 is called as the AAPCS says: r0 = k, r1 = &x, r2 = &plan, lr = a return address outside
-the image (Thumb bit set), sp at the top of RAM. Emulation stops when the law returns
-there. On the Cortex-M4 the FPU is enabled first (CPACR CP10/CP11 full access, what the
+the image (Thumb bit set), sp at the top of RAM; every call starts from the same saved
+registers (a uc context) but r0. Emulation stops when the law returns there. The RAM
+and the arguments' page are memory of this process (uc_mem_map_ptr), read and written
+as numpy arrays. On the Cortex-M4 the FPU is enabled first (CPACR CP10/CP11 full access, what the
 startup code of a Cortex-M4F does), so hard-float code runs.
 
 What is counted: every instruction the core issues inside the image, from the entry
@@ -169,8 +171,11 @@ class EmulatedLaw:
         cortex_m4 = build.target.name == "cortex-m4"
         uc.ctl_set_cpu_model(arm.UC_CPU_ARM_CORTEX_M4 if cortex_m4 else arm.UC_CPU_ARM_CORTEX_M0)
         uc.mem_map(FLASH_BASE, FLASH_SIZE + 0x1000)  # + the page holding RETURN_ADDRESS
-        uc.mem_map(RAM_BASE, RAM_SIZE)
-        uc.mem_map(ARGS_BASE, 0x1000)
+        # RAM and the arguments' page are this process's memory (numpy views of it), so
+        # restoring RAM, painting and reading the stack and passing x and plan need no copy
+        # through the emulator per call
+        self._ram, self._args = (_map_host_memory(uc, base, size)
+                                 for base, size in ((RAM_BASE, RAM_SIZE), (ARGS_BASE, 0x1000)))
         with open(build.elf, "rb") as f:
             elf = ELFFile(f)
             for seg in elf.iter_segments():
@@ -188,53 +193,62 @@ class EmulatedLaw:
         self._counter = _BlockCounter(ctypes.addressof(self._code), FLASH_BASE, len(flash), 0,
                                       MAX_INSTRUCTIONS)
         _add_block_counter(uc, self._counter, FLASH_BASE, FLASH_BASE + FLASH_SIZE - 1)
-        self.uc, self._stack_base = uc, ram_end
-        self._image_ram = bytes(uc.mem_read(RAM_BASE, ram_end - RAM_BASE))
-        self._pristine_ram = self._image_ram + bytes([STACK_PAINT]) * (STACK_TOP - ram_end)
-        self._window_base = max(ram_end, STACK_TOP - STACK_WINDOW)
-        self._window_paint = bytes([STACK_PAINT]) * (STACK_TOP - self._window_base)
+        self.uc = uc
+        self._image_end = ram_end - RAM_BASE  # offsets in self._ram from here on
+        self._image_ram = self._ram[:self._image_end].copy()
+        self._window = max(self._image_end, RAM_SIZE - STACK_WINDOW)
         self._repaint_all = True
+        for reg, value in ((arm.UC_ARM_REG_R1, STATE_ADDRESS), (arm.UC_ARM_REG_R2, PLAN_ADDRESS),
+                           (arm.UC_ARM_REG_SP, STACK_TOP), (arm.UC_ARM_REG_LR, RETURN_ADDRESS | 1)):
+            uc.reg_write(reg, value)
+        self._entry_context = uc.context_save()  # the registers of every call but r0 = k
+        self._state = self._args[STATE_ADDRESS - ARGS_BASE:].view(np.dtype(_PACK[header.real]).newbyteorder("<"))[:header.nx]
 
     def _stack_depth(self) -> int:
-        base = self._window_base
-        stack = np.frombuffer(bytes(self.uc.mem_read(base, STACK_TOP - base)), np.uint8)
-        touched = np.flatnonzero(stack != STACK_PAINT)
-        if len(touched) and touched[0] < STACK_GUARD and base > self._stack_base:
-            self._repaint_all, base = True, self._stack_base  # deeper than the window: all of it
-            stack = np.frombuffer(bytes(self.uc.mem_read(base, STACK_TOP - base)), np.uint8)
-            touched = np.flatnonzero(stack != STACK_PAINT)
-        return int(len(stack) - touched[0]) if len(touched) else 0
+        """Bytes below the initial sp that the call wrote (the lowest byte off the paint)."""
+        base = self._window
+        touched = np.flatnonzero(self._ram[base:] != STACK_PAINT)
+        if len(touched) and touched[0] < STACK_GUARD and base > self._image_end:
+            self._repaint_all, base = True, self._image_end  # deeper than the window: all of it
+            touched = np.flatnonzero(self._ram[base:] != STACK_PAINT)
+        return int(RAM_SIZE - base - touched[0]) if len(touched) else 0
 
     def _restore_ram(self) -> None:
         """The image's .data/.bss as loaded and the painted stack (its window, or all of
         it after a call that went below the window)."""
-        if self._repaint_all:
-            self.uc.mem_write(RAM_BASE, self._pristine_ram)
-            self._repaint_all = False
-        else:
-            if self._image_ram:
-                self.uc.mem_write(RAM_BASE, self._image_ram)
-            self.uc.mem_write(self._window_base, self._window_paint)
+        self._ram[:self._image_end] = self._image_ram
+        self._ram[self._image_end if self._repaint_all else self._window:] = STACK_PAINT
+        self._repaint_all = False
 
     def decide(self, k: int, x_phys: Iterable[float]) -> Decision:
         """pzc_law_decide(k, x, plan) from a fresh RAM (the image's .data, zeroed .bss)."""
         arm, uc, header = self._arm, self.uc, self.header
         self._restore_ram()
-        x = encode_state(header, list(x_phys), self.scale)
-        uc.mem_write(STATE_ADDRESS, struct.pack(f"<{header.nx}{_PACK[header.real]}", *x))
-        for reg, value in ((arm.UC_ARM_REG_R0, k & 0xFFFFFFFF), (arm.UC_ARM_REG_R1, STATE_ADDRESS),
-                           (arm.UC_ARM_REG_R2, PLAN_ADDRESS), (arm.UC_ARM_REG_SP, STACK_TOP),
-                           (arm.UC_ARM_REG_LR, RETURN_ADDRESS | 1)):
-            uc.reg_write(reg, value)
+        self._state[:] = encode_state(header, list(x_phys), self.scale)
+        uc.context_restore(self._entry_context)
+        uc.reg_write(arm.UC_ARM_REG_R0, k & 0xFFFFFFFF)
         self._counter.count = 0
         uc.emu_start(self.entry, RETURN_ADDRESS)
         if uc.reg_read(arm.UC_ARM_REG_PC) & ~1 != RETURN_ADDRESS:
             raise RuntimeError(f"{self.build.target.name}: pzc_law_decide did not return within "
                                f"{MAX_INSTRUCTIONS} instructions (k = {k})")
         action = struct.unpack("<i", struct.pack("<I", uc.reg_read(arm.UC_ARM_REG_R0)))[0]
-        n_plan = max(0, header.steps - k)
-        plan = struct.unpack(f"<{n_plan}b", bytes(uc.mem_read(PLAN_ADDRESS, n_plan)))
-        return Decision(action, tuple(plan), int(self._counter.count), self._stack_depth())
+        at = PLAN_ADDRESS - ARGS_BASE
+        plan = self._args[at:at + max(0, header.steps - k)].view(np.int8)
+        return Decision(action, tuple(int(v) for v in plan), int(self._counter.count), self._stack_depth())
+
+
+def _map_host_memory(uc, base: int, size: int) -> np.ndarray:
+    """Map [base, base + size) of ``uc`` onto zeroed memory of this process (anonymous
+    mmap, page aligned) and return it as a writable uint8 array."""
+    import mmap
+
+    from unicorn import UC_PROT_ALL
+
+    mem = mmap.mmap(-1, size)
+    view = np.frombuffer(mem, np.uint8)
+    uc.mem_map_ptr(base, size, UC_PROT_ALL, view.ctypes.data)
+    return view
 
 
 @dataclass(frozen=True)

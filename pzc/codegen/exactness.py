@@ -197,13 +197,17 @@ def build_shared(src_dir: Path, out: Path) -> Path:
     check that the example builds."""
     gcc = find_gcc()
     flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror"]
-    for cmd in ([gcc, *flags, "-shared", "-fPIC", str(src_dir / "pzc_law.c"), "-o", str(out)],
-                [gcc, *flags, str(src_dir / "main.c"), str(src_dir / "pzc_law.c"),
-                 "-o", str(out.with_suffix(".main"))]):
-        res = subprocess.run(cmd, capture_output=True, text=True)
+    builds = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+              for cmd in ([gcc, *flags, "-shared", "-fPIC", str(src_dir / "pzc_law.c"), "-o", str(out)],
+                          [gcc, *flags, str(src_dir / "main.c"), str(src_dir / "pzc_law.c"),
+                           "-o", str(out.with_suffix(".main"))])]  # the two at once
+    for res in builds:
+        _, err = res.communicate()
         if res.returncode != 0:
+            for other in builds:
+                other.communicate()
             raise PzcError(Diagnostic(Code.UNAVAILABLE, "the generated C does not build with "
-                                      f"{gcc}: {res.stderr.strip()[:400]}", expected="C99 that gcc accepts"))
+                                      f"{gcc}: {err.strip()[:400]}", expected="C99 that gcc accepts"))
     return out
 
 

@@ -251,15 +251,17 @@ class HostLaw:
     """A law directory built for the host and loaded with ctypes: :meth:`decide` is
     pzc_law_decide on a physical state. The build directory lives as long as this object."""
 
-    def __init__(self, law_dir: Path, scale: Optional[Sequence[float]] = None):
+    def __init__(self, law_dir: Path, scale: Optional[Sequence[float]] = None,
+                 lib: Optional[Path] = None):
         """``scale``: the q15 scale per state when the caller knows it better than the
-        library's pzc_state_scale (which holds it in pzc_real)."""
+        library's pzc_state_scale (which holds it in pzc_real); ``lib``: the law's host
+        library when the caller built it (:func:`build_host`), else it is built here."""
         import ctypes
         import tempfile
 
         self.header = read_header(law_dir)
-        self._tmp = tempfile.TemporaryDirectory(prefix="pzc-law-")
-        self._lib = ctypes.CDLL(str(build_host(law_dir, Path(self._tmp.name))))
+        self._tmp = None if lib is not None else tempfile.TemporaryDirectory(prefix="pzc-law-")
+        self._lib = ctypes.CDLL(str(lib if lib is not None else build_host(law_dir, Path(self._tmp.name))))
         real = getattr(ctypes, REAL_CTYPES[self.header.real])
         nx = self.header.nx
         self._state_type, self._plan_type = real * nx, ctypes.c_int8 * max(1, self.header.steps)
@@ -287,4 +289,5 @@ class HostLaw:
         return int(action), [int(v) for v in plan[:self.steps - k]]
 
     def close(self) -> None:
-        self._tmp.cleanup()
+        if self._tmp is not None:
+            self._tmp.cleanup()

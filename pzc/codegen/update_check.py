@@ -261,7 +261,7 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
     max_bytes = DEFAULT_MAX_BYTES if max_bytes is None else max_bytes
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
-    with staged_dir(out_dir, files) as tmp:
+    with staged_dir(out_dir, files) as tmp, certificate.started_builds(tmp) as builds:
         with tempfile.TemporaryDirectory() as build:
             exactness.build_shared(tmp, Path(build) / "libpzc_law.so")  # -Werror, and main.c builds
         host = toolchain.HostLaw(tmp)
@@ -273,7 +273,7 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
             host.close()
         t2 = time.perf_counter()
         cert = measured_certificate(tmp, law_part(spec.file, built, fmt, files.table_bytes, result, mc),
-                                    result, progress)
+                                    result, progress, builds)
         certificate.write(tmp, cert)
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedUpdateLaw(out_dir, cert, seconds)
