@@ -81,3 +81,50 @@ def test_replay_equals_re_simulating_each_point(tmp_path, spec_text, task_name):
             expected = sub.final_signals(plan, sub.actuators)
             assert np.array_equal(replay.final_signals(actuator_states(task, x)), expected)
             assert replay.legal == sub.legal(plan) and replay.cost == sub.objective_value(plan)
+
+
+def test_every_stage_of_a_generation_reports_from_its_start_to_its_end(tmp_path):
+    """The progress of `pzc codegen` (one bar per stage): the law's bar from before its
+    first step, the check's from before its reference, each stage ending at its total."""
+    from pzc.codegen import generate
+
+    path = tmp_path / "small.pzs"
+    path.write_text(SPEC)
+    seen = []
+    generate(path, "small", tmp_path / "law", points=300,
+             progress=lambda stage, done, total: seen.append((stage, done, total)))
+    assert seen[0] == ("law", 0, 12)
+    stages = list(dict.fromkeys(stage for stage, _, _ in seen))
+    assert stages == (["law", "check", "measure"] if MISSING is None else ["law", "check"])
+    for stage in stages:
+        first = next(e for e in seen if e[0] == stage)
+        last = [e for e in seen if e[0] == stage][-1]
+        assert first[1] == 0 and last[1] == last[2] > 0
+
+
+def test_stage_bars_draw_on_a_terminal_and_nothing_when_piped(monkeypatch):
+    import io
+    import sys
+
+    from test_progress import terminal
+
+    from pzc.util.progress import activity, stage_bars
+
+    with terminal() as shown:
+        with stage_bars() as on_step:
+            with activity("schedule t") as say:  # before the first step: its own line
+                say("Monte Carlo")
+                on_step("law", 0, 3)  # not drawn while the activity's line is live
+            for i in range(4):
+                on_step("law", i, 3)
+            on_step("check", 5, 5)
+            with activity("solving") as say:  # inside the bars: silent
+                say("nothing to see")
+        text = shown()
+    assert "schedule t: Monte Carlo" in text and "3/3" in text and "5/5" in text
+    assert "check" in text and "nothing to see" not in text
+    piped = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", piped)
+    with stage_bars() as on_step:
+        assert on_step is None
+    assert piped.getvalue() == ""

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -96,6 +95,8 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     exactness.find_gcc()  # before the work: a missing compiler is said at once
     t0 = time.perf_counter()
     on_step = (lambda i, n: progress("law", i, n)) if progress else None
+    if on_step:  # the bar from the start (the first step is the longest)
+        on_step(0, switched.steps)
     if box.levels:  # thesis Case 1: fixed levels
         built = build_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step)
         files = emit_c.emit(built, fmt, Path(spec.file).name)
@@ -105,7 +106,8 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step,
                                  cells_progress=on_cells)
         built = fitted(built, lambda b: emit_c.emit_affine(b, fmt, Path(spec.file).name).table_bytes,
-                       max_bytes, on_cells)
+                       max_bytes, on_cells,
+                       reduce_progress=(lambda i, n: progress("reduce", i, n)) if progress else None)
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
@@ -149,6 +151,8 @@ def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None, bu
     order = certificate.emulation_order(exact.corner)
     total = len(order) * len(toolchain.TARGETS)
     done = [0]
+    if progress:
+        progress("measure", 0, total)
 
     def on_point(n: int) -> None:
         done[0] += n
@@ -167,14 +171,16 @@ def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None, bu
 
 
 def generate_for_command(spec, task: Optional[str], out_dir, law: str, fmt: str, max_bytes: int) -> GeneratedLaw:
-    """`pzc codegen`: :func:`generate` with progress bars on stderr (:func:`progress_bar`). A
+    """`pzc codegen`: :func:`generate` with a bar per stage on stderr when it is a terminal
+    (:func:`pzc.util.progress.stage_bars`; nothing when piped). A
     missing host compiler is :class:`~pzc.diagnostics.Unanswered` (exit 1): the input is
     good, this machine cannot build and check the law."""
     from pzc.codegen.exactness import ToolchainMissing
     from pzc.diagnostics import Unanswered
+    from pzc.util.progress import stage_bars
 
     try:
-        with progress_bar() as progress:
+        with stage_bars() as progress:
             return generate(spec, task, out_dir, law, fmt, max_bytes, progress=progress)
     except ToolchainMissing as exc:
         raise Unanswered(str(exc)) from None
@@ -231,29 +237,6 @@ def law_certificate(spec_file: str, law, fmt: str, table_bytes: int, exact) -> d
             "pruning": {"screened": law.stats["relevant"], "stored": law.stats["stored"],
                         "proved_exact": law.exact},
             "exactness": exact.to_json()}
-
-
-@contextlib.contextmanager
-def progress_bar():
-    """Yields a ``(stage, done, total)`` callback drawing rich bars on stderr when stderr
-    is a terminal (None otherwise), so stdout keeps only the summary."""
-    if not sys.stderr.isatty():
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    bars = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=Console(stderr=True))
-    ids = {}
-
-    def on_step(stage: str, done: int, total: int) -> None:
-        if stage not in ids:
-            ids[stage] = bars.add_task(stage, total=total)
-        bars.update(ids[stage], completed=done, total=total)
-
-    with bars:
-        yield on_step
 
 
 def target_line(name: str, fig: dict) -> str:

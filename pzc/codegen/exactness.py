@@ -253,6 +253,8 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     box = law.box
     claw = CLaw(lib, law, fmt)
     pts = sample_points(box, law, points, rng)
+    if progress:
+        progress(0, len(pts))
     ks = sorted({k for k, _ in pts})
     ref, maps = reference_tables(task, law.tube, ks)
     tally = Tally(task)
@@ -266,6 +268,8 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check(task, box, ref, maps, pts, rng)
+    if progress:
+        progress(len(pts), len(pts))
     return tally.result(pts, np.arange(len(pts)) < corners_at(box, law), checked, agreed)
 
 
@@ -316,6 +320,8 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
     corners = box.corners()
     pts = [(k, x) for k in ks for x in np.vstack([corners, box.sample(per, rng)])]
     corner = np.tile(np.arange(len(corners) + per) < len(corners), len(ks))
+    if progress:
+        progress(0, len(pts))
     ref, maps = law_affine.law_reference(task, law, ks)
     best = {}
     for k in ks:
@@ -333,6 +339,8 @@ def check_affine(task: SwitchedTask, law, lib: Path, fmt: str, points: int = MIN
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check_affine(task, box, pts, optimum, prev, rng, cross_checks)
+    if progress:
+        progress(len(pts), len(pts))
     return tally.result(pts, corner, checked, agreed)
 
 

@@ -722,29 +722,36 @@ def build_affine_law(task: SwitchedTask, box: StateBox, kind: str = "receding", 
                       progress=cells_progress)
 
 
-def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8) -> AffineLaw:
+def reduced(law: AffineLaw, seed: int = 0, samples: int = 20000, rounds: int = 8,
+            progress=None) -> AffineLaw:
     """The law cut by the measured reduction (exactness then measured, not proved): what
-    `pzc codegen` stores when the proved-exact tables exceed --max-bytes."""
+    `pzc codegen` stores when the proved-exact tables exceed --max-bytes;
+    ``progress(done, total)`` after each step."""
     rng = np.random.default_rng(seed)
-    tables = {k: t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds))
-              for k, t in law.tables.items()}
+    tables = {}
+    for i, (k, t) in enumerate(law.tables.items()):
+        tables[k] = t.take(reduce_sampled(t, law.M[k], law.box, rng, samples, rounds))
+        if progress:
+            progress(i + 1, len(law.tables))
     stats = {**law.stats, "stored": sum(len(t) for t in tables.values()), "proved_exact_stored": law.sequences}
     return with_cells(replace(law, tables=tables, exact=False, stats=stats))
 
 
-def fitted(law: AffineLaw, table_bytes, max_bytes: int, progress=None) -> AffineLaw:
+def fitted(law: AffineLaw, table_bytes, max_bytes: int, progress=None,
+           reduce_progress=None) -> AffineLaw:
     """The law as `pzc codegen` stores it within ``max_bytes`` (``table_bytes(law)`` counts
     a law's C tables): the proved-exact law with CELL_LEAVES cells per step, halved
     while it does not fit (one cell is the scan of every candidate), then the measured
     reduction (:func:`reduced`) the same way; the last one tried if none fits.
-    ``progress(done, total)`` after each step's cells of each law tried."""
+    ``progress(done, total)`` after each step's cells of each law tried,
+    ``reduce_progress`` after each step of the reduction."""
     leaves = [CELL_LEAVES // 2 ** i for i in range(1, CELL_LEAVES.bit_length()) if CELL_LEAVES // 2 ** i > 1]
     tried = law
     for base in (law, None):
         if base is None:
             if not law.exact:
                 break
-            base = reduced(law)
+            base = reduced(law, progress=reduce_progress)
         if table_bytes(base) <= max_bytes:
             return base
         one = with_cells(base, 1, progress)  # the fewest bytes this base can have

@@ -130,3 +130,39 @@ def _holding(say: Say) -> Iterator[None]:
         yield
     finally:
         _live["say"] = None
+
+
+#: ``on_step(stage, done, total)``: ``done`` of ``total`` in the named stage of one long job
+Stages = Callable[[str, int, int], None]
+
+
+@contextlib.contextmanager
+def stage_bars(enabled: bool = True) -> Iterator[Optional[Stages]]:
+    """Yields ``on_step(stage, done, total)`` drawing one rich bar per stage of a long
+    job (`pzc codegen`: law, cells, reduce, check, measure) on stderr; None when disabled,
+    off a terminal or inside another display. The bars start at the first step, so an
+    activity the job runs before it (the schedule of a sensing task) keeps its own line;
+    from then on activities inside stay silent, as inside :func:`progress_bar`."""
+    if not enabled or not on_terminal() or _live["say"] is not None or _live["stack"] is not None:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn
+
+    with contextlib.ExitStack() as live:
+        bars: list = []
+        ids: dict = {}
+
+        def on_step(stage: str, done: int, total: int) -> None:
+            if not bars:
+                if _live["stack"] is not None:  # an activity's line is live: it reports
+                    return
+                console = live.enter_context(_terminal_console())
+                bars.append(live.enter_context(Bar(
+                    TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=False, redirect_stdout=False, redirect_stderr=False)))
+                live.enter_context(_holding(lambda text: None))
+            if stage not in ids:
+                ids[stage] = bars[0].add_task(stage, total=total)
+            bars[0].update(ids[stage], completed=done, total=total)
+
+        yield on_step
