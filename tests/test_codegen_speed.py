@@ -128,3 +128,11 @@ def test_stage_bars_draw_on_a_terminal_and_nothing_when_piped(monkeypatch):
     with stage_bars() as on_step:
         assert on_step is None
     assert piped.getvalue() == ""
+
+
+@needs_emulator
+def test_a_binding_without_its_library_handle_is_a_reason(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "unicorn.unicorn_py3.unicorn", None)  # as a binding without it
+    assert "has no unicorn_py3.unicorn.uclib" in emulate.missing_reason()

@@ -133,6 +133,11 @@ def missing_reason() -> Optional[str]:
     except ImportError as exc:
         return (f"the Python package {exc.name} is not installed; "
                 "install the emulator with pip install 'pzc[embedded]'")
+    try:  # the block counter is registered through the binding's libunicorn
+        from unicorn.unicorn_py3.unicorn import uclib  # noqa: F401
+    except ImportError:
+        return (f"unicorn {unicorn.__version__}'s Python binding has no unicorn_py3.unicorn.uclib "
+                "(the library the C block counter is registered with; tested with unicorn 2.1.4)")
     return None
 
 
