@@ -46,6 +46,28 @@ def test_native_block_counter_counts_as_the_python_hook(tmp_path, fmt, target):
 
 
 @needs_emulator
+def test_the_loop_in_c_runs_each_point_as_a_call_of_its_own(tmp_path):
+    """emulator.c's loop over points (EmulatedLaw.run, chunks in emulate.measure) gives
+    each point the decision, count and stack depth of a one-point call, and the budget
+    stops before the first point at which the instructions so far reach it."""
+    law = fx.write_law(tmp_path / "law", "q15")
+    host = toolchain.HostLaw(law)
+    emu = emulate.EmulatedLaw(toolchain.cross_compile(law, "cortex-m4", tmp_path), host.header, host.scale)
+    rng = np.random.default_rng(12)
+    steps, states = rng.integers(0, fx.STEPS, 450), rng.uniform(-0.99, 0.99, (450, fx.NX)) * fx.SCALE
+    one = [emu.decide(int(k), x) for k, x in zip(steps, states)]
+    runs = emu.run(steps, states)
+    assert [d.action for d in one] == runs.action.tolist()
+    assert [d.instructions for d in one] == runs.count.tolist() and runs.total == sum(runs.count)
+    assert [d.stack_bytes for d in one] == runs.stack.tolist()
+    assert all(list(d.plan) == runs.plans[i, :fx.STEPS - k].tolist() for i, (d, k) in enumerate(zip(one, steps)))
+    budget = sum(d.instructions for d in one[:300]) - 1  # reached inside point 299
+    m = emulate.measure(emu, steps, states, runs.action, max_instructions=budget)
+    assert m.points == 300 and m.instructions_worst == max(d.instructions for d in one[:300])
+    host.close()
+
+
+@needs_emulator
 def test_budget_stops_a_long_decision(tmp_path, monkeypatch):
     """A decision past MAX_INSTRUCTIONS is stopped by the counter and reported."""
     law = fx.write_law(tmp_path / "law", "double")

@@ -7,20 +7,21 @@ zeroed, so .bss is cleared), the state is written to RAM, and pzc_law_decide(k, 
 is called as the AAPCS says: r0 = k, r1 = &x, r2 = &plan, lr = a return address outside
 the image (Thumb bit set), sp at the top of RAM; every call starts from the same saved
 registers (a uc context) but r0. Emulation stops when the law returns there. The RAM
-and the arguments' page are memory of this process (uc_mem_map_ptr), read and written
-as numpy arrays. On the Cortex-M4 the FPU is enabled first (CPACR CP10/CP11 full access, what the
+and the arguments' page are memory of this process (uc_mem_map_ptr), and the calls are
+made by a loop in C (pzc_emulate of emulator.c, through libunicorn's own functions), a
+chunk of points per call from Python. On the Cortex-M4 the FPU is enabled first (CPACR CP10/CP11 full access, what the
 startup code of a Cortex-M4F does), so hard-float code runs.
 
 What is counted: every instruction the core issues inside the image, from the entry
 to the return. A basic-block hook adds the number of Thumb instructions of each block
 (16- or 32-bit by the first halfword, ARMv7-M A5.1); an instruction inside an IT block
 whose condition fails is counted, as the core issues it (it takes a cycle on a
-Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The hook is C (:data:`BLOCK_COUNTER_C`, built
-once per process with the host compiler and handed to libunicorn's uc_hook_add): a
-Python hook costs a Python call per block, millions per measurement, which was half the
-time of a `pzc codegen` run. It decodes the block from a copy of the flash image taken
-after loading (the code never changes) and stops the emulation (uc_emu_stop) once a
-call's count reaches MAX_INSTRUCTIONS. The stack depth is measured by
+Cortex-M3/M4). ARMv6-M (the M0+) has no IT. The hook is C (pzc_count_block of
+emulator.c, built once per process with the host compiler and handed to libunicorn's
+uc_hook_add): a Python hook costs a Python call per block, millions per measurement,
+which was half the time of a `pzc codegen` run. It decodes the block from a copy of the
+flash image taken after loading (the code never changes) and stops the emulation
+(uc_emu_stop) once a call's count reaches MAX_INSTRUCTIONS. The stack depth is measured by
 painting: the RAM above the image's .data/.bss is filled with STACK_PAINT before each
 call, and the depth is the distance from the initial sp to the lowest byte that differs
 after it (a push of the paint byte itself at the very bottom would go unseen). Only the
@@ -32,7 +33,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import struct
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -59,32 +59,10 @@ STACK_PAINT = 0xA5
 STACK_WINDOW = 0x1000
 STACK_GUARD = 64
 
-#: the block hook (uc_cb_hookcode_t), counting as :func:`thumb_instructions` does
-BLOCK_COUNTER_C = r"""
-#include <stdint.h>
-
-struct pzc_block_counter {      /* emulate._BlockCounter */
-    const uint8_t *code;        /* a copy of the mapped flash, from base */
-    uint64_t base, size;
-    uint64_t count, limit;      /* instructions so far; uc_emu_stop at limit */
-    int (*stop)(void *uc);
-};
-
-void pzc_count_block(void *uc, uint64_t address, uint32_t size, void *user)
-{
-    struct pzc_block_counter *c = user;
-    uint64_t at = address - c->base, end = at + size;
-    if (address < c->base || end > c->size)
-        end = at;  /* outside the copy: not in the hooked range */
-    while (at + 1 < end) {
-        unsigned top = (unsigned)(c->code[at] | c->code[at + 1] << 8) >> 11;
-        at += (top == 0x1d || top == 0x1e || top == 0x1f) ? 4 : 2;
-        c->count++;
-    }
-    if (c->count >= c->limit)
-        c->stop(uc);
-}
-"""
+#: the host side of the emulation in C: the instruction counter and the loop over points
+EMULATOR_C = Path(__file__).with_name("emulator.c")
+#: points per call of the C loop (a progress report after each)
+CHUNK = 200
 
 
 class _BlockCounter(ctypes.Structure):
@@ -92,20 +70,43 @@ class _BlockCounter(ctypes.Structure):
                 ("count", ctypes.c_uint64), ("limit", ctypes.c_uint64), ("stop", ctypes.c_void_p)]
 
 
+class _Emulator(ctypes.Structure):
+    _fields_ = [("uc", ctypes.c_void_p), ("context", ctypes.c_void_p),
+                ("context_restore", ctypes.c_void_p), ("reg_write", ctypes.c_void_p),
+                ("reg_read", ctypes.c_void_p), ("emu_start", ctypes.c_void_p),
+                ("reg_r0", ctypes.c_int), ("reg_pc", ctypes.c_int),
+                ("entry", ctypes.c_uint64), ("until", ctypes.c_uint64),
+                ("counter", ctypes.POINTER(_BlockCounter)),
+                ("ram", ctypes.c_void_p), ("image_ram", ctypes.c_void_p),
+                ("image_end", ctypes.c_uint64), ("window", ctypes.c_uint64),
+                ("ram_size", ctypes.c_uint64), ("guard", ctypes.c_uint64),
+                ("paint", ctypes.c_uint8), ("repaint_all", ctypes.c_int),
+                ("state", ctypes.c_void_p), ("plan", ctypes.c_void_p), ("state_bytes", ctypes.c_uint64)]
+
+
 @functools.lru_cache(maxsize=None)
-def _counter_library() -> ctypes.CDLL:
-    """BLOCK_COUNTER_C built with the host compiler (once per process) and loaded; the
-    file is removed once loaded."""
+def _emulator_library() -> ctypes.CDLL:
+    """emulator.c built with the host compiler (once per process) and loaded; the file
+    is removed once loaded."""
     from pzc.codegen.toolchain import BuildFailed, host_compiler
 
     with tempfile.TemporaryDirectory(prefix="pzc-emu-") as tmp:
-        src, lib = Path(tmp) / "pzc_block_counter.c", Path(tmp) / "libpzc_block_counter.so"
-        src.write_text(BLOCK_COUNTER_C)
+        lib = Path(tmp) / "libpzc_emulator.so"
         out = subprocess.run([host_compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-o", str(lib),
-                              str(src)], capture_output=True, text=True, check=False)
+                              str(EMULATOR_C)], capture_output=True, text=True, check=False)
         if out.returncode != 0:
-            raise BuildFailed(f"building the emulator's block counter failed:\n{out.stderr.strip()}")
-        return ctypes.CDLL(str(lib))
+            raise BuildFailed(f"building the emulator's driver failed:\n{out.stderr.strip()}")
+        found = ctypes.CDLL(str(lib))
+    p = ctypes.POINTER
+    found.pzc_emulate.restype = ctypes.c_int64
+    found.pzc_emulate.argtypes = [p(_Emulator), ctypes.c_int64, p(ctypes.c_int32), ctypes.c_void_p,
+                                  ctypes.c_int32, ctypes.c_uint64, p(ctypes.c_uint64), p(ctypes.c_int32),
+                                  p(ctypes.c_int8), p(ctypes.c_uint64), p(ctypes.c_uint32), p(ctypes.c_int)]
+    return found
+
+
+def _function(lib, name: str) -> int:
+    return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
 
 
 def _add_block_counter(uc, counter: _BlockCounter, begin: int, end: int) -> None:
@@ -115,10 +116,10 @@ def _add_block_counter(uc, counter: _BlockCounter, begin: int, end: int) -> None
     from unicorn import UC_HOOK_BLOCK, UcError
     from unicorn.unicorn_py3.unicorn import uclib
 
-    counter.stop = ctypes.cast(uclib.uc_emu_stop, ctypes.c_void_p)
+    counter.stop = _function(uclib, "uc_emu_stop")
     handle = ctypes.c_size_t()
     status = uclib.uc_hook_add(uc._uch, ctypes.byref(handle), UC_HOOK_BLOCK,
-                               ctypes.cast(_counter_library().pzc_count_block, ctypes.c_void_p),
+                               _function(_emulator_library(), "pzc_count_block"),
                                ctypes.cast(ctypes.pointer(counter), ctypes.c_void_p),
                                ctypes.c_uint64(begin), ctypes.c_uint64(end))
     if status:
@@ -199,48 +200,76 @@ class EmulatedLaw:
                                       MAX_INSTRUCTIONS)
         _add_block_counter(uc, self._counter, FLASH_BASE, FLASH_BASE + FLASH_SIZE - 1)
         self.uc = uc
-        self._image_end = ram_end - RAM_BASE  # offsets in self._ram from here on
-        self._image_ram = self._ram[:self._image_end].copy()
-        self._window = max(self._image_end, RAM_SIZE - STACK_WINDOW)
-        self._repaint_all = True
+        self._image_ram = self._ram[:ram_end - RAM_BASE].copy()
         for reg, value in ((arm.UC_ARM_REG_R1, STATE_ADDRESS), (arm.UC_ARM_REG_R2, PLAN_ADDRESS),
                            (arm.UC_ARM_REG_SP, STACK_TOP), (arm.UC_ARM_REG_LR, RETURN_ADDRESS | 1)):
             uc.reg_write(reg, value)
         self._entry_context = uc.context_save()  # the registers of every call but r0 = k
-        self._state = self._args[STATE_ADDRESS - ARGS_BASE:].view(np.dtype(_PACK[header.real]).newbyteorder("<"))[:header.nx]
+        self._real = np.dtype(_PACK[header.real]).newbyteorder("<")
+        self._driver = self._emulator(uc, ram_end - RAM_BASE)
 
-    def _stack_depth(self) -> int:
-        """Bytes below the initial sp that the call wrote (the lowest byte off the paint)."""
-        base = self._window
-        touched = np.flatnonzero(self._ram[base:] != STACK_PAINT)
-        if len(touched) and touched[0] < STACK_GUARD and base > self._image_end:
-            self._repaint_all, base = True, self._image_end  # deeper than the window: all of it
-            touched = np.flatnonzero(self._ram[base:] != STACK_PAINT)
-        return int(RAM_SIZE - base - touched[0]) if len(touched) else 0
+    def _emulator(self, uc, image_end: int) -> "_Emulator":
+        """What emulator.c's pzc_emulate reads: the engine, libunicorn's functions, the
+        memory and the stack painting (STACK_WINDOW, STACK_GUARD, STACK_PAINT)."""
+        from unicorn.unicorn_py3.unicorn import uclib
 
-    def _restore_ram(self) -> None:
-        """The image's .data/.bss as loaded and the painted stack (its window, or all of
-        it after a call that went below the window)."""
-        self._ram[:self._image_end] = self._image_ram
-        self._ram[self._image_end if self._repaint_all else self._window:] = STACK_PAINT
-        self._repaint_all = False
+        arm, fn = self._arm, (lambda name: _function(uclib, name))
+        return _Emulator(
+            uc._uch, ctypes.cast(self._entry_context.context, ctypes.c_void_p).value,
+            fn("uc_context_restore"), fn("uc_reg_write"), fn("uc_reg_read"), fn("uc_emu_start"),
+            arm.UC_ARM_REG_R0, arm.UC_ARM_REG_PC, self.entry, RETURN_ADDRESS, ctypes.pointer(self._counter),
+            self._ram.ctypes.data, self._image_ram.ctypes.data, image_end,
+            max(image_end, RAM_SIZE - STACK_WINDOW), RAM_SIZE, STACK_GUARD, STACK_PAINT, 1,
+            self._args.ctypes.data + STATE_ADDRESS - ARGS_BASE, self._args.ctypes.data + PLAN_ADDRESS - ARGS_BASE,
+            self.header.nx * self._real.itemsize)
+
+    def run(self, steps: Sequence[int], states: np.ndarray, budget: Optional[int] = None,
+            total: int = 0) -> "Runs":
+        """pzc_law_decide(k_i, x_i, plan) for the points in order (emulator.c's loop), each
+        from a fresh RAM (the image's .data, zeroed .bss, the painted stack), while the
+        instructions emulated so far (``total`` before the first) stay under ``budget``."""
+        from unicorn import UcError
+
+        steps = np.ascontiguousarray(steps, np.int32)
+        n, horizon = len(steps), self.header.steps
+        xs = np.array([encode_state(self.header, list(x), self.scale) for x in states], self._real)
+        action, plans = np.zeros(n, np.int32), np.zeros((n, max(1, horizon)), np.int8)
+        count, stack = np.zeros(n, np.uint64), np.zeros(n, np.uint32)
+        emulated, status = ctypes.c_uint64(total), ctypes.c_int(0)
+        p = np.ctypeslib.as_ctypes_type
+        done = _emulator_library().pzc_emulate(
+            ctypes.byref(self._driver), n, steps.ctypes.data_as(ctypes.POINTER(p(np.int32))),
+            xs.ctypes.data, horizon, (2 ** 64 - 1) if budget is None else budget, ctypes.byref(emulated),
+            action.ctypes.data_as(ctypes.POINTER(p(np.int32))), plans.ctypes.data_as(ctypes.POINTER(p(np.int8))),
+            count.ctypes.data_as(ctypes.POINTER(p(np.uint64))), stack.ctypes.data_as(ctypes.POINTER(p(np.uint32))),
+            ctypes.byref(status))
+        if status.value > 0:
+            raise UcError(status.value)
+        if status.value < 0:
+            raise RuntimeError(f"{self.build.target.name}: pzc_law_decide did not return within "
+                               f"{MAX_INSTRUCTIONS} instructions (k = {int(steps[done])})")
+        return Runs(steps[:done], action[:done], plans[:done], count[:done].astype(int), stack[:done].astype(int),
+                    int(emulated.value))
 
     def decide(self, k: int, x_phys: Iterable[float]) -> Decision:
         """pzc_law_decide(k, x, plan) from a fresh RAM (the image's .data, zeroed .bss)."""
-        arm, uc, header = self._arm, self.uc, self.header
-        self._restore_ram()
-        self._state[:] = encode_state(header, list(x_phys), self.scale)
-        uc.context_restore(self._entry_context)
-        uc.reg_write(arm.UC_ARM_REG_R0, k & 0xFFFFFFFF)
-        self._counter.count = 0
-        uc.emu_start(self.entry, RETURN_ADDRESS)
-        if uc.reg_read(arm.UC_ARM_REG_PC) & ~1 != RETURN_ADDRESS:
-            raise RuntimeError(f"{self.build.target.name}: pzc_law_decide did not return within "
-                               f"{MAX_INSTRUCTIONS} instructions (k = {k})")
-        action = struct.unpack("<i", struct.pack("<I", uc.reg_read(arm.UC_ARM_REG_R0)))[0]
-        at = PLAN_ADDRESS - ARGS_BASE
-        plan = self._args[at:at + max(0, header.steps - k)].view(np.int8)
-        return Decision(action, tuple(int(v) for v in plan), int(self._counter.count), self._stack_depth())
+        r = self.run([k], np.array([list(x_phys)], float))
+        plan = r.plans[0, :max(0, self.header.steps - k)]
+        return Decision(int(r.action[0]), tuple(int(v) for v in plan), int(r.count[0]), int(r.stack[0]))
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Emulated calls (:meth:`EmulatedLaw.run`), per point: the action, the plan (row i:
+    its first N - k_i entries), the instructions and the stack depth; ``total`` the
+    instructions emulated so far after them."""
+
+    steps: np.ndarray
+    action: np.ndarray
+    plans: np.ndarray
+    count: np.ndarray
+    stack: np.ndarray
+    total: int
 
 
 def _map_host_memory(uc, base: int, size: int) -> np.ndarray:
@@ -281,18 +310,19 @@ def measure(law: EmulatedLaw, steps: Sequence[int], states: np.ndarray,
     With ``max_instructions`` (a deterministic budget: the counts do not depend on the
     clock) the points stop at the first whose emulation brings the instructions emulated
     so far to the budget; ``points`` of the result says how many were emulated."""
-    counts, stack, mismatches = np.zeros(len(steps), int), 0, []
-    done = total = 0
-    for i, (k, x) in enumerate(zip(steps, states)):
-        if max_instructions is not None and total >= max_instructions:
+    counts, stacks, actions, total = [], [], [], 0
+    for at in range(0, len(steps), CHUNK):
+        runs = law.run(steps[at:at + CHUNK], states[at:at + CHUNK], max_instructions, total)
+        counts.append(runs.count)
+        stacks.append(runs.stack)
+        actions.append(runs.action)
+        total = runs.total
+        if progress is not None and len(runs.count):
+            progress(len(runs.count))
+        if len(runs.count) < len(steps[at:at + CHUNK]):
             break
-        d = law.decide(int(k), x)
-        if progress is not None:
-            progress(1)
-        counts[i], stack = d.instructions, max(stack, d.stack_bytes)
-        done, total = i + 1, total + d.instructions
-        if d.action != int(host_actions[i]):
-            mismatches.append(i)
-    counts = counts[:done]
-    return Measurement(law.build.target.name, done, int(counts.max(initial=0)),
-                       float(counts.mean()) if len(counts) else 0.0, stack, tuple(mismatches))
+    counts, stack, action = (np.concatenate(v) if v else np.zeros(0, int) for v in (counts, stacks, actions))
+    mismatches = np.flatnonzero(action != np.asarray(host_actions, int)[:len(action)])
+    return Measurement(law.build.target.name, len(counts), int(counts.max(initial=0)),
+                       float(counts.mean()) if len(counts) else 0.0, int(stack.max(initial=0)),
+                       tuple(int(i) for i in mismatches))
