@@ -257,11 +257,11 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
         progress(0, len(pts))
     ks = sorted({k for k, _ in pts})
     ref, maps = reference_tables(task, law.tube, ks)
+    prev = [law.prev_mode(x) for _, x in pts]
+    optimum = _first_feasible_per_point(ref, [(k, p, maps[k] @ x) for (k, x), p in zip(pts, prev)])
     tally = Tally(task)
-    for n, (k, x) in enumerate(pts):
-        p = law.prev_mode(x)
+    for n, ((k, x), p, best) in enumerate(zip(pts, prev, optimum)):
         table = ref[(k, p)]
-        best = first_feasible(table, (maps[k] @ x)[None, :])[0]
         a, plan = claw.decide(k, x)
         tally.add(a, plan, float(table.cost[best]) if best >= 0 else math.inf, x, (k, p),
                   lambda: at_state(task, box, x, k, p))
@@ -271,6 +271,19 @@ def check(task: SwitchedTask, law: Law, lib: Path, fmt: str, points: int = MIN_P
     if progress:
         progress(len(pts), len(pts))
     return tally.result(pts, np.arange(len(pts)) < corners_at(box, law), checked, agreed)
+
+
+def _first_feasible_per_point(ref, points) -> list[int]:
+    """:func:`pzc.codegen.law.first_feasible` of the reference table of each point's step
+    and previous level at its z (``points``: (k, p, z)), one call per table."""
+    out = [-1] * len(points)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, (k, p, _) in enumerate(points):
+        groups.setdefault((k, p), []).append(i)
+    for key, idx in groups.items():
+        for i, best in zip(idx, first_feasible(ref[key], np.array([points[i][2] for i in idx]))):
+            out[i] = int(best)
+    return out
 
 
 def _verification(pts, corner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
