@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -97,6 +96,8 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
     exactness.find_gcc()  # before the work: a missing compiler is said at once
     t0 = time.perf_counter()
     on_step = (lambda i, n: progress("law", i, n)) if progress else None
+    if on_step:  # the bar from the start (the first step is the longest)
+        on_step(0, switched.steps)
     run = exactness.check if box.levels else exactness.check_affine
     if box.levels and switched.objective == "error":  # the least-error law (pzc.codegen.law_error)
         from pzc.codegen import emit_error, error_check, law_error
@@ -121,12 +122,13 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         built = build_affine_law(switched, box, law, fmt, max_candidates=EXACT_LIMIT, progress=on_step,
                                  cells_progress=on_cells)
         built = fitted(built, lambda b: emit_c.emit_affine(b, fmt, Path(spec.file).name).table_bytes,
-                       max_bytes, on_cells)
+                       max_bytes, on_cells,
+                       reduce_progress=(lambda i, n: progress("reduce", i, n)) if progress else None)
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
         raise _size_error(built, files.table_bytes, max_bytes)
-    with staged_dir(out_dir, files) as tmp:
+    with staged_dir(out_dir, files) as tmp, certificate.started_builds(tmp) as builds:
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")
             result = run(switched, built, lib, fmt, points or exactness.MIN_POINTS,
@@ -136,7 +138,7 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         if box.levels:  # the family box (the tube's first step) and the tube of every step
             part["box"] = box_json(built, box)
             part["tube"] = built.tube_json()
-        cert = measured_certificate(tmp, part, result, progress)
+        cert = measured_certificate(tmp, part, result, progress, builds)
         certificate.write(tmp, cert)
     seconds = {"generation_s": t1 - t0, "check_s": t2 - t1, "measure_s": time.perf_counter() - t2}
     return GeneratedLaw(out_dir, cert, seconds)
@@ -154,14 +156,18 @@ def refuse_margin(t, switched) -> None:
             help="remove the `margin` item, or bound the states of every step in the family box"))
 
 
-def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) -> dict:
+def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None, builds=None) -> dict:
     """The certificate with the targets measured on the exactness check's points, in
-    :func:`pzc.codegen.certificate.emulation_order` within its EMULATION_BUDGET."""
+    :func:`pzc.codegen.certificate.emulation_order` within its EMULATION_BUDGET;
+    ``builds``: the compilers started on the law while it was checked
+    (:func:`pzc.codegen.certificate.started_builds`)."""
     from pzc.codegen import certificate, toolchain
 
     order = certificate.emulation_order(exact.corner)
     total = len(order) * len(toolchain.TARGETS)
     done = [0]
+    if progress:
+        progress("measure", 0, total)
 
     def on_point(n: int) -> None:
         done[0] += n
@@ -173,21 +179,23 @@ def measured_certificate(law_dir: Path, law_part: dict, exact, progress=None) ->
     cert = certificate.complete(law_dir, part, exact.steps[order], exact.states[order],
                                 scale=law_part.get("state_scale"),
                                 progress=on_point if progress else None,
-                                max_instructions=certificate.EMULATION_BUDGET)
+                                max_instructions=certificate.EMULATION_BUDGET, builds=builds)
     if progress and done[0]:
         progress("measure", total, total)
     return cert
 
 
 def generate_for_command(spec, task: Optional[str], out_dir, law: str, fmt: str, max_bytes: int) -> GeneratedLaw:
-    """`pzc codegen`: :func:`generate` with progress bars on stderr (:func:`progress_bar`). A
+    """`pzc codegen`: :func:`generate` with a bar per stage on stderr when it is a terminal
+    (:func:`pzc.util.progress.stage_bars`; nothing when piped). A
     missing host compiler is :class:`~pzc.diagnostics.Unanswered` (exit 1): the input is
     good, this machine cannot build and check the law."""
     from pzc.codegen.exactness import ToolchainMissing
     from pzc.diagnostics import Unanswered
+    from pzc.util.progress import stage_bars
 
     try:
-        with progress_bar() as progress:
+        with stage_bars() as progress:
             return generate(spec, task, out_dir, law, fmt, max_bytes, progress=progress)
     except ToolchainMissing as exc:
         raise Unanswered(str(exc)) from None
@@ -254,29 +262,6 @@ def box_json(law, box) -> dict:
     entries' (pzc.codegen.charges: charges.left over the values the law serves)."""
     out = {n: [float(a), float(b)] for n, a, b in zip(box.names, box.lo, box.hi)}
     return {**out, **(law.charges.box_json() if law.charges else {})}
-
-
-@contextlib.contextmanager
-def progress_bar():
-    """Yields a ``(stage, done, total)`` callback drawing rich bars on stderr when stderr
-    is a terminal (None otherwise), so stdout keeps only the summary."""
-    if not sys.stderr.isatty():
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    bars = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=Console(stderr=True))
-    ids = {}
-
-    def on_step(stage: str, done: int, total: int) -> None:
-        if stage not in ids:
-            ids[stage] = bars.add_task(stage, total=total)
-        bars.update(ids[stage], completed=done, total=total)
-
-    with bars:
-        yield on_step
 
 
 def target_line(name: str, fig: dict) -> str:

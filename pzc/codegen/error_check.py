@@ -96,7 +96,8 @@ def check(task: SwitchedTask, law: ErrorLaw, lib: Path, fmt: str, points: int = 
     tally = Tally(task)
     for n, (k, x) in enumerate(pts):
         a, plan = claw.decide(k, x)
-        tally.add(a, plan, float(optimum[n]), lambda: at_state(task, law.box, x, k, int(prev[n])))
+        tally.add(a, plan, float(optimum[n]), x, (k, int(prev[n])),
+                  lambda: at_state(task, law.box, x, k, int(prev[n])))
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check(task, law, pts, optimum, rng, cross_checks)
