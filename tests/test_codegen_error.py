@@ -195,6 +195,8 @@ def test_error_law_over_max_bytes_is_refused_with_its_size(spec_file, tmp_path):
     code, _, err = run_cli("codegen", spec_file, "--task", "near", "--out", tmp_path / "o", "--max-bytes", "64")
     assert code == 2 and "error[E-law-size]" in err and "over --max-bytes 64" in err
     assert not (tmp_path / "o").exists()
+    # the help names only what can shrink this law: float32 is its one smaller format (no q15)
+    assert "help: narrow the `family` box, use --format float32, --law open-loop, or raise --max-bytes" in err
 
 
 @pytest.mark.skipif(toolchain.cross_missing_reason() is not None, reason=toolchain.cross_missing_reason() or "")

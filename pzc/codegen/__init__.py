@@ -64,12 +64,20 @@ class GeneratedLaw:
             f"measurement {self.seconds['measure_s']:.1f} s"])
 
 
-def _size_error(law, table_bytes: int, max_bytes: int) -> PzcError:
+def _size_error(law, table_bytes: int, max_bytes: int, smaller_formats: tuple = (),
+                receding: bool = False) -> PzcError:
+    """E-law-size; the help names only what can make this law smaller: a narrower box, the
+    smaller number formats this kind of law has, the open-loop law, a larger limit."""
+    ways = ["narrow the `family` box"]
+    if smaller_formats:
+        ways.append("use --format " + " or ".join(smaller_formats))
+    if receding:
+        ways.append("--law open-loop")
     return PzcError(Diagnostic(
         Code.LAW_SIZE, f"the law of task '{law.task}' needs {table_bytes:,} bytes of tables "
         f"({law.sequences} sequences), over --max-bytes {max_bytes:,}",
         expected=f"tables of at most {max_bytes:,} bytes",
-        help="narrow the `family` box, use --format float32 or q15, --law open-loop, or raise --max-bytes"))
+        help=", ".join(ways) + ", or raise --max-bytes"))
 
 
 def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str = "double",
@@ -127,7 +135,9 @@ def generate(spec, task: Optional[str], out_dir, law: str = "receding", fmt: str
         files = emit_c.emit_affine(built, fmt, Path(spec.file).name)
     t1 = time.perf_counter()
     if files.table_bytes > max_bytes:
-        raise _size_error(built, files.table_bytes, max_bytes)
+        q15 = box.levels and switched.objective != "error"  # the kinds of law q15 is made for
+        smaller = emit_c.FORMATS[emit_c.FORMATS.index(fmt) + 1:len(emit_c.FORMATS) - (not q15)]
+        raise _size_error(built, files.table_bytes, max_bytes, smaller, law == "receding")
     with staged_dir(out_dir, files) as tmp, certificate.started_builds(tmp) as builds:
         with tempfile.TemporaryDirectory() as build:
             lib = exactness.build_shared(tmp, Path(build) / "libpzc_law.so")

@@ -260,7 +260,7 @@ def generate_update_law(spec, t, out_dir, law_kind: str = "receding", fmt: str =
     t1 = time.perf_counter()
     max_bytes = DEFAULT_MAX_BYTES if max_bytes is None else max_bytes
     if files.table_bytes > max_bytes:
-        raise _size_error(built, files.table_bytes, max_bytes)
+        raise _size_error(built, files.table_bytes, max_bytes, ("float32",) if fmt == "double" else ())
     with staged_dir(out_dir, files) as tmp, certificate.started_builds(tmp) as builds:
         with tempfile.TemporaryDirectory() as build:
             exactness.build_shared(tmp, Path(build) / "libpzc_law.so")  # -Werror, and main.c builds
