@@ -326,8 +326,19 @@ static int pzc_scan(int s, int p, const pzc_real x[PZC_NX], int *fallback)
     return -1;
 }}
 """
-    if open_loop:
-        body += """
+    body += decide_function(open_loop, "pzc_scan")
+    return body
+
+
+def decide_function(open_loop: bool, scan: str) -> str:
+    """The C of ``pzc_law_decide`` around a table scan ``scan(k, p, x, &fallback)`` (the
+    candidate index, or -1 with the fallback's): the receding law scans step k's table at
+    every call; the open-loop law scans step 0's once and follows that plan."""
+    text = OPEN_LOOP_DECIDE if open_loop else RECEDING_DECIDE
+    return text.replace("pzc_scan(", scan + "(")
+
+
+OPEN_LOOP_DECIDE = """
 static int pzc_chosen = -1;
 
 int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
@@ -352,8 +363,8 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
     return pzc_plan_action(c, k);
 }
 """
-    else:
-        body += """
+
+RECEDING_DECIDE = """
 int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
 {
     int fallback, c, p;
@@ -372,7 +383,6 @@ int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
     return pzc_plan_action(c, 0);
 }
 """
-    return body
 
 
 def example_main(items: str, where: str) -> str:

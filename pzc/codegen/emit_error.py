@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-from pzc.codegen.emit_c import C_TYPE, PLAN_DECODE, CFiles, _array, _header, _real, example_main, pack_plans
+from pzc.codegen.emit_c import (C_TYPE, PLAN_DECODE, CFiles, _array, _header, _real, decide_function,
+                                example_main, pack_plans)
 
 HUGE = 1e30
 
@@ -102,7 +103,6 @@ def emit_error(law, fmt: str, spec_name: str) -> CFiles:
 def _source(law, fmt: str, parts, nboxed: int) -> str:
     names = ", ".join(f'"{n}"' for n in law.box.names)
     ones = ", ".join("1" for _ in law.box.names)
-    step = "0" if law.kind == "open-loop" else "k"
     box_test = """
 static int pzc_in_box(int c, const pzc_real z[PZC_ROWS])
 {
@@ -202,51 +202,7 @@ static int pzc_decide_table(int s, int p, const pzc_real x[PZC_NX], int *fallbac
     return c;
 }}
 """
-    if law.kind == "open-loop":
-        body += """
-static int pzc_chosen = -1;
-
-int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
-{
-    int fallback;
-    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
-    if (k == 0) {
-        int p = pzc_prev_level(x);
-        pzc_chosen = pzc_decide_table(0, p, x, &fallback);
-        if (pzc_chosen < 0) {
-            if (plan) {
-                int j;
-                if (fallback >= 0) pzc_write_plan(fallback, 0, 0, plan);
-                else for (j = 0; j < PZC_STEPS; ++j) plan[j] = (int8_t)p;
-            }
-            return PZC_NO_FEASIBLE;
-        }
-    }
-    if (pzc_chosen < 0) return PZC_NO_FEASIBLE;
-    if (plan) pzc_write_plan(pzc_chosen, k, k, plan);
-    return pzc_plan_action(pzc_chosen, k);
-}
-"""
-    else:
-        body += f"""
-int pzc_law_decide(int k, const pzc_real x[PZC_NX], int8_t *plan)
-{{
-    int fallback, c, p;
-    if (k < 0 || k >= PZC_STEPS) return PZC_NO_FEASIBLE;
-    p = pzc_prev_level(x);
-    c = pzc_decide_table({step}, p, x, &fallback);
-    if (c < 0) {{
-        if (plan) {{
-            int j;
-            if (fallback >= 0) pzc_write_plan(fallback, 0, k, plan);
-            else for (j = 0; j < PZC_STEPS - k; ++j) plan[j] = (int8_t)p;
-        }}
-        return PZC_NO_FEASIBLE;
-    }}
-    if (plan) pzc_write_plan(c, 0, k, plan);
-    return pzc_plan_action(c, 0);
-}}
-"""
+    body += decide_function(law.kind == "open-loop", "pzc_decide_table")
     return body
 
 

@@ -246,10 +246,11 @@ def edge_costs(task: SwitchedTask) -> np.ndarray:
     return E
 
 
-def final_maps(task: SwitchedTask, box: StateBox):
-    """(rows, Phi (R, N), M_k per k (R, nx), lo, hi) for the boxed final lines (eq 2.7)."""
+def final_maps(task: SwitchedTask, box: StateBox, every_line: bool = False):
+    """(rows, Phi (R, N), M_k per k (R, nx), lo, hi) for the boxed final lines (eq 2.7),
+    or for every final line (``every_line``: the least-error law's targets too)."""
     ld = task.actuators[0]
-    rows = [r for r in ld.final if r.is_box]
+    rows = [r for r in ld.final if every_line or r.is_box]
     sig = [r.signal for r in rows]
     Phi = task.input_map(ld)[sig]
     A, S, N = ld.plant.A, ld.plant.S, task.steps

@@ -171,19 +171,8 @@ def final_rows(task: SwitchedTask, box: StateBox):
     """(rows, Phi (R, N), M_k per k (R, nx), targets, weights, lo_w, hi_w, boxed) over every
     final line of the actuator (eq 2.7): the target-only lines have infinite windows, the
     boxed ones the exact solvers' acceptance tolerance added (as :mod:`pzc.codegen.law`)."""
-    ld = task.actuators[0]
-    rows = list(ld.final)
-    sig = [r.signal for r in rows]
-    Phi = task.input_map(ld)[sig]
-    A, S, N = ld.plant.A, ld.plant.S, task.steps
-    maps = []
-    for k in range(N + 1):
-        Mk = np.zeros((len(rows), box.size))
-        Mk[:, :box.plant] = (S @ np.linalg.matrix_power(A, N - k))[sig]
-        maps.append(Mk)
+    rows, Phi, maps, lo, hi = level_law.final_maps(task, box, every_line=True)
     boxed = np.array([r.is_box for r in rows])
-    lo = np.array([r.lo for r in rows])
-    hi = np.array([r.hi for r in rows])
     scale = np.abs(Phi).sum(axis=1) * max(abs(float(m.b[0])) for m in task.modes)
     tol = np.where(boxed, final_tolerance(np.where(boxed, lo, 0), np.where(boxed, hi, 0), scale), 0.0)
     weights = np.array([1.0 if r.weight is None else float(r.weight) for r in rows])
