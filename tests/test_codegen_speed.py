@@ -158,3 +158,19 @@ def test_a_binding_without_its_library_handle_is_a_reason(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "unicorn.unicorn_py3.unicorn", None)  # as a binding without it
     assert "has no unicorn_py3.unicorn.uclib" in emulate.missing_reason()
+
+
+def test_a_tie_near_zero_energy_is_judged_against_one_charging():
+    """The exactness tally's tie rule: relative to the optimum, but never finer than the
+    objective's unit (one charging of every node, C Vs^2), so an optimum that is float
+    noise around 0 J ties with a plan costing exactly 0, and a real picojoule does not."""
+    from conftest import EXAMPLES
+    from pzc.codegen.exactness import Tally, objective_unit
+
+    spec = pipeline.load(EXAMPLES / "onboard_recovery.pzs")
+    task = pipeline.switched_task(spec, spec.tasks["reach"])
+    tally = Tally(task)
+    unit = float(np.sum(task.capacitances)) * task.supply ** 2
+    assert objective_unit(task) == tally.unit == unit > 0
+    assert tally.ties(0.0, -5e-23) and tally.ties(400e-9 * (1 + 1e-10), 400e-9)
+    assert not tally.ties(1e-12, 0.0) and not tally.ties(401e-9, 400e-9)

@@ -127,6 +127,15 @@ def actuator_states(task: SwitchedTask, x: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+def objective_unit(task: SwitchedTask) -> float:
+    """The natural size of the task's objective, the floor of :meth:`Tally.ties`: for
+    supply energy one charging of every circuit node from 0 to the supply (C Vs^2, eqs
+    3.12-3.13), for mode changes one switch; 0 (purely relative) otherwise."""
+    if task.objective == "energy":
+        return float(np.sum(task.capacitances)) * task.supply ** 2
+    return 1.0 if task.objective == "switches" else 0.0
+
+
 class Tally:
     """The counts of the module docstring, one point at a time, for both law kinds: the
     C law's decision ``a``/``plan`` against the optimum ``opt`` (inf: no feasible
@@ -148,6 +157,13 @@ class Tally:
         self.exact = self.exact_feasible = self.feasible = self.infeasible = self.met = 0
         self.worst = 0.0
         self._replays: dict[tuple, Replay] = {}
+        self.unit = objective_unit(task)
+
+    def ties(self, cost: float, opt: float) -> bool:
+        """A plan costing ``cost`` is exact against the optimum ``opt``: within TIE of
+        it, relative to the larger of |opt| and the objective's unit (so an optimum that
+        is float noise around zero, e.g. -5e-23 J, ties with a plan costing 0)."""
+        return cost <= opt + self.TIE * max(abs(opt), self.unit)
 
     def add(self, a: int, plan: np.ndarray, opt: float, x: np.ndarray, where: tuple, sub) -> None:
         """One point x; ``where`` (hashable) tells its remaining-horizon task apart from
@@ -173,7 +189,7 @@ class Tally:
         cost = float(replay.sub.final_error(signals)) if replay.cost is None else replay.cost
         if not ok:
             self.worst = math.inf
-        elif cost <= opt + self.TIE * max(abs(opt), 1e-300):
+        elif self.ties(cost, opt):
             self.exact += 1
             self.exact_feasible += 1
         else:
@@ -340,7 +356,7 @@ def _cross_check(task, law, ref, maps, pts, rng) -> tuple[int, int]:
         else:
             opt = float(table.cost[best])
             agreed += int(sol.status is Status.OPTIMAL
-                          and abs(sol.objective - opt) <= 1e-9 * max(1.0, abs(opt)))
+                          and abs(sol.objective - opt) <= 1e-9 * max(abs(opt), objective_unit(task)))
     return agreed, len(picks)
 
 
@@ -416,5 +432,6 @@ def _cross_check_affine(task, box, pts, optimum, prevs, rng, count) -> tuple[int
         if not math.isfinite(opt):
             agreed += int(sol.status is Status.INFEASIBLE)
         else:
-            agreed += int(sol.status is Status.OPTIMAL and abs(sol.objective - opt) <= 1e-7 * max(1e-300, abs(opt)))
+            agreed += int(sol.status is Status.OPTIMAL
+                          and abs(sol.objective - opt) <= 1e-7 * max(abs(opt), objective_unit(task), 1e-300))
     return agreed, len(picks)
