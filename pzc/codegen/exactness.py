@@ -24,7 +24,7 @@ is at the state it reads; the rounding of a physical state to int16 is the calle
 measurement, whose effect on the final rows the certificate bounds (``q15``).
 
 Counted: ``exact_share`` (points where the law's plan costs what the optimum costs,
-ties allowed; points without a feasible sequence count when the law says so),
+ties allowed: within 1e-9 of max(|optimum|, the objective's unit), :meth:`Tally.ties`; points without a feasible sequence count when the law says so),
 ``worst_energy_gap`` (relative, over the points where both exist and the optimum is
 positive; a miss where a feasible sequence exists counts as an infinite gap),
 ``final_box_met_share`` (over the points where a feasible sequence exists: the law's
@@ -145,7 +145,8 @@ class Tally:
     once per (step, previous mode, circuit state, plan) (:class:`Replay`): the same
     operations on the same numbers, so the same counts, at a fraction of the time."""
 
-    #: a plan is exact when it costs at most the optimum plus this share of it (ties)
+    #: a plan is exact when it costs at most the optimum plus this share of it, or of the
+    #: objective's unit near zero (ties, :meth:`ties`)
     TIE = 1e-9
 
     def __init__(self, task: SwitchedTask):
