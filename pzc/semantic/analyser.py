@@ -887,6 +887,16 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                    expected="one of: " + ", ".join(choices), help=suggest(name.text, choices))
         return None
 
+    def first_time(self, seen: dict, label: str, span, code: Code, what: str, expected: str) -> bool:
+        """True (and ``label`` noted at ``span``'s line) the first time a family item names
+        ``label``; a second time is an error naming the first line."""
+        if label in seen:
+            self.error(code, f"{what} is given twice", span, expected=expected,
+                       help=f"the first is at line {seen[label]}")
+            return False
+        seen[label] = span.line
+        return True
+
     def family(self, field: Optional[ast.Field], signals):
         """The ``family`` box (None without one, False after an error): one SI range per
         actuator state and circuit node, none empty, none missing."""
@@ -902,12 +912,10 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
             owner, info = found
             owner = owner or next(iter(k for k in signals if k not in ("", "circuit")))
             label = f"{owner}.{info.name}"
-            if label in seen:
-                self.error(Code.DUPLICATE, f"the family range of '{info.name}' is given twice", item.span,
-                           expected="each state once", help=f"the first is at line {seen[label]}")
+            if not self.first_time(seen, label, item.span, Code.DUPLICATE,
+                                   f"the family range of '{info.name}'", "each state once"):
                 ok = False
                 continue
-            seen[label] = item.span.line
             lo = self.si(item.bounds.lo, info.unit, f"the family range of {info.name}")
             hi = None if lo is None else self.si(item.bounds.hi, info.unit, f"the family range of {info.name}")
             if lo is None or hi is None:
@@ -955,12 +963,10 @@ class Analyser(CircuitChecks, UncertainChecks, SensingChecks, PowerChecks, GaitC
                 owner = owner or next(iter(k for k in signals if k not in ("", "circuit")))
                 name, unit = info.name, info.unit
             label = f"{owner}.{name}"
-            if label in seen:
-                self.error(Code.MARGIN, f"the margin of '{name}' is given twice", item.span,
-                           expected="each margin once", help=f"the first is at line {seen[label]}")
+            if not self.first_time(seen, label, item.span, Code.MARGIN, f"the margin of '{name}'",
+                                   "each margin once"):
                 ok = False
                 continue
-            seen[label] = item.span.line
             value = self.si(item.value, unit, f"the margin of {name}")
             if value is None:
                 ok = False
