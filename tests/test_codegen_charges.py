@@ -283,3 +283,18 @@ def test_case2_law_in_the_loop_passes_charges_left_and_closed(wide_case2, offset
     assert doc["ok"] and doc["disagreements"] == [] and doc["no_feasible"] == [] and doc["outside_box"] == []
     assert doc["law_loop"]["closed"]["charges"] <= 1
     assert all(s["tie"] for s in doc["steps"] if s["law"] != s["exact"])
+
+
+def test_a_limit_beyond_the_horizon_is_served_up_to_the_most_closings(tmp_path):
+    """`limit charges 1000000` on a 12-step on-off task never binds: the law serves
+    charges.left 0 .. 12 (one closing per step at most), decides as the law without the
+    limit, and a loop with the task's own large limit is not refused."""
+    from pzc.codegen.closed_loop import check_limit_fits
+
+    spec = tmp_path / "big.pzs"
+    spec.write_text(LEVEL.replace("limit    charges 2", "limit    charges 1000000"))
+    gen = generate(spec, "small", tmp_path / "law", points=300)
+    assert gen.certificate["box"]["charges.left"] == [0.0, 12.0]
+    assert gen.certificate["exactness"]["exact_share"] == 1.0
+    task, _ = _load(spec)
+    check_limit_fits(task, gen.certificate["box"])  # no UsageError

@@ -37,6 +37,15 @@ LEFT = "charges.left"
 CLOSED = "charges.closed"
 
 
+def most_closings(task: SwitchedTask, CH: Optional[np.ndarray] = None) -> int:
+    """The most closings any sequence of the task's horizon can make (every step over the
+    dearest edge): a limit at or above it never binds, so the law serves charges.left
+    0 .. min(limit, this) and decides for any larger value as for this one."""
+    if CH is None:
+        CH = np.array([[int(d["charges"]) for _, _, d in task.edges()]] or [[0]])
+    return int(task.steps * max(int(np.max(CH)), 1))
+
+
 @dataclass(frozen=True)
 class ChargeCount:
     """How a law counts closings: ``CH[a, b]`` the closings of the edge a -> b (all 0
@@ -59,7 +68,8 @@ class ChargeCount:
         if limit is not None:
             for a, b, d in task.edges():
                 CH[a, b] = int(d["charges"])
-        budgets = (0,) if limit is None else (limit,) if kind == "open-loop" else tuple(range(limit + 1))
+        served = None if limit is None else min(limit, most_closings(task, CH))  # more never binds
+        budgets = (0,) if limit is None else (served,) if kind == "open-loop" else tuple(range(served + 1))
         charge = [m for m in range(M) if task.is_charge(m)]
         others = [m for m in range(M) if not task.is_charge(m)]
         initial = task.mode_index(task.initial_mode)

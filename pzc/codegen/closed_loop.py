@@ -61,13 +61,15 @@ def law_state_names(task: SwitchedTask) -> tuple[str, ...]:
 
 def check_limit_fits(task: SwitchedTask, box: Optional[dict]) -> None:
     """A usage error when the task's charge limit is outside the charges.left values the
-    law serves (certificate.json ``box``): the law was generated for another limit."""
-    from pzc.codegen.charges import LEFT
+    law serves (certificate.json ``box``; a limit above the most closings the horizon can
+    make counts as that most): the law was generated for another limit."""
+    from pzc.codegen.charges import LEFT, most_closings
 
     if not box or LEFT not in box or task.charge_limit is None:
         return
     lo, hi = box[LEFT]
-    if not lo <= task.charge_limit <= hi:
+    served = min(task.charge_limit, most_closings(task))  # a larger limit decides as this
+    if not lo <= served <= hi:
         raise UsageError(f"the law serves {LEFT} {lo:g} .. {hi:g}, task '{task.name}' starts with "
                          f"`limit charges {task.charge_limit}`; generate the law for this task with "
                          f"`pzc codegen SPEC --task {task.name} --out DIR`")
