@@ -101,6 +101,8 @@ def check(task: SwitchedTask, law: ErrorLaw, lib: Path, fmt: str, points: int = 
         if progress and n % 500 == 0:
             progress(n, len(pts))
     agreed, checked = _cross_check(task, law, pts, optimum, rng, cross_checks)
+    if progress:  # the bar to its end, as exactness.check's
+        progress(len(pts), len(pts))
     return tally.result(pts, np.arange(len(pts)) < corners, checked, agreed)
 
 

@@ -494,12 +494,6 @@ class Buckets:
                 break
         return Buckets(b.lo.copy(), b.hi.copy(), n, start, members)
 
-    def cell(self, z: np.ndarray) -> int:
-        """The cell of z as the C computes it (clamped to the grid)."""
-        h = np.maximum(self.hi - self.lo, 1e-300) / self.n
-        i = np.clip(np.floor((z - self.lo) / h), 0, self.n - 1).astype(int)
-        return int(np.ravel_multi_index(tuple(i), (self.n,) * z.size))
-
 
 def _bucket_lists(t: ErrorTable, b, w: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(start, members) of the grid of n cells per row over the z-box b: per cell, the
