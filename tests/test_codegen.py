@@ -250,7 +250,15 @@ def test_max_bytes_exceeded_leaves_no_directory(spec_file, tmp_path):
 def test_missing_gcc_is_a_clear_failure(spec_file, tmp_path, monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda name: None)
     code, out, err = run_cli("codegen", spec_file, "--task", "small", "--out", tmp_path / "o")
-    assert code == 1 and "no host C compiler (gcc)" in err
+    assert code == 1 and "no host C compiler (gcc, or $CC)" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_check_builds_with_cc_as_the_measurement_does(spec_file, tmp_path, monkeypatch):
+    """$CC names the host compiler of the exactness check too (toolchain.host_compiler)."""
+    monkeypatch.setenv("CC", "no-such-cc")
+    code, _, err = run_cli("codegen", spec_file, "--task", "small", "--out", tmp_path / "o")
+    assert code == 1 and "no host C compiler (gcc, or $CC)" in err  # gcc is on PATH: $CC was used
     assert list(tmp_path.iterdir()) == []
 
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
 import subprocess
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -208,12 +207,16 @@ class ToolchainMissing(PzcError):
 
 
 def find_gcc() -> str:
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        raise ToolchainMissing(Diagnostic(Code.UNAVAILABLE, "no host C compiler (gcc) on PATH: the exactness "
-                                  "check builds the generated law", expected="gcc on PATH",
-                                  help="install gcc (Debian: `apt-get install gcc`)"))
-    return gcc
+    """The host compiler the check builds with: :func:`pzc.codegen.toolchain.host_compiler`
+    ($CC if set, else gcc, else cc), the same as the measurement's and `simulate --law`'s."""
+    from pzc.codegen import toolchain
+
+    try:
+        return toolchain.host_compiler()
+    except toolchain.ToolchainMissing:
+        raise ToolchainMissing(Diagnostic(Code.UNAVAILABLE, "no host C compiler (gcc, or $CC) on PATH: the exactness "
+                                          "check builds the generated law", expected="gcc on PATH",
+                                          help="install gcc (Debian: `apt-get install gcc`)")) from None
 
 
 def build_shared(src_dir: Path, out: Path) -> Path:
