@@ -215,3 +215,15 @@ def test_onboard_error_example(tmp_path, fmt):
     ex = gen.certificate["exactness"]
     assert ex["points"] >= 10_000 and ex["exact_share"] == 1.0 and ex["worst_energy_gap"] == 0.0
     assert gen.certificate["table_bytes"] <= 16 * 1024
+
+
+def test_a_box_with_more_candidates_than_cell_tests_is_refused_at_once(spec_file, tmp_path, monkeypatch):
+    """Each candidate of a box costs one LP cell test: beyond MAX_CELL_TESTS the generation
+    is refused (E-refused, exit 1, no directory) by a count, not left to run for hours (a
+    family box of +-0.5 rad keeps all 2^20 sequences of onboard_error)."""
+    from pzc.codegen import law_error
+
+    monkeypatch.setattr(law_error, "MAX_CELL_TESTS", 3)
+    code, _, err = run_cli("codegen", spec_file, "--task", "near", "--out", tmp_path / "o")
+    assert code == 1 and "error[E-refused]" in err and "(limit 3)" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()

@@ -54,8 +54,9 @@ b bounded by its window of step 2 (where e_i <= U, and its final box), which hol
 Voronoi cell. That bound is loose: the tube grows quickly (docs/onboard.md).
 
 Refused, with a message: ``limit charges`` (E-unsupported), ``--format q15``
-(E-argument), and more candidate tails than the generation's budget
-(:class:`pzc.codegen.law.LawRefused`, E-refused).
+(E-argument), and more candidate tails than the generation's budget or more candidates
+of one box than MAX_CELL_TESTS cell tests (:class:`pzc.codegen.law.LawRefused`, E-refused:
+a wide box, where every sequence is the nearest somewhere, is refused at once).
 """
 from __future__ import annotations
 
@@ -79,6 +80,8 @@ BOUND_GRID = 32
 #: near sequences tried per grid cell for the bound, and competitors per cell test
 NEAR = 8
 COMPETITORS = 48
+#: candidates of one box of states that may be tested for a cell (one LP each; refused beyond)
+MAX_CELL_TESTS = 10_000
 #: relative slack on the cell test's right-hand sides (keeps borderline sequences)
 LP_SLACK = 1e-9
 #: rounds of step 2's generation at most (U grows GROWTH-fold while its survivors give no
@@ -256,11 +259,18 @@ def _cell_meets(i: int, d: np.ndarray, lower, upper, w: np.ndarray, b, rivals: n
     return res.status == 0
 
 
-def relevant(d, lower, upper, w, b, U: float) -> np.ndarray:
-    """Steps 3-4 over the z-box b: indices of the sequences that can be the optimum in b
-    (U inf: every sequence meeting the final box somewhere in b is screened)."""
+def screened(d, lower, upper, w, b, U: float) -> np.ndarray:
+    """Step 3 over the z-box b: the sequences that meet the final box somewhere in b and
+    whose least error over b is within the bound U."""
     live = np.all((upper >= b.lo) & (lower <= b.hi), axis=1) & (_least_error(d, w, b) <= U * (1 + 1e-9))
-    idx = np.flatnonzero(live)
+    return np.flatnonzero(live)
+
+
+def relevant(d, lower, upper, w, b, U: float, idx: Optional[np.ndarray] = None) -> np.ndarray:
+    """Steps 3-4 over the z-box b: indices of the sequences that can be the optimum in b
+    (U inf: every sequence meeting the final box somewhere in b is screened); ``idx``
+    the step-3 screen if already taken."""
+    idx = screened(d, lower, upper, w, b, U) if idx is None else idx
     if idx.size <= 1:
         return idx
     sure = _nearest_on_grid(d, lower, upper, w, b, idx)
@@ -326,8 +336,10 @@ def step_candidates(s: _Step, k: int, boxes: list):
         if key not in seen:  # boxes of z alike after levels with the same legal sequences
             d = tails.offset[legal] - s.t
             lower, upper = s.lo_w - tails.offset[legal], s.hi_w - tails.offset[legal]
-            kept = legal[relevant(d, lower, upper, s.w, b, bounds[i])] if bounds[i] > -math.inf \
-                else legal[:0]
+            live = screened(d, lower, upper, s.w, b, bounds[i]) if bounds[i] > -math.inf else legal[:0]
+            if live.size > MAX_CELL_TESTS:  # one LP each: a deterministic budget, not a clock
+                raise level_law.too_many_candidates(s.task, live.size, k, MAX_CELL_TESTS, "be the nearest")
+            kept = legal[relevant(d, lower, upper, s.w, b, bounds[i], live)]
             seen[key] = kept
         out.setdefault(b.prev, []).append((b, seen[key], bounds[i]))
     return tails, out
