@@ -125,3 +125,17 @@ def test_lower_stages_do_not_import_the_cli_or_report():
 def test_grammar_does_not_import_the_compiler():
     for f in (PKG / "grammar").glob("*.py"):
         assert not any(m.startswith(("pzc.semantic", "pzc.task", "pzc.lower")) for m in imports_of(f)), f
+
+
+def test_one_task_type_and_no_twin_modules():
+    """Issue 12: the fixed-level and mode twins are gone and stay gone: no class or name
+    DiscreteTask / ModeTask / is_modes anywhere in pzc, no module named *_modes*."""
+    twins = [p.relative_to(PKG) for p in PKG.rglob("*.py") if "_modes" in p.stem]
+    assert twins == []
+    found = []
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            name = getattr(node, "name", None) or getattr(node, "id", None) or getattr(node, "attr", None)
+            if name in ("DiscreteTask", "ModeTask", "is_modes"):
+                found.append(f"{path.relative_to(PKG)}:{node.lineno}: {name}")
+    assert found == []
